@@ -1,0 +1,39 @@
+//! Command-line interface: argument parsing (clap) and the subcommands. Each subcommand lives in
+//! its own file and returns an exit code; errors are printed with their full cause chain.
+
+mod pf;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "gridsentry",
+    version,
+    about = "Real-time dispatch assistant for power-grid operators"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Solve one power flow on a grid2op dataset folder or a MATPOWER .m case and print it.
+    Pf(pf::PfArgs),
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Pf(args) => pf::run(&args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::from(1)
+        }
+    }
+}

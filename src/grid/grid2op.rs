@@ -1,0 +1,606 @@
+//! grid2op dataset folders: `grid.json` (pandapower), `config.py` (thermal limits),
+//! `prods_charac.csv` (generator characteristics) and `chronics/`. Element order and names follow
+//! grid2op's PandaPowerBackend: lines then transformers as "powerlines", generators in table order,
+//! the generator flagged `slack` (or an ext_grid) as slack; busbar 2 of sub s is bus s + n_sub.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use super::pandapower::PandapowerNet;
+use super::{Branch, BranchKind, Generator, GridError, Load, Network, Shunt, Substation};
+use crate::env::chronics;
+
+/// Generator data that grid2op reads from `prods_charac.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GenCharacteristics {
+    pub name: String,
+    pub kind: String,
+    pub pmin_mw: f64,
+    pub pmax_mw: f64,
+    pub max_ramp_up: f64,
+    pub max_ramp_down: f64,
+    pub min_up_time: f64,
+    pub min_down_time: f64,
+    pub marginal_cost: f64,
+    pub startup_cost: f64,
+    pub shutdown_cost: f64,
+}
+
+impl GenCharacteristics {
+    pub fn redispatchable(&self) -> bool {
+        matches!(self.kind.as_str(), "thermal" | "nuclear" | "hydro")
+    }
+    pub fn renewable(&self) -> bool {
+        matches!(self.kind.as_str(), "wind" | "solar")
+    }
+}
+
+/// A loaded grid2op dataset.
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    pub dir: PathBuf,
+    pub network: Network,
+    pub gen_characteristics: Vec<GenCharacteristics>,
+    /// Scenario folders under `chronics/`, sorted by name (grid2op's order).
+    pub chronics: Vec<PathBuf>,
+}
+
+/// Whether `path` looks like a grid2op dataset folder.
+pub fn is_dataset(path: &Path) -> bool {
+    path.is_dir() && path.join("grid.json").is_file()
+}
+
+pub fn load(dir: &Path) -> Result<Dataset, GridError> {
+    let grid_path = dir.join("grid.json");
+    let shown = grid_path.display().to_string();
+    let text = std::fs::read_to_string(&grid_path).map_err(|source| GridError::Io {
+        path: shown.clone(),
+        source,
+    })?;
+    let mut network = from_pandapower(&text, &shown)?;
+    network.name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "grid".to_string());
+
+    let config = dir.join("config.py");
+    if config.is_file() {
+        let cfg_shown = config.display().to_string();
+        let text = std::fs::read_to_string(&config).map_err(|source| GridError::Io {
+            path: cfg_shown.clone(),
+            source,
+        })?;
+        if let Some(limits) = parse_thermal_limits(&text, &cfg_shown)? {
+            if limits.len() != network.branches.len() {
+                return Err(GridError::invalid(
+                    &cfg_shown,
+                    format!(
+                        "thermal_limits has {} values for {} powerlines",
+                        limits.len(),
+                        network.branches.len()
+                    ),
+                ));
+            }
+            for (b, l) in network.branches.iter_mut().zip(limits) {
+                b.thermal_limit_a = Some(l);
+            }
+        }
+    }
+
+    let charac_path = dir.join("prods_charac.csv");
+    let gen_characteristics = if charac_path.is_file() {
+        let chars = read_prods_charac(&charac_path, &network)?;
+        for (g, c) in network.gens.iter_mut().zip(&chars) {
+            g.pmin_mw = c.pmin_mw;
+            g.pmax_mw = c.pmax_mw;
+        }
+        chars
+    } else {
+        Vec::new()
+    };
+
+    let chronics_dir = dir.join("chronics");
+    let mut chronics: Vec<PathBuf> = match std::fs::read_dir(&chronics_dir) {
+        Ok(entries) => entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_dir())
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    chronics.sort();
+    network.validate(&shown)?;
+    Ok(Dataset {
+        dir: dir.to_path_buf(),
+        network,
+        gen_characteristics,
+        chronics,
+    })
+}
+
+/// The injections of one chronic row, in the network's element order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Injections {
+    pub load_p: Vec<f64>,
+    pub load_q: Vec<f64>,
+    pub prod_p: Vec<f64>,
+    /// Voltage setpoints in kV, when the chronic has `prod_v`.
+    pub prod_v_kv: Option<Vec<f64>>,
+}
+
+impl Injections {
+    /// Read row `row` of a scenario folder.
+    pub fn read(chronic: &Path, net: &Network, row: usize) -> Result<Injections, GridError> {
+        let table = |stem: &str, required: bool| -> Result<Option<chronics::Table>, GridError> {
+            match chronics::find_table(chronic, stem) {
+                Some(p) => chronics::read_table(&p, Some(row + 1)).map(Some),
+                None if required => Err(GridError::invalid(
+                    chronic.display().to_string(),
+                    format!("missing {stem}.csv or {stem}.csv.bz2"),
+                )),
+                None => Ok(None),
+            }
+        };
+        let load_names: Vec<String> = net.loads.iter().map(|l| l.name.clone()).collect();
+        let gen_names: Vec<String> = net.gens.iter().map(|g| g.name.clone()).collect();
+        let pick = |t: &chronics::Table, names: &[String], stem: &str| {
+            t.row_by_names(row, names, stem).map_err(|m| {
+                GridError::invalid(
+                    chronic.join(format!("{stem}.csv*")).display().to_string(),
+                    m,
+                )
+            })
+        };
+        let lp = table("load_p", true)?;
+        let lq = table("load_q", true)?;
+        let pp = table("prod_p", true)?;
+        let pv = table("prod_v", false)?;
+        let (Some(lp), Some(lq), Some(pp)) = (lp, lq, pp) else {
+            return Err(GridError::invalid(
+                chronic.display().to_string(),
+                "missing chronics tables",
+            ));
+        };
+        Ok(Injections {
+            load_p: pick(&lp, &load_names, "load_p")?,
+            load_q: pick(&lq, &load_names, "load_q")?,
+            prod_p: pick(&pp, &gen_names, "prod_p")?,
+            prod_v_kv: match pv {
+                Some(t) => Some(pick(&t, &gen_names, "prod_v")?),
+                None => None,
+            },
+        })
+    }
+
+    /// Set the network's load and generator setpoints from these injections.
+    pub fn apply(&self, net: &mut Network) {
+        for (l, (&p, &q)) in net
+            .loads
+            .iter_mut()
+            .zip(self.load_p.iter().zip(&self.load_q))
+        {
+            l.p_mw = p;
+            l.q_mvar = q;
+        }
+        for (g, &p) in net.gens.iter_mut().zip(&self.prod_p) {
+            g.p_mw = p;
+        }
+        if let Some(v) = &self.prod_v_kv {
+            for (g, &kv) in net.gens.iter_mut().zip(v) {
+                g.v_pu = kv / net.substations[g.sub].vn_kv;
+            }
+        }
+    }
+}
+
+/// Build the network from a pandapower JSON text with pandapower's per-unit conversion.
+pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
+    let pp = PandapowerNet::parse(text, path)?;
+    let sn = pp.sn_mva;
+    let bus = pp.table("bus")?;
+    if bus.is_empty() {
+        return Err(GridError::invalid(path, "table \"bus\" is empty"));
+    }
+    let mut lookup = HashMap::new();
+    let mut substations = Vec::with_capacity(bus.len());
+    for r in 0..bus.len() {
+        lookup.insert(bus.index[r], r);
+        substations.push(Substation {
+            name: format!("sub_{}", bus.index[r]),
+            vn_kv: bus.f64(r, "vn_kv")?,
+        });
+        if !bus.bool_or(r, "in_service", true)? {
+            return Err(GridError::invalid(
+                path,
+                format!(
+                    "table \"bus\" row {}: out-of-service buses are not supported",
+                    bus.index[r]
+                ),
+            ));
+        }
+    }
+
+    let mut branches = Vec::new();
+    let line = pp.table("line")?;
+    for r in 0..line.len() {
+        let from = line.bus(r, "from_bus", &lookup)?;
+        let to = line.bus(r, "to_bus", &lookup)?;
+        let length = line.f64(r, "length_km")?;
+        let parallel = line.f64_or(r, "parallel", 1.0)?;
+        let vn = substations[from].vn_kv;
+        let z_base = vn * vn / sn;
+        let omega = 2.0 * std::f64::consts::PI * pp.f_hz;
+        let max_i_ka = line.f64_or(r, "max_i_ka", f64::NAN)?;
+        branches.push(Branch {
+            // grid2op names lines "{from_bus}_{to_bus}_{id}" with pandapower bus indices.
+            name: format!("{}_{}_{}", bus.index[from], bus.index[to], r),
+            kind: BranchKind::Line,
+            from_sub: from,
+            to_sub: to,
+            r_pu: line.f64(r, "r_ohm_per_km")? * length / parallel / z_base,
+            x_pu: line.f64(r, "x_ohm_per_km")? * length / parallel / z_base,
+            b_pu: omega * line.f64_or(r, "c_nf_per_km", 0.0)? * 1e-9 * length * parallel * z_base,
+            g_pu: line.f64_or(r, "g_us_per_km", 0.0)? * 1e-6 * length * parallel * z_base,
+            tap: 1.0,
+            shift_deg: 0.0,
+            thermal_limit_a: max_i_ka.is_finite().then_some(max_i_ka * 1000.0),
+            in_service: line.bool_or(r, "in_service", true)?,
+        });
+    }
+    let n_line = line.len();
+    let trafo = pp.table("trafo")?;
+    for r in 0..trafo.len() {
+        let hv = trafo.bus(r, "hv_bus", &lookup)?;
+        let lv = trafo.bus(r, "lv_bus", &lookup)?;
+        let mut vn_hv = trafo.f64(r, "vn_hv_kv")?;
+        let mut vn_lv = trafo.f64(r, "vn_lv_kv")?;
+        let mut shift = trafo.f64_or(r, "shift_degree", 0.0)?;
+        let tap_pos = trafo.f64_or(r, "tap_pos", f64::NAN)?;
+        let tap_neutral = trafo.f64_or(r, "tap_neutral", f64::NAN)?;
+        let step_percent = trafo.f64_or(r, "tap_step_percent", 0.0)?;
+        let step_degree = trafo.f64_or(r, "tap_step_degree", 0.0)?;
+        let side = trafo.str(r, "tap_side");
+        let diff = if tap_pos.is_finite() && tap_neutral.is_finite() {
+            tap_pos - tap_neutral
+        } else {
+            0.0
+        };
+        if diff != 0.0 {
+            let phase_shifter = trafo.bool_or(r, "tap_phase_shifter", false)?;
+            if step_degree != 0.0 && (step_percent != 0.0 || !phase_shifter) {
+                return Err(GridError::invalid(
+                    path,
+                    format!(
+                        "table \"trafo\" row {}: tap changers with both tap_step_percent and \
+                         tap_step_degree are not supported",
+                        trafo.index[r]
+                    ),
+                ));
+            }
+            let factor = 1.0 + diff * step_percent / 100.0;
+            match side.as_deref() {
+                Some("hv") => {
+                    vn_hv *= factor;
+                    shift += diff * step_degree;
+                }
+                Some("lv") => {
+                    vn_lv *= factor;
+                    shift -= diff * step_degree;
+                }
+                _ => {
+                    return Err(GridError::invalid(
+                        path,
+                        format!(
+                            "table \"trafo\" row {}: tap_pos differs from tap_neutral but tap_side is \
+                             not \"hv\" or \"lv\"",
+                            trafo.index[r]
+                        ),
+                    ));
+                }
+            }
+        }
+        let pfe = trafo.f64_or(r, "pfe_kw", 0.0)?;
+        let i0 = trafo.f64_or(r, "i0_percent", 0.0)?;
+        if pfe != 0.0 || i0 != 0.0 {
+            return Err(GridError::invalid(
+                path,
+                format!(
+                    "table \"trafo\" row {}: magnetising branch (pfe_kw={pfe}, i0_percent={i0}) is \
+                     not supported yet",
+                    trafo.index[r]
+                ),
+            ));
+        }
+        let sn_trafo = trafo.f64(r, "sn_mva")?;
+        let parallel = trafo.f64_or(r, "parallel", 1.0)?;
+        let vk = trafo.f64(r, "vk_percent")?;
+        let vkr = trafo.f64_or(r, "vkr_percent", 0.0)?;
+        let bus_hv = substations[hv].vn_kv;
+        let bus_lv = substations[lv].vn_kv;
+        // pandapower: impedance on the LV side, scaled to the LV bus voltage and system base.
+        let tap_lv = (vn_lv / bus_lv).powi(2) * sn;
+        let z = vk / 100.0 / sn_trafo * tap_lv / parallel;
+        let rr = vkr / 100.0 / sn_trafo * tap_lv / parallel;
+        let x = z.signum() * (z * z - rr * rr).max(0.0).sqrt();
+        let ratio = (vn_hv / vn_lv) / (bus_hv / bus_lv);
+        let mut names = [bus.index[hv].to_string(), bus.index[lv].to_string()];
+        names.sort();
+        branches.push(Branch {
+            name: format!("{}_{}_{}", names[0], names[1], r + n_line),
+            kind: BranchKind::Transformer,
+            from_sub: hv,
+            to_sub: lv,
+            r_pu: rr,
+            x_pu: x,
+            b_pu: 0.0,
+            g_pu: 0.0,
+            tap: ratio,
+            shift_deg: shift,
+            thermal_limit_a: Some(sn_trafo * 1000.0 / (3f64.sqrt() * trafo.f64(r, "vn_hv_kv")?)),
+            in_service: trafo.bool_or(r, "in_service", true)?,
+        });
+    }
+
+    let mut gens = Vec::new();
+    let gen_table = pp.table("gen")?;
+    for r in 0..gen_table.len() {
+        let sub = gen_table.bus(r, "bus", &lookup)?;
+        let scaling = gen_table.f64_or(r, "scaling", 1.0)?;
+        gens.push(Generator {
+            name: gen_table
+                .str(r, "name")
+                .unwrap_or_else(|| format!("gen_{}_{}", bus.index[sub], r)),
+            sub,
+            p_mw: gen_table.f64(r, "p_mw")? * scaling,
+            q_mvar: 0.0,
+            v_pu: gen_table.f64(r, "vm_pu")?,
+            voltage_control: true,
+            is_slack: gen_table.bool_or(r, "slack", false)?,
+            pmin_mw: gen_table.f64_or(r, "min_p_mw", f64::NEG_INFINITY)?,
+            pmax_mw: gen_table.f64_or(r, "max_p_mw", f64::INFINITY)?,
+            qmin_mvar: gen_table.f64_or(r, "min_q_mvar", f64::NEG_INFINITY)?,
+            qmax_mvar: gen_table.f64_or(r, "max_q_mvar", f64::INFINITY)?,
+            in_service: gen_table.bool_or(r, "in_service", true)?,
+        });
+    }
+    let ext = pp.table("ext_grid")?;
+    let mut reference_angle_deg = 0.0;
+    for r in 0..ext.len() {
+        let sub = ext.bus(r, "bus", &lookup)?;
+        let first_slack = !gens.iter().any(|g| g.is_slack);
+        if first_slack {
+            reference_angle_deg = ext.f64_or(r, "va_degree", 0.0)?;
+        }
+        gens.push(Generator {
+            name: ext
+                .str(r, "name")
+                .unwrap_or_else(|| format!("gen_{}_{}", bus.index[sub], gens.len())),
+            sub,
+            p_mw: 0.0,
+            q_mvar: 0.0,
+            v_pu: ext.f64_or(r, "vm_pu", 1.0)?,
+            voltage_control: true,
+            is_slack: first_slack,
+            pmin_mw: f64::NEG_INFINITY,
+            pmax_mw: f64::INFINITY,
+            qmin_mvar: f64::NEG_INFINITY,
+            qmax_mvar: f64::INFINITY,
+            in_service: ext.bool_or(r, "in_service", true)?,
+        });
+    }
+    let mut loads = Vec::new();
+    let load = pp.table("load")?;
+    for r in 0..load.len() {
+        let sub = load.bus(r, "bus", &lookup)?;
+        let scaling = load.f64_or(r, "scaling", 1.0)?;
+        loads.push(Load {
+            name: load
+                .str(r, "name")
+                .unwrap_or_else(|| format!("load_{}_{}", bus.index[sub], r)),
+            sub,
+            p_mw: load.f64(r, "p_mw")? * scaling,
+            q_mvar: load.f64(r, "q_mvar")? * scaling,
+            in_service: load.bool_or(r, "in_service", true)?,
+        });
+    }
+    // Static generators are negative loads in pandapower (PQ injections).
+    let sgen = pp.table("sgen")?;
+    for r in 0..sgen.len() {
+        let sub = sgen.bus(r, "bus", &lookup)?;
+        let scaling = sgen.f64_or(r, "scaling", 1.0)?;
+        loads.push(Load {
+            name: sgen
+                .str(r, "name")
+                .unwrap_or_else(|| format!("sgen_{}_{}", bus.index[sub], r)),
+            sub,
+            p_mw: -sgen.f64(r, "p_mw")? * scaling,
+            q_mvar: -sgen.f64_or(r, "q_mvar", 0.0)? * scaling,
+            in_service: sgen.bool_or(r, "in_service", true)?,
+        });
+    }
+    let mut shunts = Vec::new();
+    let shunt = pp.table("shunt")?;
+    for r in 0..shunt.len() {
+        let sub = shunt.bus(r, "bus", &lookup)?;
+        let step = shunt.f64_or(r, "step", 1.0)?;
+        let vn = shunt.f64_or(r, "vn_kv", substations[sub].vn_kv)?;
+        let v_ratio = (substations[sub].vn_kv / vn).powi(2);
+        shunts.push(Shunt {
+            name: shunt
+                .str(r, "name")
+                .unwrap_or_else(|| format!("shunt_{}_{}", bus.index[sub], r)),
+            sub,
+            p_mw: shunt.f64_or(r, "p_mw", 0.0)? * step * v_ratio,
+            q_mvar: shunt.f64(r, "q_mvar")? * step * v_ratio,
+            in_service: shunt.bool_or(r, "in_service", true)?,
+        });
+    }
+    for name in [
+        "trafo3w",
+        "impedance",
+        "dcline",
+        "ward",
+        "xward",
+        "storage",
+        "switch",
+    ] {
+        let t = pp.table(name)?;
+        if !t.is_empty() {
+            return Err(GridError::invalid(
+                path,
+                format!(
+                    "table {name:?} has {} rows; this element type is not supported yet",
+                    t.len()
+                ),
+            ));
+        }
+    }
+    if !gens.iter().any(|g| g.is_slack) {
+        return Err(GridError::invalid(
+            path,
+            "no slack: no generator has slack=true and there is no ext_grid",
+        ));
+    }
+
+    let mut net = Network {
+        name: String::new(),
+        base_mva: sn,
+        substations,
+        branches,
+        gens,
+        loads,
+        shunts,
+        initial_topology: Default::default(),
+        reference_angle_deg,
+        case_voltages: None,
+    };
+    net.initial_topology = net.default_topology();
+    Ok(net)
+}
+
+/// `"thermal_limits": [ ... ]` from a grid2op `config.py` (values stored as float32 by grid2op).
+fn parse_thermal_limits(text: &str, path: &str) -> Result<Option<Vec<f64>>, GridError> {
+    let Some(at) = text
+        .find("\"thermal_limits\"")
+        .or_else(|| text.find("'thermal_limits'"))
+    else {
+        return Ok(None);
+    };
+    let rest = &text[at..];
+    let (Some(open), Some(close)) = (rest.find('['), rest.find(']')) else {
+        return Err(GridError::invalid(
+            path,
+            "thermal_limits: expected a list [ ... ]",
+        ));
+    };
+    if close < open {
+        return Err(GridError::invalid(
+            path,
+            "thermal_limits: expected a list [ ... ]",
+        ));
+    }
+    rest[open + 1..close]
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| {
+            s.parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite() && *v > 0.0)
+                .map(f64::from)
+                .ok_or_else(|| {
+                    GridError::invalid(
+                        path,
+                        format!("thermal_limits: {s:?} is not a positive number"),
+                    )
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
+}
+
+fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristics>, GridError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| GridError::Io {
+        path: shown.clone(),
+        source,
+    })?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| GridError::invalid(&shown, "empty file"))?
+        .split(',')
+        .map(str::trim)
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| GridError::invalid(&shown, format!("missing column {name:?}")))
+    };
+    let (c_name, c_type, c_pmin, c_pmax) = (col("name")?, col("type")?, col("Pmin")?, col("Pmax")?);
+    let optional = |name: &str| header.iter().position(|h| *h == name);
+    let extra = [
+        "max_ramp_up",
+        "max_ramp_down",
+        "min_up_time",
+        "min_down_time",
+        "marginal_cost",
+        "start_cost",
+        "shut_down_cost",
+    ]
+    .map(optional);
+    let mut by_name = HashMap::new();
+    for (i, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if cells.len() != header.len() {
+            return Err(GridError::invalid(
+                &shown,
+                format!(
+                    "row {i}: {} cells for {} columns",
+                    cells.len(),
+                    header.len()
+                ),
+            ));
+        }
+        let num = |c: usize, what: &str| -> Result<f64, GridError> {
+            cells[c]
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    GridError::invalid(
+                        &shown,
+                        format!("row {i} column {what:?}: {:?} is not a number", cells[c]),
+                    )
+                })
+        };
+        let opt = |k: usize| -> Result<f64, GridError> {
+            match extra[k] {
+                Some(c) => num(c, header[c]),
+                None => Ok(0.0),
+            }
+        };
+        let c = GenCharacteristics {
+            name: cells[c_name].to_string(),
+            kind: cells[c_type].to_string(),
+            pmin_mw: num(c_pmin, "Pmin")?,
+            pmax_mw: num(c_pmax, "Pmax")?,
+            max_ramp_up: opt(0)?,
+            max_ramp_down: opt(1)?,
+            min_up_time: opt(2)?,
+            min_down_time: opt(3)?,
+            marginal_cost: opt(4)?,
+            startup_cost: opt(5)?,
+            shutdown_cost: opt(6)?,
+        };
+        by_name.insert(c.name.clone(), c);
+    }
+    net.gens
+        .iter()
+        .map(|g| {
+            by_name.remove(&g.name).ok_or_else(|| {
+                GridError::invalid(&shown, format!("no row for generator {:?}", g.name))
+            })
+        })
+        .collect()
+}

@@ -1,0 +1,14 @@
+//! gridsentry — a real-time dispatch assistant for power-grid operators.
+//!
+//! Module map (see `docs/ARCHITECTURE.md` for the data flow and contracts):
+//! - [`grid`]: the network model (substations with two busbars, branches, generators, loads,
+//!   shunts, topology) and its loaders (grid2op dataset folders, MATPOWER `.m` cases).
+//! - [`powerflow`]: Ybus from the current topology, AC Newton-Raphson and DC power flow with the
+//!   symbolic factorisation reused across solves, island detection, flows/currents/rho.
+//! - [`env`]: the L2RPN environment; for now the chronics (scenario) reader.
+//! - [`cli`]: the command-line front end used by `main.rs`.
+
+pub mod cli;
+pub mod env;
+pub mod grid;
+pub mod powerflow;

@@ -1,0 +1,285 @@
+//! Linear solves for Newton-Raphson and DC power flow on a fixed sparsity pattern. Small systems
+//! use a dense in-place LU (cheaper than any sparse bookkeeping at that size); larger ones use faer's
+//! sparse LU with the symbolic analysis (COLAMD ordering, elimination tree) computed once per
+//! pattern and only the numeric factorisation redone for new values. No allocation per solve.
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::sparse::linalg::lu::{
+    LuRef, LuSymbolicParams, NumericLu, SymbolicLu, factorize_symbolic_lu,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, MatMut, Par};
+
+/// Systems with at most this many unknowns are factorised densely (measured in
+/// `benches/powerflow.rs`: dense wins up to roughly 100 unknowns on this machine's kind).
+pub const DENSE_MAX: usize = 100;
+
+#[derive(Debug, thiserror::Error)]
+#[error("singular matrix")]
+pub struct Singular;
+
+pub enum LinearSolver {
+    Dense(DenseLu),
+    Sparse(Box<SparseLu>),
+}
+
+impl LinearSolver {
+    /// A solver for the CSC pattern (`col_ptr`, sorted `row_idx`) of an n×n matrix.
+    pub fn new(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> LinearSolver {
+        Self::with_threshold(n, col_ptr, row_idx, DENSE_MAX)
+    }
+
+    pub fn with_threshold(
+        n: usize,
+        col_ptr: Vec<usize>,
+        row_idx: Vec<usize>,
+        dense_max: usize,
+    ) -> LinearSolver {
+        if n <= dense_max.min(DENSE_MAX) {
+            LinearSolver::Dense(DenseLu::new(n, col_ptr, row_idx))
+        } else {
+            match SparseLu::new(n, col_ptr.clone(), row_idx.clone()) {
+                Some(s) => LinearSolver::Sparse(Box::new(s)),
+                None => LinearSolver::Dense(DenseLu::new(n, col_ptr, row_idx)),
+            }
+        }
+    }
+
+    pub fn is_dense(&self) -> bool {
+        matches!(self, LinearSolver::Dense(_))
+    }
+
+    /// Numeric factorisation of the matrix with these values (in pattern order).
+    pub fn factor(&mut self, values: &[f64]) -> Result<(), Singular> {
+        match self {
+            LinearSolver::Dense(d) => d.factor(values),
+            LinearSolver::Sparse(s) => s.factor(values),
+        }
+    }
+
+    /// Overwrite `rhs` with the solution of A x = rhs (after `factor`).
+    pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        match self {
+            LinearSolver::Dense(d) => d.solve_in_place(rhs),
+            LinearSolver::Sparse(s) => s.solve_in_place(rhs),
+        }
+    }
+}
+
+/// Dense LU with partial pivoting, column-major, factor stored in place.
+pub struct DenseLu {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    lu: Vec<f64>,
+    perm: Vec<usize>,
+}
+
+impl DenseLu {
+    fn new(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> DenseLu {
+        DenseLu {
+            n,
+            col_ptr,
+            row_idx,
+            lu: vec![0.0; n * n],
+            perm: (0..n).collect(),
+        }
+    }
+
+    fn factor(&mut self, values: &[f64]) -> Result<(), Singular> {
+        let n = self.n;
+        let a = &mut self.lu;
+        a.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..n {
+            for e in self.col_ptr[c]..self.col_ptr[c + 1] {
+                a[self.row_idx[e] + c * n] = values[e];
+            }
+        }
+        for (i, p) in self.perm.iter_mut().enumerate() {
+            *p = i;
+        }
+        // Right-looking LU with row pivoting; L (unit) below, U on and above the diagonal.
+        for k in 0..n {
+            let col = k * n;
+            let mut piv = k;
+            let mut best = a[col + k].abs();
+            for i in k + 1..n {
+                let v = a[col + i].abs();
+                if v > best {
+                    best = v;
+                    piv = i;
+                }
+            }
+            if best == 0.0 || !best.is_finite() {
+                return Err(Singular);
+            }
+            if piv != k {
+                self.perm.swap(k, piv);
+                for c in 0..n {
+                    a.swap(c * n + k, c * n + piv);
+                }
+            }
+            let inv = 1.0 / a[col + k];
+            for i in k + 1..n {
+                a[col + i] *= inv;
+            }
+            for c in k + 1..n {
+                let ukc = a[c * n + k];
+                if ukc == 0.0 {
+                    continue;
+                }
+                let (left, right) = a.split_at_mut(c * n);
+                let lcol = &left[col + k + 1..col + n];
+                let target = &mut right[k + 1..n];
+                for (t, l) in target.iter_mut().zip(lcol) {
+                    *t -= l * ukc;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        let n = self.n;
+        let a = &self.lu;
+        // Apply the row permutation: y = P b. `perm[k]` is the original row now at position k.
+        let mut tmp = [0.0f64; DENSE_MAX];
+        let y = &mut tmp[..n];
+        for k in 0..n {
+            y[k] = rhs[self.perm[k]];
+        }
+        for c in 0..n {
+            let yc = y[c];
+            if yc != 0.0 {
+                for i in c + 1..n {
+                    y[i] -= a[c * n + i] * yc;
+                }
+            }
+        }
+        for c in (0..n).rev() {
+            y[c] /= a[c * n + c];
+            let yc = y[c];
+            if yc != 0.0 {
+                for i in 0..c {
+                    y[i] -= a[c * n + i] * yc;
+                }
+            }
+        }
+        rhs[..n].copy_from_slice(y);
+    }
+}
+
+/// faer sparse LU with a reusable symbolic analysis.
+pub struct SparseLu {
+    n: usize,
+    pattern: SymbolicSparseColMat<usize>,
+    symbolic: SymbolicLu<usize>,
+    numeric: NumericLu<usize, f64>,
+    mem: MemBuffer,
+}
+
+impl SparseLu {
+    fn new(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> Option<SparseLu> {
+        let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let symbolic = factorize_symbolic_lu(pattern.as_ref(), LuSymbolicParams::default()).ok()?;
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
+        ]);
+        Some(SparseLu {
+            n,
+            pattern,
+            symbolic,
+            numeric: NumericLu::new(),
+            mem: MemBuffer::new(req),
+        })
+    }
+
+    fn factor(&mut self, values: &[f64]) -> Result<(), Singular> {
+        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
+        self.symbolic
+            .factorize_numeric_lu(
+                &mut self.numeric,
+                a,
+                Par::Seq,
+                MemStack::new(&mut self.mem),
+                Default::default(),
+            )
+            .map(|_| ())
+            .map_err(|_| Singular)
+    }
+
+    fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        // SAFETY-free: `new_unchecked` only skips the check that `numeric` was produced from
+        // `symbolic`, which `factor` guarantees (it is the only writer of `numeric`).
+        let lu = LuRef::new_unchecked(&self.symbolic, &self.numeric);
+        lu.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(&mut rhs[..self.n], self.n, 1),
+            Par::Seq,
+            MemStack::new(&mut self.mem),
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small nonsymmetric tridiagonal-plus-corner matrix in CSC form.
+    fn matrix(n: usize) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+        let mut cp = vec![0];
+        let mut ri = vec![];
+        let mut v = vec![];
+        for c in 0..n {
+            let mut col = vec![];
+            if c > 0 {
+                col.push((c - 1, -1.0 - 0.1 * c as f64));
+            }
+            col.push((c, 4.0 + (c % 3) as f64));
+            if c + 1 < n {
+                col.push((c + 1, -0.5));
+            }
+            if c == n - 1 && n > 2 {
+                col.insert(0, (0, 0.3));
+            }
+            col.sort_by_key(|x| x.0);
+            for (r, x) in col {
+                ri.push(r);
+                v.push(x);
+            }
+            cp.push(ri.len());
+        }
+        (cp, ri, v)
+    }
+
+    fn check(threshold: usize, n: usize) {
+        let (cp, ri, v) = matrix(n);
+        let x_true: Vec<f64> = (0..n).map(|i| 1.0 + i as f64 * 0.01).collect();
+        let mut b = vec![0.0; n];
+        for c in 0..n {
+            for e in cp[c]..cp[c + 1] {
+                b[ri[e]] += v[e] * x_true[c];
+            }
+        }
+        let mut s = LinearSolver::with_threshold(n, cp, ri, threshold);
+        s.factor(&v).expect("nonsingular");
+        s.solve_in_place(&mut b);
+        for (x, t) in b.iter().zip(&x_true) {
+            assert!((x - t).abs() < 1e-12, "{x} vs {t}");
+        }
+    }
+
+    #[test]
+    fn dense_and_sparse_solve_the_same_system() {
+        check(DENSE_MAX, 40);
+        check(0, 40);
+        check(0, 500);
+    }
+
+    #[test]
+    fn singular_is_reported() {
+        let mut s = LinearSolver::with_threshold(2, vec![0, 1, 2], vec![0, 1], DENSE_MAX);
+        assert!(s.factor(&[1.0, 0.0]).is_err());
+    }
+}

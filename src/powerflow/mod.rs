@@ -1,0 +1,233 @@
+//! Power flow on a [`Network`] in a given [`Topology`]: AC Newton-Raphson (`newton`) and DC
+//! (`dc`), with the electrical model (`model`: energised buses, islands, Ybus) built per topology and
+//! the linear-algebra structures (`linsolve`) kept across solves while the sparsity pattern holds.
+//! `results` turns voltages into branch flows, currents, rho and generator outputs.
+
+pub mod dc;
+pub mod linsolve;
+pub mod model;
+pub mod newton;
+pub mod results;
+
+use std::time::Instant;
+
+use num_complex::Complex64 as C;
+
+use crate::grid::{Network, Topology};
+pub use model::{BusModel, IslandReport, ModelError};
+pub use results::{BranchFlow, BusVoltage, GenOutput, Solution};
+
+/// How Newton-Raphson starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Init {
+    /// |V| = 1 (setpoints at PV/slack buses), θ = reference angle.
+    Flat,
+    /// Angles from a DC power flow, magnitudes as in `Flat` (lightsim2grid's default).
+    Dc,
+    /// The voltages stored in the case file (MATPOWER), else `Dc`.
+    Case,
+    /// The previous solution of this solver, bus by bus (falls back to `Dc` where unknown).
+    Warm,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AcOptions {
+    /// Convergence: max |ΔP|, |ΔQ| in pu.
+    pub tol: f64,
+    pub max_iter: usize,
+    pub init: Init,
+}
+
+impl Default for AcOptions {
+    fn default() -> Self {
+        AcOptions {
+            tol: 1e-8,
+            max_iter: 10,
+            init: Init::Dc,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PfError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("the DC power-flow matrix is singular")]
+    SingularDc,
+}
+
+/// Counters that show the reuse of symbolic work.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SolverStats {
+    pub ac_solves: u64,
+    pub ac_symbolic_analyses: u64,
+    pub dc_solves: u64,
+    pub dc_factorisations: u64,
+}
+
+/// A power-flow engine that keeps its factorisation structures between calls.
+#[derive(Default)]
+pub struct PowerFlow {
+    newton: Option<newton::NewtonPattern>,
+    dc: dc::DcSolver,
+    work: newton::NewtonWork,
+    sbus: Vec<C>,
+    /// Last AC voltage per electrical node (for warm starts).
+    last_v: Vec<Option<C>>,
+    pub stats: SolverStats,
+}
+
+impl PowerFlow {
+    pub fn new() -> PowerFlow {
+        PowerFlow::default()
+    }
+
+    /// Provide voltages per electrical node (|V| pu, angle deg) for the next `Init::Warm` solve.
+    pub fn set_warm_start(&mut self, node_voltages: &[(usize, f64, f64)]) {
+        for &(node, vm, va_deg) in node_voltages {
+            if self.last_v.len() <= node {
+                self.last_v.resize(node + 1, None);
+            }
+            self.last_v[node] = Some(C::from_polar(vm, va_deg.to_radians()));
+        }
+    }
+
+    /// AC power flow. Non-convergence is reported in the solution (`converged: false`), a split grid
+    /// as an error listing what is cut off.
+    pub fn solve_ac(
+        &mut self,
+        net: &Network,
+        topo: &Topology,
+        opts: &AcOptions,
+    ) -> Result<Solution, PfError> {
+        let model = BusModel::build(net, topo)?;
+        model.specified_injections(net, &mut self.sbus);
+        let mut v = self.initial_voltages(net, &model, opts.init)?;
+
+        let started = Instant::now();
+        let pattern = match self.newton.take() {
+            Some(p) if p.matches(&model) => p,
+            _ => {
+                self.stats.ac_symbolic_analyses += 1;
+                newton::NewtonPattern::new(&model)
+            }
+        };
+        let mut pattern = pattern;
+        let outcome = newton::solve(
+            &model,
+            &mut pattern,
+            &self.sbus,
+            &mut v,
+            opts.tol,
+            opts.max_iter,
+            &mut self.work,
+        );
+        let solver_seconds = started.elapsed().as_secs_f64();
+        self.newton = Some(pattern);
+        self.stats.ac_solves += 1;
+
+        if outcome.converged {
+            let n_node = 2 * net.n_sub();
+            self.last_v.clear();
+            self.last_v.resize(n_node, None);
+            for (b, &node) in model.node_of_bus.iter().enumerate() {
+                self.last_v[node] = Some(v[b]);
+            }
+        }
+        Ok(results::ac_solution(
+            net,
+            &model,
+            &v,
+            outcome,
+            solver_seconds,
+        ))
+    }
+
+    /// DC power flow (lossless, |V| = 1, no reactive power). The factorisation is kept while the
+    /// topology and branch parameters are unchanged, so injection changes only re-solve.
+    pub fn solve_dc(&mut self, net: &Network, topo: &Topology) -> Result<Solution, PfError> {
+        let model = BusModel::build(net, topo)?;
+        model.specified_injections(net, &mut self.sbus);
+        let started = Instant::now();
+        let refactored = self
+            .dc
+            .prepare(net, &model)
+            .map_err(|_| PfError::SingularDc)?;
+        let theta = self.dc.solve(net, &model, &self.sbus);
+        let solver_seconds = started.elapsed().as_secs_f64();
+        self.stats.dc_solves += 1;
+        if refactored {
+            self.stats.dc_factorisations += 1;
+        }
+        Ok(results::dc_solution(net, &model, &theta, solver_seconds))
+    }
+
+    fn initial_voltages(
+        &mut self,
+        net: &Network,
+        model: &BusModel,
+        init: Init,
+    ) -> Result<Vec<C>, PfError> {
+        let nb = model.n_bus();
+        let flat = |b: usize| C::from_polar(model.v_set[b], model.slack_angle);
+        let dc_start = |this: &mut PowerFlow| -> Result<Vec<C>, PfError> {
+            this.dc
+                .prepare(net, model)
+                .map_err(|_| PfError::SingularDc)?;
+            let theta = this.dc.solve(net, model, &this.sbus);
+            Ok((0..nb)
+                .map(|b| C::from_polar(model.v_set[b], theta[b]))
+                .collect())
+        };
+        match init {
+            Init::Flat => Ok((0..nb).map(flat).collect()),
+            Init::Dc => dc_start(self),
+            Init::Case => match &net.case_voltages {
+                Some(cv) => Ok((0..nb)
+                    .map(|b| {
+                        let node = model.node_of_bus[b];
+                        let (vm, va) = cv[node % net.n_sub()];
+                        let vm = if model.bus_type[b] == model::BusType::Pq {
+                            vm
+                        } else {
+                            model.v_set[b]
+                        };
+                        C::from_polar(vm, va.to_radians())
+                    })
+                    .collect()),
+                None => dc_start(self),
+            },
+            Init::Warm => {
+                let known: Vec<Option<C>> = model
+                    .node_of_bus
+                    .iter()
+                    .map(|&node| self.last_v.get(node).copied().flatten())
+                    .collect();
+                let mut v = if known.iter().all(Option::is_some) {
+                    (0..nb).map(flat).collect()
+                } else {
+                    dc_start(self)?
+                };
+                for (b, vb) in v.iter_mut().enumerate() {
+                    if let Some(prev) = known[b] {
+                        let vm = if model.bus_type[b] == model::BusType::Pq {
+                            prev.norm()
+                        } else {
+                            model.v_set[b]
+                        };
+                        *vb = C::from_polar(vm, prev.arg());
+                    }
+                }
+                Ok(v)
+            }
+        }
+    }
+}
+
+impl PowerFlow {
+    /// Whether the current Newton pattern uses the dense linear solver.
+    pub fn uses_dense(&self) -> bool {
+        self.newton.as_ref().is_some_and(|p| p.uses_dense())
+    }
+}

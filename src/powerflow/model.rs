@@ -1,0 +1,367 @@
+//! From a network and its topology to the solvable electrical model: which busbars are energised,
+//! island detection, bus types (slack / PV / PQ), the specified injections and the bus admittance
+//! matrix (Ybus, CSC with sorted rows).
+
+use num_complex::Complex64 as C;
+
+use crate::grid::{Busbar, Network, Topology};
+
+/// Elements that are cut off from the slack's island. Any of them makes the case unsolvable in the
+/// grid2op sense (a game over), so the power flow refuses to solve and reports them.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct IslandReport {
+    /// Electrical buses (grid2op numbering: busbar 2 of sub s is s + n_sub) outside the main island.
+    pub buses: Vec<usize>,
+    pub branches: Vec<usize>,
+    pub gens: Vec<usize>,
+    pub loads: Vec<usize>,
+    pub shunts: Vec<usize>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BusType {
+    Slack,
+    Pv,
+    Pq,
+}
+
+/// Compressed sparse column matrix of complex values with sorted row indices.
+#[derive(Clone, Debug, Default)]
+pub struct CscComplex {
+    pub n: usize,
+    pub col_ptr: Vec<usize>,
+    pub row_idx: Vec<usize>,
+    pub values: Vec<C>,
+}
+
+impl CscComplex {
+    /// y = A x
+    pub fn mul_vec(&self, x: &[C], y: &mut [C]) {
+        y.iter_mut().for_each(|v| *v = C::new(0.0, 0.0));
+        for k in 0..self.n {
+            let xk = x[k];
+            for e in self.col_ptr[k]..self.col_ptr[k + 1] {
+                y[self.row_idx[e]] += self.values[e] * xk;
+            }
+        }
+    }
+}
+
+/// The solvable model of one topology: compact bus numbering over the energised buses of the
+/// slack's island.
+#[derive(Clone, Debug)]
+pub struct BusModel {
+    /// Compact bus → electrical node (sub + (busbar−1)·n_sub).
+    pub node_of_bus: Vec<usize>,
+    /// Electrical node → compact bus.
+    pub bus_of_node: Vec<Option<usize>>,
+    pub vn_kv: Vec<f64>,
+    pub bus_type: Vec<BusType>,
+    pub slack: usize,
+    /// Bus indices of PV+PQ (sorted) and PQ (sorted).
+    pub pvpq: Vec<usize>,
+    pub pq: Vec<usize>,
+    /// Compact (from, to) buses of each energised branch; None when the branch is out.
+    pub branch_buses: Vec<Option<(usize, usize)>>,
+    pub gen_bus: Vec<Option<usize>>,
+    pub load_bus: Vec<Option<usize>>,
+    pub shunt_bus: Vec<Option<usize>>,
+    pub ybus: CscComplex,
+    /// Voltage magnitude setpoint per bus (1.0 on PQ buses).
+    pub v_set: Vec<f64>,
+    /// Reference angle of the slack bus (radians).
+    pub slack_angle: f64,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ModelError {
+    #[error("the grid is split: {0:?} are not connected to the slack")]
+    Islanded(IslandReport),
+    #[error("the slack generator is disconnected")]
+    NoSlack,
+}
+
+struct UnionFind(Vec<usize>);
+
+impl UnionFind {
+    fn find(&mut self, mut a: usize) -> usize {
+        while self.0[a] != a {
+            self.0[a] = self.0[self.0[a]];
+            a = self.0[a];
+        }
+        a
+    }
+    fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            self.0[ra] = rb;
+        }
+    }
+}
+
+impl BusModel {
+    pub fn build(net: &Network, topo: &Topology) -> Result<BusModel, ModelError> {
+        let n_sub = net.n_sub();
+        let n_node = 2 * n_sub;
+        let node = |sub: usize, bar: Busbar| net.bus_index(sub, bar);
+
+        let branch_nodes: Vec<Option<(usize, usize)>> = net
+            .branches
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                if !b.in_service {
+                    return None;
+                }
+                match (
+                    node(b.from_sub, topo.branch_or[i]),
+                    node(b.to_sub, topo.branch_ex[i]),
+                ) {
+                    (Some(f), Some(t)) => Some((f, t)),
+                    _ => None,
+                }
+            })
+            .collect();
+        let gen_node: Vec<Option<usize>> = net
+            .gens
+            .iter()
+            .enumerate()
+            .map(|(i, g)| {
+                if g.in_service {
+                    node(g.sub, topo.gens[i])
+                } else {
+                    None
+                }
+            })
+            .collect();
+        let load_node: Vec<Option<usize>> = net
+            .loads
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                if l.in_service {
+                    node(l.sub, topo.load[i])
+                } else {
+                    None
+                }
+            })
+            .collect();
+        let shunt_node: Vec<Option<usize>> = net
+            .shunts
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                if s.in_service {
+                    node(s.sub, topo.shunt[i])
+                } else {
+                    None
+                }
+            })
+            .collect();
+
+        let slack_gen = net
+            .gens
+            .iter()
+            .enumerate()
+            .find(|(i, g)| g.is_slack && gen_node[*i].is_some())
+            .map(|(i, _)| i)
+            .ok_or(ModelError::NoSlack)?;
+        let slack_node = gen_node[slack_gen].ok_or(ModelError::NoSlack)?;
+
+        let mut uf = UnionFind((0..n_node).collect());
+        let mut used = vec![false; n_node];
+        for &(f, t) in branch_nodes.iter().flatten() {
+            uf.union(f, t);
+            used[f] = true;
+            used[t] = true;
+        }
+        for &n in gen_node
+            .iter()
+            .chain(&load_node)
+            .chain(&shunt_node)
+            .flatten()
+        {
+            used[n] = true;
+        }
+        let main = uf.find(slack_node);
+        let mut in_main = vec![false; n_node];
+        let mut report = IslandReport::default();
+        for n in 0..n_node {
+            if !used[n] {
+                continue;
+            }
+            if uf.find(n) == main {
+                in_main[n] = true;
+            } else {
+                report.buses.push(n);
+            }
+        }
+        if !report.buses.is_empty() {
+            let outside = |n: &Option<usize>| n.is_some_and(|n| !in_main[n]);
+            report.branches = indices(branch_nodes.iter().map(|b| b.map(|(f, _)| f)), outside);
+            report.gens = indices(gen_node.iter().copied(), outside);
+            report.loads = indices(load_node.iter().copied(), outside);
+            report.shunts = indices(shunt_node.iter().copied(), outside);
+            return Err(ModelError::Islanded(report));
+        }
+
+        let node_of_bus: Vec<usize> = (0..n_node).filter(|&n| in_main[n]).collect();
+        let mut bus_of_node = vec![None; n_node];
+        for (b, &n) in node_of_bus.iter().enumerate() {
+            bus_of_node[n] = Some(b);
+        }
+        let nb = node_of_bus.len();
+        let compact = |n: Option<usize>| n.and_then(|n| bus_of_node[n]);
+        let branch_buses: Vec<Option<(usize, usize)>> = branch_nodes
+            .iter()
+            .map(|b| b.map(|(f, t)| (bus_of_node[f].unwrap_or(0), bus_of_node[t].unwrap_or(0))))
+            .collect();
+        let gen_bus: Vec<Option<usize>> = gen_node.iter().map(|&n| compact(n)).collect();
+        let load_bus: Vec<Option<usize>> = load_node.iter().map(|&n| compact(n)).collect();
+        let shunt_bus: Vec<Option<usize>> = shunt_node.iter().map(|&n| compact(n)).collect();
+        let vn_kv: Vec<f64> = node_of_bus
+            .iter()
+            .map(|&n| net.substations[n % n_sub].vn_kv)
+            .collect();
+
+        let slack = bus_of_node[slack_node].ok_or(ModelError::NoSlack)?;
+        let mut bus_type = vec![BusType::Pq; nb];
+        let mut v_set = vec![1.0; nb];
+        let mut v_given = vec![false; nb];
+        for (i, g) in net.gens.iter().enumerate() {
+            if let Some(b) = gen_bus[i]
+                && g.voltage_control
+            {
+                if bus_type[b] == BusType::Pq {
+                    bus_type[b] = BusType::Pv;
+                }
+                if !v_given[b] {
+                    v_set[b] = g.v_pu;
+                    v_given[b] = true;
+                }
+            }
+        }
+        // The slack's own setpoint wins at its bus.
+        bus_type[slack] = BusType::Slack;
+        v_set[slack] = net.gens[slack_gen].v_pu;
+        let pvpq: Vec<usize> = (0..nb).filter(|&b| bus_type[b] != BusType::Slack).collect();
+        let pq: Vec<usize> = (0..nb).filter(|&b| bus_type[b] == BusType::Pq).collect();
+
+        let ybus = assemble_ybus(net, nb, &branch_buses, &shunt_bus);
+        Ok(BusModel {
+            node_of_bus,
+            bus_of_node,
+            vn_kv,
+            bus_type,
+            slack,
+            pvpq,
+            pq,
+            branch_buses,
+            gen_bus,
+            load_bus,
+            shunt_bus,
+            ybus,
+            v_set,
+            slack_angle: net.reference_angle_deg.to_radians(),
+        })
+    }
+
+    pub fn n_bus(&self) -> usize {
+        self.node_of_bus.len()
+    }
+
+    /// Specified complex injections per bus in pu (PV generators contribute P only; the slack's P
+    /// is ignored by the solver).
+    pub fn specified_injections(&self, net: &Network, sbus: &mut Vec<C>) {
+        sbus.clear();
+        sbus.resize(self.n_bus(), C::new(0.0, 0.0));
+        let base = net.base_mva;
+        for (i, g) in net.gens.iter().enumerate() {
+            if let Some(b) = self.gen_bus[i] {
+                let q = if self.bus_type[b] == BusType::Pq {
+                    g.q_mvar
+                } else {
+                    0.0
+                };
+                sbus[b] += C::new(g.p_mw, q) / base;
+            }
+        }
+        for (i, l) in net.loads.iter().enumerate() {
+            if let Some(b) = self.load_bus[i] {
+                sbus[b] -= C::new(l.p_mw, l.q_mvar) / base;
+            }
+        }
+    }
+
+    /// A cheap fingerprint of what the Jacobian's sparsity depends on.
+    pub fn pattern_key(&self) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+        (
+            self.ybus.col_ptr.clone(),
+            self.ybus.row_idx.clone(),
+            self.pq.clone(),
+        )
+    }
+}
+
+fn indices(
+    items: impl Iterator<Item = Option<usize>>,
+    pred: impl Fn(&Option<usize>) -> bool,
+) -> Vec<usize> {
+    items
+        .enumerate()
+        .filter(|(_, n)| pred(n))
+        .map(|(i, _)| i)
+        .collect()
+}
+
+fn assemble_ybus(
+    net: &Network,
+    nb: usize,
+    branch_buses: &[Option<(usize, usize)>],
+    shunt_bus: &[Option<usize>],
+) -> CscComplex {
+    // Column lists of (row, value), merged per column.
+    let mut cols: Vec<Vec<(usize, C)>> = vec![Vec::new(); nb];
+    for b in 0..nb {
+        cols[b].push((b, C::new(0.0, 0.0)));
+    }
+    for (i, br) in net.branches.iter().enumerate() {
+        let Some((f, t)) = branch_buses[i] else {
+            continue;
+        };
+        let [yff, yft, ytf, ytt] = br.admittances();
+        cols[f].push((f, yff));
+        cols[t].push((f, yft));
+        cols[f].push((t, ytf));
+        cols[t].push((t, ytt));
+    }
+    for (i, s) in net.shunts.iter().enumerate() {
+        if let Some(b) = shunt_bus[i] {
+            cols[b].push((b, C::new(s.p_mw, -s.q_mvar) / net.base_mva));
+        }
+    }
+    let mut col_ptr = Vec::with_capacity(nb + 1);
+    let mut row_idx = Vec::new();
+    let mut values = Vec::new();
+    col_ptr.push(0);
+    for col in &mut cols {
+        col.sort_by_key(|&(r, _)| r);
+        for &(r, v) in col.iter() {
+            if row_idx.len() > *col_ptr.last().unwrap_or(&0) && row_idx.last() == Some(&r) {
+                if let Some(last) = values.last_mut() {
+                    *last += v;
+                }
+            } else {
+                row_idx.push(r);
+                values.push(v);
+            }
+        }
+        col_ptr.push(row_idx.len());
+    }
+    CscComplex {
+        n: nb,
+        col_ptr,
+        row_idx,
+        values,
+    }
+}

@@ -1,0 +1,220 @@
+//! AC Newton-Raphson in polar form (MATPOWER's formulation). The Jacobian's sparsity pattern and
+//! the map from every Ybus entry to its (up to four) Jacobian slots are built once per pattern;
+//! each iteration only refills values and refactorises numerically (`linsolve`).
+
+use num_complex::Complex64 as C;
+
+use super::linsolve::LinearSolver;
+use super::model::BusModel;
+
+const NONE: u32 = u32::MAX;
+
+/// Everything that depends only on the sparsity pattern of Ybus and the bus types.
+pub struct NewtonPattern {
+    ybus_col_ptr: Vec<usize>,
+    ybus_row_idx: Vec<usize>,
+    pq: Vec<usize>,
+    slack: usize,
+    /// Jacobian slots of each Ybus entry: dP/dθ, dP/d|V|, dQ/dθ, dQ/d|V|.
+    slots: Vec<[u32; 4]>,
+    npvpq: usize,
+    /// Unknown index of θ per bus and of |V| per bus (NONE where not an unknown).
+    theta_var: Vec<u32>,
+    vm_var: Vec<u32>,
+    jac_values: Vec<f64>,
+    solver: LinearSolver,
+}
+
+impl NewtonPattern {
+    pub fn matches(&self, model: &BusModel) -> bool {
+        self.slack == model.slack
+            && self.pq == model.pq
+            && self.ybus_col_ptr == model.ybus.col_ptr
+            && self.ybus_row_idx == model.ybus.row_idx
+    }
+
+    pub fn new(model: &BusModel) -> NewtonPattern {
+        let nb = model.n_bus();
+        let npvpq = model.pvpq.len();
+        let npq = model.pq.len();
+        let mut theta_var = vec![NONE; nb];
+        let mut vm_var = vec![NONE; nb];
+        for (k, &b) in model.pvpq.iter().enumerate() {
+            theta_var[b] = k as u32;
+        }
+        for (k, &b) in model.pq.iter().enumerate() {
+            vm_var[b] = (npvpq + k) as u32;
+        }
+        let n = npvpq + npq;
+        let y = &model.ybus;
+        let mut slots = vec![[NONE; 4]; y.row_idx.len()];
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0);
+        // θ columns then |V| columns; inside a column P rows (sorted) then Q rows (sorted).
+        for (block, buses) in [(0usize, &model.pvpq), (1usize, &model.pq)] {
+            for &k in buses.iter() {
+                for (row_block, vars) in [(0usize, &theta_var), (1usize, &vm_var)] {
+                    for e in y.col_ptr[k]..y.col_ptr[k + 1] {
+                        let i = y.row_idx[e];
+                        if vars[i] != NONE {
+                            slots[e][row_block * 2 + block] = row_idx.len() as u32;
+                            row_idx.push(vars[i] as usize);
+                        }
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let nnz = row_idx.len();
+        NewtonPattern {
+            ybus_col_ptr: y.col_ptr.clone(),
+            ybus_row_idx: y.row_idx.clone(),
+            pq: model.pq.clone(),
+            slack: model.slack,
+            slots,
+            npvpq,
+            theta_var,
+            vm_var,
+            jac_values: vec![0.0; nnz],
+            solver: LinearSolver::new(n, col_ptr, row_idx),
+        }
+    }
+
+    pub fn uses_dense(&self) -> bool {
+        self.solver.is_dense()
+    }
+}
+
+/// Work buffers reused across solves.
+#[derive(Default)]
+pub struct NewtonWork {
+    ibus: Vec<C>,
+    rhs: Vec<f64>,
+    vm: Vec<f64>,
+    va: Vec<f64>,
+}
+
+pub struct NewtonOutcome {
+    pub converged: bool,
+    pub iterations: usize,
+    /// Largest |mismatch| over the equations at the end (pu).
+    pub max_mismatch: f64,
+}
+
+/// Solve for `v` (initial guess in, solution out).
+pub fn solve(
+    model: &BusModel,
+    pattern: &mut NewtonPattern,
+    sbus: &[C],
+    v: &mut [C],
+    tol: f64,
+    max_iter: usize,
+    work: &mut NewtonWork,
+) -> NewtonOutcome {
+    let nb = model.n_bus();
+    let y = &model.ybus;
+    let nunk = pattern.npvpq + pattern.pq.len();
+    work.ibus.resize(nb, C::new(0.0, 0.0));
+    work.rhs.resize(nunk, 0.0);
+    work.vm.clear();
+    work.vm.extend(v.iter().map(|x| x.norm()));
+    work.va.clear();
+    work.va.extend(v.iter().map(|x| x.arg()));
+
+    let mut iterations = 0;
+    loop {
+        // Mismatch F = [ΔP(pvpq); ΔQ(pq)] with ΔS = V·conj(Y V) − S.
+        y.mul_vec(v, &mut work.ibus);
+        let mut max_mis: f64 = 0.0;
+        for i in 0..nb {
+            let mis = v[i] * work.ibus[i].conj() - sbus[i];
+            let tv = pattern.theta_var[i];
+            if tv != NONE {
+                work.rhs[tv as usize] = mis.re;
+                max_mis = max_mis.max(mis.re.abs());
+            }
+            let vv = pattern.vm_var[i];
+            if vv != NONE {
+                work.rhs[vv as usize] = mis.im;
+                max_mis = max_mis.max(mis.im.abs());
+            }
+        }
+        if !max_mis.is_finite() {
+            return NewtonOutcome {
+                converged: false,
+                iterations,
+                max_mismatch: max_mis,
+            };
+        }
+        if max_mis < tol {
+            return NewtonOutcome {
+                converged: true,
+                iterations,
+                max_mismatch: max_mis,
+            };
+        }
+        if iterations >= max_iter {
+            return NewtonOutcome {
+                converged: false,
+                iterations,
+                max_mismatch: max_mis,
+            };
+        }
+        iterations += 1;
+
+        fill_jacobian(model, pattern, v, &work.ibus, &work.vm);
+        if pattern.solver.factor(&pattern.jac_values).is_err() {
+            return NewtonOutcome {
+                converged: false,
+                iterations,
+                max_mismatch: max_mis,
+            };
+        }
+        pattern.solver.solve_in_place(&mut work.rhs);
+
+        for i in 0..nb {
+            let tv = pattern.theta_var[i];
+            if tv != NONE {
+                work.va[i] -= work.rhs[tv as usize];
+            }
+            let vv = pattern.vm_var[i];
+            if vv != NONE {
+                work.vm[i] -= work.rhs[vv as usize];
+            }
+            let (s, c) = work.va[i].sin_cos();
+            v[i] = C::new(work.vm[i] * c, work.vm[i] * s);
+        }
+    }
+}
+
+fn fill_jacobian(model: &BusModel, p: &mut NewtonPattern, v: &[C], ibus: &[C], vm: &[f64]) {
+    let y = &model.ybus;
+    let jac = &mut p.jac_values;
+    for k in 0..model.n_bus() {
+        let vk = v[k];
+        let inv_vm_k = 1.0 / vm[k];
+        for e in y.col_ptr[k]..y.col_ptr[k + 1] {
+            let slots = p.slots[e];
+            if slots == [NONE; 4] {
+                continue;
+            }
+            let i = y.row_idx[e];
+            let a = v[i] * (y.values[e] * vk).conj();
+            // dS_i/dθ_k = −j·a, dS_i/d|V_k| = a/|V_k| off the diagonal.
+            let mut ds_dth = C::new(a.im, -a.re);
+            let mut ds_dvm = a * inv_vm_k;
+            if i == k {
+                let vi_ic = v[i] * ibus[i].conj();
+                ds_dth += C::new(-vi_ic.im, vi_ic.re);
+                ds_dvm += ibus[i].conj() * v[i] * inv_vm_k;
+            }
+            let vals = [ds_dth.re, ds_dvm.re, ds_dth.im, ds_dvm.im];
+            for (slot, val) in slots.iter().zip(vals) {
+                if *slot != NONE {
+                    jac[*slot as usize] = val;
+                }
+            }
+        }
+    }
+}
