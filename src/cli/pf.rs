@@ -278,7 +278,7 @@ fn time_solves(net: &Network, n: usize, opts: &AcOptions) -> anyhow::Result<Valu
         "flat_iterations": flat_iters,
         "warm_iterations_median": median(&mut warm_iters),
         "n": n,
-        "dense_jacobian": pf.uses_dense(),
+        "linear_solver": pf.linear_solver_kind(),
         "stats": pf.stats,
     }))
 }

@@ -1,7 +1,8 @@
 //! Linear solves for Newton-Raphson and DC power flow on a fixed sparsity pattern. Small systems
-//! use a dense in-place LU (cheaper than any sparse bookkeeping at that size); larger ones use faer's
-//! sparse LU with the symbolic analysis (COLAMD ordering, elimination tree) computed once per
-//! pattern and only the numeric factorisation redone for new values. No allocation per solve.
+//! use a dense in-place LU (cheaper than any sparse bookkeeping at that size); larger ones use the
+//! static-pivot sparse LU of `sparse_lu` (symbolic analysis once per pattern, allocation-free
+//! refactorisation). Should a static pivot be unusable, the solver switches for good to faer's
+//! partial-pivoting sparse LU (COLAMD, its symbolic analysis also kept).
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::lu::{
@@ -9,6 +10,8 @@ use faer::sparse::linalg::lu::{
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
+
+use super::sparse_lu::StaticLu;
 
 /// Systems with at most this many unknowns are factorised densely (measured in
 /// `benches/powerflow.rs`: dense wins up to roughly 100 unknowns on this machine's kind).
@@ -20,7 +23,16 @@ pub struct Singular;
 
 pub enum LinearSolver {
     Dense(DenseLu),
-    Sparse(Box<SparseLu>),
+    /// Static pivots; every solve is checked by its residual against the matrix kept in `values`.
+    Static {
+        lu: Box<StaticLu>,
+        col_ptr: Vec<usize>,
+        row_idx: Vec<usize>,
+        values: Vec<f64>,
+        rhs: Vec<f64>,
+        residual: Vec<f64>,
+    },
+    Pivoting(Box<SparseLu>),
 }
 
 impl LinearSolver {
@@ -36,12 +48,21 @@ impl LinearSolver {
         dense_max: usize,
     ) -> LinearSolver {
         if n <= dense_max.min(DENSE_MAX) {
-            LinearSolver::Dense(DenseLu::new(n, col_ptr, row_idx))
-        } else {
-            match SparseLu::new(n, col_ptr.clone(), row_idx.clone()) {
-                Some(s) => LinearSolver::Sparse(Box::new(s)),
+            return LinearSolver::Dense(DenseLu::new(n, col_ptr, row_idx));
+        }
+        match StaticLu::new(n, &col_ptr, &row_idx) {
+            Some(lu) => LinearSolver::Static {
+                lu: Box::new(lu),
+                values: vec![0.0; row_idx.len()],
+                rhs: vec![0.0; n],
+                residual: vec![0.0; n],
+                col_ptr,
+                row_idx,
+            },
+            None => match SparseLu::new(n, col_ptr.clone(), row_idx.clone()) {
+                Some(s) => LinearSolver::Pivoting(Box::new(s)),
                 None => LinearSolver::Dense(DenseLu::new(n, col_ptr, row_idx)),
-            }
+            },
         }
     }
 
@@ -49,21 +70,107 @@ impl LinearSolver {
         matches!(self, LinearSolver::Dense(_))
     }
 
+    /// Which kind of factorisation is in use: "dense", "static-sparse" or "pivoting-sparse".
+    pub fn kind(&self) -> &'static str {
+        match self {
+            LinearSolver::Dense(_) => "dense",
+            LinearSolver::Static { .. } => "static-sparse",
+            LinearSolver::Pivoting(_) => "pivoting-sparse",
+        }
+    }
+
     /// Numeric factorisation of the matrix with these values (in pattern order).
     pub fn factor(&mut self, values: &[f64]) -> Result<(), Singular> {
         match self {
             LinearSolver::Dense(d) => d.factor(values),
-            LinearSolver::Sparse(s) => s.factor(values),
+            LinearSolver::Pivoting(s) => s.factor(values),
+            LinearSolver::Static {
+                lu, values: kept, ..
+            } => {
+                if lu.factor(values).is_ok() {
+                    kept.copy_from_slice(values);
+                    return Ok(());
+                }
+                self.switch_to_pivoting(values)
+            }
         }
+    }
+
+    /// Replace the static-pivot factorisation by faer's partial-pivoting one, for good.
+    fn switch_to_pivoting(&mut self, values: &[f64]) -> Result<(), Singular> {
+        let LinearSolver::Static {
+            col_ptr, row_idx, ..
+        } = self
+        else {
+            return self.factor(values);
+        };
+        let n = col_ptr.len() - 1;
+        let mut pivoting =
+            SparseLu::new(n, std::mem::take(col_ptr), std::mem::take(row_idx)).ok_or(Singular)?;
+        let result = pivoting.factor(values);
+        *self = LinearSolver::Pivoting(Box::new(pivoting));
+        result
     }
 
     /// Overwrite `rhs` with the solution of A x = rhs (after `factor`).
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         match self {
             LinearSolver::Dense(d) => d.solve_in_place(rhs),
-            LinearSolver::Sparse(s) => s.solve_in_place(rhs),
+            LinearSolver::Static {
+                lu,
+                col_ptr,
+                row_idx,
+                values,
+                rhs: b,
+                residual,
+            } => {
+                b.copy_from_slice(rhs);
+                lu.solve_in_place(rhs);
+                if residual_ok(col_ptr, row_idx, values, rhs, b, residual) {
+                    return;
+                }
+                let (values, b) = (std::mem::take(values), std::mem::take(b));
+                let sw = self.switch_to_pivoting(&values);
+                if sw.is_ok() {
+                    rhs.copy_from_slice(&b);
+                    self.solve_in_place(rhs);
+                } else {
+                    rhs.iter_mut().for_each(|v| *v = f64::NAN);
+                }
+            }
+            LinearSolver::Pivoting(s) => s.solve_in_place(rhs),
         }
     }
+}
+
+/// Whether x solves A x = b to working accuracy: ‖b − A x‖∞ ≤ 1e-9 (‖A‖₁‖x‖∞ + ‖b‖∞).
+/// `work` (length n) is overwritten.
+fn residual_ok(
+    col_ptr: &[usize],
+    row_idx: &[usize],
+    values: &[f64],
+    x: &[f64],
+    b: &[f64],
+    work: &mut [f64],
+) -> bool {
+    if x.iter().any(|v| !v.is_finite()) {
+        return false;
+    }
+    let r = work;
+    r.copy_from_slice(b);
+    let mut a_norm: f64 = 0.0;
+    for c in 0..b.len() {
+        let xc = x[c];
+        let mut col_sum = 0.0;
+        for e in col_ptr[c]..col_ptr[c + 1] {
+            r[row_idx[e]] -= values[e] * xc;
+            col_sum += values[e].abs();
+        }
+        a_norm = a_norm.max(col_sum);
+    }
+    let norm = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+    let res = norm(r);
+    res.is_finite() && res <= 1e-9 * (a_norm * norm(x) + norm(b))
 }
 
 /// Dense LU with partial pivoting, column-major, factor stored in place.
@@ -226,7 +333,7 @@ impl SparseLu {
 mod tests {
     use super::*;
 
-    /// A small nonsymmetric tridiagonal-plus-corner matrix in CSC form.
+    /// A well-conditioned nonsymmetric tridiagonal-plus-corner matrix in CSC form.
     fn matrix(n: usize) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
         let mut cp = vec![0];
         let mut ri = vec![];
@@ -234,7 +341,7 @@ mod tests {
         for c in 0..n {
             let mut col = vec![];
             if c > 0 {
-                col.push((c - 1, -1.0 - 0.1 * c as f64));
+                col.push((c - 1, -1.0 - 0.1 * (c % 5) as f64));
             }
             col.push((c, 4.0 + (c % 3) as f64));
             if c + 1 < n {
@@ -275,6 +382,21 @@ mod tests {
         check(DENSE_MAX, 40);
         check(0, 40);
         check(0, 500);
+    }
+
+    #[test]
+    fn zero_pivot_falls_back_to_partial_pivoting() {
+        // [[0, 1], [1, 0]] has no usable static pivot.
+        let mut s = LinearSolver::with_threshold(2, vec![0, 1, 2], vec![1, 0], 0);
+        assert_eq!(s.kind(), "static-sparse");
+        s.factor(&[1.0, 1.0]).expect("nonsingular");
+        assert_eq!(s.kind(), "pivoting-sparse");
+        let mut b = [2.0, 3.0];
+        s.solve_in_place(&mut b);
+        assert!(
+            (b[0] - 3.0).abs() < 1e-14 && (b[1] - 2.0).abs() < 1e-14,
+            "{b:?}"
+        );
     }
 
     #[test]

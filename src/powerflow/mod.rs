@@ -8,6 +8,7 @@ pub mod linsolve;
 pub mod model;
 pub mod newton;
 pub mod results;
+pub mod sparse_lu;
 
 use std::time::Instant;
 
@@ -226,8 +227,9 @@ impl PowerFlow {
 }
 
 impl PowerFlow {
-    /// Whether the current Newton pattern uses the dense linear solver.
-    pub fn uses_dense(&self) -> bool {
-        self.newton.as_ref().is_some_and(|p| p.uses_dense())
+    /// The linear solver behind the current Newton pattern ("dense", "static-sparse",
+    /// "pivoting-sparse"), if any solve happened.
+    pub fn linear_solver_kind(&self) -> Option<&'static str> {
+        self.newton.as_ref().map(|p| p.solver_kind())
     }
 }

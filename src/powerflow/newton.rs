@@ -81,8 +81,8 @@ impl NewtonPattern {
         }
     }
 
-    pub fn uses_dense(&self) -> bool {
-        self.solver.is_dense()
+    pub fn solver_kind(&self) -> &'static str {
+        self.solver.kind()
     }
 }
 

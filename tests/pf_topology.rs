@@ -1,0 +1,436 @@
+//! Busbar splits of the sandbox (row 0 of chronic 0000) against the `sandbox_split_*` pandapower
+//! fixtures, island reports for the splits that cut a generator off, and the reuse of the Newton
+//! symbolic analysis across solves.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use gridsentry::grid::grid2op::{self, Injections};
+use gridsentry::grid::{Busbar, Network, SubElement, Topology};
+use gridsentry::powerflow::{AcOptions, ModelError, PfError, PowerFlow, Solution};
+use serde_json::Value;
+
+const TOL_VM_PU: f64 = 1e-6;
+const TOL_VA_DEG: f64 = 1e-5;
+const TOL_PQ: f64 = 1e-4;
+const TOL_A: f64 = 1e-3;
+const TOL_GEN: f64 = 1e-4;
+const TOL_RHO: f64 = 1e-6;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn fixture(name: &str) -> Value {
+    let path = root()
+        .join("tests/fixtures/pf")
+        .join(format!("{name}.json"));
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("fixture {}: {e}", path.display()))
+}
+
+fn ref_opts() -> AcOptions {
+    AcOptions {
+        tol: 1e-10,
+        max_iter: 20,
+        ..Default::default()
+    }
+}
+
+/// The sandbox dataset and its chronic 0000.
+fn sandbox() -> (Network, PathBuf) {
+    let ds = grid2op::load(&root().join("data/l2rpn_case14_sandbox"))
+        .unwrap_or_else(|e| panic!("sandbox: cannot load: {e}"));
+    let chronic = ds.chronics[0].clone();
+    (ds.network, chronic)
+}
+
+/// The sandbox with row `row` of chronic 0000 applied.
+fn sandbox_at(row: usize) -> Network {
+    let (mut net, chronic) = sandbox();
+    let inj = Injections::read(&chronic, &net, row)
+        .unwrap_or_else(|e| panic!("sandbox: cannot read chronic row {row}: {e}"));
+    inj.apply(&mut net);
+    net
+}
+
+fn busbar(v: &Value) -> Busbar {
+    match v.as_i64() {
+        Some(1) => Busbar::One,
+        Some(2) => Busbar::Two,
+        other => panic!("local_topo value {other:?} is not 1 or 2"),
+    }
+}
+
+/// The fixture's split applied to the initial topology.
+fn split_topology(case: &str, net: &Network, fx: &Value) -> Topology {
+    let sub = fx["split"]["sub"].as_u64().expect("split.sub") as usize;
+    let local: Vec<Busbar> = fx["split"]["local_topo"]
+        .as_array()
+        .expect("split.local_topo")
+        .iter()
+        .map(busbar)
+        .collect();
+    let mut topo = net.initial_topology.clone();
+    net.set_substation_topology(&mut topo, sub, &local)
+        .unwrap_or_else(|e| panic!("{case}: set_substation_topology: {e}"));
+    topo
+}
+
+fn num(v: &Value, key: &str) -> Option<f64> {
+    v.get(key).and_then(Value::as_f64)
+}
+
+fn id_of(v: &Value) -> usize {
+    v.get("id")
+        .and_then(Value::as_u64)
+        .unwrap_or_else(|| panic!("fixture item without an integer id: {v}")) as usize
+}
+
+fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = (a - b) % 360.0;
+    if d > 180.0 {
+        d - 360.0
+    } else if d <= -180.0 {
+        d + 360.0
+    } else {
+        d
+    }
+}
+
+/// Every bus, branch and generator of the fixture against the solution; all mismatches listed.
+fn compare(case: &str, sol: &Solution, fx: &Value) {
+    let mut errors = Vec::new();
+    let mut checked = 0usize;
+    let mut check = |errors: &mut Vec<String>,
+                     what: &str,
+                     id: usize,
+                     field: &str,
+                     expected: f64,
+                     got: f64,
+                     tol: f64| {
+        checked += 1;
+        let diff = (got - expected).abs();
+        if !(diff <= tol) {
+            errors.push(format!(
+                "{case}: {what} {id} {field}: expected {expected}, got {got} (|diff| {diff:.3e} > {tol:e})"
+            ));
+        }
+    };
+    if !sol.converged {
+        errors.push(format!(
+            "{case}: did not converge ({} iterations, mismatch {:e})",
+            sol.iterations, sol.max_mismatch
+        ));
+    }
+
+    let buses: HashMap<usize, _> = sol.buses.iter().map(|b| (b.id, b)).collect();
+    let fx_buses = fx["buses"].as_array().expect("fixture buses");
+    let mut fx_ids: Vec<usize> = fx_buses.iter().map(id_of).collect();
+    let mut our_ids: Vec<usize> = sol.buses.iter().map(|b| b.id).collect();
+    fx_ids.sort_unstable();
+    our_ids.sort_unstable();
+    if fx_ids != our_ids {
+        errors.push(format!(
+            "{case}: bus ids: expected {fx_ids:?}, got {our_ids:?}"
+        ));
+    }
+    for fb in fx_buses {
+        let id = id_of(fb);
+        let Some(b) = buses.get(&id) else {
+            errors.push(format!("{case}: bus {id}: missing from the solution"));
+            continue;
+        };
+        check(
+            &mut errors,
+            "bus",
+            id,
+            "vm_pu",
+            num(fb, "vm_pu").expect("vm_pu"),
+            b.vm_pu,
+            TOL_VM_PU,
+        );
+        let va = num(fb, "va_deg").expect("va_deg");
+        let d = angle_diff(b.va_deg, va).abs();
+        if !(d <= TOL_VA_DEG) {
+            errors.push(format!(
+                "{case}: bus {id} va_deg: expected {va}, got {} (|diff| {d:.3e} > {TOL_VA_DEG:e})",
+                b.va_deg
+            ));
+        }
+    }
+
+    for fb in fx["branches"].as_array().expect("fixture branches") {
+        let id = id_of(fb);
+        let Some(b) = sol.branches.iter().find(|b| b.id == id) else {
+            errors.push(format!("{case}: branch {id}: missing from the solution"));
+            continue;
+        };
+        for (field, got, tol) in [
+            ("p_or_mw", b.p_or_mw, TOL_PQ),
+            ("q_or_mvar", b.q_or_mvar, TOL_PQ),
+            ("p_ex_mw", b.p_ex_mw, TOL_PQ),
+            ("q_ex_mvar", b.q_ex_mvar, TOL_PQ),
+            ("a_or_a", b.a_or_a, TOL_A),
+            ("a_ex_a", b.a_ex_a, TOL_A),
+        ] {
+            if let Some(expected) = num(fb, field) {
+                check(&mut errors, "branch", id, field, expected, got, tol);
+            }
+        }
+        if let Some(expected) = num(fb, "rho") {
+            match b.rho {
+                Some(got) => check(&mut errors, "branch", id, "rho", expected, got, TOL_RHO),
+                None => errors.push(format!(
+                    "{case}: branch {id} rho: expected {expected}, got None"
+                )),
+            }
+        }
+    }
+
+    for fg in fx["gens"].as_array().expect("fixture gens") {
+        let id = id_of(fg);
+        let Some(g) = sol.gens.iter().find(|g| g.id == id) else {
+            errors.push(format!("{case}: gen {id}: missing from the solution"));
+            continue;
+        };
+        check(
+            &mut errors,
+            "gen",
+            id,
+            "p_mw",
+            num(fg, "p_mw").expect("p_mw"),
+            g.p_mw,
+            TOL_GEN,
+        );
+        check(
+            &mut errors,
+            "gen",
+            id,
+            "q_mvar",
+            num(fg, "q_mvar").expect("q_mvar"),
+            g.q_mvar,
+            TOL_GEN,
+        );
+    }
+    assert!(checked > 0, "{case}: nothing compared");
+    assert!(
+        errors.is_empty(),
+        "{} mismatch(es) out of {checked} checks:\n{}",
+        errors.len(),
+        errors.join("\n")
+    );
+}
+
+fn split_case(case: &str) {
+    let fx = fixture(case);
+    assert!(
+        fx.get("expect").is_none(),
+        "{case}: fixture expects {}",
+        fx["expect"]
+    );
+    assert_eq!(fx["converged"], Value::Bool(true), "{case}: fixture");
+    let net = sandbox_at(0);
+    let topo = split_topology(case, &net, &fx);
+    // The busbar-2 node of the split substation is the fixture's extra bus.
+    let sub = fx["split"]["sub"].as_u64().expect("split.sub") as usize;
+    assert_eq!(
+        net.bus_index(sub, Busbar::Two),
+        fx["busbar2_bus_id"].as_u64().map(|v| v as usize),
+        "{case}: busbar2_bus_id"
+    );
+    let mut pf = PowerFlow::new();
+    let sol = pf
+        .solve_ac(&net, &topo, &ref_opts())
+        .unwrap_or_else(|e| panic!("{case}: power flow failed: {e}"));
+    compare(case, &sol, &fx);
+}
+
+fn usize_list(v: &Value, what: &str) -> Vec<usize> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("{what}: not a list"))
+        .iter()
+        .map(|x| {
+            x.as_u64()
+                .unwrap_or_else(|| panic!("{what}: {x} is not an index")) as usize
+        })
+        .collect()
+}
+
+fn islanded_case(case: &str) {
+    let fx = fixture(case);
+    assert_eq!(fx["expect"].as_str(), Some("islanded"), "{case}: fixture");
+    let net = sandbox_at(0);
+    let topo = split_topology(case, &net, &fx);
+    let mut pf = PowerFlow::new();
+    match pf.solve_ac(&net, &topo, &ref_opts()) {
+        Err(PfError::Model(ModelError::Islanded(report))) => {
+            let island = &fx["island"];
+            assert_eq!(
+                report.buses,
+                usize_list(&island["buses"], "island.buses"),
+                "{case}: island buses"
+            );
+            assert_eq!(
+                report.gens,
+                usize_list(&island["gens"], "island.gens"),
+                "{case}: island gens"
+            );
+            assert_eq!(
+                report.loads,
+                usize_list(&island["loads"], "island.loads"),
+                "{case}: island loads"
+            );
+            assert_eq!(
+                report.branches,
+                usize_list(&island["branches"], "island.branches"),
+                "{case}: island branches"
+            );
+        }
+        Err(other) => panic!("{case}: expected Err(Islanded), got Err({other:?})"),
+        Ok(sol) => panic!(
+            "{case}: expected Err(Islanded), got a solution (converged {})",
+            sol.converged
+        ),
+    }
+    // The DC power flow refuses the same topology the same way.
+    match pf.solve_dc(&net, &topo) {
+        Err(PfError::Model(ModelError::Islanded(_))) => {}
+        other => panic!("{case}: DC: expected Err(Islanded), got {other:?}"),
+    }
+}
+
+#[test]
+fn split_1_0() {
+    split_case("sandbox_split_1_0");
+}
+
+#[test]
+fn split_1_1() {
+    split_case("sandbox_split_1_1");
+}
+
+#[test]
+fn split_1_2_is_islanded() {
+    islanded_case("sandbox_split_1_2");
+}
+
+#[test]
+fn split_4_0() {
+    split_case("sandbox_split_4_0");
+}
+
+#[test]
+fn split_4_1() {
+    split_case("sandbox_split_4_1");
+}
+
+#[test]
+fn split_4_2_dangling_trafo() {
+    split_case("sandbox_split_4_2");
+}
+
+#[test]
+fn split_5_0() {
+    split_case("sandbox_split_5_0");
+}
+
+#[test]
+fn split_5_1() {
+    split_case("sandbox_split_5_1");
+}
+
+#[test]
+fn split_7_0_is_islanded() {
+    islanded_case("sandbox_split_7_0");
+}
+
+/// The fixtures' `split_elements` list the substation's elements in grid2op's local order; ours
+/// must be the same, or `local_topo` would move the wrong elements.
+#[test]
+fn local_order_matches_fixtures() {
+    let (net, _) = sandbox();
+    for name in [
+        "1_0", "1_1", "1_2", "4_0", "4_1", "4_2", "5_0", "5_1", "7_0",
+    ] {
+        let case = format!("sandbox_split_{name}");
+        let fx = fixture(&case);
+        let sub = fx["split"]["sub"].as_u64().expect("split.sub") as usize;
+        let expected: Vec<SubElement> = fx["split_elements"]
+            .as_array()
+            .expect("split_elements")
+            .iter()
+            .map(|v| {
+                let s = v.as_str().expect("element");
+                let (kind, idx) = s.split_once(' ').expect("'kind index'");
+                let idx: usize = idx.parse().expect("index");
+                match kind {
+                    "line_or" => SubElement::BranchOr(idx),
+                    "line_ex" => SubElement::BranchEx(idx),
+                    "gen" => SubElement::Gen(idx),
+                    "load" => SubElement::Load(idx),
+                    other => panic!("{case}: unknown element kind {other}"),
+                }
+            })
+            .collect();
+        assert_eq!(
+            net.sub_elements(sub),
+            expected,
+            "{case}: elements of sub {sub}"
+        );
+    }
+}
+
+#[test]
+fn symbolic_analysis_is_reused_while_the_topology_holds() {
+    let row0 = sandbox_at(0);
+    let row1 = sandbox_at(1);
+    assert_ne!(
+        row0.loads[0].p_mw, row1.loads[0].p_mw,
+        "rows 0 and 1 should differ"
+    );
+    let base = row0.initial_topology.clone();
+    let split = split_topology("sandbox_split_4_0", &row0, &fixture("sandbox_split_4_0"));
+    let opts = AcOptions::default();
+    let mut pf = PowerFlow::new();
+
+    let a = pf.solve_ac(&row0, &base, &opts).expect("row 0");
+    let b = pf.solve_ac(&row1, &base, &opts).expect("row 1");
+    assert!(a.converged && b.converged);
+    assert_ne!(a.branches[0].p_or_mw, b.branches[0].p_or_mw);
+    assert_eq!(pf.stats.ac_solves, 2);
+    assert_eq!(
+        pf.stats.ac_symbolic_analyses, 1,
+        "same topology, new injections: the symbolic analysis must be reused"
+    );
+
+    let s = pf.solve_ac(&row0, &split, &opts).expect("split");
+    assert!(s.converged);
+    assert_eq!(
+        pf.stats.ac_symbolic_analyses, 2,
+        "a busbar split changes the pattern"
+    );
+    let s2 = pf.solve_ac(&row1, &split, &opts).expect("split again");
+    assert!(s2.converged);
+    assert_eq!(
+        pf.stats.ac_symbolic_analyses, 2,
+        "the split solved again reuses its analysis"
+    );
+
+    // Only the last pattern is kept: going back to the original topology analyses again.
+    let back = pf.solve_ac(&row0, &base, &opts).expect("back to base");
+    assert!(back.converged);
+    assert_eq!(pf.stats.ac_symbolic_analyses, 3);
+    assert_eq!(pf.stats.ac_solves, 5);
+    // And the result is the same as the first solve of that case.
+    for (x, y) in a.branches.iter().zip(&back.branches) {
+        assert!(
+            (x.p_or_mw - y.p_or_mw).abs() < 1e-9,
+            "branch {}: {} vs {}",
+            x.id,
+            x.p_or_mw,
+            y.p_or_mw
+        );
+    }
+}
