@@ -8,6 +8,9 @@
 //! - [`env`]: the L2RPN environment; for now the chronics (scenario) reader.
 //! - [`cli`]: the command-line front end used by `main.rs`.
 
+// Numeric kernels index several arrays in lockstep; index loops read better there.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cli;
 pub mod env;
 pub mod grid;

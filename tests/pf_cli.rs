@@ -1,6 +1,9 @@
 //! The `gridsentry pf` command as a user runs it: JSON and readable output, DC, timing, and bad
 //! input, which must fail with a message naming the file and the field, never with a panic.
 
+// `!(diff <= tol)` on purpose: a NaN must count as a mismatch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -2,6 +2,11 @@
 //! (`tests/fixtures/pf/sandbox_0000_steps.json`, float32 observations) and the rounded values
 //! printed in spec §9.3. Row t of the chronic is the state after step t (reset consumes row 0).
 
+// `!(diff <= tol)` on purpose: a NaN must count as a mismatch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The spec's rounded rho values include 0.3010 and 0.5235, which clippy takes for log10(2) and π/6.
+#![allow(clippy::approx_constant)]
+
 use std::path::PathBuf;
 
 use gridsentry::grid::Network;

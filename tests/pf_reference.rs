@@ -2,6 +2,9 @@
 //! cases, pandapower for the grid2op datasets; see `tools/reference/README.md`). Every bus, branch
 //! and generator of the fixture is compared, matched by `id`.
 
+// `!(diff <= tol)` on purpose: a NaN must count as a mismatch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use std::collections::HashMap;
 use std::path::PathBuf;
 

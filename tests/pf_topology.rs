@@ -2,6 +2,9 @@
 //! fixtures, island reports for the splits that cut a generator off, and the reuse of the Newton
 //! symbolic analysis across solves.
 
+// `!(diff <= tol)` on purpose: a NaN must count as a mismatch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use std::collections::HashMap;
 use std::path::PathBuf;
 

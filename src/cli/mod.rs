@@ -24,6 +24,13 @@ enum Command {
     Pf(pf::PfArgs),
 }
 
+/// Write to stdout; a closed pipe (`gridsentry pf … | head`) ends the output quietly.
+pub(crate) fn emit(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+}
+
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {

@@ -145,6 +145,7 @@ pub fn run(args: &PfArgs) -> anyhow::Result<ExitCode> {
         tol: args.tol,
         max_iter: args.max_iter,
         init: args.init,
+        ..Default::default()
     };
     if let Some(file) = &args.warm_from {
         let voltages = read_warm_start(file)?;
@@ -172,10 +173,8 @@ pub fn run(args: &PfArgs) -> anyhow::Result<ExitCode> {
                 _ => Value::Null,
             };
             if args.json {
-                println!(
-                    "{}",
-                    json!({"converged": false, "iterations": 0, "error": err.to_string(), "island": island})
-                );
+                let out = json!({"converged": false, "iterations": 0, "error": err.to_string(), "island": island});
+                super::emit(&format!("{out}\n"));
             } else {
                 eprintln!("{}: {err}", args.path.display());
             }
@@ -191,12 +190,13 @@ pub fn run(args: &PfArgs) -> anyhow::Result<ExitCode> {
         if let (Some(t), Some(map)) = (timing, out.as_object_mut()) {
             map.insert("timing".into(), t);
         }
-        println!("{}", serde_json::to_string(&out)?);
+        super::emit(&format!("{}\n", serde_json::to_string(&out)?));
     } else {
-        print_table(&net, &solution, args.dc);
+        let mut text = format_table(&net, &solution, args.dc);
         if let Some(t) = timing {
-            println!("timing: {}", serde_json::to_string_pretty(&t)?);
+            text.push_str(&format!("timing: {}\n", serde_json::to_string_pretty(&t)?));
         }
+        super::emit(&text);
     }
     Ok(if solution.converged {
         ExitCode::SUCCESS
@@ -279,12 +279,16 @@ fn time_solves(net: &Network, n: usize, opts: &AcOptions) -> anyhow::Result<Valu
         "warm_iterations_median": median(&mut warm_iters),
         "n": n,
         "linear_solver": pf.linear_solver_kind(),
+        "jacobian": pf.jacobian_sizes().map(|(n, nnz, lu)| json!({"unknowns": n, "nnz": nnz, "factor_nnz": lu})),
         "stats": pf.stats,
     }))
 }
 
-fn print_table(net: &Network, s: &Solution, dc: bool) {
-    println!(
+fn format_table(net: &Network, s: &Solution, dc: bool) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
         "{} — {} power flow: {} in {} iterations (max mismatch {:.2e} pu)",
         net.name,
         if dc { "DC" } else { "AC" },
@@ -296,17 +300,20 @@ fn print_table(net: &Network, s: &Solution, dc: bool) {
         s.iterations,
         s.max_mismatch
     );
-    println!(
+    let _ = writeln!(
+        out,
         "\n{:>5} {:>10} {:>10} {:>10}",
         "bus", "V (pu)", "θ (deg)", "V (kV)"
     );
     for b in &s.buses {
-        println!(
+        let _ = writeln!(
+            out,
             "{:>5} {:>10.5} {:>10.4} {:>10.3}",
             b.id, b.vm_pu, b.va_deg, b.v_kv
         );
     }
-    println!(
+    let _ = writeln!(
+        out,
         "\n{:>4} {:<14} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8}",
         "id", "branch", "P or MW", "Q or MVAr", "I or A", "P ex MW", "Q ex MVAr", "I ex A", "rho"
     );
@@ -316,22 +323,26 @@ fn print_table(net: &Network, s: &Solution, dc: bool) {
             .map(|r| format!("{r:.4}"))
             .unwrap_or_else(|| "-".into());
         if !b.connected {
-            println!("{:>4} {:<14} {:>10}", b.id, b.name, "(out)");
+            let _ = writeln!(out, "{:>4} {:<14} {:>10}", b.id, b.name, "(out)");
             continue;
         }
-        println!(
+        let _ = writeln!(
+            out,
             "{:>4} {:<14} {:>10.3} {:>10.3} {:>10.2} {:>10.3} {:>10.3} {:>10.2} {:>8}",
             b.id, b.name, b.p_or_mw, b.q_or_mvar, b.a_or_a, b.p_ex_mw, b.q_ex_mvar, b.a_ex_a, rho
         );
     }
-    println!(
+    let _ = writeln!(
+        out,
         "\n{:>4} {:<14} {:>10} {:>10}",
         "id", "generator", "P MW", "Q MVAr"
     );
     for g in &s.gens {
-        println!(
+        let _ = writeln!(
+            out,
             "{:>4} {:<14} {:>10.3} {:>10.3}",
             g.id, g.name, g.p_mw, g.q_mvar
         );
     }
+    out
 }

@@ -54,7 +54,7 @@ pub fn read_table(path: &Path, max_rows: Option<usize>) -> Result<Table, GridErr
     let shown = path.display().to_string();
     let io = |source| GridError::Io {
         path: shown.clone(),
-        source,
+        error: source,
     };
     let raw = std::fs::read(path).map_err(io)?;
     let text = if path.extension().is_some_and(|e| e == "bz2") {

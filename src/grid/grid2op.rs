@@ -55,7 +55,7 @@ pub fn load(dir: &Path) -> Result<Dataset, GridError> {
     let shown = grid_path.display().to_string();
     let text = std::fs::read_to_string(&grid_path).map_err(|source| GridError::Io {
         path: shown.clone(),
-        source,
+        error: source,
     })?;
     let mut network = from_pandapower(&text, &shown)?;
     network.name = dir
@@ -68,7 +68,7 @@ pub fn load(dir: &Path) -> Result<Dataset, GridError> {
         let cfg_shown = config.display().to_string();
         let text = std::fs::read_to_string(&config).map_err(|source| GridError::Io {
             path: cfg_shown.clone(),
-            source,
+            error: source,
         })?;
         if let Some(limits) = parse_thermal_limits(&text, &cfg_shown)? {
             if limits.len() != network.branches.len() {
@@ -207,6 +207,7 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
         substations.push(Substation {
             name: format!("sub_{}", bus.index[r]),
             vn_kv: bus.f64(r, "vn_kv")?,
+            vn_known: true,
         });
         if !bus.bool_or(r, "in_service", true)? {
             return Err(GridError::invalid(
@@ -522,7 +523,7 @@ fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristic
     let shown = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| GridError::Io {
         path: shown.clone(),
-        source,
+        error: source,
     })?;
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
     let header: Vec<&str> = lines

@@ -18,7 +18,7 @@ pub fn load(path: &Path) -> Result<Network, GridError> {
     let shown = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| GridError::Io {
         path: shown.clone(),
-        source,
+        error: source,
     })?;
     let name = path
         .file_stem()
@@ -56,10 +56,9 @@ pub fn parse(text: &str, name: &str, path: &str) -> Result<Network, GridError> {
     let bus = matrix("bus", 13)?;
     let gen_rows = matrix("gen", 10)?;
     let branch = matrix("branch", 11)?;
-    let bus_names = match fields.get("bus_name") {
-        Some((value, _)) => Some(parse_cell_strings(value)),
-        None => None,
-    };
+    let bus_names = fields
+        .get("bus_name")
+        .map(|(value, _)| parse_cell_strings(value));
 
     let mut index_of_bus: HashMap<i64, usize> = HashMap::new();
     let mut substations = Vec::with_capacity(bus.rows.len());
@@ -101,6 +100,7 @@ pub fn parse(text: &str, name: &str, path: &str) -> Result<Network, GridError> {
         substations.push(Substation {
             name,
             vn_kv: base_kv,
+            vn_known: row[9] > 0.0,
         });
         let isolated = kind == 4;
         if row[2] != 0.0 || row[3] != 0.0 {
@@ -191,7 +191,8 @@ pub fn parse(text: &str, name: &str, path: &str) -> Result<Network, GridError> {
             g_pu: 0.0,
             tap,
             shift_deg: row[9],
-            thermal_limit_a: (rate_a > 0.0).then(|| rate_a * 1000.0 / (3f64.sqrt() * from_kv)),
+            thermal_limit_a: (rate_a > 0.0 && substations[from_sub].vn_known)
+                .then(|| rate_a * 1000.0 / (3f64.sqrt() * from_kv)),
             in_service,
         });
     }

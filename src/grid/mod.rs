@@ -43,6 +43,9 @@ pub struct Substation {
     pub name: String,
     /// Nominal voltage of both busbars (kV); the per-unit voltage base.
     pub vn_kv: f64,
+    /// False when the data give no base voltage (MATPOWER BASE_KV = 0): per-unit results stay
+    /// valid, but voltages in kV and currents in A are unknown (reported as null).
+    pub vn_known: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -169,11 +172,11 @@ pub struct Network {
 /// A load-time error that names what is wrong and where.
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: String,
-        #[source]
-        source: std::io::Error,
+        /// Not marked as the error's source: the message already includes it.
+        error: std::io::Error,
     },
     #[error("{path}: {message}")]
     Invalid { path: String, message: String },

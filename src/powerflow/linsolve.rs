@@ -13,9 +13,14 @@ use faer::{Conj, MatMut, Par};
 
 use super::sparse_lu::StaticLu;
 
-/// Systems with at most this many unknowns are factorised densely (measured in
-/// `benches/powerflow.rs`: dense wins up to roughly 100 unknowns on this machine's kind).
+/// Largest system the dense path accepts (its solve uses a stack buffer of this size).
 pub const DENSE_MAX: usize = 100;
+
+/// Default size up to which systems are factorised densely. `benches/powerflow.rs`
+/// (`sandbox14/ac_flat_{dense,sparse}_jacobian`) measured the static-pivot sparse LU faster than
+/// the dense one already on the 14-bus Jacobian (22 unknowns: 12.2 µs against 14.2 µs per solve),
+/// so only tiny systems stay dense.
+pub const DEFAULT_DENSE_MAX: usize = 8;
 
 #[derive(Debug, thiserror::Error)]
 #[error("singular matrix")]
@@ -38,7 +43,7 @@ pub enum LinearSolver {
 impl LinearSolver {
     /// A solver for the CSC pattern (`col_ptr`, sorted `row_idx`) of an n×n matrix.
     pub fn new(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> LinearSolver {
-        Self::with_threshold(n, col_ptr, row_idx, DENSE_MAX)
+        Self::with_threshold(n, col_ptr, row_idx, DEFAULT_DENSE_MAX)
     }
 
     pub fn with_threshold(
@@ -79,6 +84,15 @@ impl LinearSolver {
         }
     }
 
+    /// Entries stored in the factors (L + U, or n² for the dense path); None for faer's LU.
+    pub fn factor_nnz(&self) -> Option<usize> {
+        match self {
+            LinearSolver::Dense(d) => Some(d.n * d.n),
+            LinearSolver::Static { lu, .. } => Some(lu.nnz_factors() + lu.dim()),
+            LinearSolver::Pivoting(_) => None,
+        }
+    }
+
     /// Numeric factorisation of the matrix with these values (in pattern order).
     pub fn factor(&mut self, values: &[f64]) -> Result<(), Singular> {
         match self {
@@ -93,6 +107,34 @@ impl LinearSolver {
                 }
                 self.switch_to_pivoting(values)
             }
+        }
+    }
+
+    /// Use partial pivoting from now on (the next `factor` builds it). Returns false when the
+    /// solver already pivots (dense or faer).
+    pub fn force_pivoting(&mut self) -> bool {
+        let LinearSolver::Static {
+            col_ptr, row_idx, ..
+        } = self
+        else {
+            return false;
+        };
+        let n = col_ptr.len() - 1;
+        match SparseLu::new(n, std::mem::take(col_ptr), std::mem::take(row_idx)) {
+            Some(p) => {
+                *self = LinearSolver::Pivoting(Box::new(p));
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Like `solve_in_place` but without the residual check of the static-pivot path, for callers
+    /// that verify the result themselves (Newton's mismatch).
+    pub fn solve_in_place_unverified(&mut self, rhs: &mut [f64]) {
+        match self {
+            LinearSolver::Static { lu, .. } => lu.solve_in_place(rhs),
+            other => other.solve_in_place(rhs),
         }
     }
 
@@ -380,6 +422,7 @@ mod tests {
     #[test]
     fn dense_and_sparse_solve_the_same_system() {
         check(DENSE_MAX, 40);
+        check(DEFAULT_DENSE_MAX, DEFAULT_DENSE_MAX);
         check(0, 40);
         check(0, 500);
     }

@@ -38,6 +38,9 @@ pub struct AcOptions {
     pub tol: f64,
     pub max_iter: usize,
     pub init: Init,
+    /// Jacobians with at most this many unknowns are factorised densely (default
+    /// `linsolve::DEFAULT_DENSE_MAX`, capped at `linsolve::DENSE_MAX`).
+    pub dense_max: usize,
 }
 
 impl Default for AcOptions {
@@ -46,6 +49,7 @@ impl Default for AcOptions {
             tol: 1e-8,
             max_iter: 10,
             init: Init::Dc,
+            dense_max: linsolve::DEFAULT_DENSE_MAX,
         }
     }
 }
@@ -65,6 +69,8 @@ pub struct SolverStats {
     pub ac_symbolic_analyses: u64,
     pub dc_solves: u64,
     pub dc_factorisations: u64,
+    /// AC solves that did not converge with static pivots and were redone with partial pivoting.
+    pub pivoting_retries: u64,
 }
 
 /// A power-flow engine that keeps its factorisation structures between calls.
@@ -104,26 +110,45 @@ impl PowerFlow {
     ) -> Result<Solution, PfError> {
         let model = BusModel::build(net, topo)?;
         model.specified_injections(net, &mut self.sbus);
-        let mut v = self.initial_voltages(net, &model, opts.init)?;
+        let (vm0, va0) = self.initial_voltages(net, &model, opts.init)?;
+        let mut v = Vec::with_capacity(model.n_bus());
 
         let started = Instant::now();
-        let pattern = match self.newton.take() {
-            Some(p) if p.matches(&model) => p,
+        let mut pattern = match self.newton.take() {
+            Some(p) if p.matches(&model, opts.dense_max) => p,
             _ => {
                 self.stats.ac_symbolic_analyses += 1;
-                newton::NewtonPattern::new(&model)
+                newton::NewtonPattern::new(&model, opts.dense_max)
             }
         };
-        let mut pattern = pattern;
-        let outcome = newton::solve(
+        let (tol, max_iter) = (opts.tol, opts.max_iter);
+        let sbus = &self.sbus;
+        let work = &mut self.work;
+        let mut outcome = newton::solve(
             &model,
             &mut pattern,
-            &self.sbus,
+            sbus,
+            &vm0,
+            &va0,
             &mut v,
-            opts.tol,
-            opts.max_iter,
-            &mut self.work,
+            tol,
+            max_iter,
+            work,
         );
+        if !outcome.converged && pattern.force_pivoting() {
+            self.stats.pivoting_retries += 1;
+            outcome = newton::solve(
+                &model,
+                &mut pattern,
+                sbus,
+                &vm0,
+                &va0,
+                &mut v,
+                tol,
+                max_iter,
+                work,
+            );
+        }
         let solver_seconds = started.elapsed().as_secs_f64();
         self.newton = Some(pattern);
         self.stats.ac_solves += 1;
@@ -164,40 +189,30 @@ impl PowerFlow {
         Ok(results::dc_solution(net, &model, &theta, solver_seconds))
     }
 
+    /// Newton start in polar form (|V| pu, θ rad) per bus of `model`.
     fn initial_voltages(
         &mut self,
         net: &Network,
         model: &BusModel,
         init: Init,
-    ) -> Result<Vec<C>, PfError> {
+    ) -> Result<(Vec<f64>, Vec<f64>), PfError> {
         let nb = model.n_bus();
-        let flat = |b: usize| C::from_polar(model.v_set[b], model.slack_angle);
-        let dc_start = |this: &mut PowerFlow| -> Result<Vec<C>, PfError> {
-            this.dc
-                .prepare(net, model)
-                .map_err(|_| PfError::SingularDc)?;
-            let theta = this.dc.solve(net, model, &this.sbus);
-            Ok((0..nb)
-                .map(|b| C::from_polar(model.v_set[b], theta[b]))
-                .collect())
-        };
-        match init {
-            Init::Flat => Ok((0..nb).map(flat).collect()),
-            Init::Dc => dc_start(self),
+        let mut vm = model.v_set.clone();
+        let pq = |b: usize| model.bus_type[b] == model::BusType::Pq;
+        let va = match init {
+            Init::Flat => vec![model.slack_angle; nb],
+            Init::Dc => self.dc_angles(net, model)?,
             Init::Case => match &net.case_voltages {
-                Some(cv) => Ok((0..nb)
+                Some(cv) => (0..nb)
                     .map(|b| {
-                        let node = model.node_of_bus[b];
-                        let (vm, va) = cv[node % net.n_sub()];
-                        let vm = if model.bus_type[b] == model::BusType::Pq {
-                            vm
-                        } else {
-                            model.v_set[b]
-                        };
-                        C::from_polar(vm, va.to_radians())
+                        let (m, a) = cv[model.node_of_bus[b] % net.n_sub()];
+                        if pq(b) {
+                            vm[b] = m;
+                        }
+                        a.to_radians()
                     })
-                    .collect()),
-                None => dc_start(self),
+                    .collect(),
+                None => self.dc_angles(net, model)?,
             },
             Init::Warm => {
                 let known: Vec<Option<C>> = model
@@ -205,28 +220,39 @@ impl PowerFlow {
                     .iter()
                     .map(|&node| self.last_v.get(node).copied().flatten())
                     .collect();
-                let mut v = if known.iter().all(Option::is_some) {
-                    (0..nb).map(flat).collect()
+                let mut va = if known.iter().all(Option::is_some) {
+                    vec![model.slack_angle; nb]
                 } else {
-                    dc_start(self)?
+                    self.dc_angles(net, model)?
                 };
-                for (b, vb) in v.iter_mut().enumerate() {
-                    if let Some(prev) = known[b] {
-                        let vm = if model.bus_type[b] == model::BusType::Pq {
-                            prev.norm()
-                        } else {
-                            model.v_set[b]
-                        };
-                        *vb = C::from_polar(vm, prev.arg());
+                for (b, prev) in known.iter().enumerate() {
+                    if let Some(prev) = prev {
+                        if pq(b) {
+                            vm[b] = prev.norm();
+                        }
+                        va[b] = prev.arg();
                     }
                 }
-                Ok(v)
+                va
             }
-        }
+        };
+        Ok((vm, va))
+    }
+
+    fn dc_angles(&mut self, net: &Network, model: &BusModel) -> Result<Vec<f64>, PfError> {
+        self.dc
+            .prepare(net, model)
+            .map_err(|_| PfError::SingularDc)?;
+        Ok(self.dc.solve(net, model, &self.sbus))
     }
 }
 
 impl PowerFlow {
+    /// Size of the last Newton system: (unknowns, Jacobian entries, factor entries).
+    pub fn jacobian_sizes(&self) -> Option<(usize, usize, Option<usize>)> {
+        self.newton.as_ref().map(|p| p.sizes())
+    }
+
     /// The linear solver behind the current Newton pattern ("dense", "static-sparse",
     /// "pivoting-sparse"), if any solve happened.
     pub fn linear_solver_kind(&self) -> Option<&'static str> {

@@ -55,6 +55,7 @@ pub struct BusModel {
     pub node_of_bus: Vec<usize>,
     /// Electrical node → compact bus.
     pub bus_of_node: Vec<Option<usize>>,
+    /// Nominal kV per bus (NaN where the data give none; only kV/A results use it).
     pub vn_kv: Vec<f64>,
     pub bus_type: Vec<BusType>,
     pub slack: usize,
@@ -221,7 +222,10 @@ impl BusModel {
         let shunt_bus: Vec<Option<usize>> = shunt_node.iter().map(|&n| compact(n)).collect();
         let vn_kv: Vec<f64> = node_of_bus
             .iter()
-            .map(|&n| net.substations[n % n_sub].vn_kv)
+            .map(|&n| {
+                let s = &net.substations[n % n_sub];
+                if s.vn_known { s.vn_kv } else { f64::NAN }
+            })
             .collect();
 
         let slack = bus_of_node[slack_node].ok_or(ModelError::NoSlack)?;

@@ -23,17 +23,19 @@ pub struct NewtonPattern {
     vm_var: Vec<u32>,
     jac_values: Vec<f64>,
     solver: LinearSolver,
+    dense_max: usize,
 }
 
 impl NewtonPattern {
-    pub fn matches(&self, model: &BusModel) -> bool {
-        self.slack == model.slack
+    pub fn matches(&self, model: &BusModel, dense_max: usize) -> bool {
+        self.dense_max == dense_max
+            && self.slack == model.slack
             && self.pq == model.pq
             && self.ybus_col_ptr == model.ybus.col_ptr
             && self.ybus_row_idx == model.ybus.row_idx
     }
 
-    pub fn new(model: &BusModel) -> NewtonPattern {
+    pub fn new(model: &BusModel, dense_max: usize) -> NewtonPattern {
         let nb = model.n_bus();
         let npvpq = model.pvpq.len();
         let npq = model.pq.len();
@@ -77,12 +79,27 @@ impl NewtonPattern {
             theta_var,
             vm_var,
             jac_values: vec![0.0; nnz],
-            solver: LinearSolver::new(n, col_ptr, row_idx),
+            solver: LinearSolver::with_threshold(n, col_ptr, row_idx, dense_max),
+            dense_max,
         }
+    }
+
+    /// (unknowns, Jacobian entries, factor entries)
+    pub fn sizes(&self) -> (usize, usize, Option<usize>) {
+        (
+            self.npvpq + self.pq.len(),
+            self.jac_values.len(),
+            self.solver.factor_nnz(),
+        )
     }
 
     pub fn solver_kind(&self) -> &'static str {
         self.solver.kind()
+    }
+
+    /// Switch the linear solver to partial pivoting for good; false if it already pivots.
+    pub fn force_pivoting(&mut self) -> bool {
+        self.solver.force_pivoting()
     }
 }
 
@@ -102,12 +119,15 @@ pub struct NewtonOutcome {
     pub max_mismatch: f64,
 }
 
-/// Solve for `v` (initial guess in, solution out).
+/// Solve from the polar start (`vm0`, `va0`); the solution is written to `v`.
+#[allow(clippy::too_many_arguments)]
 pub fn solve(
     model: &BusModel,
     pattern: &mut NewtonPattern,
     sbus: &[C],
-    v: &mut [C],
+    vm0: &[f64],
+    va0: &[f64],
+    v: &mut Vec<C>,
     tol: f64,
     max_iter: usize,
     work: &mut NewtonWork,
@@ -118,9 +138,11 @@ pub fn solve(
     work.ibus.resize(nb, C::new(0.0, 0.0));
     work.rhs.resize(nunk, 0.0);
     work.vm.clear();
-    work.vm.extend(v.iter().map(|x| x.norm()));
+    work.vm.extend_from_slice(vm0);
     work.va.clear();
-    work.va.extend(v.iter().map(|x| x.arg()));
+    work.va.extend_from_slice(va0);
+    v.clear();
+    v.extend(vm0.iter().zip(va0).map(|(&m, &a)| C::from_polar(m, a)));
 
     let mut iterations = 0;
     loop {
@@ -171,7 +193,9 @@ pub fn solve(
                 max_mismatch: max_mis,
             };
         }
-        pattern.solver.solve_in_place(&mut work.rhs);
+        // Newton verifies its own steps through the mismatch; an unusable static pivot order
+        // shows up as non-convergence, which the caller retries with pivoting.
+        pattern.solver.solve_in_place_unverified(&mut work.rhs);
 
         for i in 0..nb {
             let tv = pattern.theta_var[i];

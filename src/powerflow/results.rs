@@ -67,8 +67,12 @@ impl Solution {
     }
 }
 
+/// Current in A from apparent power and voltage; NaN (serialised as null) when the voltage base
+/// is unknown, 0 for a dead end.
 fn current_a(s_mva: C, v_kv: f64) -> f64 {
-    if v_kv > 0.0 {
+    if v_kv.is_nan() {
+        f64::NAN
+    } else if v_kv > 0.0 {
         s_mva.norm() / (3f64.sqrt() * v_kv) * 1000.0
     } else {
         0.0

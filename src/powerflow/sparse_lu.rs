@@ -162,6 +162,10 @@ impl StaticLu {
         })
     }
 
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
     /// Entries of L plus U (without the diagonal), a measure of fill.
     pub fn nnz_factors(&self) -> usize {
         self.l_rows.len() + self.u_rows.len()
@@ -184,9 +188,7 @@ impl StaticLu {
                 u_max = u_max.max(ukj.abs());
                 if ukj != 0.0 {
                     let (lo, hi) = (self.l_col_ptr[k], self.l_col_ptr[k + 1]);
-                    for (&i, &l) in self.l_rows[lo..hi].iter().zip(&self.l_vals[lo..hi]) {
-                        x[i as usize] -= l * ukj;
-                    }
+                    scatter_sub(x, &self.l_rows[lo..hi], &self.l_vals[lo..hi], ukj);
                 }
             }
             let pivot = x[j];
@@ -207,7 +209,11 @@ impl StaticLu {
                 largest = largest.max(l.abs());
             }
             self.diag[j] = pivot;
-            if largest > GROWTH_LIMIT || !largest.is_finite() || !(u_max <= GROWTH_LIMIT * a_max) {
+            if largest > GROWTH_LIMIT
+                || !largest.is_finite()
+                || u_max.is_nan()
+                || u_max > GROWTH_LIMIT * a_max
+            {
                 return Err(StaticLuError::BadPivot(j));
             }
         }
@@ -225,9 +231,7 @@ impl StaticLu {
             let yk = y[k];
             if yk != 0.0 {
                 let (lo, hi) = (self.l_col_ptr[k], self.l_col_ptr[k + 1]);
-                for (&i, &l) in self.l_rows[lo..hi].iter().zip(&self.l_vals[lo..hi]) {
-                    y[i as usize] -= l * yk;
-                }
+                scatter_sub(y, &self.l_rows[lo..hi], &self.l_vals[lo..hi], yk);
             }
         }
         for j in (0..n).rev() {
@@ -235,14 +239,26 @@ impl StaticLu {
             y[j] = yj;
             if yj != 0.0 {
                 let (lo, hi) = (self.u_col_ptr[j], self.u_col_ptr[j + 1]);
-                for (&k, &u) in self.u_rows[lo..hi].iter().zip(&self.u_vals[lo..hi]) {
-                    y[k as usize] -= u * yj;
-                }
+                scatter_sub(y, &self.u_rows[lo..hi], &self.u_vals[lo..hi], yj);
             }
         }
         for i in 0..n {
             rhs[self.perm[i]] = y[i];
             y[i] = 0.0;
+        }
+    }
+}
+
+/// `x[rows[t]] -= vals[t] * s` for every t: the inner kernel of factorisation and solves.
+#[inline(always)]
+fn scatter_sub(x: &mut [f64], rows: &[u32], vals: &[f64], s: f64) {
+    debug_assert!(rows.iter().all(|&r| (r as usize) < x.len()));
+    for (&i, &v) in rows.iter().zip(vals) {
+        // SAFETY: the row indices of L and U are written only by `StaticLu::new`, which takes them
+        // from a permutation of 0..n, and `x` is the factor's own work vector (length n, never
+        // resized) or — in `solve_in_place` — the same vector; so `i < x.len()`.
+        unsafe {
+            *x.get_unchecked_mut(i as usize) -= v * s;
         }
     }
 }

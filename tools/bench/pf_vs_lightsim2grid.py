@@ -128,6 +128,11 @@ def ls_worker(spec: dict) -> dict:
     def maxrss_kb() -> int:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
 
+    # timing buffers allocated (and touched) before the RSS baseline so they do not count
+    cap = spec["n"] or spec["n_max"]
+    buf = {k: np.full(cap, np.nan) for k in
+           ("flat_nr", "flat_call", "flat_it", "warm_nr", "warm_call", "warm_it", "dc_solver", "dc_call")}
+
     rss_base = maxrss_kb()
     t = time.perf_counter()
     if kind == "grid2op":
@@ -191,10 +196,11 @@ def ls_worker(spec: dict) -> dict:
         if nb >= BIG_BUSES:
             n = min(n, BIG_N)
 
-    flat_nr, flat_call, flat_it, flat_ok = [], [], [], []
-    for _ in range(n):
-        _, nr, wall, it, ok = ac(V0)
-        flat_nr.append(nr), flat_call.append(wall), flat_it.append(it), flat_ok.append(ok)
+    b = {k: v[:n] for k, v in buf.items()}
+    flat_ok = True
+    for k in range(n):
+        _, b["flat_nr"][k], b["flat_call"][k], b["flat_it"][k], ok = ac(V0)
+        flat_ok &= ok
 
     loads, gens = g.get_loads(), g.get_generators()
     lp0 = [ld.target_p_mw for ld in loads]
@@ -208,24 +214,22 @@ def ls_worker(spec: dict) -> dict:
         for i, p in enumerate(gp0):
             g.change_p_gen(i, p * f)
 
-    warm_nr, warm_call, warm_it, warm_nc = [], [], [], 0
+    warm_nc = 0
     Vprev = first_V if first_ok else V0
     for k in range(n):
         scale(1.01 if k % 2 == 0 else 1.0)
-        Vr, nr, wall, it, ok = ac(Vprev)
-        warm_nr.append(nr), warm_call.append(wall), warm_it.append(it)
+        Vr, b["warm_nr"][k], b["warm_call"][k], b["warm_it"][k], ok = ac(Vprev)
         if ok:
             Vprev = Vr
         else:
             warm_nc += 1
 
-    dc_solver, dc_call = [], []
     for k in range(n):
         scale(1.01 if k % 2 == 0 else 1.0)
         t0 = time.perf_counter()
         Vd = g.dc_pf(V0.copy(), max_iter, tol)
-        dc_call.append((time.perf_counter() - t0) * 1e3)
-        dc_solver.append(g.get_dc_computation_time() * 1e3)
+        b["dc_call"][k] = (time.perf_counter() - t0) * 1e3
+        b["dc_solver"][k] = g.get_dc_computation_time() * 1e3
         if len(Vd) == 0:
             raise RuntimeError("lightsim2grid DC diverged")
     scale(1.0)
@@ -238,7 +242,9 @@ def ls_worker(spec: dict) -> dict:
         cold_nr.append(nr), cold_call.append(wall)
     rss_end = maxrss_kb()
 
-    med = statistics.median
+    def med(x):
+        return float(np.median(x))
+
     opts = {k: getattr(co, k) for k in dir(co) if not k.startswith("_") and k != "lightsim2grid_lib"}
     return {
         "version": lightsim2grid.__version__,
@@ -261,30 +267,32 @@ def ls_worker(spec: dict) -> dict:
         "cold_nr_ms_median": med(cold_nr),
         "cold_call_ms_median": med(cold_call),
         "n_cold": len(cold_nr),
-        "flat_nr_ms_median": med(flat_nr),
-        "flat_call_ms_median": med(flat_call),
-        "flat_nr_ms_p10_p90": pct(flat_nr),
-        "flat_iterations": med(flat_it),
-        "flat_converged_all": all(flat_ok),
-        "warm_nr_ms_median": med(warm_nr),
-        "warm_call_ms_median": med(warm_call),
-        "warm_nr_ms_p10_p90": pct(warm_nr),
-        "warm_iterations_median": med(warm_it),
+        "flat_nr_ms_median": med(b["flat_nr"]),
+        "flat_call_ms_median": med(b["flat_call"]),
+        "flat_nr_ms_p10_p90": pct(b["flat_nr"]),
+        "flat_iterations": med(b["flat_it"]),
+        "flat_converged_all": bool(flat_ok),
+        "warm_nr_ms_median": med(b["warm_nr"]),
+        "warm_call_ms_median": med(b["warm_call"]),
+        "warm_nr_ms_p10_p90": pct(b["warm_nr"]),
+        "warm_iterations_median": med(b["warm_it"]),
         "warm_not_converged": warm_nc,
-        "dc_solver_ms_median": med(dc_solver),
-        "dc_call_ms_median": med(dc_call),
-        "dc_first_solver_ms": dc_solver[0],
+        "dc_solver_ms_median": med(b["dc_solver"]),
+        "dc_call_ms_median": med(b["dc_call"]),
+        "dc_first_solver_ms": float(b["dc_solver"][0]),
         "rss_base_kb": rss_base,
         "rss_after_load_kb": rss_load,
         "rss_end_kb": rss_end,
         "rss_delta_kb": rss_end - rss_base,
+        "rss_load_delta_kb": rss_load - rss_base,
+        "rss_solve_delta_kb": rss_end - rss_load,
         "V_re": [] if first_V is None else first_V.real.tolist(),
         "V_im": [] if first_V is None else first_V.imag.tolist(),
     }
 
 
 def pct(xs):
-    s = sorted(xs)
+    s = sorted(float(x) for x in xs)
     return [s[int(0.1 * (len(s) - 1))], s[int(0.9 * (len(s) - 1))]]
 
 
@@ -448,6 +456,8 @@ def main():
     ap.add_argument("--cases", help="comma-separated subset of: " + ",".join(CASES))
     ap.add_argument("--repeat", type=int, help="calls per cell for both engines (default adaptive)")
     ap.add_argument("--quick", action="store_true", help="case14, case118, case300 with small N")
+    ap.add_argument("--rounds", type=int, default=1, help="repeat every measurement R times (fresh "
+                    "processes, engines interleaved) and report the median of the per-round medians")
     ap.add_argument("--json", metavar="OUT", help="save raw results here")
     ap.add_argument("--markdown", action="store_true", help="also print a Markdown table")
     ap.add_argument("--bin", default=str(DEFAULT_BIN), help="gridsentry binary (default %(default)s)")
@@ -512,74 +522,15 @@ def main():
     print(f"# tol {TOL_PU:g} p.u. both (lightsim2grid gets tol={TOL_PU:g}*sn_mva); times = solver-internal "
           "medians in ms; ratio = gridsentry/lightsim2grid (<1: gridsentry faster)", flush=True)
 
-    rows, raw = [], {}
+    rounds = {name: [] for name in names}
     t_all = time.perf_counter()
-    for name in names:
-        _, _, start, max_iter = CASES[name]
-        ls = run_lightsim(name, start, args.repeat, max_iter, args.quick, args.ls_algo)
-        if not meta.get("lightsim_compilation_options"):
-            meta["lightsim_compilation_options"] = ls["compilation_options"]
-            meta["ls_ac_algo"], meta["ls_dc_algo"] = ls["ac_algo"], ls["dc_algo"]
-        gs = run_gridsentry(snap, name, start, args.repeat, max_iter, args.quick, ls["n_bus"])
-        tm = gs["timing"] or {}
-        # what start did gridsentry's timed series use? (0.1.0: always flat, whatever --init says)
-        gs_start = tm.get("init") or tm.get("start") or "flat"
-        dv, ncmp = compare_v(gs["buses"], ls)
-        gs_flat_conv = tm.get("flat_iterations") is not None and tm["flat_iterations"] < max_iter
-        same_start = gs_start == ls["start"]
-        row = {
-            "case": name,
-            "n_bus": ls["n_bus"],
-            "start_ls": ls["start"],
-            "start_gs_timed": gs_start,
-            "start_gs_solution": start,
-            "n_gs": gs["n"],
-            "n_ls": ls["n"],
-            "max_iter": max_iter,
-            "gs_ac_ms": tm.get("flat_ms_median"),
-            "ls_ac_ms": ls["flat_nr_ms_median"],
-            "ls_ac_call_ms": ls["flat_call_ms_median"],
-            "gs_ac_it": tm.get("flat_iterations"),
-            "ls_ac_it": ls["flat_iterations"],
-            "gs_ac_converged": gs_flat_conv,
-            "ratio_ac": fratio(tm.get("flat_ms_median"), ls["flat_nr_ms_median"])
-            if (same_start and gs_flat_conv) else None,
-            "gs_warm_ms": tm.get("warm_ms_median"),
-            "ls_warm_ms": ls["warm_nr_ms_median"],
-            "ls_warm_call_ms": ls["warm_call_ms_median"],
-            "gs_warm_it": tm.get("warm_iterations_median"),
-            "ls_warm_it": ls["warm_iterations_median"],
-            "ratio_warm": fratio(tm.get("warm_ms_median"), ls["warm_nr_ms_median"]),
-            "gs_dc_ms": tm.get("dc_ms_median"),
-            "ls_dc_ms": ls["dc_solver_ms_median"],
-            "ls_dc_call_ms": ls["dc_call_ms_median"],
-            "ratio_dc": fratio(tm.get("dc_ms_median"), ls["dc_solver_ms_median"]),
-            "gs_first_ms": tm.get("first_flat_ms"),
-            "ls_first_ms": ls["cold_nr_ms_median"],
-            "max_abs_dV_pu": dv,
-            "buses_compared": ncmp,
-            "gs_converged": gs["converged"],
-            "ls_converged": ls["first_converged"],
-            "gs_max_rss_mb": gs["max_rss_kb"] / 1024,
-            "ls_rss_delta_mb": ls["rss_delta_kb"] / 1024,
-            "ls_process_rss_mb": ls["process_max_rss_kb"] / 1024,
-            "gs_wall_s": gs["process_wall_s"],
-            "ls_load_s": ls["load_s"],
-        }
-        rows.append(row)
-        ls_raw = {k: v for k, v in ls.items() if k not in ("V_re", "V_im")}
-        gs_raw = {k: v for k, v in gs.items() if k != "buses"}
-        raw[name] = {"gridsentry": gs_raw, "lightsim2grid": ls_raw}
-        r = row
-        print(f"{name:>22} {r['n_bus']:>6} start {r['start_ls']}"
-              f"{'' if same_start else ' (gs timed: ' + gs_start + ')'} N gs/ls {r['n_gs']}/{r['n_ls']} | "
-              f"AC {fmt(r['gs_ac_ms'])}/{fmt(r['ls_ac_ms'])} ms it {r['gs_ac_it']}/{fmt(r['ls_ac_it'])} "
-              f"x{fmt(r['ratio_ac'])} | warm {fmt(r['gs_warm_ms'])}/{fmt(r['ls_warm_ms'])} "
-              f"it {fmt(r['gs_warm_it'])}/{fmt(r['ls_warm_it'])} x{fmt(r['ratio_warm'])} | "
-              f"DC {fmt(r['gs_dc_ms'])}/{fmt(r['ls_dc_ms'])} x{fmt(r['ratio_dc'])} | "
-              f"first {fmt(r['gs_first_ms'])}/{fmt(r['ls_first_ms'])} | dV {fmt(dv)} | "
-              f"RSS {r['gs_max_rss_mb']:.1f}/{r['ls_rss_delta_mb']:.1f} MB | "
-              f"gs wall {r['gs_wall_s']:.1f}s", flush=True)
+    for rnd in range(args.rounds):
+        for name in names:
+            row, raw_c = measure_case(name, snap, args, meta)
+            rounds[name].append((row, raw_c))
+            print_progress(row, rnd, args.rounds)
+    rows = [aggregate([x[0] for x in rounds[n]]) for n in names]
+    raw = {n: [x[1] for x in rounds[n]] for n in names}
 
     st2 = binary.stat() if binary.exists() else None
     meta["total_wall_s"] = time.perf_counter() - t_all
@@ -592,6 +543,111 @@ def main():
         Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "raw": raw}, indent=1))
         print(f"\nraw results: {args.json}")
     return 0
+
+
+
+TIME_KEYS = ("gs_ac_ms", "ls_ac_ms", "ls_ac_call_ms", "gs_warm_ms", "ls_warm_ms", "ls_warm_call_ms",
+             "gs_dc_ms", "ls_dc_ms", "ls_dc_call_ms", "gs_first_ms", "ls_first_ms")
+
+
+def measure_case(name, snap, args, meta):
+    """One round of one case: lightsim2grid worker, then gridsentry, same start and criterion."""
+    _, _, start, max_iter = CASES[name]
+    load_before = os.getloadavg()[0]
+    ls = run_lightsim(name, start, args.repeat, max_iter, args.quick, args.ls_algo)
+    if not meta.get("lightsim_compilation_options"):
+        meta["lightsim_compilation_options"] = ls["compilation_options"]
+        meta["ls_ac_algo"], meta["ls_dc_algo"] = ls["ac_algo"], ls["dc_algo"]
+    gs = run_gridsentry(snap, name, start, args.repeat, max_iter, args.quick, ls["n_bus"])
+    tm = gs["timing"] or {}
+    # what start did gridsentry's timed series use? (0.1.0: always flat, whatever --init says)
+    gs_start = tm.get("init") or tm.get("start") or "flat"
+    dv, ncmp = compare_v(gs["buses"], ls)
+    gs_flat_conv = tm.get("flat_iterations") is not None and tm["flat_iterations"] < max_iter
+    same_start = gs_start == ls["start"]
+    row = {
+        "case": name,
+        "n_bus": ls["n_bus"],
+        "start_ls": ls["start"],
+        "start_gs_timed": gs_start,
+        "start_gs_solution": start,
+        "n_gs": gs["n"],
+        "n_ls": ls["n"],
+        "max_iter": max_iter,
+        "gs_linear_solver": tm.get("linear_solver", "dense" if tm.get("dense_jacobian") else None),
+        "gs_ac_ms": tm.get("flat_ms_median"),
+        "ls_ac_ms": ls["flat_nr_ms_median"],
+        "ls_ac_call_ms": ls["flat_call_ms_median"],
+        "gs_ac_it": tm.get("flat_iterations"),
+        "ls_ac_it": ls["flat_iterations"],
+        "gs_ac_converged": gs_flat_conv,
+        "ratio_ac": fratio(tm.get("flat_ms_median"), ls["flat_nr_ms_median"])
+        if (same_start and gs_flat_conv) else None,
+        "gs_warm_ms": tm.get("warm_ms_median"),
+        "ls_warm_ms": ls["warm_nr_ms_median"],
+        "ls_warm_call_ms": ls["warm_call_ms_median"],
+        "gs_warm_it": tm.get("warm_iterations_median"),
+        "ls_warm_it": ls["warm_iterations_median"],
+        "ratio_warm": fratio(tm.get("warm_ms_median"), ls["warm_nr_ms_median"]),
+        "gs_dc_ms": tm.get("dc_ms_median"),
+        "ls_dc_ms": ls["dc_solver_ms_median"],
+        "ls_dc_call_ms": ls["dc_call_ms_median"],
+        "ratio_dc": fratio(tm.get("dc_ms_median"), ls["dc_solver_ms_median"]),
+        "gs_first_ms": tm.get("first_flat_ms"),
+        "ls_first_ms": ls["cold_nr_ms_median"],
+        "max_abs_dV_pu": dv,
+        "buses_compared": ncmp,
+        "gs_converged": gs["converged"],
+        "ls_converged": ls["first_converged"],
+        "gs_max_rss_mb": gs["max_rss_kb"] / 1024,
+        "ls_rss_delta_mb": ls["rss_delta_kb"] / 1024,
+        "ls_rss_load_delta_mb": ls["rss_load_delta_kb"] / 1024,
+        "ls_rss_solve_delta_mb": ls["rss_solve_delta_kb"] / 1024,
+        "ls_process_rss_mb": ls["process_max_rss_kb"] / 1024,
+        "gs_wall_s": gs["process_wall_s"],
+        "ls_load_s": ls["load_s"],
+        "loadavg_before": load_before,
+    }
+    ls_raw = {k: v for k, v in ls.items() if k not in ("V_re", "V_im")}
+    gs_raw = {k: v for k, v in gs.items() if k != "buses"}
+    return row, {"gridsentry": gs_raw, "lightsim2grid": ls_raw}
+
+
+def aggregate(rs):
+    """Median over rounds of the per-round medians; ratios recomputed from those."""
+    out = dict(rs[0])
+    if len(rs) == 1:
+        return out
+    for k in TIME_KEYS:
+        vals = [r[k] for r in rs if r[k] is not None]
+        out[k] = statistics.median(vals) if vals else None
+        out[k + "_rounds"] = [r[k] for r in rs]
+    for k in ("gs_max_rss_mb", "ls_rss_delta_mb", "ls_rss_solve_delta_mb"):
+        out[k] = max(r[k] for r in rs)
+    out["max_abs_dV_pu"] = max((r["max_abs_dV_pu"] for r in rs if r["max_abs_dV_pu"] is not None),
+                               default=None)
+    out["ratio_warm"] = fratio(out["gs_warm_ms"], out["ls_warm_ms"])
+    out["ratio_dc"] = fratio(out["gs_dc_ms"], out["ls_dc_ms"])
+    if out["ratio_ac"] is not None:
+        out["ratio_ac"] = fratio(out["gs_ac_ms"], out["ls_ac_ms"])
+    out["rounds"] = len(rs)
+    return out
+
+
+def print_progress(row, rnd, nrounds):
+    r = row
+    name, dv, same_start, gs_start = r["case"], r["max_abs_dV_pu"], r["start_gs_timed"] == r["start_ls"], \
+        r["start_gs_timed"]
+    tag = f"[{rnd + 1}/{nrounds}] " if nrounds > 1 else ""
+    print(f"{tag}{name:>22} {r['n_bus']:>6} start {r['start_ls']}"
+          f"{'' if same_start else ' (gs timed: ' + gs_start + ')'} N gs/ls {r['n_gs']}/{r['n_ls']} | "
+          f"AC {fmt(r['gs_ac_ms'])}/{fmt(r['ls_ac_ms'])} ms it {r['gs_ac_it']}/{fmt(r['ls_ac_it'])} "
+          f"x{fmt(r['ratio_ac'])} | warm {fmt(r['gs_warm_ms'])}/{fmt(r['ls_warm_ms'])} "
+          f"it {fmt(r['gs_warm_it'])}/{fmt(r['ls_warm_it'])} x{fmt(r['ratio_warm'])} | "
+          f"DC {fmt(r['gs_dc_ms'])}/{fmt(r['ls_dc_ms'])} x{fmt(r['ratio_dc'])} | "
+          f"first {fmt(r['gs_first_ms'])}/{fmt(r['ls_first_ms'])} | dV {fmt(dv)} | "
+          f"RSS {r['gs_max_rss_mb']:.1f}/{r['ls_rss_delta_mb']:.1f} MB | "
+          f"gs wall {r['gs_wall_s']:.1f}s, gs solver {r['gs_linear_solver']}", flush=True)
 
 
 def print_tables(rows, meta, markdown):
@@ -608,26 +664,35 @@ def print_tables(rows, meta, markdown):
             return r["start_ls"]
         return f"{r['start_ls']} (gs timed: {r['start_gs_timed']})"
 
-    hdr = ["case", "buses", "start", "N gs/ls",
+    hdr = ["case", "buses", "start", "N gs/ls", "gs linear solver",
            "AC it gs/ls", "AC gs ms", "AC ls ms", "AC ratio",
            "warm it gs/ls", "warm gs ms", "warm ls ms", "warm ratio",
            "DC gs ms", "DC ls ms", "DC ratio",
-           "1st solve gs/ls ms", "max abs dV pu", "peak RSS gs MB", "ls dRSS MB"]
+           "1st solve gs/ls ms", "max abs dV pu", "gs peak RSS MB", "ls dRSS load+solve/solve MB"]
     body = []
     for r in rows:
+        mark = "" if r["start_gs_timed"] == r["start_ls"] else " *"
         body.append([r["case"], str(r["n_bus"]), start_cell(r), f"{r['n_gs']}/{r['n_ls']}",
+                     r["gs_linear_solver"] or "–",
                      it(r["gs_ac_it"], r["ls_ac_it"]), ac_cell(r), fmt(r["ls_ac_ms"]), fmt(r["ratio_ac"]),
                      it(r["gs_warm_it"], r["ls_warm_it"]), fmt(r["gs_warm_ms"]), fmt(r["ls_warm_ms"]),
-                     fmt(r["ratio_warm"]),
+                     fmt(r["ratio_warm"]) + mark,
                      fmt(r["gs_dc_ms"]), fmt(r["ls_dc_ms"]), fmt(r["ratio_dc"]),
-                     it(r["gs_first_ms"], r["ls_first_ms"]),
+                     it(r["gs_first_ms"], r["ls_first_ms"]) + mark,
                      f"{r['max_abs_dV_pu']:.1e}" if r["max_abs_dV_pu"] is not None else "–",
-                     f"{r['gs_max_rss_mb']:.1f}", f"{r['ls_rss_delta_mb']:.1f}"])
+                     f"{r['gs_max_rss_mb']:.1f}",
+                     f"{r['ls_rss_delta_mb']:.1f}/{r['ls_rss_solve_delta_mb']:.1f}"])
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(hdr)]
     print()
     print("  ".join(h.rjust(w[i]) for i, h in enumerate(hdr)))
     for b in body:
         print("  ".join(c.rjust(w[i]) for i, c in enumerate(b)))
+    if any(r["start_gs_timed"] != r["start_ls"] for r in rows):
+        print("\n* gridsentry's timed series started flat although --init case was passed (its `pf --repeat`"
+              " times flat starts only); the AC ratio is left out and the starred cells compare different"
+              " histories (gridsentry's warm series follows a non-converged flat series).")
+    print(f"\nload average: {meta['loadavg_start'][0]:.2f} at start, {meta['loadavg_end'][0]:.2f} at end "
+          f"({meta['nproc']} CPUs); total {meta['total_wall_s']:.0f} s")
     if meta["binary_changed_during_run"]:
         print("\nNOTE: the gridsentry binary was rebuilt during the run; numbers are from the snapshot "
               "taken at the start (mtime/sha above).")
@@ -641,9 +706,12 @@ def print_tables(rows, meta, markdown):
               "ratio = gridsentry/lightsim2grid, < 1 = gridsentry faster.")
         print()
         print("| " + " | ".join(hdr) + " |")
-        print("|" + "|".join("---" if i < 3 else "---:" for i in range(len(hdr))) + "|")
+        print("|" + "|".join("---" if i in (0, 2, 4) else "---:" for i in range(len(hdr))) + "|")
         for b in body:
             print("| " + " | ".join(b) + " |")
+        if any(r["start_gs_timed"] != r["start_ls"] for r in rows):
+            print("\n\\* gridsentry's timed series started flat (not converged) although `--init case` was "
+                  "passed; AC ratio omitted, starred cells compare different histories.")
 
 
 if __name__ == "__main__":
