@@ -437,3 +437,30 @@ fn symbolic_analysis_is_reused_while_the_topology_holds() {
         );
     }
 }
+
+/// Moving every element of a substation to busbar 2 is electrically the same grid: the result
+/// must equal pandapower's base solution (with that substation's bus renumbered s → s + 14), and
+/// the Ybus pattern — hence the symbolic analysis — must be reused.
+#[test]
+fn whole_substation_on_busbar_two_keeps_the_pattern() {
+    let net = sandbox_at(0);
+    let base = net.initial_topology.clone();
+    let mut moved = base.clone();
+    let n = net.sub_elements(5).len();
+    net.set_substation_topology(&mut moved, 5, &vec![Busbar::Two; n])
+        .expect("sub 5 layout");
+    let mut pf = PowerFlow::new();
+    pf.solve_ac(&net, &base, &ref_opts()).expect("base");
+    let sol = pf.solve_ac(&net, &moved, &ref_opts()).expect("moved");
+    assert_eq!(
+        pf.stats.ac_symbolic_analyses, 1,
+        "same electrical pattern: no new symbolic analysis"
+    );
+    let mut fx = fixture("l2rpn_case14_sandbox");
+    for bus in fx["buses"].as_array_mut().expect("buses") {
+        if bus["id"].as_u64() == Some(5) {
+            bus["id"] = Value::from(5 + 14);
+        }
+    }
+    compare("sandbox sub 5 on busbar 2", &sol, &fx);
+}

@@ -206,7 +206,12 @@ impl BusModel {
             return Err(ModelError::Islanded(report));
         }
 
-        let node_of_bus: Vec<usize> = (0..n_node).filter(|&n| in_main[n]).collect();
+        // Compact order: substation by substation, busbar 1 before busbar 2. Moving a whole
+        // substation to the other busbar then keeps the Ybus pattern (and its factorisation).
+        let node_of_bus: Vec<usize> = (0..n_sub)
+            .flat_map(|s| [s, s + n_sub])
+            .filter(|&n| in_main[n])
+            .collect();
         let mut bus_of_node = vec![None; n_node];
         for (b, &n) in node_of_bus.iter().enumerate() {
             bus_of_node[n] = Some(b);
