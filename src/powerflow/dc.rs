@@ -17,11 +17,14 @@ pub struct DcSolver {
     slack: usize,
     n_bus: usize,
     solver: Option<LinearSolver>,
-    /// Work: bus-level B columns (row, value) and the right-hand side.
+    /// What the kept factorisation was built from: energised branch ends and their b = 1/(x·τ).
+    /// When both are unchanged, `prepare` costs one comparison pass and no allocation.
+    built_from: Vec<Option<(usize, usize)>>,
+    built_b: Vec<f64>,
     rhs: Vec<f64>,
 }
 
-/// Per-bus DC quantities that do not depend on the injections.
+/// The DC susceptance of branch `i`.
 fn branch_b(net: &Network, i: usize) -> f64 {
     let br = &net.branches[i];
     1.0 / (br.x_pu * br.tap)
@@ -32,6 +35,18 @@ impl DcSolver {
     /// Returns whether a factorisation happened.
     pub fn prepare(&mut self, net: &Network, model: &BusModel) -> Result<bool, Singular> {
         let nb = model.n_bus();
+        let unchanged = self.solver.is_some()
+            && self.slack == model.slack
+            && self.n_bus == nb
+            && self.built_from == model.branch_buses
+            && self
+                .built_b
+                .iter()
+                .enumerate()
+                .all(|(i, &b)| b == branch_b(net, i));
+        if unchanged {
+            return Ok(false);
+        }
         let mut var = vec![usize::MAX; nb];
         for (k, &b) in model.pvpq.iter().enumerate() {
             var[b] = k;
@@ -74,6 +89,8 @@ impl DcSolver {
             && self.col_ptr == col_ptr
             && self.row_idx == row_idx
             && self.values == values;
+        self.built_from.clone_from(&model.branch_buses);
+        self.built_b = (0..net.branches.len()).map(|i| branch_b(net, i)).collect();
         if same {
             return Ok(false);
         }
@@ -96,7 +113,12 @@ impl DcSolver {
         self.rhs.clear();
         self.rhs.extend(model.pvpq.iter().map(|&b| p[b]));
         // Move the slack's known angle to the right-hand side: − B[pvpq, slack]·θ_ref.
-        for (i, bb) in model.branch_buses.iter().enumerate() {
+        let branches = if theta_ref == 0.0 {
+            &[][..]
+        } else {
+            &model.branch_buses[..]
+        };
+        for (i, bb) in branches.iter().enumerate() {
             let Some((f, t)) = *bb else { continue };
             let b = branch_b(net, i);
             if f == model.slack && t != model.slack {

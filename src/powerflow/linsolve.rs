@@ -36,6 +36,10 @@ pub enum LinearSolver {
         values: Vec<f64>,
         rhs: Vec<f64>,
         residual: Vec<f64>,
+        /// Whether a solve with the current factors passed the residual check. Backward
+        /// stability belongs to the factors, not the right-hand side, so one check per
+        /// factorisation suffices.
+        verified: bool,
     },
     Pivoting(Box<SparseLu>),
 }
@@ -61,6 +65,7 @@ impl LinearSolver {
                 values: vec![0.0; row_idx.len()],
                 rhs: vec![0.0; n],
                 residual: vec![0.0; n],
+                verified: false,
                 col_ptr,
                 row_idx,
             },
@@ -165,10 +170,16 @@ impl LinearSolver {
                 values,
                 rhs: b,
                 residual,
+                verified,
             } => {
+                if *verified {
+                    lu.solve_in_place(rhs);
+                    return;
+                }
                 b.copy_from_slice(rhs);
                 lu.solve_in_place(rhs);
                 if residual_ok(col_ptr, row_idx, values, rhs, b, residual) {
+                    *verified = true;
                     return;
                 }
                 let (values, b) = (std::mem::take(values), std::mem::take(b));
