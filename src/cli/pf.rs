@@ -230,22 +230,29 @@ fn scale_injections(net: &mut Network, factor: f64) {
 }
 
 /// Solver-time medians over `n` solves with a persistent engine (symbolic analysis reused):
-/// flat start; warm start from the previous solution with injections alternately ×1.01 and ×1;
-/// DC with the same alternation.
+/// cold start (flat unless `--init` says otherwise; reported as `start`); warm start from the
+/// previous solution with injections alternately ×1.01 and ×1; DC with the same alternation.
 fn time_solves(net: &Network, n: usize, opts: &AcOptions) -> anyhow::Result<Value> {
     let topo = net.initial_topology.clone();
     let mut pf = PowerFlow::new();
+    let start = if opts.init == Init::Dc {
+        Init::Flat
+    } else {
+        opts.init
+    };
     let flat_opts = AcOptions {
-        init: Init::Flat,
+        init: start,
         ..*opts
     };
     let first = pf.solve_ac(net, &topo, &flat_opts)?;
     let first_ms = first.solver_seconds * 1e3;
     let mut flat = Vec::with_capacity(n);
     let mut flat_iters = 0;
+    let mut flat_converged = true;
     for _ in 0..n {
         let s = pf.solve_ac(net, &topo, &flat_opts)?;
         flat_iters = s.iterations;
+        flat_converged &= s.converged;
         flat.push(s.solver_seconds * 1e3);
     }
     let up = {
@@ -271,7 +278,9 @@ fn time_solves(net: &Network, n: usize, opts: &AcOptions) -> anyhow::Result<Valu
         dc.push(pf.solve_dc(case, &topo)?.solver_seconds * 1e3);
     }
     Ok(json!({
+        "start": start,
         "flat_ms_median": median(&mut flat),
+        "flat_converged": flat_converged,
         "warm_ms_median": median(&mut warm),
         "dc_ms_median": median(&mut dc),
         "first_flat_ms": first_ms,

@@ -232,17 +232,27 @@ fn split_assignments(
         };
         let key = key.trim().to_string();
         let mut value = value.trim().to_string();
-        let opens = |v: &str| v.matches(['[', '{']).count();
-        let closes = |v: &str| v.matches([']', '}']).count();
-        while opens(&value) > closes(&value) {
+        let depth = |v: &str| -> i64 {
+            v.chars()
+                .map(|c| match c {
+                    '[' | '{' => 1,
+                    ']' | '}' => -1,
+                    _ => 0,
+                })
+                .sum()
+        };
+        let mut open = depth(&value);
+        while open > 0 {
             let Some((_, next)) = lines.next() else {
                 return Err(GridError::invalid(
                     path,
                     format!("line {}: mpc.{key}: bracket never closed", ln + 1),
                 ));
             };
+            let next = strip_comment(next);
+            open += depth(next);
             value.push('\n');
-            value.push_str(strip_comment(next));
+            value.push_str(next);
         }
         out.insert(key, (value, ln + 1));
     }

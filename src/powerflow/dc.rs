@@ -22,6 +22,8 @@ pub struct DcSolver {
     built_from: Vec<Option<(usize, usize)>>,
     built_b: Vec<f64>,
     rhs: Vec<f64>,
+    p: Vec<f64>,
+    theta: Vec<f64>,
 }
 
 /// The DC susceptance of branch `i`.
@@ -106,9 +108,10 @@ impl DcSolver {
     }
 
     /// Bus angles (radians) for these injections; `prepare` must have been called for `model`.
-    pub fn solve(&mut self, net: &Network, model: &BusModel, sbus: &[C]) -> Vec<f64> {
+    pub fn solve(&mut self, net: &Network, model: &BusModel, sbus: &[C]) -> &[f64] {
         let nb = model.n_bus();
-        let p = injections(net, model, sbus);
+        injections(net, model, sbus, &mut self.p);
+        let p = &self.p;
         let theta_ref = model.slack_angle;
         self.rhs.clear();
         self.rhs.extend(model.pvpq.iter().map(|&b| p[b]));
@@ -137,18 +140,20 @@ impl DcSolver {
         if let Some(solver) = self.solver.as_mut() {
             solver.solve_in_place(&mut self.rhs);
         }
-        let mut theta = vec![theta_ref; nb];
+        self.theta.clear();
+        self.theta.resize(nb, theta_ref);
         for (k, &b) in model.pvpq.iter().enumerate() {
-            theta[b] = self.rhs[k];
+            self.theta[b] = self.rhs[k];
         }
-        theta
+        &self.theta
     }
 }
 
 /// Net active injection per bus for the DC model: generation − load − shunt conductance − the
 /// phase-shifter equivalent injections, in pu.
-pub fn injections(net: &Network, model: &BusModel, sbus: &[C]) -> Vec<f64> {
-    let mut p: Vec<f64> = sbus.iter().map(|s| s.re).collect();
+pub fn injections(net: &Network, model: &BusModel, sbus: &[C], p: &mut Vec<f64>) {
+    p.clear();
+    p.extend(sbus.iter().map(|s| s.re));
     for (i, s) in net.shunts.iter().enumerate() {
         if let Some(b) = model.shunt_bus[i] {
             p[b] -= s.p_mw / net.base_mva;
@@ -163,5 +168,4 @@ pub fn injections(net: &Network, model: &BusModel, sbus: &[C]) -> Vec<f64> {
             p[t] += pf;
         }
     }
-    p
 }

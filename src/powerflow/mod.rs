@@ -149,8 +149,11 @@ impl PowerFlow {
                 work,
             );
         }
+        // A case that diverges with pivoting too is not the static pivots' fault: analyse afresh
+        // (static pivots again) on the next solve.
+        let keep_pattern = outcome.converged || pattern.solver_kind() != "pivoting-sparse";
         let solver_seconds = started.elapsed().as_secs_f64();
-        self.newton = Some(pattern);
+        self.newton = keep_pattern.then_some(pattern);
         self.stats.ac_solves += 1;
 
         if outcome.converged {
@@ -182,11 +185,12 @@ impl PowerFlow {
             .map_err(|_| PfError::SingularDc)?;
         let theta = self.dc.solve(net, &model, &self.sbus);
         let solver_seconds = started.elapsed().as_secs_f64();
+        let solution = results::dc_solution(net, &model, theta, solver_seconds);
         self.stats.dc_solves += 1;
         if refactored {
             self.stats.dc_factorisations += 1;
         }
-        Ok(results::dc_solution(net, &model, &theta, solver_seconds))
+        Ok(solution)
     }
 
     /// Newton start in polar form (|V| pu, θ rad) per bus of `model`.
@@ -243,7 +247,7 @@ impl PowerFlow {
         self.dc
             .prepare(net, model)
             .map_err(|_| PfError::SingularDc)?;
-        Ok(self.dc.solve(net, model, &self.sbus))
+        Ok(self.dc.solve(net, model, &self.sbus).to_vec())
     }
 }
 
