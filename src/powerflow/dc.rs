@@ -17,10 +17,10 @@ pub struct DcSolver {
     slack: usize,
     n_bus: usize,
     solver: Option<LinearSolver>,
-    /// What the kept factorisation was built from: energised branch ends and their b = 1/(x·τ).
+    /// What the kept factorisation was built from: energised branch ends and their (x, τ).
     /// When both are unchanged, `prepare` costs one comparison pass and no allocation.
     built_from: Vec<Option<(usize, usize)>>,
-    built_b: Vec<f64>,
+    built_x_tap: Vec<(f64, f64)>,
     rhs: Vec<f64>,
     p: Vec<f64>,
     theta: Vec<f64>,
@@ -41,11 +41,12 @@ impl DcSolver {
             && self.slack == model.slack
             && self.n_bus == nb
             && self.built_from == model.branch_buses
+            && self.built_x_tap.len() == net.branches.len()
             && self
-                .built_b
+                .built_x_tap
                 .iter()
-                .enumerate()
-                .all(|(i, &b)| b == branch_b(net, i));
+                .zip(&net.branches)
+                .all(|(&(x, tap), br)| x == br.x_pu && tap == br.tap);
         if unchanged {
             return Ok(false);
         }
@@ -92,7 +93,9 @@ impl DcSolver {
             && self.row_idx == row_idx
             && self.values == values;
         self.built_from.clone_from(&model.branch_buses);
-        self.built_b = (0..net.branches.len()).map(|i| branch_b(net, i)).collect();
+        self.built_x_tap.clear();
+        self.built_x_tap
+            .extend(net.branches.iter().map(|br| (br.x_pu, br.tap)));
         if same {
             return Ok(false);
         }
