@@ -1,3 +1,17 @@
-//! The L2RPN environment (grid2op's rules on top of the power flow). So far: scenario files.
+//! The L2RPN environment: grid2op's rules (`../shared/spec/grid2op-case14-semantics.md`) on top of
+//! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
+//! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch,
+//! `opponent` trips lines, `reward` scores steps, and `environment` runs the step loop.
 
+pub mod action;
 pub mod chronics;
+pub mod environment;
+pub mod layout;
+pub mod opponent;
+pub mod redispatch;
+pub mod reward;
+pub mod scenario;
+
+pub use action::{Action, ActionError};
+pub use environment::{Env, EnvError, Observation, Parameters, StepInfo, StepResult};
+pub use layout::TopoLayout;

@@ -1,0 +1,393 @@
+//! Agent actions with grid2op's meaning: `set_bus`, `change_bus` (per topo_vect position),
+//! `set_line_status`, `change_line_status` (per line) and `redispatch` (MW per generator). Parsing
+//! of grid2op's action dicts (JSON), the ambiguity rules (spec §4.4) and what an action "affects"
+//! for the legality rules (spec §4.3).
+
+use serde_json::Value;
+
+use super::layout::TopoLayout;
+use crate::grid::grid2op::GenCharacteristics;
+use crate::grid::{Network, SubElement};
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Action {
+    /// 0 = no change, 1/2 = busbar, −1 = disconnect; other values are kept and make the action
+    /// ambiguous when applied.
+    pub set_bus: Vec<i32>,
+    pub change_bus: Vec<bool>,
+    /// 0 = no change, +1 reconnect, −1 disconnect.
+    pub set_line_status: Vec<i32>,
+    pub change_line_status: Vec<bool>,
+    /// MW added to the generators' target dispatch.
+    pub redispatch: Vec<f64>,
+}
+
+/// A malformed action (bad ids, wrong sizes, unknown keys, non-finite numbers).
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("invalid action: {0}")]
+pub struct ActionError(pub String);
+
+fn err<T>(msg: impl Into<String>) -> Result<T, ActionError> {
+    Err(ActionError(msg.into()))
+}
+
+impl Action {
+    pub fn do_nothing(layout: &TopoLayout) -> Action {
+        Action {
+            set_bus: vec![0; layout.dim_topo],
+            change_bus: vec![false; layout.dim_topo],
+            set_line_status: vec![0; layout.n_line],
+            change_line_status: vec![false; layout.n_line],
+            redispatch: vec![0.0; layout.n_gen],
+        }
+    }
+
+    pub fn is_do_nothing(&self) -> bool {
+        self.set_bus.iter().all(|&v| v == 0)
+            && !self.change_bus.iter().any(|&v| v)
+            && self.set_line_status.iter().all(|&v| v == 0)
+            && !self.change_line_status.iter().any(|&v| v)
+            && self.redispatch.iter().all(|&v| v == 0.0)
+    }
+
+    /// Parse a grid2op action dict, e.g.
+    /// `{"set_bus": {"substations_id": [[1, [1,2,2,1,1,2]]]}, "redispatch": [[0, 5.0]]}`.
+    pub fn from_grid2op(value: &Value, layout: &TopoLayout, net: &Network) -> Result<Action, ActionError> {
+        let mut a = Action::do_nothing(layout);
+        let Some(map) = value.as_object() else {
+            return err(format!("expected a JSON object, got {value}"));
+        };
+        for (key, v) in map {
+            match key.as_str() {
+                "set_bus" => parse_bus_part(v, layout, net, key, &mut |pos, x| {
+                    a.set_bus[pos] = int_value(x, key)?;
+                    Ok(())
+                })?,
+                "change_bus" => parse_change_bus(v, layout, net, &mut a.change_bus)?,
+                "set_line_status" => {
+                    for (line, x) in pairs(v, layout.n_line, key, |s| line_id(s, net))? {
+                        a.set_line_status[line] = int_value(&x, key)?;
+                    }
+                }
+                "change_line_status" => {
+                    for line in ids_or_mask(v, layout.n_line, key, |s| line_id(s, net))? {
+                        a.change_line_status[line] = true;
+                    }
+                }
+                "redispatch" => {
+                    for (g, x) in pairs(v, layout.n_gen, key, |s| gen_id(s, net))? {
+                        let mw = x
+                            .as_f64()
+                            .ok_or_else(|| ActionError(format!("redispatch[{g}]: {x} is not a number")))?;
+                        if !mw.is_finite() {
+                            return err(format!("redispatch[{g}]: {mw} is not finite"));
+                        }
+                        a.redispatch[g] = mw;
+                    }
+                }
+                "curtail" | "set_storage" | "raise_alarm" | "raise_alert" | "injection" => {
+                    return err(format!("{key:?} actions are not supported"));
+                }
+                other => return err(format!("unknown action key {other:?}")),
+            }
+        }
+        Ok(a)
+    }
+
+    /// The ambiguity rules of grid2op (spec §4.4); Err names the first rule broken.
+    pub fn check_ambiguous(
+        &self,
+        layout: &TopoLayout,
+        gens: &[GenCharacteristics],
+    ) -> Result<(), String> {
+        for pos in 0..layout.dim_topo {
+            let s = self.set_bus[pos];
+            if s != 0 && self.change_bus[pos] {
+                return Err(format!("set_bus and change_bus on the same element (position {pos})"));
+            }
+            if !(-1..=2).contains(&s) {
+                return Err(format!("set_bus value {s} at position {pos} is not -1, 0, 1 or 2"));
+            }
+        }
+        for l in 0..layout.n_line {
+            let (or, ex) = (self.set_bus[layout.line_or_pos[l]], self.set_bus[layout.line_ex_pos[l]]);
+            let status = self.set_line_status[l];
+            if status != 0 && self.change_line_status[l] {
+                return Err(format!("set_line_status and change_line_status on line {l}"));
+            }
+            if !(-1..=1).contains(&status) {
+                return Err(format!("set_line_status value {status} on line {l}"));
+            }
+            if (or == -1 && ex > 0) || (ex == -1 && or > 0) {
+                return Err(format!("line {l}: one end disconnected while the other is set to a bus"));
+            }
+            if (status == -1 && (or > 0 || ex > 0)) || (status == 1 && (or == -1 || ex == -1)) {
+                return Err(format!("line {l}: set_line_status contradicts set_bus on its ends"));
+            }
+            if status != 0
+                && (self.change_bus[layout.line_or_pos[l]] || self.change_bus[layout.line_ex_pos[l]])
+            {
+                return Err(format!("line {l}: change_bus on the ends of a line whose status is set"));
+            }
+        }
+        for (g, &d) in self.redispatch.iter().enumerate() {
+            if d == 0.0 {
+                continue;
+            }
+            let Some(c) = gens.get(g) else {
+                return Err(format!("redispatch on generator {g} without characteristics"));
+            };
+            if !c.redispatchable() {
+                return Err(format!("redispatch on non-dispatchable generator {g} ({})", c.name));
+            }
+            if d > c.max_ramp_up || -d > c.max_ramp_down {
+                return Err(format!(
+                    "redispatch of {d} MW on generator {g} exceeds its ramp ({} up / {} down)",
+                    c.max_ramp_up, c.max_ramp_down
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Lines and substations this action affects given which lines are connected now (spec §4.3).
+    pub fn affected(&self, layout: &TopoLayout, line_connected: &[bool]) -> (Vec<usize>, Vec<usize>) {
+        let mut lines = Vec::new();
+        let mut counted_as_line = vec![false; layout.dim_topo];
+        for l in 0..layout.n_line {
+            let ends = [layout.line_or_pos[l], layout.line_ex_pos[l]];
+            let by_bus = ends.iter().any(|&p| {
+                let s = self.set_bus[p];
+                (s > 0 && !line_connected[l]) || (s == -1 && line_connected[l])
+            });
+            if self.set_line_status[l] != 0 || self.change_line_status[l] || by_bus {
+                lines.push(l);
+                if by_bus {
+                    for p in ends {
+                        counted_as_line[p] = true;
+                    }
+                }
+            }
+        }
+        let mut subs = Vec::new();
+        for s in 0..layout.n_sub {
+            let touched = layout
+                .sub_positions(s)
+                .any(|p| !counted_as_line[p] && (self.set_bus[p] != 0 || self.change_bus[p]));
+            if touched {
+                subs.push(s);
+            }
+        }
+        (lines, subs)
+    }
+}
+
+fn int_value(x: &Value, key: &str) -> Result<i32, ActionError> {
+    match x {
+        Value::Bool(b) => Ok(i32::from(*b)),
+        _ => x
+            .as_f64()
+            .filter(|v| v.fract() == 0.0 && v.abs() < 1e6)
+            .map(|v| v as i32)
+            .ok_or_else(|| ActionError(format!("{key}: {x} is not an integer"))),
+    }
+}
+
+fn index(x: &Value, n: usize, what: &str, by_name: &dyn Fn(&str) -> Option<usize>) -> Result<usize, ActionError> {
+    let i = match x {
+        Value::String(s) => by_name(s).ok_or_else(|| ActionError(format!("{what}: no element named {s:?}")))?,
+        _ => {
+            let v = x
+                .as_f64()
+                .filter(|v| v.fract() == 0.0 && *v >= 0.0)
+                .ok_or_else(|| ActionError(format!("{what}: {x} is not an element id")))?;
+            v as usize
+        }
+    };
+    if i >= n {
+        return err(format!("{what}: id {i} out of range (0..{n})"));
+    }
+    Ok(i)
+}
+
+/// `[[id, value], ...]`, `{id: value}` or a full vector of length n.
+fn pairs(
+    v: &Value,
+    n: usize,
+    what: &str,
+    by_name: impl Fn(&str) -> Option<usize>,
+) -> Result<Vec<(usize, Value)>, ActionError> {
+    match v {
+        Value::Object(m) => m
+            .iter()
+            .map(|(k, x)| {
+                let id = match k.parse::<usize>() {
+                    Ok(i) => Value::from(i),
+                    Err(_) => Value::from(k.as_str()),
+                };
+                Ok((index(&id, n, what, &by_name)?, x.clone()))
+            })
+            .collect(),
+        Value::Array(items) => {
+            let all_pairs = items.iter().all(|x| x.as_array().is_some_and(|p| p.len() == 2));
+            if all_pairs && !items.is_empty() {
+                items
+                    .iter()
+                    .map(|p| {
+                        let p = p.as_array().map(Vec::as_slice).unwrap_or(&[]);
+                        Ok((index(&p[0], n, what, &by_name)?, p[1].clone()))
+                    })
+                    .collect()
+            } else if items.len() == n {
+                Ok(items.iter().cloned().enumerate().collect())
+            } else if items.is_empty() {
+                Ok(vec![])
+            } else {
+                err(format!("{what}: expected [[id, value], ...] or a vector of length {n}"))
+            }
+        }
+        _ => err(format!("{what}: expected a list or an object, got {v}")),
+    }
+}
+
+/// `[id, ...]` or a full boolean mask of length n.
+fn ids_or_mask(
+    v: &Value,
+    n: usize,
+    what: &str,
+    by_name: impl Fn(&str) -> Option<usize>,
+) -> Result<Vec<usize>, ActionError> {
+    let Some(items) = v.as_array() else {
+        return err(format!("{what}: expected a list, got {v}"));
+    };
+    if items.len() == n && items.iter().all(Value::is_boolean) {
+        return Ok(items
+            .iter()
+            .enumerate()
+            .filter(|(_, x)| x.as_bool() == Some(true))
+            .map(|(i, _)| i)
+            .collect());
+    }
+    items.iter().map(|x| index(x, n, what, &by_name)).collect()
+}
+
+fn line_id(name: &str, net: &Network) -> Option<usize> {
+    net.branches.iter().position(|b| b.name == name)
+}
+fn gen_id(name: &str, net: &Network) -> Option<usize> {
+    net.gens.iter().position(|g| g.name == name)
+}
+fn load_id(name: &str, net: &Network) -> Option<usize> {
+    net.loads.iter().position(|l| l.name == name)
+}
+fn sub_id(name: &str, net: &Network) -> Option<usize> {
+    net.substations.iter().position(|s| s.name == name)
+}
+
+/// The `set_bus` sub-dict (or a full vector / position pairs): calls `apply(pos, value)`.
+fn parse_bus_part(
+    v: &Value,
+    layout: &TopoLayout,
+    net: &Network,
+    key: &str,
+    apply: &mut dyn FnMut(usize, &Value) -> Result<(), ActionError>,
+) -> Result<(), ActionError> {
+    let Some(m) = v.as_object() else {
+        for (pos, x) in pairs(v, layout.dim_topo, key, |_| None)? {
+            apply(pos, &x)?;
+        }
+        return Ok(());
+    };
+    for (kind, part) in m {
+        match kind.as_str() {
+            "substations_id" => {
+                for (s, local) in pairs(part, layout.n_sub, "substations_id", |n| sub_id(n, net))? {
+                    let Some(values) = local.as_array() else {
+                        return err(format!("{key}.substations_id[{s}]: expected a list of buses"));
+                    };
+                    if values.len() != layout.sub_info[s] {
+                        return err(format!(
+                            "{key}.substations_id[{s}]: {} values for {} elements",
+                            values.len(),
+                            layout.sub_info[s]
+                        ));
+                    }
+                    for (pos, x) in layout.sub_positions(s).zip(values) {
+                        apply(pos, x)?;
+                    }
+                }
+            }
+            "lines_or_id" | "lines_ex_id" | "loads_id" | "generators_id" => {
+                let (n, positions, resolve): (usize, &[usize], &dyn Fn(&str) -> Option<usize>) = match kind.as_str() {
+                    "lines_or_id" => (layout.n_line, &layout.line_or_pos, &|s| line_id(s, net)),
+                    "lines_ex_id" => (layout.n_line, &layout.line_ex_pos, &|s| line_id(s, net)),
+                    "loads_id" => (layout.n_load, &layout.load_pos, &|s| load_id(s, net)),
+                    _ => (layout.n_gen, &layout.gen_pos, &|s| gen_id(s, net)),
+                };
+                for (i, x) in pairs(part, n, kind, resolve)? {
+                    apply(positions[i], &x)?;
+                }
+            }
+            other => return err(format!("{key}: unknown part {other:?}")),
+        }
+    }
+    Ok(())
+}
+
+fn parse_change_bus(v: &Value, layout: &TopoLayout, net: &Network, out: &mut [bool]) -> Result<(), ActionError> {
+    let Some(m) = v.as_object() else {
+        for pos in ids_or_mask(v, layout.dim_topo, "change_bus", |_| None)? {
+            out[pos] = true;
+        }
+        return Ok(());
+    };
+    for (kind, part) in m {
+        match kind.as_str() {
+            "substations_id" => {
+                for (s, local) in pairs(part, layout.n_sub, "substations_id", |n| sub_id(n, net))? {
+                    let Some(values) = local.as_array() else {
+                        return err(format!("change_bus.substations_id[{s}]: expected a list of booleans"));
+                    };
+                    if values.len() != layout.sub_info[s] {
+                        return err(format!(
+                            "change_bus.substations_id[{s}]: {} values for {} elements",
+                            values.len(),
+                            layout.sub_info[s]
+                        ));
+                    }
+                    for (pos, x) in layout.sub_positions(s).zip(values) {
+                        out[pos] = x.as_bool().unwrap_or(false) || x.as_f64().is_some_and(|f| f != 0.0);
+                    }
+                }
+            }
+            "lines_or_id" | "lines_ex_id" | "loads_id" | "generators_id" => {
+                let (n, positions): (usize, &[usize]) = match kind.as_str() {
+                    "lines_or_id" => (layout.n_line, &layout.line_or_pos),
+                    "lines_ex_id" => (layout.n_line, &layout.line_ex_pos),
+                    "loads_id" => (layout.n_load, &layout.load_pos),
+                    _ => (layout.n_gen, &layout.gen_pos),
+                };
+                let resolve = |s: &str| match kind.as_str() {
+                    "lines_or_id" | "lines_ex_id" => line_id(s, net),
+                    "loads_id" => load_id(s, net),
+                    _ => gen_id(s, net),
+                };
+                for i in ids_or_mask(part, n, kind, resolve)? {
+                    out[positions[i]] = true;
+                }
+            }
+            other => return err(format!("change_bus: unknown part {other:?}")),
+        }
+    }
+    Ok(())
+}
+
+/// The substation element at a topo position, for messages.
+pub fn describe(layout: &TopoLayout, pos: usize) -> String {
+    match layout.element_at[pos] {
+        SubElement::BranchOr(l) => format!("origin of line {l}"),
+        SubElement::BranchEx(l) => format!("extremity of line {l}"),
+        SubElement::Gen(g) => format!("generator {g}"),
+        SubElement::Load(l) => format!("load {l}"),
+    }
+}

@@ -1,0 +1,636 @@
+//! The L2RPN environment: grid2op's step loop on top of the power flow (spec §3): ambiguity and
+//! legality, redispatch, maintenance and hazards, adversary attacks, the AC power flow with soft
+//! and hard overflow protections and cascades, cooldowns and counters, game-over conditions,
+//! rewards and the observation.
+
+use super::action::Action;
+use super::layout::TopoLayout;
+use super::opponent::{Attack, Opponent};
+use super::redispatch::{DispatchOutcome, DispatchState};
+use super::reward::{self, RedispReward, StepFacts};
+use super::scenario::Scenario;
+use crate::grid::grid2op::{Dataset, GenCharacteristics};
+use crate::grid::{Busbar, GridError, Network, SubElement, Topology};
+use crate::powerflow::{AcOptions, Init, ModelError, PfError, PowerFlow, Solution};
+
+/// grid2op's default `Parameters` (spec §2).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Parameters {
+    pub nb_timestep_overflow_allowed: i32,
+    pub soft_overflow_threshold: f64,
+    pub hard_overflow_threshold: f64,
+    pub nb_timestep_reconnection: i32,
+    pub nb_timestep_cooldown_line: i32,
+    pub nb_timestep_cooldown_sub: i32,
+    pub max_line_status_changed: usize,
+    pub max_sub_changed: usize,
+    pub no_overflow_disconnection: bool,
+}
+
+impl Default for Parameters {
+    fn default() -> Self {
+        Parameters {
+            nb_timestep_overflow_allowed: 2,
+            soft_overflow_threshold: 1.0,
+            hard_overflow_threshold: 2.0,
+            nb_timestep_reconnection: 10,
+            nb_timestep_cooldown_line: 0,
+            nb_timestep_cooldown_sub: 0,
+            max_line_status_changed: 1,
+            max_sub_changed: 1,
+            no_overflow_disconnection: false,
+        }
+    }
+}
+
+/// What the agent sees after a step (grid2op's CompleteObservation, the parts used here).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Observation {
+    pub step: usize,
+    pub rho: Vec<f64>,
+    pub a_or: Vec<f64>,
+    pub p_or: Vec<f64>,
+    pub q_or: Vec<f64>,
+    pub v_or: Vec<f64>,
+    pub p_ex: Vec<f64>,
+    pub a_ex: Vec<f64>,
+    pub line_status: Vec<bool>,
+    pub topo_vect: Vec<i32>,
+    pub gen_p: Vec<f64>,
+    pub gen_q: Vec<f64>,
+    pub gen_v: Vec<f64>,
+    pub load_p: Vec<f64>,
+    pub load_q: Vec<f64>,
+    pub actual_dispatch: Vec<f64>,
+    pub target_dispatch: Vec<f64>,
+    pub timestep_overflow: Vec<i32>,
+    pub time_before_cooldown_line: Vec<i32>,
+    pub time_before_cooldown_sub: Vec<i32>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StepInfo {
+    pub is_illegal: bool,
+    pub is_ambiguous: bool,
+    pub failed_redispatching: bool,
+    pub exception: Vec<String>,
+    /// Per line: −1 if not tripped this step, else the cascade iteration at which it tripped.
+    pub disc_lines: Vec<i32>,
+    pub opponent_attack_line: Option<usize>,
+    pub opponent_attack_duration: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct StepResult {
+    /// None on a game over (grid2op's obs is then invalid).
+    pub obs: Option<Observation>,
+    /// RedispReward (the env reward of the L2RPN case14 datasets).
+    pub reward: f64,
+    pub reward_l2rpn: f64,
+    /// Per-step evaluation score in [0, 1] (L2RPNReward / n_line, 0 on game over).
+    pub score: f64,
+    pub done: bool,
+    pub info: StepInfo,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error(transparent)]
+    Data(#[from] GridError),
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// One environment instance: a dataset, the current scenario and all dynamic state.
+pub struct Env {
+    pub base: Network,
+    pub gens: Vec<GenCharacteristics>,
+    pub layout: TopoLayout,
+    pub params: Parameters,
+    pub thermal_limits: Vec<f64>,
+    pub chronics: Vec<std::path::PathBuf>,
+    pub opponent: Option<Opponent>,
+    net: Network,
+    topo: Topology,
+    last_or: Vec<Busbar>,
+    last_ex: Vec<Busbar>,
+    pf: PowerFlow,
+    pf_opts: AcOptions,
+    scenario: Option<Scenario>,
+    start_row: usize,
+    t: usize,
+    max_step: usize,
+    dispatch: DispatchState,
+    cooldown_line: Vec<i32>,
+    cooldown_sub: Vec<i32>,
+    timestep_overflow: Vec<i32>,
+    protection: Vec<i32>,
+    reward: RedispReward,
+    obs: Observation,
+    done: bool,
+}
+
+impl Env {
+    pub fn new(dataset: Dataset) -> Result<Env, EnvError> {
+        let layout = TopoLayout::new(&dataset.network);
+        let n_line = layout.n_line;
+        let thermal_limits: Vec<f64> = dataset
+            .network
+            .branches
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                b.thermal_limit_a
+                    .ok_or_else(|| EnvError::Usage(format!("powerline {i} ({}) has no thermal limit", b.name)))
+            })
+            .collect::<Result<_, _>>()?;
+        if dataset.gen_characteristics.len() != dataset.network.gens.len() {
+            return Err(EnvError::Usage(format!(
+                "{}: prods_charac.csv is required by the environment",
+                dataset.dir.display()
+            )));
+        }
+        let reward = RedispReward::new(&dataset.gen_characteristics, 5.0);
+        let n_gen = dataset.network.gens.len();
+        Ok(Env {
+            net: dataset.network.clone(),
+            topo: dataset.network.initial_topology.clone(),
+            last_or: vec![Busbar::One; n_line],
+            last_ex: vec![Busbar::One; n_line],
+            base: dataset.network,
+            gens: dataset.gen_characteristics,
+            chronics: dataset.chronics,
+            opponent: None,
+            thermal_limits,
+            params: Parameters::default(),
+            pf: PowerFlow::new(),
+            pf_opts: AcOptions {
+                tol: 1e-8,
+                max_iter: 10,
+                init: Init::Dc,
+                ..Default::default()
+            },
+            scenario: None,
+            start_row: 0,
+            t: 0,
+            max_step: 0,
+            dispatch: DispatchState::new(n_gen),
+            cooldown_line: vec![0; n_line],
+            cooldown_sub: vec![0; layout.n_sub],
+            timestep_overflow: vec![0; n_line],
+            protection: vec![0; n_line],
+            reward,
+            obs: Observation::default(),
+            done: true,
+            layout,
+        })
+    }
+
+    pub fn max_step(&self) -> usize {
+        self.max_step
+    }
+    pub fn current_step(&self) -> usize {
+        self.t
+    }
+    pub fn observation(&self) -> &Observation {
+        &self.obs
+    }
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+    pub fn reward_range(&self) -> (f64, f64) {
+        (self.reward.reward_min, self.reward.reward_max)
+    }
+
+    /// Start an episode on scenario folder `chronic` (index into `chronics`) at row `start`,
+    /// lasting at most `max_steps` steps (default: to the end of the chronic).
+    pub fn reset(&mut self, chronic: usize, start: usize, max_steps: Option<usize>, seed: u64) -> Result<&Observation, EnvError> {
+        let dir = self
+            .chronics
+            .get(chronic)
+            .ok_or_else(|| EnvError::Usage(format!("chronic index {chronic} out of range ({} folders)", self.chronics.len())))?
+            .clone();
+        let reuse = self.scenario.as_ref().is_some_and(|s| s.dir == dir);
+        if !reuse {
+            self.scenario = Some(Scenario::load(&dir, &self.base)?);
+        }
+        let rows = self.scenario.as_ref().map_or(0, Scenario::rows);
+        if start + 1 >= rows {
+            return Err(EnvError::Usage(format!("start row {start} leaves no step ({rows} rows)")));
+        }
+        let available = rows - 1 - start;
+        self.max_step = max_steps.map_or(available, |m| m.min(available));
+        self.start_row = start;
+        self.t = 0;
+        self.net = self.base.clone();
+        self.topo = self.base.initial_topology.clone();
+        self.last_or = vec![Busbar::One; self.layout.n_line];
+        self.last_ex = vec![Busbar::One; self.layout.n_line];
+        self.dispatch = DispatchState::new(self.layout.n_gen);
+        self.cooldown_line.iter_mut().for_each(|c| *c = 0);
+        self.cooldown_sub.iter_mut().for_each(|c| *c = 0);
+        self.timestep_overflow.iter_mut().for_each(|c| *c = 0);
+        self.protection.iter_mut().for_each(|c| *c = 0);
+        if let Some(o) = self.opponent.as_mut() {
+            o.reset(seed);
+        }
+        // grid2op's reset: one internal do-nothing step on the first row, without legality, soft
+        // overflows ignored; hard overflows still disconnect (cooldown 0).
+        let row = start;
+        self.set_injections(row);
+        self.dispatch.prev_new_p = self.net.gens.iter().map(|g| g.p_mw).collect();
+        let mut disc = vec![-1; self.layout.n_line];
+        match self.run_power_flow(true, &mut disc) {
+            Ok((solution, _)) => {
+                self.done = false;
+                self.record_observation(&solution, true);
+            }
+            Err(e) => {
+                self.done = true;
+                return Err(EnvError::Usage(format!("the first row of the scenario is already a game over: {e}")));
+            }
+        }
+        self.cooldown_line.iter_mut().for_each(|c| *c = 0);
+        self.timestep_overflow.iter_mut().for_each(|c| *c = 0);
+        self.protection.iter_mut().for_each(|c| *c = 0);
+        self.obs.time_before_cooldown_line = self.cooldown_line.clone();
+        self.obs.timestep_overflow = self.timestep_overflow.clone();
+        self.remember_buses();
+        Ok(&self.obs)
+    }
+
+    /// Set loads, generator setpoints (chronic P + actual dispatch) and voltages from row `row`.
+    fn set_injections(&mut self, row: usize) {
+        let Some(sc) = self.scenario.as_ref() else { return };
+        for (i, l) in self.net.loads.iter_mut().enumerate() {
+            l.p_mw = sc.load_p[row][i];
+            l.q_mvar = sc.load_q[row][i];
+        }
+        for (i, g) in self.net.gens.iter_mut().enumerate() {
+            g.p_mw = sc.prod_p[row][i] + self.dispatch.actual[i];
+            if let Some(v) = &sc.prod_v {
+                g.v_pu = v[row][i] / self.base.substations[g.sub].vn_kv;
+            }
+        }
+    }
+
+    fn line_connected(&self, l: usize) -> bool {
+        self.topo.branch_or[l] != Busbar::Disconnected && self.topo.branch_ex[l] != Busbar::Disconnected
+    }
+
+    fn remember_buses(&mut self) {
+        for l in 0..self.layout.n_line {
+            if self.line_connected(l) {
+                self.last_or[l] = self.topo.branch_or[l];
+                self.last_ex[l] = self.topo.branch_ex[l];
+            }
+        }
+    }
+
+    fn disconnect_line(&mut self, l: usize) {
+        if self.line_connected(l) {
+            self.last_or[l] = self.topo.branch_or[l];
+            self.last_ex[l] = self.topo.branch_ex[l];
+        }
+        self.topo.branch_or[l] = Busbar::Disconnected;
+        self.topo.branch_ex[l] = Busbar::Disconnected;
+    }
+
+    /// Apply the topology part of an (unambiguous, legal) action (spec §4.2).
+    fn apply_topology(&mut self, a: &Action) {
+        let lay = self.layout.clone();
+        let bar = |v: i32| match v {
+            1 => Busbar::One,
+            2 => Busbar::Two,
+            _ => Busbar::Disconnected,
+        };
+        let flip = |b: Busbar| match b {
+            Busbar::One => Busbar::Two,
+            Busbar::Two => Busbar::One,
+            Busbar::Disconnected => Busbar::Disconnected,
+        };
+        for l in 0..lay.n_line {
+            let connected = self.line_connected(l);
+            let mut status = a.set_line_status[l];
+            if a.change_line_status[l] {
+                status = if connected { -1 } else { 1 };
+            }
+            let (or_v, ex_v) = (a.set_bus[lay.line_or_pos[l]], a.set_bus[lay.line_ex_pos[l]]);
+            if status == -1 || or_v == -1 || ex_v == -1 {
+                self.disconnect_line(l);
+                continue;
+            }
+            if !connected && (status == 1 || or_v > 0 || ex_v > 0) {
+                self.topo.branch_or[l] = if or_v > 0 { bar(or_v) } else { self.last_or[l] };
+                self.topo.branch_ex[l] = if ex_v > 0 { bar(ex_v) } else { self.last_ex[l] };
+                continue;
+            }
+            if connected {
+                if or_v > 0 {
+                    self.topo.branch_or[l] = bar(or_v);
+                }
+                if ex_v > 0 {
+                    self.topo.branch_ex[l] = bar(ex_v);
+                }
+                if a.change_bus[lay.line_or_pos[l]] {
+                    self.topo.branch_or[l] = flip(self.topo.branch_or[l]);
+                }
+                if a.change_bus[lay.line_ex_pos[l]] {
+                    self.topo.branch_ex[l] = flip(self.topo.branch_ex[l]);
+                }
+            }
+        }
+        for (pos, el) in lay.element_at.iter().enumerate() {
+            let slot = match *el {
+                SubElement::Gen(g) => &mut self.topo.gens[g],
+                SubElement::Load(l) => &mut self.topo.load[l],
+                _ => continue,
+            };
+            let v = a.set_bus[pos];
+            if v != 0 {
+                *slot = bar(v);
+            } else if a.change_bus[pos] && *slot != Busbar::Disconnected {
+                *slot = flip(*slot);
+            }
+        }
+    }
+
+    /// AC power flow with protections and cascades (spec §3.4). Returns the final solution and
+    /// whether soft-overflow counters were incremented per line.
+    fn run_power_flow(&mut self, reset: bool, disc: &mut [i32]) -> Result<(Solution, Vec<bool>), String> {
+        let n = self.layout.n_line;
+        let mut prot = self.protection.clone();
+        let mut incremented = vec![false; n];
+        let mut iteration = 0;
+        loop {
+            let solution = match self.pf.solve_ac(&self.net, &self.topo, &self.pf_opts) {
+                Ok(s) if s.converged => s,
+                Ok(_) => return Err("Divergence of the AC power flow".into()),
+                Err(PfError::Model(ModelError::Islanded(r))) => {
+                    return Err(format!("non connected grid: buses {:?} are cut off from the slack", r.buses));
+                }
+                Err(e) => return Err(format!("power flow failed: {e}")),
+            };
+            if self.params.no_overflow_disconnection {
+                return Ok((solution, incremented));
+            }
+            let mut trip = vec![false; n];
+            for l in 0..n {
+                if !self.line_connected(l) {
+                    continue;
+                }
+                let a = solution.branches[l].a_or_a;
+                let tl = self.thermal_limits[l];
+                if a > self.params.hard_overflow_threshold * tl {
+                    trip[l] = true;
+                }
+                if !reset && a > self.params.soft_overflow_threshold * tl && !incremented[l] {
+                    prot[l] += 1;
+                    incremented[l] = true;
+                }
+                if !reset && prot[l] > self.params.nb_timestep_overflow_allowed {
+                    trip[l] = true;
+                }
+            }
+            if !trip.iter().any(|&t| t) {
+                return Ok((solution, incremented));
+            }
+            for l in 0..n {
+                if trip[l] {
+                    self.disconnect_line(l);
+                    disc[l] = iteration;
+                }
+            }
+            iteration += 1;
+        }
+    }
+
+    fn record_observation(&mut self, s: &Solution, reset: bool) {
+        let n = self.layout.n_line;
+        let o = &mut self.obs;
+        o.step = self.t;
+        o.rho = (0..n).map(|l| s.branches[l].a_or_a / self.thermal_limits[l]).collect();
+        o.a_or = s.branches.iter().map(|b| b.a_or_a).collect();
+        o.p_or = s.branches.iter().map(|b| b.p_or_mw).collect();
+        o.q_or = s.branches.iter().map(|b| b.q_or_mvar).collect();
+        o.v_or = s.branches.iter().map(|b| b.v_or_kv).collect();
+        o.p_ex = s.branches.iter().map(|b| b.p_ex_mw).collect();
+        o.a_ex = s.branches.iter().map(|b| b.a_ex_a).collect();
+        o.line_status = (0..n).map(|l| self.topo.branch_or[l] != Busbar::Disconnected && self.topo.branch_ex[l] != Busbar::Disconnected).collect();
+        o.topo_vect = self
+            .layout
+            .element_at
+            .iter()
+            .map(|el| match *el {
+                SubElement::BranchOr(l) => self.topo.branch_or[l].to_topo(),
+                SubElement::BranchEx(l) => self.topo.branch_ex[l].to_topo(),
+                SubElement::Gen(g) => self.topo.gens[g].to_topo(),
+                SubElement::Load(l) => self.topo.load[l].to_topo(),
+            })
+            .collect();
+        o.gen_p = s.gens.iter().map(|g| g.p_mw).collect();
+        o.gen_q = s.gens.iter().map(|g| g.q_mvar).collect();
+        o.gen_v = s.gens.iter().map(|g| g.v_kv).collect();
+        o.load_p = self.net.loads.iter().map(|l| l.p_mw).collect();
+        o.load_q = self.net.loads.iter().map(|l| l.q_mvar).collect();
+        o.actual_dispatch = self.dispatch.actual.clone();
+        o.target_dispatch = self.dispatch.target.clone();
+        if !reset {
+            o.timestep_overflow = self.timestep_overflow.clone();
+            o.time_before_cooldown_line = self.cooldown_line.clone();
+        }
+        o.time_before_cooldown_sub = self.cooldown_sub.clone();
+    }
+
+    /// Remaining steps of a maintenance/hazard that is on at `row` for line `l`.
+    fn outage_remaining(flags: &[Vec<bool>], row: usize, l: usize) -> usize {
+        flags[row..].iter().take_while(|r| r[l]).count()
+    }
+
+    /// Advance one step with the agent's action (grid2op's `env.step`, spec §3.2).
+    pub fn step(&mut self, action: &Action) -> Result<StepResult, EnvError> {
+        self.step_with(action, None)
+    }
+
+    /// `step` with a chooser for the adversary's target (the learned adversary), given the
+    /// attackable connected lines.
+    pub fn step_with(
+        &mut self,
+        action: &Action,
+        chooser: Option<&mut dyn FnMut(&[usize]) -> Option<usize>>,
+    ) -> Result<StepResult, EnvError> {
+        if self.done {
+            return Err(EnvError::Usage("the episode is over: call reset".into()));
+        }
+        if action.set_bus.len() != self.layout.dim_topo
+            || action.change_bus.len() != self.layout.dim_topo
+            || action.set_line_status.len() != self.layout.n_line
+            || action.change_line_status.len() != self.layout.n_line
+            || action.redispatch.len() != self.layout.n_gen
+        {
+            return Err(EnvError::Usage("action vectors do not match the grid's sizes".into()));
+        }
+        let n = self.layout.n_line;
+        let mut info = StepInfo {
+            disc_lines: vec![-1; n],
+            ..Default::default()
+        };
+        let nothing = Action::do_nothing(&self.layout);
+        let mut act = action;
+        if let Err(e) = action.check_ambiguous(&self.layout, &self.gens) {
+            info.is_ambiguous = true;
+            info.exception.push(format!("AmbiguousAction: {e}"));
+            act = &nothing;
+        }
+        let connected_before: Vec<bool> = (0..n).map(|l| self.line_connected(l)).collect();
+        let (lines, subs) = act.affected(&self.layout, &connected_before);
+        if !info.is_ambiguous {
+            let why = if lines.len() > self.params.max_line_status_changed {
+                Some(format!("{} lines affected (max {})", lines.len(), self.params.max_line_status_changed))
+            } else if subs.len() > self.params.max_sub_changed {
+                Some(format!("{} substations affected (max {})", subs.len(), self.params.max_sub_changed))
+            } else if let Some(&l) = lines.iter().find(|&&l| self.cooldown_line[l] > 0) {
+                Some(format!("line {l} is in cooldown for {} steps", self.cooldown_line[l]))
+            } else {
+                subs.iter()
+                    .find(|&&s| self.cooldown_sub[s] > 0)
+                    .map(|&s| format!("substation {s} is in cooldown for {} steps", self.cooldown_sub[s]))
+            };
+            if let Some(why) = why {
+                info.is_illegal = true;
+                info.exception.push(format!("IllegalAction: {why}"));
+                act = &nothing;
+            }
+        }
+        let (lines, subs) = if std::ptr::eq(act, &nothing) { (vec![], vec![]) } else { (lines, subs) };
+
+        self.t += 1;
+        let row = self.start_row + self.t;
+        let new_p: Vec<f64> = self.scenario.as_ref().map(|s| s.prod_p[row].clone()).unwrap_or_default();
+
+        // Redispatch.
+        let mut game_over: Option<String> = None;
+        if act.redispatch.iter().any(|&d| d != 0.0) {
+            if let DispatchOutcome::InvalidTarget(msg) = self.dispatch.apply_action(&act.redispatch, &self.gens) {
+                info.failed_redispatching = true;
+                info.exception.push(format!("InvalidRedispatching: {msg}"));
+                act = &nothing;
+            }
+        }
+        let (lines, subs) = if std::ptr::eq(act, &nothing) { (vec![], vec![]) } else { (lines, subs) };
+        if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(&new_p, &self.gens) {
+            game_over = Some(format!("ImpossibleRedispatching: {msg}"));
+        }
+        self.set_injections(row);
+
+        // Agent topology, then the environment's outages, then the adversary (which wins).
+        self.apply_topology(act);
+        let mut outage_cooldown = vec![0i32; n];
+        if let Some(sc) = self.scenario.as_ref() {
+            for flags in [&sc.maintenance, &sc.hazards].into_iter().flatten() {
+                for l in 0..n {
+                    if flags[row][l] {
+                        let remaining = Self::outage_remaining(flags, row, l) as i32;
+                        outage_cooldown[l] = outage_cooldown[l].max(remaining);
+                    }
+                }
+            }
+        }
+        for l in 0..n {
+            if outage_cooldown[l] > 0 {
+                self.disconnect_line(l);
+            }
+        }
+        let mut attack: Option<Attack> = None;
+        if let Some(o) = self.opponent.as_mut() {
+            attack = o.step(self.t, &connected_before, chooser);
+        }
+        if let Some(a) = attack {
+            self.cooldown_line[a.line] = self.cooldown_line[a.line].max(a.remaining as i32);
+            self.disconnect_line(a.line);
+            info.opponent_attack_line = Some(a.line);
+            info.opponent_attack_duration = a.remaining;
+        }
+        if game_over.is_none() {
+            if self.topo.gens.contains(&Busbar::Disconnected) || self.topo.load.contains(&Busbar::Disconnected) {
+                game_over = Some("At least one load or generator is disconnected".into());
+            }
+        }
+
+        let mut solution = None;
+        if game_over.is_none() {
+            let mut disc = vec![-1; n];
+            match self.run_power_flow(false, &mut disc) {
+                Ok((s, _)) => solution = Some(s),
+                Err(e) => game_over = Some(e),
+            }
+            info.disc_lines = disc;
+        }
+        let done_by_time = self.t >= self.max_step;
+        let Some(solution) = solution else {
+            self.done = true;
+            info.exception.push(game_over.unwrap_or_default());
+            return Ok(StepResult {
+                obs: None,
+                reward: self.reward.reward_min,
+                reward_l2rpn: 0.0,
+                score: 0.0,
+                done: true,
+                info,
+            });
+        };
+
+        // Bookkeeping after a converged step (spec §3.5).
+        for l in 0..n {
+            if self.cooldown_line[l] > 0 {
+                self.cooldown_line[l] -= 1;
+            }
+            if info.disc_lines[l] >= 0 {
+                self.cooldown_line[l] = self.params.nb_timestep_reconnection;
+            }
+            self.cooldown_line[l] = self.cooldown_line[l].max(outage_cooldown[l]);
+        }
+        for l in 0..n {
+            let a = solution.branches[l].a_or_a;
+            let tl = self.thermal_limits[l];
+            self.timestep_overflow[l] = if a > tl { self.timestep_overflow[l] + 1 } else { 0 };
+            self.protection[l] = if a > self.params.soft_overflow_threshold * tl { self.protection[l] + 1 } else { 0 };
+        }
+        for &l in &lines {
+            self.cooldown_line[l] = self.cooldown_line[l].max(self.params.nb_timestep_cooldown_line);
+        }
+        for c in self.cooldown_sub.iter_mut() {
+            if *c > 0 {
+                *c -= 1;
+            }
+        }
+        for &s in &subs {
+            self.cooldown_sub[s] = self.params.nb_timestep_cooldown_sub;
+        }
+        self.remember_buses();
+        self.record_observation(&solution, false);
+        self.done = done_by_time;
+
+        let illegal = info.is_illegal || info.is_ambiguous || info.failed_redispatching;
+        let facts = StepFacts {
+            done: self.done,
+            error: false,
+            illegal_or_ambiguous: illegal,
+            gen_p: &self.obs.gen_p,
+            load_p: &self.obs.load_p,
+            actual_dispatch: &self.obs.actual_dispatch,
+            a_or: &self.obs.a_or,
+            rho: &self.obs.rho,
+            line_connected: &self.obs.line_status,
+            thermal_limits: &self.thermal_limits,
+        };
+        Ok(StepResult {
+            reward: self.reward.compute(&facts),
+            reward_l2rpn: reward::l2rpn_reward(&facts),
+            score: reward::step_score(&facts),
+            done: self.done,
+            obs: Some(self.obs.clone()),
+            info,
+        })
+    }
+}

@@ -1,0 +1,248 @@
+//! Adversaries that trip lines. Two schedules: grid2op's `OpponentSpace` with a budget and a
+//! cooldown (spec §7.2: attacks start at 96, 288, 576, … on rte_case14_opponent), and the seed
+//! paper's (first attack after the protagonist has run 20 steps, then every 20 steps). Targets
+//! come from a policy: uniform over the connected attackable lines (grid2op's
+//! RandomLineOpponent), or a caller-supplied chooser (the learned ONNX adversary plugs in there).
+
+/// A small, seedable generator (SplitMix64) so that runs are reproducible.
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in 0..n (n > 0).
+    pub fn below(&mut self, n: usize) -> usize {
+        ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * n as f64) as usize % n.max(1)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Schedule {
+    /// grid2op OpponentSpace with BaseActionBudget (cost 1 per attacked line per step).
+    Budget {
+        attack_cooldown: usize,
+        attack_duration: usize,
+        budget_per_ts: f64,
+        init_budget: f64,
+    },
+    /// The paper's: attack at steps first, first + every, … each lasting `duration` steps.
+    Periodic { first: usize, every: usize, duration: usize },
+}
+
+impl Schedule {
+    /// rte_case14_opponent's settings.
+    pub fn grid2op_default() -> Schedule {
+        Schedule::Budget {
+            attack_cooldown: 288,
+            attack_duration: 48,
+            budget_per_ts: 0.5,
+            init_budget: 0.0,
+        }
+    }
+    pub fn paper_default() -> Schedule {
+        Schedule::Periodic {
+            first: 20,
+            every: 20,
+            duration: 10,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Policy {
+    /// Uniform over connected attackable lines, drawn at every consultation.
+    Random,
+}
+
+/// The attack in force this step: which line and how many steps remain (including this one).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Attack {
+    pub line: usize,
+    pub remaining: usize,
+    /// True on the first step of an attack.
+    pub started: bool,
+}
+
+#[derive(Clone, Debug)]
+pub struct Opponent {
+    pub lines: Vec<usize>,
+    pub schedule: Schedule,
+    pub policy: Policy,
+    rng: Rng,
+    seed: u64,
+    budget: f64,
+    remaining: usize,
+    cooldown: usize,
+    current: Option<usize>,
+}
+
+impl Opponent {
+    pub fn new(lines: Vec<usize>, schedule: Schedule, policy: Policy, seed: u64) -> Opponent {
+        let mut o = Opponent {
+            lines,
+            schedule,
+            policy,
+            rng: Rng::new(seed),
+            seed,
+            budget: 0.0,
+            remaining: 0,
+            cooldown: 0,
+            current: None,
+        };
+        o.reset(seed);
+        o
+    }
+
+    pub fn reset(&mut self, seed: u64) {
+        self.seed = seed;
+        self.rng = Rng::new(seed);
+        self.remaining = 0;
+        self.current = None;
+        match self.schedule {
+            Schedule::Budget {
+                attack_cooldown,
+                init_budget,
+                ..
+            } => {
+                self.budget = init_budget;
+                self.cooldown = attack_cooldown;
+            }
+            Schedule::Periodic { .. } => {
+                self.budget = 0.0;
+                self.cooldown = 0;
+            }
+        }
+    }
+
+    fn choose(&mut self, line_connected: &[bool], chooser: Option<&mut dyn FnMut(&[usize]) -> Option<usize>>) -> Option<usize> {
+        let candidates: Vec<usize> = self
+            .lines
+            .iter()
+            .copied()
+            .filter(|&l| line_connected.get(l).copied().unwrap_or(false))
+            .collect();
+        if candidates.is_empty() {
+            return None;
+        }
+        if let Some(choose) = chooser {
+            return choose(&candidates).filter(|l| candidates.contains(l));
+        }
+        match self.policy {
+            Policy::Random => Some(candidates[self.rng.below(candidates.len())]),
+        }
+    }
+
+    /// Called once per env step (`step` = the env's step counter t ≥ 1) with the line statuses of
+    /// the previous observation. Returns the attack in force this step, if any.
+    pub fn step(
+        &mut self,
+        step: usize,
+        line_connected: &[bool],
+        chooser: Option<&mut dyn FnMut(&[usize]) -> Option<usize>>,
+    ) -> Option<Attack> {
+        match self.schedule.clone() {
+            Schedule::Budget {
+                attack_cooldown,
+                attack_duration,
+                budget_per_ts,
+                ..
+            } => {
+                self.budget += budget_per_ts;
+                self.remaining = self.remaining.saturating_sub(1);
+                self.cooldown = self.cooldown.saturating_sub(1);
+                let mut started = false;
+                if self.remaining == 0 {
+                    self.current = None;
+                    if self.cooldown <= attack_cooldown {
+                        let target = self.choose(line_connected, chooser);
+                        let cost = attack_duration as f64;
+                        if let Some(line) = target
+                            && cost <= self.budget
+                        {
+                            self.current = Some(line);
+                            self.remaining = attack_duration;
+                            self.cooldown += attack_cooldown;
+                            started = true;
+                        }
+                    }
+                }
+                let line = self.current?;
+                self.budget -= 1.0;
+                Some(Attack {
+                    line,
+                    remaining: self.remaining,
+                    started,
+                })
+            }
+            Schedule::Periodic { first, every, duration } => {
+                self.remaining = self.remaining.saturating_sub(1);
+                if self.remaining == 0 {
+                    self.current = None;
+                }
+                let due = step >= first && (step - first) % every.max(1) == 0;
+                let mut started = false;
+                if due && self.current.is_none() {
+                    if let Some(line) = self.choose(line_connected, chooser) {
+                        self.current = Some(line);
+                        self.remaining = duration;
+                        started = true;
+                    }
+                }
+                let line = self.current?;
+                Some(Attack {
+                    line,
+                    remaining: self.remaining,
+                    started,
+                })
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// grid2op's measured timing on rte_case14_opponent (spec §7.2): first attack at step 96
+    /// (budget-limited), covering 96–143, next at 288, then every 288.
+    #[test]
+    fn budget_schedule_matches_grid2op_timing() {
+        let mut o = Opponent::new(vec![3, 4, 15, 12, 13, 14], Schedule::grid2op_default(), Policy::Random, 0);
+        let connected = vec![true; 20];
+        let mut starts = vec![];
+        let mut attacked_steps = 0;
+        for t in 1..=900 {
+            if let Some(a) = o.step(t, &connected, None) {
+                attacked_steps += 1;
+                if a.started {
+                    starts.push(t);
+                    assert_eq!(a.remaining, 48);
+                }
+                if t == 96 {
+                    assert!((o.budget - 47.0).abs() < 1e-12, "budget after step 96: {}", o.budget);
+                }
+            }
+        }
+        assert_eq!(starts, vec![96, 288, 576, 864]);
+        assert_eq!(attacked_steps, 48 * 3 + (900 - 864 + 1));
+    }
+
+    #[test]
+    fn periodic_schedule() {
+        let mut o = Opponent::new(vec![0, 1], Schedule::paper_default(), Policy::Random, 1);
+        let connected = vec![true; 3];
+        let starts: Vec<usize> = (1..=70)
+            .filter(|&t| o.step(t, &connected, None).is_some_and(|a| a.started))
+            .collect();
+        assert_eq!(starts, vec![20, 40, 60]);
+    }
+}

@@ -1,0 +1,194 @@
+//! grid2op's redispatching (spec §3.3): target/actual dispatch bookkeeping and the balancing
+//! problem. grid2op solves it with SLSQP from a starting point x0; with the generators outside the
+//! objective free, its answer is the Euclidean projection of x0 onto {Σx = 0, lo ≤ x ≤ hi}, which
+//! is computed here exactly (bisection on the multiplier of the sum constraint).
+
+use crate::grid::grid2op::GenCharacteristics;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct DispatchState {
+    pub target: Vec<f64>,
+    pub actual: Vec<f64>,
+    pub already_modified: Vec<bool>,
+    /// Chronic P of the previous step (new_p(t−1)).
+    pub prev_new_p: Vec<f64>,
+}
+
+#[derive(Debug, PartialEq)]
+pub enum DispatchOutcome {
+    Ok,
+    /// The target left [Pmin − Pmax, Pmax − Pmin]: the action is cancelled.
+    InvalidTarget(String),
+    /// No dispatch can balance the grid within ramps and limits: game over.
+    Infeasible(String),
+}
+
+const TOL: f64 = 0.01;
+const EPS_BOUND: f64 = 5e-5;
+
+impl DispatchState {
+    pub fn new(n_gen: usize) -> DispatchState {
+        DispatchState {
+            target: vec![0.0; n_gen],
+            actual: vec![0.0; n_gen],
+            already_modified: vec![false; n_gen],
+            prev_new_p: vec![0.0; n_gen],
+        }
+    }
+
+    /// Apply the agent's redispatch δ to the targets; an invalid target undoes the change.
+    pub fn apply_action(&mut self, delta: &[f64], gens: &[GenCharacteristics]) -> DispatchOutcome {
+        let saved = (self.target.clone(), self.already_modified.clone());
+        for (g, &d) in delta.iter().enumerate() {
+            if d == 0.0 {
+                continue;
+            }
+            if self.already_modified[g] {
+                self.target[g] += d;
+            } else {
+                self.target[g] = self.actual[g] + d;
+                self.already_modified[g] = true;
+            }
+        }
+        for (g, c) in gens.iter().enumerate() {
+            let span = c.pmax_mw - c.pmin_mw;
+            if self.target[g] > span || self.target[g] < -span {
+                let msg = format!(
+                    "target dispatch {} MW of generator {g} is outside [{}, {}]",
+                    self.target[g], -span, span
+                );
+                self.target = saved.0;
+                self.already_modified = saved.1;
+                return DispatchOutcome::InvalidTarget(msg);
+            }
+        }
+        DispatchOutcome::Ok
+    }
+
+    /// Update `actual` for this step's chronic setpoints `new_p`.
+    pub fn balance(&mut self, new_p: &[f64], gens: &[GenCharacteristics]) -> DispatchOutcome {
+        let n = new_p.len();
+        let sum_actual: f64 = self.actual.iter().sum();
+        let max_gap = (0..n).map(|g| (self.actual[g] - self.target[g]).abs()).fold(0.0, f64::max);
+        if sum_actual.abs() < TOL && max_gap < TOL {
+            self.prev_new_p.copy_from_slice(new_p);
+            return DispatchOutcome::Ok;
+        }
+        let incr: Vec<f64> = (0..n).map(|g| new_p[g] - self.prev_new_p[g]).collect();
+        let dispatchable = |g: usize| gens[g].redispatchable();
+        let participates = |g: usize| {
+            dispatchable(g) && (new_p[g] > 0.0 || self.actual[g] != 0.0 || self.target[g] != self.actual[g])
+        };
+        let feasible = |set: &[usize]| {
+            let s: f64 = set.iter().map(|&g| incr[g]).sum();
+            let up: f64 = set
+                .iter()
+                .map(|&g| (gens[g].pmax_mw - (self.prev_new_p[g] + self.actual[g])).min(gens[g].max_ramp_up))
+                .sum();
+            let down: f64 = set
+                .iter()
+                .map(|&g| (gens[g].pmin_mw - (self.prev_new_p[g] + self.actual[g])).max(-gens[g].max_ramp_down))
+                .sum();
+            s <= up && s >= down
+        };
+        let mut set: Vec<usize> = (0..n).filter(|&g| participates(g)).collect();
+        if !feasible(&set) {
+            set = (0..n).filter(|&g| dispatchable(g)).collect();
+            if !feasible(&set) {
+                return DispatchOutcome::Infeasible("no redispatch balances the chronic ramps".into());
+            }
+        }
+        if set.is_empty() {
+            self.prev_new_p.copy_from_slice(new_p);
+            return DispatchOutcome::Ok;
+        }
+        let lo: Vec<f64> = set
+            .iter()
+            .map(|&g| {
+                (gens[g].pmin_mw - (new_p[g] + self.actual[g])).max(-gens[g].max_ramp_down - incr[g]) - EPS_BOUND
+            })
+            .collect();
+        let hi: Vec<f64> = set
+            .iter()
+            .map(|&g| (gens[g].pmax_mw - (new_p[g] + self.actual[g])).min(gens[g].max_ramp_up - incr[g]) + EPS_BOUND)
+            .collect();
+        if lo.iter().sum::<f64>() > 0.0 || hi.iter().sum::<f64>() < 0.0 || lo.iter().zip(&hi).any(|(l, h)| l > h) {
+            return DispatchOutcome::Infeasible("the balancing problem has no solution within ramps and limits".into());
+        }
+        // Starting point: towards the target for the generators that have one, the others share
+        // the opposite in proportion to their ramps.
+        let steered: Vec<bool> = set
+            .iter()
+            .map(|&g| self.target[g] != 0.0 || self.already_modified[g])
+            .collect();
+        let mut x0: Vec<f64> = set
+            .iter()
+            .zip(&steered)
+            .map(|(&g, &s)| if s { self.target[g] - self.actual[g] } else { 0.0 })
+            .collect();
+        let total: f64 = x0.iter().sum();
+        let free_weight: f64 = set
+            .iter()
+            .zip(&steered)
+            .filter(|(_, s)| !**s)
+            .map(|(&g, _)| gens[g].max_ramp_up + gens[g].max_ramp_down + 1e-4)
+            .sum();
+        if free_weight > 0.0 {
+            for (k, (&g, &s)) in set.iter().zip(&steered).enumerate() {
+                if !s {
+                    x0[k] = -total * (gens[g].max_ramp_up + gens[g].max_ramp_down + 1e-4) / free_weight;
+                }
+            }
+        }
+        let x = project_onto_sum_box(&x0, &lo, &hi);
+        for (k, &g) in set.iter().enumerate() {
+            self.actual[g] += x[k];
+        }
+        self.prev_new_p.copy_from_slice(new_p);
+        DispatchOutcome::Ok
+    }
+}
+
+/// argmin ‖x − x0‖² subject to Σx = 0 and lo ≤ x ≤ hi (assumed feasible): x = clip(x0 − λ).
+fn project_onto_sum_box(x0: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    let at = |lambda: f64| -> f64 {
+        x0.iter()
+            .zip(lo.iter().zip(hi))
+            .map(|(&x, (&l, &h))| (x - lambda).clamp(l, h))
+            .sum()
+    };
+    let span = x0
+        .iter()
+        .chain(lo)
+        .chain(hi)
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        * 2.0
+        + 1.0;
+    let (mut a, mut b) = (-span, span);
+    for _ in 0..200 {
+        let mid = 0.5 * (a + b);
+        if at(mid) > 0.0 {
+            a = mid;
+        } else {
+            b = mid;
+        }
+    }
+    let lambda = 0.5 * (a + b);
+    x0.iter()
+        .zip(lo.iter().zip(hi))
+        .map(|(&x, (&l, &h))| (x - lambda).clamp(l, h))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn projection_respects_sum_and_bounds() {
+        let x = project_onto_sum_box(&[5.0, -2.0, -3.0], &[-10.0, -10.0, -10.0], &[4.90005, 10.0, 15.0]);
+        assert!((x.iter().sum::<f64>()).abs() < 1e-9);
+        assert!((x[0] - 4.90005).abs() < 1e-9);
+        assert!((x[1] + 1.950025).abs() < 1e-6 && (x[2] + 2.950025).abs() < 1e-6, "{x:?}");
+    }
+}

@@ -1,0 +1,96 @@
+//! One scenario (a grid2op chronics folder) held in memory: per-row load and generator injections,
+//! voltage setpoints, maintenance and hazards, mapped to the network's element order by name.
+
+use std::path::{Path, PathBuf};
+
+use super::chronics::{self, Table};
+use crate::grid::{GridError, Network};
+
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    pub name: String,
+    pub dir: PathBuf,
+    /// [row][element] in the network's order.
+    pub load_p: Vec<Vec<f64>>,
+    pub load_q: Vec<Vec<f64>>,
+    pub prod_p: Vec<Vec<f64>>,
+    /// Generator voltage setpoints (kV), if the chronic has them.
+    pub prod_v: Option<Vec<Vec<f64>>>,
+    /// Lines forced out by maintenance / hazards per row (true = out), if given.
+    pub maintenance: Option<Vec<Vec<bool>>>,
+    pub hazards: Option<Vec<Vec<bool>>>,
+    pub start_datetime: Option<String>,
+}
+
+impl Scenario {
+    pub fn rows(&self) -> usize {
+        self.load_p.len()
+    }
+
+    pub fn load(dir: &Path, net: &Network) -> Result<Scenario, GridError> {
+        let shown = dir.display().to_string();
+        let read = |stem: &str| -> Result<Option<(Table, String)>, GridError> {
+            match chronics::find_table(dir, stem) {
+                Some(p) => Ok(Some((chronics::read_table(&p, None)?, p.display().to_string()))),
+                None => Ok(None),
+            }
+        };
+        let required = |stem: &str| -> Result<(Table, String), GridError> {
+            read(stem)?.ok_or_else(|| GridError::invalid(&shown, format!("missing {stem}.csv or {stem}.csv.bz2")))
+        };
+        let load_names: Vec<String> = net.loads.iter().map(|l| l.name.clone()).collect();
+        let gen_names: Vec<String> = net.gens.iter().map(|g| g.name.clone()).collect();
+        let line_names: Vec<String> = net.branches.iter().map(|b| b.name.clone()).collect();
+        let by_name = |(t, path): &(Table, String), names: &[String]| -> Result<Vec<Vec<f64>>, GridError> {
+            (0..t.rows.len())
+                .map(|r| t.row_by_names(r, names, path).map_err(|m| GridError::invalid(path, m)))
+                .collect()
+        };
+        let load_p = by_name(&required("load_p")?, &load_names)?;
+        let load_q = by_name(&required("load_q")?, &load_names)?;
+        let prod_p = by_name(&required("prod_p")?, &gen_names)?;
+        let prod_v = match read("prod_v")? {
+            Some(t) => Some(by_name(&t, &gen_names)?),
+            None => None,
+        };
+        let flags = |stem: &str| -> Result<Option<Vec<Vec<bool>>>, GridError> {
+            match read(stem)? {
+                Some(t) => Ok(Some(
+                    by_name(&t, &line_names)?
+                        .into_iter()
+                        .map(|row| row.into_iter().map(|v| v != 0.0).collect())
+                        .collect(),
+                )),
+                None => Ok(None),
+            }
+        };
+        let maintenance = flags("maintenance")?;
+        let hazards = flags("hazards")?;
+        let n = load_p.len();
+        for (what, len) in [("load_q", load_q.len()), ("prod_p", prod_p.len())] {
+            if len != n {
+                return Err(GridError::invalid(&shown, format!("{what} has {len} rows, load_p has {n}")));
+            }
+        }
+        if n < 2 {
+            return Err(GridError::invalid(&shown, format!("a scenario needs at least 2 rows, found {n}")));
+        }
+        let start_datetime = std::fs::read_to_string(dir.join("start_datetime.info"))
+            .ok()
+            .map(|s| s.trim().to_string());
+        Ok(Scenario {
+            name: dir
+                .file_name()
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            dir: dir.to_path_buf(),
+            load_p,
+            load_q,
+            prod_p,
+            prod_v,
+            maintenance,
+            hazards,
+            start_datetime,
+        })
+    }
+}
