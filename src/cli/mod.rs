@@ -1,6 +1,7 @@
 //! Command-line interface: argument parsing (clap) and the subcommands. Each subcommand lives in
 //! its own file and returns an exit code; errors are printed with their full cause chain.
 
+mod episode;
 mod pf;
 
 use std::process::ExitCode;
@@ -22,6 +23,8 @@ struct Cli {
 enum Command {
     /// Solve one power flow on a grid2op dataset folder or a MATPOWER .m case and print it.
     Pf(pf::PfArgs),
+    /// Run one episode of the L2RPN environment (a simple agent or a scripted action log).
+    Episode(episode::EpisodeArgs),
 }
 
 /// Write to stdout; a closed pipe (`gridsentry pf … | head`) ends the output quietly.
@@ -35,6 +38,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Pf(args) => pf::run(&args),
+        Command::Episode(args) => episode::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -52,7 +52,11 @@ impl Action {
 
     /// Parse a grid2op action dict, e.g.
     /// `{"set_bus": {"substations_id": [[1, [1,2,2,1,1,2]]]}, "redispatch": [[0, 5.0]]}`.
-    pub fn from_grid2op(value: &Value, layout: &TopoLayout, net: &Network) -> Result<Action, ActionError> {
+    pub fn from_grid2op(
+        value: &Value,
+        layout: &TopoLayout,
+        net: &Network,
+    ) -> Result<Action, ActionError> {
         let mut a = Action::do_nothing(layout);
         let Some(map) = value.as_object() else {
             return err(format!("expected a JSON object, got {value}"));
@@ -60,7 +64,14 @@ impl Action {
         for (key, v) in map {
             match key.as_str() {
                 "set_bus" => parse_bus_part(v, layout, net, key, &mut |pos, x| {
-                    a.set_bus[pos] = int_value(x, key)?;
+                    let bus = int_value(x, key)?;
+                    // grid2op refuses these when the action is built (AmbiguousAction).
+                    if !(-1..=2).contains(&bus) {
+                        return err(format!(
+                            "set_bus: new bus should be between -1 and 2, found {bus}"
+                        ));
+                    }
+                    a.set_bus[pos] = bus;
                     Ok(())
                 })?,
                 "change_bus" => parse_change_bus(v, layout, net, &mut a.change_bus)?,
@@ -76,9 +87,9 @@ impl Action {
                 }
                 "redispatch" => {
                     for (g, x) in pairs(v, layout.n_gen, key, |s| gen_id(s, net))? {
-                        let mw = x
-                            .as_f64()
-                            .ok_or_else(|| ActionError(format!("redispatch[{g}]: {x} is not a number")))?;
+                        let mw = x.as_f64().ok_or_else(|| {
+                            ActionError(format!("redispatch[{g}]: {x} is not a number"))
+                        })?;
                         if !mw.is_finite() {
                             return err(format!("redispatch[{g}]: {mw} is not finite"));
                         }
@@ -103,31 +114,47 @@ impl Action {
         for pos in 0..layout.dim_topo {
             let s = self.set_bus[pos];
             if s != 0 && self.change_bus[pos] {
-                return Err(format!("set_bus and change_bus on the same element (position {pos})"));
+                return Err(format!(
+                    "set_bus and change_bus on the same element (position {pos})"
+                ));
             }
             if !(-1..=2).contains(&s) {
-                return Err(format!("set_bus value {s} at position {pos} is not -1, 0, 1 or 2"));
+                return Err(format!(
+                    "set_bus value {s} at position {pos} is not -1, 0, 1 or 2"
+                ));
             }
         }
         for l in 0..layout.n_line {
-            let (or, ex) = (self.set_bus[layout.line_or_pos[l]], self.set_bus[layout.line_ex_pos[l]]);
+            let (or, ex) = (
+                self.set_bus[layout.line_or_pos[l]],
+                self.set_bus[layout.line_ex_pos[l]],
+            );
             let status = self.set_line_status[l];
             if status != 0 && self.change_line_status[l] {
-                return Err(format!("set_line_status and change_line_status on line {l}"));
+                return Err(format!(
+                    "set_line_status and change_line_status on line {l}"
+                ));
             }
             if !(-1..=1).contains(&status) {
                 return Err(format!("set_line_status value {status} on line {l}"));
             }
             if (or == -1 && ex > 0) || (ex == -1 && or > 0) {
-                return Err(format!("line {l}: one end disconnected while the other is set to a bus"));
+                return Err(format!(
+                    "line {l}: one end disconnected while the other is set to a bus"
+                ));
             }
             if (status == -1 && (or > 0 || ex > 0)) || (status == 1 && (or == -1 || ex == -1)) {
-                return Err(format!("line {l}: set_line_status contradicts set_bus on its ends"));
+                return Err(format!(
+                    "line {l}: set_line_status contradicts set_bus on its ends"
+                ));
             }
             if status != 0
-                && (self.change_bus[layout.line_or_pos[l]] || self.change_bus[layout.line_ex_pos[l]])
+                && (self.change_bus[layout.line_or_pos[l]]
+                    || self.change_bus[layout.line_ex_pos[l]])
             {
-                return Err(format!("line {l}: change_bus on the ends of a line whose status is set"));
+                return Err(format!(
+                    "line {l}: change_bus on the ends of a line whose status is set"
+                ));
             }
         }
         for (g, &d) in self.redispatch.iter().enumerate() {
@@ -135,10 +162,15 @@ impl Action {
                 continue;
             }
             let Some(c) = gens.get(g) else {
-                return Err(format!("redispatch on generator {g} without characteristics"));
+                return Err(format!(
+                    "redispatch on generator {g} without characteristics"
+                ));
             };
             if !c.redispatchable() {
-                return Err(format!("redispatch on non-dispatchable generator {g} ({})", c.name));
+                return Err(format!(
+                    "redispatch on non-dispatchable generator {g} ({})",
+                    c.name
+                ));
             }
             if d > c.max_ramp_up || -d > c.max_ramp_down {
                 return Err(format!(
@@ -151,7 +183,11 @@ impl Action {
     }
 
     /// Lines and substations this action affects given which lines are connected now (spec §4.3).
-    pub fn affected(&self, layout: &TopoLayout, line_connected: &[bool]) -> (Vec<usize>, Vec<usize>) {
+    pub fn affected(
+        &self,
+        layout: &TopoLayout,
+        line_connected: &[bool],
+    ) -> (Vec<usize>, Vec<usize>) {
         let mut lines = Vec::new();
         let mut counted_as_line = vec![false; layout.dim_topo];
         for l in 0..layout.n_line {
@@ -193,9 +229,16 @@ fn int_value(x: &Value, key: &str) -> Result<i32, ActionError> {
     }
 }
 
-fn index(x: &Value, n: usize, what: &str, by_name: &dyn Fn(&str) -> Option<usize>) -> Result<usize, ActionError> {
+fn index(
+    x: &Value,
+    n: usize,
+    what: &str,
+    by_name: &dyn Fn(&str) -> Option<usize>,
+) -> Result<usize, ActionError> {
     let i = match x {
-        Value::String(s) => by_name(s).ok_or_else(|| ActionError(format!("{what}: no element named {s:?}")))?,
+        Value::String(s) => {
+            by_name(s).ok_or_else(|| ActionError(format!("{what}: no element named {s:?}")))?
+        }
         _ => {
             let v = x
                 .as_f64()
@@ -229,7 +272,9 @@ fn pairs(
             })
             .collect(),
         Value::Array(items) => {
-            let all_pairs = items.iter().all(|x| x.as_array().is_some_and(|p| p.len() == 2));
+            let all_pairs = items
+                .iter()
+                .all(|x| x.as_array().is_some_and(|p| p.len() == 2));
             if all_pairs && !items.is_empty() {
                 items
                     .iter()
@@ -243,7 +288,9 @@ fn pairs(
             } else if items.is_empty() {
                 Ok(vec![])
             } else {
-                err(format!("{what}: expected [[id, value], ...] or a vector of length {n}"))
+                err(format!(
+                    "{what}: expected [[id, value], ...] or a vector of length {n}"
+                ))
             }
         }
         _ => err(format!("{what}: expected a list or an object, got {v}")),
@@ -303,7 +350,9 @@ fn parse_bus_part(
             "substations_id" => {
                 for (s, local) in pairs(part, layout.n_sub, "substations_id", |n| sub_id(n, net))? {
                     let Some(values) = local.as_array() else {
-                        return err(format!("{key}.substations_id[{s}]: expected a list of buses"));
+                        return err(format!(
+                            "{key}.substations_id[{s}]: expected a list of buses"
+                        ));
                     };
                     if values.len() != layout.sub_info[s] {
                         return err(format!(
@@ -318,7 +367,8 @@ fn parse_bus_part(
                 }
             }
             "lines_or_id" | "lines_ex_id" | "loads_id" | "generators_id" => {
-                let (n, positions, resolve): (usize, &[usize], &dyn Fn(&str) -> Option<usize>) = match kind.as_str() {
+                type Resolve<'r> = &'r dyn Fn(&str) -> Option<usize>;
+                let (n, positions, resolve): (usize, &[usize], Resolve) = match kind.as_str() {
                     "lines_or_id" => (layout.n_line, &layout.line_or_pos, &|s| line_id(s, net)),
                     "lines_ex_id" => (layout.n_line, &layout.line_ex_pos, &|s| line_id(s, net)),
                     "loads_id" => (layout.n_load, &layout.load_pos, &|s| load_id(s, net)),
@@ -334,7 +384,12 @@ fn parse_bus_part(
     Ok(())
 }
 
-fn parse_change_bus(v: &Value, layout: &TopoLayout, net: &Network, out: &mut [bool]) -> Result<(), ActionError> {
+fn parse_change_bus(
+    v: &Value,
+    layout: &TopoLayout,
+    net: &Network,
+    out: &mut [bool],
+) -> Result<(), ActionError> {
     let Some(m) = v.as_object() else {
         for pos in ids_or_mask(v, layout.dim_topo, "change_bus", |_| None)? {
             out[pos] = true;
@@ -346,7 +401,9 @@ fn parse_change_bus(v: &Value, layout: &TopoLayout, net: &Network, out: &mut [bo
             "substations_id" => {
                 for (s, local) in pairs(part, layout.n_sub, "substations_id", |n| sub_id(n, net))? {
                     let Some(values) = local.as_array() else {
-                        return err(format!("change_bus.substations_id[{s}]: expected a list of booleans"));
+                        return err(format!(
+                            "change_bus.substations_id[{s}]: expected a list of booleans"
+                        ));
                     };
                     if values.len() != layout.sub_info[s] {
                         return err(format!(
@@ -356,7 +413,8 @@ fn parse_change_bus(v: &Value, layout: &TopoLayout, net: &Network, out: &mut [bo
                         ));
                     }
                     for (pos, x) in layout.sub_positions(s).zip(values) {
-                        out[pos] = x.as_bool().unwrap_or(false) || x.as_f64().is_some_and(|f| f != 0.0);
+                        out[pos] =
+                            x.as_bool().unwrap_or(false) || x.as_f64().is_some_and(|f| f != 0.0);
                     }
                 }
             }

@@ -140,8 +140,9 @@ impl Env {
             .iter()
             .enumerate()
             .map(|(i, b)| {
-                b.thermal_limit_a
-                    .ok_or_else(|| EnvError::Usage(format!("powerline {i} ({}) has no thermal limit", b.name)))
+                b.thermal_limit_a.ok_or_else(|| {
+                    EnvError::Usage(format!("powerline {i} ({}) has no thermal limit", b.name))
+                })
             })
             .collect::<Result<_, _>>()?;
         if dataset.gen_characteristics.len() != dataset.network.gens.len() {
@@ -186,6 +187,19 @@ impl Env {
         })
     }
 
+    /// Replace the thermal limits (A, origin side), e.g. for stress tests; applies from the next step.
+    pub fn set_thermal_limits(&mut self, limits: &[f64]) -> Result<(), EnvError> {
+        if limits.len() != self.layout.n_line || limits.iter().any(|l| !(l.is_finite() && *l > 0.0))
+        {
+            return Err(EnvError::Usage(format!(
+                "thermal limits: expected {} positive numbers",
+                self.layout.n_line
+            )));
+        }
+        self.thermal_limits = limits.to_vec();
+        Ok(())
+    }
+
     pub fn max_step(&self) -> usize {
         self.max_step
     }
@@ -204,11 +218,22 @@ impl Env {
 
     /// Start an episode on scenario folder `chronic` (index into `chronics`) at row `start`,
     /// lasting at most `max_steps` steps (default: to the end of the chronic).
-    pub fn reset(&mut self, chronic: usize, start: usize, max_steps: Option<usize>, seed: u64) -> Result<&Observation, EnvError> {
+    pub fn reset(
+        &mut self,
+        chronic: usize,
+        start: usize,
+        max_steps: Option<usize>,
+        seed: u64,
+    ) -> Result<&Observation, EnvError> {
         let dir = self
             .chronics
             .get(chronic)
-            .ok_or_else(|| EnvError::Usage(format!("chronic index {chronic} out of range ({} folders)", self.chronics.len())))?
+            .ok_or_else(|| {
+                EnvError::Usage(format!(
+                    "chronic index {chronic} out of range ({} folders)",
+                    self.chronics.len()
+                ))
+            })?
             .clone();
         let reuse = self.scenario.as_ref().is_some_and(|s| s.dir == dir);
         if !reuse {
@@ -216,7 +241,9 @@ impl Env {
         }
         let rows = self.scenario.as_ref().map_or(0, Scenario::rows);
         if start + 1 >= rows {
-            return Err(EnvError::Usage(format!("start row {start} leaves no step ({rows} rows)")));
+            return Err(EnvError::Usage(format!(
+                "start row {start} leaves no step ({rows} rows)"
+            )));
         }
         let available = rows - 1 - start;
         self.max_step = max_steps.map_or(available, |m| m.min(available));
@@ -247,7 +274,9 @@ impl Env {
             }
             Err(e) => {
                 self.done = true;
-                return Err(EnvError::Usage(format!("the first row of the scenario is already a game over: {e}")));
+                return Err(EnvError::Usage(format!(
+                    "the first row of the scenario is already a game over: {e}"
+                )));
             }
         }
         self.cooldown_line.iter_mut().for_each(|c| *c = 0);
@@ -261,7 +290,9 @@ impl Env {
 
     /// Set loads, generator setpoints (chronic P + actual dispatch) and voltages from row `row`.
     fn set_injections(&mut self, row: usize) {
-        let Some(sc) = self.scenario.as_ref() else { return };
+        let Some(sc) = self.scenario.as_ref() else {
+            return;
+        };
         for (i, l) in self.net.loads.iter_mut().enumerate() {
             l.p_mw = sc.load_p[row][i];
             l.q_mvar = sc.load_q[row][i];
@@ -275,7 +306,8 @@ impl Env {
     }
 
     fn line_connected(&self, l: usize) -> bool {
-        self.topo.branch_or[l] != Busbar::Disconnected && self.topo.branch_ex[l] != Busbar::Disconnected
+        self.topo.branch_or[l] != Busbar::Disconnected
+            && self.topo.branch_ex[l] != Busbar::Disconnected
     }
 
     fn remember_buses(&mut self) {
@@ -357,7 +389,11 @@ impl Env {
 
     /// AC power flow with protections and cascades (spec §3.4). Returns the final solution and
     /// whether soft-overflow counters were incremented per line.
-    fn run_power_flow(&mut self, reset: bool, disc: &mut [i32]) -> Result<(Solution, Vec<bool>), String> {
+    fn run_power_flow(
+        &mut self,
+        reset: bool,
+        disc: &mut [i32],
+    ) -> Result<(Solution, Vec<bool>), String> {
         let n = self.layout.n_line;
         let mut prot = self.protection.clone();
         let mut incremented = vec![false; n];
@@ -367,7 +403,10 @@ impl Env {
                 Ok(s) if s.converged => s,
                 Ok(_) => return Err("Divergence of the AC power flow".into()),
                 Err(PfError::Model(ModelError::Islanded(r))) => {
-                    return Err(format!("non connected grid: buses {:?} are cut off from the slack", r.buses));
+                    return Err(format!(
+                        "non connected grid: buses {:?} are cut off from the slack",
+                        r.buses
+                    ));
                 }
                 Err(e) => return Err(format!("power flow failed: {e}")),
             };
@@ -409,14 +448,21 @@ impl Env {
         let n = self.layout.n_line;
         let o = &mut self.obs;
         o.step = self.t;
-        o.rho = (0..n).map(|l| s.branches[l].a_or_a / self.thermal_limits[l]).collect();
+        o.rho = (0..n)
+            .map(|l| s.branches[l].a_or_a / self.thermal_limits[l])
+            .collect();
         o.a_or = s.branches.iter().map(|b| b.a_or_a).collect();
         o.p_or = s.branches.iter().map(|b| b.p_or_mw).collect();
         o.q_or = s.branches.iter().map(|b| b.q_or_mvar).collect();
         o.v_or = s.branches.iter().map(|b| b.v_or_kv).collect();
         o.p_ex = s.branches.iter().map(|b| b.p_ex_mw).collect();
         o.a_ex = s.branches.iter().map(|b| b.a_ex_a).collect();
-        o.line_status = (0..n).map(|l| self.topo.branch_or[l] != Busbar::Disconnected && self.topo.branch_ex[l] != Busbar::Disconnected).collect();
+        o.line_status = (0..n)
+            .map(|l| {
+                self.topo.branch_or[l] != Busbar::Disconnected
+                    && self.topo.branch_ex[l] != Busbar::Disconnected
+            })
+            .collect();
         o.topo_vect = self
             .layout
             .element_at
@@ -457,7 +503,7 @@ impl Env {
     pub fn step_with(
         &mut self,
         action: &Action,
-        chooser: Option<&mut dyn FnMut(&[usize]) -> Option<usize>>,
+        chooser: super::opponent::Chooser<'_>,
     ) -> Result<StepResult, EnvError> {
         if self.done {
             return Err(EnvError::Usage("the episode is over: call reset".into()));
@@ -468,7 +514,9 @@ impl Env {
             || action.change_line_status.len() != self.layout.n_line
             || action.redispatch.len() != self.layout.n_gen
         {
-            return Err(EnvError::Usage("action vectors do not match the grid's sizes".into()));
+            return Err(EnvError::Usage(
+                "action vectors do not match the grid's sizes".into(),
+            ));
         }
         let n = self.layout.n_line;
         let mut info = StepInfo {
@@ -486,15 +534,29 @@ impl Env {
         let (lines, subs) = act.affected(&self.layout, &connected_before);
         if !info.is_ambiguous {
             let why = if lines.len() > self.params.max_line_status_changed {
-                Some(format!("{} lines affected (max {})", lines.len(), self.params.max_line_status_changed))
+                Some(format!(
+                    "{} lines affected (max {})",
+                    lines.len(),
+                    self.params.max_line_status_changed
+                ))
             } else if subs.len() > self.params.max_sub_changed {
-                Some(format!("{} substations affected (max {})", subs.len(), self.params.max_sub_changed))
+                Some(format!(
+                    "{} substations affected (max {})",
+                    subs.len(),
+                    self.params.max_sub_changed
+                ))
             } else if let Some(&l) = lines.iter().find(|&&l| self.cooldown_line[l] > 0) {
-                Some(format!("line {l} is in cooldown for {} steps", self.cooldown_line[l]))
+                Some(format!(
+                    "line {l} is in cooldown for {} steps",
+                    self.cooldown_line[l]
+                ))
             } else {
-                subs.iter()
-                    .find(|&&s| self.cooldown_sub[s] > 0)
-                    .map(|&s| format!("substation {s} is in cooldown for {} steps", self.cooldown_sub[s]))
+                subs.iter().find(|&&s| self.cooldown_sub[s] > 0).map(|&s| {
+                    format!(
+                        "substation {s} is in cooldown for {} steps",
+                        self.cooldown_sub[s]
+                    )
+                })
             };
             if let Some(why) = why {
                 info.is_illegal = true;
@@ -502,22 +564,36 @@ impl Env {
                 act = &nothing;
             }
         }
-        let (lines, subs) = if std::ptr::eq(act, &nothing) { (vec![], vec![]) } else { (lines, subs) };
+        let (lines, subs) = if std::ptr::eq(act, &nothing) {
+            (vec![], vec![])
+        } else {
+            (lines, subs)
+        };
 
         self.t += 1;
         let row = self.start_row + self.t;
-        let new_p: Vec<f64> = self.scenario.as_ref().map(|s| s.prod_p[row].clone()).unwrap_or_default();
+        let new_p: Vec<f64> = self
+            .scenario
+            .as_ref()
+            .map(|s| s.prod_p[row].clone())
+            .unwrap_or_default();
 
         // Redispatch.
         let mut game_over: Option<String> = None;
         if act.redispatch.iter().any(|&d| d != 0.0) {
-            if let DispatchOutcome::InvalidTarget(msg) = self.dispatch.apply_action(&act.redispatch, &self.gens) {
+            if let DispatchOutcome::InvalidTarget(msg) =
+                self.dispatch.apply_action(&act.redispatch, &self.gens)
+            {
                 info.failed_redispatching = true;
                 info.exception.push(format!("InvalidRedispatching: {msg}"));
                 act = &nothing;
             }
         }
-        let (lines, subs) = if std::ptr::eq(act, &nothing) { (vec![], vec![]) } else { (lines, subs) };
+        let (lines, subs) = if std::ptr::eq(act, &nothing) {
+            (vec![], vec![])
+        } else {
+            (lines, subs)
+        };
         if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(&new_p, &self.gens) {
             game_over = Some(format!("ImpossibleRedispatching: {msg}"));
         }
@@ -551,10 +627,11 @@ impl Env {
             info.opponent_attack_line = Some(a.line);
             info.opponent_attack_duration = a.remaining;
         }
-        if game_over.is_none() {
-            if self.topo.gens.contains(&Busbar::Disconnected) || self.topo.load.contains(&Busbar::Disconnected) {
-                game_over = Some("At least one load or generator is disconnected".into());
-            }
+        if game_over.is_none()
+            && (self.topo.gens.contains(&Busbar::Disconnected)
+                || self.topo.load.contains(&Busbar::Disconnected))
+        {
+            game_over = Some("At least one load or generator is disconnected".into());
         }
 
         let mut solution = None;
@@ -593,11 +670,20 @@ impl Env {
         for l in 0..n {
             let a = solution.branches[l].a_or_a;
             let tl = self.thermal_limits[l];
-            self.timestep_overflow[l] = if a > tl { self.timestep_overflow[l] + 1 } else { 0 };
-            self.protection[l] = if a > self.params.soft_overflow_threshold * tl { self.protection[l] + 1 } else { 0 };
+            self.timestep_overflow[l] = if a > tl {
+                self.timestep_overflow[l] + 1
+            } else {
+                0
+            };
+            self.protection[l] = if a > self.params.soft_overflow_threshold * tl {
+                self.protection[l] + 1
+            } else {
+                0
+            };
         }
         for &l in &lines {
-            self.cooldown_line[l] = self.cooldown_line[l].max(self.params.nb_timestep_cooldown_line);
+            self.cooldown_line[l] =
+                self.cooldown_line[l].max(self.params.nb_timestep_cooldown_line);
         }
         for c in self.cooldown_sub.iter_mut() {
             if *c > 0 {

@@ -1,10 +1,13 @@
 //! The L2RPN environment: grid2op's rules (`../shared/spec/grid2op-case14-semantics.md`) on top of
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
-//! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch,
+//! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents,
+//! `encoding` the observation vector,
 //! `opponent` trips lines, `reward` scores steps, and `environment` runs the step loop.
 
 pub mod action;
+pub mod action_table;
 pub mod chronics;
+pub mod encoding;
 pub mod environment;
 pub mod layout;
 pub mod opponent;

@@ -35,7 +35,11 @@ pub enum Schedule {
         init_budget: f64,
     },
     /// The paper's: attack at steps first, first + every, … each lasting `duration` steps.
-    Periodic { first: usize, every: usize, duration: usize },
+    Periodic {
+        first: usize,
+        every: usize,
+        duration: usize,
+    },
 }
 
 impl Schedule {
@@ -56,6 +60,10 @@ impl Schedule {
         }
     }
 }
+
+/// Picks the attacked line among the connected attackable ones (None: no attack). The learned
+/// adversary is one of these.
+pub type Chooser<'a> = Option<&'a mut dyn FnMut(&[usize]) -> Option<usize>>;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Policy {
@@ -123,7 +131,7 @@ impl Opponent {
         }
     }
 
-    fn choose(&mut self, line_connected: &[bool], chooser: Option<&mut dyn FnMut(&[usize]) -> Option<usize>>) -> Option<usize> {
+    fn choose(&mut self, line_connected: &[bool], chooser: Chooser<'_>) -> Option<usize> {
         let candidates: Vec<usize> = self
             .lines
             .iter()
@@ -147,7 +155,7 @@ impl Opponent {
         &mut self,
         step: usize,
         line_connected: &[bool],
-        chooser: Option<&mut dyn FnMut(&[usize]) -> Option<usize>>,
+        chooser: Chooser<'_>,
     ) -> Option<Attack> {
         match self.schedule.clone() {
             Schedule::Budget {
@@ -183,7 +191,11 @@ impl Opponent {
                     started,
                 })
             }
-            Schedule::Periodic { first, every, duration } => {
+            Schedule::Periodic {
+                first,
+                every,
+                duration,
+            } => {
                 self.remaining = self.remaining.saturating_sub(1);
                 if self.remaining == 0 {
                     self.current = None;
@@ -216,7 +228,12 @@ mod tests {
     /// (budget-limited), covering 96–143, next at 288, then every 288.
     #[test]
     fn budget_schedule_matches_grid2op_timing() {
-        let mut o = Opponent::new(vec![3, 4, 15, 12, 13, 14], Schedule::grid2op_default(), Policy::Random, 0);
+        let mut o = Opponent::new(
+            vec![3, 4, 15, 12, 13, 14],
+            Schedule::grid2op_default(),
+            Policy::Random,
+            0,
+        );
         let connected = vec![true; 20];
         let mut starts = vec![];
         let mut attacked_steps = 0;
@@ -228,7 +245,11 @@ mod tests {
                     assert_eq!(a.remaining, 48);
                 }
                 if t == 96 {
-                    assert!((o.budget - 47.0).abs() < 1e-12, "budget after step 96: {}", o.budget);
+                    assert!(
+                        (o.budget - 47.0).abs() < 1e-12,
+                        "budget after step 96: {}",
+                        o.budget
+                    );
                 }
             }
         }

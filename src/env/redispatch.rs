@@ -1,7 +1,8 @@
 //! grid2op's redispatching (spec §3.3): target/actual dispatch bookkeeping and the balancing
-//! problem. grid2op solves it with SLSQP from a starting point x0; with the generators outside the
-//! objective free, its answer is the Euclidean projection of x0 onto {Σx = 0, lo ≤ x ≤ hi}, which
-//! is computed here exactly (bisection on the multiplier of the sum constraint).
+//! problem. grid2op solves a weighted least-squares problem with SLSQP from a starting point x0;
+//! here the same problem (separable weights, one sum constraint, bounds) is solved exactly by
+//! bisection on the multiplier of the sum constraint, with the generators outside the objective
+//! pulled towards x0 by a vanishing weight (what SLSQP does with them in practice).
 
 use crate::grid::grid2op::GenCharacteristics;
 
@@ -69,7 +70,9 @@ impl DispatchState {
     pub fn balance(&mut self, new_p: &[f64], gens: &[GenCharacteristics]) -> DispatchOutcome {
         let n = new_p.len();
         let sum_actual: f64 = self.actual.iter().sum();
-        let max_gap = (0..n).map(|g| (self.actual[g] - self.target[g]).abs()).fold(0.0, f64::max);
+        let max_gap = (0..n)
+            .map(|g| (self.actual[g] - self.target[g]).abs())
+            .fold(0.0, f64::max);
         if sum_actual.abs() < TOL && max_gap < TOL {
             self.prev_new_p.copy_from_slice(new_p);
             return DispatchOutcome::Ok;
@@ -77,17 +80,24 @@ impl DispatchState {
         let incr: Vec<f64> = (0..n).map(|g| new_p[g] - self.prev_new_p[g]).collect();
         let dispatchable = |g: usize| gens[g].redispatchable();
         let participates = |g: usize| {
-            dispatchable(g) && (new_p[g] > 0.0 || self.actual[g] != 0.0 || self.target[g] != self.actual[g])
+            dispatchable(g)
+                && (new_p[g] > 0.0 || self.actual[g] != 0.0 || self.target[g] != self.actual[g])
         };
         let feasible = |set: &[usize]| {
             let s: f64 = set.iter().map(|&g| incr[g]).sum();
             let up: f64 = set
                 .iter()
-                .map(|&g| (gens[g].pmax_mw - (self.prev_new_p[g] + self.actual[g])).min(gens[g].max_ramp_up))
+                .map(|&g| {
+                    (gens[g].pmax_mw - (self.prev_new_p[g] + self.actual[g]))
+                        .min(gens[g].max_ramp_up)
+                })
                 .sum();
             let down: f64 = set
                 .iter()
-                .map(|&g| (gens[g].pmin_mw - (self.prev_new_p[g] + self.actual[g])).max(-gens[g].max_ramp_down))
+                .map(|&g| {
+                    (gens[g].pmin_mw - (self.prev_new_p[g] + self.actual[g]))
+                        .max(-gens[g].max_ramp_down)
+                })
                 .sum();
             s <= up && s >= down
         };
@@ -95,7 +105,9 @@ impl DispatchState {
         if !feasible(&set) {
             set = (0..n).filter(|&g| dispatchable(g)).collect();
             if !feasible(&set) {
-                return DispatchOutcome::Infeasible("no redispatch balances the chronic ramps".into());
+                return DispatchOutcome::Infeasible(
+                    "no redispatch balances the chronic ramps".into(),
+                );
             }
         }
         if set.is_empty() {
@@ -105,42 +117,83 @@ impl DispatchState {
         let lo: Vec<f64> = set
             .iter()
             .map(|&g| {
-                (gens[g].pmin_mw - (new_p[g] + self.actual[g])).max(-gens[g].max_ramp_down - incr[g]) - EPS_BOUND
+                (gens[g].pmin_mw - (new_p[g] + self.actual[g]))
+                    .max(-gens[g].max_ramp_down - incr[g])
+                    - EPS_BOUND
             })
             .collect();
         let hi: Vec<f64> = set
             .iter()
-            .map(|&g| (gens[g].pmax_mw - (new_p[g] + self.actual[g])).min(gens[g].max_ramp_up - incr[g]) + EPS_BOUND)
+            .map(|&g| {
+                (gens[g].pmax_mw - (new_p[g] + self.actual[g])).min(gens[g].max_ramp_up - incr[g])
+                    + EPS_BOUND
+            })
             .collect();
-        if lo.iter().sum::<f64>() > 0.0 || hi.iter().sum::<f64>() < 0.0 || lo.iter().zip(&hi).any(|(l, h)| l > h) {
-            return DispatchOutcome::Infeasible("the balancing problem has no solution within ramps and limits".into());
+        if lo.iter().sum::<f64>() > 0.0
+            || hi.iter().sum::<f64>() < 0.0
+            || lo.iter().zip(&hi).any(|(l, h)| l > h)
+        {
+            return DispatchOutcome::Infeasible(
+                "the balancing problem has no solution within ramps and limits".into(),
+            );
         }
-        // Starting point: towards the target for the generators that have one, the others share
-        // the opposite in proportion to their ramps.
+        // grid2op's objective: Σ over the steered generators (already modified; all participants
+        // when none is) of w_i (x_i − (target_i − actual_i))², w_i ∝ 1/(ramp_up + ramp_down).
+        // The others are free; SLSQP leaves them as close to its starting point x0 as the
+        // constraints allow, modelled by a vanishing weight towards x0.
+        let any_modified = set.iter().any(|&g| self.already_modified[g]);
         let steered: Vec<bool> = set
+            .iter()
+            .map(|&g| !any_modified || self.already_modified[g])
+            .collect();
+        let ramp_sum = |g: usize| gens[g].max_ramp_up + gens[g].max_ramp_down + 1e-4;
+        let started: Vec<bool> = set
             .iter()
             .map(|&g| self.target[g] != 0.0 || self.already_modified[g])
             .collect();
         let mut x0: Vec<f64> = set
             .iter()
-            .zip(&steered)
-            .map(|(&g, &s)| if s { self.target[g] - self.actual[g] } else { 0.0 })
+            .zip(&started)
+            .map(|(&g, &s)| {
+                if s {
+                    self.target[g] - self.actual[g]
+                } else {
+                    0.0
+                }
+            })
             .collect();
         let total: f64 = x0.iter().sum();
         let free_weight: f64 = set
             .iter()
-            .zip(&steered)
+            .zip(&started)
             .filter(|(_, s)| !**s)
-            .map(|(&g, _)| gens[g].max_ramp_up + gens[g].max_ramp_down + 1e-4)
+            .map(|(&g, _)| ramp_sum(g))
             .sum();
         if free_weight > 0.0 {
-            for (k, (&g, &s)) in set.iter().zip(&steered).enumerate() {
+            for (k, (&g, &s)) in set.iter().zip(&started).enumerate() {
                 if !s {
-                    x0[k] = -total * (gens[g].max_ramp_up + gens[g].max_ramp_down + 1e-4) / free_weight;
+                    x0[k] = -total * ramp_sum(g) / free_weight;
                 }
             }
         }
-        let x = project_onto_sum_box(&x0, &lo, &hi);
+        let weights: Vec<f64> = set
+            .iter()
+            .zip(&steered)
+            .map(|(&g, &s)| if s { 1.0 / ramp_sum(g) } else { 1e-9 })
+            .collect();
+        let aim: Vec<f64> = set
+            .iter()
+            .zip(&steered)
+            .enumerate()
+            .map(|(k, (&g, &s))| {
+                if s {
+                    self.target[g] - self.actual[g]
+                } else {
+                    x0[k]
+                }
+            })
+            .collect();
+        let x = weighted_projection(&aim, &weights, &lo, &hi);
         for (k, &g) in set.iter().enumerate() {
             self.actual[g] += x[k];
         }
@@ -149,35 +202,34 @@ impl DispatchState {
     }
 }
 
-/// argmin ‖x − x0‖² subject to Σx = 0 and lo ≤ x ≤ hi (assumed feasible): x = clip(x0 − λ).
-fn project_onto_sum_box(x0: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64> {
-    let at = |lambda: f64| -> f64 {
-        x0.iter()
+/// argmin Σ c_i (x_i − z_i)² subject to Σx = 0 and lo ≤ x ≤ hi (assumed feasible):
+/// x_i = clip(z_i − λ / c_i), with λ found by bisection.
+fn weighted_projection(z: &[f64], c: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    let at = |lambda: f64| -> Vec<f64> {
+        z.iter()
+            .zip(c)
             .zip(lo.iter().zip(hi))
-            .map(|(&x, (&l, &h))| (x - lambda).clamp(l, h))
-            .sum()
+            .map(|((&zi, &ci), (&l, &h))| (zi - lambda / ci).clamp(l, h))
+            .collect()
     };
-    let span = x0
+    let span = z
         .iter()
         .chain(lo)
         .chain(hi)
         .fold(0.0f64, |m, v| m.max(v.abs()))
         * 2.0
         + 1.0;
-    let (mut a, mut b) = (-span, span);
-    for _ in 0..200 {
+    let c_max = c.iter().copied().fold(0.0f64, f64::max);
+    let (mut a, mut b) = (-span * c_max, span * c_max);
+    for _ in 0..300 {
         let mid = 0.5 * (a + b);
-        if at(mid) > 0.0 {
+        if at(mid).iter().sum::<f64>() > 0.0 {
             a = mid;
         } else {
             b = mid;
         }
     }
-    let lambda = 0.5 * (a + b);
-    x0.iter()
-        .zip(lo.iter().zip(hi))
-        .map(|(&x, (&l, &h))| (x - lambda).clamp(l, h))
-        .collect()
+    at(0.5 * (a + b))
 }
 
 #[cfg(test)]
@@ -186,9 +238,17 @@ mod tests {
 
     #[test]
     fn projection_respects_sum_and_bounds() {
-        let x = project_onto_sum_box(&[5.0, -2.0, -3.0], &[-10.0, -10.0, -10.0], &[4.90005, 10.0, 15.0]);
+        let x = weighted_projection(
+            &[5.0, -2.0, -3.0],
+            &[1.0, 1.0, 1.0],
+            &[-10.0, -10.0, -10.0],
+            &[4.90005, 10.0, 15.0],
+        );
         assert!((x.iter().sum::<f64>()).abs() < 1e-9);
         assert!((x[0] - 4.90005).abs() < 1e-9);
-        assert!((x[1] + 1.950025).abs() < 1e-6 && (x[2] + 2.950025).abs() < 1e-6, "{x:?}");
+        assert!(
+            (x[1] + 1.950025).abs() < 1e-6 && (x[2] + 2.950025).abs() < 1e-6,
+            "{x:?}"
+        );
     }
 }

@@ -39,8 +39,13 @@ impl RedispReward {
         let sum_pmax: f64 = gens.iter().map(|g| g.pmax_mw).sum();
         let costs: Vec<f64> = gens.iter().map(|g| g.marginal_cost).collect();
         let max_cost = costs.iter().copied().fold(0.0, f64::max);
-        let min_positive_cost = costs.iter().copied().filter(|&c| c > 0.0).fold(f64::INFINITY, f64::min);
-        let max_regret = (Self::WORST_LOSSES_RATIO * sum_pmax + Self::ALPHA * sum_pmax) * max_cost * delta_hours;
+        let min_positive_cost = costs
+            .iter()
+            .copied()
+            .filter(|&c| c > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let max_regret =
+            (Self::WORST_LOSSES_RATIO * sum_pmax + Self::ALPHA * sum_pmax) * max_cost * delta_hours;
         let least_loads = Self::MIN_LOAD_RATIO * sum_pmax;
         let min_regret = Self::LEAST_LOSSES_RATIO * least_loads * delta_hours * min_positive_cost;
         RedispReward {
@@ -72,7 +77,8 @@ impl RedispReward {
         let total_load: f64 = f.load_p.iter().sum();
         let losses = (f.gen_p.iter().sum::<f64>() - total_load) * self.delta_hours;
         let redispatch: f64 = f.actual_dispatch.iter().map(|d| d.abs()).sum();
-        let regret = marginal_cost * losses + Self::ALPHA * redispatch * marginal_cost * self.delta_hours;
+        let regret =
+            marginal_cost * losses + Self::ALPHA * redispatch * marginal_cost * self.delta_hours;
         (self.max_regret - regret) / total_load
     }
 

@@ -31,21 +31,30 @@ impl Scenario {
         let shown = dir.display().to_string();
         let read = |stem: &str| -> Result<Option<(Table, String)>, GridError> {
             match chronics::find_table(dir, stem) {
-                Some(p) => Ok(Some((chronics::read_table(&p, None)?, p.display().to_string()))),
+                Some(p) => Ok(Some((
+                    chronics::read_table(&p, None)?,
+                    p.display().to_string(),
+                ))),
                 None => Ok(None),
             }
         };
         let required = |stem: &str| -> Result<(Table, String), GridError> {
-            read(stem)?.ok_or_else(|| GridError::invalid(&shown, format!("missing {stem}.csv or {stem}.csv.bz2")))
+            read(stem)?.ok_or_else(|| {
+                GridError::invalid(&shown, format!("missing {stem}.csv or {stem}.csv.bz2"))
+            })
         };
         let load_names: Vec<String> = net.loads.iter().map(|l| l.name.clone()).collect();
         let gen_names: Vec<String> = net.gens.iter().map(|g| g.name.clone()).collect();
         let line_names: Vec<String> = net.branches.iter().map(|b| b.name.clone()).collect();
-        let by_name = |(t, path): &(Table, String), names: &[String]| -> Result<Vec<Vec<f64>>, GridError> {
-            (0..t.rows.len())
-                .map(|r| t.row_by_names(r, names, path).map_err(|m| GridError::invalid(path, m)))
-                .collect()
-        };
+        let by_name =
+            |(t, path): &(Table, String), names: &[String]| -> Result<Vec<Vec<f64>>, GridError> {
+                (0..t.rows.len())
+                    .map(|r| {
+                        t.row_by_names(r, names, path)
+                            .map_err(|m| GridError::invalid(path, m))
+                    })
+                    .collect()
+            };
         let load_p = by_name(&required("load_p")?, &load_names)?;
         let load_q = by_name(&required("load_q")?, &load_names)?;
         let prod_p = by_name(&required("prod_p")?, &gen_names)?;
@@ -69,11 +78,17 @@ impl Scenario {
         let n = load_p.len();
         for (what, len) in [("load_q", load_q.len()), ("prod_p", prod_p.len())] {
             if len != n {
-                return Err(GridError::invalid(&shown, format!("{what} has {len} rows, load_p has {n}")));
+                return Err(GridError::invalid(
+                    &shown,
+                    format!("{what} has {len} rows, load_p has {n}"),
+                ));
             }
         }
         if n < 2 {
-            return Err(GridError::invalid(&shown, format!("a scenario needs at least 2 rows, found {n}")));
+            return Err(GridError::invalid(
+                &shown,
+                format!("a scenario needs at least 2 rows, found {n}"),
+            ));
         }
         let start_datetime = std::fs::read_to_string(dir.join("start_datetime.info"))
             .ok()

@@ -8,7 +8,7 @@ Run from the repository root with the project venv:
     .venv/bin/python tools/reference/make_env_fixtures.py --list          # names only
 
 Versions: grid2op 1.12.6, lightsim2grid 1.2.0, pandapower 3.5.6, numpy 2.4.6, Python 3.11.7
-(tools/requirements.txt). Takes about 1-2 minutes on 2 cores.
+(tools/requirements.txt). Takes about 20 s on 2 cores (all 15 fixtures).
 
 Every env is built as `grid2op.make(<repo>/data/<dataset>, backend=LightSimBackend(),
 other_rewards={"l2rpn": L2RPNReward}, **opponent_kwargs)` and every episode starts with
@@ -188,8 +188,8 @@ def reset_line(obs):
 def step_line(t, action_dict, obs, reward, done, info):
     exc = [str(e) for e in info["exception"]]
     game_over = bool(done) and len(exc) > 0
-    if not game_over:
-        assert int(obs.current_step) == t, (obs.current_step, t)
+    # holds on game-over steps too (grid2op's game-over obs keeps current_step = t)
+    assert int(obs.current_step) == t, (obs.current_step, t)
     att = info.get("opponent_attack_line")
     rec = {
         "step": t,

@@ -1,0 +1,232 @@
+//! `gridsentry episode`: run one episode of the L2RPN environment from the command line, with a
+//! simple agent or a scripted action log (one grid2op action dict per line, JSON Lines), printing
+//! one JSON line per step (or a readable summary).
+
+use std::io::BufRead;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use serde_json::{Value, json};
+
+use crate::env::opponent::{Opponent, Policy, Schedule};
+use crate::env::{Action, Env, StepResult};
+use crate::grid::grid2op;
+
+/// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1).
+pub const DEFAULT_ATTACK_LINES: [&str; 6] = [
+    "1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14",
+];
+
+#[derive(clap::Args)]
+pub struct EpisodeArgs {
+    /// grid2op dataset folder.
+    #[arg(long, default_value = "data/l2rpn_case14_sandbox")]
+    dataset: PathBuf,
+    /// Scenario folder name under chronics/ (default: the first).
+    #[arg(long)]
+    chronic: Option<String>,
+    /// Row of the chronic the episode starts on.
+    #[arg(long, default_value_t = 0)]
+    start: usize,
+    #[arg(long)]
+    max_steps: Option<usize>,
+    /// Built-in agent used where no scripted action is given.
+    #[arg(long, default_value = "do-nothing", value_parser = ["do-nothing", "reconnect"])]
+    agent: String,
+    /// Scripted actions: one grid2op action dict per line (line k = step k+1); `{}` = do nothing.
+    #[arg(long, value_name = "FILE.jsonl")]
+    actions: Option<PathBuf>,
+    /// Adversary: none or random (uniform over the connected attackable lines).
+    #[arg(long, default_value = "none", value_parser = ["none", "random"])]
+    adversary: String,
+    /// When the adversary attacks: paper (every 20 steps from step 20) or grid2op (budget 0.5/step,
+    /// cooldown 288, as rte_case14_opponent).
+    #[arg(long, default_value = "paper", value_parser = ["paper", "grid2op"])]
+    schedule: String,
+    /// Steps an attacked line stays out (paper schedule: 10; grid2op schedule: 48).
+    #[arg(long)]
+    attack_duration: Option<usize>,
+    /// Attackable lines by name, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    attack_lines: Option<Vec<String>>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// One JSON object per step.
+    #[arg(long)]
+    json: bool,
+}
+
+fn step_line(r: &StepResult, action: &Value) -> Value {
+    let mut out = json!({
+        "step": r.obs.as_ref().map(|o| o.step),
+        "action": action,
+        "reward": r.reward,
+        "reward_l2rpn": r.reward_l2rpn,
+        "score": r.score,
+        "done": r.done,
+        "exception": r.info.exception,
+        "is_illegal": r.info.is_illegal,
+        "is_ambiguous": r.info.is_ambiguous,
+        "failed_redispatching": r.info.failed_redispatching,
+        "disc_lines": r.info.disc_lines,
+        "opponent_attack_line": r.info.opponent_attack_line.map(|l| vec![l]).unwrap_or_default(),
+        "opponent_attack_duration": r.info.opponent_attack_duration,
+    });
+    if let (Some(o), Some(map)) = (&r.obs, out.as_object_mut()) {
+        let fields = json!({
+            "rho": o.rho, "a_or": o.a_or, "line_status": o.line_status, "topo_vect": o.topo_vect,
+            "gen_p": o.gen_p, "actual_dispatch": o.actual_dispatch, "target_dispatch": o.target_dispatch,
+            "timestep_overflow": o.timestep_overflow,
+            "time_before_cooldown_line": o.time_before_cooldown_line,
+            "time_before_cooldown_sub": o.time_before_cooldown_sub,
+        });
+        if let Some(f) = fields.as_object() {
+            map.extend(f.clone());
+        }
+    }
+    out
+}
+
+/// grid2op's RecoPowerlineAgent: reconnect a disconnected line whose cooldown is over (the first).
+pub fn reconnect_action(env: &Env) -> Value {
+    let o = env.observation();
+    match (0..o.line_status.len())
+        .find(|&l| !o.line_status[l] && o.time_before_cooldown_line[l] == 0)
+    {
+        Some(l) => json!({"set_line_status": [[l, 1]]}),
+        None => json!({}),
+    }
+}
+
+pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
+    let ds = grid2op::load(&args.dataset)?;
+    let chronic = match &args.chronic {
+        Some(name) => ds
+            .chronics
+            .iter()
+            .position(|p| p.file_name().is_some_and(|f| f == name.as_str()))
+            .with_context(|| format!("{}: no chronic named {name:?}", args.dataset.display()))?,
+        None => 0,
+    };
+    let mut env = Env::new(ds)?;
+    if args.adversary == "random" {
+        let names: Vec<String> = match &args.attack_lines {
+            Some(v) => v.clone(),
+            None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
+        };
+        let lines = names
+            .iter()
+            .map(|n| {
+                env.base
+                    .branches
+                    .iter()
+                    .position(|b| &b.name == n)
+                    .with_context(|| format!("--attack-lines: no powerline named {n:?}"))
+            })
+            .collect::<anyhow::Result<Vec<usize>>>()?;
+        let schedule = match (args.schedule.as_str(), args.attack_duration) {
+            ("grid2op", d) => match Schedule::grid2op_default() {
+                Schedule::Budget {
+                    attack_cooldown,
+                    budget_per_ts,
+                    init_budget,
+                    attack_duration,
+                } => Schedule::Budget {
+                    attack_cooldown,
+                    budget_per_ts,
+                    init_budget,
+                    attack_duration: d.unwrap_or(attack_duration),
+                },
+                other => other,
+            },
+            (_, d) => Schedule::Periodic {
+                first: 20,
+                every: 20,
+                duration: d.unwrap_or(10),
+            },
+        };
+        env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, args.seed));
+    }
+    let scripted: Vec<(usize, Value)> = match &args.actions {
+        Some(path) => {
+            let file = std::fs::File::open(path)
+                .with_context(|| format!("{}: cannot open", path.display()))?;
+            std::io::BufReader::new(file)
+                .lines()
+                .enumerate()
+                .filter(|(_, l)| l.as_ref().map_or(true, |s| !s.trim().is_empty()))
+                .map(|(i, l)| {
+                    let text = l.with_context(|| {
+                        format!("{}: line {}: cannot read", path.display(), i + 1)
+                    })?;
+                    let v: Value = serde_json::from_str(&text)
+                        .with_context(|| format!("{}: line {}: not JSON", path.display(), i + 1))?;
+                    Ok((i + 1, v))
+                })
+                .collect::<anyhow::Result<_>>()?
+        }
+        None => vec![],
+    };
+    env.reset(chronic, args.start, args.max_steps, args.seed)?;
+    let mut out = String::new();
+    let mut total = 0.0;
+    let mut score = 0.0;
+    let mut survived = 0;
+    let mut last: Option<StepResult> = None;
+    for k in 0.. {
+        let action_value = match scripted.get(k) {
+            Some((_, v)) => v.clone(),
+            None if args.agent == "reconnect" => reconnect_action(&env),
+            None => json!({}),
+        };
+        let action = Action::from_grid2op(&action_value, &env.layout, &env.base).map_err(|e| {
+            let at = scripted
+                .get(k)
+                .map(|(line, _)| format!(" (actions file line {line})"))
+                .unwrap_or_default();
+            anyhow::anyhow!("step {}{at}: {e}", k + 1)
+        })?;
+        let r = env.step(&action)?;
+        if args.json {
+            out.push_str(&step_line(&r, &action_value).to_string());
+            out.push('\n');
+            if out.len() > 1 << 16 {
+                super::emit(&out);
+                out.clear();
+            }
+        }
+        total += r.reward;
+        score += r.score;
+        if r.obs.is_some() {
+            survived += 1;
+        }
+        let done = r.done;
+        last = Some(r);
+        if done {
+            break;
+        }
+    }
+    if args.json {
+        super::emit(&out);
+    } else {
+        let last = last.as_ref();
+        let ending = match last {
+            Some(r) if r.obs.is_none() => format!("game over: {}", r.info.exception.join("; ")),
+            _ => "completed".to_string(),
+        };
+        super::emit(&format!(
+            "{} chronic {}: survived {survived} of {} steps ({ending}); Σ reward {total:.2}, Σ score {score:.2}\n",
+            args.dataset.display(),
+            env.chronics[chronic]
+                .file_name()
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            env.max_step(),
+        ));
+    }
+    if last.is_none() {
+        bail!("the episode has no step");
+    }
+    Ok(ExitCode::SUCCESS)
+}

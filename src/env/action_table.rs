@@ -1,0 +1,204 @@
+//! The discrete action table agents choose from (DESIGN.md §4): do-nothing, unitary substation
+//! topologies (grid2op's `get_all_unitary_topologies_set` enumeration, spec §4.5, optionally
+//! filtered by simulation on sample states), line reconnections and redispatch steps. The table is
+//! generated here, serialised to JSON with a content hash, and stored beside every model.
+
+use serde::{Deserialize, Serialize};
+
+use super::action::Action;
+use super::layout::TopoLayout;
+use crate::grid::grid2op::GenCharacteristics;
+use crate::grid::{Network, SubElement};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum TableAction {
+    DoNothing,
+    /// Every element of `sub` on the given busbars (grid2op's local order).
+    SetSubstation {
+        sub: usize,
+        buses: Vec<i32>,
+    },
+    Reconnect {
+        line: usize,
+    },
+    Redispatch {
+        generator: usize,
+        mw: f64,
+    },
+}
+
+impl TableAction {
+    pub fn to_action(&self, layout: &TopoLayout) -> Action {
+        let mut a = Action::do_nothing(layout);
+        match self {
+            TableAction::DoNothing => {}
+            TableAction::SetSubstation { sub, buses } => {
+                for (pos, &b) in layout.sub_positions(*sub).zip(buses) {
+                    a.set_bus[pos] = b;
+                }
+            }
+            TableAction::Reconnect { line } => a.set_line_status[*line] = 1,
+            TableAction::Redispatch { generator, mw } => a.redispatch[*generator] = *mw,
+        }
+        a
+    }
+
+    /// The grid2op action dict of this entry.
+    pub fn to_grid2op(&self) -> serde_json::Value {
+        match self {
+            TableAction::DoNothing => serde_json::json!({}),
+            TableAction::SetSubstation { sub, buses } => {
+                serde_json::json!({"set_bus": {"substations_id": [[sub, buses]]}})
+            }
+            TableAction::Reconnect { line } => serde_json::json!({"set_line_status": [[line, 1]]}),
+            TableAction::Redispatch { generator, mw } => {
+                serde_json::json!({"redispatch": [[generator, mw]]})
+            }
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActionTable {
+    pub version: u32,
+    /// Name of the grid the table was built for.
+    pub grid: String,
+    pub actions: Vec<TableAction>,
+}
+
+/// grid2op's unitary set_bus topologies of one substation: first element on bus 1, every used bus
+/// holds a line end, and with `add_alone_line = false` every used bus holds ≥ 2 elements. Empty when
+/// fewer than two configurations qualify. Includes the all-on-bus-1 reference.
+pub fn unitary_topologies(layout: &TopoLayout, sub: usize, add_alone_line: bool) -> Vec<Vec<i32>> {
+    let positions: Vec<usize> = layout.sub_positions(sub).collect();
+    let n = positions.len();
+    if n == 0 {
+        return vec![];
+    }
+    let is_line = |p: usize| {
+        matches!(
+            layout.element_at[p],
+            SubElement::BranchOr(_) | SubElement::BranchEx(_)
+        )
+    };
+    let mut out = Vec::new();
+    for mask in 0..(1u64 << (n - 1)) {
+        let buses: Vec<i32> = (0..n)
+            .map(|k| {
+                if k > 0 && (mask >> (k - 1)) & 1 == 1 {
+                    2
+                } else {
+                    1
+                }
+            })
+            .collect();
+        let valid = [1, 2].iter().all(|&bus| {
+            let on: Vec<usize> = (0..n)
+                .filter(|&k| buses[k] == bus)
+                .map(|k| positions[k])
+                .collect();
+            on.is_empty() || (on.iter().any(|&p| is_line(p)) && (add_alone_line || on.len() >= 2))
+        });
+        if valid {
+            out.push(buses);
+        }
+    }
+    if out.len() < 2 { vec![] } else { out }
+}
+
+/// How to build a table.
+#[derive(Clone, Debug)]
+pub struct TableOptions {
+    pub add_alone_line: bool,
+    /// Drop the all-on-bus-1 configurations (one "go back to reference" action per substation is
+    /// still useful; set false to keep them).
+    pub drop_reference: bool,
+    pub reconnections: bool,
+    /// Redispatch steps in MW, applied up and down on every redispatchable generator whose ramp
+    /// allows them.
+    pub redispatch_steps: Vec<f64>,
+}
+
+impl Default for TableOptions {
+    fn default() -> Self {
+        TableOptions {
+            add_alone_line: false,
+            drop_reference: false,
+            reconnections: true,
+            redispatch_steps: vec![],
+        }
+    }
+}
+
+impl ActionTable {
+    pub fn build(
+        net: &Network,
+        layout: &TopoLayout,
+        gens: &[GenCharacteristics],
+        opts: &TableOptions,
+    ) -> ActionTable {
+        let mut actions = vec![TableAction::DoNothing];
+        for sub in 0..layout.n_sub {
+            for buses in unitary_topologies(layout, sub, opts.add_alone_line) {
+                if opts.drop_reference && buses.iter().all(|&b| b == 1) {
+                    continue;
+                }
+                actions.push(TableAction::SetSubstation { sub, buses });
+            }
+        }
+        if opts.reconnections {
+            actions.extend((0..layout.n_line).map(|line| TableAction::Reconnect { line }));
+        }
+        for (g, c) in gens.iter().enumerate() {
+            if !c.redispatchable() {
+                continue;
+            }
+            for &step in &opts.redispatch_steps {
+                if step <= c.max_ramp_up {
+                    actions.push(TableAction::Redispatch {
+                        generator: g,
+                        mw: step,
+                    });
+                }
+                if step <= c.max_ramp_down {
+                    actions.push(TableAction::Redispatch {
+                        generator: g,
+                        mw: -step,
+                    });
+                }
+            }
+        }
+        ActionTable {
+            version: 1,
+            grid: net.name.clone(),
+            actions,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// FNV-1a 64 of the canonical JSON, as 16 hex digits: the id models and the daemon compare.
+    pub fn hash(&self) -> String {
+        fnv1a_hex(self.to_json().as_bytes())
+    }
+}
+
+/// FNV-1a 64-bit hash as 16 hex digits.
+pub fn fnv1a_hex(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}

@@ -1,0 +1,151 @@
+//! Action parsing, the unitary topology enumeration against grid2op's measured counts (spec §4.5),
+//! the observation encoding contract, and bad input to the environment.
+
+use std::path::PathBuf;
+
+use gridsentry::env::action_table::{ActionTable, TableOptions, unitary_topologies};
+use gridsentry::env::encoding::spec_for;
+use gridsentry::env::{Action, Env, TopoLayout};
+use gridsentry::grid::grid2op;
+use serde_json::json;
+
+fn dataset(name: &str) -> grid2op::Dataset {
+    grid2op::load(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("data")
+            .join(name),
+    )
+    .expect("dataset")
+}
+
+/// grid2op 1.12.6 `get_all_unitary_topologies_set`, counted per substation (spec §4.5 table).
+#[test]
+fn unitary_topology_counts_match_grid2op() {
+    let sandbox = dataset("l2rpn_case14_sandbox");
+    let layout = TopoLayout::new(&sandbox.network);
+    let default: Vec<usize> = (0..14)
+        .map(|s| unitary_topologies(&layout, s, true).len())
+        .collect();
+    assert_eq!(default, vec![3, 29, 5, 31, 15, 57, 4, 0, 15, 3, 3, 3, 7, 3]);
+    assert_eq!(default.iter().sum::<usize>(), 178);
+    let no_alone: Vec<usize> = (0..14)
+        .map(|s| unitary_topologies(&layout, s, false).len())
+        .collect();
+    assert_eq!(
+        no_alone,
+        vec![0, 25, 3, 26, 11, 53, 0, 0, 11, 0, 0, 0, 4, 0]
+    );
+    assert_eq!(no_alone.iter().sum::<usize>(), 133);
+    let realistic = dataset("rte_case14_realistic");
+    let layout = TopoLayout::new(&realistic.network);
+    let total = |alone: bool| {
+        (0..14)
+            .map(|s| unitary_topologies(&layout, s, alone).len())
+            .sum::<usize>()
+    };
+    assert_eq!((total(true), total(false)), (150, 105));
+}
+
+#[test]
+fn topo_layout_matches_grid2op_positions() {
+    let ds = dataset("l2rpn_case14_sandbox");
+    let l = TopoLayout::new(&ds.network);
+    assert_eq!(l.dim_topo, 57);
+    assert_eq!(l.load_pos, vec![8, 12, 18, 23, 30, 40, 43, 46, 49, 53, 56]);
+    assert_eq!(l.gen_pos, vec![7, 11, 28, 29, 35, 2]);
+    assert_eq!(
+        l.line_or_pos,
+        vec![
+            0, 1, 4, 5, 6, 10, 15, 24, 25, 26, 36, 37, 42, 48, 52, 16, 17, 22, 32, 39
+        ]
+    );
+    assert_eq!(
+        l.line_ex_pos,
+        vec![
+            3, 19, 9, 13, 20, 14, 21, 44, 47, 50, 41, 54, 45, 51, 55, 31, 38, 27, 34, 33
+        ]
+    );
+}
+
+#[test]
+fn action_table_round_trips_and_is_hashed() {
+    let ds = dataset("l2rpn_case14_sandbox");
+    let layout = TopoLayout::new(&ds.network);
+    let opts = TableOptions {
+        redispatch_steps: vec![5.0],
+        ..Default::default()
+    };
+    let table = ActionTable::build(&ds.network, &layout, &ds.gen_characteristics, &opts);
+    // do-nothing + 133 topologies + 20 reconnections + 3 dispatchable gens × 2 directions.
+    assert_eq!(table.len(), 1 + 133 + 20 + 6);
+    let back: ActionTable = serde_json::from_str(&table.to_json()).expect("round trip");
+    assert_eq!(back, table);
+    assert_eq!(back.hash(), table.hash());
+    for entry in &table.actions {
+        let via_dict =
+            Action::from_grid2op(&entry.to_grid2op(), &layout, &ds.network).expect("valid dict");
+        assert_eq!(via_dict, entry.to_action(&layout));
+    }
+}
+
+#[test]
+fn observation_encoding_has_a_stable_spec() {
+    let ds = dataset("l2rpn_case14_sandbox");
+    let mut env = Env::new(ds).expect("env");
+    let spec = spec_for("l2rpn_case14_sandbox", &env.layout, &env.gens);
+    let obs = env.reset(0, 0, None, 0).expect("reset").clone();
+    let mut v = vec![0f32; spec.size];
+    spec.encode(&obs, &mut v).expect("encodes");
+    let rho = spec
+        .fields
+        .iter()
+        .find(|f| f.name == "rho")
+        .expect("rho field");
+    assert!(
+        (f64::from(v[rho.offset]) - 0.3001).abs() < 1e-3,
+        "rho[0] of sandbox t=0 is 0.3001 (spec §9.3)"
+    );
+    let mut short = obs.clone();
+    short.rho.pop();
+    let err = spec.encode(&short, &mut v).expect_err("wrong length");
+    assert!(err.contains("rho"), "{err}");
+    let mut nan = obs;
+    nan.gen_p[0] = f64::NAN;
+    assert!(
+        spec.encode(&nan, &mut v)
+            .expect_err("NaN")
+            .contains("gen_p")
+    );
+    assert_eq!(spec.hash(), spec.clone().hash());
+    assert_eq!(spec.hash().len(), 16);
+}
+
+#[test]
+fn bad_actions_are_errors_not_panics() {
+    let ds = dataset("l2rpn_case14_sandbox");
+    let layout = TopoLayout::new(&ds.network);
+    let net = &ds.network;
+    let bad = [
+        json!({"set_line_status": [[20, -1]]}),
+        json!({"redispatch": [[0, "x"]]}),
+        json!({"set_bus": {"substations_id": [[1, [1, 2]]]}}),
+        json!({"set_bus": {"lines_or_id": [[0, 3]]}}),
+        json!({"teleport": []}),
+        json!({"change_line_status": ["no_such_line"]}),
+        json!([1, 2, 3]),
+    ];
+    for b in bad {
+        let e = Action::from_grid2op(&b, &layout, net).expect_err("invalid");
+        assert!(!e.0.is_empty());
+    }
+    let ok = Action::from_grid2op(&json!({"change_line_status": ["0_1_0"]}), &layout, net)
+        .expect("by name");
+    assert!(ok.change_line_status[0]);
+    let mut env = Env::new(ds).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let mut wrong = Action::do_nothing(&env.layout);
+    wrong.redispatch.pop();
+    assert!(env.step(&wrong).is_err(), "wrong-size vectors are refused");
+    assert!(env.reset(99, 0, None, 0).is_err(), "chronic out of range");
+    assert!(env.reset(0, 10_000, None, 0).is_err(), "start past the end");
+}

@@ -1,0 +1,536 @@
+#!/usr/bin/env python3
+"""Environment throughput: gridsentry `episode` vs grid2op + LightSimBackend, same machine, same run.
+
+Env steps per second on one core, for one episode on the first chronic of each case:
+
+* do-nothing: `{}` every step;
+* random: a seeded random action sequence, the SAME dicts in both engines. Per step, with
+  probability 0.10 a unitary `set_bus` on a random substation (bus 1 or 2 for every element, the
+  first element on bus 1, re-drawn until each busbar in use holds at least one line end: grid2op's
+  "valid topology" rule of `get_all_unitary_topologies_set`), with probability 0.05
+  `change_line_status` on a random line, otherwise `{}`. These episodes usually end by a game over
+  after a few to a few tens of steps, so the row runs several seeds (episodes) and sums their steps
+  and times;
+* random-veto: the same draw, but when the sequence is generated (in grid2op, before any timing) a
+  proposed action is replaced by `{}` when, on an `env.copy()`, it followed by do-nothing ends in a
+  game over within --lookahead steps (default 4: the soft-overflow trips come 3 steps after an
+  overload, so a one-step `obs.simulate` misses most of them). The fixed sequence
+  is then replayed in both engines like the others. Episodes are longer, so the gridsentry number
+  is less noisy.
+
+gridsentry side: `gridsentry episode --dataset DIR --chronic NAME --max-steps T [--actions F.jsonl]`,
+one process per episode, wall time around the process (the copy of the binary made at start).
+Start-up, dataset load and reset are subtracted by also timing `--max-steps 1` with the same
+arguments: steps/s = (steps_T - 1) / (t_T - t_1), each t the median of --gs-reps runs (t_1 and
+the episodes interleaved). Steps run = survived steps + 1 if the episode ended by a game over.
+The JSON also has CPU time (utime + stime of the child) and the whole-process rate.
+
+grid2op side: `grid2op.make(DIR, backend=LightSimBackend())`, `env.reset(seed=0,
+options={"time serie id": 0, "max step": T})`, then `env.step(act)` until done, with the action
+objects built before timing (`env.action_space(dict)`; one shared do-nothing object);
+time.perf_counter around the step loop only. Steps run = number of env.step calls.
+
+Each measurement is repeated --repeats times (default 3; engines interleaved) and the table shows
+the median. ratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry is faster.
+
+Usage:
+  .venv/bin/python tools/bench/env_vs_grid2op.py [--cases a,b] [--agents a,b] [--repeats 3]
+         [--episodes K] [--gs-reps R] [--markdown] [--json OUT] [--bin PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import hashlib
+import importlib.metadata as md
+import json
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_BIN = REPO / "target" / "release" / "gridsentry"
+
+# name -> (dataset folder, step cap or None = the whole chronic)
+CASES = {
+    "l2rpn_case14_sandbox": ("data/l2rpn_case14_sandbox", None),
+    "rte_case14_realistic": ("data/rte_case14_realistic", 2016),
+}
+AGENTS = ["do-nothing", "random", "random-veto"]
+P_TOPO, P_LINE = 0.10, 0.05
+CHRONIC_INDEX = 0  # "time serie id" 0 = the first chronic folder (sorted), checked below
+
+
+# --------------------------------------------------------------------------------------------
+# helpers (copied from pf_vs_lightsim2grid.py)
+# --------------------------------------------------------------------------------------------
+
+
+def sh(cmd):
+    try:
+        return subprocess.run(cmd, capture_output=True, text=True, check=False).stdout.strip()
+    except OSError:
+        return ""
+
+
+def versions():
+    out = {}
+    for p in ("grid2op", "lightsim2grid", "pandapower", "numpy"):
+        try:
+            out[p] = md.version(p)
+        except md.PackageNotFoundError:
+            out[p] = None
+    return out
+
+
+def cpu_model():
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def fmt(x):
+    if x is None:
+        return "–"
+    if isinstance(x, str):
+        return x
+    a = abs(x)
+    return f"{x:.3g}" if a < 1000 else f"{x:,.0f}"
+
+
+# --------------------------------------------------------------------------------------------
+# action sequences
+# --------------------------------------------------------------------------------------------
+
+
+def sub_line_masks(env):
+    """Per substation: which of its elements (sub_pos order) are line ends."""
+    import numpy as np
+
+    masks = []
+    for s in range(env.n_sub):
+        m = np.zeros(int(env.sub_info[s]), bool)
+        m[env.line_or_to_sub_pos[env.line_or_to_subid == s]] = True
+        m[env.line_ex_to_sub_pos[env.line_ex_to_subid == s]] = True
+        masks.append(m)
+    return masks
+
+
+def draw_action(rng, env, masks):
+    """One draw of the random agent (a JSON-able grid2op action dict)."""
+    import numpy as np
+
+    u = rng.random()
+    if u < P_TOPO:
+        s = int(rng.integers(env.n_sub))
+        n_el = int(env.sub_info[s])
+        while True:
+            topo = np.concatenate([[1], rng.integers(1, 3, size=n_el - 1)]).astype(int)
+            if all(masks[s][topo == b].any() for b in (1, 2) if (topo == b).any()):
+                break
+        return {"set_bus": {"substations_id": [[s, topo.tolist()]]}}
+    if u < P_TOPO + P_LINE:
+        return {"change_line_status": [int(rng.integers(env.n_line))]}
+    return {}
+
+
+def to_g2op(d):
+    """JSON dict -> the dict given to env.action_space (substations_id pairs must be tuples)."""
+    out = {}
+    for k, v in d.items():
+        if k in ("set_bus", "change_bus") and isinstance(v, dict) and "substations_id" in v:
+            v = dict(v)
+            v["substations_id"] = [(int(s), list(t)) for s, t in v["substations_id"]]
+        out[k] = v
+    return out
+
+
+def plain_sequence(env, masks, T, seed):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    return [draw_action(rng, env, masks) for _ in range(T)], {}
+
+
+def veto_sequence(env, masks, T, seed, reset_opts, lookahead):
+    """Draw as plain_sequence, but replace a proposal by {} when, on a copy of the grid2op env, the
+    proposal followed by lookahead-1 do-nothing steps ends in a game over. Runs the grid2op env
+    forward with the chosen actions (not timed). After a real game over the remaining steps are
+    plain draws (only used if the other engine survives that step)."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    env.reset(seed=0, options=reset_opts)
+    dn = env.action_space({})
+    seq, vetoed, proposed, done = [], 0, 0, False
+    for _ in range(T):
+        d = draw_action(rng, env, masks)
+        if not done and d:
+            proposed += 1
+            sim = env.copy()
+            try:
+                a = sim.action_space(to_g2op(d))
+                for j in range(lookahead):
+                    _, _, sdone, sinfo = sim.step(a if j == 0 else dn)
+                    if sdone:
+                        break
+                if sdone and sinfo.get("exception"):
+                    d, vetoed = {}, vetoed + 1
+            finally:
+                sim.close()
+        seq.append(d)
+        if not done:
+            _, _, done, _ = env.step(env.action_space(to_g2op(d)))
+    return seq, {"proposed": proposed, "vetoed": vetoed}
+
+
+# --------------------------------------------------------------------------------------------
+# the two engines
+# --------------------------------------------------------------------------------------------
+
+
+def g2op_episode(env, acts, reset_opts):
+    """One timed episode: returns (steps run, loop seconds, game over?, reset seconds)."""
+    t0 = time.perf_counter()
+    env.reset(seed=0, options=reset_opts)
+    t_reset = time.perf_counter() - t0
+    n, done, info = 0, False, {}
+    step = env.step
+    t = time.perf_counter()
+    while not done and n < len(acts):
+        _, _, done, info = step(acts[n])
+        n += 1
+    loop = time.perf_counter() - t
+    return n, loop, bool(done and info.get("exception")), t_reset
+
+
+SUMMARY = re.compile(r"survived (\d+) of (\d+) steps \(([^)]*)")
+
+
+def gs_run(cmd):
+    """Run one process: (wall s, stdout, stderr, return code)."""
+    t = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    out, err = p.communicate()
+    wall = time.perf_counter() - t
+    return wall, out.decode(), err.decode(), p.returncode
+
+
+class GsTimer:
+    """gridsentry processes with wall and CPU time (RUSAGE_CHILDREN deltas; one child at a time)."""
+
+    def __init__(self, snap):
+        self.snap = snap
+
+    def run(self, args):
+        import resource
+
+        cmd = [str(self.snap), "episode"] + args
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        wall, out, err, rc = gs_run(cmd)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+        m = SUMMARY.search(out)
+        if rc != 0 or not m:
+            raise RuntimeError(f"gridsentry {' '.join(cmd)}: rc={rc}\nstdout: {out[-1000:]}\n"
+                               f"stderr: {err[-2000:]}")
+        survived, game_over = int(m.group(1)), m.group(3).startswith("game over")
+        return {"wall": wall, "cpu": cpu, "steps": survived + int(game_over), "survived": survived,
+                "game_over": game_over, "ending": m.group(3)}
+
+
+# --------------------------------------------------------------------------------------------
+# measurement of one (case, agent) cell
+# --------------------------------------------------------------------------------------------
+
+
+def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
+    ds_dir, _ = CASES[case]
+    masks = sub_line_masks(env)
+    if agent == "do-nothing":
+        seqs, gen_info = [[{}] * T], [{}]
+    else:
+        k = args.episodes if agent == "random" else args.veto_episodes
+        seqs, gen_info = [], []
+        for i in range(k):
+            seed = args.seed + i
+            s, gi = plain_sequence(env, masks, T, seed) if agent == "random" else \
+                veto_sequence(env, masks, T, seed, reset_opts, args.lookahead)
+            seqs.append(s)
+            gen_info.append(dict(gi, seed=seed))
+
+    # grid2op action objects, built before timing (one shared do-nothing object)
+    dn = env.action_space({})
+    g2_acts = [[env.action_space(to_g2op(d)) if d else dn for d in s] for s in seqs]
+
+    # gridsentry argument lists (the do-nothing row uses no actions file)
+    base = ["--dataset", str(REPO / ds_dir), "--chronic", chronic_name]
+    files = []
+    for i, s in enumerate(seqs):
+        if agent == "do-nothing":
+            files.append(None)
+            continue
+        f = Path(tmpdir) / f"{case}_{agent}_{i}.jsonl"
+        f.write_text("".join(json.dumps(d, separators=(",", ":")) + "\n" for d in s))
+        files.append(f)
+
+    def gs_args(f, steps):
+        a = base + ["--max-steps", str(steps)]
+        return a + (["--actions", str(f)] if f is not None else [])
+
+    gs = GsTimer(snap)
+    reps = []
+    for rep in range(args.repeats):
+        # grid2op: every episode once
+        g_eps = [g2op_episode(env, acts, reset_opts) for acts in g2_acts]
+        g_steps = sum(e[0] for e in g_eps)
+        g_time = sum(e[1] for e in g_eps)
+        # gridsentry: t_1 (same args as episode 0, --max-steps 1) and every episode, interleaved,
+        # gs_reps times each; per-configuration medians
+        one, eps = [], [[] for _ in seqs]
+        for _ in range(args.gs_reps):
+            one.append(gs.run(gs_args(files[0], 1)))
+            for i, f in enumerate(files):
+                eps[i].append(gs.run(gs_args(f, T)))
+        t1w = statistics.median(r["wall"] for r in one)
+        t1c = statistics.median(r["cpu"] for r in one)
+        steps_i = [e[0]["steps"] for e in eps]
+        for i, e in enumerate(eps):
+            if any(r["steps"] != steps_i[i] for r in e):
+                raise RuntimeError(f"gridsentry {case}/{agent} episode {i}: steps differ between runs")
+        tw = [statistics.median(r["wall"] for r in e) for e in eps]
+        tc = [statistics.median(r["cpu"] for r in e) for e in eps]
+        d_steps = sum(s - 1 for s in steps_i)
+        d_wall = sum(t - t1w for t in tw)
+        d_cpu = sum(t - t1c for t in tc)
+        reps.append({
+            "g2op_steps": g_steps,
+            "g2op_loop_s": g_time,
+            "g2op_steps_per_s": g_steps / g_time if g_time > 0 else None,
+            "g2op_episode_steps": [e[0] for e in g_eps],
+            "g2op_game_over": [e[2] for e in g_eps],
+            "g2op_reset_s_median": statistics.median(e[3] for e in g_eps),
+            "gs_steps": sum(steps_i),
+            "gs_episode_steps": steps_i,
+            "gs_game_over": [e[0]["game_over"] for e in eps],
+            "gs_endings": [e[0]["ending"] for e in eps],
+            "gs_t1_wall_s": t1w,
+            "gs_t1_cpu_s": t1c,
+            "gs_tT_wall_s": tw,
+            "gs_tT_cpu_s": tc,
+            "gs_steps_per_s": d_steps / d_wall if d_wall > 0 else None,
+            "gs_cpu_steps_per_s": d_steps / d_cpu if d_cpu > 0 else None,
+            "gs_process_steps_per_s": sum(steps_i) / sum(tw),
+            "gs_signal_s": d_wall,  # total subtracted wall time the rate rests on
+        })
+        print(f"  [{rep + 1}/{args.repeats}] {case} {agent}: steps gs/g2op {sum(steps_i)}/{g_steps} "
+              f"| gs {fmt(reps[-1]['gs_steps_per_s'])}/s (t_T-t_1 {d_wall * 1e3:.2f} ms over "
+              f"{len(seqs)} ep.) | g2op {fmt(reps[-1]['g2op_steps_per_s'])}/s", flush=True)
+
+    def med(key):
+        vals = [r[key] for r in reps if r[key] is not None]
+        return statistics.median(vals) if vals else None
+
+    gs_rate, g2_rate = med("gs_steps_per_s"), med("g2op_steps_per_s")
+    r0 = reps[0]
+    mismatch = [i for i, (a, b) in enumerate(zip(r0["gs_episode_steps"], r0["g2op_episode_steps"]))
+                if a != b]
+    return {
+        "case": case,
+        "agent": agent,
+        "chronic": chronic_name,
+        "max_steps": T,
+        "episodes": len(seqs),
+        "gs_steps": r0["gs_steps"],
+        "g2op_steps": r0["g2op_steps"],
+        "episodes_steps_differ": mismatch,
+        "gs_steps_per_s": gs_rate,
+        "g2op_steps_per_s": g2_rate,
+        "ratio": gs_rate / g2_rate if gs_rate and g2_rate else None,
+        "gs_steps_per_s_range": [min(r["gs_steps_per_s"] or 0 for r in reps),
+                                 max(r["gs_steps_per_s"] or 0 for r in reps)],
+        "g2op_steps_per_s_range": [min(r["g2op_steps_per_s"] for r in reps),
+                                   max(r["g2op_steps_per_s"] for r in reps)],
+        "gs_cpu_steps_per_s": med("gs_cpu_steps_per_s"),
+        "gs_process_steps_per_s": med("gs_process_steps_per_s"),
+        "gs_t1_wall_ms": med("gs_t1_wall_s") * 1e3,
+        "gs_signal_ms": med("gs_signal_s") * 1e3,
+        "g2op_reset_ms": med("g2op_reset_s_median") * 1e3,
+        "generation": gen_info,
+        "repeats": reps,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# driver
+# --------------------------------------------------------------------------------------------
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", help="comma-separated subset of: " + ",".join(CASES))
+    ap.add_argument("--agents", help="comma-separated subset of: " + ",".join(AGENTS))
+    ap.add_argument("--repeats", type=int, default=3, help="measurements per cell (median shown)")
+    ap.add_argument("--gs-reps", type=int, default=15, help="gridsentry runs per configuration "
+                    "within one measurement (median wall time; default %(default)s)")
+    ap.add_argument("--episodes", type=int, default=20, help="seeded episodes of the random agent "
+                    "(default %(default)s)")
+    ap.add_argument("--veto-episodes", type=int, default=3, help="seeded episodes of the random-veto "
+                    "agent (default %(default)s)")
+    ap.add_argument("--lookahead", type=int, default=4, help="random-veto: steps simulated on an env "
+                    "copy (the proposal, then do-nothing) to decide a veto (default %(default)s)")
+    ap.add_argument("--seed", type=int, default=0, help="first action-sequence seed")
+    ap.add_argument("--json", metavar="OUT", help="save raw results here")
+    ap.add_argument("--markdown", action="store_true", help="also print a Markdown table")
+    ap.add_argument("--bin", default=str(DEFAULT_BIN), help="gridsentry binary (default %(default)s)")
+    args = ap.parse_args()
+
+    names = [c.strip() for c in args.cases.split(",")] if args.cases else list(CASES)
+    agents = [a.strip() for a in args.agents.split(",")] if args.agents else list(AGENTS)
+    bad = [c for c in names if c not in CASES] + [a for a in agents if a not in AGENTS]
+    if bad:
+        sys.exit(f"unknown case(s)/agent(s) {bad}; cases: {', '.join(CASES)}; agents: {', '.join(AGENTS)}")
+    binary = Path(args.bin)
+    if not binary.exists():
+        sys.exit(f"{binary} not found: build it first (cargo build --release)")
+
+    # snapshot of the binary: the lead may rebuild it during the run
+    st = binary.stat()
+    tmpdir = tempfile.mkdtemp(prefix="gs_envbench_")
+    snap = Path(tmpdir) / "gridsentry"
+    shutil.copy2(binary, snap)
+    sha = hashlib.sha256(snap.read_bytes()).hexdigest()[:16]
+    commit = sh(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"])
+    dirty = sh(["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"])
+    meta = {
+        "date_utc": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
+        "host_cpu": cpu_model(),
+        "nproc": os.cpu_count(),
+        "loadavg_start": os.getloadavg(),
+        "python": platform.python_version(),
+        "versions": versions(),
+        "gridsentry_version": sh([str(snap), "--version"]),
+        "gridsentry_binary": str(binary),
+        "gridsentry_binary_mtime_utc": dt.datetime.fromtimestamp(st.st_mtime, dt.timezone.utc)
+        .strftime("%Y-%m-%d %H:%M:%S UTC"),
+        "gridsentry_binary_sha256_16": sha,
+        "git_commit": commit,
+        "git_worktree_modified_files": len(dirty.splitlines()) if dirty else 0,
+        "repeats": args.repeats,
+        "gs_reps": args.gs_reps,
+        "episodes": args.episodes,
+        "veto_episodes": args.veto_episodes,
+        "seed": args.seed,
+        "lookahead": args.lookahead,
+        "p_topo": P_TOPO,
+        "p_line": P_LINE,
+    }
+    v = meta["versions"]
+    print("# gridsentry episode vs grid2op + LightSimBackend: env steps per second, one core")
+    print(f"# date {meta['date_utc']}; CPU {meta['host_cpu']}, nproc {meta['nproc']}, "
+          f"load avg {meta['loadavg_start'][0]:.2f}; Python {meta['python']}")
+    print(f"# grid2op {v['grid2op']}, lightsim2grid {v['lightsim2grid']}, pandapower {v['pandapower']}, "
+          f"numpy {v['numpy']}")
+    print(f"# {meta['gridsentry_version']}: git {commit}"
+          f"{' (+%d modified tracked files)' % meta['git_worktree_modified_files'] if dirty else ''}, "
+          f"binary mtime {meta['gridsentry_binary_mtime_utc']}, sha256 {sha}… (snapshot copy used)")
+    print(f"# medians of {args.repeats} measurements; gs steps/s = (steps_T-1)/(t_T-t_1), process wall "
+          f"times, each the median of {args.gs_reps} runs; ratio = gs/g2op (>1: gridsentry faster)",
+          flush=True)
+
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    import grid2op
+    from lightsim2grid import LightSimBackend
+
+    rows = []
+    t_all = time.perf_counter()
+    for case in names:
+        ds_dir, cap = CASES[case]
+        t = time.perf_counter()
+        env = grid2op.make(str(REPO / ds_dir), backend=LightSimBackend())
+        make_s = time.perf_counter() - t
+        T = int(env.chronics_handler.max_timestep())
+        if cap is not None:
+            T = min(T, cap)
+        reset_opts = {"time serie id": CHRONIC_INDEX, "max step": T}
+        env.reset(seed=0, options=reset_opts)
+        chronic_name = os.path.basename(str(env.chronics_handler.get_id()).rstrip("/"))
+        print(f"{case}: chronic {chronic_name}, T = {T} steps, grid2op.make {make_s:.2f} s, "
+              f"sub_info {list(map(int, env.sub_info))}", flush=True)
+        for agent in agents:
+            row = measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts)
+            row["g2op_make_s"] = make_s
+            rows.append(row)
+        env.close()
+
+    st2 = binary.stat() if binary.exists() else None
+    meta["total_wall_s"] = time.perf_counter() - t_all
+    meta["loadavg_end"] = os.getloadavg()
+    meta["binary_changed_during_run"] = st2 is None or st2.st_mtime != st.st_mtime
+    shutil.rmtree(tmpdir, ignore_errors=True)
+
+    print_tables(rows, meta, args.markdown)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+        print(f"\nraw results: {args.json}")
+    return 0
+
+
+def print_tables(rows, meta, markdown):
+    hdr = ["case", "agent", "episodes", "steps run gs/g2op", "gs steps/s", "g2op steps/s",
+           "ratio gs/g2op", "gs steps/s range", "gs t_T-t_1 ms", "gs t_1 ms", "gs process steps/s"]
+    body = []
+    for r in rows:
+        lo, hi = r["gs_steps_per_s_range"]
+        steps = f"{r['gs_steps']}/{r['g2op_steps']}"
+        if r["episodes_steps_differ"]:
+            steps += f" ({len(r['episodes_steps_differ'])} ep. differ)"
+        body.append([r["case"], r["agent"], str(r["episodes"]), steps, fmt(r["gs_steps_per_s"]),
+                     fmt(r["g2op_steps_per_s"]), fmt(r["ratio"]) + "×", f"{fmt(lo)}–{fmt(hi)}",
+                     f"{r['gs_signal_ms']:.2f}", f"{r['gs_t1_wall_ms']:.1f}",
+                     fmt(r["gs_process_steps_per_s"])])
+    w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(hdr)]
+    print()
+    print("  ".join(h.rjust(w[i]) for i, h in enumerate(hdr)))
+    for b in body:
+        print("  ".join(c.rjust(w[i]) for i, c in enumerate(b)))
+    print("\nratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry is FASTER.")
+    print("gs t_T-t_1 = the (median) wall time the gridsentry rate rests on, summed over episodes; "
+          "below ~2 ms the rate is noise-dominated.")
+    print(f"load average: {meta['loadavg_start'][0]:.2f} at start, {meta['loadavg_end'][0]:.2f} at end "
+          f"({meta['nproc']} CPUs); total {meta['total_wall_s']:.0f} s")
+    if meta["binary_changed_during_run"]:
+        print("\nNOTE: the gridsentry binary was rebuilt during the run; numbers are from the snapshot "
+              "taken at the start (mtime/sha above).")
+    if markdown:
+        print()
+        print(f"gridsentry {meta['gridsentry_version'].split()[-1]} (git {meta['git_commit']}"
+              f"{', worktree modified' if meta['git_worktree_modified_files'] else ''}, binary "
+              f"{meta['gridsentry_binary_mtime_utc']}, sha256 {meta['gridsentry_binary_sha256_16']}…) vs "
+              f"grid2op {meta['versions']['grid2op']} + LightSimBackend (lightsim2grid "
+              f"{meta['versions']['lightsim2grid']}); {meta['host_cpu']}, {meta['nproc']} CPUs; "
+              f"{meta['date_utc']}. Medians of {meta['repeats']} measurements; "
+              "ratio = gs/g2op, > 1 = gridsentry faster.")
+        print()
+        print("| " + " | ".join(hdr) + " |")
+        print("|" + "|".join("---" if i in (0, 1) else "---:" for i in range(len(hdr))) + "|")
+        for b in body:
+            print("| " + " | ".join(b) + " |")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
