@@ -101,7 +101,9 @@ pub enum EnvError {
     Usage(String),
 }
 
-/// One environment instance: a dataset, the current scenario and all dynamic state.
+/// One environment instance: a dataset, the current scenario and all dynamic state. A clone
+/// shares the scenario data and gets fresh power-flow caches.
+#[derive(Clone)]
 pub struct Env {
     pub base: Network,
     pub gens: Vec<GenCharacteristics>,
@@ -116,7 +118,10 @@ pub struct Env {
     last_ex: Vec<Busbar>,
     pf: PowerFlow,
     pf_opts: AcOptions,
-    scenario: Option<Scenario>,
+    scenario: Option<std::sync::Arc<Scenario>>,
+    /// Injections come from the forecasts (inside `simulate`).
+    use_forecast: bool,
+    sim_pf: PowerFlow,
     start_row: usize,
     t: usize,
     max_step: usize,
@@ -172,6 +177,8 @@ impl Env {
                 ..Default::default()
             },
             scenario: None,
+            use_forecast: false,
+            sim_pf: PowerFlow::new(),
             start_row: 0,
             t: 0,
             max_step: 0,
@@ -237,9 +244,9 @@ impl Env {
             .clone();
         let reuse = self.scenario.as_ref().is_some_and(|s| s.dir == dir);
         if !reuse {
-            self.scenario = Some(Scenario::load(&dir, &self.base)?);
+            self.scenario = Some(std::sync::Arc::new(Scenario::load(&dir, &self.base)?));
         }
-        let rows = self.scenario.as_ref().map_or(0, Scenario::rows);
+        let rows = self.scenario.as_ref().map_or(0, |s| s.rows());
         if start + 1 >= rows {
             return Err(EnvError::Usage(format!(
                 "start row {start} leaves no step ({rows} rows)"
@@ -288,21 +295,64 @@ impl Env {
         Ok(&self.obs)
     }
 
+    /// The tables injections are read from: the chronic, or in `simulate` the forecasts, whose
+    /// row t − 1 stands for row t.
+    fn tables(&self, row: usize) -> Option<(&[f64], &[f64], &[f64], Option<&[f64]>)> {
+        let sc = self.scenario.as_ref()?;
+        if self.use_forecast
+            && let Some(f) = &sc.forecast
+            && row > 0
+        {
+            let r = row - 1;
+            return Some((
+                &f.load_p[r],
+                &f.load_q[r],
+                &f.prod_p[r],
+                f.prod_v.as_ref().map(|v| v[r].as_slice()),
+            ));
+        }
+        Some((
+            &sc.load_p[row],
+            &sc.load_q[row],
+            &sc.prod_p[row],
+            sc.prod_v.as_ref().map(|v| v[row].as_slice()),
+        ))
+    }
+
     /// Set loads, generator setpoints (chronic P + actual dispatch) and voltages from row `row`.
     fn set_injections(&mut self, row: usize) {
-        let Some(sc) = self.scenario.as_ref() else {
+        let Some((lp, lq, pp, pv)) = self.tables(row) else {
             return;
         };
+        let (lp, lq, pp, pv) = (
+            lp.to_vec(),
+            lq.to_vec(),
+            pp.to_vec(),
+            pv.map(<[f64]>::to_vec),
+        );
         for (i, l) in self.net.loads.iter_mut().enumerate() {
-            l.p_mw = sc.load_p[row][i];
-            l.q_mvar = sc.load_q[row][i];
+            l.p_mw = lp[i];
+            l.q_mvar = lq[i];
         }
         for (i, g) in self.net.gens.iter_mut().enumerate() {
-            g.p_mw = sc.prod_p[row][i] + self.dispatch.actual[i];
-            if let Some(v) = &sc.prod_v {
-                g.v_pu = v[row][i] / self.base.substations[g.sub].vn_kv;
+            g.p_mw = pp[i] + self.dispatch.actual[i];
+            if let Some(v) = &pv {
+                g.v_pu = v[i] / self.base.substations[g.sub].vn_kv;
             }
         }
+    }
+
+    /// Predict the next step for `action` without advancing (grid2op's `obs.simulate`, spec §5.2):
+    /// the same rules from the current state, the forecast injections, no adversary.
+    pub fn simulate(&mut self, action: &Action) -> Result<StepResult, EnvError> {
+        let mut sim = self.clone();
+        sim.opponent = None;
+        sim.use_forecast = true;
+        sim.max_step = usize::MAX;
+        std::mem::swap(&mut sim.pf, &mut self.sim_pf);
+        let result = sim.step(action);
+        std::mem::swap(&mut sim.pf, &mut self.sim_pf);
+        result
     }
 
     fn line_connected(&self, l: usize) -> bool {
@@ -572,11 +622,7 @@ impl Env {
 
         self.t += 1;
         let row = self.start_row + self.t;
-        let new_p: Vec<f64> = self
-            .scenario
-            .as_ref()
-            .map(|s| s.prod_p[row].clone())
-            .unwrap_or_default();
+        let new_p: Vec<f64> = self.tables(row).map(|t| t.2.to_vec()).unwrap_or_default();
 
         // Redispatch.
         let mut game_over: Option<String> = None;

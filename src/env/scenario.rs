@@ -19,7 +19,17 @@ pub struct Scenario {
     /// Lines forced out by maintenance / hazards per row (true = out), if given.
     pub maintenance: Option<Vec<Vec<bool>>>,
     pub hazards: Option<Vec<Vec<bool>>>,
+    /// 5-minute-ahead forecasts: row t is the forecast issued at row t for t + 1.
+    pub forecast: Option<Forecast>,
     pub start_datetime: Option<String>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Forecast {
+    pub load_p: Vec<Vec<f64>>,
+    pub load_q: Vec<Vec<f64>>,
+    pub prod_p: Vec<Vec<f64>>,
+    pub prod_v: Option<Vec<Vec<f64>>>,
 }
 
 impl Scenario {
@@ -73,6 +83,22 @@ impl Scenario {
                 None => Ok(None),
             }
         };
+        let forecast = match (
+            read("load_p_forecasted")?,
+            read("load_q_forecasted")?,
+            read("prod_p_forecasted")?,
+        ) {
+            (Some(lp), Some(lq), Some(pp)) => Some(Forecast {
+                load_p: by_name(&lp, &load_names)?,
+                load_q: by_name(&lq, &load_names)?,
+                prod_p: by_name(&pp, &gen_names)?,
+                prod_v: match read("prod_v_forecasted")? {
+                    Some(t) => Some(by_name(&t, &gen_names)?),
+                    None => None,
+                },
+            }),
+            _ => None,
+        };
         let maintenance = flags("maintenance")?;
         let hazards = flags("hazards")?;
         let n = load_p.len();
@@ -105,6 +131,7 @@ impl Scenario {
             prod_v,
             maintenance,
             hazards,
+            forecast,
             start_datetime,
         })
     }

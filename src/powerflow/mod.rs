@@ -85,6 +85,13 @@ pub struct PowerFlow {
     pub stats: SolverStats,
 }
 
+/// A clone is a fresh engine: caches are per engine and rebuilt on its first solve.
+impl Clone for PowerFlow {
+    fn clone(&self) -> PowerFlow {
+        PowerFlow::new()
+    }
+}
+
 impl PowerFlow {
     pub fn new() -> PowerFlow {
         PowerFlow::default()

@@ -310,11 +310,14 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         for i, e in enumerate(eps):
             if any(r["steps"] != steps_i[i] for r in e):
                 raise RuntimeError(f"gridsentry {case}/{agent} episode {i}: steps differ between runs")
+        t1m = min(r["wall"] for r in one)
         tw = [statistics.median(r["wall"] for r in e) for e in eps]
+        tm = [min(r["wall"] for r in e) for e in eps]
         tc = [statistics.median(r["cpu"] for r in e) for e in eps]
         d_steps = sum(s - 1 for s in steps_i)
         d_wall = sum(t - t1w for t in tw)
         d_cpu = sum(t - t1c for t in tc)
+        d_min = sum(t - t1m for t in tm)
         reps.append({
             "g2op_steps": g_steps,
             "g2op_loop_s": g_time,
@@ -332,6 +335,7 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
             "gs_tT_cpu_s": tc,
             "gs_steps_per_s": d_steps / d_wall if d_wall > 0 else None,
             "gs_cpu_steps_per_s": d_steps / d_cpu if d_cpu > 0 else None,
+            "gs_min_steps_per_s": d_steps / d_min if d_min > 0 else None,
             "gs_process_steps_per_s": sum(steps_i) / sum(tw),
             "gs_signal_s": d_wall,  # total subtracted wall time the rate rests on
         })
@@ -359,11 +363,15 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         "gs_steps_per_s": gs_rate,
         "g2op_steps_per_s": g2_rate,
         "ratio": gs_rate / g2_rate if gs_rate and g2_rate else None,
-        "gs_steps_per_s_range": [min(r["gs_steps_per_s"] or 0 for r in reps),
-                                 max(r["gs_steps_per_s"] or 0 for r in reps)],
+        "gs_steps_per_s_range": [min((r["gs_steps_per_s"] for r in reps if r["gs_steps_per_s"]),
+                                     default=None),
+                                 max((r["gs_steps_per_s"] for r in reps if r["gs_steps_per_s"]),
+                                     default=None)],
         "g2op_steps_per_s_range": [min(r["g2op_steps_per_s"] for r in reps),
                                    max(r["g2op_steps_per_s"] for r in reps)],
         "gs_cpu_steps_per_s": med("gs_cpu_steps_per_s"),
+        "gs_min_steps_per_s": med("gs_min_steps_per_s"),
+        "gs_negative_repeats": sum(1 for r in reps if r["gs_steps_per_s"] is None),
         "gs_process_steps_per_s": med("gs_process_steps_per_s"),
         "gs_t1_wall_ms": med("gs_t1_wall_s") * 1e3,
         "gs_signal_ms": med("gs_signal_s") * 1e3,
@@ -492,15 +500,23 @@ def main():
 
 def print_tables(rows, meta, markdown):
     hdr = ["case", "agent", "episodes", "steps run gs/g2op", "gs steps/s", "g2op steps/s",
-           "ratio gs/g2op", "gs steps/s range", "gs t_T-t_1 ms", "gs t_1 ms", "gs process steps/s"]
+           "ratio gs/g2op", "gs steps/s range", "gs steps/s (min times)", "gs t_T-t_1 ms", "gs t_1 ms",
+           "gs process steps/s"]
     body = []
     for r in rows:
         lo, hi = r["gs_steps_per_s_range"]
         steps = f"{r['gs_steps']}/{r['g2op_steps']}"
         if r["episodes_steps_differ"]:
             steps += f" ({len(r['episodes_steps_differ'])} ep. differ)"
-        body.append([r["case"], r["agent"], str(r["episodes"]), steps, fmt(r["gs_steps_per_s"]),
-                     fmt(r["g2op_steps_per_s"]), fmt(r["ratio"]) + "×", f"{fmt(lo)}–{fmt(hi)}",
+        rng = f"{fmt(lo)}–{fmt(hi)}"
+        if r["gs_negative_repeats"]:
+            rng += f" ({r['gs_negative_repeats']} rep. t_T<t_1)"
+        noisy = (r["gs_negative_repeats"] > 0 or lo is None or r["gs_steps_per_s"] is None
+                 or hi > 1.5 * lo)
+        body.append([r["case"], r["agent"], str(r["episodes"]), steps,
+                     fmt(r["gs_steps_per_s"]) + (" (noisy)" if noisy else ""),
+                     fmt(r["g2op_steps_per_s"]), fmt(r["ratio"]) + "×", rng,
+                     fmt(r["gs_min_steps_per_s"]),
                      f"{r['gs_signal_ms']:.2f}", f"{r['gs_t1_wall_ms']:.1f}",
                      fmt(r["gs_process_steps_per_s"])])
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(hdr)]
@@ -510,7 +526,8 @@ def print_tables(rows, meta, markdown):
         print("  ".join(c.rjust(w[i]) for i, c in enumerate(b)))
     print("\nratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry is FASTER.")
     print("gs t_T-t_1 = the (median) wall time the gridsentry rate rests on, summed over episodes; "
-          "below ~2 ms the rate is noise-dominated.")
+          "(noisy) = the repeats spread by more than 1.5x or one had t_T < t_1.\n"
+          "gs steps/s (min times) = the same rate from the fastest run of each configuration.")
     print(f"load average: {meta['loadavg_start'][0]:.2f} at start, {meta['loadavg_end'][0]:.2f} at end "
           f"({meta['nproc']} CPUs); total {meta['total_wall_s']:.0f} s")
     if meta["binary_changed_during_run"]:

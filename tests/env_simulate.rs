@@ -1,0 +1,69 @@
+//! `Env::simulate` against grid2op's `obs.simulate` (forecast injections, same rules, no
+//! opponent, state untouched), fixture from `tools/reference/make_simulate_fixture.py`.
+
+use std::path::PathBuf;
+
+use gridsentry::env::{Action, Env};
+use gridsentry::grid::grid2op;
+use serde_json::Value;
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn simulate_matches_grid2op() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("tests/fixtures/env/simulate_sandbox_0000.json"))
+        .expect("fixture");
+    let fixture: Value = serde_json::from_str(&text).expect("json");
+    let ds = grid2op::load(&root.join("data/l2rpn_case14_sandbox")).expect("sandbox");
+    let mut env = Env::new(ds).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let mut failures = vec![];
+    let mut t_now = 0;
+    for rec in fixture["records"].as_array().expect("records") {
+        let t = rec["t"].as_u64().expect("t") as usize;
+        while t_now < t {
+            env.step(&Action::do_nothing(&env.layout)).expect("advance");
+            t_now += 1;
+        }
+        let before = env.observation().clone();
+        let action = Action::from_grid2op(&rec["action"], &env.layout, &env.base).expect("action");
+        let r = env.simulate(&action).expect("simulate");
+        assert_eq!(
+            env.observation(),
+            &before,
+            "simulate must not change the env"
+        );
+        let label = format!("t={t} action={}", rec["action"]);
+        if rec["done"].as_bool() != Some(r.done) {
+            failures.push(format!("{label}: done {} vs {}", rec["done"], r.done));
+            continue;
+        }
+        if (rec["reward"].as_f64().unwrap_or(f64::NAN) - r.reward).abs() > 2e-3 {
+            failures.push(format!("{label}: reward {} vs {}", rec["reward"], r.reward));
+        }
+        if let Some(o) = &r.obs {
+            for (name, want, got, tol) in [
+                ("rho", floats(&rec["rho"]), o.rho.clone(), 1e-4),
+                ("gen_p", floats(&rec["gen_p"]), o.gen_p.clone(), 2e-3),
+                (
+                    "actual_dispatch",
+                    floats(&rec["actual_dispatch"]),
+                    o.actual_dispatch.clone(),
+                    1e-2,
+                ),
+            ] {
+                for (i, (w, g)) in want.iter().zip(&got).enumerate() {
+                    if (w - g).abs() > tol {
+                        failures.push(format!("{label}: {name}[{i}] {w} vs {g}"));
+                    }
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
