@@ -101,6 +101,9 @@ pub enum EnvError {
     Usage(String),
 }
 
+/// One row's (load P, load Q, generator P, generator V) injections.
+type RowInjections<'a> = (&'a [f64], &'a [f64], &'a [f64], Option<&'a [f64]>);
+
 /// One environment instance: a dataset, the current scenario and all dynamic state. A clone
 /// shares the scenario data and gets fresh power-flow caches.
 #[derive(Clone)]
@@ -297,7 +300,7 @@ impl Env {
 
     /// The tables injections are read from: the chronic, or in `simulate` the forecasts, whose
     /// row t − 1 stands for row t.
-    fn tables(&self, row: usize) -> Option<(&[f64], &[f64], &[f64], Option<&[f64]>)> {
+    fn tables(&self, row: usize) -> Option<RowInjections<'_>> {
         let sc = self.scenario.as_ref()?;
         if self.use_forecast
             && let Some(f) = &sc.forecast
