@@ -149,3 +149,26 @@ fn bad_actions_are_errors_not_panics() {
     assert!(env.reset(99, 0, None, 0).is_err(), "chronic out of range");
     assert!(env.reset(0, 10_000, None, 0).is_err(), "start past the end");
 }
+
+#[test]
+fn episode_split_is_fixed() {
+    use gridsentry::env::split::{Split, episodes};
+    let realistic = dataset("rte_case14_realistic");
+    let eps = episodes(&realistic.chronics, 864);
+    // Two chronics of 8064 steps: nine 864-step episodes each.
+    assert_eq!(eps.len(), 18);
+    let test: Vec<(usize, usize)> = eps
+        .iter()
+        .filter(|e| e.split == Split::Test)
+        .map(|e| (e.chronic, e.start))
+        .collect();
+    assert_eq!(test, vec![(0, 5 * 864), (1, 2 * 864), (1, 8 * 864)]);
+    assert_eq!(
+        eps.iter().filter(|e| e.split == Split::Validation).count(),
+        3
+    );
+    // The sandbox's chronics (575 steps) are shorter than the paper's episodes.
+    let sandbox = dataset("l2rpn_case14_sandbox");
+    assert!(episodes(&sandbox.chronics, 864).is_empty());
+    assert_eq!(episodes(&sandbox.chronics, 575).len(), 3);
+}

@@ -3,6 +3,7 @@
 
 mod episode;
 mod pf;
+mod scenarios;
 
 use std::process::ExitCode;
 
@@ -25,6 +26,8 @@ enum Command {
     Pf(pf::PfArgs),
     /// Run one episode of the L2RPN environment (a simple agent or a scripted action log).
     Episode(episode::EpisodeArgs),
+    /// List a dataset's episodes and their train / validation / test split.
+    Scenarios(scenarios::ScenariosArgs),
 }
 
 /// Write to stdout; a closed pipe (`gridsentry pf … | head`) ends the output quietly.
@@ -39,6 +42,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Pf(args) => pf::run(&args),
         Command::Episode(args) => episode::run(&args),
+        Command::Scenarios(args) => scenarios::run(&args),
     };
     match result {
         Ok(code) => code,

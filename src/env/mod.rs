@@ -2,7 +2,7 @@
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
 //! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents,
 //! `encoding` the observation vector,
-//! `opponent` trips lines, `reward` scores steps, and `environment` runs the step loop.
+//! `opponent` trips lines, `reward` scores steps, `split` fixes the train/validation/test episodes, and `environment` runs the step loop.
 
 pub mod action;
 pub mod action_table;
@@ -14,6 +14,7 @@ pub mod opponent;
 pub mod redispatch;
 pub mod reward;
 pub mod scenario;
+pub mod split;
 
 pub use action::{Action, ActionError};
 pub use environment::{Env, EnvError, Observation, Parameters, StepInfo, StepResult};

@@ -13,16 +13,18 @@ Env steps per second on one core, for one episode on the first chronic of each c
   and times;
 * random-veto: the same draw, but when the sequence is generated (in grid2op, before any timing) a
   proposed action is replaced by `{}` when, on an `env.copy()`, it followed by do-nothing ends in a
-  game over within --lookahead steps (default 4: the soft-overflow trips come 3 steps after an
-  overload, so a one-step `obs.simulate` misses most of them). The fixed sequence
+  game over within --lookahead steps (default 16; a one-step `obs.simulate` misses most game overs,
+  which come from overload trips several steps after the action). The fixed sequence
   is then replayed in both engines like the others. Episodes are longer, so the gridsentry number
   is less noisy.
 
 gridsentry side: `gridsentry episode --dataset DIR --chronic NAME --max-steps T [--actions F.jsonl]`,
 one process per episode, wall time around the process (the copy of the binary made at start).
 Start-up, dataset load and reset are subtracted by also timing `--max-steps 1` with the same
-arguments: steps/s = (steps_T - 1) / (t_T - t_1), each t the median of --gs-reps runs (t_1 and
-the episodes interleaved). Steps run = survived steps + 1 if the episode ended by a game over.
+arguments: steps/s = (steps_T - 1) / (t_T - t_1), each t the fastest of --gs-reps runs (t_1 and
+the episodes interleaved; `--gs-stat median` for the median; the table shows both). The fastest
+run is the default because on a shared machine the interference only ever adds time, and a
+process lasts 5-60 ms of which the steps are a few ms. Steps run = survived steps + 1 if the episode ended by a game over.
 The JSON also has CPU time (utime + stime of the child) and the whole-process rate.
 
 grid2op side: `grid2op.make(DIR, backend=LightSimBackend())`, `env.reset(seed=0,
@@ -298,27 +300,29 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         g_steps = sum(e[0] for e in g_eps)
         g_time = sum(e[1] for e in g_eps)
         # gridsentry: t_1 (same args as episode 0, --max-steps 1) and every episode, interleaved,
-        # gs_reps times each; per-configuration medians
+        # gs_reps times each; a configuration's time = min (or median) of its runs
         one, eps = [], [[] for _ in seqs]
         for _ in range(args.gs_reps):
             one.append(gs.run(gs_args(files[0], 1)))
             for i, f in enumerate(files):
                 eps[i].append(gs.run(gs_args(f, T)))
-        t1w = statistics.median(r["wall"] for r in one)
-        t1c = statistics.median(r["cpu"] for r in one)
         steps_i = [e[0]["steps"] for e in eps]
         for i, e in enumerate(eps):
             if any(r["steps"] != steps_i[i] for r in e):
                 raise RuntimeError(f"gridsentry {case}/{agent} episode {i}: steps differ between runs")
-        t1m = min(r["wall"] for r in one)
-        tw = [statistics.median(r["wall"] for r in e) for e in eps]
-        tm = [min(r["wall"] for r in e) for e in eps]
-        tc = [statistics.median(r["cpu"] for r in e) for e in eps]
         d_steps = sum(s - 1 for s in steps_i)
-        d_wall = sum(t - t1w for t in tw)
-        d_cpu = sum(t - t1c for t in tc)
-        d_min = sum(t - t1m for t in tm)
-        reps.append({
+
+        def rate(stat, key):
+            """(steps/s or None if t_T - t_1 <= 0, summed t_T - t_1 in s, t_1 in s)."""
+            t1 = stat(r[key] for r in one)
+            d = sum(stat(r[key] for r in e) - t1 for e in eps)
+            return (d_steps / d if d > 0 else None), d, t1
+
+        by = {name: rate(stat, key) for name, stat, key in (
+            ("min", min, "wall"), ("median", statistics.median, "wall"),
+            ("cpu_min", min, "cpu"), ("cpu_median", statistics.median, "cpu"))}
+        tT_med = [statistics.median(r["wall"] for r in e) for e in eps]
+        rec = {
             "g2op_steps": g_steps,
             "g2op_loop_s": g_time,
             "g2op_steps_per_s": g_steps / g_time if g_time > 0 else None,
@@ -329,28 +333,36 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
             "gs_episode_steps": steps_i,
             "gs_game_over": [e[0]["game_over"] for e in eps],
             "gs_endings": [e[0]["ending"] for e in eps],
-            "gs_t1_wall_s": t1w,
-            "gs_t1_cpu_s": t1c,
-            "gs_tT_wall_s": tw,
-            "gs_tT_cpu_s": tc,
-            "gs_steps_per_s": d_steps / d_wall if d_wall > 0 else None,
-            "gs_cpu_steps_per_s": d_steps / d_cpu if d_cpu > 0 else None,
-            "gs_min_steps_per_s": d_steps / d_min if d_min > 0 else None,
-            "gs_process_steps_per_s": sum(steps_i) / sum(tw),
-            "gs_signal_s": d_wall,  # total subtracted wall time the rate rests on
-        })
+            "gs_t1_wall_s_runs": [r["wall"] for r in one],
+            "gs_tT_wall_s_runs": [[r["wall"] for r in e] for e in eps],
+            "gs_tT_cpu_s_runs": [[r["cpu"] for r in e] for e in eps],
+            "gs_process_steps_per_s": sum(steps_i) / sum(tT_med),
+        }
+        for name, (v, d, t1) in by.items():
+            rec[f"gs_{name}_steps_per_s"] = v
+            rec[f"gs_{name}_signal_s"] = d
+            rec[f"gs_{name}_t1_s"] = t1
+        rec["gs_steps_per_s"] = rec[f"gs_{args.gs_stat}_steps_per_s"]
+        rec["gs_signal_s"] = rec[f"gs_{args.gs_stat}_signal_s"]
+        rec["gs_t1_s"] = rec[f"gs_{args.gs_stat}_t1_s"]
+        reps.append(rec)
         print(f"  [{rep + 1}/{args.repeats}] {case} {agent}: steps gs/g2op {sum(steps_i)}/{g_steps} "
-              f"| gs {fmt(reps[-1]['gs_steps_per_s'])}/s (t_T-t_1 {d_wall * 1e3:.2f} ms over "
-              f"{len(seqs)} ep.) | g2op {fmt(reps[-1]['g2op_steps_per_s'])}/s", flush=True)
+              f"| gs {fmt(rec['gs_steps_per_s'])}/s ({args.gs_stat}; t_T-t_1 {rec['gs_signal_s'] * 1e3:.2f}"
+              f" ms over {len(seqs)} ep.; median-based {fmt(rec['gs_median_steps_per_s'])}/s) "
+              f"| g2op {fmt(rec['g2op_steps_per_s'])}/s", flush=True)
 
     def med(key):
-        vals = [r[key] for r in reps if r[key] is not None]
-        return statistics.median(vals) if vals else None
+        """Median over the repeats; a repeat with t_T - t_1 <= 0 counts as +inf (unresolved):
+        None if that makes the median infinite."""
+        vals = sorted(float("inf") if r[key] is None else r[key] for r in reps)
+        m = statistics.median(vals)
+        return None if m == float("inf") else m
 
     gs_rate, g2_rate = med("gs_steps_per_s"), med("g2op_steps_per_s")
     r0 = reps[0]
     mismatch = [i for i, (a, b) in enumerate(zip(r0["gs_episode_steps"], r0["g2op_episode_steps"]))
                 if a != b]
+    valid = [r["gs_steps_per_s"] for r in reps if r["gs_steps_per_s"] is not None]
     return {
         "case": case,
         "agent": agent,
@@ -360,21 +372,18 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         "gs_steps": r0["gs_steps"],
         "g2op_steps": r0["g2op_steps"],
         "episodes_steps_differ": mismatch,
+        "gs_stat": args.gs_stat,
         "gs_steps_per_s": gs_rate,
         "g2op_steps_per_s": g2_rate,
         "ratio": gs_rate / g2_rate if gs_rate and g2_rate else None,
-        "gs_steps_per_s_range": [min((r["gs_steps_per_s"] for r in reps if r["gs_steps_per_s"]),
-                                     default=None),
-                                 max((r["gs_steps_per_s"] for r in reps if r["gs_steps_per_s"]),
-                                     default=None)],
+        "gs_steps_per_s_range": [min(valid, default=None), max(valid, default=None)],
         "g2op_steps_per_s_range": [min(r["g2op_steps_per_s"] for r in reps),
                                    max(r["g2op_steps_per_s"] for r in reps)],
-        "gs_cpu_steps_per_s": med("gs_cpu_steps_per_s"),
-        "gs_min_steps_per_s": med("gs_min_steps_per_s"),
-        "gs_negative_repeats": sum(1 for r in reps if r["gs_steps_per_s"] is None),
+        "gs_unresolved_repeats": len(reps) - len(valid),
+        **{f"gs_{n}_steps_per_s": med(f"gs_{n}_steps_per_s") for n in ("min", "median", "cpu_min", "cpu_median")},
         "gs_process_steps_per_s": med("gs_process_steps_per_s"),
-        "gs_t1_wall_ms": med("gs_t1_wall_s") * 1e3,
-        "gs_signal_ms": med("gs_signal_s") * 1e3,
+        "gs_t1_ms": med("gs_t1_s") * 1e3,
+        "gs_signal_ms": statistics.median(r["gs_signal_s"] for r in reps) * 1e3,
         "g2op_reset_ms": med("g2op_reset_s_median") * 1e3,
         "generation": gen_info,
         "repeats": reps,
@@ -393,11 +402,13 @@ def main():
     ap.add_argument("--repeats", type=int, default=3, help="measurements per cell (median shown)")
     ap.add_argument("--gs-reps", type=int, default=15, help="gridsentry runs per configuration "
                     "within one measurement (median wall time; default %(default)s)")
+    ap.add_argument("--gs-stat", choices=("min", "median"), default="min", help="gridsentry: time of "
+                    "a configuration = the fastest (min, default) or the median of its --gs-reps runs")
     ap.add_argument("--episodes", type=int, default=20, help="seeded episodes of the random agent "
                     "(default %(default)s)")
     ap.add_argument("--veto-episodes", type=int, default=3, help="seeded episodes of the random-veto "
                     "agent (default %(default)s)")
-    ap.add_argument("--lookahead", type=int, default=4, help="random-veto: steps simulated on an env "
+    ap.add_argument("--lookahead", type=int, default=16, help="random-veto: steps simulated on an env "
                     "copy (the proposal, then do-nothing) to decide a veto (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="first action-sequence seed")
     ap.add_argument("--json", metavar="OUT", help="save raw results here")
@@ -438,6 +449,7 @@ def main():
         "git_worktree_modified_files": len(dirty.splitlines()) if dirty else 0,
         "repeats": args.repeats,
         "gs_reps": args.gs_reps,
+        "gs_stat": args.gs_stat,
         "episodes": args.episodes,
         "veto_episodes": args.veto_episodes,
         "seed": args.seed,
@@ -455,7 +467,7 @@ def main():
           f"{' (+%d modified tracked files)' % meta['git_worktree_modified_files'] if dirty else ''}, "
           f"binary mtime {meta['gridsentry_binary_mtime_utc']}, sha256 {sha}… (snapshot copy used)")
     print(f"# medians of {args.repeats} measurements; gs steps/s = (steps_T-1)/(t_T-t_1), process wall "
-          f"times, each the median of {args.gs_reps} runs; ratio = gs/g2op (>1: gridsentry faster)",
+          f"times, each the {args.gs_stat} of {args.gs_reps} runs; ratio = gs/g2op (>1: gridsentry faster)",
           flush=True)
 
     import warnings
@@ -499,9 +511,10 @@ def main():
 
 
 def print_tables(rows, meta, markdown):
+    other = "median" if meta["gs_stat"] == "min" else "min"
     hdr = ["case", "agent", "episodes", "steps run gs/g2op", "gs steps/s", "g2op steps/s",
-           "ratio gs/g2op", "gs steps/s range", "gs steps/s (min times)", "gs t_T-t_1 ms", "gs t_1 ms",
-           "gs process steps/s"]
+           "ratio gs/g2op", "gs steps/s range", f"gs steps/s ({other} times)", "gs t_T-t_1 ms",
+           "gs t_1 ms", "gs process steps/s"]
     body = []
     for r in rows:
         lo, hi = r["gs_steps_per_s_range"]
@@ -509,15 +522,15 @@ def print_tables(rows, meta, markdown):
         if r["episodes_steps_differ"]:
             steps += f" ({len(r['episodes_steps_differ'])} ep. differ)"
         rng = f"{fmt(lo)}–{fmt(hi)}"
-        if r["gs_negative_repeats"]:
-            rng += f" ({r['gs_negative_repeats']} rep. t_T<t_1)"
-        noisy = (r["gs_negative_repeats"] > 0 or lo is None or r["gs_steps_per_s"] is None
-                 or hi > 1.5 * lo)
+        if r["gs_unresolved_repeats"]:
+            rng += f" ({r['gs_unresolved_repeats']} rep. t_T<=t_1)"
+        noisy = r["gs_unresolved_repeats"] > 0 or lo is None or hi > 1.5 * lo
+        gs_cell = "unresolved" if r["gs_steps_per_s"] is None else fmt(r["gs_steps_per_s"])
         body.append([r["case"], r["agent"], str(r["episodes"]), steps,
-                     fmt(r["gs_steps_per_s"]) + (" (noisy)" if noisy else ""),
-                     fmt(r["g2op_steps_per_s"]), fmt(r["ratio"]) + "×", rng,
-                     fmt(r["gs_min_steps_per_s"]),
-                     f"{r['gs_signal_ms']:.2f}", f"{r['gs_t1_wall_ms']:.1f}",
+                     gs_cell + (" (noisy)" if noisy else ""),
+                     fmt(r["g2op_steps_per_s"]), fmt(r["ratio"]) + ("×" if r["ratio"] else ""), rng,
+                     fmt(r[f"gs_{other}_steps_per_s"]),
+                     f"{r['gs_signal_ms']:.2f}", f"{r['gs_t1_ms']:.1f}",
                      fmt(r["gs_process_steps_per_s"])])
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(hdr)]
     print()
@@ -525,9 +538,9 @@ def print_tables(rows, meta, markdown):
     for b in body:
         print("  ".join(c.rjust(w[i]) for i, c in enumerate(b)))
     print("\nratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry is FASTER.")
-    print("gs t_T-t_1 = the (median) wall time the gridsentry rate rests on, summed over episodes; "
-          "(noisy) = the repeats spread by more than 1.5x or one had t_T < t_1.\n"
-          "gs steps/s (min times) = the same rate from the fastest run of each configuration.")
+    print(f"gs t_T-t_1 = the wall time the gridsentry rate rests on (summed over episodes, {meta['gs_stat']} "
+          "of runs, median of repeats); (noisy) = the repeats spread by more than 1.5x or one had "
+          "t_T <= t_1.")
     print(f"load average: {meta['loadavg_start'][0]:.2f} at start, {meta['loadavg_end'][0]:.2f} at end "
           f"({meta['nproc']} CPUs); total {meta['total_wall_s']:.0f} s")
     if meta["binary_changed_during_run"]:

@@ -1,0 +1,62 @@
+//! `gridsentry scenarios`: the dataset's episodes (chronic, start row, length) and their fixed
+//! train / validation / test split (`env::split`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::bail;
+
+use crate::env::split::{self, Split};
+use crate::grid::grid2op;
+
+#[derive(clap::Args)]
+pub struct ScenariosArgs {
+    #[arg(long, default_value = "data/rte_case14_realistic")]
+    dataset: PathBuf,
+    /// Episode length in steps (the paper: 864 = 3 days at 5 minutes).
+    #[arg(long, default_value_t = 864)]
+    length: usize,
+    /// Only this split: train, validation or test.
+    #[arg(long)]
+    split: Option<String>,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
+    let ds = grid2op::load(&args.dataset)?;
+    let only = match &args.split {
+        Some(s) => match Split::parse(s) {
+            Some(x) => Some(x),
+            None => bail!("--split {s:?}: expected train, validation or test"),
+        },
+        None => None,
+    };
+    let all = split::episodes(&ds.chronics, args.length);
+    let chosen: Vec<_> = all
+        .iter()
+        .filter(|e| only.is_none_or(|s| e.split == s))
+        .collect();
+    if args.json {
+        super::emit(&format!("{}\n", serde_json::to_string(&chosen)?));
+    } else {
+        let mut out = format!(
+            "{}: {} episodes of {} steps ({} chronics)\n",
+            args.dataset.display(),
+            all.len(),
+            args.length,
+            ds.chronics.len()
+        );
+        for e in &chosen {
+            out.push_str(&format!(
+                "{:>4}  {:<10} chronic {:<8} start {:>6}\n",
+                e.id,
+                format!("{:?}", e.split).to_lowercase(),
+                e.chronic_name,
+                e.start
+            ));
+        }
+        super::emit(&out);
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,574 @@
+//! The Python-independent part of the bindings: the config (a JSON object), one environment with
+//! its action table, observation encoder and chronic cycle, and the action mask. Everything here
+//! returns `Err(String)` for the caller to turn into a Python exception; nothing panics on user data.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{Map, Value};
+
+use gridsentry::env::action_table::{ActionTable, TableAction, TableOptions};
+use gridsentry::env::encoding::{ObsSpec, spec_for};
+use gridsentry::env::opponent::{Opponent, Policy, Schedule};
+use gridsentry::env::{Action, Env, Observation, Parameters, StepResult};
+use gridsentry::grid::grid2op;
+
+/// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1). A copy of the CLI's
+/// `cli::episode::DEFAULT_ATTACK_LINES`, which is not public.
+pub const DEFAULT_ATTACK_LINES: [&str; 6] = [
+    "1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14",
+];
+
+/// The dataset used when the config names none, relative to the working directory.
+pub const DEFAULT_DATASET: &str = "data/l2rpn_case14_sandbox";
+
+const KEYS: [&str; 11] = [
+    "dataset",
+    "chronics",
+    "max_steps",
+    "adversary",
+    "schedule",
+    "attack_duration",
+    "attack_lines",
+    "seed",
+    "table",
+    "thermal_limits",
+    "parameters",
+];
+const TABLE_KEYS: [&str; 4] = [
+    "add_alone_line",
+    "drop_reference",
+    "reconnections",
+    "redispatch_steps",
+];
+
+/// A configuration error: the message names the key.
+fn bad<T>(key: &str, msg: impl std::fmt::Display) -> Result<T, String> {
+    Err(format!("config[{key:?}]: {msg}"))
+}
+
+fn as_usize(v: &Value, key: &str) -> Result<usize, String> {
+    match v.as_u64() {
+        Some(x) => usize::try_from(x).or_else(|_| bad(key, format!("{x} is too large"))),
+        None => bad(key, format!("expected a non-negative integer, got {v}")),
+    }
+}
+
+fn as_bool(v: &Value, key: &str) -> Result<bool, String> {
+    v.as_bool()
+        .map_or_else(|| bad(key, format!("expected true or false, got {v}")), Ok)
+}
+
+fn as_str<'a>(v: &'a Value, key: &str) -> Result<&'a str, String> {
+    v.as_str()
+        .map_or_else(|| bad(key, format!("expected a string, got {v}")), Ok)
+}
+
+/// SplitMix64 finaliser: decorrelates derived seeds (per env of a VecEnv, per episode).
+pub fn mix(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x632B_E59B_D9B4_E019);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Which chronic a reset asks for.
+pub enum ChronicRef {
+    Next,
+    Index(usize),
+    Name(String),
+}
+
+/// What the Python side reports per step (no Python objects: built with the GIL released).
+pub struct StepOut {
+    pub reward: f64,
+    pub done: bool,
+    pub result: StepResult,
+    pub attack_started: bool,
+    /// Set when the step ended an episode: (Σ score, Σ reward, survived steps, steps).
+    pub episode_end: Option<EpisodeEnd>,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EpisodeEnd {
+    pub score: f64,
+    pub reward: f64,
+    pub survived: usize,
+    pub steps: usize,
+}
+
+/// One environment as the bindings see it.
+pub struct Core {
+    pub env: Env,
+    pub spec: ObsSpec,
+    pub table: ActionTable,
+    pub table_actions: Vec<Action>,
+    /// Table entries that pass grid2op's ambiguity rules (independent of the state).
+    unambiguous: Vec<bool>,
+    /// Dataset chronic indices this env cycles through.
+    pub chronics: Vec<usize>,
+    cycle: usize,
+    pub max_steps: Option<usize>,
+    pub seed: u64,
+    episodes: u64,
+    attack_duration: usize,
+    /// The normalised config (absolute dataset path): what pickling stores.
+    pub config: Value,
+    pub chronic: Option<usize>,
+    ep: EpisodeEnd,
+}
+
+fn parse_table(v: &Value) -> Result<TableOptions, String> {
+    let mut opts = TableOptions::default();
+    let Some(map) = v.as_object() else {
+        return bad("table", format!("expected a dict, got {v}"));
+    };
+    for (k, x) in map {
+        let key = format!("table.{k}");
+        match k.as_str() {
+            "add_alone_line" => opts.add_alone_line = as_bool(x, &key)?,
+            "drop_reference" => opts.drop_reference = as_bool(x, &key)?,
+            "reconnections" => opts.reconnections = as_bool(x, &key)?,
+            "redispatch_steps" => {
+                let Some(items) = x.as_array() else {
+                    return bad(&key, format!("expected a list of MW steps, got {x}"));
+                };
+                opts.redispatch_steps = items
+                    .iter()
+                    .map(|s| match s.as_f64() {
+                        Some(mw) if mw.is_finite() && mw > 0.0 => Ok(mw),
+                        _ => bad(&key, format!("{s} is not a positive number of MW")),
+                    })
+                    .collect::<Result<_, _>>()?;
+            }
+            other => {
+                return bad(
+                    "table",
+                    format!("unknown key {other:?} (known: {})", TABLE_KEYS.join(", ")),
+                );
+            }
+        }
+    }
+    Ok(opts)
+}
+
+fn parse_parameters(v: &Value) -> Result<Parameters, String> {
+    let Some(user) = v.as_object() else {
+        return bad("parameters", format!("expected a dict, got {v}"));
+    };
+    let defaults = serde_json::to_value(Parameters::default()).map_err(|e| e.to_string())?;
+    let mut merged = defaults.as_object().cloned().unwrap_or_default();
+    for (k, x) in user {
+        if !merged.contains_key(k) {
+            let known: Vec<&str> = merged.keys().map(String::as_str).collect();
+            return bad(
+                "parameters",
+                format!("unknown key {k:?} (known: {})", known.join(", ")),
+            );
+        }
+        merged.insert(k.clone(), x.clone());
+    }
+    serde_json::from_value(Value::Object(merged)).or_else(|e| bad("parameters", e))
+}
+
+impl Core {
+    /// Build from a config object (see README.md for the keys). `cwd` resolves a relative dataset.
+    pub fn new(config: &Value, cwd: &Path) -> Result<Core, String> {
+        let Some(map) = config.as_object() else {
+            return Err(format!("config: expected a dict, got {config}"));
+        };
+        for k in map.keys() {
+            if !KEYS.contains(&k.as_str()) {
+                return bad(k, format!("unknown key (known: {})", KEYS.join(", ")));
+            }
+        }
+        let get = |k: &str| map.get(k).filter(|v| !v.is_null());
+        let mut normal: Map<String, Value> = map.clone();
+
+        let dataset = match get("dataset") {
+            Some(v) => PathBuf::from(as_str(v, "dataset")?),
+            None => PathBuf::from(DEFAULT_DATASET),
+        };
+        let dataset = if dataset.is_absolute() {
+            dataset
+        } else {
+            cwd.join(dataset)
+        };
+        if !grid2op::is_dataset(&dataset) {
+            return bad(
+                "dataset",
+                format!("{} is not a grid2op dataset folder", dataset.display()),
+            );
+        }
+        normal.insert(
+            "dataset".into(),
+            Value::from(dataset.to_string_lossy().into_owned()),
+        );
+        let ds = grid2op::load(&dataset).or_else(|e| bad("dataset", e))?;
+        let names: Vec<String> = ds
+            .chronics
+            .iter()
+            .map(|p| {
+                p.file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            })
+            .collect();
+        let chronics: Vec<usize> = match get("chronics") {
+            None => (0..names.len()).collect(),
+            Some(Value::Array(items)) => items
+                .iter()
+                .map(|x| match x {
+                    Value::String(s) => names
+                        .iter()
+                        .position(|n| n == s)
+                        .map_or_else(|| bad("chronics", format!("no chronic named {s:?}")), Ok),
+                    _ => {
+                        let i = as_usize(x, "chronics")?;
+                        if i < names.len() {
+                            Ok(i)
+                        } else {
+                            bad(
+                                "chronics",
+                                format!("index {i} out of range ({} chronics)", names.len()),
+                            )
+                        }
+                    }
+                })
+                .collect::<Result<_, _>>()?,
+            Some(v) => return bad("chronics", format!("expected a list, got {v}")),
+        };
+        if chronics.is_empty() {
+            return bad(
+                "chronics",
+                format!("no chronic selected ({} in the dataset)", names.len()),
+            );
+        }
+        let max_steps = match get("max_steps") {
+            None => None,
+            Some(v) => match as_usize(v, "max_steps")? {
+                0 => return bad("max_steps", "must be at least 1"),
+                m => Some(m),
+            },
+        };
+        let seed = match get("seed") {
+            None => 0,
+            Some(v) => v
+                .as_u64()
+                .map_or_else(|| bad("seed", format!("expected an integer ≥ 0, got {v}")), Ok)?,
+        };
+        let table_opts = match get("table") {
+            None => TableOptions::default(),
+            Some(v) => parse_table(v)?,
+        };
+
+        let mut env = Env::new(ds).or_else(|e| bad("dataset", e))?;
+        if let Some(v) = get("parameters") {
+            env.params = parse_parameters(v)?;
+        }
+        if let Some(v) = get("thermal_limits") {
+            let limits: Vec<f64> = match v.as_array() {
+                Some(items) => items
+                    .iter()
+                    .map(|x| {
+                        x.as_f64().map_or_else(
+                            || bad("thermal_limits", format!("{x} is not a number")),
+                            Ok,
+                        )
+                    })
+                    .collect::<Result<_, _>>()?,
+                None => return bad("thermal_limits", format!("expected a list, got {v}")),
+            };
+            env.set_thermal_limits(&limits)
+                .or_else(|e| bad("thermal_limits", e))?;
+        }
+
+        let adversary = match get("adversary") {
+            None => "none",
+            Some(v) => as_str(v, "adversary")?,
+        };
+        let schedule_name = match get("schedule") {
+            None => "paper",
+            Some(v) => as_str(v, "schedule")?,
+        };
+        if !["paper", "grid2op"].contains(&schedule_name) {
+            return bad(
+                "schedule",
+                format!("expected \"paper\" or \"grid2op\", got {schedule_name:?}"),
+            );
+        }
+        let attack_duration = match get("attack_duration") {
+            None => None,
+            Some(v) => match as_usize(v, "attack_duration")? {
+                0 => return bad("attack_duration", "must be at least 1"),
+                d => Some(d),
+            },
+        };
+        let attack_names: Vec<String> = match get("attack_lines") {
+            None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
+            Some(Value::Array(items)) => items
+                .iter()
+                .map(|x| as_str(x, "attack_lines").map(str::to_string))
+                .collect::<Result<_, _>>()?,
+            Some(v) => return bad("attack_lines", format!("expected a list of names, got {v}")),
+        };
+        let mut duration = 0;
+        match adversary {
+            "none" => {}
+            "random" => {
+                let lines = attack_names
+                    .iter()
+                    .map(|n| {
+                        env.base.branches.iter().position(|b| &b.name == n).map_or_else(
+                            || bad("attack_lines", format!("no powerline named {n:?}")),
+                            Ok,
+                        )
+                    })
+                    .collect::<Result<Vec<usize>, String>>()?;
+                if lines.is_empty() {
+                    return bad("attack_lines", "no line to attack");
+                }
+                let schedule = if schedule_name == "grid2op" {
+                    match Schedule::grid2op_default() {
+                        Schedule::Budget {
+                            attack_cooldown,
+                            attack_duration: d,
+                            budget_per_ts,
+                            init_budget,
+                        } => Schedule::Budget {
+                            attack_cooldown,
+                            attack_duration: attack_duration.unwrap_or(d),
+                            budget_per_ts,
+                            init_budget,
+                        },
+                        other => other,
+                    }
+                } else {
+                    match Schedule::paper_default() {
+                        Schedule::Periodic {
+                            first,
+                            every,
+                            duration: d,
+                        } => Schedule::Periodic {
+                            first,
+                            every,
+                            duration: attack_duration.unwrap_or(d),
+                        },
+                        other => other,
+                    }
+                };
+                duration = match schedule {
+                    Schedule::Budget {
+                        attack_duration, ..
+                    } => attack_duration,
+                    Schedule::Periodic { duration, .. } => duration,
+                };
+                env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, seed));
+            }
+            other => {
+                return bad(
+                    "adversary",
+                    format!("expected \"none\" or \"random\", got {other:?}"),
+                );
+            }
+        }
+
+        let spec = spec_for(&env.base.name, &env.layout, &env.gens);
+        let table = ActionTable::build(&env.base, &env.layout, &env.gens, &table_opts);
+        let table_actions: Vec<Action> = table
+            .actions
+            .iter()
+            .map(|a| a.to_action(&env.layout))
+            .collect();
+        let unambiguous = table_actions
+            .iter()
+            .map(|a| a.check_ambiguous(&env.layout, &env.gens).is_ok())
+            .collect();
+        Ok(Core {
+            env,
+            spec,
+            table,
+            table_actions,
+            unambiguous,
+            chronics,
+            cycle: 0,
+            max_steps,
+            seed,
+            episodes: 0,
+            attack_duration: duration,
+            config: Value::Object(normal),
+            chronic: None,
+            ep: EpisodeEnd::default(),
+        })
+    }
+
+    /// Dataset chronic folder names.
+    pub fn chronic_name(&self, i: usize) -> String {
+        self.env
+            .chronics
+            .get(i)
+            .and_then(|p| p.file_name())
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
+    /// Start the chronic cycle at position `k` (VecEnv spreads its envs over the chronics).
+    pub fn set_cycle(&mut self, k: usize) {
+        self.cycle = k;
+    }
+
+    pub fn reset(
+        &mut self,
+        chronic: ChronicRef,
+        start: usize,
+        seed: Option<u64>,
+    ) -> Result<(), String> {
+        let idx = match chronic {
+            ChronicRef::Next => {
+                let i = self.chronics[self.cycle % self.chronics.len()];
+                self.cycle = (self.cycle + 1) % self.chronics.len();
+                i
+            }
+            ChronicRef::Index(i) => {
+                if i >= self.env.chronics.len() {
+                    return Err(format!(
+                        "chronic index {i} out of range ({} chronics)",
+                        self.env.chronics.len()
+                    ));
+                }
+                i
+            }
+            ChronicRef::Name(name) => (0..self.env.chronics.len())
+                .find(|&i| self.chronic_name(i) == name)
+                .ok_or_else(|| format!("no chronic named {name:?}"))?,
+        };
+        let seed = seed.unwrap_or_else(|| mix(self.seed, self.episodes));
+        self.episodes += 1;
+        self.chronic = None;
+        self.env
+            .reset(idx, start, self.max_steps, seed)
+            .map_err(|e| e.to_string())?;
+        self.chronic = Some(idx);
+        self.ep = EpisodeEnd::default();
+        Ok(())
+    }
+
+    pub fn encode_current(&self, out: &mut [f32]) -> Result<(), String> {
+        self.spec.encode(self.env.observation(), out)
+    }
+
+    /// Parse an action id.
+    pub fn table_action(&self, id: i64) -> Result<&Action, String> {
+        usize::try_from(id)
+            .ok()
+            .and_then(|i| self.table_actions.get(i))
+            .ok_or_else(|| {
+                format!(
+                    "action id {id} out of range (the table has {} actions)",
+                    self.table_actions.len()
+                )
+            })
+    }
+
+    pub fn parse_action(&self, value: &Value) -> Result<Action, String> {
+        Action::from_grid2op(value, &self.env.layout, &self.env.base).map_err(|e| e.to_string())
+    }
+
+    /// One step. Err(usage) when no episode is running.
+    pub fn step(&mut self, action: &Action) -> Result<StepOut, String> {
+        if self.env.is_done() {
+            return Err("the episode is over (or was never started): call reset".into());
+        }
+        let r = self.env.step(action).map_err(|e| e.to_string())?;
+        self.ep.steps += 1;
+        self.ep.reward += r.reward;
+        self.ep.score += r.score;
+        if r.obs.is_some() {
+            self.ep.survived += 1;
+        }
+        let attack_started = r.info.opponent_attack_line.is_some()
+            && r.info.opponent_attack_duration == self.attack_duration;
+        Ok(StepOut {
+            reward: r.reward,
+            done: r.done,
+            attack_started,
+            episode_end: r.done.then_some(self.ep),
+            result: r,
+        })
+    }
+
+    /// Whether each table action would be legal now (and is not a no-op reconnection).
+    pub fn action_mask(&self, out: &mut [bool]) {
+        let o = self.env.observation();
+        let p = &self.env.params;
+        let layout = &self.env.layout;
+        let n_line = layout.n_line;
+        let status: Vec<bool> = if o.line_status.len() == n_line {
+            o.line_status.clone()
+        } else {
+            vec![true; n_line]
+        };
+        let cd_line = |l: usize| o.time_before_cooldown_line.get(l).copied().unwrap_or(0);
+        let cd_sub = |s: usize| o.time_before_cooldown_sub.get(s).copied().unwrap_or(0);
+        for (k, (entry, action)) in self.table.actions.iter().zip(&self.table_actions).enumerate()
+        {
+            let Some(slot) = out.get_mut(k) else { break };
+            *slot = match entry {
+                TableAction::DoNothing => true,
+                _ if !self.unambiguous[k] => false,
+                TableAction::Reconnect { line } => !status[*line] && cd_line(*line) == 0,
+                _ => {
+                    let (lines, subs) = action.affected(layout, &status);
+                    lines.len() <= p.max_line_status_changed
+                        && subs.len() <= p.max_sub_changed
+                        && lines.iter().all(|&l| cd_line(l) == 0)
+                        && subs.iter().all(|&s| cd_sub(s) == 0)
+                }
+            };
+        }
+    }
+}
+
+/// Build an `Observation` from named raw vectors (the encoder's inputs); `get` returns the
+/// values of a field or None when absent.
+pub fn observation_from(
+    get: &mut dyn FnMut(&str) -> Result<Option<Vec<f64>>, String>,
+) -> Result<Observation, String> {
+    let mut need = |k: &str| -> Result<Vec<f64>, String> {
+        get(k)?.ok_or_else(|| format!("raw observation: missing {k:?}"))
+    };
+    let ints = |k: &str, v: Vec<f64>| -> Result<Vec<i32>, String> {
+        v.iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                if x.fract() == 0.0 && x.abs() < 1e9 {
+                    Ok(x as i32)
+                } else {
+                    Err(format!("raw observation: {k}[{i}] = {x} is not an integer"))
+                }
+            })
+            .collect()
+    };
+    let mut o = Observation {
+        rho: need("rho")?,
+        p_or: need("p_or")?,
+        gen_p: need("gen_p")?,
+        gen_q: need("gen_q")?,
+        load_p: need("load_p")?,
+        load_q: need("load_q")?,
+        actual_dispatch: need("actual_dispatch")?,
+        target_dispatch: need("target_dispatch")?,
+        ..Default::default()
+    };
+    o.line_status = need("line_status")?.iter().map(|&x| x != 0.0).collect();
+    o.topo_vect = ints("topo_vect", need("topo_vect")?)?;
+    o.timestep_overflow = ints("timestep_overflow", need("timestep_overflow")?)?;
+    o.time_before_cooldown_line = ints(
+        "time_before_cooldown_line",
+        need("time_before_cooldown_line")?,
+    )?;
+    o.time_before_cooldown_sub = ints(
+        "time_before_cooldown_sub",
+        need("time_before_cooldown_sub")?,
+    )?;
+    Ok(o)
+}
