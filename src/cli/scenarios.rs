@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::bail;
 
+use crate::env::generator::{self, GeneratorOptions};
 use crate::env::split::{self, Split};
 use crate::grid::grid2op;
 
@@ -21,10 +22,37 @@ pub struct ScenariosArgs {
     split: Option<String>,
     #[arg(long)]
     json: bool,
+    /// Generate this many new scenarios (of --length steps) into --out instead of listing.
+    #[arg(long, value_name = "COUNT")]
+    generate: Option<usize>,
+    /// Output dataset folder for --generate.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
 }
 
 pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
     let ds = grid2op::load(&args.dataset)?;
+    if let Some(count) = args.generate {
+        let Some(out) = &args.out else {
+            bail!("--generate needs --out DIR");
+        };
+        let opts = GeneratorOptions {
+            count,
+            length: args.length,
+            seed: args.seed,
+            ..Default::default()
+        };
+        let folders = generator::generate(&ds, out, &opts)?;
+        super::emit(&format!(
+            "wrote {} scenarios of {} steps to {}\n",
+            folders.len(),
+            args.length,
+            out.display()
+        ));
+        return Ok(ExitCode::SUCCESS);
+    }
     let only = match &args.split {
         Some(s) => match Split::parse(s) {
             Some(x) => Some(x),

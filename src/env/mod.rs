@@ -2,13 +2,14 @@
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
 //! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents,
 //! `encoding` the observation vector,
-//! `opponent` trips lines, `reward` scores steps, `split` fixes the train/validation/test episodes, and `environment` runs the step loop.
+//! `opponent` trips lines, `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
 
 pub mod action;
 pub mod action_table;
 pub mod chronics;
 pub mod encoding;
 pub mod environment;
+pub mod generator;
 pub mod layout;
 pub mod opponent;
 pub mod redispatch;

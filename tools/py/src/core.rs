@@ -71,6 +71,8 @@ pub fn mix(a: u64, b: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+const NOT_RUNNING: &str = "the episode is over (or was never started): call reset";
+
 /// Which chronic a reset asks for.
 pub enum ChronicRef {
     Next,
@@ -456,11 +458,11 @@ impl Core {
         self.spec.encode(self.env.observation(), out)
     }
 
-    /// Parse an action id.
-    pub fn table_action(&self, id: i64) -> Result<&Action, String> {
+    /// Check an action id against the table.
+    pub fn check_id(&self, id: i64) -> Result<usize, String> {
         usize::try_from(id)
             .ok()
-            .and_then(|i| self.table_actions.get(i))
+            .filter(|&i| i < self.table_actions.len())
             .ok_or_else(|| {
                 format!(
                     "action id {id} out of range (the table has {} actions)",
@@ -473,12 +475,36 @@ impl Core {
         Action::from_grid2op(value, &self.env.layout, &self.env.base).map_err(|e| e.to_string())
     }
 
-    /// One step. Err(usage) when no episode is running.
+    /// Forget the episode count and use a new base seed (episode k resets the opponent with
+    /// `mix(seed, k)`).
+    pub fn reseed(&mut self, seed: u64) {
+        self.seed = seed;
+        self.episodes = 0;
+    }
+
+    /// One step with a parsed action. Err(usage) when no episode is running.
     pub fn step(&mut self, action: &Action) -> Result<StepOut, String> {
         if self.env.is_done() {
-            return Err("the episode is over (or was never started): call reset".into());
+            return Err(NOT_RUNNING.into());
         }
         let r = self.env.step(action).map_err(|e| e.to_string())?;
+        Ok(self.account(r))
+    }
+
+    /// One step with table action `id` (checked by the caller or here).
+    pub fn step_id(&mut self, id: usize) -> Result<StepOut, String> {
+        let n = self.table_actions.len();
+        let Some(action) = self.table_actions.get(id) else {
+            return Err(format!("action id {id} out of range (the table has {n} actions)"));
+        };
+        if self.env.is_done() {
+            return Err(NOT_RUNNING.into());
+        }
+        let r = self.env.step(action).map_err(|e| e.to_string())?;
+        Ok(self.account(r))
+    }
+
+    fn account(&mut self, r: StepResult) -> StepOut {
         self.ep.steps += 1;
         self.ep.reward += r.reward;
         self.ep.score += r.score;
@@ -487,13 +513,13 @@ impl Core {
         }
         let attack_started = r.info.opponent_attack_line.is_some()
             && r.info.opponent_attack_duration == self.attack_duration;
-        Ok(StepOut {
+        StepOut {
             reward: r.reward,
             done: r.done,
             attack_started,
             episode_end: r.done.then_some(self.ep),
             result: r,
-        })
+        }
     }
 
     /// Whether each table action would be legal now (and is not a no-op reconnection).

@@ -1,3 +1,750 @@
+//! `gridsentry._native`: the Python face of the simulator (DESIGN: "tools/py/ the PyO3 crate
+//! exposing the simulator"). `Env` is one environment, `VecEnv` n of them stepped together with
+//! auto-reset. Both are built from a plain config dict (so they can be rebuilt inside Ray actors)
+//! and pickle as that config. Bad input raises ValueError, misuse (step before reset) RuntimeError;
+//! nothing here unwraps user data.
+
+mod core;
+
+use std::path::PathBuf;
+
+use numpy::{
+    AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayMethods, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use serde_json::Value;
+
+use crate::core::{ChronicRef, Core, StepOut, mix, observation_from};
+
+fn value_err(msg: impl Into<String>) -> PyErr {
+    PyValueError::new_err(msg.into())
+}
+
+fn runtime_err(msg: impl Into<String>) -> PyErr {
+    PyRuntimeError::new_err(msg.into())
+}
+
+/// A Python value (dict/list/tuple/str/int/float/bool/None, numpy arrays and scalars) as JSON.
+/// Non-finite floats are refused.
+fn to_json(obj: &Bound<'_, PyAny>, what: &str, depth: usize) -> PyResult<Value> {
+    if depth > 32 {
+        return Err(value_err(format!("{what}: nested too deeply")));
+    }
+    if obj.is_none() {
+        return Ok(Value::Null);
+    }
+    if obj.is_instance_of::<PyBool>() {
+        return Ok(Value::Bool(obj.extract::<bool>()?));
+    }
+    if obj.is_instance_of::<PyInt>() {
+        if let Ok(i) = obj.extract::<i64>() {
+            return Ok(Value::from(i));
+        }
+        if let Ok(u) = obj.extract::<u64>() {
+            return Ok(Value::from(u));
+        }
+        return Err(value_err(format!("{what}: integer {obj} is too large")));
+    }
+    if obj.is_instance_of::<PyFloat>() {
+        let f: f64 = obj.extract()?;
+        return serde_json::Number::from_f64(f)
+            .map(Value::Number)
+            .ok_or_else(|| value_err(format!("{what}: {f} is not a finite number")));
+    }
+    if obj.is_instance_of::<PyString>() {
+        return Ok(Value::String(obj.extract::<String>()?));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let mut m = serde_json::Map::new();
+        for (k, v) in d.iter() {
+            let key = match to_json(&k, what, depth + 1)? {
+                Value::String(s) => s,
+                Value::Number(n) if n.is_i64() || n.is_u64() => n.to_string(),
+                other => {
+                    return Err(value_err(format!(
+                        "{what}: dict key {other} is not a string or an integer"
+                    )));
+                }
+            };
+            let sub = format!("{what}[{key:?}]");
+            m.insert(key, to_json(&v, &sub, depth + 1)?);
+        }
+        return Ok(Value::Object(m));
+    }
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        let mut items = Vec::new();
+        for x in obj.try_iter()? {
+            items.push(to_json(&x?, what, depth + 1)?);
+        }
+        return Ok(Value::Array(items));
+    }
+    // numpy arrays and scalars (and anything else with a `tolist` giving plain values).
+    if obj.hasattr("tolist")? {
+        let plain = obj.call_method0("tolist")?;
+        if !plain.is(obj) && !plain.get_type().is(obj.get_type()) {
+            return to_json(&plain, what, depth + 1);
+        }
+    }
+    Err(value_err(format!(
+        "{what}: cannot use a value of type {}",
+        obj.get_type().name()?
+    )))
+}
+
+/// JSON as a Python object (through the json module: the config is small).
+fn from_json<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
+    py.import("json")?.call_method1("loads", (v.to_string(),))
+}
+
+fn config_value(config: Option<&Bound<'_, PyAny>>) -> PyResult<Value> {
+    let v = match config {
+        None => Value::Object(Default::default()),
+        Some(c) if c.is_none() => Value::Object(Default::default()),
+        Some(c) => to_json(c, "config", 0)?,
+    };
+    if !v.is_object() {
+        return Err(value_err(format!("config: expected a dict, got {v}")));
+    }
+    Ok(v)
+}
+
+fn build_core(py: Python<'_>, config: &Value) -> PyResult<Core> {
+    let cwd = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
+    py.detach(|| Core::new(config, &cwd)).map_err(value_err)
+}
+
+fn chronic_ref(chronic: Option<&Bound<'_, PyAny>>) -> PyResult<ChronicRef> {
+    let Some(c) = chronic.filter(|c| !c.is_none()) else {
+        return Ok(ChronicRef::Next);
+    };
+    if c.is_instance_of::<PyString>() {
+        return Ok(ChronicRef::Name(c.extract()?));
+    }
+    if c.is_instance_of::<PyBool>() {
+        return Err(value_err("chronic: expected an index or a folder name, got a bool"));
+    }
+    match c.extract::<i64>() {
+        Ok(i) if i >= 0 => Ok(ChronicRef::Index(i as usize)),
+        _ => Err(value_err(format!(
+            "chronic: expected an index ≥ 0 or a folder name, got {c}"
+        ))),
+    }
+}
+
+/// An `Env.step` action: a table id (int, numpy integer), a grid2op action dict or its JSON text.
+enum StepAction {
+    Id(usize),
+    Parsed(gridsentry::env::Action),
+}
+
+fn parse_step_action(core: &Core, action: &Bound<'_, PyAny>) -> PyResult<StepAction> {
+    if action.is_instance_of::<PyBool>() {
+        return Err(value_err(
+            "action: expected a table id (int) or a grid2op action dict, got a bool",
+        ));
+    }
+    if action.cast::<PyDict>().is_ok() {
+        let v = to_json(action, "action", 0)?;
+        return core.parse_action(&v).map(StepAction::Parsed).map_err(value_err);
+    }
+    if action.is_instance_of::<PyString>() {
+        let text: String = action.extract()?;
+        let v: Value = serde_json::from_str(&text)
+            .map_err(|e| value_err(format!("action: not a JSON action dict: {e}")))?;
+        return core.parse_action(&v).map(StepAction::Parsed).map_err(value_err);
+    }
+    match action.extract::<i64>() {
+        Ok(id) => core.check_id(id).map(StepAction::Id).map_err(value_err),
+        Err(_) => Err(value_err(format!(
+            "action: expected a table id (int) or a grid2op action dict, got {}",
+            action.get_type().name()?
+        ))),
+    }
+}
+
+/// The per-step info dict.
+fn info_dict<'py>(py: Python<'py>, core: &Core, out: &StepOut) -> PyResult<Bound<'py, PyDict>> {
+    let r = &out.result;
+    let d = PyDict::new(py);
+    let game_over = r.done && r.obs.is_none();
+    d.set_item("step", core.env.current_step())?;
+    d.set_item("is_illegal", r.info.is_illegal)?;
+    d.set_item("is_ambiguous", r.info.is_ambiguous)?;
+    d.set_item("failed_redispatching", r.info.failed_redispatching)?;
+    d.set_item("exception", PyList::new(py, &r.info.exception)?)?;
+    d.set_item("reward_l2rpn", r.reward_l2rpn)?;
+    d.set_item("score", r.score)?;
+    d.set_item("opponent_attack_line", r.info.opponent_attack_line)?;
+    d.set_item("opponent_attack_duration", r.info.opponent_attack_duration)?;
+    d.set_item("opponent_attack_started", out.attack_started)?;
+    d.set_item("game_over", game_over)?;
+    d.set_item("truncated", r.done && !game_over)?;
+    if let Some(e) = out.episode_end {
+        d.set_item("final_score", e.score)?;
+        d.set_item("final_reward", e.reward)?;
+        d.set_item("episode_steps", e.survived)?;
+        d.set_item("episode_length", e.steps)?;
+        d.set_item("chronic", core.chronic.map(|c| core.chronic_name(c)))?;
+    }
+    Ok(d)
+}
+
+fn raw_dict<'py>(py: Python<'py>, core: &Core) -> PyResult<Bound<'py, PyDict>> {
+    let o = core.env.observation();
+    let d = PyDict::new(py);
+    d.set_item("step", o.step)?;
+    for (k, v) in [
+        ("rho", &o.rho),
+        ("a_or", &o.a_or),
+        ("p_or", &o.p_or),
+        ("q_or", &o.q_or),
+        ("v_or", &o.v_or),
+        ("p_ex", &o.p_ex),
+        ("a_ex", &o.a_ex),
+        ("gen_p", &o.gen_p),
+        ("gen_q", &o.gen_q),
+        ("gen_v", &o.gen_v),
+        ("load_p", &o.load_p),
+        ("load_q", &o.load_q),
+        ("actual_dispatch", &o.actual_dispatch),
+        ("target_dispatch", &o.target_dispatch),
+    ] {
+        d.set_item(k, PyArray1::from_slice(py, v))?;
+    }
+    d.set_item("line_status", PyArray1::from_slice(py, &o.line_status))?;
+    for (k, v) in [
+        ("topo_vect", &o.topo_vect),
+        ("timestep_overflow", &o.timestep_overflow),
+        ("time_before_cooldown_line", &o.time_before_cooldown_line),
+        ("time_before_cooldown_sub", &o.time_before_cooldown_sub),
+    ] {
+        d.set_item(k, PyArray1::from_slice(py, v))?;
+    }
+    Ok(d)
+}
+
+/// One L2RPN environment: `Env(config)`, then `reset()` and `step(action)`.
+#[pyclass(module = "gridsentry._native", name = "Env")]
+struct PyEnv {
+    core: Core,
+}
+
+impl PyEnv {
+    fn obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let mut buf = vec![0f32; self.core.spec.size];
+        self.core.encode_current(&mut buf).map_err(runtime_err)?;
+        Ok(PyArray1::from_vec(py, buf))
+    }
+}
+
+#[pymethods]
+impl PyEnv {
+    #[new]
+    #[pyo3(signature = (config=None))]
+    fn new(py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let v = config_value(config)?;
+        Ok(PyEnv {
+            core: build_core(py, &v)?,
+        })
+    }
+
+    /// Start an episode: `chronic` None = the next chronic of the cycle, an int = a dataset
+    /// index, a str = a folder name; `start` = first row; `seed` seeds the adversary (default: a
+    /// seed derived from the config seed and the episode count). Returns the encoded observation.
+    #[pyo3(signature = (chronic=None, start=0, seed=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        chronic: Option<&Bound<'py, PyAny>>,
+        start: usize,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let which = chronic_ref(chronic)?;
+        let core = &mut self.core;
+        py.detach(|| core.reset(which, start, seed))
+            .map_err(value_err)?;
+        self.obs(py)
+    }
+
+    /// One step. `action`: a table id, a grid2op action dict, or its JSON text. Returns
+    /// `(obs, reward, done, info)`; after a game over `obs` is the last valid observation.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>)> {
+        let parsed = parse_step_action(&self.core, action)?;
+        let core = &mut self.core;
+        let out = py
+            .detach(|| match &parsed {
+                StepAction::Id(id) => core.step_id(*id),
+                StepAction::Parsed(a) => core.step(a),
+            })
+            .map_err(runtime_err)?;
+        let info = info_dict(py, &self.core, &out)?;
+        info.set_item(
+            "disc_lines",
+            PyArray1::from_slice(py, &out.result.info.disc_lines),
+        )?;
+        Ok((self.obs(py)?, out.reward, out.done, info))
+    }
+
+    /// The observation now, encoded (float32 [obs_size]).
+    fn observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        self.obs(py)
+    }
+
+    /// The raw observation (grid quantities) as a dict of numpy arrays.
+    fn raw_observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        raw_dict(py, &self.core)
+    }
+
+    /// Encode a raw observation dict (the names of `raw_observation()`) with this env's ObsSpec.
+    fn encode<'py>(
+        &self,
+        py: Python<'py>,
+        raw: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let Ok(d) = raw.cast::<PyDict>() else {
+            return Err(value_err("encode: expected a dict of arrays"));
+        };
+        let mut get = |k: &str| -> Result<Option<Vec<f64>>, String> {
+            let item = d.get_item(k).map_err(|e| e.to_string())?;
+            let Some(item) = item.filter(|x| !x.is_none()) else {
+                return Ok(None);
+            };
+            let arr = item
+                .extract::<PyArrayLike1<'_, f64, AllowTypeChange>>()
+                .map_err(|e| format!("raw observation: {k:?} is not a 1-D numeric array ({e})"))?;
+            let v: Vec<f64> = arr.as_array().iter().copied().collect();
+            Ok(Some(v))
+        };
+        let o = observation_from(&mut get).map_err(value_err)?;
+        let mut buf = vec![0f32; self.core.spec.size];
+        self.core.spec.encode(&o, &mut buf).map_err(value_err)?;
+        Ok(PyArray1::from_vec(py, buf))
+    }
+
+    /// bool [n_actions]: False where the table action would be illegal now (line or substation
+    /// cooldown, too many lines/substations affected, ambiguous) or would reconnect a connected line.
+    fn action_mask<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        let mut m = vec![false; self.core.table.len()];
+        self.core.action_mask(&mut m);
+        PyArray1::from_vec(py, m)
+    }
+
+    /// The grid2op action dict of table entry `i`.
+    fn table_action<'py>(&self, py: Python<'py>, i: i64) -> PyResult<Bound<'py, PyAny>> {
+        let id = self.core.check_id(i).map_err(value_err)?;
+        from_json(py, &self.core.table.actions[id].to_grid2op())
+    }
+
+    /// Replace the thermal limits (A); applies from the next step and is kept in `config`.
+    fn set_thermal_limits(&mut self, limits: Vec<f64>) -> PyResult<()> {
+        self.core
+            .env
+            .set_thermal_limits(&limits)
+            .map_err(|e| value_err(e.to_string()))?;
+        if let Some(m) = self.core.config.as_object_mut() {
+            let list = limits
+                .iter()
+                .filter_map(|&l| serde_json::Number::from_f64(l).map(Value::Number))
+                .collect();
+            m.insert("thermal_limits".into(), Value::Array(list));
+        }
+        Ok(())
+    }
+
+    #[getter]
+    fn obs_size(&self) -> usize {
+        self.core.spec.size
+    }
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.core.table.len()
+    }
+    #[getter]
+    fn obs_spec_json(&self) -> String {
+        self.core.spec.to_json()
+    }
+    #[getter]
+    fn obs_spec_hash(&self) -> String {
+        self.core.spec.hash()
+    }
+    #[getter]
+    fn action_table_json(&self) -> String {
+        self.core.table.to_json()
+    }
+    #[getter]
+    fn action_table_hash(&self) -> String {
+        self.core.table.hash()
+    }
+    /// The normalised config (absolute dataset path): `Env(env.config)` rebuilds this env.
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        from_json(py, &self.core.config)
+    }
+    /// Folder names of the chronics this env cycles through.
+    #[getter]
+    fn chronics(&self) -> Vec<String> {
+        self.core
+            .chronics
+            .iter()
+            .map(|&i| self.core.chronic_name(i))
+            .collect()
+    }
+    /// Folder name of the current episode's chronic (None before the first reset).
+    #[getter]
+    fn chronic(&self) -> Option<String> {
+        self.core.chronic.map(|i| self.core.chronic_name(i))
+    }
+    #[getter]
+    fn max_step(&self) -> usize {
+        self.core.env.max_step()
+    }
+    #[getter]
+    fn current_step(&self) -> usize {
+        self.core.env.current_step()
+    }
+    #[getter]
+    fn done(&self) -> bool {
+        self.core.env.is_done()
+    }
+    #[getter]
+    fn line_names(&self) -> Vec<String> {
+        self.core
+            .env
+            .base
+            .branches
+            .iter()
+            .map(|b| b.name.clone())
+            .collect()
+    }
+    #[getter]
+    fn thermal_limits(&self) -> Vec<f64> {
+        self.core.env.thermal_limits.clone()
+    }
+    #[getter]
+    fn reward_range(&self) -> (f64, f64) {
+        self.core.env.reward_range()
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>,))> {
+        let py = slf.py();
+        let config = from_json(py, &slf.borrow().core.config)?;
+        Ok((slf.get_type().into_any(), (config,)))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "gridsentry.Env(grid={:?}, chronics={}, obs_size={}, n_actions={})",
+            self.core.env.base.name,
+            self.core.chronics.len(),
+            self.core.spec.size,
+            self.core.table.len()
+        )
+    }
+}
+
+/// n environments stepped together with auto-reset: `VecEnv(config, n, seed=0)`.
+#[pyclass(module = "gridsentry._native", name = "VecEnv")]
+struct PyVecEnv {
+    cores: Vec<Core>,
+    config: Value,
+    seed: u64,
+    obs: Py<PyArray2<f32>>,
+    rewards: Py<PyArray1<f32>>,
+    dones: Py<PyArray1<bool>>,
+}
+
+/// Read a 1-D int array (any integer dtype) or a sequence of ints.
+fn action_ids(actions: &Bound<'_, PyAny>) -> PyResult<Vec<i64>> {
+    if let Ok(a) = actions.extract::<numpy::PyReadonlyArray1<'_, i64>>() {
+        return Ok(a.as_array().iter().copied().collect());
+    }
+    if let Ok(arr) = actions.cast::<numpy::PyUntypedArray>() {
+        let kind = arr.dtype().kind();
+        if kind != b'i' && kind != b'u' {
+            return Err(value_err(format!(
+                "actions: expected integer ids, got an array of dtype {}",
+                arr.dtype()
+            )));
+        }
+        let a = actions
+            .extract::<PyArrayLike1<'_, i64, AllowTypeChange>>()
+            .map_err(|e| value_err(format!("actions: {e}")))?;
+        return Ok(a.as_array().iter().copied().collect());
+    }
+    actions
+        .extract::<Vec<i64>>()
+        .map_err(|_| value_err("actions: expected a 1-D array or list of integer ids"))
+}
+
+#[pymethods]
+impl PyVecEnv {
+    #[new]
+    #[pyo3(signature = (config=None, n=1, seed=0))]
+    fn new(
+        py: Python<'_>,
+        config: Option<&Bound<'_, PyAny>>,
+        n: usize,
+        seed: u64,
+    ) -> PyResult<Self> {
+        if n == 0 {
+            return Err(value_err("n: a VecEnv needs at least one env"));
+        }
+        let v = config_value(config)?;
+        let mut cores = Vec::with_capacity(n);
+        for i in 0..n {
+            let mut core = build_core(py, &v)?;
+            core.reseed(mix(seed, i as u64));
+            core.set_cycle(i);
+            cores.push(core);
+        }
+        let config = cores[0].config.clone();
+        let size = cores[0].spec.size;
+        Ok(PyVecEnv {
+            obs: PyArray2::<f32>::zeros(py, [n, size], false).unbind(),
+            rewards: PyArray1::<f32>::zeros(py, n, false).unbind(),
+            dones: PyArray1::<bool>::zeros(py, n, false).unbind(),
+            cores,
+            config,
+            seed,
+        })
+    }
+
+    /// Reset every env (env i starts at chronic i of the cycle, then moves on). With `seed`, the
+    /// envs are reseeded first. Returns obs [n, obs_size] (the VecEnv's buffer unless `copy`).
+    #[pyo3(signature = (seed=None, copy=false))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        copy: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        if let Some(s) = seed {
+            self.seed = s;
+            for (i, c) in self.cores.iter_mut().enumerate() {
+                c.reseed(mix(s, i as u64));
+                c.set_cycle(i);
+            }
+        }
+        let obs = self.obs.bind(py);
+        let mut rw = obs.readwrite();
+        let buf = rw.as_slice_mut().map_err(|e| runtime_err(e.to_string()))?;
+        let cores = &mut self.cores;
+        py.detach(|| -> Result<(), String> {
+            let size = cores.first().map_or(0, |c| c.spec.size);
+            for (i, c) in cores.iter_mut().enumerate() {
+                c.reset(ChronicRef::Next, 0, None)?;
+                c.encode_current(&mut buf[i * size..(i + 1) * size])?;
+            }
+            Ok(())
+        })
+        .map_err(value_err)?;
+        drop(rw);
+        let out = obs.clone().into_any();
+        if copy { out.call_method0("copy") } else { Ok(out) }
+    }
+
+    /// Step env i with table action `actions[i]`. Returns `(obs [n, obs_size] f32, rewards [n]
+    /// f32, dones [n] bool, infos)`; a finished env is reset at once and its row of `obs` is the
+    /// first observation of the new episode (`infos[i]` then has `final_obs`, `final_score`,
+    /// `final_reward`, `episode_steps`, `episode_length`). The arrays are the VecEnv's buffers,
+    /// overwritten by the next call, unless `copy`.
+    #[pyo3(signature = (actions, copy=false))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+        copy: bool,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        Bound<'py, PyList>,
+    )> {
+        let n = self.cores.len();
+        let raw = action_ids(actions)?;
+        if raw.len() != n {
+            return Err(value_err(format!(
+                "actions: {} ids for {n} envs",
+                raw.len()
+            )));
+        }
+        let ids: Vec<usize> = raw
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                self.cores[i]
+                    .check_id(a)
+                    .map_err(|e| value_err(format!("actions[{i}]: {e}")))
+            })
+            .collect::<PyResult<_>>()?;
+        let (obs, rewards, dones) = (
+            self.obs.bind(py),
+            self.rewards.bind(py),
+            self.dones.bind(py),
+        );
+        let (mut obs_rw, mut rew_rw, mut done_rw) =
+            (obs.readwrite(), rewards.readwrite(), dones.readwrite());
+        let as_err = |e: numpy::AsSliceError| runtime_err(e.to_string());
+        let obs_s = obs_rw.as_slice_mut().map_err(as_err)?;
+        let rew_s = rew_rw.as_slice_mut().map_err(as_err)?;
+        let done_s = done_rw.as_slice_mut().map_err(as_err)?;
+        let cores = &mut self.cores;
+        type Outcome = (StepOut, Option<Vec<f32>>, Option<String>);
+        let outcomes = py
+            .detach(|| -> Result<Vec<Outcome>, String> {
+                let size = cores.first().map_or(0, |c| c.spec.size);
+                let mut outs = Vec::with_capacity(cores.len());
+                for (i, c) in cores.iter_mut().enumerate() {
+                    let out = c.step_id(ids[i]).map_err(|e| format!("env {i}: {e}"))?;
+                    rew_s[i] = out.reward as f32;
+                    done_s[i] = out.done;
+                    let row = &mut obs_s[i * size..(i + 1) * size];
+                    let (mut final_obs, mut chronic) = (None, None);
+                    if out.done {
+                        let mut f = vec![0f32; size];
+                        c.encode_current(&mut f)?;
+                        final_obs = Some(f);
+                        chronic = c.chronic.map(|k| c.chronic_name(k));
+                        c.reset(ChronicRef::Next, 0, None)
+                            .map_err(|e| format!("env {i}: auto-reset: {e}"))?;
+                    }
+                    c.encode_current(row)?;
+                    outs.push((out, final_obs, chronic));
+                }
+                Ok(outs)
+            })
+            .map_err(runtime_err)?;
+        drop((obs_rw, rew_rw, done_rw));
+        let infos = PyList::empty(py);
+        for (i, (out, final_obs, chronic)) in outcomes.into_iter().enumerate() {
+            let d = info_dict(py, &self.cores[i], &out)?;
+            if let Some(f) = final_obs {
+                d.set_item("final_obs", PyArray1::from_vec(py, f))?;
+                // info_dict read the chronic after the auto-reset: give the finished one.
+                d.set_item("chronic", chronic)?;
+                d.set_item("step", out.episode_end.map_or(0, |e| e.steps))?;
+            }
+            infos.append(d)?;
+        }
+        let pick = |a: Bound<'py, PyAny>| if copy { a.call_method0("copy") } else { Ok(a) };
+        Ok((
+            pick(obs.clone().into_any())?,
+            pick(rewards.clone().into_any())?,
+            pick(dones.clone().into_any())?,
+            infos,
+        ))
+    }
+
+    /// bool [n, n_actions]: `Env.action_mask()` of every env.
+    fn action_masks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<bool>> {
+        let a = self.cores.first().map_or(0, |c| c.table.len());
+        let arr = PyArray2::<bool>::zeros(py, [self.cores.len(), a], false);
+        {
+            let mut rw = arr.readwrite();
+            if let Ok(s) = rw.as_slice_mut() {
+                for (i, c) in self.cores.iter().enumerate() {
+                    c.action_mask(&mut s[i * a..(i + 1) * a]);
+                }
+            }
+        }
+        arr
+    }
+
+    /// The raw observation of env i.
+    fn raw_observation<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        let c = self
+            .cores
+            .get(i)
+            .ok_or_else(|| value_err(format!("env index {i} out of range")))?;
+        raw_dict(py, c)
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.cores.len()
+    }
+    fn __len__(&self) -> usize {
+        self.cores.len()
+    }
+    #[getter]
+    fn obs_size(&self) -> usize {
+        self.cores[0].spec.size
+    }
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.cores[0].table.len()
+    }
+    #[getter]
+    fn obs_spec_json(&self) -> String {
+        self.cores[0].spec.to_json()
+    }
+    #[getter]
+    fn obs_spec_hash(&self) -> String {
+        self.cores[0].spec.hash()
+    }
+    #[getter]
+    fn action_table_json(&self) -> String {
+        self.cores[0].table.to_json()
+    }
+    #[getter]
+    fn action_table_hash(&self) -> String {
+        self.cores[0].table.hash()
+    }
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        from_json(py, &self.config)
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// Current chronic folder name of each env.
+    #[getter]
+    fn chronics(&self) -> Vec<Option<String>> {
+        self.cores
+            .iter()
+            .map(|c| c.chronic.map(|k| c.chronic_name(k)))
+            .collect()
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>, usize, u64))> {
+        let py = slf.py();
+        let me = slf.borrow();
+        let config = from_json(py, &me.config)?;
+        Ok((slf.get_type().into_any(), (config, me.cores.len(), me.seed)))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "gridsentry.VecEnv(n={}, grid={:?}, obs_size={}, n_actions={})",
+            self.cores.len(),
+            self.cores[0].env.base.name,
+            self.cores[0].spec.size,
+            self.cores[0].table.len()
+        )
+    }
+}
+
 #[pymodule]
-fn _native(_m: &Bound<'_, PyModule>) -> PyResult<()> { Ok(()) }
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEnv>()?;
+    m.add_class::<PyVecEnv>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("OBS_VERSION", gridsentry::env::encoding::OBS_VERSION)?;
+    m.add("DEFAULT_DATASET", core::DEFAULT_DATASET)?;
+    m.add(
+        "DEFAULT_ATTACK_LINES",
+        core::DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+    )?;
+    Ok(())
+}
