@@ -172,3 +172,27 @@ fn episode_split_is_fixed() {
     assert!(episodes(&sandbox.chronics, 864).is_empty());
     assert_eq!(episodes(&sandbox.chronics, 575).len(), 3);
 }
+
+/// grid2op: simulating all 178 unitary topologies at t0 of sandbox 0000 gives 23 game overs
+/// (spec §4.5). The same filter on the same state must find 23.
+#[test]
+fn simulated_game_overs_match_grid2op_count() {
+    let ds = dataset("l2rpn_case14_sandbox");
+    let mut env = Env::new(ds).expect("env");
+    let opts = TableOptions {
+        add_alone_line: true,
+        reconnections: false,
+        ..Default::default()
+    };
+    let mut table = ActionTable::build(
+        &env.base.clone(),
+        &env.layout.clone(),
+        &env.gens.clone(),
+        &opts,
+    );
+    assert_eq!(table.len(), 1 + 178);
+    let removed = table
+        .drop_game_overs(&mut env, &[(0, 0)])
+        .expect("simulate");
+    assert_eq!(removed, 23);
+}

@@ -1,6 +1,7 @@
 //! Command-line interface: argument parsing (clap) and the subcommands. Each subcommand lives in
 //! its own file and returns an exit code; errors are printed with their full cause chain.
 
+mod actions;
 mod episode;
 mod pf;
 mod scenarios;
@@ -26,6 +27,8 @@ enum Command {
     Pf(pf::PfArgs),
     /// Run one episode of the L2RPN environment (a simple agent or a scripted action log).
     Episode(episode::EpisodeArgs),
+    /// Build the agents' discrete action table for a dataset.
+    Actions(actions::ActionsArgs),
     /// List a dataset's episodes and their train / validation / test split.
     Scenarios(scenarios::ScenariosArgs),
 }
@@ -43,6 +46,7 @@ pub fn main() -> ExitCode {
         Command::Pf(args) => pf::run(&args),
         Command::Episode(args) => episode::run(&args),
         Command::Scenarios(args) => scenarios::run(&args),
+        Command::Actions(args) => actions::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -202,3 +202,36 @@ pub fn fnv1a_hex(bytes: &[u8]) -> String {
     }
     format!("{h:016x}")
 }
+
+impl ActionTable {
+    /// Drop substation topologies that end the game (island, divergence, cascade) when simulated
+    /// from any of the sample states `(chronic index, start row)` (DESIGN.md §4: "no game over on
+    /// sample states"). Returns how many entries were removed.
+    pub fn drop_game_overs(
+        &mut self,
+        env: &mut super::Env,
+        samples: &[(usize, usize)],
+    ) -> Result<usize, super::EnvError> {
+        let before = self.actions.len();
+        let mut unsafe_entry = vec![false; before];
+        for &(chronic, row) in samples {
+            env.reset(chronic, row, None, 0)?;
+            for (k, entry) in self.actions.iter().enumerate() {
+                if unsafe_entry[k] || !matches!(entry, TableAction::SetSubstation { .. }) {
+                    continue;
+                }
+                let r = env.simulate(&entry.to_action(&env.layout))?;
+                if r.obs.is_none() {
+                    unsafe_entry[k] = true;
+                }
+            }
+        }
+        let mut k = 0;
+        self.actions.retain(|_| {
+            let keep = !unsafe_entry[k];
+            k += 1;
+            keep
+        });
+        Ok(before - self.actions.len())
+    }
+}

@@ -1,0 +1,27 @@
+"""gridsentry: the L2RPN simulator of the gridsentry crate, from Python.
+
+``Env(config)`` is one environment, ``VecEnv(config, n, seed=0)`` n of them stepped together with
+auto-reset. Both take a plain config dict (see README.md) and pickle as that config, so they can be
+rebuilt inside Ray actors or subprocesses. ``gridsentry.gym`` (needs gymnasium) wraps them as
+gymnasium environments; it is imported only on demand.
+"""
+
+from gridsentry._native import (  # noqa: F401
+    DEFAULT_ATTACK_LINES,
+    DEFAULT_DATASET,
+    OBS_VERSION,
+    Env,
+    VecEnv,
+    __version__,
+)
+
+__all__ = ["Env", "VecEnv", "DEFAULT_ATTACK_LINES", "DEFAULT_DATASET", "OBS_VERSION", "__version__"]
+
+
+def __getattr__(name):
+    # `gridsentry.gym` without importing gymnasium at package import time.
+    if name == "gym":
+        import importlib
+
+        return importlib.import_module("gridsentry.gym")
+    raise AttributeError(f"module 'gridsentry' has no attribute {name!r}")
