@@ -66,6 +66,10 @@ pub struct Observation {
     pub timestep_overflow: Vec<i32>,
     pub time_before_cooldown_line: Vec<i32>,
     pub time_before_cooldown_sub: Vec<i32>,
+    /// Steps until the next planned maintenance of each line (0 while in maintenance, −1 if none).
+    pub time_next_maintenance: Vec<i32>,
+    /// Length of that maintenance (remaining steps while in it; 0 if none).
+    pub duration_next_maintenance: Vec<i32>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -539,6 +543,21 @@ impl Env {
             o.time_before_cooldown_line = self.cooldown_line.clone();
         }
         o.time_before_cooldown_sub = self.cooldown_sub.clone();
+        let row = self.start_row + self.t;
+        let maintenance = self
+            .scenario
+            .as_ref()
+            .and_then(|sc| sc.maintenance.as_ref());
+        o.time_next_maintenance = vec![-1; n];
+        o.duration_next_maintenance = vec![0; n];
+        if let Some(flags) = maintenance {
+            for l in 0..n {
+                if let Some(next) = (row..flags.len()).find(|&r| flags[r][l]) {
+                    o.time_next_maintenance[l] = (next - row) as i32;
+                    o.duration_next_maintenance[l] = Self::outage_remaining(flags, next, l) as i32;
+                }
+            }
+        }
     }
 
     /// Remaining steps of a maintenance/hazard that is on at `row` for line `l`.

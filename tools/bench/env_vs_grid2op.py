@@ -525,10 +525,13 @@ def print_tables(rows, meta, markdown):
         if r["gs_unresolved_repeats"]:
             rng += f" ({r['gs_unresolved_repeats']} rep. t_T<=t_1)"
         noisy = r["gs_unresolved_repeats"] > 0 or lo is None or hi > 1.5 * lo
-        gs_cell = "unresolved" if r["gs_steps_per_s"] is None else fmt(r["gs_steps_per_s"])
+        unresolved = r["gs_steps_per_s"] is None or lo is None or hi > 3 * lo
+        gs_cell = "unresolved" if unresolved else fmt(r["gs_steps_per_s"])
+        noisy = noisy and not unresolved
         body.append([r["case"], r["agent"], str(r["episodes"]), steps,
                      gs_cell + (" (noisy)" if noisy else ""),
-                     fmt(r["g2op_steps_per_s"]), fmt(r["ratio"]) + ("×" if r["ratio"] else ""), rng,
+                     fmt(r["g2op_steps_per_s"]),
+                     "–" if unresolved else fmt(r["ratio"]) + "×", rng,
                      fmt(r[f"gs_{other}_steps_per_s"]),
                      f"{r['gs_signal_ms']:.2f}", f"{r['gs_t1_ms']:.1f}",
                      fmt(r["gs_process_steps_per_s"])])
@@ -540,7 +543,8 @@ def print_tables(rows, meta, markdown):
     print("\nratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry is FASTER.")
     print(f"gs t_T-t_1 = the wall time the gridsentry rate rests on (summed over episodes, {meta['gs_stat']} "
           "of runs, median of repeats); (noisy) = the repeats spread by more than 1.5x or one had "
-          "t_T <= t_1.")
+          "t_T <= t_1; unresolved = they spread by more than 3x (or most had t_T <= t_1): the steps "
+          "are lost in the process start-up noise.")
     print(f"load average: {meta['loadavg_start'][0]:.2f} at start, {meta['loadavg_end'][0]:.2f} at end "
           f"({meta['nproc']} CPUs); total {meta['total_wall_s']:.0f} s")
     if meta["binary_changed_during_run"]:

@@ -65,7 +65,9 @@ fn as_str<'a>(v: &'a Value, key: &str) -> Result<&'a str, String> {
 
 /// SplitMix64 finaliser: decorrelates derived seeds (per env of a VecEnv, per episode).
 pub fn mix(a: u64, b: u64) -> u64 {
-    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x632B_E59B_D9B4_E019);
+    let mut z = a ^ b
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(0x632B_E59B_D9B4_E019);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -254,9 +256,10 @@ impl Core {
         };
         let seed = match get("seed") {
             None => 0,
-            Some(v) => v
-                .as_u64()
-                .map_or_else(|| bad("seed", format!("expected an integer ≥ 0, got {v}")), Ok)?,
+            Some(v) => v.as_u64().map_or_else(
+                || bad("seed", format!("expected an integer ≥ 0, got {v}")),
+                Ok,
+            )?,
         };
         let table_opts = match get("table") {
             None => TableOptions::default(),
@@ -320,10 +323,14 @@ impl Core {
                 let lines = attack_names
                     .iter()
                     .map(|n| {
-                        env.base.branches.iter().position(|b| &b.name == n).map_or_else(
-                            || bad("attack_lines", format!("no powerline named {n:?}")),
-                            Ok,
-                        )
+                        env.base
+                            .branches
+                            .iter()
+                            .position(|b| &b.name == n)
+                            .map_or_else(
+                                || bad("attack_lines", format!("no powerline named {n:?}")),
+                                Ok,
+                            )
                     })
                     .collect::<Result<Vec<usize>, String>>()?;
                 if lines.is_empty() {
@@ -495,7 +502,9 @@ impl Core {
     pub fn step_id(&mut self, id: usize) -> Result<StepOut, String> {
         let n = self.table_actions.len();
         let Some(action) = self.table_actions.get(id) else {
-            return Err(format!("action id {id} out of range (the table has {n} actions)"));
+            return Err(format!(
+                "action id {id} out of range (the table has {n} actions)"
+            ));
         };
         if self.env.is_done() {
             return Err(NOT_RUNNING.into());
@@ -535,7 +544,12 @@ impl Core {
         };
         let cd_line = |l: usize| o.time_before_cooldown_line.get(l).copied().unwrap_or(0);
         let cd_sub = |s: usize| o.time_before_cooldown_sub.get(s).copied().unwrap_or(0);
-        for (k, (entry, action)) in self.table.actions.iter().zip(&self.table_actions).enumerate()
+        for (k, (entry, action)) in self
+            .table
+            .actions
+            .iter()
+            .zip(&self.table_actions)
+            .enumerate()
         {
             let Some(slot) = out.get_mut(k) else { break };
             *slot = match entry {
@@ -554,11 +568,12 @@ impl Core {
     }
 }
 
+/// Returns the values of a raw observation field, or None when it is absent.
+pub type FieldSource<'a> = dyn FnMut(&str) -> Result<Option<Vec<f64>>, String> + 'a;
+
 /// Build an `Observation` from named raw vectors (the encoder's inputs); `get` returns the
 /// values of a field or None when absent.
-pub fn observation_from(
-    get: &mut dyn FnMut(&str) -> Result<Option<Vec<f64>>, String>,
-) -> Result<Observation, String> {
+pub fn observation_from(get: &mut FieldSource<'_>) -> Result<Observation, String> {
     let mut need = |k: &str| -> Result<Vec<f64>, String> {
         get(k)?.ok_or_else(|| format!("raw observation: missing {k:?}"))
     };

@@ -19,6 +19,18 @@ use serde_json::Value;
 
 use crate::core::{ChronicRef, Core, StepOut, mix, observation_from};
 
+/// `Env.step`'s result: (obs, reward, done, info).
+type EnvStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>);
+/// `VecEnv.step`'s result: (obs, rewards, dones, infos).
+type VecStep<'py> = (
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyList>,
+);
+/// `__reduce__`'s result: (class, constructor args).
+type Reduce<'py, A> = (Bound<'py, PyAny>, A);
+
 fn value_err(msg: impl Into<String>) -> PyErr {
     PyValueError::new_err(msg.into())
 }
@@ -124,7 +136,9 @@ fn chronic_ref(chronic: Option<&Bound<'_, PyAny>>) -> PyResult<ChronicRef> {
         return Ok(ChronicRef::Name(c.extract()?));
     }
     if c.is_instance_of::<PyBool>() {
-        return Err(value_err("chronic: expected an index or a folder name, got a bool"));
+        return Err(value_err(
+            "chronic: expected an index or a folder name, got a bool",
+        ));
     }
     match c.extract::<i64>() {
         Ok(i) if i >= 0 => Ok(ChronicRef::Index(i as usize)),
@@ -148,13 +162,19 @@ fn parse_step_action(core: &Core, action: &Bound<'_, PyAny>) -> PyResult<StepAct
     }
     if action.cast::<PyDict>().is_ok() {
         let v = to_json(action, "action", 0)?;
-        return core.parse_action(&v).map(StepAction::Parsed).map_err(value_err);
+        return core
+            .parse_action(&v)
+            .map(StepAction::Parsed)
+            .map_err(value_err);
     }
     if action.is_instance_of::<PyString>() {
         let text: String = action.extract()?;
         let v: Value = serde_json::from_str(&text)
             .map_err(|e| value_err(format!("action: not a JSON action dict: {e}")))?;
-        return core.parse_action(&v).map(StepAction::Parsed).map_err(value_err);
+        return core
+            .parse_action(&v)
+            .map(StepAction::Parsed)
+            .map_err(value_err);
     }
     match action.extract::<i64>() {
         Ok(id) => core.check_id(id).map(StepAction::Id).map_err(value_err),
@@ -271,11 +291,7 @@ impl PyEnv {
 
     /// One step. `action`: a table id, a grid2op action dict, or its JSON text. Returns
     /// `(obs, reward, done, info)`; after a game over `obs` is the last valid observation.
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>)> {
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<EnvStep<'py>> {
         let parsed = parse_step_action(&self.core, action)?;
         let core = &mut self.core;
         let out = py
@@ -432,9 +448,7 @@ impl PyEnv {
         self.core.env.reward_range()
     }
 
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>,))> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduce<'py, (Bound<'py, PyAny>,)>> {
         let py = slf.py();
         let config = from_json(py, &slf.borrow().core.config)?;
         Ok((slf.get_type().into_any(), (config,)))
@@ -549,7 +563,11 @@ impl PyVecEnv {
         .map_err(value_err)?;
         drop(rw);
         let out = obs.clone().into_any();
-        if copy { out.call_method0("copy") } else { Ok(out) }
+        if copy {
+            out.call_method0("copy")
+        } else {
+            Ok(out)
+        }
     }
 
     /// Step env i with table action `actions[i]`. Returns `(obs [n, obs_size] f32, rewards [n]
@@ -563,12 +581,7 @@ impl PyVecEnv {
         py: Python<'py>,
         actions: &Bound<'py, PyAny>,
         copy: bool,
-    ) -> PyResult<(
-        Bound<'py, PyAny>,
-        Bound<'py, PyAny>,
-        Bound<'py, PyAny>,
-        Bound<'py, PyList>,
-    )> {
+    ) -> PyResult<VecStep<'py>> {
         let n = self.cores.len();
         let raw = action_ids(actions)?;
         if raw.len() != n {
@@ -718,7 +731,7 @@ impl PyVecEnv {
 
     fn __reduce__<'py>(
         slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>, usize, u64))> {
+    ) -> PyResult<Reduce<'py, (Bound<'py, PyAny>, usize, u64)>> {
         let py = slf.py();
         let me = slf.borrow();
         let config = from_json(py, &me.config)?;
@@ -745,7 +758,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_DATASET", core::DEFAULT_DATASET)?;
     m.add(
         "DEFAULT_ATTACK_LINES",
-        core::DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+        core::DEFAULT_ATTACK_LINES
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>(),
     )?;
     Ok(())
 }

@@ -415,6 +415,7 @@ def test_reset_seed_makes_opponent_reproducible():
     assert attacked_lines(5) == attacked_lines(5)
 
 
+@pytest.mark.filterwarnings("ignore:.*Box observation space")
 def test_gym_wrappers():
     gym = pytest.importorskip("gymnasium")
     from gymnasium.utils.env_checker import check_env
@@ -427,10 +428,17 @@ def test_gym_wrappers():
     assert env.observation_space.contains(obs)
     assert info["chronic"] == "0002" and info["action_mask"].shape == (154,)
     for _ in range(10):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample(info["action_mask"].astype(np.int8)))
+        obs, reward, terminated, truncated, info = env.step(0)
+        assert env.observation_space.contains(obs)
         if terminated or truncated:
             break
     assert truncated and not terminated
+    # A random legal action is accepted (it may end the episode: a topology can split the grid).
+    env.reset(seed=2)
+    action = env.action_space.sample(mask=info["action_mask"].astype(np.int8))
+    *_, info = env.step(action)
+    assert not info["is_illegal"]
+    assert env.action_masks().shape == (154,)
     clone = pickle.loads(pickle.dumps(env))
     assert clone.env.config == env.env.config
 

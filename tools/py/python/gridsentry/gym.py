@@ -4,7 +4,8 @@
   (float32 [obs_size], the ObsSpec encoding) and a ``Discrete(n_actions)`` action (the action
   table). ``terminated`` is a game over, ``truncated`` the end of the chronic or ``max_steps``.
   ``info["action_mask"]`` is the legality mask of the next step. ``reset(options=...)`` accepts
-  ``chronic`` and ``start``.
+  ``chronic`` and ``start``; without ``chronic`` the episode's chronic (among the config's) and
+  the adversary's seed are drawn from gymnasium's ``np_random``, so ``reset(seed=s)`` repeats.
 * ``GridSentryVectorEnv(config=None, num_envs=1, seed=0)``: a ``gymnasium.vector.VectorEnv`` in
   same-step autoreset mode (the obs of a finished env is the first obs of its next episode;
   ``infos["final_obs"]`` holds the last one). ``infos["action_mask"]`` is [num_envs, n_actions].
@@ -15,6 +16,7 @@ when this module is imported.
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import gymnasium
@@ -28,9 +30,28 @@ from gridsentry._native import Env, VecEnv
 __all__ = ["GridSentryEnv", "GridSentryVectorEnv"]
 
 
-def _spaces(obs_size: int, n_actions: int):
-    obs = spaces.Box(low=-np.inf, high=np.inf, shape=(obs_size,), dtype=np.float32)
-    return obs, spaces.Discrete(n_actions)
+# Bounds of the encoded fields that have them (see the ObsSpec docs); the rest are unbounded.
+_BOUNDS = {
+    "rho": (0.0, 3.0),
+    "line_status": (0.0, 1.0),
+    "topo_bus2": (0.0, 1.0),
+    "topo_disconnected": (0.0, 1.0),
+    "timestep_overflow": (0.0, np.inf),
+    "cooldown_line": (0.0, np.inf),
+    "cooldown_sub": (0.0, np.inf),
+}
+
+
+def _spaces(env):
+    spec = json.loads(env.obs_spec_json)
+    low = np.full(spec["size"], -np.inf, dtype=np.float32)
+    high = np.full(spec["size"], np.inf, dtype=np.float32)
+    for f in spec["fields"]:
+        lo, hi = _BOUNDS.get(f["name"], (-np.inf, np.inf))
+        low[f["offset"] : f["offset"] + f["len"]] = lo
+        high[f["offset"] : f["offset"] + f["len"]] = hi
+    obs = spaces.Box(low=low, high=high, dtype=np.float32)
+    return obs, spaces.Discrete(env.n_actions)
 
 
 class GridSentryEnv(gymnasium.Env):
@@ -39,14 +60,21 @@ class GridSentryEnv(gymnasium.Env):
     def __init__(self, config: dict | None = None, **overrides: Any):
         self.config = dict(config or {}, **overrides)
         self.env = Env(self.config)
-        self.observation_space, self.action_space = _spaces(self.env.obs_size, self.env.n_actions)
+        self.observation_space, self.action_space = _spaces(self.env)
         self.reward_range = self.env.reward_range
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
+        chronic = options.pop("chronic", None)
+        if chronic is None:
+            # Episodes are drawn from gymnasium's seeded RNG, so reset(seed=s) is reproducible.
+            names = self.env.chronics
+            chronic = names[int(self.np_random.integers(len(names)))]
         obs = self.env.reset(
-            chronic=options.pop("chronic", None), start=int(options.pop("start", 0)), seed=seed
+            chronic=chronic,
+            start=int(options.pop("start", 0)),
+            seed=int(self.np_random.integers(2**63)),
         )
         if options:
             raise ValueError(f"reset options: unknown keys {sorted(options)} (known: chronic, start)")
@@ -79,9 +107,7 @@ class GridSentryVectorEnv(VectorEnv):
         self.config = dict(config or {}, **overrides)
         self.env = VecEnv(self.config, num_envs, seed)
         self.num_envs = num_envs
-        self.single_observation_space, self.single_action_space = _spaces(
-            self.env.obs_size, self.env.n_actions
-        )
+        self.single_observation_space, self.single_action_space = _spaces(self.env)
         self.observation_space = gymnasium.vector.utils.batch_space(
             self.single_observation_space, num_envs
         )
