@@ -68,7 +68,7 @@ fn maintenance_matches_grid2op() {
         let r = env.step(act).expect("step");
         let o = r.obs.as_ref().expect("no game over");
         match t {
-            1..=9 => assert_eq!(o.time_next_maintenance[3], 10 - t as i32, "t={t}"),
+            1..=9 => assert_eq!(o.time_next_maintenance[3], 10 - t, "t={t}"),
             10 => {
                 assert!(!o.line_status[3], "t=10: forced off");
                 assert_eq!(
@@ -78,8 +78,8 @@ fn maintenance_matches_grid2op() {
                 assert_eq!(o.time_before_cooldown_line[3], 5);
             }
             11..=14 => {
-                assert_eq!(o.duration_next_maintenance[3], 15 - t as i32, "t={t}");
-                assert_eq!(o.time_before_cooldown_line[3], 15 - t as i32, "t={t}");
+                assert_eq!(o.duration_next_maintenance[3], 15 - t, "t={t}");
+                assert_eq!(o.time_before_cooldown_line[3], 15 - t, "t={t}");
                 assert_eq!(
                     r.info.is_illegal,
                     t == 12,
