@@ -5,7 +5,8 @@
 //!   shunts, topology) and its loaders (grid2op dataset folders, MATPOWER `.m` cases).
 //! - [`powerflow`]: Ybus from the current topology, AC Newton-Raphson and DC power flow with the
 //!   symbolic factorisation reused across solves, island detection, flows/currents/rho.
-//! - [`env`]: the L2RPN environment; for now the chronics (scenario) reader.
+//! - [`env`]: the L2RPN environment (grid2op's rules), actions, observation encoding, scenarios.
+//! - [`policy`]: ONNX models through ONNX Runtime, the learned adversary.
 //! - [`cli`]: the command-line front end used by `main.rs`.
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
@@ -14,4 +15,5 @@
 pub mod cli;
 pub mod env;
 pub mod grid;
+pub mod policy;
 pub mod powerflow;

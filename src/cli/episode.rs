@@ -9,14 +9,9 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
 
-use crate::env::opponent::{Opponent, Policy, Schedule};
+use crate::env::opponent::{DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
 use crate::env::{Action, Env, StepResult};
 use crate::grid::grid2op;
-
-/// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1).
-pub const DEFAULT_ATTACK_LINES: [&str; 6] = [
-    "1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14",
-];
 
 #[derive(clap::Args)]
 pub struct EpisodeArgs {
@@ -174,6 +169,8 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
     let mut score = 0.0;
     let mut survived = 0;
     let mut last: Option<StepResult> = None;
+    let loop_started = std::time::Instant::now();
+    let mut env_seconds = 0.0;
     for k in 0.. {
         let action_value = match scripted.get(k) {
             Some((_, v)) => v.clone(),
@@ -187,7 +184,9 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
                 .unwrap_or_default();
             anyhow::anyhow!("step {}{at}: {e}", k + 1)
         })?;
+        let stepped = std::time::Instant::now();
         let r = env.step(&action)?;
+        env_seconds += stepped.elapsed().as_secs_f64();
         if args.json {
             out.push_str(&step_line(&r, &action_value).to_string());
             out.push('\n');
@@ -215,14 +214,19 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
             Some(r) if r.obs.is_none() => format!("game over: {}", r.info.exception.join("; ")),
             _ => "completed".to_string(),
         };
+        let steps = survived + usize::from(last.is_some_and(|r| r.obs.is_none()));
+        let chronic_name = env.chronics[chronic]
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
         super::emit(&format!(
-            "{} chronic {}: survived {survived} of {} steps ({ending}); Σ reward {total:.2}, Σ score {score:.2}\n",
+            "{} chronic {chronic_name}: survived {survived} of {} steps ({ending}); Σ reward {total:.2}, \
+             Σ score {score:.2}; env.step {:.3} ms for {steps} steps ({:.0} steps/s), loop {:.3} ms\n",
             args.dataset.display(),
-            env.chronics[chronic]
-                .file_name()
-                .map(|f| f.to_string_lossy().into_owned())
-                .unwrap_or_default(),
             env.max_step(),
+            env_seconds * 1e3,
+            steps as f64 / env_seconds.max(1e-12),
+            loop_started.elapsed().as_secs_f64() * 1e3,
         ));
     }
     if last.is_none() {

@@ -187,6 +187,25 @@ pub fn run(args: &PfArgs) -> anyhow::Result<ExitCode> {
     };
     if args.json {
         let mut out = serde_json::to_value(&solution)?;
+        // Element names come from the network (the solver's results carry ids only).
+        for (key, names) in [
+            (
+                "branches",
+                net.branches
+                    .iter()
+                    .map(|b| b.name.as_str())
+                    .collect::<Vec<_>>(),
+            ),
+            ("gens", net.gens.iter().map(|g| g.name.as_str()).collect()),
+        ] {
+            if let Some(items) = out.get_mut(key).and_then(Value::as_array_mut) {
+                for (item, name) in items.iter_mut().zip(names) {
+                    if let Some(map) = item.as_object_mut() {
+                        map.insert("name".into(), Value::from(name));
+                    }
+                }
+            }
+        }
         if let (Some(t), Some(map)) = (timing, out.as_object_mut()) {
             map.insert("timing".into(), t);
         }
@@ -332,13 +351,25 @@ fn format_table(net: &Network, s: &Solution, dc: bool) -> String {
             .map(|r| format!("{r:.4}"))
             .unwrap_or_else(|| "-".into());
         if !b.connected {
-            let _ = writeln!(out, "{:>4} {:<14} {:>10}", b.id, b.name, "(out)");
+            let _ = writeln!(
+                out,
+                "{:>4} {:<14} {:>10}",
+                b.id, net.branches[b.id].name, "(out)"
+            );
             continue;
         }
         let _ = writeln!(
             out,
             "{:>4} {:<14} {:>10.3} {:>10.3} {:>10.2} {:>10.3} {:>10.3} {:>10.2} {:>8}",
-            b.id, b.name, b.p_or_mw, b.q_or_mvar, b.a_or_a, b.p_ex_mw, b.q_ex_mvar, b.a_ex_a, rho
+            b.id,
+            net.branches[b.id].name,
+            b.p_or_mw,
+            b.q_or_mvar,
+            b.a_or_a,
+            b.p_ex_mw,
+            b.q_ex_mvar,
+            b.a_ex_a,
+            rho
         );
     }
     let _ = writeln!(
@@ -350,7 +381,7 @@ fn format_table(net: &Network, s: &Solution, dc: bool) -> String {
         let _ = writeln!(
             out,
             "{:>4} {:<14} {:>10.3} {:>10.3}",
-            g.id, g.name, g.p_mw, g.q_mvar
+            g.id, net.gens[g.id].name, g.p_mw, g.q_mvar
         );
     }
     out

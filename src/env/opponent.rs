@@ -4,6 +4,11 @@
 //! come from a policy: uniform over the connected attackable lines (grid2op's
 //! RandomLineOpponent), or a caller-supplied chooser (the learned ONNX adversary plugs in there).
 
+/// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1), by name.
+pub const DEFAULT_ATTACK_LINES: [&str; 6] = [
+    "1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14",
+];
+
 /// A small, seedable generator (SplitMix64) so that runs are reproducible.
 #[derive(Clone, Debug)]
 pub struct Rng(u64);

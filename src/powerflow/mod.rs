@@ -82,6 +82,9 @@ pub struct PowerFlow {
     sbus: Vec<C>,
     /// Last AC voltage per electrical node (for warm starts).
     last_v: Vec<Option<C>>,
+    /// The last model built, and the topology and network fingerprint it was built for.
+    model_key: Option<(Topology, u64)>,
+    cached_model: Option<BusModel>,
     pub stats: SolverStats,
 }
 
@@ -115,9 +118,15 @@ impl PowerFlow {
         topo: &Topology,
         opts: &AcOptions,
     ) -> Result<Solution, PfError> {
-        let model = BusModel::build(net, topo)?;
+        let model = self.model_for(net, topo)?;
         model.specified_injections(net, &mut self.sbus);
-        let (vm0, va0) = self.initial_voltages(net, &model, opts.init)?;
+        let (vm0, va0) = match self.initial_voltages(net, &model, opts.init) {
+            Ok(x) => x,
+            Err(e) => {
+                self.keep_model(model);
+                return Err(e);
+            }
+        };
         let mut v = Vec::with_capacity(model.n_bus());
 
         let started = Instant::now();
@@ -171,19 +180,15 @@ impl PowerFlow {
                 self.last_v[node] = Some(v[b]);
             }
         }
-        Ok(results::ac_solution(
-            net,
-            &model,
-            &v,
-            outcome,
-            solver_seconds,
-        ))
+        let solution = results::ac_solution(net, &model, &v, outcome, solver_seconds);
+        self.keep_model(model);
+        Ok(solution)
     }
 
     /// DC power flow (lossless, |V| = 1, no reactive power). The factorisation is kept while the
     /// topology and branch parameters are unchanged, so injection changes only re-solve.
     pub fn solve_dc(&mut self, net: &Network, topo: &Topology) -> Result<Solution, PfError> {
-        let model = BusModel::build(net, topo)?;
+        let model = self.model_for(net, topo)?;
         model.specified_injections(net, &mut self.sbus);
         let started = Instant::now();
         let refactored = self
@@ -193,11 +198,37 @@ impl PowerFlow {
         let theta = self.dc.solve(net, &model, &self.sbus);
         let solver_seconds = started.elapsed().as_secs_f64();
         let solution = results::dc_solution(net, &model, theta, solver_seconds);
+        self.keep_model(model);
         self.stats.dc_solves += 1;
         if refactored {
             self.stats.dc_factorisations += 1;
         }
         Ok(solution)
+    }
+
+    /// The model of `topo`: the cached one when topology and network structure are unchanged
+    /// (setpoints refreshed), else built anew. Hand it back with `keep_model`.
+    fn model_for(&mut self, net: &Network, topo: &Topology) -> Result<BusModel, PfError> {
+        let fingerprint = BusModel::structure_fingerprint(net);
+        let hit = self
+            .model_key
+            .as_ref()
+            .is_some_and(|(t, f)| *f == fingerprint && t == topo);
+        if hit && let Some(mut model) = self.cached_model.take() {
+            model.refresh_setpoints(net);
+            return Ok(model);
+        }
+        self.model_key = None;
+        self.cached_model = None;
+        let model = BusModel::build(net, topo)?;
+        self.model_key = Some((topo.clone(), fingerprint));
+        Ok(model)
+    }
+
+    fn keep_model(&mut self, model: BusModel) {
+        if self.model_key.is_some() {
+            self.cached_model = Some(model);
+        }
     }
 
     /// Newton start in polar form (|V| pu, θ rad) per bus of `model`.

@@ -72,6 +72,7 @@ pub struct BusModel {
     pub v_set: Vec<f64>,
     /// Reference angle of the slack bus (radians).
     pub slack_angle: f64,
+    pub slack_gen: usize,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -272,11 +273,55 @@ impl BusModel {
             ybus,
             v_set,
             slack_angle: net.reference_angle_deg.to_radians(),
+            slack_gen,
         })
     }
 
     pub fn n_bus(&self) -> usize {
         self.node_of_bus.len()
+    }
+
+    /// Re-read the voltage setpoints and the reference angle (they change with every scenario
+    /// row; the rest of the model depends only on the topology and the branch data).
+    pub fn refresh_setpoints(&mut self, net: &Network) {
+        let mut given = vec![false; self.n_bus()];
+        self.v_set.iter_mut().for_each(|v| *v = 1.0);
+        for (i, g) in net.gens.iter().enumerate() {
+            if let Some(b) = self.gen_bus[i]
+                && g.voltage_control
+                && !given[b]
+            {
+                self.v_set[b] = g.v_pu;
+                given[b] = true;
+            }
+        }
+        self.v_set[self.slack] = net.gens[self.slack_gen].v_pu;
+        self.slack_angle = net.reference_angle_deg.to_radians();
+    }
+
+    /// A fingerprint of everything besides the topology that the model is built from: element
+    /// statuses and placement, branch and shunt parameters, generator roles.
+    pub fn structure_fingerprint(net: &Network) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        net.substations.len().hash(&mut h);
+        for b in &net.branches {
+            (b.from_sub, b.to_sub, b.in_service).hash(&mut h);
+            for v in [b.r_pu, b.x_pu, b.b_pu, b.g_pu, b.tap, b.shift_deg] {
+                v.to_bits().hash(&mut h);
+            }
+        }
+        for s in &net.shunts {
+            (s.sub, s.in_service, s.p_mw.to_bits(), s.q_mvar.to_bits()).hash(&mut h);
+        }
+        for g in &net.gens {
+            (g.sub, g.in_service, g.voltage_control, g.is_slack).hash(&mut h);
+        }
+        for l in &net.loads {
+            (l.sub, l.in_service).hash(&mut h);
+        }
+        net.base_mva.to_bits().hash(&mut h);
+        h.finish()
     }
 
     /// Specified complex injections per bus in pu (PV generators contribute P only; the slack's P

@@ -20,7 +20,6 @@ pub struct BusVoltage {
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct BranchFlow {
     pub id: usize,
-    pub name: String,
     pub connected: bool,
     pub p_or_mw: f64,
     pub q_or_mvar: f64,
@@ -37,7 +36,6 @@ pub struct BranchFlow {
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct GenOutput {
     pub id: usize,
-    pub name: String,
     pub connected: bool,
     pub p_mw: f64,
     pub q_mvar: f64,
@@ -95,7 +93,6 @@ pub fn ac_solution(
         .map(|(i, br)| {
             let mut flow = BranchFlow {
                 id: i,
-                name: br.name.clone(),
                 ..Default::default()
             };
             let Some((f, t)) = model.branch_buses[i] else {
@@ -158,7 +155,6 @@ pub fn dc_solution(
         .map(|(i, br)| {
             let mut flow = BranchFlow {
                 id: i,
-                name: br.name.clone(),
                 ..Default::default()
             };
             let Some((f, t)) = model.branch_buses[i] else {
@@ -248,7 +244,6 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
         .map(|(gi, g)| {
             let mut o = GenOutput {
                 id: gi,
-                name: g.name.clone(),
                 ..Default::default()
             };
             if let Some(b) = model.gen_bus[gi] {

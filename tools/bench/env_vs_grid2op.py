@@ -24,7 +24,8 @@ Start-up, dataset load and reset are subtracted by also timing `--max-steps 1` w
 arguments: steps/s = (steps_T - 1) / (t_T - t_1), each t the fastest of --gs-reps runs (t_1 and
 the episodes interleaved; `--gs-stat median` for the median; the table shows both). The fastest
 run is the default because on a shared machine the interference only ever adds time, and a
-process lasts 5-60 ms of which the steps are a few ms. Steps run = survived steps + 1 if the episode ended by a game over.
+process lasts 5-80 ms of which the steps are a few ms.
+Steps run = survived steps + 1 if the episode ended by a game over.
 The JSON also has CPU time (utime + stime of the child) and the whole-process rate.
 
 grid2op side: `grid2op.make(DIR, backend=LightSimBackend())`, `env.reset(seed=0,
@@ -37,7 +38,7 @@ the median. ratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry i
 
 Usage:
   .venv/bin/python tools/bench/env_vs_grid2op.py [--cases a,b] [--agents a,b] [--repeats 3]
-         [--episodes K] [--gs-reps R] [--markdown] [--json OUT] [--bin PATH]
+         [--episodes K] [--gs-reps R] [--gs-stat min|median] [--markdown] [--json OUT] [--bin PATH]
 """
 
 from __future__ import annotations
@@ -380,7 +381,8 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         "g2op_steps_per_s_range": [min(r["g2op_steps_per_s"] for r in reps),
                                    max(r["g2op_steps_per_s"] for r in reps)],
         "gs_unresolved_repeats": len(reps) - len(valid),
-        **{f"gs_{n}_steps_per_s": med(f"gs_{n}_steps_per_s") for n in ("min", "median", "cpu_min", "cpu_median")},
+        **{f"gs_{n}_steps_per_s": med(f"gs_{n}_steps_per_s")
+           for n in ("min", "median", "cpu_min", "cpu_median")},
         "gs_process_steps_per_s": med("gs_process_steps_per_s"),
         "gs_t1_ms": med("gs_t1_s") * 1e3,
         "gs_signal_ms": statistics.median(r["gs_signal_s"] for r in reps) * 1e3,
@@ -401,7 +403,7 @@ def main():
     ap.add_argument("--agents", help="comma-separated subset of: " + ",".join(AGENTS))
     ap.add_argument("--repeats", type=int, default=3, help="measurements per cell (median shown)")
     ap.add_argument("--gs-reps", type=int, default=15, help="gridsentry runs per configuration "
-                    "within one measurement (median wall time; default %(default)s)")
+                    "within one measurement (default %(default)s)")
     ap.add_argument("--gs-stat", choices=("min", "median"), default="min", help="gridsentry: time of "
                     "a configuration = the fastest (min, default) or the median of its --gs-reps runs")
     ap.add_argument("--episodes", type=int, default=20, help="seeded episodes of the random agent "

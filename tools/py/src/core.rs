@@ -12,16 +12,12 @@ use gridsentry::env::opponent::{Opponent, Policy, Schedule};
 use gridsentry::env::{Action, Env, Observation, Parameters, StepResult};
 use gridsentry::grid::grid2op;
 
-/// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1). A copy of the CLI's
-/// `cli::episode::DEFAULT_ATTACK_LINES`, which is not public.
-pub const DEFAULT_ATTACK_LINES: [&str; 6] = [
-    "1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14",
-];
+pub use gridsentry::env::opponent::DEFAULT_ATTACK_LINES;
 
 /// The dataset used when the config names none, relative to the working directory.
 pub const DEFAULT_DATASET: &str = "data/l2rpn_case14_sandbox";
 
-const KEYS: [&str; 11] = [
+const KEYS: [&str; 12] = [
     "dataset",
     "chronics",
     "max_steps",
@@ -31,14 +27,16 @@ const KEYS: [&str; 11] = [
     "attack_lines",
     "seed",
     "table",
+    "action_table",
     "thermal_limits",
     "parameters",
 ];
-const TABLE_KEYS: [&str; 4] = [
+const TABLE_KEYS: [&str; 5] = [
     "add_alone_line",
     "drop_reference",
     "reconnections",
     "redispatch_steps",
+    "drop_game_overs",
 ];
 
 /// A configuration error: the message names the key.
@@ -121,8 +119,10 @@ pub struct Core {
     ep: EpisodeEnd,
 }
 
-fn parse_table(v: &Value) -> Result<TableOptions, String> {
+/// The `table` options and the sample states `(chronic, row)` of its game-over filter.
+fn parse_table(v: &Value) -> Result<(TableOptions, Vec<(usize, usize)>), String> {
     let mut opts = TableOptions::default();
+    let mut samples = Vec::new();
     let Some(map) = v.as_object() else {
         return bad("table", format!("expected a dict, got {v}"));
     };
@@ -144,6 +144,26 @@ fn parse_table(v: &Value) -> Result<TableOptions, String> {
                     })
                     .collect::<Result<_, _>>()?;
             }
+            "drop_game_overs" => {
+                let pairs = x.as_array().map(|items| {
+                    items
+                        .iter()
+                        .map(|p| match p.as_array().map(Vec::as_slice) {
+                            Some([c, r]) => Some((c.as_u64()? as usize, r.as_u64()? as usize)),
+                            _ => None,
+                        })
+                        .collect::<Option<Vec<_>>>()
+                });
+                match pairs.flatten() {
+                    Some(p) => samples = p,
+                    None => {
+                        return bad(
+                            &key,
+                            format!("expected a list of [chronic index, row] pairs, got {x}"),
+                        );
+                    }
+                }
+            }
             other => {
                 return bad(
                     "table",
@@ -152,7 +172,34 @@ fn parse_table(v: &Value) -> Result<TableOptions, String> {
             }
         }
     }
-    Ok(opts)
+    Ok((opts, samples))
+}
+
+/// Check that a loaded table fits the grid (so `to_action` cannot index out of range).
+fn check_table(table: &ActionTable, env: &Env) -> Result<(), String> {
+    let lay = &env.layout;
+    if table.grid != env.base.name {
+        return Err(format!(
+            "the table is for grid {:?}, the dataset is {:?}",
+            table.grid, env.base.name
+        ));
+    }
+    for (k, a) in table.actions.iter().enumerate() {
+        let ok = match a {
+            TableAction::DoNothing => true,
+            TableAction::SetSubstation { sub, buses } => {
+                *sub < lay.n_sub
+                    && buses.len() == lay.sub_info[*sub]
+                    && buses.iter().all(|b| (-1..=2).contains(b))
+            }
+            TableAction::Reconnect { line } => *line < lay.n_line,
+            TableAction::Redispatch { generator, mw } => *generator < lay.n_gen && mw.is_finite(),
+        };
+        if !ok {
+            return Err(format!("entry {k} ({a:?}) does not fit the grid"));
+        }
+    }
+    Ok(())
 }
 
 fn parse_parameters(v: &Value) -> Result<Parameters, String> {
@@ -168,6 +215,12 @@ fn parse_parameters(v: &Value) -> Result<Parameters, String> {
                 "parameters",
                 format!("unknown key {k:?} (known: {})", known.join(", ")),
             );
+        }
+        // Check each override alone first, so that an error names its field.
+        let mut one = defaults.as_object().cloned().unwrap_or_default();
+        one.insert(k.clone(), x.clone());
+        if let Err(e) = serde_json::from_value::<Parameters>(Value::Object(one)) {
+            return bad(&format!("parameters.{k}"), e);
         }
         merged.insert(k.clone(), x.clone());
     }
@@ -261,9 +314,28 @@ impl Core {
                 Ok,
             )?,
         };
-        let table_opts = match get("table") {
-            None => TableOptions::default(),
+        let (table_opts, samples) = match get("table") {
+            None => (TableOptions::default(), vec![]),
             Some(v) => parse_table(v)?,
+        };
+        let table_file = match get("action_table") {
+            None => None,
+            Some(_) if get("table").is_some() => {
+                return bad("action_table", "give either \"table\" or \"action_table\"");
+            }
+            Some(v) => {
+                let path = PathBuf::from(as_str(v, "action_table")?);
+                let path = if path.is_absolute() {
+                    path
+                } else {
+                    cwd.join(path)
+                };
+                normal.insert(
+                    "action_table".into(),
+                    Value::from(path.to_string_lossy().into_owned()),
+                );
+                Some(path)
+            }
         };
 
         let mut env = Env::new(ds).or_else(|e| bad("dataset", e))?;
@@ -382,7 +454,38 @@ impl Core {
         }
 
         let spec = spec_for(&env.base.name, &env.layout, &env.gens);
-        let table = ActionTable::build(&env.base, &env.layout, &env.gens, &table_opts);
+        let table = match table_file {
+            Some(path) => {
+                let text = std::fs::read_to_string(&path)
+                    .or_else(|e| bad("action_table", format!("{}: {e}", path.display())))?;
+                let table: ActionTable = serde_json::from_str(&text).or_else(|e| {
+                    bad(
+                        "action_table",
+                        format!("{}: not an action table: {e}", path.display()),
+                    )
+                })?;
+                check_table(&table, &env)
+                    .or_else(|e| bad("action_table", format!("{}: {e}", path.display())))?;
+                table
+            }
+            None => {
+                let mut table = ActionTable::build(&env.base, &env.layout, &env.gens, &table_opts);
+                if !samples.is_empty() {
+                    if let Some(&(c, _)) = samples.iter().find(|(c, _)| *c >= env.chronics.len()) {
+                        return bad(
+                            "table.drop_game_overs",
+                            format!("chronic index {c} out of range"),
+                        );
+                    }
+                    // The filter must not see the adversary (simulate ignores it anyway).
+                    let opponent = env.opponent.take();
+                    let removed = table.drop_game_overs(&mut env, &samples);
+                    env.opponent = opponent;
+                    removed.or_else(|e| bad("table.drop_game_overs", e))?;
+                }
+                table
+            }
+        };
         let table_actions: Vec<Action> = table
             .actions
             .iter()
@@ -491,7 +594,7 @@ impl Core {
 
     /// One step with a parsed action. Err(usage) when no episode is running.
     pub fn step(&mut self, action: &Action) -> Result<StepOut, String> {
-        if self.env.is_done() {
+        if self.chronic.is_none() || self.env.is_done() {
             return Err(NOT_RUNNING.into());
         }
         let r = self.env.step(action).map_err(|e| e.to_string())?;
@@ -506,7 +609,7 @@ impl Core {
                 "action id {id} out of range (the table has {n} actions)"
             ));
         };
-        if self.env.is_done() {
+        if self.chronic.is_none() || self.env.is_done() {
             return Err(NOT_RUNNING.into());
         }
         let r = self.env.step(action).map_err(|e| e.to_string())?;

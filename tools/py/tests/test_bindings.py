@@ -69,6 +69,44 @@ def test_action_table_default_size_and_dict_form():
     assert bigger.action_table_hash != env.action_table_hash
 
 
+def test_table_game_over_filter_and_stored_tables(tmp_path, monkeypatch):
+    # grid2op: 23 of the 178 unitary topologies (add_alone_line) end the game at sandbox t0.
+    full = sandbox(table={"add_alone_line": True, "reconnections": False})
+    assert full.n_actions == 1 + 178
+    env = sandbox(
+        table={"add_alone_line": True, "reconnections": False, "drop_game_overs": [[0, 0]]}
+    )
+    assert env.n_actions == 1 + 178 - 23
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)  # the filter's simulations do not start an episode
+    # A stored table (as written by `gridsentry actions --out`) is used as is.
+    path = tmp_path / "table.json"
+    path.write_text(env.action_table_json)
+    monkeypatch.chdir(tmp_path)
+    stored = sandbox(action_table="table.json")
+    assert stored.config["action_table"] == str(path)
+    assert stored.action_table_hash == env.action_table_hash
+    assert stored.n_actions == env.n_actions
+    assert pickle.loads(pickle.dumps(stored)).action_table_hash == env.action_table_hash
+    with pytest.raises(ValueError, match="action_table"):
+        sandbox(action_table=str(path), table={})
+    with pytest.raises(ValueError, match="action_table"):
+        sandbox(action_table=str(tmp_path / "missing.json"))
+    bad = json.loads(env.action_table_json)
+    bad["actions"].append({"kind": "set_substation", "sub": 99, "buses": [1, 2]})
+    path.write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="does not fit"):
+        sandbox(action_table=str(path))
+    bad["grid"] = "another_grid"
+    path.write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="grid"):
+        sandbox(action_table=str(path))
+    with pytest.raises(ValueError, match="drop_game_overs"):
+        sandbox(table={"drop_game_overs": [[7, 0]]})
+    with pytest.raises(ValueError, match="drop_game_overs"):
+        sandbox(table={"drop_game_overs": [0, 0]})
+
+
 def test_obs_spec_and_encode_raw_observation():
     env = sandbox()
     obs = env.reset(chronic=0)
