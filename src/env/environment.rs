@@ -456,17 +456,9 @@ impl Env {
         let mut incremented = vec![false; n];
         let mut iteration = 0;
         loop {
-            // Warm start from the previous solution (fast); lightsim2grid's DC start decides
-            // divergence, so a warm start that fails is retried from DC before calling it one.
-            let warm = AcOptions {
-                init: Init::Warm,
-                ..self.pf_opts
-            };
-            let attempt = self.pf.solve_ac(&self.net, &self.topo, &warm);
-            let attempt = match attempt {
-                Ok(s) if !s.converged => self.pf.solve_ac(&self.net, &self.topo, &self.pf_opts),
-                other => other,
-            };
+            // lightsim2grid's start (DC angles) on every solve: results depend on the state only,
+            // not on the history, so episodes are reproducible bit for bit.
+            let attempt = self.pf.solve_ac(&self.net, &self.topo, &self.pf_opts);
             let solution = match attempt {
                 Ok(s) if s.converged => s,
                 Ok(_) => return Err("Divergence of the AC power flow".into()),
