@@ -9,3 +9,5 @@ echo "== cargo test --release"
 cargo test --release
 echo "== Python bindings (tools/py)"
 bash tools/py/build_and_test.sh
+echo "== grid2op agent (tools/tests)"
+.venv/bin/python -m pytest -q tools/tests

@@ -1,0 +1,136 @@
+"""Run a gridsentry ONNX policy inside real grid2op, so L2RPN users can score gridsentry agents
+with grid2op's own tooling (Runner, evaluation scripts).
+
+The observation grid2op gives the agent is encoded by gridsentry's own encoder (the Python
+bindings' `Env.encode`, the one definition of the observation layout), the policy runs in
+onnxruntime, illegal actions are masked with the same rules as gridsentry (cooldowns, one line and
+one substation per action), and the chosen action-table entry is turned into a grid2op action dict.
+
+    from grid2op_agent import GridsentryAgent
+    env = grid2op.make("data/l2rpn_case14_sandbox", backend=LightSimBackend())
+    agent = GridsentryAgent(env.action_space, "models/adv_tppo.onnx", "data/l2rpn_case14_sandbox")
+    grid2op.Runner.Runner(**env.get_params_for_runner(), agentClass=None, agentInstance=agent).run(nb_episode=2)
+
+The model must follow DESIGN.md §4: input `obs` f32[B, OBS] (feed-forward models; history models
+also take `memory`/`memory_len`, which this agent fills from its own ring of `memory_out`), output
+`logits` f32[B, A], metadata `gridsentry.obs_spec_hash` equal to the encoder's, and
+`gridsentry.action_table` (the table JSON) or `gridsentry.action_table_hash` matching the table the
+agent builds.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import onnxruntime as ort
+from grid2op.Agent import BaseAgent
+
+import gridsentry
+
+RAW_FIELDS = {
+    "rho": "rho",
+    "a_or": "a_or",
+    "p_or": "p_or",
+    "q_or": "q_or",
+    "v_or": "v_or",
+    "p_ex": "p_ex",
+    "a_ex": "a_ex",
+    "gen_p": "gen_p",
+    "gen_q": "gen_q",
+    "gen_v": "gen_v",
+    "load_p": "load_p",
+    "load_q": "load_q",
+    "actual_dispatch": "actual_dispatch",
+    "target_dispatch": "target_dispatch",
+    "line_status": "line_status",
+    "topo_vect": "topo_vect",
+    "timestep_overflow": "timestep_overflow",
+    "time_before_cooldown_line": "time_before_cooldown_line",
+    "time_before_cooldown_sub": "time_before_cooldown_sub",
+}
+
+
+def as_grid2op(action: dict) -> dict:
+    """gridsentry's JSON action dict in the form grid2op's constructor takes: it wants
+    `(sub_id, topo)` tuples under `set_bus.substations_id` / `change_bus.substations_id`."""
+    out = {}
+    for key, value in action.items():
+        if isinstance(value, dict) and "substations_id" in value:
+            value = dict(value)
+            value["substations_id"] = [tuple(pair) for pair in value["substations_id"]]
+        out[key] = value
+    return out
+
+
+def raw_from_grid2op(obs) -> dict:
+    """The raw quantities gridsentry's encoder reads, taken from a grid2op observation."""
+    raw = {ours: np.asarray(getattr(obs, theirs)) for ours, theirs in RAW_FIELDS.items()}
+    raw["step"] = int(obs.current_step)
+    return raw
+
+
+class GridsentryAgent(BaseAgent):
+    def __init__(self, action_space, model_path: str, dataset: str, table: dict | None = None, mask: bool = True):
+        super().__init__(action_space)
+        config = {"dataset": dataset}
+        if table is not None:
+            config["table"] = table
+        self.encoder = gridsentry.Env(config)
+        self.session = ort.InferenceSession(model_path, providers=["CPUExecutionProvider"])
+        meta = self.session.get_modelmeta().custom_metadata_map
+        want = meta.get("gridsentry.obs_spec_hash")
+        if want != self.encoder.obs_spec_hash:
+            raise ValueError(
+                f"{model_path}: gridsentry.obs_spec_hash {want!r} does not match the encoder's "
+                f"{self.encoder.obs_spec_hash!r}"
+            )
+        table_hash = meta.get("gridsentry.action_table_hash")
+        if table_hash is not None and table_hash != self.encoder.action_table_hash:
+            raise ValueError(
+                f"{model_path}: gridsentry.action_table_hash {table_hash!r} does not match the table "
+                f"({self.encoder.action_table_hash!r}); pass the table options the model was trained with"
+            )
+        self.table = json.loads(self.encoder.action_table_json)["actions"]
+        self.mask = mask
+        names = [i.name for i in self.session.get_inputs()]
+        self.history = "memory" in names
+        if self.history:
+            mem = next(i for i in self.session.get_inputs() if i.name == "memory")
+            _, layers, slots, width = mem.shape
+            self.memory = np.zeros((1, layers, slots, width), np.float32)
+            self.memory_len = 0
+
+    def reset(self, obs):
+        if self.history:
+            self.memory[:] = 0.0
+            self.memory_len = 0
+
+    def legal(self, obs) -> np.ndarray:
+        """Table entries grid2op would accept now (cooldowns, reconnections of connected lines)."""
+        legal = np.ones(len(self.table), bool)
+        for k, entry in enumerate(self.table):
+            kind = entry["kind"]
+            if kind == "set_substation" and obs.time_before_cooldown_sub[entry["sub"]] > 0:
+                legal[k] = False
+            elif kind == "reconnect":
+                line = entry["line"]
+                legal[k] = (not obs.line_status[line]) and obs.time_before_cooldown_line[line] == 0
+        return legal
+
+    def act(self, observation, reward, done=False):
+        x = self.encoder.encode(raw_from_grid2op(observation)).astype(np.float32)[None, :]
+        feeds = {"obs": x}
+        if self.history:
+            feeds["memory"] = self.memory
+            feeds["memory_len"] = np.array([self.memory_len], np.int64)
+            logits, memory_out = self.session.run(["logits", "memory_out"], feeds)
+            self.memory = np.roll(self.memory, -1, axis=2)
+            self.memory[:, :, -1, :] = memory_out
+            self.memory_len = min(self.memory_len + 1, self.memory.shape[2])
+        else:
+            (logits,) = self.session.run(["logits"], feeds)
+        logits = logits[0].astype(np.float64)
+        if self.mask:
+            logits = np.where(self.legal(observation), logits, -np.inf)
+        choice = int(np.argmax(logits))
+        return self.action_space(as_grid2op(self.encoder.table_action(choice)))
