@@ -9,9 +9,11 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
 
+use crate::env::encoding::spec_for;
 use crate::env::opponent::{DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
 use crate::env::{Action, Env, StepResult};
 use crate::grid::grid2op;
+use crate::policy::adversary::LearnedAdversary;
 
 #[derive(clap::Args)]
 pub struct EpisodeArgs {
@@ -32,8 +34,9 @@ pub struct EpisodeArgs {
     /// Scripted actions: one grid2op action dict per line (line k = step k+1); `{}` = do nothing.
     #[arg(long, value_name = "FILE.jsonl")]
     actions: Option<PathBuf>,
-    /// Adversary: none or random (uniform over the connected attackable lines).
-    #[arg(long, default_value = "none", value_parser = ["none", "random"])]
+    /// Adversary: none, random (uniform over the connected attackable lines), or a learned
+    /// adversary ONNX file (it attacks its best-scoring connected line).
+    #[arg(long, default_value = "none")]
     adversary: String,
     /// When the adversary attacks: paper (every 20 steps from step 20) or grid2op (budget 0.5/step,
     /// cooldown 288, as rte_case14_opponent).
@@ -105,7 +108,13 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
         None => 0,
     };
     let mut env = Env::new(ds)?;
-    if args.adversary == "random" {
+    let learned_path = match args.adversary.as_str() {
+        "none" | "random" => None,
+        path if path.ends_with(".onnx") => Some(PathBuf::from(path)),
+        other => bail!("--adversary {other:?}: expected none, random or a .onnx file"),
+    };
+    let mut learned: Option<LearnedAdversary> = None;
+    if args.adversary != "none" {
         let names: Vec<String> = match &args.attack_lines {
             Some(v) => v.clone(),
             None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
@@ -141,6 +150,11 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
                 duration: d.unwrap_or(10),
             },
         };
+        if let Some(path) = &learned_path {
+            let grid = env.base.name.clone();
+            let spec = spec_for(&grid, &env.layout, &env.gens);
+            learned = Some(LearnedAdversary::load(path, spec, lines.clone(), None)?);
+        }
         env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, args.seed));
     }
     let scripted: Vec<(usize, Value)> = match &args.actions {
@@ -184,8 +198,18 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
                 .unwrap_or_default();
             anyhow::anyhow!("step {}{at}: {e}", k + 1)
         })?;
+        let scores = match learned.as_mut() {
+            Some(adv) => Some(adv.scores(env.observation())?),
+            None => None,
+        };
         let stepped = std::time::Instant::now();
-        let r = env.step(&action)?;
+        let r = match (&learned, &scores) {
+            (Some(adv), Some(sc)) => {
+                let mut choose = |candidates: &[usize]| adv.pick(sc, candidates);
+                env.step_with(&action, Some(&mut choose))?
+            }
+            _ => env.step(&action)?,
+        };
         env_seconds += stepped.elapsed().as_secs_f64();
         if args.json {
             out.push_str(&step_line(&r, &action_value).to_string());

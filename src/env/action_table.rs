@@ -235,3 +235,68 @@ impl ActionTable {
         Ok(before - self.actions.len())
     }
 }
+
+/// A table resolved for one grid: each entry as an `Action`, with its static ambiguity, and the
+/// legality mask of grid2op's rules for the current state.
+pub struct CompiledTable {
+    pub table: ActionTable,
+    pub actions: Vec<Action>,
+    unambiguous: Vec<bool>,
+}
+
+impl CompiledTable {
+    pub fn new(
+        table: ActionTable,
+        layout: &TopoLayout,
+        gens: &[GenCharacteristics],
+    ) -> CompiledTable {
+        let actions: Vec<Action> = table.actions.iter().map(|a| a.to_action(layout)).collect();
+        let unambiguous = actions
+            .iter()
+            .map(|a| a.check_ambiguous(layout, gens).is_ok())
+            .collect();
+        CompiledTable {
+            table,
+            actions,
+            unambiguous,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    /// `out[k]` = whether entry k is legal now: not ambiguous, within MAX_LINE_STATUS_CHANGED /
+    /// MAX_SUB_CHANGED, nothing it affects in cooldown, and reconnections only of disconnected
+    /// lines. Redispatch entries are not checked against the current dispatch.
+    pub fn legal_mask(&self, env: &super::Env, out: &mut [bool]) {
+        let o = env.observation();
+        let p = &env.params;
+        let layout = &env.layout;
+        let status: Vec<bool> = if o.line_status.len() == layout.n_line {
+            o.line_status.clone()
+        } else {
+            vec![true; layout.n_line]
+        };
+        let cd_line = |l: usize| o.time_before_cooldown_line.get(l).copied().unwrap_or(0);
+        let cd_sub = |s: usize| o.time_before_cooldown_sub.get(s).copied().unwrap_or(0);
+        for (k, (entry, action)) in self.table.actions.iter().zip(&self.actions).enumerate() {
+            let Some(slot) = out.get_mut(k) else { break };
+            *slot = match entry {
+                TableAction::DoNothing => true,
+                _ if !self.unambiguous[k] => false,
+                TableAction::Reconnect { line } => !status[*line] && cd_line(*line) == 0,
+                _ => {
+                    let (lines, subs) = action.affected(layout, &status);
+                    lines.len() <= p.max_line_status_changed
+                        && subs.len() <= p.max_sub_changed
+                        && lines.iter().all(|&l| cd_line(l) == 0)
+                        && subs.iter().all(|&s| cd_sub(s) == 0)
+                }
+            };
+        }
+    }
+}

@@ -1,8 +1,10 @@
 //! Policies: ONNX models run through ONNX Runtime (`onnx`), and the learned adversary that picks
-//! which line to attack from the protagonist's observation (`adversary`). The daemon's policy path
+//! which line to attack from the protagonist's observation (`adversary`), and the environment it
+//! trains in, with the protagonist embedded as an ONNX model (`adversary_env`). The daemon's policy path
 //! (history ring, candidate ranking) builds on these (issue 4).
 
 pub mod adversary;
+pub mod adversary_env;
 pub mod onnx;
 
 pub use onnx::{OnnxModel, PolicyError};

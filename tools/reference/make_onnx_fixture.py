@@ -70,6 +70,36 @@ def main():
         "logits": outputs,
     }
     (OUT / "adversary_linear.json").write_text(json.dumps(fixture))
+
+    # A protagonist over the default action table: prefers do-nothing, reconnects when it can.
+    n_act = env.n_actions
+    wp = (0.01 * rng.standard_normal((n, n_act))).astype(np.float32)
+    bp = np.zeros(n_act, np.float32)
+    bp[0] = 1.0
+    table = json.loads(env.action_table_json)["actions"]
+    for k, entry in enumerate(table):
+        if entry["kind"] == "reconnect":
+            bp[k] = 2.0
+    graph = h.make_graph(
+        [h.make_node("MatMul", ["obs", "W"], ["mm"]), h.make_node("Add", ["mm", "b"], ["logits"])],
+        "protagonist_linear",
+        [h.make_tensor_value_info("obs", T.FLOAT, ["B", n])],
+        [h.make_tensor_value_info("logits", T.FLOAT, ["B", n_act])],
+        [nh.from_array(wp, "W"), nh.from_array(bp, "b")],
+    )
+    model = h.make_model(graph, opset_imports=[h.make_opsetid("", 18)], producer_name="gridsentry-tests")
+    model.ir_version = 8
+    h.set_model_props(
+        model,
+        {
+            "gridsentry.obs_spec_hash": spec_hash,
+            "gridsentry.action_table_hash": env.action_table_hash,
+            "gridsentry.kind": "protagonist",
+            "gridsentry.grid": "l2rpn_case14_sandbox",
+        },
+    )
+    onnx.checker.check_model(model)
+    onnx.save(model, OUT / "protagonist_linear.onnx")
     print("wrote", OUT, "obs", n, "hash", spec_hash)
 
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Map, Value};
 
-use gridsentry::env::action_table::{ActionTable, TableAction, TableOptions};
+use gridsentry::env::action_table::{ActionTable, CompiledTable, TableAction, TableOptions};
 use gridsentry::env::encoding::{ObsSpec, spec_for};
 use gridsentry::env::opponent::{Opponent, Policy, Schedule};
 use gridsentry::env::{Action, Env, Observation, Parameters, StepResult};
@@ -105,7 +105,7 @@ pub struct Core {
     pub table: ActionTable,
     pub table_actions: Vec<Action>,
     /// Table entries that pass grid2op's ambiguity rules (independent of the state).
-    unambiguous: Vec<bool>,
+    compiled: CompiledTable,
     /// Dataset chronic indices this env cycles through.
     pub chronics: Vec<usize>,
     cycle: usize,
@@ -486,21 +486,14 @@ impl Core {
                 table
             }
         };
-        let table_actions: Vec<Action> = table
-            .actions
-            .iter()
-            .map(|a| a.to_action(&env.layout))
-            .collect();
-        let unambiguous = table_actions
-            .iter()
-            .map(|a| a.check_ambiguous(&env.layout, &env.gens).is_ok())
-            .collect();
+        let compiled = CompiledTable::new(table.clone(), &env.layout, &env.gens);
+        let table_actions = compiled.actions.clone();
         Ok(Core {
             env,
             spec,
             table,
             table_actions,
-            unambiguous,
+            compiled,
             chronics,
             cycle: 0,
             max_steps,
@@ -636,38 +629,7 @@ impl Core {
 
     /// Whether each table action would be legal now (and is not a no-op reconnection).
     pub fn action_mask(&self, out: &mut [bool]) {
-        let o = self.env.observation();
-        let p = &self.env.params;
-        let layout = &self.env.layout;
-        let n_line = layout.n_line;
-        let status: Vec<bool> = if o.line_status.len() == n_line {
-            o.line_status.clone()
-        } else {
-            vec![true; n_line]
-        };
-        let cd_line = |l: usize| o.time_before_cooldown_line.get(l).copied().unwrap_or(0);
-        let cd_sub = |s: usize| o.time_before_cooldown_sub.get(s).copied().unwrap_or(0);
-        for (k, (entry, action)) in self
-            .table
-            .actions
-            .iter()
-            .zip(&self.table_actions)
-            .enumerate()
-        {
-            let Some(slot) = out.get_mut(k) else { break };
-            *slot = match entry {
-                TableAction::DoNothing => true,
-                _ if !self.unambiguous[k] => false,
-                TableAction::Reconnect { line } => !status[*line] && cd_line(*line) == 0,
-                _ => {
-                    let (lines, subs) = action.affected(layout, &status);
-                    lines.len() <= p.max_line_status_changed
-                        && subs.len() <= p.max_sub_changed
-                        && lines.iter().all(|&l| cd_line(l) == 0)
-                        && subs.iter().all(|&s| cd_sub(s) == 0)
-                }
-            };
-        }
+        self.compiled.legal_mask(&self.env, out);
     }
 }
 

@@ -17,7 +17,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use serde_json::Value;
 
-use crate::core::{ChronicRef, Core, StepOut, mix, observation_from};
+use crate::core::{ChronicRef, Core, DEFAULT_ATTACK_LINES, StepOut, mix, observation_from};
 
 /// `Env.step`'s result: (obs, reward, done, info).
 type EnvStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>);
@@ -749,10 +749,153 @@ impl PyVecEnv {
     }
 }
 
+/// The learned adversary's training environment: `AdversaryEnv(config)` where config is an `Env`
+/// config plus `protagonist` (ONNX path, feed-forward, over the config's action table),
+/// `attack_lines` (names; default rte_case14_opponent's six), `first`/`every`/`duration` (the
+/// paper's schedule: 20/20/10) and `game_over_bonus` (default 1.0). The adversary acts only at
+/// attack times: action k < n_lines attacks line k of `attack_lines`, n_lines is "no attack".
+#[pyclass(module = "gridsentry._native", name = "AdversaryEnv", unsendable)]
+struct PyAdversaryEnv {
+    inner: gridsentry::policy::adversary_env::AdversaryEnv,
+    config: Value,
+}
+
+#[pymethods]
+impl PyAdversaryEnv {
+    #[new]
+    #[pyo3(signature = (config=None))]
+    fn new(py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let full = config_value(config)?;
+        let mut env_config = full.clone();
+        let map = env_config
+            .as_object_mut()
+            .ok_or_else(|| value_err("config: expected a dict"))?;
+        let take = |map: &mut serde_json::Map<String, Value>, k: &str| map.remove(k);
+        let protagonist = take(map, "protagonist")
+            .and_then(|v| v.as_str().map(str::to_string))
+            .ok_or_else(|| value_err("config: \"protagonist\" (ONNX model path) is required"))?;
+        let num = |v: Option<Value>, k: &str, default: f64| -> PyResult<f64> {
+            match v {
+                None | Some(Value::Null) => Ok(default),
+                Some(x) => x
+                    .as_f64()
+                    .filter(|f| f.is_finite() && *f >= 0.0)
+                    .ok_or_else(|| {
+                        value_err(format!("config: {k:?} must be a non-negative number"))
+                    }),
+            }
+        };
+        let first = num(take(map, "first"), "first", 20.0)? as usize;
+        let every = num(take(map, "every"), "every", 20.0)? as usize;
+        let duration = num(take(map, "duration"), "duration", 10.0)? as usize;
+        let bonus = num(take(map, "game_over_bonus"), "game_over_bonus", 1.0)?;
+        let names: Vec<String> = match take(map, "attack_lines") {
+            None | Some(Value::Null) => {
+                DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect()
+            }
+            Some(Value::Array(a)) => a
+                .iter()
+                .map(|v| {
+                    v.as_str()
+                        .map(str::to_string)
+                        .ok_or_else(|| value_err("config: attack_lines must be names"))
+                })
+                .collect::<PyResult<_>>()?,
+            Some(other) => {
+                return Err(value_err(format!(
+                    "config: attack_lines: expected a list, got {other}"
+                )));
+            }
+        };
+        let core = build_core(py, &env_config)?;
+        let lines = names
+            .iter()
+            .map(|n| {
+                core.env
+                    .base
+                    .branches
+                    .iter()
+                    .position(|b| &b.name == n)
+                    .ok_or_else(|| {
+                        value_err(format!("config: attack_lines: no powerline named {n:?}"))
+                    })
+            })
+            .collect::<PyResult<Vec<usize>>>()?;
+        let table = core.table.clone();
+        let inner = gridsentry::policy::adversary_env::AdversaryEnv::new(
+            core.env,
+            std::path::Path::new(&protagonist),
+            table,
+            lines,
+            (first, every, duration),
+            bonus,
+        )
+        .map_err(|e| value_err(e.to_string()))?;
+        Ok(PyAdversaryEnv {
+            inner,
+            config: full,
+        })
+    }
+
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.inner.n_actions()
+    }
+
+    #[getter]
+    fn obs_size(&self) -> usize {
+        self.inner.spec.size
+    }
+
+    #[getter]
+    fn obs_spec_hash(&self) -> String {
+        self.inner.spec.hash()
+    }
+
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let json = py.import("json")?;
+        json.call_method1("loads", (self.config.to_string(),))
+    }
+
+    /// Start an episode on chronic index `chronic` and play the protagonist up to the first
+    /// decision; returns the encoded observation.
+    #[pyo3(signature = (chronic=0, start=0, max_steps=None, seed=0))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        chronic: usize,
+        start: usize,
+        max_steps: Option<usize>,
+        seed: u64,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let obs = self
+            .inner
+            .reset(chronic, start, max_steps, seed)
+            .map_err(|e| value_err(e.to_string()))?;
+        Ok(PyArray1::from_vec(py, obs))
+    }
+
+    /// One adversary decision: returns (obs, reward, done, info) with info keys `attacked`
+    /// (line id or None), `steps` (protagonist steps run), `game_over`.
+    fn step<'py>(&mut self, py: Python<'py>, action: usize) -> PyResult<EnvStep<'py>> {
+        let r = self
+            .inner
+            .step(action)
+            .map_err(|e| value_err(e.to_string()))?;
+        let info = PyDict::new(py);
+        info.set_item("attacked", r.attacked)?;
+        info.set_item("steps", r.steps)?;
+        info.set_item("game_over", r.game_over)?;
+        Ok((PyArray1::from_vec(py, r.obs), r.reward, r.done, info))
+    }
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_class::<PyVecEnv>()?;
+    m.add_class::<PyAdversaryEnv>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("OBS_VERSION", gridsentry::env::encoding::OBS_VERSION)?;
     m.add("DEFAULT_DATASET", core::DEFAULT_DATASET)?;

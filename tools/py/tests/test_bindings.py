@@ -493,3 +493,22 @@ def test_gym_wrappers():
     assert infos["_final_score"].all()
     assert infos["action_mask"].shape == (2, 154)
     assert math.isfinite(float(rewards.sum()))
+
+
+def test_adversary_env_from_python():
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[3]
+    protagonist = str(root / "tests/fixtures/policy/protagonist_linear.onnx")
+    adv = gridsentry.AdversaryEnv({"dataset": SANDBOX, "protagonist": protagonist})
+    assert adv.n_actions == 7
+    obs = adv.reset(chronic=0)
+    assert obs.shape == (adv.obs_size,) and obs.dtype == np.float32
+    obs, reward, done, info = adv.step(6)
+    assert info["attacked"] is None and info["steps"] == 20 and -20.0 <= reward < 0.0
+    obs, reward, done, info = adv.step(1)
+    assert info["game_over"] or info["attacked"] == 4
+    with pytest.raises(ValueError):
+        adv.step(99)
+    with pytest.raises(ValueError, match="protagonist"):
+        gridsentry.AdversaryEnv({"dataset": SANDBOX})

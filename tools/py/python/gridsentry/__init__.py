@@ -1,7 +1,8 @@
 """gridsentry: the L2RPN simulator of the gridsentry crate, from Python.
 
 ``Env(config)`` is one environment, ``VecEnv(config, n, seed=0)`` n of them stepped together with
-auto-reset. Both take a plain config dict (see README.md) and pickle as that config, so they can be
+auto-reset, ``AdversaryEnv(config)`` the learned adversary's environment (protagonist embedded
+as an ONNX model). All take a plain config dict (see README.md) and pickle as that config, so they can be
 rebuilt inside Ray actors or subprocesses. ``gridsentry.gym`` (needs gymnasium) wraps them as
 gymnasium environments; it is imported only on demand.
 """
@@ -10,12 +11,13 @@ from gridsentry._native import (  # noqa: F401
     DEFAULT_ATTACK_LINES,
     DEFAULT_DATASET,
     OBS_VERSION,
+    AdversaryEnv,
     Env,
     VecEnv,
     __version__,
 )
 
-__all__ = ["Env", "VecEnv", "DEFAULT_ATTACK_LINES", "DEFAULT_DATASET", "OBS_VERSION", "__version__"]
+__all__ = ["Env", "VecEnv", "AdversaryEnv", "DEFAULT_ATTACK_LINES", "DEFAULT_DATASET", "OBS_VERSION", "__version__"]
 
 
 def __getattr__(name):

@@ -1,0 +1,234 @@
+//! The environment the learned adversary trains in (paper §3.2): the protagonist is a fixed ONNX
+//! policy run inside (black box, greedy over its legal table actions); the adversary acts only at
+//! the attack times of the paper's schedule, choosing one attackable line (or none), and is
+//! rewarded with the opposite of the protagonist's score over the steps until its next decision,
+//! plus a bonus when the protagonist's episode ends in a game over.
+
+use std::path::Path;
+
+use super::onnx::{OnnxModel, PolicyError};
+use crate::env::action_table::{ActionTable, CompiledTable};
+use crate::env::encoding::{ObsSpec, spec_for};
+use crate::env::opponent::{Opponent, Policy, Schedule};
+use crate::env::{Env, EnvError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum AdversaryEnvError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// One adversary decision's outcome.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AdversaryStep {
+    /// The protagonist's encoded observation at the next decision point (or the last one).
+    pub obs: Vec<f32>,
+    pub reward: f64,
+    pub done: bool,
+    pub game_over: bool,
+    /// The line actually attacked (None: no attack, or the chosen line was already out).
+    pub attacked: Option<usize>,
+    /// Protagonist steps run for this decision.
+    pub steps: usize,
+}
+
+pub struct AdversaryEnv {
+    pub env: Env,
+    protagonist: OnnxModel,
+    pub spec: ObsSpec,
+    table: CompiledTable,
+    /// Attackable lines; the adversary's action k attacks `lines[k]`, k = lines.len() is "none".
+    pub lines: Vec<usize>,
+    first: usize,
+    every: usize,
+    duration: usize,
+    pub game_over_bonus: f64,
+    obs: Vec<f32>,
+    mask: Vec<bool>,
+}
+
+impl AdversaryEnv {
+    /// `protagonist` must be a feed-forward model (`obs` → `logits` over `table`) whose
+    /// `gridsentry.obs_spec_hash` matches the grid's encoding and, when present,
+    /// `gridsentry.action_table_hash` matches `table`.
+    pub fn new(
+        mut env: Env,
+        protagonist: &Path,
+        table: ActionTable,
+        lines: Vec<usize>,
+        (first, every, duration): (usize, usize, usize),
+        game_over_bonus: f64,
+    ) -> Result<AdversaryEnv, AdversaryEnvError> {
+        let spec = spec_for(&env.base.name, &env.layout, &env.gens);
+        let model = OnnxModel::load(protagonist, None)?;
+        model.check_feed_forward()?;
+        let shown = protagonist.display().to_string();
+        let fail = |m: String| {
+            AdversaryEnvError::Policy(PolicyError::Model {
+                path: shown.clone(),
+                message: m,
+            })
+        };
+        if model.meta("gridsentry.obs_spec_hash") != Some(spec.hash().as_str()) {
+            return Err(fail(format!(
+                "gridsentry.obs_spec_hash {:?} does not match this grid's {}",
+                model.meta("gridsentry.obs_spec_hash"),
+                spec.hash()
+            )));
+        }
+        if let Some(h) = model.meta("gridsentry.action_table_hash")
+            && h != table.hash()
+        {
+            return Err(fail(format!(
+                "gridsentry.action_table_hash {h} does not match the table {}",
+                table.hash()
+            )));
+        }
+        if lines.is_empty() || lines.iter().any(|&l| l >= env.layout.n_line) {
+            return Err(AdversaryEnvError::Usage(
+                "attackable lines must be valid line ids".into(),
+            ));
+        }
+        if every == 0 || duration == 0 {
+            return Err(AdversaryEnvError::Usage(
+                "the attack period and duration must be positive".into(),
+            ));
+        }
+        env.opponent = Some(Opponent::new(
+            lines.clone(),
+            Schedule::Periodic {
+                first,
+                every,
+                duration,
+            },
+            Policy::Random,
+            0,
+        ));
+        let compiled = CompiledTable::new(table, &env.layout, &env.gens);
+        Ok(AdversaryEnv {
+            obs: vec![0.0; spec.size],
+            mask: vec![false; compiled.len()],
+            table: compiled,
+            env,
+            protagonist: model,
+            spec,
+            lines,
+            first,
+            every,
+            duration,
+            game_over_bonus,
+        })
+    }
+
+    /// Number of adversary actions: one per attackable line, plus "no attack".
+    pub fn n_actions(&self) -> usize {
+        self.lines.len() + 1
+    }
+
+    fn is_decision_step(&self, step: usize) -> bool {
+        step >= self.first && (step - self.first) % self.every == 0
+    }
+
+    fn encode(&mut self) -> Result<(), AdversaryEnvError> {
+        let obs = self.env.observation().clone();
+        self.spec
+            .encode(&obs, &mut self.obs)
+            .map_err(|m| AdversaryEnvError::Usage(format!("encoding the observation: {m}")))
+    }
+
+    /// The protagonist's greedy legal action.
+    fn protagonist_action(&mut self) -> Result<usize, AdversaryEnvError> {
+        self.encode()?;
+        let logits = self.protagonist.logits(&self.obs)?;
+        self.table.legal_mask(&self.env, &mut self.mask);
+        Ok((0..self.table.len())
+            .filter(|&k| self.mask[k])
+            .max_by(|&a, &b| logits[a].total_cmp(&logits[b]))
+            .unwrap_or(0))
+    }
+
+    /// Run protagonist steps (with `attack` decided for a decision step) until the next decision
+    /// point or the end. Returns (Σ score, steps, game over, attacked line).
+    fn run(
+        &mut self,
+        mut attack: Option<usize>,
+    ) -> Result<(f64, usize, bool, Option<usize>), AdversaryEnvError> {
+        let mut score = 0.0;
+        let mut steps = 0;
+        let mut attacked = None;
+        loop {
+            let k = self.protagonist_action()?;
+            let action = self.table.actions[k].clone();
+            let mut choose = |candidates: &[usize]| attack.filter(|l| candidates.contains(l));
+            let r = self.env.step_with(&action, Some(&mut choose))?;
+            if r.info.opponent_attack_line.is_some()
+                && r.info.opponent_attack_duration == self.duration
+            {
+                attacked = r.info.opponent_attack_line;
+            }
+            attack = None;
+            score += r.score;
+            steps += 1;
+            if r.done {
+                return Ok((score, steps, r.obs.is_none(), attacked));
+            }
+            if self.is_decision_step(self.env.current_step() + 1) {
+                return Ok((score, steps, false, attacked));
+            }
+        }
+    }
+
+    /// Start an episode and play the protagonist up to the first decision point.
+    pub fn reset(
+        &mut self,
+        chronic: usize,
+        start: usize,
+        max_steps: Option<usize>,
+        seed: u64,
+    ) -> Result<Vec<f32>, AdversaryEnvError> {
+        self.env.reset(chronic, start, max_steps, seed)?;
+        if !self.is_decision_step(1) {
+            let (_, _, game_over, _) = self.run(None)?;
+            if game_over || self.env.is_done() {
+                return Err(AdversaryEnvError::Usage(
+                    "the episode ended before the adversary's first decision".into(),
+                ));
+            }
+        }
+        self.encode()?;
+        Ok(self.obs.clone())
+    }
+
+    /// The adversary's decision: `action` < lines.len() attacks `lines[action]`, lines.len() is
+    /// no attack.
+    pub fn step(&mut self, action: usize) -> Result<AdversaryStep, AdversaryEnvError> {
+        if action > self.lines.len() {
+            return Err(AdversaryEnvError::Usage(format!(
+                "adversary action {action} out of range (0..={})",
+                self.lines.len()
+            )));
+        }
+        if self.env.is_done() {
+            return Err(AdversaryEnvError::Usage(
+                "the episode is over: call reset".into(),
+            ));
+        }
+        let attack = self.lines.get(action).copied();
+        let (score, steps, game_over, attacked) = self.run(attack)?;
+        if !game_over {
+            self.encode()?;
+        }
+        Ok(AdversaryStep {
+            obs: self.obs.clone(),
+            reward: -score + if game_over { self.game_over_bonus } else { 0.0 },
+            done: self.env.is_done(),
+            game_over,
+            attacked,
+            steps,
+        })
+    }
+}
