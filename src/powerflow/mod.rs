@@ -84,6 +84,9 @@ pub struct PowerFlow {
     last_v: Vec<Option<C>>,
     /// The last model built, and the topology and network fingerprint it was built for.
     model_key: Option<(Topology, u64)>,
+    /// Incremented at every model build; a Newton pattern made for the current generation needs
+    /// no comparison.
+    model_generation: u64,
     cached_model: Option<BusModel>,
     pub stats: SolverStats,
 }
@@ -131,10 +134,19 @@ impl PowerFlow {
 
         let started = Instant::now();
         let mut pattern = match self.newton.take() {
-            Some(p) if p.matches(&model, opts.dense_max) => p,
+            // A model reused from the cache has the pattern the Newton structures were made for.
+            Some(p) if p.generation == self.model_generation && p.dense_max() == opts.dense_max => {
+                p
+            }
+            Some(mut p) if p.matches(&model, opts.dense_max) => {
+                p.generation = self.model_generation;
+                p
+            }
             _ => {
                 self.stats.ac_symbolic_analyses += 1;
-                newton::NewtonPattern::new(&model, opts.dense_max)
+                let mut p = newton::NewtonPattern::new(&model, opts.dense_max);
+                p.generation = self.model_generation;
+                p
             }
         };
         let (tol, max_iter) = (opts.tol, opts.max_iter);
@@ -222,6 +234,7 @@ impl PowerFlow {
         self.cached_model = None;
         let model = BusModel::build(net, topo)?;
         self.model_key = Some((topo.clone(), fingerprint));
+        self.model_generation += 1;
         Ok(model)
     }
 

@@ -302,26 +302,36 @@ impl BusModel {
     /// A fingerprint of everything besides the topology that the model is built from: element
     /// statuses and placement, branch and shunt parameters, generator roles.
     pub fn structure_fingerprint(net: &Network) -> u64 {
-        use std::hash::{Hash, Hasher};
-        let mut h = std::collections::hash_map::DefaultHasher::new();
-        net.substations.len().hash(&mut h);
+        // FNV-1a over 64-bit words: cheap, and collisions only cost a stale model if two
+        // different structures hash alike, which the word-wise mixing makes negligible here.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut mix = |w: u64| {
+            h ^= w;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        };
+        mix(net.substations.len() as u64);
+        mix(net.base_mva.to_bits());
         for b in &net.branches {
-            (b.from_sub, b.to_sub, b.in_service).hash(&mut h);
+            mix(((b.from_sub as u64) << 32) ^ (b.to_sub as u64) ^ (u64::from(b.in_service) << 63));
             for v in [b.r_pu, b.x_pu, b.b_pu, b.g_pu, b.tap, b.shift_deg] {
-                v.to_bits().hash(&mut h);
+                mix(v.to_bits());
             }
         }
         for s in &net.shunts {
-            (s.sub, s.in_service, s.p_mw.to_bits(), s.q_mvar.to_bits()).hash(&mut h);
+            mix((s.sub as u64) ^ (u64::from(s.in_service) << 63));
+            mix(s.p_mw.to_bits());
+            mix(s.q_mvar.to_bits());
         }
         for g in &net.gens {
-            (g.sub, g.in_service, g.voltage_control, g.is_slack).hash(&mut h);
+            mix((g.sub as u64)
+                ^ (u64::from(g.in_service) << 63)
+                ^ (u64::from(g.voltage_control) << 62)
+                ^ (u64::from(g.is_slack) << 61));
         }
         for l in &net.loads {
-            (l.sub, l.in_service).hash(&mut h);
+            mix((l.sub as u64) ^ (u64::from(l.in_service) << 63));
         }
-        net.base_mva.to_bits().hash(&mut h);
-        h.finish()
+        h
     }
 
     /// Specified complex injections per bus in pu (PV generators contribute P only; the slack's P

@@ -71,7 +71,7 @@ fn current_a(s_mva: C, v_kv: f64) -> f64 {
     if v_kv.is_nan() {
         f64::NAN
     } else if v_kv > 0.0 {
-        s_mva.norm() / (3f64.sqrt() * v_kv) * 1000.0
+        modulus(s_mva) / (3f64.sqrt() * v_kv) * 1000.0
     } else {
         0.0
     }
@@ -109,8 +109,8 @@ pub fn ac_solution(
             flow.q_or_mvar = s_f.im;
             flow.p_ex_mw = s_t.re;
             flow.q_ex_mvar = s_t.im;
-            flow.v_or_kv = v[f].norm() * model.vn_kv[f];
-            flow.v_ex_kv = v[t].norm() * model.vn_kv[t];
+            flow.v_or_kv = modulus(v[f]) * model.vn_kv[f];
+            flow.v_ex_kv = modulus(v[t]) * model.vn_kv[t];
             flow.a_or_a = current_a(s_f, flow.v_or_kv);
             flow.a_ex_a = current_a(s_t, flow.v_ex_kv);
             flow.rho = br.thermal_limit_a.map(|l| flow.a_or_a / l);
@@ -204,9 +204,9 @@ fn bus_voltages(model: &BusModel, v: &[C]) -> Vec<BusVoltage> {
         .enumerate()
         .map(|(b, &node)| BusVoltage {
             id: node,
-            vm_pu: v[b].norm(),
+            vm_pu: modulus(v[b]),
             va_deg: v[b].arg().to_degrees(),
-            v_kv: v[b].norm() * model.vn_kv[b],
+            v_kv: modulus(v[b]) * model.vn_kv[b],
         })
         .collect()
 }
@@ -250,7 +250,7 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
                 o.connected = true;
                 o.p_mw = g.p_mw;
                 o.q_mvar = g.q_mvar;
-                o.v_kv = v[b].norm() * model.vn_kv[b];
+                o.v_kv = modulus(v[b]) * model.vn_kv[b];
             }
             o
         })
@@ -289,4 +289,10 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
         }
     }
     out
+}
+
+/// |z| without `hypot`'s overflow guard (power-flow values are far from the f64 limits).
+#[inline]
+fn modulus(z: C) -> f64 {
+    (z.re * z.re + z.im * z.im).sqrt()
 }
