@@ -196,3 +196,34 @@ fn simulated_game_overs_match_grid2op_count() {
         .expect("simulate");
     assert_eq!(removed, 23);
 }
+
+/// An episode's results depend only on its seed and actions: replaying it after other episodes
+/// gives bit-identical observations (the warm start is cleared at reset).
+#[test]
+fn episodes_replay_bit_for_bit() {
+    let ds = dataset("l2rpn_case14_sandbox");
+    let mut env = Env::new(ds).expect("env");
+    let run = |env: &mut Env, chronic: usize| -> Vec<Vec<f64>> {
+        env.reset(chronic, 0, Some(50), 0).expect("reset");
+        let split = Action::from_grid2op(
+            &json!({"set_bus": {"substations_id": [[1, [1, 1, 2, 1, 2, 1]]]}}),
+            &env.layout,
+            &env.base,
+        )
+        .expect("action");
+        (0..50)
+            .map(|t| {
+                let a = if t == 10 {
+                    split.clone()
+                } else {
+                    Action::do_nothing(&env.layout)
+                };
+                env.step(&a).expect("step").obs.expect("no game over").rho
+            })
+            .collect()
+    };
+    let first = run(&mut env, 0);
+    let _other = run(&mut env, 1);
+    let again = run(&mut env, 0);
+    assert_eq!(first, again);
+}

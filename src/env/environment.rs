@@ -114,7 +114,9 @@ type RowInjections<'a> = (&'a [f64], &'a [f64], &'a [f64], Option<&'a [f64]>);
 pub struct Env {
     pub base: Network,
     pub gens: Vec<GenCharacteristics>,
-    pub layout: TopoLayout,
+    /// Shared so the step loop can hold it while mutating the state.
+    pub layout: std::sync::Arc<TopoLayout>,
+    nothing: std::sync::Arc<Action>,
     pub params: Parameters,
     pub thermal_limits: Vec<f64>,
     pub chronics: Vec<std::path::PathBuf>,
@@ -197,7 +199,8 @@ impl Env {
             reward,
             obs: Observation::default(),
             done: true,
-            layout,
+            nothing: std::sync::Arc::new(Action::do_nothing(&layout)),
+            layout: std::sync::Arc::new(layout),
         })
     }
 
@@ -275,6 +278,7 @@ impl Env {
         if let Some(o) = self.opponent.as_mut() {
             o.reset(seed);
         }
+        self.pf.clear_warm_start();
         // grid2op's reset: one internal do-nothing step on the first row, without legality, soft
         // overflows ignored; hard overflows still disconnect (cooldown 0).
         let row = start;
@@ -357,6 +361,7 @@ impl Env {
         sim.use_forecast = true;
         sim.max_step = usize::MAX;
         std::mem::swap(&mut sim.pf, &mut self.sim_pf);
+        sim.pf.warm_start_from(&self.pf);
         let result = sim.step(action);
         std::mem::swap(&mut sim.pf, &mut self.sim_pf);
         result
@@ -387,7 +392,7 @@ impl Env {
 
     /// Apply the topology part of an (unambiguous, legal) action (spec §4.2).
     fn apply_topology(&mut self, a: &Action) {
-        let lay = self.layout.clone();
+        let lay = std::sync::Arc::clone(&self.layout);
         let bar = |v: i32| match v {
             1 => Busbar::One,
             2 => Busbar::Two,
@@ -456,9 +461,18 @@ impl Env {
         let mut incremented = vec![false; n];
         let mut iteration = 0;
         loop {
-            // lightsim2grid's start (DC angles) on every solve: results depend on the state only,
-            // not on the history, so episodes are reproducible bit for bit.
-            let attempt = self.pf.solve_ac(&self.net, &self.topo, &self.pf_opts);
+            // Warm start from this episode's previous solution (reset clears it, so an episode's
+            // results depend on its own history only and replay bit for bit); a warm start that
+            // does not converge is retried from lightsim2grid's DC start before it counts as a
+            // divergence.
+            let warm = AcOptions {
+                init: Init::Warm,
+                ..self.pf_opts
+            };
+            let attempt = match self.pf.solve_ac(&self.net, &self.topo, &warm) {
+                Ok(s) if !s.converged => self.pf.solve_ac(&self.net, &self.topo, &self.pf_opts),
+                other => other,
+            };
             let solution = match attempt {
                 Ok(s) if s.converged => s,
                 Ok(_) => return Err("Divergence of the AC power flow".into()),
@@ -598,12 +612,13 @@ impl Env {
             disc_lines: vec![-1; n],
             ..Default::default()
         };
-        let nothing = Action::do_nothing(&self.layout);
+        let nothing = std::sync::Arc::clone(&self.nothing);
+        let nothing: &Action = &nothing;
         let mut act = action;
         if let Err(e) = action.check_ambiguous(&self.layout, &self.gens) {
             info.is_ambiguous = true;
             info.exception.push(format!("AmbiguousAction: {e}"));
-            act = &nothing;
+            act = nothing;
         }
         let connected_before: Vec<bool> = (0..n).map(|l| self.line_connected(l)).collect();
         let (lines, subs) = act.affected(&self.layout, &connected_before);
@@ -636,10 +651,10 @@ impl Env {
             if let Some(why) = why {
                 info.is_illegal = true;
                 info.exception.push(format!("IllegalAction: {why}"));
-                act = &nothing;
+                act = nothing;
             }
         }
-        let (lines, subs) = if std::ptr::eq(act, &nothing) {
+        let (lines, subs) = if std::ptr::eq(act, nothing) {
             (vec![], vec![])
         } else {
             (lines, subs)
@@ -657,10 +672,10 @@ impl Env {
             {
                 info.failed_redispatching = true;
                 info.exception.push(format!("InvalidRedispatching: {msg}"));
-                act = &nothing;
+                act = nothing;
             }
         }
-        let (lines, subs) = if std::ptr::eq(act, &nothing) {
+        let (lines, subs) = if std::ptr::eq(act, nothing) {
             (vec![], vec![])
         } else {
             (lines, subs)

@@ -103,6 +103,17 @@ impl PowerFlow {
         PowerFlow::default()
     }
 
+    /// Forget the last solution: the next `Init::Warm` solve falls back to a DC start. Call it
+    /// when a new episode starts, so results depend only on the episode's own history.
+    pub fn clear_warm_start(&mut self) {
+        self.last_v.clear();
+    }
+
+    /// Start the next `Init::Warm` solve from another engine's last solution.
+    pub fn warm_start_from(&mut self, other: &PowerFlow) {
+        self.last_v.clone_from(&other.last_v);
+    }
+
     /// Provide voltages per electrical node (|V| pu, angle deg) for the next `Init::Warm` solve.
     pub fn set_warm_start(&mut self, node_voltages: &[(usize, f64, f64)]) {
         for &(node, vm, va_deg) in node_voltages {

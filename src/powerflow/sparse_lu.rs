@@ -27,6 +27,8 @@ pub struct StaticLu {
     a_col_ptr: Vec<usize>,
     a_rows: Vec<u32>,
     a_src: Vec<u32>,
+    /// Entries of the pattern the values follow.
+    nnz_a: usize,
     /// Strictly lower L by column (unit diagonal implied), rows ascending.
     l_col_ptr: Vec<usize>,
     l_rows: Vec<u32>,
@@ -151,6 +153,7 @@ impl StaticLu {
             a_col_ptr,
             a_rows,
             a_src,
+            nnz_a: row_idx.len(),
             l_col_ptr,
             l_rows,
             l_vals: vec![0.0; nnz_l],
@@ -173,26 +176,37 @@ impl StaticLu {
 
     /// Numeric factorisation for `values` in the order of the pattern given to `new`.
     pub fn factor(&mut self, values: &[f64]) -> Result<(), StaticLuError> {
+        if values.len() != self.nnz_a {
+            return Err(StaticLuError::BadPivot(0));
+        }
         let a_max = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let mut u_max: f64 = 0.0;
-        let x = &mut self.work;
+        let x = &mut self.work[..];
         for j in 0..self.n {
-            for p in self.a_col_ptr[j]..self.a_col_ptr[j + 1] {
-                x[self.a_rows[p] as usize] += values[self.a_src[p] as usize];
+            let (a_lo, a_hi) = (self.a_col_ptr[j], self.a_col_ptr[j + 1]);
+            for (&r, &e) in self.a_rows[a_lo..a_hi].iter().zip(&self.a_src[a_lo..a_hi]) {
+                // SAFETY: rows come from `new` (a permutation of 0..n, and x.len() == n); the
+                // source positions index the caller's pattern, whose length was checked above.
+                unsafe {
+                    *x.get_unchecked_mut(r as usize) += *values.get_unchecked(e as usize);
+                }
             }
-            for p in self.u_col_ptr[j]..self.u_col_ptr[j + 1] {
-                let k = self.u_rows[p] as usize;
-                let ukj = x[k];
-                x[k] = 0.0;
-                self.u_vals[p] = ukj;
+            let (u_lo, u_hi) = (self.u_col_ptr[j], self.u_col_ptr[j + 1]);
+            for (&k, u) in self.u_rows[u_lo..u_hi]
+                .iter()
+                .zip(&mut self.u_vals[u_lo..u_hi])
+            {
+                let k = k as usize;
+                // SAFETY: k < n = x.len() (rows of U come from `new`).
+                let ukj = unsafe { std::mem::replace(x.get_unchecked_mut(k), 0.0) };
+                *u = ukj;
                 u_max = u_max.max(ukj.abs());
                 if ukj != 0.0 {
                     let (lo, hi) = (self.l_col_ptr[k], self.l_col_ptr[k + 1]);
                     scatter_sub(x, &self.l_rows[lo..hi], &self.l_vals[lo..hi], ukj);
                 }
             }
-            let pivot = x[j];
-            x[j] = 0.0;
+            let pivot = std::mem::replace(&mut x[j], 0.0);
             let (lo, hi) = (self.l_col_ptr[j], self.l_col_ptr[j + 1]);
             u_max = u_max.max(pivot.abs());
             if !pivot.is_finite() || pivot.abs() <= f64::EPSILON * a_max {
@@ -204,8 +218,10 @@ impl StaticLu {
             let inv = 1.0 / pivot;
             let mut largest: f64 = 0.0;
             for (&i, l) in self.l_rows[lo..hi].iter().zip(&mut self.l_vals[lo..hi]) {
-                *l = x[i as usize] * inv;
-                x[i as usize] = 0.0;
+                // SAFETY: i < n = x.len() (rows of L come from `new`).
+                let xi = unsafe { x.get_unchecked_mut(i as usize) };
+                *l = *xi * inv;
+                *xi = 0.0;
                 largest = largest.max(l.abs());
             }
             self.diag[j] = pivot;
