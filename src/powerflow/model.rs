@@ -68,6 +68,8 @@ pub struct BusModel {
     pub load_bus: Vec<Option<usize>>,
     pub shunt_bus: Vec<Option<usize>>,
     pub ybus: CscComplex,
+    /// (Yff, Yft, Ytf, Ytt) of every branch, computed once per model.
+    pub branch_y: Vec<[C; 4]>,
     /// Voltage magnitude setpoint per bus (1.0 on PQ buses).
     pub v_set: Vec<f64>,
     /// Reference angle of the slack bus (radians).
@@ -257,7 +259,8 @@ impl BusModel {
         let pvpq: Vec<usize> = (0..nb).filter(|&b| bus_type[b] != BusType::Slack).collect();
         let pq: Vec<usize> = (0..nb).filter(|&b| bus_type[b] == BusType::Pq).collect();
 
-        let ybus = assemble_ybus(net, nb, &branch_buses, &shunt_bus);
+        let branch_y: Vec<[C; 4]> = net.branches.iter().map(|b| b.admittances()).collect();
+        let ybus = assemble_ybus(net, nb, &branch_buses, &shunt_bus, &branch_y);
         Ok(BusModel {
             node_of_bus,
             bus_of_node,
@@ -271,6 +274,7 @@ impl BusModel {
             load_bus,
             shunt_bus,
             ybus,
+            branch_y,
             v_set,
             slack_angle: net.reference_angle_deg.to_radians(),
             slack_gen,
@@ -383,17 +387,18 @@ fn assemble_ybus(
     nb: usize,
     branch_buses: &[Option<(usize, usize)>],
     shunt_bus: &[Option<usize>],
+    branch_y: &[[C; 4]],
 ) -> CscComplex {
     // Column lists of (row, value), merged per column.
     let mut cols: Vec<Vec<(usize, C)>> = vec![Vec::new(); nb];
     for b in 0..nb {
         cols[b].push((b, C::new(0.0, 0.0)));
     }
-    for (i, br) in net.branches.iter().enumerate() {
+    for (i, y) in branch_y.iter().enumerate() {
         let Some((f, t)) = branch_buses[i] else {
             continue;
         };
-        let [yff, yft, ytf, ytt] = br.admittances();
+        let [yff, yft, ytf, ytt] = *y;
         cols[f].push((f, yff));
         cols[t].push((f, yft));
         cols[f].push((t, ytf));

@@ -99,7 +99,7 @@ pub fn ac_solution(
                 flow.rho = br.thermal_limit_a.map(|_| 0.0);
                 return flow;
             };
-            let [yff, yft, ytf, ytt] = br.admittances();
+            let [yff, yft, ytf, ytt] = model.branch_y[i];
             let i_f = yff * v[f] + yft * v[t];
             let i_t = ytf * v[f] + ytt * v[t];
             let s_f = v[f] * i_f.conj() * base;
