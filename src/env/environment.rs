@@ -105,6 +105,9 @@ pub enum EnvError {
     Usage(String),
 }
 
+/// How many decoded scenarios an env keeps in memory.
+const SCENARIO_CACHE: usize = 8;
+
 /// One row's (load P, load Q, generator P, generator V) injections.
 type RowInjections<'a> = (&'a [f64], &'a [f64], &'a [f64], Option<&'a [f64]>);
 
@@ -128,6 +131,8 @@ pub struct Env {
     pf: PowerFlow,
     pf_opts: AcOptions,
     scenario: Option<std::sync::Arc<Scenario>>,
+    /// Recently used scenarios (decoded chronics), most recent last.
+    scenario_cache: Vec<std::sync::Arc<Scenario>>,
     /// Injections come from the forecasts (inside `simulate`).
     use_forecast: bool,
     sim_pf: PowerFlow,
@@ -186,6 +191,7 @@ impl Env {
                 ..Default::default()
             },
             scenario: None,
+            scenario_cache: Vec::new(),
             use_forecast: false,
             sim_pf: PowerFlow::new(),
             start_row: 0,
@@ -254,7 +260,17 @@ impl Env {
             .clone();
         let reuse = self.scenario.as_ref().is_some_and(|s| s.dir == dir);
         if !reuse {
-            self.scenario = Some(std::sync::Arc::new(Scenario::load(&dir, &self.base)?));
+            let cached = self.scenario_cache.iter().position(|s| s.dir == dir);
+            let scenario = match cached {
+                Some(k) => self.scenario_cache.remove(k),
+                None => std::sync::Arc::new(Scenario::load(&dir, &self.base)?),
+            };
+            // Most recently used last; a few scenarios stay in memory for agents that cycle.
+            self.scenario_cache.push(std::sync::Arc::clone(&scenario));
+            if self.scenario_cache.len() > SCENARIO_CACHE {
+                self.scenario_cache.remove(0);
+            }
+            self.scenario = Some(scenario);
         }
         let rows = self.scenario.as_ref().map_or(0, |s| s.rows());
         if start + 1 >= rows {
