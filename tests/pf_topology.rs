@@ -421,10 +421,10 @@ fn symbolic_analysis_is_reused_while_the_topology_holds() {
         "the split solved again reuses its analysis"
     );
 
-    // Only the last pattern is kept: going back to the original topology analyses again.
+    // Recently solved topologies keep their analysis: going back to the original one re-uses it.
     let back = pf.solve_ac(&row0, &base, &opts).expect("back to base");
     assert!(back.converged);
-    assert_eq!(pf.stats.ac_symbolic_analyses, 3);
+    assert_eq!(pf.stats.ac_symbolic_analyses, 2);
     assert_eq!(pf.stats.ac_solves, 5);
     // And the result is the same as the first solve of that case.
     for (x, y) in a.branches.iter().zip(&back.branches) {

@@ -76,19 +76,26 @@ pub struct SolverStats {
 /// A power-flow engine that keeps its factorisation structures between calls.
 #[derive(Default)]
 pub struct PowerFlow {
-    newton: Option<newton::NewtonPattern>,
+    /// Models and Newton structures of recently solved topologies, most recent last.
+    cache: Vec<Cached>,
     dc: dc::DcSolver,
     work: newton::NewtonWork,
     sbus: Vec<C>,
     /// Last AC voltage per electrical node (for warm starts).
     last_v: Vec<Option<C>>,
-    /// The last model built, and the topology and network fingerprint it was built for.
-    model_key: Option<(Topology, u64)>,
-    /// Incremented at every model build; a Newton pattern made for the current generation needs
-    /// no comparison.
-    model_generation: u64,
-    cached_model: Option<BusModel>,
+
     pub stats: SolverStats,
+}
+
+/// How many topologies keep their model and factorisation structures.
+const TOPOLOGY_CACHE: usize = 8;
+
+/// One cached topology: its model and (once solved in AC) its Newton structures.
+struct Cached {
+    topo: Topology,
+    fingerprint: u64,
+    model: BusModel,
+    newton: Option<newton::NewtonPattern>,
 }
 
 /// A clone is a fresh engine: caches are per engine and rebuilt on its first solve.
@@ -132,32 +139,23 @@ impl PowerFlow {
         topo: &Topology,
         opts: &AcOptions,
     ) -> Result<Solution, PfError> {
-        let model = self.model_for(net, topo)?;
+        let (key, model, cached_newton) = self.model_for(net, topo)?;
         model.specified_injections(net, &mut self.sbus);
         let (vm0, va0) = match self.initial_voltages(net, &model, opts.init) {
             Ok(x) => x,
             Err(e) => {
-                self.keep_model(model);
+                self.keep(key, model, cached_newton);
                 return Err(e);
             }
         };
         let mut v = Vec::with_capacity(model.n_bus());
 
         let started = Instant::now();
-        let mut pattern = match self.newton.take() {
-            // A model reused from the cache has the pattern the Newton structures were made for.
-            Some(p) if p.generation == self.model_generation && p.dense_max() == opts.dense_max => {
-                p
-            }
-            Some(mut p) if p.matches(&model, opts.dense_max) => {
-                p.generation = self.model_generation;
-                p
-            }
+        let mut pattern = match cached_newton {
+            Some(p) if p.dense_max() == opts.dense_max => p,
             _ => {
                 self.stats.ac_symbolic_analyses += 1;
-                let mut p = newton::NewtonPattern::new(&model, opts.dense_max);
-                p.generation = self.model_generation;
-                p
+                newton::NewtonPattern::new(&model, opts.dense_max)
             }
         };
         let (tol, max_iter) = (opts.tol, opts.max_iter);
@@ -192,7 +190,7 @@ impl PowerFlow {
         // (static pivots again) on the next solve.
         let keep_pattern = outcome.converged || pattern.solver_kind() != "pivoting-sparse";
         let solver_seconds = started.elapsed().as_secs_f64();
-        self.newton = keep_pattern.then_some(pattern);
+        let kept_pattern = keep_pattern.then_some(pattern);
         self.stats.ac_solves += 1;
 
         if outcome.converged {
@@ -204,14 +202,14 @@ impl PowerFlow {
             }
         }
         let solution = results::ac_solution(net, &model, &v, outcome, solver_seconds);
-        self.keep_model(model);
+        self.keep(key, model, kept_pattern);
         Ok(solution)
     }
 
     /// DC power flow (lossless, |V| = 1, no reactive power). The factorisation is kept while the
     /// topology and branch parameters are unchanged, so injection changes only re-solve.
     pub fn solve_dc(&mut self, net: &Network, topo: &Topology) -> Result<Solution, PfError> {
-        let model = self.model_for(net, topo)?;
+        let (key, model, cached_newton) = self.model_for(net, topo)?;
         model.specified_injections(net, &mut self.sbus);
         let started = Instant::now();
         let refactored = self
@@ -221,7 +219,7 @@ impl PowerFlow {
         let theta = self.dc.solve(net, &model, &self.sbus);
         let solver_seconds = started.elapsed().as_secs_f64();
         let solution = results::dc_solution(net, &model, theta, solver_seconds);
-        self.keep_model(model);
+        self.keep(key, model, cached_newton);
         self.stats.dc_solves += 1;
         if refactored {
             self.stats.dc_factorisations += 1;
@@ -229,29 +227,60 @@ impl PowerFlow {
         Ok(solution)
     }
 
-    /// The model of `topo`: the cached one when topology and network structure are unchanged
-    /// (setpoints refreshed), else built anew. Hand it back with `keep_model`.
-    fn model_for(&mut self, net: &Network, topo: &Topology) -> Result<BusModel, PfError> {
+    /// The model of `topo` with its cached Newton structures when this topology (and network
+    /// structure) was solved recently; else a new model, with the most recent Newton structures
+    /// if their sparsity pattern fits it (a topology change that keeps the pattern re-uses the
+    /// symbolic analysis). Hand everything back with `keep`.
+    #[allow(clippy::type_complexity)]
+    fn model_for(
+        &mut self,
+        net: &Network,
+        topo: &Topology,
+    ) -> Result<((Topology, u64), BusModel, Option<newton::NewtonPattern>), PfError> {
         let fingerprint = BusModel::structure_fingerprint(net);
-        let hit = self
-            .model_key
-            .as_ref()
-            .is_some_and(|(t, f)| *f == fingerprint && t == topo);
-        if hit && let Some(mut model) = self.cached_model.take() {
+        if let Some(k) = self
+            .cache
+            .iter()
+            .position(|c| c.fingerprint == fingerprint && &c.topo == topo)
+        {
+            let Cached {
+                topo,
+                fingerprint,
+                mut model,
+                newton,
+            } = self.cache.remove(k);
             model.refresh_setpoints(net);
-            return Ok(model);
+            return Ok(((topo, fingerprint), model, newton));
         }
-        self.model_key = None;
-        self.cached_model = None;
         let model = BusModel::build(net, topo)?;
-        self.model_key = Some((topo.clone(), fingerprint));
-        self.model_generation += 1;
-        Ok(model)
+        let reusable = self
+            .cache
+            .iter_mut()
+            .rev()
+            .find_map(|c| {
+                c.newton
+                    .as_ref()
+                    .is_some_and(|p| p.matches(&model, p.dense_max()))
+                    .then(|| c.newton.take())
+            })
+            .flatten();
+        Ok(((topo.clone(), fingerprint), model, reusable))
     }
 
-    fn keep_model(&mut self, model: BusModel) {
-        if self.model_key.is_some() {
-            self.cached_model = Some(model);
+    fn keep(
+        &mut self,
+        (topo, fingerprint): (Topology, u64),
+        model: BusModel,
+        newton: Option<newton::NewtonPattern>,
+    ) {
+        self.cache.push(Cached {
+            topo,
+            fingerprint,
+            model,
+            newton,
+        });
+        if self.cache.len() > TOPOLOGY_CACHE {
+            self.cache.remove(0);
         }
     }
 
@@ -316,12 +345,18 @@ impl PowerFlow {
 impl PowerFlow {
     /// Size of the last Newton system: (unknowns, Jacobian entries, factor entries).
     pub fn jacobian_sizes(&self) -> Option<(usize, usize, Option<usize>)> {
-        self.newton.as_ref().map(|p| p.sizes())
+        self.cache
+            .last()
+            .and_then(|c| c.newton.as_ref())
+            .map(|p| p.sizes())
     }
 
     /// The linear solver behind the current Newton pattern ("dense", "static-sparse",
     /// "pivoting-sparse"), if any solve happened.
     pub fn linear_solver_kind(&self) -> Option<&'static str> {
-        self.newton.as_ref().map(|p| p.solver_kind())
+        self.cache
+            .last()
+            .and_then(|c| c.newton.as_ref())
+            .map(|p| p.solver_kind())
     }
 }

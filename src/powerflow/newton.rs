@@ -24,8 +24,6 @@ pub struct NewtonPattern {
     jac_values: Vec<f64>,
     solver: LinearSolver,
     dense_max: usize,
-    /// The model generation (see `PowerFlow`) this pattern was last checked against.
-    pub generation: u64,
 }
 
 impl NewtonPattern {
@@ -83,7 +81,6 @@ impl NewtonPattern {
             jac_values: vec![0.0; nnz],
             solver: LinearSolver::with_threshold(n, col_ptr, row_idx, dense_max),
             dense_max,
-            generation: 0,
         }
     }
 
