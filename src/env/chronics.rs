@@ -15,6 +15,19 @@ pub struct Table {
 }
 
 impl Table {
+    /// The column of each of `names` (columns are matched by name).
+    pub fn column_indices(&self, names: &[String]) -> Result<Vec<usize>, String> {
+        names
+            .iter()
+            .map(|n| {
+                self.columns
+                    .iter()
+                    .position(|c| c == n)
+                    .ok_or_else(|| format!("no column named {n:?}"))
+            })
+            .collect()
+    }
+
     /// Values of row `row` reordered to follow `names` (columns are matched by name).
     pub fn row_by_names(
         &self,
