@@ -220,6 +220,8 @@ def g2op_episode(env, acts, reset_opts):
 
 
 SUMMARY = re.compile(r"survived (\d+) of (\d+) steps \(([^)]*)")
+# gridsentry's own timer around its env.step calls (printed since the summary line has it).
+INPROC = re.compile(r"env\.step ([0-9.]+) ms for (\d+) steps")
 
 
 def gs_run(cmd):
@@ -250,8 +252,10 @@ class GsTimer:
             raise RuntimeError(f"gridsentry {' '.join(cmd)}: rc={rc}\nstdout: {out[-1000:]}\n"
                                f"stderr: {err[-2000:]}")
         survived, game_over = int(m.group(1)), m.group(3).startswith("game over")
+        ip = INPROC.search(out)
         return {"wall": wall, "cpu": cpu, "steps": survived + int(game_over), "survived": survived,
-                "game_over": game_over, "ending": m.group(3)}
+                "game_over": game_over, "ending": m.group(3),
+                "step_s": float(ip.group(1)) / 1e3 if ip else None}
 
 
 # --------------------------------------------------------------------------------------------
@@ -339,6 +343,10 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
             "gs_tT_cpu_s_runs": [[r["cpu"] for r in e] for e in eps],
             "gs_process_steps_per_s": sum(steps_i) / sum(tT_med),
         }
+        # In-process rate: gridsentry's own timer around env.step (no process start-up at all),
+        # fastest run per episode, summed over episodes.
+        inproc = [min(r["step_s"] for r in e) if all(r["step_s"] for r in e) else None for e in eps]
+        rec["gs_inproc_steps_per_s"] = (sum(steps_i) / sum(inproc)) if all(inproc) and sum(inproc) > 0 else None
         for name, (v, d, t1) in by.items():
             rec[f"gs_{name}_steps_per_s"] = v
             rec[f"gs_{name}_signal_s"] = d
@@ -384,6 +392,8 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         **{f"gs_{n}_steps_per_s": med(f"gs_{n}_steps_per_s")
            for n in ("min", "median", "cpu_min", "cpu_median")},
         "gs_process_steps_per_s": med("gs_process_steps_per_s"),
+        "gs_inproc_steps_per_s": (statistics.median(r["gs_inproc_steps_per_s"] for r in reps)
+                                  if all(r["gs_inproc_steps_per_s"] for r in reps) else None),
         "gs_t1_ms": med("gs_t1_s") * 1e3,
         "gs_signal_ms": statistics.median(r["gs_signal_s"] for r in reps) * 1e3,
         "g2op_reset_ms": med("g2op_reset_s_median") * 1e3,
@@ -516,7 +526,7 @@ def print_tables(rows, meta, markdown):
     other = "median" if meta["gs_stat"] == "min" else "min"
     hdr = ["case", "agent", "episodes", "steps run gs/g2op", "gs steps/s", "g2op steps/s",
            "ratio gs/g2op", "gs steps/s range", f"gs steps/s ({other} times)", "gs t_T-t_1 ms",
-           "gs t_1 ms", "gs process steps/s"]
+           "gs t_1 ms", "gs process steps/s", "gs in-process steps/s", "ratio in-process"]
     body = []
     for r in rows:
         lo, hi = r["gs_steps_per_s_range"]
@@ -536,7 +546,10 @@ def print_tables(rows, meta, markdown):
                      "–" if unresolved else fmt(r["ratio"]) + "×", rng,
                      fmt(r[f"gs_{other}_steps_per_s"]),
                      f"{r['gs_signal_ms']:.2f}", f"{r['gs_t1_ms']:.1f}",
-                     fmt(r["gs_process_steps_per_s"])])
+                     fmt(r["gs_process_steps_per_s"]),
+                     fmt(r["gs_inproc_steps_per_s"]),
+                     (fmt(r["gs_inproc_steps_per_s"] / r["g2op_steps_per_s"]) + "×")
+                     if r["gs_inproc_steps_per_s"] and r["g2op_steps_per_s"] else "–"])
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(hdr)]
     print()
     print("  ".join(h.rjust(w[i]) for i, h in enumerate(hdr)))
