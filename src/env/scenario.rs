@@ -58,8 +58,13 @@ impl Scenario {
         let line_names: Vec<String> = net.branches.iter().map(|b| b.name.clone()).collect();
         let by_name =
             |(t, path): &(Table, String), names: &[String]| -> Result<Vec<Vec<f64>>, GridError> {
-                let columns = t.column_indices(names).map_err(|m| GridError::invalid(path, m))?;
-                Ok(t.rows.iter().map(|row| columns.iter().map(|&c| row[c]).collect()).collect())
+                let columns = t
+                    .column_indices(names)
+                    .map_err(|m| GridError::invalid(path, m))?;
+                Ok(t.rows
+                    .iter()
+                    .map(|row| columns.iter().map(|&c| row[c]).collect())
+                    .collect())
             };
         let load_p = by_name(&required("load_p")?, &load_names)?;
         let load_q = by_name(&required("load_q")?, &load_names)?;
