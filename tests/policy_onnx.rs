@@ -98,13 +98,7 @@ fn learned_adversary_attacks_its_best_line() {
         .collect();
     let lines: Vec<usize> = names
         .iter()
-        .map(|n| {
-            env.base
-                .branches
-                .iter()
-                .position(|br| &br.name == n)
-                .expect("line")
-        })
+        .map(|n| env.base.branch_index(n).expect("line"))
         .collect();
     let spec = spec_for("l2rpn_case14_sandbox", &env.layout, &env.gens);
     assert_eq!(spec.hash(), fx["obs_spec_hash"].as_str().expect("hash"));

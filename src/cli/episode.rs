@@ -123,9 +123,7 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .map(|n| {
                 env.base
-                    .branches
-                    .iter()
-                    .position(|b| &b.name == n)
+                    .branch_index(n)
                     .with_context(|| format!("--attack-lines: no powerline named {n:?}"))
             })
             .collect::<anyhow::Result<Vec<usize>>>()?;

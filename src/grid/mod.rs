@@ -196,6 +196,11 @@ impl Network {
         self.substations.len()
     }
 
+    /// The powerline (line or transformer) with this name.
+    pub fn branch_index(&self, name: &str) -> Option<usize> {
+        self.branches.iter().position(|b| b.name == name)
+    }
+
     /// The electrical bus of busbar `bar` of substation `sub` (grid2op numbering: busbar 2 of sub s is
     /// bus s + n_sub).
     pub fn bus_index(&self, sub: usize, bar: Busbar) -> Option<usize> {

@@ -395,14 +395,10 @@ impl Core {
                 let lines = attack_names
                     .iter()
                     .map(|n| {
-                        env.base
-                            .branches
-                            .iter()
-                            .position(|b| &b.name == n)
-                            .map_or_else(
-                                || bad("attack_lines", format!("no powerline named {n:?}")),
-                                Ok,
-                            )
+                        env.base.branch_index(n).map_or_else(
+                            || bad("attack_lines", format!("no powerline named {n:?}")),
+                            Ok,
+                        )
                     })
                     .collect::<Result<Vec<usize>, String>>()?;
                 if lines.is_empty() {

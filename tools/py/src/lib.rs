@@ -811,14 +811,9 @@ impl PyAdversaryEnv {
         let lines = names
             .iter()
             .map(|n| {
-                core.env
-                    .base
-                    .branches
-                    .iter()
-                    .position(|b| &b.name == n)
-                    .ok_or_else(|| {
-                        value_err(format!("config: attack_lines: no powerline named {n:?}"))
-                    })
+                core.env.base.branch_index(n).ok_or_else(|| {
+                    value_err(format!("config: attack_lines: no powerline named {n:?}"))
+                })
             })
             .collect::<PyResult<Vec<usize>>>()?;
         let table = core.table.clone();
