@@ -6,40 +6,14 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use std::collections::HashMap;
-use std::path::PathBuf;
 
 use gridsentry::grid::grid2op::{self, Injections};
 use gridsentry::grid::{Network, matpower};
-use gridsentry::powerflow::{AcOptions, PowerFlow, Solution};
+use gridsentry::powerflow::{PowerFlow, Solution};
 use serde_json::Value;
 
-const TOL_VM_PU: f64 = 1e-6;
-const TOL_VA_DEG: f64 = 1e-5;
-const TOL_PQ: f64 = 1e-4;
-const TOL_A: f64 = 1e-3;
-const TOL_GEN: f64 = 1e-4;
-const TOL_RHO: f64 = 1e-6;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn fixture(name: &str) -> Value {
-    let path = root()
-        .join("tests/fixtures/pf")
-        .join(format!("{name}.json"));
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("fixture {}: {e}", path.display()))
-}
-
-fn ref_opts() -> AcOptions {
-    AcOptions {
-        tol: 1e-10,
-        max_iter: 20,
-        ..Default::default()
-    }
-}
+mod common;
+use common::{TOL_A, TOL_GEN, TOL_PQ, TOL_RHO, TOL_VA_DEG, TOL_VM_PU, fixture, ref_opts, root};
 
 fn solve(net: &Network) -> Solution {
     let mut pf = PowerFlow::new();

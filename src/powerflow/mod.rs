@@ -161,20 +161,9 @@ impl PowerFlow {
         let (tol, max_iter) = (opts.tol, opts.max_iter);
         let sbus = &self.sbus;
         let work = &mut self.work;
-        let mut outcome = newton::solve(
-            &model,
-            &mut pattern,
-            sbus,
-            &vm0,
-            &va0,
-            &mut v,
-            tol,
-            max_iter,
-            work,
-        );
-        if !outcome.converged && pattern.force_pivoting() {
-            self.stats.pivoting_retries += 1;
-            outcome = newton::solve(
+        // Static pivots first; a solve that does not converge is redone once with partial pivoting.
+        let outcome = loop {
+            let outcome = newton::solve(
                 &model,
                 &mut pattern,
                 sbus,
@@ -185,7 +174,11 @@ impl PowerFlow {
                 max_iter,
                 work,
             );
-        }
+            if outcome.converged || !pattern.force_pivoting() {
+                break outcome;
+            }
+            self.stats.pivoting_retries += 1;
+        };
         // A case that diverges with pivoting too is not the static pivots' fault: analyse afresh
         // (static pivots again) on the next solve.
         let keep_pattern = outcome.converged || pattern.solver_kind() != "pivoting-sparse";

@@ -1,0 +1,38 @@
+//! Helpers shared by the power-flow reference tests: fixture loading, reference solver settings
+//! and the tolerances of issue 2.
+
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use gridsentry::powerflow::AcOptions;
+use serde_json::Value;
+
+pub const TOL_VM_PU: f64 = 1e-6;
+pub const TOL_VA_DEG: f64 = 1e-5;
+pub const TOL_PQ: f64 = 1e-4;
+pub const TOL_A: f64 = 1e-3;
+pub const TOL_GEN: f64 = 1e-4;
+pub const TOL_RHO: f64 = 1e-6;
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn fixture(name: &str) -> Value {
+    let path = root()
+        .join("tests/fixtures/pf")
+        .join(format!("{name}.json"));
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("fixture {}: {e}", path.display()))
+}
+
+/// Tight settings for comparisons with the 1e-12 references.
+pub fn ref_opts() -> AcOptions {
+    AcOptions {
+        tol: 1e-10,
+        max_iter: 20,
+        ..Default::default()
+    }
+}
