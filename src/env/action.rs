@@ -6,8 +6,8 @@
 use serde_json::Value;
 
 use super::layout::TopoLayout;
+use crate::grid::Network;
 use crate::grid::grid2op::GenCharacteristics;
-use crate::grid::{Network, SubElement};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Action {
@@ -319,7 +319,7 @@ fn ids_or_mask(
 }
 
 fn line_id(name: &str, net: &Network) -> Option<usize> {
-    net.branches.iter().position(|b| b.name == name)
+    net.branch_index(name)
 }
 fn gen_id(name: &str, net: &Network) -> Option<usize> {
     net.gens.iter().position(|g| g.name == name)
@@ -329,6 +329,51 @@ fn load_id(name: &str, net: &Network) -> Option<usize> {
 }
 fn sub_id(name: &str, net: &Network) -> Option<usize> {
     net.substations.iter().position(|s| s.name == name)
+}
+
+/// `substations_id` of a `set_bus` / `change_bus` dict: one value per element of each listed
+/// substation, returned with its topo_vect position.
+fn substation_values(
+    part: &Value,
+    layout: &TopoLayout,
+    net: &Network,
+    key: &str,
+) -> Result<Vec<(usize, Value)>, ActionError> {
+    let mut out = Vec::new();
+    for (s, local) in pairs(part, layout.n_sub, "substations_id", |n| sub_id(n, net))? {
+        let Some(values) = local.as_array() else {
+            return err(format!(
+                "{key}.substations_id[{s}]: expected a list of values"
+            ));
+        };
+        if values.len() != layout.sub_info[s] {
+            return err(format!(
+                "{key}.substations_id[{s}]: {} values for {} elements",
+                values.len(),
+                layout.sub_info[s]
+            ));
+        }
+        out.extend(layout.sub_positions(s).zip(values.iter().cloned()));
+    }
+    Ok(out)
+}
+
+/// Resolves an element name to its id.
+type NameLookup = fn(&str, &Network) -> Option<usize>;
+
+/// For an element part of a bus dict: how many such elements, their topo_vect positions, and
+/// how their names resolve.
+fn element_part<'a>(
+    kind: &str,
+    layout: &'a TopoLayout,
+) -> Option<(usize, &'a [usize], NameLookup)> {
+    Some(match kind {
+        "lines_or_id" => (layout.n_line, &layout.line_or_pos, line_id),
+        "lines_ex_id" => (layout.n_line, &layout.line_ex_pos, line_id),
+        "loads_id" => (layout.n_load, &layout.load_pos, load_id),
+        "generators_id" => (layout.n_gen, &layout.gen_pos, gen_id),
+        _ => return None,
+    })
 }
 
 /// The `set_bus` sub-dict (or a full vector / position pairs): calls `apply(pos, value)`.
@@ -346,39 +391,16 @@ fn parse_bus_part(
         return Ok(());
     };
     for (kind, part) in m {
-        match kind.as_str() {
-            "substations_id" => {
-                for (s, local) in pairs(part, layout.n_sub, "substations_id", |n| sub_id(n, net))? {
-                    let Some(values) = local.as_array() else {
-                        return err(format!(
-                            "{key}.substations_id[{s}]: expected a list of buses"
-                        ));
-                    };
-                    if values.len() != layout.sub_info[s] {
-                        return err(format!(
-                            "{key}.substations_id[{s}]: {} values for {} elements",
-                            values.len(),
-                            layout.sub_info[s]
-                        ));
-                    }
-                    for (pos, x) in layout.sub_positions(s).zip(values) {
-                        apply(pos, x)?;
-                    }
-                }
+        if kind == "substations_id" {
+            for (pos, x) in substation_values(part, layout, net, key)? {
+                apply(pos, &x)?;
             }
-            "lines_or_id" | "lines_ex_id" | "loads_id" | "generators_id" => {
-                type Resolve<'r> = &'r dyn Fn(&str) -> Option<usize>;
-                let (n, positions, resolve): (usize, &[usize], Resolve) = match kind.as_str() {
-                    "lines_or_id" => (layout.n_line, &layout.line_or_pos, &|s| line_id(s, net)),
-                    "lines_ex_id" => (layout.n_line, &layout.line_ex_pos, &|s| line_id(s, net)),
-                    "loads_id" => (layout.n_load, &layout.load_pos, &|s| load_id(s, net)),
-                    _ => (layout.n_gen, &layout.gen_pos, &|s| gen_id(s, net)),
-                };
-                for (i, x) in pairs(part, n, kind, resolve)? {
-                    apply(positions[i], &x)?;
-                }
+        } else if let Some((n, positions, resolve)) = element_part(kind, layout) {
+            for (i, x) in pairs(part, n, kind, |s| resolve(s, net))? {
+                apply(positions[i], &x)?;
             }
-            other => return err(format!("{key}: unknown part {other:?}")),
+        } else {
+            return err(format!("{key}: unknown part {kind:?}"));
         }
     }
     Ok(())
@@ -397,55 +419,17 @@ fn parse_change_bus(
         return Ok(());
     };
     for (kind, part) in m {
-        match kind.as_str() {
-            "substations_id" => {
-                for (s, local) in pairs(part, layout.n_sub, "substations_id", |n| sub_id(n, net))? {
-                    let Some(values) = local.as_array() else {
-                        return err(format!(
-                            "change_bus.substations_id[{s}]: expected a list of booleans"
-                        ));
-                    };
-                    if values.len() != layout.sub_info[s] {
-                        return err(format!(
-                            "change_bus.substations_id[{s}]: {} values for {} elements",
-                            values.len(),
-                            layout.sub_info[s]
-                        ));
-                    }
-                    for (pos, x) in layout.sub_positions(s).zip(values) {
-                        out[pos] =
-                            x.as_bool().unwrap_or(false) || x.as_f64().is_some_and(|f| f != 0.0);
-                    }
-                }
+        if kind == "substations_id" {
+            for (pos, x) in substation_values(part, layout, net, "change_bus")? {
+                out[pos] = x.as_bool().unwrap_or(false) || x.as_f64().is_some_and(|f| f != 0.0);
             }
-            "lines_or_id" | "lines_ex_id" | "loads_id" | "generators_id" => {
-                let (n, positions): (usize, &[usize]) = match kind.as_str() {
-                    "lines_or_id" => (layout.n_line, &layout.line_or_pos),
-                    "lines_ex_id" => (layout.n_line, &layout.line_ex_pos),
-                    "loads_id" => (layout.n_load, &layout.load_pos),
-                    _ => (layout.n_gen, &layout.gen_pos),
-                };
-                let resolve = |s: &str| match kind.as_str() {
-                    "lines_or_id" | "lines_ex_id" => line_id(s, net),
-                    "loads_id" => load_id(s, net),
-                    _ => gen_id(s, net),
-                };
-                for i in ids_or_mask(part, n, kind, resolve)? {
-                    out[positions[i]] = true;
-                }
+        } else if let Some((n, positions, resolve)) = element_part(kind, layout) {
+            for i in ids_or_mask(part, n, kind, |s| resolve(s, net))? {
+                out[positions[i]] = true;
             }
-            other => return err(format!("change_bus: unknown part {other:?}")),
+        } else {
+            return err(format!("change_bus: unknown part {kind:?}"));
         }
     }
     Ok(())
-}
-
-/// The substation element at a topo position, for messages.
-pub fn describe(layout: &TopoLayout, pos: usize) -> String {
-    match layout.element_at[pos] {
-        SubElement::BranchOr(l) => format!("origin of line {l}"),
-        SubElement::BranchEx(l) => format!("extremity of line {l}"),
-        SubElement::Gen(g) => format!("generator {g}"),
-        SubElement::Load(l) => format!("load {l}"),
-    }
 }

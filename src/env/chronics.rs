@@ -41,16 +41,10 @@ impl Table {
                 self.rows.len()
             )
         })?;
-        names
-            .iter()
-            .map(|n| {
-                self.columns
-                    .iter()
-                    .position(|c| c == n)
-                    .map(|i| values[i])
-                    .ok_or_else(|| format!("{what}: no column named {n:?}"))
-            })
-            .collect()
+        let columns = self
+            .column_indices(names)
+            .map_err(|m| format!("{what}: {m}"))?;
+        Ok(columns.iter().map(|&c| values[c]).collect())
     }
 }
 

@@ -76,10 +76,6 @@ impl LinearSolver {
         }
     }
 
-    pub fn is_dense(&self) -> bool {
-        matches!(self, LinearSolver::Dense(_))
-    }
-
     /// Which kind of factorisation is in use: "dense", "static-sparse" or "pivoting-sparse".
     pub fn kind(&self) -> &'static str {
         match self {

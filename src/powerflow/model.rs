@@ -360,15 +360,6 @@ impl BusModel {
             }
         }
     }
-
-    /// A cheap fingerprint of what the Jacobian's sparsity depends on.
-    pub fn pattern_key(&self) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
-        (
-            self.ybus.col_ptr.clone(),
-            self.ybus.row_idx.clone(),
-            self.pq.clone(),
-        )
-    }
 }
 
 fn indices(
