@@ -13,7 +13,10 @@ use gridsentry::powerflow::{PowerFlow, Solution};
 use serde_json::Value;
 
 mod common;
-use common::{TOL_A, TOL_GEN, TOL_PQ, TOL_RHO, TOL_VA_DEG, TOL_VM_PU, fixture, ref_opts, root};
+use common::{
+    TOL_A, TOL_GEN, TOL_PQ, TOL_RHO, TOL_VA_DEG, TOL_VM_PU, angle_diff, fixture, id_of, num,
+    ref_opts, root,
+};
 
 fn solve(net: &Network) -> Solution {
     let mut pf = PowerFlow::new();
@@ -35,28 +38,6 @@ fn load_grid2op(name: &str) -> (grid2op::Dataset, Network) {
         .unwrap_or_else(|e| panic!("{name}: cannot read chronic row 0: {e}"));
     inj.apply(&mut net);
     (ds, net)
-}
-
-fn num(v: &Value, key: &str) -> Option<f64> {
-    v.get(key).and_then(Value::as_f64)
-}
-
-fn id_of(v: &Value) -> usize {
-    v.get("id")
-        .and_then(Value::as_u64)
-        .unwrap_or_else(|| panic!("fixture item without an integer id: {v}")) as usize
-}
-
-/// Difference of two angles in degrees, wrapped into (−180, 180].
-fn angle_diff(a: f64, b: f64) -> f64 {
-    let d = (a - b) % 360.0;
-    if d > 180.0 {
-        d - 360.0
-    } else if d <= -180.0 {
-        d + 360.0
-    } else {
-        d
-    }
 }
 
 struct Mismatches {

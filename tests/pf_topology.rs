@@ -14,7 +14,10 @@ use gridsentry::powerflow::{AcOptions, ModelError, PfError, PowerFlow, Solution}
 use serde_json::Value;
 
 mod common;
-use common::{TOL_A, TOL_GEN, TOL_PQ, TOL_RHO, TOL_VA_DEG, TOL_VM_PU, fixture, ref_opts, root};
+use common::{
+    TOL_A, TOL_GEN, TOL_PQ, TOL_RHO, TOL_VA_DEG, TOL_VM_PU, angle_diff, fixture, id_of, num,
+    ref_opts, root,
+};
 
 /// The sandbox dataset and its chronic 0000.
 fn sandbox() -> (Network, PathBuf) {
@@ -54,27 +57,6 @@ fn split_topology(case: &str, net: &Network, fx: &Value) -> Topology {
     net.set_substation_topology(&mut topo, sub, &local)
         .unwrap_or_else(|e| panic!("{case}: set_substation_topology: {e}"));
     topo
-}
-
-fn num(v: &Value, key: &str) -> Option<f64> {
-    v.get(key).and_then(Value::as_f64)
-}
-
-fn id_of(v: &Value) -> usize {
-    v.get("id")
-        .and_then(Value::as_u64)
-        .unwrap_or_else(|| panic!("fixture item without an integer id: {v}")) as usize
-}
-
-fn angle_diff(a: f64, b: f64) -> f64 {
-    let d = (a - b) % 360.0;
-    if d > 180.0 {
-        d - 360.0
-    } else if d <= -180.0 {
-        d + 360.0
-    } else {
-        d
-    }
 }
 
 /// Every bus, branch and generator of the fixture against the solution; all mismatches listed.

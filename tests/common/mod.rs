@@ -36,3 +36,25 @@ pub fn ref_opts() -> AcOptions {
         ..Default::default()
     }
 }
+
+pub fn num(v: &Value, key: &str) -> Option<f64> {
+    v.get(key).and_then(Value::as_f64)
+}
+
+pub fn id_of(v: &Value) -> usize {
+    v.get("id")
+        .and_then(Value::as_u64)
+        .unwrap_or_else(|| panic!("fixture item without an integer id: {v}")) as usize
+}
+
+/// Difference of two angles in degrees, wrapped into (−180, 180].
+pub fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = (a - b) % 360.0;
+    if d > 180.0 {
+        d - 360.0
+    } else if d <= -180.0 {
+        d + 360.0
+    } else {
+        d
+    }
+}
