@@ -322,48 +322,43 @@ impl Env {
         Ok(&self.obs)
     }
 
-    /// The tables injections are read from: the chronic, or in `simulate` the forecasts, whose
+    /// The injections of row `row`: from the chronic, or in `simulate` from the forecasts, whose
     /// row t − 1 stands for row t.
-    fn tables(&self, row: usize) -> Option<RowInjections<'_>> {
-        let sc = self.scenario.as_ref()?;
-        if self.use_forecast
+    fn row_injections(sc: &Scenario, use_forecast: bool, row: usize) -> RowInjections<'_> {
+        if use_forecast
             && let Some(f) = &sc.forecast
             && row > 0
         {
             let r = row - 1;
-            return Some((
+            return (
                 &f.load_p[r],
                 &f.load_q[r],
                 &f.prod_p[r],
                 f.prod_v.as_ref().map(|v| v[r].as_slice()),
-            ));
+            );
         }
-        Some((
+        (
             &sc.load_p[row],
             &sc.load_q[row],
             &sc.prod_p[row],
             sc.prod_v.as_ref().map(|v| v[row].as_slice()),
-        ))
+        )
     }
 
     /// Set loads, generator setpoints (chronic P + actual dispatch) and voltages from row `row`.
     fn set_injections(&mut self, row: usize) {
-        let Some((lp, lq, pp, pv)) = self.tables(row) else {
+        // A handle on the shared scenario, so its rows can be read while the network is written.
+        let Some(sc) = self.scenario.clone() else {
             return;
         };
-        let (lp, lq, pp, pv) = (
-            lp.to_vec(),
-            lq.to_vec(),
-            pp.to_vec(),
-            pv.map(<[f64]>::to_vec),
-        );
+        let (lp, lq, pp, pv) = Self::row_injections(&sc, self.use_forecast, row);
         for (i, l) in self.net.loads.iter_mut().enumerate() {
             l.p_mw = lp[i];
             l.q_mvar = lq[i];
         }
         for (i, g) in self.net.gens.iter_mut().enumerate() {
             g.p_mw = pp[i] + self.dispatch.actual[i];
-            if let Some(v) = &pv {
+            if let Some(v) = pv {
                 g.v_pu = v[i] / self.base.substations[g.sub].vn_kv;
             }
         }
@@ -678,7 +673,11 @@ impl Env {
 
         self.t += 1;
         let row = self.start_row + self.t;
-        let new_p: Vec<f64> = self.tables(row).map(|t| t.2.to_vec()).unwrap_or_default();
+        let scenario = self.scenario.clone();
+        let new_p: &[f64] = scenario
+            .as_deref()
+            .map(|sc| Self::row_injections(sc, self.use_forecast, row).2)
+            .unwrap_or_default();
 
         // Redispatch.
         let mut game_over: Option<String> = None;
@@ -696,7 +695,7 @@ impl Env {
         } else {
             (lines, subs)
         };
-        if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(&new_p, &self.gens) {
+        if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(new_p, &self.gens) {
             game_over = Some(format!("ImpossibleRedispatching: {msg}"));
         }
         self.set_injections(row);
