@@ -7,6 +7,9 @@
 //!   symbolic factorisation reused across solves, island detection, flows/currents/rho.
 //! - [`env`]: the L2RPN environment (grid2op's rules), actions, observation encoding, scenarios.
 //! - [`policy`]: ONNX models through ONNX Runtime, the learned adversary.
+//! - [`msgs`]: the wire messages (mirrors of `msgs/msg/*.msg`), CDR encoding, topics.
+//! - [`transport`]: ROS 2 (ros2-client) and iceoryx2 behind one interface.
+//! - [`record`]: the MCAP recorder (crash-safe), reader, recovery and log summaries.
 //! - [`cli`]: the command-line front end used by `main.rs`.
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
@@ -15,5 +18,8 @@
 pub mod cli;
 pub mod env;
 pub mod grid;
+pub mod msgs;
 pub mod policy;
 pub mod powerflow;
+pub mod record;
+pub mod transport;

@@ -1,0 +1,34 @@
+# One snapshot of the grid state (grid2op observation quantities), element orders of GridInfo.
+builtin_interfaces/Time stamp
+string grid_id
+# Strictly increasing per publisher; duplicates and older numbers are rejected.
+uint64 seq
+string scenario
+uint32 step
+# Line flows at origin and extremity (A, MW, MVAr, kV).
+float64[] a_or
+float64[] p_or
+float64[] q_or
+float64[] v_or
+float64[] a_ex
+float64[] p_ex
+bool[] line_status
+# Busbar of each element: 1, 2, or -1 when disconnected.
+int32[] topo_vect
+float64[] gen_p
+float64[] gen_q
+float64[] gen_v
+float64[] load_p
+float64[] load_q
+float64[] actual_dispatch
+float64[] target_dispatch
+int32[] timestep_overflow
+int32[] time_before_cooldown_line
+int32[] time_before_cooldown_sub
+int32[] time_next_maintenance
+int32[] duration_next_maintenance
+# Forecast injections for the next step (empty = persistence: the current values).
+float64[] load_p_forecast
+float64[] load_q_forecast
+float64[] gen_p_forecast
+float64[] gen_v_forecast

@@ -1,0 +1,48 @@
+//! Transports behind one small interface: messages of the contract (`crate::msgs::Message`) out,
+//! received messages (or why they could not be decoded) in, through a tokio channel.
+//! - [`ros2`]: ROS 2 topics through `ros2-client` (RustDDS), loopback-only by default.
+//! - [`iceoryx`]: iceoryx2 shared-memory services carrying the same CDR bytes, woken by events.
+
+use crate::msgs::{Message, Topic};
+
+pub mod iceoryx;
+pub mod ros2;
+
+/// One received sample.
+#[derive(Debug)]
+pub struct Inbound {
+    pub topic: Topic,
+    /// Which transport delivered it (`ros2`, `iceoryx2`).
+    pub transport: &'static str,
+    /// Receive time, ns since the UNIX epoch.
+    pub received_ns: u64,
+    /// The decoded message and its serialized payload (CDR header + body, as recorded), or why
+    /// the sample was rejected before it reached the node.
+    pub result: Result<(Message, Vec<u8>), String>,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TransportStats {
+    pub published: u64,
+    pub received: u64,
+    /// Samples lost by the transport (full queue, overwritten, failed to publish).
+    pub dropped: u64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("{transport}: {message}")]
+    Failed {
+        transport: &'static str,
+        message: String,
+    },
+}
+
+/// A started transport: publishes messages; subscriptions forward into the channel given at
+/// creation. Dropping it stops its tasks/threads.
+pub trait Transport: Send + Sync {
+    fn name(&self) -> &'static str;
+    /// Publish one message (non-blocking beyond the transport's own bounded wait).
+    fn publish(&self, msg: &Message) -> Result<(), TransportError>;
+    fn stats(&self) -> TransportStats;
+}
