@@ -10,15 +10,19 @@
 //! - [`msgs`]: the wire messages (mirrors of `msgs/msg/*.msg`), CDR encoding, topics.
 //! - [`transport`]: ROS 2 (ros2-client) and iceoryx2 behind one interface.
 //! - [`record`]: the MCAP recorder (crash-safe), reader, recovery and log summaries.
+//! - [`node`]: the daemon and simulator nodes (logic, telemetry validation, async runners).
+//! - [`config`]: the TOML configuration with its documented defaults.
 //! - [`cli`]: the command-line front end used by `main.rs`.
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
 #![allow(clippy::needless_range_loop)]
 
 pub mod cli;
+pub mod config;
 pub mod env;
 pub mod grid;
 pub mod msgs;
+pub mod node;
 pub mod policy;
 pub mod powerflow;
 pub mod record;

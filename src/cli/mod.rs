@@ -2,9 +2,14 @@
 //! its own file and returns an exit code; errors are printed with their full cause chain.
 
 mod actions;
+mod doctor;
 mod episode;
+mod eval;
+mod inspect;
+mod node;
 mod pf;
 mod scenarios;
+pub mod setup;
 
 use std::process::ExitCode;
 
@@ -31,6 +36,18 @@ enum Command {
     Actions(actions::ActionsArgs),
     /// List a dataset's episodes and their train / validation / test split.
     Scenarios(scenarios::ScenariosArgs),
+    /// The closed-loop demo: simulator + daemon in one process over iceoryx2 (or ROS 2).
+    Demo(node::DemoArgs),
+    /// The daemon: telemetry in, recommendations out.
+    Run(node::RunArgs),
+    /// The scenario replayer: telemetry and events out, recommendations applied in closed loop.
+    Sim(node::SimCmdArgs),
+    /// Evaluate an agent on held-out episodes (the paper's tables).
+    Eval(eval::EvalArgs),
+    /// What an MCAP log holds.
+    Inspect(inspect::InspectArgs),
+    /// What this installation will use, and whether it works.
+    Doctor(doctor::DoctorArgs),
 }
 
 /// Write to stdout; a closed pipe (`gridsentry pf … | head`) ends the output quietly.
@@ -42,11 +59,24 @@ pub(crate) fn emit(text: &str) {
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     let result = match cli.command {
         Command::Pf(args) => pf::run(&args),
         Command::Episode(args) => episode::run(&args),
         Command::Scenarios(args) => scenarios::run(&args),
         Command::Actions(args) => actions::run(&args),
+        Command::Demo(args) => node::run_demo(&args),
+        Command::Run(args) => node::run_daemon_cmd(&args),
+        Command::Sim(args) => node::run_sim_cmd(&args),
+        Command::Eval(args) => eval::run(&args),
+        Command::Inspect(args) => inspect::run(&args),
+        Command::Doctor(args) => doctor::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -82,6 +82,8 @@ pub struct StepInfo {
     pub disc_lines: Vec<i32>,
     pub opponent_attack_line: Option<usize>,
     pub opponent_attack_duration: usize,
+    /// The attack in force began this step (rather than continuing).
+    pub opponent_attack_started: bool,
 }
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -320,6 +322,142 @@ impl Env {
         self.obs.timestep_overflow = self.timestep_overflow.clone();
         self.remember_buses();
         Ok(&self.obs)
+    }
+
+    /// Put the environment in the state a live observation describes (the daemon's view of the
+    /// grid, from telemetry), so that `simulate` predicts the next step from it: topology, line
+    /// statuses, dispatch, cooldowns and overflow counters from `obs`; the injections of the next
+    /// step from `forecast` (load P, load Q, chronic generator P without redispatch, generator
+    /// V in kV), or the current ones (persistence) when `None`. The chronic generator P of the
+    /// current step is taken as `gen_p − actual_dispatch`. No maintenance or hazard is known.
+    pub fn restore_live(
+        &mut self,
+        obs: &Observation,
+        forecast: Option<[&[f64]; 4]>,
+    ) -> Result<(), EnvError> {
+        let lay = std::sync::Arc::clone(&self.layout);
+        let check = |name: &str, got: usize, want: usize| {
+            if got == want {
+                Ok(())
+            } else {
+                Err(EnvError::Usage(format!(
+                    "live state: {name} has {got} values, the grid needs {want}"
+                )))
+            }
+        };
+        check("topo_vect", obs.topo_vect.len(), lay.dim_topo)?;
+        check("line_status", obs.line_status.len(), lay.n_line)?;
+        check("gen_p", obs.gen_p.len(), lay.n_gen)?;
+        check("gen_v", obs.gen_v.len(), lay.n_gen)?;
+        check("load_p", obs.load_p.len(), lay.n_load)?;
+        check("load_q", obs.load_q.len(), lay.n_load)?;
+        check("actual_dispatch", obs.actual_dispatch.len(), lay.n_gen)?;
+        check("target_dispatch", obs.target_dispatch.len(), lay.n_gen)?;
+        check("timestep_overflow", obs.timestep_overflow.len(), lay.n_line)?;
+        check(
+            "time_before_cooldown_line",
+            obs.time_before_cooldown_line.len(),
+            lay.n_line,
+        )?;
+        check(
+            "time_before_cooldown_sub",
+            obs.time_before_cooldown_sub.len(),
+            lay.n_sub,
+        )?;
+        let chronic_p: Vec<f64> = obs
+            .gen_p
+            .iter()
+            .zip(&obs.actual_dispatch)
+            .map(|(p, d)| p - d)
+            .collect();
+        let (next_lp, next_lq, next_gp, next_gv) = match forecast {
+            Some([lp, lq, gp, gv]) => {
+                check("load_p forecast", lp.len(), lay.n_load)?;
+                check("load_q forecast", lq.len(), lay.n_load)?;
+                check("gen_p forecast", gp.len(), lay.n_gen)?;
+                check("gen_v forecast", gv.len(), lay.n_gen)?;
+                (lp.to_vec(), lq.to_vec(), gp.to_vec(), gv.to_vec())
+            }
+            None => (
+                obs.load_p.clone(),
+                obs.load_q.clone(),
+                chronic_p.clone(),
+                obs.gen_v.clone(),
+            ),
+        };
+        let scenario = Scenario {
+            name: "live".into(),
+            dir: std::path::PathBuf::from("<live telemetry>"),
+            load_p: vec![obs.load_p.clone(), next_lp],
+            load_q: vec![obs.load_q.clone(), next_lq],
+            prod_p: vec![chronic_p.clone(), next_gp],
+            prod_v: Some(vec![obs.gen_v.clone(), next_gv]),
+            maintenance: None,
+            hazards: None,
+            forecast: None,
+            start_datetime: None,
+        };
+        let bar = |v: i32| match v {
+            1 => Busbar::One,
+            2 => Busbar::Two,
+            _ => Busbar::Disconnected,
+        };
+        for (pos, el) in lay.element_at.iter().enumerate() {
+            let b = bar(obs.topo_vect[pos]);
+            match *el {
+                SubElement::BranchOr(l) => self.topo.branch_or[l] = b,
+                SubElement::BranchEx(l) => self.topo.branch_ex[l] = b,
+                SubElement::Gen(g) => self.topo.gens[g] = b,
+                SubElement::Load(l) => self.topo.load[l] = b,
+            }
+        }
+        for l in 0..lay.n_line {
+            if !obs.line_status[l] {
+                self.topo.branch_or[l] = Busbar::Disconnected;
+                self.topo.branch_ex[l] = Busbar::Disconnected;
+            }
+        }
+        self.remember_buses();
+        self.scenario = Some(std::sync::Arc::new(scenario));
+        self.start_row = 0;
+        self.t = 0;
+        self.max_step = 1;
+        self.use_forecast = false;
+        self.net = self.base.clone();
+        self.dispatch = DispatchState::new(lay.n_gen);
+        self.dispatch.target = obs.target_dispatch.clone();
+        self.dispatch.actual = obs.actual_dispatch.clone();
+        self.dispatch.prev_new_p = chronic_p;
+        self.set_injections(0);
+        self.cooldown_line = obs.time_before_cooldown_line.clone();
+        self.cooldown_sub = obs.time_before_cooldown_sub.clone();
+        self.timestep_overflow = obs.timestep_overflow.clone();
+        self.protection = obs.timestep_overflow.clone();
+        self.obs = obs.clone();
+        self.done = false;
+        Ok(())
+    }
+
+    /// The next step's injections as the scenario forecasts them (load P, load Q, chronic
+    /// generator P, generator V in kV), or the chronic's next row when it has no forecasts;
+    /// `None` at the end of the scenario. What a simulator publishes as telemetry forecasts.
+    pub fn next_injections(&self) -> Option<[Vec<f64>; 4]> {
+        let sc = self.scenario.as_ref()?;
+        let row = self.start_row + self.t + 1;
+        if row >= sc.rows() {
+            return None;
+        }
+        let (lp, lq, pp, pv) = Self::row_injections(sc, true, row);
+        let gv = match pv {
+            Some(v) => v.to_vec(),
+            None => self.obs.gen_v.clone(),
+        };
+        Some([lp.to_vec(), lq.to_vec(), pp.to_vec(), gv])
+    }
+
+    /// Name of the current scenario (the chronic folder), if any.
+    pub fn scenario_name(&self) -> Option<&str> {
+        self.scenario.as_ref().map(|s| s.name.as_str())
     }
 
     /// The injections of row `row`: from the chronic, or in `simulate` from the forecasts, whose
@@ -727,6 +865,7 @@ impl Env {
             self.disconnect_line(a.line);
             info.opponent_attack_line = Some(a.line);
             info.opponent_attack_duration = a.remaining;
+            info.opponent_attack_started = a.started;
         }
         if game_over.is_none()
             && (self.topo.gens.contains(&Busbar::Disconnected)

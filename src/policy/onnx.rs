@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use ort::session::Session;
-use ort::value::Tensor;
+use ort::value::{Tensor, TensorRef};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
@@ -207,5 +207,140 @@ impl OnnxModel {
             .try_extract_tensor::<f32>()
             .map_err(wrap)?;
         Ok(logits.to_vec())
+    }
+}
+
+/// What one policy evaluation returns.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PolicyOutput {
+    pub logits: Vec<f32>,
+    /// Critic value (0 when the model has no `value` output).
+    pub value: f32,
+    /// This step's memory entries (`[layers × dim]`), empty for feed-forward models.
+    pub memory_out: Vec<f32>,
+}
+
+/// The memory geometry of a history model, from its input shape and metadata.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MemoryShape {
+    pub layers: usize,
+    pub slots: usize,
+    pub dim: usize,
+}
+
+impl OnnxModel {
+    /// Whether the model takes a history (`memory`, `memory_len` → `memory_out`).
+    pub fn is_history(&self) -> bool {
+        self.inputs.iter().any(|i| i == "memory")
+    }
+
+    /// The memory geometry: `gridsentry.memory_{layers,slots,dim}` metadata, checked against
+    /// the `memory` input's static dimensions where the graph fixes them.
+    pub fn memory_shape(&self) -> Result<Option<MemoryShape>, PolicyError> {
+        if !self.is_history() {
+            return Ok(None);
+        }
+        for needed in ["memory_len"] {
+            if !self.inputs.iter().any(|i| i == needed) {
+                return Err(self.err(format!(
+                    "history model without a \"{needed}\" input (inputs: {:?})",
+                    self.inputs
+                )));
+            }
+        }
+        if !self.outputs.iter().any(|o| o == "memory_out") {
+            return Err(self.err(format!(
+                "history model without a \"memory_out\" output (outputs: {:?})",
+                self.outputs
+            )));
+        }
+        let meta = |k: &str| -> Result<usize, PolicyError> {
+            let key = format!("gridsentry.memory_{k}");
+            self.meta(&key)
+                .ok_or_else(|| self.err(format!("metadata {key} is missing")))?
+                .parse::<usize>()
+                .map_err(|e| self.err(format!("metadata {key}: {e}")))
+                .and_then(|v| {
+                    if v == 0 {
+                        Err(self.err(format!("metadata {key} is 0")))
+                    } else {
+                        Ok(v)
+                    }
+                })
+        };
+        let shape = MemoryShape {
+            layers: meta("layers")?,
+            slots: meta("slots")?,
+            dim: meta("dim")?,
+        };
+        if let Some(input) = self.session.inputs().iter().find(|i| i.name() == "memory")
+            && let Some(dims) = input.dtype().tensor_shape()
+        {
+            let want = [shape.layers, shape.slots, shape.dim];
+            for (k, (&got, &w)) in dims.iter().skip(1).zip(&want).enumerate() {
+                if got > 0 && got as usize != w {
+                    return Err(self.err(format!(
+                        "memory input dimension {} is {got}, the metadata says {w}",
+                        k + 1
+                    )));
+                }
+            }
+        }
+        Ok(Some(shape))
+    }
+
+    /// One evaluation (batch of 1). `memory` is the ring window `[layers, slots, dim]` and the
+    /// number of valid (last) slots, for history models; `None` for feed-forward ones.
+    pub fn run(
+        &mut self,
+        obs: &[f32],
+        memory: Option<(&[f32], MemoryShape, usize)>,
+    ) -> Result<PolicyOutput, PolicyError> {
+        let path = self.path.display().to_string();
+        let wrap = |e: ort::Error| PolicyError::Model {
+            path: path.clone(),
+            message: format!("inference failed: {e}"),
+        };
+        let obs_t = TensorRef::from_array_view(([1usize, obs.len()], obs)).map_err(wrap)?;
+        let has_value = self.outputs.iter().any(|o| o == "value");
+        let outputs = match memory {
+            Some((window, shape, valid)) => {
+                let mem_t = TensorRef::from_array_view((
+                    [1usize, shape.layers, shape.slots, shape.dim],
+                    window,
+                ))
+                .map_err(wrap)?;
+                let len_t = Tensor::from_array(([1usize], vec![valid as i64])).map_err(wrap)?;
+                self.session
+                    .run(ort::inputs!["obs" => obs_t, "memory" => mem_t, "memory_len" => len_t])
+                    .map_err(wrap)?
+            }
+            None => self
+                .session
+                .run(ort::inputs!["obs" => obs_t])
+                .map_err(wrap)?,
+        };
+        let (_, logits) = outputs["logits"]
+            .try_extract_tensor::<f32>()
+            .map_err(wrap)?;
+        let value = if has_value {
+            let (_, v) = outputs["value"].try_extract_tensor::<f32>().map_err(wrap)?;
+            v.first().copied().unwrap_or(0.0)
+        } else {
+            0.0
+        };
+        let memory_out = if memory.is_some() {
+            let (_, m) = outputs["memory_out"]
+                .try_extract_tensor::<f32>()
+                .map_err(wrap)?;
+            m.to_vec()
+        } else {
+            Vec::new()
+        };
+        Ok(PolicyOutput {
+            logits: logits.to_vec(),
+            value,
+            memory_out,
+        })
     }
 }

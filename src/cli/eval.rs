@@ -1,0 +1,188 @@
+//! `gridsentry eval`: the paper's evaluation (Tables 1–2) through the daemon's own decision code:
+//! each held-out episode is replayed by the simulator core, every snapshot goes through the
+//! daemon core (validation, history, policy, guard) as it would over the topics, and the
+//! recommendation is applied. Reports per-episode survival and reward (sum of the per-step [0, 1]
+//! score), with mean ± std.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use serde_json::json;
+
+use super::setup;
+use crate::config::Config;
+use crate::node::core::{DaemonCore, SimCore};
+use crate::node::telemetry::{Expect, grid_info};
+use crate::policy::agent::AgentOptions;
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// do-nothing, reconnect, greedy, or a protagonist .onnx model.
+    #[arg(long, default_value = "do-nothing")]
+    pub agent: String,
+    /// Rank the policy's top-k candidates by simulation and take the best safe one.
+    #[arg(long)]
+    pub guard: bool,
+    /// none, random, or a learned adversary .onnx model.
+    #[arg(long, default_value = "none")]
+    pub adversary: String,
+    /// Attack schedule: paper (every 20 steps from step 20) or grid2op.
+    #[arg(long, default_value = "paper")]
+    pub schedule: String,
+    #[arg(long, default_value = "data/l2rpn_case14_sandbox")]
+    pub dataset: PathBuf,
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Number of episodes (the first N of the split).
+    #[arg(long, default_value_t = 30)]
+    pub episodes: usize,
+    /// Episode length in steps (the paper: 864 = 3 days).
+    #[arg(long, default_value_t = 864)]
+    pub length: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// One JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, var.sqrt())
+}
+
+pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    let cfg = Config::load(args.config.as_deref())?;
+    let (env, grid) = setup::load_env(&args.dataset)?;
+    let opts = AgentOptions {
+        guard: args.guard,
+        simulate: args.guard,
+        ..cfg.agent.clone()
+    };
+    let agent = setup::agent(&cfg, &env, &grid, &args.agent, opts)?;
+    let table_hash = agent.table.table.hash();
+    let mut sim_env = env.clone();
+    let runtime = setup::runtime_path(&cfg);
+    let learned = setup::adversary(
+        &mut sim_env,
+        &grid,
+        &args.adversary,
+        &args.schedule,
+        Some(cfg.sim.attack_duration),
+        None,
+        args.seed,
+        runtime.as_deref(),
+    )?;
+    let attackable = sim_env
+        .opponent
+        .as_ref()
+        .map(|o| o.lines.clone())
+        .unwrap_or_default();
+    let info = grid_info(&env, &grid, &table_hash, &attackable);
+    let mut daemon = DaemonCore::new(agent, info.clone(), Expect::of(&env, &grid), 0);
+    let mut sim = SimCore::new(sim_env, &grid, info, learned);
+    let episodes = setup::split_episodes(&env, &args.split, args.length)?;
+    let chosen: Vec<_> = episodes.into_iter().take(args.episodes).collect();
+    if chosen.len() < args.episodes {
+        eprintln!(
+            "note: the {} split has only {} episodes of {} steps",
+            args.split,
+            chosen.len(),
+            args.length
+        );
+    }
+    let started = std::time::Instant::now();
+    let mut rows = Vec::new();
+    for (k, ep) in chosen.iter().enumerate() {
+        let seed = args.seed.wrapping_add(ep.id as u64);
+        let mut pending = sim.start(ep.chronic, ep.start, Some(ep.length), seed)?;
+        loop {
+            let tel = pending.iter().find_map(|m| match m {
+                crate::msgs::Message::Telemetry(t) => Some(t.clone()),
+                _ => None,
+            });
+            let Some(tel) = tel else { break };
+            let rec = daemon.on_telemetry(&tel, crate::msgs::now_ns()).ok();
+            let step = sim.step(rec.as_ref())?;
+            pending = step.messages;
+            if step.done {
+                break;
+            }
+        }
+        let t = &sim.totals;
+        if !args.json {
+            eprintln!(
+                "episode {}/{} (id {}, {} row {}): {} of {} steps, reward {:.1}{}",
+                k + 1,
+                chosen.len(),
+                ep.id,
+                ep.chronic_name,
+                ep.start,
+                t.steps_survived,
+                t.max_steps,
+                t.reward,
+                if t.game_over {
+                    format!(" — game over: {}", t.game_over_reason)
+                } else {
+                    String::new()
+                }
+            );
+        }
+        rows.push(json!({
+            "id": ep.id,
+            "chronic": ep.chronic_name,
+            "start": ep.start,
+            "seed": seed,
+            "steps": t.steps_survived,
+            "reward": t.reward,
+            "attacks": t.attacks,
+            "actions_applied": t.actions_applied,
+            "game_over": t.game_over_reason,
+            "actions": t.actions,
+        }));
+    }
+    let steps: Vec<f64> = rows.iter().filter_map(|r| r["steps"].as_f64()).collect();
+    let rewards: Vec<f64> = rows.iter().filter_map(|r| r["reward"].as_f64()).collect();
+    let (sm, ss) = mean_std(&steps);
+    let (rm, rs) = mean_std(&rewards);
+    let out = json!({
+        "agent": args.agent,
+        "guard": args.guard,
+        "adversary": args.adversary,
+        "schedule": args.schedule,
+        "dataset": grid,
+        "split": args.split,
+        "length": args.length,
+        "seed": args.seed,
+        "episodes": rows,
+        "steps_mean": sm,
+        "steps_std": ss,
+        "reward_mean": rm,
+        "reward_std": rs,
+        "wall_s": started.elapsed().as_secs_f64(),
+    });
+    if args.json {
+        super::emit(&format!("{out}\n"));
+    } else {
+        super::emit(&format!(
+            "| agent | adversary | episodes | steps survived | reward |\n|---|---|---|---|---|\n| {}{} | {} | {} | {:.1} ± {:.1} | {:.1} ± {:.1} |\n",
+            args.agent,
+            if args.guard { " (guarded)" } else { "" },
+            args.adversary,
+            rows.len(),
+            sm,
+            ss,
+            rm,
+            rs
+        ));
+    }
+    Ok(ExitCode::SUCCESS)
+}

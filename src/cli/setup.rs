@@ -1,0 +1,167 @@
+//! What the node commands share: loading the grid, the action table, the agent (a model or a
+//! baseline) and the adversary from the configuration and flags.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+
+use crate::config::Config;
+use crate::env::Env;
+use crate::env::action_table::{ActionTable, TableOptions};
+use crate::env::encoding::spec_for;
+use crate::env::opponent::{DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
+use crate::env::split::{self, Split};
+use crate::grid::grid2op;
+use crate::policy::adversary::LearnedAdversary;
+use crate::policy::agent::{Agent, AgentOptions, Brain};
+
+/// The grid id of a dataset: its folder name.
+pub fn grid_id(dataset: &Path) -> String {
+    dataset
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dataset.display().to_string())
+}
+
+pub fn load_env(dataset: &Path) -> anyhow::Result<(Env, String)> {
+    let ds = grid2op::load(dataset)?;
+    Ok((Env::new(ds)?, grid_id(dataset)))
+}
+
+/// The agents' action table: the default table of the environment (the bindings' default).
+pub fn action_table(env: &Env) -> ActionTable {
+    ActionTable::build(&env.base, &env.layout, &env.gens, &TableOptions::default())
+}
+
+pub fn runtime_path(cfg: &Config) -> Option<PathBuf> {
+    (!cfg.model.onnxruntime.is_empty()).then(|| PathBuf::from(&cfg.model.onnxruntime))
+}
+
+/// An agent: `model` is a .onnx file or do-nothing / reconnect / greedy.
+pub fn agent(
+    cfg: &Config,
+    env: &Env,
+    grid: &str,
+    model: &str,
+    opts: AgentOptions,
+) -> anyhow::Result<Agent> {
+    let table = action_table(env);
+    let brain = match model {
+        "do-nothing" | "donothing" => Brain::DoNothing,
+        "reconnect" => Brain::Reconnect,
+        "greedy" => Brain::Greedy,
+        path => {
+            let runtime = runtime_path(cfg);
+            let policy = Agent::load_model(Path::new(path), env, grid, &table, runtime.as_deref())?;
+            Brain::Model(Box::new(policy))
+        }
+    };
+    Ok(Agent::new(env.clone(), grid, table, brain, opts))
+}
+
+/// The attackable lines (names → indices).
+pub fn attack_lines(env: &Env, names: Option<&[String]>) -> anyhow::Result<Vec<usize>> {
+    let names: Vec<String> = match names {
+        Some(v) => v.to_vec(),
+        None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
+    };
+    names
+        .iter()
+        .map(|n| {
+            env.base
+                .branch_index(n)
+                .with_context(|| format!("attack lines: no powerline named {n:?}"))
+        })
+        .collect()
+}
+
+/// Install the adversary `spec` (none | random | FILE.onnx) on `env`; a learned one is returned
+/// (its scores pick the line among the attackable connected ones).
+pub fn adversary(
+    env: &mut Env,
+    grid: &str,
+    spec: &str,
+    schedule: &str,
+    attack_duration: Option<usize>,
+    lines: Option<&[String]>,
+    seed: u64,
+    runtime: Option<&Path>,
+) -> anyhow::Result<Option<LearnedAdversary>> {
+    if spec == "none" {
+        env.opponent = None;
+        return Ok(None);
+    }
+    if spec != "random" && !spec.ends_with(".onnx") {
+        bail!("adversary {spec:?}: expected none, random or a .onnx file");
+    }
+    let lines = attack_lines(env, lines)?;
+    let schedule = match schedule {
+        "grid2op" => match Schedule::grid2op_default() {
+            Schedule::Budget {
+                attack_cooldown,
+                budget_per_ts,
+                init_budget,
+                attack_duration: d,
+            } => Schedule::Budget {
+                attack_cooldown,
+                budget_per_ts,
+                init_budget,
+                attack_duration: attack_duration.unwrap_or(d),
+            },
+            other => other,
+        },
+        "paper" => Schedule::Periodic {
+            first: 20,
+            every: 20,
+            duration: attack_duration.unwrap_or(10),
+        },
+        other => bail!("schedule {other:?}: expected paper or grid2op"),
+    };
+    let learned = if spec.ends_with(".onnx") {
+        let obs_spec = spec_for(grid, &env.layout, &env.gens);
+        Some(LearnedAdversary::load(
+            Path::new(spec),
+            obs_spec,
+            lines.clone(),
+            runtime,
+        )?)
+    } else {
+        None
+    };
+    env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, seed));
+    Ok(learned)
+}
+
+/// The episodes of a split (864-step episodes of the fixed split, `env::split`).
+pub fn split_episodes(
+    env: &Env,
+    split_name: &str,
+    length: usize,
+) -> anyhow::Result<Vec<split::Episode>> {
+    let which = Split::parse(split_name)
+        .with_context(|| format!("split {split_name:?}: expected train, validation or test"))?;
+    let eps: Vec<split::Episode> = split::episodes(&env.chronics, length)
+        .into_iter()
+        .filter(|e| e.split == which)
+        .collect();
+    if eps.is_empty() {
+        bail!("no {split_name} episode of {length} steps in this dataset");
+    }
+    Ok(eps)
+}
+
+/// Chronic index of a folder name (empty = the first test-split episode's chronic).
+pub fn chronic_index(env: &Env, name: &str) -> anyhow::Result<usize> {
+    if name.is_empty() {
+        return Ok(0);
+    }
+    env.chronics
+        .iter()
+        .position(|p| p.file_name().is_some_and(|f| f == name))
+        .with_context(|| {
+            format!(
+                "no chronic named {name:?} ({} in the dataset)",
+                env.chronics.len()
+            )
+        })
+}

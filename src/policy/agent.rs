@@ -1,0 +1,586 @@
+//! The daemon's decision path, shared by `run`, `sim`'s closed loop and `eval`: a live
+//! observation in, a decision out. It restores the embedded environment to the observed state,
+//! masks illegal actions (cooldowns, grid2op's limits), runs the ONNX policy (keeping the GTrXL
+//! history ring for history models), simulates the top-k candidates on the embedded power flow
+//! (grid2op's `simulate` semantics) and picks the best safe one. Baseline agents (do-nothing,
+//! reconnect-only, greedy expert) go through the same code.
+
+use std::path::Path;
+use std::time::Instant;
+
+use super::history::HistoryRing;
+use super::onnx::{MemoryShape, OnnxModel, PolicyError};
+use crate::env::action_table::{ActionTable, CompiledTable, TableAction};
+use crate::env::encoding::{ObsSpec, spec_for};
+use crate::env::{Env, Observation};
+use crate::msgs::{self, GridAction, action_kind, reason};
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentOptions {
+    /// Candidates simulated per decision (top-k by policy probability).
+    pub top_k: usize,
+    /// Rank the candidates by simulation and take the best safe one (the guard); without it the
+    /// policy's argmax is taken (candidates are still simulated when `simulate` is on).
+    pub guard: bool,
+    /// Simulate the candidates at all (off for fast unguarded evaluation).
+    pub simulate: bool,
+    /// Below this max rho the grid is safe: do nothing (or reconnect), under the guard.
+    pub safe_rho: f64,
+    /// Above this max rho the greedy expert searches the whole table.
+    pub greedy_rho: f64,
+}
+
+impl Default for AgentOptions {
+    fn default() -> Self {
+        AgentOptions {
+            top_k: 8,
+            guard: true,
+            simulate: true,
+            safe_rho: 0.95,
+            greedy_rho: 0.95,
+        }
+    }
+}
+
+/// Who decides.
+pub enum Brain {
+    DoNothing,
+    /// Reconnect a disconnected line when legal and not harmful, else do nothing.
+    Reconnect,
+    /// Simulate every legal action when max rho exceeds `greedy_rho`; take the best.
+    Greedy,
+    Model(Box<ModelPolicy>),
+}
+
+pub struct ModelPolicy {
+    pub model: OnnxModel,
+    pub model_id: String,
+    memory: Option<(MemoryShape, HistoryRing)>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    #[error("{0}")]
+    State(String),
+}
+
+/// The simulated outcome of one candidate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    pub index: usize,
+    pub probability: f32,
+    /// `f64::INFINITY` on a simulated game over.
+    pub max_rho: f64,
+    pub game_over: bool,
+    pub exception: String,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    pub index: usize,
+    pub reason: u8,
+    pub current_max_rho: f64,
+    pub simulated_max_rho: f64,
+    pub value: f32,
+    pub candidates: Vec<Outcome>,
+    pub inference_us: u64,
+    pub simulation_us: u64,
+}
+
+pub struct Agent {
+    pub brain: Brain,
+    pub opts: AgentOptions,
+    env: Env,
+    pub table: CompiledTable,
+    pub spec: ObsSpec,
+    encoded: Vec<f32>,
+    mask: Vec<bool>,
+}
+
+/// The largest rho over connected lines (0 when none).
+pub fn max_rho(obs: &Observation) -> f64 {
+    obs.rho
+        .iter()
+        .zip(&obs.line_status)
+        .filter(|(_, on)| **on)
+        .map(|(r, _)| *r)
+        .fold(0.0, f64::max)
+}
+
+impl Agent {
+    /// An agent over `env`'s grid with `table` (the model's action table).
+    pub fn new(
+        env: Env,
+        grid: &str,
+        table: ActionTable,
+        brain: Brain,
+        opts: AgentOptions,
+    ) -> Agent {
+        let compiled = CompiledTable::new(table, &env.layout, &env.gens);
+        let spec = spec_for(grid, &env.layout, &env.gens);
+        let n = compiled.len();
+        Agent {
+            brain,
+            opts,
+            encoded: vec![0.0; spec.size],
+            mask: vec![false; n],
+            env,
+            table: compiled,
+            spec,
+        }
+    }
+
+    /// Load a protagonist model for this grid: its metadata must name this observation spec and
+    /// action table (hashes), this grid if it names one, kind "protagonist" if it says; its logits
+    /// must cover the table; a model card beside it (`X.json`), if any, must agree.
+    pub fn load_model(
+        path: &Path,
+        env: &Env,
+        grid: &str,
+        table: &ActionTable,
+        runtime: Option<&Path>,
+    ) -> Result<ModelPolicy, PolicyError> {
+        let model = OnnxModel::load(path, runtime)?;
+        model.check_feed_forward()?;
+        let shown = path.display().to_string();
+        let fail = |message: String| PolicyError::Model {
+            path: shown.clone(),
+            message,
+        };
+        let spec = spec_for(grid, &env.layout, &env.gens);
+        let want = [
+            ("gridsentry.obs_spec_hash", spec.hash(), "observation spec"),
+            ("gridsentry.action_table", table.hash(), "action table"),
+        ];
+        for (key, expected, what) in &want {
+            match model.meta(key) {
+                Some(h) if h == expected => {}
+                Some(h) => {
+                    return Err(fail(format!(
+                        "{key} is {h}, but this grid's {what} hashes to {expected} (the model was built for another {what})"
+                    )));
+                }
+                None => return Err(fail(format!("metadata {key} is missing"))),
+            }
+        }
+        if let Some(g) = model.meta("gridsentry.grid")
+            && g != grid
+        {
+            return Err(fail(format!(
+                "gridsentry.grid is {g:?}, this daemon serves {grid:?}"
+            )));
+        }
+        if let Some(kind) = model.meta("gridsentry.kind")
+            && kind != "protagonist"
+        {
+            return Err(fail(format!(
+                "gridsentry.kind is {kind:?}, expected \"protagonist\""
+            )));
+        }
+        let card = path.with_extension("json");
+        if card.is_file() {
+            let text = std::fs::read_to_string(&card)
+                .map_err(|e| fail(format!("model card {}: {e}", card.display())))?;
+            let v: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| fail(format!("model card {}: not JSON: {e}", card.display())))?;
+            for (field, key) in [
+                ("obs_spec_hash", "gridsentry.obs_spec_hash"),
+                ("action_table_hash", "gridsentry.action_table"),
+            ] {
+                if let (Some(c), Some(m)) = (v.get(field).and_then(|x| x.as_str()), model.meta(key))
+                    && c != m
+                {
+                    return Err(fail(format!(
+                        "model card {} says {field} {c}, the model's metadata {m}",
+                        card.display()
+                    )));
+                }
+            }
+        } else {
+            tracing::warn!("{}: no model card beside the model", path.display());
+        }
+        let memory = model.memory_shape()?;
+        let model_id = model
+            .meta("gridsentry.model_id")
+            .map(str::to_string)
+            .unwrap_or_else(|| {
+                path.file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            });
+        let mut policy = ModelPolicy {
+            model,
+            model_id,
+            memory: memory.map(|m| (m, HistoryRing::new(m.layers, m.slots, m.dim))),
+        };
+        let dry = vec![0.0; spec.size];
+        let out = policy.evaluate(&dry)?;
+        policy.reset_history();
+        if out.logits.len() != table.len() {
+            return Err(fail(format!(
+                "logits have {} entries for an action table of {}",
+                out.logits.len(),
+                table.len()
+            )));
+        }
+        Ok(policy)
+    }
+
+    pub fn model_id(&self) -> &str {
+        match &self.brain {
+            Brain::DoNothing => "do-nothing",
+            Brain::Reconnect => "reconnect",
+            Brain::Greedy => "greedy",
+            Brain::Model(m) => &m.model_id,
+        }
+    }
+
+    /// Forget the history (scenario start, discontinuity).
+    pub fn reset_history(&mut self) {
+        if let Brain::Model(m) = &mut self.brain {
+            m.reset_history();
+        }
+    }
+
+    pub fn grid_layout(&self) -> &crate::env::layout::TopoLayout {
+        &self.env.layout
+    }
+    pub fn env(&self) -> &Env {
+        &self.env
+    }
+
+    /// Decide for one observed state. `forecast`: next-step injections (see `Env::restore_live`).
+    pub fn decide(
+        &mut self,
+        obs: &Observation,
+        forecast: Option<[&[f64]; 4]>,
+    ) -> Result<Decision, AgentError> {
+        self.env
+            .restore_live(obs, forecast)
+            .map_err(|e| AgentError::State(e.to_string()))?;
+        self.table.legal_mask(&self.env, &mut self.mask);
+        let current = max_rho(obs);
+        let mut decision = Decision {
+            index: 0,
+            reason: reason::SAFE,
+            current_max_rho: current,
+            simulated_max_rho: current,
+            value: 0.0,
+            candidates: Vec::new(),
+            inference_us: 0,
+            simulation_us: 0,
+        };
+        match &mut self.brain {
+            Brain::DoNothing => {}
+            Brain::Reconnect => {
+                let sim = Instant::now();
+                if let Some(best) = self.best_reconnection(current) {
+                    decision.index = best.index;
+                    decision.reason = reason::RECONNECT;
+                    decision.simulated_max_rho = best.max_rho;
+                    decision.candidates.push(best);
+                }
+                decision.simulation_us = sim.elapsed().as_micros() as u64;
+            }
+            Brain::Greedy => {
+                if current > self.opts.greedy_rho {
+                    let sim = Instant::now();
+                    let all: Vec<(usize, f32)> = (0..self.table.len())
+                        .filter(|&k| self.mask[k])
+                        .map(|k| (k, 0.0))
+                        .collect();
+                    let mut outcomes = self.simulate_all(&all);
+                    rank(&mut outcomes);
+                    if let Some(best) = outcomes.first() {
+                        decision.index = best.index;
+                        decision.simulated_max_rho = best.max_rho;
+                        decision.reason = reason::GUARD;
+                    }
+                    outcomes.truncate(self.opts.top_k.max(1));
+                    decision.candidates = outcomes;
+                    decision.simulation_us = sim.elapsed().as_micros() as u64;
+                }
+            }
+            Brain::Model(_) => self.decide_with_model(obs, current, &mut decision)?,
+        }
+        Ok(decision)
+    }
+
+    fn decide_with_model(
+        &mut self,
+        obs: &Observation,
+        current: f64,
+        decision: &mut Decision,
+    ) -> Result<(), AgentError> {
+        self.spec
+            .encode(obs, &mut self.encoded)
+            .map_err(|m| AgentError::State(format!("encoding the observation: {m}")))?;
+        let Brain::Model(policy) = &mut self.brain else {
+            return Ok(());
+        };
+        let started = Instant::now();
+        let out = policy.evaluate(&self.encoded)?;
+        decision.inference_us = started.elapsed().as_micros() as u64;
+        decision.value = out.value;
+        let probs = masked_softmax(&out.logits, &self.mask);
+        let mut order: Vec<usize> = (0..probs.len()).filter(|&k| self.mask[k]).collect();
+        order.sort_by(|&a, &b| probs[b].total_cmp(&probs[a]).then(a.cmp(&b)));
+        let argmax = order.first().copied().unwrap_or(0);
+        decision.index = argmax;
+        decision.reason = reason::POLICY;
+        if !self.opts.simulate && !self.opts.guard {
+            return Ok(());
+        }
+        let sim = Instant::now();
+        if self.opts.guard && current < self.opts.safe_rho {
+            decision.index = 0;
+            decision.reason = reason::SAFE;
+            if let Some(best) = self.best_reconnection(current) {
+                decision.index = best.index;
+                decision.reason = reason::RECONNECT;
+                decision.simulated_max_rho = best.max_rho;
+                decision.candidates.push(best);
+            }
+            decision.simulation_us = sim.elapsed().as_micros() as u64;
+            return Ok(());
+        }
+        let mut picks: Vec<(usize, f32)> = order
+            .iter()
+            .take(self.opts.top_k.max(1))
+            .map(|&k| (k, probs[k]))
+            .collect();
+        if !picks.iter().any(|(k, _)| *k == 0) {
+            picks.push((0, probs.first().copied().unwrap_or(0.0)));
+        }
+        let mut outcomes = self.simulate_all(&picks);
+        rank(&mut outcomes);
+        decision.simulation_us = sim.elapsed().as_micros() as u64;
+        if self.opts.guard {
+            match outcomes.first() {
+                Some(best) if !best.game_over => {
+                    decision.index = best.index;
+                    decision.simulated_max_rho = best.max_rho;
+                    decision.reason = if best.index == argmax {
+                        reason::POLICY
+                    } else {
+                        reason::GUARD
+                    };
+                }
+                _ => decision.reason = reason::NO_SAFE_ACTION,
+            }
+        }
+        if let Some(o) = outcomes.iter().find(|o| o.index == decision.index) {
+            decision.simulated_max_rho = o.max_rho;
+        }
+        decision.candidates = outcomes;
+        Ok(())
+    }
+
+    fn simulate_all(&mut self, picks: &[(usize, f32)]) -> Vec<Outcome> {
+        picks
+            .iter()
+            .map(|&(index, probability)| {
+                let action = &self.table.actions[index];
+                match self.env.simulate(action) {
+                    Ok(r) => {
+                        let game_over = r.obs.is_none();
+                        let max = r.obs.as_ref().map_or(f64::INFINITY, max_rho);
+                        let mut exception = r.info.exception.join("; ");
+                        if r.info.is_illegal && exception.is_empty() {
+                            exception = "illegal".into();
+                        }
+                        Outcome {
+                            index,
+                            probability,
+                            max_rho: if r.info.is_illegal || r.info.is_ambiguous {
+                                f64::INFINITY
+                            } else {
+                                max
+                            },
+                            game_over,
+                            exception,
+                        }
+                    }
+                    Err(e) => Outcome {
+                        index,
+                        probability,
+                        max_rho: f64::INFINITY,
+                        game_over: true,
+                        exception: e.to_string(),
+                    },
+                }
+            })
+            .collect()
+    }
+
+    /// The legal reconnection whose simulation gives the lowest max rho, if it keeps the grid
+    /// below max(current, safe_rho) and does not end the game.
+    fn best_reconnection(&mut self, current: f64) -> Option<Outcome> {
+        let picks: Vec<(usize, f32)> = self
+            .table
+            .table
+            .actions
+            .iter()
+            .enumerate()
+            .filter(|(k, a)| matches!(a, TableAction::Reconnect { .. }) && self.mask[*k])
+            .map(|(k, _)| (k, 0.0))
+            .collect();
+        if picks.is_empty() {
+            return None;
+        }
+        let mut outcomes = self.simulate_all(&picks);
+        rank(&mut outcomes);
+        let limit = current.max(self.opts.safe_rho);
+        outcomes
+            .into_iter()
+            .next()
+            .filter(|o| !o.game_over && o.max_rho <= limit)
+    }
+
+    /// The wire form of table entry `index`.
+    pub fn grid_action(&self, index: usize) -> GridAction {
+        let Some(entry) = self.table.table.actions.get(index) else {
+            return GridAction {
+                kind: action_kind::DO_NOTHING,
+                table_index: -1,
+                description: "do nothing".into(),
+                grid2op_json: "{}".into(),
+                ..Default::default()
+            };
+        };
+        let action = &self.table.actions[index];
+        let (kind, description) = match entry {
+            TableAction::DoNothing => (action_kind::DO_NOTHING, "do nothing".to_string()),
+            TableAction::SetSubstation { sub, buses } => (
+                action_kind::TOPOLOGY,
+                format!("substation {sub}: busbars {buses:?}"),
+            ),
+            TableAction::Reconnect { line } => (
+                action_kind::RECONNECT,
+                format!(
+                    "reconnect line {line} ({})",
+                    self.env
+                        .base
+                        .branches
+                        .get(*line)
+                        .map_or("", |b| b.name.as_str())
+                ),
+            ),
+            TableAction::Redispatch { generator, mw } => (
+                action_kind::REDISPATCH,
+                format!("redispatch generator {generator} by {mw:+} MW"),
+            ),
+        };
+        let touched_bus = action.set_bus.iter().any(|&b| b != 0);
+        let touched_line = action.set_line_status.iter().any(|&s| s != 0);
+        let touched_gen = action.redispatch.iter().any(|&d| d != 0.0);
+        GridAction {
+            kind,
+            table_index: index as i32,
+            description,
+            set_bus: if touched_bus {
+                action.set_bus.clone()
+            } else {
+                vec![]
+            },
+            set_line_status: if touched_line {
+                action.set_line_status.clone()
+            } else {
+                vec![]
+            },
+            redispatch: if touched_gen {
+                action.redispatch.clone()
+            } else {
+                vec![]
+            },
+            grid2op_json: entry.to_grid2op().to_string(),
+        }
+    }
+
+    /// The wire form of the candidates of a decision.
+    pub fn candidates(&self, d: &Decision) -> Vec<msgs::Candidate> {
+        d.candidates
+            .iter()
+            .map(|o| msgs::Candidate {
+                action: self.grid_action(o.index),
+                probability: o.probability,
+                simulated_max_rho: finite_or_max(o.max_rho),
+                simulated_game_over: o.game_over,
+                simulated_exception: o.exception.clone(),
+            })
+            .collect()
+    }
+}
+
+/// CDR has no trouble with infinities, but JSON consumers do: report a game over as f64::MAX.
+pub fn finite_or_max(x: f64) -> f64 {
+    if x.is_finite() { x } else { f64::MAX }
+}
+
+impl ModelPolicy {
+    pub fn is_history(&self) -> bool {
+        self.memory.is_some()
+    }
+    pub fn reset_history(&mut self) {
+        if let Some((_, ring)) = &mut self.memory {
+            ring.reset();
+        }
+    }
+    /// One evaluation; a history model's `memory_out` is appended to the ring.
+    pub fn evaluate(&mut self, encoded: &[f32]) -> Result<super::onnx::PolicyOutput, PolicyError> {
+        match &mut self.memory {
+            None => self.model.run(encoded, None),
+            Some((shape, ring)) => {
+                let valid = ring.len();
+                let out = self
+                    .model
+                    .run(encoded, Some((ring.window(), *shape, valid)))?;
+                ring.push(&out.memory_out).map_err(|m| PolicyError::Model {
+                    path: self.model.path.display().to_string(),
+                    message: m,
+                })?;
+                Ok(out)
+            }
+        }
+    }
+}
+
+/// Softmax over the legal entries; illegal ones get probability 0.
+pub fn masked_softmax(logits: &[f32], mask: &[bool]) -> Vec<f32> {
+    let max = logits
+        .iter()
+        .zip(mask)
+        .filter(|(_, m)| **m)
+        .map(|(l, _)| *l)
+        .fold(f32::NEG_INFINITY, f32::max);
+    let mut p: Vec<f32> = logits
+        .iter()
+        .zip(mask)
+        .map(|(l, m)| {
+            if *m && l.is_finite() {
+                (l - max).exp()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let sum: f32 = p.iter().sum();
+    if sum > 0.0 {
+        p.iter_mut().for_each(|x| *x /= sum);
+    }
+    p
+}
+
+/// Safest first: no game over, then lowest simulated max rho, then the policy's preference.
+fn rank(outcomes: &mut [Outcome]) {
+    outcomes.sort_by(|a, b| {
+        a.game_over
+            .cmp(&b.game_over)
+            .then(a.max_rho.total_cmp(&b.max_rho))
+            .then(b.probability.total_cmp(&a.probability))
+            .then(a.index.cmp(&b.index))
+    });
+}

@@ -1,0 +1,338 @@
+//! The daemon's contract with its inputs and with the simulator:
+//! - bad telemetry (NaN/inf, wrong lengths, unknown grid, duplicate / out-of-order sequence
+//!   numbers, stale stamps) is rejected with a reason, counted in `NodeStatus`, and the daemon
+//!   keeps serving; a corrupt model file and a bad config are clear start-up errors;
+//! - closed loop: the same scenario, seed and agent give the same survival and the same actions
+//!   in-process (`gridsentry eval`) and through iceoryx2 topics between two processes
+//!   (`gridsentry sim --closed-loop` + `gridsentry run`);
+//! - the demo prints its summary and leaves a log that `inspect` reads.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use gridsentry::cli::setup;
+use gridsentry::config::Config;
+use gridsentry::msgs::Time;
+use gridsentry::node::core::DaemonCore;
+use gridsentry::node::telemetry::{Expect, grid_info, telemetry_from_env};
+use gridsentry::policy::agent::{Agent, AgentOptions};
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+fn sandbox() -> PathBuf {
+    root().join("data/l2rpn_case14_sandbox")
+}
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_gridsentry")
+}
+
+fn daemon(model: &str) -> (DaemonCore, gridsentry::env::Env, String) {
+    let (mut env, grid) = setup::load_env(&sandbox()).expect("dataset");
+    let cfg = Config::default();
+    let agent = setup::agent(&cfg, &env, &grid, model, AgentOptions::default()).expect("agent");
+    let info = grid_info(&env, &grid, &agent.table.table.hash(), &[]);
+    let core = DaemonCore::new(agent, info, Expect::of(&env, &grid), 5000);
+    env.reset(0, 0, Some(50), 0).expect("reset");
+    (core, env, grid)
+}
+
+#[test]
+fn bad_telemetry_is_rejected_counted_and_the_daemon_keeps_serving() {
+    let (mut core, env, grid) = daemon("greedy");
+    let now = || gridsentry::msgs::now_ns();
+    let good = telemetry_from_env(&env, &grid, 10);
+    let rec = core
+        .on_telemetry(&good, now())
+        .expect("a valid snapshot gets a recommendation");
+    assert_eq!(rec.telemetry_seq, 10);
+
+    let mut cases: Vec<(&str, gridsentry::msgs::GridTelemetry)> = Vec::new();
+    let mut t = telemetry_from_env(&env, &grid, 11);
+    t.a_or[3] = f64::NAN;
+    cases.push(("non_finite", t));
+    let mut t = telemetry_from_env(&env, &grid, 12);
+    t.load_p[0] = f64::INFINITY;
+    cases.push(("non_finite", t));
+    let mut t = telemetry_from_env(&env, &grid, 13);
+    t.gen_p.pop();
+    cases.push(("wrong_length", t));
+    let mut t = telemetry_from_env(&env, &grid, 14);
+    t.topo_vect.push(1);
+    cases.push(("wrong_length", t));
+    let mut t = telemetry_from_env(&env, &grid, 15);
+    t.grid_id = "some_other_grid".into();
+    cases.push(("unknown_grid", t));
+    cases.push(("duplicate", telemetry_from_env(&env, &grid, 10)));
+    cases.push(("out_of_order", telemetry_from_env(&env, &grid, 3)));
+    let mut t = telemetry_from_env(&env, &grid, 16);
+    t.stamp = Time::from_nanos(now() - 60_000_000_000);
+    cases.push(("stale", t));
+    let mut t = telemetry_from_env(&env, &grid, 17);
+    t.topo_vect[0] = 7;
+    cases.push(("bad_value", t));
+    for (code, t) in &cases {
+        let err = core.on_telemetry(t, now()).expect_err(code);
+        assert_eq!(err.code, *code, "{err}");
+        assert!(!err.detail.is_empty());
+    }
+    let status = core.status("test", "running");
+    assert_eq!(status.rejected, cases.len() as u64);
+    assert_eq!(status.received, cases.len() as u64 + 1);
+    assert!(
+        status.reject_reasons.contains(&"non_finite: 2".to_string()),
+        "{:?}",
+        status.reject_reasons
+    );
+    assert!(status.reject_reasons.contains(&"stale: 1".to_string()));
+    assert!(!status.last_error.is_empty());
+    // Still serving: the next valid snapshot (a later sequence number) gets its recommendation.
+    let next = telemetry_from_env(&env, &grid, 20);
+    assert!(core.on_telemetry(&next, now()).is_ok());
+    assert_eq!(core.status("test", "running").published, 2);
+}
+
+#[test]
+fn a_corrupt_model_file_and_a_bad_config_are_clear_errors() {
+    let dir = std::env::temp_dir().join(format!("gridsentry-badmodel-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let bad = dir.join("broken.onnx");
+    std::fs::write(&bad, b"this is not an onnx model").expect("write");
+    let (env, grid) = setup::load_env(&sandbox()).expect("dataset");
+    let table = setup::action_table(&env);
+    let err = Agent::load_model(&bad, &env, &grid, &table, None)
+        .err()
+        .expect("refused");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("broken.onnx") && msg.contains("not a loadable ONNX model"),
+        "{msg}"
+    );
+    // A model built for another observation spec is refused at start-up, naming the hash.
+    let adv = root().join("tests/fixtures/policy/adversary_linear.onnx");
+    let msg = Agent::load_model(&adv, &env, &grid, &table, None)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(msg.contains("adversary_linear.onnx"), "{msg}");
+
+    let cfg = dir.join("bad.toml");
+    std::fs::write(&cfg, "[agent]\ntop_k = 0\n").expect("write");
+    let out = Command::new(bin())
+        .args(["demo", "--config"])
+        .arg(&cfg)
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("agent.top_k"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn json_out(cmd: &mut Command) -> Value {
+    let out = cmd.output().expect("run gridsentry");
+    assert!(
+        out.status.success(),
+        "{:?} failed: {}",
+        cmd,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    if let Ok(v) = serde_json::from_str(text.trim()) {
+        return v;
+    }
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON in {text}"));
+    serde_json::from_str(line).expect("JSON")
+}
+
+#[test]
+fn closed_loop_over_iceoryx2_matches_in_process_eval() {
+    let tmp = std::env::temp_dir().join(format!("gridsentry-loop-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).expect("dir");
+    let eval = json_out(
+        Command::new(bin())
+            .args([
+                "eval",
+                "--agent",
+                "greedy",
+                "--guard",
+                "--adversary",
+                "random",
+                "--dataset",
+            ])
+            .arg(sandbox())
+            .args([
+                "--split",
+                "test",
+                "--episodes",
+                "1",
+                "--length",
+                "120",
+                "--seed",
+                "3",
+                "--json",
+            ]),
+    );
+    let ep = &eval["episodes"][0];
+    let prefix = format!("loop{}/", std::process::id());
+    let mut daemon = Command::new(bin())
+        .args([
+            "run",
+            "--model",
+            "greedy",
+            "--no-record",
+            "--duration",
+            "60",
+            "--service-prefix",
+            &prefix,
+            "--dataset",
+        ])
+        .arg(sandbox())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the daemon");
+    let sim = json_out(
+        Command::new(bin())
+            .args([
+                "sim",
+                "--closed-loop",
+                "--adversary",
+                "random",
+                "--service-prefix",
+                &prefix,
+                "--json",
+                "--dataset",
+            ])
+            .arg(sandbox())
+            .arg("--record")
+            .arg(&tmp)
+            .args(["--chronic", ep["chronic"].as_str().expect("chronic")])
+            .args(["--start", &ep["start"].to_string()])
+            .args(["--steps", "120"])
+            .args(["--seed", &ep["seed"].to_string()]),
+    );
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    let got = &sim["episodes"][0];
+    assert_eq!(sim["timeouts"], 0, "{sim}");
+    assert_eq!(got["steps_survived"], ep["steps"], "eval {ep} vs sim {got}");
+    assert_eq!(got["actions"], ep["actions"], "eval {ep} vs sim {got}");
+    assert_eq!(got["attacks"], ep["attacks"]);
+    assert!(
+        (got["reward"].as_f64().expect("reward") - ep["reward"].as_f64().expect("reward")).abs()
+            < 1e-9
+    );
+    std::fs::remove_dir_all(&tmp).ok();
+}
+
+#[test]
+fn demo_prints_its_summary_and_its_log_is_inspectable() {
+    let tmp = std::env::temp_dir().join(format!("gridsentry-demo-{}", std::process::id()));
+    let summary = json_out(
+        Command::new(bin())
+            .args([
+                "demo",
+                "--model",
+                "greedy",
+                "--steps",
+                "60",
+                "--json",
+                "--dataset",
+            ])
+            .arg(sandbox())
+            .arg("--record")
+            .arg(&tmp)
+            .args(["--chronic", "0000"]),
+    );
+    for key in [
+        "steps_survived",
+        "attacks",
+        "recommendations",
+        "actions_applied",
+        "rejected",
+        "latency_us",
+        "mcap",
+    ] {
+        assert!(summary.get(key).is_some(), "{key} missing in {summary}");
+    }
+    let survived = summary["steps_survived"].as_u64().expect("steps");
+    assert!(survived >= 1);
+    let mcap = PathBuf::from(summary["mcap"].as_str().expect("mcap path"));
+    assert!(mcap.is_file());
+    let inspect = json_out(Command::new(bin()).arg("inspect").arg(&mcap).arg("--json"));
+    let text = inspect.to_string();
+    assert!(
+        text.contains("/gridsentry/recommendation") && text.contains("/gridsentry/telemetry"),
+        "{text}"
+    );
+    check_with_python(&mcap);
+    std::fs::remove_dir_all(&tmp).ok();
+}
+
+/// The demo's log decodes completely with the mcap + mcap-ros2-support readers and rosbags.
+fn check_with_python(mcap: &Path) {
+    let py = root().join(".venv/bin/python");
+    let out = Command::new(&py)
+        .arg(root().join("tools/tests/check_mcap_log.py"))
+        .arg(mcap)
+        .output()
+        .expect("run the Python checker (tools/setup-python.sh makes .venv)");
+    assert!(
+        out.status.success(),
+        "check_mcap_log.py: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn a_daemon_killed_with_sigkill_leaves_a_recoverable_log() {
+    let tmp = std::env::temp_dir().join(format!("gridsentry-kill-{}", std::process::id()));
+    let mut demo = Command::new(bin())
+        .args([
+            "demo",
+            "--model",
+            "greedy",
+            "--adversary",
+            "none",
+            "--steps",
+            "570",
+            "--dataset",
+        ])
+        .arg(sandbox())
+        .arg("--record")
+        .arg(&tmp)
+        .args(["--chronic", "0000"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start the demo");
+    // Kill once at least one flush (1 s period) has happened.
+    let started = Instant::now();
+    std::thread::sleep(Duration::from_millis(1800));
+    demo.kill().expect("SIGKILL");
+    let _ = demo.wait();
+    assert!(started.elapsed() < Duration::from_secs(30));
+    let log = std::fs::read_dir(&tmp)
+        .expect("log dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("an mcap file");
+    let report = gridsentry::record::recover(&log).expect("recover");
+    assert!(report.messages > 0, "{report:?}");
+    let recovered = report.output.clone();
+    check_with_python(&recovered);
+    let summary = gridsentry::record::summarize(&recovered).expect("summary");
+    assert_eq!(summary.messages, report.messages);
+    std::fs::remove_dir_all(&tmp).ok();
+}

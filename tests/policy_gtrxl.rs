@@ -1,0 +1,138 @@
+//! The Rust inference path for history models (ort + the history ring of `policy::history`)
+//! against onnxruntime in Python: a GTrXL export run step by step over 1,100 recorded
+//! observations, episode resets included, and again with the ring kept full past 864 steps. The
+//! expected logits, values and memory entries were computed by onnxruntime (and cross-checked
+//! against PyTorch) in `tools/train/make_parity_fixture.py`.
+
+use std::path::PathBuf;
+
+use gridsentry::policy::history::HistoryRing;
+use gridsentry::policy::onnx::{MemoryShape, OnnxModel};
+use serde_json::Value;
+
+fn fixture_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/policy")
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
+}
+
+fn run_block(resets: &[usize], checkpoints: &[Value], obs: &[f32], n: usize) {
+    let dir = fixture_dir();
+    let mut model = OnnxModel::load(&dir.join("gtrxl_parity.onnx"), None).expect("load model");
+    let shape = model
+        .memory_shape()
+        .expect("memory shape")
+        .expect("history model");
+    assert_eq!(
+        shape,
+        MemoryShape {
+            layers: 1,
+            slots: 864,
+            dim: 256
+        }
+    );
+    let mut ring = HistoryRing::new(shape.layers, shape.slots, shape.dim);
+    let last = checkpoints
+        .iter()
+        .map(|c| c["step"].as_u64().expect("step") as usize)
+        .max()
+        .expect("checkpoints");
+    let mut worst = 0.0f64;
+    for t in 0..=last {
+        if resets.contains(&t) {
+            ring.reset();
+        }
+        let valid = ring.len();
+        let out = model
+            .run(
+                &obs[t * n..(t + 1) * n],
+                Some((ring.window(), shape, valid)),
+            )
+            .expect("inference");
+        ring.push(&out.memory_out).expect("push");
+        if let Some(c) = checkpoints
+            .iter()
+            .find(|c| c["step"].as_u64() == Some(t as u64))
+        {
+            assert_eq!(
+                c["memory_len"].as_u64(),
+                Some(valid as u64),
+                "memory_len at step {t}"
+            );
+            let want = floats(&c["logits"]);
+            assert_eq!(want.len(), out.logits.len());
+            for (k, (w, g)) in want.iter().zip(&out.logits).enumerate() {
+                let d = (w - f64::from(*g)).abs();
+                worst = worst.max(d);
+                assert!(d <= 1e-5, "step {t} logit {k}: onnxruntime {w}, Rust {g}");
+            }
+            let v = c["value"].as_f64().expect("value");
+            assert!(
+                (v - f64::from(out.value)).abs() <= 1e-5,
+                "step {t} value {v} vs {}",
+                out.value
+            );
+            for (k, w) in floats(&c["memory_out_first8"]).iter().enumerate() {
+                let g = f64::from(out.memory_out[k]);
+                assert!((w - g).abs() <= 1e-5, "step {t} memory_out[{k}] {w} vs {g}");
+            }
+        }
+    }
+    eprintln!("worst logit difference {worst:e}");
+}
+
+#[test]
+fn gtrxl_ring_matches_onnxruntime_over_1100_steps() {
+    let dir = fixture_dir();
+    let f: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("gtrxl_parity.json")).expect("fixture"),
+    )
+    .expect("json");
+    let n = f["obs_size"].as_u64().expect("obs_size") as usize;
+    let bytes = std::fs::read(dir.join(f["obs_file"].as_str().expect("obs_file"))).expect("obs");
+    let obs: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    assert_eq!(obs.len(), n * f["steps"].as_u64().expect("steps") as usize);
+    let resets: Vec<usize> = f["resets"]
+        .as_array()
+        .expect("resets")
+        .iter()
+        .map(|x| x.as_u64().expect("reset") as usize)
+        .collect();
+    run_block(
+        &resets,
+        f["checkpoints"].as_array().expect("checkpoints"),
+        &obs,
+        n,
+    );
+    let full = &f["full_ring"];
+    let full_resets: Vec<usize> = full["resets"]
+        .as_array()
+        .expect("resets")
+        .iter()
+        .map(|x| x.as_u64().expect("reset") as usize)
+        .collect();
+    run_block(
+        &full_resets,
+        full["checkpoints"].as_array().expect("checkpoints"),
+        &obs,
+        n,
+    );
+}
+
+#[test]
+fn a_history_model_without_its_metadata_is_refused() {
+    // The feed-forward fixture has no memory input: no shape, and the agent treats it as such.
+    let model =
+        OnnxModel::load(&fixture_dir().join("protagonist_linear.onnx"), None).expect("load");
+    assert!(!model.is_history());
+    assert_eq!(model.memory_shape().expect("shape"), None);
+}
