@@ -24,9 +24,7 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<ExitCode> {
     if args.csv {
         let stdout = std::io::stdout();
         let mut out = stdout.lock();
-        for p in &args.logs {
-            record::write_csv(p, &mut out)?;
-        }
+        record::write_csv_files(&args.logs, &mut out)?;
         return Ok(ExitCode::SUCCESS);
     }
     let summary = record::summarize_files(&args.logs)?;
