@@ -29,7 +29,7 @@ pub struct GridConfig {
 impl Default for GridConfig {
     fn default() -> Self {
         GridConfig {
-            dataset: PathBuf::from("data/l2rpn_case14_sandbox"),
+            dataset: PathBuf::from("data/rte_case14_realistic"),
         }
     }
 }

@@ -30,7 +30,7 @@ pub struct EvalArgs {
     /// Attack schedule: paper (every 20 steps from step 20) or grid2op.
     #[arg(long, default_value = "paper")]
     pub schedule: String,
-    #[arg(long, default_value = "data/l2rpn_case14_sandbox")]
+    #[arg(long, default_value = "data/rte_case14_realistic")]
     pub dataset: PathBuf,
     #[arg(long, default_value = "test")]
     pub split: String,
@@ -71,16 +71,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let table_hash = agent.table.table.hash();
     let mut sim_env = env.clone();
     let runtime = setup::runtime_path(&cfg);
-    let learned = setup::adversary(
-        &mut sim_env,
-        &grid,
-        &args.adversary,
-        &args.schedule,
-        Some(cfg.sim.attack_duration),
-        None,
-        args.seed,
-        runtime.as_deref(),
-    )?;
+    let spec = setup::AdversarySpec {
+        kind: &args.adversary,
+        schedule: &args.schedule,
+        attack_duration: Some(cfg.sim.attack_duration),
+        lines: None,
+        seed: args.seed,
+    };
+    let learned = setup::adversary(&mut sim_env, &grid, &spec, runtime.as_deref())?;
     let attackable = sim_env
         .opponent
         .as_ref()

@@ -8,6 +8,7 @@ mod eval;
 mod inspect;
 mod node;
 mod pf;
+mod replay;
 mod scenarios;
 pub mod setup;
 
@@ -44,6 +45,8 @@ enum Command {
     Sim(node::SimCmdArgs),
     /// Evaluate an agent on held-out episodes (the paper's tables).
     Eval(eval::EvalArgs),
+    /// Re-publish an MCAP log, or re-run a model over its telemetry and compare.
+    Replay(replay::ReplayArgs),
     /// What an MCAP log holds.
     Inspect(inspect::InspectArgs),
     /// What this installation will use, and whether it works.
@@ -76,6 +79,7 @@ pub fn main() -> ExitCode {
         Command::Sim(args) => node::run_sim_cmd(&args),
         Command::Eval(args) => eval::run(&args),
         Command::Inspect(args) => inspect::run(&args),
+        Command::Replay(args) => replay::run(&args),
         Command::Doctor(args) => doctor::run(&args),
     };
     match result {

@@ -67,9 +67,12 @@ pub struct SimArgs {
     pub start: Option<usize>,
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Run this many consecutive test-split episodes instead of one scenario.
+    /// Run this many consecutive episodes of `--split` instead of one scenario.
     #[arg(long)]
     pub episodes: Option<usize>,
+    /// The split `--episodes` takes its episodes from (train, validation or test).
+    #[arg(long, default_value = "test")]
+    pub split: String,
 }
 
 #[derive(Args, Debug)]
@@ -111,7 +114,7 @@ pub struct DemoArgs {
     pub json: bool,
 }
 
-fn load_config(node: &NodeArgs) -> anyhow::Result<Config> {
+pub(crate) fn load_config(node: &NodeArgs) -> anyhow::Result<Config> {
     let mut cfg = Config::load(node.config.as_deref())?;
     if let Some(d) = &node.dataset {
         cfg.grid.dataset = d.clone();
@@ -205,7 +208,7 @@ fn record_fn(h: &Option<Arc<RecorderHandle>>) -> Option<RecordFn> {
 }
 
 /// Start the configured transports for one node.
-fn transports(
+pub(crate) fn transports(
     cfg: &Config,
     node_name: &str,
     publish: &[Topic],
@@ -259,16 +262,14 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     let (mut env, grid) = setup::load_env(&cfg.grid.dataset)?;
     let table = setup::action_table(&env);
     let runtime = setup::runtime_path(cfg);
-    let learned = setup::adversary(
-        &mut env,
-        &grid,
-        &cfg.sim.adversary,
-        &cfg.sim.schedule,
-        Some(cfg.sim.attack_duration),
-        None,
-        cfg.sim.seed,
-        runtime.as_deref(),
-    )?;
+    let spec = setup::AdversarySpec {
+        kind: &cfg.sim.adversary,
+        schedule: &cfg.sim.schedule,
+        attack_duration: Some(cfg.sim.attack_duration),
+        lines: None,
+        seed: cfg.sim.seed,
+    };
+    let learned = setup::adversary(&mut env, &grid, &spec, runtime.as_deref())?;
     let attackable = match &env.opponent {
         Some(o) => o.lines.clone(),
         None => setup::attack_lines(&env, None)?,
@@ -294,8 +295,13 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     Ok((SimCore::new(env, &grid, info, learned), episodes))
 }
 
-fn multi_episodes(sim: &SimCore, cfg: &Config, n: usize) -> anyhow::Result<Vec<EpisodeSpec>> {
-    let eps = setup::split_episodes(&sim.env, "test", cfg.sim.steps)?;
+fn multi_episodes(
+    sim: &SimCore,
+    cfg: &Config,
+    split: &str,
+    n: usize,
+) -> anyhow::Result<Vec<EpisodeSpec>> {
+    let eps = setup::split_episodes(&sim.env, split, cfg.sim.steps)?;
     Ok(eps
         .iter()
         .take(n)
@@ -429,17 +435,13 @@ fn status_json(s: &crate::msgs::NodeStatus) -> serde_json::Value {
 pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = load_config(&args.node)?;
     apply_sim_args(&mut cfg, &args.sim)?;
-    if args.closed_loop {
-        cfg.sim.closed_loop = true;
-    } else {
-        cfg.sim.closed_loop = false;
-    }
+    cfg.sim.closed_loop = args.closed_loop;
     if let Some(r) = args.rate {
         cfg.sim.rate_hz = r;
     }
     let (mut core, mut episodes) = sim_core(&cfg)?;
     if let Some(n) = args.sim.episodes {
-        episodes = multi_episodes(&core, &cfg, n)?;
+        episodes = multi_episodes(&core, &cfg, &args.sim.split, n)?;
     }
     let rec = recorder(&cfg, "gridsentry-sim")?.map(Arc::new);
     let rt = runtime()?;
@@ -502,14 +504,14 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let mut daemon = daemon_core(&cfg)?;
     let (mut sim, mut episodes) = sim_core(&cfg)?;
     if let Some(n) = args.sim.episodes {
-        episodes = multi_episodes(&sim, &cfg, n)?;
+        episodes = multi_episodes(&sim, &cfg, &args.sim.split, n)?;
     }
     let rec = recorder(&cfg, "gridsentry-demo")?.map(Arc::new);
     let rt = runtime()?;
     let ros2 = cfg.transport.ros2;
     let ice = cfg.transport.iceoryx2 && !ros2;
     let started = std::time::Instant::now();
-    let (report, status) = rt.block_on(async {
+    let (report, status, timing) = rt.block_on(async {
         let (dtx, mut drx) = mpsc::channel(1024);
         let (stx, mut srx) = mpsc::channel(1024);
         let dts = transports(
@@ -565,7 +567,14 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         tokio::time::sleep(Duration::from_millis(100)).await;
         let _ = stop_tx.send(true);
         let daemon = daemon_task.await.context("the daemon task failed")?;
-        anyhow::Ok((report?, daemon.status(&cfg.daemon.node_name, "stopped")))
+        let per = |x: u64| if daemon.published > 0 { x as f64 / daemon.published as f64 } else { 0.0 };
+        let timing = json!({
+            "mean_daemon_us": per(daemon.total_latency_us),
+            "mean_inference_us": per(daemon.total_inference_us),
+            "mean_simulation_us": per(daemon.total_simulation_us),
+            "inference_share": if daemon.total_latency_us > 0 { daemon.total_inference_us as f64 / daemon.total_latency_us as f64 } else { 0.0 },
+        });
+        anyhow::Ok((report?, daemon.status(&cfg.daemon.node_name, "stopped"), timing))
     })?;
     let files = close_recorder(rec);
     let (p50, p99, max) = report.latency();
@@ -580,6 +589,8 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         "rejected": status.rejected + report.episodes.iter().map(|e| e.actions_rejected).sum::<usize>() as u64,
         "latency_us": {"p50": p50, "p99": p99, "max": max},
         "daemon_latency_us": {"p50": status.latency_p50_us, "p99": status.latency_p99_us, "max": status.latency_max_us},
+        "timing": timing,
+        "steps_per_s": if report.wall_s > 0.0 { report.round_trip_us.len() as f64 / report.wall_s } else { 0.0 },
         "timeouts": report.timeouts,
         "reward": report.episodes.iter().map(|e| e.reward).sum::<f64>(),
         "game_over": totals.game_over_reason,

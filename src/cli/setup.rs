@@ -77,16 +77,26 @@ pub fn attack_lines(env: &Env, names: Option<&[String]>) -> anyhow::Result<Vec<u
 
 /// Install the adversary `spec` (none | random | FILE.onnx) on `env`; a learned one is returned
 /// (its scores pick the line among the attackable connected ones).
+/// Which adversary to install and how it attacks.
+pub struct AdversarySpec<'a> {
+    /// none, random or a learned adversary's .onnx file.
+    pub kind: &'a str,
+    /// paper or grid2op.
+    pub schedule: &'a str,
+    pub attack_duration: Option<usize>,
+    /// Attackable line names (default: the six lines of rte_case14_opponent).
+    pub lines: Option<&'a [String]>,
+    pub seed: u64,
+}
+
 pub fn adversary(
     env: &mut Env,
     grid: &str,
-    spec: &str,
-    schedule: &str,
-    attack_duration: Option<usize>,
-    lines: Option<&[String]>,
-    seed: u64,
+    a: &AdversarySpec<'_>,
     runtime: Option<&Path>,
 ) -> anyhow::Result<Option<LearnedAdversary>> {
+    let (spec, schedule, attack_duration, lines, seed) =
+        (a.kind, a.schedule, a.attack_duration, a.lines, a.seed);
     if spec == "none" {
         env.opponent = None;
         return Ok(None);

@@ -36,6 +36,10 @@ pub struct DaemonCore {
     latencies: Vec<u64>,
     next_latency: usize,
     started: std::time::Instant,
+    /// Sums over all recommendations (µs): end to end in the daemon, ONNX inference, simulation.
+    pub total_latency_us: u64,
+    pub total_inference_us: u64,
+    pub total_simulation_us: u64,
 }
 
 impl DaemonCore {
@@ -56,6 +60,9 @@ impl DaemonCore {
             latencies: Vec::with_capacity(LATENCY_WINDOW),
             next_latency: 0,
             started: std::time::Instant::now(),
+            total_latency_us: 0,
+            total_inference_us: 0,
+            total_simulation_us: 0,
         }
     }
 
@@ -124,6 +131,9 @@ impl DaemonCore {
         let latency_us = now_ns().saturating_sub(received_ns) / 1000;
         self.note_latency(latency_us);
         self.published += 1;
+        self.total_latency_us += latency_us;
+        self.total_inference_us += decision.inference_us;
+        self.total_simulation_us += decision.simulation_us;
         Ok(Recommendation {
             stamp: Time::now(),
             grid_id: self.expect.grid_id.clone(),

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Daemon latency benchmark (issue 4): telemetry published -> recommendation received, p50/p99/max
+# over >= 10,000 closed-loop steps of `gridsentry demo` (simulator + daemon, one process), with the
+# guard forced to simulate the top-8 candidates at every step (safe_rho ~ 0), the GTrXL model with
+# its 864-slot history, over iceoryx2 and over ROS 2 (DDS on loopback). Also reports the daemon's
+# own time, the ONNX inference time alone and its share, and the closed-loop throughput.
+#
+# usage: tools/bench/latency.sh [MODEL.onnx] [DATASET] [EPISODES]
+# Prints a Markdown table; the raw JSON summaries go to target/bench-latency-*.json.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+model=${1:-models/tppo.onnx}
+dataset=${2:-data/rte_case14_realistic}
+episodes=${3:-12}
+cargo build --release --quiet
+cfg=$(mktemp --suffix .toml)
+trap 'rm -f "$cfg"' EXIT
+cat > "$cfg" <<TOML
+[agent]
+top_k = 8
+guard = true
+simulate = true
+safe_rho = 0.0001
+[record]
+enabled = false
+TOML
+run() {
+    local name=$1; shift
+    ./target/release/gridsentry demo --config "$cfg" --model "$model" --dataset "$dataset" \
+        --adversary none --split train --episodes "$episodes" --json "$@" 2>/dev/null \
+        | tail -1 > "target/bench-latency-$name.json"
+}
+run iceoryx2
+run ros2 --ros2
+python3 - "$model" <<'PY'
+import json, sys
+print(f"model {sys.argv[1]}; guard simulating the top-8 candidates at every step\n")
+print("| transport | steps | round trip p50 / p99 / max (µs) | daemon p50 / p99 (µs) | inference mean (µs) | inference share | simulation mean (µs) | steps/s |")
+print("|---|---|---|---|---|---|---|---|")
+for name in ["iceoryx2", "ros2"]:
+    s = json.load(open(f"target/bench-latency-{name}.json"))
+    l, d, t = s["latency_us"], s["daemon_latency_us"], s["timing"]
+    print(f"| {name} | {s['recommendations']} | {l['p50']:.0f} / {l['p99']:.0f} / {l['max']:.0f} | "
+          f"{d['p50']:.0f} / {d['p99']:.0f} | {t['mean_inference_us']:.0f} | {100*t['inference_share']:.0f}% | "
+          f"{t['mean_simulation_us']:.0f} | {s['steps_per_s']:.0f} |")
+PY
