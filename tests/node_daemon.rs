@@ -154,51 +154,64 @@ fn json_out(cmd: &mut Command) -> Value {
     serde_json::from_str(line).expect("JSON")
 }
 
-#[test]
-fn closed_loop_over_iceoryx2_matches_in_process_eval() {
-    let tmp = std::env::temp_dir().join(format!("gridsentry-loop-{}", std::process::id()));
+/// Run `gridsentry eval` on the first test episode, then the same episode as `sim --closed-loop`
+/// + `run` in two processes over iceoryx2, and compare.
+fn closed_loop_matches_eval(dataset: &Path, agent: &str, extra_eval: &[&str], length: usize) {
+    let tmp = std::env::temp_dir().join(format!(
+        "gridsentry-loop-{}-{}",
+        std::process::id(),
+        agent.replace('/', "_")
+    ));
     std::fs::create_dir_all(&tmp).expect("dir");
+    let len = length.to_string();
     let eval = json_out(
         Command::new(bin())
             .args([
                 "eval",
                 "--agent",
-                "greedy",
-                "--guard",
+                agent,
                 "--adversary",
                 "random",
                 "--dataset",
             ])
-            .arg(sandbox())
+            .arg(dataset)
+            .args(extra_eval)
             .args([
                 "--split",
                 "test",
                 "--episodes",
                 "1",
                 "--length",
-                "120",
+                &len,
                 "--seed",
                 "3",
                 "--json",
             ]),
     );
     let ep = &eval["episodes"][0];
-    let prefix = format!("loop{}/", std::process::id());
-    let mut daemon = Command::new(bin())
-        .args([
-            "run",
-            "--model",
-            "greedy",
-            "--no-record",
-            "--duration",
-            "60",
-            "--service-prefix",
-            &prefix,
-            "--dataset",
-        ])
-        .arg(sandbox())
+    let prefix = format!("loop{}{}/", std::process::id(), agent.len());
+    let mut run = Command::new(bin());
+    run.args([
+        "run",
+        "--model",
+        agent,
+        "--no-record",
+        "--duration",
+        "120",
+        "--service-prefix",
+        &prefix,
+        "--dataset",
+    ])
+    .arg(dataset);
+    if !extra_eval.contains(&"--guard") {
+        // eval without --guard takes the policy's argmax; so must the daemon.
+        let cfg = tmp.join("noguard.toml");
+        std::fs::write(&cfg, "[agent]\nguard = false\nsimulate = false\n").expect("config");
+        run.arg("--config").arg(cfg);
+    }
+    let mut daemon = run
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(Stdio::null())
         .spawn()
         .expect("start the daemon");
     let sim = json_out(
@@ -213,12 +226,12 @@ fn closed_loop_over_iceoryx2_matches_in_process_eval() {
                 "--json",
                 "--dataset",
             ])
-            .arg(sandbox())
+            .arg(dataset)
             .arg("--record")
             .arg(&tmp)
             .args(["--chronic", ep["chronic"].as_str().expect("chronic")])
             .args(["--start", &ep["start"].to_string()])
-            .args(["--steps", "120"])
+            .args(["--steps", &len])
             .args(["--seed", &ep["seed"].to_string()]),
     );
     let _ = daemon.kill();
@@ -233,6 +246,22 @@ fn closed_loop_over_iceoryx2_matches_in_process_eval() {
             < 1e-9
     );
     std::fs::remove_dir_all(&tmp).ok();
+}
+
+#[test]
+fn closed_loop_over_iceoryx2_matches_in_process_eval_greedy_guard() {
+    closed_loop_matches_eval(&sandbox(), "greedy", &["--guard"], 120);
+}
+
+#[test]
+fn closed_loop_over_iceoryx2_matches_in_process_eval_gtrxl_model() {
+    let model = root().join("models/tppo.onnx");
+    closed_loop_matches_eval(
+        &root().join("data/rte_case14_realistic"),
+        model.to_str().expect("path"),
+        &[],
+        200,
+    );
 }
 
 #[test]

@@ -302,14 +302,21 @@ fn multi_episodes(
     n: usize,
 ) -> anyhow::Result<Vec<EpisodeSpec>> {
     let eps = setup::split_episodes(&sim.env, split, cfg.sim.steps)?;
-    Ok(eps
-        .iter()
-        .take(n)
-        .map(|e| EpisodeSpec {
-            chronic: e.chronic,
-            start: e.start,
-            max_steps: Some(cfg.sim.steps),
-            seed: cfg.sim.seed.wrapping_add(e.id as u64),
+    // More episodes than the split holds: cycle through them again with other seeds.
+    Ok((0..n)
+        .map(|k| {
+            let e = &eps[k % eps.len()];
+            let round = (k / eps.len()) as u64;
+            EpisodeSpec {
+                chronic: e.chronic,
+                start: e.start,
+                max_steps: Some(cfg.sim.steps),
+                seed: cfg
+                    .sim
+                    .seed
+                    .wrapping_add(e.id as u64)
+                    .wrapping_add(round * 1_000_003),
+            }
         })
         .collect())
 }

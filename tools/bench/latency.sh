@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 model=${1:-models/tppo.onnx}
 dataset=${2:-data/rte_case14_realistic}
-episodes=${3:-12}
+episodes=${3:-16}
 cargo build --release --quiet
 cfg=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg"' EXIT
