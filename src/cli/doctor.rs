@@ -112,7 +112,28 @@ pub fn run(args: &DoctorArgs) -> anyhow::Result<ExitCode> {
                 });
             match kind {
                 Ok(k) if k == "adversary" => {
-                    line(true, "model", format!("{m}: adversary"));
+                    let spec = crate::env::encoding::spec_for(grid, &env.layout, &env.gens);
+                    let checked = setup::attack_lines(env, None)
+                        .map_err(|e| e.to_string())
+                        .and_then(|lines| {
+                            crate::policy::adversary::LearnedAdversary::load(
+                                std::path::Path::new(&m),
+                                spec,
+                                lines,
+                                runtime.as_deref(),
+                            )
+                            .map_err(|e| e.to_string())
+                        });
+                    match checked {
+                        Ok(_) => {
+                            line(
+                                true,
+                                "model",
+                                format!("{m}: learned adversary over the default attackable lines"),
+                            );
+                        }
+                        Err(e) => all &= line(false, "model", e),
+                    }
                 }
                 Ok(_) => match crate::policy::agent::Agent::load_model(
                     std::path::Path::new(&m),
