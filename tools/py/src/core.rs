@@ -9,19 +9,29 @@ use serde_json::{Map, Value};
 use gridsentry::env::action_table::{ActionTable, CompiledTable, TableAction, TableOptions};
 use gridsentry::env::encoding::{ObsSpec, spec_for};
 use gridsentry::env::opponent::{Opponent, Policy, Schedule};
+use gridsentry::env::split::{self, Episode, Split};
 use gridsentry::env::{Action, Env, Observation, Parameters, StepResult};
 use gridsentry::grid::grid2op;
+use gridsentry::policy::OnnxModel;
+use gridsentry::policy::adversary::LearnedAdversary;
 
 pub use gridsentry::env::opponent::DEFAULT_ATTACK_LINES;
+
+/// The default `episode_length` of `episodes`: the paper's 864 steps (3 days at 5 minutes), as
+/// `gridsentry scenarios` and `gridsentry eval`.
+pub const EPISODE_LENGTH: usize = 864;
 
 /// The dataset used when the config names none, relative to the working directory.
 pub const DEFAULT_DATASET: &str = "data/l2rpn_case14_sandbox";
 
-const KEYS: [&str; 12] = [
+const KEYS: [&str; 15] = [
     "dataset",
     "chronics",
+    "episodes",
+    "episode_length",
     "max_steps",
     "adversary",
+    "adversary_weights",
     "schedule",
     "attack_duration",
     "attack_lines",
@@ -78,6 +88,8 @@ pub enum ChronicRef {
     Next,
     Index(usize),
     Name(String),
+    /// A split episode: its chronic, start row and length (max_steps capped by the config's).
+    Episode(Episode),
 }
 
 /// What the Python side reports per step (no Python objects: built with the GIL released).
@@ -88,6 +100,25 @@ pub struct StepOut {
     pub attack_started: bool,
     /// Set when the step ended an episode: (Σ score, Σ reward, survived steps, steps).
     pub episode_end: Option<EpisodeEnd>,
+    /// The episode's adversary (index into `Core::adversaries`), read before any auto-reset.
+    pub adversary: usize,
+    /// The split episode (global id of `env::split`) this step belongs to, if any.
+    pub episode: Option<usize>,
+}
+
+/// One adversary an episode may be played against.
+pub enum AdversaryKind {
+    None,
+    /// Uniform over the connected attackable lines (`opponent::Policy::Random`).
+    Random,
+    /// `policy::adversary::LearnedAdversary`: the best-scored connected attackable line.
+    Learned(Box<LearnedAdversary>),
+}
+
+pub struct AdversaryChoice {
+    /// "none", "random" or the model's absolute path (what the config and the infos show).
+    pub label: String,
+    pub kind: AdversaryKind,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -113,10 +144,118 @@ pub struct Core {
     pub seed: u64,
     episodes: u64,
     attack_duration: usize,
+    /// The adversaries episodes are drawn among (`adversary` in the config) and their cumulative
+    /// weights; one element = every episode against it.
+    pub adversaries: Vec<AdversaryChoice>,
+    cum_weights: Vec<f64>,
+    /// The scheduled opponent (attackable lines + schedule) put in the env for an episode whose
+    /// adversary is not "none".
+    opponent: Option<Opponent>,
+    /// This episode's adversary (index into `adversaries`).
+    pub current_adversary: usize,
+    /// The split's episodes this env samples from (`episodes` in the config), or None.
+    pub episode_list: Option<Vec<Episode>>,
+    /// A seeded permutation of `episode_list` walked by `reset(Next)`, reshuffled when used up.
+    order: Vec<usize>,
+    order_pos: usize,
+    shuffles: u64,
+    /// The split episode being played (global id), None for a reset by chronic.
+    pub episode: Option<usize>,
     /// The normalised config (absolute dataset path): what pickling stores.
     pub config: Value,
     pub chronic: Option<usize>,
     ep: EpisodeEnd,
+}
+
+/// Step `env` with `action` against this episode's adversary (a learned one scores the lines from
+/// the observation before the step, as `gridsentry episode` does).
+fn step_env(
+    env: &mut Env,
+    adversary: &mut AdversaryKind,
+    action: &Action,
+) -> Result<StepResult, String> {
+    match adversary {
+        AdversaryKind::Learned(adv) => {
+            let obs = env.observation().clone();
+            let mut failed: Option<String> = None;
+            let mut choose = |candidates: &[usize]| match adv.scores(&obs) {
+                Ok(scores) => adv.pick(&scores, candidates),
+                Err(e) => {
+                    failed = Some(e.to_string());
+                    None
+                }
+            };
+            let r = env
+                .step_with(action, Some(&mut choose))
+                .map_err(|e| e.to_string());
+            if let Some(e) = failed {
+                return Err(format!("learned adversary: {e}"));
+            }
+            r
+        }
+        _ => env.step(action).map_err(|e| e.to_string()),
+    }
+}
+
+/// Parse `adversary` (a name or a list of names) and `adversary_weights`.
+fn parse_adversaries(
+    v: Option<&Value>,
+    weights: Option<&Value>,
+    cwd: &Path,
+) -> Result<(Vec<String>, Vec<f64>, Value), String> {
+    let single = |x: &Value| -> Result<String, String> {
+        let s = as_str(x, "adversary")?;
+        if s == "none" || s == "random" {
+            return Ok(s.to_string());
+        }
+        if s.ends_with(".onnx") {
+            let p = PathBuf::from(s);
+            let p = if p.is_absolute() { p } else { cwd.join(p) };
+            return Ok(p.to_string_lossy().into_owned());
+        }
+        bad(
+            "adversary",
+            format!("expected \"none\", \"random\" or a learned adversary .onnx file, got {s:?}"),
+        )
+    };
+    let (names, normal) = match v {
+        None => (vec!["none".to_string()], None),
+        Some(Value::Array(items)) => {
+            if items.is_empty() {
+                return bad("adversary", "an empty list");
+            }
+            let names = items.iter().map(single).collect::<Result<Vec<_>, _>>()?;
+            let normal = Value::Array(names.iter().cloned().map(Value::from).collect());
+            (names, Some(normal))
+        }
+        Some(x) => {
+            let name = single(x)?;
+            (vec![name.clone()], Some(Value::from(name)))
+        }
+    };
+    let w = match weights {
+        None => vec![1.0; names.len()],
+        Some(Value::Array(items)) => {
+            if items.len() != names.len() {
+                return bad(
+                    "adversary_weights",
+                    format!("{} weights for {} adversaries", items.len(), names.len()),
+                );
+            }
+            items
+                .iter()
+                .map(|x| match x.as_f64() {
+                    Some(f) if f.is_finite() && f >= 0.0 => Ok(f),
+                    _ => bad("adversary_weights", format!("{x} is not a number ≥ 0")),
+                })
+                .collect::<Result<Vec<_>, _>>()?
+        }
+        Some(x) => return bad("adversary_weights", format!("expected a list, got {x}")),
+    };
+    if w.iter().sum::<f64>() <= 0.0 {
+        return bad("adversary_weights", "the weights sum to 0");
+    }
+    Ok((names, w, normal.unwrap_or(Value::from("none"))))
 }
 
 /// The `table` options and the sample states `(chronic, row)` of its game-over filter.
@@ -359,10 +498,12 @@ impl Core {
                 .or_else(|e| bad("thermal_limits", e))?;
         }
 
-        let adversary = match get("adversary") {
-            None => "none",
-            Some(v) => as_str(v, "adversary")?,
-        };
+        let (adv_names, adv_weights, adv_normal) =
+            parse_adversaries(get("adversary"), get("adversary_weights"), cwd)?;
+        if get("adversary_weights").is_some() {
+            normal.insert("adversary_weights".into(), Value::from(adv_weights.clone()));
+        }
+        normal.insert("adversary".into(), adv_normal);
         let schedule_name = match get("schedule") {
             None => "paper",
             Some(v) => as_str(v, "schedule")?,
@@ -388,68 +529,151 @@ impl Core {
                 .collect::<Result<_, _>>()?,
             Some(v) => return bad("attack_lines", format!("expected a list of names, got {v}")),
         };
-        let mut duration = 0;
-        match adversary {
-            "none" => {}
-            "random" => {
-                let lines = attack_names
-                    .iter()
-                    .map(|n| {
-                        env.base.branch_index(n).map_or_else(
-                            || bad("attack_lines", format!("no powerline named {n:?}")),
-                            Ok,
-                        )
-                    })
-                    .collect::<Result<Vec<usize>, String>>()?;
-                if lines.is_empty() {
-                    return bad("attack_lines", "no line to attack");
-                }
-                let schedule = if schedule_name == "grid2op" {
-                    match Schedule::grid2op_default() {
-                        Schedule::Budget {
-                            attack_cooldown,
-                            attack_duration: d,
-                            budget_per_ts,
-                            init_budget,
-                        } => Schedule::Budget {
-                            attack_cooldown,
-                            attack_duration: attack_duration.unwrap_or(d),
-                            budget_per_ts,
-                            init_budget,
-                        },
-                        other => other,
-                    }
-                } else {
-                    match Schedule::paper_default() {
-                        Schedule::Periodic {
-                            first,
-                            every,
-                            duration: d,
-                        } => Schedule::Periodic {
-                            first,
-                            every,
-                            duration: attack_duration.unwrap_or(d),
-                        },
-                        other => other,
-                    }
-                };
-                duration = match schedule {
-                    Schedule::Budget {
-                        attack_duration, ..
-                    } => attack_duration,
-                    Schedule::Periodic { duration, .. } => duration,
-                };
-                env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, seed));
-            }
-            other => {
-                return bad(
-                    "adversary",
-                    format!("expected \"none\" or \"random\", got {other:?}"),
-                );
-            }
-        }
-
         let spec = spec_for(&env.base.name, &env.layout, &env.gens);
+        let mut duration = 0;
+        let mut opponent = None;
+        let mut adversaries = Vec::with_capacity(adv_names.len());
+        let attacking = adv_names.iter().any(|n| n != "none");
+        let mut lines = Vec::new();
+        if attacking {
+            lines = attack_names
+                .iter()
+                .map(|n| {
+                    env.base.branch_index(n).map_or_else(
+                        || bad("attack_lines", format!("no powerline named {n:?}")),
+                        Ok,
+                    )
+                })
+                .collect::<Result<Vec<usize>, String>>()?;
+            if lines.is_empty() {
+                return bad("attack_lines", "no line to attack");
+            }
+            let schedule = if schedule_name == "grid2op" {
+                match Schedule::grid2op_default() {
+                    Schedule::Budget {
+                        attack_cooldown,
+                        attack_duration: d,
+                        budget_per_ts,
+                        init_budget,
+                    } => Schedule::Budget {
+                        attack_cooldown,
+                        attack_duration: attack_duration.unwrap_or(d),
+                        budget_per_ts,
+                        init_budget,
+                    },
+                    other => other,
+                }
+            } else {
+                match Schedule::paper_default() {
+                    Schedule::Periodic {
+                        first,
+                        every,
+                        duration: d,
+                    } => Schedule::Periodic {
+                        first,
+                        every,
+                        duration: attack_duration.unwrap_or(d),
+                    },
+                    other => other,
+                }
+            };
+            duration = match schedule {
+                Schedule::Budget {
+                    attack_duration, ..
+                } => attack_duration,
+                Schedule::Periodic { duration, .. } => duration,
+            };
+            opponent = Some(Opponent::new(lines.clone(), schedule, Policy::Random, seed));
+        }
+        for name in &adv_names {
+            let kind = match name.as_str() {
+                "none" => AdversaryKind::None,
+                "random" => AdversaryKind::Random,
+                path => {
+                    let p = Path::new(path);
+                    if !p.is_file() {
+                        return bad("adversary", format!("{path}: no such file"));
+                    }
+                    // The model's own list of attackable lines, when it names one, must be ours
+                    // (the logits are in that order).
+                    let model = OnnxModel::load(p, None).or_else(|e| bad("adversary", e))?;
+                    if let Some(names) = model.meta("gridsentry.attack_lines") {
+                        let theirs: Vec<&str> = names.split(',').collect();
+                        if theirs != attack_names.iter().map(String::as_str).collect::<Vec<_>>() {
+                            return bad(
+                                "adversary",
+                                format!(
+                                    "{path}: the model attacks [{names}], the config's attack_lines are [{}]",
+                                    attack_names.join(",")
+                                ),
+                            );
+                        }
+                    }
+                    drop(model);
+                    let adv = LearnedAdversary::load(p, spec.clone(), lines.clone(), None)
+                        .or_else(|e| bad("adversary", e))?;
+                    AdversaryKind::Learned(Box::new(adv))
+                }
+            };
+            adversaries.push(AdversaryChoice {
+                label: name.clone(),
+                kind,
+            });
+        }
+        let mut cum_weights = Vec::with_capacity(adv_weights.len());
+        let mut acc = 0.0;
+        for w in &adv_weights {
+            acc += w;
+            cum_weights.push(acc);
+        }
+        env.opponent = opponent.clone();
+
+        let episode_length = match get("episode_length") {
+            None => None,
+            Some(_) if get("episodes").is_none() => {
+                return bad("episode_length", "only with \"episodes\"");
+            }
+            Some(v) => match as_usize(v, "episode_length")? {
+                0 => return bad("episode_length", "must be at least 1"),
+                n => Some(n),
+            },
+        };
+        let episode_list = match get("episodes") {
+            None => None,
+            Some(v) => {
+                let which = as_str(v, "episodes")?;
+                let split_of = match which {
+                    "all" => None,
+                    other => Some(Split::parse(other).map_or_else(
+                        || {
+                            bad(
+                                "episodes",
+                                format!("expected \"train\", \"validation\", \"test\" or \"all\", got {other:?}"),
+                            )
+                        },
+                        Ok,
+                    )?),
+                };
+                let length = episode_length.unwrap_or(EPISODE_LENGTH);
+                normal.insert("episode_length".into(), Value::from(length));
+                let list: Vec<Episode> = split::episodes(&env.chronics, length)
+                    .into_iter()
+                    .filter(|e| split_of.is_none_or(|s| e.split == s))
+                    .filter(|e| chronics.contains(&e.chronic))
+                    .collect();
+                if list.is_empty() {
+                    return bad(
+                        "episodes",
+                        format!(
+                            "no {which} episode of {length} steps in the chronics selected (the split of \
+                             src/env/split.rs cuts episodes at rows 0, {length}, …)"
+                        ),
+                    );
+                }
+                Some(list)
+            }
+        };
+
         let table = match table_file {
             Some(path) => {
                 let text = std::fs::read_to_string(&path)
@@ -496,10 +720,70 @@ impl Core {
             seed,
             episodes: 0,
             attack_duration: duration,
+            adversaries,
+            cum_weights,
+            opponent,
+            current_adversary: 0,
+            order: Vec::new(),
+            order_pos: episode_list.as_ref().map_or(0, Vec::len),
+            shuffles: 0,
+            episode_list,
+            episode: None,
             config: Value::Object(normal),
             chronic: None,
             ep: EpisodeEnd::default(),
         })
+    }
+
+    /// The next split episode of the seeded permutation (reshuffled when it is used up).
+    fn next_episode(&mut self) -> Option<Episode> {
+        let n = self.episode_list.as_ref()?.len();
+        if self.order_pos >= n || self.order.len() != n {
+            self.order = (0..n).collect();
+            let base = mix(self.seed ^ 0x5EED_5EED_0000_0001, self.shuffles);
+            for i in (1..n).rev() {
+                let j = (mix(base, i as u64) % (i as u64 + 1)) as usize;
+                self.order.swap(i, j);
+            }
+            self.shuffles += 1;
+            self.order_pos = 0;
+        }
+        let k = self.order[self.order_pos];
+        self.order_pos += 1;
+        self.episode_list.as_ref().map(|l| l[k].clone())
+    }
+
+    /// The split episode with this global id, among the configured ones.
+    pub fn find_episode(&self, id: usize) -> Result<Episode, String> {
+        let Some(list) = self.episode_list.as_ref() else {
+            return Err("reset(episode=…) needs the \"episodes\" config key".into());
+        };
+        list.iter().find(|e| e.id == id).cloned().ok_or_else(|| {
+            format!(
+                "episode {id} is not one of the {} configured episodes (ids {:?})",
+                list.len(),
+                list.iter().map(|e| e.id).collect::<Vec<_>>()
+            )
+        })
+    }
+
+    /// Draw this episode's adversary (seeded) and put its opponent in the env.
+    fn pick_adversary(&mut self, seed: u64) {
+        let k = if self.adversaries.len() <= 1 {
+            0
+        } else {
+            let total = self.cum_weights.last().copied().unwrap_or(1.0);
+            let u = (mix(seed, 0xADE5_A000_0000_0001) >> 11) as f64 / (1u64 << 53) as f64 * total;
+            self.cum_weights
+                .iter()
+                .position(|&c| u < c)
+                .unwrap_or(self.adversaries.len() - 1)
+        };
+        self.current_adversary = k;
+        self.env.opponent = match self.adversaries[k].kind {
+            AdversaryKind::None => None,
+            _ => self.opponent.clone(),
+        };
     }
 
     /// Dataset chronic folder names.
@@ -523,7 +807,23 @@ impl Core {
         start: usize,
         seed: Option<u64>,
     ) -> Result<(), String> {
+        let mut start = start;
+        let mut max_steps = self.max_steps;
+        let mut episode = None;
+        let chronic = match chronic {
+            ChronicRef::Next if self.episode_list.is_some() => match self.next_episode() {
+                Some(e) => ChronicRef::Episode(e),
+                None => ChronicRef::Next,
+            },
+            other => other,
+        };
         let idx = match chronic {
+            ChronicRef::Episode(e) => {
+                start = e.start;
+                max_steps = Some(self.max_steps.map_or(e.length, |m| m.min(e.length)));
+                episode = Some(e.id);
+                e.chronic
+            }
             ChronicRef::Next => {
                 let i = self.chronics[self.cycle % self.chronics.len()];
                 self.cycle = (self.cycle + 1) % self.chronics.len();
@@ -545,10 +845,13 @@ impl Core {
         let seed = seed.unwrap_or_else(|| mix(self.seed, self.episodes));
         self.episodes += 1;
         self.chronic = None;
+        self.episode = None;
+        self.pick_adversary(seed);
         self.env
-            .reset(idx, start, self.max_steps, seed)
+            .reset(idx, start, max_steps, seed)
             .map_err(|e| e.to_string())?;
         self.chronic = Some(idx);
+        self.episode = episode;
         self.ep = EpisodeEnd::default();
         Ok(())
     }
@@ -579,6 +882,8 @@ impl Core {
     pub fn reseed(&mut self, seed: u64) {
         self.seed = seed;
         self.episodes = 0;
+        self.shuffles = 0;
+        self.order_pos = self.episode_list.as_ref().map_or(0, Vec::len);
     }
 
     /// One step with a parsed action. Err(usage) when no episode is running.
@@ -586,7 +891,8 @@ impl Core {
         if self.chronic.is_none() || self.env.is_done() {
             return Err(NOT_RUNNING.into());
         }
-        let r = self.env.step(action).map_err(|e| e.to_string())?;
+        let adv = &mut self.adversaries[self.current_adversary].kind;
+        let r = step_env(&mut self.env, adv, action)?;
         Ok(self.account(r))
     }
 
@@ -601,7 +907,8 @@ impl Core {
         if self.chronic.is_none() || self.env.is_done() {
             return Err(NOT_RUNNING.into());
         }
-        let r = self.env.step(action).map_err(|e| e.to_string())?;
+        let adv = &mut self.adversaries[self.current_adversary].kind;
+        let r = step_env(&mut self.env, adv, action)?;
         Ok(self.account(r))
     }
 
@@ -619,6 +926,8 @@ impl Core {
             done: r.done,
             attack_started,
             episode_end: r.done.then_some(self.ep),
+            adversary: self.current_adversary,
+            episode: self.episode,
             result: r,
         }
     }

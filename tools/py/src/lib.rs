@@ -4,6 +4,7 @@
 //! and pickle as that config. Bad input raises ValueError, misuse (step before reset) RuntimeError;
 //! nothing here unwraps user data.
 
+mod adversary;
 mod core;
 
 use std::path::PathBuf;
@@ -208,8 +209,38 @@ fn info_dict<'py>(py: Python<'py>, core: &Core, out: &StepOut) -> PyResult<Bound
         d.set_item("episode_steps", e.survived)?;
         d.set_item("episode_length", e.steps)?;
         d.set_item("chronic", core.chronic.map(|c| core.chronic_name(c)))?;
+        d.set_item("adversary", &core.adversaries[out.adversary].label)?;
+        d.set_item("episode_id", out.episode)?;
     }
     Ok(d)
+}
+
+/// A split episode as a dict (the fields of `gridsentry scenarios --json`).
+fn episode_dict<'py>(
+    py: Python<'py>,
+    e: &gridsentry::env::split::Episode,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("id", e.id)?;
+    d.set_item("chronic", e.chronic)?;
+    d.set_item("chronic_name", &e.chronic_name)?;
+    d.set_item("start", e.start)?;
+    d.set_item("length", e.length)?;
+    let split = match e.split {
+        gridsentry::env::split::Split::Train => "train",
+        gridsentry::env::split::Split::Validation => "validation",
+        gridsentry::env::split::Split::Test => "test",
+    };
+    d.set_item("split", split)?;
+    Ok(d)
+}
+
+fn episodes_list<'py>(py: Python<'py>, core: &Core) -> PyResult<Bound<'py, PyList>> {
+    let out = PyList::empty(py);
+    for e in core.episode_list.iter().flatten() {
+        out.append(episode_dict(py, e)?)?;
+    }
+    Ok(out)
 }
 
 fn raw_dict<'py>(py: Python<'py>, core: &Core) -> PyResult<Bound<'py, PyDict>> {
@@ -271,18 +302,28 @@ impl PyEnv {
         })
     }
 
-    /// Start an episode: `chronic` None = the next chronic of the cycle, an int = a dataset
-    /// index, a str = a folder name; `start` = first row; `seed` seeds the adversary (default: a
-    /// seed derived from the config seed and the episode count). Returns the encoded observation.
-    #[pyo3(signature = (chronic=None, start=0, seed=None))]
+    /// Start an episode: `chronic` None = the next chronic of the cycle (with the `episodes`
+    /// config: the next split episode of a seeded permutation), an int = a dataset index, a str =
+    /// a folder name; `start` = first row; `episode` = a configured split episode's global id
+    /// (its chronic, start row and length; exclusive with `chronic`); `seed` seeds the adversary
+    /// (default: a seed derived from the config seed and the episode count). Returns the encoded
+    /// observation.
+    #[pyo3(signature = (chronic=None, start=0, seed=None, episode=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         chronic: Option<&Bound<'py, PyAny>>,
         start: usize,
         seed: Option<u64>,
+        episode: Option<usize>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let which = chronic_ref(chronic)?;
+        let which = match episode {
+            None => chronic_ref(chronic)?,
+            Some(_) if chronic.is_some_and(|c| !c.is_none()) || start != 0 => {
+                return Err(value_err("reset: give either episode or chronic/start"));
+            }
+            Some(id) => ChronicRef::Episode(self.core.find_episode(id).map_err(value_err)?),
+        };
         let core = &mut self.core;
         py.detach(|| core.reset(which, start, seed))
             .map_err(value_err)?;
@@ -416,6 +457,33 @@ impl PyEnv {
     #[getter]
     fn chronic(&self) -> Option<String> {
         self.core.chronic.map(|i| self.core.chronic_name(i))
+    }
+    /// The split episodes this env samples from (`episodes` config; dicts as `gridsentry
+    /// scenarios --json`), empty without it.
+    #[getter]
+    fn episodes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        episodes_list(py, &self.core)
+    }
+    /// Global id of the split episode being played (None: no split episode).
+    #[getter]
+    fn episode(&self) -> Option<usize> {
+        self.core.episode
+    }
+    /// The adversaries episodes are drawn among ("none", "random", model paths).
+    #[getter]
+    fn adversaries(&self) -> Vec<String> {
+        self.core
+            .adversaries
+            .iter()
+            .map(|a| a.label.clone())
+            .collect()
+    }
+    /// This episode's adversary.
+    #[getter]
+    fn adversary(&self) -> String {
+        self.core.adversaries[self.core.current_adversary]
+            .label
+            .clone()
     }
     #[getter]
     fn max_step(&self) -> usize {
@@ -728,6 +796,24 @@ impl PyVecEnv {
             .map(|c| c.chronic.map(|k| c.chronic_name(k)))
             .collect()
     }
+    /// The split episodes the envs sample from (`episodes` config), empty without it.
+    #[getter]
+    fn episodes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        episodes_list(py, &self.cores[0])
+    }
+    /// Global split episode id of each env's current episode (None: not a split episode).
+    #[getter]
+    fn episode_ids(&self) -> Vec<Option<usize>> {
+        self.cores.iter().map(|c| c.episode).collect()
+    }
+    /// Each env's current adversary ("none", "random" or a model path).
+    #[getter]
+    fn current_adversaries(&self) -> Vec<String> {
+        self.cores
+            .iter()
+            .map(|c| c.adversaries[c.current_adversary].label.clone())
+            .collect()
+    }
 
     fn __reduce__<'py>(
         slf: &Bound<'py, Self>,
@@ -750,14 +836,52 @@ impl PyVecEnv {
 }
 
 /// The learned adversary's training environment: `AdversaryEnv(config)` where config is an `Env`
-/// config plus `protagonist` (ONNX path, feed-forward, over the config's action table),
-/// `attack_lines` (names; default rte_case14_opponent's six), `first`/`every`/`duration` (the
-/// paper's schedule: 20/20/10) and `game_over_bonus` (default 1.0). The adversary acts only at
-/// attack times: action k < n_lines attacks line k of `attack_lines`, n_lines is "no attack".
+/// config plus `protagonist` (ONNX path over the config's action table: feed-forward or GTrXL
+/// history model), `attack_lines` (names; default rte_case14_opponent's six), `first`/`every`/
+/// `duration` (the paper's schedule: 20/20/10), `game_over_bonus` (default 1.0) and `engine`
+/// ("auto": the crate's `policy::adversary_env::AdversaryEnv` for a feed-forward protagonist, the
+/// bindings' history-capable one (`adversary.rs`) otherwise; "bindings": always the latter). The
+/// adversary acts only at attack times: action k < n_lines attacks line k of `attack_lines`,
+/// n_lines is "no attack". With the `episodes` key, `episodes` lists the split's episodes and
+/// `reset(episode=id)` plays one of them.
 #[pyclass(module = "gridsentry._native", name = "AdversaryEnv", unsendable)]
 struct PyAdversaryEnv {
-    inner: gridsentry::policy::adversary_env::AdversaryEnv,
+    inner: AdvInner,
     config: Value,
+    episodes: Vec<gridsentry::env::split::Episode>,
+}
+
+enum AdvInner {
+    Crate(Box<gridsentry::policy::adversary_env::AdversaryEnv>),
+    Any(Box<adversary::AnyAdversaryEnv>),
+}
+
+impl AdvInner {
+    fn env(&self) -> &gridsentry::env::Env {
+        match self {
+            AdvInner::Crate(a) => &a.env,
+            AdvInner::Any(a) => &a.env,
+        }
+    }
+    fn lines(&self) -> &[usize] {
+        match self {
+            AdvInner::Crate(a) => &a.lines,
+            AdvInner::Any(a) => &a.lines,
+        }
+    }
+    fn spec(&self) -> &gridsentry::env::encoding::ObsSpec {
+        match self {
+            AdvInner::Crate(a) => &a.spec,
+            AdvInner::Any(a) => &a.spec,
+        }
+    }
+}
+
+/// Whether the ONNX file takes a history (`memory` input).
+fn is_history_model(path: &str) -> PyResult<bool> {
+    let m = gridsentry::policy::OnnxModel::load(std::path::Path::new(path), None)
+        .map_err(|e| value_err(e.to_string()))?;
+    Ok(m.is_history())
 }
 
 #[pymethods]
@@ -789,6 +913,23 @@ impl PyAdversaryEnv {
         let every = num(take(map, "every"), "every", 20.0)? as usize;
         let duration = num(take(map, "duration"), "duration", 10.0)? as usize;
         let bonus = num(take(map, "game_over_bonus"), "game_over_bonus", 1.0)?;
+        let engine = match take(map, "engine") {
+            None | Some(Value::Null) => "auto".to_string(),
+            Some(Value::String(s)) if s == "auto" || s == "bindings" => s,
+            Some(other) => {
+                return Err(value_err(format!(
+                    "config: engine: expected \"auto\" or \"bindings\", got {other}"
+                )));
+            }
+        };
+        if map
+            .get("adversary")
+            .is_some_and(|v| v != "none" && !v.is_null())
+        {
+            return Err(value_err(
+                "config: adversary: the AdversaryEnv is the adversary (leave \"adversary\" out)",
+            ));
+        }
         let names: Vec<String> = match take(map, "attack_lines") {
             None | Some(Value::Null) => {
                 DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect()
@@ -816,35 +957,85 @@ impl PyAdversaryEnv {
                 })
             })
             .collect::<PyResult<Vec<usize>>>()?;
+        let episodes = core.episode_list.clone().unwrap_or_default();
         let table = core.table.clone();
-        let inner = gridsentry::policy::adversary_env::AdversaryEnv::new(
-            core.env,
-            std::path::Path::new(&protagonist),
-            table,
-            lines,
-            (first, every, duration),
-            bonus,
-        )
-        .map_err(|e| value_err(e.to_string()))?;
+        let path = std::path::Path::new(&protagonist);
+        let any = engine == "bindings" || is_history_model(&protagonist)?;
+        let inner = if any {
+            AdvInner::Any(Box::new(
+                adversary::AnyAdversaryEnv::new(
+                    core.env,
+                    path,
+                    table,
+                    lines,
+                    (first, every, duration),
+                    bonus,
+                )
+                .map_err(value_err)?,
+            ))
+        } else {
+            AdvInner::Crate(Box::new(
+                gridsentry::policy::adversary_env::AdversaryEnv::new(
+                    core.env,
+                    path,
+                    table,
+                    lines,
+                    (first, every, duration),
+                    bonus,
+                )
+                .map_err(|e| value_err(e.to_string()))?,
+            ))
+        };
         Ok(PyAdversaryEnv {
             inner,
             config: full,
+            episodes,
         })
     }
 
     #[getter]
     fn n_actions(&self) -> usize {
-        self.inner.n_actions()
+        self.inner.lines().len() + 1
     }
 
     #[getter]
     fn obs_size(&self) -> usize {
-        self.inner.spec.size
+        self.inner.spec().size
     }
 
     #[getter]
     fn obs_spec_hash(&self) -> String {
-        self.inner.spec.hash()
+        self.inner.spec().hash()
+    }
+
+    /// Line names of the attackable lines, in action order.
+    #[getter]
+    fn attack_lines(&self) -> Vec<String> {
+        let env = self.inner.env();
+        self.inner
+            .lines()
+            .iter()
+            .map(|&l| env.base.branches[l].name.clone())
+            .collect()
+    }
+
+    /// "crate" (gridsentry::policy::adversary_env) or "bindings" (history-capable).
+    #[getter]
+    fn engine(&self) -> &'static str {
+        match self.inner {
+            AdvInner::Crate(_) => "crate",
+            AdvInner::Any(_) => "bindings",
+        }
+    }
+
+    /// The split episodes of the `episodes` config (dicts as `gridsentry scenarios --json`).
+    #[getter]
+    fn episodes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let out = PyList::empty(py);
+        for e in &self.episodes {
+            out.append(episode_dict(py, e)?)?;
+        }
+        Ok(out)
     }
 
     #[getter]
@@ -853,9 +1044,24 @@ impl PyAdversaryEnv {
         json.call_method1("loads", (self.config.to_string(),))
     }
 
-    /// Start an episode on chronic index `chronic` and play the protagonist up to the first
-    /// decision; returns the encoded observation.
-    #[pyo3(signature = (chronic=0, start=0, max_steps=None, seed=0))]
+    /// bool [n_actions]: True for the attackable lines connected now (an attack on another one is
+    /// no attack), and for "no attack" (the last entry).
+    fn action_mask<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        let status = &self.inner.env().observation().line_status;
+        let mut m: Vec<bool> = self
+            .inner
+            .lines()
+            .iter()
+            .map(|&l| status.get(l).copied().unwrap_or(false))
+            .collect();
+        m.push(true);
+        PyArray1::from_vec(py, m)
+    }
+
+    /// Start an episode on chronic index `chronic` (or the split episode `episode`: its chronic,
+    /// start row and length) and play the protagonist up to the first decision; returns the
+    /// encoded observation.
+    #[pyo3(signature = (chronic=0, start=0, max_steps=None, seed=0, episode=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
@@ -863,25 +1069,48 @@ impl PyAdversaryEnv {
         start: usize,
         max_steps: Option<usize>,
         seed: u64,
+        episode: Option<usize>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let obs = self
-            .inner
-            .reset(chronic, start, max_steps, seed)
-            .map_err(|e| value_err(e.to_string()))?;
+        let (chronic, start, max_steps) = match episode {
+            None => (chronic, start, max_steps),
+            Some(id) => {
+                let e = self.episodes.iter().find(|e| e.id == id).ok_or_else(|| {
+                    value_err(format!("episode {id} is not a configured episode"))
+                })?;
+                (
+                    e.chronic,
+                    e.start,
+                    Some(max_steps.map_or(e.length, |m| m.min(e.length))),
+                )
+            }
+        };
+        let inner = &mut self.inner;
+        let obs = py
+            .detach(|| match inner {
+                AdvInner::Crate(a) => a
+                    .reset(chronic, start, max_steps, seed)
+                    .map_err(|e| e.to_string()),
+                AdvInner::Any(a) => a.reset(chronic, start, max_steps, seed),
+            })
+            .map_err(value_err)?;
         Ok(PyArray1::from_vec(py, obs))
     }
 
     /// One adversary decision: returns (obs, reward, done, info) with info keys `attacked`
-    /// (line id or None), `steps` (protagonist steps run), `game_over`.
+    /// (line id or None), `steps` (protagonist steps run), `game_over`, `step` (env step).
     fn step<'py>(&mut self, py: Python<'py>, action: usize) -> PyResult<EnvStep<'py>> {
-        let r = self
-            .inner
-            .step(action)
-            .map_err(|e| value_err(e.to_string()))?;
+        let inner = &mut self.inner;
+        let r = py
+            .detach(|| match inner {
+                AdvInner::Crate(a) => a.step(action).map_err(|e| e.to_string()),
+                AdvInner::Any(a) => a.step(action),
+            })
+            .map_err(value_err)?;
         let info = PyDict::new(py);
         info.set_item("attacked", r.attacked)?;
         info.set_item("steps", r.steps)?;
         info.set_item("game_over", r.game_over)?;
+        info.set_item("step", self.inner.env().current_step())?;
         Ok((PyArray1::from_vec(py, r.obs), r.reward, r.done, info))
     }
 }

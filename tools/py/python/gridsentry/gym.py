@@ -4,7 +4,8 @@
   (float32 [obs_size], the ObsSpec encoding) and a ``Discrete(n_actions)`` action (the action
   table). ``terminated`` is a game over, ``truncated`` the end of the chronic or ``max_steps``.
   ``info["action_mask"]`` is the legality mask of the next step. ``reset(options=...)`` accepts
-  ``chronic`` and ``start``; without ``chronic`` the episode's chronic (among the config's) and
+  ``chronic`` and ``start``, or ``episode`` (a split episode id of the ``episodes`` config); without
+  them the episode (with ``episodes``: one of the split's; else a chronic among the config's) and
   the adversary's seed are drawn from gymnasium's ``np_random``, so ``reset(seed=s)`` repeats.
 * ``GridSentryVectorEnv(config=None, num_envs=1, seed=0)``: a ``gymnasium.vector.VectorEnv`` in
   same-step autoreset mode (the obs of a finished env is the first obs of its next episode;
@@ -67,18 +68,24 @@ class GridSentryEnv(gymnasium.Env):
         super().reset(seed=seed)
         options = dict(options or {})
         chronic = options.pop("chronic", None)
-        if chronic is None:
-            # Episodes are drawn from gymnasium's seeded RNG, so reset(seed=s) is reproducible.
-            names = self.env.chronics
-            chronic = names[int(self.np_random.integers(len(names)))]
-        obs = self.env.reset(
-            chronic=chronic,
-            start=int(options.pop("start", 0)),
-            seed=int(self.np_random.integers(2**63)),
-        )
+        episode = options.pop("episode", None)
+        start = int(options.pop("start", 0))
         if options:
-            raise ValueError(f"reset options: unknown keys {sorted(options)} (known: chronic, start)")
-        return obs, {"action_mask": self.env.action_mask(), "chronic": self.env.chronic}
+            raise ValueError(f"reset options: unknown keys {sorted(options)} (known: chronic, start, episode)")
+        episodes = self.env.episodes
+        if chronic is None and episode is None and episodes:
+            # With the `episodes` config: one of the split's episodes, drawn from gymnasium's RNG.
+            episode = episodes[int(self.np_random.integers(len(episodes)))]["id"]
+        if episode is not None:
+            obs = self.env.reset(episode=int(episode), seed=int(self.np_random.integers(2**63)))
+        else:
+            if chronic is None:
+                # Episodes are drawn from gymnasium's seeded RNG, so reset(seed=s) is reproducible.
+                names = self.env.chronics
+                chronic = names[int(self.np_random.integers(len(names)))]
+            obs = self.env.reset(chronic=chronic, start=start, seed=int(self.np_random.integers(2**63)))
+        return obs, {"action_mask": self.env.action_mask(), "chronic": self.env.chronic,
+                     "episode": self.env.episode}
 
     def step(self, action):
         if isinstance(action, np.ndarray) and action.shape == ():

@@ -1,0 +1,153 @@
+"""The GTrXL ort-path parity fixture for the Rust tests (tests/fixtures/policy/gtrxl_parity.*).
+
+    .venv/bin/python tools/train/make_parity_fixture.py            # writes the three files
+
+* gtrxl_parity.onnx: a GTrXL export (gtrxl.py) over the sandbox env (data/l2rpn_case14_sandbox,
+  default action table), M = 864, memory_dim 256 (d_head 128), random init with a fixed seed (the
+  actor's output layer scaled ×100 so that the logits are O(1), not O(0.01)). The
+  residual width is 128 instead of the default 400 (`--embed`, `--d-ff`) so that the file stays
+  about 2 MB; every dimension of the ONNX contract (obs, actions, M, D) is the real one.
+* gtrxl_parity_obs.f32: N × obs_size raw little-endian float32 observations, recorded from real
+  env rollouts (do-nothing, and random legal actions with some probability) over several
+  episodes; `resets` lists the first step of each episode (0 included).
+* gtrxl_parity.json: onnxruntime's outputs running the ring step by step (append memory_out after
+  each step, memory_len = min(count, M), ring cleared at each reset) at every 100th step and the
+  last 3 steps. `full_ring` holds the same for the same observations with the ring cleared only
+  at step 0: the sandbox's episodes are shorter than M, so this is the part that exercises a
+  full ring (memory_len = M, oldest entries dropped).
+tools/tests/test_gtrxl.py re-runs both with onnxruntime and with PyTorch (weights read back from
+the ONNX file) and checks them against this JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import gtrxl  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+OUT = ROOT / "tests/fixtures/policy"
+SEED = 20261213
+
+
+def record_observations(env, n_steps: int, seed: int):
+    """Observations the policy acts on, episode after episode (chronics cycled), with the first
+    step of each episode. Per episode, each step is a random legal action with probability p."""
+    rng = np.random.default_rng(seed)
+    probs = [0.0, 0.2, 0.02, 0.05, 0.1]
+    obs, resets, episodes = [], [], []
+    k = 0
+    while len(obs) < n_steps:
+        p = probs[k % len(probs)]
+        o = env.reset(chronic=k % len(env.chronics))
+        resets.append(len(obs))
+        start = len(obs)
+        while len(obs) < n_steps:
+            obs.append(np.asarray(o, np.float32).copy())
+            mask = env.action_mask()
+            a = int(rng.choice(np.flatnonzero(mask))) if rng.random() < p else 0
+            o, _, done, info = env.step(a)
+            if done:
+                break
+        episodes.append({"chronic": env.chronic, "first_step": start, "steps": len(obs) - start, "p_random": p})
+        k += 1
+    return np.stack(obs), resets, episodes
+
+
+def run_onnx(sess, obs: np.ndarray, resets, slots: int, dim: int, checkpoints):
+    """Step by step with the ring; outputs at the checkpoint steps."""
+    memory = np.zeros((1, 1, slots, dim), np.float32)
+    mlen = 0
+    out = []
+    reset_set = set(resets)
+    for t in range(len(obs)):
+        if t in reset_set:
+            mlen = 0
+        logits, value, mem_out = sess.run(
+            ["logits", "value", "memory_out"],
+            {"obs": obs[t : t + 1], "memory": memory, "memory_len": np.array([mlen], np.int64)},
+        )
+        if t in checkpoints:
+            out.append({
+                "step": t,
+                "memory_len": mlen,
+                "logits": logits[0].tolist(),
+                "value": float(value[0]),
+                "memory_out_first8": mem_out[0, 0, :8].tolist(),
+            })
+        memory = np.roll(memory, -1, axis=2)
+        memory[0, 0, -1] = mem_out[0, 0]
+        mlen = min(mlen + 1, slots)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--steps", type=int, default=1100)
+    ap.add_argument("--embed", type=int, default=128)
+    ap.add_argument("--d-ff", type=int, default=128)
+    ap.add_argument("--out", default=str(OUT))
+    args = ap.parse_args(argv)
+
+    import gridsentry
+    import onnxruntime as ort
+
+    torch.set_num_threads(1)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = gridsentry.Env({"dataset": str(ROOT / "data/l2rpn_case14_sandbox")})
+    torch.manual_seed(SEED)
+    cfg = gtrxl.NetConfig(obs_size=env.obs_size, n_actions=env.n_actions, embed=args.embed, d_ff=args.d_ff)
+    policy = gtrxl.GTrXLPolicy(cfg).eval()
+    with torch.no_grad():  # actor output std 1 instead of 0.01, so that the logits are O(1)
+        policy.head.actor_out.weight.mul_(100.0)
+    meta = gtrxl.model_metadata(policy, obs_spec_hash=env.obs_spec_hash, action_table_hash=env.action_table_hash,
+                                kind="protagonist", grid="l2rpn_case14_sandbox", model_id="gtrxl-parity-random-init")
+    onnx_path = gtrxl.export_onnx(policy, out / "gtrxl_parity.onnx", meta)
+
+    obs, resets, episodes = record_observations(env, args.steps, SEED)
+    obs_file = out / "gtrxl_parity_obs.f32"
+    obs.astype("<f4").tofile(obs_file)
+    n = len(obs)
+    checkpoints = sorted(set(range(0, n, 100)) | {n - 3, n - 2, n - 1})
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    fixture = {
+        "source": f"onnxruntime {ort.__version__} + torch {torch.__version__}",
+        "model": onnx_path.name,
+        "obs_size": cfg.obs_size,
+        "n_actions": cfg.n_actions,
+        "memory_layers": 1,
+        "memory_slots": cfg.memory_slots,
+        "memory_dim": cfg.memory_dim,
+        "obs_spec_hash": env.obs_spec_hash,
+        "action_table_hash": env.action_table_hash,
+        "steps": n,
+        "obs_file": obs_file.name,
+        "obs_layout": "raw little-endian float32, row-major [steps, obs_size]",
+        "resets": resets,
+        "ring_rule": ("before step t: if t is in resets, memory_len = 0; run the model on obs[t] with memory "
+                      "[1,1,M,D] (chronological, newest last) and memory_len; then shift the ring one slot to the "
+                      "left, write memory_out into the last slot, memory_len = min(memory_len + 1, M)"),
+        "checkpoints": run_onnx(sess, obs, resets, cfg.memory_slots, cfg.memory_dim, set(checkpoints)),
+        "full_ring": {
+            "resets": [0],
+            "note": "same observations, ring cleared only at step 0, so it is full (memory_len = M) from step M on",
+            "checkpoints": run_onnx(sess, obs, [0], cfg.memory_slots, cfg.memory_dim, set(checkpoints)),
+        },
+        "episodes": episodes,
+        "net": cfg.to_dict(),
+        "seed": SEED,
+        "tolerance": "PyTorch and onnxruntime agree to 1e-5 (tools/tests/test_gtrxl.py)",
+    }
+    (out / "gtrxl_parity.json").write_text(json.dumps(fixture) + "\n")
+    print(f"wrote {onnx_path} ({onnx_path.stat().st_size} B), {obs_file} ({n} steps, resets {resets})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,382 @@
+"""The learned adversary (paper §3.2): PPO over the attackable lines against a FIXED protagonist.
+
+    .venv/bin/python tools/train/ppo_adversary.py --protagonist models/ppo.onnx --max-wall-s 460 \\
+        --out models/adversary_train.onnx
+
+The game is `gridsentry.AdversaryEnv` (the Rust environment with the protagonist ONNX model run
+inside it as a black box, greedy over its legal table actions; feed-forward or GTrXL history
+protagonists): the adversary decides only at the attack times of the paper's schedule (first
+attack at step 20, then every 20 steps, 10 steps long), one of the attackable lines (default
+rte_case14_opponent's six, `gridsentry.DEFAULT_ATTACK_LINES`), and is rewarded with minus the
+protagonist's per-step score summed until its next decision, plus `game_over_bonus` when the
+protagonist's episode ends in a game over (× `reward_scale`).
+
+The policy is the feed-forward actor-critic of gtrxl.py (obs → 400 → 200 → [200, 200] → one logit
+per attackable line; critic → 1). It samples among the attackable lines that are connected
+(`AdversaryEnv.action_mask()`: an attack on a line already out does nothing), and never chooses
+"no attack", because the deployed adversary (`policy::adversary::LearnedAdversary`, in `gridsentry
+eval --adversary X.onnx` and in the env config) always attacks the best-scored connected line at
+each attack time. Episodes are the train split's (`--split train`: the bindings' `episodes`
+config, src/env/split.rs); an episode that reaches its last step ends (finite horizon, no
+bootstrap). Export: ONNX input `obs`, outputs `logits` [B, n_lines] and `value` [B], metadata
+`gridsentry.kind` = adversary and `gridsentry.attack_lines` (as
+tests/fixtures/policy/adversary_linear.onnx), and a card with `gridsentry eval` figures on the
+test split.
+"""
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.distributions import Categorical
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import train_common as common  # noqa: E402
+import gtrxl  # noqa: E402
+from ppo import summarize_cli  # noqa: E402
+
+
+@dataclass
+class Args:
+    # run
+    run_dir: str = "runs/adversary"
+    out: str = ""
+    """ONNX file to export at the end (default <run_dir>/model.onnx); the card is beside it"""
+    model_id: str = ""
+    """default adversary-<grid>-<weights digest>"""
+    seed: int = 1
+    threads: int = 1
+    checkpoint_every: int = 10
+    tensorboard: bool = True
+    progress: bool = True
+    # stopping: whichever comes first (0 = no limit)
+    epochs: int = 1000
+    total_steps: int = 0
+    """adversary decisions"""
+    max_wall_s: float = 0.0
+    # the game
+    protagonist: str = "models/ppo.onnx"
+    """the fixed protagonist ONNX model (feed-forward or GTrXL) it attacks"""
+    dataset: str = "data/rte_case14_realistic"
+    split: str = "train"
+    """episodes: train | validation | test | all (src/env/split.rs through the bindings)"""
+    episode_length: int = 864
+    chronics: tuple = ()
+    attack_lines: tuple = ()
+    """attackable line names (default gridsentry.DEFAULT_ATTACK_LINES, rte_case14_opponent's six)"""
+    first: int = 20
+    every: int = 20
+    duration: int = 10
+    game_over_bonus: float = 1.0
+    reward_scale: float = 0.05
+    """the env's reward (−Σ score over ~20 steps, + bonus) × this"""
+    # PPO
+    num_envs: int = 4
+    num_steps: int = 64
+    """adversary decisions per env per epoch"""
+    update_epochs: int = 10
+    num_minibatches: int = 4
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    """per adversary decision (20 env steps)"""
+    gae_lambda: float = 0.95
+    clip_coef: float = 0.2
+    clip_vloss: bool = True
+    norm_adv: bool = True
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    target_kl: float = 0.0
+    # network
+    embed: int = 400
+    shared: int = 200
+    actor: tuple = (200, 200)
+    critic: tuple = (200, 200)
+    # evaluation with the Rust CLI (`gridsentry eval --adversary OUT.onnx`), "" = none
+    eval_split: str = "test"
+    eval_episodes: int = 30
+    eval_seed: int = 0
+    eval_protagonists: tuple = ()
+    """protagonists to evaluate against (default: the one it was trained against)"""
+    notes: str = ""
+
+
+class Game:
+    """n AdversaryEnvs on the split's episodes (seeded permutation per env), auto-reset."""
+
+    def __init__(self, args: Args):
+        import gridsentry
+
+        self.cfg = {"dataset": common.resolve_dataset(args.dataset), "protagonist": str(pathlib.Path(args.protagonist)
+                                                                                         .resolve()),
+                    "first": args.first, "every": args.every, "duration": args.duration,
+                    "game_over_bonus": args.game_over_bonus}
+        if args.attack_lines:
+            self.cfg["attack_lines"] = list(args.attack_lines)
+        if args.chronics:
+            self.cfg["chronics"] = list(args.chronics)
+        if args.split and args.split != "none":
+            self.cfg["episodes"] = args.split
+            self.cfg["episode_length"] = int(args.episode_length)
+        self.envs = [gridsentry.AdversaryEnv(self.cfg) for _ in range(args.num_envs)]
+        self.episodes = self.envs[0].episodes
+        if not self.episodes:
+            raise SystemExit("ppo_adversary.py needs split episodes (--split train on a dataset that has them)")
+        self.rng = [np.random.default_rng([args.seed, i]) for i in range(args.num_envs)]
+        self.order = [[] for _ in self.envs]
+        self.skipped = 0  # episodes that ended before the first attack time
+        self.current = [None] * len(self.envs)
+        self.obs = np.stack([self._reset(i) for i in range(len(self.envs))])
+
+    @property
+    def n_lines(self) -> int:
+        return self.envs[0].n_actions - 1
+
+    def _reset(self, i: int) -> np.ndarray:
+        for _ in range(10 * len(self.episodes)):
+            if not self.order[i]:
+                self.order[i] = list(self.rng[i].permutation(len(self.episodes)))
+            ep = self.episodes[self.order[i].pop()]
+            seed = int(self.rng[i].integers(2**62))
+            try:
+                obs = self.envs[i].reset(episode=ep["id"], seed=seed)
+            except ValueError as e:
+                if "before the adversary's first decision" in str(e):
+                    self.skipped += 1
+                    continue
+                raise
+            self.current[i] = ep["id"]
+            return obs
+        raise SystemExit("every episode ends before the adversary's first decision")
+
+    def masks(self) -> np.ndarray:
+        m = np.stack([e.action_mask()[: self.n_lines] for e in self.envs])
+        m[~m.any(axis=1)] = True  # no attackable line connected: any choice is "no attack"
+        return m
+
+    def step(self, actions):
+        rewards, dones, infos = np.zeros(len(self.envs), np.float32), np.zeros(len(self.envs), bool), []
+        for i, (env, a) in enumerate(zip(self.envs, actions)):
+            obs, r, done, info = env.step(int(a))
+            rewards[i], dones[i] = r, done
+            info = dict(info, episode_id=self.current[i])
+            if done:
+                obs = self._reset(i)
+            self.obs[i] = obs
+            infos.append(info)
+        return self.obs.copy(), rewards, dones, infos
+
+
+def train(args: Args) -> dict:
+    if not (args.epochs or args.total_steps or args.max_wall_s):
+        raise SystemExit("set --epochs, --total-steps or --max-wall-s")
+    torch.set_num_threads(args.threads)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    run_dir = pathlib.Path(args.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    clock = common.Clock()
+    game = Game(args)
+    n, t_len = args.num_envs, args.num_steps
+    batch = n * t_len
+    mb_size = max(1, batch // args.num_minibatches)
+    cfg = gtrxl.NetConfig(obs_size=game.envs[0].obs_size, n_actions=game.n_lines, embed=args.embed,
+                          shared=args.shared, actor=tuple(args.actor), critic=tuple(args.critic))
+    policy = gtrxl.FeedForwardPolicy(cfg)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=args.learning_rate, eps=1e-5)
+    logger = common.Logger(run_dir, tensorboard=args.tensorboard)
+    logger.text("settings", str(dataclasses.asdict(args)))
+
+    obs = torch.from_numpy(game.obs.copy())
+    masks = torch.from_numpy(game.masks())
+    b_obs = torch.zeros(t_len, n, cfg.obs_size)
+    b_masks = torch.zeros(t_len, n, cfg.n_actions, dtype=torch.bool)
+    b_act = torch.zeros(t_len, n, dtype=torch.long)
+    b_logp, b_val, b_rew, b_done = (torch.zeros(t_len, n) for _ in range(4))
+    epoch, global_step = 0, 0
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.epochs or None, desc="adversary", unit="epoch")
+    while True:
+        if args.epochs and epoch >= args.epochs:
+            break
+        if args.total_steps and global_step >= args.total_steps:
+            break
+        if args.max_wall_s and clock.elapsed() >= args.max_wall_s:
+            break
+        t0 = time.time()
+        ended, attacks, prot_steps = [], np.zeros(cfg.n_actions, np.int64), 0
+        ep_ret = np.zeros(n)
+        ep_len = np.zeros(n)
+        policy.eval()
+        for t in range(t_len):
+            b_obs[t], b_masks[t] = obs, masks
+            with torch.no_grad():
+                logits, value = policy(obs)
+                dist = Categorical(logits=gtrxl.masked_logits(logits, masks))
+                action = dist.sample()
+            b_act[t], b_logp[t], b_val[t] = action, dist.log_prob(action), value
+            o, r, d, infos = game.step(action.numpy())
+            r = r * np.float32(args.reward_scale)
+            ep_ret += r
+            ep_len += [i["steps"] for i in infos]
+            for i, info in enumerate(infos):
+                prot_steps += info["steps"]
+                if info["attacked"] is not None:
+                    attacks[int(action[i])] += 1
+                if d[i]:
+                    ended.append({"return": ep_ret[i], "steps": ep_len[i], "game_over": info["game_over"]})
+                    ep_ret[i] = ep_len[i] = 0
+            b_rew[t] = torch.from_numpy(r)
+            b_done[t] = torch.from_numpy(d.astype(np.float32))
+            obs = torch.from_numpy(o)
+            masks = torch.from_numpy(game.masks())
+        global_step += batch
+        with torch.no_grad():
+            _, next_value = policy(obs)
+        adv, ret = common.gae(b_rew, b_val, b_done, next_value, args.gamma, args.gae_lambda)
+        rollout_s = time.time() - t0
+
+        t1 = time.time()
+        policy.train()
+        f_obs, f_masks = b_obs.reshape(batch, -1), b_masks.reshape(batch, -1)
+        f_act, f_logp, f_val = b_act.reshape(-1), b_logp.reshape(-1), b_val.reshape(-1)
+        f_adv, f_ret = adv.reshape(-1), ret.reshape(-1)
+        clipfracs, passes = [], 0
+        for _ in range(args.update_epochs):
+            perm = torch.randperm(batch)
+            for s in range(0, batch, mb_size):
+                idx = perm[s : s + mb_size]
+                logits, value = policy(f_obs[idx])
+                dist = Categorical(logits=gtrxl.masked_logits(logits, f_masks[idx]))
+                logp = dist.log_prob(f_act[idx])
+                entropy = dist.entropy().mean()
+                log_ratio = logp - f_logp[idx]
+                ratio = log_ratio.exp()
+                with torch.no_grad():
+                    approx_kl = ((ratio - 1) - log_ratio).mean()
+                    clipfracs.append(((ratio - 1.0).abs() > args.clip_coef).float().mean().item())
+                a = f_adv[idx]
+                if args.norm_adv and len(idx) > 1:
+                    a = (a - a.mean()) / (a.std() + 1e-8)
+                pg_loss = torch.max(-a * ratio, -a * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
+                if args.clip_vloss:
+                    v_clip = f_val[idx] + (value - f_val[idx]).clamp(-args.clip_coef, args.clip_coef)
+                    v_loss = 0.5 * torch.max((value - f_ret[idx]) ** 2, (v_clip - f_ret[idx]) ** 2).mean()
+                else:
+                    v_loss = 0.5 * ((value - f_ret[idx]) ** 2).mean()
+                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                optimizer.zero_grad()
+                loss.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), args.max_grad_norm)
+                optimizer.step()
+            passes += 1
+            if args.target_kl and approx_kl > args.target_kl:
+                break
+        update_s = time.time() - t1
+        epoch += 1
+        nan = float("nan")
+        metrics = {
+            "epoch": epoch,
+            "charts/episodes": len(ended),
+            "charts/episodic_return": float(np.mean([e["return"] for e in ended])) if ended else nan,
+            "charts/protagonist_steps": float(np.mean([e["steps"] for e in ended])) if ended else nan,
+            "charts/game_over_fraction": float(np.mean([e["game_over"] for e in ended])) if ended else nan,
+            "charts/decision_reward_mean": b_rew.mean().item(),
+            "charts/skipped_episodes": game.skipped,
+            "charts/protagonist_steps_run": prot_steps,
+            **{f"attacks/line_{k}": int(attacks[k]) for k in range(cfg.n_actions)},
+            "losses/policy_loss": pg_loss.item(),
+            "losses/value_loss": v_loss.item(),
+            "losses/entropy": entropy.item(),
+            "losses/approx_kl": approx_kl.item(),
+            "losses/clipfrac": float(np.mean(clipfracs)),
+            "losses/grad_norm": float(grad_norm),
+            "losses/explained_variance": common.explained_variance(f_val.numpy(), f_ret.numpy()),
+            "losses/update_passes": passes,
+            "time/rollout_s": rollout_s,
+            "time/update_s": update_s,
+            "time/sps": batch / (rollout_s + update_s),
+            "time/wall_s": clock.elapsed(),
+        }
+        logger.log(global_step, metrics)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(decisions=global_step, prot_steps=f"{metrics['charts/protagonist_steps']:.0f}")
+        if args.checkpoint_every and epoch % args.checkpoint_every == 0:
+            common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
+                                   global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)
+    if bar is not None:
+        bar.close()
+    wall = clock.elapsed()
+    common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
+                           global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
+    logger.close()
+    return finish(args, game, policy, epoch, global_step, wall)
+
+
+def finish(args: Args, game: Game, policy, epochs: int, steps: int, wall: float) -> dict:
+    grid = pathlib.Path(common.resolve_dataset(args.dataset)).name
+    model_id = args.model_id or f"adversary-{grid}-{gtrxl.weights_digest(policy)}"
+    lines = game.envs[0].attack_lines
+    meta = gtrxl.model_metadata(policy, obs_spec_hash=game.envs[0].obs_spec_hash, action_table_hash=None,
+                                kind="adversary", grid=grid, model_id=model_id, attack_lines=lines)
+    out = pathlib.Path(args.out) if args.out else pathlib.Path(args.run_dir) / "model.onnx"
+    gtrxl.export_onnx(policy, out, meta)
+    rel = lambda p: common.os.path.relpath(p, common.ROOT) if str(p).startswith(str(common.ROOT)) else str(p)  # noqa: E731
+    prot = pathlib.Path(args.protagonist).resolve()
+    prot_card = prot.with_suffix(".json")
+    prot_id = None
+    if prot_card.exists():
+        prot_id = common.json.loads(prot_card.read_text()).get("model_id")
+    eps = common.episode_split(args.dataset, args.episode_length)
+    data = {
+        "dataset": grid,
+        "dataset_path": rel(common.resolve_dataset(args.dataset)),
+        "split": args.split,
+        "split_rule": (f"src/env/split.rs (through the bindings), episodes of {args.episode_length} steps: "
+                       "k mod 6 = 5 test, 4 validation, else train"),
+        "split_counts": {s: sum(1 for e in eps if e["split"] == s) for s in ("train", "validation", "test")},
+        "episodes_used": [{"id": e["id"], "chronic": e["chronic_name"], "start": e["start"]} for e in game.episodes],
+        "test_episodes_used": sum(1 for e in game.episodes if e["split"] == "test"),
+        "protagonist": rel(prot),
+        "protagonist_model_id": prot_id,
+        "protagonist_policy": "greedy: highest logit among its legal table actions (run inside the Rust env)",
+        "game": (f"AdversaryEnv: decisions at steps {args.first}, {args.first + args.every}, ... (every {args.every}), "
+                 f"attacks {args.duration} steps long; reward = (-sum of the protagonist's per-step score until the "
+                 f"next decision + {args.game_over_bonus} on a game over) x {args.reward_scale}; the policy "
+                 "samples among the connected attackable lines, never 'no attack' (as deployed)"),
+        "attack_lines": lines,
+        "skipped_episodes": game.skipped,
+    }
+    card_args = dict(metadata=meta, policy=policy, data=data, settings=dataclasses.asdict(args), steps=steps,
+                     epochs=epochs, wall_time_s=wall, notes=args.notes or None)
+    gtrxl.write_card(out, evaluation={}, **card_args)
+    evaluation = {}
+    if args.eval_split:
+        evaluation["protocol"] = (
+            f"Rust CLI `gridsentry eval --json` on the first {args.eval_episodes} episodes of the {args.eval_split!r} "
+            f"split ({args.episode_length} steps), seed {args.eval_seed}, paper schedule: the protagonist (argmax over "
+            "legal actions) against this adversary (the best-scored connected attackable line at each attack time), "
+            "and against the random adversary and no adversary for comparison")
+        evaluation["steps_counted"] = "adversary decisions (each runs the protagonist ~20 env steps)"
+        for p in args.eval_protagonists or (args.protagonist,):
+            tag = pathlib.Path(p).stem
+            for adv, name in ((str(out), "learned"), ("random", "random"), ("none", "none")):
+                r = common.cli_eval(p, args.dataset, adversary=adv, split=args.eval_split,
+                                    episodes=args.eval_episodes, seed=args.eval_seed, length=args.episode_length)
+                evaluation[f"{args.eval_split}_{tag}_vs_{name}"] = summarize_cli(r)
+    card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
+    return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
+
+
+if __name__ == "__main__":
+    result = train(common.parse_args(Args, description=__doc__))
+    print(result["onnx"], result["card"])

@@ -1,0 +1,435 @@
+"""Pieces shared by the PPO scripts that are not the algorithm: the command line from a settings
+dataclass, the env config (the fixed train split and the adversary mix are the bindings' config
+keys `episodes` and `adversary`: the split rule is the Rust `env::split::episodes`, never
+re-implemented here), GAE, the CSV + TensorBoard logger, checkpoints, and the evaluation of an
+exported ONNX model: through the gridsentry env (`evaluate_onnx`, illegal actions masked, argmax)
+and through the Rust CLI `gridsentry eval` (`cli_eval`, the daemon's own decision path)."""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import time
+
+import numpy as np
+import torch
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+# ---------------------------------------------------------------------------------------------
+# command line from a dataclass
+# ---------------------------------------------------------------------------------------------
+
+
+def _parse_bool(s: str) -> bool:
+    if s.lower() in ("1", "true", "yes", "on"):
+        return True
+    if s.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true/false, got {s!r}")
+
+
+def parse_args(cls, argv=None, description: str | None = None):
+    """`--field-name VALUE` for every field of the settings dataclass `cls`."""
+    parser = argparse.ArgumentParser(description=description)
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(default, bool):
+            parser.add_argument(flag, type=_parse_bool, default=default, metavar="BOOL", help=f"(default {default})")
+        elif isinstance(default, (tuple, list)):
+            kind = type(default[0]) if default else str
+            parser.add_argument(flag, type=lambda s, k=kind: tuple(k(x) for x in s.split(",") if x), default=default,
+                                metavar="A,B,..", help=f"(default {','.join(map(str, default))})")
+        elif default is None:
+            parser.add_argument(flag, type=str, default=None, help="(default none)")
+        else:
+            parser.add_argument(flag, type=type(default), default=default, help=f"(default {default})")
+    ns = parser.parse_args(argv)
+    return cls(**vars(ns))
+
+
+# ---------------------------------------------------------------------------------------------
+# environment
+# ---------------------------------------------------------------------------------------------
+
+
+def resolve_dataset(dataset: str) -> str:
+    p = pathlib.Path(dataset)
+    if not p.is_absolute() and not p.exists() and (ROOT / p).exists():
+        p = ROOT / p
+    return str(p.resolve())
+
+
+def adversary_spec(adversary: str, weights=()):
+    """`--adversary` as the env config wants it: "none", "random", a .onnx path (made absolute), or
+    a comma-separated mix of those (each episode draws one, with `--adversary-weights`)."""
+    names = [a.strip() for a in str(adversary).split(",") if a.strip()] or ["none"]
+    names = [str(pathlib.Path(a).resolve()) if a.endswith(".onnx") else a for a in names]
+    if len(names) == 1:
+        if weights:
+            raise SystemExit("--adversary-weights needs a mix: --adversary none,random,...")
+        return names[0], None
+    w = [float(x) for x in weights] if weights else None
+    if w is not None and len(w) != len(names):
+        raise SystemExit(f"--adversary-weights: {len(w)} weights for {len(names)} adversaries")
+    return names, w
+
+
+def env_config(args, adversary: str | None = None, split: str | None = None) -> dict:
+    """The gridsentry env config of a run (see tools/py/README.md). `split` (default args.split):
+    "train" etc. = the env's resets sample that split's episodes of args.episode_length steps
+    (src/env/split.rs through the bindings); "none" = whole chronics from row 0 (the old way)."""
+    cfg = {"dataset": resolve_dataset(args.dataset), "seed": int(args.seed)}
+    adv, weights = adversary_spec(args.adversary if adversary is None else adversary,
+                                  getattr(args, "adversary_weights", ()) if adversary is None else ())
+    cfg["adversary"] = adv
+    if weights is not None:
+        cfg["adversary_weights"] = weights
+    if adv != "none":
+        cfg["schedule"] = args.schedule
+    if args.max_steps > 0:
+        cfg["max_steps"] = int(args.max_steps)
+    if args.chronics:
+        cfg["chronics"] = list(args.chronics)
+    split = getattr(args, "split", "none") if split is None else split
+    if split and split != "none":
+        cfg["episodes"] = split
+        cfg["episode_length"] = int(getattr(args, "episode_length", 864))
+    return cfg
+
+
+def make_vec_env(args):
+    import gridsentry
+
+    return gridsentry.VecEnv(env_config(args), args.num_envs, seed=args.seed)
+
+
+def step_reward(kind: str, env_reward: np.ndarray, infos, scale: float) -> np.ndarray:
+    """'score': the per-step [0, 1] score (L2RPNReward / n_line, 0 on game over: the paper's
+    reward range); 'redisp': the env's RedispReward × scale."""
+    if kind == "score":
+        return np.array([float(i["score"]) for i in infos], np.float32)
+    if kind == "redisp":
+        return (np.asarray(env_reward, np.float32) * np.float32(scale)).astype(np.float32)
+    raise ValueError(f"unknown reward {kind!r} (score or redisp)")
+
+
+def safe_masks(masks: np.ndarray) -> np.ndarray:
+    """Action masks with do-nothing (entry 0) forced legal in a row with no legal entry."""
+    masks = np.array(masks, dtype=bool, copy=True)
+    empty = ~masks.any(axis=1)
+    masks[empty, 0] = True
+    return masks
+
+
+def gae(rewards, values, dones, next_value, gamma: float, lam: float):
+    """rewards, values, dones [T, N] (dones[t]: the episode ended with transition t; truncations
+    already bootstrapped into the reward), next_value [N] → advantages, returns [T, N]."""
+    t_len = rewards.shape[0]
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(next_value)
+    for t in reversed(range(t_len)):
+        nv = next_value if t == t_len - 1 else values[t + 1]
+        nonterminal = 1.0 - dones[t]
+        delta = rewards[t] + gamma * nv * nonterminal - values[t]
+        last = delta + gamma * lam * nonterminal * last
+        adv[t] = last
+    return adv, adv + values
+
+
+def explained_variance(y_pred: np.ndarray, y_true: np.ndarray) -> float:
+    var = np.var(y_true)
+    return float("nan") if var == 0 else float(1 - np.var(y_true - y_pred) / var)
+
+
+# ---------------------------------------------------------------------------------------------
+# the fixed episode split (src/env/split.rs), read from the Rust CLI
+# ---------------------------------------------------------------------------------------------
+
+
+def gridsentry_binary() -> str | None:
+    for cand in (ROOT / "target/release/gridsentry", ROOT / "target/debug/gridsentry"):
+        if cand.exists():
+            return str(cand)
+    return shutil.which("gridsentry")
+
+
+def episode_split(dataset: str, length: int = 864):
+    """All episodes of `length` steps with their split (list of dicts as `gridsentry scenarios
+    --json`), from the bindings (the Rust `env::split::episodes`); [] when there is none."""
+    import gridsentry
+
+    try:
+        return gridsentry.Env({"dataset": resolve_dataset(dataset), "episodes": "all",
+                               "episode_length": int(length)}).episodes
+    except ValueError:
+        return []
+
+
+def data_section(venv, args) -> dict:
+    """What the model was trained on, for the card."""
+    dataset = resolve_dataset(args.dataset)
+    length = int(getattr(args, "episode_length", 864))
+    split = getattr(args, "split", "none")
+    adv, weights = adversary_spec(args.adversary, getattr(args, "adversary_weights", ()))
+    rel = lambda p: os.path.relpath(p, ROOT) if str(p).startswith(str(ROOT)) else str(p)  # noqa: E731
+    section = {
+        "dataset": pathlib.Path(dataset).name,
+        "dataset_path": rel(dataset),
+        "chronics": list(args.chronics) if args.chronics else "all",
+        "adversary": [rel(a) for a in adv] if isinstance(adv, list) else rel(adv),
+        "adversary_weights": weights if isinstance(adv, list) else None,
+        "adversary_per_episode": ("each episode draws one adversary of the list (seeded), with these weights "
+                                  "(equal when null)") if isinstance(adv, list) else "every episode",
+        "schedule": args.schedule if adv != "none" else None,
+        "reward": args.reward,
+        "max_steps": args.max_steps or None,
+    }
+    eps = episode_split(dataset, length)
+    counts = {s: sum(1 for e in eps if e["split"] == s) for s in ("train", "validation", "test")}
+    section["split_rule"] = (f"src/env/split.rs (through the bindings), episodes of {length} steps cut at rows 0, "
+                             f"{length}, ..., numbered globally: k mod 6 = 5 test, 4 validation, else train")
+    section["split_counts"] = counts
+    if split and split != "none":
+        used = venv.episodes
+        section["split"] = split
+        section["episode"] = (f"{split}-split episodes of {length} steps (resets walk a seeded permutation of "
+                              f"them; max_steps {args.max_steps or 'none'})")
+        section["episodes_used"] = [{"id": e["id"], "chronic": e["chronic_name"], "start": e["start"]} for e in used]
+        section["test_episodes_used"] = sum(1 for e in used if e["split"] == "test")
+    else:
+        section["split"] = "none"
+        section["episode"] = f"whole chronics from row 0, max_steps {args.max_steps or 'none'}"
+        chronics_used = list(args.chronics) if args.chronics else None
+        held = [e for e in eps if e["split"] != "train"
+                and (chronics_used is None or e["chronic_name"] in chronics_used)]
+        section["test_episodes_used"] = (
+            f"{sum(1 for e in held if e['split'] == 'test')} test episodes lie inside the chronics used"
+            if held else 0)
+    return section
+
+
+def cli_eval(onnx_path, dataset: str, adversary: str = "none", split: str = "test", episodes: int = 30,
+             seed: int = 0, length: int = 864, agent: str | None = None, timeout: float = 1200) -> dict:
+    """`gridsentry eval --json` (the daemon's decision path on the fixed split's episodes) for a
+    protagonist model (or `agent`: do-nothing, reconnect, greedy) against `adversary`. Returns
+    the CLI's JSON with the exact command, or {"error": ...}."""
+    exe = gridsentry_binary()
+    rel = lambda p: os.path.relpath(p, ROOT) if str(p).startswith(str(ROOT)) else str(p)  # noqa: E731
+    agent_arg = agent or rel(pathlib.Path(onnx_path).resolve())
+    adv_arg = rel(pathlib.Path(adversary).resolve()) if adversary.endswith(".onnx") else adversary
+    cmd = ["gridsentry", "eval", "--agent", agent_arg, "--adversary", adv_arg, "--dataset",
+           rel(resolve_dataset(dataset)), "--split", split, "--episodes", str(episodes), "--seed", str(seed),
+           "--length", str(length), "--json"]
+    if exe is None:
+        return {"command": " ".join(cmd), "error": "gridsentry binary not found (target/release/gridsentry)"}
+    try:
+        out = subprocess.run([exe] + cmd[1:], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    except Exception as e:  # pragma: no cover
+        return {"command": " ".join(cmd), "error": str(e)}
+    if out.returncode != 0:
+        return {"command": " ".join(cmd), "error": (out.stderr or out.stdout).strip()[-2000:]}
+    res = json.loads(out.stdout)
+    res["command"] = " ".join(cmd)
+    res["n_episodes"] = len(res.get("episodes", []))
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# logging and checkpoints
+# ---------------------------------------------------------------------------------------------
+
+
+class Logger:
+    """Every metric of every epoch to metrics.csv and to TensorBoard event files."""
+
+    def __init__(self, run_dir: pathlib.Path, resume: bool = False, tensorboard: bool = True):
+        self.run_dir = pathlib.Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.csv_path = self.run_dir / "metrics.csv"
+        self.fields = None
+        self.rows = []
+        if resume and self.csv_path.exists():
+            with self.csv_path.open() as f:
+                reader = csv.DictReader(f)
+                self.fields = reader.fieldnames
+                self.rows = list(reader)
+        elif self.csv_path.exists():
+            self.csv_path.unlink()
+        self.writer = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.run_dir / "tb"))
+
+    def text(self, tag: str, text: str):
+        if self.writer:
+            self.writer.add_text(tag, text)
+
+    def log(self, step: int, metrics: dict):
+        row = {"global_step": step, **{k: (float(v) if v is not None else float("nan")) for k, v in metrics.items()}}
+        if self.fields is None or any(k not in self.fields for k in row):
+            self.fields = list(dict.fromkeys((self.fields or []) + list(row)))
+            self.rows.append(row)
+            with self.csv_path.open("w", newline="") as f:  # rewrite with the wider header
+                w = csv.DictWriter(f, fieldnames=self.fields, restval="")
+                w.writeheader()
+                w.writerows(self.rows)
+        else:
+            self.rows.append(row)
+            with self.csv_path.open("a", newline="") as f:
+                csv.DictWriter(f, fieldnames=self.fields, restval="").writerow(row)
+        if self.writer:
+            for k, v in row.items():
+                if k != "global_step" and np.isfinite(v):
+                    self.writer.add_scalar(k, v, step)
+            self.writer.flush()
+
+    def close(self):
+        if self.writer:
+            self.writer.close()
+
+
+def save_checkpoint(path, *, policy, optimizer, epoch, global_step, wall_time_s, args, net_cfg):
+    path = pathlib.Path(path)
+    tmp = path.with_suffix(".tmp")
+    torch.save(
+        {
+            "policy": policy.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "epoch": epoch,
+            "global_step": global_step,
+            "wall_time_s": wall_time_s,
+            "args": dataclasses.asdict(args),
+            "net": net_cfg.to_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "numpy_rng": np.random.get_state(),
+        },
+        tmp,
+    )
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path):
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def init_policy(path, cls, venv):
+    """A `cls` policy (gtrxl.FeedForwardPolicy / GTrXLPolicy) with the weights of `path`: a
+    checkpoint.pt of these scripts, or an exported .onnx with its card beside it (the card gives
+    the network sizes). Its observation spec and action table must be the env's."""
+    import gtrxl
+
+    path = pathlib.Path(path)
+    if path.suffix == ".onnx":
+        card_path = path.with_suffix(".json")
+        if not card_path.exists():
+            raise SystemExit(f"--init-from {path}: no model card {card_path} (it gives the network sizes)")
+        card = json.loads(card_path.read_text())
+        want = "gtrxl" if cls is gtrxl.GTrXLPolicy else "feedforward"
+        if card["architecture"]["type"] != want:
+            raise SystemExit(f"--init-from {path}: a {card['architecture']['type']} model, this script trains {want}")
+        if card["obs_spec_hash"] != venv.obs_spec_hash or card["action_table_hash"] != venv.action_table_hash:
+            raise SystemExit(f"--init-from {path}: built for another observation spec / action table")
+        policy = cls(gtrxl.NetConfig.from_dict(card["architecture"]["net"]))
+        gtrxl.load_onnx_weights(policy, path)
+    else:
+        ck = load_checkpoint(path)
+        net = gtrxl.NetConfig.from_dict(ck["net"])
+        policy = cls(net)
+        policy.load_state_dict(ck["policy"])
+    if policy.cfg.obs_size != venv.obs_size or policy.cfg.n_actions != venv.n_actions:
+        raise SystemExit(f"--init-from {path}: sizes {policy.cfg.obs_size}/{policy.cfg.n_actions} differ from the "
+                         f"env's {venv.obs_size}/{venv.n_actions}")
+    return policy
+
+
+class Clock:
+    def __init__(self, already: float = 0.0):
+        self.t0 = time.time() - already
+
+    def elapsed(self) -> float:
+        return time.time() - self.t0
+
+
+# ---------------------------------------------------------------------------------------------
+# evaluation of an exported model through the env
+# ---------------------------------------------------------------------------------------------
+
+
+def evaluate_onnx(onnx_path, env_cfg: dict, chronics, seed: int = 1000) -> dict:
+    """Runs the ONNX policy (argmax over legal actions; the ring of the ONNX contract for history
+    models) on one episode per chronic; returns per-episode and summary figures.
+    onnx_path None: the do-nothing baseline (table entry 0 at every step), same episodes."""
+    import gridsentry
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"]) if onnx_path else None
+    names = [i.name for i in sess.get_inputs()] if sess else []
+    history = "memory" in names
+    if history:
+        shape = next(i.shape for i in sess.get_inputs() if i.name == "memory")
+        memory = np.zeros((1, shape[1], shape[2], shape[3]), np.float32)
+    env = gridsentry.Env(env_cfg)
+    episodes = []
+    for k, chronic in enumerate(chronics):
+        if isinstance(chronic, dict):  # a split episode of the config's `episodes`
+            obs = env.reset(episode=int(chronic["episode"]), seed=seed + k)
+        else:
+            obs = env.reset(chronic=chronic, seed=seed + k)
+        mlen = 0
+        total_reward = total_score = 0.0
+        while True:
+            feeds = {"obs": obs[None, :].astype(np.float32)}
+            if sess is None:
+                logits = np.zeros((1, env.n_actions), np.float32)
+                logits[0, 0] = 1.0
+            elif history:
+                feeds["memory"] = memory
+                feeds["memory_len"] = np.array([mlen], np.int64)
+                logits, mem_out = sess.run(["logits", "memory_out"], feeds)
+                memory = np.roll(memory, -1, axis=2)
+                memory[:, :, -1, :] = mem_out
+                mlen = min(mlen + 1, memory.shape[2])
+            else:
+                (logits,) = sess.run(["logits"], feeds)
+            mask = env.action_mask()
+            if not mask.any():
+                mask[0] = True
+            action = int(np.argmax(np.where(mask, logits[0], -np.inf)))
+            obs, reward, done, info = env.step(action)
+            total_reward += reward
+            total_score += info["score"]
+            if done:
+                episodes.append({
+                    "episode_id": info.get("episode_id"),
+                    "chronic": info.get("chronic", str(chronic)),
+                    "episode_steps": int(info["episode_steps"]),
+                    "episode_length": int(info["episode_length"]),
+                    "max_step": int(env.max_step),
+                    "final_reward": float(info["final_reward"]),
+                    "final_score": float(info["final_score"]),
+                    "game_over": bool(info["game_over"]),
+                })
+                break
+    steps = np.array([e["episode_steps"] for e in episodes], float)
+    rewards = np.array([e["final_reward"] for e in episodes], float)
+    scores = np.array([e["final_score"] for e in episodes], float)
+    return {
+        "episodes": episodes,
+        "n_episodes": len(episodes),
+        "steps_mean": float(steps.mean()),
+        "steps_std": float(steps.std()),
+        "reward_mean": float(rewards.mean()),
+        "reward_std": float(rewards.std()),
+        "score_mean": float(scores.mean()),
+        "score_std": float(scores.std()),
+        "policy": "argmax over legal actions (env.action_mask)" if sess else "do-nothing",
+    }
