@@ -45,7 +45,7 @@ pub struct ModelConfig {
 impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
-            path: "models/tppo.onnx".into(),
+            path: "models/adv_tppo.onnx".into(),
             onnxruntime: String::new(),
         }
     }

@@ -736,7 +736,11 @@ pub fn print_summary(s: &LogSummary, json: bool) -> String {
             "metadata: {}",
             m.entries
                 .iter()
-                .map(|(k, v)| format!("{k}={v}"))
+                .map(|(k, v)| if v.len() > 60 || v.contains('\n') {
+                    format!("{k}=({} bytes; --json shows it)", v.len())
+                } else {
+                    format!("{k}={v}")
+                })
                 .collect::<Vec<_>>()
                 .join(" ")
         );
