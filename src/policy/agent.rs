@@ -29,6 +29,9 @@ pub struct AgentOptions {
     pub safe_rho: f64,
     /// Above this max rho the greedy expert searches the whole table.
     pub greedy_rho: f64,
+    /// Under the guard, when none of the top-k candidates keeps max rho below `safe_rho`,
+    /// simulate the rest of the legal table too and take the best (slower, only in danger).
+    pub fallback_full_search: bool,
 }
 
 impl Default for AgentOptions {
@@ -39,6 +42,7 @@ impl Default for AgentOptions {
             simulate: true,
             safe_rho: 0.95,
             greedy_rho: 0.95,
+            fallback_full_search: true,
         }
     }
 }
@@ -357,6 +361,19 @@ impl Agent {
         }
         let mut outcomes = self.simulate_all(&picks);
         rank(&mut outcomes);
+        let unsafe_best = outcomes
+            .first()
+            .is_none_or(|b| b.game_over || b.max_rho >= self.opts.safe_rho);
+        if self.opts.guard && self.opts.fallback_full_search && unsafe_best {
+            let rest: Vec<(usize, f32)> = (0..probs.len())
+                .filter(|&k| self.mask[k] && !picks.iter().any(|(p, _)| *p == k))
+                .map(|k| (k, probs[k]))
+                .collect();
+            let more = self.simulate_all(&rest);
+            outcomes.extend(more);
+            rank(&mut outcomes);
+            outcomes.truncate(self.opts.top_k.max(1) + 1);
+        }
         decision.simulation_us = sim.elapsed().as_micros() as u64;
         if self.opts.guard {
             match outcomes.first() {

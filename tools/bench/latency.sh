@@ -21,6 +21,8 @@ top_k = 8
 guard = true
 simulate = true
 safe_rho = 0.0001
+# Measure the top-8 path itself, not the full-table fallback it would then trigger every step.
+fallback_full_search = false
 [record]
 enabled = false
 TOML

@@ -1,0 +1,128 @@
+"""The paper's Table 1/2 on our simulator: every agent row × every attack column, each cell from
+`gridsentry eval --json` (the daemon's own decision code) on the same held-out episodes and seeds.
+
+    .venv/bin/python tools/eval_table.py [--dataset DIR] [--episodes 30] [--seed 0] [--out docs/results]
+
+Writes OUT/table.json (every cell with its per-episode figures), OUT/table.md (steps survived and
+reward, mean ± std) and OUT/steps.png (a bar chart). Rows whose model file is missing are skipped
+and listed; the paper's published numbers are printed beside ours as reference rows, marked so.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import subprocess
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+BIN = ROOT / "target/release/gridsentry"
+
+ROWS = [
+    ("DoNothing", "do-nothing", []),
+    ("Reconnect-only", "reconnect", []),
+    ("Greedy expert", "greedy", []),
+    ("PPO", "models/ppo.onnx", []),
+    ("TPPO", "models/tppo.onnx", []),
+    ("Adv-PPO", "models/adv_ppo.onnx", []),
+    ("Adv-TPPO", "models/adv_tppo.onnx", []),
+    ("Adv-TPPO (guarded)", "models/adv_tppo.onnx", ["--guard"]),
+]
+COLUMNS = [("no attack", "none"), ("random", "random"), ("learned", "models/adversary_test.onnx")]
+# Seed paper, Table 1: steps survived of 864 (no / random / learned attack). Not run here.
+PAPER = [
+    ("PPO (paper)", [619, 45, 21]),
+    ("KAIST (paper)", [828, 147, 49]),
+    ("Adv-TPPO (paper)", [787, 85, 153]),
+]
+
+
+def run_cell(dataset, agent, extra, adversary, episodes, seed):
+    cmd = [str(BIN), "eval", "--agent", agent, *extra, "--adversary", adversary, "--dataset", str(dataset),
+           "--split", "test", "--episodes", str(episodes), "--seed", str(seed), "--json"]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{out.stderr}")
+    return json.loads(out.stdout.strip().splitlines()[-1]), cmd
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", default="data/rte_case14_realistic")
+    ap.add_argument("--episodes", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="docs/results")
+    ap.add_argument("--label", default=None, help="dataset name shown in the table and chart")
+    args = ap.parse_args()
+    label = args.label or args.dataset
+    if not BIN.exists():
+        raise SystemExit(f"{BIN} missing: cargo build --release")
+    out = ROOT / args.out
+    out.mkdir(parents=True, exist_ok=True)
+    table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed, "rows": [], "skipped": []}
+    for name, agent, extra in ROWS:
+        if agent.endswith(".onnx") and not (ROOT / agent).exists():
+            table["skipped"].append(name)
+            continue
+        row = {"row": name, "agent": agent, "flags": extra, "cells": {}}
+        for col, adversary in COLUMNS:
+            if adversary.endswith(".onnx") and not (ROOT / adversary).exists():
+                continue
+            t0 = time.time()
+            res, cmd = run_cell(args.dataset, agent, extra, adversary, args.episodes, args.seed)
+            res["command"] = " ".join(cmd[1:])
+            for e in res["episodes"]:
+                e["actions_applied_steps"] = len(e.pop("actions", []))
+            res["wall_s"] = time.time() - t0
+            row["cells"][col] = res
+            print(f"{name:22s} {col:10s} steps {res['steps_mean']:6.1f} ± {res['steps_std']:6.1f}  "
+                  f"reward {res['reward_mean']:6.1f} ± {res['reward_std']:6.1f}  ({len(res['episodes'])} episodes, "
+                  f"{res['wall_s']:.0f} s)", flush=True)
+        table["rows"].append(row)
+    (out / "table.json").write_text(json.dumps(table, indent=1))
+    n = max((len(c["episodes"]) for r in table["rows"] for c in r["cells"].values()), default=0)
+    lines = [f"Dataset `{label}`, test split, {n} episodes of 864 steps, seed {args.seed}; "
+             "steps survived / reward (Σ per-step [0, 1] score), mean ± std.", "",
+             "| agent | " + " | ".join(c for c, _ in COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
+    for r in table["rows"]:
+        cells = []
+        for col, _ in COLUMNS:
+            c = r["cells"].get(col)
+            cells.append("–" if c is None else
+                         f"{c['steps_mean']:.1f} ± {c['steps_std']:.1f} / {c['reward_mean']:.1f} ± {c['reward_std']:.1f}")
+        lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
+    for name, steps in PAPER:
+        lines.append(f"| *{name}, reference, not run here* | " + " | ".join(f"{s} / –" for s in steps) + " |")
+    if table["skipped"]:
+        lines += ["", "Skipped (model file missing): " + ", ".join(table["skipped"])]
+    (out / "table.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import numpy as np
+    except ImportError:
+        print("matplotlib missing: no chart", file=sys.stderr)
+        return
+    fig, ax = plt.subplots(figsize=(11, 4.5))
+    rows = table["rows"]
+    width = 0.8 / len(COLUMNS)
+    x = np.arange(len(rows))
+    for k, (col, _) in enumerate(COLUMNS):
+        means = [r["cells"].get(col, {}).get("steps_mean", 0) for r in rows]
+        stds = [r["cells"].get(col, {}).get("steps_std", 0) for r in rows]
+        ax.bar(x + (k - 1) * width, means, width, yerr=stds, capsize=2, label=col)
+    ax.set_xticks(x, [r["row"] for r in rows], rotation=20, ha="right")
+    ax.set_ylabel("steps survived (of 864)")
+    ax.set_ylim(0, 900)
+    ax.set_title(f"{label}: test split, {n} episodes, seed {args.seed}")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    fig.savefig(out / "steps.png", dpi=110)
+    print(f"wrote {out / 'table.json'}, {out / 'table.md'}, {out / 'steps.png'}")
+
+
+if __name__ == "__main__":
+    main()
