@@ -56,14 +56,14 @@ fn bench_case(c: &mut Criterion, label: &str, net: &Network) {
     c.bench_function(&format!("{label}/ac_warm_1pct"), |b| {
         b.iter(|| {
             k += 1;
-            let case = if k % 2 == 0 { &up } else { net };
+            let case = if k.is_multiple_of(2) { &up } else { net };
             black_box(pf.solve_ac(case, &topo, &warm).expect("solvable"))
         })
     });
     c.bench_function(&format!("{label}/dc"), |b| {
         b.iter(|| {
             k += 1;
-            let case = if k % 2 == 0 { &up } else { net };
+            let case = if k.is_multiple_of(2) { &up } else { net };
             black_box(pf.solve_dc(case, &topo).expect("solvable"))
         })
     });

@@ -106,7 +106,9 @@ fn telemetry(i: u64, tag: &str) -> GridTelemetry {
         v_or: vec_f64(20, |j| 138.0 + j as f64 * 1e-9),
         a_ex: vec_f64(20, |j| 99.5 + j as f64),
         p_ex: vec_f64(20, |j| k - j as f64),
-        line_status: (0..20).map(|j| (j + i as usize) % 7 != 0).collect(),
+        line_status: (0..20)
+            .map(|j| !(j + i as usize).is_multiple_of(7))
+            .collect(),
         topo_vect: (0..57)
             .map(|j| if j % 11 == 0 { -1 } else { 1 + j % 2 })
             .collect(),

@@ -194,7 +194,7 @@ fn recommendation(grid_id: &str, telemetry_seq: u64) -> Recommendation {
         step: 288 + telemetry_seq as u32,
         model_id: "gtrxl-case14-3f2a9c".to_string(),
         action: action(&mut r, action_kind::TOPOLOGY, telemetry_seq as i32),
-        reason: if telemetry_seq % 2 == 0 {
+        reason: if telemetry_seq.is_multiple_of(2) {
             reason::POLICY
         } else {
             reason::GUARD

@@ -819,14 +819,13 @@ impl Env {
 
         // Redispatch.
         let mut game_over: Option<String> = None;
-        if act.redispatch.iter().any(|&d| d != 0.0) {
-            if let DispatchOutcome::InvalidTarget(msg) =
+        if act.redispatch.iter().any(|&d| d != 0.0)
+            && let DispatchOutcome::InvalidTarget(msg) =
                 self.dispatch.apply_action(&act.redispatch, &self.gens)
-            {
-                info.failed_redispatching = true;
-                info.exception.push(format!("InvalidRedispatching: {msg}"));
-                act = nothing;
-            }
+        {
+            info.failed_redispatching = true;
+            info.exception.push(format!("InvalidRedispatching: {msg}"));
+            act = nothing;
         }
         let (lines, subs) = if std::ptr::eq(act, nothing) {
             (vec![], vec![])

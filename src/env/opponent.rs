@@ -205,14 +205,15 @@ impl Opponent {
                 if self.remaining == 0 {
                     self.current = None;
                 }
-                let due = step >= first && (step - first) % every.max(1) == 0;
+                let due = step >= first && (step - first).is_multiple_of(every.max(1));
                 let mut started = false;
-                if due && self.current.is_none() {
-                    if let Some(line) = self.choose(line_connected, chooser) {
-                        self.current = Some(line);
-                        self.remaining = duration;
-                        started = true;
-                    }
+                if due
+                    && self.current.is_none()
+                    && let Some(line) = self.choose(line_connected, chooser)
+                {
+                    self.current = Some(line);
+                    self.remaining = duration;
+                    started = true;
                 }
                 let line = self.current?;
                 Some(Attack {

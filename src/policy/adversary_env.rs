@@ -130,7 +130,7 @@ impl AdversaryEnv {
     }
 
     fn is_decision_step(&self, step: usize) -> bool {
-        step >= self.first && (step - self.first) % self.every == 0
+        step >= self.first && (step - self.first).is_multiple_of(self.every)
     }
 
     fn encode(&mut self) -> Result<(), AdversaryEnvError> {

@@ -59,10 +59,10 @@ impl Shared {
         if let Ok(mut g) = self.current.lock() {
             *g = r.current_path().map(|p| p.to_path_buf());
         }
-        if let Ok(mut g) = self.files.lock() {
-            if g.len() != r.files().len() {
-                *g = r.files().to_vec();
-            }
+        if let Ok(mut g) = self.files.lock()
+            && g.len() != r.files().len()
+        {
+            *g = r.files().to_vec();
         }
     }
 }

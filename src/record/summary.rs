@@ -417,20 +417,20 @@ impl Summarizer {
         if !ts.scenarios.contains(&t.scenario) {
             ts.scenarios.push(t.scenario.clone());
         }
-        if let Some(prev) = self.last_seq {
-            if t.seq != prev.wrapping_add(1) {
-                ts.seq_gaps += 1;
-            }
+        if let Some(prev) = self.last_seq
+            && t.seq != prev.wrapping_add(1)
+        {
+            ts.seq_gaps += 1;
         }
         self.last_seq = Some(t.seq);
         let out = t.line_status.iter().filter(|s| !**s).count() as u32;
         ts.max_lines_out = ts.max_lines_out.max(out);
-        if let Some((rho, i)) = max_rho(t, self.grid.as_ref()) {
-            if ts.max_rho.is_none_or(|b| rho > b) {
-                ts.max_rho = Some(rho);
-                ts.max_rho_step = Some(t.step);
-                ts.max_rho_line = line_name(self.grid.as_ref(), i as i32);
-            }
+        if let Some((rho, i)) = max_rho(t, self.grid.as_ref())
+            && ts.max_rho.is_none_or(|b| rho > b)
+        {
+            ts.max_rho = Some(rho);
+            ts.max_rho_step = Some(t.step);
+            ts.max_rho_line = line_name(self.grid.as_ref(), i as i32);
         }
     }
 
@@ -502,10 +502,10 @@ impl Summarizer {
             match item {
                 Ok(m) => {
                     messages += 1;
-                    if let Some(row) = self.add(&m) {
-                        if self.keep_rows {
-                            self.s.rows.push(row);
-                        }
+                    if let Some(row) = self.add(&m)
+                        && self.keep_rows
+                    {
+                        self.s.rows.push(row);
                     }
                 }
                 Err(e) => self.s.read_errors.push(e.to_string()),

@@ -311,12 +311,12 @@ impl Recorder {
         if self.file.is_some() {
             return Ok(());
         }
-        if let Some(t) = self.retry_at {
-            if Instant::now() < t {
-                return Err(RecordError::Other(
-                    "no log file open (the last one failed; retrying shortly)".into(),
-                ));
-            }
+        if let Some(t) = self.retry_at
+            && Instant::now() < t
+        {
+            return Err(RecordError::Other(
+                "no log file open (the last one failed; retrying shortly)".into(),
+            ));
         }
         match self.open_next() {
             Ok(()) => {
@@ -442,10 +442,11 @@ impl Recorder {
         {
             self.flush()?;
         }
-        if let (Some(f), Some(d)) = (&self.file, self.config.rotate_interval) {
-            if f.messages > 0 && f.opened.elapsed() >= d {
-                self.rotate()?;
-            }
+        if let (Some(f), Some(d)) = (&self.file, self.config.rotate_interval)
+            && f.messages > 0
+            && f.opened.elapsed() >= d
+        {
+            self.rotate()?;
         }
         Ok(())
     }

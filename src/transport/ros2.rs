@@ -667,7 +667,7 @@ async fn forward<M>(
         };
         if lost {
             let n = Counters::bump(&counters.dropped);
-            if n == 1 || n % 1000 == 0 {
+            if n == 1 || n.is_multiple_of(1000) {
                 tracing::warn!(
                     "ros2 {}: receive channel full for {} ms, sample dropped ({n} dropped so far)",
                     topic.ros_name(),
