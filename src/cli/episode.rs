@@ -9,11 +9,8 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
 
-use crate::env::encoding::spec_for;
-use crate::env::opponent::{DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
 use crate::env::{Action, Env, StepResult};
 use crate::grid::grid2op;
-use crate::policy::adversary::LearnedAdversary;
 
 #[derive(clap::Args)]
 pub struct EpisodeArgs {
@@ -108,53 +105,15 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
         None => 0,
     };
     let mut env = Env::new(ds)?;
-    let learned_path = match args.adversary.as_str() {
-        "none" | "random" => None,
-        path if path.ends_with(".onnx") => Some(PathBuf::from(path)),
-        other => bail!("--adversary {other:?}: expected none, random or a .onnx file"),
+    let grid = env.base.name.clone();
+    let spec = super::setup::AdversarySpec {
+        kind: &args.adversary,
+        schedule: &args.schedule,
+        attack_duration: args.attack_duration,
+        lines: args.attack_lines.as_deref(),
+        seed: args.seed,
     };
-    let mut learned: Option<LearnedAdversary> = None;
-    if args.adversary != "none" {
-        let names: Vec<String> = match &args.attack_lines {
-            Some(v) => v.clone(),
-            None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
-        };
-        let lines = names
-            .iter()
-            .map(|n| {
-                env.base
-                    .branch_index(n)
-                    .with_context(|| format!("--attack-lines: no powerline named {n:?}"))
-            })
-            .collect::<anyhow::Result<Vec<usize>>>()?;
-        let schedule = match (args.schedule.as_str(), args.attack_duration) {
-            ("grid2op", d) => match Schedule::grid2op_default() {
-                Schedule::Budget {
-                    attack_cooldown,
-                    budget_per_ts,
-                    init_budget,
-                    attack_duration,
-                } => Schedule::Budget {
-                    attack_cooldown,
-                    budget_per_ts,
-                    init_budget,
-                    attack_duration: d.unwrap_or(attack_duration),
-                },
-                other => other,
-            },
-            (_, d) => Schedule::Periodic {
-                first: 20,
-                every: 20,
-                duration: d.unwrap_or(10),
-            },
-        };
-        if let Some(path) = &learned_path {
-            let grid = env.base.name.clone();
-            let spec = spec_for(&grid, &env.layout, &env.gens);
-            learned = Some(LearnedAdversary::load(path, spec, lines.clone(), None)?);
-        }
-        env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, args.seed));
-    }
+    let mut learned = super::setup::adversary(&mut env, &grid, &spec, None)?;
     let scripted: Vec<(usize, Value)> = match &args.actions {
         Some(path) => {
             let file = std::fs::File::open(path)
