@@ -17,6 +17,9 @@
 // Numeric kernels index several arrays in lockstep; index loops read better there.
 #![allow(clippy::needless_range_loop)]
 
+#[macro_use]
+mod reuse;
+
 pub mod cli;
 pub mod config;
 pub mod env;

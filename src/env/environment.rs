@@ -44,7 +44,7 @@ impl Default for Parameters {
 }
 
 /// What the agent sees after a step (grid2op's CompleteObservation, the parts used here).
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Default, PartialEq, serde::Serialize)]
 pub struct Observation {
     pub step: usize,
     pub rho: Vec<f64>,
@@ -71,6 +71,31 @@ pub struct Observation {
     /// Length of that maintenance (remaining steps while in it; 0 if none).
     pub duration_next_maintenance: Vec<i32>,
 }
+
+clone_reusing!(Observation {
+    step,
+    rho,
+    a_or,
+    p_or,
+    q_or,
+    v_or,
+    p_ex,
+    a_ex,
+    line_status,
+    topo_vect,
+    gen_p,
+    gen_q,
+    gen_v,
+    load_p,
+    load_q,
+    actual_dispatch,
+    target_dispatch,
+    timestep_overflow,
+    time_before_cooldown_line,
+    time_before_cooldown_sub,
+    time_next_maintenance,
+    duration_next_maintenance,
+});
 
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct StepInfo {
@@ -115,6 +140,16 @@ type RowInjections<'a> = (&'a [f64], &'a [f64], &'a [f64], Option<&'a [f64]>);
 
 /// One environment instance: a dataset, the current scenario and all dynamic state. A clone
 /// shares the scenario data and gets fresh power-flow caches.
+/// The scratch environment of `simulate`; a clone of an `Env` starts without one.
+#[derive(Default)]
+struct SimScratch(Option<Box<Env>>);
+
+impl Clone for SimScratch {
+    fn clone(&self) -> Self {
+        SimScratch(None)
+    }
+}
+
 #[derive(Clone)]
 pub struct Env {
     pub base: Network,
@@ -137,7 +172,9 @@ pub struct Env {
     scenario_cache: Vec<std::sync::Arc<Scenario>>,
     /// Injections come from the forecasts (inside `simulate`).
     use_forecast: bool,
-    sim_pf: PowerFlow,
+    /// The environment `simulate` steps: kept between calls so each candidate only copies the
+    /// state into it (no allocation) and its power flow keeps its topology cache.
+    sim_scratch: SimScratch,
     start_row: usize,
     t: usize,
     max_step: usize,
@@ -195,7 +232,7 @@ impl Env {
             scenario: None,
             scenario_cache: Vec::new(),
             use_forecast: false,
-            sim_pf: PowerFlow::new(),
+            sim_scratch: SimScratch::default(),
             start_row: 0,
             t: 0,
             max_step: 0,
@@ -297,6 +334,9 @@ impl Env {
             o.reset(seed);
         }
         self.pf.clear_warm_start();
+        if let Some(sim) = self.sim_scratch.0.as_mut() {
+            sim.pf.clear_warm_start();
+        }
         // grid2op's reset: one internal do-nothing step on the first row, without legality, soft
         // overflows ignored; hard overflows still disconnect (cooldown 0).
         let row = start;
@@ -505,15 +545,85 @@ impl Env {
     /// Predict the next step for `action` without advancing (grid2op's `obs.simulate`, spec §5.2):
     /// the same rules from the current state, the forecast injections, no adversary.
     pub fn simulate(&mut self, action: &Action) -> Result<StepResult, EnvError> {
-        let mut sim = self.clone();
+        let mut sim = match self.sim_scratch.0.take() {
+            Some(mut sim) => {
+                sim.copy_state_from(self);
+                sim
+            }
+            None => Box::new(self.clone()),
+        };
         sim.opponent = None;
         sim.use_forecast = true;
         sim.max_step = usize::MAX;
-        std::mem::swap(&mut sim.pf, &mut self.sim_pf);
-        sim.pf.warm_start_from(&self.pf);
+        // An environment restored from live telemetry has no solution of its own: the previous
+        // simulation's is then the closest start.
+        if self.pf.has_warm_start() {
+            sim.pf.warm_start_from(&self.pf);
+        }
         let result = sim.step(action);
-        std::mem::swap(&mut sim.pf, &mut self.sim_pf);
+        self.sim_scratch.0 = Some(sim);
         result
+    }
+
+    /// Copies the whole state of `src` into `self`, reusing `self`'s allocations. The opponent,
+    /// the power-flow engine and the scenario cache stay `self`'s own.
+    fn copy_state_from(&mut self, src: &Env) {
+        let Env {
+            base,
+            gens,
+            layout,
+            nothing,
+            params,
+            thermal_limits,
+            chronics,
+            opponent: _,
+            net,
+            topo,
+            last_or,
+            last_ex,
+            pf: _,
+            pf_opts,
+            scenario,
+            scenario_cache: _,
+            use_forecast,
+            sim_scratch: _,
+            start_row,
+            t,
+            max_step,
+            dispatch,
+            cooldown_line,
+            cooldown_sub,
+            timestep_overflow,
+            protection,
+            reward,
+            obs,
+            done,
+        } = src;
+        self.base.clone_from(base);
+        self.gens.clone_from(gens);
+        self.layout.clone_from(layout);
+        self.nothing.clone_from(nothing);
+        self.params.clone_from(params);
+        self.thermal_limits.clone_from(thermal_limits);
+        self.chronics.clone_from(chronics);
+        self.net.clone_from(net);
+        self.topo.clone_from(topo);
+        self.last_or.clone_from(last_or);
+        self.last_ex.clone_from(last_ex);
+        self.pf_opts = *pf_opts;
+        self.scenario.clone_from(scenario);
+        self.use_forecast = *use_forecast;
+        self.start_row = *start_row;
+        self.t = *t;
+        self.max_step = *max_step;
+        self.dispatch.clone_from(dispatch);
+        self.cooldown_line.clone_from(cooldown_line);
+        self.cooldown_sub.clone_from(cooldown_sub);
+        self.timestep_overflow.clone_from(timestep_overflow);
+        self.protection.clone_from(protection);
+        self.reward.clone_from(reward);
+        self.obs.clone_from(obs);
+        self.done = *done;
     }
 
     fn line_connected(&self, l: usize) -> bool {

@@ -6,7 +6,7 @@
 
 use crate::grid::grid2op::GenCharacteristics;
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct DispatchState {
     pub target: Vec<f64>,
     pub actual: Vec<f64>,
@@ -14,6 +14,13 @@ pub struct DispatchState {
     /// Chronic P of the previous step (new_p(t−1)).
     pub prev_new_p: Vec<f64>,
 }
+
+clone_reusing!(DispatchState {
+    target,
+    actual,
+    already_modified,
+    prev_new_p,
+});
 
 #[derive(Debug, PartialEq)]
 pub enum DispatchOutcome {

@@ -19,7 +19,7 @@ pub struct StepFacts<'a> {
     pub thermal_limits: &'a [f64],
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct RedispReward {
     costs: Vec<f64>,
     max_regret: f64,
@@ -27,6 +27,14 @@ pub struct RedispReward {
     pub reward_min: f64,
     pub reward_max: f64,
 }
+
+clone_reusing!(RedispReward {
+    costs,
+    max_regret,
+    delta_hours,
+    reward_min,
+    reward_max,
+});
 
 impl RedispReward {
     const ALPHA: f64 = 5.0;

@@ -11,7 +11,7 @@ use super::{Branch, BranchKind, Generator, GridError, Load, Network, Shunt, Subs
 use crate::env::chronics;
 
 /// Generator data that grid2op reads from `prods_charac.csv`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct GenCharacteristics {
     pub name: String,
     pub kind: String,
@@ -25,6 +25,20 @@ pub struct GenCharacteristics {
     pub startup_cost: f64,
     pub shutdown_cost: f64,
 }
+
+clone_reusing!(GenCharacteristics {
+    name,
+    kind,
+    pmin_mw,
+    pmax_mw,
+    max_ramp_up,
+    max_ramp_down,
+    min_up_time,
+    min_down_time,
+    marginal_cost,
+    startup_cost,
+    shutdown_cost,
+});
 
 impl GenCharacteristics {
     pub fn redispatchable(&self) -> bool {

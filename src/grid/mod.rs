@@ -38,7 +38,7 @@ impl Busbar {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Substation {
     pub name: String,
     /// Nominal voltage of both busbars (kV); the per-unit voltage base.
@@ -57,7 +57,7 @@ pub enum BranchKind {
 /// A π-model branch in per unit on the system base (MATPOWER convention): with ys = 1/(r + jx),
 /// Yff = (ys + (g + jb)/2)/τ², Yft = −ys/(τ e^{−jφ}), Ytf = −ys/(τ e^{jφ}), Ytt = ys + (g + jb)/2.
 /// The tap τ and shift φ sit on the origin side.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Branch {
     pub name: String,
     pub kind: BranchKind,
@@ -91,7 +91,7 @@ impl Branch {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Generator {
     pub name: String,
     pub sub: usize,
@@ -111,7 +111,7 @@ pub struct Generator {
     pub in_service: bool,
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Load {
     pub name: String,
     pub sub: usize,
@@ -123,7 +123,7 @@ pub struct Load {
 
 /// A constant-admittance shunt, given by what it consumes at 1 pu (pandapower convention:
 /// `q_mvar > 0` absorbs reactive power).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Shunt {
     pub name: String,
     pub sub: usize,
@@ -133,7 +133,7 @@ pub struct Shunt {
 }
 
 /// Where every element end sits. Index `i` of each vector is element `i` of the network.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Debug, Default, PartialEq, Eq, Hash)]
 pub struct Topology {
     pub branch_or: Vec<Busbar>,
     pub branch_ex: Vec<Busbar>,
@@ -152,7 +152,7 @@ pub enum SubElement {
     Load(usize),
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Network {
     pub name: String,
     pub base_mva: f64,
@@ -355,3 +355,70 @@ impl Network {
         Ok(())
     }
 }
+
+clone_reusing!(Substation {
+    name,
+    vn_kv,
+    vn_known
+});
+clone_reusing!(Branch {
+    name,
+    kind,
+    from_sub,
+    to_sub,
+    r_pu,
+    x_pu,
+    b_pu,
+    g_pu,
+    tap,
+    shift_deg,
+    thermal_limit_a,
+    in_service,
+});
+clone_reusing!(Generator {
+    name,
+    sub,
+    p_mw,
+    q_mvar,
+    v_pu,
+    voltage_control,
+    is_slack,
+    pmin_mw,
+    pmax_mw,
+    qmin_mvar,
+    qmax_mvar,
+    in_service,
+});
+clone_reusing!(Load {
+    name,
+    sub,
+    p_mw,
+    q_mvar,
+    in_service,
+});
+clone_reusing!(Shunt {
+    name,
+    sub,
+    p_mw,
+    q_mvar,
+    in_service,
+});
+clone_reusing!(Topology {
+    branch_or,
+    branch_ex,
+    gens,
+    load,
+    shunt,
+});
+clone_reusing!(Network {
+    name,
+    base_mva,
+    substations,
+    branches,
+    gens,
+    loads,
+    shunts,
+    initial_topology,
+    reference_angle_deg,
+    case_voltages,
+});

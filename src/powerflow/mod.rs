@@ -28,7 +28,8 @@ pub enum Init {
     Dc,
     /// The voltages stored in the case file (MATPOWER), else `Dc`.
     Case,
-    /// The previous solution of this solver, bus by bus (falls back to `Dc` where unknown).
+    /// The previous solution of this solver, bus by bus; a busbar without one takes its
+    /// substation's other busbar, and `Dc` is the fallback where neither is known.
     Warm,
 }
 
@@ -88,7 +89,7 @@ pub struct PowerFlow {
 }
 
 /// How many topologies keep their model and factorisation structures.
-const TOPOLOGY_CACHE: usize = 8;
+const TOPOLOGY_CACHE: usize = 32;
 
 /// One cached topology: its model and (once solved in AC) its Newton structures.
 struct Cached {
@@ -114,6 +115,11 @@ impl PowerFlow {
     /// when a new episode starts, so results depend only on the episode's own history.
     pub fn clear_warm_start(&mut self) {
         self.last_v.clear();
+    }
+
+    /// Whether a converged solution is kept for the next `Init::Warm` solve.
+    pub fn has_warm_start(&self) -> bool {
+        self.last_v.iter().any(Option::is_some)
     }
 
     /// Start the next `Init::Warm` solve from another engine's last solution.
@@ -303,10 +309,14 @@ impl PowerFlow {
                 None => self.dc_angles(net, model)?,
             },
             Init::Warm => {
+                // A busbar without a previous voltage (newly energised by a bus split) starts at
+                // the other busbar of its substation: closer than a DC start, and no DC solve.
+                let n_sub = net.n_sub();
+                let at = |node: usize| self.last_v.get(node).copied().flatten();
                 let known: Vec<Option<C>> = model
                     .node_of_bus
                     .iter()
-                    .map(|&node| self.last_v.get(node).copied().flatten())
+                    .map(|&node| at(node).or_else(|| at((node + n_sub) % (2 * n_sub))))
                     .collect();
                 let mut va = if known.iter().all(Option::is_some) {
                     vec![model.slack_angle; nb]
