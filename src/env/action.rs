@@ -188,8 +188,17 @@ impl Action {
         layout: &TopoLayout,
         line_connected: &[bool],
     ) -> (Vec<usize>, Vec<usize>) {
-        let mut lines = Vec::new();
-        let mut counted_as_line = vec![false; layout.dim_topo];
+        let mut scratch = Affected::default();
+        self.affected_into(layout, line_connected, &mut scratch);
+        (scratch.lines, scratch.subs)
+    }
+
+    /// `affected` into reusable buffers (the legality mask checks every table entry each step).
+    pub fn affected_into(&self, layout: &TopoLayout, line_connected: &[bool], out: &mut Affected) {
+        out.lines.clear();
+        out.subs.clear();
+        out.counted_as_line.clear();
+        out.counted_as_line.resize(layout.dim_topo, false);
         for l in 0..layout.n_line {
             let ends = [layout.line_or_pos[l], layout.line_ex_pos[l]];
             let by_bus = ends.iter().any(|&p| {
@@ -197,25 +206,31 @@ impl Action {
                 (s > 0 && !line_connected[l]) || (s == -1 && line_connected[l])
             });
             if self.set_line_status[l] != 0 || self.change_line_status[l] || by_bus {
-                lines.push(l);
+                out.lines.push(l);
                 if by_bus {
                     for p in ends {
-                        counted_as_line[p] = true;
+                        out.counted_as_line[p] = true;
                     }
                 }
             }
         }
-        let mut subs = Vec::new();
         for s in 0..layout.n_sub {
             let touched = layout
                 .sub_positions(s)
-                .any(|p| !counted_as_line[p] && (self.set_bus[p] != 0 || self.change_bus[p]));
+                .any(|p| !out.counted_as_line[p] && (self.set_bus[p] != 0 || self.change_bus[p]));
             if touched {
-                subs.push(s);
+                out.subs.push(s);
             }
         }
-        (lines, subs)
     }
+}
+
+/// The lines and substations an action affects (`Action::affected_into`), with its scratch.
+#[derive(Clone, Debug, Default)]
+pub struct Affected {
+    pub lines: Vec<usize>,
+    pub subs: Vec<usize>,
+    counted_as_line: Vec<bool>,
 }
 
 fn int_value(x: &Value, key: &str) -> Result<i32, ActionError> {

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::action::Action;
+use super::action::{Action, Affected};
 use super::layout::TopoLayout;
 use crate::grid::grid2op::GenCharacteristics;
 use crate::grid::{Network, SubElement};
@@ -283,6 +283,7 @@ impl CompiledTable {
         };
         let cd_line = |l: usize| o.time_before_cooldown_line.get(l).copied().unwrap_or(0);
         let cd_sub = |s: usize| o.time_before_cooldown_sub.get(s).copied().unwrap_or(0);
+        let mut affected = Affected::default();
         for (k, (entry, action)) in self.table.actions.iter().zip(&self.actions).enumerate() {
             let Some(slot) = out.get_mut(k) else { break };
             *slot = match entry {
@@ -290,7 +291,8 @@ impl CompiledTable {
                 _ if !self.unambiguous[k] => false,
                 TableAction::Reconnect { line } => !status[*line] && cd_line(*line) == 0,
                 _ => {
-                    let (lines, subs) = action.affected(layout, &status);
+                    action.affected_into(layout, &status, &mut affected);
+                    let Affected { lines, subs, .. } = &affected;
                     lines.len() <= p.max_line_status_changed
                         && subs.len() <= p.max_sub_changed
                         && lines.iter().all(|&l| cd_line(l) == 0)
