@@ -2,7 +2,9 @@
 //! against onnxruntime in Python: a GTrXL export run step by step over 1,100 recorded
 //! observations, episode resets included, and again with the ring kept full past 864 steps. The
 //! expected logits, values and memory entries were computed by onnxruntime (and cross-checked
-//! against PyTorch) in `tools/train/make_parity_fixture.py`.
+//! against PyTorch) in `tools/train/make_parity_fixture.py`. The same for the fixture's int8
+//! variant (`tools/train/quantize.py`'s dynamic quantization, as `models/*.int8.onnx`): same
+//! kernels in both, so the same 1e-5.
 
 use std::path::PathBuf;
 
@@ -22,9 +24,9 @@ fn floats(v: &Value) -> Vec<f64> {
         .collect()
 }
 
-fn run_block(resets: &[usize], checkpoints: &[Value], obs: &[f32], n: usize) {
+fn run_block(model_file: &str, resets: &[usize], checkpoints: &[Value], obs: &[f32], n: usize) {
     let dir = fixture_dir();
-    let mut model = OnnxModel::load(&dir.join("gtrxl_parity.onnx"), None).expect("load model");
+    let mut model = OnnxModel::load(&dir.join(model_file), None).expect("load model");
     let shape = model
         .memory_shape()
         .expect("memory shape")
@@ -84,11 +86,11 @@ fn run_block(resets: &[usize], checkpoints: &[Value], obs: &[f32], n: usize) {
             }
         }
     }
-    eprintln!("worst logit difference {worst:e}");
+    eprintln!("{model_file}: worst logit difference {worst:e}");
 }
 
-#[test]
-fn gtrxl_ring_matches_onnxruntime_over_1100_steps() {
+/// The fixture JSON and its recorded observations (`obs_size` floats per step).
+fn fixture() -> (Value, Vec<f32>, usize) {
     let dir = fixture_dir();
     let f: Value = serde_json::from_str(
         &std::fs::read_to_string(dir.join("gtrxl_parity.json")).expect("fixture"),
@@ -101,31 +103,58 @@ fn gtrxl_ring_matches_onnxruntime_over_1100_steps() {
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .collect();
     assert_eq!(obs.len(), n * f["steps"].as_u64().expect("steps") as usize);
-    let resets: Vec<usize> = f["resets"]
-        .as_array()
+    (f, obs, n)
+}
+
+fn steps(v: &Value) -> Vec<usize> {
+    v.as_array()
         .expect("resets")
         .iter()
         .map(|x| x.as_u64().expect("reset") as usize)
-        .collect();
+        .collect()
+}
+
+/// Both blocks of a fixture section: the recorded episodes (`resets` of the fixture), then the
+/// ring cleared only at step 0 (full from step 864 on).
+fn run_section(model_file: &str, section: &Value, resets: &[usize], obs: &[f32], n: usize) {
     run_block(
-        &resets,
-        f["checkpoints"].as_array().expect("checkpoints"),
-        &obs,
+        model_file,
+        resets,
+        section["checkpoints"].as_array().expect("checkpoints"),
+        obs,
         n,
     );
-    let full = &f["full_ring"];
-    let full_resets: Vec<usize> = full["resets"]
-        .as_array()
-        .expect("resets")
-        .iter()
-        .map(|x| x.as_u64().expect("reset") as usize)
-        .collect();
+    let full = &section["full_ring"];
     run_block(
-        &full_resets,
+        model_file,
+        &steps(&full["resets"]),
         full["checkpoints"].as_array().expect("checkpoints"),
-        &obs,
+        obs,
         n,
     );
+}
+
+#[test]
+fn gtrxl_ring_matches_onnxruntime_over_1100_steps() {
+    let (f, obs, n) = fixture();
+    run_section("gtrxl_parity.onnx", &f, &steps(&f["resets"]), &obs, n);
+}
+
+#[test]
+fn gtrxl_int8_ring_matches_onnxruntime_over_1100_steps() {
+    let (f, obs, n) = fixture();
+    let int8 = &f["int8"];
+    let file = int8["model"].as_str().expect("int8 model");
+    let model = OnnxModel::load(&fixture_dir().join(file), None).expect("load int8 model");
+    // quantization keeps the metadata the loader checks
+    let float = OnnxModel::load(&fixture_dir().join("gtrxl_parity.onnx"), None).expect("load");
+    for (k, v) in &float.metadata {
+        if k.starts_with("gridsentry.") {
+            assert_eq!(model.meta(k), Some(v.as_str()), "{file}: metadata {k}");
+        }
+    }
+    assert!(model.meta("gridsentry.quantization").is_some());
+    run_section(file, int8, &steps(&f["resets"]), &obs, n);
 }
 
 #[test]

@@ -1,8 +1,10 @@
 """tools/train/gtrxl.py: the GTrXL policy's two forwards agree (memory recomputed over a sequence
 vs. step by step on a ring), PyTorch agrees with its ONNX export run by onnxruntime (GTrXL and
-feed-forward, including > 1,000 steps of ring), invalid memory slots never matter, masking never
-picks an illegal action, and the Rust parity fixture (tests/fixtures/policy/gtrxl_parity.*) is
-reproduced by both onnxruntime and PyTorch."""
+feed-forward, including > 1,000 steps of ring), the export's fused weights read back, invalid
+memory slots never matter, masking never picks an illegal action, the Rust parity fixture
+(tests/fixtures/policy/gtrxl_parity.*) is reproduced by both onnxruntime and PyTorch (its int8
+variant by onnxruntime), and tools/train/quantize.py keeps the metadata and writes an honest
+card."""
 import json
 import pathlib
 import sys
@@ -17,6 +19,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools/train"))
 
 import gtrxl  # noqa: E402
+import quantize  # noqa: E402
 
 torch.set_num_threads(1)
 FIXTURES = ROOT / "tests/fixtures/policy"
@@ -337,3 +340,75 @@ def test_parity_fixture_reproduced_by_onnxruntime_and_torch():
             assert maxdiff(tl[t], c["logits"]) <= TOL and abs(float(tv[t]) - c["value"]) <= TOL
             assert maxdiff(tm[t, :8], c["memory_out_first8"]) <= TOL
     assert [c["memory_len"] for c in fx["full_ring"]["checkpoints"]][-1] == 864
+    # the int8 variant: onnxruntime reproduces its outputs (same kernels), metadata kept
+    int8 = fx["int8"]
+    sess8 = ort.InferenceSession(str(FIXTURES / int8["model"]), providers=["CPUExecutionProvider"])
+    meta8 = sess8.get_modelmeta().custom_metadata_map
+    assert {k: v for k, v in meta8.items() if k.startswith("gridsentry.") and k != "gridsentry.quantization"} == \
+        {k: v for k, v in meta.items() if k.startswith("gridsentry.")}
+    for resets, checkpoints in ((fx["resets"], int8["checkpoints"]), (int8["full_ring"]["resets"], int8["full_ring"]["checkpoints"])):
+        ol, ov, om = onnx_ring_run(sess8, obs, set(resets), cfg.memory_slots, cfg.memory_dim)
+        for c in checkpoints:
+            t = c["step"]
+            assert maxdiff(ol[t], c["logits"]) <= 1e-6 and abs(ov[t] - c["value"]) <= 1e-6
+            assert maxdiff(om[t, :8], c["memory_out_first8"]) <= 1e-6
+
+
+# --- fused weights and the int8 variant ----------------------------------------------------------
+
+
+def test_fused_matmuls_and_their_weights(tmp_path):
+    """q/k/v are one MatMul, each GRU gate three (y[Wr|Wz|Wg], x[Ur|Uz], (r*x)Ug); the fused
+    initializers are named after their parameters and split back by load_onnx_weights."""
+    import onnx
+
+    p = policy_of(tiny_cfg())
+    export(p, tmp_path)
+    m = onnx.load(str(tmp_path / "m.onnx"))
+    inits = {i.name: i for i in m.graph.initializer}
+    fused = sorted(n for n in inits if "+" in n)
+    assert fused == ["gate1.ur.weight+gate1.uz.weight.T", "gate1.wr.weight+gate1.wz.weight+gate1.wg.weight.T",
+                     "gate2.ur.weight+gate2.uz.weight.T", "gate2.wr.weight+gate2.wz.weight+gate2.wg.weight.T",
+                     "wq.weight+wk.weight+wv.weight.T"]
+    assert not any(k in inits for k in ("wq.weight.T", "gate1.wr.weight.T", "gate2.uz.weight.T"))
+    weight_matmuls = [n for n in m.graph.node if n.op_type == "MatMul" and n.input[1] in inits]
+    assert len(weight_matmuls) == 1 + 1 + 3 + 2 + 3 + 1 + 7  # embed, qkv, gate1, ff, gate2, wo, head
+    q = gtrxl.load_onnx_weights(gtrxl.GTrXLPolicy(p.cfg), tmp_path / "m.onnx")
+    for (k, a), b in zip(p.state_dict().items(), q.state_dict().values()):
+        assert torch.equal(a, b), k
+
+
+def test_quantize_keeps_metadata_and_writes_an_honest_card(tmp_path, sandbox_obs):
+    """quantize.py on a small GTrXL export with a card: X.int8.onnx keeps every gridsentry.* key;
+    X.int8.json copies the card, moves its evaluation to source_evaluation, leaves evaluation
+    empty and records the source's sha256 and the measured accuracy."""
+    obs, resets = sandbox_obs
+    cfg = tiny_cfg(embed=64, d_head=16, d_ff=64, memory_slots=32)
+    p = policy_of(cfg)
+    meta = gtrxl.model_metadata(p, obs_spec_hash="h", action_table_hash="t", kind="protagonist",
+                                grid="l2rpn_case14_sandbox", model_id="q-test")
+    src = gtrxl.export_onnx(p, tmp_path / "m.onnx", meta)
+    card = gtrxl.write_card(src, metadata=meta, policy=p, data={}, settings={}, steps=1, epochs=1, wall_time_s=1.0,
+                            evaluation={"test_adversary_none": {"steps_mean": 123.0}})
+    obs_file = tmp_path / "obs.f32"
+    obs[:120].astype("<f4").tofile(obs_file)
+    quantize.main(["--model", str(src), "--obs", str(obs_file), "--obs-resets", "0,50", "--timing-runs", "40",
+                   "--timing-blocks", "2", "--timing-sessions", "1", "--per-channel", "0", "--reduce-range", "0"])
+    out = tmp_path / "m.int8.onnx"
+    got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
+    for k, v in meta.items():
+        assert got[k] == str(v), k
+    assert "gridsentry.quantization" in got
+    c = json.loads((tmp_path / "m.int8.json").read_text())
+    src_card = json.loads(card.read_text())
+    assert c["evaluation"] == {} and c["source_evaluation"]["test_adversary_none"] == {"steps_mean": 123.0}
+    assert c["model_id"] == src_card["model_id"] and c["architecture"] == src_card["architecture"]
+    assert c["onnx"]["file"] == "m.int8.onnx" and c["onnx"]["metadata"]["gridsentry.model_id"] == "q-test"
+    q = c["quantization"]
+    assert q["source"]["sha256"] == quantize.sha256(src) and q["source"]["file"] == "m.onnx"
+    assert q["observations"]["steps"] == 120 and set(q["accuracy"]) == {"episodes", "continuous"}
+    assert q["settings"]["float32_layers"] in ([], ["embed"], ["embed", "head"])
+    assert len(q["choice"]["candidates"]) == 3
+    for a in q["accuracy"].values():
+        assert 0 < a["max_abs_logit_diff"] < 0.5 and 0 <= a["argmax_agreement_all_actions"] <= 1
+    assert q["timing"]["float32"]["runs"] == 40 and q["timing"]["int8"]["median_us"] > 0

@@ -362,8 +362,10 @@ OPSET = 18
 
 
 class _Graph:
-    """Initializers holding parameters are named after them: `<state_dict key>` (vectors) or
-    `<key>.T` (Linear weights, stored transposed), so `load_onnx_weights` can read them back."""
+    """Initializers holding parameters are named after them: `<state_dict key>` (vectors),
+    `<key>.T` (Linear weights, stored transposed) or `<key1>+<key2>+….T` (bias-free Linear weights
+    that multiply the same input, fused into one MatMul: the column-concatenation of their
+    transposes, in that order), so `load_onnx_weights` can read them back."""
 
     def __init__(self, policy: nn.Module):
         from onnx import helper, numpy_helper
@@ -391,6 +393,31 @@ class _Graph:
             self.done[key] = key
         return key
 
+    def fused_param(self, lins) -> str:
+        """`<key1>+<key2>+….T`: [in, Σ out] = [W1ᵀ | W2ᵀ | …] of bias-free Linears."""
+        key = "+".join(self.param_names[id(lin.weight)] for lin in lins) + ".T"
+        if key not in self.done:
+            arr = np.concatenate([lin.weight.detach().numpy().T for lin in lins], axis=1)
+            self.inits.append(self.nh.from_array(np.ascontiguousarray(arr, np.float32), key))
+            self.done[key] = key
+        return key
+
+    def cols(self, x: str, start: int, end: int) -> str:
+        """x[:, start:end] of a [B, N] tensor."""
+        return self.op("Slice", [x, self.const([start], "s", np.int64), self.const([end], "e", np.int64),
+                                 self.const([1], "ax", np.int64)])
+
+    def split(self, x: str, sizes) -> list[str]:
+        """x [B, Σ sizes] cut into [B, size] pieces along axis 1 (one Split node)."""
+        outs = [self.name("split") for _ in sizes]
+        self.nodes.append(self.h.make_node("Split", [x, self.const(list(sizes), "sizes", np.int64)], outs, axis=1))
+        return outs
+
+    def fused_matmul(self, x: str, lins) -> str:
+        """x [W1ᵀ | W2ᵀ | …] of bias-free Linears: their outputs side by side, in one MatMul."""
+        assert all(lin.bias is None for lin in lins)
+        return self.op("MatMul", [x, self.fused_param(lins)])
+
     def op(self, op_type: str, inputs, out: str | None = None, **attrs) -> str:
         out = out or self.name(op_type.lower())
         self.nodes.append(self.h.make_node(op_type, list(inputs), [out], **attrs))
@@ -411,10 +438,15 @@ class _Graph:
         )
 
     def gate(self, x: str, y: str, g: GRUGate) -> str:
-        r = self.op("Sigmoid", [self.op("Add", [self.linear(y, g.wr), self.linear(x, g.ur)])])
-        zin = self.op("Add", [self.linear(y, g.wz), self.linear(x, g.uz)])
-        z = self.op("Sigmoid", [self.op("Sub", [zin, self.param(g.bg)])])
-        hh = self.op("Tanh", [self.op("Add", [self.linear(y, g.wg), self.linear(self.op("Mul", [r, x]), g.ug)])])
+        # Three MatMuls instead of six: y [Wr|Wz|Wg] and x [Ur|Uz] (Ug multiplies r ⊙ x, which
+        # needs r first). r and z are one Add, one Sub (of 0 ‖ b_g, folded by ORT at load) and
+        # one Sigmoid over 2·d columns.
+        d = g.wr.out_features
+        y_rz, y_g = self.split(self.fused_matmul(y, [g.wr, g.wz, g.wg]), [2 * d, d])
+        rz = self.op("Add", [y_rz, self.fused_matmul(x, [g.ur, g.uz])])
+        zero_bg = self.op("Concat", [self.const(np.zeros(d), "zeros"), self.param(g.bg)], axis=0)
+        r, z = self.split(self.op("Sigmoid", [self.op("Sub", [rz, zero_bg])]), [d, d])
+        hh = self.op("Tanh", [self.op("Add", [y_g, self.linear(self.op("Mul", [r, x]), g.ug)])])
         one_minus_z = self.op("Sub", [self.const(1.0, "one"), z])
         return self.op("Add", [self.op("Mul", [one_minus_z, x]), self.op("Mul", [z, hh])])
 
@@ -457,18 +489,23 @@ def to_onnx(policy: nn.Module, metadata: dict):
             outputs.append(h.make_tensor_value_info("memory_out", T.FLOAT, ["B", 1, dd]))
             hid = g.op("Relu", [g.linear("obs", policy.embed)])
             x = g.layernorm(hid, policy.ln1)
-            q, k, v = g.linear(x, policy.wq), g.linear(x, policy.wk), g.linear(x, policy.wv)
+            # one MatMul for q, k and v: x [Wq|Wk|Wv] = q ‖ (k ‖ v), the last part being this
+            # step's memory entry
+            q, kv = g.split(g.fused_matmul(x, [policy.wq, policy.wk, policy.wv]), [d, dd])
             # valid slots: i >= M − memory_len
             thr = g.op("Unsqueeze", [g.op("Sub", [g.const(m, "M", np.int64), "memory_len"]), g.const([1], "ax", np.int64)])
             valid = g.op("GreaterOrEqual", [g.const(np.arange(m)[None, :], "slot", np.int64), thr])  # [B, M]
             # Invalid slots are masked in the scores only (their softmax weight is exactly 0), not
             # zeroed: zeroing [M, D] costs more than the rest of the attention. Their content must
             # be finite, which the caller's ring guarantees (zeros, or older finite entries).
+            # The ring is never sliced into its k and v halves: ORT would copy both halves (a
+            # Split of [M, D], the single most expensive node). The scores multiply the whole
+            # rows by q padded with zeros on the v half, and the attention output keeps only
+            # the v half of w·memory.
             mem = g.op("Squeeze", ["memory", g.const([1], "ax", np.int64)])  # [B, M, D]
             ax2 = g.const([2], "ax", np.int64)
-            mk = g.op("Slice", [mem, g.const([0], "s", np.int64), g.const([d], "e", np.int64), ax2])
-            mv = g.op("Slice", [mem, g.const([d], "s", np.int64), g.const([dd], "e", np.int64), ax2])
-            s_mem = g.op("Squeeze", [g.op("MatMul", [mk, g.op("Unsqueeze", [q, ax2])]), ax2])  # [B, M]
+            q_pad = g.op("Pad", [q, g.const([0, 0, 0, dd - d], "pad", np.int64)])  # [B, D] = q ‖ 0
+            s_mem = g.op("Squeeze", [g.op("MatMul", [mem, g.op("Unsqueeze", [q_pad, ax2])]), ax2])  # [B, M]
             s_mem = g.op("Mul", [s_mem, g.const(policy.scale, "scale")])
             slope = float(policy.slope())
             # slope·age computed in float32 exactly as torch does in `step`
@@ -477,19 +514,20 @@ def to_onnx(policy: nn.Module, metadata: dict):
             g.inits.append(g.nh.from_array(bias.astype(np.float32), alibi))
             s_mem = g.op("Sub", [s_mem, alibi])
             s_mem = g.op("Where", [valid, s_mem, g.const(NEG, "neg")])
-            s_self = g.op("ReduceSum", [g.op("Mul", [q, k]), g.const([1], "ax", np.int64)], keepdims=1)
+            # q·k_t as (q ‖ 0)·(k_t ‖ v_t): k and v are never cut apart
+            s_self = g.op("ReduceSum", [g.op("Mul", [q_pad, kv]), g.const([1], "ax", np.int64)], keepdims=1)
             s_self = g.op("Mul", [s_self, g.const(policy.scale, "scale")])
             w = g.op("Softmax", [g.op("Concat", [s_mem, s_self], axis=1)], axis=1)
             ax1 = g.const([1], "ax", np.int64)
-            w_mem = g.op("Slice", [w, g.const([0], "s", np.int64), g.const([m], "e", np.int64), ax1])
-            w_self = g.op("Slice", [w, g.const([m], "s", np.int64), g.const([m + 1], "e", np.int64), ax1])
-            att_mem = g.op("Squeeze", [g.op("MatMul", [g.op("Unsqueeze", [w_mem, ax1]), mv]), ax1])
-            att = g.op("Add", [att_mem, g.op("Mul", [w_self, v])])
+            w_mem, w_self = g.split(w, [m, 1])
+            att_kv = g.op("Squeeze", [g.op("MatMul", [g.op("Unsqueeze", [w_mem, ax1]), mem]), ax1])  # [B, D]
+            att_kv = g.op("Add", [att_kv, g.op("Mul", [w_self, kv])])  # w·(k ‖ v) over memory and self
+            att = g.cols(att_kv, d, dd)  # the v half
             y = g.gate(hid, g.op("Relu", [g.linear(att, policy.wo)]), policy.gate1)
             ff = g.linear(g.op("Relu", [g.linear(g.layernorm(y, policy.ln2), policy.ff1)]), policy.ff2)
             e = g.gate(y, g.op("Relu", [ff]), policy.gate2)
             g.head(e, policy.head)
-            g.op("Unsqueeze", [g.op("Concat", [k, v], axis=1), ax1], "memory_out")
+            g.op("Unsqueeze", [kv, ax1], "memory_out")
         else:
             raise TypeError(f"cannot export {type(policy).__name__}")
     graph = h.make_graph(g.nodes, f"gridsentry_{policy.kind_of_net}", inputs, outputs, g.inits)
@@ -539,6 +577,14 @@ def load_onnx_weights(policy: nn.Module, path) -> nn.Module:
 
     inits = {i.name: numpy_helper.to_array(i) for i in onnx.load(str(path)).graph.initializer}
     state = policy.state_dict()
+    for name in [n for n in inits if "+" in n and n.endswith(".T")]:  # fused weights, split back
+        at = 0
+        for key in name[: -len(".T")].split("+"):
+            width = state[key].shape[0]  # out_features
+            inits[key + ".T"] = inits[name][:, at : at + width]
+            at += width
+        if at != inits[name].shape[1]:
+            raise ValueError(f"{path}: fused initializer {name} has {inits[name].shape[1]} columns, not {at}")
     for key in state:
         if key == "log_slope":
             alibi = inits["alibi_bias"]

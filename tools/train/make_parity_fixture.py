@@ -15,8 +15,14 @@
   last 3 steps. `full_ring` holds the same for the same observations with the ring cleared only
   at step 0: the sandbox's episodes are shorter than M, so this is the part that exercises a
   full ring (memory_len = M, oldest entries dropped).
+* gtrxl_parity.int8.onnx: the same model through tools/train/quantize.py's `quantize_file` with
+  the settings it chose for models/*.int8.onnx (dynamic int8, QInt8 weights per tensor, no
+  reduce_range, the observation embedding and the head float32); its onnxruntime outputs, run
+  the same way on its own ring, are the JSON's `int8` section (`checkpoints` and
+  `full_ring.checkpoints`), with how far they are from the float32 model's.
 tools/tests/test_gtrxl.py re-runs both with onnxruntime and with PyTorch (weights read back from
-the ONNX file) and checks them against this JSON.
+the ONNX file) and checks them against this JSON, and re-runs the int8 model with onnxruntime;
+tests/policy_gtrxl.rs runs both models through the Rust ort path.
 """
 from __future__ import annotations
 
@@ -30,10 +36,12 @@ import torch
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import gtrxl  # noqa: E402
+import quantize  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 OUT = ROOT / "tests/fixtures/policy"
 SEED = 20261213
+INT8 = {"per_channel": False, "reduce_range": False, "float32_layers": "embed+head"}  # as models/*.int8.onnx
 
 
 def record_observations(env, n_steps: int, seed: int):
@@ -145,8 +153,27 @@ def main(argv=None):
         "seed": SEED,
         "tolerance": "PyTorch and onnxruntime agree to 1e-5 (tools/tests/test_gtrxl.py)",
     }
+    int8_path = out / "gtrxl_parity.int8.onnx"
+    settings = quantize.quantize_file(onnx_path, int8_path, **INT8)
+    sess8 = ort.InferenceSession(str(int8_path), providers=["CPUExecutionProvider"])
+    int8 = {
+        "model": int8_path.name,
+        "quantization": settings,
+        "note": "dynamic int8 of gtrxl_parity.onnx, run on its own ring (memory_out of the int8 model appended)",
+        "checkpoints": run_onnx(sess8, obs, resets, cfg.memory_slots, cfg.memory_dim, set(checkpoints)),
+        "full_ring": {"resets": [0], "checkpoints": run_onnx(sess8, obs, [0], cfg.memory_slots, cfg.memory_dim, set(checkpoints))},
+    }
+    int8["max_abs_logit_diff_vs_float32"] = max(
+        float(np.abs(np.array(a["logits"]) - np.array(b["logits"])).max())
+        for blk8, blk in ((int8["checkpoints"], fixture["checkpoints"]),
+                          (int8["full_ring"]["checkpoints"], fixture["full_ring"]["checkpoints"]))
+        for a, b in zip(blk8, blk))
+    int8["tolerance"] = "the Rust ort path and onnxruntime-Python run the same kernels: 1e-5 (tests/policy_gtrxl.rs)"
+    fixture["int8"] = int8
     (out / "gtrxl_parity.json").write_text(json.dumps(fixture) + "\n")
-    print(f"wrote {onnx_path} ({onnx_path.stat().st_size} B), {obs_file} ({n} steps, resets {resets})")
+    print(f"wrote {onnx_path} ({onnx_path.stat().st_size} B), {int8_path} ({int8_path.stat().st_size} B), "
+          f"{obs_file} ({n} steps, resets {resets}); int8 vs float32 max |logit diff| "
+          f"{int8['max_abs_logit_diff_vs_float32']:.3g}")
 
 
 if __name__ == "__main__":

@@ -1,15 +1,21 @@
 """Re-export trained models with the current exporter (tools/train/gtrxl.py), keeping their
 weights, metadata and cards: for when the ONNX graph changes but the network does not.
 
-    .venv/bin/python tools/train/reexport.py models/tppo.onnx models/adv_tppo.onnx
+    .venv/bin/python tools/train/reexport.py models/tppo.onnx models/adv_tppo.onnx [--note "what changed"]
 
 Checks that the new graph gives the same outputs as the old one on random observations and
-rings (valid slots only) before replacing the file.
+rings (valid slots only) before replacing the file. The card keeps every figure (the network is
+the same) and gets one entry in `onnx.reexports` (when, the git commit of the exporter, the
+file's sha256 before and after, the measured output difference, `--note`).
 """
 from __future__ import annotations
 
+import argparse
+import datetime
+import hashlib
 import json
 import pathlib
+import subprocess
 import sys
 
 import numpy as np
@@ -21,7 +27,16 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import gtrxl  # noqa: E402
 
 
-def main(paths):
+def exporter_revision() -> str:
+    """The git commit of the exporter, "+modified" when gtrxl.py differs from it."""
+    here = pathlib.Path(__file__).resolve().parent
+    rev = gtrxl.software_versions().get("git", "unknown")
+    dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "gtrxl.py"],
+                           capture_output=True, text=True).stdout.strip()
+    return rev + ("+modified" if dirty else "")
+
+
+def main(paths, note: str | None = None):
     torch.set_num_threads(1)
     for p in map(pathlib.Path, paths):
         card = json.loads(p.with_suffix(".json").read_text())
@@ -50,9 +65,24 @@ def main(paths):
         if worst > 1e-5:
             tmp.unlink()
             raise SystemExit(f"{p}: the new graph differs by {worst}")
+        before = hashlib.sha256(p.read_bytes()).hexdigest()
         tmp.replace(p)
+        card["onnx"].setdefault("reexports", []).append({
+            "when": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "tool": "tools/train/reexport.py",
+            "exporter_git": exporter_revision(),
+            "sha256_before": before,
+            "sha256_after": hashlib.sha256(p.read_bytes()).hexdigest(),
+            "max_output_difference": worst,
+            "check": "20 random observations and rings (random memory_len), old vs new graph in onnxruntime",
+        } | ({"note": note} if note else {}))
+        p.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
         print(f"{p}: re-exported, max output difference {worst:.2e}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("models", nargs="+")
+    ap.add_argument("--note", default=None, help="what changed in the graph (recorded in the card)")
+    args = ap.parse_args()
+    main(args.models, args.note)
