@@ -1,5 +1,7 @@
 //! `Env::simulate` against grid2op's `obs.simulate` (forecast injections, same rules, no
-//! opponent, state untouched), fixture from `tools/reference/make_simulate_fixture.py`.
+//! opponent, state untouched), fixture from `tools/reference/make_simulate_fixture.py`. The same
+//! records are also simulated on a second environment restored from the first one's observation
+//! and forecast (`restore_live`, the daemon's path), one candidate after another as the guard does.
 
 use std::path::PathBuf;
 
@@ -15,13 +17,26 @@ fn floats(v: &Value) -> Vec<f64> {
 
 #[test]
 fn simulate_matches_grid2op() {
+    check_fixture("data/l2rpn_case14_sandbox", "simulate_sandbox_0000.json");
+}
+
+/// Every unitary topology of rte_case14_realistic at three states, simulated back to back.
+#[test]
+fn simulated_topologies_match_grid2op() {
+    check_fixture(
+        "data/rte_case14_realistic",
+        "simulate_realistic_000_topologies.json",
+    );
+}
+
+fn check_fixture(dataset: &str, fixture_name: &str) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("tests/fixtures/env/simulate_sandbox_0000.json"))
+    let text = std::fs::read_to_string(root.join("tests/fixtures/env").join(fixture_name))
         .expect("fixture");
     let fixture: Value = serde_json::from_str(&text).expect("json");
-    let ds = grid2op::load(&root.join("data/l2rpn_case14_sandbox")).expect("sandbox");
-    let mut env = Env::new(ds).expect("env");
+    let mut env = Env::new(grid2op::load(&root.join(dataset)).expect("dataset")).expect("env");
     env.reset(0, 0, None, 0).expect("reset");
+    let mut live = Env::new(grid2op::load(&root.join(dataset)).expect("dataset")).expect("env");
     let mut failures = vec![];
     let mut t_now = 0;
     for rec in fixture["records"].as_array().expect("records") {
@@ -38,28 +53,34 @@ fn simulate_matches_grid2op() {
             &before,
             "simulate must not change the env"
         );
-        let label = format!("t={t} action={}", rec["action"]);
-        if rec["done"].as_bool() != Some(r.done) {
-            failures.push(format!("{label}: done {} vs {}", rec["done"], r.done));
-            continue;
-        }
-        if (rec["reward"].as_f64().unwrap_or(f64::NAN) - r.reward).abs() > 2e-3 {
-            failures.push(format!("{label}: reward {} vs {}", rec["reward"], r.reward));
-        }
-        if let Some(o) = &r.obs {
-            for (name, want, got, tol) in [
-                ("rho", floats(&rec["rho"]), o.rho.clone(), 1e-4),
-                ("gen_p", floats(&rec["gen_p"]), o.gen_p.clone(), 2e-3),
-                (
-                    "actual_dispatch",
-                    floats(&rec["actual_dispatch"]),
-                    o.actual_dispatch.clone(),
-                    1e-2,
-                ),
-            ] {
-                for (i, (w, g)) in want.iter().zip(&got).enumerate() {
-                    if (w - g).abs() > tol {
-                        failures.push(format!("{label}: {name}[{i}] {w} vs {g}"));
+        let [lp, lq, gp, gv] = env.next_injections().expect("forecast");
+        live.restore_live(&before, Some([&lp, &lq, &gp, &gv]))
+            .expect("restore_live");
+        let r_live = live.simulate(&action).expect("simulate (live)");
+        for (path, r) in [("", r), (" [live]", r_live)] {
+            let label = format!("t={t} action={}{path}", rec["action"]);
+            if rec["done"].as_bool() != Some(r.done) {
+                failures.push(format!("{label}: done {} vs {}", rec["done"], r.done));
+                continue;
+            }
+            if (rec["reward"].as_f64().unwrap_or(f64::NAN) - r.reward).abs() > 2e-3 {
+                failures.push(format!("{label}: reward {} vs {}", rec["reward"], r.reward));
+            }
+            if let Some(o) = &r.obs {
+                for (name, want, got, tol) in [
+                    ("rho", floats(&rec["rho"]), o.rho.clone(), 1e-4),
+                    ("gen_p", floats(&rec["gen_p"]), o.gen_p.clone(), 2e-3),
+                    (
+                        "actual_dispatch",
+                        floats(&rec["actual_dispatch"]),
+                        o.actual_dispatch.clone(),
+                        1e-2,
+                    ),
+                ] {
+                    for (i, (w, g)) in want.iter().zip(&got).enumerate() {
+                        if (w - g).abs() > tol {
+                            failures.push(format!("{label}: {name}[{i}] {w} vs {g}"));
+                        }
                     }
                 }
             }

@@ -475,6 +475,10 @@ impl Env {
         self.protection = obs.timestep_overflow.clone();
         self.obs = obs.clone();
         self.done = false;
+        // The state's own power flow (DC start), so `simulate` warm-starts from it as grid2op's
+        // simulate starts from the current state. A state that does not solve leaves no start.
+        self.pf.clear_warm_start();
+        let _ = self.pf.solve_ac(&self.net, &self.topo, &self.pf_opts);
         Ok(())
     }
 
@@ -555,11 +559,9 @@ impl Env {
         sim.opponent = None;
         sim.use_forecast = true;
         sim.max_step = usize::MAX;
-        // An environment restored from live telemetry has no solution of its own: the previous
-        // simulation's is then the closest start.
-        if self.pf.has_warm_start() {
-            sim.pf.warm_start_from(&self.pf);
-        }
+        // Every candidate starts from this state's own solution (a DC start if it has none):
+        // another candidate's solution can lead Newton to a different, spurious solution.
+        sim.pf.warm_start_from(&self.pf);
         let result = sim.step(action);
         self.sim_scratch.0 = Some(sim);
         result

@@ -117,11 +117,6 @@ impl PowerFlow {
         self.last_v.clear();
     }
 
-    /// Whether a converged solution is kept for the next `Init::Warm` solve.
-    pub fn has_warm_start(&self) -> bool {
-        self.last_v.iter().any(Option::is_some)
-    }
-
     /// Start the next `Init::Warm` solve from another engine's last solution.
     pub fn warm_start_from(&mut self, other: &PowerFlow) {
         self.last_v.clone_from(&other.last_v);
@@ -316,7 +311,7 @@ impl PowerFlow {
                 let known: Vec<Option<C>> = model
                     .node_of_bus
                     .iter()
-                    .map(|&node| at(node).or_else(|| at((node + n_sub) % (2 * n_sub))))
+                    .map(|&node| at(node))
                     .collect();
                 let mut va = if known.iter().all(Option::is_some) {
                     vec![model.slack_angle; nb]
