@@ -28,6 +28,9 @@ ROWS = [
     ("Adv-PPO", "models/adv_ppo.onnx", []),
     ("Adv-TPPO", "models/adv_tppo.onnx", []),
     ("Adv-TPPO (guarded)", "models/adv_tppo.onnx", ["--guard"]),
+    # The int8 deployment variant (tools/train/quantize.py) of the same network.
+    ("Adv-TPPO int8", "models/adv_tppo.int8.onnx", []),
+    ("Adv-TPPO int8 (guarded)", "models/adv_tppo.int8.onnx", ["--guard"]),
 ]
 COLUMNS = [("no attack", "none"), ("random", "random"), ("learned", "models/adversary_test.onnx")]
 # Seed paper, Table 1: steps survived of 864 (no / random / learned attack). Not run here.

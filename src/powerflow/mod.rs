@@ -311,7 +311,7 @@ impl PowerFlow {
                 let known: Vec<Option<C>> = model
                     .node_of_bus
                     .iter()
-                    .map(|&node| at(node))
+                    .map(|&node| at(node).or_else(|| at((node + n_sub) % (2 * n_sub))))
                     .collect();
                 let mut va = if known.iter().all(Option::is_some) {
                     vec![model.slack_angle; nb]

@@ -5,11 +5,13 @@
 # its 864-slot history, over iceoryx2 and over ROS 2 (DDS on loopback). Also reports the daemon's
 # own time, the ONNX inference time alone and its share, and the closed-loop throughput.
 #
-# usage: tools/bench/latency.sh [MODEL.onnx] [DATASET] [EPISODES]
-# Prints a Markdown table; the raw JSON summaries go to target/bench-latency-*.json.
+# usage: tools/bench/latency.sh ["MODEL.onnx ..."] [DATASET] [EPISODES]
+# Default models: the float32 GTrXL and its int8 variant, timed in the same run (transports and
+# models interleaved). Prints a Markdown table; the raw JSON summaries go to
+# target/bench-latency-*.json.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-model=${1:-models/tppo.onnx}
+models=${1:-models/tppo.onnx models/tppo.int8.onnx}
 dataset=${2:-data/rte_case14_realistic}
 episodes=${3:-16}
 cargo build --release --quiet
@@ -27,22 +29,28 @@ fallback_full_search = false
 enabled = false
 TOML
 run() {
-    local name=$1; shift
+    local name=$1 model=$2; shift 2
     ./target/release/gridsentry demo --config "$cfg" --model "$model" --dataset "$dataset" \
         --adversary none --split train --episodes "$episodes" --json "$@" 2>/dev/null \
         | tail -1 > "target/bench-latency-$name.json"
 }
-run iceoryx2
-run ros2 --ros2
-python3 - "$model" <<'PY'
+names=()
+for model in $models; do
+    tag=$(basename "$model" .onnx)
+    run "iceoryx2-$tag" "$model"
+    run "ros2-$tag" "$model" --ros2
+    names+=("iceoryx2-$tag" "ros2-$tag")
+done
+python3 - "${names[@]}" <<'PY'
 import json, sys
-print(f"model {sys.argv[1]}; guard simulating the top-8 candidates at every step\n")
-print("| transport | steps | round trip p50 / p99 / max (µs) | daemon p50 / p99 (µs) | inference mean (µs) | inference share | simulation mean (µs) | steps/s |")
-print("|---|---|---|---|---|---|---|---|")
-for name in ["iceoryx2", "ros2"]:
+print("guard simulating the top-8 candidates (+ do-nothing) at every step\n")
+print("| model | transport | steps | round trip p50 / p99 / max (µs) | daemon p50 / p99 (µs) | inference mean (µs) | inference share | simulation mean (µs) | steps/s |")
+print("|---|---|---|---|---|---|---|---|---|")
+for name in sys.argv[1:]:
     s = json.load(open(f"target/bench-latency-{name}.json"))
     l, d, t = s["latency_us"], s["daemon_latency_us"], s["timing"]
-    print(f"| {name} | {s['recommendations']} | {l['p50']:.0f} / {l['p99']:.0f} / {l['max']:.0f} | "
+    transport, model = name.split("-", 1)
+    print(f"| {model} | {transport} | {s['recommendations']} | {l['p50']:.0f} / {l['p99']:.0f} / {l['max']:.0f} | "
           f"{d['p50']:.0f} / {d['p99']:.0f} | {t['mean_inference_us']:.0f} | {100*t['inference_share']:.0f}% | "
           f"{t['mean_simulation_us']:.0f} | {s['steps_per_s']:.0f} |")
 PY
