@@ -4,7 +4,8 @@ with grid2op's own tooling (Runner, evaluation scripts).
 The observation grid2op gives the agent is encoded by gridsentry's own encoder (the Python
 bindings' `Env.encode`, the one definition of the observation layout), the policy runs in
 onnxruntime, illegal actions are masked with the same rules as gridsentry (cooldowns, one line and
-one substation per action), and the chosen action-table entry is turned into a grid2op action dict.
+one substation per action; the bindings' `action_mask_for`), and the chosen action-table entry is
+turned into a grid2op action dict.
 
     from grid2op_agent import GridsentryAgent
     env = grid2op.make("data/l2rpn_case14_sandbox", backend=LightSimBackend())
@@ -106,16 +107,11 @@ class GridsentryAgent(BaseAgent):
             self.memory_len = 0
 
     def legal(self, obs) -> np.ndarray:
-        """Table entries grid2op would accept now (cooldowns, reconnections of connected lines)."""
-        legal = np.ones(len(self.table), bool)
-        for k, entry in enumerate(self.table):
-            kind = entry["kind"]
-            if kind == "set_substation" and obs.time_before_cooldown_sub[entry["sub"]] > 0:
-                legal[k] = False
-            elif kind == "reconnect":
-                line = entry["line"]
-                legal[k] = (not obs.line_status[line]) and obs.time_before_cooldown_line[line] == 0
-        return legal
+        """Table entries legal in this grid2op state, by gridsentry's own rules (the bindings'
+        `action_mask_for`: cooldowns of the lines and substations an entry affects, including a
+        set_bus that would reconnect a line under attack, limits on lines/substations changed,
+        ambiguity, reconnections of connected lines)."""
+        return np.asarray(self.encoder.action_mask_for(raw_from_grid2op(obs)), bool)
 
     def act(self, observation, reward, done=False):
         x = self.encoder.encode(raw_from_grid2op(observation)).astype(np.float32)[None, :]

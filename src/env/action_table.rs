@@ -273,9 +273,17 @@ impl CompiledTable {
     /// MAX_SUB_CHANGED, nothing it affects in cooldown, and reconnections only of disconnected
     /// lines. Redispatch entries are not checked against the current dispatch.
     pub fn legal_mask(&self, env: &super::Env, out: &mut [bool]) {
-        let o = env.observation();
-        let p = &env.params;
-        let layout = &env.layout;
+        self.legal_mask_for(env.observation(), &env.params, &env.layout, out);
+    }
+
+    /// `legal_mask` for any observation of this grid (e.g. one decoded from grid2op's).
+    pub fn legal_mask_for(
+        &self,
+        o: &super::Observation,
+        p: &super::environment::Parameters,
+        layout: &TopoLayout,
+        out: &mut [bool],
+    ) {
         let status: Vec<bool> = if o.line_status.len() == layout.n_line {
             o.line_status.clone()
         } else {

@@ -936,6 +936,12 @@ impl Core {
     pub fn action_mask(&self, out: &mut [bool]) {
         self.compiled.legal_mask(&self.env, out);
     }
+
+    /// `action_mask` for an observation given from outside (same rules).
+    pub fn action_mask_for(&self, obs: &gridsentry::env::Observation, out: &mut [bool]) {
+        self.compiled
+            .legal_mask_for(obs, &self.env.params, &self.env.layout, out);
+    }
 }
 
 /// Returns the values of a raw observation field, or None when it is absent.

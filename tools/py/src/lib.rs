@@ -365,21 +365,7 @@ impl PyEnv {
         py: Python<'py>,
         raw: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let Ok(d) = raw.cast::<PyDict>() else {
-            return Err(value_err("encode: expected a dict of arrays"));
-        };
-        let mut get = |k: &str| -> Result<Option<Vec<f64>>, String> {
-            let item = d.get_item(k).map_err(|e| e.to_string())?;
-            let Some(item) = item.filter(|x| !x.is_none()) else {
-                return Ok(None);
-            };
-            let arr = item
-                .extract::<PyArrayLike1<'_, f64, AllowTypeChange>>()
-                .map_err(|e| format!("raw observation: {k:?} is not a 1-D numeric array ({e})"))?;
-            let v: Vec<f64> = arr.as_array().iter().copied().collect();
-            Ok(Some(v))
-        };
-        let o = observation_from(&mut get).map_err(value_err)?;
+        let o = raw_to_observation(raw)?;
         let mut buf = vec![0f32; self.core.spec.size];
         self.core.spec.encode(&o, &mut buf).map_err(value_err)?;
         Ok(PyArray1::from_vec(py, buf))
@@ -391,6 +377,19 @@ impl PyEnv {
         let mut m = vec![false; self.core.table.len()];
         self.core.action_mask(&mut m);
         PyArray1::from_vec(py, m)
+    }
+
+    /// `action_mask` for a raw observation dict (the names of `raw_observation()`, e.g. taken
+    /// from a grid2op observation): the same legality rules, applied to that state.
+    fn action_mask_for<'py>(
+        &self,
+        py: Python<'py>,
+        raw: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let o = raw_to_observation(raw)?;
+        let mut m = vec![false; self.core.table.len()];
+        self.core.action_mask_for(&o, &mut m);
+        Ok(PyArray1::from_vec(py, m))
     }
 
     /// The grid2op action dict of table entry `i`.
@@ -1131,4 +1130,22 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
             .collect::<Vec<_>>(),
     )?;
     Ok(())
+}
+
+/// An `Observation` from a raw observation dict (the names of `raw_observation()`).
+fn raw_to_observation(raw: &Bound<'_, PyAny>) -> PyResult<gridsentry::env::Observation> {
+    let Ok(d) = raw.cast::<PyDict>() else {
+        return Err(value_err("expected a raw observation: a dict of arrays"));
+    };
+    let mut get = |k: &str| -> Result<Option<Vec<f64>>, String> {
+        let item = d.get_item(k).map_err(|e| e.to_string())?;
+        let Some(item) = item.filter(|x| !x.is_none()) else {
+            return Ok(None);
+        };
+        let arr = item
+            .extract::<PyArrayLike1<'_, f64, AllowTypeChange>>()
+            .map_err(|e| format!("raw observation: {k:?} is not a 1-D numeric array ({e})"))?;
+        Ok(Some(arr.as_array().iter().copied().collect()))
+    };
+    observation_from(&mut get).map_err(value_err)
 }

@@ -226,6 +226,31 @@ def test_action_mask():
             break
 
 
+def test_action_mask_for_a_given_observation():
+    """`action_mask_for(raw)` applies the same rules to an observation given from outside (what
+    tools/grid2op_agent.py passes from grid2op): it equals `action_mask()` on the env's own state,
+    including a substation in cooldown and a disconnected line in cooldown, whose reconnection by a
+    set_bus of its substation is then illegal too."""
+    env = sandbox(parameters={"nb_timestep_cooldown_line": 3, "nb_timestep_cooldown_sub": 3})
+    table = json.loads(env.action_table_json)["actions"]
+    other = sandbox()
+    env.reset(chronic=0)
+    first_sub_entry = next(k for k, a in enumerate(table) if a["kind"] == "set_substation")
+    masks = []
+    for action in [{}, {"set_line_status": [[3, -1]]}, {}, first_sub_entry, {}]:
+        env.step(action)
+        mask, given = env.action_mask(), other.action_mask_for(env.raw_observation())
+        np.testing.assert_array_equal(mask, given)
+        masks.append(given)
+    # Line 3 (1_3_3, substations 1 and 3) is out and in cooldown after the second step: every
+    # topology of substation 1 sets its origin on a busbar, i.e. would reconnect it: masked.
+    sub1 = [k for k, a in enumerate(table) if a["kind"] == "set_substation" and a["sub"] == 1]
+    assert sub1 and not any(masks[1][k] for k in sub1)
+    assert all(masks[0][k] for k in sub1)
+    with pytest.raises(ValueError):
+        other.action_mask_for([1, 2, 3])
+
+
 def test_value_errors():
     with pytest.raises(ValueError, match="bogus"):
         Env({"dataset": SANDBOX, "bogus": 1})

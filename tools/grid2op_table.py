@@ -1,0 +1,138 @@
+"""Table 1's no-attack and random-attack columns inside real grid2op (1.12.6 + LightSimBackend),
+beside the table gridsentry's own `eval` makes (tools/eval_table.py): the same held-out episodes
+and seeds, our ONNX policies run by tools/grid2op_agent.py (grid2op's observation through
+gridsentry's encoder), the random adversary on the paper's schedule by tools/grid2op_opponent.py.
+
+    .venv/bin/python tools/grid2op_table.py [--dataset /tmp/gen/rte_case14_realistic]
+        [--episodes-from docs/results/generated/table.json] [--out docs/results/generated]
+
+Steps survived = env.step calls before the game over (all of them when the episode completes);
+reward = the sum over surviving steps of grid2op's L2RPNReward / n_line (the per-step [0, 1]
+score of gridsentry's eval). The guarded rows and the greedy expert need gridsentry's simulator
+in the loop and are not run here; neither is the learned adversary (an ONNX policy that grid2op's
+opponent framework would need its own wrapper for).
+
+Writes OUT/grid2op_table.json and OUT/grid2op_table.md.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import statistics
+import sys
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+import grid2op  # noqa: E402
+from grid2op.Agent import DoNothingAgent, RecoPowerlineAgent  # noqa: E402
+from grid2op.Reward import L2RPNReward  # noqa: E402
+from lightsim2grid import LightSimBackend  # noqa: E402
+
+import grid2op_opponent  # noqa: E402
+from grid2op_agent import GridsentryAgent  # noqa: E402
+
+ROWS = [
+    ("DoNothing", "do-nothing"),
+    ("Reconnect-only", "reconnect"),
+    ("PPO", "models/ppo.onnx"),
+    ("TPPO", "models/tppo.onnx"),
+    ("Adv-PPO", "models/adv_ppo.onnx"),
+    ("Adv-TPPO", "models/adv_tppo.onnx"),
+    ("Adv-TPPO int8", "models/adv_tppo.int8.onnx"),
+]
+COLUMNS = [("no attack", "none"), ("random", "random")]
+LENGTH = 864
+
+
+def make_env(dataset: str, adversary: str):
+    kwargs = {"backend": LightSimBackend(), "other_rewards": {"l2rpn": L2RPNReward}}
+    if adversary == "random":
+        kwargs.update(grid2op_opponent.paper_schedule_kwargs())
+    return grid2op.make(dataset, **kwargs)
+
+
+def make_agent(env, agent: str, dataset: str):
+    if agent == "do-nothing":
+        return DoNothingAgent(env.action_space)
+    if agent == "reconnect":
+        return RecoPowerlineAgent(env.action_space)
+    return GridsentryAgent(env.action_space, str(ROOT / agent), dataset)
+
+
+def run_episode(env, agent, chronic_index: int, seed: int) -> dict:
+    obs = env.reset(seed=seed, options={"time serie id": chronic_index, "max step": LENGTH})
+    agent.reset(obs)
+    reward, done, steps, exception = 0.0, False, 0, ""
+    n_line = env.n_line
+    while not done:
+        obs, _, done, info = env.step(agent.act(obs, 0.0, done))
+        if info["exception"]:
+            exception = "; ".join(str(e) for e in info["exception"])
+            break
+        steps += 1
+        reward += float(info["rewards"]["l2rpn"]) / n_line
+    return {"steps": steps, "reward": reward, "game_over": exception}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--dataset", default="/tmp/gen/rte_case14_realistic")
+    ap.add_argument("--episodes-from", default="docs/results/generated/table.json",
+                    help="tools/eval_table.py output: its episodes (chronic, seed) are replayed here")
+    ap.add_argument("--out", default="docs/results/generated")
+    args = ap.parse_args()
+    source = json.loads((ROOT / args.episodes_from).read_text())
+    first_cell = source["rows"][0]["cells"]["no attack"]
+    episodes = [(e["id"], e["chronic"], e["start"], e["seed"]) for e in first_cell["episodes"]]
+    if any(start != 0 for _, _, start, _ in episodes):
+        raise SystemExit("episodes starting inside a chronic are not supported here (use generated scenarios)")
+    chronics = sorted(p.name for p in (pathlib.Path(args.dataset) / "chronics").iterdir() if p.is_dir())
+    table = {"dataset": args.dataset, "engine": f"grid2op {grid2op.__version__} + LightSimBackend",
+             "episodes_from": args.episodes_from, "rows": []}
+    for name, agent_spec in ROWS:
+        row = {"row": name, "agent": agent_spec, "cells": {}}
+        for column, adversary in COLUMNS:
+            env = make_env(args.dataset, adversary)
+            agent = make_agent(env, agent_spec, args.dataset)
+            t0 = time.time()
+            results = []
+            for ep_id, chronic, _, seed in episodes:
+                r = run_episode(env, agent, chronics.index(chronic), seed)
+                results.append({"id": ep_id, "chronic": chronic, "seed": seed, **r})
+            steps = [r["steps"] for r in results]
+            rewards = [r["reward"] for r in results]
+            cell = {"episodes": results, "steps_mean": statistics.fmean(steps), "steps_std": float(np.std(steps)),
+                    "reward_mean": statistics.fmean(rewards), "reward_std": float(np.std(rewards)),
+                    "wall_s": time.time() - t0}
+            row["cells"][column] = cell
+            print(f"{name:15s} {column:10s} steps {cell['steps_mean']:6.1f} ± {cell['steps_std']:6.1f}  "
+                  f"reward {cell['reward_mean']:6.1f} ± {cell['reward_std']:6.1f}  ({cell['wall_s']:.0f} s)", flush=True)
+            env.close()
+        table["rows"].append(row)
+    ours = {r["row"]: r for r in source["rows"]}
+    lines = [f"grid2op {grid2op.__version__} + LightSimBackend on `{args.dataset}`, the {len(episodes)} test episodes "
+             f"and seeds of `{args.episodes_from}`; steps survived / reward, mean ± std; in brackets gridsentry's "
+             f"own `eval` on the same episodes.", "",
+             "| agent | no attack (grid2op) | [gridsentry] | random (grid2op) | [gridsentry] |", "|---|---|---|---|---|"]
+    for row in table["rows"]:
+        cells = []
+        for column, _ in COLUMNS:
+            c = row["cells"][column]
+            cells.append(f"{c['steps_mean']:.1f} ± {c['steps_std']:.1f} / {c['reward_mean']:.1f} ± {c['reward_std']:.1f}")
+            g = ours.get(row["row"], {}).get("cells", {}).get(column)
+            cells.append(f"[{g['steps_mean']:.1f} / {g['reward_mean']:.1f}]" if g else "–")
+        lines.append(f"| {row['row']} | " + " | ".join(cells) + " |")
+    out = ROOT / args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "grid2op_table.json").write_text(json.dumps(table, indent=1))
+    (out / "grid2op_table.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,71 @@
+"""tools/grid2op_opponent.py (the paper's schedule as a grid2op opponent) against gridsentry's own
+paper schedule: same attack steps, durations, line cooldowns, flows and game-over step on chronic
+000 of rte_case14_realistic with a do-nothing agent. One attackable line, so the target draw is
+forced (cutting 3_6_15 there overloads its neighbours into a cascade: both end at step 22)."""
+import json
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools"))
+BIN = ROOT / "target/release/gridsentry"
+grid2op = pytest.importorskip("grid2op")
+lightsim2grid = pytest.importorskip("lightsim2grid")
+
+import grid2op_opponent as opp  # noqa: E402
+
+STEPS = 100
+LINE = "3_6_15"
+
+
+def grid2op_run():
+    env = grid2op.make(str(ROOT / "data/rte_case14_realistic"),
+                       backend=lightsim2grid.LightSimBackend(), **opp.paper_schedule_kwargs([LINE]))
+    env.reset(seed=0, options={"time serie id": 0, "max step": STEPS})
+    dn = env.action_space({})
+    out = []
+    for _ in range(STEPS - 1):
+        obs, _, done, info = env.step(dn)
+        attacked = info.get("opponent_attack_line")
+        out.append({
+            "done": bool(done),
+            "attacked": None if attacked is None or not np.any(attacked) else int(np.flatnonzero(attacked)[0]),
+            "line_status": obs.line_status.tolist(),
+            "cooldown": obs.time_before_cooldown_line.tolist(),
+            "rho": obs.rho.tolist(),
+        })
+        if done:
+            break
+    return out
+
+
+def gridsentry_run():
+    if not BIN.exists():
+        pytest.skip("target/release/gridsentry not built")
+    cmd = [str(BIN), "episode", "--dataset", str(ROOT / "data/rte_case14_realistic"), "--chronic", "000",
+           "--max-steps", str(STEPS - 1), "--adversary", "random", "--schedule", "paper",
+           "--attack-lines", LINE, "--json"]
+    lines = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()
+    return [json.loads(l) for l in lines if '"step"' in l]
+
+
+def test_paper_schedule_matches_gridsentry():
+    theirs, ours = grid2op_run(), gridsentry_run()
+    assert len(theirs) == len(ours), (len(theirs), len(ours))
+    assert [g["done"] for g in theirs] == [s["done"] for s in ours]
+    line = 15
+    starts = [k + 1 for k, s in enumerate(theirs) if s["attacked"] is not None
+              and (k == 0 or theirs[k - 1]["attacked"] is None)]
+    assert starts == [20], starts
+    for k, (g, s) in enumerate(zip(theirs, ours), start=1):
+        if s["done"]:
+            continue
+        assert g["line_status"] == s["line_status"], f"step {k}: line status"
+        assert g["cooldown"][line] == s["time_before_cooldown_line"][line], f"step {k}: cooldown"
+        np.testing.assert_allclose(s["rho"], g["rho"], rtol=1e-4, atol=1e-6, err_msg=f"step {k}: rho")
+    assert ours[18]["line_status"][line] and not ours[19]["line_status"][line]
+    assert ours[19]["time_before_cooldown_line"][line] == opp.DURATION - 1
