@@ -33,6 +33,10 @@ options={"time serie id": 0, "max step": T})`, then `env.step(act)` until done, 
 objects built before timing (`env.action_space(dict)`; one shared do-nothing object);
 time.perf_counter around the step loop only. Steps run = number of env.step calls.
 
+gridsentry through its Python bindings ("gs Python steps/s"): the grid2op harness itself, one
+`gridsentry.Env` reused for every episode of the row, the same action dicts, time.perf_counter
+around the step loop only (no process per episode, so short random episodes resolve).
+
 Each measurement is repeated --repeats times (default 3; engines interleaved) and the table shows
 the median. ratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry is faster.
 
@@ -219,6 +223,21 @@ def g2op_episode(env, acts, reset_opts):
     return n, loop, bool(done and info.get("exception")), t_reset
 
 
+def gs_python_episode(env, acts):
+    """The grid2op harness applied to gridsentry's Python bindings: one `gridsentry.Env` for every
+    episode (as grid2op's one env), reset outside the timer, time.perf_counter around the step loop
+    only; actions are the same grid2op dicts, parsed by gridsentry inside `step` (grid2op's action
+    objects are built before timing, so this side also pays its parsing). Returns (steps, seconds)."""
+    env.reset(chronic=CHRONIC_INDEX, start=0)
+    n, done = 0, False
+    step = env.step
+    t = time.perf_counter()
+    while not done and n < len(acts):
+        _, _, done, _ = step(acts[n])
+        n += 1
+    return n, time.perf_counter() - t
+
+
 SUMMARY = re.compile(r"survived (\d+) of (\d+) steps \(([^)]*)")
 # gridsentry's own timer around its env.step calls (printed since the summary line has it).
 INPROC = re.compile(r"env\.step ([0-9.]+) ms for (\d+) steps")
@@ -266,6 +285,9 @@ class GsTimer:
 def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
     ds_dir, _ = CASES[case]
     masks = sub_line_masks(env)
+    import gridsentry
+
+    py_env = gridsentry.Env({"dataset": str(REPO / ds_dir)})
     if agent == "do-nothing":
         seqs, gen_info = [[{}] * T], [{}]
     else:
@@ -302,6 +324,7 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
     for rep in range(args.repeats):
         # grid2op: every episode once
         g_eps = [g2op_episode(env, acts, reset_opts) for acts in g2_acts]
+        py_eps = [gs_python_episode(py_env, s) for s in seqs]
         g_steps = sum(e[0] for e in g_eps)
         g_time = sum(e[1] for e in g_eps)
         # gridsentry: t_1 (same args as episode 0, --max-steps 1) and every episode, interleaved,
@@ -327,7 +350,10 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
             ("min", min, "wall"), ("median", statistics.median, "wall"),
             ("cpu_min", min, "cpu"), ("cpu_median", statistics.median, "cpu"))}
         tT_med = [statistics.median(r["wall"] for r in e) for e in eps]
+        py_steps, py_time = sum(e[0] for e in py_eps), sum(e[1] for e in py_eps)
         rec = {
+            "gs_python_steps": py_steps,
+            "gs_python_steps_per_s": py_steps / py_time if py_time > 0 else None,
             "g2op_steps": g_steps,
             "g2op_loop_s": g_time,
             "g2op_steps_per_s": g_steps / g_time if g_time > 0 else None,
@@ -394,6 +420,8 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         "gs_process_steps_per_s": med("gs_process_steps_per_s"),
         "gs_inproc_steps_per_s": (statistics.median(r["gs_inproc_steps_per_s"] for r in reps)
                                   if all(r["gs_inproc_steps_per_s"] for r in reps) else None),
+        "gs_python_steps": r0["gs_python_steps"],
+        "gs_python_steps_per_s": statistics.median(r["gs_python_steps_per_s"] for r in reps),
         "gs_t1_ms": med("gs_t1_s") * 1e3,
         "gs_signal_ms": statistics.median(r["gs_signal_s"] for r in reps) * 1e3,
         "g2op_reset_ms": med("g2op_reset_s_median") * 1e3,
@@ -526,7 +554,8 @@ def print_tables(rows, meta, markdown):
     other = "median" if meta["gs_stat"] == "min" else "min"
     hdr = ["case", "agent", "episodes", "steps run gs/g2op", "gs steps/s", "g2op steps/s",
            "ratio gs/g2op", "gs steps/s range", f"gs steps/s ({other} times)", "gs t_T-t_1 ms",
-           "gs t_1 ms", "gs process steps/s", "gs in-process steps/s", "ratio in-process"]
+           "gs t_1 ms", "gs process steps/s", "gs in-process steps/s", "ratio in-process",
+           "gs Python steps/s", "ratio Python"]
     body = []
     for r in rows:
         lo, hi = r["gs_steps_per_s_range"]
@@ -549,7 +578,11 @@ def print_tables(rows, meta, markdown):
                      fmt(r["gs_process_steps_per_s"]),
                      fmt(r["gs_inproc_steps_per_s"]),
                      (fmt(r["gs_inproc_steps_per_s"] / r["g2op_steps_per_s"]) + "×")
-                     if r["gs_inproc_steps_per_s"] and r["g2op_steps_per_s"] else "–"])
+                     if r["gs_inproc_steps_per_s"] and r["g2op_steps_per_s"] else "–",
+                     fmt(r["gs_python_steps_per_s"]) + ("" if r["gs_python_steps"] == r["g2op_steps"]
+                                                        else f" ({r['gs_python_steps']} steps)"),
+                     (fmt(r["gs_python_steps_per_s"] / r["g2op_steps_per_s"]) + "×")
+                     if r["gs_python_steps_per_s"] and r["g2op_steps_per_s"] else "–"])
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(hdr)]
     print()
     print("  ".join(h.rjust(w[i]) for i, h in enumerate(hdr)))
