@@ -44,10 +44,10 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A domain per test (slot 0..6) and per process, in 100..196.
+/// A domain per test (slot 0..7) and per process, in 100..212.
 fn test_domain(slot: u16) -> u16 {
-    assert!(slot < 6);
-    100 + (std::process::id() % 16) as u16 * 6 + slot
+    assert!(slot < 7);
+    100 + (std::process::id() % 16) as u16 * 7 + slot
 }
 
 /// A tag that tells this run's messages from anything else on the domain.
@@ -923,6 +923,65 @@ async fn cyclone_writer_with_another_contract_is_reported() {
         assert!(status.success(), "cyclone writer: {status}, {log:#?}");
         let stats = b.stats();
         assert!(stats.received >= 1 && stats.dropped == 0, "{stats:?}");
+    })
+    .await;
+}
+
+/// `gridsentry demo --ros2` runs its closed loop over iceoryx2 and also publishes both nodes'
+/// traffic on ROS 2: a ROS 2 participant on the same (loopback) domain receives the demo's
+/// telemetry and a recommendation for each of its steps.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn demo_mirrors_its_traffic_on_ros2() {
+    capped("demo_mirrors_its_traffic_on_ros2", async {
+        let domain = test_domain(6);
+        let (listener, mut rx) = start(
+            domain,
+            "demo_listener",
+            &[],
+            &[Topic::Telemetry, Topic::Recommendation],
+        );
+        let steps = 12;
+        let bin = PathBuf::from(env!("CARGO_BIN_EXE_gridsentry"));
+        let child = Command::new(bin)
+            .args([
+                "demo",
+                "--ros2",
+                "--no-record",
+                "--json",
+                "--adversary",
+                "none",
+            ])
+            .args(["--steps", &steps.to_string()])
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn gridsentry demo");
+        let (mut telemetry, mut recommendations) = (0, 0);
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while (telemetry < steps || recommendations < steps) && Instant::now() < deadline {
+            match recv(&mut rx, Duration::from_millis(500)).await {
+                Some((Message::Telemetry(_), _)) => telemetry += 1,
+                Some((Message::Recommendation(_), _)) => recommendations += 1,
+                _ => {}
+            }
+        }
+        let out = child.wait_with_output().expect("demo exits");
+        assert!(out.status.success(), "demo failed");
+        let summary: serde_json::Value =
+            serde_json::from_slice(out.stdout.trim_ascii()).expect("demo --json summary");
+        assert_eq!(summary["transport"], "iceoryx2 (+ ros2 mirror)");
+        assert_eq!(summary["steps_survived"], steps);
+        // Reliable keep-last-10: a subscriber that matched late may miss the first few.
+        assert!(
+            telemetry >= steps - 4,
+            "telemetry over ROS 2: {telemetry} of {steps}"
+        );
+        assert!(
+            recommendations >= steps - 4,
+            "recommendations over ROS 2: {recommendations} of {steps}"
+        );
+        drop(listener);
     })
     .await;
 }

@@ -34,7 +34,9 @@ pub struct NodeArgs {
     /// Protagonist .onnx, or do-nothing / reconnect / greedy.
     #[arg(long)]
     pub model: Option<String>,
-    /// Use ROS 2 (DDS on loopback unless the config says otherwise; ROS_DOMAIN_ID honoured).
+    /// Also use ROS 2 (DDS on loopback unless the config says otherwise; ROS_DOMAIN_ID
+    /// honoured). In `demo`, iceoryx2 keeps carrying the closed loop and ROS 2 mirrors every
+    /// message; add --no-iceoryx2 to run the loop over ROS 2.
     #[arg(long)]
     pub ros2: bool,
     /// Do not use iceoryx2.
@@ -217,6 +219,24 @@ pub(crate) fn transports(
     use_iceoryx: bool,
     use_ros2: bool,
 ) -> anyhow::Result<Vec<Arc<dyn Transport>>> {
+    transports_with(
+        cfg, node_name, publish, subscribe, tx, use_iceoryx, use_ros2, true,
+    )
+}
+
+/// `transports`; with `ros2_subscribe` false, ROS 2 only publishes (a mirror of the node's output
+/// beside iceoryx2, so that ROS 2 tools see the traffic without the node receiving it twice).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn transports_with(
+    cfg: &Config,
+    node_name: &str,
+    publish: &[Topic],
+    subscribe: &[Topic],
+    tx: &mpsc::Sender<Inbound>,
+    use_iceoryx: bool,
+    use_ros2: bool,
+    ros2_subscribe: bool,
+) -> anyhow::Result<Vec<Arc<dyn Transport>>> {
     let mut out: Vec<Arc<dyn Transport>> = Vec::new();
     if use_iceoryx {
         let mut o = IceoryxOptions::new(node_name, publish, subscribe);
@@ -231,7 +251,11 @@ pub(crate) fn transports(
         };
         o.loopback_only = cfg.transport.ros2_options.loopback_only;
         o.publish = publish.to_vec();
-        o.subscribe = subscribe.to_vec();
+        o.subscribe = if ros2_subscribe {
+            subscribe.to_vec()
+        } else {
+            Vec::new()
+        };
         out.push(Arc::new(Ros2Transport::start(o, tx.clone())?));
     }
     if out.is_empty() {
@@ -515,13 +539,17 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     }
     let rec = recorder(&cfg, "gridsentry-demo")?.map(Arc::new);
     let rt = runtime()?;
+    // iceoryx2 carries the closed loop when it is on; `--ros2` then also publishes every
+    // message of both nodes on ROS 2 (telemetry, events, recommendations, status) for ROS 2
+    // tools. With `--no-iceoryx2 --ros2` the loop itself runs over ROS 2.
     let ros2 = cfg.transport.ros2;
-    let ice = cfg.transport.iceoryx2 && !ros2;
+    let ice = cfg.transport.iceoryx2;
+    let ros2_loop = ros2 && !ice;
     let started = std::time::Instant::now();
     let (report, status, timing) = rt.block_on(async {
         let (dtx, mut drx) = mpsc::channel(1024);
         let (stx, mut srx) = mpsc::channel(1024);
-        let dts = transports(
+        let dts = transports_with(
             &cfg,
             &cfg.daemon.node_name,
             &DAEMON_PUB,
@@ -529,8 +557,9 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             &dtx,
             ice,
             ros2,
+            ros2_loop,
         )?;
-        let sts = transports(
+        let sts = transports_with(
             &cfg,
             &cfg.sim.node_name,
             &SIM_PUB,
@@ -538,6 +567,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             &stx,
             ice,
             ros2,
+            ros2_loop,
         )?;
         let dbus = Bus {
             transports: dts,
@@ -604,7 +634,11 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         "episodes": report.episodes.len(),
         "model": cfg.model.path,
         "adversary": cfg.sim.adversary,
-        "transport": if ros2 { "ros2" } else { "iceoryx2" },
+        "transport": match (ice, ros2) {
+            (true, true) => "iceoryx2 (+ ros2 mirror)",
+            (false, true) => "ros2",
+            _ => "iceoryx2",
+        },
         "wall_s": started.elapsed().as_secs_f64(),
         "mcap": files.first(),
     });

@@ -38,7 +38,7 @@ names=()
 for model in $models; do
     tag=$(basename "$model" .onnx)
     run "iceoryx2-$tag" "$model"
-    run "ros2-$tag" "$model" --ros2
+    run "ros2-$tag" "$model" --ros2 --no-iceoryx2
     names+=("iceoryx2-$tag" "ros2-$tag")
 done
 python3 - "${names[@]}" <<'PY'
