@@ -220,7 +220,14 @@ pub(crate) fn transports(
     use_ros2: bool,
 ) -> anyhow::Result<Vec<Arc<dyn Transport>>> {
     transports_with(
-        cfg, node_name, publish, subscribe, tx, use_iceoryx, use_ros2, true,
+        cfg,
+        node_name,
+        publish,
+        subscribe,
+        tx,
+        use_iceoryx,
+        use_ros2,
+        true,
     )
 }
 
