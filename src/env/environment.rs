@@ -321,8 +321,8 @@ impl Env {
         self.max_step = max_steps.map_or(available, |m| m.min(available));
         self.start_row = start;
         self.t = 0;
-        self.net = self.base.clone();
-        self.topo = self.base.initial_topology.clone();
+        self.net.clone_from(&self.base);
+        self.topo.clone_from(&self.base.initial_topology);
         self.last_or = vec![Busbar::One; self.layout.n_line];
         self.last_ex = vec![Busbar::One; self.layout.n_line];
         self.dispatch = DispatchState::new(self.layout.n_gen);
@@ -463,7 +463,7 @@ impl Env {
         self.t = 0;
         self.max_step = 1;
         self.use_forecast = false;
-        self.net = self.base.clone();
+        self.net.clone_from(&self.base);
         self.dispatch = DispatchState::new(lay.n_gen);
         self.dispatch.target = obs.target_dispatch.clone();
         self.dispatch.actual = obs.actual_dispatch.clone();
@@ -473,7 +473,7 @@ impl Env {
         self.cooldown_sub = obs.time_before_cooldown_sub.clone();
         self.timestep_overflow = obs.timestep_overflow.clone();
         self.protection = obs.timestep_overflow.clone();
-        self.obs = obs.clone();
+        self.obs.clone_from(obs);
         self.done = false;
         // The state's own power flow (DC start), so `simulate` warm-starts from it as grid2op's
         // simulate starts from the current state. A state that does not solve leaves no start.
