@@ -1,0 +1,80 @@
+"""Training curves of the shipped models as one PNG, from the metrics.csv each training run writes
+(`train_common.MetricsLogger`; copies of the runs behind models/*.onnx are kept in
+docs/results/training/, their last global_step equal to the card's `steps`).
+
+    .venv/bin/python tools/train/plot_curves.py [--runs docs/results/training] \
+        [--out docs/results/generated/training_curves.png]
+
+Protagonists (ppo, tppo, adv_ppo, adv_tppo): mean episode length in steps (the survival the
+table measures) and the mean per-step reward of the rollouts, per epoch. Adversaries
+(adversary_train, adversary_test): how many protagonist steps their episodes lasted (lower = a
+stronger attack) and the episodic return. x = environment steps of the run.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import pathlib
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+PROTAGONISTS = ["ppo", "tppo", "adv_ppo", "adv_tppo"]
+ADVERSARIES = ["adversary_train", "adversary_test"]
+
+
+def read(path: pathlib.Path) -> dict[str, list[float]]:
+    cols: dict[str, list[float]] = {}
+    with path.open() as f:
+        for row in csv.DictReader(f):
+            for k, v in row.items():
+                try:
+                    cols.setdefault(k, []).append(float(v))
+                except (TypeError, ValueError):
+                    cols.setdefault(k, []).append(float("nan"))
+    return cols
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", default="docs/results/training")
+    ap.add_argument("--out", default="docs/results/generated/training_curves.png")
+    args = ap.parse_args()
+    runs = ROOT / args.runs
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    for name in PROTAGONISTS:
+        p = runs / f"{name}.csv"
+        if not p.exists():
+            continue
+        m = read(p)
+        axes[0][0].plot(m["global_step"], m["charts/episode_steps"], label=name)
+        axes[0][1].plot(m["global_step"], m["charts/rollout_reward_mean"], label=name)
+    for name in ADVERSARIES:
+        p = runs / f"{name}.csv"
+        if not p.exists():
+            continue
+        m = read(p)
+        axes[1][0].plot(m["global_step"], m["charts/protagonist_steps"], label=name)
+        axes[1][1].plot(m["global_step"], m["charts/episodic_return"], label=name)
+    titles = [["protagonists: mean episode length (steps)", "protagonists: mean per-step reward"],
+              ["adversaries: protagonist steps per episode", "adversaries: episodic return"]]
+    for i in range(2):
+        for j in range(2):
+            ax = axes[i][j]
+            ax.set_title(titles[i][j])
+            ax.set_xlabel("environment steps")
+            ax.grid(alpha=0.3)
+            ax.legend()
+    fig.suptitle("Training curves of the shipped smoke-scale models (metrics.csv of each run)")
+    fig.tight_layout()
+    out = ROOT / args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    print(out)
+
+
+if __name__ == "__main__":
+    main()
