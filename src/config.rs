@@ -145,6 +145,8 @@ pub struct SimConfig {
     /// "paper" (first attack after 20 steps, then every 20) or "grid2op" (budget/cooldown).
     pub schedule: String,
     pub attack_duration: usize,
+    /// Attackable lines by name (a learned adversary must have been trained on this list).
+    pub attack_lines: Vec<String>,
     /// Apply the daemon's recommendations (closed loop).
     pub closed_loop: bool,
     /// How long to wait for a recommendation before doing nothing (ms).
@@ -164,6 +166,10 @@ impl Default for SimConfig {
             adversary: "random".into(),
             schedule: "paper".into(),
             attack_duration: 10,
+            attack_lines: crate::env::opponent::DEFAULT_ATTACK_LINES
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             closed_loop: true,
             timeout_ms: 2000,
             rate_hz: 0.0,

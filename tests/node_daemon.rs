@@ -365,3 +365,49 @@ fn a_daemon_killed_with_sigkill_leaves_a_recoverable_log() {
     assert_eq!(summary.messages, report.messages);
     std::fs::remove_dir_all(&tmp).ok();
 }
+
+/// A learned adversary records the attackable lines it was trained on; a configuration with
+/// another list (here: the same lines in another order) is a clear error, not a silent remapping
+/// of its scores onto other lines.
+#[test]
+fn learned_adversary_on_other_attack_lines_is_an_error() {
+    let dir = std::env::temp_dir().join(format!("gs-attack-lines-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let cfg = dir.join("reordered.toml");
+    std::fs::write(
+        &cfg,
+        "[sim]\nattack_lines = [\"12_13_14\", \"1_3_3\", \"1_4_4\", \"3_6_15\", \"9_10_12\", \"11_12_13\"]\n",
+    )
+    .expect("write config");
+    let adversary = root().join("models/adversary_test.onnx");
+    let run = |config: Option<&Path>| {
+        let mut cmd = Command::new(bin());
+        cmd.args(["eval", "--agent", "do-nothing", "--episodes", "1", "--json"])
+            .arg("--adversary")
+            .arg(&adversary)
+            .arg("--dataset")
+            .arg(root().join("data/rte_case14_realistic"));
+        if let Some(c) = config {
+            cmd.arg("--config").arg(c);
+        }
+        cmd.output().expect("run gridsentry eval")
+    };
+    let out = run(Some(&cfg));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "a reordered line list must be refused"
+    );
+    assert!(
+        err.contains("trained against the attackable lines"),
+        "{err}"
+    );
+    assert!(err.contains("sim.attack_lines"), "{err}");
+    let ok = run(None);
+    assert!(
+        ok.status.success(),
+        "the default list is the one the shipped adversary was trained on: {}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

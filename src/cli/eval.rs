@@ -75,7 +75,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         kind: &args.adversary,
         schedule: &args.schedule,
         attack_duration: Some(cfg.sim.attack_duration),
-        lines: None,
+        lines: Some(&cfg.sim.attack_lines),
         seed: args.seed,
     };
     let learned = setup::adversary(&mut sim_env, &grid, &spec, runtime.as_deref())?;

@@ -297,7 +297,7 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
         kind: &cfg.sim.adversary,
         schedule: &cfg.sim.schedule,
         attack_duration: Some(cfg.sim.attack_duration),
-        lines: None,
+        lines: Some(&cfg.sim.attack_lines),
         seed: cfg.sim.seed,
     };
     let learned = setup::adversary(&mut env, &grid, &spec, runtime.as_deref())?;

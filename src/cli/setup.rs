@@ -138,6 +138,18 @@ pub fn adversary(
     } else {
         None
     };
+    if let Some(trained) = learned.as_ref().and_then(LearnedAdversary::trained_lines) {
+        let configured: Vec<&str> = lines
+            .iter()
+            .map(|&l| env.base.branches[l].name.as_str())
+            .collect();
+        if trained != configured.join(",") {
+            bail!(
+                "adversary {spec}: trained against the attackable lines [{trained}], the configured ones are [{}] (sim.attack_lines)",
+                configured.join(",")
+            );
+        }
+    }
     env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, seed));
     Ok(learned)
 }

@@ -66,6 +66,12 @@ impl LearnedAdversary {
         Ok(adv)
     }
 
+    /// The attackable lines the model was trained on (`gridsentry.attack_lines`, names joined
+    /// by commas), when its metadata says.
+    pub fn trained_lines(&self) -> Option<&str> {
+        self.model.meta("gridsentry.attack_lines")
+    }
+
     /// Scores of the attackable lines for this observation.
     pub fn scores(&mut self, obs: &Observation) -> Result<Vec<f32>, PolicyError> {
         self.spec
