@@ -209,32 +209,11 @@ fn record_fn(h: &Option<Arc<RecorderHandle>>) -> Option<RecordFn> {
     })
 }
 
-/// Start the configured transports for one node.
-pub(crate) fn transports(
-    cfg: &Config,
-    node_name: &str,
-    publish: &[Topic],
-    subscribe: &[Topic],
-    tx: &mpsc::Sender<Inbound>,
-    use_iceoryx: bool,
-    use_ros2: bool,
-) -> anyhow::Result<Vec<Arc<dyn Transport>>> {
-    transports_with(
-        cfg,
-        node_name,
-        publish,
-        subscribe,
-        tx,
-        use_iceoryx,
-        use_ros2,
-        true,
-    )
-}
-
-/// `transports`; with `ros2_subscribe` false, ROS 2 only publishes (a mirror of the node's output
-/// beside iceoryx2, so that ROS 2 tools see the traffic without the node receiving it twice).
+/// Start the configured transports for one node. With `ros2_subscribe` false, ROS 2 only
+/// publishes (a mirror of the node's output beside iceoryx2, so that ROS 2 tools see the traffic
+/// without the node receiving it twice).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn transports_with(
+pub(crate) fn transports(
     cfg: &Config,
     node_name: &str,
     publish: &[Topic],
@@ -412,6 +391,7 @@ pub fn run_daemon_cmd(args: &RunArgs) -> anyhow::Result<ExitCode> {
             &tx,
             cfg.transport.iceoryx2,
             cfg.transport.ros2,
+            true,
         )?;
         let bus = Bus {
             transports: ts,
@@ -493,6 +473,7 @@ pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
             &tx,
             cfg.transport.iceoryx2,
             cfg.transport.ros2,
+            true,
         )?;
         let bus = Bus {
             transports: ts,
@@ -556,7 +537,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let (report, status, timing) = rt.block_on(async {
         let (dtx, mut drx) = mpsc::channel(1024);
         let (stx, mut srx) = mpsc::channel(1024);
-        let dts = transports_with(
+        let dts = transports(
             &cfg,
             &cfg.daemon.node_name,
             &DAEMON_PUB,
@@ -566,7 +547,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             ros2,
             ros2_loop,
         )?;
-        let sts = transports_with(
+        let sts = transports(
             &cfg,
             &cfg.sim.node_name,
             &SIM_PUB,

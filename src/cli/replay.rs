@@ -200,6 +200,7 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
             &tx,
             cfg.transport.iceoryx2,
             cfg.transport.ros2,
+            true,
         )?;
         let bar = indicatif::ProgressBar::new(messages.len() as u64);
         if args.json {

@@ -45,20 +45,16 @@ def main():
     args = ap.parse_args()
     runs = ROOT / args.runs
     fig, axes = plt.subplots(2, 2, figsize=(12, 8))
-    for name in PROTAGONISTS:
-        p = runs / f"{name}.csv"
-        if not p.exists():
-            continue
-        m = read(p)
-        axes[0][0].plot(m["global_step"], m["charts/episode_steps"], label=name)
-        axes[0][1].plot(m["global_step"], m["charts/rollout_reward_mean"], label=name)
-    for name in ADVERSARIES:
-        p = runs / f"{name}.csv"
-        if not p.exists():
-            continue
-        m = read(p)
-        axes[1][0].plot(m["global_step"], m["charts/protagonist_steps"], label=name)
-        axes[1][1].plot(m["global_step"], m["charts/episodic_return"], label=name)
+    panels = [(0, PROTAGONISTS, ("charts/episode_steps", "charts/rollout_reward_mean")),
+              (1, ADVERSARIES, ("charts/protagonist_steps", "charts/episodic_return"))]
+    for row, names, columns in panels:
+        for name in names:
+            p = runs / f"{name}.csv"
+            if not p.exists():
+                continue
+            m = read(p)
+            for col, key in enumerate(columns):
+                axes[row][col].plot(m["global_step"], m[key], label=name)
     titles = [["protagonists: mean episode length (steps)", "protagonists: mean per-step reward"],
               ["adversaries: protagonist steps per episode", "adversaries: episodic return"]]
     for i in range(2):
