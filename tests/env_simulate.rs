@@ -88,3 +88,48 @@ fn check_fixture(dataset: &str, fixture_name: &str) {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// The guard's N-1 check: a line forced out in the simulated step (as the adversary would trip it)
+/// predicts the same next state as the agent disconnecting it, the action whose simulation is
+/// checked against grid2op's `obs.simulate` above (`set_line_status`).
+#[test]
+fn simulated_outage_is_the_line_disconnection() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let ds = grid2op::load(&root.join("data/rte_case14_realistic")).expect("dataset");
+    let mut env = Env::new(ds).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let nothing = Action::do_nothing(&env.layout);
+    for _ in 0..5 {
+        env.step(&nothing).expect("step");
+    }
+    let (mut fatal, mut survived) = (0, 0);
+    for line in 0..env.layout.n_line {
+        let mut cut = Action::do_nothing(&env.layout);
+        cut.set_line_status[line] = -1;
+        let by_agent = env.simulate(&cut).expect("simulate");
+        let by_outage = env
+            .simulate_with_outage(&nothing, Some(line))
+            .expect("simulate with outage");
+        assert!(!by_agent.info.is_illegal, "line {line}");
+        assert_eq!(by_agent.done, by_outage.done, "line {line}");
+        match (&by_agent.obs, &by_outage.obs) {
+            (Some(a), Some(b)) => {
+                survived += 1;
+                assert_eq!(a.line_status, b.line_status, "line {line}");
+                assert_eq!(a.topo_vect, b.topo_vect, "line {line}");
+                for (x, y) in a.rho.iter().zip(&b.rho) {
+                    assert!((x - y).abs() < 1e-9, "line {line}: rho {x} vs {y}");
+                }
+            }
+            (None, None) => fatal += 1,
+            _ => panic!("line {line}: one simulation ends the game, the other does not"),
+        }
+    }
+    // Some outages are fatal on this grid (radial lines), most are not.
+    assert!(
+        fatal > 0 && survived > 10,
+        "{fatal} fatal, {survived} survived"
+    );
+    // The live state is untouched.
+    assert_eq!(env.current_step(), 5);
+}

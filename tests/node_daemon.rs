@@ -376,7 +376,7 @@ fn learned_adversary_on_other_attack_lines_is_an_error() {
     let cfg = dir.join("reordered.toml");
     std::fs::write(
         &cfg,
-        "[sim]\nattack_lines = [\"12_13_14\", \"1_3_3\", \"1_4_4\", \"3_6_15\", \"9_10_12\", \"11_12_13\"]\n",
+        "[sim]\nattack_lines = [\"11_12_13\", \"1_3_3\", \"1_4_4\", \"3_6_15\", \"9_10_12\"]\n",
     )
     .expect("write config");
     let adversary = root().join("models/adversary_test.onnx");

@@ -22,8 +22,11 @@ from grid2op.Action import PowerlineSetAction
 from grid2op.Opponent import BaseActionBudget, BaseOpponent
 
 FIRST, EVERY, DURATION = 20, 20, 10
-# rte_case14_opponent's attackable lines (spec §7.1), gridsentry's default set.
-DEFAULT_LINES = ["1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14"]
+# gridsentry's default attackable lines (rte_case14_opponent's six without 12_13_14, whose loss is
+# an immediate blackout: `gridsentry attack-survey`), from the Rust crate through the bindings.
+from gridsentry import DEFAULT_ATTACK_LINES
+
+DEFAULT_LINES = list(DEFAULT_ATTACK_LINES)
 
 
 class PaperScheduleOpponent(BaseOpponent):

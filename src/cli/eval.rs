@@ -16,7 +16,7 @@ use crate::node::core::{DaemonCore, SimCore};
 use crate::node::telemetry::{Expect, grid_info};
 use crate::policy::agent::AgentOptions;
 
-#[derive(Args, Debug)]
+#[derive(Args, Clone, Debug)]
 pub struct EvalArgs {
     /// do-nothing, reconnect, greedy, or a protagonist .onnx model.
     #[arg(long, default_value = "do-nothing")]
@@ -59,23 +59,29 @@ pub fn mean_std(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
-pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
-    let cfg = Config::load(args.config.as_deref())?;
+/// One evaluation pass: every chosen episode of the split through the simulator and daemon cores.
+/// `lines` overrides the configured attackable lines; `progress` prints a line per episode.
+pub fn evaluate(
+    cfg: &Config,
+    args: &EvalArgs,
+    lines: Option<&[String]>,
+    progress: bool,
+) -> anyhow::Result<(Vec<serde_json::Value>, String)> {
     let (env, grid) = setup::load_env(&args.dataset)?;
     let opts = AgentOptions {
         guard: args.guard,
         simulate: args.guard,
         ..cfg.agent.clone()
     };
-    let agent = setup::agent(&cfg, &env, &grid, &args.agent, opts)?;
+    let agent = setup::agent(cfg, &env, &grid, &args.agent, opts)?;
     let table_hash = agent.table.table.hash();
     let mut sim_env = env.clone();
-    let runtime = setup::runtime_path(&cfg);
+    let runtime = setup::runtime_path(cfg);
     let spec = setup::AdversarySpec {
         kind: &args.adversary,
         schedule: &args.schedule,
         attack_duration: Some(cfg.sim.attack_duration),
-        lines: Some(&cfg.sim.attack_lines),
+        lines: Some(lines.unwrap_or(&cfg.sim.attack_lines)),
         seed: args.seed,
     };
     let learned = setup::adversary(&mut sim_env, &grid, &spec, runtime.as_deref())?;
@@ -85,6 +91,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         .map(|o| o.lines.clone())
         .unwrap_or_default();
     let info = grid_info(&env, &grid, &table_hash, &attackable);
+    let line_names = info.line_names.clone();
     let mut daemon = DaemonCore::new(agent, info.clone(), Expect::of(&env, &grid), 0);
     let mut sim = SimCore::new(sim_env, &grid, info, learned);
     let episodes = setup::split_episodes(&env, &args.split, args.length)?;
@@ -97,7 +104,6 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             args.length
         );
     }
-    let started = std::time::Instant::now();
     let mut rows = Vec::new();
     for (k, ep) in chosen.iter().enumerate() {
         let seed = args.seed.wrapping_add(ep.id as u64);
@@ -116,7 +122,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             }
         }
         let t = &sim.totals;
-        if !args.json {
+        if progress {
             eprintln!(
                 "episode {}/{} (id {}, {} row {}): {} of {} steps, reward {:.1}{}",
                 k + 1,
@@ -134,6 +140,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
                 }
             );
         }
+        let attack_log: Vec<serde_json::Value> = t
+            .attack_log
+            .iter()
+            .map(|&(step, line)| json!([step, line_names.get(line).map_or("?", |s| s.as_str())]))
+            .collect();
         rows.push(json!({
             "id": ep.id,
             "chronic": ep.chronic_name,
@@ -142,11 +153,20 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             "steps": t.steps_survived,
             "reward": t.reward,
             "attacks": t.attacks,
+            "attack_log": attack_log,
             "actions_applied": t.actions_applied,
             "game_over": t.game_over_reason,
+            "game_over_step": t.game_over_step,
             "actions": t.actions,
         }));
     }
+    Ok((rows, grid))
+}
+
+pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    let cfg = Config::load(args.config.as_deref())?;
+    let started = std::time::Instant::now();
+    let (rows, grid) = evaluate(&cfg, args, None, !args.json)?;
     let steps: Vec<f64> = rows.iter().filter_map(|r| r["steps"].as_f64()).collect();
     let rewards: Vec<f64> = rows.iter().filter_map(|r| r["reward"].as_f64()).collect();
     let (sm, ss) = mean_std(&steps);

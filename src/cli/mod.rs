@@ -11,6 +11,7 @@ mod pf;
 mod replay;
 mod scenarios;
 pub mod setup;
+mod survey;
 
 use std::process::ExitCode;
 
@@ -45,6 +46,8 @@ enum Command {
     Sim(node::SimCmdArgs),
     /// Evaluate an agent on held-out episodes (the paper's tables).
     Eval(eval::EvalArgs),
+    /// Which lines a one-line attack turns into an immediate blackout (the attackable subset).
+    AttackSurvey(survey::SurveyArgs),
     /// Re-publish an MCAP log, or re-run a model over its telemetry and compare.
     Replay(replay::ReplayArgs),
     /// What an MCAP log holds.
@@ -78,6 +81,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => node::run_daemon_cmd(&args),
         Command::Sim(args) => node::run_sim_cmd(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::AttackSurvey(args) => survey::run(&args),
         Command::Inspect(args) => inspect::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Doctor(args) => doctor::run(&args),

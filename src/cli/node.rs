@@ -258,7 +258,7 @@ const SIM_SUB: [Topic; 2] = [Topic::Recommendation, Topic::Status];
 fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
     let (env, grid) = setup::load_env(&cfg.grid.dataset)?;
     let agent = setup::agent(cfg, &env, &grid, &cfg.model.path, cfg.agent.clone())?;
-    let attackable = setup::attack_lines(&env, None)?;
+    let attackable = setup::attack_lines(&env, Some(&cfg.sim.attack_lines))?;
     let info = grid_info(&env, &grid, &agent.table.table.hash(), &attackable);
     Ok(DaemonCore::new(
         agent,

@@ -549,6 +549,16 @@ impl Env {
     /// Predict the next step for `action` without advancing (grid2op's `obs.simulate`, spec §5.2):
     /// the same rules from the current state, the forecast injections, no adversary.
     pub fn simulate(&mut self, action: &Action) -> Result<StepResult, EnvError> {
+        self.simulate_with_outage(action, None)
+    }
+
+    /// `simulate`, with `outage` (if connected now) tripped in the same step as an adversary's
+    /// attack would be: after the agent's action, outside its legality checks.
+    pub fn simulate_with_outage(
+        &mut self,
+        action: &Action,
+        outage: Option<usize>,
+    ) -> Result<StepResult, EnvError> {
         let mut sim = match self.sim_scratch.0.take() {
             Some(mut sim) => {
                 sim.copy_state_from(self);
@@ -556,7 +566,14 @@ impl Env {
             }
             None => Box::new(self.clone()),
         };
-        sim.opponent = None;
+        sim.opponent = outage.map(|line| {
+            let every_step = super::opponent::Schedule::Periodic {
+                first: 0,
+                every: 1,
+                duration: 1,
+            };
+            Opponent::new(vec![line], every_step, super::opponent::Policy::Random, 0)
+        });
         sim.use_forecast = true;
         sim.max_step = usize::MAX;
         // Every candidate starts from this state's own solution (a DC start if it has none):

@@ -5,9 +5,17 @@
 //! RandomLineOpponent), or a caller-supplied chooser (the learned ONNX adversary plugs in there).
 
 /// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1), by name.
-pub const DEFAULT_ATTACK_LINES: [&str; 6] = [
+pub const GRID2OP_OPPONENT_LINES: [&str; 6] = [
     "1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14",
 ];
+
+/// The default attackable lines: rte_case14_opponent's six without `12_13_14`, by the paper's rule
+/// (§4: lines whose disconnection immediately causes a blackout are not attackable). Measured with
+/// `gridsentry attack-survey` (greedy expert responding, 10 train episodes of the generated
+/// scenarios): every attack on `12_13_14` ended the game 2 steps later ("bus 13 cut off from the
+/// slack": `8_13_11`, its only other line, trips on overflow), against at most 40 % of the
+/// attacks for each of the other five.
+pub const DEFAULT_ATTACK_LINES: [&str; 5] = ["1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13"];
 
 /// A small, seedable generator (SplitMix64) so that runs are reproducible.
 #[derive(Clone, Debug)]

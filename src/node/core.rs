@@ -43,7 +43,13 @@ pub struct DaemonCore {
 }
 
 impl DaemonCore {
-    pub fn new(agent: Agent, info: GridInfo, expect: Expect, max_age_ms: u64) -> DaemonCore {
+    pub fn new(mut agent: Agent, info: GridInfo, expect: Expect, max_age_ms: u64) -> DaemonCore {
+        agent.attackable = info
+            .attackable_lines
+            .iter()
+            .filter_map(|&l| usize::try_from(l).ok())
+            .filter(|&l| l < info.line_names.len())
+            .collect();
         DaemonCore {
             agent,
             expect,
@@ -265,6 +271,10 @@ pub struct SimTotals {
     pub game_over_reason: String,
     /// (step, table index) of every non-do-nothing action applied.
     pub actions: Vec<(usize, i32)>,
+    /// (step, line) of every attack start: the env step at which the line went out.
+    pub attack_log: Vec<(usize, usize)>,
+    /// The env step at which the game ended (None: the episode ran to its end).
+    pub game_over_step: Option<usize>,
 }
 
 pub struct SimCore {
@@ -397,6 +407,7 @@ impl SimCore {
             && r.info.opponent_attack_started
         {
             self.totals.attacks += 1;
+            self.totals.attack_log.push((self.env.current_step(), line));
             messages.push(self.event(
                 event_kind::ADVERSARY_TRIP,
                 line as i32,
@@ -425,6 +436,7 @@ impl SimCore {
         let done = r.done;
         if r.obs.is_none() {
             self.totals.game_over = true;
+            self.totals.game_over_step = Some(self.env.current_step());
             self.totals.game_over_reason = r.info.exception.join("; ");
             messages.push(self.event(
                 event_kind::GAME_OVER,

@@ -8,6 +8,7 @@
 use std::path::Path;
 use std::time::Instant;
 
+use super::exposure::ExposureCheck;
 use super::history::HistoryRing;
 use super::onnx::{MemoryShape, OnnxModel, PolicyError};
 use crate::env::action_table::{ActionTable, CompiledTable, TableAction};
@@ -32,6 +33,14 @@ pub struct AgentOptions {
     /// Under the guard, when none of the top-k candidates keeps max rho below `safe_rho`,
     /// simulate the rest of the legal table too and take the best (slower, only in danger).
     pub fallback_full_search: bool,
+    /// Under the guard, weigh each candidate's attack exposure (`policy::exposure`: the attackable
+    /// lines whose loss alone would island an energised bus, a game over) right after overload, and
+    /// act on an exposed grid even when it is safe by rho.
+    pub attack_aware: bool,
+    /// With `attack_aware`: find the fatal attacks by simulating each attackable line's loss
+    /// (N-1 over the attackable lines: catches overload cascades too), for doing nothing and for
+    /// the best few candidates, instead of the topological check alone.
+    pub attack_n1: bool,
 }
 
 impl Default for AgentOptions {
@@ -43,6 +52,8 @@ impl Default for AgentOptions {
             safe_rho: 0.95,
             greedy_rho: 0.95,
             fallback_full_search: true,
+            attack_aware: true,
+            attack_n1: true,
         }
     }
 }
@@ -79,6 +90,9 @@ pub struct Outcome {
     /// `f64::INFINITY` on a simulated game over.
     pub max_rho: f64,
     pub game_over: bool,
+    /// Attackable lines whose loss right after this candidate is fatal: islanding (topological
+    /// check) or, once simulated (`attack_n1`), any game over (0 when the check is off).
+    pub exposed: u32,
     pub exception: String,
 }
 
@@ -102,6 +116,9 @@ pub struct Agent {
     pub spec: ObsSpec,
     encoded: Vec<f32>,
     mask: Vec<bool>,
+    /// Lines the adversary may attack (GridInfo.attackable_lines), for the exposure check.
+    pub attackable: Vec<usize>,
+    exposure: ExposureCheck,
 }
 
 /// The largest rho over connected lines (0 when none).
@@ -125,6 +142,7 @@ impl Agent {
     ) -> Agent {
         let compiled = CompiledTable::new(table, &env.layout, &env.gens);
         let spec = spec_for(grid, &env.layout, &env.gens);
+        let exposure = ExposureCheck::new(&env.base);
         let n = compiled.len();
         Agent {
             brain,
@@ -134,6 +152,8 @@ impl Agent {
             env,
             table: compiled,
             spec,
+            attackable: Vec::new(),
+            exposure,
         }
     }
 
@@ -339,9 +359,39 @@ impl Agent {
             return Ok(());
         }
         let sim = Instant::now();
+        let aware = self.opts.guard && self.opts.attack_aware && !self.attackable.is_empty();
         if self.opts.guard && current < self.opts.safe_rho {
             decision.index = 0;
             decision.reason = reason::SAFE;
+            let fatal_now = match (aware, self.opts.attack_n1) {
+                (false, _) => 0,
+                (true, true) => self.fatal_outages(0),
+                (true, false) => self.exposure_of(obs),
+            };
+            if fatal_now > 0 {
+                let mut picks: Vec<(usize, f32)> = order
+                    .iter()
+                    .filter(|&&k| k != 0)
+                    .take(self.opts.top_k.max(1))
+                    .map(|&k| (k, probs[k]))
+                    .collect();
+                self.add_remedies(obs, &probs, &mut picks);
+                let mut outcomes = self.simulate_all(&picks);
+                rank(&mut outcomes);
+                self.simulate_outages(&mut outcomes);
+                if let Some(best) = outcomes.first()
+                    && !best.game_over
+                    && best.max_rho < self.opts.safe_rho
+                    && best.exposed < fatal_now
+                {
+                    decision.index = best.index;
+                    decision.reason = reason::GUARD;
+                    decision.simulated_max_rho = best.max_rho;
+                    decision.candidates = outcomes;
+                    decision.simulation_us = sim.elapsed().as_micros() as u64;
+                    return Ok(());
+                }
+            }
             if let Some(best) = self.best_reconnection(current) {
                 decision.index = best.index;
                 decision.reason = reason::RECONNECT;
@@ -359,6 +409,9 @@ impl Agent {
         if !picks.iter().any(|(k, _)| *k == 0) {
             picks.push((0, probs.first().copied().unwrap_or(0.0)));
         }
+        if aware && self.exposure_of(obs) > 0 {
+            self.add_remedies(obs, &probs, &mut picks);
+        }
         let mut outcomes = self.simulate_all(&picks);
         rank(&mut outcomes);
         let unsafe_best = outcomes
@@ -373,6 +426,9 @@ impl Agent {
             outcomes.extend(more);
             rank(&mut outcomes);
             outcomes.truncate(self.opts.top_k.max(1) + 1);
+        }
+        if aware {
+            self.simulate_outages(&mut outcomes);
         }
         decision.simulation_us = sim.elapsed().as_micros() as u64;
         if self.opts.guard {
@@ -396,13 +452,94 @@ impl Agent {
         Ok(())
     }
 
+    /// Attackable lines exposed in `obs`, when the guard weighs exposure (else 0).
+    fn exposure_of(&mut self, obs: &Observation) -> u32 {
+        if !(self.opts.guard && self.opts.attack_aware) || self.attackable.is_empty() {
+            return 0;
+        }
+        self.exposure.count(&self.env.layout, obs, &self.attackable)
+    }
+
+    /// Attackable lines, connected now, whose loss in the same step as table action `index` ends
+    /// the game in simulation.
+    fn fatal_outages(&mut self, index: usize) -> u32 {
+        let mut fatal = 0;
+        for k in 0..self.attackable.len() {
+            let line = self.attackable[k];
+            if !self
+                .env
+                .observation()
+                .line_status
+                .get(line)
+                .copied()
+                .unwrap_or(false)
+            {
+                continue;
+            }
+            let action = &self.table.actions[index];
+            match self.env.simulate_with_outage(action, Some(line)) {
+                Ok(r) if r.obs.is_some() => {}
+                _ => fatal += 1,
+            }
+        }
+        fatal
+    }
+
+    /// With `attack_n1`: replace the topological exposure of the best few ranked candidates that
+    /// survive without overload by their simulated fatal attacks, and rank again.
+    fn simulate_outages(&mut self, outcomes: &mut [Outcome]) {
+        if !self.opts.attack_n1 {
+            return;
+        }
+        let shortlist = outcomes
+            .iter()
+            .take_while(|o| !o.game_over && o.max_rho < 1.0)
+            .count()
+            .min(N1_SHORTLIST);
+        for k in 0..shortlist {
+            outcomes[k].exposed = self.fatal_outages(outcomes[k].index);
+        }
+        rank(&mut outcomes[..shortlist]);
+    }
+
+    /// Candidates that can remove an exposure, added to `picks` when legal and not there yet: the
+    /// line reconnections, and re-merging every split substation onto busbar 1.
+    fn add_remedies(&self, obs: &Observation, probs: &[f32], picks: &mut Vec<(usize, f32)>) {
+        let layout = &self.env.layout;
+        for (k, a) in self.table.table.actions.iter().enumerate() {
+            let remedy = match a {
+                TableAction::Reconnect { .. } => true,
+                TableAction::SetSubstation { sub, buses } => {
+                    buses.iter().all(|&b| b == 1)
+                        && layout
+                            .sub_positions(*sub)
+                            .any(|p| obs.topo_vect.get(p).copied() == Some(2))
+                }
+                _ => false,
+            };
+            if remedy && self.mask[k] && !picks.iter().any(|(p, _)| *p == k) {
+                picks.push((k, probs.get(k).copied().unwrap_or(0.0)));
+            }
+        }
+    }
+
     fn simulate_all(&mut self, picks: &[(usize, f32)]) -> Vec<Outcome> {
         picks
             .iter()
             .map(|&(index, probability)| {
                 let action = &self.table.actions[index];
+                // The baselines (greedy, reconnect) rank by max rho alone.
+                let weigh = self.opts.guard
+                    && self.opts.attack_aware
+                    && matches!(self.brain, Brain::Model(_));
                 match self.env.simulate(action) {
                     Ok(r) => {
+                        let exposed = match (&r.obs, weigh) {
+                            (Some(o), true) if !self.attackable.is_empty() => {
+                                self.exposure.count(&self.env.layout, o, &self.attackable)
+                            }
+                            _ => 0,
+                        };
                         let game_over = r.obs.is_none();
                         let max = r.obs.as_ref().map_or(f64::INFINITY, max_rho);
                         let mut exception = r.info.exception.join("; ");
@@ -418,6 +555,7 @@ impl Agent {
                                 max
                             },
                             game_over,
+                            exposed,
                             exception,
                         }
                     }
@@ -426,6 +564,7 @@ impl Agent {
                         probability,
                         max_rho: f64::INFINITY,
                         game_over: true,
+                        exposed: 0,
                         exception: e.to_string(),
                     },
                 }
@@ -591,11 +730,17 @@ pub fn masked_softmax(logits: &[f32], mask: &[bool]) -> Vec<f32> {
     p
 }
 
-/// Safest first: no game over, then lowest simulated max rho, then the policy's preference.
+/// Candidates (best ranked first) whose attacks are simulated under `attack_n1`.
+const N1_SHORTLIST: usize = 4;
+
+/// Safest first: no game over, then no overload (max rho below 1), then the fewest exposed
+/// attackable lines, then lowest simulated max rho, then the policy's preference.
 fn rank(outcomes: &mut [Outcome]) {
     outcomes.sort_by(|a, b| {
         a.game_over
             .cmp(&b.game_over)
+            .then((a.max_rho >= 1.0).cmp(&(b.max_rho >= 1.0)))
+            .then(a.exposed.cmp(&b.exposed))
             .then(a.max_rho.total_cmp(&b.max_rho))
             .then(b.probability.total_cmp(&a.probability))
             .then(a.index.cmp(&b.index))

@@ -1,12 +1,13 @@
 //! Policies: ONNX models run through ONNX Runtime (`onnx`), and the learned adversary that picks
 //! which line to attack from the protagonist's observation (`adversary`), and the environment it
 //! trains in, with the protagonist embedded as an ONNX model (`adversary_env`). The daemon's decision path
-//! (`agent`: masking, the GTrXL history ring of `history`, candidates ranked by simulation) builds
-//! on these.
+//! (`agent`: masking, the GTrXL history ring of `history`, candidates ranked by simulation and by
+//! their attack `exposure`) builds on these.
 
 pub mod adversary;
 pub mod adversary_env;
 pub mod agent;
+pub mod exposure;
 pub mod history;
 pub mod onnx;
 

@@ -22,10 +22,10 @@ STEPS = 100
 LINE = "3_6_15"
 
 
-def grid2op_run():
+def grid2op_run(line=LINE, chronic=0):
     env = grid2op.make(str(ROOT / "data/rte_case14_realistic"),
-                       backend=lightsim2grid.LightSimBackend(), **opp.paper_schedule_kwargs([LINE]))
-    env.reset(seed=0, options={"time serie id": 0, "max step": STEPS})
+                       backend=lightsim2grid.LightSimBackend(), **opp.paper_schedule_kwargs([line]))
+    env.reset(seed=0, options={"time serie id": chronic, "max step": STEPS})
     dn = env.action_space({})
     out = []
     for _ in range(STEPS - 1):
@@ -43,12 +43,12 @@ def grid2op_run():
     return out
 
 
-def gridsentry_run():
+def gridsentry_run(line=LINE, chronic="000"):
     if not BIN.exists():
         pytest.skip("target/release/gridsentry not built")
-    cmd = [str(BIN), "episode", "--dataset", str(ROOT / "data/rte_case14_realistic"), "--chronic", "000",
+    cmd = [str(BIN), "episode", "--dataset", str(ROOT / "data/rte_case14_realistic"), "--chronic", chronic,
            "--max-steps", str(STEPS - 1), "--adversary", "random", "--schedule", "paper",
-           "--attack-lines", LINE, "--json"]
+           "--attack-lines", line, "--json"]
     lines = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()
     return [json.loads(l) for l in lines if '"step"' in l]
 
@@ -69,3 +69,14 @@ def test_paper_schedule_matches_gridsentry():
         np.testing.assert_allclose(s["rho"], g["rho"], rtol=1e-4, atol=1e-6, err_msg=f"step {k}: rho")
     assert ours[18]["line_status"][line] and not ours[19]["line_status"][line]
     assert ours[19]["time_before_cooldown_line"][line] == opp.DURATION - 1
+
+
+@pytest.mark.parametrize("chronic", [0, 1])
+def test_attacking_12_13_14_is_an_immediate_blackout_in_grid2op(chronic):
+    """Why gridsentry's default attackable lines leave 12_13_14 out (`gridsentry attack-survey`, the
+    paper's rule): in real grid2op its loss ends the episode two steps later, bus 13 being fed by
+    8_13_11 alone, and gridsentry ends it at the same step."""
+    theirs = grid2op_run("12_13_14", chronic)
+    ours = gridsentry_run("12_13_14", f"{chronic:03d}")
+    assert len(theirs) == 22 and theirs[-1]["done"], len(theirs)  # attack at step 20, over at 22
+    assert [g["done"] for g in theirs] == [s["done"] for s in ours]

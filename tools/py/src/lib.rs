@@ -1129,6 +1129,13 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
             .map(|s| s.to_string())
             .collect::<Vec<_>>(),
     )?;
+    m.add(
+        "GRID2OP_OPPONENT_LINES",
+        gridsentry::env::opponent::GRID2OP_OPPONENT_LINES
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>(),
+    )?;
     Ok(())
 }
 

@@ -9,6 +9,7 @@ gymnasium environments; it is imported only on demand.
 
 from gridsentry._native import (  # noqa: F401
     DEFAULT_ATTACK_LINES,
+    GRID2OP_OPPONENT_LINES,
     DEFAULT_DATASET,
     OBS_VERSION,
     AdversaryEnv,
@@ -17,7 +18,7 @@ from gridsentry._native import (  # noqa: F401
     __version__,
 )
 
-__all__ = ["Env", "VecEnv", "AdversaryEnv", "DEFAULT_ATTACK_LINES", "DEFAULT_DATASET", "OBS_VERSION", "__version__"]
+__all__ = ["Env", "VecEnv", "AdversaryEnv", "DEFAULT_ATTACK_LINES", "GRID2OP_OPPONENT_LINES", "DEFAULT_DATASET", "OBS_VERSION", "__version__"]
 
 
 def __getattr__(name):
