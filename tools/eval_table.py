@@ -28,6 +28,9 @@ ROWS = [
     ("Adv-PPO", "models/adv_ppo.onnx", []),
     ("Adv-TPPO", "models/adv_tppo.onnx", []),
     ("Adv-TPPO (guarded)", "models/adv_tppo.onnx", ["--guard"]),
+    # Ablation: the guard ranking by max rho alone (no attack exposure, no N-1 check).
+    ("Adv-TPPO (guarded, rho only)", "models/adv_tppo.onnx",
+     ["--guard", "--config", "config/ablation_guard_rho_only.toml"]),
     # The int8 deployment variant (tools/train/quantize.py) of the same network.
     ("Adv-TPPO int8", "models/adv_tppo.int8.onnx", []),
     ("Adv-TPPO int8 (guarded)", "models/adv_tppo.int8.onnx", ["--guard"]),

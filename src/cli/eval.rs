@@ -66,7 +66,7 @@ pub fn evaluate(
     args: &EvalArgs,
     lines: Option<&[String]>,
     progress: bool,
-) -> anyhow::Result<(Vec<serde_json::Value>, String)> {
+) -> anyhow::Result<Evaluation> {
     let (env, grid) = setup::load_env(&args.dataset)?;
     let opts = AgentOptions {
         guard: args.guard,
@@ -85,11 +85,12 @@ pub fn evaluate(
         seed: args.seed,
     };
     let learned = setup::adversary(&mut sim_env, &grid, &spec, runtime.as_deref())?;
-    let attackable = sim_env
-        .opponent
-        .as_ref()
-        .map(|o| o.lines.clone())
-        .unwrap_or_default();
+    // The threat model the daemon guards against is the configured one, attack or not (as `sim`
+    // publishes it in grid_info), so the no-attack column runs the same guard as the others.
+    let attackable = match &sim_env.opponent {
+        Some(o) => o.lines.clone(),
+        None => setup::attack_lines(&env, spec.lines)?,
+    };
     let info = grid_info(&env, &grid, &table_hash, &attackable);
     let line_names = info.line_names.clone();
     let mut daemon = DaemonCore::new(agent, info.clone(), Expect::of(&env, &grid), 0);
@@ -160,13 +161,32 @@ pub fn evaluate(
             "actions": t.actions,
         }));
     }
-    Ok((rows, grid))
+    let attack_lines = attackable
+        .iter()
+        .map(|&l| env.base.branches[l].name.clone())
+        .collect();
+    Ok(Evaluation {
+        rows,
+        grid,
+        attack_lines,
+    })
+}
+
+/// What `evaluate` returns: one JSON row per episode, the grid id, the attackable lines in force.
+pub struct Evaluation {
+    pub rows: Vec<serde_json::Value>,
+    pub grid: String,
+    pub attack_lines: Vec<String>,
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let cfg = Config::load(args.config.as_deref())?;
     let started = std::time::Instant::now();
-    let (rows, grid) = evaluate(&cfg, args, None, !args.json)?;
+    let Evaluation {
+        rows,
+        grid,
+        attack_lines,
+    } = evaluate(&cfg, args, None, !args.json)?;
     let steps: Vec<f64> = rows.iter().filter_map(|r| r["steps"].as_f64()).collect();
     let rewards: Vec<f64> = rows.iter().filter_map(|r| r["reward"].as_f64()).collect();
     let (sm, ss) = mean_std(&steps);
@@ -176,6 +196,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         "guard": args.guard,
         "adversary": args.adversary,
         "schedule": args.schedule,
+        "attack_lines": attack_lines,
         "dataset": grid,
         "split": args.split,
         "length": args.length,

@@ -282,7 +282,7 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     let learned = setup::adversary(&mut env, &grid, &spec, runtime.as_deref())?;
     let attackable = match &env.opponent {
         Some(o) => o.lines.clone(),
-        None => setup::attack_lines(&env, None)?,
+        None => setup::attack_lines(&env, Some(&cfg.sim.attack_lines))?,
     };
     let info = grid_info(&env, &grid, &table.hash(), &attackable);
     let episodes = if cfg.sim.chronic.is_empty() {

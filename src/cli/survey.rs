@@ -101,7 +101,7 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
     let started = std::time::Instant::now();
     let mut out = Vec::new();
     for line in &lines {
-        let (rows, _) = evaluate(&cfg, &eval, Some(std::slice::from_ref(line)), false)?;
+        let rows = evaluate(&cfg, &eval, Some(std::slice::from_ref(line)), false)?.rows;
         let (attacks, blacked) = blackouts(&rows, args.within);
         let steps: Vec<f64> = rows.iter().filter_map(|r| r["steps"].as_f64()).collect();
         let (steps_mean, _) = super::eval::mean_std(&steps);

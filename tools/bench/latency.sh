@@ -25,12 +25,20 @@ simulate = true
 safe_rho = 0.0001
 # Measure the top-8 path itself, not the full-table fallback it would then trigger every step.
 fallback_full_search = false
+# The issue's workload: top-8 + do-nothing. The attack-aware N-1 check (up to 4 shortlisted
+# candidates x each attackable line, one more simulation each) is timed in its own row below.
+attack_aware = false
 [record]
 enabled = false
 TOML
+cfg_n1=$(mktemp --suffix .toml)
+trap 'rm -f "$cfg" "$cfg_n1"' EXIT
+sed 's/^attack_aware = false/attack_aware = true\nattack_n1 = true/' "$cfg" > "$cfg_n1"
 run() {
     local name=$1 model=$2; shift 2
-    ./target/release/gridsentry demo --config "$cfg" --model "$model" --dataset "$dataset" \
+    local config=$cfg
+    if [[ $name == *+n1 ]]; then config=$cfg_n1; fi
+    ./target/release/gridsentry demo --config "$config" --model "$model" --dataset "$dataset" \
         --adversary none --split train --episodes "$episodes" --json "$@" 2>/dev/null \
         | tail -1 > "target/bench-latency-$name.json"
 }
@@ -41,9 +49,13 @@ for model in $models; do
     run "ros2-$tag" "$model" --ros2 --no-iceoryx2
     names+=("iceoryx2-$tag" "ros2-$tag")
 done
+# The full guard (attack exposure + N-1 over the attackable lines) with the first model.
+first=${models%% *}
+run "iceoryx2-$(basename "$first" .onnx)+n1" "$first"
+names+=("iceoryx2-$(basename "$first" .onnx)+n1")
 python3 - "${names[@]}" <<'PY'
 import json, sys
-print("guard simulating the top-8 candidates (+ do-nothing) at every step\n")
+print("guard simulating the top-8 candidates (+ do-nothing) at every step; '+n1': also the attack-aware N-1 check\n")
 print("| model | transport | steps | round trip p50 / p99 / max (µs) | daemon p50 / p99 (µs) | inference mean (µs) | inference share | simulation mean (µs) | steps/s |")
 print("|---|---|---|---|---|---|---|---|---|")
 for name in sys.argv[1:]:

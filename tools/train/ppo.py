@@ -313,6 +313,7 @@ def summarize_cli(r: dict) -> dict:
         return {"command": r["command"], "error": r["error"]}
     return {
         "command": r["command"],
+        "attack_lines": r.get("attack_lines"),
         "n_episodes": r["n_episodes"],
         "steps_mean": r["steps_mean"], "steps_std": r["steps_std"],
         "reward_mean": r["reward_mean"], "reward_std": r["reward_std"],

@@ -7,7 +7,7 @@ The game is `gridsentry.AdversaryEnv` (the Rust environment with the protagonist
 inside it as a black box, greedy over its legal table actions; feed-forward or GTrXL history
 protagonists): the adversary decides only at the attack times of the paper's schedule (first
 attack at step 20, then every 20 steps, 10 steps long), one of the attackable lines (default
-rte_case14_opponent's six, `gridsentry.DEFAULT_ATTACK_LINES`), and is rewarded with minus the
+`gridsentry.DEFAULT_ATTACK_LINES`: rte_case14_opponent's six without 12_13_14), and is rewarded with minus the
 protagonist's per-step score summed until its next decision, plus `game_over_bonus` when the
 protagonist's episode ends in a game over (× `reward_scale`).
 
@@ -68,7 +68,7 @@ class Args:
     episode_length: int = 864
     chronics: tuple = ()
     attack_lines: tuple = ()
-    """attackable line names (default gridsentry.DEFAULT_ATTACK_LINES, rte_case14_opponent's six)"""
+    """attackable line names (default gridsentry.DEFAULT_ATTACK_LINES: rte_case14_opponent's six without 12_13_14)"""
     first: int = 20
     every: int = 20
     duration: int = 10

@@ -1,0 +1,60 @@
+"""Re-measure a protagonist card's `gridsentry eval` figures with the current binary and config,
+when the evaluation protocol changed after the model was trained (e.g. the default attackable
+lines). The model file is untouched; the card's previous `evaluation` moves to
+`evaluation_history` with the date and the reason, and the new one is measured exactly as the
+training scripts do at the end of a run (`ppo.cli_evaluation`: the card's eval split, episodes,
+seed and adversaries, and do-nothing as the baseline).
+
+    .venv/bin/python tools/train/reevaluate.py --model models/ppo.onnx --reason "..."
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import pathlib
+import sys
+import types
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import ppo  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", required=True, help="a protagonist .onnx with its card beside it")
+    ap.add_argument("--reason", required=True, help="why the figures are re-measured (kept in the card)")
+    ap.add_argument("--adversaries", default=None,
+                    help="comma-separated eval adversaries (default: the card's settings.eval_adversaries)")
+    a = ap.parse_args(argv)
+    model = pathlib.Path(a.model)
+    card_path = model.with_suffix(".json")
+    card = json.loads(card_path.read_text())
+    if card.get("kind") != "protagonist":
+        raise SystemExit(f"{card_path}: kind {card.get('kind')!r}, only protagonist cards are re-evaluated")
+    st = card["settings"]
+    args = types.SimpleNamespace(
+        dataset=st["dataset"], eval_split=st.get("eval_split", "test"), eval_episodes=st.get("eval_episodes", 30),
+        eval_seed=st.get("eval_seed", 0), episode_length=st.get("episode_length", 864),
+        eval_adversaries=(a.adversaries.split(",") if a.adversaries else st.get("eval_adversaries", ["none"])),
+    )
+    new = ppo.cli_evaluation(model, args)
+    errors = [k for k, v in new.items() if isinstance(v, dict) and "error" in v]
+    if errors:
+        raise SystemExit(f"evaluation failed for {errors}: {new[errors[0]]['error']}")
+    history = card.get("evaluation_history", [])
+    history.append({
+        "replaced": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "reason": a.reason,
+        "evaluation": card.get("evaluation"),
+    })
+    card["evaluation_history"] = history
+    card["evaluation"] = new
+    card_path.write_text(json.dumps(card, indent=2) + "\n")
+    for k, v in new.items():
+        if isinstance(v, dict) and "steps_mean" in v:
+            print(f"{k}: {v['steps_mean']:.1f} steps, reward {v['reward_mean']:.1f} ({v['n_episodes']} episodes)")
+
+
+if __name__ == "__main__":
+    main()
