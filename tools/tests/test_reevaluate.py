@@ -1,0 +1,45 @@
+"""tools/train/reevaluate.py: a card's gridsentry-eval figures re-measured in place, the previous
+ones kept with the reason, the model file untouched; non-protagonist cards refused."""
+import json
+import pathlib
+import shutil
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools/train"))
+BIN = ROOT / "target/release/gridsentry"
+
+
+def test_reevaluate_keeps_history(tmp_path):
+    if not BIN.exists():
+        pytest.skip("target/release/gridsentry not built")
+    import reevaluate
+
+    model = tmp_path / "ppo.onnx"
+    shutil.copy(ROOT / "models/ppo.onnx", model)
+    card = json.loads((ROOT / "models/ppo.json").read_text())
+    card["settings"]["eval_episodes"] = 1
+    before = {"marker": "previous figures"}
+    card["evaluation"] = before
+    (tmp_path / "ppo.json").write_text(json.dumps(card))
+    onnx_bytes = model.read_bytes()
+    reevaluate.main(["--model", str(model), "--adversaries", "none", "--reason", "test"])
+    after = json.loads((tmp_path / "ppo.json").read_text())
+    assert after["evaluation_history"][-1]["evaluation"] == before
+    assert after["evaluation_history"][-1]["reason"] == "test"
+    fig = after["evaluation"]["test_adversary_none"]
+    base = after["evaluation"]["test_adversary_none_do_nothing_baseline"]
+    assert fig["n_episodes"] == 1 and base["n_episodes"] == 1
+    assert 0 < fig["steps_mean"] <= 864 and fig["attack_lines"]
+    assert model.read_bytes() == onnx_bytes
+
+
+def test_reevaluate_refuses_an_adversary_card(tmp_path):
+    import reevaluate
+
+    shutil.copy(ROOT / "models/adversary_test.onnx", tmp_path / "a.onnx")
+    shutil.copy(ROOT / "models/adversary_test.json", tmp_path / "a.json")
+    with pytest.raises(SystemExit, match="only protagonist"):
+        reevaluate.main(["--model", str(tmp_path / "a.onnx"), "--reason", "test"])
