@@ -44,6 +44,8 @@ ROWS = [
     ("Adv-PPO", "models/adv_ppo.onnx"),
     ("Adv-TPPO", "models/adv_tppo.onnx"),
     ("Adv-TPPO int8", "models/adv_tppo.int8.onnx"),
+    # The paper's RTE baseline, trained by tools/baselines/ppo_sb3.py (grid2op only: no ONNX).
+    ("PPO_SB3 (l2rpn-baselines)", "sb3:models/ppo_sb3"),
 ]
 COLUMNS = [("no attack", "none"), ("random", "random")]
 LENGTH = 864
@@ -61,6 +63,10 @@ def make_agent(env, agent: str, dataset: str):
         return DoNothingAgent(env.action_space)
     if agent == "reconnect":
         return RecoPowerlineAgent(env.action_space)
+    if agent.startswith("sb3:"):
+        from baselines.ppo_sb3 import load_agent
+
+        return load_agent(env, ROOT / agent[len("sb3:"):])
     return GridsentryAgent(env.action_space, str(ROOT / agent), dataset)
 
 
@@ -94,7 +100,12 @@ def main():
     chronics = sorted(p.name for p in (pathlib.Path(args.dataset) / "chronics").iterdir() if p.is_dir())
     table = {"dataset": args.dataset, "engine": f"grid2op {grid2op.__version__} + LightSimBackend",
              "episodes_from": args.episodes_from, "rows": []}
+    skipped = []
     for name, agent_spec in ROWS:
+        path = ROOT / agent_spec.removeprefix("sb3:")
+        if agent_spec not in ("do-nothing", "reconnect") and not path.exists():
+            skipped.append(f"{name} ({agent_spec} missing)")
+            continue
         row = {"row": name, "agent": agent_spec, "cells": {}}
         for column, adversary in COLUMNS:
             env = make_env(args.dataset, adversary)
@@ -127,6 +138,9 @@ def main():
             g = ours.get(row["row"], {}).get("cells", {}).get(column)
             cells.append(f"[{g['steps_mean']:.1f} / {g['reward_mean']:.1f}]" if g else "–")
         lines.append(f"| {row['row']} | " + " | ".join(cells) + " |")
+    if skipped:
+        lines += ["", "Skipped: " + ", ".join(skipped)]
+    table["skipped"] = skipped
     out = ROOT / args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "grid2op_table.json").write_text(json.dumps(table, indent=1))
