@@ -37,9 +37,10 @@ pub struct AgentOptions {
     /// lines whose loss alone would island an energised bus, a game over) right after overload, and
     /// act on an exposed grid even when it is safe by rho.
     pub attack_aware: bool,
-    /// With `attack_aware`: find the fatal attacks by simulating each attackable line's loss
-    /// (N-1 over the attackable lines: catches overload cascades too), for doing nothing and for
-    /// the best few candidates, instead of the topological check alone.
+    /// With `attack_aware`: simulate each attackable line's loss (N-1 over the attackable lines)
+    /// for doing nothing and for the best few candidates, instead of the topological check alone:
+    /// an outage that ends the game counts 2, one that leaves a line overloaded (max rho ≥ 1: it
+    /// trips within 3 steps unless fixed) counts 1.
     pub attack_n1: bool,
 }
 
@@ -90,8 +91,9 @@ pub struct Outcome {
     /// `f64::INFINITY` on a simulated game over.
     pub max_rho: f64,
     pub game_over: bool,
-    /// Attackable lines whose loss right after this candidate is fatal: islanding (topological
-    /// check) or, once simulated (`attack_n1`), any game over (0 when the check is off).
+    /// How exposed the grid is to one attack right after this candidate: the attackable lines
+    /// whose loss islands a bus (topological check) or, once simulated (`attack_n1`), 2 per
+    /// outage that ends the game + 1 per outage that overloads a line (0 when the check is off).
     pub exposed: u32,
     pub exception: String,
 }
@@ -460,8 +462,8 @@ impl Agent {
         self.exposure.count(&self.env.layout, obs, &self.attackable)
     }
 
-    /// Attackable lines, connected now, whose loss in the same step as table action `index` ends
-    /// the game in simulation.
+    /// The simulated exposure of table action `index` to the loss of each attackable line
+    /// connected now, in the same step: 2 per game over, 1 per overload (see `attack_n1`).
     fn fatal_outages(&mut self, index: usize) -> u32 {
         let mut fatal = 0;
         for k in 0..self.attackable.len() {
@@ -478,8 +480,13 @@ impl Agent {
             }
             let action = &self.table.actions[index];
             match self.env.simulate_with_outage(action, Some(line)) {
-                Ok(r) if r.obs.is_some() => {}
-                _ => fatal += 1,
+                Ok(r) => match &r.obs {
+                    // An overload the outage causes trips its line within 3 steps unless fixed.
+                    Some(o) if max_rho(o) >= 1.0 => fatal += 1,
+                    Some(_) => {}
+                    None => fatal += 2,
+                },
+                Err(_) => fatal += 2,
             }
         }
         fatal
