@@ -14,6 +14,12 @@ never refuse an attack on budget, so the schedule is this class's alone: it atta
 step counter reaches FIRST, FIRST + EVERY, … (the counter of the step being played, 1-based, as
 gridsentry's). `tools/tests/test_grid2op_opponent.py` checks the attack steps and durations
 against gridsentry's `episode --adversary random --schedule paper` on the same chronic.
+
+`LearnedScheduleOpponent` (`learned_schedule_kwargs(model, dataset)`) is the same schedule with a
+learned adversary choosing the line, as gridsentry deploys one (`policy::adversary::
+LearnedAdversary`): its ONNX model scores the attackable lines from the observation the agent
+acted on, encoded by gridsentry's encoder (the Python bindings), and the best-scored connected line
+is attacked. The model must have been trained on the same line list (`gridsentry.attack_lines`).
 """
 from __future__ import annotations
 
@@ -77,3 +83,50 @@ def paper_schedule_kwargs(lines=DEFAULT_LINES, first=FIRST, every=EVERY, duratio
         "opponent_init_budget": float(duration),
         "kwargs_opponent": {"lines_attacked": list(lines), "first": first, "every": every, "duration": duration},
     }
+
+
+class LearnedScheduleOpponent(PaperScheduleOpponent):
+    """The paper's schedule, the target chosen by a learned adversary (gridsentry ONNX model)."""
+
+    def init(self, partial_env, model=None, dataset=None, **kwargs):
+        super().init(partial_env, **kwargs)
+        import onnxruntime as ort
+        import gridsentry
+
+        if model is None or dataset is None:
+            raise ValueError("LearnedScheduleOpponent needs kwargs_opponent model= and dataset=")
+        self._session = ort.InferenceSession(str(model), providers=["CPUExecutionProvider"])
+        meta = self._session.get_modelmeta().custom_metadata_map
+        self._encoder = gridsentry.Env({"dataset": str(dataset)})
+        if meta.get("gridsentry.obs_spec_hash") != self._encoder.obs_spec_hash:
+            raise ValueError(f"{model}: gridsentry.obs_spec_hash {meta.get('gridsentry.obs_spec_hash')!r} does not "
+                             f"match the encoder's {self._encoder.obs_spec_hash!r}")
+        names = [partial_env.name_line[l] for l in self._lines]
+        trained = meta.get("gridsentry.attack_lines", "").split(",")
+        if trained != names:
+            raise ValueError(f"{model}: trained against the attackable lines {trained}, this opponent attacks {names}")
+
+    def attack(self, observation, agent_action, env_action, budget, previous_fails):
+        if observation is None:
+            return None, None
+        t = int(observation.current_step) + 1
+        if t < self._first or (t - self._first) % self._every != 0:
+            return None, None
+        connected = [k for k, line in enumerate(self._lines) if observation.line_status[line]]
+        if not connected:
+            return None, None
+        from grid2op_agent import raw_from_grid2op
+
+        x = self._encoder.encode(raw_from_grid2op(observation)).astype(np.float32)[None, :]
+        (logits,) = self._session.run(["logits"], {"obs": x})
+        # Ties go to the later line, as Rust's max_by in LearnedAdversary::pick.
+        k = max(connected, key=lambda c: (float(logits[0][c]), c))
+        return self._attacks[k], self._duration
+
+
+def learned_schedule_kwargs(model, dataset, lines=DEFAULT_LINES, first=FIRST, every=EVERY, duration=DURATION) -> dict:
+    """`grid2op.make` keyword arguments installing the paper's schedule with a learned adversary."""
+    kwargs = paper_schedule_kwargs(lines, first, every, duration)
+    kwargs["opponent_class"] = LearnedScheduleOpponent
+    kwargs["kwargs_opponent"].update({"model": str(model), "dataset": str(dataset)})
+    return kwargs

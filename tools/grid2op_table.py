@@ -9,8 +9,9 @@ gridsentry's encoder), the random adversary on the paper's schedule by tools/gri
 Steps survived = env.step calls before the game over (all of them when the episode completes);
 reward = the sum over surviving steps of grid2op's L2RPNReward / n_line (the per-step [0, 1]
 score of gridsentry's eval). The guarded rows and the greedy expert need gridsentry's simulator
-in the loop and are not run here; neither is the learned adversary (an ONNX policy that grid2op's
-opponent framework would need its own wrapper for).
+in the loop and are not run here. The learned adversary (models/adversary_test.onnx) runs as a
+grid2op opponent (tools/grid2op_opponent.py's LearnedScheduleOpponent: the ONNX model on
+gridsentry's encoding of grid2op's observation, the best-scored connected line).
 
 Writes OUT/grid2op_table.json and OUT/grid2op_table.md.
 """
@@ -47,7 +48,7 @@ ROWS = [
     # The paper's RTE baseline, trained by tools/baselines/ppo_sb3.py (grid2op only: no ONNX).
     ("PPO_SB3 (l2rpn-baselines)", "sb3:models/ppo_sb3"),
 ]
-COLUMNS = [("no attack", "none"), ("random", "random")]
+COLUMNS = [("no attack", "none"), ("random", "random"), ("learned", "models/adversary_test.onnx")]
 LENGTH = 864
 
 
@@ -55,6 +56,8 @@ def make_env(dataset: str, adversary: str):
     kwargs = {"backend": LightSimBackend(), "other_rewards": {"l2rpn": L2RPNReward}}
     if adversary == "random":
         kwargs.update(grid2op_opponent.paper_schedule_kwargs())
+    elif adversary.endswith(".onnx"):
+        kwargs.update(grid2op_opponent.learned_schedule_kwargs(ROOT / adversary, dataset))
     return grid2op.make(dataset, **kwargs)
 
 
@@ -129,7 +132,8 @@ def main():
     lines = [f"grid2op {grid2op.__version__} + LightSimBackend on `{args.dataset}`, the {len(episodes)} test episodes "
              f"and seeds of `{args.episodes_from}`; steps survived / reward, mean ± std; in brackets gridsentry's "
              f"own `eval` on the same episodes.", "",
-             "| agent | no attack (grid2op) | [gridsentry] | random (grid2op) | [gridsentry] |", "|---|---|---|---|---|"]
+             "| agent | no attack (grid2op) | [gridsentry] | random (grid2op) | [gridsentry] | learned (grid2op) | [gridsentry] |",
+             "|---|---|---|---|---|---|---|"]
     for row in table["rows"]:
         cells = []
         for column, _ in COLUMNS:

@@ -80,3 +80,35 @@ def test_attacking_12_13_14_is_an_immediate_blackout_in_grid2op(chronic):
     ours = gridsentry_run("12_13_14", f"{chronic:03d}")
     assert len(theirs) == 22 and theirs[-1]["done"], len(theirs)  # attack at step 20, over at 22
     assert [g["done"] for g in theirs] == [s["done"] for s in ours]
+
+
+def test_learned_opponent_matches_gridsentry():
+    """The learned adversary inside grid2op (LearnedScheduleOpponent) picks the same lines at the
+    same steps as gridsentry's `episode --adversary ADV.onnx`, do-nothing agent, chronic 000."""
+    model = ROOT / "models/adversary_test.onnx"
+    dataset = ROOT / "data/rte_case14_realistic"
+    env = grid2op.make(str(dataset), backend=lightsim2grid.LightSimBackend(),
+                       **opp.learned_schedule_kwargs(model, dataset))
+    env.reset(seed=0, options={"time serie id": 0, "max step": STEPS})
+    dn = env.action_space({})
+    theirs = []
+    for k in range(1, STEPS):
+        obs, _, done, info = env.step(dn)
+        attacked = info.get("opponent_attack_line")
+        if attacked is not None and np.any(attacked) and (not theirs or theirs[-1][0] < k - opp.DURATION + 1):
+            theirs.append((k, int(np.flatnonzero(attacked)[0])))
+        if done:
+            break
+    if not BIN.exists():
+        pytest.skip("target/release/gridsentry not built")
+    cmd = [str(BIN), "episode", "--dataset", str(dataset), "--chronic", "000", "--max-steps", str(STEPS - 1),
+           "--adversary", str(model), "--schedule", "paper", "--json"]
+    lines = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()
+    ours = []
+    records = [json.loads(l) for l in lines if '"step"' in l]
+    for step, s in enumerate(records, start=1):  # "step" is null on the game-over line
+        attacked = s.get("opponent_attack_line") or []
+        line = attacked[0] if isinstance(attacked, list) and attacked else attacked
+        if isinstance(line, int) and line >= 0 and (not ours or ours[-1][0] < step - opp.DURATION + 1):
+            ours.append((step, line))
+    assert theirs and theirs == ours, (theirs, ours)
