@@ -60,6 +60,8 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="docs/results")
     ap.add_argument("--label", default=None, help="dataset name shown in the table and chart")
+    ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
+                    "kept from OUT/table.json (same dataset, episodes and seed)")
     args = ap.parse_args()
     label = args.label or args.dataset
     if not BIN.exists():
@@ -67,7 +69,21 @@ def main():
     out = ROOT / args.out
     out.mkdir(parents=True, exist_ok=True)
     table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed, "rows": [], "skipped": []}
+    only = {o.strip() for o in args.only.split(",") if o.strip()}
+    kept = {}
+    if only:
+        unknown = only - {name for name, _, _ in ROWS}
+        if unknown:
+            raise SystemExit(f"--only: no row named {sorted(unknown)}")
+        old = json.loads((out / "table.json").read_text())
+        if (old["dataset"], old["episodes_requested"], old["seed"]) != (args.dataset, args.episodes, args.seed):
+            raise SystemExit(f"--only: {out / 'table.json'} was made with other settings; run the whole table")
+        kept = {r["row"]: r for r in old["rows"]}
     for name, agent, extra in ROWS:
+        if only and name not in only:
+            if name in kept:
+                table["rows"].append(kept[name])
+            continue
         if agent.endswith(".onnx") and not (ROOT / agent).exists():
             table["skipped"].append(name)
             continue

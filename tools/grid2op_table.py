@@ -88,12 +88,31 @@ def run_episode(env, agent, chronic_index: int, seed: int) -> dict:
     return {"steps": steps, "reward": reward, "game_over": exception}
 
 
+def write_card_evaluation(model_dir: pathlib.Path, row: dict, args) -> None:
+    """A baseline trained here (PPO_SB3) keeps its held-out figures in its own card."""
+    card_path = model_dir / "PPO_SB3.json"
+    if not card_path.exists():
+        return
+    card = json.loads(card_path.read_text())
+    card["evaluation"] = {
+        "protocol": (f"tools/grid2op_table.py --dataset {args.dataset}: inside grid2op {grid2op.__version__} + "
+                     f"LightSimBackend, the test episodes and seeds of {args.episodes_from} (gridsentry's test split), "
+                     "paper schedule for the random and learned (models/adversary_test.onnx) adversaries, "
+                     "steps survived and reward (sum of L2RPNReward / n_line)"),
+        **{f"test_adversary_{col.replace(' ', '_')}": {k: cell[k] for k in ("steps_mean", "steps_std", "reward_mean", "reward_std")}
+           | {"episodes": cell["episodes"]} for col, cell in row["cells"].items()},
+    }
+    card_path.write_text(json.dumps(card, indent=2) + "\n")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--dataset", default="/tmp/gen/rte_case14_realistic")
     ap.add_argument("--episodes-from", default="docs/results/generated/table.json",
                     help="tools/eval_table.py output: its episodes (chronic, seed) are replayed here")
     ap.add_argument("--out", default="docs/results/generated")
+    ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
+                    "kept from OUT/grid2op_table.json (same dataset)")
     args = ap.parse_args()
     source = json.loads((ROOT / args.episodes_from).read_text())
     first_cell = source["rows"][0]["cells"]["no attack"]
@@ -104,7 +123,23 @@ def main():
     table = {"dataset": args.dataset, "engine": f"grid2op {grid2op.__version__} + LightSimBackend",
              "episodes_from": args.episodes_from, "rows": []}
     skipped = []
+    only = {o.strip() for o in args.only.split(",") if o.strip()}
+    kept = {}
+    if only:
+        unknown = only - {name for name, _ in ROWS}
+        if unknown:
+            raise SystemExit(f"--only: no row named {sorted(unknown)}")
+        old = json.loads((ROOT / args.out / "grid2op_table.json").read_text())
+        if old["dataset"] != args.dataset:
+            raise SystemExit("--only: the existing table was made on another dataset; run the whole table")
+        kept = {r["row"]: r for r in old["rows"]}
     for name, agent_spec in ROWS:
+        if only and name not in only:
+            if name in kept and all(c in kept[name]["cells"] for c, _ in COLUMNS):
+                table["rows"].append(kept[name])
+            elif name in kept:
+                raise SystemExit(f"--only: row {name!r} of the existing table lacks a column; run the whole table")
+            continue
         path = ROOT / agent_spec.removeprefix("sb3:")
         if agent_spec not in ("do-nothing", "reconnect") and not path.exists():
             skipped.append(f"{name} ({agent_spec} missing)")
@@ -128,6 +163,8 @@ def main():
                   f"reward {cell['reward_mean']:6.1f} ± {cell['reward_std']:6.1f}  ({cell['wall_s']:.0f} s)", flush=True)
             env.close()
         table["rows"].append(row)
+        if agent_spec.startswith("sb3:"):
+            write_card_evaluation(path, row, args)
     ours = {r["row"]: r for r in source["rows"]}
     lines = [f"grid2op {grid2op.__version__} + LightSimBackend on `{args.dataset}`, the {len(episodes)} test episodes "
              f"and seeds of `{args.episodes_from}`; steps survived / reward, mean ± std; in brackets gridsentry's "

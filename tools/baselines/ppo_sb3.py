@@ -96,6 +96,8 @@ def main(argv=None):
             "train_chronics": chronics,
             "episode_length": LENGTH,
             "adversary": "none",
+            "scenarios": ("generated scenarios: gridsentry scenarios --dataset data/rte_case14_realistic --generate 180 "
+                          "--length 864 --out /tmp/gen/rte_case14_realistic --seed 0 (docs/RESULTS.md)"),
         },
         "settings": {
             "function": "l2rpn_baselines.PPO_SB3.train",
