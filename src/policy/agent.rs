@@ -365,12 +365,12 @@ impl Agent {
         if self.opts.guard && current < self.opts.safe_rho {
             decision.index = 0;
             decision.reason = reason::SAFE;
-            let fatal_now = match (aware, self.opts.attack_n1) {
+            let exposed_now = match (aware, self.opts.attack_n1) {
                 (false, _) => 0,
-                (true, true) => self.fatal_outages(0),
+                (true, true) => self.simulated_exposure(0),
                 (true, false) => self.exposure_of(obs),
             };
-            if fatal_now > 0 {
+            if exposed_now > 0 {
                 let mut picks: Vec<(usize, f32)> = order
                     .iter()
                     .filter(|&&k| k != 0)
@@ -384,7 +384,7 @@ impl Agent {
                 if let Some(best) = outcomes.first()
                     && !best.game_over
                     && best.max_rho < self.opts.safe_rho
-                    && best.exposed < fatal_now
+                    && best.exposed < exposed_now
                 {
                     decision.index = best.index;
                     decision.reason = reason::GUARD;
@@ -464,7 +464,7 @@ impl Agent {
 
     /// The simulated exposure of table action `index` to the loss of each attackable line
     /// connected now, in the same step: 2 per game over, 1 per overload (see `attack_n1`).
-    fn fatal_outages(&mut self, index: usize) -> u32 {
+    fn simulated_exposure(&mut self, index: usize) -> u32 {
         let mut fatal = 0;
         for k in 0..self.attackable.len() {
             let line = self.attackable[k];
@@ -504,7 +504,7 @@ impl Agent {
             .count()
             .min(N1_SHORTLIST);
         for k in 0..shortlist {
-            outcomes[k].exposed = self.fatal_outages(outcomes[k].index);
+            outcomes[k].exposed = self.simulated_exposure(outcomes[k].index);
         }
         rank(&mut outcomes[..shortlist]);
     }
