@@ -53,6 +53,25 @@ def run_cell(dataset, agent, extra, adversary, episodes, seed):
     return json.loads(out.stdout.strip().splitlines()[-1]), cmd
 
 
+def pooled(runs: list[dict]) -> dict:
+    """One cell from the `gridsentry eval` runs of several attack seeds: their episodes pooled,
+    mean ± std over all of them, each seed's own means kept."""
+    import statistics
+
+    res = dict(runs[0])
+    episodes = [e for r in runs for e in r["episodes"]]
+    steps = [e["steps"] for e in episodes]
+    rewards = [e["reward"] for e in episodes]
+    res["episodes"] = episodes
+    res["steps_mean"], res["steps_std"] = statistics.fmean(steps), statistics.pstdev(steps)
+    res["reward_mean"], res["reward_std"] = statistics.fmean(rewards), statistics.pstdev(rewards)
+    if len(runs) > 1:
+        res["commands"] = [r["command"] for r in runs]
+        res["per_seed"] = [{"seed": r["seed"], "steps_mean": r["steps_mean"], "reward_mean": r["reward_mean"]}
+                           for r in runs]
+    return res
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dataset", default="data/rte_case14_realistic")
@@ -60,6 +79,8 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="docs/results")
     ap.add_argument("--label", default=None, help="dataset name shown in the table and chart")
+    ap.add_argument("--random-seeds", default="0,100,200,300,400",
+                    help="attack seeds of the random column, pooled (one draw of attack sequences is noisy)")
     ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
                     "kept from OUT/table.json (same dataset, episodes and seed)")
     args = ap.parse_args()
@@ -68,7 +89,9 @@ def main():
         raise SystemExit(f"{BIN} missing: cargo build --release")
     out = ROOT / args.out
     out.mkdir(parents=True, exist_ok=True)
-    table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed, "rows": [], "skipped": []}
+    random_seeds = [int(x) for x in args.random_seeds.split(",") if x.strip()] or [args.seed]
+    table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed,
+             "random_seeds": random_seeds, "rows": [], "skipped": []}
     only = {o.strip() for o in args.only.split(",") if o.strip()}
     kept = {}
     if only:
@@ -76,7 +99,8 @@ def main():
         if unknown:
             raise SystemExit(f"--only: no row named {sorted(unknown)}")
         old = json.loads((out / "table.json").read_text())
-        if (old["dataset"], old["episodes_requested"], old["seed"]) != (args.dataset, args.episodes, args.seed):
+        if (old["dataset"], old["episodes_requested"], old["seed"], old.get("random_seeds")) != \
+                (args.dataset, args.episodes, args.seed, random_seeds):
             raise SystemExit(f"--only: {out / 'table.json'} was made with other settings; run the whole table")
         kept = {r["row"]: r for r in old["rows"]}
     for name, agent, extra in ROWS:
@@ -92,10 +116,16 @@ def main():
             if adversary.endswith(".onnx") and not (ROOT / adversary).exists():
                 continue
             t0 = time.time()
-            res, cmd = run_cell(args.dataset, agent, extra, adversary, args.episodes, args.seed)
-            res["command"] = " ".join(cmd[1:])
-            for e in res["episodes"]:
-                e["actions_applied_steps"] = len(e.pop("actions", []))
+            seeds = random_seeds if adversary == "random" else [args.seed]
+            runs = []
+            for seed in seeds:
+                r, cmd = run_cell(args.dataset, agent, extra, adversary, args.episodes, seed)
+                r["command"] = " ".join(cmd[1:])
+                for e in r["episodes"]:
+                    e["actions_applied_steps"] = len(e.pop("actions", []))
+                    e["attack_seed"] = seed
+                runs.append(r)
+            res = pooled(runs)
             res["wall_s"] = time.time() - t0
             row["cells"][col] = res
             print(f"{name:22s} {col:10s} steps {res['steps_mean']:6.1f} ± {res['steps_std']:6.1f}  "
@@ -103,9 +133,10 @@ def main():
                   f"{res['wall_s']:.0f} s)", flush=True)
         table["rows"].append(row)
     (out / "table.json").write_text(json.dumps(table, indent=1))
-    n = max((len(c["episodes"]) for r in table["rows"] for c in r["cells"].values()), default=0)
-    lines = [f"Dataset `{label}`, test split, {n} episodes of 864 steps, seed {args.seed}; "
-             "steps survived / reward (Σ per-step [0, 1] score), mean ± std.", "",
+    n = max((len(r["cells"]["no attack"]["episodes"]) for r in table["rows"] if "no attack" in r["cells"]), default=0)
+    lines = [f"Dataset `{label}`, test split, {n} episodes of 864 steps, seed {args.seed}; the random column pools "
+             f"{len(random_seeds)} attack seeds ({', '.join(map(str, random_seeds))}: {len(random_seeds) * n} episode "
+             "runs); steps survived / reward (Σ per-step [0, 1] score), mean ± std.", "",
              "| agent | " + " | ".join(c for c, _ in COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
     for r in table["rows"]:
         cells = []

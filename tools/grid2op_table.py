@@ -117,7 +117,14 @@ def main():
     source = json.loads((ROOT / args.episodes_from).read_text())
     first_cell = source["rows"][0]["cells"]["no attack"]
     episodes = [(e["id"], e["chronic"], e["start"], e["seed"]) for e in first_cell["episodes"]]
-    if any(start != 0 for _, _, start, _ in episodes):
+    # Each column replays the (episode, seed) pairs of the same column of the source table (the
+    # random column pools several attack seeds there).
+    column_episodes = {
+        column: [(e["id"], e["chronic"], e["start"], e["seed"])
+                 for e in source["rows"][0]["cells"].get(column, first_cell)["episodes"]]
+        for column, _ in COLUMNS
+    }
+    if any(start != 0 for eps in column_episodes.values() for _, _, start, _ in eps):
         raise SystemExit("episodes starting inside a chronic are not supported here (use generated scenarios)")
     chronics = sorted(p.name for p in (pathlib.Path(args.dataset) / "chronics").iterdir() if p.is_dir())
     table = {"dataset": args.dataset, "engine": f"grid2op {grid2op.__version__} + LightSimBackend",
@@ -150,7 +157,7 @@ def main():
             agent = make_agent(env, agent_spec, args.dataset)
             t0 = time.time()
             results = []
-            for ep_id, chronic, _, seed in episodes:
+            for ep_id, chronic, _, seed in column_episodes[column]:
                 r = run_episode(env, agent, chronics.index(chronic), seed)
                 results.append({"id": ep_id, "chronic": chronic, "seed": seed, **r})
             steps = [r["steps"] for r in results]
@@ -167,7 +174,8 @@ def main():
             write_card_evaluation(path, row, args)
     ours = {r["row"]: r for r in source["rows"]}
     lines = [f"grid2op {grid2op.__version__} + LightSimBackend on `{args.dataset}`, the {len(episodes)} test episodes "
-             f"and seeds of `{args.episodes_from}`; steps survived / reward, mean ± std; in brackets gridsentry's "
+             f"and seeds of `{args.episodes_from}` (random column: its {len(column_episodes['random'])} episode runs, "
+             "several attack seeds pooled); steps survived / reward, mean ± std; in brackets gridsentry's "
              f"own `eval` on the same episodes.", "",
              "| agent | no attack (grid2op) | [gridsentry] | random (grid2op) | [gridsentry] | learned (grid2op) | [gridsentry] |",
              "|---|---|---|---|---|---|---|"]

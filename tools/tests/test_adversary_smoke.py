@@ -75,7 +75,7 @@ def test_ppo_adversary_smoke(tmp_path):
     assert [i.name for i in sess.get_inputs()] == ["obs"]
     assert [o.name for o in sess.get_outputs()] == ["logits", "value"]
     logits, value = sess.run(None, {"obs": env.reset(chronic=0)[None]})
-    assert logits.shape == (1, 6) and value.shape == (1,)
+    assert logits.shape == (1, len(gridsentry.DEFAULT_ATTACK_LINES)) and value.shape == (1,)
 
     # the env config takes it as a learned adversary (policy::adversary::LearnedAdversary)
     learned = gridsentry.Env({"dataset": REALISTIC, "adversary": str(out), "max_steps": 21})
@@ -97,4 +97,4 @@ def test_ppo_adversary_smoke(tmp_path):
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert len(rows) == 2 and int(rows[-1]["global_step"]) == 24
     assert np.isfinite(float(rows[-1]["losses/policy_loss"]))
-    assert sum(int(float(rows[-1][f"attacks/line_{k}"])) for k in range(6)) > 0
+    assert sum(int(float(rows[-1][f"attacks/line_{k}"])) for k in range(len(gridsentry.DEFAULT_ATTACK_LINES))) > 0

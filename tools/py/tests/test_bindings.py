@@ -526,10 +526,11 @@ def test_adversary_env_from_python():
     root = pathlib.Path(__file__).resolve().parents[3]
     protagonist = str(root / "tests/fixtures/policy/protagonist_linear.onnx")
     adv = gridsentry.AdversaryEnv({"dataset": SANDBOX, "protagonist": protagonist})
-    assert adv.n_actions == 7
+    n_lines = len(gridsentry.DEFAULT_ATTACK_LINES)
+    assert adv.n_actions == n_lines + 1  # one per attackable line, then "no attack"
     obs = adv.reset(chronic=0)
     assert obs.shape == (adv.obs_size,) and obs.dtype == np.float32
-    obs, reward, done, info = adv.step(6)
+    obs, reward, done, info = adv.step(n_lines)
     assert info["attacked"] is None and info["steps"] == 20 and -20.0 <= reward < 0.0
     obs, reward, done, info = adv.step(1)
     assert info["game_over"] or info["attacked"] == 4

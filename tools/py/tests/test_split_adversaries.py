@@ -228,9 +228,9 @@ def test_adversary_mix_and_weights():
 def test_learned_adversary_in_the_env(tmp_path):
     env = Env({"dataset": SANDBOX})
     favourite = 3  # 9_10_12
-    bias = np.zeros(6)
+    bias = np.zeros(len(LINES))
     bias[favourite] = 10.0
-    adv = linear_model(tmp_path / "adv.onnx", env, n_out=6, bias=bias, kind="adversary",
+    adv = linear_model(tmp_path / "adv.onnx", env, n_out=len(LINES), bias=bias, kind="adversary",
                        extra={"gridsentry.attack_lines": ",".join(LINES)})
     learned = Env({"dataset": SANDBOX, "adversary": adv, "max_steps": 45})
     assert learned.adversaries == [adv]
@@ -253,7 +253,7 @@ def test_learned_adversary_in_the_env(tmp_path):
         _, _, _, infos = v.step([0, 0])
     assert [i["opponent_attack_line"] for i in infos] == [line_id, line_id]
     # a model whose attack_lines differ from the config's is refused
-    other = linear_model(tmp_path / "other.onnx", env, n_out=6, kind="adversary",
+    other = linear_model(tmp_path / "other.onnx", env, n_out=len(LINES), kind="adversary",
                          extra={"gridsentry.attack_lines": ",".join(reversed(LINES))})
     with pytest.raises(ValueError, match="attack_lines"):
         Env({"dataset": SANDBOX, "adversary": other})
@@ -301,7 +301,7 @@ def test_adversary_env_engines_agree(tmp_path):
     hist = linear_model(tmp_path / "hist.onnx", env, bias=bias, history=(8, 4))
     eps = [{"chronic": 1, "seed": 1}, {"chronic": 2, "seed": 2}]
     crate = AdversaryEnv({"dataset": SANDBOX, "protagonist": ff})
-    assert crate.engine == "crate" and crate.attack_lines == LINES and crate.n_actions == 7
+    assert crate.engine == "crate" and crate.attack_lines == LINES and crate.n_actions == len(LINES) + 1
     ours = AdversaryEnv({"dataset": SANDBOX, "protagonist": ff, "engine": "bindings"})
     history = AdversaryEnv({"dataset": SANDBOX, "protagonist": hist})
     assert ours.engine == history.engine == "bindings"
@@ -324,7 +324,7 @@ def test_adversary_env_split_episodes_and_mask(tmp_path):
     assert [e["id"] for e in adv.episodes] == [k for k in range(18) if split_of(k) == "train"]
     adv.reset(episode=9, max_steps=100)
     mask = adv.action_mask()
-    assert mask.dtype == np.bool_ and mask.shape == (7,) and mask[-1]
+    assert mask.dtype == np.bool_ and mask.shape == (len(LINES) + 1,) and mask[-1]
     _, _, _, info = adv.step(0)
     assert info["step"] == 39 and info["steps"] == 20  # decisions before steps 20, 40, …
     assert info["attacked"] in (env.line_names.index(LINES[0]), None)
