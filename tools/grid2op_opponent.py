@@ -66,8 +66,12 @@ class PaperScheduleOpponent(BaseOpponent):
         connected = [k for k, line in enumerate(self._lines) if observation.line_status[line]]
         if not connected:
             return None, None
-        k = connected[int(self._rng.integers(len(connected)))]
+        k = self._choose(observation, connected)
         return self._attacks[k], self._duration
+
+    def _choose(self, observation, connected: list[int]) -> int:
+        """The attacked line (an index into the attackable lines) among the connected ones."""
+        return connected[int(self._rng.integers(len(connected)))]
 
 
 def paper_schedule_kwargs(lines=DEFAULT_LINES, first=FIRST, every=EVERY, duration=DURATION) -> dict:
@@ -106,22 +110,13 @@ class LearnedScheduleOpponent(PaperScheduleOpponent):
         if trained != names:
             raise ValueError(f"{model}: trained against the attackable lines {trained}, this opponent attacks {names}")
 
-    def attack(self, observation, agent_action, env_action, budget, previous_fails):
-        if observation is None:
-            return None, None
-        t = int(observation.current_step) + 1
-        if t < self._first or (t - self._first) % self._every != 0:
-            return None, None
-        connected = [k for k, line in enumerate(self._lines) if observation.line_status[line]]
-        if not connected:
-            return None, None
+    def _choose(self, observation, connected: list[int]) -> int:
         from grid2op_agent import raw_from_grid2op
 
         x = self._encoder.encode(raw_from_grid2op(observation)).astype(np.float32)[None, :]
         (logits,) = self._session.run(["logits"], {"obs": x})
         # Ties go to the later line, as Rust's max_by in LearnedAdversary::pick.
-        k = max(connected, key=lambda c: (float(logits[0][c]), c))
-        return self._attacks[k], self._duration
+        return max(connected, key=lambda c: (float(logits[0][c]), c))
 
 
 def learned_schedule_kwargs(model, dataset, lines=DEFAULT_LINES, first=FIRST, every=EVERY, duration=DURATION) -> dict:
