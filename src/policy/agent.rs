@@ -361,7 +361,7 @@ impl Agent {
             return Ok(());
         }
         let sim = Instant::now();
-        let aware = self.opts.guard && self.opts.attack_aware && !self.attackable.is_empty();
+        let aware = self.weighs_exposure();
         if self.opts.guard && current < self.opts.safe_rho {
             decision.index = 0;
             decision.reason = reason::SAFE;
@@ -454,9 +454,18 @@ impl Agent {
         Ok(())
     }
 
+    /// Whether the guard weighs attack exposure: a policy under the guard with `attack_aware` and
+    /// lines to attack (the baselines, greedy and reconnect, rank by max rho alone).
+    fn weighs_exposure(&self) -> bool {
+        self.opts.guard
+            && self.opts.attack_aware
+            && !self.attackable.is_empty()
+            && matches!(self.brain, Brain::Model(_))
+    }
+
     /// Attackable lines exposed in `obs`, when the guard weighs exposure (else 0).
     fn exposure_of(&mut self, obs: &Observation) -> u32 {
-        if !(self.opts.guard && self.opts.attack_aware) || self.attackable.is_empty() {
+        if !self.weighs_exposure() {
             return 0;
         }
         self.exposure.count(&self.env.layout, obs, &self.attackable)
@@ -531,18 +540,15 @@ impl Agent {
     }
 
     fn simulate_all(&mut self, picks: &[(usize, f32)]) -> Vec<Outcome> {
+        let weigh = self.weighs_exposure();
         picks
             .iter()
             .map(|&(index, probability)| {
                 let action = &self.table.actions[index];
-                // The baselines (greedy, reconnect) rank by max rho alone.
-                let weigh = self.opts.guard
-                    && self.opts.attack_aware
-                    && matches!(self.brain, Brain::Model(_));
                 match self.env.simulate(action) {
                     Ok(r) => {
                         let exposed = match (&r.obs, weigh) {
-                            (Some(o), true) if !self.attackable.is_empty() => {
+                            (Some(o), true) => {
                                 self.exposure.count(&self.env.layout, o, &self.attackable)
                             }
                             _ => 0,
