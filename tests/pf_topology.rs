@@ -421,3 +421,46 @@ fn whole_substation_on_busbar_two_keeps_the_pattern() {
     }
     compare("sandbox sub 5 on busbar 2", &sol, &fx);
 }
+
+/// The symbolic analysis belongs to the sparsity pattern, not to one topology: a topology pushed
+/// out of the engine's topology cache by many others gets its analysis back from the pattern
+/// cache, and its solution is unchanged.
+#[test]
+fn a_pattern_keeps_its_analysis_after_its_topology_is_evicted() {
+    let net = sandbox_at(0);
+    let base = net.initial_topology.clone();
+    let split = split_topology("sandbox_split_4_0", &net, &fixture("sandbox_split_4_0"));
+    let opts = AcOptions::default();
+    let mut pf = PowerFlow::new();
+    pf.solve_ac(&net, &base, &opts).expect("base");
+    let first = pf.solve_ac(&net, &split, &opts).expect("split");
+    assert_eq!(pf.stats.ac_symbolic_analyses, 2);
+
+    // 60 distinct topologies with the base pattern: whole substations moved to busbar 2.
+    let mut solved = 0;
+    for mask in 1u32..=60 {
+        let mut moved = base.clone();
+        for sub in 0..6 {
+            if mask & (1 << sub) != 0 {
+                let n = net.sub_elements(sub).len();
+                net.set_substation_topology(&mut moved, sub, &vec![Busbar::Two; n])
+                    .expect("layout");
+            }
+        }
+        assert!(pf.solve_ac(&net, &moved, &opts).expect("moved").converged);
+        solved += 1;
+    }
+    assert_eq!(solved, 60);
+    assert_eq!(
+        pf.stats.ac_symbolic_analyses, 2,
+        "topologies with the base pattern reuse its analysis"
+    );
+    let again = pf.solve_ac(&net, &split, &opts).expect("split again");
+    assert_eq!(
+        pf.stats.ac_symbolic_analyses, 2,
+        "the evicted split topology finds its pattern's analysis"
+    );
+    for (x, y) in first.branches.iter().zip(&again.branches) {
+        assert_eq!(x.p_or_mw, y.p_or_mw, "branch {}", x.id);
+    }
+}

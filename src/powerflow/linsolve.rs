@@ -85,6 +85,32 @@ impl LinearSolver {
         }
     }
 
+    /// A copy with the same symbolic analysis, for another matrix of this pattern; None for faer's
+    /// partial-pivoting LU (its workspace cannot be copied), which is rebuilt instead.
+    pub fn try_clone(&self) -> Option<LinearSolver> {
+        match self {
+            LinearSolver::Dense(d) => Some(LinearSolver::Dense(d.clone())),
+            LinearSolver::Static {
+                lu,
+                col_ptr,
+                row_idx,
+                values,
+                rhs,
+                residual,
+                verified,
+            } => Some(LinearSolver::Static {
+                lu: lu.clone(),
+                col_ptr: col_ptr.clone(),
+                row_idx: row_idx.clone(),
+                values: values.clone(),
+                rhs: rhs.clone(),
+                residual: residual.clone(),
+                verified: *verified,
+            }),
+            LinearSolver::Pivoting(_) => None,
+        }
+    }
+
     /// Entries stored in the factors (L + U, or n² for the dense path); None for faer's LU.
     pub fn factor_nnz(&self) -> Option<usize> {
         match self {
@@ -100,10 +126,14 @@ impl LinearSolver {
             LinearSolver::Dense(d) => d.factor(values),
             LinearSolver::Pivoting(s) => s.factor(values),
             LinearSolver::Static {
-                lu, values: kept, ..
+                lu,
+                values: kept,
+                verified,
+                ..
             } => {
                 if lu.factor(values).is_ok() {
                     kept.copy_from_slice(values);
+                    *verified = false;
                     return Ok(());
                 }
                 self.switch_to_pivoting(values)
@@ -223,6 +253,7 @@ fn residual_ok(
 }
 
 /// Dense LU with partial pivoting, column-major, factor stored in place.
+#[derive(Clone)]
 pub struct DenseLu {
     n: usize,
     col_ptr: Vec<usize>,

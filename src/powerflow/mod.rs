@@ -79,6 +79,7 @@ pub struct SolverStats {
 pub struct PowerFlow {
     /// Models and Newton structures of recently solved topologies, most recent last.
     cache: Vec<Cached>,
+    patterns: PatternCache,
     dc: dc::DcSolver,
     work: newton::NewtonWork,
     sbus: Vec<C>,
@@ -90,6 +91,44 @@ pub struct PowerFlow {
 
 /// How many topologies keep their model and factorisation structures.
 const TOPOLOGY_CACHE: usize = 32;
+
+/// How many Jacobian sparsity patterns keep a copy of their symbolic analysis. A bus split
+/// makes a pattern; IEEE-14's unitary topologies make a few hundred.
+const PATTERN_CACHE: usize = 512;
+
+/// Newton structures by sparsity pattern, shared by every topology that has the pattern: a
+/// topology solved for the first time (or evicted from the topology cache) skips the symbolic
+/// analysis (AMD ordering, elimination tree, factor patterns) when its pattern was seen before.
+#[derive(Default)]
+struct PatternCache {
+    by_key: std::collections::HashMap<u64, newton::NewtonPattern>,
+    /// Insertion order, for evicting the oldest.
+    order: std::collections::VecDeque<u64>,
+}
+
+impl PatternCache {
+    fn get(&self, model: &BusModel, dense_max: usize) -> Option<newton::NewtonPattern> {
+        let p = self
+            .by_key
+            .get(&newton::NewtonPattern::key_of(model, dense_max))?;
+        p.matches(model, dense_max).then(|| p.try_clone()).flatten()
+    }
+
+    fn insert(&mut self, model: &BusModel, pattern: &newton::NewtonPattern) {
+        let Some(copy) = pattern.try_clone() else {
+            return;
+        };
+        let key = newton::NewtonPattern::key_of(model, pattern.dense_max());
+        if self.by_key.insert(key, copy).is_none() {
+            self.order.push_back(key);
+        }
+        while self.order.len() > PATTERN_CACHE {
+            if let Some(old) = self.order.pop_front() {
+                self.by_key.remove(&old);
+            }
+        }
+    }
+}
 
 /// One cached topology: its model and (once solved in AC) its Newton structures.
 struct Cached {
@@ -154,10 +193,15 @@ impl PowerFlow {
         let started = Instant::now();
         let mut pattern = match cached_newton {
             Some(p) if p.dense_max() == opts.dense_max => p,
-            _ => {
-                self.stats.ac_symbolic_analyses += 1;
-                newton::NewtonPattern::new(&model, opts.dense_max)
-            }
+            _ => match self.patterns.get(&model, opts.dense_max) {
+                Some(p) => p,
+                None => {
+                    self.stats.ac_symbolic_analyses += 1;
+                    let p = newton::NewtonPattern::new(&model, opts.dense_max);
+                    self.patterns.insert(&model, &p);
+                    p
+                }
+            },
         };
         let (tol, max_iter) = (opts.tol, opts.max_iter);
         let sbus = &self.sbus;
@@ -222,9 +266,8 @@ impl PowerFlow {
     }
 
     /// The model of `topo` with its cached Newton structures when this topology (and network
-    /// structure) was solved recently; else a new model, with the most recent Newton structures
-    /// if their sparsity pattern fits it (a topology change that keeps the pattern re-uses the
-    /// symbolic analysis). Hand everything back with `keep`.
+    /// structure) was solved recently; else a new model without them (`solve_ac` then looks its
+    /// sparsity pattern up in `patterns`). Hand everything back with `keep`.
     #[allow(clippy::type_complexity)]
     fn model_for(
         &mut self,
@@ -247,18 +290,7 @@ impl PowerFlow {
             return Ok(((topo, fingerprint), model, newton));
         }
         let model = BusModel::build(net, topo)?;
-        let reusable = self
-            .cache
-            .iter_mut()
-            .rev()
-            .find_map(|c| {
-                c.newton
-                    .as_ref()
-                    .is_some_and(|p| p.matches(&model, p.dense_max()))
-                    .then(|| c.newton.take())
-            })
-            .flatten();
-        Ok(((topo.clone(), fingerprint), model, reusable))
+        Ok(((topo.clone(), fingerprint), model, None))
     }
 
     fn keep(

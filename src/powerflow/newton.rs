@@ -84,6 +84,39 @@ impl NewtonPattern {
         }
     }
 
+    /// A copy for another topology with the same pattern (its symbolic analysis is the expensive
+    /// part of a first solve); None once the solver pivots (see `LinearSolver::try_clone`).
+    pub fn try_clone(&self) -> Option<NewtonPattern> {
+        Some(NewtonPattern {
+            ybus_col_ptr: self.ybus_col_ptr.clone(),
+            ybus_row_idx: self.ybus_row_idx.clone(),
+            pq: self.pq.clone(),
+            slack: self.slack,
+            slots: self.slots.clone(),
+            npvpq: self.npvpq,
+            theta_var: self.theta_var.clone(),
+            vm_var: self.vm_var.clone(),
+            jac_values: self.jac_values.clone(),
+            solver: self.solver.try_clone()?,
+            dense_max: self.dense_max,
+        })
+    }
+
+    /// Hash of what `matches` compares, to find a pattern for a model without comparing all.
+    pub fn key_of(model: &BusModel, dense_max: usize) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        (
+            dense_max,
+            model.slack,
+            &model.pq,
+            &model.ybus.col_ptr,
+            &model.ybus.row_idx,
+        )
+            .hash(&mut h);
+        h.finish()
+    }
+
     pub fn dense_max(&self) -> usize {
         self.dense_max
     }

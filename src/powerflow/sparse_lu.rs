@@ -19,6 +19,7 @@ pub enum StaticLuError {
     BadPivot(usize),
 }
 
+#[derive(Clone)]
 pub struct StaticLu {
     n: usize,
     /// perm[new] = old, iperm[old] = new.
