@@ -27,6 +27,9 @@ ROWS = [
     ("TPPO", "models/tppo.onnx", []),
     ("Adv-PPO", "models/adv_ppo.onnx", []),
     ("Adv-TPPO", "models/adv_tppo.onnx", []),
+    # Ablation on pre-training (paper §4.3): the same adversarial training from random weights.
+    ("Adv-PPO (no pre-training)", "models/ablation/adv_ppo_scratch.onnx", []),
+    ("Adv-TPPO (no pre-training)", "models/ablation/adv_tppo_scratch.onnx", []),
     ("Adv-TPPO (guarded)", "models/adv_tppo.onnx", ["--guard"]),
     # Ablation: the guard ranking by max rho alone (no attack exposure, no N-1 check).
     ("Adv-TPPO (guarded, rho only)", "models/adv_tppo.onnx",

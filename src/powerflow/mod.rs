@@ -68,6 +68,8 @@ pub enum PfError {
 pub struct SolverStats {
     pub ac_solves: u64,
     pub ac_symbolic_analyses: u64,
+    /// Newton iterations (Jacobian factorisations) over all AC solves.
+    pub ac_iterations: u64,
     pub dc_solves: u64,
     pub dc_factorisations: u64,
     /// AC solves that did not converge with static pivots and were redone with partial pivoting.
@@ -230,6 +232,7 @@ impl PowerFlow {
         let solver_seconds = started.elapsed().as_secs_f64();
         let kept_pattern = keep_pattern.then_some(pattern);
         self.stats.ac_solves += 1;
+        self.stats.ac_iterations += outcome.iterations as u64;
 
         if outcome.converged {
             let n_node = 2 * net.n_sub();

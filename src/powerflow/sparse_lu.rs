@@ -62,9 +62,29 @@ impl StaticLu {
         )
         .ok()?;
 
-        // Pattern of B = P (A + Aᵀ) Pᵀ, upper part per column (rows < j), and A's entries per new column.
-        let mut upper: Vec<Vec<u32>> = vec![Vec::new(); n];
-        let mut a_cols: Vec<Vec<(u32, u32)>> = vec![Vec::new(); n];
+        // Pattern of B = P (A + Aᵀ) Pᵀ, upper part per column (rows < j), and A's entries per new
+        // column, both as flat column arrays (counted, then filled in A's order).
+        let nnz = col_ptr[n];
+        let mut upper_ptr = vec![0usize; n + 1];
+        let mut a_col_ptr = vec![0usize; n + 1];
+        for c in 0..n {
+            for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
+                let (nr, nc) = (iperm[r], iperm[c]);
+                a_col_ptr[nc + 1] += 1;
+                if nr != nc {
+                    upper_ptr[nr.max(nc) + 1] += 1;
+                }
+            }
+        }
+        for j in 0..n {
+            upper_ptr[j + 1] += upper_ptr[j];
+            a_col_ptr[j + 1] += a_col_ptr[j];
+        }
+        let mut upper_rows = vec![0u32; upper_ptr[n]];
+        let mut a_rows = vec![0u32; nnz];
+        let mut a_src = vec![0u32; nnz];
+        let mut upper_fill = upper_ptr[..n].to_vec();
+        let mut a_fill = a_col_ptr[..n].to_vec();
         for c in 0..n {
             for (e, &r) in row_idx
                 .iter()
@@ -73,20 +93,23 @@ impl StaticLu {
                 .skip(col_ptr[c])
             {
                 let (nr, nc) = (iperm[r], iperm[c]);
-                a_cols[nc].push((nr as u32, e as u32));
-                match nr.cmp(&nc) {
-                    std::cmp::Ordering::Less => upper[nc].push(nr as u32),
-                    std::cmp::Ordering::Greater => upper[nr].push(nc as u32),
-                    std::cmp::Ordering::Equal => {}
+                a_rows[a_fill[nc]] = nr as u32;
+                a_src[a_fill[nc]] = e as u32;
+                a_fill[nc] += 1;
+                if nr != nc {
+                    let (hi, lo) = (nr.max(nc), nr.min(nc));
+                    upper_rows[upper_fill[hi]] = lo as u32;
+                    upper_fill[hi] += 1;
                 }
             }
         }
+        let upper = |j: usize| &upper_rows[upper_ptr[j]..upper_ptr[j + 1]];
         // Elimination tree (Liu) over the upper pattern.
         const ROOT: usize = usize::MAX;
         let mut parent = vec![ROOT; n];
         let mut ancestor = vec![ROOT; n];
         for j in 0..n {
-            for &i in &upper[j] {
+            for &i in upper(j) {
                 let mut i = i as usize;
                 while i != ROOT && i < j {
                     let next = ancestor[i];
@@ -102,12 +125,12 @@ impl StaticLu {
         // Row patterns of L = column patterns of U: the etree reach of each column's upper entries.
         let mut mark = vec![usize::MAX; n];
         let mut u_col_ptr = Vec::with_capacity(n + 1);
-        let mut u_rows: Vec<u32> = Vec::new();
+        let mut u_rows: Vec<u32> = Vec::with_capacity(2 * upper_rows.len());
         u_col_ptr.push(0);
         for j in 0..n {
             mark[j] = j;
             let start = u_rows.len();
-            for &i in &upper[j] {
+            for &i in upper(j) {
                 let mut k = i as usize;
                 while k != ROOT && mark[k] != j {
                     mark[k] = j;
@@ -135,17 +158,6 @@ impl StaticLu {
                 l_rows[fill[k as usize]] = j as u32;
                 fill[k as usize] += 1;
             }
-        }
-        let mut a_col_ptr = Vec::with_capacity(n + 1);
-        let mut a_rows = Vec::with_capacity(row_idx.len());
-        let mut a_src = Vec::with_capacity(row_idx.len());
-        a_col_ptr.push(0);
-        for col in &a_cols {
-            for &(r, e) in col {
-                a_rows.push(r);
-                a_src.push(e);
-            }
-            a_col_ptr.push(a_rows.len());
         }
         let nnz_l = l_rows.len();
         Some(StaticLu {
