@@ -438,6 +438,7 @@ impl Env {
             prod_p: vec![chronic_p.clone(), next_gp],
             prod_v: Some(vec![obs.gen_v.clone(), next_gv]),
             maintenance: None,
+            maintenance_ahead: None,
             hazards: None,
             forecast: None,
             start_datetime: None,
@@ -805,59 +806,59 @@ impl Env {
         let n = self.layout.n_line;
         let o = &mut self.obs;
         o.step = self.t;
-        o.rho = (0..n)
-            .map(|l| s.branches[l].a_or_a / self.thermal_limits[l])
-            .collect();
-        o.a_or = s.branches.iter().map(|b| b.a_or_a).collect();
-        o.p_or = s.branches.iter().map(|b| b.p_or_mw).collect();
-        o.q_or = s.branches.iter().map(|b| b.q_or_mvar).collect();
-        o.v_or = s.branches.iter().map(|b| b.v_or_kv).collect();
-        o.p_ex = s.branches.iter().map(|b| b.p_ex_mw).collect();
-        o.a_ex = s.branches.iter().map(|b| b.a_ex_a).collect();
-        o.line_status = (0..n)
-            .map(|l| {
-                self.topo.branch_or[l] != Busbar::Disconnected
-                    && self.topo.branch_ex[l] != Busbar::Disconnected
-            })
-            .collect();
-        o.topo_vect = self
-            .layout
-            .element_at
-            .iter()
-            .map(|el| match *el {
-                SubElement::BranchOr(l) => self.topo.branch_or[l].to_topo(),
-                SubElement::BranchEx(l) => self.topo.branch_ex[l].to_topo(),
-                SubElement::Gen(g) => self.topo.gens[g].to_topo(),
-                SubElement::Load(l) => self.topo.load[l].to_topo(),
-            })
-            .collect();
-        o.gen_p = s.gens.iter().map(|g| g.p_mw).collect();
-        o.gen_q = s.gens.iter().map(|g| g.q_mvar).collect();
-        o.gen_v = s.gens.iter().map(|g| g.v_kv).collect();
-        o.load_p = self.net.loads.iter().map(|l| l.p_mw).collect();
-        o.load_q = self.net.loads.iter().map(|l| l.q_mvar).collect();
-        o.actual_dispatch = self.dispatch.actual.clone();
-        o.target_dispatch = self.dispatch.target.clone();
+        refill(
+            &mut o.rho,
+            (0..n).map(|l| s.branches[l].a_or_a / self.thermal_limits[l]),
+        );
+        refill(&mut o.a_or, s.branches.iter().map(|b| b.a_or_a));
+        refill(&mut o.p_or, s.branches.iter().map(|b| b.p_or_mw));
+        refill(&mut o.q_or, s.branches.iter().map(|b| b.q_or_mvar));
+        refill(&mut o.v_or, s.branches.iter().map(|b| b.v_or_kv));
+        refill(&mut o.p_ex, s.branches.iter().map(|b| b.p_ex_mw));
+        refill(&mut o.a_ex, s.branches.iter().map(|b| b.a_ex_a));
+        let topo = &self.topo;
+        refill(
+            &mut o.line_status,
+            (0..n).map(|l| {
+                topo.branch_or[l] != Busbar::Disconnected
+                    && topo.branch_ex[l] != Busbar::Disconnected
+            }),
+        );
+        refill(
+            &mut o.topo_vect,
+            self.layout.element_at.iter().map(|el| match *el {
+                SubElement::BranchOr(l) => topo.branch_or[l].to_topo(),
+                SubElement::BranchEx(l) => topo.branch_ex[l].to_topo(),
+                SubElement::Gen(g) => topo.gens[g].to_topo(),
+                SubElement::Load(l) => topo.load[l].to_topo(),
+            }),
+        );
+        refill(&mut o.gen_p, s.gens.iter().map(|g| g.p_mw));
+        refill(&mut o.gen_q, s.gens.iter().map(|g| g.q_mvar));
+        refill(&mut o.gen_v, s.gens.iter().map(|g| g.v_kv));
+        refill(&mut o.load_p, self.net.loads.iter().map(|l| l.p_mw));
+        refill(&mut o.load_q, self.net.loads.iter().map(|l| l.q_mvar));
+        o.actual_dispatch.clone_from(&self.dispatch.actual);
+        o.target_dispatch.clone_from(&self.dispatch.target);
         if !reset {
-            o.timestep_overflow = self.timestep_overflow.clone();
-            o.time_before_cooldown_line = self.cooldown_line.clone();
+            o.timestep_overflow.clone_from(&self.timestep_overflow);
+            o.time_before_cooldown_line.clone_from(&self.cooldown_line);
         }
-        o.time_before_cooldown_sub = self.cooldown_sub.clone();
+        o.time_before_cooldown_sub.clone_from(&self.cooldown_sub);
         let row = self.start_row + self.t;
-        let maintenance = self
+        let ahead = self
             .scenario
             .as_ref()
-            .and_then(|sc| sc.maintenance.as_ref());
-        o.time_next_maintenance = vec![-1; n];
-        o.duration_next_maintenance = vec![0; n];
-        if let Some(flags) = maintenance {
-            for l in 0..n {
-                if let Some(next) = (row..flags.len()).find(|&r| flags[r][l]) {
-                    o.time_next_maintenance[l] = (next - row) as i32;
-                    o.duration_next_maintenance[l] = Self::outage_remaining(flags, next, l) as i32;
-                }
-            }
-        }
+            .and_then(|sc| sc.maintenance_ahead.as_ref())
+            .and_then(|a| a.get(row));
+        refill(
+            &mut o.time_next_maintenance,
+            (0..n).map(|l| ahead.and_then(|a| a[l]).map_or(-1, |(d, _)| d as i32)),
+        );
+        refill(
+            &mut o.duration_next_maintenance,
+            (0..n).map(|l| ahead.and_then(|a| a[l]).map_or(0, |(_, len)| len as i32)),
+        );
     }
 
     /// Remaining steps of a maintenance/hazard that is on at `row` for line `l`.
@@ -1092,4 +1093,10 @@ impl Env {
             info,
         })
     }
+}
+
+/// Overwrite `v` with `items`, keeping its allocation (observations are refilled every step).
+fn refill<T>(v: &mut Vec<T>, items: impl Iterator<Item = T>) {
+    v.clear();
+    v.extend(items);
 }

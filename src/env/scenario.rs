@@ -18,6 +18,10 @@ pub struct Scenario {
     pub prod_v: Option<Vec<Vec<f64>>>,
     /// Lines forced out by maintenance / hazards per row (true = out), if given.
     pub maintenance: Option<Vec<Vec<bool>>>,
+    /// From `maintenance`, per row and line: (rows until the next maintenance row, that
+    /// outage's length in rows), None when no maintenance follows. Precomputed so that an
+    /// observation costs O(lines), not a scan of the rest of the chronic.
+    pub maintenance_ahead: Option<Vec<Vec<Option<(u32, u32)>>>>,
     pub hazards: Option<Vec<Vec<bool>>>,
     /// 5-minute-ahead forecasts: row t is the forecast issued at row t for t + 1.
     pub forecast: Option<Forecast>,
@@ -35,6 +39,25 @@ pub struct Forecast {
 impl Scenario {
     pub fn rows(&self) -> usize {
         self.load_p.len()
+    }
+
+    /// `maintenance_ahead` of these flags: one backward pass over the rows.
+    pub fn maintenance_ahead(flags: &[Vec<bool>]) -> Vec<Vec<Option<(u32, u32)>>> {
+        let mut ahead = vec![Vec::new(); flags.len()];
+        let mut next: Vec<Option<(u32, u32)>> = vec![None; flags.first().map_or(0, Vec::len)];
+        for (r, row) in flags.iter().enumerate().rev() {
+            for (l, &out) in row.iter().enumerate() {
+                next[l] = if out {
+                    // Inside (or at the start of) an outage: it lasts one more row than from r + 1.
+                    let rest = next[l].filter(|&(d, _)| d == 0).map_or(0, |(_, len)| len);
+                    Some((0, rest + 1))
+                } else {
+                    next[l].map(|(d, len)| (d + 1, len))
+                };
+            }
+            ahead[r].clone_from(&next);
+        }
+        ahead
     }
 
     pub fn load(dir: &Path, net: &Network) -> Result<Scenario, GridError> {
@@ -130,10 +153,40 @@ impl Scenario {
             load_q,
             prod_p,
             prod_v,
+            maintenance_ahead: maintenance.as_deref().map(Scenario::maintenance_ahead),
             maintenance,
             hazards,
             forecast,
             start_datetime,
         })
+    }
+}
+
+#[cfg(test)]
+mod maintenance_ahead_tests {
+    use super::Scenario;
+
+    /// The precomputed table equals the direct definition: the first flagged row at or after r,
+    /// and the length of the run of flagged rows that starts there.
+    #[test]
+    fn equals_a_forward_scan() {
+        let mut seed: u64 = 7;
+        let mut bit = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 60) < 3
+        };
+        let flags: Vec<Vec<bool>> = (0..300).map(|_| (0..5).map(|_| bit()).collect()).collect();
+        let ahead = Scenario::maintenance_ahead(&flags);
+        for (r, row) in ahead.iter().enumerate() {
+            for (l, got) in row.iter().enumerate() {
+                let want = (r..flags.len()).find(|&k| flags[k][l]).map(|next| {
+                    let len = flags[next..].iter().take_while(|f| f[l]).count();
+                    ((next - r) as u32, len as u32)
+                });
+                assert_eq!(*got, want, "row {r}, line {l}");
+            }
+        }
     }
 }
