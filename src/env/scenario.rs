@@ -6,6 +6,10 @@ use std::path::{Path, PathBuf};
 use super::chronics::{self, Table};
 use crate::grid::{GridError, Network};
 
+/// (rows until the next maintenance row, that outage's length in rows); None: no maintenance
+/// ahead.
+pub type MaintenanceAhead = Option<(u32, u32)>;
+
 #[derive(Clone, Debug)]
 pub struct Scenario {
     pub name: String,
@@ -21,7 +25,7 @@ pub struct Scenario {
     /// From `maintenance`, per row and line: (rows until the next maintenance row, that
     /// outage's length in rows), None when no maintenance follows. Precomputed so that an
     /// observation costs O(lines), not a scan of the rest of the chronic.
-    pub maintenance_ahead: Option<Vec<Vec<Option<(u32, u32)>>>>,
+    pub maintenance_ahead: Option<Vec<Vec<MaintenanceAhead>>>,
     pub hazards: Option<Vec<Vec<bool>>>,
     /// 5-minute-ahead forecasts: row t is the forecast issued at row t for t + 1.
     pub forecast: Option<Forecast>,
@@ -42,9 +46,9 @@ impl Scenario {
     }
 
     /// `maintenance_ahead` of these flags: one backward pass over the rows.
-    pub fn maintenance_ahead(flags: &[Vec<bool>]) -> Vec<Vec<Option<(u32, u32)>>> {
+    pub fn maintenance_ahead(flags: &[Vec<bool>]) -> Vec<Vec<MaintenanceAhead>> {
         let mut ahead = vec![Vec::new(); flags.len()];
-        let mut next: Vec<Option<(u32, u32)>> = vec![None; flags.first().map_or(0, Vec::len)];
+        let mut next: Vec<MaintenanceAhead> = vec![None; flags.first().map_or(0, Vec::len)];
         for (r, row) in flags.iter().enumerate().rev() {
             for (l, &out) in row.iter().enumerate() {
                 next[l] = if out {
