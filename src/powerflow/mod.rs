@@ -94,9 +94,11 @@ pub struct PowerFlow {
 /// How many topologies keep their model and factorisation structures.
 const TOPOLOGY_CACHE: usize = 32;
 
-/// How many Jacobian sparsity patterns keep a copy of their symbolic analysis. A bus split
-/// makes a pattern; IEEE-14's unitary topologies make a few hundred.
+/// How many Jacobian sparsity patterns keep a copy of their symbolic analysis, and how much
+/// memory they may hold together. A bus split makes a pattern; IEEE-14's unitary topologies make
+/// a few hundred (about 5 KB each); on large grids the byte bound keeps a handful.
 const PATTERN_CACHE: usize = 512;
+const PATTERN_CACHE_BYTES: usize = 16 << 20;
 
 /// Newton structures by sparsity pattern, shared by every topology that has the pattern: a
 /// topology solved for the first time (or evicted from the topology cache) skips the symbolic
@@ -106,6 +108,7 @@ struct PatternCache {
     by_key: std::collections::HashMap<u64, newton::NewtonPattern>,
     /// Insertion order, for evicting the oldest.
     order: std::collections::VecDeque<u64>,
+    bytes: usize,
 }
 
 impl PatternCache {
@@ -120,13 +123,22 @@ impl PatternCache {
         let Some(copy) = pattern.try_clone() else {
             return;
         };
-        let key = newton::NewtonPattern::key_of(model, pattern.dense_max());
-        if self.by_key.insert(key, copy).is_none() {
-            self.order.push_back(key);
+        let size = copy.approx_bytes();
+        if size > PATTERN_CACHE_BYTES {
+            return;
         }
-        while self.order.len() > PATTERN_CACHE {
-            if let Some(old) = self.order.pop_front() {
-                self.by_key.remove(&old);
+        let key = newton::NewtonPattern::key_of(model, pattern.dense_max());
+        self.bytes += size;
+        match self.by_key.insert(key, copy) {
+            Some(replaced) => self.bytes -= replaced.approx_bytes(),
+            None => self.order.push_back(key),
+        }
+        while self.order.len() > PATTERN_CACHE || self.bytes > PATTERN_CACHE_BYTES {
+            let Some(old) = self.order.pop_front() else {
+                break;
+            };
+            if let Some(p) = self.by_key.remove(&old) {
+                self.bytes -= p.approx_bytes();
             }
         }
     }

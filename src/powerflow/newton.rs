@@ -102,6 +102,15 @@ impl NewtonPattern {
         })
     }
 
+    /// Heap bytes held, roughly (for bounding caches of patterns).
+    pub fn approx_bytes(&self) -> usize {
+        let (n, jac, factor) = self.sizes();
+        let factor = factor.unwrap_or(4 * jac);
+        // Ybus pattern + slots; Jacobian values, rows, kept values; factor rows and values;
+        // per-unknown vectors.
+        self.ybus_row_idx.len() * 24 + jac * 24 + factor * 12 + n * 64
+    }
+
     /// Hash of what `matches` compares, to find a pattern for a model without comparing all.
     pub fn key_of(model: &BusModel, dense_max: usize) -> u64 {
         use std::hash::{Hash, Hasher};

@@ -5,10 +5,13 @@ docs/results/training/, their last global_step equal to the card's `steps`).
     .venv/bin/python tools/train/plot_curves.py [--runs docs/results/training] \
         [--out docs/results/generated/training_curves.png]
 
-Protagonists (ppo, tppo, adv_ppo, adv_tppo): mean episode length in steps (the survival the
+Protagonists (ppo, tppo, adv_ppo, adv_tppo, and dashed the pre-training ablation runs
+adv_ppo_scratch, adv_tppo_scratch when present): mean episode length in steps (the survival the
 table measures) and the mean per-step reward of the rollouts, per epoch. Adversaries
-(adversary_train, adversary_test): how many protagonist steps their episodes lasted (lower = a
-stronger attack) and the episodic return. x = environment steps of the run.
+(adversary_train, adversary_test): how many protagonist steps their episodes lasted from the
+adversary's first decision on (lower = a stronger attack; the steps `AdversaryEnv.reset` runs
+before that decision, about 20, are not in the metric) and the episodic return. x = environment
+steps of the run.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-PROTAGONISTS = ["ppo", "tppo", "adv_ppo", "adv_tppo"]
+PROTAGONISTS = ["ppo", "tppo", "adv_ppo", "adv_tppo", "adv_ppo_scratch", "adv_tppo_scratch"]
 ADVERSARIES = ["adversary_train", "adversary_test"]
 
 
@@ -54,9 +57,10 @@ def main():
                 continue
             m = read(p)
             for col, key in enumerate(columns):
-                axes[row][col].plot(m["global_step"], m[key], label=name)
+                style = "--" if name.endswith("_scratch") else "-"
+                axes[row][col].plot(m["global_step"], m[key], style, label=name)
     titles = [["protagonists: mean episode length (steps)", "protagonists: mean per-step reward"],
-              ["adversaries: protagonist steps per episode", "adversaries: episodic return"]]
+              ["adversaries: protagonist steps per episode after the first decision", "adversaries: episodic return"]]
     for i in range(2):
         for j in range(2):
             ax = axes[i][j]
@@ -64,7 +68,8 @@ def main():
             ax.set_xlabel("environment steps")
             ax.grid(alpha=0.3)
             ax.legend()
-    fig.suptitle("Training curves of the shipped smoke-scale models (metrics.csv of each run)")
+    fig.suptitle("Training curves of the shipped models (metrics.csv of each run; ppo and adv_ppo at the paper's "
+                 "scale, the others smoke-scale: see each card)")
     fig.tight_layout()
     out = ROOT / args.out
     out.parent.mkdir(parents=True, exist_ok=True)
