@@ -17,5 +17,8 @@ def test_curves_png_from_the_committed_runs(tmp_path):
     for run in sorted((ROOT / "docs/results/training").glob("*.csv")):
         with run.open() as f:
             last = list(csv.DictReader(f))[-1]
-        card = json.loads((ROOT / "models" / f"{run.stem}.json").read_text())
+        card_path = ROOT / "models" / f"{run.stem}.json"
+        if not card_path.exists():  # the pre-training ablation runs live in models/ablation/
+            card_path = ROOT / "models" / "ablation" / f"{run.stem}.json"
+        card = json.loads(card_path.read_text())
         assert int(float(last["global_step"])) == card["steps"], run.name
