@@ -45,6 +45,9 @@ ROWS = [
     ("Adv-PPO", "models/adv_ppo.onnx"),
     ("Adv-TPPO", "models/adv_tppo.onnx"),
     ("Adv-TPPO int8", "models/adv_tppo.int8.onnx"),
+    # Pre-training ablation (models/ablation/): the adversarial runs from random weights.
+    ("Adv-PPO (no pre-training)", "models/ablation/adv_ppo_scratch.onnx"),
+    ("Adv-TPPO (no pre-training)", "models/ablation/adv_tppo_scratch.onnx"),
     # The paper's RTE baseline, trained by tools/baselines/ppo_sb3.py (grid2op only: no ONNX).
     ("PPO_SB3 (l2rpn-baselines)", "sb3:models/ppo_sb3"),
 ]
