@@ -700,14 +700,20 @@ fn no_silent_loss_with_a_slow_subscriber() {
     assert_eq!(sa.published, N + 1);
     assert!(sa.delivery_failures > 0, "a full queue must be reported");
     assert_eq!(sb.received as usize, seqs.len());
+    // Every sample is received or reported lost by both sides: no silent loss. The publisher's
+    // count may exceed the real losses by one: with both CPUs loaded, 2 of 20 runs reported 47
+    // failed deliveries for 46 gaps and 5 received of 51 (iceoryx2 called the backpressure handler
+    // for a sample that reached the queue after all). Over-reporting is tolerated, never
+    // under-reporting.
+    let losses = N + 1 - sb.received;
     assert_eq!(
-        sb.received + sa.delivery_failures,
-        N + 1,
-        "every sample accounted for"
+        sb.gaps, losses,
+        "the subscriber counts every missing sample"
     );
-    assert_eq!(
-        sb.gaps, sa.delivery_failures,
-        "the subscriber sees the same losses"
+    assert!(
+        (losses..=losses + 1).contains(&sa.delivery_failures),
+        "the publisher reports every loss: {} failures for {losses} losses",
+        sa.delivery_failures
     );
     assert!(a.stats().dropped > 0 && b.stats().dropped > 0);
     drop((a, b));
