@@ -278,11 +278,6 @@ impl Env {
         (self.reward.reward_min, self.reward.reward_max)
     }
 
-    /// The power-flow engine's counters (solves, symbolic analyses, pivoting retries).
-    pub fn solver_stats(&self) -> crate::powerflow::SolverStats {
-        self.pf.stats
-    }
-
     /// Start an episode on scenario folder `chronic` (index into `chronics`) at row `start`,
     /// lasting at most `max_steps` steps (default: to the end of the chronic).
     pub fn reset(

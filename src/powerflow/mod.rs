@@ -112,14 +112,14 @@ struct PatternCache {
 }
 
 impl PatternCache {
-    fn get(&self, model: &BusModel, dense_max: usize) -> Option<newton::NewtonPattern> {
-        let p = self
-            .by_key
-            .get(&newton::NewtonPattern::key_of(model, dense_max))?;
+    /// A copy of the pattern stored under `key` (`NewtonPattern::key_of(model, dense_max)`) if it
+    /// really is `model`'s.
+    fn get(&self, key: u64, model: &BusModel, dense_max: usize) -> Option<newton::NewtonPattern> {
+        let p = self.by_key.get(&key)?;
         p.matches(model, dense_max).then(|| p.try_clone()).flatten()
     }
 
-    fn insert(&mut self, model: &BusModel, pattern: &newton::NewtonPattern) {
+    fn insert(&mut self, key: u64, pattern: &newton::NewtonPattern) {
         let Some(copy) = pattern.try_clone() else {
             return;
         };
@@ -127,7 +127,6 @@ impl PatternCache {
         if size > PATTERN_CACHE_BYTES {
             return;
         }
-        let key = newton::NewtonPattern::key_of(model, pattern.dense_max());
         self.bytes += size;
         match self.by_key.insert(key, copy) {
             Some(replaced) => self.bytes -= replaced.approx_bytes(),
@@ -207,15 +206,18 @@ impl PowerFlow {
         let started = Instant::now();
         let mut pattern = match cached_newton {
             Some(p) if p.dense_max() == opts.dense_max => p,
-            _ => match self.patterns.get(&model, opts.dense_max) {
-                Some(p) => p,
-                None => {
-                    self.stats.ac_symbolic_analyses += 1;
-                    let p = newton::NewtonPattern::new(&model, opts.dense_max);
-                    self.patterns.insert(&model, &p);
-                    p
+            _ => {
+                let key = newton::NewtonPattern::key_of(&model, opts.dense_max);
+                match self.patterns.get(key, &model, opts.dense_max) {
+                    Some(p) => p,
+                    None => {
+                        self.stats.ac_symbolic_analyses += 1;
+                        let p = newton::NewtonPattern::new(&model, opts.dense_max);
+                        self.patterns.insert(key, &p);
+                        p
+                    }
                 }
-            },
+            }
         };
         let (tol, max_iter) = (opts.tol, opts.max_iter);
         let sbus = &self.sbus;

@@ -16,21 +16,26 @@ from __future__ import annotations
 
 import argparse
 import pathlib
-import re
 import subprocess
+import sys
 import time
 
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools/bench"))
+from env_vs_grid2op import DEFAULT_BIN, INPROC  # noqa: E402  (the summary-line timer regex)
 
 
 def native(binary, dataset, chronic, steps, runs):
     best = None
     for _ in range(runs):
-        out = subprocess.run([str(binary), "episode", "--dataset", str(dataset), "--chronic", chronic,
-                              "--max-steps", str(steps)], capture_output=True, text=True, check=True).stdout
-        m = re.search(r"env\.step ([0-9.]+) ms for (\d+) steps", out)
+        cmd = [str(binary), "episode", "--dataset", str(dataset), "--chronic", chronic, "--max-steps", str(steps)]
+        run = subprocess.run(cmd, capture_output=True, text=True)
+        if run.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} failed:\n{run.stderr.strip()}")
+        out = run.stdout
+        m = INPROC.search(out)
         if not m:
             raise SystemExit(f"unexpected `gridsentry episode` output: {out!r}")
         rate = int(m.group(2)) / (float(m.group(1)) / 1e3)
@@ -64,7 +69,7 @@ def main():
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--bin", default=str(ROOT / "target/release/gridsentry"))
+    ap.add_argument("--bin", default=str(DEFAULT_BIN))
     a = ap.parse_args()
     dataset = ROOT / a.dataset
     n = native(a.bin, dataset, a.chronic, a.steps, a.runs)
