@@ -429,8 +429,9 @@ fn whole_substation_on_busbar_two_keeps_the_pattern() {
 fn a_pattern_keeps_its_analysis_after_its_topology_is_evicted() {
     let net = sandbox_at(0);
     let base = net.initial_topology.clone();
-    let split = split_topology("sandbox_split_4_0", &net, &fixture("sandbox_split_4_0"));
-    let opts = AcOptions::default();
+    let fx = fixture("sandbox_split_4_0");
+    let split = split_topology("sandbox_split_4_0", &net, &fx);
+    let opts = ref_opts();
     let mut pf = PowerFlow::new();
     pf.solve_ac(&net, &base, &opts).expect("base");
     let first = pf.solve_ac(&net, &split, &opts).expect("split");
@@ -463,4 +464,10 @@ fn a_pattern_keeps_its_analysis_after_its_topology_is_evicted() {
     for (x, y) in first.branches.iter().zip(&again.branches) {
         assert_eq!(x.p_or_mw, y.p_or_mw, "branch {}", x.id);
     }
+    // And it is still pandapower's solution of that split.
+    compare(
+        "sandbox_split_4_0 (analysis from the pattern cache)",
+        &again,
+        &fx,
+    );
 }
