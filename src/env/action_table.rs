@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::action::{Action, Affected};
+use super::action::Action;
 use super::layout::TopoLayout;
 use crate::grid::grid2op::GenCharacteristics;
 use crate::grid::{Network, SubElement};
@@ -242,6 +242,71 @@ pub struct CompiledTable {
     pub table: ActionTable,
     pub actions: Vec<Action>,
     unambiguous: Vec<bool>,
+    touches: Vec<Touches>,
+}
+
+/// What `Action::affected_into` reads of one action, kept sparse: the legality mask checks every
+/// entry at every step, in time proportional to what the entry touches instead of the grid's size.
+#[derive(Clone, Debug, Default)]
+struct Touches {
+    /// Lines whose status the action sets or changes.
+    status_lines: Vec<usize>,
+    /// Positions whose bus the action sets or changes: (position's substation, the line whose
+    /// end it is, if any, its `set_bus` value).
+    positions: Vec<(usize, Option<usize>, i32)>,
+}
+
+impl Touches {
+    fn of(action: &Action, layout: &TopoLayout) -> Touches {
+        let mut line_at = vec![None; layout.dim_topo];
+        for l in 0..layout.n_line {
+            line_at[layout.line_or_pos[l]] = Some(l);
+            line_at[layout.line_ex_pos[l]] = Some(l);
+        }
+        Touches {
+            status_lines: (0..layout.n_line)
+                .filter(|&l| action.set_line_status[l] != 0 || action.change_line_status[l])
+                .collect(),
+            positions: (0..layout.dim_topo)
+                .filter(|&p| action.set_bus[p] != 0 || action.change_bus[p])
+                .map(|p| (layout.sub_of_pos[p], line_at[p], action.set_bus[p]))
+                .collect(),
+        }
+    }
+
+    /// The lines and substations affected given the connected lines: the same sets as
+    /// `Action::affected_into` (in another order). `by_bus` is scratch.
+    fn affected(
+        &self,
+        connected: &[bool],
+        lines: &mut Vec<usize>,
+        subs: &mut Vec<usize>,
+        by_bus: &mut Vec<usize>,
+    ) {
+        let push = |v: &mut Vec<usize>, x: usize| {
+            if !v.contains(&x) {
+                v.push(x);
+            }
+        };
+        lines.clear();
+        subs.clear();
+        by_bus.clear();
+        for &(_, line, set) in &self.positions {
+            if let Some(l) = line
+                && ((set > 0 && !connected[l]) || (set == -1 && connected[l]))
+            {
+                push(by_bus, l);
+            }
+        }
+        for &l in self.status_lines.iter().chain(by_bus.iter()) {
+            push(lines, l);
+        }
+        for &(sub, line, _) in &self.positions {
+            if !line.is_some_and(|l| by_bus.contains(&l)) {
+                push(subs, sub);
+            }
+        }
+    }
 }
 
 impl CompiledTable {
@@ -255,10 +320,12 @@ impl CompiledTable {
             .iter()
             .map(|a| a.check_ambiguous(layout, gens).is_ok())
             .collect();
+        let touches = actions.iter().map(|a| Touches::of(a, layout)).collect();
         CompiledTable {
             table,
             actions,
             unambiguous,
+            touches,
         }
     }
 
@@ -291,22 +358,89 @@ impl CompiledTable {
         };
         let cd_line = |l: usize| o.time_before_cooldown_line.get(l).copied().unwrap_or(0);
         let cd_sub = |s: usize| o.time_before_cooldown_sub.get(s).copied().unwrap_or(0);
-        let mut affected = Affected::default();
-        for (k, (entry, action)) in self.table.actions.iter().zip(&self.actions).enumerate() {
+        let (mut lines, mut subs, mut by_bus) = (Vec::new(), Vec::new(), Vec::new());
+        for (k, (entry, touches)) in self.table.actions.iter().zip(&self.touches).enumerate() {
             let Some(slot) = out.get_mut(k) else { break };
             *slot = match entry {
                 TableAction::DoNothing => true,
                 _ if !self.unambiguous[k] => false,
                 TableAction::Reconnect { line } => !status[*line] && cd_line(*line) == 0,
                 _ => {
-                    action.affected_into(layout, &status, &mut affected);
-                    let Affected { lines, subs, .. } = &affected;
+                    touches.affected(&status, &mut lines, &mut subs, &mut by_bus);
                     lines.len() <= p.max_line_status_changed
                         && subs.len() <= p.max_sub_changed
                         && lines.iter().all(|&l| cd_line(l) == 0)
                         && subs.iter().all(|&s| cd_sub(s) == 0)
                 }
             };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::action::Affected;
+
+    /// The sparse form gives `Action::affected_into`'s sets (the rules grid2op's legality is
+    /// tested against) for every action of both grids' tables, under many line statuses.
+    #[test]
+    fn sparse_touches_affect_what_affected_into_does() {
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data");
+        for grid in ["l2rpn_case14_sandbox", "rte_case14_realistic"] {
+            let ds = crate::grid::grid2op::load(&root.join(grid)).expect("dataset");
+            let env = crate::env::Env::new(ds).expect("env");
+            let table =
+                ActionTable::build(&env.base, &env.layout, &env.gens, &TableOptions::default());
+            let compiled = CompiledTable::new(table, &env.layout, &env.gens);
+            let mut actions = compiled.actions.clone();
+            // set_bus with -1 / 1 / 2 on line ends and change_bus, beside the table's entries
+            for l in 0..env.layout.n_line {
+                for v in [-1, 1, 2] {
+                    let mut a = compiled.actions[0].clone();
+                    a.set_bus[env.layout.line_or_pos[l]] = v;
+                    a.change_bus[env.layout.line_ex_pos[(l + 3) % env.layout.n_line]] = true;
+                    a.change_line_status[(l + 7) % env.layout.n_line] = v == 2;
+                    actions.push(a);
+                }
+            }
+            let mut scratch = Affected::default();
+            let (mut lines, mut subs, mut by_bus) = (Vec::new(), Vec::new(), Vec::new());
+            let mut seed = 12345u64;
+            for round in 0..40 {
+                let connected: Vec<bool> = (0..env.layout.n_line)
+                    .map(|_| {
+                        seed = seed
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        round == 0 || !(seed >> 33).is_multiple_of(4)
+                    })
+                    .collect();
+                for a in &actions {
+                    a.affected_into(&env.layout, &connected, &mut scratch);
+                    Touches::of(a, &env.layout).affected(
+                        &connected,
+                        &mut lines,
+                        &mut subs,
+                        &mut by_bus,
+                    );
+                    let sorted = |v: &[usize]| {
+                        let mut v = v.to_vec();
+                        v.sort_unstable();
+                        v
+                    };
+                    assert_eq!(
+                        sorted(&lines),
+                        sorted(&scratch.lines),
+                        "{grid}: lines of {a:?}"
+                    );
+                    assert_eq!(
+                        sorted(&subs),
+                        sorted(&scratch.subs),
+                        "{grid}: subs of {a:?}"
+                    );
+                }
+            }
         }
     }
 }

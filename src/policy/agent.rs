@@ -11,6 +11,7 @@ use std::time::Instant;
 use super::exposure::ExposureCheck;
 use super::history::HistoryRing;
 use super::onnx::{MemoryShape, OnnxModel, PolicyError};
+use super::speculate::{SimKey, SimSummary, Speculator, simulate_key};
 use crate::env::action_table::{ActionTable, CompiledTable, TableAction};
 use crate::env::encoding::{ObsSpec, spec_for};
 use crate::env::{Env, Observation};
@@ -42,6 +43,9 @@ pub struct AgentOptions {
     /// an outage that ends the game counts 2, one that leaves a line overloaded (max rho ≥ 1: it
     /// trips within 3 steps unless fixed) counts 1.
     pub attack_n1: bool,
+    /// Simulate the previous decision's candidates on a second thread while the policy runs
+    /// (`policy::speculate`); the decisions are the same either way, only faster.
+    pub parallel_simulation: bool,
 }
 
 impl Default for AgentOptions {
@@ -55,6 +59,7 @@ impl Default for AgentOptions {
             fallback_full_search: true,
             attack_aware: true,
             attack_n1: true,
+            parallel_simulation: true,
         }
     }
 }
@@ -121,7 +126,19 @@ pub struct Agent {
     /// Lines the adversary may attack (GridInfo.attackable_lines), for the exposure check.
     pub attackable: Vec<usize>,
     exposure: ExposureCheck,
+    /// The speculation worker (started at the first decision that simulates, when enabled).
+    speculator: Option<Speculator>,
+    /// Simulations the worker finished for the current decision.
+    speculated: Vec<(SimKey, SimSummary)>,
+    /// Whether the current decision has collected the worker's results.
+    collected: bool,
+    /// The simulations the current decision asked for, in order: the next one's speculation.
+    requested: Vec<SimKey>,
 }
+
+/// At most this many simulations are handed to the worker per decision (the guard's full-table
+/// fallback asks for more than a policy evaluation lasts).
+const MAX_SPECULATED: usize = 24;
 
 /// The largest rho over connected lines (0 when none).
 pub fn max_rho(obs: &Observation) -> f64 {
@@ -156,6 +173,10 @@ impl Agent {
             spec,
             attackable: Vec::new(),
             exposure,
+            speculator: None,
+            speculated: Vec::new(),
+            collected: true,
+            requested: Vec::new(),
         }
     }
 
@@ -280,6 +301,83 @@ impl Agent {
 
     /// Decide for one observed state. `forecast`: next-step injections (see `Env::restore_live`).
     pub fn decide(
+        &mut self,
+        obs: &Observation,
+        forecast: Option<[&[f64]; 4]>,
+    ) -> Result<Decision, AgentError> {
+        self.start_speculation(obs, forecast);
+        let decided = self.decide_here(obs, forecast);
+        if !self.collected {
+            self.collected = true;
+            if let Some(s) = self.speculator.as_mut() {
+                s.collect();
+            }
+        }
+        decided
+    }
+
+    /// Hand the worker the previous decision's simulations (do-nothing first), for a policy that
+    /// simulates, when `parallel_simulation` is on and the machine has a second core.
+    fn start_speculation(&mut self, obs: &Observation, forecast: Option<[&[f64]; 4]>) {
+        self.speculated.clear();
+        self.collected = true;
+        let previous = std::mem::take(&mut self.requested);
+        let simulates = self.opts.simulate || self.opts.guard;
+        if !(self.opts.parallel_simulation && simulates && matches!(self.brain, Brain::Model(_))) {
+            return;
+        }
+        if self.speculator.is_none() {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            if cores < 2 {
+                return;
+            }
+            match Speculator::spawn(&self.env, &self.table.actions, &self.exposure) {
+                Ok(s) => self.speculator = Some(s),
+                Err(e) => {
+                    tracing::warn!("no speculation worker ({e}): simulating on one thread");
+                    self.opts.parallel_simulation = false;
+                    return;
+                }
+            }
+        }
+        let nothing = SimKey {
+            index: 0,
+            outage: None,
+        };
+        let mut keys = vec![nothing];
+        keys.extend(
+            previous
+                .into_iter()
+                .filter(|k| *k != nothing)
+                .take(MAX_SPECULATED - 1),
+        );
+        let weigh = self.weighs_exposure();
+        if let Some(s) = self.speculator.as_mut() {
+            s.start(obs, forecast, &self.attackable, weigh, keys);
+            self.collected = false;
+        }
+    }
+
+    /// One simulation for the current decision: the worker's result if it has it, else run here.
+    fn simulation(&mut self, key: SimKey) -> SimSummary {
+        if !self.requested.contains(&key) {
+            self.requested.push(key);
+        }
+        if !self.collected {
+            self.collected = true;
+            if let Some(s) = self.speculator.as_mut() {
+                self.speculated = s.collect();
+            }
+        }
+        if let Some((_, found)) = self.speculated.iter().find(|(k, _)| *k == key) {
+            return found.clone();
+        }
+        let weigh = self.weighs_exposure() && key.outage.is_none();
+        let exposure = weigh.then_some((&mut self.exposure, self.attackable.as_slice()));
+        simulate_key(&mut self.env, &self.table.actions, key, exposure)
+    }
+
+    fn decide_here(
         &mut self,
         obs: &Observation,
         forecast: Option<[&[f64]; 4]>,
@@ -487,15 +585,19 @@ impl Agent {
             {
                 continue;
             }
-            let action = &self.table.actions[index];
-            match self.env.simulate_with_outage(action, Some(line)) {
-                Ok(r) => match &r.obs {
-                    // An overload the outage causes trips its line within 3 steps unless fixed.
-                    Some(o) if max_rho(o) >= 1.0 => fatal += 1,
-                    Some(_) => {}
-                    None => fatal += 2,
-                },
-                Err(_) => fatal += 2,
+            let key = SimKey {
+                index,
+                outage: Some(line),
+            };
+            match self.simulation(key) {
+                // An overload the outage causes trips its line within 3 steps unless fixed.
+                SimSummary::Done {
+                    max_rho: Some(m), ..
+                } if m >= 1.0 => fatal += 1,
+                SimSummary::Done {
+                    max_rho: Some(_), ..
+                } => {}
+                SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => fatal += 2,
             }
         }
         fatal
@@ -540,47 +642,14 @@ impl Agent {
     }
 
     fn simulate_all(&mut self, picks: &[(usize, f32)]) -> Vec<Outcome> {
-        let weigh = self.weighs_exposure();
         picks
             .iter()
             .map(|&(index, probability)| {
-                let action = &self.table.actions[index];
-                match self.env.simulate(action) {
-                    Ok(r) => {
-                        let exposed = match (&r.obs, weigh) {
-                            (Some(o), true) => {
-                                self.exposure.count(&self.env.layout, o, &self.attackable)
-                            }
-                            _ => 0,
-                        };
-                        let game_over = r.obs.is_none();
-                        let max = r.obs.as_ref().map_or(f64::INFINITY, max_rho);
-                        let mut exception = r.info.exception.join("; ");
-                        if r.info.is_illegal && exception.is_empty() {
-                            exception = "illegal".into();
-                        }
-                        Outcome {
-                            index,
-                            probability,
-                            max_rho: if r.info.is_illegal || r.info.is_ambiguous {
-                                f64::INFINITY
-                            } else {
-                                max
-                            },
-                            game_over,
-                            exposed,
-                            exception,
-                        }
-                    }
-                    Err(e) => Outcome {
-                        index,
-                        probability,
-                        max_rho: f64::INFINITY,
-                        game_over: true,
-                        exposed: 0,
-                        exception: e.to_string(),
-                    },
-                }
+                let key = SimKey {
+                    index,
+                    outage: None,
+                };
+                outcome_of(index, probability, self.simulation(key))
             })
             .collect()
     }
@@ -714,6 +783,42 @@ impl ModelPolicy {
                 Ok(out)
             }
         }
+    }
+}
+
+/// A candidate's outcome from its simulation.
+fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Outcome {
+    match sim {
+        SimSummary::Done {
+            max_rho,
+            illegal,
+            ambiguous,
+            mut exception,
+            exposed,
+        } => {
+            if illegal && exception.is_empty() {
+                exception = "illegal".into();
+            }
+            Outcome {
+                index,
+                probability,
+                max_rho: match max_rho {
+                    Some(m) if !illegal && !ambiguous => m,
+                    _ => f64::INFINITY,
+                },
+                game_over: max_rho.is_none(),
+                exposed,
+                exception,
+            }
+        }
+        SimSummary::Failed(e) => Outcome {
+            index,
+            probability,
+            max_rho: f64::INFINITY,
+            game_over: true,
+            exposed: 0,
+            exception: e,
+        },
     }
 }
 

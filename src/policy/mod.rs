@@ -2,7 +2,8 @@
 //! which line to attack from the protagonist's observation (`adversary`), and the environment it
 //! trains in, with the protagonist embedded as an ONNX model (`adversary_env`). The daemon's decision path
 //! (`agent`: masking, the GTrXL history ring of `history`, candidates ranked by simulation and by
-//! their attack `exposure`) builds on these.
+//! their attack `exposure`, with `speculate` simulating likely candidates on a second core while the
+//! policy runs) builds on these.
 
 pub mod adversary;
 pub mod adversary_env;
@@ -10,5 +11,6 @@ pub mod agent;
 pub mod exposure;
 pub mod history;
 pub mod onnx;
+pub mod speculate;
 
 pub use onnx::{OnnxModel, PolicyError};

@@ -34,10 +34,15 @@ TOML
 cfg_n1=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg" "$cfg_n1"' EXIT
 sed 's/^attack_aware = false/attack_aware = true\nattack_n1 = true/' "$cfg" > "$cfg_n1"
+# '+1thread': every simulation on the decision thread (no speculation worker), for comparison.
+cfg_seq=$(mktemp --suffix .toml)
+trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq"' EXIT
+sed 's/^attack_aware = false/attack_aware = false\nparallel_simulation = false/' "$cfg" > "$cfg_seq"
 run() {
     local name=$1 model=$2; shift 2
     local config=$cfg
     if [[ $name == *+n1 ]]; then config=$cfg_n1; fi
+    if [[ $name == *+1thread ]]; then config=$cfg_seq; fi
     ./target/release/gridsentry demo --config "$config" --model "$model" --dataset "$dataset" \
         --adversary none --split train --episodes "$episodes" --json "$@" 2>/dev/null \
         | tail -1 > "target/bench-latency-$name.json"
@@ -47,7 +52,8 @@ for model in $models; do
     tag=$(basename "$model" .onnx)
     run "iceoryx2-$tag" "$model"
     run "ros2-$tag" "$model" --ros2 --no-iceoryx2
-    names+=("iceoryx2-$tag" "ros2-$tag")
+    run "iceoryx2-$tag+1thread" "$model"
+    names+=("iceoryx2-$tag" "ros2-$tag" "iceoryx2-$tag+1thread")
 done
 # The full guard (attack exposure + N-1 over the attackable lines) with the first model.
 first=${models%% *}
@@ -55,7 +61,8 @@ run "iceoryx2-$(basename "$first" .onnx)+n1" "$first"
 names+=("iceoryx2-$(basename "$first" .onnx)+n1")
 python3 - "${names[@]}" <<'PY'
 import json, sys
-print("guard simulating the top-8 candidates (+ do-nothing) at every step; '+n1': also the attack-aware N-1 check\n")
+print("guard simulating the top-8 candidates (+ do-nothing) at every step; '+n1': also the attack-aware N-1 check;\n"
+      "'+1thread': every simulation on the decision thread (parallel_simulation = false)\n")
 print("| model | transport | steps | round trip p50 / p99 / max (µs) | daemon p50 / p99 (µs) | inference mean (µs) | inference share | simulation mean (µs) | steps/s |")
 print("|---|---|---|---|---|---|---|---|---|")
 for name in sys.argv[1:]:

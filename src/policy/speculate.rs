@@ -1,0 +1,194 @@
+//! The decision path's second core: a worker thread with its own copy of the embedded
+//! environment that simulates likely candidates while the main thread runs the policy.
+//!
+//! A decision needs the policy's logits before it knows which candidates to simulate, so on its
+//! own the simulation time adds to the inference time. Consecutive decisions mostly simulate the
+//! same actions (doing nothing, the policy's favourites, the N-1 outages of doing nothing), so
+//! the agent hands the worker the previous decision's simulations at the start of a decision;
+//! the main thread then finds most of its candidates already simulated when the logits arrive,
+//! and simulates the rest itself.
+//!
+//! A simulation is a pure function of the live state and the action: the environment is put in
+//! the observed state by `Env::restore_live` (which clears every warm start), and each simulation
+//! starts from that state's own solution. The worker's results are therefore the same bits the
+//! main thread would compute (tested in `tests/agent_speculation.rs`).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::thread::JoinHandle;
+
+use super::exposure::ExposureCheck;
+use crate::env::{Action, Env, Observation};
+
+/// One simulation: table action `index`, with attackable line `outage` tripped in the same step
+/// (the guard's N-1 check) or none.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SimKey {
+    pub index: usize,
+    pub outage: Option<usize>,
+}
+
+/// What the decision path keeps of one simulation.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SimSummary {
+    /// The simulation itself failed (e.g. the action does not apply to this state).
+    Failed(String),
+    Done {
+        /// Max rho of the predicted state; `None` when the prediction is a game over.
+        max_rho: Option<f64>,
+        illegal: bool,
+        ambiguous: bool,
+        exception: String,
+        /// Attackable lines exposed in the predicted state (topological check), when weighed.
+        exposed: u32,
+    },
+}
+
+/// Simulate `key` on `env` (already in the live state). `exposure` is given when the guard
+/// weighs the exposure of the predicted state (only for simulations without an outage).
+pub fn simulate_key(
+    env: &mut Env,
+    actions: &[Action],
+    key: SimKey,
+    exposure: Option<(&mut ExposureCheck, &[usize])>,
+) -> SimSummary {
+    let Some(action) = actions.get(key.index) else {
+        return SimSummary::Failed(format!("no action {} in the table", key.index));
+    };
+    match env.simulate_with_outage(action, key.outage) {
+        Ok(r) => {
+            let exposed = match (&r.obs, exposure, key.outage) {
+                (Some(o), Some((check, attackable)), None) => {
+                    check.count(&env.layout, o, attackable)
+                }
+                _ => 0,
+            };
+            SimSummary::Done {
+                max_rho: r.obs.as_ref().map(super::agent::max_rho),
+                illegal: r.info.is_illegal,
+                ambiguous: r.info.is_ambiguous,
+                exception: r.info.exception.join("; "),
+                exposed,
+            }
+        }
+        Err(e) => SimSummary::Failed(e.to_string()),
+    }
+}
+
+/// A speculation: the live state and the simulations to run from it.
+struct Job {
+    obs: Observation,
+    forecast: Option<[Vec<f64>; 4]>,
+    attackable: Vec<usize>,
+    weigh_exposure: bool,
+    keys: Vec<SimKey>,
+}
+
+/// The worker thread and its channels. Dropping it stops the thread.
+pub struct Speculator {
+    jobs: Option<Sender<Job>>,
+    results: Receiver<Vec<(SimKey, SimSummary)>>,
+    cancel: Arc<AtomicBool>,
+    pending: bool,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Speculator {
+    /// A worker over its own copy of `env` (fresh power-flow caches) and of the action table.
+    pub fn spawn(env: &Env, actions: &[Action], exposure: &ExposureCheck) -> std::io::Result<Self> {
+        let (job_tx, job_rx) = channel::<Job>();
+        let (res_tx, res_rx) = channel();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let mut env = env.clone();
+        let actions = actions.to_vec();
+        let mut exposure = exposure.clone();
+        let stop = Arc::clone(&cancel);
+        let thread = std::thread::Builder::new()
+            .name("gridsentry-speculate".into())
+            .spawn(move || {
+                while let Ok(job) = job_rx.recv() {
+                    let mut done = Vec::with_capacity(job.keys.len());
+                    let forecast = job.forecast.as_ref().map(|[a, b, c, d]| {
+                        [a.as_slice(), b.as_slice(), c.as_slice(), d.as_slice()]
+                    });
+                    if env.restore_live(&job.obs, forecast).is_ok() {
+                        for &key in &job.keys {
+                            if stop.load(Ordering::Acquire) {
+                                break;
+                            }
+                            let weigh = job
+                                .weigh_exposure
+                                .then_some((&mut exposure, job.attackable.as_slice()));
+                            done.push((key, simulate_key(&mut env, &actions, key, weigh)));
+                        }
+                    }
+                    if res_tx.send(done).is_err() {
+                        break;
+                    }
+                }
+            })?;
+        Ok(Speculator {
+            jobs: Some(job_tx),
+            results: res_rx,
+            cancel,
+            pending: false,
+            thread: Some(thread),
+        })
+    }
+
+    /// Start simulating `keys` from the live state `obs` (+ `forecast`). A speculation still
+    /// running is collected (and dropped) first.
+    pub fn start(
+        &mut self,
+        obs: &Observation,
+        forecast: Option<[&[f64]; 4]>,
+        attackable: &[usize],
+        weigh_exposure: bool,
+        keys: Vec<SimKey>,
+    ) {
+        let _ = self.collect();
+        let Some(jobs) = &self.jobs else { return };
+        self.cancel.store(false, Ordering::Release);
+        let job = Job {
+            obs: obs.clone(),
+            forecast: forecast.map(|f| f.map(<[f64]>::to_vec)),
+            attackable: attackable.to_vec(),
+            weigh_exposure,
+            keys,
+        };
+        if jobs.send(job).is_ok() {
+            self.pending = true;
+        }
+    }
+
+    /// The results of the running speculation: what the worker finished (it stops after the
+    /// simulation under way). Empty when none is running or the worker is gone.
+    pub fn collect(&mut self) -> Vec<(SimKey, SimSummary)> {
+        if !self.pending {
+            return Vec::new();
+        }
+        self.pending = false;
+        self.cancel.store(true, Ordering::Release);
+        self.results.recv().unwrap_or_default()
+    }
+
+    /// Wait for the running speculation to finish all its simulations.
+    pub fn finish(&mut self) -> Vec<(SimKey, SimSummary)> {
+        if !self.pending {
+            return Vec::new();
+        }
+        self.pending = false;
+        self.results.recv().unwrap_or_default()
+    }
+}
+
+impl Drop for Speculator {
+    fn drop(&mut self) {
+        self.cancel.store(true, Ordering::Release);
+        self.jobs = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}

@@ -1,0 +1,84 @@
+//! The guard's speculative simulations on a second thread (`policy::speculate`) change nothing
+//! but the time: `gridsentry eval` with the GTrXL model under the guard (attack exposure and N-1
+//! checks on, learned and random attacks) takes the same actions at the same steps, survives the
+//! same steps and earns the same reward with `parallel_simulation` on and off.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn eval(adversary: &str, config: Option<&std::path::Path>) -> Value {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_gridsentry"));
+    cmd.current_dir(root()).args([
+        "eval",
+        "--agent",
+        "models/adv_tppo.onnx",
+        "--guard",
+        "--adversary",
+        adversary,
+        "--dataset",
+        "data/rte_case14_realistic",
+        "--split",
+        "test",
+        "--episodes",
+        "3",
+        "--length",
+        "288",
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    if let Some(c) = config {
+        cmd.arg("--config").arg(c);
+    }
+    let out = cmd.output().expect("run gridsentry eval");
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON in {text}"));
+    serde_json::from_str(line).expect("JSON")
+}
+
+#[test]
+fn speculative_simulation_leaves_every_decision_unchanged() {
+    let dir = std::env::temp_dir().join(format!("gridsentry-spec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let sequential = dir.join("sequential.toml");
+    std::fs::write(&sequential, "[agent]\nparallel_simulation = false\n").expect("config");
+    for adversary in ["models/adversary_test.onnx", "random"] {
+        let parallel = eval(adversary, None);
+        let one_thread = eval(adversary, Some(&sequential));
+        let episodes = parallel["episodes"].as_array().expect("episodes");
+        assert_eq!(episodes.len(), 3);
+        let acted: usize = episodes
+            .iter()
+            .map(|e| e["actions"].as_array().map_or(0, Vec::len))
+            .sum();
+        assert!(acted > 3, "too few actions to compare: {parallel}");
+        for (p, s) in episodes
+            .iter()
+            .zip(one_thread["episodes"].as_array().expect("episodes"))
+        {
+            for field in ["actions", "steps", "reward", "attack_log", "game_over"] {
+                assert_eq!(
+                    p[field], s[field],
+                    "{adversary}, episode {}: {field}",
+                    p["id"]
+                );
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
