@@ -3,18 +3,15 @@
 //! checks on, learned and random attacks) takes the same actions at the same steps, survives the
 //! same steps and earns the same reward with `parallel_simulation` on and off.
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
 
 fn eval(adversary: &str, config: Option<&std::path::Path>) -> Value {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_gridsentry"));
-    cmd.current_dir(root()).args([
+    cmd.current_dir(common::root()).args([
         "eval",
         "--agent",
         "models/adv_tppo.onnx",
@@ -42,13 +39,7 @@ fn eval(adversary: &str, config: Option<&std::path::Path>) -> Value {
         "{cmd:?} failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let line = text
-        .lines()
-        .rev()
-        .find(|l| l.starts_with('{'))
-        .unwrap_or_else(|| panic!("no JSON in {text}"));
-    serde_json::from_str(line).expect("JSON")
+    common::json_of_stdout(&String::from_utf8_lossy(&out.stdout))
 }
 
 #[test]

@@ -19,6 +19,8 @@ use gridsentry::node::telemetry::{Expect, grid_info, telemetry_from_env};
 use gridsentry::policy::agent::{Agent, AgentOptions};
 use serde_json::Value;
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -142,16 +144,7 @@ fn json_out(cmd: &mut Command) -> Value {
         cmd,
         String::from_utf8_lossy(&out.stderr)
     );
-    let text = String::from_utf8_lossy(&out.stdout);
-    if let Ok(v) = serde_json::from_str(text.trim()) {
-        return v;
-    }
-    let line = text
-        .lines()
-        .rev()
-        .find(|l| l.starts_with('{'))
-        .unwrap_or_else(|| panic!("no JSON in {text}"));
-    serde_json::from_str(line).expect("JSON")
+    common::json_of_stdout(&String::from_utf8_lossy(&out.stdout))
 }
 
 /// Run `gridsentry eval` on the first test episode, then the same episode as `sim --closed-loop`

@@ -1,5 +1,5 @@
-//! Helpers shared by the power-flow reference tests: fixture loading, reference solver settings
-//! and the tolerances of issue 2.
+//! Helpers shared by the tests: fixture loading, reference solver settings and the tolerances of
+//! issue 2 (power-flow references), the JSON summary line of a CLI run.
 
 #![allow(dead_code)]
 
@@ -57,4 +57,18 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
     } else {
         d
     }
+}
+
+/// The JSON object a `gridsentry … --json` run printed: the whole stdout, or its last line that
+/// starts with `{` (progress lines may come before it).
+pub fn json_of_stdout(text: &str) -> Value {
+    if let Ok(v) = serde_json::from_str(text.trim()) {
+        return v;
+    }
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON in {text}"));
+    serde_json::from_str(line).expect("JSON")
 }
