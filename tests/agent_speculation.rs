@@ -1,7 +1,9 @@
 //! The guard's speculative simulations on a second thread (`policy::speculate`) change nothing
 //! but the time: `gridsentry eval` with the GTrXL model under the guard (attack exposure and N-1
-//! checks on, learned and random attacks) takes the same actions at the same steps, survives the
-//! same steps and earns the same reward with `parallel_simulation` on and off.
+//! checks on, learned and random attacks) runs the same simulations, takes the same actions at
+//! the same steps, survives the same steps and earns the same reward with `parallel_simulation`
+//! on and off, and with it on the worker answers a good part of the simulations (on a machine
+//! with two cores or more; on one core the worker never starts).
 
 use std::process::Command;
 
@@ -51,6 +53,18 @@ fn speculative_simulation_leaves_every_decision_unchanged() {
     for adversary in ["models/adversary_test.onnx", "random"] {
         let parallel = eval(adversary, None);
         let one_thread = eval(adversary, Some(&sequential));
+        let counts = &parallel["simulations"];
+        let (run, speculated) = (counts["run"].as_u64(), counts["speculated"].as_u64());
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if cores > 1 {
+            // The worker must have answered a good part of the simulations, or nothing is tested.
+            assert!(
+                speculated.unwrap_or(0) * 4 > run.unwrap_or(0),
+                "{adversary}: the worker answered {speculated:?} of {run:?} simulations"
+            );
+        }
+        assert_eq!(one_thread["simulations"]["speculated"], 0);
+        assert_eq!(one_thread["simulations"]["run"], counts["run"]);
         let episodes = parallel["episodes"].as_array().expect("episodes");
         assert_eq!(episodes.len(), 3);
         let acted: usize = episodes

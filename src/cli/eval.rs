@@ -169,6 +169,7 @@ pub fn evaluate(
         rows,
         grid,
         attack_lines,
+        simulations: daemon.agent.simulation_counts,
     })
 }
 
@@ -177,6 +178,8 @@ pub struct Evaluation {
     pub rows: Vec<serde_json::Value>,
     pub grid: String,
     pub attack_lines: Vec<String>,
+    /// The decision path's simulations, and how many the speculation worker had run.
+    pub simulations: crate::policy::agent::SimulationCounts,
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
@@ -186,6 +189,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         rows,
         grid,
         attack_lines,
+        simulations,
     } = evaluate(&cfg, args, None, !args.json)?;
     let steps: Vec<f64> = rows.iter().filter_map(|r| r["steps"].as_f64()).collect();
     let rewards: Vec<f64> = rows.iter().filter_map(|r| r["reward"].as_f64()).collect();
@@ -207,6 +211,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         "reward_mean": rm,
         "reward_std": rs,
         "wall_s": started.elapsed().as_secs_f64(),
+        "simulations": simulations,
     });
     if args.json {
         super::emit(&format!("{out}\n"));

@@ -598,6 +598,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             "mean_inference_us": per(daemon.total_inference_us),
             "mean_simulation_us": per(daemon.total_simulation_us),
             "inference_share": if daemon.total_latency_us > 0 { daemon.total_inference_us as f64 / daemon.total_latency_us as f64 } else { 0.0 },
+            "simulations": daemon.agent.simulation_counts,
         });
         anyhow::Ok((report?, daemon.status(&cfg.daemon.node_name, "stopped"), timing))
     })?;

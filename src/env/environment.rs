@@ -547,6 +547,17 @@ impl Env {
         }
     }
 
+    /// Make this environment's power flows, and its `simulate`'s, history-free
+    /// (`PowerFlow::set_history_free`): for the decision path, whose simulations may run on
+    /// several engines and must agree bit for bit. The stepping environment keeps the default,
+    /// which the grid2op comparisons were measured with.
+    pub fn set_history_free_power_flow(&mut self, on: bool) {
+        self.pf.set_history_free(on);
+        if let Some(sim) = self.sim_scratch.0.as_mut() {
+            sim.set_history_free_power_flow(on);
+        }
+    }
+
     /// Predict the next step for `action` without advancing (grid2op's `obs.simulate`, spec §5.2):
     /// the same rules from the current state, the forecast injections, no adversary.
     pub fn simulate(&mut self, action: &Action) -> Result<StepResult, EnvError> {

@@ -134,6 +134,14 @@ pub struct Agent {
     collected: bool,
     /// The simulations the current decision asked for, in order: the next one's speculation.
     requested: Vec<SimKey>,
+    /// Simulations run for decisions, and how many of them the worker had already run.
+    pub simulation_counts: SimulationCounts,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SimulationCounts {
+    pub run: u64,
+    pub speculated: u64,
 }
 
 /// At most this many simulations are handed to the worker per decision (the guard's full-table
@@ -159,6 +167,9 @@ impl Agent {
         brain: Brain,
         opts: AgentOptions,
     ) -> Agent {
+        let mut env = env;
+        // Simulations on the worker and here must give the same bits (`policy::speculate`).
+        env.set_history_free_power_flow(true);
         let compiled = CompiledTable::new(table, &env.layout, &env.gens);
         let spec = spec_for(grid, &env.layout, &env.gens);
         let exposure = ExposureCheck::new(&env.base);
@@ -177,6 +188,7 @@ impl Agent {
             speculated: Vec::new(),
             collected: true,
             requested: Vec::new(),
+            simulation_counts: SimulationCounts::default(),
         }
     }
 
@@ -308,9 +320,10 @@ impl Agent {
         self.start_speculation(obs, forecast);
         let decided = self.decide_here(obs, forecast);
         if !self.collected {
+            // Nothing was simulated: let the worker stop without waiting for it.
             self.collected = true;
             if let Some(s) = self.speculator.as_mut() {
-                s.collect();
+                s.cancel();
             }
         }
         decided
@@ -329,6 +342,7 @@ impl Agent {
         if self.speculator.is_none() {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             if cores < 2 {
+                self.opts.parallel_simulation = false;
                 return;
             }
             match Speculator::spawn(&self.env, &self.table.actions, &self.exposure) {
@@ -369,7 +383,9 @@ impl Agent {
                 self.speculated = s.collect();
             }
         }
+        self.simulation_counts.run += 1;
         if let Some((_, found)) = self.speculated.iter().find(|(k, _)| *k == key) {
+            self.simulation_counts.speculated += 1;
             return found.clone();
         }
         let weigh = self.weighs_exposure() && key.outage.is_none();

@@ -9,9 +9,13 @@
 //! and simulates the rest itself.
 //!
 //! A simulation is a pure function of the live state and the action: the environment is put in
-//! the observed state by `Env::restore_live` (which clears every warm start), and each simulation
-//! starts from that state's own solution. The worker's results are therefore the same bits the
-//! main thread would compute (tested in `tests/agent_speculation.rs`).
+//! the observed state by `Env::restore_live` (which clears every warm start), each simulation
+//! starts from that state's own solution, and the decision path's power flows are history-free
+//! (`PowerFlow::set_history_free`: no factorisation state carried from earlier cases). The
+//! worker's results are therefore the same bits the main thread would compute, whichever
+//! simulations each of them ran before (`tests/agent_speculation.rs`). The worker restores every
+//! live state the agent decides on (each decision starts a job), so the little history
+//! `restore_live` keeps (the last busbar of each line, for reconnections) is the same on both.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -138,7 +142,8 @@ impl Speculator {
     }
 
     /// Start simulating `keys` from the live state `obs` (+ `forecast`). A speculation still
-    /// running is collected (and dropped) first.
+    /// running is collected (and dropped) first: one job at a time, so a result never outlives
+    /// the decision that asked for it.
     pub fn start(
         &mut self,
         obs: &Observation,
@@ -173,13 +178,12 @@ impl Speculator {
         self.results.recv().unwrap_or_default()
     }
 
-    /// Wait for the running speculation to finish all its simulations.
-    pub fn finish(&mut self) -> Vec<(SimKey, SimSummary)> {
-        if !self.pending {
-            return Vec::new();
+    /// Ask the running speculation to stop after the simulation under way, without waiting;
+    /// its results are dropped by the next `start` or `collect`.
+    pub fn cancel(&mut self) {
+        if self.pending {
+            self.cancel.store(true, Ordering::Release);
         }
-        self.pending = false;
-        self.results.recv().unwrap_or_default()
     }
 }
 

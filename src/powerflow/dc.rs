@@ -35,6 +35,18 @@ fn branch_b(net: &Network, i: usize) -> f64 {
 impl DcSolver {
     /// Build the reduced B for this model; refactorise only if it differs from the kept one.
     /// Returns whether a factorisation happened.
+    /// Drop a factorisation that has switched to partial pivoting (the next `prepare` builds a
+    /// static-pivot one again): `PowerFlow::set_history_free`.
+    pub fn forget_pivoting(&mut self) {
+        if self
+            .solver
+            .as_ref()
+            .is_some_and(|s| s.kind() == "pivoting-sparse")
+        {
+            self.solver = None;
+        }
+    }
+
     pub fn prepare(&mut self, net: &Network, model: &BusModel) -> Result<bool, Singular> {
         let nb = model.n_bus();
         let unchanged = self.solver.is_some()

@@ -87,6 +87,8 @@ pub struct PowerFlow {
     sbus: Vec<C>,
     /// Last AC voltage per electrical node (for warm starts).
     last_v: Vec<Option<C>>,
+    /// Keep no state that depends on which cases were solved before (`set_history_free`).
+    history_free: bool,
 
     pub stats: SolverStats,
 }
@@ -154,13 +156,28 @@ struct Cached {
 /// A clone is a fresh engine: caches are per engine and rebuilt on its first solve.
 impl Clone for PowerFlow {
     fn clone(&self) -> PowerFlow {
-        PowerFlow::new()
+        PowerFlow {
+            history_free: self.history_free,
+            ..PowerFlow::new()
+        }
     }
 }
 
 impl PowerFlow {
     pub fn new() -> PowerFlow {
         PowerFlow::default()
+    }
+
+    /// History-free mode: a solve's result depends only on its network, topology, options and
+    /// warm start, never on the cases this engine solved before. By default a topology whose
+    /// static-pivot factorisation failed (zero pivot, residual check, or a Newton that converged
+    /// only with partial pivoting) keeps partial pivoting for good, which changes later results
+    /// of that topology in the last bits; history-free engines drop such factorisations after
+    /// the solve, so every solve starts from the same static-pivot analysis (slower only on
+    /// ill-conditioned cases). Two history-free engines give the same bits for the same case
+    /// whatever each solved before: the decision path's simulations rely on it.
+    pub fn set_history_free(&mut self, on: bool) {
+        self.history_free = on;
     }
 
     /// Forget the last solution: the next `Init::Warm` solve falls back to a DC start. Call it
@@ -242,7 +259,9 @@ impl PowerFlow {
         };
         // A case that diverges with pivoting too is not the static pivots' fault: analyse afresh
         // (static pivots again) on the next solve.
-        let keep_pattern = outcome.converged || pattern.solver_kind() != "pivoting-sparse";
+        let pivots = pattern.solver_kind() == "pivoting-sparse";
+        // (A history-free engine keeps only static-pivot or dense factorisations.)
+        let keep_pattern = !pivots || (outcome.converged && !self.history_free);
         let solver_seconds = started.elapsed().as_secs_f64();
         let kept_pattern = keep_pattern.then_some(pattern);
         self.stats.ac_solves += 1;
@@ -274,6 +293,9 @@ impl PowerFlow {
         let theta = self.dc.solve(net, &model, &self.sbus);
         let solver_seconds = started.elapsed().as_secs_f64();
         let solution = results::dc_solution(net, &model, theta, solver_seconds);
+        if self.history_free {
+            self.dc.forget_pivoting();
+        }
         self.keep(key, model, cached_newton);
         self.stats.dc_solves += 1;
         if refactored {
@@ -385,7 +407,11 @@ impl PowerFlow {
         self.dc
             .prepare(net, model)
             .map_err(|_| PfError::SingularDc)?;
-        Ok(self.dc.solve(net, model, &self.sbus).to_vec())
+        let angles = self.dc.solve(net, model, &self.sbus).to_vec();
+        if self.history_free {
+            self.dc.forget_pivoting();
+        }
+        Ok(angles)
     }
 }
 
