@@ -354,6 +354,11 @@ impl Agent {
                 }
             }
         }
+        if self.speculator.as_ref().is_some_and(|s| !s.is_alive()) {
+            self.speculator = None;
+            self.opts.parallel_simulation = false;
+            return;
+        }
         let nothing = SimKey {
             index: 0,
             outage: None,

@@ -164,7 +164,22 @@ impl Speculator {
         };
         if jobs.send(job).is_ok() {
             self.pending = true;
+        } else {
+            self.worker_gone();
         }
+    }
+
+    /// The worker thread has ended (it only ends on a panic while the agent lives): say so once
+    /// and simulate on the decision thread from now on.
+    fn worker_gone(&mut self) {
+        if self.jobs.take().is_some() {
+            tracing::error!("the speculation worker stopped; simulating on the decision thread");
+        }
+    }
+
+    /// Whether the worker is still there to take jobs.
+    pub fn is_alive(&self) -> bool {
+        self.jobs.is_some()
     }
 
     /// The results of the running speculation: what the worker finished (it stops after the
@@ -175,7 +190,13 @@ impl Speculator {
         }
         self.pending = false;
         self.cancel.store(true, Ordering::Release);
-        self.results.recv().unwrap_or_default()
+        match self.results.recv() {
+            Ok(done) => done,
+            Err(_) => {
+                self.worker_gone();
+                Vec::new()
+            }
+        }
     }
 
     /// Ask the running speculation to stop after the simulation under way, without waiting;
