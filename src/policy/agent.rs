@@ -138,9 +138,12 @@ pub struct Agent {
     pub simulation_counts: SimulationCounts,
 }
 
+/// The decision path's simulations since the agent was made.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct SimulationCounts {
+    /// Simulations the decisions used.
     pub run: u64,
+    /// Of those, the ones the speculation worker had already run.
     pub speculated: u64,
 }
 

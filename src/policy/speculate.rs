@@ -200,7 +200,7 @@ impl Speculator {
     }
 
     /// Ask the running speculation to stop after the simulation under way, without waiting;
-    /// its results are dropped by the next `start` or `collect`.
+    /// its results are then received, and dropped, by the next `start`.
     pub fn cancel(&mut self) {
         if self.pending {
             self.cancel.store(true, Ordering::Release);

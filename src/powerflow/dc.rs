@@ -33,11 +33,11 @@ fn branch_b(net: &Network, i: usize) -> f64 {
 }
 
 impl DcSolver {
-    /// Build the reduced B for this model; refactorise only if it differs from the kept one.
-    /// Returns whether a factorisation happened.
-    /// Drop a factorisation that has switched to partial pivoting (the next `prepare` builds a
-    /// static-pivot one again): `PowerFlow::set_history_free`.
-    pub fn forget_pivoting(&mut self) {
+    /// Forget what earlier solves left (`PowerFlow::set_history_free`): drop a factorisation
+    /// that has switched to partial pivoting (the next `prepare` builds a static-pivot one
+    /// again), and have the next solve check its residual as the first one after a
+    /// factorisation does.
+    pub fn forget_history(&mut self) {
         if self
             .solver
             .as_ref()
@@ -45,8 +45,13 @@ impl DcSolver {
         {
             self.solver = None;
         }
+        if let Some(s) = self.solver.as_mut() {
+            s.recheck();
+        }
     }
 
+    /// Build the reduced B for this model; refactorise only if it differs from the kept one.
+    /// Returns whether a factorisation happened.
     pub fn prepare(&mut self, net: &Network, model: &BusModel) -> Result<bool, Singular> {
         let nb = model.n_bus();
         let unchanged = self.solver.is_some()
@@ -104,15 +109,17 @@ impl DcSolver {
             && self.col_ptr == col_ptr
             && self.row_idx == row_idx
             && self.values == values;
-        self.built_from.clone_from(&model.branch_buses);
-        self.built_x_tap.clear();
-        self.built_x_tap
-            .extend(net.branches.iter().map(|br| (br.x_pu, br.tap)));
         if same {
+            self.remember_build(net, model);
             return Ok(false);
         }
         let mut solver = LinearSolver::new(model.pvpq.len(), col_ptr.clone(), row_idx.clone());
-        solver.factor(&values)?;
+        if let Err(e) = solver.factor(&values) {
+            // Nothing kept describes this model now: the next `prepare` must rebuild.
+            self.solver = None;
+            return Err(e);
+        }
+        self.remember_build(net, model);
         self.col_ptr = col_ptr;
         self.row_idx = row_idx;
         self.values = values;
@@ -120,6 +127,14 @@ impl DcSolver {
         self.n_bus = nb;
         self.solver = Some(solver);
         Ok(true)
+    }
+
+    /// The branch buses and reactances the kept factorisation was built from.
+    fn remember_build(&mut self, net: &Network, model: &BusModel) {
+        self.built_from.clone_from(&model.branch_buses);
+        self.built_x_tap.clear();
+        self.built_x_tap
+            .extend(net.branches.iter().map(|br| (br.x_pu, br.tap)));
     }
 
     /// Bus angles (radians) for these injections; `prepare` must have been called for `model`.

@@ -160,6 +160,14 @@ impl LinearSolver {
         }
     }
 
+    /// Check the residual again on the next `solve_in_place` (the static-pivot path checks only
+    /// the first solve after each factorisation).
+    pub fn recheck(&mut self) {
+        if let LinearSolver::Static { verified, .. } = self {
+            *verified = false;
+        }
+    }
+
     /// Like `solve_in_place` but without the residual check of the static-pivot path, for callers
     /// that verify the result themselves (Newton's mismatch).
     pub fn solve_in_place_unverified(&mut self, rhs: &mut [f64]) {

@@ -153,7 +153,8 @@ struct Cached {
     newton: Option<newton::NewtonPattern>,
 }
 
-/// A clone is a fresh engine: caches are per engine and rebuilt on its first solve.
+/// A clone is a fresh engine (caches are per engine and rebuilt on its first solve) with the
+/// same history-free setting.
 impl Clone for PowerFlow {
     fn clone(&self) -> PowerFlow {
         PowerFlow {
@@ -170,12 +171,14 @@ impl PowerFlow {
 
     /// History-free mode: a solve's result depends only on its network, topology, options and
     /// warm start, never on the cases this engine solved before. By default a topology whose
-    /// static-pivot factorisation failed (zero pivot, residual check, or a Newton that converged
-    /// only with partial pivoting) keeps partial pivoting for good, which changes later results
-    /// of that topology in the last bits; history-free engines drop such factorisations after
-    /// the solve, so every solve starts from the same static-pivot analysis (slower only on
-    /// ill-conditioned cases). Two history-free engines give the same bits for the same case
-    /// whatever each solved before: the decision path's simulations rely on it.
+    /// static-pivot factorisation failed (zero pivot, a Newton that converged only with partial
+    /// pivoting, or for the DC solve a failed residual check) keeps partial pivoting for good,
+    /// and the DC solve checks its residual only after a refactorisation; both make later
+    /// results depend on what was solved before. History-free engines drop switched
+    /// factorisations after the solve and check every DC residual, so every solve starts from
+    /// the same static-pivot analysis (slower only on ill-conditioned cases). Two history-free
+    /// engines give the same bits for the same case whatever each solved before: the decision
+    /// path's simulations rely on it.
     pub fn set_history_free(&mut self, on: bool) {
         self.history_free = on;
     }
@@ -294,7 +297,7 @@ impl PowerFlow {
         let solver_seconds = started.elapsed().as_secs_f64();
         let solution = results::dc_solution(net, &model, theta, solver_seconds);
         if self.history_free {
-            self.dc.forget_pivoting();
+            self.dc.forget_history();
         }
         self.keep(key, model, cached_newton);
         self.stats.dc_solves += 1;
@@ -409,7 +412,7 @@ impl PowerFlow {
             .map_err(|_| PfError::SingularDc)?;
         let angles = self.dc.solve(net, model, &self.sbus).to_vec();
         if self.history_free {
-            self.dc.forget_pivoting();
+            self.dc.forget_history();
         }
         Ok(angles)
     }
