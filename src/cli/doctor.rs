@@ -1,6 +1,6 @@
 //! `gridsentry doctor`: what this installation will use — the configuration, the ONNX Runtime
 //! library and its version, the shipped models and whether they fit the grid, the transports
-//! (iceoryx2 shared memory, ROS 2 domain), the recorder's directory.
+//! (iceoryx2 shared memory, ROS 2 domain), the recorder's directory, how decisions simulate.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -211,6 +211,21 @@ pub fn run(args: &DoctorArgs) -> anyhow::Result<ExitCode> {
         } else {
             "disabled".into()
         },
+    );
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    line(
+        true,
+        "decisions",
+        format!(
+            "top-{} candidates simulated, speculation worker {} ({cores} core{})",
+            cfg.agent.top_k,
+            match (cfg.agent.parallel_simulation, cores > 1) {
+                (true, true) => "on",
+                (true, false) => "off: one core",
+                (false, _) => "off (agent.parallel_simulation = false)",
+            },
+            if cores == 1 { "" } else { "s" }
+        ),
     );
     if args.show_config {
         println!("{}", cfg.to_toml());
