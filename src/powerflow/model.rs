@@ -373,6 +373,9 @@ fn indices(
         .collect()
 }
 
+/// Ybus in CSC form. Each column's entries are collected in a fixed order (the diagonal's zero,
+/// then every branch's in branch order, then every shunt's), sorted stably by row and summed
+/// per row in that order, into one flat buffer (a topology change builds a new Ybus).
 fn assemble_ybus(
     net: &Network,
     nb: usize,
@@ -380,34 +383,56 @@ fn assemble_ybus(
     shunt_bus: &[Option<usize>],
     branch_y: &[[C; 4]],
 ) -> CscComplex {
-    // Column lists of (row, value), merged per column.
-    let mut cols: Vec<Vec<(usize, C)>> = vec![Vec::new(); nb];
+    let mut start = vec![1usize; nb + 1];
+    for &(f, t) in branch_buses.iter().flatten() {
+        start[f] += 2;
+        start[t] += 2;
+    }
+    for &b in shunt_bus.iter().flatten() {
+        start[b] += 1;
+    }
+    // Counts to offsets: start[c] = first slot of column c, start[nb] = all entries.
+    let mut offset = 0;
+    for s in start.iter_mut().take(nb) {
+        let count = *s;
+        *s = offset;
+        offset += count;
+    }
+    start[nb] = offset;
+    let mut entries = vec![(0usize, C::new(0.0, 0.0)); offset];
+    let mut next = start[..nb].to_vec();
+    let mut put = |col: usize, row: usize, v: C| {
+        entries[next[col]] = (row, v);
+        next[col] += 1;
+    };
     for b in 0..nb {
-        cols[b].push((b, C::new(0.0, 0.0)));
+        put(b, b, C::new(0.0, 0.0));
     }
     for (i, y) in branch_y.iter().enumerate() {
         let Some((f, t)) = branch_buses[i] else {
             continue;
         };
         let [yff, yft, ytf, ytt] = *y;
-        cols[f].push((f, yff));
-        cols[t].push((f, yft));
-        cols[f].push((t, ytf));
-        cols[t].push((t, ytt));
+        put(f, f, yff);
+        put(t, f, yft);
+        put(f, t, ytf);
+        put(t, t, ytt);
     }
     for (i, s) in net.shunts.iter().enumerate() {
         if let Some(b) = shunt_bus[i] {
-            cols[b].push((b, C::new(s.p_mw, -s.q_mvar) / net.base_mva));
+            put(b, b, C::new(s.p_mw, -s.q_mvar) / net.base_mva);
         }
     }
     let mut col_ptr = Vec::with_capacity(nb + 1);
-    let mut row_idx = Vec::new();
-    let mut values = Vec::new();
+    let mut row_idx = Vec::with_capacity(offset);
+    let mut values = Vec::with_capacity(offset);
     col_ptr.push(0);
-    for col in &mut cols {
+    for c in 0..nb {
+        let col = &mut entries[start[c]..start[c + 1]];
         col.sort_by_key(|&(r, _)| r);
+        let first = row_idx.len();
         for &(r, v) in col.iter() {
-            if row_idx.len() > *col_ptr.last().unwrap_or(&0) && row_idx.last() == Some(&r) {
+            if row_idx.len() > first && row_idx.last() == Some(&r) {
                 if let Some(last) = values.last_mut() {
                     *last += v;
                 }
@@ -423,5 +448,124 @@ fn assemble_ybus(
         col_ptr,
         row_idx,
         values,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The previous assembly (one list per column), kept as the reference.
+    fn assemble_ybus_by_column_lists(
+        net: &Network,
+        nb: usize,
+        branch_buses: &[Option<(usize, usize)>],
+        shunt_bus: &[Option<usize>],
+        branch_y: &[[C; 4]],
+    ) -> CscComplex {
+        // Column lists of (row, value), merged per column.
+        let mut cols: Vec<Vec<(usize, C)>> = vec![Vec::new(); nb];
+        for b in 0..nb {
+            cols[b].push((b, C::new(0.0, 0.0)));
+        }
+        for (i, y) in branch_y.iter().enumerate() {
+            let Some((f, t)) = branch_buses[i] else {
+                continue;
+            };
+            let [yff, yft, ytf, ytt] = *y;
+            cols[f].push((f, yff));
+            cols[t].push((f, yft));
+            cols[f].push((t, ytf));
+            cols[t].push((t, ytt));
+        }
+        for (i, s) in net.shunts.iter().enumerate() {
+            if let Some(b) = shunt_bus[i] {
+                cols[b].push((b, C::new(s.p_mw, -s.q_mvar) / net.base_mva));
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(nb + 1);
+        let mut row_idx = Vec::new();
+        let mut values = Vec::new();
+        col_ptr.push(0);
+        for col in &mut cols {
+            col.sort_by_key(|&(r, _)| r);
+            for &(r, v) in col.iter() {
+                if row_idx.len() > *col_ptr.last().unwrap_or(&0) && row_idx.last() == Some(&r) {
+                    if let Some(last) = values.last_mut() {
+                        *last += v;
+                    }
+                } else {
+                    row_idx.push(r);
+                    values.push(v);
+                }
+            }
+            col_ptr.push(row_idx.len());
+        }
+        CscComplex {
+            n: nb,
+            col_ptr,
+            row_idx,
+            values,
+        }
+    }
+
+    /// The flat assembly gives the column-list assembly's Ybus bit for bit (same entries, same
+    /// order of summation), for every unitary topology of the sandbox grid's substations.
+    #[test]
+    fn flat_ybus_assembly_is_bit_identical() {
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data");
+        let ds = crate::grid::grid2op::load(&root.join("l2rpn_case14_sandbox")).expect("dataset");
+        let env = crate::env::Env::new(ds).expect("env");
+        let net = &env.base;
+        let mut checked = 0;
+        for sub in 0..env.layout.n_sub {
+            for buses in crate::env::action_table::unitary_topologies(&env.layout, sub, true) {
+                let mut topo = net.initial_topology.clone();
+                for (k, p) in env.layout.sub_positions(sub).enumerate() {
+                    let bar = if buses[k] == 2 {
+                        Busbar::Two
+                    } else {
+                        Busbar::One
+                    };
+                    match env.layout.element_at[p] {
+                        crate::grid::SubElement::BranchOr(l) => topo.branch_or[l] = bar,
+                        crate::grid::SubElement::BranchEx(l) => topo.branch_ex[l] = bar,
+                        crate::grid::SubElement::Gen(g) => topo.gens[g] = bar,
+                        crate::grid::SubElement::Load(l) => topo.load[l] = bar,
+                    }
+                }
+                let Ok(model) = BusModel::build(net, &topo) else {
+                    continue;
+                };
+                let nb = model.n_bus();
+                let want = assemble_ybus_by_column_lists(
+                    net,
+                    nb,
+                    &model.branch_buses,
+                    &model.shunt_bus,
+                    &model.branch_y,
+                );
+                assert_eq!(
+                    model.ybus.col_ptr, want.col_ptr,
+                    "substation {sub} {buses:?}"
+                );
+                assert_eq!(
+                    model.ybus.row_idx, want.row_idx,
+                    "substation {sub} {buses:?}"
+                );
+                let bits = |v: &[C]| {
+                    v.iter()
+                        .map(|c| (c.re.to_bits(), c.im.to_bits()))
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(
+                    bits(&model.ybus.values),
+                    bits(&want.values),
+                    "substation {sub} {buses:?}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 100, "only {checked} topologies built");
     }
 }
