@@ -76,6 +76,34 @@ pub fn read_table(path: &Path, max_rows: Option<usize>) -> Result<Table, GridErr
     parse_table(&text, max_rows, &shown)
 }
 
+/// The number of data rows of a chronics table (`read_table(path, None)?.rows.len()` for a
+/// well-formed file) without parsing its values: blank lines skipped, the header not counted.
+/// For the episode split, which only needs each chronic's length.
+pub fn count_rows(path: &Path) -> Result<usize, GridError> {
+    let shown = path.display().to_string();
+    let io = |source| GridError::Io {
+        path: shown.clone(),
+        error: source,
+    };
+    let raw = std::fs::read(path).map_err(io)?;
+    let text = if path.extension().is_some_and(|e| e == "bz2") {
+        let mut out = Vec::new();
+        bzip2::read::BzDecoder::new(raw.as_slice())
+            .read_to_end(&mut out)
+            .map_err(io)?;
+        out
+    } else {
+        raw
+    };
+    let lines = text
+        .split(|&b| b == b'\n')
+        .filter(|l| !l.trim_ascii().is_empty())
+        .count();
+    lines
+        .checked_sub(1)
+        .ok_or_else(|| GridError::invalid(&shown, "empty file: no header row"))
+}
+
 pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Table, GridError> {
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
     let header = lines
@@ -125,6 +153,61 @@ pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Ta
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `count_rows` agrees with the parser on every shipped chronic (plain and .bz2) and on
+    /// blank lines, CRLF line ends and a missing final newline.
+    #[test]
+    fn count_rows_agrees_with_read_table() {
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data");
+        let mut checked = 0;
+        for grid in ["l2rpn_case14_sandbox", "rte_case14_realistic"] {
+            let mut dirs: Vec<_> = std::fs::read_dir(root.join(grid).join("chronics"))
+                .expect("chronics")
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_dir())
+                .collect();
+            dirs.sort();
+            for dir in dirs {
+                for name in ["load_p", "prod_p", "load_q_forecasted"] {
+                    let Some(table) = find_table(&dir, name) else {
+                        continue;
+                    };
+                    let parsed = read_table(&table, None).expect("parses").rows.len();
+                    assert_eq!(
+                        count_rows(&table).expect("counts"),
+                        parsed,
+                        "{}",
+                        table.display()
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked >= 6, "only {checked} tables");
+        let dir = std::env::temp_dir().join(format!("gridsentry-rows-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        for (k, text) in [
+            "a;b\r\n1;2\r\n\r\n3;4\r\n",
+            "a;b\n\n1;2\n3;4",
+            "  \na;b\n1;2\n \n3;4\n\n",
+        ]
+        .iter()
+        .enumerate()
+        {
+            let f = dir.join(format!("t{k}.csv"));
+            std::fs::write(&f, text).expect("write");
+            let parsed = read_table(&f, None).expect("parses").rows.len();
+            assert_eq!(
+                (count_rows(&f).expect("counts"), parsed),
+                (2, 2),
+                "{text:?}"
+            );
+        }
+        let empty = dir.join("empty.csv");
+        std::fs::write(&empty, "\n \n").expect("write");
+        assert!(count_rows(&empty).is_err() && read_table(&empty, None).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn reads_by_name_as_f32() {

@@ -51,12 +51,11 @@ pub struct Episode {
     pub split: Split,
 }
 
-/// Rows of a chronic (counted from its load_p table).
+/// Rows of a chronic, counted in its load_p table without parsing the values (a chronic with no
+/// readable load_p has no episodes; one with bad values fails when it is loaded, naming the row).
 fn rows(dir: &Path) -> Option<usize> {
     let table = chronics::find_table(dir, "load_p")?;
-    chronics::read_table(&table, None)
-        .ok()
-        .map(|t| t.rows.len())
+    chronics::count_rows(&table).ok()
 }
 
 /// All episodes of `length` steps in these chronic folders (sorted as grid2op sorts them).
