@@ -95,10 +95,14 @@ pub fn count_rows(path: &Path) -> Result<usize, GridError> {
     } else {
         raw
     };
-    let lines = text
-        .split(|&b| b == b'\n')
-        .filter(|l| !l.trim_ascii().is_empty())
-        .count();
+    let mut lines: usize = 0;
+    let mut start = 0;
+    for end in memchr::memchr_iter(b'\n', &text).chain(std::iter::once(text.len())) {
+        if !text[start..end].trim_ascii().is_empty() {
+            lines += 1;
+        }
+        start = end + 1;
+    }
     lines
         .checked_sub(1)
         .ok_or_else(|| GridError::invalid(&shown, "empty file: no header row"))
