@@ -258,18 +258,17 @@ struct Touches {
 
 impl Touches {
     fn of(action: &Action, layout: &TopoLayout) -> Touches {
-        let mut line_at = vec![None; layout.dim_topo];
-        for l in 0..layout.n_line {
-            line_at[layout.line_or_pos[l]] = Some(l);
-            line_at[layout.line_ex_pos[l]] = Some(l);
-        }
+        let line_at = |p: usize| match layout.element_at[p] {
+            SubElement::BranchOr(l) | SubElement::BranchEx(l) => Some(l),
+            _ => None,
+        };
         Touches {
             status_lines: (0..layout.n_line)
                 .filter(|&l| action.set_line_status[l] != 0 || action.change_line_status[l])
                 .collect(),
             positions: (0..layout.dim_topo)
                 .filter(|&p| action.set_bus[p] != 0 || action.change_bus[p])
-                .map(|p| (layout.sub_of_pos[p], line_at[p], action.set_bus[p]))
+                .map(|p| (layout.sub_of_pos[p], line_at(p), action.set_bus[p]))
                 .collect(),
         }
     }

@@ -59,42 +59,34 @@ pub fn find_table(dir: &Path, stem: &str) -> Option<PathBuf> {
 /// Read a chronics table (plain or bzip2-compressed), at most `max_rows` data rows.
 pub fn read_table(path: &Path, max_rows: Option<usize>) -> Result<Table, GridError> {
     let shown = path.display().to_string();
+    let text = String::from_utf8(read_bytes(path)?)
+        .map_err(|_| GridError::invalid(&shown, "not UTF-8 text"))?;
+    parse_table(&text, max_rows, &shown)
+}
+
+/// A table file's bytes, decompressed when it is `.bz2`.
+fn read_bytes(path: &Path) -> Result<Vec<u8>, GridError> {
     let io = |source| GridError::Io {
-        path: shown.clone(),
+        path: path.display().to_string(),
         error: source,
     };
     let raw = std::fs::read(path).map_err(io)?;
-    let text = if path.extension().is_some_and(|e| e == "bz2") {
-        let mut out = String::new();
+    if path.extension().is_some_and(|e| e == "bz2") {
+        let mut out = Vec::new();
         bzip2::read::BzDecoder::new(raw.as_slice())
-            .read_to_string(&mut out)
+            .read_to_end(&mut out)
             .map_err(io)?;
-        out
+        Ok(out)
     } else {
-        String::from_utf8(raw).map_err(|_| GridError::invalid(&shown, "not UTF-8 text"))?
-    };
-    parse_table(&text, max_rows, &shown)
+        Ok(raw)
+    }
 }
 
 /// The number of data rows of a chronics table (`read_table(path, None)?.rows.len()` for a
 /// well-formed file) without parsing its values: blank lines skipped, the header not counted.
 /// For the episode split, which only needs each chronic's length.
 pub fn count_rows(path: &Path) -> Result<usize, GridError> {
-    let shown = path.display().to_string();
-    let io = |source| GridError::Io {
-        path: shown.clone(),
-        error: source,
-    };
-    let raw = std::fs::read(path).map_err(io)?;
-    let text = if path.extension().is_some_and(|e| e == "bz2") {
-        let mut out = Vec::new();
-        bzip2::read::BzDecoder::new(raw.as_slice())
-            .read_to_end(&mut out)
-            .map_err(io)?;
-        out
-    } else {
-        raw
-    };
+    let text = read_bytes(path)?;
     let mut lines: usize = 0;
     let mut start = 0;
     for end in memchr::memchr_iter(b'\n', &text).chain(std::iter::once(text.len())) {
@@ -105,7 +97,7 @@ pub fn count_rows(path: &Path) -> Result<usize, GridError> {
     }
     lines
         .checked_sub(1)
-        .ok_or_else(|| GridError::invalid(&shown, "empty file: no header row"))
+        .ok_or_else(|| GridError::invalid(path.display(), "empty file: no header row"))
 }
 
 pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Table, GridError> {
