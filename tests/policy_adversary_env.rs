@@ -100,5 +100,8 @@ fn bad_adversary_input_is_an_error() {
     )
     .err()
     .expect("table hash mismatch");
-    assert!(err.to_string().contains("action_table_hash"), "{err}");
+    assert!(
+        err.to_string().contains("gridsentry.action_table is"),
+        "{err}"
+    );
 }

@@ -15,8 +15,8 @@ turned into a grid2op action dict.
 The model must follow DESIGN.md §4: input `obs` f32[B, OBS] (feed-forward models; history models
 also take `memory`/`memory_len`, which this agent fills from its own ring of `memory_out`), output
 `logits` f32[B, A], metadata `gridsentry.obs_spec_hash` equal to the encoder's, and
-`gridsentry.action_table` (the table JSON) or `gridsentry.action_table_hash` matching the table the
-agent builds.
+`gridsentry.action_table` (the action table's hash) matching the table the agent builds, as the
+daemon requires.
 """
 from __future__ import annotations
 
@@ -85,10 +85,10 @@ class GridsentryAgent(BaseAgent):
                 f"{model_path}: gridsentry.obs_spec_hash {want!r} does not match the encoder's "
                 f"{self.encoder.obs_spec_hash!r}"
             )
-        table_hash = meta.get("gridsentry.action_table_hash")
-        if table_hash is not None and table_hash != self.encoder.action_table_hash:
+        table_hash = meta.get("gridsentry.action_table")
+        if table_hash != self.encoder.action_table_hash:
             raise ValueError(
-                f"{model_path}: gridsentry.action_table_hash {table_hash!r} does not match the table "
+                f"{model_path}: gridsentry.action_table {table_hash!r} does not match the table "
                 f"({self.encoder.action_table_hash!r}); pass the table options the model was trained with"
             )
         self.table = json.loads(self.encoder.action_table_json)["actions"]

@@ -1,12 +1,15 @@
 //! The environment the learned adversary trains in (paper §3.2): the protagonist is a fixed ONNX
-//! policy run inside (black box, greedy over its legal table actions); the adversary acts only at
-//! the attack times of the paper's schedule, choosing one attackable line (or none), and is
+//! policy run inside (black box; feed-forward or GTrXL history model, through the daemon's own
+//! `ModelPolicy`, its history ring reset at every episode start and one entry appended per step),
+//! playing its greedy legal table action (highest logit, lowest index on ties); the adversary acts
+//! only at the attack times of the paper's schedule, choosing one attackable line (or none), and is
 //! rewarded with the opposite of the protagonist's score over the steps until its next decision,
 //! plus a bonus when the protagonist's episode ends in a game over.
 
 use std::path::Path;
 
-use super::onnx::{OnnxModel, PolicyError};
+use super::agent::{Agent, ModelPolicy};
+use super::onnx::PolicyError;
 use crate::env::action_table::{ActionTable, CompiledTable};
 use crate::env::encoding::{ObsSpec, spec_for};
 use crate::env::opponent::{Opponent, Policy, Schedule};
@@ -38,7 +41,7 @@ pub struct AdversaryStep {
 
 pub struct AdversaryEnv {
     pub env: Env,
-    protagonist: OnnxModel,
+    protagonist: ModelPolicy,
     pub spec: ObsSpec,
     table: CompiledTable,
     /// Attackable lines; the adversary's action k attacks `lines[k]`, k = lines.len() is "none".
@@ -52,9 +55,8 @@ pub struct AdversaryEnv {
 }
 
 impl AdversaryEnv {
-    /// `protagonist` must be a feed-forward model (`obs` → `logits` over `table`) whose
-    /// `gridsentry.obs_spec_hash` matches the grid's encoding and, when present,
-    /// `gridsentry.action_table_hash` matches `table`.
+    /// `protagonist`: any protagonist model the daemon accepts for this grid and `table`
+    /// (`Agent::load_model`: observation spec and action table hashes, grid, kind, model card).
     pub fn new(
         mut env: Env,
         protagonist: &Path,
@@ -63,31 +65,9 @@ impl AdversaryEnv {
         (first, every, duration): (usize, usize, usize),
         game_over_bonus: f64,
     ) -> Result<AdversaryEnv, AdversaryEnvError> {
-        let spec = spec_for(&env.base.name, &env.layout, &env.gens);
-        let model = OnnxModel::load(protagonist, None)?;
-        model.check_feed_forward()?;
-        let shown = protagonist.display().to_string();
-        let fail = |m: String| {
-            AdversaryEnvError::Policy(PolicyError::Model {
-                path: shown.clone(),
-                message: m,
-            })
-        };
-        if model.meta("gridsentry.obs_spec_hash") != Some(spec.hash().as_str()) {
-            return Err(fail(format!(
-                "gridsentry.obs_spec_hash {:?} does not match this grid's {}",
-                model.meta("gridsentry.obs_spec_hash"),
-                spec.hash()
-            )));
-        }
-        if let Some(h) = model.meta("gridsentry.action_table_hash")
-            && h != table.hash()
-        {
-            return Err(fail(format!(
-                "gridsentry.action_table_hash {h} does not match the table {}",
-                table.hash()
-            )));
-        }
+        let grid = env.base.name.clone();
+        let spec = spec_for(&grid, &env.layout, &env.gens);
+        let policy = Agent::load_model(protagonist, &env, &grid, &table, None)?;
         if lines.is_empty() || lines.iter().any(|&l| l >= env.layout.n_line) {
             return Err(AdversaryEnvError::Usage(
                 "attackable lines must be valid line ids".into(),
@@ -114,7 +94,7 @@ impl AdversaryEnv {
             mask: vec![false; compiled.len()],
             table: compiled,
             env,
-            protagonist: model,
+            protagonist: policy,
             spec,
             lines,
             first,
@@ -122,6 +102,11 @@ impl AdversaryEnv {
             duration,
             game_over_bonus,
         })
+    }
+
+    /// Whether the protagonist is a history (GTrXL) model.
+    pub fn protagonist_is_history(&self) -> bool {
+        self.protagonist.is_history()
     }
 
     /// Number of adversary actions: one per attackable line, plus "no attack".
@@ -134,21 +119,23 @@ impl AdversaryEnv {
     }
 
     fn encode(&mut self) -> Result<(), AdversaryEnvError> {
-        let obs = self.env.observation().clone();
         self.spec
-            .encode(&obs, &mut self.obs)
+            .encode(self.env.observation(), &mut self.obs)
             .map_err(|m| AdversaryEnvError::Usage(format!("encoding the observation: {m}")))
     }
 
-    /// The protagonist's greedy legal action.
+    /// The protagonist's greedy legal action: highest logit, lowest index on ties.
     fn protagonist_action(&mut self) -> Result<usize, AdversaryEnvError> {
         self.encode()?;
-        let logits = self.protagonist.logits(&self.obs)?;
+        let out = self.protagonist.evaluate(&self.obs)?;
         self.table.legal_mask(&self.env, &mut self.mask);
-        Ok((0..self.table.len())
-            .filter(|&k| self.mask[k])
-            .max_by(|&a, &b| logits[a].total_cmp(&logits[b]))
-            .unwrap_or(0))
+        let mut best: Option<usize> = None;
+        for (k, &legal) in self.mask.iter().enumerate() {
+            if legal && best.is_none_or(|b| out.logits[k] > out.logits[b]) {
+                best = Some(k);
+            }
+        }
+        Ok(best.unwrap_or(0))
     }
 
     /// Run protagonist steps (with `attack` decided for a decision step) until the next decision
@@ -191,6 +178,7 @@ impl AdversaryEnv {
         seed: u64,
     ) -> Result<Vec<f32>, AdversaryEnvError> {
         self.env.reset(chronic, start, max_steps, seed)?;
+        self.protagonist.reset_history();
         if !self.is_decision_step(1) {
             let (_, _, game_over, _) = self.run(None)?;
             if game_over || self.env.is_done() {

@@ -93,7 +93,7 @@ def main():
         model,
         {
             "gridsentry.obs_spec_hash": spec_hash,
-            "gridsentry.action_table_hash": env.action_table_hash,
+            "gridsentry.action_table": env.action_table_hash,
             "gridsentry.kind": "protagonist",
             "gridsentry.grid": "l2rpn_case14_sandbox",
         },

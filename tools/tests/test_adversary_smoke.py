@@ -43,7 +43,7 @@ def do_nothing_protagonist(path, env):
     m = h.make_model(g, opset_imports=[h.make_opsetid("", 18)])
     m.ir_version = 8
     meta = {"gridsentry.obs_spec_hash": env.obs_spec_hash, "gridsentry.action_table": env.action_table_hash,
-            "gridsentry.action_table_hash": env.action_table_hash, "gridsentry.kind": "protagonist",
+            "gridsentry.kind": "protagonist",
             "gridsentry.grid": "rte_case14_realistic", "gridsentry.model_id": "do-nothing-linear"}
     h.set_model_props(m, meta)
     onnx.save(m, str(path))
@@ -70,7 +70,7 @@ def test_ppo_adversary_smoke(tmp_path):
     assert meta["gridsentry.attack_lines"] == ",".join(gridsentry.DEFAULT_ATTACK_LINES)
     assert meta["gridsentry.obs_spec_hash"] == env.obs_spec_hash
     assert meta["gridsentry.grid"] == "rte_case14_realistic"
-    assert "gridsentry.action_table_hash" not in meta  # logits are over lines, not the table
+    assert "gridsentry.action_table" not in meta  # logits are over lines, not the table
     sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     assert [i.name for i in sess.get_inputs()] == ["obs"]
     assert [o.name for o in sess.get_outputs()] == ["logits", "value"]

@@ -37,7 +37,7 @@ def make_policy(path, n_obs, n_act, obs_hash, table_hash, seed=0):
     )
     model = h.make_model(graph, opset_imports=[h.make_opsetid("", 18)])
     model.ir_version = 8
-    h.set_model_props(model, {"gridsentry.obs_spec_hash": obs_hash, "gridsentry.action_table_hash": table_hash})
+    h.set_model_props(model, {"gridsentry.obs_spec_hash": obs_hash, "gridsentry.action_table": table_hash})
     onnx.save(model, path)
 
 
@@ -77,3 +77,7 @@ def test_mismatched_model_is_refused(g2o, tmp_path):
     make_policy(model, ours.obs_size, ours.n_actions, "0000000000000000", ours.action_table_hash)
     with pytest.raises(ValueError, match="obs_spec_hash"):
         GridsentryAgent(g2o.action_space, str(model), SANDBOX)
+    bad_table = tmp_path / "bad_table.onnx"
+    make_policy(bad_table, ours.obs_size, ours.n_actions, ours.obs_spec_hash, "0000000000000000")
+    with pytest.raises(ValueError, match="gridsentry.action_table"):
+        GridsentryAgent(g2o.action_space, str(bad_table), SANDBOX)

@@ -254,7 +254,7 @@ def test_metadata_props(tmp_path):
     path = gtrxl.export_onnx(p, tmp_path / "m.onnx", meta)
     got = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
     assert got["gridsentry.obs_spec_hash"] == env.obs_spec_hash
-    assert got["gridsentry.action_table"] == got["gridsentry.action_table_hash"] == env.action_table_hash
+    assert got["gridsentry.action_table"] == env.action_table_hash and "gridsentry.action_table_hash" not in got
     assert got["gridsentry.n_actions"] == str(env.n_actions)
     assert got["gridsentry.kind"] == "protagonist" and got["gridsentry.grid"] == "l2rpn_case14_sandbox"
     assert got["gridsentry.model_id"] == "x1"

@@ -34,7 +34,7 @@ def check_outputs(run_dir: pathlib.Path, result: dict, history: bool, steps: int
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     meta = sess.get_modelmeta().custom_metadata_map
     assert meta["gridsentry.obs_spec_hash"] == env.obs_spec_hash
-    assert meta["gridsentry.action_table"] == meta["gridsentry.action_table_hash"] == env.action_table_hash
+    assert meta["gridsentry.action_table"] == env.action_table_hash
     assert meta["gridsentry.n_actions"] == str(env.n_actions)
     assert meta["gridsentry.kind"] == "protagonist" and meta["gridsentry.grid"] == grid
     assert meta["gridsentry.model_id"] == result["model_id"]

@@ -550,9 +550,7 @@ def model_metadata(policy: nn.Module, *, obs_spec_hash: str, action_table_hash: 
     cfg: NetConfig = policy.cfg
     meta = {"gridsentry.obs_spec_hash": obs_spec_hash}
     if action_table_hash is not None:
-        # the brief's key and the one src/policy reads today: same value
         meta["gridsentry.action_table"] = action_table_hash
-        meta["gridsentry.action_table_hash"] = action_table_hash
     meta.update({
         "gridsentry.n_actions": cfg.n_actions,
         "gridsentry.kind": kind,
@@ -660,7 +658,7 @@ def write_card(onnx_path, *, metadata: dict, policy: nn.Module, data: dict, sett
         "kind": metadata["gridsentry.kind"],
         "grid": metadata["gridsentry.grid"],
         "obs_spec_hash": metadata["gridsentry.obs_spec_hash"],
-        "action_table_hash": metadata.get("gridsentry.action_table_hash"),
+        "action_table_hash": metadata.get("gridsentry.action_table"),
         "n_actions": int(metadata["gridsentry.n_actions"]),
         "onnx": {
             "file": onnx_path.name,

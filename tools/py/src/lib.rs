@@ -4,7 +4,6 @@
 //! and pickle as that config. Bad input raises ValueError, misuse (step before reset) RuntimeError;
 //! nothing here unwraps user data.
 
-mod adversary;
 mod core;
 
 use std::path::PathBuf;
@@ -836,51 +835,17 @@ impl PyVecEnv {
 
 /// The learned adversary's training environment: `AdversaryEnv(config)` where config is an `Env`
 /// config plus `protagonist` (ONNX path over the config's action table: feed-forward or GTrXL
-/// history model), `attack_lines` (names; default rte_case14_opponent's six), `first`/`every`/
-/// `duration` (the paper's schedule: 20/20/10), `game_over_bonus` (default 1.0) and `engine`
-/// ("auto": the crate's `policy::adversary_env::AdversaryEnv` for a feed-forward protagonist, the
-/// bindings' history-capable one (`adversary.rs`) otherwise; "bindings": always the latter). The
+/// history model, run as the daemon runs it), `attack_lines` (names; default
+/// rte_case14_opponent's six), `first`/`every`/`duration` (the paper's schedule: 20/20/10) and
+/// `game_over_bonus` (default 1.0): the crate's `policy::adversary_env::AdversaryEnv`. The
 /// adversary acts only at attack times: action k < n_lines attacks line k of `attack_lines`,
 /// n_lines is "no attack". With the `episodes` key, `episodes` lists the split's episodes and
 /// `reset(episode=id)` plays one of them.
 #[pyclass(module = "gridsentry._native", name = "AdversaryEnv", unsendable)]
 struct PyAdversaryEnv {
-    inner: AdvInner,
+    inner: Box<gridsentry::policy::adversary_env::AdversaryEnv>,
     config: Value,
     episodes: Vec<gridsentry::env::split::Episode>,
-}
-
-enum AdvInner {
-    Crate(Box<gridsentry::policy::adversary_env::AdversaryEnv>),
-    Any(Box<adversary::AnyAdversaryEnv>),
-}
-
-impl AdvInner {
-    fn env(&self) -> &gridsentry::env::Env {
-        match self {
-            AdvInner::Crate(a) => &a.env,
-            AdvInner::Any(a) => &a.env,
-        }
-    }
-    fn lines(&self) -> &[usize] {
-        match self {
-            AdvInner::Crate(a) => &a.lines,
-            AdvInner::Any(a) => &a.lines,
-        }
-    }
-    fn spec(&self) -> &gridsentry::env::encoding::ObsSpec {
-        match self {
-            AdvInner::Crate(a) => &a.spec,
-            AdvInner::Any(a) => &a.spec,
-        }
-    }
-}
-
-/// Whether the ONNX file takes a history (`memory` input).
-fn is_history_model(path: &str) -> PyResult<bool> {
-    let m = gridsentry::policy::OnnxModel::load(std::path::Path::new(path), None)
-        .map_err(|e| value_err(e.to_string()))?;
-    Ok(m.is_history())
 }
 
 #[pymethods]
@@ -912,15 +877,6 @@ impl PyAdversaryEnv {
         let every = num(take(map, "every"), "every", 20.0)? as usize;
         let duration = num(take(map, "duration"), "duration", 10.0)? as usize;
         let bonus = num(take(map, "game_over_bonus"), "game_over_bonus", 1.0)?;
-        let engine = match take(map, "engine") {
-            None | Some(Value::Null) => "auto".to_string(),
-            Some(Value::String(s)) if s == "auto" || s == "bindings" => s,
-            Some(other) => {
-                return Err(value_err(format!(
-                    "config: engine: expected \"auto\" or \"bindings\", got {other}"
-                )));
-            }
-        };
         if map
             .get("adversary")
             .is_some_and(|v| v != "none" && !v.is_null())
@@ -958,33 +914,17 @@ impl PyAdversaryEnv {
             .collect::<PyResult<Vec<usize>>>()?;
         let episodes = core.episode_list.clone().unwrap_or_default();
         let table = core.table.clone();
-        let path = std::path::Path::new(&protagonist);
-        let any = engine == "bindings" || is_history_model(&protagonist)?;
-        let inner = if any {
-            AdvInner::Any(Box::new(
-                adversary::AnyAdversaryEnv::new(
-                    core.env,
-                    path,
-                    table,
-                    lines,
-                    (first, every, duration),
-                    bonus,
-                )
-                .map_err(value_err)?,
-            ))
-        } else {
-            AdvInner::Crate(Box::new(
-                gridsentry::policy::adversary_env::AdversaryEnv::new(
-                    core.env,
-                    path,
-                    table,
-                    lines,
-                    (first, every, duration),
-                    bonus,
-                )
-                .map_err(|e| value_err(e.to_string()))?,
-            ))
-        };
+        let inner = Box::new(
+            gridsentry::policy::adversary_env::AdversaryEnv::new(
+                core.env,
+                std::path::Path::new(&protagonist),
+                table,
+                lines,
+                (first, every, duration),
+                bonus,
+            )
+            .map_err(|e| value_err(e.to_string()))?,
+        );
         Ok(PyAdversaryEnv {
             inner,
             config: full,
@@ -994,37 +934,34 @@ impl PyAdversaryEnv {
 
     #[getter]
     fn n_actions(&self) -> usize {
-        self.inner.lines().len() + 1
+        self.inner.lines.len() + 1
     }
 
     #[getter]
     fn obs_size(&self) -> usize {
-        self.inner.spec().size
+        self.inner.spec.size
     }
 
     #[getter]
     fn obs_spec_hash(&self) -> String {
-        self.inner.spec().hash()
+        self.inner.spec.hash()
     }
 
     /// Line names of the attackable lines, in action order.
     #[getter]
     fn attack_lines(&self) -> Vec<String> {
-        let env = self.inner.env();
+        let env = &self.inner.env;
         self.inner
-            .lines()
+            .lines
             .iter()
             .map(|&l| env.base.branches[l].name.clone())
             .collect()
     }
 
-    /// "crate" (gridsentry::policy::adversary_env) or "bindings" (history-capable).
+    /// Whether the embedded protagonist is a history (GTrXL) model.
     #[getter]
-    fn engine(&self) -> &'static str {
-        match self.inner {
-            AdvInner::Crate(_) => "crate",
-            AdvInner::Any(_) => "bindings",
-        }
+    fn protagonist_is_history(&self) -> bool {
+        self.inner.protagonist_is_history()
     }
 
     /// The split episodes of the `episodes` config (dicts as `gridsentry scenarios --json`).
@@ -1046,10 +983,10 @@ impl PyAdversaryEnv {
     /// bool [n_actions]: True for the attackable lines connected now (an attack on another one is
     /// no attack), and for "no attack" (the last entry).
     fn action_mask<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        let status = &self.inner.env().observation().line_status;
+        let status = &self.inner.env.observation().line_status;
         let mut m: Vec<bool> = self
             .inner
-            .lines()
+            .lines
             .iter()
             .map(|&l| status.get(l).copied().unwrap_or(false))
             .collect();
@@ -1085,13 +1022,8 @@ impl PyAdversaryEnv {
         };
         let inner = &mut self.inner;
         let obs = py
-            .detach(|| match inner {
-                AdvInner::Crate(a) => a
-                    .reset(chronic, start, max_steps, seed)
-                    .map_err(|e| e.to_string()),
-                AdvInner::Any(a) => a.reset(chronic, start, max_steps, seed),
-            })
-            .map_err(value_err)?;
+            .detach(|| inner.reset(chronic, start, max_steps, seed))
+            .map_err(|e| value_err(e.to_string()))?;
         Ok(PyArray1::from_vec(py, obs))
     }
 
@@ -1100,16 +1032,13 @@ impl PyAdversaryEnv {
     fn step<'py>(&mut self, py: Python<'py>, action: usize) -> PyResult<EnvStep<'py>> {
         let inner = &mut self.inner;
         let r = py
-            .detach(|| match inner {
-                AdvInner::Crate(a) => a.step(action).map_err(|e| e.to_string()),
-                AdvInner::Any(a) => a.step(action),
-            })
-            .map_err(value_err)?;
+            .detach(|| inner.step(action))
+            .map_err(|e| value_err(e.to_string()))?;
         let info = PyDict::new(py);
         info.set_item("attacked", r.attacked)?;
         info.set_item("steps", r.steps)?;
         info.set_item("game_over", r.game_over)?;
-        info.set_item("step", self.inner.env().current_step())?;
+        info.set_item("step", self.inner.env.current_step())?;
         Ok((PyArray1::from_vec(py, r.obs), r.reward, r.done, info))
     }
 }

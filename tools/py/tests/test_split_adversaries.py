@@ -1,7 +1,7 @@
 """The bindings' `episodes` config (the fixed train / validation / test split of src/env/split.rs,
 sampled by resets), the per-episode adversary mix (`adversary` as a list + `adversary_weights`,
-learned `.onnx` adversaries through `policy::adversary::LearnedAdversary`), and the AdversaryEnv's
-engines (the crate's, feed-forward only, and the bindings' history-capable one)."""
+learned `.onnx` adversaries through `policy::adversary::LearnedAdversary`), and the AdversaryEnv
+with feed-forward and history protagonists."""
 
 import json
 import shutil
@@ -48,7 +48,7 @@ def linear_model(path, env, n_out=None, *, seed=0, scale=0.01, bias=None, kind="
     outputs = [h.make_tensor_value_info("logits", T.FLOAT, ["B", n_out]),
                h.make_tensor_value_info("value", T.FLOAT, ["B"])]
     meta = {"gridsentry.obs_spec_hash": env.obs_spec_hash, "gridsentry.action_table": env.action_table_hash,
-            "gridsentry.action_table_hash": env.action_table_hash, "gridsentry.kind": kind,
+            "gridsentry.kind": kind,
             "gridsentry.grid": Path(env.config["dataset"]).name}
     if history:
         slots, dim = history
@@ -293,26 +293,26 @@ def same(a, b):
             np.testing.assert_array_equal(x, y)
 
 
-def test_adversary_env_engines_agree(tmp_path):
+def test_adversary_env_history_and_feed_forward_protagonists_agree(tmp_path):
     env = Env({"dataset": SANDBOX})
     bias = np.zeros(env.n_actions)
     bias[0] = 0.3  # mostly do-nothing: the episodes last past the first decision
     ff = linear_model(tmp_path / "ff.onnx", env, bias=bias)
+    # the same logits through the memory inputs and the history ring
     hist = linear_model(tmp_path / "hist.onnx", env, bias=bias, history=(8, 4))
     eps = [{"chronic": 1, "seed": 1}, {"chronic": 2, "seed": 2}]
-    crate = AdversaryEnv({"dataset": SANDBOX, "protagonist": ff})
-    assert crate.engine == "crate" and crate.attack_lines == LINES and crate.n_actions == len(LINES) + 1
-    ours = AdversaryEnv({"dataset": SANDBOX, "protagonist": ff, "engine": "bindings"})
+    plain = AdversaryEnv({"dataset": SANDBOX, "protagonist": ff})
+    assert not plain.protagonist_is_history
+    assert plain.attack_lines == LINES and plain.n_actions == len(LINES) + 1
     history = AdversaryEnv({"dataset": SANDBOX, "protagonist": hist})
-    assert ours.engine == history.engine == "bindings"
-    t = play(crate, eps)
+    assert history.protagonist_is_history
+    t = play(plain, eps)
     assert len(t) > 6
-    same(t, play(ours, eps))
-    same(t, play(history, eps))  # same logits, through the history path
-    with pytest.raises(ValueError, match="engine"):
-        AdversaryEnv({"dataset": SANDBOX, "protagonist": ff, "engine": "gpu"})
+    same(t, play(history, eps))
     with pytest.raises(ValueError, match="adversary"):
         AdversaryEnv({"dataset": SANDBOX, "protagonist": ff, "adversary": "random"})
+    with pytest.raises(ValueError, match="protagonist"):
+        AdversaryEnv({"dataset": SANDBOX})
 
 
 def test_adversary_env_split_episodes_and_mask(tmp_path):
