@@ -240,8 +240,14 @@ impl Config {
         if self.sim.attack_duration == 0 {
             anyhow::bail!("sim.attack_duration must be at least 1");
         }
-        if !(self.sim.rate_hz.is_finite() && self.sim.rate_hz >= 0.0) {
-            anyhow::bail!("sim.rate_hz must be ≥ 0, got {}", self.sim.rate_hz);
+        if !(self.sim.rate_hz.is_finite() && self.sim.rate_hz >= 0.0)
+            || (self.sim.rate_hz > 0.0
+                && std::time::Duration::try_from_secs_f64(1.0 / self.sim.rate_hz).is_err())
+        {
+            anyhow::bail!(
+                "sim.rate_hz must be 0 (as fast as possible) or a positive rate whose period fits a duration, got {}",
+                self.sim.rate_hz
+            );
         }
         if self.record.enabled && self.record.flush_ms == 0 {
             anyhow::bail!("record.flush_ms must be at least 1");
@@ -284,5 +290,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("safe_rho"), "{e}");
+        // a rate whose period does not fit a Duration used to panic the simulator's pacing
+        for rate in ["1e-30", "-1.0"] {
+            let e = Config::parse(&format!("[sim]\nrate_hz = {rate}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("sim.rate_hz"), "{rate}: {e}");
+        }
+        assert!(Config::parse("[sim]\nrate_hz = 250.0\n").is_ok());
     }
 }

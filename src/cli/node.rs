@@ -290,7 +290,7 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
             .or_else(|_| setup::split_episodes(&env, "test", 864))?;
         vec![EpisodeSpec {
             chronic: eps[0].chronic,
-            start: eps[0].start + cfg.sim.start,
+            start: eps[0].start.saturating_add(cfg.sim.start),
             max_steps: Some(cfg.sim.steps),
             seed: cfg.sim.seed,
         }]
@@ -399,9 +399,11 @@ pub fn run_daemon_cmd(args: &RunArgs) -> anyhow::Result<ExitCode> {
         };
         let (stop_tx, stop_rx) = shutdown_on_signals();
         if let Some(d) = args.duration {
+            let d = Duration::try_from_secs_f64(d)
+                .map_err(|e| anyhow::anyhow!("--duration {d}: {e} (seconds, ≥ 0)"))?;
             let t = stop_tx.clone();
             tokio::spawn(async move {
-                tokio::time::sleep(Duration::from_secs_f64(d)).await;
+                tokio::time::sleep(d).await;
                 let _ = t.send(true);
             });
         }
@@ -456,6 +458,7 @@ pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     cfg.sim.closed_loop = args.closed_loop;
     if let Some(r) = args.rate {
         cfg.sim.rate_hz = r;
+        cfg.validate().context("--rate")?;
     }
     let (mut core, mut episodes) = sim_core(&cfg)?;
     if let Some(n) = args.sim.episodes {

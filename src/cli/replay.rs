@@ -207,11 +207,14 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
             bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
         }
         let started = Instant::now();
-        let first = messages.first().map_or(0, |(_, l, _)| *l);
+        // The file order need not be log-time order (inbound messages carry their receive time).
+        let first = messages.iter().map(|(_, l, _)| *l).min().unwrap_or(0);
         let mut count = 0u64;
         for (_, log_time, msg) in &messages {
             if args.speed > 0.0 {
-                let due = Duration::from_nanos(((log_time - first) as f64 / args.speed) as u64);
+                let due = Duration::from_nanos(
+                    (log_time.saturating_sub(first) as f64 / args.speed) as u64,
+                );
                 if let Some(wait) = due.checked_sub(started.elapsed()) {
                     tokio::time::sleep(wait).await;
                 }

@@ -67,13 +67,25 @@ pub struct ActionTable {
     pub actions: Vec<TableAction>,
 }
 
+/// Largest substation whose bus splits [`unitary_topologies`] enumerates (2^19 candidates).
+pub const MAX_ENUMERATED_ELEMENTS: usize = 20;
+
 /// grid2op's unitary set_bus topologies of one substation: first element on bus 1, every used bus
 /// holds a line end, and with `add_alone_line = false` every used bus holds ≥ 2 elements. Empty when
-/// fewer than two configurations qualify. Includes the all-on-bus-1 reference.
+/// fewer than two configurations qualify. Includes the all-on-bus-1 reference. A substation with
+/// more than [`MAX_ENUMERATED_ELEMENTS`] elements (2^(n-1) candidates) is not enumerated: empty,
+/// with a warning.
 pub fn unitary_topologies(layout: &TopoLayout, sub: usize, add_alone_line: bool) -> Vec<Vec<i32>> {
     let positions: Vec<usize> = layout.sub_positions(sub).collect();
     let n = positions.len();
     if n == 0 {
+        return vec![];
+    }
+    if n > MAX_ENUMERATED_ELEMENTS {
+        tracing::warn!(
+            "substation {sub} has {n} elements: its bus splits (2^{} candidates) are not enumerated (at most {MAX_ENUMERATED_ELEMENTS} elements)",
+            n - 1
+        );
         return vec![];
     }
     let is_line = |p: usize| {

@@ -312,7 +312,7 @@ impl Env {
             self.scenario = Some(scenario);
         }
         let rows = self.scenario.as_ref().map_or(0, |s| s.rows());
-        if start + 1 >= rows {
+        if start >= rows.saturating_sub(1) {
             return Err(EnvError::Usage(format!(
                 "start row {start} leaves no step ({rows} rows)"
             )));
@@ -788,7 +788,7 @@ impl Env {
                     trip[l] = true;
                 }
                 if !reset && a > self.params.soft_overflow_threshold * tl && !incremented[l] {
-                    prot[l] += 1;
+                    prot[l] = prot[l].saturating_add(1);
                     incremented[l] = true;
                 }
                 if !reset && prot[l] > self.params.nb_timestep_overflow_allowed {
@@ -1051,12 +1051,12 @@ impl Env {
             let a = solution.branches[l].a_or_a;
             let tl = self.thermal_limits[l];
             self.timestep_overflow[l] = if a > tl {
-                self.timestep_overflow[l] + 1
+                self.timestep_overflow[l].saturating_add(1)
             } else {
                 0
             };
             self.protection[l] = if a > self.params.soft_overflow_threshold * tl {
-                self.protection[l] + 1
+                self.protection[l].saturating_add(1)
             } else {
                 0
             };

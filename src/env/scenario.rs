@@ -130,7 +130,33 @@ impl Scenario {
         let maintenance = flags("maintenance")?;
         let hazards = flags("hazards")?;
         let n = load_p.len();
-        for (what, len) in [("load_q", load_q.len()), ("prod_p", prod_p.len())] {
+        let optional_len = |t: &Option<Vec<Vec<f64>>>| t.as_ref().map(Vec::len);
+        let flags_len = |t: &Option<Vec<Vec<bool>>>| t.as_ref().map(Vec::len);
+        let lengths = [
+            ("load_q", Some(load_q.len())),
+            ("prod_p", Some(prod_p.len())),
+            ("prod_v", optional_len(&prod_v)),
+            ("maintenance", flags_len(&maintenance)),
+            ("hazards", flags_len(&hazards)),
+            (
+                "load_p_forecasted",
+                forecast.as_ref().map(|f| f.load_p.len()),
+            ),
+            (
+                "load_q_forecasted",
+                forecast.as_ref().map(|f| f.load_q.len()),
+            ),
+            (
+                "prod_p_forecasted",
+                forecast.as_ref().map(|f| f.prod_p.len()),
+            ),
+            (
+                "prod_v_forecasted",
+                forecast.as_ref().and_then(|f| optional_len(&f.prod_v)),
+            ),
+        ];
+        for (what, len) in lengths {
+            let Some(len) = len else { continue };
             if len != n {
                 return Err(GridError::invalid(
                     &shown,
@@ -192,5 +218,91 @@ mod maintenance_ahead_tests {
                 assert_eq!(*got, want, "row {r}, line {l}");
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod row_count_tests {
+    use super::Scenario;
+    use std::path::{Path, PathBuf};
+
+    /// A copy of the sandbox's first chronic (decompressed) in a fresh temporary folder.
+    fn chronic_copy(tag: &str) -> (PathBuf, crate::grid::Network) {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/l2rpn_case14_sandbox");
+        let ds = crate::grid::grid2op::load(&root).expect("sandbox");
+        let src = &ds.chronics[0];
+        let dir = std::env::temp_dir().join(format!("gs_rows_{tag}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        for entry in std::fs::read_dir(src).expect("chronic") {
+            let path = entry.expect("entry").path();
+            let name = path
+                .file_name()
+                .expect("name")
+                .to_string_lossy()
+                .into_owned();
+            let bytes = std::fs::read(&path).expect("read");
+            match name.strip_suffix(".bz2") {
+                Some(plain) => {
+                    let mut text = Vec::new();
+                    std::io::Read::read_to_end(
+                        &mut bzip2::read::BzDecoder::new(&bytes[..]),
+                        &mut text,
+                    )
+                    .expect("bz2");
+                    std::fs::write(dir.join(plain), text).expect("write");
+                }
+                None => std::fs::write(dir.join(&name), bytes).expect("write"),
+            }
+        }
+        (dir, ds.network)
+    }
+
+    /// Every optional table shorter than load_p is refused at load, naming the table (it used to
+    /// index out of bounds mid-episode).
+    #[test]
+    fn short_optional_tables_are_refused() {
+        let (dir, net) = chronic_copy("base");
+        let rows = Scenario::load(&dir, &net).expect("the copy loads").rows();
+        for stem in [
+            "prod_v",
+            "load_p_forecasted",
+            "prod_v_forecasted",
+            "maintenance",
+        ] {
+            let (dir, net) = chronic_copy(stem);
+            let path = dir.join(format!("{stem}.csv"));
+            let text = match std::fs::read_to_string(&path) {
+                Ok(t) => t,
+                // the sandbox ships no maintenance table: write one of zeros
+                Err(_) => {
+                    let header: Vec<String> = net.branches.iter().map(|b| b.name.clone()).collect();
+                    let zeros = vec!["0"; header.len()].join(";");
+                    let mut t = header.join(";");
+                    for _ in 0..rows {
+                        t.push('\n');
+                        t.push_str(&zeros);
+                    }
+                    t.push('\n');
+                    t
+                }
+            };
+            std::fs::write(&path, &text).expect("write");
+            Scenario::load(&dir, &net).unwrap_or_else(|e| panic!("{stem} with all rows: {e}"));
+            let short: String = text
+                .lines()
+                .take(rows - 5)
+                .map(|l| format!("{l}\n"))
+                .collect();
+            std::fs::write(&path, short).expect("write");
+            let err = Scenario::load(&dir, &net).err().map(|e| e.to_string());
+            let err = err.unwrap_or_else(|| panic!("a short {stem} was accepted"));
+            assert!(
+                err.contains(&format!("{stem} has {} rows, load_p has {rows}", rows - 6)),
+                "{err}"
+            );
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -146,7 +146,7 @@ impl Injections {
     pub fn read(chronic: &Path, net: &Network, row: usize) -> Result<Injections, GridError> {
         let table = |stem: &str, required: bool| -> Result<Option<chronics::Table>, GridError> {
             match chronics::find_table(chronic, stem) {
-                Some(p) => chronics::read_table(&p, Some(row + 1)).map(Some),
+                Some(p) => chronics::read_table(&p, Some(row.saturating_add(1))).map(Some),
                 None if required => Err(GridError::invalid(
                     chronic.display().to_string(),
                     format!("missing {stem}.csv or {stem}.csv.bz2"),
@@ -608,6 +608,15 @@ fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristic
             startup_cost: opt(5)?,
             shutdown_cost: opt(6)?,
         };
+        if c.pmin_mw > c.pmax_mw || c.pmax_mw < 0.0 {
+            return Err(GridError::invalid(
+                &shown,
+                format!(
+                    "generator {:?}: Pmin {} and Pmax {} (need 0 <= Pmax and Pmin <= Pmax)",
+                    c.name, c.pmin_mw, c.pmax_mw
+                ),
+            ));
+        }
         by_name.insert(c.name.clone(), c);
     }
     net.gens

@@ -285,7 +285,7 @@ fn parse_matrix(
             format!("line {first_line}: mpc.{key} is not a matrix"),
         )
     })?;
-    let end = value.rfind(']').ok_or_else(|| {
+    let end = value.rfind(']').filter(|&end| end > start).ok_or_else(|| {
         GridError::invalid(path, format!("line {first_line}: mpc.{key}: missing ']'"))
     })?;
     let body = &value[start + 1..end];
@@ -418,5 +418,14 @@ mod tests {
             .expect_err("no gen")
             .to_string();
         assert!(msg.contains("missing field mpc.gen"), "{msg}");
+    }
+
+    #[test]
+    fn closing_bracket_before_opening_is_an_error() {
+        let bad = TINY.replace("mpc.gen = [\n", "mpc.gen = ] [;\nmpc.gxn = [\n");
+        let msg = parse(&bad, "tiny", "tiny.m")
+            .expect_err("] [ is no matrix")
+            .to_string();
+        assert!(msg.contains("mpc.gen: missing ']'"), "{msg}");
     }
 }

@@ -122,7 +122,7 @@ impl DaemonCore {
         let continuous = self
             .last_step
             .as_ref()
-            .is_some_and(|(sc, step)| *sc == t.scenario && step + 1 == t.step);
+            .is_some_and(|(sc, step)| *sc == t.scenario && step.checked_add(1) == Some(t.step));
         if !continuous {
             self.agent.reset_history();
         }

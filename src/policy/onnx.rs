@@ -273,6 +273,18 @@ impl OnnxModel {
             slots: meta("slots")?,
             dim: meta("dim")?,
         };
+        // The ring holds 2 × layers × slots × dim floats (history.rs): refuse absurd sizes here
+        // rather than overflow or abort on the allocation.
+        const MAX_RING_FLOATS: usize = 1 << 26;
+        let ring_floats = [shape.layers, shape.slots, shape.dim]
+            .iter()
+            .try_fold(2usize, |acc, &v| acc.checked_mul(v));
+        if ring_floats.is_none_or(|n| n > MAX_RING_FLOATS) {
+            return Err(self.err(format!(
+                "metadata memory shape {} layers x {} slots x {} floats is too large for a history ring (at most {} floats)",
+                shape.layers, shape.slots, shape.dim, MAX_RING_FLOATS / 2
+            )));
+        }
         if let Some(input) = self.session.inputs().iter().find(|i| i.name() == "memory")
             && let Some(dims) = input.dtype().tensor_shape()
         {

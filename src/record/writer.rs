@@ -454,11 +454,11 @@ impl Recorder {
     /// When [`Recorder::tick`] has something to do next (`None`: nothing timed is pending).
     pub fn next_deadline(&self) -> Option<Instant> {
         let flush = match self.config.flush_interval {
-            Some(d) if self.messages_since_flush > 0 => Some(self.last_flush + d),
+            Some(d) if self.messages_since_flush > 0 => self.last_flush.checked_add(d),
             _ => None,
         };
         let rotate = match (&self.file, self.config.rotate_interval) {
-            (Some(f), Some(d)) if f.messages > 0 => Some(f.opened + d),
+            (Some(f), Some(d)) if f.messages > 0 => f.opened.checked_add(d),
             _ => None,
         };
         match (flush, rotate) {

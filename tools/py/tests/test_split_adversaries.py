@@ -313,6 +313,11 @@ def test_adversary_env_history_and_feed_forward_protagonists_agree(tmp_path):
         AdversaryEnv({"dataset": SANDBOX, "protagonist": ff, "adversary": "random"})
     with pytest.raises(ValueError, match="protagonist"):
         AdversaryEnv({"dataset": SANDBOX})
+    # a history ring sized from absurd metadata is refused before anything is allocated
+    huge = linear_model(tmp_path / "huge.onnx", env, bias=bias, history=(8, 4),
+                        extra={"gridsentry.memory_slots": str(2**40)})
+    with pytest.raises(ValueError, match="too large for a history ring"):
+        AdversaryEnv({"dataset": SANDBOX, "protagonist": huge})
 
 
 def test_adversary_env_split_episodes_and_mask(tmp_path):
