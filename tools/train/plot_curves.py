@@ -41,6 +41,21 @@ def read(path: pathlib.Path) -> dict[str, list[float]]:
     return cols
 
 
+SMOOTH = 25
+
+
+def rolling_mean(values, window):
+    """Trailing mean over the last `window` finite values (NaN rows skipped)."""
+    out, kept = [], []
+    for v in values:
+        if v == v:
+            kept.append(v)
+            if len(kept) > window:
+                kept.pop(0)
+        out.append(sum(kept) / len(kept) if kept else float("nan"))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", default="docs/results/training")
@@ -58,18 +73,20 @@ def main():
             m = read(p)
             for col, key in enumerate(columns):
                 style = "--" if name.endswith("_scratch") else "-"
-                axes[row][col].plot(m["global_step"], m[key], style, label=name)
+                ax = axes[row][col]
+                raw = ax.plot(m["global_step"], m[key], style, alpha=0.15, linewidth=0.8)[0]
+                ax.plot(m["global_step"], rolling_mean(m[key], SMOOTH), style, color=raw.get_color(), label=name)
     titles = [["protagonists: mean episode length (steps)", "protagonists: mean per-step reward"],
               ["adversaries: protagonist steps per episode after the first decision", "adversaries: episodic return"]]
     for i in range(2):
         for j in range(2):
             ax = axes[i][j]
             ax.set_title(titles[i][j])
-            ax.set_xlabel("environment steps")
+            ax.set_xlabel("environment steps" if i == 0 else "adversary decisions (each ≈ 20 environment steps)")
             ax.grid(alpha=0.3)
             ax.legend()
-    fig.suptitle("Training curves of the shipped models (metrics.csv of each run; ppo and adv_ppo at the paper's "
-                 "scale, the others smoke-scale: see each card)")
+    fig.suptitle(f"Training curves of the shipped models ({SMOOTH}-epoch moving average, raw values faint; "
+                 "scales in models/README.md)")
     fig.tight_layout()
     out = ROOT / args.out
     out.parent.mkdir(parents=True, exist_ok=True)
