@@ -4,6 +4,7 @@ tests/fixtures/policy/adversary_linear.onnx (kind adversary, attack_lines; obs â
 attackable lines, value), loadable as a learned adversary by the env config, the card, and the
 `gridsentry eval --adversary` figures when target/release/gridsentry exists."""
 import csv
+import dataclasses
 import json
 import pathlib
 import sys
@@ -98,3 +99,16 @@ def test_ppo_adversary_smoke(tmp_path):
     assert len(rows) == 2 and int(rows[-1]["global_step"]) == 24
     assert np.isfinite(float(rows[-1]["losses/policy_loss"]))
     assert sum(int(float(rows[-1][f"attacks/line_{k}"])) for k in range(len(gridsentry.DEFAULT_ATTACK_LINES))) > 0
+
+    # resume: a row logged after the checkpoint (a run killed between its log and its checkpoint)
+    # is dropped and that epoch is run again; counters, logs and card continue from the checkpoint
+    with (run / "metrics.csv").open("a") as f:
+        f.write("36" + "," * (len(rows[0]) - 1) + "\n")
+    args3 = dataclasses.replace(args, epochs=3, resume=str(run / "checkpoint.pt"), eval_split="",
+                                out=str(tmp_path / "resumed.onnx"))
+    resumed = ppo_adversary.train(args3)
+    card3 = json.loads(pathlib.Path(resumed["onnx"]).with_suffix(".json").read_text())
+    assert card3["epochs"] == 3 and card3["steps"] == 36 and card3["wall_time_s"] >= card["wall_time_s"]
+    rows3 = list(csv.DictReader((run / "metrics.csv").open()))
+    assert [int(float(r["global_step"])) for r in rows3] == [12, 24, 36]
+    assert np.isfinite(float(rows3[-1]["losses/policy_loss"]))

@@ -26,6 +26,7 @@ test split.
 from __future__ import annotations
 
 import dataclasses
+import json
 import pathlib
 import sys
 import time
@@ -51,6 +52,8 @@ class Args:
     """default adversary-<grid>-<weights digest>"""
     seed: int = 1
     threads: int = 1
+    resume: str = ""
+    """checkpoint to continue from (weights, optimizer, counters, RNG; the games start fresh episodes)"""
     checkpoint_every: int = 10
     tensorboard: bool = True
     progress: bool = True
@@ -180,7 +183,6 @@ def train(args: Args) -> dict:
     torch.manual_seed(args.seed)
     run_dir = pathlib.Path(args.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    clock = common.Clock()
     game = Game(args)
     n, t_len = args.num_envs, args.num_steps
     batch = n * t_len
@@ -189,7 +191,19 @@ def train(args: Args) -> dict:
                           shared=args.shared, actor=tuple(args.actor), critic=tuple(args.critic))
     policy = gtrxl.FeedForwardPolicy(cfg)
     optimizer = torch.optim.Adam(policy.parameters(), lr=args.learning_rate, eps=1e-5)
-    logger = common.Logger(run_dir, tensorboard=args.tensorboard)
+    epoch, global_step, wall_before = 0, 0, 0.0
+    if args.resume:
+        ck = common.load_checkpoint(args.resume)
+        if json.dumps(ck["net"], sort_keys=True) != json.dumps(cfg.to_dict(), sort_keys=True):
+            raise SystemExit(f"--resume {args.resume}: network {ck['net']} differs from this run's {cfg.to_dict()}")
+        policy.load_state_dict(ck["policy"])
+        optimizer.load_state_dict(ck["optimizer"])
+        epoch, global_step, wall_before = ck["epoch"], ck["global_step"], ck["wall_time_s"]
+        torch.set_rng_state(ck["torch_rng"])
+        np.random.set_state(ck["numpy_rng"])
+    clock = common.Clock(wall_before)
+    logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
+                           resume_step=global_step if args.resume else None)
     logger.text("settings", str(dataclasses.asdict(args)))
 
     obs = torch.from_numpy(game.obs.copy())
@@ -198,12 +212,11 @@ def train(args: Args) -> dict:
     b_masks = torch.zeros(t_len, n, cfg.n_actions, dtype=torch.bool)
     b_act = torch.zeros(t_len, n, dtype=torch.long)
     b_logp, b_val, b_rew, b_done = (torch.zeros(t_len, n) for _ in range(4))
-    epoch, global_step = 0, 0
     bar = None
     if args.progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=args.epochs or None, desc="adversary", unit="epoch")
+        bar = tqdm(total=args.epochs or None, initial=epoch, desc="adversary", unit="epoch")
     while True:
         if args.epochs and epoch >= args.epochs:
             break

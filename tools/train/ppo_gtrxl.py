@@ -166,7 +166,8 @@ def train(args: Args) -> dict:
         torch.set_rng_state(ck["torch_rng"])
         np.random.set_state(ck["numpy_rng"])
     clock = common.Clock(wall_before)
-    logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard)
+    logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
+                           resume_step=global_step if args.resume else None)
     logger.text("settings", str(dataclasses.asdict(args)))
 
     obs = torch.from_numpy(venv.reset(copy=True))

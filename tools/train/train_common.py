@@ -250,7 +250,10 @@ def cli_eval(onnx_path, dataset: str, adversary: str = "none", split: str = "tes
 class Logger:
     """Every metric of every epoch to metrics.csv and to TensorBoard event files."""
 
-    def __init__(self, run_dir: pathlib.Path, resume: bool = False, tensorboard: bool = True):
+    def __init__(self, run_dir: pathlib.Path, resume: bool = False, tensorboard: bool = True,
+                 resume_step: int | None = None):
+        """`resume`: keep the run's metrics.csv; with `resume_step` (the checkpoint's global_step)
+        only its rows up to that step: epochs logged after the checkpoint are run again."""
         self.run_dir = pathlib.Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.csv_path = self.run_dir / "metrics.csv"
@@ -261,6 +264,14 @@ class Logger:
                 reader = csv.DictReader(f)
                 self.fields = reader.fieldnames
                 self.rows = list(reader)
+            if resume_step is not None:
+                kept = [r for r in self.rows if float(r["global_step"]) <= resume_step]
+                if len(kept) != len(self.rows):
+                    self.rows = kept
+                    with self.csv_path.open("w", newline="") as f:
+                        w = csv.DictWriter(f, fieldnames=self.fields, restval="")
+                        w.writeheader()
+                        w.writerows(self.rows)
         elif self.csv_path.exists():
             self.csv_path.unlink()
         self.writer = None
