@@ -116,8 +116,8 @@ fn observation_encoding_has_a_stable_spec() {
             .expect_err("NaN")
             .contains("gen_p")
     );
-    assert_eq!(spec.hash(), spec.clone().hash());
-    assert_eq!(spec.hash().len(), 16);
+    // pinned: the committed ONNX fixtures and models of this grid carry this hash
+    assert_eq!(spec.hash(), "48eea2f3f5be033a");
 }
 
 #[test]

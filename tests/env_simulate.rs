@@ -63,7 +63,8 @@ fn check_fixture(dataset: &str, fixture_name: &str) {
                 failures.push(format!("{label}: done {} vs {}", rec["done"], r.done));
                 continue;
             }
-            if (rec["reward"].as_f64().unwrap_or(f64::NAN) - r.reward).abs() > 2e-3 {
+            let reward_diff = (rec["reward"].as_f64().unwrap_or(f64::NAN) - r.reward).abs();
+            if reward_diff.is_nan() || reward_diff > 2e-3 {
                 failures.push(format!("{label}: reward {} vs {}", rec["reward"], r.reward));
             }
             if let Some(o) = &r.obs {
@@ -77,6 +78,13 @@ fn check_fixture(dataset: &str, fixture_name: &str) {
                         1e-2,
                     ),
                 ] {
+                    if want.len() != got.len() {
+                        failures.push(format!(
+                            "{label}: {name} has {} reference values, {} here",
+                            want.len(),
+                            got.len()
+                        ));
+                    }
                     for (i, (w, g)) in want.iter().zip(&got).enumerate() {
                         if (w - g).abs() > tol {
                             failures.push(format!("{label}: {name}[{i}] {w} vs {g}"));

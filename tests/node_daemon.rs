@@ -232,6 +232,10 @@ fn closed_loop_matches_eval(dataset: &Path, agent: &str, extra_eval: &[&str], le
     let got = &sim["episodes"][0];
     assert_eq!(sim["timeouts"], 0, "{sim}");
     assert_eq!(got["steps_survived"], ep["steps"], "eval {ep} vs sim {got}");
+    assert!(
+        ep["actions"].as_array().is_some_and(|a| !a.is_empty()),
+        "the model acts in this episode (else comparing actions proves nothing): {ep}"
+    );
     assert_eq!(got["actions"], ep["actions"], "eval {ep} vs sim {got}");
     assert_eq!(got["attacks"], ep["attacks"]);
     assert!(

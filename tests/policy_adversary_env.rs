@@ -49,8 +49,9 @@ fn decisions_follow_the_schedule_and_rewards_oppose_the_protagonist() {
         none.reward
     );
     let hit = adv.step(1).expect("attack line 4");
+    // the attack step is recorded whether or not the game then ends
+    assert_eq!(hit.attacked, Some(4));
     if !hit.game_over {
-        assert_eq!(hit.attacked, Some(4));
         assert_eq!(hit.steps, 20);
     }
     let mut total_steps = 40;

@@ -475,7 +475,10 @@ def test_reset_seed_makes_opponent_reproducible():
             if done:
                 return out
 
-    assert attacked_lines(5) == attacked_lines(5)
+    first = attacked_lines(5)
+    assert first and first == attacked_lines(5)
+    # and the seed matters: other seeds draw other lines
+    assert any(attacked_lines(s) != first for s in range(6, 12))
 
 
 @pytest.mark.filterwarnings("ignore:.*Box observation space")
@@ -533,7 +536,7 @@ def test_adversary_env_from_python():
     obs, reward, done, info = adv.step(n_lines)
     assert info["attacked"] is None and info["steps"] == 20 and -20.0 <= reward < 0.0
     obs, reward, done, info = adv.step(1)
-    assert info["game_over"] or info["attacked"] == 4
+    assert info["attacked"] == 4
     with pytest.raises(ValueError):
         adv.step(99)
     with pytest.raises(ValueError, match="protagonist"):

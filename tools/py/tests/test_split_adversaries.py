@@ -87,13 +87,13 @@ def test_train_episodes_of_the_realistic_dataset():
                                                                     ("000", 2592)]
     assert eps[7] == {"id": 9, "chronic": 1, "chronic_name": "001", "start": 0, "length": 864, "split": "train"}
     assert env.config["episodes"] == "train" and env.config["episode_length"] == 864
-    # the split is the Rust CLI's (the same function), when the binary is there
+    # the split is the Rust CLI's (the same function); tools/test.sh builds the binary first
     exe = ROOT / "target/release/gridsentry"
-    if exe.exists():
-        out = subprocess.run([str(exe), "scenarios", "--dataset", REALISTIC, "--split", "train", "--json"],
-                             capture_output=True, text=True, timeout=60)
-        if out.returncode == 0:
-            assert [e["id"] for e in json.loads(out.stdout)] == [e["id"] for e in eps]
+    assert exe.exists(), "build the CLI first: cargo build --release"
+    out = subprocess.run([str(exe), "scenarios", "--dataset", REALISTIC, "--split", "train", "--json"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert [e["id"] for e in json.loads(out.stdout)] == [e["id"] for e in eps]
     for which, ids in (("test", [5, 11, 17]), ("validation", [4, 10, 16])):
         assert [e["id"] for e in Env({"dataset": REALISTIC, "episodes": which}).episodes] == ids
     assert len(Env({"dataset": REALISTIC, "episodes": "all"}).episodes) == 18
