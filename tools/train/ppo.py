@@ -126,12 +126,8 @@ def train(args: Args) -> dict:
     optimizer = torch.optim.Adam(policy.parameters(), lr=args.learning_rate, eps=1e-5)
     start_epoch, global_step, wall_before = 0, 0, 0.0
     if args.resume:
-        ck = common.load_checkpoint(args.resume)
-        policy.load_state_dict(ck["policy"])
-        optimizer.load_state_dict(ck["optimizer"])
-        start_epoch, global_step, wall_before = ck["epoch"], ck["global_step"], ck["wall_time_s"]
-        torch.set_rng_state(ck["torch_rng"])
-        np.random.set_state(ck["numpy_rng"])
+        start_epoch, global_step, wall_before = common.restore_checkpoint(args.resume, policy=policy,
+                                                                          optimizer=optimizer)
     clock = common.Clock(wall_before)
     logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
                            resume_step=global_step if args.resume else None)

@@ -26,7 +26,6 @@ test split.
 from __future__ import annotations
 
 import dataclasses
-import json
 import pathlib
 import sys
 import time
@@ -193,14 +192,8 @@ def train(args: Args) -> dict:
     optimizer = torch.optim.Adam(policy.parameters(), lr=args.learning_rate, eps=1e-5)
     epoch, global_step, wall_before = 0, 0, 0.0
     if args.resume:
-        ck = common.load_checkpoint(args.resume)
-        if json.dumps(ck["net"], sort_keys=True) != json.dumps(cfg.to_dict(), sort_keys=True):
-            raise SystemExit(f"--resume {args.resume}: network {ck['net']} differs from this run's {cfg.to_dict()}")
-        policy.load_state_dict(ck["policy"])
-        optimizer.load_state_dict(ck["optimizer"])
-        epoch, global_step, wall_before = ck["epoch"], ck["global_step"], ck["wall_time_s"]
-        torch.set_rng_state(ck["torch_rng"])
-        np.random.set_state(ck["numpy_rng"])
+        epoch, global_step, wall_before = common.restore_checkpoint(args.resume, policy=policy,
+                                                                    optimizer=optimizer, net_cfg=cfg)
     clock = common.Clock(wall_before)
     logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
                            resume_step=global_step if args.resume else None)

@@ -268,10 +268,7 @@ class Logger:
                 kept = [r for r in self.rows if float(r["global_step"]) <= resume_step]
                 if len(kept) != len(self.rows):
                     self.rows = kept
-                    with self.csv_path.open("w", newline="") as f:
-                        w = csv.DictWriter(f, fieldnames=self.fields, restval="")
-                        w.writeheader()
-                        w.writerows(self.rows)
+                    self._rewrite()
         elif self.csv_path.exists():
             self.csv_path.unlink()
         self.writer = None
@@ -279,6 +276,12 @@ class Logger:
             from torch.utils.tensorboard import SummaryWriter
 
             self.writer = SummaryWriter(str(self.run_dir / "tb"))
+
+    def _rewrite(self):
+        with self.csv_path.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.fields, restval="")
+            w.writeheader()
+            w.writerows(self.rows)
 
     def text(self, tag: str, text: str):
         if self.writer:
@@ -289,10 +292,7 @@ class Logger:
         if self.fields is None or any(k not in self.fields for k in row):
             self.fields = list(dict.fromkeys((self.fields or []) + list(row)))
             self.rows.append(row)
-            with self.csv_path.open("w", newline="") as f:  # rewrite with the wider header
-                w = csv.DictWriter(f, fieldnames=self.fields, restval="")
-                w.writeheader()
-                w.writerows(self.rows)
+            self._rewrite()  # with the wider header
         else:
             self.rows.append(row)
             with self.csv_path.open("a", newline="") as f:
@@ -330,6 +330,20 @@ def save_checkpoint(path, *, policy, optimizer, epoch, global_step, wall_time_s,
 
 def load_checkpoint(path):
     return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def restore_checkpoint(path, *, policy, optimizer, net_cfg=None):
+    """`--resume`: the weights, optimizer and RNG state of a `save_checkpoint` file put back into
+    `policy` / `optimizer` / torch / numpy; returns its (epoch, global_step, wall_time_s). With
+    `net_cfg`, the checkpoint's network must be that one."""
+    ck = load_checkpoint(path)
+    if net_cfg is not None and json.dumps(ck["net"], sort_keys=True) != json.dumps(net_cfg.to_dict(), sort_keys=True):
+        raise SystemExit(f"--resume {path}: network {ck['net']} differs from this run's {net_cfg.to_dict()}")
+    policy.load_state_dict(ck["policy"])
+    optimizer.load_state_dict(ck["optimizer"])
+    torch.set_rng_state(ck["torch_rng"])
+    np.random.set_state(ck["numpy_rng"])
+    return ck["epoch"], ck["global_step"], ck["wall_time_s"]
 
 
 def init_policy(path, cls, venv):
