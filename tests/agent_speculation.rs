@@ -3,7 +3,10 @@
 //! checks on, learned and random attacks) runs the same simulations, takes the same actions at
 //! the same steps, survives the same steps and earns the same reward with `parallel_simulation`
 //! on and off, and with it on the worker answers a part of the simulations (on a machine
-//! with two cores or more; on one core the worker never starts).
+//! with two cores or more; on one core the worker never starts). The same for the memory
+//! sidecar (`agent.memory_only_when_safe`, `models/adv_tppo.memory.onnx`): on safe grids only
+//! the sidecar runs, and every decision is the one the full network gives; a sidecar made from
+//! another model, or not a sidecar at all, is refused at start-up with its name.
 
 use std::process::Command;
 
@@ -12,11 +15,23 @@ use serde_json::Value;
 mod common;
 
 fn eval(adversary: &str, config: Option<&std::path::Path>) -> Value {
+    let out = eval_command("models/adv_tppo.onnx", adversary, config)
+        .output()
+        .expect("run gridsentry eval");
+    assert!(
+        out.status.success(),
+        "eval failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    common::json_of_stdout(&String::from_utf8_lossy(&out.stdout))
+}
+
+fn eval_command(agent: &str, adversary: &str, config: Option<&std::path::Path>) -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_gridsentry"));
     cmd.current_dir(common::root()).args([
         "eval",
         "--agent",
-        "models/adv_tppo.onnx",
+        agent,
         "--guard",
         "--adversary",
         adversary,
@@ -35,13 +50,20 @@ fn eval(adversary: &str, config: Option<&std::path::Path>) -> Value {
     if let Some(c) = config {
         cmd.arg("--config").arg(c);
     }
-    let out = cmd.output().expect("run gridsentry eval");
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
+    cmd
+}
+
+fn same_episodes(a: &Value, b: &Value, what: &str) {
+    let (ea, eb) = (
+        a["episodes"].as_array().expect("episodes"),
+        b["episodes"].as_array().expect("episodes"),
     );
-    common::json_of_stdout(&String::from_utf8_lossy(&out.stdout))
+    assert_eq!(ea.len(), eb.len(), "{what}");
+    for (p, s) in ea.iter().zip(eb) {
+        for field in ["actions", "steps", "reward", "attack_log", "game_over"] {
+            assert_eq!(p[field], s[field], "{what}, episode {}: {field}", p["id"]);
+        }
+    }
 }
 
 #[test]
@@ -73,18 +95,106 @@ fn speculative_simulation_leaves_every_decision_unchanged() {
             .map(|e| e["actions"].as_array().map_or(0, Vec::len))
             .sum();
         assert!(acted > 3, "too few actions to compare: {parallel}");
-        for (p, s) in episodes
-            .iter()
-            .zip(one_thread["episodes"].as_array().expect("episodes"))
-        {
-            for field in ["actions", "steps", "reward", "attack_log", "game_over"] {
-                assert_eq!(
-                    p[field], s[field],
-                    "{adversary}, episode {}: {field}",
-                    p["id"]
-                );
-            }
-        }
+        same_episodes(&parallel, &one_thread, adversary);
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn memory_sidecar_leaves_every_decision_unchanged() {
+    let root = common::root();
+    assert!(
+        root.join("models/adv_tppo.memory.onnx").is_file(),
+        "models/adv_tppo.memory.onnx is missing (tools/train/memory_sidecar.py)"
+    );
+    let dir = std::env::temp_dir().join(format!("gridsentry-sidecar-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let config = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("config");
+        p
+    };
+    // Without the attack-exposure check every safe step is memory-only; with it (the default),
+    // only those after an unexposed safe step try it.
+    // The last number: the least fraction of memory-only decisions (1/n of the steps), so that
+    // the comparison covers them (the exposed grids of the default run leave few).
+    let cases = [
+        (
+            "exposure",
+            "",
+            "[agent]\nmemory_only_when_safe = false\n",
+            100,
+        ),
+        (
+            "no exposure",
+            "[agent]\nattack_aware = false\n",
+            "[agent]\nattack_aware = false\nmemory_only_when_safe = false\n",
+            3,
+        ),
+    ];
+    for (k, (what, with, without, least)) in cases.iter().enumerate() {
+        let with = config(&format!("with{k}.toml"), with);
+        let without = config(&format!("without{k}.toml"), without);
+        let a = eval("random", Some(&with));
+        let b = eval("random", Some(&without));
+        let memory_only = a["simulations"]["memory_only_decisions"]
+            .as_u64()
+            .expect("memory_only_decisions");
+        let steps: u64 = a["episodes"]
+            .as_array()
+            .expect("episodes")
+            .iter()
+            .filter_map(|e| e["steps"].as_u64())
+            .sum();
+        assert!(
+            memory_only * least > steps,
+            "{what}: only {memory_only} of {steps} decisions were memory-only"
+        );
+        assert_eq!(b["simulations"]["memory_only_decisions"], 0, "{what}");
+        assert_eq!(a["simulations"]["run"], b["simulations"]["run"], "{what}");
+        same_episodes(&a, &b, what);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_sidecar_of_another_model_is_refused() {
+    let root = common::root();
+    let dir = std::env::temp_dir().join(format!("gridsentry-badsidecar-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    for f in ["adv_tppo.onnx", "adv_tppo.json"] {
+        std::fs::copy(root.join("models").join(f), dir.join(f)).expect("copy model");
+    }
+    let agent = dir.join("adv_tppo.onnx");
+    let agent = agent.to_str().expect("utf-8 path");
+    let sidecar = dir.join("adv_tppo.memory.onnx");
+    // tppo's sidecar: same grid, spec and memory width, other weights.
+    for (source, expect) in [
+        ("models/tppo.memory.onnx", "it was made from another model"),
+        ("models/adv_tppo.onnx", "expected \"memory\""),
+    ] {
+        std::fs::copy(root.join(source), &sidecar).expect("copy sidecar");
+        let out = eval_command(agent, "none", None)
+            .output()
+            .expect("run gridsentry eval");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success(),
+            "{source} as the sidecar was accepted"
+        );
+        assert!(
+            stderr.contains("adv_tppo.memory.onnx") && stderr.contains(expect),
+            "{source}: {stderr}"
+        );
+    }
+    std::fs::remove_file(&sidecar).expect("remove sidecar");
+    let out = eval_command(agent, "none", None)
+        .output()
+        .expect("run gridsentry eval");
+    assert!(
+        out.status.success(),
+        "without a sidecar: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -13,7 +13,8 @@ GridAction action
 uint8 reason
 float64 current_max_rho
 float64 simulated_max_rho
-# Critic value of the current state.
+# Critic value of the current state; NaN when the policy network was not run (a safe grid with
+# agent.memory_only_when_safe: only the history model's memory sidecar ran).
 float32 value
 # Top-k candidates ranked by simulated max rho (the chosen one among them).
 Candidate[] candidates

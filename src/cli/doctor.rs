@@ -111,6 +111,8 @@ pub fn run(args: &DoctorArgs) -> anyhow::Result<ExitCode> {
                         .to_string()
                 });
             match kind {
+                // A memory sidecar is checked when its model loads (the model's line below).
+                Ok(k) if k == "memory" => {}
                 Ok(k) if k == "adversary" => {
                     let spec = crate::env::encoding::spec_for(grid, &env.layout, &env.gens);
                     let checked = setup::attack_lines(env, None)
@@ -149,10 +151,10 @@ pub fn run(args: &DoctorArgs) -> anyhow::Result<ExitCode> {
                             format!(
                                 "{m}: {} ({})",
                                 p.model_id,
-                                if p.is_history() {
-                                    "GTrXL history"
-                                } else {
-                                    "feed-forward"
+                                match (p.is_history(), p.has_sidecar()) {
+                                    (true, true) => "GTrXL history, memory sidecar checked",
+                                    (true, false) => "GTrXL history, no memory sidecar",
+                                    _ => "feed-forward",
                                 }
                             ),
                         );

@@ -46,6 +46,12 @@ pub struct AgentOptions {
     /// Simulate the previous decision's candidates on a second thread while the policy runs
     /// (`policy::speculate`); the decisions are the same either way, only faster.
     pub parallel_simulation: bool,
+    /// Under the guard, on a grid safe by rho and not exposed to an attack (the decision is then
+    /// do-nothing or a reconnection whatever the policy says), run only the history model's
+    /// memory sidecar (`X.memory.onnx` beside `X.onnx`, `tools/train/memory_sidecar.py`) to
+    /// append this step's ring entry: the same decisions and ring, without the full network.
+    /// Such recommendations carry no critic value (NaN).
+    pub memory_only_when_safe: bool,
 }
 
 impl Default for AgentOptions {
@@ -60,6 +66,7 @@ impl Default for AgentOptions {
             attack_aware: true,
             attack_n1: true,
             parallel_simulation: true,
+            memory_only_when_safe: true,
         }
     }
 }
@@ -78,6 +85,8 @@ pub struct ModelPolicy {
     pub model: OnnxModel,
     pub model_id: String,
     memory: Option<(MemoryShape, HistoryRing)>,
+    /// The history model's memory sidecar (obs → memory_out alone), when one lies beside it.
+    sidecar: Option<OnnxModel>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -109,10 +118,13 @@ pub struct Decision {
     pub reason: u8,
     pub current_max_rho: f64,
     pub simulated_max_rho: f64,
+    /// The critic's value; NaN when the policy was not evaluated (`memory_only`).
     pub value: f32,
     pub candidates: Vec<Outcome>,
     pub inference_us: u64,
     pub simulation_us: u64,
+    /// Only the memory sidecar ran (`AgentOptions::memory_only_when_safe`).
+    pub memory_only: bool,
 }
 
 pub struct Agent {
@@ -136,6 +148,8 @@ pub struct Agent {
     requested: Vec<SimKey>,
     /// Simulations run for decisions, and how many of them the worker had already run.
     pub simulation_counts: SimulationCounts,
+    /// Whether the last decision on a safe grid found it exposed to an attack.
+    exposed_last: bool,
 }
 
 /// The decision path's simulations since the agent was made.
@@ -145,6 +159,8 @@ pub struct SimulationCounts {
     pub run: u64,
     /// Of those, the ones the speculation worker had already run.
     pub speculated: u64,
+    /// Decisions for which only the memory sidecar ran (`memory_only_when_safe`): no logits.
+    pub memory_only_decisions: u64,
 }
 
 /// At most this many simulations are handed to the worker per decision (the guard's full-table
@@ -192,6 +208,7 @@ impl Agent {
             collected: true,
             requested: Vec::new(),
             simulation_counts: SimulationCounts::default(),
+            exposed_last: false,
         }
     }
 
@@ -205,7 +222,7 @@ impl Agent {
         table: &ActionTable,
         runtime: Option<&Path>,
     ) -> Result<ModelPolicy, PolicyError> {
-        let model = OnnxModel::load(path, runtime)?;
+        let mut model = OnnxModel::load(path, runtime)?;
         model.check_feed_forward()?;
         let shown = path.display().to_string();
         let fail = |message: String| PolicyError::Model {
@@ -273,10 +290,15 @@ impl Agent {
                     .map(|s| s.to_string_lossy().into_owned())
                     .unwrap_or_default()
             });
+        let sidecar = match memory {
+            Some(shape) => load_sidecar(path, &mut model, shape, spec.size, runtime)?,
+            None => None,
+        };
         let mut policy = ModelPolicy {
             model,
             model_id,
             memory: memory.map(|m| (m, HistoryRing::new(m.layers, m.slots, m.dim))),
+            sidecar,
         };
         let dry = vec![0.0; spec.size];
         let out = policy.evaluate(&dry)?;
@@ -420,6 +442,7 @@ impl Agent {
             candidates: Vec::new(),
             inference_us: 0,
             simulation_us: 0,
+            memory_only: false,
         };
         match &mut self.brain {
             Brain::DoNothing => {}
@@ -466,6 +489,39 @@ impl Agent {
         self.spec
             .encode(obs, &mut self.encoded)
             .map_err(|m| AgentError::State(format!("encoding the observation: {m}")))?;
+        let aware = self.weighs_exposure();
+        let safe = self.opts.guard && current < self.opts.safe_rho;
+        // On a safe grid the decision needs the logits only when the grid is exposed to an
+        // attack. When the last safe grid was not exposed (always, without the exposure check),
+        // check that first, and if this one is not either, append the ring entry with the
+        // sidecar alone. Otherwise the network runs first, as its inference then hides the
+        // exposure's simulations on the speculation worker. The decision is the same either way.
+        let mut exposed_now = None;
+        let mut exposure_us = 0;
+        if safe
+            && self.opts.memory_only_when_safe
+            && (!aware || !self.exposed_last)
+            && matches!(&self.brain, Brain::Model(p) if p.sidecar.is_some())
+        {
+            let sim = Instant::now();
+            let exposed = self.exposure_now(obs, aware);
+            exposure_us = sim.elapsed().as_micros() as u64;
+            exposed_now = Some(exposed);
+            self.exposed_last = exposed > 0;
+            if exposed == 0 {
+                let Brain::Model(policy) = &mut self.brain else {
+                    return Ok(());
+                };
+                let started = Instant::now();
+                policy.advance_memory(&self.encoded)?;
+                decision.inference_us = started.elapsed().as_micros() as u64;
+                decision.value = f32::NAN;
+                decision.memory_only = true;
+                self.simulation_counts.memory_only_decisions += 1;
+                self.finish_safe(current, decision, Instant::now(), exposure_us);
+                return Ok(());
+            }
+        }
         let Brain::Model(policy) = &mut self.brain else {
             return Ok(());
         };
@@ -483,15 +539,14 @@ impl Agent {
             return Ok(());
         }
         let sim = Instant::now();
-        let aware = self.weighs_exposure();
-        if self.opts.guard && current < self.opts.safe_rho {
+        if safe {
             decision.index = 0;
             decision.reason = reason::SAFE;
-            let exposed_now = match (aware, self.opts.attack_n1) {
-                (false, _) => 0,
-                (true, true) => self.simulated_exposure(0),
-                (true, false) => self.exposure_of(obs),
+            let exposed_now = match exposed_now {
+                Some(e) => e,
+                None => self.exposure_now(obs, aware),
             };
+            self.exposed_last = exposed_now > 0;
             if exposed_now > 0 {
                 let mut picks: Vec<(usize, f32)> = order
                     .iter()
@@ -512,17 +567,11 @@ impl Agent {
                     decision.reason = reason::GUARD;
                     decision.simulated_max_rho = best.max_rho;
                     decision.candidates = outcomes;
-                    decision.simulation_us = sim.elapsed().as_micros() as u64;
+                    decision.simulation_us = exposure_us + sim.elapsed().as_micros() as u64;
                     return Ok(());
                 }
             }
-            if let Some(best) = self.best_reconnection(current) {
-                decision.index = best.index;
-                decision.reason = reason::RECONNECT;
-                decision.simulated_max_rho = best.max_rho;
-                decision.candidates.push(best);
-            }
-            decision.simulation_us = sim.elapsed().as_micros() as u64;
+            self.finish_safe(current, decision, sim, exposure_us);
             return Ok(());
         }
         let mut picks: Vec<(usize, f32)> = order
@@ -574,6 +623,34 @@ impl Agent {
         }
         decision.candidates = outcomes;
         Ok(())
+    }
+
+    /// How exposed the live grid is to one attack if nothing is done (0 when not weighed).
+    fn exposure_now(&mut self, obs: &Observation, aware: bool) -> u32 {
+        match (aware, self.opts.attack_n1) {
+            (false, _) => 0,
+            (true, true) => self.simulated_exposure(0),
+            (true, false) => self.exposure_of(obs),
+        }
+    }
+
+    /// The end of a decision on a safe grid: do nothing, or the best harmless reconnection.
+    fn finish_safe(
+        &mut self,
+        current: f64,
+        decision: &mut Decision,
+        sim: Instant,
+        earlier_simulation_us: u64,
+    ) {
+        decision.index = 0;
+        decision.reason = reason::SAFE;
+        if let Some(best) = self.best_reconnection(current) {
+            decision.index = best.index;
+            decision.reason = reason::RECONNECT;
+            decision.simulated_max_rho = best.max_rho;
+            decision.candidates.push(best);
+        }
+        decision.simulation_us = earlier_simulation_us + sim.elapsed().as_micros() as u64;
     }
 
     /// Whether the guard weighs attack exposure: a policy under the guard with `attack_aware` and
@@ -808,6 +885,123 @@ impl ModelPolicy {
             }
         }
     }
+
+    /// Whether a memory sidecar was loaded beside the model.
+    pub fn has_sidecar(&self) -> bool {
+        self.sidecar.is_some()
+    }
+
+    /// Append this step's ring entry with the memory sidecar alone (no logits, no value).
+    /// Without a sidecar (or for a feed-forward model) this runs the whole model.
+    pub fn advance_memory(&mut self, encoded: &[f32]) -> Result<(), PolicyError> {
+        match (&mut self.sidecar, &mut self.memory) {
+            (Some(sidecar), Some((_, ring))) => {
+                let entry = sidecar.memory_out(encoded)?;
+                ring.push(&entry).map_err(|m| PolicyError::Model {
+                    path: sidecar.path.display().to_string(),
+                    message: m,
+                })
+            }
+            _ => self.evaluate(encoded).map(|_| ()),
+        }
+    }
+}
+
+/// Where a history model's memory sidecar lies: `X.onnx` → `X.memory.onnx`.
+pub fn sidecar_path(model: &Path) -> std::path::PathBuf {
+    let stem = model
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    model.with_file_name(format!("{stem}.memory.onnx"))
+}
+
+/// Probe observations for the sidecar check: deterministic, spread over [-4, 4].
+fn probe_observation(k: usize, size: usize) -> Vec<f32> {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
+    (0..size)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 8.0
+        })
+        .collect()
+}
+
+/// Load the sidecar beside `path`, if any, and check that it computes exactly the model's
+/// `memory_out`: its metadata names kind "memory" and the model's observation spec and memory
+/// width, and on a few probe observations its output has the same bits as the model's.
+fn load_sidecar(
+    path: &Path,
+    model: &mut OnnxModel,
+    shape: MemoryShape,
+    obs_size: usize,
+    runtime: Option<&Path>,
+) -> Result<Option<OnnxModel>, PolicyError> {
+    let side_path = sidecar_path(path);
+    if !side_path.is_file() {
+        return Ok(None);
+    }
+    let shown = side_path.display().to_string();
+    let fix = format!(
+        "regenerate it with `tools/train/memory_sidecar.py --model {}` or delete it",
+        path.display()
+    );
+    let fail = |message: String| PolicyError::Model {
+        path: shown.clone(),
+        message: format!("memory sidecar of {}: {message}; {fix}", path.display()),
+    };
+    let mut sidecar = OnnxModel::load(&side_path, runtime).map_err(|e| fail(e.to_string()))?;
+    if !sidecar.inputs.iter().any(|i| i == "obs")
+        || !sidecar.outputs.iter().any(|o| o == "memory_out")
+    {
+        return Err(fail(format!(
+            "needs input \"obs\" and output \"memory_out\" (inputs {:?}, outputs {:?})",
+            sidecar.inputs, sidecar.outputs
+        )));
+    }
+    if sidecar.meta("gridsentry.kind") != Some("memory") {
+        return Err(fail(format!(
+            "gridsentry.kind is {:?}, expected \"memory\"",
+            sidecar.meta("gridsentry.kind")
+        )));
+    }
+    for key in ["gridsentry.obs_spec_hash", "gridsentry.memory_dim"] {
+        if sidecar.meta(key) != model.meta(key) {
+            return Err(fail(format!(
+                "{key} is {:?}, the model's is {:?}",
+                sidecar.meta(key),
+                model.meta(key)
+            )));
+        }
+    }
+    // The full model's memory_out does not depend on the ring; an empty one is enough.
+    let ring = vec![0.0f32; shape.layers * shape.slots * shape.dim];
+    for k in 0..4 {
+        let obs = probe_observation(k, obs_size);
+        let want = model.run(&obs, Some((&ring, shape, 0)))?.memory_out;
+        let got = sidecar.memory_out(&obs).map_err(|e| fail(e.to_string()))?;
+        let same = got.len() == want.len()
+            && got
+                .iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            let worst = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            return Err(fail(format!(
+                "its memory_out differs from the model's on probe observation {k} ({} vs {} values, up to {worst:e} apart): it was made from another model",
+                got.len(),
+                want.len()
+            )));
+        }
+    }
+    tracing::info!("{}: memory sidecar {} checked", path.display(), shown);
+    Ok(Some(sidecar))
 }
 
 /// A candidate's outcome from its simulation.

@@ -210,6 +210,27 @@ impl OnnxModel {
     }
 }
 
+impl OnnxModel {
+    /// `memory_out` for one observation from a model whose only input is `obs` (a memory
+    /// sidecar, `tools/train/memory_sidecar.py`).
+    pub fn memory_out(&mut self, obs: &[f32]) -> Result<Vec<f32>, PolicyError> {
+        let path = self.path.display().to_string();
+        let wrap = |e: ort::Error| PolicyError::Model {
+            path: path.clone(),
+            message: format!("inference failed: {e}"),
+        };
+        let obs_t = TensorRef::from_array_view(([1usize, obs.len()], obs)).map_err(wrap)?;
+        let outputs = self
+            .session
+            .run(ort::inputs!["obs" => obs_t])
+            .map_err(wrap)?;
+        let (_, m) = outputs["memory_out"]
+            .try_extract_tensor::<f32>()
+            .map_err(wrap)?;
+        Ok(m.to_vec())
+    }
+}
+
 /// What one policy evaluation returns.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PolicyOutput {

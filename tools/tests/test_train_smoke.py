@@ -135,6 +135,10 @@ def test_ppo_gtrxl_smoke_and_resume(tmp_path):
     # the rollout's log-probabilities are those of the recomputed forward (ratio 1 before a step)
     assert all(float(r["losses/first_logratio_absmax"]) < 1e-4 for r in rows)
     assert float(rows[-1]["charts/memory_len_mean"]) >= 0
+    # the export writes the daemon's memory sidecar beside the model, verified bit-identical
+    sidecar = pathlib.Path(result["onnx"]).with_name(pathlib.Path(result["onnx"]).stem + ".memory.onnx")
+    assert {i.name for i in ort.InferenceSession(str(sidecar), providers=["CPUExecutionProvider"]).get_inputs()} \
+        == {"obs"}
 
     # --resume through the command line: one more epoch, logs appended, card says 3 epochs
     out = tmp_path / "resumed.onnx"

@@ -338,6 +338,10 @@ def finish(args, venv, policy, algo: str, epochs: int, steps: int, wall: float, 
                                 kind="protagonist", grid=grid, model_id=model_id)
     out = pathlib.Path(args.out) if args.out else pathlib.Path(args.run_dir) / "model.onnx"
     gtrxl.export_onnx(policy, out, meta)
+    if isinstance(policy, gtrxl.GTrXLPolicy):
+        import memory_sidecar  # the daemon's fast path on safe grids (X.memory.onnx beside X.onnx)
+
+        memory_sidecar.write_sidecar(out)
     card_args = dict(metadata=meta, policy=policy, data=common.data_section(venv, args),
                      settings=dataclasses.asdict(args), steps=steps, epochs=epochs, wall_time_s=wall,
                      notes=notes or args.notes or None)
