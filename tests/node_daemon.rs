@@ -301,16 +301,50 @@ fn demo_prints_its_summary_and_its_log_is_inspectable() {
         text.contains("/gridsentry/recommendation") && text.contains("/gridsentry/telemetry"),
         "{text}"
     );
-    check_with_python(&mcap);
+    // Every telemetry snapshot and recommendation of the summary is in the log, and the Python
+    // readers count each channel as `inspect` does.
+    let counts: serde_json::Map<String, Value> = inspect["channels"]
+        .as_array()
+        .expect("channels")
+        .iter()
+        .map(|c| {
+            (
+                c["topic"].as_str().expect("topic").to_string(),
+                c["messages"].clone(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        counts.get("/gridsentry/recommendation"),
+        Some(&summary["recommendations"]),
+        "{inspect}"
+    );
+    assert_eq!(
+        counts.get("/gridsentry/telemetry").and_then(Value::as_u64),
+        Some(survived),
+        "{inspect}"
+    );
+    let attacks = summary["attacks"].as_u64().expect("attacks");
+    assert!(
+        counts
+            .get("/gridsentry/events")
+            .and_then(Value::as_u64)
+            .is_some_and(|n| n >= attacks),
+        "{inspect}"
+    );
+    check_with_python(&mcap, &serde_json::json!({ "counts": counts }));
     std::fs::remove_dir_all(&tmp).ok();
 }
 
-/// The demo's log decodes completely with the mcap + mcap-ros2-support readers and rosbags.
-fn check_with_python(mcap: &Path) {
+/// The demo's log decodes completely with the mcap + mcap-ros2-support readers and rosbags, and
+/// meets `expect` (tools/tests/check_mcap_log.py's --expect).
+fn check_with_python(mcap: &Path, expect: &Value) {
     let py = root().join(".venv/bin/python");
     let out = Command::new(&py)
         .arg(root().join("tools/tests/check_mcap_log.py"))
         .arg(mcap)
+        .arg("--expect")
+        .arg(expect.to_string())
         .output()
         .expect("run the Python checker (tools/setup-python.sh makes .venv)");
     assert!(
@@ -357,9 +391,19 @@ fn a_daemon_killed_with_sigkill_leaves_a_recoverable_log() {
     let report = gridsentry::record::recover(&log).expect("recover");
     assert!(report.messages > 0, "{report:?}");
     let recovered = report.output.clone();
-    check_with_python(&recovered);
     let summary = gridsentry::record::summarize(&recovered).expect("summary");
     assert_eq!(summary.messages, report.messages);
+    // The Python readers find every recovered message, channel by channel.
+    let counts: serde_json::Map<String, Value> = summary
+        .channels
+        .iter()
+        .map(|c| (c.topic.clone(), Value::from(c.messages)))
+        .collect();
+    assert_eq!(
+        counts.values().filter_map(Value::as_u64).sum::<u64>(),
+        report.messages
+    );
+    check_with_python(&recovered, &serde_json::json!({ "counts": counts }));
     std::fs::remove_dir_all(&tmp).ok();
 }
 

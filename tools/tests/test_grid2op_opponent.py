@@ -13,8 +13,8 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools"))
 BIN = ROOT / "target/release/gridsentry"
-grid2op = pytest.importorskip("grid2op")
-lightsim2grid = pytest.importorskip("lightsim2grid")
+import grid2op  # noqa: E402  (tools/requirements.txt: installed by tools/setup-python.sh)
+import lightsim2grid  # noqa: E402
 
 import grid2op_opponent as opp  # noqa: E402
 
@@ -45,7 +45,7 @@ def grid2op_run(line=LINE, chronic=0):
 
 def gridsentry_run(line=LINE, chronic="000"):
     if not BIN.exists():
-        pytest.skip("target/release/gridsentry not built")
+        pytest.fail("target/release/gridsentry not built: run cargo build --release first (tools/test.sh does)")
     cmd = [str(BIN), "episode", "--dataset", str(ROOT / "data/rte_case14_realistic"), "--chronic", chronic,
            "--max-steps", str(STEPS - 1), "--adversary", "random", "--schedule", "paper",
            "--attack-lines", line, "--json"]
@@ -100,7 +100,7 @@ def test_learned_opponent_matches_gridsentry():
         if done:
             break
     if not BIN.exists():
-        pytest.skip("target/release/gridsentry not built")
+        pytest.fail("target/release/gridsentry not built: run cargo build --release first (tools/test.sh does)")
     cmd = [str(BIN), "episode", "--dataset", str(dataset), "--chronic", "000", "--max-steps", str(STEPS - 1),
            "--adversary", str(model), "--schedule", "paper", "--json"]
     lines = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()

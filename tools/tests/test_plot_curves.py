@@ -14,7 +14,10 @@ def test_curves_png_from_the_committed_runs(tmp_path):
     subprocess.run([sys.executable, str(ROOT / "tools/train/plot_curves.py"), "--out", str(out)],
                    check=True, cwd=ROOT)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
-    for run in sorted((ROOT / "docs/results/training").glob("*.csv")):
+    runs = sorted((ROOT / "docs/results/training").glob("*.csv"))
+    shipped = {"ppo", "tppo", "adv_ppo", "adv_tppo", "adversary_train", "adversary_test"}
+    assert shipped <= {r.stem for r in runs}, f"training logs missing for {shipped - {r.stem for r in runs}}"
+    for run in runs:
         with run.open() as f:
             last = list(csv.DictReader(f))[-1]
         card_path = ROOT / "models" / f"{run.stem}.json"

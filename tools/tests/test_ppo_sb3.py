@@ -11,10 +11,10 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools"))
 BIN = ROOT / "target/release/gridsentry"
-pytest.importorskip("grid2op")
-pytest.importorskip("lightsim2grid")
-pytest.importorskip("stable_baselines3")
-pytest.importorskip("l2rpn_baselines")
+import grid2op  # noqa: E402,F401  (tools/requirements.txt)
+import lightsim2grid  # noqa: E402,F401  (tools/requirements.txt)
+import stable_baselines3  # noqa: E402,F401  (tools/requirements.txt)
+import l2rpn_baselines  # noqa: E402,F401  (tools/requirements.txt)
 
 from baselines import ppo_sb3  # noqa: E402
 
@@ -22,7 +22,7 @@ from baselines import ppo_sb3  # noqa: E402
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     if not BIN.exists():
-        pytest.skip("target/release/gridsentry not built")
+        pytest.fail("target/release/gridsentry not built: run cargo build --release first (tools/test.sh does)")
     out = tmp_path_factory.mktemp("gen") / "rte_case14_realistic"
     subprocess.run([str(BIN), "scenarios", "--dataset", str(ROOT / "data/rte_case14_realistic"), "--generate", "6",
                     "--length", "864", "--out", str(out), "--seed", "0"], check=True, capture_output=True)

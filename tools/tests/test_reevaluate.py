@@ -14,7 +14,7 @@ BIN = ROOT / "target/release/gridsentry"
 
 def test_reevaluate_keeps_history(tmp_path):
     if not BIN.exists():
-        pytest.skip("target/release/gridsentry not built")
+        pytest.fail("target/release/gridsentry not built: run cargo build --release first (tools/test.sh does)")
     import reevaluate
 
     model = tmp_path / "ppo.onnx"

@@ -483,7 +483,7 @@ def test_reset_seed_makes_opponent_reproducible():
 
 @pytest.mark.filterwarnings("ignore:.*Box observation space")
 def test_gym_wrappers():
-    gym = pytest.importorskip("gymnasium")
+    import gymnasium as gym
     from gymnasium.utils.env_checker import check_env
 
     from gridsentry.gym import GridSentryEnv, GridSentryVectorEnv

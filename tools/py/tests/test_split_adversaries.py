@@ -338,7 +338,7 @@ def test_adversary_env_split_episodes_and_mask(tmp_path):
 
 
 def test_gym_reset_draws_split_episodes():
-    gymnasium = pytest.importorskip("gymnasium")
+    import gymnasium
     import gridsentry.gym  # noqa: F401
 
     env = gymnasium.make("gridsentry/L2RPN-v0", config={"dataset": REALISTIC, "episodes": "train", "max_steps": 3})
