@@ -192,28 +192,17 @@ impl OnnxModel {
 
     /// Logits for one observation (batch of 1).
     pub fn logits(&mut self, obs: &[f32]) -> Result<Vec<f32>, PolicyError> {
-        let tensor = Tensor::from_array(([1usize, obs.len()], obs.to_vec()))
-            .map_err(|e| self.err(e.to_string()))?;
-        let path = self.path.display().to_string();
-        let wrap = |e: ort::Error| PolicyError::Model {
-            path: path.clone(),
-            message: format!("inference failed: {e}"),
-        };
-        let outputs = self
-            .session
-            .run(ort::inputs!["obs" => tensor])
-            .map_err(wrap)?;
-        let (_, logits) = outputs["logits"]
-            .try_extract_tensor::<f32>()
-            .map_err(wrap)?;
-        Ok(logits.to_vec())
+        self.output_for_obs(obs, "logits")
     }
-}
 
-impl OnnxModel {
     /// `memory_out` for one observation from a model whose only input is `obs` (a memory
     /// sidecar, `tools/train/memory_sidecar.py`).
     pub fn memory_out(&mut self, obs: &[f32]) -> Result<Vec<f32>, PolicyError> {
+        self.output_for_obs(obs, "memory_out")
+    }
+
+    /// Output `name` of a model fed `obs` alone (batch of 1).
+    fn output_for_obs(&mut self, obs: &[f32], name: &str) -> Result<Vec<f32>, PolicyError> {
         let path = self.path.display().to_string();
         let wrap = |e: ort::Error| PolicyError::Model {
             path: path.clone(),
@@ -224,10 +213,11 @@ impl OnnxModel {
             .session
             .run(ort::inputs!["obs" => obs_t])
             .map_err(wrap)?;
-        let (_, m) = outputs["memory_out"]
-            .try_extract_tensor::<f32>()
-            .map_err(wrap)?;
-        Ok(m.to_vec())
+        let Some(value) = outputs.get(name) else {
+            return Err(wrap(ort::Error::new(format!("no output named {name:?}"))));
+        };
+        let (_, data) = value.try_extract_tensor::<f32>().map_err(wrap)?;
+        Ok(data.to_vec())
     }
 }
 
