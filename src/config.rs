@@ -41,12 +41,15 @@ pub struct ModelConfig {
     pub path: String,
     /// libonnxruntime.so; empty = ORT_DYLIB_PATH, then the project's .venv.
     pub onnxruntime: String,
+    /// ONNX Runtime intra-op threads per session (1 = the inference on the decision thread).
+    pub intra_threads: usize,
 }
 impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
             path: "models/adv_tppo.onnx".into(),
             onnxruntime: String::new(),
+            intra_threads: 1,
         }
     }
 }
@@ -206,6 +209,12 @@ impl Config {
     }
 
     pub fn validate(&self) -> anyhow::Result<()> {
+        if !(1..=64).contains(&self.model.intra_threads) {
+            anyhow::bail!(
+                "model.intra_threads is {}; it must be between 1 and 64",
+                self.model.intra_threads
+            );
+        }
         let a = &self.agent;
         if a.top_k == 0 {
             anyhow::bail!("agent.top_k must be at least 1");
@@ -298,5 +307,11 @@ mod tests {
             assert!(e.contains("sim.rate_hz"), "{rate}: {e}");
         }
         assert!(Config::parse("[sim]\nrate_hz = 250.0\n").is_ok());
+        for threads in ["0", "1000"] {
+            let e = Config::parse(&format!("[model]\nintra_threads = {threads}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("model.intra_threads"), "{threads}: {e}");
+        }
     }
 }

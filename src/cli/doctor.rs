@@ -44,7 +44,7 @@ pub fn run(args: &DoctorArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(1));
         }
     };
-    let runtime = setup::runtime_path(&cfg);
+    let runtime = setup::onnx_runtime(&cfg);
     match crate::policy::onnx::runtime(runtime.as_deref()) {
         Ok((_, path)) => {
             line(

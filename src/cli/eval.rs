@@ -76,7 +76,7 @@ pub fn evaluate(
     let agent = setup::agent(cfg, &env, &grid, &args.agent, opts)?;
     let table_hash = agent.table.table.hash();
     let mut sim_env = env.clone();
-    let runtime = setup::runtime_path(cfg);
+    let runtime = setup::onnx_runtime(cfg);
     let spec = setup::AdversarySpec {
         kind: &args.adversary,
         schedule: &args.schedule,

@@ -33,7 +33,10 @@ pub fn action_table(env: &Env) -> ActionTable {
     ActionTable::build(&env.base, &env.layout, &env.gens, &TableOptions::default())
 }
 
-pub fn runtime_path(cfg: &Config) -> Option<PathBuf> {
+/// The config's ONNX Runtime settings: applies `model.intra_threads` to the sessions made from
+/// now on and returns the configured library path, if any.
+pub fn onnx_runtime(cfg: &Config) -> Option<PathBuf> {
+    crate::policy::onnx::set_intra_threads(cfg.model.intra_threads);
     (!cfg.model.onnxruntime.is_empty()).then(|| PathBuf::from(&cfg.model.onnxruntime))
 }
 
@@ -51,7 +54,7 @@ pub fn agent(
         "reconnect" => Brain::Reconnect,
         "greedy" => Brain::Greedy,
         path => {
-            let runtime = runtime_path(cfg);
+            let runtime = onnx_runtime(cfg);
             let policy = Agent::load_model(Path::new(path), env, grid, &table, runtime.as_deref())?;
             Brain::Model(Box::new(policy))
         }

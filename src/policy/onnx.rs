@@ -6,6 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ort::session::Session;
 use ort::value::{Tensor, TensorRef};
@@ -62,6 +63,14 @@ pub fn find_runtime(configured: Option<&Path>) -> Result<PathBuf, PolicyError> {
          (tools/setup-python.sh)"
             .into(),
     ))
+}
+
+/// Intra-op threads of the sessions made from now on (`model.intra_threads`; default 1).
+static INTRA_THREADS: AtomicUsize = AtomicUsize::new(1);
+
+/// Set the intra-op thread count of later sessions (at least 1).
+pub fn set_intra_threads(n: usize) {
+    INTRA_THREADS.store(n.max(1), Ordering::Relaxed);
 }
 
 static RUNTIME: OnceLock<Result<(ort::environment::Environment, PathBuf), String>> =
@@ -125,7 +134,7 @@ impl OnnxModel {
         }
         let builder = Session::builder(env).map_err(|e| model_err(e.to_string()))?;
         let builder = builder
-            .with_intra_threads(1)
+            .with_intra_threads(INTRA_THREADS.load(Ordering::Relaxed))
             .map_err(|e| model_err(e.to_string()))?;
         let mut builder = builder
             .with_inter_threads(1)

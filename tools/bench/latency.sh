@@ -40,6 +40,12 @@ sed 's/^attack_aware = false/attack_aware = true\nattack_n1 = true/' "$cfg" > "$
 cfg_seq=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq"' EXIT
 sed 's/^attack_aware = false/attack_aware = false\nparallel_simulation = false/' "$cfg" > "$cfg_seq"
+# '+2threads': the same, with ONNX Runtime on two intra-op threads (the second core helps the
+# inference instead of simulating).
+cfg_2t=$(mktemp --suffix .toml)
+trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t"' EXIT
+printf '[model]\nintra_threads = 2\n' > "$cfg_2t"
+cat "$cfg_seq" >> "$cfg_2t"
 # The daemon's own guard (config/gridsentry.toml's [agent] defaults: do nothing below safe_rho
 # 0.95 unless exposed), with and without the memory sidecar (`agent.memory_only_when_safe`), and
 # without the attack-exposure check (a grid with no attackable lines declared): what a closed
@@ -47,7 +53,7 @@ sed 's/^attack_aware = false/attack_aware = false\nparallel_simulation = false/'
 cfg_default=$(mktemp --suffix .toml)
 cfg_safe=$(mktemp --suffix .toml)
 cfg_safe_off=$(mktemp --suffix .toml)
-trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_default" "$cfg_safe" "$cfg_safe_off"' EXIT
+trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_default" "$cfg_safe" "$cfg_safe_off"' EXIT
 printf '[record]\nenabled = false\n' > "$cfg_default"
 printf '[agent]\nattack_aware = false\n[record]\nenabled = false\n' > "$cfg_safe"
 printf '[agent]\nattack_aware = false\nmemory_only_when_safe = false\n[record]\nenabled = false\n' > "$cfg_safe_off"
@@ -57,6 +63,7 @@ run() {
     case $name in
         *+n1) config=$cfg_n1 ;;
         *+1thread) config=$cfg_seq ;;
+        *+2threads) config=$cfg_2t ;;
         *+default) config=$cfg_default ;;
         *+safe) config=$cfg_safe ;;
         *+safe-nosidecar) config=$cfg_safe_off ;;
@@ -71,7 +78,8 @@ for model in $models; do
     run "iceoryx2-$tag" "$model"
     run "ros2-$tag" "$model" --ros2 --no-iceoryx2
     run "iceoryx2-$tag+1thread" "$model"
-    names+=("iceoryx2-$tag" "ros2-$tag" "iceoryx2-$tag+1thread")
+    run "iceoryx2-$tag+2threads" "$model"
+    names+=("iceoryx2-$tag" "ros2-$tag" "iceoryx2-$tag+1thread" "iceoryx2-$tag+2threads")
 done
 # The full guard (attack exposure + N-1 over the attackable lines) with the first model.
 first=${models%% *}
@@ -103,7 +111,8 @@ def table(names, memory_only=False):
             row += f" {t['simulations'].get('memory_only_decisions', 0)} |"
         print(row)
 print("guard simulating the top-8 candidates (+ do-nothing) at every step; '+n1': also the attack-aware N-1 check;\n"
-      "'+1thread': every simulation on the decision thread (parallel_simulation = false)\n")
+      "'+1thread': every simulation on the decision thread (parallel_simulation = false);\n"
+      "'+2threads': the same with ONNX Runtime on 2 intra-op threads (model.intra_threads = 2)\n")
 table(forced)
 print("\nthe daemon's default guard (do nothing below max rho 0.95 unless exposed): '+default' as shipped (attack-aware, N-1);\n"
       "'+safe' without the attack-exposure check (no attackable lines declared), memory sidecar on;\n"
