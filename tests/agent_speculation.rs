@@ -15,12 +15,16 @@ use serde_json::Value;
 mod common;
 
 fn eval(adversary: &str, config: Option<&std::path::Path>) -> Value {
-    let out = eval_command("models/adv_tppo.onnx", adversary, config)
+    eval_agent("models/adv_tppo.onnx", adversary, config)
+}
+
+fn eval_agent(agent: &str, adversary: &str, config: Option<&std::path::Path>) -> Value {
+    let out = eval_command(agent, adversary, config)
         .output()
         .expect("run gridsentry eval");
     assert!(
         out.status.success(),
-        "eval failed: {}",
+        "eval of {agent} failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
     common::json_of_stdout(&String::from_utf8_lossy(&out.stdout))
@@ -188,13 +192,7 @@ fn a_sidecar_of_another_model_is_refused() {
         );
     }
     std::fs::remove_file(&sidecar).expect("remove sidecar");
-    let out = eval_command(agent, "none", None)
-        .output()
-        .expect("run gridsentry eval");
-    assert!(
-        out.status.success(),
-        "without a sidecar: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // Without a sidecar the model loads and runs.
+    eval_agent(agent, "none", None);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -118,13 +118,11 @@ pub struct Decision {
     pub reason: u8,
     pub current_max_rho: f64,
     pub simulated_max_rho: f64,
-    /// The critic's value; NaN when the policy was not evaluated (`memory_only`).
+    /// The critic's value; NaN when only the memory sidecar ran (`memory_only_when_safe`).
     pub value: f32,
     pub candidates: Vec<Outcome>,
     pub inference_us: u64,
     pub simulation_us: u64,
-    /// Only the memory sidecar ran (`AgentOptions::memory_only_when_safe`).
-    pub memory_only: bool,
 }
 
 pub struct Agent {
@@ -442,7 +440,6 @@ impl Agent {
             candidates: Vec::new(),
             inference_us: 0,
             simulation_us: 0,
-            memory_only: false,
         };
         match &mut self.brain {
             Brain::DoNothing => {}
@@ -501,7 +498,7 @@ impl Agent {
         if safe
             && self.opts.memory_only_when_safe
             && (!aware || !self.exposed_last)
-            && matches!(&self.brain, Brain::Model(p) if p.sidecar.is_some())
+            && matches!(&self.brain, Brain::Model(p) if p.has_sidecar())
         {
             let sim = Instant::now();
             let exposed = self.exposure_now(obs, aware);
@@ -516,7 +513,6 @@ impl Agent {
                 policy.advance_memory(&self.encoded)?;
                 decision.inference_us = started.elapsed().as_micros() as u64;
                 decision.value = f32::NAN;
-                decision.memory_only = true;
                 self.simulation_counts.memory_only_decisions += 1;
                 self.finish_safe(current, decision, Instant::now(), exposure_us);
                 return Ok(());

@@ -492,12 +492,12 @@ def main(argv=None):
         return results
 
     files[chosen].replace(dst)
-    if "memory" in {i.name for i in onnx.load(str(dst)).graph.input}:
+    card = copy.deepcopy(src_card) if src_card is not None else {}
+    int8_model = onnx.load(str(dst))
+    if "memory" in {i.name for i in int8_model.graph.input}:
         import memory_sidecar  # the daemon's fast path on safe grids
 
         memory_sidecar.write_sidecar(dst)
-    card = copy.deepcopy(src_card) if src_card is not None else {}
-    int8_model = onnx.load(str(dst))
     card["onnx"] = {
         **{k: v for k, v in (card.get("onnx") or {}).items() if k in ("inputs", "outputs")},
         "file": dst.name,
