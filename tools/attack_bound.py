@@ -1,0 +1,408 @@
+#!/usr/bin/env python3
+"""Agent-independent upper bounds on survival under the paper's attack model (no agent can do better).
+
+An attack on a line L that leaves a load-only substation s with a single line M (s radial) makes M
+carry all of s's load for the attack's duration (L cannot be reconnected meanwhile): no action of
+the action space changes that load (a bus split at s can only cut the load off), and s has no
+generator to redispatch. M has no shunt admittance on these grids (checked from the pandapower
+case: c = g = 0), so M's current is the same at both ends and equals the load current,
+|S_load(s)| / (sqrt(3) |V_s|) exactly. With the load drawing P > 0, Q >= 0 through a line with
+R, X >= 0, the voltage drops along M: |V_s| < |V_f|, the voltage at M's feeding end f. So
+a_or(M) > |S_load(s)| / (sqrt(3) V_f,max). If that exceeds M's thermal limit on 3 consecutive
+steps of the attack window (grid2op trips a line on its 3rd consecutive soft-overflow step,
+NB_TIMESTEP_OVERFLOW_ALLOWED = 2; at once above 2x), M trips, s is cut off and the game is over,
+whatever the agent does. Such an attack is called lethal.
+
+V_f,max: when f holds a generator (a PV bus: grid2op + lightsim2grid do not enforce reactive
+limits), |V_f| is that generator's voltage set-point from the chronic, which no action changes:
+the bound is exact for every agent ("set-point"). Otherwise (a load substation), the highest
+|V_f| seen over every step of every episode in a do-nothing run, times (1 + margin) for each
+--margins value: the agent's topology moves that voltage a little, so the bound is reported for
+several margins and the conclusion can be checked against them.
+
+Bounds, per held-out test episode (the same episodes as `gridsentry eval --split test`, loads from
+the chronics through the Rust environment's bindings; grid structure and thermal limits from
+grid2op, which reads the same dataset):
+* learned attack: an attacker that picks a lethal line at the first attack time that has one ends
+  the episode at that attack's trip step; no agent survives longer (the learned column's bound);
+* random attack: at each attack time the random adversary picks uniformly among the connected
+  attackable lines (at most len(attack_lines); assuming all are connected only raises the bound),
+  so the episode survives attack k with probability at most 1 - n_lethal(k) / n_lines; the
+  expected survival under that survival process is the random column's bound.
+
+Checks (--verify N, --verify-grid2op N): the first N lethal attacks of the widest margin replayed
+with every table action, in gridsentry and inside grid2op + LightSimBackend (`verify`).
+
+Usage:
+  .venv/bin/python tools/attack_bound.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 \
+      [--margins 0,0.05,0.10] [--json OUT] [--verify N] [--verify-grid2op N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tools" / "py" / "python"))
+
+FIRST, EVERY, DURATION = 20, 20, 10  # the paper's schedule (src/env/opponent.rs)
+ALLOWED_OVERFLOW_STEPS = 2  # NB_TIMESTEP_OVERFLOW_ALLOWED: trips on the 3rd consecutive step
+
+
+def grid_structure(dataset: str):
+    warnings.filterwarnings("ignore")
+    import grid2op
+    from lightsim2grid import LightSimBackend
+
+    env = grid2op.make(dataset, backend=LightSimBackend())
+    s = {
+        "name_line": [str(n) for n in env.name_line],
+        "line_or": env.line_or_to_subid.astype(int).tolist(),
+        "line_ex": env.line_ex_to_subid.astype(int).tolist(),
+        "load_sub": env.load_to_subid.astype(int).tolist(),
+        "gen_sub": env.gen_to_subid.astype(int).tolist(),
+        "storage_sub": env.storage_to_subid.astype(int).tolist(),
+        "thermal_limit": env.get_thermal_limit().astype(float).tolist(),
+        "n_sub": int(env.n_sub),
+    }
+    env.close()
+    return s
+
+
+def radial_cases(s, attack_lines):
+    """For each attackable line L: the (substation, remaining line M, loads) it leaves radial."""
+    lines_at = {k: [] for k in range(s["n_sub"])}
+    for l, (o, e) in enumerate(zip(s["line_or"], s["line_ex"])):
+        lines_at[o].append(l)
+        lines_at[e].append(l)
+    out = {}
+    for name in attack_lines:
+        L = s["name_line"].index(name)
+        cases = []
+        for sub in (s["line_or"][L], s["line_ex"][L]):
+            if len(lines_at[sub]) != 2 or sub in s["gen_sub"] or sub in s["storage_sub"]:
+                continue
+            loads = [i for i, ls in enumerate(s["load_sub"]) if ls == sub]
+            if not loads:
+                continue
+            (M,) = [l for l in lines_at[sub] if l != L]
+            feed = s["line_or"][M] if s["line_ex"][M] == sub else s["line_ex"][M]
+            gens = [g for g, gs in enumerate(s["gen_sub"]) if gs == feed]
+            cases.append({"sub": sub, "line": M, "loads": loads, "feed": feed, "feed_gens": gens,
+                          "feed_is_origin": s["line_or"][M] == feed})
+        out[name] = cases
+    return out
+
+
+def check_line_model(dataset: str, s, cases):
+    """M must have no shunt admittance (the same current at both ends) and R, X >= 0."""
+    import pandapower as pp
+
+    net = pp.from_json(str(Path(dataset) / "grid.json"))
+    for cs in cases.values():
+        for c in cs:
+            M = c["line"]
+            row = net.line.iloc[M]
+            if (int(row.from_bus), int(row.to_bus)) != (s["line_or"][M], s["line_ex"][M]):
+                raise SystemExit(f"line {s['name_line'][M]}: pandapower row {M} joins other buses")
+            if row.c_nf_per_km != 0 or row.g_us_per_km != 0 or row.r_ohm_per_km < 0 or row.x_ohm_per_km < 0:
+                raise SystemExit(f"line {s['name_line'][M]}: shunt admittance or negative impedance: "
+                                 "the bound does not apply")
+
+
+def do_nothing_runs(dataset: str, episodes: int):
+    """Per test episode, along a do-nothing run: load_p, load_q [T, n_load] (the chronic's, whatever
+    the agent does), v_or [T, n_line] and gen_v [T, n_gen]. When the do-nothing run ends in a game
+    over, the run restarts from the next row of the chronic, so every step has its loads."""
+    import gridsentry
+
+    env = gridsentry.Env({"dataset": dataset, "episodes": "test", "episode_length": 864})
+    runs = []
+    for ep in env.episodes[:episodes]:
+        rows = {k: [] for k in ("load_p", "load_q", "v_or", "gen_v")}
+
+        def keep():
+            raw = env.raw_observation()
+            for k in rows:
+                rows[k].append(np.array(raw[k], dtype=float))
+
+        env.reset(episode=ep["id"])
+        keep()
+        while len(rows["load_p"]) < ep["length"]:
+            _, _, done, info = env.step(0)
+            if done and not info.get("game_over"):
+                break
+            if done:
+                env.reset(chronic=ep["chronic_name"], start=ep["start"] + len(rows["load_p"]))
+            keep()
+        runs.append({"id": ep["id"], "chronic": ep["chronic_name"], "start": ep["start"],
+                     "length": ep["length"], **{k: np.array(v) for k, v in rows.items()}})
+    return runs
+
+
+def feed_voltage(run, case, v_max_do_nothing, margin):
+    """Upper bound on |V| at M's feeding end at every step of the run (kV)."""
+    if case["feed_gens"]:
+        return run["gen_v"][:, case["feed_gens"]].max(axis=1)  # the set-point: exact
+    return np.full(len(run["load_p"]), v_max_do_nothing[case["line"]] * (1 + margin))
+
+
+def lethal_trip_step(run, case, v_feed, limit_a, t):
+    """The step at which M must trip when L is attacked at t (None if the bound does not force it)."""
+    p = run["load_p"][:, case["loads"]].sum(axis=1)  # MW
+    q = run["load_q"][:, case["loads"]].sum(axis=1)  # MVAr
+    end = min(t + DURATION, len(p))
+    consecutive = 0
+    for k in range(t, end):
+        if p[k] <= 0 or q[k] < 0:  # the voltage-drop argument needs an inductive load
+            consecutive = 0
+            continue
+        amps_lb = math.hypot(p[k], q[k]) * 1e3 / (math.sqrt(3.0) * v_feed[k])  # MVA / kV -> A
+        if amps_lb > 2.0 * limit_a:
+            return k
+        consecutive = consecutive + 1 if amps_lb > limit_a else 0
+        if consecutive > ALLOWED_OVERFLOW_STEPS:
+            return k
+    return None
+
+
+def bounds(runs, cases, s, margin, v_max):
+    per_episode = []
+    n_lines = len(cases)
+    for run in runs:
+        T = run["length"]
+        v_feed = {(c["line"], c["sub"]): feed_voltage(run, c, v_max, margin)
+                  for cs in cases.values() for c in cs}
+        attack_times = list(range(FIRST, T, EVERY))
+        lethal = []  # per attack time: [(line name, trip step)] of the lethal attacks
+        for t in attack_times:
+            trips = []
+            for name, cs in cases.items():
+                steps = [lethal_trip_step(run, c, v_feed[(c["line"], c["sub"])],
+                                          s["thermal_limit"][c["line"]], t) for c in cs]
+                steps = [x for x in steps if x is not None]
+                if steps:
+                    trips.append((name, min(steps)))
+            lethal.append(trips)
+        # learned: the first attack time with a lethal line ends the episode at the trip step
+        # (grid2op's survived steps: the game-over step itself does not count)
+        learned, first = T, None
+        for t, trips in zip(attack_times, lethal):
+            if trips:
+                learned = min(x for _, x in trips) - 1
+                first = {"attack_step": t, "lines": [n for n, _ in trips]}
+                break
+        # random: the adversary picks each lethal line with probability at most 1 / n_lines
+        alive, expected = 1.0, 0.0
+        for trips in lethal:
+            for _, trip in trips:
+                p_die = alive / n_lines
+                expected += p_die * (trip - 1)
+                alive -= p_die
+        expected += alive * T
+        per_episode.append({"id": run["id"], "chronic": run["chronic"], "learned_bound": learned,
+                            "random_bound": expected, "first_lethal": first,
+                            "lethal_attack_times": sum(1 for x in lethal if x)})
+    return per_episode
+
+
+def verify(dataset, report, s, radial, n_events, margin_key):
+    """Replay the first n_events lethal attacks of the bound with the given margin in the Rust environment: the
+    attacked line cut at the attack step, then every action of the agents' action table (except
+    reconnecting the attacked line, which the attack forbids) at the next step, do-nothing after.
+    Each replay starts one step before the attack from the chronic's row with the reference
+    topology and no overflow history. Every one must end in a game over no later than the
+    predicted trip step."""
+    import gridsentry
+
+    env = gridsentry.Env({"dataset": dataset, "episodes": "test", "episode_length": 864})
+    n_actions = env.n_actions
+    events = []
+    for e in report["margins"][margin_key]["per_episode"]:
+        if e["first_lethal"]:
+            events.append((e["id"], e["first_lethal"]["attack_step"], e["first_lethal"]["lines"][0],
+                           e["learned_bound"] + 1))
+    events = events[:n_events]
+    chronic = {e["id"]: e["chronic_name"] for e in env.episodes}
+    start = {e["id"]: e["start"] for e in env.episodes}
+    lethal_line = {name: cs[0]["line"] for name, cs in radial.items() if cs}
+    feeds_origin = {c["line"]: c["feed_is_origin"] for cs in radial.values() for c in cs}
+    results = []
+    for ep_id, t, line, trip in events:
+        L = s["name_line"].index(line)
+        M = lethal_line[line]
+        survivors = []
+        tried = 0
+        feed_kv = []  # |V| at the lethal line's feeding end after the action, per action
+        for a in range(n_actions):
+            act = env.table_action(a)
+            if any(int(x[0]) == L and int(x[1]) == 1 for x in act.get("set_line_status", [])):
+                continue
+            tried += 1
+            # the state one step before the attack, from the chronic with the reference topology
+            # and no overflow history (the agent's most favourable start)
+            env.reset(chronic=chronic[ep_id], start=start[ep_id] + t - 1)
+            load_p_before = env.raw_observation()["load_p"].tolist()
+            _, _, done, info = env.step({"set_line_status": [[L, -1]]})  # the attack (step t)
+            step = t
+            if not done:
+                _, _, done, info = env.step(a)
+                step += 1
+                if not done:
+                    raw = env.raw_observation()
+                    feed_kv.append(float(raw["v_or"][M] if feeds_origin[M] else np.nan))
+            while not done and step < trip:
+                _, _, done, info = env.step(0)
+                step += 1
+            if not (done and info.get("game_over")):
+                survivors.append(a)
+        results.append({"episode": ep_id, "chronic": chronic[ep_id], "start": start[ep_id],
+                        "attack_step": t, "line": line, "predicted_trip_step": trip,
+                        "load_p_before": load_p_before,
+                        "actions_tried": tried, "actions_surviving": survivors,
+                        "max_feed_kv_after_action": float(np.nanmax(feed_kv)) if feed_kv else None})
+    return results
+
+
+def verify_in_grid2op(dataset, events, s, n_events):
+    """The same replays as `verify`, inside grid2op + LightSimBackend (the reference engine):
+    reset at the chronic's row one step before the attack, the attacked line cut, each table
+    action, do-nothing up to the predicted trip step."""
+    warnings.filterwarnings("ignore")
+    import grid2op
+    import gridsentry
+    from lightsim2grid import LightSimBackend
+
+    sys.path.insert(0, str(REPO / "tools"))
+    from grid2op_agent import as_grid2op
+
+    table = gridsentry.Env({"dataset": dataset})
+    env = grid2op.make(dataset, backend=LightSimBackend())
+    names = [Path(p).name for p in env.chronics_handler.real_data.subpaths]
+    dn = env.action_space({})
+    out = []
+    for ev in events[:n_events]:
+        L = s["name_line"].index(ev["line"])
+        cut = env.action_space({"set_line_status": [(L, -1)]})
+        idx = names.index(ev["chronic"])
+        # controls: the row is the one gridsentry reads (same loads), and without the cut the
+        # grid survives to the trip step, so the game overs below come from the attack
+        obs = env.reset(seed=0, options={"time serie id": idx, "init ts": ev["start"] + ev["attack_step"] - 1})
+        same_loads = bool(np.allclose(obs.load_p, ev["load_p_before"], rtol=0, atol=1e-3))
+        done, step = False, ev["attack_step"] - 1
+        while not done and step < ev["predicted_trip_step"]:
+            _, _, done, _ = env.step(dn)
+            step += 1
+        control_survives = not done
+        survivors, tried = [], 0
+        for a in range(table.n_actions):
+            act = table.table_action(a)
+            if any(int(x[0]) == L and int(x[1]) == 1 for x in act.get("set_line_status", [])):
+                continue
+            tried += 1
+            env.reset(seed=0, options={"time serie id": idx, "init ts": ev["start"] + ev["attack_step"] - 1})
+            _, _, done, info = env.step(cut)
+            step = ev["attack_step"]
+            if not done:
+                _, _, done, info = env.step(env.action_space(as_grid2op(act)))
+                step += 1
+            while not done and step < ev["predicted_trip_step"]:
+                _, _, done, info = env.step(dn)
+                step += 1
+            if not (done and info.get("exception")):
+                survivors.append(a)
+        out.append({"episode": ev["episode"], "attack_step": ev["attack_step"], "line": ev["line"],
+                    "predicted_trip_step": ev["predicted_trip_step"], "actions_tried": tried,
+                    "actions_surviving": survivors, "control_same_loads": same_loads,
+                    "control_survives_without_attack": control_survives})
+    env.close()
+    return out
+
+
+def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_lines=None,
+            verify_events: int = 0, verify_grid2op_events: int = 0) -> dict:
+    """The bounds (and the verification replays) as one JSON-able report."""
+    import gridsentry
+
+    attack_lines = list(attack_lines or gridsentry.DEFAULT_ATTACK_LINES)
+    s = grid_structure(dataset)
+    cases = radial_cases(s, attack_lines)
+    check_line_model(dataset, s, cases)
+    runs = do_nothing_runs(dataset, episodes)
+    v_max = {c["line"]: float(max(np.nanmax(r["v_or"][:, c["line"]]) for r in runs))
+             for cs in cases.values() for c in cs}
+    report = {"dataset": dataset, "episodes": len(runs), "attack_lines": attack_lines,
+              "schedule": {"first": FIRST, "every": EVERY, "duration": DURATION},
+              "radial_cases": {k: [{"sub": c["sub"], "line": s["name_line"][c["line"]], "feed_sub": c["feed"],
+                                    "feed_voltage": "generator set-point" if c["feed_gens"]
+                                    else f"do-nothing max {v_max[c['line']]:.3f} kV x (1 + margin)",
+                                    "thermal_limit_a": s["thermal_limit"][c["line"]]} for c in v]
+                               for k, v in cases.items()},
+              "margins": {}}
+    for m in margins:
+        per = bounds(runs, cases, s, float(m), v_max)
+        report["margins"][str(float(m))] = {
+            "learned_bound_mean": statistics.fmean(e["learned_bound"] for e in per),
+            "random_bound_mean": statistics.fmean(e["random_bound"] for e in per),
+            "episodes_with_a_lethal_attack": sum(1 for e in per if e["first_lethal"]),
+            "per_episode": per}
+    if verify_events:
+        key = str(float(max(margins)))
+        report["verification"] = {"margin": key, "events": verify(dataset, report, s, cases, verify_events, key)}
+        if verify_grid2op_events:
+            report["verification"]["grid2op"] = verify_in_grid2op(
+                dataset, report["verification"]["events"], s, verify_grid2op_events)
+    return report
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--dataset", default="data/rte_case14_realistic")
+    ap.add_argument("--episodes", type=int, default=30)
+    ap.add_argument("--margins", default="0,0.05,0.10")
+    ap.add_argument("--attack-lines", default="")
+    ap.add_argument("--json", default="")
+    ap.add_argument("--verify", type=int, default=0, help="replay this many lethal attacks with every table action")
+    ap.add_argument("--verify-grid2op", type=int, default=0,
+                    help="replay this many of the verified attacks inside grid2op + LightSimBackend too")
+    a = ap.parse_args()
+    report = compute(a.dataset, a.episodes, [float(x) for x in a.margins.split(",")],
+                     a.attack_lines.split(",") if a.attack_lines else None, a.verify, a.verify_grid2op)
+    if a.json:
+        Path(a.json).write_text(json.dumps(report, indent=1) + "\n")
+    n = report["episodes"]
+    print(f"{a.dataset}: {n} test episodes, attack lines {', '.join(report['attack_lines'])}, "
+          f"paper schedule (first {FIRST}, every {EVERY}, {DURATION} steps)")
+    for k, v in report["radial_cases"].items():
+        for c in v:
+            print(f"  attack on {k}: substation {c['sub']} hangs on {c['line']} (limit "
+                  f"{c['thermal_limit_a']:.1f} A) fed from substation {c['feed_sub']}, "
+                  f"voltage bound: {c['feed_voltage']}")
+    print("| V margin (load-substation feeds) | episodes with a lethal attack | learned-attack bound "
+          "(mean steps) | random-attack bound (mean expected steps) |")
+    print("|---:|---:|---:|---:|")
+    for m, r in report["margins"].items():
+        print(f"| +{float(m) * 100:.0f} % | {r['episodes_with_a_lethal_attack']}/{n} | "
+              f"{r['learned_bound_mean']:.1f} | {r['random_bound_mean']:.1f} |")
+    for v in report.get("verification", {}).get("events", []):
+        print(f"verify (+{float(report['verification']['margin']) * 100:.0f} %) episode {v['episode']}: {v['line']} cut at step {v['attack_step']}, predicted trip "
+              f"step {v['predicted_trip_step']}: {len(v['actions_surviving'])} of {v['actions_tried']} "
+              f"table actions survive it {v['actions_surviving'] or ''}; highest feed voltage after an "
+              f"action: {'-' if v['max_feed_kv_after_action'] is None else format(v['max_feed_kv_after_action'], '.2f')} kV")
+    for v in report.get("verification", {}).get("grid2op", []):
+        print(f"verify in grid2op: episode {v['episode']}, {v['line']} cut at step {v['attack_step']}: "
+              f"{len(v['actions_surviving'])} of {v['actions_tried']} table actions survive to step "
+              f"{v['predicted_trip_step']} {v['actions_surviving'] or ''} (controls: same loads "
+              f"{v['control_same_loads']}, survives without the attack {v['control_survives_without_attack']})")
+
+
+if __name__ == "__main__":
+    main()
