@@ -86,6 +86,8 @@ def main():
                     help="attack seeds of the random column, pooled (one draw of attack sequences is noisy)")
     ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
                     "kept from OUT/table.json (same dataset, episodes and seed)")
+    ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
+                    "retraining adversary_test); the other cells are kept from OUT/table.json")
     args = ap.parse_args()
     label = args.label or args.dataset
     if not BIN.exists():
@@ -96,11 +98,16 @@ def main():
     table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed,
              "random_seeds": random_seeds, "rows": [], "skipped": []}
     only = {o.strip() for o in args.only.split(",") if o.strip()}
+    columns = {c.strip() for c in args.columns.split(",") if c.strip()}
+    if columns - {c for c, _ in COLUMNS}:
+        raise SystemExit(f"--columns: no column named {sorted(columns - {c for c, _ in COLUMNS})}")
     kept = {}
-    if only:
+    if only or columns:
         unknown = only - {name for name, _, _ in ROWS}
         if unknown:
             raise SystemExit(f"--only: no row named {sorted(unknown)}")
+        if not (out / "table.json").exists():
+            raise SystemExit(f"--only/--columns: {out / 'table.json'} missing; run the whole table")
         old = json.loads((out / "table.json").read_text())
         if (old["dataset"], old["episodes_requested"], old["seed"], old.get("random_seeds")) != \
                 (args.dataset, args.episodes, args.seed, random_seeds):
@@ -116,6 +123,11 @@ def main():
             continue
         row = {"row": name, "agent": agent, "flags": extra, "cells": {}}
         for col, adversary in COLUMNS:
+            if columns and col not in columns:
+                if col not in kept.get(name, {}).get("cells", {}):
+                    raise SystemExit(f"--columns: row {name!r} has no {col!r} cell to keep; run it too")
+                row["cells"][col] = kept[name]["cells"][col]
+                continue
             if adversary.endswith(".onnx") and not (ROOT / adversary).exists():
                 continue
             t0 = time.time()

@@ -116,6 +116,8 @@ def main():
     ap.add_argument("--out", default="docs/results/generated")
     ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
                     "kept from OUT/grid2op_table.json (same dataset)")
+    ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
+                    "retraining adversary_test); the other cells are kept from OUT/grid2op_table.json")
     args = ap.parse_args()
     source = json.loads((ROOT / args.episodes_from).read_text())
     first_cell = source["rows"][0]["cells"]["no attack"]
@@ -134,8 +136,11 @@ def main():
              "episodes_from": args.episodes_from, "rows": []}
     skipped = []
     only = {o.strip() for o in args.only.split(",") if o.strip()}
+    columns = {c.strip() for c in args.columns.split(",") if c.strip()}
+    if columns - {c for c, _ in COLUMNS}:
+        raise SystemExit(f"--columns: no column named {sorted(columns - {c for c, _ in COLUMNS})}")
     kept = {}
-    if only:
+    if only or columns:
         unknown = only - {name for name, _ in ROWS}
         if unknown:
             raise SystemExit(f"--only: no row named {sorted(unknown)}")
@@ -156,6 +161,11 @@ def main():
             continue
         row = {"row": name, "agent": agent_spec, "cells": {}}
         for column, adversary in COLUMNS:
+            if columns and column not in columns:
+                if column not in kept.get(name, {}).get("cells", {}):
+                    raise SystemExit(f"--columns: row {name!r} has no {column!r} cell to keep; run it too")
+                row["cells"][column] = kept[name]["cells"][column]
+                continue
             env = make_env(args.dataset, adversary)
             agent = make_agent(env, agent_spec, args.dataset)
             t0 = time.time()
