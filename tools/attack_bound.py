@@ -14,21 +14,26 @@ NB_TIMESTEP_OVERFLOW_ALLOWED = 2; at once above 2x), M trips, s is cut off and t
 whatever the agent does. Such an attack is called lethal.
 
 V_f,max: when f holds a generator (a PV bus: grid2op + lightsim2grid do not enforce reactive
-limits), |V_f| is that generator's voltage set-point from the chronic, which no action changes:
-the bound is exact for every agent ("set-point"). Otherwise (a load substation), the highest
-|V_f| seen over every step of every episode in a do-nothing run, times (1 + margin) for each
---margins value: the agent's topology moves that voltage a little, so the bound is reported for
-several margins and the conclusion can be checked against them.
+limits), |V_f| is that generator's voltage set-point from the chronic ("set-point"; exact as long
+as the generator and M share f's busbar: a split of f that separates them is not covered, and no
+attack here is lethal through such a line). Otherwise (a load substation), the highest |V_f| seen
+over every step of every episode in a do-nothing run, times (1 + margin) for each --margins
+value: the agent's topology moves that voltage, so the bound is reported for several margins,
+with the margin each bound would need to reach --target steps, and --pairs searches the highest
+voltage that two table actions (one before the attack, one after) reach there.
 
 Bounds, per held-out test episode (the same episodes as `gridsentry eval --split test`, loads from
 the chronics through the Rust environment's bindings; grid structure and thermal limits from
 grid2op, which reads the same dataset):
 * learned attack: an attacker that picks a lethal line at the first attack time that has one ends
-  the episode at that attack's trip step; no agent survives longer (the learned column's bound);
-* random attack: at each attack time the random adversary picks uniformly among the connected
-  attackable lines (at most len(attack_lines); assuming all are connected only raises the bound),
-  so the episode survives attack k with probability at most 1 - n_lethal(k) / n_lines; the
-  expected survival under that survival process is the random column's bound.
+  the episode at that attack's trip step (it never hit that line before, so the line is
+  connected); no agent survives longer against it (the learned column's bound). The table has no
+  line disconnection; an agent that tripped the line on purpose by overloading it is not modelled;
+* random attack: at each attack time the random adversary picks uniformly among the attackable
+  lines connected one step before; it kills when it picks a lethal one. The agent may hide a
+  line by leaving it out after an earlier attack (while its radial substation survives that) and
+  reconnecting it at the attack step; the best such hiding policy, every other attackable line
+  counted as connected, gives the random column's bound (`random_bound`, backward induction).
 
 Checks (--verify N, --verify-grid2op N): the first N lethal attacks of the widest margin replayed
 with every table action, in gridsentry and inside grid2op + LightSimBackend (`verify`).
@@ -155,13 +160,13 @@ def feed_voltage(run, case, v_max_do_nothing, margin):
     return np.full(len(run["load_p"]), v_max_do_nothing[case["line"]] * (1 + margin))
 
 
-def lethal_trip_step(run, case, v_feed, limit_a, t):
-    """The step at which M must trip when L is attacked at t (None if the bound does not force it)."""
+def forced_trip_step(run, case, v_feed, limit_a, start, end):
+    """The first step in [start, end) at which M must trip if the attacked line L stays out from
+    `start` on (None if the bound does not force a trip in that interval)."""
     p = run["load_p"][:, case["loads"]].sum(axis=1)  # MW
     q = run["load_q"][:, case["loads"]].sum(axis=1)  # MVAr
-    end = min(t + DURATION, len(p))
     consecutive = 0
-    for k in range(t, end):
+    for k in range(start, min(end, len(p))):
         if p[k] <= 0 or q[k] < 0:  # the voltage-drop argument needs an inductive load
             consecutive = 0
             continue
@@ -174,40 +179,83 @@ def lethal_trip_step(run, case, v_feed, limit_a, t):
     return None
 
 
+def random_bound(T, attack_times, lines, lethal, can_stay_out):
+    """Expected survival under the random adversary for the best agent the bound allows: an attack
+    kills only when it picks a lethal line (lethal[k][line] = trip step), and the adversary picks
+    uniformly among the attackable lines connected one step before the attack (grid2op's opponent
+    reads the previous observation). An agent can hide a line from an attack by leaving it out
+    after an earlier attack on it and reconnecting it at the attack step (the table reconnects, it
+    does not disconnect), as long as the substation it leaves radial survives that
+    (can_stay_out(line, start, end)); every other attackable line is counted as connected. The
+    best hiding policy comes from backward induction over the set of hidden lines."""
+    radial = [l for l in lines if can_stay_out(l, None, None) is not None]
+    K = len(attack_times)
+    value = {}  # hidden set -> expected survival from attack k on (alive before it)
+    for k in range(K, -1, -1):
+        if k == K:
+            value = {frozenset(h): float(T) for h in _subsets(radial)}
+            continue
+        t = attack_times[k]
+        nxt = attack_times[k + 1] if k + 1 < K else T
+        current = {}
+        for h in _subsets(radial):
+            hidden = frozenset(h)
+            connected = [l for l in lines if l not in hidden]
+            total = 0.0
+            for line in connected:
+                trip = lethal[k].get(line)
+                if trip is not None:
+                    total += trip - 1
+                    continue
+                stayable = [x for x in hidden | ({line} if line in radial else set())
+                            if can_stay_out(x, t, nxt)]
+                total += max(value[frozenset(c)] for c in _subsets(stayable))
+            current[hidden] = total / len(connected)
+        value = current
+    return value[frozenset()]
+
+
+def _subsets(items):
+    items = list(items)
+    out = [()]
+    for x in items:
+        out += [o + (x,) for o in out]
+    return out
+
+
 def bounds(runs, cases, s, margin, v_max):
     per_episode = []
-    n_lines = len(cases)
+    lines = list(cases)
     for run in runs:
         T = run["length"]
         v_feed = {(c["line"], c["sub"]): feed_voltage(run, c, v_max, margin)
                   for cs in cases.values() for c in cs}
+
+        def trip_of(name, start, end):
+            steps = [forced_trip_step(run, c, v_feed[(c["line"], c["sub"])], s["thermal_limit"][c["line"]],
+                                      start, end) for c in cases[name]]
+            steps = [x for x in steps if x is not None]
+            return min(steps) if steps else None
+
+        def can_stay_out(name, start, end):
+            if not cases[name]:
+                return None  # not a radial case: nothing to hide from (never lethal)
+            if start is None:
+                return True
+            return trip_of(name, start, end) is None
+
         attack_times = list(range(FIRST, T, EVERY))
-        lethal = []  # per attack time: [(line name, trip step)] of the lethal attacks
-        for t in attack_times:
-            trips = []
-            for name, cs in cases.items():
-                steps = [lethal_trip_step(run, c, v_feed[(c["line"], c["sub"])],
-                                          s["thermal_limit"][c["line"]], t) for c in cs]
-                steps = [x for x in steps if x is not None]
-                if steps:
-                    trips.append((name, min(steps)))
-            lethal.append(trips)
-        # learned: the first attack time with a lethal line ends the episode at the trip step
-        # (grid2op's survived steps: the game-over step itself does not count)
+        # per attack time: {line: trip step} of the lethal attacks (the line out for DURATION steps)
+        lethal = [{n: x for n in lines if (x := trip_of(n, t, t + DURATION)) is not None} for t in attack_times]
+        # learned: an attacker that never hits a lethal line early keeps it connected, and ends the
+        # episode at the first lethal attack (grid2op's survived steps exclude the game-over step)
         learned, first = T, None
         for t, trips in zip(attack_times, lethal):
             if trips:
-                learned = min(x for _, x in trips) - 1
-                first = {"attack_step": t, "lines": [n for n, _ in trips]}
+                learned = min(trips.values()) - 1
+                first = {"attack_step": t, "lines": sorted(trips, key=trips.get)}
                 break
-        # random: the adversary picks each lethal line with probability at most 1 / n_lines
-        alive, expected = 1.0, 0.0
-        for trips in lethal:
-            for _, trip in trips:
-                p_die = alive / n_lines
-                expected += p_die * (trip - 1)
-                alive -= p_die
-        expected += alive * T
+        expected = random_bound(T, attack_times, lines, lethal, can_stay_out)
         per_episode.append({"id": run["id"], "chronic": run["chronic"], "learned_bound": learned,
                             "random_bound": expected, "first_lethal": first,
                             "lethal_attack_times": sum(1 for x in lethal if x)})
@@ -272,7 +320,49 @@ def verify(dataset, report, s, radial, n_events, margin_key):
     return results
 
 
-def verify_in_grid2op(dataset, events, s, n_events):
+def pair_search(dataset, events, s, radial, n_events):
+    """Two-action sequences at the first n_events verified attacks: every table action a one step
+    before the attack (unaware of it), the cut, then every table action b at the next step
+    (reconnecting the attacked line excluded): the highest voltage at the lethal line's feeding
+    end after b, and the pairs that survive to the predicted trip step."""
+    import gridsentry
+
+    env = gridsentry.Env({"dataset": dataset, "episodes": "test", "episode_length": 864})
+    chronic = {e["id"]: e["chronic_name"] for e in env.episodes}
+    start = {e["id"]: e["start"] for e in env.episodes}
+    lethal_line = {name: cs[0]["line"] for name, cs in radial.items() if cs}
+    out = []
+    for ev in events[:n_events]:
+        L, M = s["name_line"].index(ev["line"]), lethal_line[ev["line"]]
+        t, trip = ev["attack_step"], ev["predicted_trip_step"]
+        acts = [a for a in range(env.n_actions)
+                if not any(int(x[0]) == L and int(x[1]) == 1 for x in env.table_action(a).get("set_line_status", []))]
+        v_max, survivors, pairs = 0.0, [], 0
+        for a in acts:
+            for b in acts:
+                env.reset(chronic=chronic[ev["episode"]], start=start[ev["episode"]] + t - 2)
+                _, _, done, info = env.step(a)
+                if done:
+                    break  # a alone ends the game: no b to try
+                _, _, done, info = env.step({"set_line_status": [[L, -1]]})
+                step = t
+                if not done:
+                    _, _, done, info = env.step(b)
+                    step += 1
+                    if not done:
+                        v_max = max(v_max, float(env.raw_observation()["v_or"][M]))
+                while not done and step < trip:
+                    _, _, done, info = env.step(0)
+                    step += 1
+                pairs += 1
+                if not (done and info.get("game_over")):
+                    survivors.append([a, b])
+        out.append({"episode": ev["episode"], "attack_step": t, "line": ev["line"], "pairs": pairs,
+                    "pairs_surviving": survivors, "max_feed_kv_after_two_actions": v_max})
+    return out
+
+
+def verify_in_grid2op(dataset, events, s, radial, n_events):
     """The same replays as `verify`, inside grid2op + LightSimBackend (the reference engine):
     reset at the chronic's row one step before the attack, the attacked line cut, each table
     action, do-nothing up to the predicted trip step."""
@@ -302,7 +392,8 @@ def verify_in_grid2op(dataset, events, s, n_events):
             _, _, done, _ = env.step(dn)
             step += 1
         control_survives = not done
-        survivors, tried = [], 0
+        survivors, tried, radial_tripped = [], 0, None
+        M = min(radial[ev["line"]], key=lambda c: bool(c["feed_gens"]))["line"]  # the load-fed case first
         for a in range(table.n_actions):
             act = table.table_action(a)
             if any(int(x[0]) == L and int(x[1]) == 1 for x in act.get("set_line_status", [])):
@@ -319,16 +410,20 @@ def verify_in_grid2op(dataset, events, s, n_events):
                 step += 1
             if not (done and info.get("exception")):
                 survivors.append(a)
+            if a == 0:  # do-nothing after the cut: the game must end by the radial line's trip
+                radial_tripped = bool(done and int(info["disc_lines"][M]) >= 0)
         out.append({"episode": ev["episode"], "attack_step": ev["attack_step"], "line": ev["line"],
                     "predicted_trip_step": ev["predicted_trip_step"], "actions_tried": tried,
                     "actions_surviving": survivors, "control_same_loads": same_loads,
-                    "control_survives_without_attack": control_survives})
+                    "control_survives_without_attack": control_survives,
+                    "do_nothing_ends_by_radial_trip": radial_tripped})
     env.close()
     return out
 
 
 def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_lines=None,
-            verify_events: int = 0, verify_grid2op_events: int = 0) -> dict:
+            verify_events: int = 0, verify_grid2op_events: int = 0, target: float = 600.0,
+            pair_events: int = 0) -> dict:
     """The bounds (and the verification replays) as one JSON-able report."""
     import gridsentry
 
@@ -354,12 +449,27 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
             "random_bound_mean": statistics.fmean(e["random_bound"] for e in per),
             "episodes_with_a_lethal_attack": sum(1 for e in per if e["first_lethal"]),
             "per_episode": per}
+    # the voltage margin that would be needed for each bound to reach `target` steps
+    report["margin_to_reach"] = {"target": target}
+    for which in ("random_bound", "learned_bound"):
+        lo, hi = 0.0, 1.0
+        mean = lambda m: statistics.fmean(e[which] for e in bounds(runs, cases, s, m, v_max))  # noqa: E731
+        if mean(hi) < target:
+            report["margin_to_reach"][which] = None
+            continue
+        for _ in range(20):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if mean(mid) < target else (lo, mid)
+        report["margin_to_reach"][which] = hi
     if verify_events:
         key = str(float(max(margins)))
         report["verification"] = {"margin": key, "events": verify(dataset, report, s, cases, verify_events, key)}
+        if pair_events:
+            report["verification"]["pairs"] = pair_search(dataset, report["verification"]["events"], s, cases,
+                                                          pair_events)
         if verify_grid2op_events:
             report["verification"]["grid2op"] = verify_in_grid2op(
-                dataset, report["verification"]["events"], s, verify_grid2op_events)
+                dataset, report["verification"]["events"], s, cases, verify_grid2op_events)
     return report
 
 
@@ -373,9 +483,13 @@ def main():
     ap.add_argument("--verify", type=int, default=0, help="replay this many lethal attacks with every table action")
     ap.add_argument("--verify-grid2op", type=int, default=0,
                     help="replay this many of the verified attacks inside grid2op + LightSimBackend too")
+    ap.add_argument("--pairs", type=int, default=0,
+                    help="search every two-action sequence (one before the attack, one after) at this many of them")
+    ap.add_argument("--target", type=float, default=600.0, help="report the voltage margin each bound needs to reach this")
     a = ap.parse_args()
     report = compute(a.dataset, a.episodes, [float(x) for x in a.margins.split(",")],
-                     a.attack_lines.split(",") if a.attack_lines else None, a.verify, a.verify_grid2op)
+                     a.attack_lines.split(",") if a.attack_lines else None, a.verify, a.verify_grid2op,
+                     a.target, a.pairs)
     if a.json:
         Path(a.json).write_text(json.dumps(report, indent=1) + "\n")
     n = report["episodes"]
@@ -392,16 +506,25 @@ def main():
     for m, r in report["margins"].items():
         print(f"| +{float(m) * 100:.0f} % | {r['episodes_with_a_lethal_attack']}/{n} | "
               f"{r['learned_bound_mean']:.1f} | {r['random_bound_mean']:.1f} |")
+    r = report["margin_to_reach"]
+    print(f"voltage margin at which the bound reaches {r['target']:.0f} steps: random "
+          f"{'never (< +100 %)' if r['random_bound'] is None else format(r['random_bound'] * 100, '.1f') + ' %'}, learned "
+          f"{'never (< +100 %)' if r['learned_bound'] is None else format(r['learned_bound'] * 100, '.1f') + ' %'}")
     for v in report.get("verification", {}).get("events", []):
         print(f"verify (+{float(report['verification']['margin']) * 100:.0f} %) episode {v['episode']}: {v['line']} cut at step {v['attack_step']}, predicted trip "
               f"step {v['predicted_trip_step']}: {len(v['actions_surviving'])} of {v['actions_tried']} "
               f"table actions survive it {v['actions_surviving'] or ''}; highest feed voltage after an "
               f"action: {'-' if v['max_feed_kv_after_action'] is None else format(v['max_feed_kv_after_action'], '.2f')} kV")
+    for v in report.get("verification", {}).get("pairs", []):
+        print(f"pairs: episode {v['episode']}, {v['line']} cut at step {v['attack_step']}: {len(v['pairs_surviving'])} "
+              f"of {v['pairs']} two-action sequences survive to the predicted trip step; highest feed voltage "
+              f"{v['max_feed_kv_after_two_actions']:.2f} kV")
     for v in report.get("verification", {}).get("grid2op", []):
         print(f"verify in grid2op: episode {v['episode']}, {v['line']} cut at step {v['attack_step']}: "
               f"{len(v['actions_surviving'])} of {v['actions_tried']} table actions survive to step "
               f"{v['predicted_trip_step']} {v['actions_surviving'] or ''} (controls: same loads "
-              f"{v['control_same_loads']}, survives without the attack {v['control_survives_without_attack']})")
+              f"{v['control_same_loads']}, survives without the attack {v['control_survives_without_attack']}, "
+              f"do-nothing ends by the radial line's trip {v['do_nothing_ends_by_radial_trip']})")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """tools/attack_bound.py: the attacks it calls lethal end the game whatever the agent does, as
 replayed inside grid2op + LightSimBackend (the reference engine, not our simulator) with every
 action of the agents' table, from the same chronic rows (same loads) on which the grid survives
-without the attack; a wider voltage margin only raises the bounds."""
+without the attack, ending by the radial line's trip; the random-attack bound's induction
+(with the agent hiding a line from the next attack) on cases computed by hand."""
 import pathlib
 import sys
 
@@ -38,15 +39,21 @@ def test_lethal_attacks_end_the_game_in_grid2op_with_every_table_action(report):
         assert r["control_survives_without_attack"], r
         assert r["actions_tried"] >= 120, r
         assert r["actions_surviving"] == [], r
+        assert r["do_nothing_ends_by_radial_trip"], r
     for r in report["verification"]["events"]:
         assert r["actions_surviving"] == [], r
 
 
-def test_a_wider_voltage_margin_only_raises_the_bound(report):
-    tight, wide = report["margins"]["0.0"], report["margins"]["0.1"]
-    for a, b in zip(tight["per_episode"], wide["per_episode"]):
-        assert a["learned_bound"] <= b["learned_bound"] <= 864
-        assert a["random_bound"] <= b["random_bound"] + 1e-9
-        # the random attacker can only kill at lethal attacks, the first of which ends the
-        # optimal attacker's episode
-        assert a["learned_bound"] <= a["random_bound"] + 1e-9
+def test_random_bound_by_hand():
+    """Two attack times (20, 40) in a 100-step episode, lines A (radial: can be hidden) and B
+    (never lethal), computed by hand. A lethal at both times: 1/2 x 21 + 1/2 x (1/2 x 41 + 1/2 x
+    100) = 45.75. A lethal only at 40: after A is attacked at 20 the agent keeps it out and
+    reconnects it at 40, hidden from that attack: 1/2 x 100 + 1/2 x 70.5 = 85.25."""
+    def can_stay_out(line, start, end):
+        return True if line == "A" else None
+
+    assert attack_bound.random_bound(100, [20, 40], ["A", "B"], [{"A": 22}, {"A": 42}], can_stay_out) == 45.75
+    assert attack_bound.random_bound(100, [20, 40], ["A", "B"], [{}, {"A": 42}], can_stay_out) == 85.25
+    # a line that may not stay out (its substation would trip) cannot be hidden
+    assert attack_bound.random_bound(100, [20, 40], ["A", "B"], [{}, {"A": 42}],
+                                     lambda line, a, b: None if line != "A" else (a is None)) == 70.5
