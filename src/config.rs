@@ -43,6 +43,8 @@ pub struct ModelConfig {
     pub onnxruntime: String,
     /// ONNX Runtime intra-op threads per session (1 = the inference on the decision thread).
     pub intra_threads: usize,
+    /// Whether those threads spin while they wait for work (ONNX Runtime's default, true).
+    pub intra_spinning: bool,
 }
 impl Default for ModelConfig {
     fn default() -> Self {
@@ -50,6 +52,7 @@ impl Default for ModelConfig {
             path: "models/adv_tppo.onnx".into(),
             onnxruntime: String::new(),
             intra_threads: 1,
+            intra_spinning: true,
         }
     }
 }

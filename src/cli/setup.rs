@@ -33,10 +33,11 @@ pub fn action_table(env: &Env) -> ActionTable {
     ActionTable::build(&env.base, &env.layout, &env.gens, &TableOptions::default())
 }
 
-/// The config's ONNX Runtime settings: applies `model.intra_threads` to the sessions made from
-/// now on and returns the configured library path, if any.
+/// The config's ONNX Runtime settings: applies `model.intra_threads` and `model.intra_spinning`
+/// to the sessions made from now on and returns the configured library path, if any.
 pub fn onnx_runtime(cfg: &Config) -> Option<PathBuf> {
     crate::policy::onnx::set_intra_threads(cfg.model.intra_threads);
+    crate::policy::onnx::set_intra_spinning(cfg.model.intra_spinning);
     (!cfg.model.onnxruntime.is_empty()).then(|| PathBuf::from(&cfg.model.onnxruntime))
 }
 

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use ort::session::Session;
 use ort::value::{Tensor, TensorRef};
@@ -73,6 +73,15 @@ pub fn set_intra_threads(n: usize) {
     INTRA_THREADS.store(n.max(1), Ordering::Relaxed);
 }
 
+/// Whether the intra-op pool's threads spin while waiting for work (`model.intra_spinning`;
+/// ONNX Runtime's default, true). Only matters with more than one intra-op thread.
+static INTRA_SPINNING: AtomicBool = AtomicBool::new(true);
+
+/// Set the intra-op spinning of later sessions.
+pub fn set_intra_spinning(on: bool) {
+    INTRA_SPINNING.store(on, Ordering::Relaxed);
+}
+
 static RUNTIME: OnceLock<Result<(ort::environment::Environment, PathBuf), String>> =
     OnceLock::new();
 
@@ -135,6 +144,9 @@ impl OnnxModel {
         let builder = Session::builder(env).map_err(|e| model_err(e.to_string()))?;
         let builder = builder
             .with_intra_threads(INTRA_THREADS.load(Ordering::Relaxed))
+            .map_err(|e| model_err(e.to_string()))?;
+        let builder = builder
+            .with_intra_op_spinning(INTRA_SPINNING.load(Ordering::Relaxed))
             .map_err(|e| model_err(e.to_string()))?;
         let mut builder = builder
             .with_inter_threads(1)

@@ -46,6 +46,12 @@ cfg_2t=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t"' EXIT
 printf '[model]\nintra_threads = 2\n' > "$cfg_2t"
 cat "$cfg_seq" >> "$cfg_2t"
+# '+2threads-nospin': the same with the pool's threads sleeping between operators instead of
+# spinning (model.intra_spinning = false).
+cfg_2t_nospin=$(mktemp --suffix .toml)
+trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_2t_nospin"' EXIT
+printf '[model]\nintra_threads = 2\nintra_spinning = false\n' > "$cfg_2t_nospin"
+cat "$cfg_seq" >> "$cfg_2t_nospin"
 # The daemon's own guard (config/gridsentry.toml's [agent] defaults: do nothing below safe_rho
 # 0.95 unless exposed), with and without the memory sidecar (`agent.memory_only_when_safe`), and
 # without the attack-exposure check (a grid with no attackable lines declared): what a closed
@@ -53,7 +59,7 @@ cat "$cfg_seq" >> "$cfg_2t"
 cfg_default=$(mktemp --suffix .toml)
 cfg_safe=$(mktemp --suffix .toml)
 cfg_safe_off=$(mktemp --suffix .toml)
-trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_default" "$cfg_safe" "$cfg_safe_off"' EXIT
+trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_2t_nospin" "$cfg_default" "$cfg_safe" "$cfg_safe_off"' EXIT
 printf '[record]\nenabled = false\n' > "$cfg_default"
 printf '[agent]\nattack_aware = false\n[record]\nenabled = false\n' > "$cfg_safe"
 printf '[agent]\nattack_aware = false\nmemory_only_when_safe = false\n[record]\nenabled = false\n' > "$cfg_safe_off"
@@ -64,6 +70,7 @@ run() {
         *+n1) config=$cfg_n1 ;;
         *+1thread) config=$cfg_seq ;;
         *+2threads) config=$cfg_2t ;;
+        *+2threads-nospin) config=$cfg_2t_nospin ;;
         *+default) config=$cfg_default ;;
         *+safe) config=$cfg_safe ;;
         *+safe-nosidecar) config=$cfg_safe_off ;;
@@ -79,7 +86,8 @@ for model in $models; do
     run "ros2-$tag" "$model" --ros2 --no-iceoryx2
     run "iceoryx2-$tag+1thread" "$model"
     run "iceoryx2-$tag+2threads" "$model"
-    names+=("iceoryx2-$tag" "ros2-$tag" "iceoryx2-$tag+1thread" "iceoryx2-$tag+2threads")
+    run "iceoryx2-$tag+2threads-nospin" "$model"
+    names+=("iceoryx2-$tag" "ros2-$tag" "iceoryx2-$tag+1thread" "iceoryx2-$tag+2threads" "iceoryx2-$tag+2threads-nospin")
 done
 # The full guard (attack exposure + N-1 over the attackable lines) with the first model.
 first=${models%% *}
@@ -112,7 +120,8 @@ def table(names, memory_only=False):
         print(row)
 print("guard simulating the top-8 candidates (+ do-nothing) at every step; '+n1': also the attack-aware N-1 check;\n"
       "'+1thread': every simulation on the decision thread (parallel_simulation = false);\n"
-      "'+2threads': the same with ONNX Runtime on 2 intra-op threads (model.intra_threads = 2)\n")
+      "'+2threads': the same with ONNX Runtime on 2 intra-op threads (model.intra_threads = 2);\n"
+      "'+2threads-nospin': the same with model.intra_spinning = false\n")
 table(forced)
 print("\nthe daemon's default guard (do nothing below max rho 0.95 unless exposed): '+default' as shipped (attack-aware, N-1);\n"
       "'+safe' without the attack-exposure check (no attackable lines declared), memory sidecar on;\n"
