@@ -262,6 +262,11 @@ def bounds(runs, cases, s, margin, v_max):
     return per_episode
 
 
+def reconnects(action: dict, line: int) -> bool:
+    """Whether a table action (grid2op dict) reconnects `line`: what an attack on it forbids."""
+    return any(int(x[0]) == line and int(x[1]) == 1 for x in action.get("set_line_status", []))
+
+
 def verify(dataset, report, s, radial, n_events, margin_key):
     """Replay the first n_events lethal attacks of the bound with the given margin in the Rust environment: the
     attacked line cut at the attack step, then every action of the agents' action table (except
@@ -292,7 +297,7 @@ def verify(dataset, report, s, radial, n_events, margin_key):
         feed_kv = []  # |V| at the lethal line's feeding end after the action, per action
         for a in range(n_actions):
             act = env.table_action(a)
-            if any(int(x[0]) == L and int(x[1]) == 1 for x in act.get("set_line_status", [])):
+            if reconnects(act, L):
                 continue
             tried += 1
             # the state one step before the attack, from the chronic with the reference topology
@@ -336,7 +341,7 @@ def pair_search(dataset, events, s, radial, n_events):
         L, M = s["name_line"].index(ev["line"]), lethal_line[ev["line"]]
         t, trip = ev["attack_step"], ev["predicted_trip_step"]
         acts = [a for a in range(env.n_actions)
-                if not any(int(x[0]) == L and int(x[1]) == 1 for x in env.table_action(a).get("set_line_status", []))]
+                if not reconnects(env.table_action(a), L)]
         v_max, survivors, pairs = 0.0, [], 0
         for a in acts:
             for b in acts:
@@ -396,7 +401,7 @@ def verify_in_grid2op(dataset, events, s, radial, n_events):
         M = min(radial[ev["line"]], key=lambda c: bool(c["feed_gens"]))["line"]  # the load-fed case first
         for a in range(table.n_actions):
             act = table.table_action(a)
-            if any(int(x[0]) == L and int(x[1]) == 1 for x in act.get("set_line_status", [])):
+            if reconnects(act, L):
                 continue
             tried += 1
             env.reset(seed=0, options={"time serie id": idx, "init ts": ev["start"] + ev["attack_step"] - 1})
