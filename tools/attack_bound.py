@@ -107,6 +107,28 @@ def radial_cases(s, attack_lines):
     return out
 
 
+def check_dataset(dataset: str):
+    """A grid2op environment folder: grid.json and a chronics folder (else a clear error here
+    rather than grid2op's own from deep inside `make`)."""
+    d = Path(dataset)
+    missing = [n for n in ("grid.json", "chronics") if not (d / n).exists()]
+    if not d.is_dir() or missing:
+        raise SystemExit(f"--dataset {dataset}: not a grid2op environment folder "
+                         f"({'no such directory' if not d.is_dir() else 'missing ' + ', '.join(missing)})")
+
+
+def check_feed_measured(s, cases):
+    """The voltage bound of a feed without a generator is the highest |V| measured there, which the
+    raw observation gives at the origin end only (v_or): refuse a case fed from the extremity end
+    instead of bounding it with the load-side voltage."""
+    for cs in cases.values():
+        for c in cs:
+            if not c["feed_gens"] and not c["feed_is_origin"]:
+                raise SystemExit(f"line {s['name_line'][c['line']]} feeds substation {c['sub']} from its "
+                                 "extremity end, where the raw observation has no voltage (v_ex): "
+                                 "this bound does not cover that grid")
+
+
 def check_line_model(dataset: str, s, cases):
     """M must have no shunt admittance (the same current at both ends) and R, X >= 0."""
     import pandapower as pp
@@ -311,7 +333,8 @@ def verify(dataset, report, s, radial, n_events, margin_key):
                 step += 1
                 if not done:
                     raw = env.raw_observation()
-                    feed_kv.append(float(raw["v_or"][M] if feeds_origin[M] else np.nan))
+                    if feeds_origin[M]:  # else a generator set-point bounds it (check_feed_measured)
+                        feed_kv.append(float(raw["v_or"][M]))
             while not done and step < trip:
                 _, _, done, info = env.step(0)
                 step += 1
@@ -336,6 +359,7 @@ def pair_search(dataset, events, s, radial, n_events):
     chronic = {e["id"]: e["chronic_name"] for e in env.episodes}
     start = {e["id"]: e["start"] for e in env.episodes}
     lethal_line = {name: cs[0]["line"] for name, cs in radial.items() if cs}
+    feeds_origin = {c["line"]: c["feed_is_origin"] for cs in radial.values() for c in cs}
     out = []
     for ev in events[:n_events]:
         L, M = s["name_line"].index(ev["line"]), lethal_line[ev["line"]]
@@ -355,7 +379,8 @@ def pair_search(dataset, events, s, radial, n_events):
                     _, _, done, info = env.step(b)
                     step += 1
                     if not done:
-                        v_max = max(v_max, float(env.raw_observation()["v_or"][M]))
+                        if feeds_origin[M]:
+                            v_max = max(v_max, float(env.raw_observation()["v_or"][M]))
                 while not done and step < trip:
                     _, _, done, info = env.step(0)
                     step += 1
@@ -433,9 +458,15 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
     import gridsentry
 
     attack_lines = list(attack_lines or gridsentry.DEFAULT_ATTACK_LINES)
+    check_dataset(dataset)
     s = grid_structure(dataset)
+    unknown = [n for n in attack_lines if n not in s["name_line"]]
+    if unknown:
+        raise SystemExit(f"--attack-lines: no line named {', '.join(unknown)} in {dataset} "
+                         f"(lines: {', '.join(s['name_line'])})")
     cases = radial_cases(s, attack_lines)
     check_line_model(dataset, s, cases)
+    check_feed_measured(s, cases)
     runs = do_nothing_runs(dataset, episodes)
     v_max = {c["line"]: float(max(np.nanmax(r["v_or"][:, c["line"]]) for r in runs))
              for cs in cases.values() for c in cs}

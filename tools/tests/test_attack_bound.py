@@ -57,3 +57,22 @@ def test_random_bound_by_hand():
     # a line that may not stay out (its substation would trip) cannot be hidden
     assert attack_bound.random_bound(100, [20, 40], ["A", "B"], [{}, {"A": 42}],
                                      lambda line, a, b: None if line != "A" else (a is None)) == 70.5
+
+
+def test_bad_dataset_and_attack_line_are_named(tmp_path):
+    with pytest.raises(SystemExit, match="no such directory"):
+        attack_bound.compute(str(tmp_path / "nowhere"))
+    (tmp_path / "grid.json").write_text("{}")
+    with pytest.raises(SystemExit, match="missing chronics"):
+        attack_bound.compute(str(tmp_path))
+    with pytest.raises(SystemExit, match="no line named 0_99_1"):
+        attack_bound.compute(str(attack_bound.REPO / "data/rte_case14_realistic"), attack_lines=["0_99_1"])
+
+
+def test_a_feed_at_the_extremity_end_without_a_generator_is_refused():
+    s = {"name_line": ["a", "b"]}
+    cases = {"x": [{"sub": 3, "line": 1, "feed_gens": [], "feed_is_origin": False}]}
+    with pytest.raises(SystemExit, match="extremity end"):
+        attack_bound.check_feed_measured(s, cases)
+    cases["x"][0]["feed_gens"] = [0]  # a generator set-point bounds it instead
+    attack_bound.check_feed_measured(s, cases)
