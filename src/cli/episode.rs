@@ -29,8 +29,11 @@ pub struct EpisodeArgs {
     #[arg(long, default_value = "do-nothing", value_parser = ["do-nothing", "reconnect"])]
     agent: String,
     /// Scripted actions: one grid2op action dict per line (line k = step k+1); `{}` = do nothing.
+    /// Repeat the flag to run several episodes in turn in one environment (each from the same
+    /// chronic and start, reset between them): JSON lines then carry the episode's index, and
+    /// the summary ends with the total env.step time.
     #[arg(long, value_name = "FILE.jsonl")]
-    actions: Option<PathBuf>,
+    actions: Vec<PathBuf>,
     /// Adversary: none, random (uniform over the connected attackable lines), or a learned
     /// adversary ONNX file (it attacks its best-scoring connected line).
     #[arg(long, default_value = "none")]
@@ -94,6 +97,112 @@ pub fn reconnect_action(env: &Env) -> Value {
     }
 }
 
+/// One action log, read whole: (line number, action dict) per step.
+fn read_actions(path: &std::path::Path) -> anyhow::Result<Vec<(usize, Value)>> {
+    let file =
+        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    std::io::BufReader::new(file)
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| l.as_ref().map_or(true, |s| !s.trim().is_empty()))
+        .map(|(i, l)| {
+            let text =
+                l.with_context(|| format!("{}: line {}: cannot read", path.display(), i + 1))?;
+            let v: Value = serde_json::from_str(&text)
+                .with_context(|| format!("{}: line {}: not JSON", path.display(), i + 1))?;
+            Ok((i + 1, v))
+        })
+        .collect()
+}
+
+/// What one episode gave.
+struct Outcome {
+    total: f64,
+    score: f64,
+    survived: usize,
+    last: Option<StepResult>,
+    env_seconds: f64,
+    loop_seconds: f64,
+}
+
+impl Outcome {
+    /// Steps run: the survived ones plus the game-over step, if any.
+    fn steps(&self) -> usize {
+        self.survived + usize::from(self.last.as_ref().is_some_and(|r| r.obs.is_none()))
+    }
+}
+
+/// Run one episode (the environment already reset); with `episode`, each JSON line names it.
+fn run_episode(
+    env: &mut Env,
+    args: &EpisodeArgs,
+    scripted: &[(usize, Value)],
+    learned: &mut Option<crate::policy::adversary::LearnedAdversary>,
+    episode: Option<usize>,
+    out: &mut String,
+) -> anyhow::Result<Outcome> {
+    let mut o = Outcome {
+        total: 0.0,
+        score: 0.0,
+        survived: 0,
+        last: None,
+        env_seconds: 0.0,
+        loop_seconds: 0.0,
+    };
+    let loop_started = std::time::Instant::now();
+    for k in 0.. {
+        let action_value = match scripted.get(k) {
+            Some((_, v)) => v.clone(),
+            None if args.agent == "reconnect" => reconnect_action(env),
+            None => json!({}),
+        };
+        let action = Action::from_grid2op(&action_value, &env.layout, &env.base).map_err(|e| {
+            let at = scripted
+                .get(k)
+                .map(|(line, _)| format!(" (actions file line {line})"))
+                .unwrap_or_default();
+            anyhow::anyhow!("step {}{at}: {e}", k + 1)
+        })?;
+        let scores = match learned.as_mut() {
+            Some(adv) => Some(adv.scores(env.observation())?),
+            None => None,
+        };
+        let stepped = std::time::Instant::now();
+        let r = match (&*learned, &scores) {
+            (Some(adv), Some(sc)) => {
+                let mut choose = |candidates: &[usize]| adv.pick(sc, candidates);
+                env.step_with(&action, Some(&mut choose))?
+            }
+            _ => env.step(&action)?,
+        };
+        o.env_seconds += stepped.elapsed().as_secs_f64();
+        if args.json {
+            let mut line = step_line(&r, &action_value);
+            if let (Some(i), Some(map)) = (episode, line.as_object_mut()) {
+                map.insert("episode".into(), json!(i));
+            }
+            out.push_str(&line.to_string());
+            out.push('\n');
+            if out.len() > 1 << 16 {
+                super::emit(out);
+                out.clear();
+            }
+        }
+        o.total += r.reward;
+        o.score += r.score;
+        if r.obs.is_some() {
+            o.survived += 1;
+        }
+        let done = r.done;
+        o.last = Some(r);
+        if done {
+            break;
+        }
+    }
+    o.loop_seconds = loop_started.elapsed().as_secs_f64();
+    Ok(o)
+}
+
 pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
     let ds = grid2op::load(&args.dataset)?;
     let chronic = match &args.chronic {
@@ -114,104 +223,74 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
         seed: args.seed,
     };
     let mut learned = super::setup::adversary(&mut env, &grid, &spec, None)?;
-    let scripted: Vec<(usize, Value)> = match &args.actions {
-        Some(path) => {
-            let file = std::fs::File::open(path)
-                .with_context(|| format!("{}: cannot open", path.display()))?;
-            std::io::BufReader::new(file)
-                .lines()
-                .enumerate()
-                .filter(|(_, l)| l.as_ref().map_or(true, |s| !s.trim().is_empty()))
-                .map(|(i, l)| {
-                    let text = l.with_context(|| {
-                        format!("{}: line {}: cannot read", path.display(), i + 1)
-                    })?;
-                    let v: Value = serde_json::from_str(&text)
-                        .with_context(|| format!("{}: line {}: not JSON", path.display(), i + 1))?;
-                    Ok((i + 1, v))
-                })
-                .collect::<anyhow::Result<_>>()?
-        }
-        None => vec![],
+    // Every log is read (and so checked) before the first step.
+    let logs: Vec<Vec<(usize, Value)>> = if args.actions.is_empty() {
+        vec![vec![]]
+    } else {
+        args.actions
+            .iter()
+            .map(|p| read_actions(p))
+            .collect::<anyhow::Result<_>>()?
     };
-    env.reset(chronic, args.start, args.max_steps, args.seed)?;
+    let several = logs.len() > 1;
+    let chronic_name = env.chronics[chronic]
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let mut out = String::new();
-    let mut total = 0.0;
-    let mut score = 0.0;
-    let mut survived = 0;
-    let mut last: Option<StepResult> = None;
-    let loop_started = std::time::Instant::now();
-    let mut env_seconds = 0.0;
-    for k in 0.. {
-        let action_value = match scripted.get(k) {
-            Some((_, v)) => v.clone(),
-            None if args.agent == "reconnect" => reconnect_action(&env),
-            None => json!({}),
-        };
-        let action = Action::from_grid2op(&action_value, &env.layout, &env.base).map_err(|e| {
-            let at = scripted
-                .get(k)
-                .map(|(line, _)| format!(" (actions file line {line})"))
-                .unwrap_or_default();
-            anyhow::anyhow!("step {}{at}: {e}", k + 1)
+    let (mut env_seconds, mut steps) = (0.0, 0);
+    for (i, scripted) in logs.iter().enumerate() {
+        env.reset(chronic, args.start, args.max_steps, args.seed)?;
+        let o = run_episode(
+            &mut env,
+            args,
+            scripted,
+            &mut learned,
+            several.then_some(i),
+            &mut out,
+        )
+        .with_context(|| match args.actions.get(i) {
+            Some(p) if several => format!("episode {i} ({})", p.display()),
+            _ => String::new(),
         })?;
-        let scores = match learned.as_mut() {
-            Some(adv) => Some(adv.scores(env.observation())?),
-            None => None,
+        let Some(last) = o.last.as_ref() else {
+            bail!("the episode has no step");
         };
-        let stepped = std::time::Instant::now();
-        let r = match (&learned, &scores) {
-            (Some(adv), Some(sc)) => {
-                let mut choose = |candidates: &[usize]| adv.pick(sc, candidates);
-                env.step_with(&action, Some(&mut choose))?
-            }
-            _ => env.step(&action)?,
-        };
-        env_seconds += stepped.elapsed().as_secs_f64();
-        if args.json {
-            out.push_str(&step_line(&r, &action_value).to_string());
-            out.push('\n');
-            if out.len() > 1 << 16 {
-                super::emit(&out);
-                out.clear();
-            }
-        }
-        total += r.reward;
-        score += r.score;
-        if r.obs.is_some() {
-            survived += 1;
-        }
-        let done = r.done;
-        last = Some(r);
-        if done {
-            break;
+        env_seconds += o.env_seconds;
+        steps += o.steps();
+        if !args.json {
+            let ending = match last.obs {
+                None => format!("game over: {}", last.info.exception.join("; ")),
+                Some(_) => "completed".to_string(),
+            };
+            let which = match args.actions.get(i) {
+                Some(p) if several => format!(" episode {i} ({})", p.display()),
+                _ => String::new(),
+            };
+            super::emit(&format!(
+                "{} chronic {chronic_name}{which}: survived {} of {} steps ({ending}); Σ reward {:.2}, \
+                 Σ score {:.2}; env.step {:.3} ms for {} steps ({:.0} steps/s), loop {:.3} ms\n",
+                args.dataset.display(),
+                o.survived,
+                env.max_step(),
+                o.total,
+                o.score,
+                o.env_seconds * 1e3,
+                o.steps(),
+                o.steps() as f64 / o.env_seconds.max(1e-12),
+                o.loop_seconds * 1e3,
+            ));
         }
     }
     if args.json {
         super::emit(&out);
-    } else {
-        let last = last.as_ref();
-        let ending = match last {
-            Some(r) if r.obs.is_none() => format!("game over: {}", r.info.exception.join("; ")),
-            _ => "completed".to_string(),
-        };
-        let steps = survived + usize::from(last.is_some_and(|r| r.obs.is_none()));
-        let chronic_name = env.chronics[chronic]
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_default();
+    } else if several {
         super::emit(&format!(
-            "{} chronic {chronic_name}: survived {survived} of {} steps ({ending}); Σ reward {total:.2}, \
-             Σ score {score:.2}; env.step {:.3} ms for {steps} steps ({:.0} steps/s), loop {:.3} ms\n",
-            args.dataset.display(),
-            env.max_step(),
+            "{} episodes: env.step {:.3} ms for {steps} steps ({:.0} steps/s)\n",
+            logs.len(),
             env_seconds * 1e3,
             steps as f64 / env_seconds.max(1e-12),
-            loop_started.elapsed().as_secs_f64() * 1e3,
         ));
-    }
-    if last.is_none() {
-        bail!("the episode has no step");
     }
     Ok(ExitCode::SUCCESS)
 }
