@@ -108,6 +108,8 @@ pub struct Outcome {
     /// How exposed the grid is to one attack right after this candidate: the attackable lines
     /// whose loss islands a bus (topological check) or, once simulated (`attack_n1`), 2 per
     /// outage that ends the game + 1 per outage that overloads a line (0 when the check is off).
+    /// The simulated count stops as soon as the candidate cannot be chosen any more (it is then
+    /// a lower bound, already above the chosen candidate's: see `Agent::simulate_outages`).
     pub exposed: u32,
     pub exception: String,
 }
@@ -148,6 +150,9 @@ pub struct Agent {
     pub simulation_counts: SimulationCounts,
     /// Whether the last decision on a safe grid found it exposed to an attack.
     exposed_last: bool,
+    /// The attackable lines whose loss was fatal (game over or overload) when doing nothing, at
+    /// the last exact count: a bounded count (`simulated_exposure`) tries them first.
+    fatal_last: Vec<usize>,
 }
 
 /// The decision path's simulations since the agent was made.
@@ -207,6 +212,7 @@ impl Agent {
             requested: Vec::new(),
             simulation_counts: SimulationCounts::default(),
             exposed_last: false,
+            fatal_last: Vec::new(),
         }
     }
 
@@ -553,7 +559,7 @@ impl Agent {
                 self.add_remedies(obs, &probs, &mut picks);
                 let mut outcomes = self.simulate_all(&picks);
                 rank(&mut outcomes);
-                self.simulate_outages(&mut outcomes);
+                self.simulate_outages(&mut outcomes, Some(exposed_now));
                 if let Some(best) = outcomes.first()
                     && !best.game_over
                     && best.max_rho < self.opts.safe_rho
@@ -597,7 +603,7 @@ impl Agent {
             outcomes.truncate(self.opts.top_k.max(1) + 1);
         }
         if aware {
-            self.simulate_outages(&mut outcomes);
+            self.simulate_outages(&mut outcomes, None);
         }
         decision.simulation_us = sim.elapsed().as_micros() as u64;
         if self.opts.guard {
@@ -625,7 +631,7 @@ impl Agent {
     fn exposure_now(&mut self, obs: &Observation, aware: bool) -> u32 {
         match (aware, self.opts.attack_n1) {
             (false, _) => 0,
-            (true, true) => self.simulated_exposure(0),
+            (true, true) => self.simulated_exposure(0, None),
             (true, false) => self.exposure_of(obs),
         }
     }
@@ -668,10 +674,25 @@ impl Agent {
 
     /// The simulated exposure of table action `index` to the loss of each attackable line
     /// connected now, in the same step: 2 per game over, 1 per overload (see `attack_n1`).
-    fn simulated_exposure(&mut self, index: usize) -> u32 {
+    /// With `stop_at`, the count stops once it reaches that value (the caller needs no more than
+    /// "at least `stop_at`"); the lines that were fatal when doing nothing are simulated first,
+    /// as they are the likeliest to be fatal again.
+    fn simulated_exposure(&mut self, index: usize, stop_at: Option<u32>) -> u32 {
+        let fatal_before = |l: &usize| self.fatal_last.contains(l);
+        let mut order: Vec<usize> = self
+            .attackable
+            .iter()
+            .copied()
+            .filter(fatal_before)
+            .collect();
+        order.extend(self.attackable.iter().copied().filter(|l| !fatal_before(l)));
+        let exact = stop_at.is_none();
+        let mut fatal_lines = Vec::new();
         let mut fatal = 0;
-        for k in 0..self.attackable.len() {
-            let line = self.attackable[k];
+        for line in order {
+            if stop_at.is_some_and(|s| fatal >= s) {
+                break;
+            }
             if !self
                 .env
                 .observation()
@@ -686,23 +707,34 @@ impl Agent {
                 index,
                 outage: Some(line),
             };
-            match self.simulation(key) {
+            let hit = match self.simulation(key) {
                 // An overload the outage causes trips its line within 3 steps unless fixed.
                 SimSummary::Done {
                     max_rho: Some(m), ..
-                } if m >= 1.0 => fatal += 1,
+                } if m >= 1.0 => 1,
                 SimSummary::Done {
                     max_rho: Some(_), ..
-                } => {}
-                SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => fatal += 2,
+                } => 0,
+                SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => 2,
+            };
+            if hit > 0 {
+                fatal += hit;
+                fatal_lines.push(line);
             }
+        }
+        if index == 0 && exact {
+            self.fatal_last = fatal_lines;
         }
         fatal
     }
 
     /// With `attack_n1`: replace the topological exposure of the best few ranked candidates that
-    /// survive without overload by their simulated fatal attacks, and rank again.
-    fn simulate_outages(&mut self, outcomes: &mut [Outcome]) {
+    /// survive without overload by their simulated fatal attacks, and rank again. A count stops
+    /// once its candidate can no longer come first: at `ceiling` (a decision that takes a
+    /// candidate only below it) or one above the lowest count so far (a tie may still win on max
+    /// rho). The candidates with the lowest exposure are thus counted in full and ranked exactly
+    /// as with every count complete: the same one comes first.
+    fn simulate_outages(&mut self, outcomes: &mut [Outcome], ceiling: Option<u32>) {
         if !self.opts.attack_n1 {
             return;
         }
@@ -711,8 +743,12 @@ impl Agent {
             .take_while(|o| !o.game_over && o.max_rho < 1.0)
             .count()
             .min(N1_SHORTLIST);
-        for k in 0..shortlist {
-            outcomes[k].exposed = self.simulated_exposure(outcomes[k].index);
+        let indices: Vec<usize> = outcomes[..shortlist].iter().map(|o| o.index).collect();
+        let counts = bounded_counts(shortlist, ceiling, |k, stop| {
+            self.simulated_exposure(indices[k], stop)
+        });
+        for (o, exposed) in outcomes.iter_mut().zip(counts) {
+            o.exposed = exposed;
         }
         rank(&mut outcomes[..shortlist]);
     }
@@ -1062,6 +1098,32 @@ pub fn masked_softmax(logits: &[f32], mask: &[bool]) -> Vec<f32> {
     p
 }
 
+/// The exposure counts of `n` candidates in turn, each stopped (`count(k, stop)` may return any
+/// value in [stop, its full count] once it reaches `stop`) where it can no longer have the lowest
+/// count: at `ceiling`, or one above the lowest full count so far (a tie may still win on the
+/// ranking's later keys). Every candidate whose full count is the lowest, and below `ceiling`,
+/// is counted in full, and every other one ends above that lowest count.
+fn bounded_counts(
+    n: usize,
+    ceiling: Option<u32>,
+    mut count: impl FnMut(usize, Option<u32>) -> u32,
+) -> Vec<u32> {
+    let mut lowest: Option<u32> = None;
+    (0..n)
+        .map(|k| {
+            let stop = match (ceiling, lowest) {
+                (Some(c), Some(l)) => Some(c.min(l + 1)),
+                (c, l) => c.or(l.map(|l| l + 1)),
+            };
+            let exposed = count(k, stop);
+            if stop.is_none_or(|s| exposed < s) {
+                lowest = Some(lowest.map_or(exposed, |l| l.min(exposed)));
+            }
+            exposed
+        })
+        .collect()
+}
+
 /// Candidates (best ranked first) whose attacks are simulated under `attack_n1`.
 const N1_SHORTLIST: usize = 4;
 
@@ -1077,4 +1139,58 @@ fn rank(outcomes: &mut [Outcome]) {
             .then(b.probability.total_cmp(&a.probability))
             .then(a.index.cmp(&b.index))
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(index: usize, exposed: u32, max_rho: f64) -> Outcome {
+        Outcome {
+            index,
+            probability: 0.0,
+            max_rho,
+            game_over: false,
+            exposed,
+            exception: String::new(),
+        }
+    }
+
+    /// Stopped counts pick the same first candidate as full counts, with and without a ceiling,
+    /// whatever value a stopped count returns in [stop, full]: random cases from a fixed LCG.
+    #[test]
+    fn stopped_exposure_counts_rank_the_same_candidate_first() {
+        let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = |m: u64| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 33) % m
+        };
+        for case in 0..20_000 {
+            let n = 1 + next(N1_SHORTLIST as u64) as usize;
+            let full: Vec<u32> = (0..n).map(|_| next(7) as u32).collect();
+            let rho: Vec<f64> = (0..n).map(|_| 0.5 + next(4) as f64 * 0.1).collect();
+            let ceiling = (next(2) == 0).then(|| 1 + next(4) as u32);
+            let stopped = bounded_counts(n, ceiling, |k, stop| match stop {
+                Some(s) if full[k] >= s => s + next(u64::from(full[k] - s) + 1) as u32,
+                _ => full[k],
+            });
+            let ranked = |counts: &[u32]| {
+                let mut o: Vec<Outcome> = (0..n).map(|k| outcome(k, counts[k], rho[k])).collect();
+                rank(&mut o);
+                o.remove(0)
+            };
+            let (a, b) = (ranked(&full), ranked(&stopped));
+            match ceiling {
+                None => assert_eq!((a.index, a.exposed), (b.index, b.exposed), "case {case}"),
+                Some(c) => {
+                    assert_eq!(a.exposed < c, b.exposed < c, "case {case}");
+                    if a.exposed < c {
+                        assert_eq!((a.index, a.exposed), (b.index, b.exposed), "case {case}");
+                    }
+                }
+            }
+        }
+    }
 }
