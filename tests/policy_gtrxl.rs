@@ -3,8 +3,10 @@
 //! observations, episode resets included, and again with the ring kept full past 864 steps. The
 //! expected logits, values and memory entries were computed by onnxruntime (and cross-checked
 //! against PyTorch) in `tools/train/make_parity_fixture.py`. The same for the fixture's int8
-//! variant (`tools/train/quantize.py`'s dynamic quantization, as `models/*.int8.onnx`): same
-//! kernels in both, so the same 1e-5.
+//! variant (`tools/train/quantize.py`'s dynamic quantization, as `models/*.int8.onnx`) against
+//! onnxruntime run on this machine (`make_parity_fixture.py --int8-reference`): integer kernels
+//! differ by CPU (AVX2 against AVX-512 VNNI), but the Rust path loads the same onnxruntime
+//! library as Python, so on one machine the two agree to the same 1e-5.
 
 use std::path::PathBuf;
 
@@ -154,7 +156,39 @@ fn gtrxl_int8_ring_matches_onnxruntime_over_1100_steps() {
         }
     }
     assert!(model.meta("gridsentry.quantization").is_some());
-    run_section(file, int8, &steps(&f["resets"]), &obs, n);
+    let reference = int8_reference_here();
+    assert_eq!(reference["model"], int8["model"]);
+    run_section(file, &reference, &steps(&f["resets"]), &obs, n);
+}
+
+/// onnxruntime's outputs for the int8 fixture model, computed now on this machine.
+fn int8_reference_here() -> Value {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let python = root.join(".venv/bin/python");
+    assert!(
+        python.exists(),
+        "{} missing: run tools/setup-python.sh (onnxruntime in Python is the reference)",
+        python.display()
+    );
+    let out_file = std::env::temp_dir().join(format!(
+        "gridsentry-int8-reference-{}.json",
+        std::process::id()
+    ));
+    let out = std::process::Command::new(&python)
+        .arg(root.join("tools/train/make_parity_fixture.py"))
+        .arg("--int8-reference")
+        .arg(&out_file)
+        .output()
+        .expect("cannot start Python");
+    assert!(
+        out.status.success(),
+        "make_parity_fixture.py --int8-reference failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&out_file).expect("reference written");
+    let _ = std::fs::remove_file(&out_file);
+    serde_json::from_str(&text).expect("reference is JSON")
 }
 
 #[test]

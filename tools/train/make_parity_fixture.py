@@ -19,7 +19,10 @@
   the settings it chose for models/*.int8.onnx (dynamic int8, QInt8 weights per tensor, no
   reduce_range, the observation embedding and the head float32); its onnxruntime outputs, run
   the same way on its own ring, are the JSON's `int8` section (`checkpoints` and
-  `full_ring.checkpoints`), with how far they are from the float32 model's.
+  `full_ring.checkpoints`), with how far they are from the float32 model's. Integer kernels
+  differ by CPU, so those values are the generating machine's: `--int8-reference OUT.json`
+  writes onnxruntime's outputs on the machine at hand, which tests/policy_gtrxl.rs compares the
+  Rust ort path with.
 tools/tests/test_gtrxl.py re-runs both with onnxruntime and with PyTorch (weights read back from
 the ONNX file) and checks them against this JSON, and re-runs the int8 model with onnxruntime;
 tests/policy_gtrxl.rs runs both models through the Rust ort path.
@@ -95,13 +98,43 @@ def run_onnx(sess, obs: np.ndarray, resets, slots: int, dim: int, checkpoints):
     return out
 
 
+def int8_reference(out_json: pathlib.Path, fixtures: pathlib.Path = OUT) -> dict:
+    """onnxruntime's outputs for the committed int8 model on THIS machine, in the shape of the
+    fixture's `int8` section. Integer kernels differ by CPU (on AVX2 without VNNI, MLAS's u8s8
+    path saturates 16-bit sums: logits 7e-3 from the float32 model instead of 6e-4 on an
+    AVX-512 VNNI Xeon), so the Rust ort path is held to onnxruntime run here, not to the values
+    recorded where the fixture was made."""
+    import onnxruntime as ort
+
+    fx = json.loads((fixtures / "gtrxl_parity.json").read_text())
+    obs = np.fromfile(fixtures / fx["obs_file"], "<f4").reshape(fx["steps"], fx["obs_size"])
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1  # as the daemon (model.intra_threads = 1)
+    sess8 = ort.InferenceSession(str(fixtures / fx["int8"]["model"]), so, providers=["CPUExecutionProvider"])
+    slots, dim = fx["memory_slots"], fx["memory_dim"]
+    steps = {c["step"] for c in fx["int8"]["checkpoints"]}
+    ref = {
+        "source": f"onnxruntime {ort.__version__}, computed on this machine",
+        "model": fx["int8"]["model"],
+        "checkpoints": run_onnx(sess8, obs, fx["resets"], slots, dim, steps),
+        "full_ring": {"resets": [0], "checkpoints": run_onnx(sess8, obs, [0], slots, dim, steps)},
+    }
+    out_json.write_text(json.dumps(ref) + "\n")
+    return ref
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=1100)
     ap.add_argument("--embed", type=int, default=128)
     ap.add_argument("--d-ff", type=int, default=128)
     ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--int8-reference", metavar="OUT.json",
+                    help="only write onnxruntime's outputs for the committed int8 fixture model on this machine")
     args = ap.parse_args(argv)
+    if args.int8_reference:
+        int8_reference(pathlib.Path(args.int8_reference))
+        return
 
     import gridsentry
     import onnxruntime as ort
@@ -168,7 +201,8 @@ def main(argv=None):
         for blk8, blk in ((int8["checkpoints"], fixture["checkpoints"]),
                           (int8["full_ring"]["checkpoints"], fixture["full_ring"]["checkpoints"]))
         for a, b in zip(blk8, blk))
-    int8["tolerance"] = "the Rust ort path and onnxruntime-Python run the same kernels: 1e-5 (tests/policy_gtrxl.rs)"
+    int8["tolerance"] = ("these values are this machine's: integer kernels differ by CPU. tests/policy_gtrxl.rs holds the "
+                         "Rust ort path to onnxruntime run on the test machine (--int8-reference), to 1e-5")
     fixture["int8"] = int8
     (out / "gtrxl_parity.json").write_text(json.dumps(fixture) + "\n")
     print(f"wrote {onnx_path} ({onnx_path.stat().st_size} B), {int8_path} ({int8_path.stat().st_size} B), "
