@@ -3,37 +3,17 @@
 //! fixtures recorded with grid2op 1.12.6 + lightsim2grid 1.2.0 (`tools/reference/`) say; and a
 //! bad log is named before any step runs.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::Value;
 
+use common::TempDir;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A scratch folder, removed when dropped.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(tag: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!(
-            "gridsentry-episode-cli-{tag}-{}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&dir).expect("create scratch dir");
-        Scratch(dir)
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn gridsentry(args: &[String]) -> Output {
@@ -79,7 +59,7 @@ fn several_action_logs_in_one_process_each_give_grid2ops_episode() {
         "scripted_game_over",
         "scripted_bus_splits",
     ];
-    let dir = Scratch::new("logs");
+    let dir = TempDir::new("logs");
     let mut args: Vec<String> = [
         "episode",
         "--dataset",
@@ -164,7 +144,7 @@ fn several_action_logs_in_one_process_each_give_grid2ops_episode() {
 
 #[test]
 fn a_bad_log_is_named_before_any_step() {
-    let dir = Scratch::new("bad");
+    let dir = TempDir::new("bad");
     let good = dir.path().join("good.jsonl");
     std::fs::write(&good, "{}\n{}\n").expect("write");
     let bad = dir.path().join("bad.jsonl");

@@ -240,6 +240,11 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
     let mut out = String::new();
     let (mut env_seconds, mut steps) = (0.0, 0);
     for (i, scripted) in logs.iter().enumerate() {
+        // With several logs, errors and summaries name the episode.
+        let label = match args.actions.get(i) {
+            Some(p) if several => Some(format!("episode {i} ({})", p.display())),
+            _ => None,
+        };
         env.reset(chronic, args.start, args.max_steps, args.seed)?;
         let o = run_episode(
             &mut env,
@@ -249,9 +254,9 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
             several.then_some(i),
             &mut out,
         )
-        .with_context(|| match args.actions.get(i) {
-            Some(p) if several => format!("episode {i} ({})", p.display()),
-            _ => String::new(),
+        .map_err(|e| match &label {
+            Some(l) => e.context(l.clone()),
+            None => e,
         })?;
         let Some(last) = o.last.as_ref() else {
             bail!("the episode has no step");
@@ -263,10 +268,10 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
                 None => format!("game over: {}", last.info.exception.join("; ")),
                 Some(_) => "completed".to_string(),
             };
-            let which = match args.actions.get(i) {
-                Some(p) if several => format!(" episode {i} ({})", p.display()),
-                _ => String::new(),
-            };
+            let which = label
+                .as_deref()
+                .map(|l| format!(" {l}"))
+                .unwrap_or_default();
             super::emit(&format!(
                 "{} chronic {chronic_name}{which}: survived {} of {} steps ({ending}); Σ reward {:.2}, \
                  Σ score {:.2}; env.step {:.3} ms for {} steps ({:.0} steps/s), loop {:.3} ms\n",

@@ -686,7 +686,8 @@ impl Agent {
             .filter(fatal_before)
             .collect();
         order.extend(self.attackable.iter().copied().filter(|l| !fatal_before(l)));
-        let exact = stop_at.is_none();
+        // Only an exact count of doing nothing sets the order of the next counts.
+        let record = index == 0 && stop_at.is_none();
         let mut fatal_lines = Vec::new();
         let mut fatal = 0;
         for line in order {
@@ -717,12 +718,12 @@ impl Agent {
                 } => 0,
                 SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => 2,
             };
-            if hit > 0 {
-                fatal += hit;
+            fatal += hit;
+            if record && hit > 0 {
                 fatal_lines.push(line);
             }
         }
-        if index == 0 && exact {
+        if record {
             self.fatal_last = fatal_lines;
         }
         fatal
