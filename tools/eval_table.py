@@ -75,6 +75,25 @@ def pooled(runs: list[dict]) -> dict:
     return res
 
 
+def row_names(text: str, names: list[str]) -> set[str]:
+    """`--only`'s comma-separated row names; a name that itself holds a comma ("Adv-TPPO
+    (guarded, rho only)") is matched whole: pieces are joined back while they make a known
+    name's prefix. Unknown names are kept as given, for the caller to report."""
+    pieces = [p.strip() for p in text.split(",")]
+    found, i = set(), 0
+    while i < len(pieces):
+        name, j = pieces[i], i + 1
+        while name not in names and j < len(pieces) and \
+                any(n.startswith(name + ", ") for n in names):
+            name, j = name + ", " + pieces[j], j + 1
+        if name not in names:
+            name, j = pieces[i], i + 1
+        if name:
+            found.add(name)
+        i = j
+    return found
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dataset", default="data/rte_case14_realistic")
@@ -97,7 +116,7 @@ def main():
     random_seeds = [int(x) for x in args.random_seeds.split(",") if x.strip()] or [args.seed]
     table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed,
              "random_seeds": random_seeds, "rows": [], "skipped": []}
-    only = {o.strip() for o in args.only.split(",") if o.strip()}
+    only = row_names(args.only, [name for name, _, _ in ROWS])
     columns = {c.strip() for c in args.columns.split(",") if c.strip()}
     if columns - {c for c, _ in COLUMNS}:
         raise SystemExit(f"--columns: no column named {sorted(columns - {c for c, _ in COLUMNS})}")

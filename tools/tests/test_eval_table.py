@@ -28,3 +28,13 @@ def test_pooled_cell():
 def test_single_seed_is_unchanged():
     cell = eval_table.pooled([run(0, [10, 30])])
     assert cell["steps_mean"] == 20.0 and "per_seed" not in cell
+
+
+def test_only_keeps_row_names_that_hold_a_comma():
+    names = [name for name, _, _ in eval_table.ROWS]
+    assert "Adv-TPPO (guarded, rho only)" in names
+    got = eval_table.row_names("Adv-TPPO,Adv-TPPO (guarded, rho only), Adv-TPPO int8", names)
+    assert got == {"Adv-TPPO", "Adv-TPPO (guarded, rho only)", "Adv-TPPO int8"}
+    # a piece that starts a known name but never completes it stays as given (reported unknown)
+    assert eval_table.row_names("Adv-TPPO (guarded,PPO", names) == {"Adv-TPPO (guarded", "PPO"}
+    assert eval_table.row_names("", names) == set()

@@ -23,12 +23,14 @@ def test_reevaluate_keeps_history(tmp_path):
     card["settings"]["eval_episodes"] = 1
     before = {"marker": "previous figures"}
     card["evaluation"] = before
+    card["quantization"] = {"evaluation_pending": "no evaluation has been run on this file"}
     (tmp_path / "ppo.json").write_text(json.dumps(card))
     onnx_bytes = model.read_bytes()
     reevaluate.main(["--model", str(model), "--adversaries", "none", "--reason", "test"])
     after = json.loads((tmp_path / "ppo.json").read_text())
     assert after["evaluation_history"][-1]["evaluation"] == before
     assert after["evaluation_history"][-1]["reason"] == "test"
+    assert "evaluation_pending" not in after["quantization"]
     fig = after["evaluation"]["test_adversary_none"]
     base = after["evaluation"]["test_adversary_none_do_nothing_baseline"]
     assert fig["n_episodes"] == 1 and base["n_episodes"] == 1

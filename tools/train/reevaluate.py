@@ -50,6 +50,8 @@ def main(argv=None):
     })
     card["evaluation_history"] = history
     card["evaluation"] = new
+    # an int8 card (tools/train/quantize.py) says its evaluation is pending until this fills it
+    card.get("quantization", {}).pop("evaluation_pending", None)
     card_path.write_text(json.dumps(card, indent=2) + "\n")
     for k, v in new.items():
         if isinstance(v, dict) and "steps_mean" in v:
