@@ -121,26 +121,36 @@ fn memory_sidecar_leaves_every_decision_unchanged() {
     // Without the attack-exposure check every safe step is memory-only; with it (the default),
     // only those after an unexposed safe step try it.
     // The last number: the least fraction of memory-only decisions (1/n of the steps), so that
-    // the comparison covers them (the exposed grids of the default run leave few).
+    // the comparison covers them. The exposed grids of the default run leave few, fewest under
+    // random attack (a handful in 3 x 288 steps), so the default is also run without attacks.
     let cases = [
         (
-            "exposure",
+            "exposure, no attack",
+            "none",
             "",
             "[agent]\nmemory_only_when_safe = false\n",
             100,
         ),
         (
-            "no exposure",
+            "exposure, random attack",
+            "random",
+            "",
+            "[agent]\nmemory_only_when_safe = false\n",
+            400,
+        ),
+        (
+            "no exposure, random attack",
+            "random",
             "[agent]\nattack_aware = false\n",
             "[agent]\nattack_aware = false\nmemory_only_when_safe = false\n",
             3,
         ),
     ];
-    for (k, (what, with, without, least)) in cases.iter().enumerate() {
+    for (k, (what, adversary, with, without, least)) in cases.iter().enumerate() {
         let with = config(&format!("with{k}.toml"), with);
         let without = config(&format!("without{k}.toml"), without);
-        let a = eval("random", Some(&with));
-        let b = eval("random", Some(&without));
+        let a = eval(adversary, Some(&with));
+        let b = eval(adversary, Some(&without));
         let memory_only = a["simulations"]["memory_only_decisions"]
             .as_u64()
             .expect("memory_only_decisions");
