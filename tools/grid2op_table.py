@@ -35,6 +35,7 @@ from grid2op.Reward import L2RPNReward  # noqa: E402
 from lightsim2grid import LightSimBackend  # noqa: E402
 
 import grid2op_opponent  # noqa: E402
+from eval_table import row_names  # noqa: E402  (one --only parser for both tables)
 from grid2op_agent import GridsentryAgent  # noqa: E402
 
 ROWS = [
@@ -135,7 +136,7 @@ def main():
     table = {"dataset": args.dataset, "engine": f"grid2op {grid2op.__version__} + LightSimBackend",
              "episodes_from": args.episodes_from, "rows": []}
     skipped = []
-    only = {o.strip() for o in args.only.split(",") if o.strip()}
+    only = row_names(args.only, [name for name, _ in ROWS])
     columns = {c.strip() for c in args.columns.split(",") if c.strip()}
     if columns - {c for c, _ in COLUMNS}:
         raise SystemExit(f"--columns: no column named {sorted(columns - {c for c, _ in COLUMNS})}")
