@@ -82,10 +82,15 @@ pub struct TransportConfig {
     pub ros2: bool,
     pub ros2_options: Ros2Config,
     pub iceoryx2_options: IceoryxConfig,
+    /// Worker threads of the node's tokio runtime (`run`, `sim`, `demo`, `replay`): the node
+    /// loops, the transports' receive tasks and timers. The decision itself runs on one of them;
+    /// the speculation worker and ONNX Runtime's extra threads are threads of their own.
+    pub runtime_threads: usize,
 }
 impl Default for TransportConfig {
     fn default() -> Self {
         TransportConfig {
+            runtime_threads: 1,
             iceoryx2: true,
             ros2: false,
             ros2_options: Ros2Config::default(),
@@ -116,6 +121,9 @@ impl Default for Ros2Config {
 pub struct IceoryxConfig {
     /// Prefix of the service names (to run several independent setups on one host).
     pub service_prefix: String,
+    /// Where subscriptions are served: "auto" (tasks of the node's tokio runtime), "runtime"
+    /// (the same, required), or "thread" (a receive thread per transport).
+    pub receive: crate::transport::iceoryx::ReceiveMode,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -229,6 +237,12 @@ impl Config {
             if !(v.is_finite() && v > 0.0) {
                 anyhow::bail!("{k} must be a positive number, got {v}");
             }
+        }
+        if !(1..=64).contains(&self.transport.runtime_threads) {
+            anyhow::bail!(
+                "transport.runtime_threads is {}; it must be between 1 and 64",
+                self.transport.runtime_threads
+            );
         }
         if self.daemon.status_period_ms == 0 {
             anyhow::bail!("daemon.status_period_ms must be at least 1");

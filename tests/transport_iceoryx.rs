@@ -2,6 +2,8 @@
 //! test binary (re-executed as a peer), an independent Python peer (iceoryx2's Python binding +
 //! rosbags' CDR codec), no silent loss with a slow subscriber, recovery after a peer was killed
 //! with SIGKILL, rejection of foreign schemas and bad CDR, and the latched grid description.
+//! The in-process tests run in both receive modes: a receive thread, and tasks on a tokio runtime
+//! woken by its reactor (what the daemon and simulator use).
 //!
 //! Every test uses its own service-name prefix, so the tests can run in parallel (and next to a
 //! running daemon) without crossing.
@@ -18,7 +20,7 @@ use gridsentry::msgs::{
 };
 use gridsentry::transport::iceoryx::{
     EVENT_MAX_LISTENERS, EVENT_MAX_NODES, EVENT_MAX_NOTIFIERS, FrameHeader, IceoryxOptions,
-    IceoryxTransport, TopicQos, schema_hash, service_name, topic_qos,
+    IceoryxTransport, ReceiveMode, TopicQos, schema_hash, service_name, topic_qos,
 };
 use gridsentry::transport::{Inbound, Transport};
 use tokio::sync::mpsc;
@@ -42,15 +44,42 @@ fn unique_prefix(test: &str) -> String {
 }
 
 fn opts(prefix: &str, node: &str, publish: &[Topic], subscribe: &[Topic]) -> IceoryxOptions {
+    opts_in(ReceiveMode::Thread, prefix, node, publish, subscribe)
+}
+
+fn opts_in(
+    mode: ReceiveMode,
+    prefix: &str,
+    node: &str,
+    publish: &[Topic],
+    subscribe: &[Topic],
+) -> IceoryxOptions {
     IceoryxOptions {
         service_prefix: prefix.to_string(),
+        receive: mode,
         ..IceoryxOptions::new(node, publish, subscribe)
     }
 }
 
+/// The runtime that `ReceiveMode::Runtime` transports of these tests run their tasks on (the
+/// daemon's shape: two workers, I/O and timers on); the test threads wait on the channels.
+fn shared_runtime() -> &'static tokio::runtime::Runtime {
+    static RT: std::sync::OnceLock<tokio::runtime::Runtime> = std::sync::OnceLock::new();
+    RT.get_or_init(|| {
+        tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .expect("tokio runtime")
+    })
+}
+
 fn start(o: IceoryxOptions, capacity: usize) -> (IceoryxTransport, mpsc::Receiver<Inbound>) {
     let (tx, rx) = mpsc::channel(capacity);
+    let runtime = o.receive == ReceiveMode::Runtime;
+    let _guard = runtime.then(|| shared_runtime().enter());
     let t = IceoryxTransport::start(o, tx).expect("iceoryx2 transport starts");
+    assert_eq!(t.receives_on_runtime(), runtime);
     (t, rx)
 }
 
@@ -660,6 +689,15 @@ fn python_peer_decodes_and_encodes() {
 /// subscriber that keeps up, or a publisher allowed to wait, loses nothing and counts zero.
 #[test]
 fn no_silent_loss_with_a_slow_subscriber() {
+    no_silent_loss(ReceiveMode::Thread);
+}
+
+#[test]
+fn no_silent_loss_with_a_slow_subscriber_runtime_receive() {
+    no_silent_loss(ReceiveMode::Runtime);
+}
+
+fn no_silent_loss(mode: ReceiveMode) {
     const N: u64 = 50;
 
     // 1. Loss: queue of 2, channel of 1 that nobody reads yet, publisher does not wait.
@@ -667,14 +705,14 @@ fn no_silent_loss_with_a_slow_subscriber() {
     let (a, _a_rx) = start(
         IceoryxOptions {
             send_timeout: Duration::ZERO,
-            ..opts(&prefix, "fast_pub", &[Topic::Telemetry], &[])
+            ..opts_in(mode, &prefix, "fast_pub", &[Topic::Telemetry], &[])
         },
         1,
     );
     let (b, mut b_rx) = start(
         IceoryxOptions {
             subscriber_buffer_size: Some(2),
-            ..opts(&prefix, "slow_sub", &[], &[Topic::Telemetry])
+            ..opts_in(mode, &prefix, "slow_sub", &[], &[Topic::Telemetry])
         },
         1,
     );
@@ -723,11 +761,11 @@ fn no_silent_loss_with_a_slow_subscriber() {
     let (c, _c_rx) = start(
         IceoryxOptions {
             send_timeout: Duration::ZERO,
-            ..opts(&prefix, "pub", &[Topic::Telemetry], &[])
+            ..opts_in(mode, &prefix, "pub", &[Topic::Telemetry], &[])
         },
         1,
     );
-    let (d, mut d_rx) = start(opts(&prefix, "sub", &[], &[Topic::Telemetry]), 256);
+    let (d, mut d_rx) = start(opts_in(mode, &prefix, "sub", &[], &[Topic::Telemetry]), 256);
     for i in 0..N {
         c.publish(&Message::Telemetry(telemetry(i, "fast")))
             .expect("publish");
@@ -748,14 +786,14 @@ fn no_silent_loss_with_a_slow_subscriber() {
     let (e, _e_rx) = start(
         IceoryxOptions {
             send_timeout: Duration::from_secs(1),
-            ..opts(&prefix, "pub", &[Topic::Telemetry], &[])
+            ..opts_in(mode, &prefix, "pub", &[Topic::Telemetry], &[])
         },
         1,
     );
     let (f, mut f_rx) = start(
         IceoryxOptions {
             subscriber_buffer_size: Some(2),
-            ..opts(&prefix, "sub", &[], &[Topic::Telemetry])
+            ..opts_in(mode, &prefix, "sub", &[], &[Topic::Telemetry])
         },
         1,
     );
@@ -879,9 +917,18 @@ fn peer_killed_with_sigkill_then_new_peer_works() {
 /// are forwarded as errors with the reason; the next good sample decodes.
 #[test]
 fn foreign_schema_and_bad_cdr_are_rejected() {
+    foreign_schema_and_bad_cdr(ReceiveMode::Thread);
+}
+
+#[test]
+fn foreign_schema_and_bad_cdr_are_rejected_runtime_receive() {
+    foreign_schema_and_bad_cdr(ReceiveMode::Runtime);
+}
+
+fn foreign_schema_and_bad_cdr(mode: ReceiveMode) {
     use iceoryx2::prelude::*;
     let prefix = unique_prefix("reject");
-    let (t, mut rx) = start(opts(&prefix, "sub", &[], &[Topic::Telemetry]), 16);
+    let (t, mut rx) = start(opts_in(mode, &prefix, "sub", &[], &[Topic::Telemetry]), 16);
 
     // A raw iceoryx2 publisher (the single-threaded `ipc` variant, as other tools would use).
     let q = topic_qos(Topic::Telemetry);
@@ -952,8 +999,17 @@ fn foreign_schema_and_bad_cdr_are_rejected() {
 /// `grid_info` is latched: a subscriber that starts after the publish still gets it.
 #[test]
 fn late_subscriber_gets_grid_info() {
+    late_subscriber(ReceiveMode::Thread);
+}
+
+#[test]
+fn late_subscriber_gets_grid_info_runtime_receive() {
+    late_subscriber(ReceiveMode::Runtime);
+}
+
+fn late_subscriber(mode: ReceiveMode) {
     let prefix = unique_prefix("latched");
-    let (p, _p_rx) = start(opts(&prefix, "sim", &[Topic::GridInfo], &[]), 4);
+    let (p, _p_rx) = start(opts_in(mode, &prefix, "sim", &[Topic::GridInfo], &[]), 4);
     let info = GridInfo {
         stamp: Time { sec: 5, nanosec: 6 },
         grid_id: "l2rpn_case14_sandbox".to_string(),
@@ -967,7 +1023,7 @@ fn late_subscriber_gets_grid_info() {
     p.publish(&Message::GridInfo(info.clone()))
         .expect("publish");
     std::thread::sleep(Duration::from_millis(100));
-    let (s, mut rx) = start(opts(&prefix, "daemon", &[], &[Topic::GridInfo]), 4);
+    let (s, mut rx) = start(opts_in(mode, &prefix, "daemon", &[], &[Topic::GridInfo]), 4);
     let (_, m) = recv_ok(&mut rx, Duration::from_secs(3)).expect("history delivers grid_info");
     assert_eq!(m, Message::GridInfo(info));
     assert!(
@@ -981,9 +1037,24 @@ fn late_subscriber_gets_grid_info() {
 /// transport starts and stops quickly.
 #[test]
 fn unconfigured_topic_is_an_error_and_drop_is_prompt() {
+    unconfigured_topic_and_drop(ReceiveMode::Thread);
+}
+
+#[test]
+fn unconfigured_topic_is_an_error_and_drop_is_prompt_runtime_receive() {
+    unconfigured_topic_and_drop(ReceiveMode::Runtime);
+}
+
+fn unconfigured_topic_and_drop(mode: ReceiveMode) {
     let prefix = unique_prefix("misc");
     let (t, _rx) = start(
-        opts(&prefix, "only_status", &[Topic::Status], &[Topic::Events]),
+        opts_in(
+            mode,
+            &prefix,
+            "only_status",
+            &[Topic::Status],
+            &[Topic::Events],
+        ),
         4,
     );
     let err = t
@@ -1035,4 +1106,104 @@ fn shipped_iceoryx2_config_is_valid() {
         )
     };
     IceoryxTransport::start(o, tx).expect("starts with the config file");
+}
+
+/// `ReceiveMode::Auto` follows the caller (tasks inside a tokio runtime, a thread outside);
+/// `Runtime` without a usable runtime is a clear error, not a panic or a silent thread.
+#[test]
+fn receive_modes_follow_the_runtime() {
+    let prefix = unique_prefix("modes");
+    let auto = |node: &str| opts_in(ReceiveMode::Auto, &prefix, node, &[], &[Topic::Status]);
+    let (tx, _rx) = mpsc::channel(4);
+    let outside = IceoryxTransport::start(auto("outside"), tx.clone()).expect("starts");
+    assert!(!outside.receives_on_runtime());
+    let inside = {
+        let _guard = shared_runtime().enter();
+        IceoryxTransport::start(auto("inside"), tx.clone()).expect("starts")
+    };
+    assert!(inside.receives_on_runtime());
+
+    let runtime = |node: &str| opts_in(ReceiveMode::Runtime, &prefix, node, &[], &[Topic::Status]);
+    let err = IceoryxTransport::start(runtime("no_rt"), tx.clone()).expect_err("no runtime");
+    assert!(err.to_string().contains("needs a tokio runtime"), "{err}");
+    let no_io = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .expect("runtime without I/O");
+    let err = {
+        let _guard = no_io.enter();
+        IceoryxTransport::start(runtime("no_io"), tx).expect_err("no I/O driver")
+    };
+    assert!(err.to_string().contains("no I/O driver"), "{err}");
+}
+
+/// The demo's shape on one runtime, woken by the reactor alone (the housekeeping tick that would
+/// pick up a missed wake-up is set to an hour): a "daemon" task answers each telemetry with a
+/// recommendation, the "simulator" waits for each answer before the next telemetry. Every round
+/// trip completes, in order, with nothing dropped, gapped or rejected on either side.
+#[test]
+fn closed_loop_on_one_runtime_needs_no_tick() {
+    const N: u64 = 2000;
+    let prefix = unique_prefix("loop");
+    let hour = Duration::from_secs(3600);
+    let o = |node: &str, publish: &[Topic], subscribe: &[Topic]| IceoryxOptions {
+        tick: hour,
+        ..opts_in(ReceiveMode::Runtime, &prefix, node, publish, subscribe)
+    };
+    let rt = shared_runtime();
+    let _guard = rt.enter();
+    let (dtx, mut drx) = mpsc::channel(16);
+    let daemon = std::sync::Arc::new(
+        IceoryxTransport::start(
+            o("daemon", &[Topic::Recommendation], &[Topic::Telemetry]),
+            dtx,
+        )
+        .expect("daemon transport"),
+    );
+    let (stx, mut srx) = mpsc::channel(16);
+    let sim = IceoryxTransport::start(o("sim", &[Topic::Telemetry], &[Topic::Recommendation]), stx)
+        .expect("sim transport");
+    let d = daemon.clone();
+    let answering = rt.spawn(async move {
+        let mut answered = 0u64;
+        while let Some(inbound) = drx.recv().await {
+            let Ok((Message::Telemetry(t), _)) = inbound.result else {
+                panic!("telemetry expected: {:?}", inbound.result.err());
+            };
+            d.publish(&Message::Recommendation(recommendation(t.seq)))
+                .expect("publish recommendation");
+            answered += 1;
+            if answered == N {
+                break;
+            }
+        }
+        answered
+    });
+    rt.block_on(async {
+        // The daemon's subscriber must exist before the first telemetry (no history on it).
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        for i in 0..N {
+            sim.publish(&Message::Telemetry(telemetry(i, "loop")))
+                .expect("publish telemetry");
+            let inbound = tokio::time::timeout(Duration::from_secs(2), srx.recv())
+                .await
+                .unwrap_or_else(|_| panic!("no answer to telemetry {i} within 2 s"))
+                .expect("channel open");
+            let Ok((Message::Recommendation(r), _)) = inbound.result else {
+                panic!("recommendation expected: {:?}", inbound.result.err());
+            };
+            assert_eq!(r, recommendation(i));
+        }
+    });
+    assert_eq!(rt.block_on(answering).expect("daemon task"), N);
+    let (sd, ss) = (daemon.iceoryx_stats(), sim.iceoryx_stats());
+    assert_eq!(
+        (sd.received, sd.published, sd.gaps, sd.rejected),
+        (N, N, 0, 0)
+    );
+    assert_eq!(
+        (ss.received, ss.published, ss.gaps, ss.rejected),
+        (N, N, 0, 0)
+    );
+    assert_eq!((daemon.stats().dropped, sim.stats().dropped), (0, 0));
 }

@@ -227,6 +227,7 @@ pub(crate) fn transports(
     if use_iceoryx {
         let mut o = IceoryxOptions::new(node_name, publish, subscribe);
         o.service_prefix = cfg.transport.iceoryx2_options.service_prefix.clone();
+        o.receive = cfg.transport.iceoryx2_options.receive;
         out.push(Arc::new(IceoryxTransport::start(o, tx.clone())?));
     }
     if use_ros2 {
@@ -331,9 +332,9 @@ fn multi_episodes(
         .collect())
 }
 
-fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+pub(crate) fn runtime(cfg: &Config) -> anyhow::Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(cfg.transport.runtime_threads)
         .enable_all()
         .build()
         .context("starting the tokio runtime")
@@ -380,7 +381,7 @@ pub fn run_daemon_cmd(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let cfg = load_config(&args.node)?;
     let mut core = daemon_core(&cfg)?;
     let rec = recorder(&cfg, "gridsentry-run")?.map(Arc::new);
-    let rt = runtime()?;
+    let rt = runtime(&cfg)?;
     let status = rt.block_on(async {
         let (tx, mut rx) = mpsc::channel(1024);
         let ts = transports(
@@ -418,15 +419,14 @@ pub fn run_daemon_cmd(args: &RunArgs) -> anyhow::Result<ExitCode> {
                 .collect::<Vec<_>>()
                 .join(" + ")
         );
-        run_daemon(
-            &mut core,
-            &bus,
-            &mut rx,
-            stop_rx,
-            Duration::from_millis(cfg.daemon.status_period_ms),
-            &cfg.daemon.node_name,
-        )
-        .await;
+        // A task, not this thread's block_on: the receive tasks then wake it on their worker.
+        let period = Duration::from_millis(cfg.daemon.status_period_ms);
+        let node = cfg.daemon.node_name.clone();
+        let daemon = tokio::spawn(async move {
+            run_daemon(&mut core, &bus, &mut rx, stop_rx, period, &node).await;
+            core
+        });
+        let core = daemon.await.context("the daemon task failed")?;
         anyhow::Ok(core.status(&cfg.daemon.node_name, "stopped"))
     })?;
     let files = close_recorder(rec);
@@ -465,7 +465,7 @@ pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
         episodes = multi_episodes(&core, &cfg, &args.sim.split, n)?;
     }
     let rec = recorder(&cfg, "gridsentry-sim")?.map(Arc::new);
-    let rt = runtime()?;
+    let rt = runtime(&cfg)?;
     let report = rt.block_on(async {
         let (tx, mut rx) = mpsc::channel(1024);
         let ts = transports(
@@ -489,7 +489,11 @@ pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
             rate_hz: cfg.sim.rate_hz,
             wait_for_daemon: Duration::from_secs(if cfg.sim.closed_loop { 15 } else { 0 }),
         };
-        let r = run_sim(&mut core, &bus, &mut rx, &pacing, &episodes, stop_rx).await?;
+        // A task, not this thread's block_on: the receive tasks then wake it on their worker.
+        let sim = tokio::spawn(async move {
+            run_sim(&mut core, &bus, &mut rx, &pacing, &episodes, stop_rx).await
+        });
+        let r = sim.await.context("the simulator task failed")??;
         anyhow::Ok(r)
     })?;
     let files = close_recorder(rec);
@@ -529,7 +533,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         episodes = multi_episodes(&sim, &cfg, &args.sim.split, n)?;
     }
     let rec = recorder(&cfg, "gridsentry-demo")?.map(Arc::new);
-    let rt = runtime()?;
+    let rt = runtime(&cfg)?;
     // iceoryx2 carries the closed loop when it is on; `--ros2` then also publishes every
     // message of both nodes on ROS 2 (telemetry, events, recommendations, status) for ROS 2
     // tools. With `--no-iceoryx2 --ros2` the loop itself runs over ROS 2.
@@ -590,7 +594,12 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             rate_hz: 0.0,
             wait_for_daemon: Duration::from_secs(20),
         };
-        let report = run_sim(&mut sim, &sbus, &mut srx, &pacing, &episodes, stop_rx).await;
+        // The simulator runs as a task too (not on this thread's block_on): a recommendation's
+        // receive task then wakes it on the same worker, without waking another thread.
+        let sim_task = tokio::spawn(async move {
+            run_sim(&mut sim, &sbus, &mut srx, &pacing, &episodes, stop_rx).await
+        });
+        let report = sim_task.await.context("the simulator task failed")?;
         // Let the last recommendation and events reach the daemon's log.
         tokio::time::sleep(Duration::from_millis(100)).await;
         let _ = stop_tx.send(true);

@@ -186,10 +186,7 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         anyhow::bail!("--speed must be ≥ 0, got {}", args.speed);
     }
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
+    let rt = super::node::runtime(&cfg)?;
     let published = rt.block_on(async {
         let (tx, _rx) = mpsc::channel(16);
         let ts = transports(

@@ -5,9 +5,14 @@
 //! header + body: the bytes DDS carries and MCAP records), and a `#[repr(C)]` user header
 //! [`FrameHeader`] (per-publisher sequence number, publish time, FNV-1a 64 hash of the topic's
 //! `ros2msg` schema). Each pub/sub service is paired with an event service of the same name:
-//! publishers notify after each send, and one std thread per transport waits on all of its
-//! listeners in a WaitSet (plus an interval tick for shutdown and housekeeping), drains the
-//! subscribers and forwards each sample into the tokio channel as an [`Inbound`].
+//! publishers notify after each send. The subscribers are served in one of two ways
+//! ([`ReceiveMode`]); both drain them and forward each sample into the tokio channel as an
+//! [`Inbound`], and both also drain on an interval tick, which catches a missed wake-up:
+//! - started inside a tokio runtime (the daemon, the simulator, the demo), one task per
+//!   subscriber awaits its listener's socket on the runtime's own reactor (`AsyncFd`), and one
+//!   task does the housekeeping below. A sample wakes the runtime directly;
+//! - otherwise one std thread per transport waits on all of its listeners in a WaitSet (plus
+//!   the tick, for shutdown and housekeeping): one more thread wake-up per sample.
 //!
 //! **No silent loss.** Services are created with `enable_safe_overflow(false)` (iceoryx2's
 //! default would silently overwrite the oldest queued sample). When a subscriber's queue is full,
@@ -182,6 +187,22 @@ pub fn topic_qos(topic: Topic) -> TopicQos {
     }
 }
 
+/// How a transport waits for its subscribers' samples.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReceiveMode {
+    /// `Runtime` when `start` is called inside a tokio runtime, else `Thread`.
+    #[default]
+    Auto,
+    /// One std thread waits on all listeners in an iceoryx2 WaitSet and forwards into the channel
+    /// (two thread wake-ups per sample: the receive thread, then the task reading the channel).
+    Thread,
+    /// One task per subscriber in the current tokio runtime, its listener's socket registered with
+    /// the runtime's reactor (`AsyncFd`), plus one housekeeping task: a sample wakes the runtime
+    /// directly, and the task reading the channel usually runs right after on the same thread.
+    Runtime,
+}
+
 /// What to start.
 #[derive(Clone, Debug)]
 pub struct IceoryxOptions {
@@ -202,6 +223,9 @@ pub struct IceoryxOptions {
     pub tick: Duration,
     /// How often the receive thread removes resources of crashed iceoryx2 nodes.
     pub dead_node_cleanup_interval: Duration,
+    /// Where the subscriptions are served: on a thread of this transport or as tasks of the
+    /// tokio runtime `start` is called in.
+    pub receive: ReceiveMode,
     /// An iceoryx2 config file; `None` = iceoryx2's own lookup (`config/iceoryx2.toml`
     /// relative to the working directory, then `$HOME/.config/iceoryx2/`, then `/etc/iceoryx2/`,
     /// then built-in defaults).
@@ -219,6 +243,7 @@ impl Default for IceoryxOptions {
             send_timeout: Duration::from_millis(2),
             tick: Duration::from_millis(50),
             dead_node_cleanup_interval: Duration::from_secs(1),
+            receive: ReceiveMode::Auto,
             config_file: None,
         }
     }
@@ -319,6 +344,8 @@ pub struct IceoryxTransport {
     stop: Arc<AtomicBool>,
     stop_notify: Arc<Notify>,
     thread: Option<JoinHandle<()>>,
+    /// The receive and housekeeping tasks (`ReceiveMode::Runtime`), aborted on drop.
+    tasks: Vec<tokio::task::JoinHandle<()>>,
     node_name: String,
 }
 
@@ -386,43 +413,77 @@ impl IceoryxTransport {
         let pubs = Arc::new(pubs);
         let stop = Arc::new(AtomicBool::new(false));
         let stop_notify = Arc::new(Notify::new());
-        let worker = Worker {
-            node,
-            subs,
-            pubs: pubs.clone(),
-            trackers: Vec::new(),
-            counters: counters.clone(),
-            stop: stop.clone(),
-            stop_notify: stop_notify.clone(),
-            tx,
-            tick: opts.tick.max(Duration::from_millis(1)),
-            cleanup_interval: opts.dead_node_cleanup_interval,
+        let tick = opts.tick.max(Duration::from_millis(1));
+        let runtime = match (opts.receive, tokio::runtime::Handle::try_current()) {
+            (ReceiveMode::Thread, _) | (ReceiveMode::Auto, Err(_)) => None,
+            (ReceiveMode::Auto | ReceiveMode::Runtime, Ok(handle)) => Some(handle),
+            (ReceiveMode::Runtime, Err(e)) => {
+                return Err(failed(format!(
+                    "receive mode \"runtime\" needs a tokio runtime: {e}"
+                )));
+            }
         };
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-        let thread = std::thread::Builder::new()
-            .name(format!("iox2-{}", opts.node_name))
-            .spawn(move || worker.run(ready_tx))
-            .map_err(|e| failed(format!("spawning the receive thread: {e}")))?;
-        match ready_rx.recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(message)) => {
-                let _ = thread.join();
-                return Err(failed(message));
+        let (thread, tasks) = match runtime {
+            Some(handle) => {
+                let tasks = spawn_receive_tasks(
+                    &handle,
+                    node,
+                    subs,
+                    pubs.clone(),
+                    counters.clone(),
+                    tx,
+                    tick,
+                    opts.dead_node_cleanup_interval,
+                )?;
+                (None, tasks)
             }
-            Err(_) => {
-                let _ = thread.join();
-                return Err(failed("the receive thread ended during start".to_string()));
+            None => {
+                let worker = Worker {
+                    node,
+                    subs,
+                    pubs: pubs.clone(),
+                    trackers: Vec::new(),
+                    counters: counters.clone(),
+                    stop: stop.clone(),
+                    stop_notify: stop_notify.clone(),
+                    tx,
+                    tick,
+                    cleanup_interval: opts.dead_node_cleanup_interval,
+                };
+                let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+                let thread = std::thread::Builder::new()
+                    .name(format!("iox2-{}", opts.node_name))
+                    .spawn(move || worker.run(ready_tx))
+                    .map_err(|e| failed(format!("spawning the receive thread: {e}")))?;
+                match ready_rx.recv() {
+                    Ok(Ok(())) => {}
+                    Ok(Err(message)) => {
+                        let _ = thread.join();
+                        return Err(failed(message));
+                    }
+                    Err(_) => {
+                        let _ = thread.join();
+                        return Err(failed("the receive thread ended during start".to_string()));
+                    }
+                }
+                (Some(thread), Vec::new())
             }
-        }
-        tracing::debug!(node = %opts.node_name, prefix = %opts.service_prefix, "iceoryx2 transport started");
+        };
+        tracing::debug!(node = %opts.node_name, prefix = %opts.service_prefix, mode = if thread.is_some() { "thread" } else { "runtime" }, "iceoryx2 transport started");
         Ok(IceoryxTransport {
             pubs,
             counters,
             stop,
             stop_notify,
-            thread: Some(thread),
+            thread,
+            tasks,
             node_name: opts.node_name,
         })
+    }
+
+    /// Whether the subscriptions are served by runtime tasks (else by a thread).
+    pub fn receives_on_runtime(&self) -> bool {
+        self.thread.is_none()
     }
 
     /// The detailed counters.
@@ -522,6 +583,10 @@ impl Drop for IceoryxTransport {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::SeqCst);
         self.stop_notify.notify_one();
+        // The tasks drop their ports when the runtime next polls them (or when it shuts down).
+        for t in &self.tasks {
+            t.abort();
+        }
         if let Some(t) = self.thread.take()
             && t.join().is_err()
         {
@@ -661,6 +726,133 @@ fn open_subscriber(
     })
 }
 
+/// A subscription whose listener socket is registered with the tokio reactor. The descriptor is
+/// the listener's own: the listener reads it (`try_wait`) and closes it when dropped, which
+/// happens after the `AsyncFd` holding this has deregistered it.
+struct ReactorSub {
+    sub: TopicSub,
+    fd: std::os::fd::RawFd,
+}
+
+impl std::os::fd::AsRawFd for ReactorSub {
+    fn as_raw_fd(&self) -> std::os::fd::RawFd {
+        self.fd
+    }
+}
+
+/// `ReceiveMode::Runtime`: one task per subscriber and one housekeeping task, on `handle`.
+#[allow(clippy::too_many_arguments)]
+fn spawn_receive_tasks(
+    handle: &tokio::runtime::Handle,
+    node: Node<Svc>,
+    subs: Vec<TopicSub>,
+    pubs: Arc<Vec<TopicPub>>,
+    counters: Arc<Counters>,
+    tx: Sender<Inbound>,
+    tick: Duration,
+    cleanup_interval: Duration,
+) -> Result<Vec<tokio::task::JoinHandle<()>>, TransportError> {
+    let _enter = handle.enter();
+    let mut registered = Vec::with_capacity(subs.len());
+    for sub in subs {
+        // SAFETY (native_handle): the descriptor is only passed to the reactor below, never
+        // closed or read through this copy.
+        let fd = unsafe { sub.listener.file_descriptor().native_handle() };
+        let service = sub.service.clone();
+        let inner = ReactorSub { sub, fd };
+        // tokio panics instead of failing when the runtime was built without its I/O driver.
+        let registration = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            // SAFETY (register_with_interest): `fd` is the open socket of the listener inside
+            // `inner`, which the AsyncFd owns: it stays open and the same for the AsyncFd's whole
+            // life, because the AsyncFd deregisters it before dropping `inner` (and with it the
+            // listener that closes it), and `as_raw_fd` always returns this one value.
+            unsafe {
+                tokio::io::unix::AsyncFd::register_with_interest(
+                    inner,
+                    tokio::io::Interest::READABLE,
+                )
+            }
+            .map_err(|e| e.to_string())
+        }));
+        match registration {
+            Ok(Ok(afd)) => registered.push(afd),
+            Ok(Err(e)) => {
+                return Err(failed(format!(
+                    "{service}: registering the listener with tokio: {e}"
+                )));
+            }
+            Err(_) => {
+                return Err(failed(format!(
+                    "{service}: the tokio runtime has no I/O driver (build it with enable_io or enable_all, or use receive mode \"thread\")"
+                )));
+            }
+        }
+    }
+    let mut tasks = Vec::with_capacity(registered.len() + 1);
+    for afd in registered {
+        tasks.push(handle.spawn(serve_subscription(afd, counters.clone(), tx.clone(), tick)));
+    }
+    tasks.push(handle.spawn(async move {
+        let mut interval = tokio::time::interval(tick);
+        interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut last_cleanup = Instant::now();
+        loop {
+            interval.tick().await;
+            housekeeping(&node, &pubs, &counters, cleanup_interval, &mut last_cleanup);
+        }
+    }));
+    Ok(tasks)
+}
+
+/// Serve one subscription: wait for a wake-up (or the tick, for a missed one), consume the
+/// wake-ups, then forward every queued sample into the channel (waiting while it is full).
+async fn serve_subscription(
+    afd: tokio::io::unix::AsyncFd<ReactorSub>,
+    counters: Arc<Counters>,
+    tx: Sender<Inbound>,
+    tick: Duration,
+) {
+    let sub = &afd.get_ref().sub;
+    let mut tracker = SeqTracker::default();
+    let mut interval = tokio::time::interval(tick);
+    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        let mut taken = 0;
+        while taken < MAX_SAMPLES_PER_DRAIN {
+            let Some(inbound) = take_sample(sub, &mut tracker, &counters) else {
+                break;
+            };
+            taken += 1;
+            if tx.send(inbound).await.is_err() {
+                bump(&counters.forward_dropped, 1);
+            }
+        }
+        if taken == MAX_SAMPLES_PER_DRAIN {
+            // More may be queued: let the other tasks run, then go on draining.
+            tokio::task::yield_now().await;
+            continue;
+        }
+        tokio::select! {
+            ready = afd.readable() => match ready {
+                Ok(mut guard) => {
+                    // Consume the wake-ups first, then the samples (next turn of the loop): a
+                    // notify that comes after this makes the socket readable again. Readiness
+                    // from an event after the guard was taken survives `clear_ready`.
+                    if let Err(e) = sub.listener.try_wait(|_| {}) {
+                        tracing::warn!(service = %sub.service, "iceoryx2 listener: {e:?}");
+                    }
+                    guard.clear_ready();
+                }
+                Err(e) => {
+                    tracing::error!(service = %sub.service, "iceoryx2 listener readiness: {e}");
+                    return;
+                }
+            },
+            _ = interval.tick() => {}
+        }
+    }
+}
+
 /// Last sequence number seen per publisher port.
 #[derive(Default)]
 struct SeqTracker {
@@ -685,6 +877,95 @@ impl SeqTracker {
         self.last.insert(publisher, seq);
         missing
     }
+}
+
+/// Deliver history to subscribers that joined since the last send, drop connections to
+/// subscribers that are gone, and (every `cleanup_interval`) remove the resources of dead nodes.
+fn housekeeping(
+    node: &Node<Svc>,
+    pubs: &[TopicPub],
+    counters: &Counters,
+    cleanup_interval: Duration,
+    last_cleanup: &mut Instant,
+) {
+    for p in pubs {
+        let mut st = p.lock();
+        if let Err(e) = st.publisher.update_connections() {
+            tracing::debug!(service = %p.service, "iceoryx2 update_connections: {e:?}");
+        }
+        // History delivered to a new subscriber comes without a wake-up: send one.
+        let n = p.pubsub.dynamic_config().number_of_subscribers();
+        if p.history && n > st.subscribers && st.next_seq > 0 {
+            let _ = st.notifier.notify();
+        }
+        st.subscribers = n;
+    }
+    if last_cleanup.elapsed() >= cleanup_interval {
+        *last_cleanup = Instant::now();
+        let state = node.try_cleanup_dead_nodes();
+        if state.cleanups > 0 {
+            bump(&counters.dead_nodes_cleaned, state.cleanups);
+            tracing::info!(
+                cleaned = state.cleanups,
+                "iceoryx2: removed resources of dead nodes"
+            );
+        }
+        if state.failed_cleanups > 0 {
+            tracing::warn!(
+                failed = state.failed_cleanups,
+                "iceoryx2: could not clean up some dead nodes"
+            );
+        }
+    }
+}
+
+/// Take the next sample of `s` (None when its queue is empty): copied out of shared memory (the
+/// chunk is released at once), checked against the sequence numbers and the schema hash, decoded.
+fn take_sample(s: &TopicSub, tracker: &mut SeqTracker, counters: &Counters) -> Option<Inbound> {
+    let sample = match s.subscriber.receive() {
+        Ok(Some(sample)) => sample,
+        Ok(None) => return None,
+        Err(e) => {
+            tracing::warn!(service = %s.service, "iceoryx2 receive: {e:?}");
+            return None;
+        }
+    };
+    let received_ns = now_ns();
+    let header = *sample.user_header();
+    let origin = sample.header().publisher_id().value();
+    let bytes = sample.payload().to_vec();
+    // Give the shared-memory chunk back before possibly waiting on the channel.
+    drop(sample);
+
+    bump(&counters.received, 1);
+    let missing = tracker.observe(origin, header.seq);
+    if missing > 0 {
+        bump(&counters.gaps, missing);
+        tracing::warn!(service = %s.service, missing, seq = header.seq, "iceoryx2: samples lost");
+    }
+    let result = if header.schema_hash != s.schema_hash {
+        Err(format!(
+            "{}: schema hash mismatch: publisher {origin:032x} sent {:016x}, this build expects {:016x} (peer built from other msgs/msg/*.msg files)",
+            s.service, header.schema_hash, s.schema_hash
+        ))
+    } else {
+        match Message::from_cdr(s.topic, &bytes) {
+            Ok(m) => Ok((m, bytes)),
+            Err(e) => Err(format!(
+                "{}: undecodable sample seq {} from publisher {origin:032x}: {e}",
+                s.service, header.seq
+            )),
+        }
+    };
+    if result.is_err() {
+        bump(&counters.rejected, 1);
+    }
+    Some(Inbound {
+        topic: s.topic,
+        transport: TRANSPORT_NAME,
+        received_ns,
+        result,
+    })
 }
 
 struct Worker {
@@ -754,7 +1035,13 @@ impl Worker {
                 return CallbackProgression::Stop;
             }
             if id.has_event_from(&tick) {
-                self.housekeeping(&mut last_cleanup);
+                housekeeping(
+                    &self.node,
+                    &self.pubs,
+                    &self.counters,
+                    self.cleanup_interval,
+                    &mut last_cleanup,
+                );
                 for i in 0..subs.len() {
                     self.drain(&subs, i);
                 }
@@ -784,89 +1071,13 @@ impl Worker {
         drop(subs);
     }
 
-    fn housekeeping(&self, last_cleanup: &mut Instant) {
-        // Delivers history to subscribers that joined since the last send and drops
-        // connections to subscribers that are gone.
-        for p in self.pubs.iter() {
-            let mut st = p.lock();
-            if let Err(e) = st.publisher.update_connections() {
-                tracing::debug!(service = %p.service, "iceoryx2 update_connections: {e:?}");
-            }
-            // History delivered to a new subscriber comes without a wake-up: send one.
-            let n = p.pubsub.dynamic_config().number_of_subscribers();
-            if p.history && n > st.subscribers && st.next_seq > 0 {
-                let _ = st.notifier.notify();
-            }
-            st.subscribers = n;
-        }
-        if last_cleanup.elapsed() >= self.cleanup_interval {
-            *last_cleanup = Instant::now();
-            let state = self.node.try_cleanup_dead_nodes();
-            if state.cleanups > 0 {
-                bump(&self.counters.dead_nodes_cleaned, state.cleanups);
-                tracing::info!(
-                    cleaned = state.cleanups,
-                    "iceoryx2: removed resources of dead nodes"
-                );
-            }
-            if state.failed_cleanups > 0 {
-                tracing::warn!(
-                    failed = state.failed_cleanups,
-                    "iceoryx2: could not clean up some dead nodes"
-                );
-            }
-        }
-    }
-
     fn drain(&mut self, subs: &[TopicSub], i: usize) {
-        let s = &subs[i];
         for _ in 0..MAX_SAMPLES_PER_DRAIN {
             if self.stop.load(Ordering::Relaxed) {
                 return;
             }
-            let sample = match s.subscriber.receive() {
-                Ok(Some(sample)) => sample,
-                Ok(None) => return,
-                Err(e) => {
-                    tracing::warn!(service = %s.service, "iceoryx2 receive: {e:?}");
-                    return;
-                }
-            };
-            let received_ns = now_ns();
-            let header = *sample.user_header();
-            let origin = sample.header().publisher_id().value();
-            let bytes = sample.payload().to_vec();
-            // Give the shared-memory chunk back before possibly waiting on the channel.
-            drop(sample);
-
-            bump(&self.counters.received, 1);
-            let missing = self.trackers[i].observe(origin, header.seq);
-            if missing > 0 {
-                bump(&self.counters.gaps, missing);
-                tracing::warn!(service = %s.service, missing, seq = header.seq, "iceoryx2: samples lost");
-            }
-            let result = if header.schema_hash != s.schema_hash {
-                Err(format!(
-                    "{}: schema hash mismatch: publisher {origin:032x} sent {:016x}, this build expects {:016x} (peer built from other msgs/msg/*.msg files)",
-                    s.service, header.schema_hash, s.schema_hash
-                ))
-            } else {
-                match Message::from_cdr(s.topic, &bytes) {
-                    Ok(m) => Ok((m, bytes)),
-                    Err(e) => Err(format!(
-                        "{}: undecodable sample seq {} from publisher {origin:032x}: {e}",
-                        s.service, header.seq
-                    )),
-                }
-            };
-            if result.is_err() {
-                bump(&self.counters.rejected, 1);
-            }
-            let inbound = Inbound {
-                topic: s.topic,
-                transport: TRANSPORT_NAME,
-                received_ns,
-                result,
+            let Some(inbound) = take_sample(&subs[i], &mut self.trackers[i], &self.counters) else {
+                return;
             };
             match self.forward(inbound) {
                 Forward::Sent => {}
