@@ -141,3 +141,54 @@ fn simulated_outage_is_the_line_disconnection() {
     // The live state is untouched.
     assert_eq!(env.current_step(), 5);
 }
+
+/// A scenario decoded on another thread (`scenario_loader`, the simulator's prefetch of its next
+/// episode) and adopted is what `reset` then uses: the episode is step for step the one of an
+/// environment that decoded the chronic itself. A chronic in memory needs no job; a bad index is
+/// an error.
+#[test]
+fn a_prefetched_scenario_gives_the_same_episode() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dataset = root.join("data/rte_case14_realistic");
+    let mut prefetched = Env::new(grid2op::load(&dataset).expect("dataset")).expect("env");
+    let mut plain = Env::new(grid2op::load(&dataset).expect("dataset")).expect("env");
+    prefetched.reset(0, 0, Some(5), 0).expect("reset");
+    let job = prefetched
+        .scenario_loader(1)
+        .expect("chronic 1 exists")
+        .expect("chronic 1 is not in memory yet");
+    let scenario = std::thread::spawn(job)
+        .join()
+        .expect("loader thread")
+        .expect("chronic 1 decodes");
+    prefetched.adopt_scenario(scenario);
+    assert!(
+        prefetched.scenario_loader(1).expect("index").is_none(),
+        "an adopted scenario needs no second job"
+    );
+    assert!(prefetched.scenario_loader(0).expect("index").is_none());
+    let err = prefetched
+        .scenario_loader(999)
+        .err()
+        .expect("index out of range");
+    assert!(err.to_string().contains("out of range"), "{err}");
+
+    let a = prefetched
+        .reset(1, 100, Some(50), 7)
+        .expect("reset")
+        .clone();
+    let b = plain.reset(1, 100, Some(50), 7).expect("reset").clone();
+    assert_eq!(a.rho, b.rho);
+    let nothing = Action::do_nothing(&prefetched.layout);
+    for t in 0..50 {
+        let ra = prefetched.step(&nothing).expect("step");
+        let rb = plain.step(&nothing).expect("step");
+        let rho = |r: &gridsentry::env::StepResult| r.obs.as_ref().map(|o| o.rho.clone());
+        assert_eq!(rho(&ra), rho(&rb), "step {t}");
+        assert_eq!(ra.reward, rb.reward, "step {t}");
+        assert_eq!(ra.done, rb.done, "step {t}");
+        if ra.done {
+            break;
+        }
+    }
+}

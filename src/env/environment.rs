@@ -280,6 +280,49 @@ impl Env {
 
     /// Start an episode on scenario folder `chronic` (index into `chronics`) at row `start`,
     /// lasting at most `max_steps` steps (default: to the end of the chronic).
+    fn chronic_dir(&self, chronic: usize) -> Result<std::path::PathBuf, EnvError> {
+        self.chronics.get(chronic).cloned().ok_or_else(|| {
+            EnvError::Usage(format!(
+                "chronic index {chronic} out of range ({} folders)",
+                self.chronics.len()
+            ))
+        })
+    }
+
+    /// A job that decodes chronic `chronic` on any thread (to prefetch the next episode while
+    /// this one runs); hand its result to [`Env::adopt_scenario`] and the `reset` to that chronic
+    /// finds it in memory. `None` when the scenario is in memory already.
+    #[allow(clippy::type_complexity)]
+    pub fn scenario_loader(
+        &self,
+        chronic: usize,
+    ) -> Result<
+        Option<Box<dyn FnOnce() -> Result<std::sync::Arc<Scenario>, EnvError> + Send>>,
+        EnvError,
+    > {
+        let dir = self.chronic_dir(chronic)?;
+        let held = self.scenario.iter().chain(&self.scenario_cache);
+        if held.into_iter().any(|s| s.dir == dir) {
+            return Ok(None);
+        }
+        let net = self.base.clone();
+        Ok(Some(Box::new(move || {
+            Ok(std::sync::Arc::new(Scenario::load(&dir, &net)?))
+        })))
+    }
+
+    /// Keep a scenario decoded by a [`Env::scenario_loader`] job among the recently used ones.
+    pub fn adopt_scenario(&mut self, scenario: std::sync::Arc<Scenario>) {
+        let held = self.scenario.iter().chain(&self.scenario_cache);
+        if held.into_iter().any(|s| s.dir == scenario.dir) {
+            return;
+        }
+        self.scenario_cache.push(scenario);
+        if self.scenario_cache.len() > SCENARIO_CACHE {
+            self.scenario_cache.remove(0);
+        }
+    }
+
     pub fn reset(
         &mut self,
         chronic: usize,
@@ -287,16 +330,7 @@ impl Env {
         max_steps: Option<usize>,
         seed: u64,
     ) -> Result<&Observation, EnvError> {
-        let dir = self
-            .chronics
-            .get(chronic)
-            .ok_or_else(|| {
-                EnvError::Usage(format!(
-                    "chronic index {chronic} out of range ({} folders)",
-                    self.chronics.len()
-                ))
-            })?
-            .clone();
+        let dir = self.chronic_dir(chronic)?;
         let reuse = self.scenario.as_ref().is_some_and(|s| s.dir == dir);
         if !reuse {
             let cached = self.scenario_cache.iter().position(|s| s.dir == dir);

@@ -203,11 +203,25 @@ pub async fn run_sim(
     } else {
         None
     };
-    for ep in episodes {
+    let mut prefetch: Option<tokio::task::JoinHandle<_>> = None;
+    for (k, ep) in episodes.iter().enumerate() {
         if *shutdown.borrow() {
             break;
         }
+        // The next episode's chronic is decoded on a blocking thread while this one runs (a
+        // chronic of rte_case14_realistic takes ≈ 25 ms); a failed prefetch is left to `start`,
+        // which reports the error itself.
+        if let Some(job) = prefetch.take()
+            && let Ok(Ok(scenario)) = job.await
+        {
+            core.env.adopt_scenario(scenario);
+        }
         let mut pending = core.start(ep.chronic, ep.start, ep.max_steps, ep.seed)?;
+        if let Some(next) = episodes.get(k + 1)
+            && let Ok(Some(load)) = core.env.scenario_loader(next.chronic)
+        {
+            prefetch = Some(tokio::task::spawn_blocking(load));
+        }
         loop {
             let mut seq = None;
             let mut published_at = Instant::now();
