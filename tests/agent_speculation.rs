@@ -90,7 +90,16 @@ fn speculative_simulation_leaves_every_decision_unchanged() {
                 "{adversary}: the worker answered {speculated:?} of {run:?} simulations"
             );
         }
+        if cores > 1 {
+            // The full-table searches (no top-8 candidate safe) split their list with the worker.
+            let shared = counts["shared"].as_u64().unwrap_or(0);
+            assert!(
+                shared > 0,
+                "{adversary}: no simulations shared with the worker: {counts}"
+            );
+        }
         assert_eq!(one_thread["simulations"]["speculated"], 0);
+        assert_eq!(one_thread["simulations"]["shared"], 0);
         assert_eq!(one_thread["simulations"]["run"], counts["run"]);
         let episodes = parallel["episodes"].as_array().expect("episodes");
         assert_eq!(episodes.len(), 3);

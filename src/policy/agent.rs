@@ -162,6 +162,9 @@ pub struct SimulationCounts {
     pub run: u64,
     /// Of those, the ones the speculation worker had already run.
     pub speculated: u64,
+    /// Of those, the ones the worker ran as its half of a long list (the full-table search),
+    /// while the decision thread ran the other half.
+    pub shared: u64,
     /// Decisions for which only the memory sidecar ran (`memory_only_when_safe`): no logits.
     pub memory_only_decisions: u64,
 }
@@ -169,6 +172,9 @@ pub struct SimulationCounts {
 /// At most this many simulations are handed to the worker per decision (the guard's full-table
 /// fallback asks for more than a policy evaluation lasts).
 const MAX_SPECULATED: usize = 24;
+/// Simulations still to run in one list from which the worker takes half (below this the
+/// hand-off costs about what it saves).
+const PARALLEL_BATCH_MIN: usize = 8;
 
 /// The largest rho over connected lines (0 when none).
 pub fn max_rho(obs: &Observation) -> f64 {
@@ -776,16 +782,69 @@ impl Agent {
     }
 
     fn simulate_all(&mut self, picks: &[(usize, f32)]) -> Vec<Outcome> {
+        let key = |index| SimKey {
+            index,
+            outage: None,
+        };
+        let mut here = self.share_with_worker(picks.iter().map(|&(k, _)| key(k)));
         picks
             .iter()
             .map(|&(index, probability)| {
-                let key = SimKey {
-                    index,
-                    outage: None,
+                let summary = match here.iter().position(|(k, _)| *k == key(index)) {
+                    Some(p) => here.swap_remove(p).1,
+                    None => self.simulation(key(index)),
                 };
-                outcome_of(index, probability, self.simulation(key))
+                outcome_of(index, probability, summary)
             })
             .collect()
+    }
+
+    /// For a long list (the full-table search), split the simulations nobody has run yet between
+    /// this thread and the speculation worker: the worker takes every second one (from the same
+    /// live state, so the same results), this thread runs the others, which it returns; the
+    /// worker's land among the speculated ones. A short list, or no worker: nothing to do here.
+    fn share_with_worker(
+        &mut self,
+        keys: impl Iterator<Item = SimKey>,
+    ) -> Vec<(SimKey, SimSummary)> {
+        if !self.opts.parallel_simulation || self.speculator.is_none() {
+            return Vec::new();
+        }
+        if !self.collected {
+            self.collected = true;
+            if let Some(s) = self.speculator.as_mut() {
+                self.speculated = s.collect();
+            }
+        }
+        let mut missing: Vec<SimKey> = Vec::new();
+        for k in keys {
+            if !missing.contains(&k) && !self.speculated.iter().any(|(s, _)| *s == k) {
+                missing.push(k);
+            }
+        }
+        if missing.len() < PARALLEL_BATCH_MIN {
+            return Vec::new();
+        }
+        let theirs: Vec<SimKey> = missing.iter().copied().skip(1).step_by(2).collect();
+        let started = self
+            .speculator
+            .as_mut()
+            .is_some_and(|s| s.start_batch(theirs));
+        if !started {
+            return Vec::new();
+        }
+        let mine: Vec<(SimKey, SimSummary)> = missing
+            .iter()
+            .copied()
+            .step_by(2)
+            .map(|k| (k, self.simulation(k)))
+            .collect();
+        if let Some(s) = self.speculator.as_mut() {
+            let done = s.finish();
+            self.simulation_counts.shared += done.len() as u64;
+            self.speculated.extend(done);
+        }
+        mine
     }
 
     /// The legal reconnection whose simulation gives the lowest max rho, if it keeps the grid

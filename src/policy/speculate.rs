@@ -6,7 +6,9 @@
 //! same actions (doing nothing, the policy's favourites, the N-1 outages of doing nothing), so
 //! the agent hands the worker the previous decision's simulations at the start of a decision;
 //! the main thread then finds most of its candidates already simulated when the logits arrive,
-//! and simulates the rest itself.
+//! and simulates the rest itself. A long list still to simulate (the guard's full-table search
+//! when no top-k candidate is safe) is split: the worker takes every second simulation of it
+//! from the same live state (`start_batch` / `finish`) while the main thread runs the others.
 //!
 //! A simulation is a pure function of the live state and the action: the environment is put in
 //! the observed state by `Env::restore_live` (which clears every warm start), each simulation
@@ -81,11 +83,17 @@ pub fn simulate_key(
 }
 
 /// A speculation: the live state and the simulations to run from it.
-struct Job {
+/// The live state a job simulates from; shared by the decision's speculation job and any batch
+/// of the same decision, so the worker restores it once.
+struct LiveState {
     obs: Observation,
     forecast: Option<[Vec<f64>; 4]>,
     attackable: Vec<usize>,
     weigh_exposure: bool,
+}
+
+struct Job {
+    state: Arc<LiveState>,
     keys: Vec<SimKey>,
 }
 
@@ -95,6 +103,8 @@ pub struct Speculator {
     results: Receiver<Vec<(SimKey, SimSummary)>>,
     cancel: Arc<AtomicBool>,
     pending: bool,
+    /// The state of the last `start`, for batches of the same decision.
+    state: Option<Arc<LiveState>>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -111,19 +121,29 @@ impl Speculator {
         let thread = std::thread::Builder::new()
             .name("gridsentry-speculate".into())
             .spawn(move || {
+                // The state restored last, when that restore succeeded: a batch of the same
+                // decision simulates from it without restoring again (simulations leave the
+                // live state as it was).
+                let mut restored: Option<Arc<LiveState>> = None;
                 while let Ok(job) = job_rx.recv() {
                     let mut done = Vec::with_capacity(job.keys.len());
-                    let forecast = job.forecast.as_ref().map(|[a, b, c, d]| {
-                        [a.as_slice(), b.as_slice(), c.as_slice(), d.as_slice()]
-                    });
-                    if env.restore_live(&job.obs, forecast).is_ok() {
+                    let st = &job.state;
+                    let ready = restored.as_ref().is_some_and(|r| Arc::ptr_eq(r, st)) || {
+                        let forecast = st.forecast.as_ref().map(|[a, b, c, d]| {
+                            [a.as_slice(), b.as_slice(), c.as_slice(), d.as_slice()]
+                        });
+                        let ok = env.restore_live(&st.obs, forecast).is_ok();
+                        restored = ok.then(|| Arc::clone(st));
+                        ok
+                    };
+                    if ready {
                         for &key in &job.keys {
                             if stop.load(Ordering::Acquire) {
                                 break;
                             }
-                            let weigh = job
+                            let weigh = st
                                 .weigh_exposure
-                                .then_some((&mut exposure, job.attackable.as_slice()));
+                                .then_some((&mut exposure, st.attackable.as_slice()));
                             done.push((key, simulate_key(&mut env, &actions, key, weigh)));
                         }
                     }
@@ -137,6 +157,7 @@ impl Speculator {
             results: res_rx,
             cancel,
             pending: false,
+            state: None,
             thread: Some(thread),
         })
     }
@@ -153,15 +174,48 @@ impl Speculator {
         keys: Vec<SimKey>,
     ) {
         let _ = self.collect();
-        let Some(jobs) = &self.jobs else { return };
-        self.cancel.store(false, Ordering::Release);
-        let job = Job {
+        let state = Arc::new(LiveState {
             obs: obs.clone(),
             forecast: forecast.map(|f| f.map(<[f64]>::to_vec)),
             attackable: attackable.to_vec(),
             weigh_exposure,
-            keys,
+        });
+        self.state = Some(Arc::clone(&state));
+        self.send(Job { state, keys });
+    }
+
+    /// Simulate `keys` on the worker from the state of the last `start` (the current decision's),
+    /// while the caller simulates others; `finish` returns the results. False (nothing sent) when
+    /// a job is still running, no state was given yet, or the worker is gone.
+    pub fn start_batch(&mut self, keys: Vec<SimKey>) -> bool {
+        if self.pending || self.jobs.is_none() {
+            return false;
+        }
+        let Some(state) = self.state.clone() else {
+            return false;
         };
+        self.send(Job { state, keys });
+        self.pending
+    }
+
+    /// Wait for the running job to complete (all its keys, unlike `collect`).
+    pub fn finish(&mut self) -> Vec<(SimKey, SimSummary)> {
+        if !self.pending {
+            return Vec::new();
+        }
+        self.pending = false;
+        match self.results.recv() {
+            Ok(done) => done,
+            Err(_) => {
+                self.worker_gone();
+                Vec::new()
+            }
+        }
+    }
+
+    fn send(&mut self, job: Job) {
+        let Some(jobs) = &self.jobs else { return };
+        self.cancel.store(false, Ordering::Release);
         if jobs.send(job).is_ok() {
             self.pending = true;
         } else {
