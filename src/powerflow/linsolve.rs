@@ -160,6 +160,29 @@ impl LinearSolver {
         }
     }
 
+    /// Whether the current static-pivot factors are accurate: a solve with them (right-hand side
+    /// of ones) passes the residual check. A Newton that diverged with accurate factors took the
+    /// steps partial pivoting would have taken, so retrying it with pivoting cannot help. False
+    /// for the other kinds (they pivot already).
+    pub fn static_factors_accurate(&mut self) -> bool {
+        let LinearSolver::Static {
+            lu,
+            col_ptr,
+            row_idx,
+            values,
+            rhs: b,
+            residual,
+            ..
+        } = self
+        else {
+            return false;
+        };
+        b.iter_mut().for_each(|v| *v = 1.0);
+        let mut x = b.clone();
+        lu.solve_in_place(&mut x);
+        residual_ok(col_ptr, row_idx, values, &x, b, residual)
+    }
+
     /// Check the residual again on the next `solve_in_place` (the static-pivot path checks only
     /// the first solve after each factorisation).
     pub fn recheck(&mut self) {

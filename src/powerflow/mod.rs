@@ -242,7 +242,9 @@ impl PowerFlow {
         let (tol, max_iter) = (opts.tol, opts.max_iter);
         let sbus = &self.sbus;
         let work = &mut self.work;
-        // Static pivots first; a solve that does not converge is redone once with partial pivoting.
+        // Static pivots first; a solve that does not converge is redone once with partial
+        // pivoting, unless its last static factors were accurate (then the divergence is the
+        // case's, not the pivots').
         let outcome = loop {
             let outcome = newton::solve(
                 &model,
@@ -255,7 +257,10 @@ impl PowerFlow {
                 max_iter,
                 work,
             );
-            if outcome.converged || !pattern.force_pivoting() {
+            if outcome.converged
+                || (outcome.iterations > 0 && pattern.static_factors_accurate())
+                || !pattern.force_pivoting()
+            {
                 break outcome;
             }
             self.stats.pivoting_retries += 1;

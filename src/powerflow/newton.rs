@@ -143,6 +143,11 @@ impl NewtonPattern {
         self.solver.kind()
     }
 
+    /// See [`LinearSolver::static_factors_accurate`].
+    pub fn static_factors_accurate(&mut self) -> bool {
+        self.solver.static_factors_accurate()
+    }
+
     /// Switch the linear solver to partial pivoting for good; false if it already pivots.
     pub fn force_pivoting(&mut self) -> bool {
         self.solver.force_pivoting()
