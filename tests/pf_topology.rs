@@ -471,3 +471,29 @@ fn a_pattern_keeps_its_analysis_after_its_topology_is_evicted() {
         &fx,
     );
 }
+
+/// A case with no solution (every load ×4) diverges with accurate static-pivot factors: the
+/// solve is not redone with partial pivoting (it would diverge the same way; lightsim2grid's
+/// KLU does not retry either), and the kept static analysis serves the next, solvable case.
+#[test]
+fn a_genuine_divergence_is_not_retried_with_pivoting() {
+    let base = sandbox_at(0);
+    let mut heavy = base.clone();
+    for l in &mut heavy.loads {
+        l.p_mw *= 4.0;
+        l.q_mvar *= 4.0;
+    }
+    let topo = base.initial_topology.clone();
+    let opts = AcOptions::default();
+    let mut pf = PowerFlow::new();
+    let h = pf.solve_ac(&heavy, &topo, &opts).expect("solve runs");
+    assert!(!h.converged, "4× the load should have no solution");
+    assert_eq!(pf.stats.pivoting_retries, 0);
+    assert_eq!(pf.stats.ac_symbolic_analyses, 1);
+    let ok = pf.solve_ac(&base, &topo, &opts).expect("solve runs");
+    assert!(ok.converged);
+    assert_eq!(
+        pf.stats.ac_symbolic_analyses, 1,
+        "the static analysis of the diverged case is reused"
+    );
+}
