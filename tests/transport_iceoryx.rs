@@ -738,20 +738,22 @@ fn no_silent_loss(mode: ReceiveMode) {
     assert_eq!(sa.published, N + 1);
     assert!(sa.delivery_failures > 0, "a full queue must be reported");
     assert_eq!(sb.received as usize, seqs.len());
-    // Every sample is received or reported lost by both sides: no silent loss. The publisher's
-    // count may exceed the real losses by one: with both CPUs loaded, 2 of 20 runs reported 47
-    // failed deliveries for 46 gaps and 5 received of 51 (iceoryx2 called the backpressure handler
-    // for a sample that reached the queue after all). Over-reporting is tolerated, never
-    // under-reporting.
+    // Every sample is received or reported lost by both sides: no silent loss. The subscriber's
+    // count is exact. The publisher's may exceed the real losses: iceoryx2 can call the
+    // backpressure handler for a sample that reaches the queue after all, when the subscriber
+    // frees a slot at that moment (thread mode under load: 47 failures for 46 gaps in 2 of 20
+    // runs; with the receive task draining concurrently, 48 for 46 in a CI run). Such a sample
+    // is one of those received, so over-reporting is bounded by them; under-reporting never.
     let losses = N + 1 - sb.received;
     assert_eq!(
         sb.gaps, losses,
         "the subscriber counts every missing sample"
     );
     assert!(
-        (losses..=losses + 1).contains(&sa.delivery_failures),
-        "the publisher reports every loss: {} failures for {losses} losses",
-        sa.delivery_failures
+        (losses..=losses + sb.received).contains(&sa.delivery_failures),
+        "the publisher reports every loss: {} failures for {losses} losses and {} received",
+        sa.delivery_failures,
+        sb.received
     );
     assert!(a.stats().dropped > 0 && b.stats().dropped > 0);
     drop((a, b));
