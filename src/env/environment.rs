@@ -317,6 +317,11 @@ impl Env {
         if held.into_iter().any(|s| s.dir == scenario.dir) {
             return;
         }
+        self.remember_scenario(scenario);
+    }
+
+    /// Keep `scenario` as the most recently used one, forgetting the oldest beyond the cache size.
+    fn remember_scenario(&mut self, scenario: std::sync::Arc<Scenario>) {
         self.scenario_cache.push(scenario);
         if self.scenario_cache.len() > SCENARIO_CACHE {
             self.scenario_cache.remove(0);
@@ -339,10 +344,7 @@ impl Env {
                 None => std::sync::Arc::new(Scenario::load(&dir, &self.base)?),
             };
             // Most recently used last; a few scenarios stay in memory for agents that cycle.
-            self.scenario_cache.push(std::sync::Arc::clone(&scenario));
-            if self.scenario_cache.len() > SCENARIO_CACHE {
-                self.scenario_cache.remove(0);
-            }
+            self.remember_scenario(std::sync::Arc::clone(&scenario));
             self.scenario = Some(scenario);
         }
         let rows = self.scenario.as_ref().map_or(0, |s| s.rows());

@@ -412,17 +412,22 @@ impl Agent {
         }
     }
 
-    /// One simulation for the current decision: the worker's result if it has it, else run here.
-    fn simulation(&mut self, key: SimKey) -> SimSummary {
-        if !self.requested.contains(&key) {
-            self.requested.push(key);
-        }
+    /// Take the worker's results for this decision, once (the first simulation asks for them).
+    fn collect_speculation(&mut self) {
         if !self.collected {
             self.collected = true;
             if let Some(s) = self.speculator.as_mut() {
                 self.speculated = s.collect();
             }
         }
+    }
+
+    /// One simulation for the current decision: the worker's result if it has it, else run here.
+    fn simulation(&mut self, key: SimKey) -> SimSummary {
+        if !self.requested.contains(&key) {
+            self.requested.push(key);
+        }
+        self.collect_speculation();
         self.simulation_counts.run += 1;
         if let Some((_, found)) = self.speculated.iter().find(|(k, _)| *k == key) {
             self.simulation_counts.speculated += 1;
@@ -810,12 +815,7 @@ impl Agent {
         if !self.opts.parallel_simulation || self.speculator.is_none() {
             return Vec::new();
         }
-        if !self.collected {
-            self.collected = true;
-            if let Some(s) = self.speculator.as_mut() {
-                self.speculated = s.collect();
-            }
-        }
+        self.collect_speculation();
         let mut missing: Vec<SimKey> = Vec::new();
         for k in keys {
             if !missing.contains(&k) && !self.speculated.iter().any(|(s, _)| *s == k) {
