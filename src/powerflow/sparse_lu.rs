@@ -188,106 +188,153 @@ impl StaticLu {
     }
 
     /// Numeric factorisation for `values` in the order of the pattern given to `new`.
+    ///
+    /// The loops index without bounds checks. Sound because of invariants that `new` establishes
+    /// and nothing changes afterwards (the index arrays are private and never written again):
+    /// `a_col_ptr`, `u_col_ptr`, `l_col_ptr` have n + 1 non-decreasing entries ending at the
+    /// lengths of `a_rows`/`a_src`, `u_rows`/`u_vals`, `l_rows`/`l_vals`; every row index is < n;
+    /// every `a_src` entry is < `nnz_a`, which `values.len()` is checked against; `work` and
+    /// `diag` have n entries.
     pub fn factor(&mut self, values: &[f64]) -> Result<(), StaticLuError> {
         if values.len() != self.nnz_a {
             return Err(StaticLuError::BadPivot(0));
         }
-        let a_max = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let a_max = max_abs(values);
         let mut u_max: f64 = 0.0;
-        let x = &mut self.work[..];
-        for j in 0..self.n {
-            let (a_lo, a_hi) = (self.a_col_ptr[j], self.a_col_ptr[j + 1]);
-            for (&r, &e) in self.a_rows[a_lo..a_hi].iter().zip(&self.a_src[a_lo..a_hi]) {
-                // SAFETY: rows come from `new` (a permutation of 0..n, and x.len() == n); the
-                // source positions index the caller's pattern, whose length was checked above.
-                unsafe {
-                    *x.get_unchecked_mut(r as usize) += *values.get_unchecked(e as usize);
+        let StaticLu {
+            n,
+            a_col_ptr,
+            a_rows,
+            a_src,
+            l_col_ptr,
+            l_rows,
+            l_vals,
+            u_col_ptr,
+            u_rows,
+            u_vals,
+            diag,
+            work,
+            ..
+        } = self;
+        let n = *n;
+        let x = &mut work[..n];
+        // SAFETY (every `get_unchecked` below): the invariants in this function's doc comment.
+        unsafe {
+            for j in 0..n {
+                for t in *a_col_ptr.get_unchecked(j)..*a_col_ptr.get_unchecked(j + 1) {
+                    let r = *a_rows.get_unchecked(t) as usize;
+                    *x.get_unchecked_mut(r) +=
+                        *values.get_unchecked(*a_src.get_unchecked(t) as usize);
                 }
-            }
-            let (u_lo, u_hi) = (self.u_col_ptr[j], self.u_col_ptr[j + 1]);
-            for (&k, u) in self.u_rows[u_lo..u_hi]
-                .iter()
-                .zip(&mut self.u_vals[u_lo..u_hi])
-            {
-                let k = k as usize;
-                // SAFETY: k < n = x.len() (rows of U come from `new`).
-                let ukj = unsafe { std::mem::replace(x.get_unchecked_mut(k), 0.0) };
-                *u = ukj;
-                u_max = u_max.max(ukj.abs());
-                if ukj != 0.0 {
-                    let (lo, hi) = (self.l_col_ptr[k], self.l_col_ptr[k + 1]);
-                    scatter_sub(x, &self.l_rows[lo..hi], &self.l_vals[lo..hi], ukj);
+                for t in *u_col_ptr.get_unchecked(j)..*u_col_ptr.get_unchecked(j + 1) {
+                    let k = *u_rows.get_unchecked(t) as usize;
+                    let ukj = std::mem::replace(x.get_unchecked_mut(k), 0.0);
+                    *u_vals.get_unchecked_mut(t) = ukj;
+                    // u_max is never NaN, so this is u_max.max(|ukj|) (a NaN is ignored alike).
+                    if ukj.abs() > u_max {
+                        u_max = ukj.abs();
+                    }
+                    if ukj != 0.0 {
+                        for s in *l_col_ptr.get_unchecked(k)..*l_col_ptr.get_unchecked(k + 1) {
+                            let i = *l_rows.get_unchecked(s) as usize;
+                            *x.get_unchecked_mut(i) -= *l_vals.get_unchecked(s) * ukj;
+                        }
+                    }
                 }
-            }
-            let pivot = std::mem::replace(&mut x[j], 0.0);
-            let (lo, hi) = (self.l_col_ptr[j], self.l_col_ptr[j + 1]);
-            u_max = u_max.max(pivot.abs());
-            if !pivot.is_finite() || pivot.abs() <= f64::EPSILON * a_max {
-                for &i in &self.l_rows[lo..hi] {
-                    x[i as usize] = 0.0;
+                let pivot = std::mem::replace(x.get_unchecked_mut(j), 0.0);
+                let (lo, hi) = (*l_col_ptr.get_unchecked(j), *l_col_ptr.get_unchecked(j + 1));
+                if pivot.abs() > u_max {
+                    u_max = pivot.abs();
                 }
-                return Err(StaticLuError::BadPivot(j));
-            }
-            let inv = 1.0 / pivot;
-            let mut largest: f64 = 0.0;
-            for (&i, l) in self.l_rows[lo..hi].iter().zip(&mut self.l_vals[lo..hi]) {
-                // SAFETY: i < n = x.len() (rows of L come from `new`).
-                let xi = unsafe { x.get_unchecked_mut(i as usize) };
-                *l = *xi * inv;
-                *xi = 0.0;
-                largest = largest.max(l.abs());
-            }
-            self.diag[j] = pivot;
-            if largest > GROWTH_LIMIT
-                || !largest.is_finite()
-                || u_max.is_nan()
-                || u_max > GROWTH_LIMIT * a_max
-            {
-                return Err(StaticLuError::BadPivot(j));
+                if !pivot.is_finite() || pivot.abs() <= f64::EPSILON * a_max {
+                    for s in lo..hi {
+                        *x.get_unchecked_mut(*l_rows.get_unchecked(s) as usize) = 0.0;
+                    }
+                    return Err(StaticLuError::BadPivot(j));
+                }
+                let inv = 1.0 / pivot;
+                let mut largest: f64 = 0.0;
+                for s in lo..hi {
+                    let xi = x.get_unchecked_mut(*l_rows.get_unchecked(s) as usize);
+                    let l = *xi * inv;
+                    *l_vals.get_unchecked_mut(s) = l;
+                    *xi = 0.0;
+                    if l.abs() > largest {
+                        largest = l.abs();
+                    }
+                }
+                *diag.get_unchecked_mut(j) = pivot;
+                if largest > GROWTH_LIMIT || !largest.is_finite() || u_max > GROWTH_LIMIT * a_max {
+                    return Err(StaticLuError::BadPivot(j));
+                }
             }
         }
         Ok(())
     }
 
-    /// Overwrite `rhs` with A⁻¹ rhs (after a successful `factor`).
+    /// Overwrite `rhs[..n]` with A⁻¹ rhs (after a successful `factor`).
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         let n = self.n;
-        let y = &mut self.work;
-        for i in 0..n {
-            y[i] = rhs[self.perm[i]];
-        }
-        for k in 0..n {
-            let yk = y[k];
-            if yk != 0.0 {
-                let (lo, hi) = (self.l_col_ptr[k], self.l_col_ptr[k + 1]);
-                scatter_sub(y, &self.l_rows[lo..hi], &self.l_vals[lo..hi], yk);
+        let rhs = &mut rhs[..n];
+        let StaticLu {
+            perm,
+            l_col_ptr,
+            l_rows,
+            l_vals,
+            u_col_ptr,
+            u_rows,
+            u_vals,
+            diag,
+            work,
+            ..
+        } = self;
+        let y = &mut work[..n];
+        // SAFETY: the invariants of `factor`'s doc comment, `perm` a permutation of 0..n (from
+        // `new`), and rhs.len() == n (sliced).
+        unsafe {
+            for i in 0..n {
+                *y.get_unchecked_mut(i) = *rhs.get_unchecked(*perm.get_unchecked(i));
             }
-        }
-        for j in (0..n).rev() {
-            let yj = y[j] / self.diag[j];
-            y[j] = yj;
-            if yj != 0.0 {
-                let (lo, hi) = (self.u_col_ptr[j], self.u_col_ptr[j + 1]);
-                scatter_sub(y, &self.u_rows[lo..hi], &self.u_vals[lo..hi], yj);
+            for k in 0..n {
+                let yk = *y.get_unchecked(k);
+                if yk != 0.0 {
+                    for s in *l_col_ptr.get_unchecked(k)..*l_col_ptr.get_unchecked(k + 1) {
+                        let i = *l_rows.get_unchecked(s) as usize;
+                        *y.get_unchecked_mut(i) -= *l_vals.get_unchecked(s) * yk;
+                    }
+                }
             }
-        }
-        for i in 0..n {
-            rhs[self.perm[i]] = y[i];
-            y[i] = 0.0;
+            for j in (0..n).rev() {
+                let yj = *y.get_unchecked(j) / *diag.get_unchecked(j);
+                *y.get_unchecked_mut(j) = yj;
+                if yj != 0.0 {
+                    for s in *u_col_ptr.get_unchecked(j)..*u_col_ptr.get_unchecked(j + 1) {
+                        let i = *u_rows.get_unchecked(s) as usize;
+                        *y.get_unchecked_mut(i) -= *u_vals.get_unchecked(s) * yj;
+                    }
+                }
+            }
+            for i in 0..n {
+                *rhs.get_unchecked_mut(*perm.get_unchecked(i)) = *y.get_unchecked(i);
+                *y.get_unchecked_mut(i) = 0.0;
+            }
         }
     }
 }
 
-/// `x[rows[t]] -= vals[t] * s` for every t: the inner kernel of factorisation and solves.
-#[inline(always)]
-fn scatter_sub(x: &mut [f64], rows: &[u32], vals: &[f64], s: f64) {
-    debug_assert!(rows.iter().all(|&r| (r as usize) < x.len()));
-    for (&i, &v) in rows.iter().zip(vals) {
-        // SAFETY: the row indices of L and U are written only by `StaticLu::new`, which takes them
-        // from a permutation of 0..n, and `x` is the factor's own work vector (length n, never
-        // resized) or — in `solve_in_place` — the same vector; so `i < x.len()`.
-        unsafe {
-            *x.get_unchecked_mut(i as usize) -= v * s;
+/// max |v| over `values`, NaNs ignored (as `f64::max` does), in four independent lanes.
+fn max_abs(values: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    let mut chunks = values.chunks_exact(4);
+    for c in &mut chunks {
+        for (m, v) in lanes.iter_mut().zip(c) {
+            let a = v.abs();
+            *m = if a > *m { a } else { *m };
         }
     }
+    let mut m = lanes.into_iter().fold(0.0f64, f64::max);
+    for v in chunks.remainder() {
+        m = m.max(v.abs());
+    }
+    m
 }
