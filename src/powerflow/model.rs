@@ -38,10 +38,14 @@ impl CscComplex {
     /// y = A x
     pub fn mul_vec(&self, x: &[C], y: &mut [C]) {
         y.iter_mut().for_each(|v| *v = C::new(0.0, 0.0));
-        for k in 0..self.n {
-            let xk = x[k];
-            for e in self.col_ptr[k]..self.col_ptr[k + 1] {
-                y[self.row_idx[e]] += self.values[e] * xk;
+        assert!(x.len() >= self.n, "mul_vec: x shorter than the matrix");
+        for (bounds, &xk) in self.col_ptr.windows(2).zip(x).take(self.n) {
+            let (rows, vals) = (
+                &self.row_idx[bounds[0]..bounds[1]],
+                &self.values[bounds[0]..bounds[1]],
+            );
+            for (&r, &a) in rows.iter().zip(vals) {
+                y[r] += a * xk;
             }
         }
     }

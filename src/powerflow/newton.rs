@@ -163,6 +163,13 @@ pub struct NewtonWork {
     va: Vec<f64>,
 }
 
+impl NewtonWork {
+    /// |V| (pu) and θ (rad) per bus of the last `solve`'s final iterate (`v` in polar form).
+    pub fn polar(&self) -> (&[f64], &[f64]) {
+        (&self.vm, &self.va)
+    }
+}
+
 pub struct NewtonOutcome {
     pub converged: bool,
     pub iterations: usize,
@@ -194,20 +201,27 @@ pub fn solve(
     work.va.extend_from_slice(va0);
     v.clear();
     v.extend(vm0.iter().zip(va0).map(|(&m, &a)| C::from_polar(m, a)));
+    assert!(
+        v.len() == nb && pattern.theta_var.len() == nb && pattern.vm_var.len() == nb,
+        "Newton start or pattern does not match the model's {nb} buses"
+    );
 
     let mut iterations = 0;
     loop {
         // Mismatch F = [ΔP(pvpq); ΔQ(pq)] with ΔS = V·conj(Y V) − S.
         y.mul_vec(v, &mut work.ibus);
         let mut max_mis: f64 = 0.0;
-        for i in 0..nb {
-            let mis = v[i] * work.ibus[i].conj() - sbus[i];
-            let tv = pattern.theta_var[i];
+        let per_bus = v
+            .iter()
+            .zip(&work.ibus)
+            .zip(&sbus[..nb])
+            .zip(pattern.theta_var.iter().zip(&pattern.vm_var));
+        for (((&vi, ii), &si), (&tv, &vv)) in per_bus {
+            let mis = vi * ii.conj() - si;
             if tv != NONE {
                 work.rhs[tv as usize] = mis.re;
                 max_mis = max_mis.max(mis.re.abs());
             }
-            let vv = pattern.vm_var[i];
             if vv != NONE {
                 work.rhs[vv as usize] = mis.im;
                 max_mis = max_mis.max(mis.im.abs());
@@ -248,17 +262,19 @@ pub fn solve(
         // shows up as non-convergence, which the caller retries with pivoting.
         pattern.solver.solve_in_place_unverified(&mut work.rhs);
 
-        for i in 0..nb {
-            let tv = pattern.theta_var[i];
+        let per_bus = v
+            .iter_mut()
+            .zip(work.va.iter_mut().zip(work.vm.iter_mut()))
+            .zip(pattern.theta_var.iter().zip(&pattern.vm_var));
+        for ((vi, (va, vm)), (&tv, &vv)) in per_bus {
             if tv != NONE {
-                work.va[i] -= work.rhs[tv as usize];
+                *va -= work.rhs[tv as usize];
             }
-            let vv = pattern.vm_var[i];
             if vv != NONE {
-                work.vm[i] -= work.rhs[vv as usize];
+                *vm -= work.rhs[vv as usize];
             }
-            let (s, c) = work.va[i].sin_cos();
-            v[i] = C::new(work.vm[i] * c, work.vm[i] * s);
+            let (s, c) = va.sin_cos();
+            *vi = C::new(*vm * c, *vm * s);
         }
     }
 }
