@@ -238,16 +238,18 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
         let b = model.gen_bus[gi]?;
         (model.bus_type[b] != BusType::Pq && net.gens[gi].voltage_control).then_some(b)
     };
-    // Fixed contributions of generators that do not control the voltage at their bus.
+    // Fixed contributions of generators that do not control the voltage at their bus, and the
+    // controlling ones as (bus, generator), grouped by bus in generator order (a stable sort).
     let mut fixed_q = vec![0.0; nb];
-    let mut controlling: Vec<Vec<usize>> = vec![Vec::new(); nb];
+    let mut controlling: Vec<(usize, usize)> = Vec::with_capacity(net.gens.len());
     for (gi, g) in net.gens.iter().enumerate() {
         match (model.gen_bus[gi], controls(gi)) {
-            (Some(_), Some(b)) => controlling[b].push(gi),
+            (Some(_), Some(b)) => controlling.push((b, gi)),
             (Some(b), None) => fixed_q[b] += g.q_mvar,
             _ => {}
         }
     }
+    controlling.sort_by_key(|&(b, _)| b);
     let mut out: Vec<GenOutput> = net
         .gens
         .iter()
@@ -278,18 +280,15 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
     if let Some(si) = net.gens.iter().position(|g| g.is_slack) {
         out[si].p_mw = s_inj[slack].re + load_at[slack].re - other_p;
     }
-    for b in 0..nb {
-        let gens = &controlling[b];
-        if gens.is_empty() {
-            continue;
-        }
+    for gens in controlling.chunk_by(|a, b| a.0 == b.0) {
+        let b = gens[0].0;
         let total = s_inj[b].im + load_at[b].im - fixed_q[b];
         let n = gens.len() as f64;
-        let (qmin, qmax): (f64, f64) = gens.iter().fold((0.0, 0.0), |(lo, hi), &gi| {
+        let (qmin, qmax): (f64, f64) = gens.iter().fold((0.0, 0.0), |(lo, hi), &(_, gi)| {
             (lo + net.gens[gi].qmin_mvar, hi + net.gens[gi].qmax_mvar)
         });
         let proportional = gens.len() > 1 && qmin.is_finite() && qmax.is_finite() && qmin != qmax;
-        for &gi in gens {
+        for &(_, gi) in gens {
             out[gi].q_mvar = if proportional {
                 let g = &net.gens[gi];
                 g.qmin_mvar
