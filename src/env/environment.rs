@@ -941,13 +941,20 @@ impl Env {
         let nothing = std::sync::Arc::clone(&self.nothing);
         let nothing: &Action = &nothing;
         let mut act = action;
-        if let Err(e) = action.check_ambiguous(&self.layout, &self.gens) {
+        // An empty action is unambiguous, affects nothing and changes no topology: its checks
+        // are skipped (the same outcome, without scanning every element).
+        let empty = action.is_do_nothing();
+        if !empty && let Err(e) = action.check_ambiguous(&self.layout, &self.gens) {
             info.is_ambiguous = true;
             info.exception.push(format!("AmbiguousAction: {e}"));
             act = nothing;
         }
         let connected_before: Vec<bool> = (0..n).map(|l| self.line_connected(l)).collect();
-        let (lines, subs) = act.affected(&self.layout, &connected_before);
+        let (lines, subs) = if empty {
+            (vec![], vec![])
+        } else {
+            act.affected(&self.layout, &connected_before)
+        };
         if !info.is_ambiguous {
             let why = if lines.len() > self.params.max_line_status_changed {
                 Some(format!(
@@ -1015,7 +1022,9 @@ impl Env {
         self.set_injections(row);
 
         // Agent topology, then the environment's outages, then the adversary (which wins).
-        self.apply_topology(act);
+        if !empty && !std::ptr::eq(act, nothing) {
+            self.apply_topology(act);
+        }
         let mut outage_cooldown = vec![0i32; n];
         if let Some(sc) = self.scenario.as_ref() {
             for flags in [&sc.maintenance, &sc.hazards].into_iter().flatten() {
