@@ -85,8 +85,8 @@ pub struct PowerFlow {
     dc: dc::DcSolver,
     work: newton::NewtonWork,
     sbus: Vec<C>,
-    /// Last AC voltage per electrical node, (|V| pu, θ rad), for warm starts.
-    last_v: Vec<Option<(f64, f64)>>,
+    /// Last AC voltage per electrical node (for warm starts).
+    last_v: Vec<Option<C>>,
     /// Keep no state that depends on which cases were solved before (`set_history_free`).
     history_free: bool,
 
@@ -200,7 +200,7 @@ impl PowerFlow {
             if self.last_v.len() <= node {
                 self.last_v.resize(node + 1, None);
             }
-            self.last_v[node] = Some((vm, va_deg.to_radians()));
+            self.last_v[node] = Some(C::from_polar(vm, va_deg.to_radians()));
         }
     }
 
@@ -275,16 +275,15 @@ impl PowerFlow {
         self.stats.ac_solves += 1;
         self.stats.ac_iterations += outcome.iterations as u64;
 
-        let (vm, va) = self.work.polar();
         if outcome.converged {
             let n_node = 2 * net.n_sub();
             self.last_v.clear();
             self.last_v.resize(n_node, None);
             for (b, &node) in model.node_of_bus.iter().enumerate() {
-                self.last_v[node] = Some((vm[b], va[b]));
+                self.last_v[node] = Some(v[b]);
             }
         }
-        let solution = results::ac_solution(net, &model, &v, (vm, va), outcome, solver_seconds);
+        let solution = results::ac_solution(net, &model, &v, outcome, solver_seconds);
         self.keep(key, model, kept_pattern);
         Ok(solution)
     }
@@ -388,7 +387,7 @@ impl PowerFlow {
                 // the other busbar of its substation: closer than a DC start, and no DC solve.
                 let n_sub = net.n_sub();
                 let at = |node: usize| self.last_v.get(node).copied().flatten();
-                let known: Vec<Option<(f64, f64)>> = model
+                let known: Vec<Option<C>> = model
                     .node_of_bus
                     .iter()
                     .map(|&node| at(node).or_else(|| at((node + n_sub) % (2 * n_sub))))
@@ -399,11 +398,11 @@ impl PowerFlow {
                     self.dc_angles(net, model)?
                 };
                 for (b, prev) in known.iter().enumerate() {
-                    if let Some((prev_vm, prev_va)) = *prev {
+                    if let Some(prev) = prev {
                         if pq(b) {
-                            vm[b] = prev_vm;
+                            vm[b] = prev.norm();
                         }
-                        va[b] = prev_va;
+                        va[b] = prev.arg();
                     }
                 }
                 va

@@ -163,13 +163,6 @@ pub struct NewtonWork {
     va: Vec<f64>,
 }
 
-impl NewtonWork {
-    /// |V| (pu) and θ (rad) per bus of the last `solve`'s final iterate (`v` in polar form).
-    pub fn polar(&self) -> (&[f64], &[f64]) {
-        (&self.vm, &self.va)
-    }
-}
-
 pub struct NewtonOutcome {
     pub converged: bool,
     pub iterations: usize,

@@ -77,17 +77,15 @@ fn current_a(s_mva: C, v_kv: f64) -> f64 {
     }
 }
 
-/// `polar` is `v` as (|V|, θ rad) per bus, as Newton iterated it (no `atan2` needed).
 pub fn ac_solution(
     net: &Network,
     model: &BusModel,
     v: &[C],
-    polar: (&[f64], &[f64]),
     outcome: NewtonOutcome,
     solver_seconds: f64,
 ) -> Solution {
     let base = net.base_mva;
-    let buses = bus_voltages(model, v, polar);
+    let buses = bus_voltages(model, v);
     let branches = net
         .branches
         .iter()
@@ -148,7 +146,7 @@ pub fn dc_solution(
 ) -> Solution {
     let base = net.base_mva;
     let v: Vec<C> = theta.iter().map(|&t| C::from_polar(1.0, t)).collect();
-    let buses = bus_voltages(model, &v, (&vec![1.0; theta.len()], theta));
+    let buses = bus_voltages(model, &v);
     let mut p_inj = vec![0.0; model.n_bus()];
     let branches = net
         .branches
@@ -199,25 +197,16 @@ pub fn dc_solution(
     }
 }
 
-/// Bus voltages from the polar iterate, as `v`'s modulus and `arg` would give them (|V| ≥ 0, θ in
-/// (−180°, 180°]): an iterate with |V| ≤ 0 or θ outside (−π, π) is read from `v` instead.
-fn bus_voltages(model: &BusModel, v: &[C], (vm, va): (&[f64], &[f64])) -> Vec<BusVoltage> {
+fn bus_voltages(model: &BusModel, v: &[C]) -> Vec<BusVoltage> {
     model
         .node_of_bus
         .iter()
         .enumerate()
-        .map(|(b, &node)| {
-            let (m, a) = if vm[b] > 0.0 && va[b].abs() < std::f64::consts::PI {
-                (vm[b], va[b])
-            } else {
-                (modulus(v[b]), v[b].arg())
-            };
-            BusVoltage {
-                id: node,
-                vm_pu: m,
-                va_deg: a.to_degrees(),
-                v_kv: m * model.vn_kv[b],
-            }
+        .map(|(b, &node)| BusVoltage {
+            id: node,
+            vm_pu: modulus(v[b]),
+            va_deg: v[b].arg().to_degrees(),
+            v_kv: modulus(v[b]) * model.vn_kv[b],
         })
         .collect()
 }
