@@ -11,7 +11,7 @@ use faer::sparse::linalg::lu::{
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 
-use super::sparse_lu::StaticLu;
+use super::sparse_lu::{StaticLu, max_abs};
 
 /// Largest system the dense path accepts (its solve uses a stack buffer of this size).
 pub const DENSE_MAX: usize = 100;
@@ -278,9 +278,8 @@ fn residual_ok(
         }
         a_norm = a_norm.max(col_sum);
     }
-    let norm = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-    let res = norm(r);
-    res.is_finite() && res <= 1e-9 * (a_norm * norm(x) + norm(b))
+    let res = max_abs(r);
+    res.is_finite() && res <= 1e-9 * (a_norm * max_abs(x) + max_abs(b))
 }
 
 /// Dense LU with partial pivoting, column-major, factor stored in place.

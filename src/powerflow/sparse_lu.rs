@@ -323,7 +323,7 @@ impl StaticLu {
 }
 
 /// max |v| over `values`, NaNs ignored (as `f64::max` does), in four independent lanes.
-fn max_abs(values: &[f64]) -> f64 {
+pub(super) fn max_abs(values: &[f64]) -> f64 {
     let mut lanes = [0.0f64; 4];
     let mut chunks = values.chunks_exact(4);
     for c in &mut chunks {
