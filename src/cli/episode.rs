@@ -194,7 +194,9 @@ fn run_episode(
             o.survived += 1;
         }
         let done = r.done;
-        o.last = Some(r);
+        if let Some(previous) = o.last.replace(r) {
+            env.recycle(previous);
+        }
         if done {
             break;
         }
@@ -295,6 +297,13 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
             logs.len(),
             env_seconds * 1e3,
             steps as f64 / env_seconds.max(1e-12),
+        ));
+    }
+    if !args.json {
+        let st = env.solver_stats();
+        super::emit(&format!(
+            "power flow: {} AC solves, {} Newton iterations, {} symbolic analyses, {} pivoting retries\n",
+            st.ac_solves, st.ac_iterations, st.ac_symbolic_analyses, st.pivoting_retries
         ));
     }
     Ok(ExitCode::SUCCESS)

@@ -43,11 +43,15 @@ impl Action {
     }
 
     pub fn is_do_nothing(&self) -> bool {
-        self.set_bus.iter().all(|&v| v == 0)
-            && !self.change_bus.iter().any(|&v| v)
-            && self.set_line_status.iter().all(|&v| v == 0)
-            && !self.change_line_status.iter().any(|&v| v)
-            && self.redispatch.iter().all(|&v| v == 0.0)
+        // Non-short-circuiting folds: they vectorise, and an empty action reads every entry
+        // anyway.
+        let any_int = |xs: &[i32]| xs.iter().fold(0, |acc, &v| acc | v) != 0;
+        let any_bool = |xs: &[bool]| xs.iter().fold(false, |acc, &v| acc | v);
+        !any_int(&self.set_bus)
+            && !any_bool(&self.change_bus)
+            && !any_int(&self.set_line_status)
+            && !any_bool(&self.change_line_status)
+            && self.redispatch.iter().fold(true, |acc, &v| acc & (v == 0.0))
     }
 
     /// Parse a grid2op action dict, e.g.

@@ -185,6 +185,8 @@ pub struct Env {
     protection: Vec<i32>,
     reward: RedispReward,
     obs: Observation,
+    /// An observation handed back with `recycle`, whose allocations the next step's result reuses.
+    spare_obs: Option<Observation>,
     done: bool,
 }
 
@@ -243,6 +245,7 @@ impl Env {
             protection: vec![0; n_line],
             reward,
             obs: Observation::default(),
+            spare_obs: None,
             done: true,
             nothing: std::sync::Arc::new(Action::do_nothing(&layout)),
             layout: std::sync::Arc::new(layout),
@@ -583,6 +586,12 @@ impl Env {
         }
     }
 
+    /// Counters of the stepping power flow (AC solves, Newton iterations, symbolic analyses, …)
+    /// since this environment was created; `simulate`'s engine is not included.
+    pub fn solver_stats(&self) -> crate::powerflow::SolverStats {
+        self.pf.stats
+    }
+
     /// Make this environment's power flows, and its `simulate`'s, history-free
     /// (`PowerFlow::set_history_free`): for the decision path, whose simulations may run on
     /// several engines and must agree bit for bit. The stepping environment keeps the default,
@@ -664,6 +673,7 @@ impl Env {
             protection,
             reward,
             obs,
+            spare_obs: _,
             done,
         } = src;
         self.base.clone_from(base);
@@ -834,6 +844,7 @@ impl Env {
             if !trip.iter().any(|&t| t) {
                 return Ok((solution, incremented));
             }
+            self.pf.recycle(solution);
             for l in 0..n {
                 if trip[l] {
                     self.disconnect_line(l);
@@ -1120,6 +1131,7 @@ impl Env {
         }
         self.remember_buses();
         self.record_observation(&solution, false);
+        self.pf.recycle(solution);
         self.done = done_by_time;
 
         let illegal = info.is_illegal || info.is_ambiguous || info.failed_redispatching;
@@ -1140,9 +1152,36 @@ impl Env {
             reward_l2rpn: reward::l2rpn_reward(&facts),
             score: reward::step_score(&facts),
             done: self.done,
-            obs: Some(self.obs.clone()),
+            obs: Some(self.observation_copy()),
             info,
         })
+    }
+
+    /// A copy of the current observation, in the allocations of a recycled one if there is one.
+    fn observation_copy(&mut self) -> Observation {
+        match self.spare_obs.take() {
+            Some(mut spare) => {
+                spare.clone_from(&self.obs);
+                spare
+            }
+            None => self.obs.clone(),
+        }
+    }
+
+    /// Hand a step's (or a simulation's) result back once it is no longer needed: the next
+    /// results reuse its observation's allocations instead of allocating ~20 vectors. Optional;
+    /// results that are simply dropped cost only those allocations.
+    pub fn recycle(&mut self, result: StepResult) {
+        let Some(obs) = result.obs else {
+            return;
+        };
+        if self.spare_obs.is_none() {
+            self.spare_obs = Some(obs);
+        } else if let Some(sim) = self.sim_scratch.0.as_mut()
+            && sim.spare_obs.is_none()
+        {
+            sim.spare_obs = Some(obs);
+        }
     }
 }
 

@@ -70,13 +70,15 @@ pub fn simulate_key(
                 }
                 _ => 0,
             };
-            SimSummary::Done {
+            let summary = SimSummary::Done {
                 max_rho: r.obs.as_ref().map(super::agent::max_rho),
                 illegal: r.info.is_illegal,
                 ambiguous: r.info.is_ambiguous,
                 exception: r.info.exception.join("; "),
                 exposed,
-            }
+            };
+            env.recycle(r);
+            summary
         }
         Err(e) => SimSummary::Failed(e.to_string()),
     }

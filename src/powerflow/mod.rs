@@ -85,8 +85,18 @@ pub struct PowerFlow {
     dc: dc::DcSolver,
     work: newton::NewtonWork,
     sbus: Vec<C>,
-    /// Last AC voltage per electrical node (for warm starts).
-    last_v: Vec<Option<C>>,
+    /// Last AC voltage per electrical node and its angle (`arg`, rad), for warm starts.
+    last_v: Vec<Option<(C, f64)>>,
+    /// Newton's start (|V|, θ per bus) and iterate, kept for their allocations.
+    vm0: Vec<f64>,
+    va0: Vec<f64>,
+    v: Vec<C>,
+    /// `arg` of each bus voltage of the last solve (rad): the results and the next warm start
+    /// both use it.
+    angles: Vec<f64>,
+    results_work: results::ResultsWork,
+    /// A solution handed back with `recycle`, whose vectors the next solve fills.
+    spare_solution: Option<Solution>,
     /// Keep no state that depends on which cases were solved before (`set_history_free`).
     history_free: bool,
 
@@ -200,7 +210,8 @@ impl PowerFlow {
             if self.last_v.len() <= node {
                 self.last_v.resize(node + 1, None);
             }
-            self.last_v[node] = Some(C::from_polar(vm, va_deg.to_radians()));
+            let v = C::from_polar(vm, va_deg.to_radians());
+            self.last_v[node] = Some((v, v.arg()));
         }
     }
 
@@ -214,14 +225,13 @@ impl PowerFlow {
     ) -> Result<Solution, PfError> {
         let (key, model, cached_newton) = self.model_for(net, topo)?;
         model.specified_injections(net, &mut self.sbus);
-        let (vm0, va0) = match self.initial_voltages(net, &model, opts.init) {
-            Ok(x) => x,
-            Err(e) => {
-                self.keep(key, model, cached_newton);
-                return Err(e);
-            }
-        };
-        let mut v = Vec::with_capacity(model.n_bus());
+        let (mut vm0, mut va0) = (std::mem::take(&mut self.vm0), std::mem::take(&mut self.va0));
+        if let Err(e) = self.initial_voltages(net, &model, opts.init, &mut vm0, &mut va0) {
+            (self.vm0, self.va0) = (vm0, va0);
+            self.keep(key, model, cached_newton);
+            return Err(e);
+        }
+        let mut v = std::mem::take(&mut self.v);
 
         let started = Instant::now();
         let mut pattern = match cached_newton {
@@ -275,15 +285,29 @@ impl PowerFlow {
         self.stats.ac_solves += 1;
         self.stats.ac_iterations += outcome.iterations as u64;
 
+        self.angles.clear();
+        self.angles.extend(v.iter().map(|x| x.arg()));
         if outcome.converged {
             let n_node = 2 * net.n_sub();
             self.last_v.clear();
             self.last_v.resize(n_node, None);
             for (b, &node) in model.node_of_bus.iter().enumerate() {
-                self.last_v[node] = Some(v[b]);
+                self.last_v[node] = Some((v[b], self.angles[b]));
             }
         }
-        let solution = results::ac_solution(net, &model, &v, outcome, solver_seconds);
+        let mut solution = self.spare_solution.take().unwrap_or_else(Solution::empty);
+        results::ac_solution(
+            net,
+            &model,
+            &v,
+            &self.angles,
+            self.work.bus_currents(),
+            outcome,
+            solver_seconds,
+            &mut self.results_work,
+            &mut solution,
+        );
+        (self.vm0, self.va0, self.v) = (vm0, va0, v);
         self.keep(key, model, kept_pattern);
         Ok(solution)
     }
@@ -300,7 +324,15 @@ impl PowerFlow {
             .map_err(|_| PfError::SingularDc)?;
         let theta = self.dc.solve(net, &model, &self.sbus);
         let solver_seconds = started.elapsed().as_secs_f64();
-        let solution = results::dc_solution(net, &model, theta, solver_seconds);
+        let mut solution = self.spare_solution.take().unwrap_or_else(Solution::empty);
+        results::dc_solution(
+            net,
+            &model,
+            theta,
+            solver_seconds,
+            &mut self.results_work,
+            &mut solution,
+        );
         if self.history_free {
             self.dc.forget_history();
         }
@@ -310,6 +342,12 @@ impl PowerFlow {
             self.stats.dc_factorisations += 1;
         }
         Ok(solution)
+    }
+
+    /// Hand back a solution that is no longer needed: the next solve fills its vectors instead of
+    /// allocating new ones.
+    pub fn recycle(&mut self, solution: Solution) {
+        self.spare_solution = Some(solution);
     }
 
     /// The model of `topo` with its cached Newton structures when this topology (and network
@@ -357,69 +395,75 @@ impl PowerFlow {
         }
     }
 
-    /// Newton start in polar form (|V| pu, θ rad) per bus of `model`.
+    /// Newton start in polar form (|V| pu, θ rad) per bus of `model`, written to `vm`, `va`.
     fn initial_voltages(
         &mut self,
         net: &Network,
         model: &BusModel,
         init: Init,
-    ) -> Result<(Vec<f64>, Vec<f64>), PfError> {
+        vm: &mut Vec<f64>,
+        va: &mut Vec<f64>,
+    ) -> Result<(), PfError> {
         let nb = model.n_bus();
-        let mut vm = model.v_set.clone();
+        vm.clone_from(&model.v_set);
+        va.clear();
         let pq = |b: usize| model.bus_type[b] == model::BusType::Pq;
-        let va = match init {
-            Init::Flat => vec![model.slack_angle; nb],
-            Init::Dc => self.dc_angles(net, model)?,
+        match init {
+            Init::Flat => va.resize(nb, model.slack_angle),
+            Init::Dc => self.dc_angles(net, model, va)?,
             Init::Case => match &net.case_voltages {
-                Some(cv) => (0..nb)
-                    .map(|b| {
-                        let (m, a) = cv[model.node_of_bus[b] % net.n_sub()];
-                        if pq(b) {
-                            vm[b] = m;
-                        }
-                        a.to_radians()
-                    })
-                    .collect(),
-                None => self.dc_angles(net, model)?,
+                Some(cv) => va.extend((0..nb).map(|b| {
+                    let (m, a) = cv[model.node_of_bus[b] % net.n_sub()];
+                    if pq(b) {
+                        vm[b] = m;
+                    }
+                    a.to_radians()
+                })),
+                None => self.dc_angles(net, model, va)?,
             },
             Init::Warm => {
                 // A busbar without a previous voltage (newly energised by a bus split) starts at
                 // the other busbar of its substation: closer than a DC start, and no DC solve.
                 let n_sub = net.n_sub();
-                let at = |node: usize| self.last_v.get(node).copied().flatten();
-                let known: Vec<Option<C>> = model
-                    .node_of_bus
-                    .iter()
-                    .map(|&node| at(node).or_else(|| at((node + n_sub) % (2 * n_sub))))
-                    .collect();
-                let mut va = if known.iter().all(Option::is_some) {
-                    vec![model.slack_angle; nb]
-                } else {
-                    self.dc_angles(net, model)?
+                let known = |last_v: &[Option<(C, f64)>], b: usize| {
+                    let at = |node: usize| last_v.get(node).copied().flatten();
+                    let node = model.node_of_bus[b];
+                    at(node).or_else(|| at((node + n_sub) % (2 * n_sub)))
                 };
-                for (b, prev) in known.iter().enumerate() {
-                    if let Some(prev) = prev {
+                if (0..nb).all(|b| known(&self.last_v, b).is_some()) {
+                    va.resize(nb, model.slack_angle);
+                } else {
+                    self.dc_angles(net, model, va)?;
+                }
+                for b in 0..nb {
+                    if let Some((prev, angle)) = known(&self.last_v, b) {
                         if pq(b) {
                             vm[b] = prev.norm();
                         }
-                        va[b] = prev.arg();
+                        va[b] = angle;
                     }
                 }
-                va
             }
-        };
-        Ok((vm, va))
+        }
+        Ok(())
     }
 
-    fn dc_angles(&mut self, net: &Network, model: &BusModel) -> Result<Vec<f64>, PfError> {
+    /// DC angles per bus of `model`, written to `va`.
+    fn dc_angles(
+        &mut self,
+        net: &Network,
+        model: &BusModel,
+        va: &mut Vec<f64>,
+    ) -> Result<(), PfError> {
         self.dc
             .prepare(net, model)
             .map_err(|_| PfError::SingularDc)?;
-        let angles = self.dc.solve(net, model, &self.sbus).to_vec();
+        va.clear();
+        va.extend_from_slice(self.dc.solve(net, model, &self.sbus));
         if self.history_free {
             self.dc.forget_history();
         }
-        Ok(angles)
+        Ok(())
     }
 }
 

@@ -292,15 +292,14 @@ impl BusModel {
     /// Re-read the voltage setpoints and the reference angle (they change with every scenario
     /// row; the rest of the model depends only on the topology and the branch data).
     pub fn refresh_setpoints(&mut self, net: &Network) {
-        let mut given = vec![false; self.n_bus()];
         self.v_set.iter_mut().for_each(|v| *v = 1.0);
-        for (i, g) in net.gens.iter().enumerate() {
+        // The first voltage-controlling generator of a bus sets its voltage: in reverse order
+        // it is the last to write.
+        for (i, g) in net.gens.iter().enumerate().rev() {
             if let Some(b) = self.gen_bus[i]
                 && g.voltage_control
-                && !given[b]
             {
                 self.v_set[b] = g.v_pu;
-                given[b] = true;
             }
         }
         self.v_set[self.slack] = net.gens[self.slack_gen].v_pu;

@@ -157,10 +157,19 @@ impl NewtonPattern {
 /// Work buffers reused across solves.
 #[derive(Default)]
 pub struct NewtonWork {
+    /// Ybus·V: after `solve` returns, of the voltages it wrote (every exit follows the mismatch
+    /// evaluation of the current iterate, or leaves it unchanged).
     ibus: Vec<C>,
     rhs: Vec<f64>,
     vm: Vec<f64>,
     va: Vec<f64>,
+}
+
+impl NewtonWork {
+    /// Ybus·V of the voltages the last `solve` returned.
+    pub fn bus_currents(&self) -> &[C] {
+        &self.ibus
+    }
 }
 
 pub struct NewtonOutcome {

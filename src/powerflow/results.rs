@@ -77,20 +77,49 @@ fn current_a(s_mva: C, v_kv: f64) -> f64 {
     }
 }
 
+/// Scratch vectors of the results computation, kept by the engine between solves.
+#[derive(Default)]
+pub struct ResultsWork {
+    s_inj: Vec<C>,
+    load_at: Vec<C>,
+    fixed_q: Vec<f64>,
+    controlling: Vec<(usize, usize)>,
+}
+
+impl Solution {
+    /// An empty solution, to be filled by `ac_solution` / `dc_solution`.
+    pub fn empty() -> Solution {
+        Solution {
+            converged: false,
+            iterations: 0,
+            max_mismatch: 0.0,
+            buses: Vec::new(),
+            branches: Vec::new(),
+            gens: Vec::new(),
+            solver_seconds: 0.0,
+        }
+    }
+}
+
+/// The AC results for voltages `v` (`angles`: their `arg`; `ibus`: Ybus·v), written into `out`
+/// (its vectors are reused).
+#[allow(clippy::too_many_arguments)]
 pub fn ac_solution(
     net: &Network,
     model: &BusModel,
     v: &[C],
+    angles: &[f64],
+    ibus: &[C],
     outcome: NewtonOutcome,
     solver_seconds: f64,
-) -> Solution {
+    work: &mut ResultsWork,
+    out: &mut Solution,
+) {
     let base = net.base_mva;
-    let buses = bus_voltages(model, v);
-    let branches = net
-        .branches
-        .iter()
-        .enumerate()
-        .map(|(i, br)| {
+    bus_voltages(model, v, angles, &mut out.buses);
+    out.branches.clear();
+    out.branches
+        .extend(net.branches.iter().enumerate().map(|(i, br)| {
             let mut flow = BranchFlow {
                 id: i,
                 ..Default::default()
@@ -115,44 +144,41 @@ pub fn ac_solution(
             flow.a_ex_a = current_a(s_t, flow.v_ex_kv);
             flow.rho = br.thermal_limit_a.map(|l| flow.a_or_a / l);
             flow
-        })
-        .collect();
+        }));
 
     // Injected power per bus from the solution.
-    let mut ibus = vec![C::new(0.0, 0.0); model.n_bus()];
-    model.ybus.mul_vec(v, &mut ibus);
-    let s_inj: Vec<C> = v
-        .iter()
-        .zip(&ibus)
-        .map(|(vi, ii)| vi * ii.conj() * base)
-        .collect();
-    let gens = generator_outputs(net, model, v, &s_inj);
-    Solution {
-        converged: outcome.converged,
-        iterations: outcome.iterations,
-        max_mismatch: outcome.max_mismatch,
-        buses,
-        branches,
-        gens,
-        solver_seconds,
-    }
+    work.s_inj.clear();
+    work.s_inj.extend(
+        v.iter()
+            .zip(ibus)
+            .map(|(vi, ii)| vi * ii.conj() * base),
+    );
+    let s_inj = std::mem::take(&mut work.s_inj);
+    generator_outputs(net, model, v, &s_inj, work, &mut out.gens);
+    work.s_inj = s_inj;
+    out.converged = outcome.converged;
+    out.iterations = outcome.iterations;
+    out.max_mismatch = outcome.max_mismatch;
+    out.solver_seconds = solver_seconds;
 }
 
+/// The DC results for angles `theta`, written into `out` (its vectors are reused).
 pub fn dc_solution(
     net: &Network,
     model: &BusModel,
     theta: &[f64],
     solver_seconds: f64,
-) -> Solution {
+    work: &mut ResultsWork,
+    out: &mut Solution,
+) {
     let base = net.base_mva;
     let v: Vec<C> = theta.iter().map(|&t| C::from_polar(1.0, t)).collect();
-    let buses = bus_voltages(model, &v);
+    let angles: Vec<f64> = v.iter().map(|x| x.arg()).collect();
+    bus_voltages(model, &v, &angles, &mut out.buses);
     let mut p_inj = vec![0.0; model.n_bus()];
-    let branches = net
-        .branches
-        .iter()
-        .enumerate()
-        .map(|(i, br)| {
+    out.branches.clear();
+    out.branches
+        .extend(net.branches.iter().enumerate().map(|(i, br)| {
             let mut flow = BranchFlow {
                 id: i,
                 ..Default::default()
@@ -174,50 +200,55 @@ pub fn dc_solution(
             flow.a_ex_a = flow.a_or_a;
             flow.rho = br.thermal_limit_a.map(|l| flow.a_or_a / l);
             flow
-        })
-        .collect();
+        }));
     for (i, s) in net.shunts.iter().enumerate() {
         if let Some(b) = model.shunt_bus[i] {
             p_inj[b] += s.p_mw;
         }
     }
     let s_inj: Vec<C> = p_inj.iter().map(|&p| C::new(p, 0.0)).collect();
-    let mut gens = generator_outputs(net, model, &v, &s_inj);
-    for g in &mut gens {
+    generator_outputs(net, model, &v, &s_inj, work, &mut out.gens);
+    for g in &mut out.gens {
         g.q_mvar = 0.0;
     }
-    Solution {
-        converged: true,
-        iterations: 1,
-        max_mismatch: 0.0,
-        buses,
-        branches,
-        gens,
-        solver_seconds,
-    }
+    out.converged = true;
+    out.iterations = 1;
+    out.max_mismatch = 0.0;
+    out.solver_seconds = solver_seconds;
 }
 
-fn bus_voltages(model: &BusModel, v: &[C]) -> Vec<BusVoltage> {
-    model
-        .node_of_bus
-        .iter()
-        .enumerate()
-        .map(|(b, &node)| BusVoltage {
-            id: node,
-            vm_pu: modulus(v[b]),
-            va_deg: v[b].arg().to_degrees(),
-            v_kv: modulus(v[b]) * model.vn_kv[b],
-        })
-        .collect()
+fn bus_voltages(model: &BusModel, v: &[C], angles: &[f64], out: &mut Vec<BusVoltage>) {
+    out.clear();
+    out.extend(
+        model
+            .node_of_bus
+            .iter()
+            .enumerate()
+            .map(|(b, &node)| BusVoltage {
+                id: node,
+                vm_pu: modulus(v[b]),
+                va_deg: angles[b].to_degrees(),
+                v_kv: modulus(v[b]) * model.vn_kv[b],
+            }),
+    );
 }
 
 /// Generator P and Q from bus injections (MW/MVAr): the slack takes what the bus needs beyond the
 /// other elements there; at PV/slack buses the reactive power is split first equally, then in
 /// proportion to the generators' reactive ranges when those are finite and not all equal (PYPOWER's
 /// `pfsoln`).
-fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> Vec<GenOutput> {
+fn generator_outputs(
+    net: &Network,
+    model: &BusModel,
+    v: &[C],
+    s_inj: &[C],
+    work: &mut ResultsWork,
+    out: &mut Vec<GenOutput>,
+) {
     let nb = model.n_bus();
-    let mut load_at = vec![C::new(0.0, 0.0); nb];
+    let load_at = &mut work.load_at;
+    load_at.clear();
+    load_at.resize(nb, C::new(0.0, 0.0));
     for (i, l) in net.loads.iter().enumerate() {
         if let Some(b) = model.load_bus[i] {
             load_at[b] += C::new(l.p_mw, l.q_mvar);
@@ -229,8 +260,11 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
     };
     // Fixed contributions of generators that do not control the voltage at their bus, and the
     // controlling ones as (bus, generator), grouped by bus in generator order (a stable sort).
-    let mut fixed_q = vec![0.0; nb];
-    let mut controlling: Vec<(usize, usize)> = Vec::with_capacity(net.gens.len());
+    let fixed_q = &mut work.fixed_q;
+    fixed_q.clear();
+    fixed_q.resize(nb, 0.0);
+    let controlling = &mut work.controlling;
+    controlling.clear();
     for (gi, g) in net.gens.iter().enumerate() {
         match (model.gen_bus[gi], controls(gi)) {
             (Some(_), Some(b)) => controlling.push((b, gi)),
@@ -239,24 +273,20 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
         }
     }
     controlling.sort_by_key(|&(b, _)| b);
-    let mut out: Vec<GenOutput> = net
-        .gens
-        .iter()
-        .enumerate()
-        .map(|(gi, g)| {
-            let mut o = GenOutput {
-                id: gi,
-                ..Default::default()
-            };
-            if let Some(b) = model.gen_bus[gi] {
-                o.connected = true;
-                o.p_mw = g.p_mw;
-                o.q_mvar = g.q_mvar;
-                o.v_kv = modulus(v[b]) * model.vn_kv[b];
-            }
-            o
-        })
-        .collect();
+    out.clear();
+    out.extend(net.gens.iter().enumerate().map(|(gi, g)| {
+        let mut o = GenOutput {
+            id: gi,
+            ..Default::default()
+        };
+        if let Some(b) = model.gen_bus[gi] {
+            o.connected = true;
+            o.p_mw = g.p_mw;
+            o.q_mvar = g.q_mvar;
+            o.v_kv = modulus(v[b]) * model.vn_kv[b];
+        }
+        o
+    }));
     // Slack active power: the slack generator takes the rest of its bus's injection.
     let slack = model.slack;
     let other_p: f64 = net
@@ -287,7 +317,6 @@ fn generator_outputs(net: &Network, model: &BusModel, v: &[C], s_inj: &[C]) -> V
             };
         }
     }
-    out
 }
 
 /// |z| without `hypot`'s overflow guard (power-flow values are far from the f64 limits).

@@ -345,7 +345,9 @@ impl PyEnv {
             "disc_lines",
             PyArray1::from_slice(py, &out.result.info.disc_lines),
         )?;
-        Ok((self.obs(py)?, out.reward, out.done, info))
+        let (reward, done) = (out.reward, out.done);
+        self.core.env.recycle(out.result);
+        Ok((self.obs(py)?, reward, done, info))
     }
 
     /// The observation now, encoded (float32 [obs_size]).
@@ -713,6 +715,7 @@ impl PyVecEnv {
                 d.set_item("step", out.episode_end.map_or(0, |e| e.steps))?;
             }
             infos.append(d)?;
+            self.cores[i].env.recycle(out.result);
         }
         let pick = |a: Bound<'py, PyAny>| if copy { a.call_method0("copy") } else { Ok(a) };
         Ok((
