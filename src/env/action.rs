@@ -51,7 +51,10 @@ impl Action {
             && !any_bool(&self.change_bus)
             && !any_int(&self.set_line_status)
             && !any_bool(&self.change_line_status)
-            && self.redispatch.iter().fold(true, |acc, &v| acc & (v == 0.0))
+            && self
+                .redispatch
+                .iter()
+                .fold(true, |acc, &v| acc & (v == 0.0))
     }
 
     /// Parse a grid2op action dict, e.g.

@@ -148,11 +148,8 @@ pub fn ac_solution(
 
     // Injected power per bus from the solution.
     work.s_inj.clear();
-    work.s_inj.extend(
-        v.iter()
-            .zip(ibus)
-            .map(|(vi, ii)| vi * ii.conj() * base),
-    );
+    work.s_inj
+        .extend(v.iter().zip(ibus).map(|(vi, ii)| vi * ii.conj() * base));
     let s_inj = std::mem::take(&mut work.s_inj);
     generator_outputs(net, model, v, &s_inj, work, &mut out.gens);
     work.s_inj = s_inj;
