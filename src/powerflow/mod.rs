@@ -295,7 +295,7 @@ impl PowerFlow {
                 self.last_v[node] = Some((v[b], self.angles[b]));
             }
         }
-        let mut solution = self.spare_solution.take().unwrap_or_else(Solution::empty);
+        let mut solution = self.spare_solution.take().unwrap_or_default();
         results::ac_solution(
             net,
             &model,
@@ -324,7 +324,7 @@ impl PowerFlow {
             .map_err(|_| PfError::SingularDc)?;
         let theta = self.dc.solve(net, &model, &self.sbus);
         let solver_seconds = started.elapsed().as_secs_f64();
-        let mut solution = self.spare_solution.take().unwrap_or_else(Solution::empty);
+        let mut solution = self.spare_solution.take().unwrap_or_default();
         results::dc_solution(
             net,
             &model,

@@ -42,7 +42,8 @@ pub struct GenOutput {
     pub v_kv: f64,
 }
 
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+/// `Default` is an empty solution, for `ac_solution` / `dc_solution` to fill.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Solution {
     pub converged: bool,
     pub iterations: usize,
@@ -80,25 +81,17 @@ fn current_a(s_mva: C, v_kv: f64) -> f64 {
 /// Scratch vectors of the results computation, kept by the engine between solves.
 #[derive(Default)]
 pub struct ResultsWork {
+    /// Complex power injected per bus (MVA).
     s_inj: Vec<C>,
+    gens: GenWork,
+}
+
+/// Scratch vectors of `generator_outputs`.
+#[derive(Default)]
+struct GenWork {
     load_at: Vec<C>,
     fixed_q: Vec<f64>,
     controlling: Vec<(usize, usize)>,
-}
-
-impl Solution {
-    /// An empty solution, to be filled by `ac_solution` / `dc_solution`.
-    pub fn empty() -> Solution {
-        Solution {
-            converged: false,
-            iterations: 0,
-            max_mismatch: 0.0,
-            buses: Vec::new(),
-            branches: Vec::new(),
-            gens: Vec::new(),
-            solver_seconds: 0.0,
-        }
-    }
 }
 
 /// The AC results for voltages `v` (`angles`: their `arg`; `ibus`: Ybus·v), written into `out`
@@ -150,9 +143,7 @@ pub fn ac_solution(
     work.s_inj.clear();
     work.s_inj
         .extend(v.iter().zip(ibus).map(|(vi, ii)| vi * ii.conj() * base));
-    let s_inj = std::mem::take(&mut work.s_inj);
-    generator_outputs(net, model, v, &s_inj, work, &mut out.gens);
-    work.s_inj = s_inj;
+    generator_outputs(net, model, v, &work.s_inj, &mut work.gens, &mut out.gens);
     out.converged = outcome.converged;
     out.iterations = outcome.iterations;
     out.max_mismatch = outcome.max_mismatch;
@@ -204,7 +195,7 @@ pub fn dc_solution(
         }
     }
     let s_inj: Vec<C> = p_inj.iter().map(|&p| C::new(p, 0.0)).collect();
-    generator_outputs(net, model, &v, &s_inj, work, &mut out.gens);
+    generator_outputs(net, model, &v, &s_inj, &mut work.gens, &mut out.gens);
     for g in &mut out.gens {
         g.q_mvar = 0.0;
     }
@@ -239,7 +230,7 @@ fn generator_outputs(
     model: &BusModel,
     v: &[C],
     s_inj: &[C],
-    work: &mut ResultsWork,
+    work: &mut GenWork,
     out: &mut Vec<GenOutput>,
 ) {
     let nb = model.n_bus();
