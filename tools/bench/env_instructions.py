@@ -109,21 +109,14 @@ def main():
             for agent, actions in (("do-nothing", [None]), ("random", files)):
                 row = {"case": case, "agent": agent, "episodes": len(actions), "chronic": chronic,
                        "instructions": [], "steps": None}
+                outputs = []  # per binary: each episode's `episode --json` output
                 for b in binaries:
-                    total, steps = 0, 0
-                    for f in actions:
-                        args = episode_args(b, ds, chronic, T, f)
-                        total += instructions(args)
-                        if b == binaries[0]:
-                            steps += sum(1 for line in step_lines(args).splitlines() if '"step"' in line)
-                    row["instructions"].append(total)
-                    if b == binaries[0]:
-                        row["steps"] = steps
+                    args = [episode_args(b, ds, chronic, T, f) for f in actions]
+                    row["instructions"].append(sum(instructions(x) for x in args))
+                    outputs.append([step_lines(x) for x in args])
+                row["steps"] = sum(1 for out in outputs[0] for line in out.splitlines() if '"step"' in line)
                 if len(binaries) > 1:
-                    row["identical"] = [
-                        all(step_lines(episode_args(binaries[0], ds, chronic, T, f))
-                            == step_lines(episode_args(b, ds, chronic, T, f)) for f in actions)
-                        for b in binaries[1:]]
+                    row["identical"] = [out == outputs[0] for out in outputs[1:]]
                 rows.append(row)
                 print(f"{case} {agent}: {row['steps']} steps, instructions "
                       + " / ".join(f"{n:,}" for n in row["instructions"]), flush=True)
