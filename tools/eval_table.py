@@ -37,6 +37,11 @@ ROWS = [
     # The int8 deployment variant (tools/train/quantize.py) of the same network.
     ("Adv-TPPO int8", "models/adv_tppo.int8.onnx", []),
     ("Adv-TPPO int8 (guarded)", "models/adv_tppo.int8.onnx", ["--guard"]),
+    # Adv-TPPO distilled into a narrower GTrXL (tools/train/distill_gtrxl.py; 2.4x fewer weights).
+    ("Adv-TPPO small (distilled)", "models/adv_tppo_small.onnx", []),
+    ("Adv-TPPO small (guarded)", "models/adv_tppo_small.onnx", ["--guard"]),
+    ("Adv-TPPO small int8", "models/adv_tppo_small.int8.onnx", []),
+    ("Adv-TPPO small int8 (guarded)", "models/adv_tppo_small.int8.onnx", ["--guard"]),
 ]
 COLUMNS = [("no attack", "none"), ("random", "random"), ("learned", "models/adversary_test.onnx")]
 # Seed paper, Table 1: steps survived of 864 (no / random / learned attack). Not run here.
