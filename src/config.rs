@@ -49,7 +49,7 @@ pub struct ModelConfig {
 impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
-            path: "models/adv_tppo.int8.onnx".into(),
+            path: "models/adv_tppo_small.int8.onnx".into(),
             onnxruntime: String::new(),
             intra_threads: 1,
             intra_spinning: true,
