@@ -302,8 +302,14 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
     if !args.json {
         let st = env.solver_stats();
         super::emit(&format!(
-            "power flow: {} AC solves, {} Newton iterations, {} symbolic analyses, {} pivoting retries\n",
-            st.ac_solves, st.ac_iterations, st.ac_symbolic_analyses, st.pivoting_retries
+            "power flow: {} AC solves, {} Newton iterations, {} symbolic analyses, {} pivoting retries; \
+             {} solves did not converge ({} of the iterations)\n",
+            st.ac_solves,
+            st.ac_iterations,
+            st.ac_symbolic_analyses,
+            st.pivoting_retries,
+            st.ac_unconverged_solves,
+            st.ac_unconverged_iterations
         ));
     }
     Ok(ExitCode::SUCCESS)

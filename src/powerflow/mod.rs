@@ -70,6 +70,9 @@ pub struct SolverStats {
     pub ac_symbolic_analyses: u64,
     /// Newton iterations (Jacobian factorisations) over all AC solves.
     pub ac_iterations: u64,
+    /// AC solves that ended without convergence, and the Newton iterations they spent.
+    pub ac_unconverged_solves: u64,
+    pub ac_unconverged_iterations: u64,
     pub dc_solves: u64,
     pub dc_factorisations: u64,
     /// AC solves that did not converge with static pivots and were redone with partial pivoting.
@@ -284,6 +287,10 @@ impl PowerFlow {
         let kept_pattern = keep_pattern.then_some(pattern);
         self.stats.ac_solves += 1;
         self.stats.ac_iterations += outcome.iterations as u64;
+        if !outcome.converged {
+            self.stats.ac_unconverged_solves += 1;
+            self.stats.ac_unconverged_iterations += outcome.iterations as u64;
+        }
 
         self.angles.clear();
         self.angles.extend(v.iter().map(|x| x.arg()));
