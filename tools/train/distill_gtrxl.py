@@ -143,7 +143,6 @@ def train(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
-    rng = np.random.default_rng(args.seed)
     run_dir = pathlib.Path(args.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
 
@@ -183,8 +182,9 @@ def train(args: Args) -> dict:
     ep_id = torch.arange(n, dtype=torch.long)
     next_ep = n
 
-    def draw_roles(k: int, beta: float):
-        return torch.from_numpy(rng.random(k) < beta), torch.from_numpy(rng.random(k) < args.sample_prob)
+    def draw_roles(k: int, beta: float):  # numpy's global RNG: its state is in the checkpoint
+        return (torch.from_numpy(np.random.random(k) < beta),
+                torch.from_numpy(np.random.random(k) < args.sample_prob))
 
     def beta_at(epoch: int) -> float:
         if args.beta_decay_epochs <= 0:
