@@ -8,12 +8,12 @@
 # sidecar (agent.memory_only_when_safe) and the attack-exposure check.
 #
 # usage: tools/bench/latency.sh ["MODEL.onnx ..."] [DATASET] [EPISODES]
-# Default models: the float32 GTrXL and its int8 variant, timed in the same run (transports and
-# models interleaved). Prints a Markdown table; the raw JSON summaries go to
+# Default models: the daemon's default (the distilled int8 GTrXL) and the full int8 GTrXL, timed in
+# the same run (transports and models interleaved). Prints a Markdown table; the raw JSON summaries go to
 # target/bench-latency-*.json.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-models=${1:-models/tppo.onnx models/tppo.int8.onnx}
+models=${1:-models/adv_tppo_small.int8.onnx models/adv_tppo.int8.onnx}
 dataset=${2:-data/rte_case14_realistic}
 episodes=${3:-16}
 cargo build --release --quiet
