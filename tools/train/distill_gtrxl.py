@@ -262,8 +262,9 @@ def train(args: Args) -> dict:
                 lg, v = teacher.forward_sequence(c_obs[i : i + 4], c_ep[i : i + 4], n_query=chunk)
                 tl.append(lg)
                 tv.append(v)
-            t_logp = masked_log_softmax(torch.cat(tl), c_masks, args.tau)
-            t_best = gtrxl.masked_logits(torch.cat(tl), c_masks).argmax(-1)
+            t_logits = torch.cat(tl)
+            t_logp = masked_log_softmax(t_logits, c_masks, args.tau)
+            t_best = gtrxl.masked_logits(t_logits, c_masks).argmax(-1)
             t_val = torch.cat(tv)
         teacher_s = time.time() - t1
 
