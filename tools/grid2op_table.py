@@ -46,6 +46,9 @@ ROWS = [
     ("Adv-PPO", "models/adv_ppo.onnx"),
     ("Adv-TPPO", "models/adv_tppo.onnx"),
     ("Adv-TPPO int8", "models/adv_tppo.int8.onnx"),
+    # The daemon's default model: Adv-TPPO distilled into a narrower GTrXL (tools/train/distill_gtrxl.py).
+    ("Adv-TPPO small (distilled)", "models/adv_tppo_small.onnx"),
+    ("Adv-TPPO small int8", "models/adv_tppo_small.int8.onnx"),
     # Pre-training ablation (models/ablation/): the adversarial runs from random weights.
     ("Adv-PPO (no pre-training)", "models/ablation/adv_ppo_scratch.onnx"),
     ("Adv-TPPO (no pre-training)", "models/ablation/adv_tppo_scratch.onnx"),
