@@ -27,6 +27,10 @@ run is the default because on a shared machine the interference only ever adds t
 process lasts 5-80 ms of which the steps are a few ms.
 Steps run = survived steps + 1 if the episode ended by a game over.
 The JSON also has CPU time (utime + stime of the child) and the whole-process rate.
+"gs in-process steps/s": gridsentry's own timer around env.step, fastest run per episode, summed.
+"gs one-process steps/s": one `episode` process with every episode's `--actions` file, run in turn
+in one environment (as the grid2op side runs them in one env, its caches kept across episodes);
+gridsentry's env.step timer summed over the episodes, fastest of --gs-reps runs.
 
 grid2op side: `grid2op.make(DIR, backend=LightSimBackend())`, `env.reset(seed=0,
 options={"time serie id": 0, "max step": T})`, then `env.step(act)` until done, with the action
@@ -241,6 +245,8 @@ def gs_python_episode(env, acts):
 SUMMARY = re.compile(r"survived (\d+) of (\d+) steps \(([^)]*)")
 # gridsentry's own timer around its env.step calls (printed since the summary line has it).
 INPROC = re.compile(r"env\.step ([0-9.]+) ms for (\d+) steps")
+# The total line of a process that ran several episodes in one environment (`--actions` repeated).
+ONE_PROCESS = re.compile(r"(\d+) episodes: env\.step ([0-9.]+) ms for (\d+) steps")
 
 
 def gs_run(cmd):
@@ -373,6 +379,23 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         # fastest run per episode, summed over episodes.
         inproc = [min(r["step_s"] for r in e) if all(r["step_s"] for r in e) else None for e in eps]
         rec["gs_inproc_steps_per_s"] = (sum(steps_i) / sum(inproc)) if all(inproc) and sum(inproc) > 0 else None
+        # One-process rate: every episode in turn in one environment (as grid2op's harness runs them
+        # in one env), gridsentry's timer around env.step summed over them; fastest of gs_reps runs.
+        if len(files) > 1:
+            cmd = [str(snap), "episode"] + base + ["--max-steps", str(T)]
+            for f in files:
+                cmd += ["--actions", str(f)]
+            best = None
+            for _ in range(args.gs_reps):
+                wall, out, err, rc = gs_run(cmd)
+                m = ONE_PROCESS.search(out)
+                if rc != 0 or not m or int(m.group(3)) != sum(steps_i):
+                    raise RuntimeError(f"gridsentry {' '.join(cmd)}: rc={rc}, expected {sum(steps_i)} steps\n"
+                                       f"stdout: {out[-1000:]}\nstderr: {err[-2000:]}")
+                best = min(best or float("inf"), float(m.group(2)) / 1e3)
+            rec["gs_one_process_steps_per_s"] = sum(steps_i) / best if best > 0 else None
+        else:
+            rec["gs_one_process_steps_per_s"] = rec["gs_inproc_steps_per_s"]
         for name, (v, d, t1) in by.items():
             rec[f"gs_{name}_steps_per_s"] = v
             rec[f"gs_{name}_signal_s"] = d
@@ -420,6 +443,8 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
         "gs_process_steps_per_s": med("gs_process_steps_per_s"),
         "gs_inproc_steps_per_s": (statistics.median(r["gs_inproc_steps_per_s"] for r in reps)
                                   if all(r["gs_inproc_steps_per_s"] for r in reps) else None),
+        "gs_one_process_steps_per_s": (statistics.median(r["gs_one_process_steps_per_s"] for r in reps)
+                                       if all(r["gs_one_process_steps_per_s"] for r in reps) else None),
         "gs_python_steps": r0["gs_python_steps"],
         "gs_python_steps_per_s": statistics.median(r["gs_python_steps_per_s"] for r in reps),
         "gs_t1_ms": med("gs_t1_s") * 1e3,
@@ -555,7 +580,7 @@ def print_tables(rows, meta, markdown):
     hdr = ["case", "agent", "episodes", "steps run gs/g2op", "gs steps/s", "g2op steps/s",
            "ratio gs/g2op", "gs steps/s range", f"gs steps/s ({other} times)", "gs t_T-t_1 ms",
            "gs t_1 ms", "gs process steps/s", "gs in-process steps/s", "ratio in-process",
-           "gs Python steps/s", "ratio Python"]
+           "gs one-process steps/s", "ratio one-process", "gs Python steps/s", "ratio Python"]
     body = []
     for r in rows:
         lo, hi = r["gs_steps_per_s_range"]
@@ -579,6 +604,9 @@ def print_tables(rows, meta, markdown):
                      fmt(r["gs_inproc_steps_per_s"]),
                      (fmt(r["gs_inproc_steps_per_s"] / r["g2op_steps_per_s"]) + "×")
                      if r["gs_inproc_steps_per_s"] and r["g2op_steps_per_s"] else "–",
+                     fmt(r["gs_one_process_steps_per_s"]),
+                     (fmt(r["gs_one_process_steps_per_s"] / r["g2op_steps_per_s"]) + "×")
+                     if r["gs_one_process_steps_per_s"] and r["g2op_steps_per_s"] else "–",
                      fmt(r["gs_python_steps_per_s"]) + ("" if r["gs_python_steps"] == r["g2op_steps"]
                                                         else f" ({r['gs_python_steps']} steps)"),
                      (fmt(r["gs_python_steps_per_s"] / r["g2op_steps_per_s"]) + "×")
