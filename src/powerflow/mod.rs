@@ -82,8 +82,11 @@ pub struct SolverStats {
 /// A power-flow engine that keeps its factorisation structures between calls.
 #[derive(Default)]
 pub struct PowerFlow {
-    /// Models and Newton structures of recently solved topologies, most recent last.
+    /// Models and Newton structures of recently solved topologies, in no order (`Cached::used`
+    /// says which was solved last); the one in use is taken out and pushed back after each solve.
     cache: Vec<Cached>,
+    /// Solves so far, the stamp of the entry pushed back last.
+    cache_clock: u64,
     patterns: PatternCache,
     dc: dc::DcSolver,
     work: newton::NewtonWork,
@@ -164,6 +167,8 @@ struct Cached {
     fingerprint: u64,
     model: BusModel,
     newton: Option<newton::NewtonPattern>,
+    /// `cache_clock` when it was last pushed back: the least recent is evicted first.
+    used: u64,
 }
 
 /// A clone is a fresh engine (caches are per engine and rebuilt on its first solve) with the
@@ -367,17 +372,22 @@ impl PowerFlow {
         topo: &Topology,
     ) -> Result<((Topology, u64), BusModel, Option<newton::NewtonPattern>), PfError> {
         let fingerprint = BusModel::structure_fingerprint(net);
-        if let Some(k) = self
-            .cache
-            .iter()
-            .position(|c| c.fingerprint == fingerprint && &c.topo == topo)
-        {
+        // The entries are distinct topologies, so the search order does not matter; the last
+        // pushed (the previous solve's, the usual hit) is tried first. `swap_remove` moves one
+        // entry instead of shifting the rest.
+        let hit = |c: &Cached| c.fingerprint == fingerprint && &c.topo == topo;
+        let found = match self.cache.last() {
+            Some(c) if hit(c) => Some(self.cache.len() - 1),
+            _ => self.cache.iter().position(hit),
+        };
+        if let Some(k) = found {
             let Cached {
                 topo,
                 fingerprint,
                 mut model,
                 newton,
-            } = self.cache.remove(k);
+                ..
+            } = self.cache.swap_remove(k);
             model.refresh_setpoints(net);
             return Ok(((topo, fingerprint), model, newton));
         }
@@ -391,15 +401,19 @@ impl PowerFlow {
         model: BusModel,
         newton: Option<newton::NewtonPattern>,
     ) {
+        if self.cache.len() >= TOPOLOGY_CACHE
+            && let Some(oldest) = (0..self.cache.len()).min_by_key(|&k| self.cache[k].used)
+        {
+            self.cache.swap_remove(oldest);
+        }
+        self.cache_clock += 1;
         self.cache.push(Cached {
             topo,
             fingerprint,
             model,
             newton,
+            used: self.cache_clock,
         });
-        if self.cache.len() > TOPOLOGY_CACHE {
-            self.cache.remove(0);
-        }
     }
 
     /// Newton start in polar form (|V| pu, θ rad) per bus of `model`, written to `vm`, `va`.
@@ -477,8 +491,7 @@ impl PowerFlow {
 impl PowerFlow {
     /// Size of the last Newton system: (unknowns, Jacobian entries, factor entries).
     pub fn jacobian_sizes(&self) -> Option<(usize, usize, Option<usize>)> {
-        self.cache
-            .last()
+        self.last_solved()
             .and_then(|c| c.newton.as_ref())
             .map(|p| p.sizes())
     }
@@ -486,9 +499,12 @@ impl PowerFlow {
     /// The linear solver behind the current Newton pattern ("dense", "static-sparse",
     /// "pivoting-sparse"), if any solve happened.
     pub fn linear_solver_kind(&self) -> Option<&'static str> {
-        self.cache
-            .last()
+        self.last_solved()
             .and_then(|c| c.newton.as_ref())
             .map(|p| p.solver_kind())
+    }
+
+    fn last_solved(&self) -> Option<&Cached> {
+        self.cache.iter().max_by_key(|c| c.used)
     }
 }
