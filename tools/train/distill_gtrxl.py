@@ -42,7 +42,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
 import gtrxl  # noqa: E402
 from ppo import episode_metrics, finish  # noqa: E402
-from ppo_gtrxl import rebuild_ring  # noqa: E402
+from ppo_gtrxl import chunk_plan, chunk_steps, chunk_tokens, net_config, rebuild_ring  # noqa: E402
 
 
 @dataclass
@@ -150,17 +150,9 @@ def train(args: Args) -> dict:
     teacher = load_teacher(args.teacher, venv)
     m = teacher.cfg.memory_slots
     n, t_len = args.num_envs, args.num_steps
-    chunk = args.chunk_len or t_len
-    if t_len % chunk:
-        raise SystemExit("chunk_len must divide num_steps")
-    n_chunks = n * (t_len // chunk)
-    if n_chunks % args.num_minibatches:
-        raise SystemExit(f"num_minibatches must divide the {n_chunks} chunks")
-    cfg = gtrxl.NetConfig(
-        obs_size=venv.obs_size, n_actions=venv.n_actions, embed=args.embed, shared=args.shared,
-        actor=tuple(args.actor), critic=tuple(args.critic), d_head=args.d_head, d_ff=args.d_ff,
-        memory_slots=m, gate_bias=args.gate_bias, alibi_slope=args.alibi_slope, alibi_learned=args.alibi_learned,
-    )
+    chunk, chunks = chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
+    n_chunks = len(chunks)
+    cfg = net_config(args, venv, memory_slots=m)
     student = gtrxl.GTrXLPolicy(cfg)
     optimizer = torch.optim.Adam(student.parameters(), lr=args.learning_rate, eps=1e-5)
     start_epoch, global_step, wall_before = 0, 0, 0.0
@@ -252,10 +244,9 @@ def train(args: Args) -> dict:
 
         # ---- targets: the teacher on every chunk (tokens seq[env, start : start + M + chunk])
         t1 = time.time()
-        chunks = [(e, s) for e in range(n) for s in range(0, t_len, chunk)]
-        c_obs = torch.stack([seq_obs[e, s : s + m + chunk] for e, s in chunks])
-        c_ep = torch.stack([seq_ep[e, s : s + m + chunk] for e, s in chunks])
-        c_masks = torch.stack([b_masks[s : s + chunk, e] for e, s in chunks])
+        c_obs = chunk_tokens(seq_obs, chunks, m, chunk)
+        c_ep = chunk_tokens(seq_ep, chunks, m, chunk)
+        c_masks = chunk_steps(b_masks, chunks, chunk)
         with torch.no_grad():
             tl, tv = [], []
             for i in range(0, len(chunks), 4):

@@ -113,13 +113,38 @@ class Args:
     """free text for the model card"""
 
 
-def net_config(args: Args, venv) -> gtrxl.NetConfig:
+def net_config(args, venv, memory_slots: int | None = None) -> gtrxl.NetConfig:
+    """The network of `args` (this file's Args, or any with the same network fields) on `venv`'s
+    observation and action sizes; `memory_slots` overrides args.memory_slots."""
     return gtrxl.NetConfig(
         obs_size=venv.obs_size, n_actions=venv.n_actions, embed=args.embed, shared=args.shared,
         actor=tuple(args.actor), critic=tuple(args.critic), d_head=args.d_head, d_ff=args.d_ff,
-        memory_slots=args.memory_slots, gate_bias=args.gate_bias, alibi_slope=args.alibi_slope,
-        alibi_learned=args.alibi_learned,
+        memory_slots=args.memory_slots if memory_slots is None else memory_slots,
+        gate_bias=args.gate_bias, alibi_slope=args.alibi_slope, alibi_learned=args.alibi_learned,
     )
+
+
+def chunk_plan(n_envs: int, t_len: int, chunk_len: int, num_minibatches: int):
+    """The training sequences of a rollout of `t_len` steps per env: (chunk, chunks) with chunk the
+    steps per sequence (`chunk_len`, 0 = the whole rollout) and chunks the (env, start) of each."""
+    chunk = chunk_len or t_len
+    if t_len % chunk:
+        raise SystemExit("chunk_len must divide num_steps")
+    n_chunks = n_envs * (t_len // chunk)
+    if n_chunks % num_minibatches:
+        raise SystemExit(f"num_minibatches must divide the {n_chunks} chunks")
+    return chunk, [(e, s) for e in range(n_envs) for s in range(0, t_len, chunk)]
+
+
+def chunk_tokens(seq: torch.Tensor, chunks, m: int, chunk: int) -> torch.Tensor:
+    """[N, M+T, ...] token sequences → [C, M+chunk, ...]: chunk (e, s) is seq[e, s : s + M + chunk],
+    its `chunk` steps with the M tokens before them as context."""
+    return torch.stack([seq[e, s : s + m + chunk] for e, s in chunks])
+
+
+def chunk_steps(x: torch.Tensor, chunks, chunk: int) -> torch.Tensor:
+    """[T, N, ...] per-step rollout tensors → [C, chunk, ...], aligned with `chunk_tokens`."""
+    return torch.stack([x[s : s + chunk, e] for e, s in chunks])
 
 
 def rebuild_ring(policy, ctx_obs: torch.Tensor, ctx_ep: torch.Tensor, ep_id: torch.Tensor) -> gtrxl.Ring:
@@ -144,12 +169,8 @@ def train(args: Args) -> dict:
 
     venv = common.make_vec_env(args)
     n, t_len, m = args.num_envs, args.num_steps, args.memory_slots
-    chunk = args.chunk_len or t_len
-    if t_len % chunk:
-        raise SystemExit("chunk_len must divide num_steps")
-    n_chunks = n * (t_len // chunk)
-    if n_chunks % args.num_minibatches:
-        raise SystemExit(f"num_minibatches must divide the {n_chunks} chunks")
+    chunk, chunks = chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
+    n_chunks = len(chunks)
     batch = n * t_len
     cfg = net_config(args, venv)
     policy = gtrxl.GTrXLPolicy(cfg)
@@ -239,13 +260,12 @@ def train(args: Args) -> dict:
         # ---- update on chunks [env, start]: tokens seq[env, start : start + M + chunk]
         t1 = time.time()
         policy.train()
-        chunks = [(e, s) for e in range(n) for s in range(0, t_len, chunk)]
         per_mb = n_chunks // args.num_minibatches
-        c_obs = torch.stack([seq_obs[e, s : s + m + chunk] for e, s in chunks])  # [C, M+chunk, OBS]
-        c_ep = torch.stack([seq_ep[e, s : s + m + chunk] for e, s in chunks])
+        c_obs = chunk_tokens(seq_obs, chunks, m, chunk)  # [C, M+chunk, OBS]
+        c_ep = chunk_tokens(seq_ep, chunks, m, chunk)
 
         def take(x):  # [T, N, ...] → [C, chunk, ...]
-            return torch.stack([x[s : s + chunk, e] for e, s in chunks])
+            return chunk_steps(x, chunks, chunk)
 
         c_masks, c_act, c_logp, c_val = take(b_masks), take(b_act), take(b_logp), take(b_val)
         c_adv, c_ret = take(adv), take(ret)
