@@ -111,36 +111,31 @@ pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Ta
         if max_rows.is_some_and(|m| rows.len() >= m) {
             break;
         }
-        let cells: Vec<&str> = line.split(';').collect();
-        if cells.len() != columns.len() {
+        // The width is checked before any value is parsed (so a short row is reported as such),
+        // and each row is parsed straight into a vector of its final size.
+        let cells = line.bytes().filter(|&b| b == b';').count() + 1;
+        if cells != columns.len() {
             return Err(GridError::invalid(
                 path,
-                format!(
-                    "row {i}: {} values for {} columns",
-                    cells.len(),
-                    columns.len()
-                ),
+                format!("row {i}: {cells} values for {} columns", columns.len()),
             ));
         }
-        let row = cells
-            .iter()
-            .zip(&columns)
-            .map(|(c, name)| {
-                let v: f32 = c.trim().parse().map_err(|_| {
-                    GridError::invalid(
-                        path,
-                        format!("row {i} column {name:?}: {c:?} is not a number"),
-                    )
-                })?;
-                if !v.is_finite() {
-                    return Err(GridError::invalid(
-                        path,
-                        format!("row {i} column {name:?}: {v}"),
-                    ));
-                }
-                Ok(f64::from(v))
-            })
-            .collect::<Result<Vec<f64>, GridError>>()?;
+        let mut row = Vec::with_capacity(cells);
+        for (c, name) in line.split(|c| c == ';').zip(&columns) {
+            let v: f32 = c.trim().parse().map_err(|_| {
+                GridError::invalid(
+                    path,
+                    format!("row {i} column {name:?}: {c:?} is not a number"),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(GridError::invalid(
+                    path,
+                    format!("row {i} column {name:?}: {v}"),
+                ));
+            }
+            row.push(f64::from(v));
+        }
         rows.push(row);
     }
     Ok(Table { columns, rows })
@@ -224,5 +219,21 @@ mod tests {
             .expect_err("nan")
             .to_string();
         assert!(msg.contains("NaN"), "{msg}");
+    }
+
+    #[test]
+    fn a_row_of_the_wrong_width_is_named_before_its_values() {
+        for (text, width) in [("a;b\n1;2\n3\n", 1), ("a;b\n1;2\n3;x;5\n", 3)] {
+            let msg = parse_table(text, None, "x.csv")
+                .expect_err("wrong width")
+                .to_string();
+            assert!(
+                msg.contains("x.csv")
+                    && msg.contains(&format!("row 1: {width} values for 2 columns")),
+                "{msg}"
+            );
+        }
+        let t = parse_table("a;b\r\n 1 ; 2\r\n\r\n3;4", None, "x.csv").expect("valid");
+        assert_eq!(t.rows, vec![vec![1.0, 2.0], vec![3.0, 4.0]]);
     }
 }
