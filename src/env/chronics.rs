@@ -121,7 +121,8 @@ pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Ta
             ));
         }
         let mut row = Vec::with_capacity(cells);
-        for (c, name) in line.split(|c| c == ';').zip(&columns) {
+        // A one-char array pattern: cheaper than `split(';')`'s memchr search on short cells.
+        for (c, name) in line.split([';']).zip(&columns) {
             let v: f32 = c.trim().parse().map_err(|_| {
                 GridError::invalid(
                     path,
