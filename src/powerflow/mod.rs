@@ -85,7 +85,7 @@ pub struct PowerFlow {
     /// Models and Newton structures of recently solved topologies, in no order (`Cached::used`
     /// says which was solved last); the one in use is taken out and pushed back after each solve.
     cache: Vec<Cached>,
-    /// Solves so far, the stamp of the entry pushed back last.
+    /// Entries pushed back so far: the stamp of the latest (`Cached::used`).
     cache_clock: u64,
     patterns: PatternCache,
     dc: dc::DcSolver,

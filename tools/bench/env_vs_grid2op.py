@@ -385,14 +385,14 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
             cmd = [str(snap), "episode"] + base + ["--max-steps", str(T)]
             for f in files:
                 cmd += ["--actions", str(f)]
-            best = None
+            best = float("inf")
             for _ in range(args.gs_reps):
                 wall, out, err, rc = gs_run(cmd)
                 m = ONE_PROCESS.search(out)
                 if rc != 0 or not m or int(m.group(3)) != sum(steps_i):
                     raise RuntimeError(f"gridsentry {' '.join(cmd)}: rc={rc}, expected {sum(steps_i)} steps\n"
                                        f"stdout: {out[-1000:]}\nstderr: {err[-2000:]}")
-                best = min(best or float("inf"), float(m.group(2)) / 1e3)
+                best = min(best, float(m.group(2)) / 1e3)
             rec["gs_one_process_steps_per_s"] = sum(steps_i) / best if best > 0 else None
         else:
             rec["gs_one_process_steps_per_s"] = rec["gs_inproc_steps_per_s"]
