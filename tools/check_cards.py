@@ -1,0 +1,124 @@
+#!/usr/bin/env python3
+"""Do the model cards' evaluation figures reproduce? Every `command` of a card's `evaluation` and
+`source_evaluation` cells (`gridsentry eval ... --json`) is run again with the current binary and
+the committed files, and its per-episode figures are compared with the card's.
+
+    .venv/bin/python tools/check_cards.py [CARD.json ...] [--bin PATH] [--reward-rtol 1e-9]
+
+Default: every card under models/. Per cell one line:
+
+* `same`: every episode has the card's id, steps survived and attack count, and a reward within
+  --reward-rtol (relative);
+* `DIFFERENT`: the first episode that differs, card vs now;
+* `FAILED`: the command does not run from a clone (e.g. it names a file that is not committed);
+* `measured against an earlier file`: the cell says (`measured_against`) that another model it
+  names has been replaced since; it is run and its figure now printed, not compared.
+
+Exit status 1 when any cell is DIFFERENT or FAILED. A cell that differs on another CPU may come
+from ONNX Runtime's CPU-specific kernels (the float results of a network differ in the last bits, so
+a near-tie between two actions can go the other way); on the machine the cards were measured on,
+the figures are expected to be identical.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import shlex
+import subprocess
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DEFAULT_BIN = ROOT / "target" / "release" / "gridsentry"
+CELL_SECTIONS = ("evaluation", "source_evaluation")
+
+
+def cells(card: dict):
+    """(section, name, cell) for every evaluation cell that has a command."""
+    if not isinstance(card, dict):
+        return
+    for section in CELL_SECTIONS:
+        block = card.get(section)
+        if not isinstance(block, dict):
+            continue
+        for name, cell in block.items():
+            if isinstance(cell, dict) and isinstance(cell.get("command"), str):
+                yield section, name, cell
+
+
+def episode_key(e: dict):
+    return (e.get("id"), e.get("steps"), e.get("attacks"))
+
+
+def compare(stored: list, now: list, rtol: float) -> str | None:
+    """None when the episodes agree, else what differs first."""
+    if len(stored) != len(now):
+        return f"{len(stored)} episodes in the card, {len(now)} now"
+    for s, n in zip(stored, now):
+        if episode_key(s) != episode_key(n):
+            return f"episode {s.get('id')}: card (id, steps, attacks) {episode_key(s)}, now {episode_key(n)}"
+        rs, rn = float(s.get("reward", math.nan)), float(n.get("reward", math.nan))
+        if not math.isclose(rs, rn, rel_tol=rtol, abs_tol=0.0):
+            return f"episode {s.get('id')}: card reward {rs!r}, now {rn!r}"
+    return None
+
+
+def run_cell(command: str, binary: pathlib.Path) -> tuple[dict | None, str]:
+    argv = shlex.split(command)
+    if not argv or argv[0] != "gridsentry":
+        return None, f"not a gridsentry command: {command!r}"
+    argv[0] = str(binary)
+    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True)
+    if p.returncode != 0:
+        return None, (p.stderr.strip().splitlines() or [f"exit status {p.returncode}"])[-1]
+    try:
+        return json.loads(p.stdout), ""
+    except json.JSONDecodeError as e:
+        return None, f"output is not one JSON document: {e}"
+
+
+def check(card_path: pathlib.Path, binary: pathlib.Path, rtol: float) -> list[tuple[str, str, str, str]]:
+    """[(cell, status, detail)] for one card; status same / DIFFERENT / FAILED / earlier-file."""
+    card = json.loads(card_path.read_text())
+    out = []
+    for section, name, cell in cells(card):
+        label = f"{section}.{name}"
+        result, err = run_cell(cell["command"], binary)
+        if result is None:
+            out.append((label, "FAILED", err, cell["command"]))
+            continue
+        if "measured_against" in cell:
+            now = f"now {result.get('steps_mean', math.nan):.1f} steps, reward {result.get('reward_mean', math.nan):.2f}"
+            out.append((label, "earlier-file", now, cell["command"]))
+            continue
+        diff = compare(cell.get("episodes", []), result.get("episodes", []), rtol)
+        out.append((label, "DIFFERENT" if diff else "same", diff or "", cell["command"]))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("cards", nargs="*", type=pathlib.Path, help="card files (default: models/**/*.json)")
+    ap.add_argument("--bin", type=pathlib.Path, default=DEFAULT_BIN)
+    ap.add_argument("--reward-rtol", type=float, default=1e-9)
+    a = ap.parse_args(argv)
+    if not a.bin.exists():
+        print(f"{a.bin}: not built (cargo build --release)", file=sys.stderr)
+        return 2
+    cards = a.cards or sorted(p for p in (ROOT / "models").rglob("*.json") if any(cells(json.loads(p.read_text()))))
+    bad = 0
+    for card in cards:
+        for label, status, detail, command in check(card, a.bin, a.reward_rtol):
+            shown = {"earlier-file": "measured against an earlier file"}.get(status, status)
+            shown_card = card.relative_to(ROOT) if card.is_relative_to(ROOT) else card
+            print(f"{shown_card} {label}: {shown}{': ' + detail if detail else ''}")
+            if status in ("DIFFERENT", "FAILED"):
+                bad += 1
+                print(f"    {command}")
+    print(f"{bad} cell(s) DIFFERENT or FAILED" if bad else "every cell reproduces")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""tools/check_cards.py: every committed card's evaluation commands run from a clone and give the
+card's per-episode figures; a doctored figure and a command naming an uncommitted file are caught."""
+import json
+import pathlib
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools"))
+BIN = ROOT / "target/release/gridsentry"
+
+
+def built():
+    if not BIN.exists():
+        pytest.fail("target/release/gridsentry not built: run cargo build --release first (tools/test.sh does)")
+
+
+def test_every_committed_card_reproduces(capsys):
+    built()
+    import check_cards
+
+    assert check_cards.main([]) == 0, capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "every cell reproduces" in out
+    assert out.count(": same") >= 60, out
+
+
+def one_cell_card(tmp_path, **changes):
+    """ppo's no-attack cell cut to its first episode (the command asks for one episode)."""
+    card = json.loads((ROOT / "models/ppo.json").read_text())
+    cell = dict(card["evaluation"]["test_adversary_none"])
+    cell["command"] = cell["command"].replace("--episodes 30", "--episodes 1")
+    cell["episodes"] = cell["episodes"][:1]
+    cell.update(changes)
+    path = tmp_path / "card.json"
+    path.write_text(json.dumps({"evaluation": {"test_adversary_none": cell}}))
+    return path, cell
+
+
+def test_a_doctored_figure_and_a_missing_file_are_reported(tmp_path, capsys):
+    built()
+    import check_cards
+
+    good, cell = one_cell_card(tmp_path)
+    assert check_cards.main([str(good)]) == 0
+
+    episode = dict(cell["episodes"][0], steps=cell["episodes"][0]["steps"] - 1)
+    doctored, _ = one_cell_card(tmp_path, episodes=[episode])
+    capsys.readouterr()
+    assert check_cards.main([str(doctored)]) == 1
+    assert "DIFFERENT" in capsys.readouterr().out
+
+    missing, _ = one_cell_card(tmp_path, command=cell["command"].replace("models/ppo.onnx", "runs/ppo/model.onnx"))
+    assert check_cards.main([str(missing)]) == 1
+    out = capsys.readouterr().out
+    assert "FAILED" in out and "runs/ppo/model.onnx" in out
