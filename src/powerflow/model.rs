@@ -107,6 +107,29 @@ impl UnionFind {
     }
 }
 
+/// The electrical node of each injection (generator, load, shunt): None when it is out of service
+/// or on no busbar. `in_service_at` gives (in service, substation).
+fn injection_nodes<T>(
+    net: &Network,
+    elements: &[T],
+    bars: &[Busbar],
+    in_service_at: impl Fn(&T) -> (bool, usize),
+) -> Vec<Option<usize>> {
+    assert_eq!(
+        elements.len(),
+        bars.len(),
+        "topology does not match the network"
+    );
+    elements
+        .iter()
+        .zip(bars)
+        .map(|(e, &bar)| match in_service_at(e) {
+            (true, sub) => net.bus_index(sub, bar),
+            (false, _) => None,
+        })
+        .collect()
+}
+
 impl BusModel {
     pub fn build(net: &Network, topo: &Topology) -> Result<BusModel, ModelError> {
         let n_sub = net.n_sub();
@@ -130,42 +153,9 @@ impl BusModel {
                 }
             })
             .collect();
-        let gen_node: Vec<Option<usize>> = net
-            .gens
-            .iter()
-            .enumerate()
-            .map(|(i, g)| {
-                if g.in_service {
-                    node(g.sub, topo.gens[i])
-                } else {
-                    None
-                }
-            })
-            .collect();
-        let load_node: Vec<Option<usize>> = net
-            .loads
-            .iter()
-            .enumerate()
-            .map(|(i, l)| {
-                if l.in_service {
-                    node(l.sub, topo.load[i])
-                } else {
-                    None
-                }
-            })
-            .collect();
-        let shunt_node: Vec<Option<usize>> = net
-            .shunts
-            .iter()
-            .enumerate()
-            .map(|(i, s)| {
-                if s.in_service {
-                    node(s.sub, topo.shunt[i])
-                } else {
-                    None
-                }
-            })
-            .collect();
+        let gen_node = injection_nodes(net, &net.gens, &topo.gens, |g| (g.in_service, g.sub));
+        let load_node = injection_nodes(net, &net.loads, &topo.load, |l| (l.in_service, l.sub));
+        let shunt_node = injection_nodes(net, &net.shunts, &topo.shunt, |s| (s.in_service, s.sub));
 
         let slack_gen = net
             .gens
