@@ -8,9 +8,12 @@ env within 2x of the native Rust loop per step").
   env, T steps, `time.perf_counter` around the step loop only (reset before, not timed; T is below
   the chronic length, so no auto-reset happens inside the loop), the fastest of --runs loops;
   env steps/s = n * T / time.
+* with `--threads K1,K2,...`: the same VecEnv loop with `VecEnv(..., threads=K)` for each K, and
+  its speed-up over one thread (throughput of the whole VecEnv, not per step on one core).
 
     .venv/bin/python tools/bench/vecenv_vs_native.py [--dataset data/l2rpn_case14_sandbox]
-        [--chronic 0000] [--steps 500] [--envs 8] [--runs 5] [--bin target/release/gridsentry]
+        [--chronic 0000] [--steps 500] [--envs 8] [--runs 5] [--threads 2,4]
+        [--bin target/release/gridsentry]
 """
 from __future__ import annotations
 
@@ -43,10 +46,10 @@ def native(binary, dataset, chronic, steps, runs):
     return best
 
 
-def python_vec(dataset, steps, envs, runs):
+def python_vec(dataset, steps, envs, runs, threads=1):
     import gridsentry
 
-    venv = gridsentry.VecEnv({"dataset": str(dataset)}, envs)
+    venv = gridsentry.VecEnv({"dataset": str(dataset)}, envs, threads=threads)
     actions = np.zeros(envs, dtype=np.int64)
     best = None
     for _ in range(runs):
@@ -69,6 +72,7 @@ def main():
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--threads", default="", help="comma-separated VecEnv thread counts to compare with 1")
     ap.add_argument("--bin", default=str(DEFAULT_BIN))
     a = ap.parse_args()
     dataset = ROOT / a.dataset
@@ -76,6 +80,9 @@ def main():
     p = python_vec(dataset, a.steps, a.envs, a.runs)
     print(f"{a.dataset}, do-nothing, {a.steps} steps: native {n:,.0f} steps/s; "
           f"VecEnv x{a.envs} {p:,.0f} env-steps/s; native / VecEnv = {n / p:.2f}x per step")
+    for k in (int(t) for t in a.threads.split(",") if t.strip()):
+        q = python_vec(dataset, a.steps, a.envs, a.runs, threads=k)
+        print(f"  VecEnv x{a.envs}, threads={k}: {q:,.0f} env-steps/s, {q / p:.2f}x one thread")
 
 
 if __name__ == "__main__":

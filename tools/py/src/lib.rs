@@ -30,6 +30,8 @@ type VecStep<'py> = (
 );
 /// `__reduce__`'s result: (class, constructor args).
 type Reduce<'py, A> = (Bound<'py, PyAny>, A);
+/// `VecEnv(config, n, seed, threads)`'s arguments, as pickled.
+type VecEnvArgs<'py> = (Bound<'py, PyAny>, usize, u64, usize);
 
 fn value_err(msg: impl Into<String>) -> PyErr {
     PyValueError::new_err(msg.into())
@@ -533,12 +535,17 @@ impl PyEnv {
     }
 }
 
-/// n environments stepped together with auto-reset: `VecEnv(config, n, seed=0)`.
+/// n environments stepped together with auto-reset: `VecEnv(config, n, seed=0, threads=1)`.
+/// With `threads` > 1, `step` runs the envs as tasks on a pool of that many threads (the same
+/// results as one thread: every env owns its state and its random stream).
 #[pyclass(module = "gridsentry._native", name = "VecEnv")]
 struct PyVecEnv {
     cores: Vec<Core>,
     config: Value,
     seed: u64,
+    threads: usize,
+    /// `threads` workers for `step` (None for one thread: the calling one).
+    pool: Option<rayon::ThreadPool>,
     obs: Py<PyArray2<f32>>,
     rewards: Py<PyArray1<f32>>,
     dones: Py<PyArray1<bool>>,
@@ -567,19 +574,62 @@ fn action_ids(actions: &Bound<'_, PyAny>) -> PyResult<Vec<i64>> {
         .map_err(|_| value_err("actions: expected a 1-D array or list of integer ids"))
 }
 
+/// One env's step result, its final observation and chronic when the step ended the episode.
+type StepOutcome = (StepOut, Option<Vec<f32>>, Option<String>);
+
+/// Step env `i` (`c`) with table action `id`: its reward, done flag and observation row written;
+/// an ended episode is auto-reset, so the row is then the new episode's first observation.
+fn step_one(
+    i: usize,
+    c: &mut Core,
+    id: usize,
+    row: &mut [f32],
+    reward: &mut f32,
+    done: &mut bool,
+) -> Result<StepOutcome, String> {
+    let out = c.step_id(id).map_err(|e| format!("env {i}: {e}"))?;
+    *reward = out.reward as f32;
+    *done = out.done;
+    let (mut final_obs, mut chronic) = (None, None);
+    if out.done {
+        let mut f = vec![0f32; row.len()];
+        c.encode_current(&mut f)?;
+        final_obs = Some(f);
+        chronic = c.chronic.map(|k| c.chronic_name(k));
+        c.reset(ChronicRef::Next, 0, None)
+            .map_err(|e| format!("env {i}: auto-reset: {e}"))?;
+    }
+    c.encode_current(row)?;
+    Ok((out, final_obs, chronic))
+}
+
 #[pymethods]
 impl PyVecEnv {
     #[new]
-    #[pyo3(signature = (config=None, n=1, seed=0))]
+    #[pyo3(signature = (config=None, n=1, seed=0, threads=1))]
     fn new(
         py: Python<'_>,
         config: Option<&Bound<'_, PyAny>>,
         n: usize,
         seed: u64,
+        threads: usize,
     ) -> PyResult<Self> {
         if n == 0 {
             return Err(value_err("n: a VecEnv needs at least one env"));
         }
+        if threads == 0 {
+            return Err(value_err("threads: at least 1"));
+        }
+        let pool = if threads > 1 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(|k| format!("gridsentry-vecenv-{k}"))
+                .build()
+                .map_err(|e| runtime_err(format!("threads: {e}")))?;
+            Some(pool)
+        } else {
+            None
+        };
         let v = config_value(config)?;
         let mut cores = Vec::with_capacity(n);
         for i in 0..n {
@@ -597,6 +647,8 @@ impl PyVecEnv {
             cores,
             config,
             seed,
+            threads,
+            pool,
         })
     }
 
@@ -679,29 +731,38 @@ impl PyVecEnv {
         let rew_s = rew_rw.as_slice_mut().map_err(as_err)?;
         let done_s = done_rw.as_slice_mut().map_err(as_err)?;
         let cores = &mut self.cores;
-        type Outcome = (StepOut, Option<Vec<f32>>, Option<String>);
+        let pool = self.pool.as_ref();
         let outcomes = py
-            .detach(|| -> Result<Vec<Outcome>, String> {
+            .detach(|| -> Result<Vec<StepOutcome>, String> {
                 let size = cores.first().map_or(0, |c| c.spec.size);
-                let mut outs = Vec::with_capacity(cores.len());
-                for (i, c) in cores.iter_mut().enumerate() {
-                    let out = c.step_id(ids[i]).map_err(|e| format!("env {i}: {e}"))?;
-                    rew_s[i] = out.reward as f32;
-                    done_s[i] = out.done;
-                    let row = &mut obs_s[i * size..(i + 1) * size];
-                    let (mut final_obs, mut chronic) = (None, None);
-                    if out.done {
-                        let mut f = vec![0f32; size];
-                        c.encode_current(&mut f)?;
-                        final_obs = Some(f);
-                        chronic = c.chronic.map(|k| c.chronic_name(k));
-                        c.reset(ChronicRef::Next, 0, None)
-                            .map_err(|e| format!("env {i}: auto-reset: {e}"))?;
-                    }
-                    c.encode_current(row)?;
-                    outs.push((out, final_obs, chronic));
+                if size == 0 {
+                    return Err("the observation is empty".into());
                 }
-                Ok(outs)
+                let Some(pool) = pool else {
+                    let rows = obs_s.chunks_mut(size).zip(rew_s.iter_mut().zip(done_s));
+                    return cores
+                        .iter_mut()
+                        .zip(rows)
+                        .enumerate()
+                        .map(|(i, (c, (row, (reward, done))))| {
+                            step_one(i, c, ids[i], row, reward, done)
+                        })
+                        .collect();
+                };
+                // One task per env: rayon's workers steal them, so a slow env (a topology change,
+                // an attack) does not hold a whole group back.
+                pool.install(|| {
+                    use rayon::prelude::*;
+                    cores
+                        .par_iter_mut()
+                        .zip(obs_s.par_chunks_mut(size))
+                        .zip(rew_s.par_iter_mut().zip(done_s.par_iter_mut()))
+                        .enumerate()
+                        .map(|(i, ((c, row), (reward, done)))| {
+                            step_one(i, c, ids[i], row, reward, done)
+                        })
+                        .collect::<Result<Vec<_>, String>>()
+                })
             })
             .map_err(runtime_err)?;
         drop((obs_rw, rew_rw, done_rw));
@@ -789,6 +850,11 @@ impl PyVecEnv {
     fn seed(&self) -> u64 {
         self.seed
     }
+    /// Threads `step` runs the envs on.
+    #[getter]
+    fn threads(&self) -> usize {
+        self.threads
+    }
     /// Current chronic folder name of each env.
     #[getter]
     fn chronics(&self) -> Vec<Option<String>> {
@@ -816,13 +882,14 @@ impl PyVecEnv {
             .collect()
     }
 
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<Reduce<'py, (Bound<'py, PyAny>, usize, u64)>> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduce<'py, VecEnvArgs<'py>>> {
         let py = slf.py();
         let me = slf.borrow();
         let config = from_json(py, &me.config)?;
-        Ok((slf.get_type().into_any(), (config, me.cores.len(), me.seed)))
+        Ok((
+            slf.get_type().into_any(),
+            (config, me.cores.len(), me.seed, me.threads),
+        ))
     }
 
     fn __repr__(&self) -> String {

@@ -418,6 +418,37 @@ def test_vecenv_game_over_autoreset():
     assert venv.raw_observation(0)["step"] == 0
 
 
+def test_vecenv_threads_give_the_single_thread_results():
+    """`threads` only splits the envs over threads: every array and info equal, step by step,
+    through auto-resets and random attacks; the setting pickles; threads=0 is refused."""
+    cfg = {"dataset": REALISTIC, "adversary": "random", "max_steps": 60}
+    rng = np.random.default_rng(0)
+    n, steps = 5, 150
+    plan = rng.integers(0, 2, size=(steps, n))
+    runs = []
+    for threads in (1, 2, 3):
+        venv = VecEnv(cfg, n, seed=7, threads=threads)
+        assert venv.threads == threads
+        trace = [venv.reset(copy=True)]
+        for t in range(steps):
+            masks = venv.action_masks()
+            acts = [int(np.flatnonzero(masks[i])[-1]) if plan[t, i] else 0 for i in range(n)]
+            obs, rewards, dones, infos = venv.step(acts, copy=True)
+            trace.append((obs, rewards, dones, [sorted((k, repr(v)) for k, v in i.items()) for i in infos]))
+        runs.append(trace)
+    assert sum(int(step[2].sum()) for step in runs[0][1:]) >= n  # every env auto-reset at least once
+    for other in runs[1:]:
+        np.testing.assert_array_equal(other[0], runs[0][0])
+        for a, b in zip(runs[0][1:], other[1:]):
+            for x, y in zip(a[:3], b[:3]):
+                np.testing.assert_array_equal(x, y)
+            assert a[3] == b[3]
+    clone = pickle.loads(pickle.dumps(VecEnv(cfg, 2, seed=1, threads=2)))
+    assert (clone.threads, clone.num_envs, clone.seed) == (2, 2, 1)
+    with pytest.raises(ValueError, match="threads"):
+        VecEnv(cfg, 2, threads=0)
+
+
 def reconnect_agent(env, table):
     """grid2op's RecoPowerlineAgent through the table: reconnect the first line that can be."""
     mask = env.action_mask()
@@ -512,7 +543,8 @@ def test_gym_wrappers():
     made.reset(seed=0)
     made.close()
 
-    venv = GridSentryVectorEnv({"dataset": SANDBOX, "max_steps": 3}, num_envs=2)
+    venv = GridSentryVectorEnv({"dataset": SANDBOX, "max_steps": 3}, num_envs=2, threads=2)
+    assert venv.env.threads == 2
     obs, info = venv.reset(seed=0)
     assert obs.shape == (2, venv.single_observation_space.shape[0])
     for _ in range(3):

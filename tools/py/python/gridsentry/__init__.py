@@ -1,7 +1,7 @@
 """gridsentry: the L2RPN simulator of the gridsentry crate, from Python.
 
-``Env(config)`` is one environment, ``VecEnv(config, n, seed=0)`` n of them stepped together with
-auto-reset, ``AdversaryEnv(config)`` the learned adversary's environment (protagonist embedded
+``Env(config)`` is one environment, ``VecEnv(config, n, seed=0, threads=1)`` n of them stepped
+together with auto-reset (on a pool of ``threads`` threads when > 1), ``AdversaryEnv(config)`` the learned adversary's environment (protagonist embedded
 as an ONNX model). All take a plain config dict (see README.md) and pickle as that config, so they can be
 rebuilt inside Ray actors or subprocesses. ``gridsentry.gym`` (needs gymnasium) wraps them as
 gymnasium environments; it is imported only on demand.

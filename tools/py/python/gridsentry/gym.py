@@ -110,9 +110,11 @@ class GridSentryEnv(gymnasium.Env):
 class GridSentryVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, config: dict | None = None, num_envs: int = 1, seed: int = 0, **overrides):
+    def __init__(
+        self, config: dict | None = None, num_envs: int = 1, seed: int = 0, threads: int = 1, **overrides
+    ):
         self.config = dict(config or {}, **overrides)
-        self.env = VecEnv(self.config, num_envs, seed)
+        self.env = VecEnv(self.config, num_envs, seed, threads)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _spaces(self.env)
         self.observation_space = gymnasium.vector.utils.batch_space(
