@@ -7,6 +7,8 @@
 mod core;
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
 
 use numpy::{
     AllowTypeChange, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayLike1, PyArrayMethods,
@@ -536,15 +538,15 @@ impl PyEnv {
 }
 
 /// n environments stepped together with auto-reset: `VecEnv(config, n, seed=0, threads=1)`.
-/// With `threads` > 1, `step` runs the envs as tasks on a pool of that many threads (the same
-/// results as one thread: every env owns its state and its random stream).
+/// With `threads` > 1, `step` runs the envs on the calling thread and `threads` - 1 pool threads
+/// (the same results as one thread: every env owns its state and its random stream).
 #[pyclass(module = "gridsentry._native", name = "VecEnv")]
 struct PyVecEnv {
     cores: Vec<Core>,
     config: Value,
     seed: u64,
     threads: usize,
-    /// `threads` workers for `step` (None for one thread: the calling one).
+    /// `threads` - 1 workers that step envs beside the calling thread (None for one thread).
     pool: Option<rayon::ThreadPool>,
     obs: Py<PyArray2<f32>>,
     rewards: Py<PyArray1<f32>>,
@@ -572,6 +574,20 @@ fn action_ids(actions: &Bound<'_, PyAny>) -> PyResult<Vec<i64>> {
     actions
         .extract::<Vec<i64>>()
         .map_err(|_| value_err("actions: expected a 1-D array or list of integer ids"))
+}
+
+/// One env of a threaded `VecEnv::step`: its core and its rows of the output buffers.
+struct EnvSlot<'a> {
+    core: &'a mut Core,
+    row: &'a mut [f32],
+    reward: &'a mut f32,
+    done: &'a mut bool,
+}
+
+/// A mutex's contents even after a panic elsewhere (a panicking env step is re-raised by the
+/// scope; the other envs' slots are still valid).
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 /// One env's step result, its final observation and chronic when the step ended the episode.
@@ -621,8 +637,9 @@ impl PyVecEnv {
             return Err(value_err("threads: at least 1"));
         }
         let pool = if threads > 1 {
+            // The calling thread steps envs too: threads - 1 workers.
             let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
+                .num_threads(threads - 1)
                 .thread_name(|k| format!("gridsentry-vecenv-{k}"))
                 .build()
                 .map_err(|e| runtime_err(format!("threads: {e}")))?;
@@ -749,20 +766,50 @@ impl PyVecEnv {
                         })
                         .collect();
                 };
-                // One task per env: rayon's workers steal them, so a slow env (a topology change,
-                // an attack) does not hold a whole group back.
-                pool.install(|| {
-                    use rayon::prelude::*;
-                    cores
-                        .par_iter_mut()
-                        .zip(obs_s.par_chunks_mut(size))
-                        .zip(rew_s.par_iter_mut().zip(done_s.par_iter_mut()))
-                        .enumerate()
-                        .map(|(i, ((c, row), (reward, done)))| {
-                            step_one(i, c, ids[i], row, reward, done)
-                        })
-                        .collect::<Result<Vec<_>, String>>()
-                })
+                // The calling thread and the pool's threads claim envs one at a time from a
+                // shared counter: the caller starts at once and the workers join as they wake,
+                // so a slow env (a topology change, an attack) holds no group back and a pool
+                // that wakes late costs only the wake-up call.
+                let slots: Vec<Mutex<Option<EnvSlot<'_>>>> = cores
+                    .iter_mut()
+                    .zip(obs_s.chunks_mut(size))
+                    .zip(rew_s.iter_mut().zip(done_s.iter_mut()))
+                    .map(|((core, row), (reward, done))| {
+                        Mutex::new(Some(EnvSlot {
+                            core,
+                            row,
+                            reward,
+                            done,
+                        }))
+                    })
+                    .collect();
+                let results: Vec<Mutex<Option<Result<StepOutcome, String>>>> =
+                    (0..n).map(|_| Mutex::new(None)).collect();
+                let next = AtomicUsize::new(0);
+                let work = || {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(slot) = slots.get(i) else { break };
+                        let Some(e) = lock(slot).take() else { continue };
+                        let outcome = step_one(i, e.core, ids[i], e.row, e.reward, e.done);
+                        *lock(&results[i]) = Some(outcome);
+                    }
+                };
+                pool.in_place_scope(|scope| {
+                    for _ in 0..pool.current_num_threads() {
+                        scope.spawn(|_| work());
+                    }
+                    work();
+                });
+                results
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, r)| {
+                        r.into_inner()
+                            .unwrap_or_else(PoisonError::into_inner)
+                            .unwrap_or_else(|| Err(format!("env {i}: not stepped")))
+                    })
+                    .collect()
             })
             .map_err(runtime_err)?;
         drop((obs_rw, rew_rw, done_rw));
