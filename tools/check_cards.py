@@ -7,10 +7,11 @@ the committed files, and its per-episode figures are compared with the card's.
 
 Default: every card under models/. Per cell one line:
 
-* `same`: every episode has the card's id, steps survived and attack count, and a reward within
-  --reward-rtol (relative);
+* `same`: every episode has the card's id, steps survived, attack count, actions applied and
+  game-over reason, and a reward within --reward-rtol (relative);
 * `DIFFERENT`: the first episode that differs, card vs now;
-* `FAILED`: the command does not run from a clone (e.g. it names a file that is not committed);
+* `FAILED`: the command does not run from a clone: it names a file that git does not track or
+  that differs from the committed one, or it exits with an error;
 * `measured against an earlier file`: the cell says (`measured_against`) that another model it
   names has been replaced since; it is run and its figure now printed, not compared.
 
@@ -47,8 +48,11 @@ def cells(card: dict):
                 yield section, name, cell
 
 
+EPISODE_FIELDS = ("id", "steps", "attacks", "actions_applied", "game_over")
+
+
 def episode_key(e: dict):
-    return (e.get("id"), e.get("steps"), e.get("attacks"))
+    return tuple(e.get(k) for k in EPISODE_FIELDS)
 
 
 def compare(stored: list, now: list, rtol: float) -> str | None:
@@ -57,10 +61,25 @@ def compare(stored: list, now: list, rtol: float) -> str | None:
         return f"{len(stored)} episodes in the card, {len(now)} now"
     for s, n in zip(stored, now):
         if episode_key(s) != episode_key(n):
-            return f"episode {s.get('id')}: card (id, steps, attacks) {episode_key(s)}, now {episode_key(n)}"
+            return f"episode {s.get('id')}: card {EPISODE_FIELDS} {episode_key(s)}, now {episode_key(n)}"
         rs, rn = float(s.get("reward", math.nan)), float(n.get("reward", math.nan))
         if not math.isclose(rs, rn, rel_tol=rtol, abs_tol=0.0):
             return f"episode {s.get('id')}: card reward {rs!r}, now {rn!r}"
+    return None
+
+
+def uncommitted(argv: list[str]) -> str | None:
+    """The first argument that names a file in the tree which git does not track, or whose
+    contents differ from the committed ones; None when every named file is committed."""
+    for arg in argv:
+        path = ROOT / arg
+        if "/" not in arg or not (path.exists() or arg.endswith(".onnx")):
+            continue
+        tracked = subprocess.run(["git", "ls-files", "--error-unmatch", arg], cwd=ROOT, capture_output=True)
+        if tracked.returncode != 0:
+            return f"{arg} is not committed"
+        if path.is_file() and subprocess.run(["git", "diff", "--quiet", "HEAD", "--", arg], cwd=ROOT).returncode != 0:
+            return f"{arg} differs from the committed file"
     return None
 
 
@@ -68,6 +87,9 @@ def run_cell(command: str, binary: pathlib.Path) -> tuple[dict | None, str]:
     argv = shlex.split(command)
     if not argv or argv[0] != "gridsentry":
         return None, f"not a gridsentry command: {command!r}"
+    problem = uncommitted(argv[1:])
+    if problem:
+        return None, problem
     argv[0] = str(binary)
     p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True)
     if p.returncode != 0:
@@ -79,7 +101,8 @@ def run_cell(command: str, binary: pathlib.Path) -> tuple[dict | None, str]:
 
 
 def check(card_path: pathlib.Path, binary: pathlib.Path, rtol: float) -> list[tuple[str, str, str, str]]:
-    """[(cell, status, detail)] for one card; status same / DIFFERENT / FAILED / earlier-file."""
+    """[(cell, status, detail, command)] for one card; status same / DIFFERENT / FAILED /
+    earlier-file."""
     card = json.loads(card_path.read_text())
     out = []
     for section, name, cell in cells(card):
@@ -89,7 +112,8 @@ def check(card_path: pathlib.Path, binary: pathlib.Path, rtol: float) -> list[tu
             out.append((label, "FAILED", err, cell["command"]))
             continue
         if "measured_against" in cell:
-            now = f"now {result.get('steps_mean', math.nan):.1f} steps, reward {result.get('reward_mean', math.nan):.2f}"
+            steps, reward = (float(result.get(k) if result.get(k) is not None else math.nan) for k in ("steps_mean", "reward_mean"))
+            now = f"now {steps:.1f} steps, reward {reward:.2f}"
             out.append((label, "earlier-file", now, cell["command"]))
             continue
         diff = compare(cell.get("episodes", []), result.get("episodes", []), rtol)
@@ -103,20 +127,25 @@ def main(argv=None) -> int:
     ap.add_argument("--bin", type=pathlib.Path, default=DEFAULT_BIN)
     ap.add_argument("--reward-rtol", type=float, default=1e-9)
     a = ap.parse_args(argv)
+    a.bin = a.bin.resolve()
     if not a.bin.exists():
         print(f"{a.bin}: not built (cargo build --release)", file=sys.stderr)
         return 2
     cards = a.cards or sorted(p for p in (ROOT / "models").rglob("*.json") if any(cells(json.loads(p.read_text()))))
-    bad = 0
+    bad = checked = 0
     for card in cards:
         for label, status, detail, command in check(card, a.bin, a.reward_rtol):
+            checked += 1
             shown = {"earlier-file": "measured against an earlier file"}.get(status, status)
             shown_card = card.relative_to(ROOT) if card.is_relative_to(ROOT) else card
             print(f"{shown_card} {label}: {shown}{': ' + detail if detail else ''}")
             if status in ("DIFFERENT", "FAILED"):
                 bad += 1
                 print(f"    {command}")
-    print(f"{bad} cell(s) DIFFERENT or FAILED" if bad else "every cell reproduces")
+    if not checked:
+        print("no evaluation cell with a command in these cards")
+        return 1
+    print(f"{bad} of {checked} cell(s) DIFFERENT or FAILED" if bad else f"every cell reproduces ({checked} cells)")
     return 1 if bad else 0
 
 

@@ -20,10 +20,14 @@ def test_every_committed_card_reproduces(capsys):
     built()
     import check_cards
 
+    cards = [p for p in (ROOT / "models").rglob("*.json") if any(check_cards.cells(json.loads(p.read_text())))]
+    cells = [c for p in cards for _, _, c in check_cards.cells(json.loads(p.read_text()))]
+    compared = sum("measured_against" not in c for c in cells)
+    assert compared >= 80  # 82 on 2026-12-22: a card that loses its cells fails here
     assert check_cards.main([]) == 0, capsys.readouterr().out
     out = capsys.readouterr().out
-    assert "every cell reproduces" in out
-    assert out.count(": same") >= 60, out
+    assert f"every cell reproduces ({len(cells)} cells)" in out
+    assert out.count(": same") == compared, out
 
 
 def one_cell_card(tmp_path, **changes):
@@ -51,7 +55,22 @@ def test_a_doctored_figure_and_a_missing_file_are_reported(tmp_path, capsys):
     assert check_cards.main([str(doctored)]) == 1
     assert "DIFFERENT" in capsys.readouterr().out
 
-    missing, _ = one_cell_card(tmp_path, command=cell["command"].replace("models/ppo.onnx", "runs/ppo/model.onnx"))
+    name = "runs/no-such-run-of-test-check-cards/model.onnx"
+    missing, _ = one_cell_card(tmp_path, command=cell["command"].replace("models/ppo.onnx", name))
     assert check_cards.main([str(missing)]) == 1
     out = capsys.readouterr().out
-    assert "FAILED" in out and "runs/ppo/model.onnx" in out
+    assert "FAILED" in out and f"{name} is not committed" in out
+
+    # A model file that exists but is not the committed one (an untracked copy) fails too.
+    copy = ROOT / "models" / "untracked-copy-of-ppo-for-test-check-cards.onnx"
+    copy.write_bytes((ROOT / "models/ppo.onnx").read_bytes())
+    try:
+        stray, _ = one_cell_card(tmp_path, command=cell["command"].replace("models/ppo.onnx", str(copy.relative_to(ROOT))))
+        assert check_cards.main([str(stray)]) == 1
+        assert "is not committed" in capsys.readouterr().out
+    finally:
+        copy.unlink()
+
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"evaluation": {}}))
+    assert check_cards.main([str(empty)]) == 1

@@ -546,8 +546,10 @@ struct PyVecEnv {
     config: Value,
     seed: u64,
     threads: usize,
-    /// `threads` - 1 workers that step envs beside the calling thread (None for one thread).
+    /// min(threads, n) - 1 workers that step envs beside the calling thread (None for one), and
+    /// the process that started them: a child made by `fork()` has none of them and builds its own.
     pool: Option<rayon::ThreadPool>,
+    pool_pid: u32,
     obs: Py<PyArray2<f32>>,
     rewards: Py<PyArray1<f32>>,
     dones: Py<PyArray1<bool>>,
@@ -574,6 +576,20 @@ fn action_ids(actions: &Bound<'_, PyAny>) -> PyResult<Vec<i64>> {
     actions
         .extract::<Vec<i64>>()
         .map_err(|_| value_err("actions: expected a 1-D array or list of integer ids"))
+}
+
+/// The workers of a `threads`-thread `VecEnv::step`: the calling thread steps envs too, so
+/// `threads` - 1 of them (None for one thread).
+fn step_pool(threads: usize) -> Result<Option<rayon::ThreadPool>, String> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads - 1)
+        .thread_name(|k| format!("gridsentry-vecenv-{k}"))
+        .build()
+        .map(Some)
+        .map_err(|e| format!("threads: {e}"))
 }
 
 /// One env of a threaded `VecEnv::step`: its core and its rows of the output buffers.
@@ -636,17 +652,7 @@ impl PyVecEnv {
         if threads == 0 {
             return Err(value_err("threads: at least 1"));
         }
-        let pool = if threads > 1 {
-            // The calling thread steps envs too: threads - 1 workers.
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads - 1)
-                .thread_name(|k| format!("gridsentry-vecenv-{k}"))
-                .build()
-                .map_err(|e| runtime_err(format!("threads: {e}")))?;
-            Some(pool)
-        } else {
-            None
-        };
+        let pool = step_pool(threads.min(n)).map_err(value_err)?;
         let v = config_value(config)?;
         let mut cores = Vec::with_capacity(n);
         for i in 0..n {
@@ -666,6 +672,7 @@ impl PyVecEnv {
             seed,
             threads,
             pool,
+            pool_pid: std::process::id(),
         })
     }
 
@@ -748,6 +755,10 @@ impl PyVecEnv {
         let rew_s = rew_rw.as_slice_mut().map_err(as_err)?;
         let done_s = done_rw.as_slice_mut().map_err(as_err)?;
         let cores = &mut self.cores;
+        if self.pool.is_some() && self.pool_pid != std::process::id() {
+            self.pool = step_pool(self.threads.min(n)).map_err(runtime_err)?;
+            self.pool_pid = std::process::id();
+        }
         let pool = self.pool.as_ref();
         let outcomes = py
             .detach(|| -> Result<Vec<StepOutcome>, String> {

@@ -434,19 +434,49 @@ def test_vecenv_threads_give_the_single_thread_results():
             masks = venv.action_masks()
             acts = [int(np.flatnonzero(masks[i])[-1]) if plan[t, i] else 0 for i in range(n)]
             obs, rewards, dones, infos = venv.step(acts, copy=True)
-            trace.append((obs, rewards, dones, [sorted((k, repr(v)) for k, v in i.items()) for i in infos]))
+            trace.append((obs, rewards, dones, infos))
         runs.append(trace)
-    assert sum(int(step[2].sum()) for step in runs[0][1:]) >= n  # every env auto-reset at least once
+    dones_per_env = sum(step[2].astype(int) for step in runs[0][1:])
+    assert (dones_per_env >= 1).all()  # every env auto-reset at least once
     for other in runs[1:]:
         np.testing.assert_array_equal(other[0], runs[0][0])
         for a, b in zip(runs[0][1:], other[1:]):
             for x, y in zip(a[:3], b[:3]):
                 np.testing.assert_array_equal(x, y)
-            assert a[3] == b[3]
+            for ia, ib in zip(a[3], b[3]):
+                assert ia.keys() == ib.keys()
+                for k in ia:
+                    if isinstance(ia[k], np.ndarray):
+                        np.testing.assert_array_equal(ia[k], ib[k])  # final_obs, bit for bit
+                    else:
+                        assert ia[k] == ib[k], k
     clone = pickle.loads(pickle.dumps(VecEnv(cfg, 2, seed=1, threads=2)))
     assert (clone.threads, clone.num_envs, clone.seed) == (2, 2, 1)
     with pytest.raises(ValueError, match="threads"):
         VecEnv(cfg, 2, threads=0)
+
+
+def _step_in_child(venv, queue):
+    obs, *_ = venv.step(np.zeros(venv.num_envs, dtype=np.int64), copy=True)
+    queue.put(obs.shape)
+
+
+def test_a_threaded_vecenv_steps_in_a_forked_child():
+    """The pool's threads do not survive fork(): the child builds its own instead of waiting."""
+    import multiprocessing
+
+    venv = VecEnv({"dataset": SANDBOX}, 4, threads=2)
+    venv.reset()
+    venv.step(np.zeros(4, dtype=np.int64))  # the parent's pool has run
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_step_in_child, args=(venv, queue))
+    child.start()
+    child.join(timeout=60)
+    if child.is_alive():
+        child.kill()
+        pytest.fail("a forked child's VecEnv.step hung")
+    assert child.exitcode == 0 and queue.get(timeout=5) == (4, venv.obs_size)
 
 
 def reconnect_agent(env, table):
