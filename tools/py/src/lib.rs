@@ -592,7 +592,7 @@ fn step_pool(threads: usize) -> Result<Option<rayon::ThreadPool>, String> {
         .map_err(|e| format!("threads: {e}"))
 }
 
-/// One env of a threaded `VecEnv::step`: its core and its rows of the output buffers.
+/// One env of a `VecEnv::step`: its core and its rows of the output buffers.
 struct EnvSlot<'a> {
     core: &'a mut Core,
     row: &'a mut [f32],
@@ -609,16 +609,35 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 /// One env's step result, its final observation and chronic when the step ended the episode.
 type StepOutcome = (StepOut, Option<Vec<f32>>, Option<String>);
 
-/// Step env `i` (`c`) with table action `id`: its reward, done flag and observation row written;
-/// an ended episode is auto-reset, so the row is then the new episode's first observation.
-fn step_one(
-    i: usize,
-    c: &mut Core,
-    id: usize,
-    row: &mut [f32],
-    reward: &mut f32,
-    done: &mut bool,
-) -> Result<StepOutcome, String> {
+/// Every env with its rows of the output buffers (`size` observation values each).
+fn env_slots<'a>(
+    cores: &'a mut [Core],
+    obs: &'a mut [f32],
+    rewards: &'a mut [f32],
+    dones: &'a mut [bool],
+    size: usize,
+) -> impl Iterator<Item = EnvSlot<'a>> {
+    cores
+        .iter_mut()
+        .zip(obs.chunks_mut(size))
+        .zip(rewards.iter_mut().zip(dones))
+        .map(|((core, row), (reward, done))| EnvSlot {
+            core,
+            row,
+            reward,
+            done,
+        })
+}
+
+/// Step env `i` with table action `id`: its reward, done flag and observation row written; an
+/// ended episode is auto-reset, so the row is then the new episode's first observation.
+fn step_one(i: usize, id: usize, e: EnvSlot<'_>) -> Result<StepOutcome, String> {
+    let EnvSlot {
+        core: c,
+        row,
+        reward,
+        done,
+    } = e;
     let out = c.step_id(id).map_err(|e| format!("env {i}: {e}"))?;
     *reward = out.reward as f32;
     *done = out.done;
@@ -766,34 +785,19 @@ impl PyVecEnv {
                 if size == 0 {
                     return Err("the observation is empty".into());
                 }
+                let slots = env_slots(cores, obs_s, rew_s, done_s, size);
                 let Some(pool) = pool else {
-                    let rows = obs_s.chunks_mut(size).zip(rew_s.iter_mut().zip(done_s));
-                    return cores
-                        .iter_mut()
-                        .zip(rows)
+                    return slots
                         .enumerate()
-                        .map(|(i, (c, (row, (reward, done))))| {
-                            step_one(i, c, ids[i], row, reward, done)
-                        })
+                        .map(|(i, e)| step_one(i, ids[i], e))
                         .collect();
                 };
                 // The calling thread and the pool's threads claim envs one at a time from a
                 // shared counter: the caller starts at once and the workers join as they wake,
                 // so a slow env (a topology change, an attack) holds no group back and a pool
                 // that wakes late costs only the wake-up call.
-                let slots: Vec<Mutex<Option<EnvSlot<'_>>>> = cores
-                    .iter_mut()
-                    .zip(obs_s.chunks_mut(size))
-                    .zip(rew_s.iter_mut().zip(done_s.iter_mut()))
-                    .map(|((core, row), (reward, done))| {
-                        Mutex::new(Some(EnvSlot {
-                            core,
-                            row,
-                            reward,
-                            done,
-                        }))
-                    })
-                    .collect();
+                let slots: Vec<Mutex<Option<EnvSlot<'_>>>> =
+                    slots.map(|e| Mutex::new(Some(e))).collect();
                 let results: Vec<Mutex<Option<Result<StepOutcome, String>>>> =
                     (0..n).map(|_| Mutex::new(None)).collect();
                 let next = AtomicUsize::new(0);
@@ -802,7 +806,7 @@ impl PyVecEnv {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(slot) = slots.get(i) else { break };
                         let Some(e) = lock(slot).take() else { continue };
-                        let outcome = step_one(i, e.core, ids[i], e.row, e.reward, e.done);
+                        let outcome = step_one(i, ids[i], e);
                         *lock(&results[i]) = Some(outcome);
                     }
                 };
