@@ -100,10 +100,20 @@ def run_cell(command: str, binary: pathlib.Path) -> tuple[dict | None, str]:
         return None, f"output is not one JSON document: {e}"
 
 
+def read_card(path: pathlib.Path) -> tuple[dict | None, str]:
+    """(card, "") or (None, what is wrong with the file)."""
+    try:
+        return json.loads(path.read_text()), ""
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        return None, f"cannot read the card: {e}"
+
+
 def check(card_path: pathlib.Path, binary: pathlib.Path, rtol: float) -> list[tuple[str, str, str, str]]:
     """[(cell, status, detail, command)] for one card; status same / DIFFERENT / FAILED /
-    earlier-file."""
-    card = json.loads(card_path.read_text())
+    earlier-file. An unreadable card is one FAILED row."""
+    card, err = read_card(card_path)
+    if card is None:
+        return [("(card)", "FAILED", err, "")]
     out = []
     for section, name, cell in cells(card):
         label = f"{section}.{name}"
@@ -112,7 +122,7 @@ def check(card_path: pathlib.Path, binary: pathlib.Path, rtol: float) -> list[tu
             out.append((label, "FAILED", err, cell["command"]))
             continue
         if "measured_against" in cell:
-            steps, reward = (float(result.get(k) if result.get(k) is not None else math.nan) for k in ("steps_mean", "reward_mean"))
+            steps, reward = (math.nan if result.get(k) is None else float(result[k]) for k in ("steps_mean", "reward_mean"))
             now = f"now {steps:.1f} steps, reward {reward:.2f}"
             out.append((label, "earlier-file", now, cell["command"]))
             continue
@@ -131,7 +141,10 @@ def main(argv=None) -> int:
     if not a.bin.exists():
         print(f"{a.bin}: not built (cargo build --release)", file=sys.stderr)
         return 2
-    cards = a.cards or sorted(p for p in (ROOT / "models").rglob("*.json") if any(cells(json.loads(p.read_text()))))
+    # Every card with a command, and every .json under models/ that cannot be read (reported).
+    cards = a.cards or sorted(
+        p for p in (ROOT / "models").rglob("*.json") if (c := read_card(p)[0]) is None or any(cells(c))
+    )
     bad = checked = 0
     for card in cards:
         for label, status, detail, command in check(card, a.bin, a.reward_rtol):
@@ -141,7 +154,8 @@ def main(argv=None) -> int:
             print(f"{shown_card} {label}: {shown}{': ' + detail if detail else ''}")
             if status in ("DIFFERENT", "FAILED"):
                 bad += 1
-                print(f"    {command}")
+                if command:
+                    print(f"    {command}")
     if not checked:
         print("no evaluation cell with a command in these cards")
         return 1

@@ -74,3 +74,13 @@ def test_a_doctored_figure_and_a_missing_file_are_reported(tmp_path, capsys):
     empty = tmp_path / "empty.json"
     empty.write_text(json.dumps({"evaluation": {}}))
     assert check_cards.main([str(empty)]) == 1
+
+    # A card that is not JSON is reported by name; the other cards are still checked.
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"evaluation": ')
+    good, _ = one_cell_card(tmp_path)  # card.json again (the cases above rewrote it)
+    capsys.readouterr()
+    assert check_cards.main([str(broken), str(good)]) == 1
+    out = capsys.readouterr().out
+    assert f"{broken} (card): FAILED: cannot read the card" in out
+    assert "test_adversary_none: same" in out
