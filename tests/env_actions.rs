@@ -116,6 +116,15 @@ fn observation_encoding_has_a_stable_spec() {
             .expect_err("NaN")
             .contains("gen_p")
     );
+    // A spec read from elsewhere whose field runs past the end: an error naming it, not a panic.
+    let mut past_end = spec.clone();
+    let last = past_end.fields.last_mut().expect("fields");
+    last.offset += 1;
+    let name = last.name.clone();
+    let err = past_end
+        .encode(&env.observation().clone(), &mut v)
+        .expect_err("field past the end");
+    assert!(err.contains(&name) && err.contains("outside"), "{err}");
     // pinned: the committed ONNX fixtures and models of this grid carry this hash
     assert_eq!(spec.hash(), "48eea2f3f5be033a");
 }

@@ -119,7 +119,8 @@ impl ObsSpec {
     }
 
     /// Encode a raw observation into `out` (length `size`). Errors name the field whose length
-    /// does not match the spec.
+    /// does not match the spec, that holds a value that is not finite, or whose slots lie outside
+    /// `out` (a spec read from elsewhere).
     pub fn encode(&self, o: &Observation, out: &mut [f32]) -> Result<(), String> {
         if out.len() != self.size {
             return Err(format!(
@@ -128,55 +129,71 @@ impl ObsSpec {
                 self.size
             ));
         }
-        let bools = |v: &[bool]| {
-            v.iter()
-                .map(|&b| if b { 1.0 } else { 0.0 })
-                .collect::<Vec<f64>>()
-        };
-        let ints = |v: &[i32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<f64>>();
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
         for f in &self.fields {
-            let raw: Vec<f64> = match f.name.as_str() {
-                "rho" => o.rho.iter().map(|r| r.clamp(0.0, 3.0)).collect(),
-                "line_status" => bools(&o.line_status),
-                "topo_bus2" => o
-                    .topo_vect
-                    .iter()
-                    .map(|&t| f64::from(u8::from(t == 2)))
-                    .collect(),
-                "topo_disconnected" => o
-                    .topo_vect
-                    .iter()
-                    .map(|&t| f64::from(u8::from(t == -1)))
-                    .collect(),
-                "p_or" => o.p_or.clone(),
-                "gen_p" => o.gen_p.clone(),
-                "gen_q" => o.gen_q.clone(),
-                "load_p" => o.load_p.clone(),
-                "load_q" => o.load_q.clone(),
-                "actual_dispatch" => o.actual_dispatch.clone(),
-                "target_dispatch" => o.target_dispatch.clone(),
-                "timestep_overflow" => ints(&o.timestep_overflow),
-                "cooldown_line" => ints(&o.time_before_cooldown_line),
-                "cooldown_sub" => ints(&o.time_before_cooldown_sub),
-                other => return Err(format!("unknown field {other:?} in the spec")),
-            };
-            if raw.len() != f.len {
-                return Err(format!(
-                    "field {:?}: {} values, the spec says {}",
-                    f.name,
-                    raw.len(),
-                    f.len
-                ));
-            }
-            for (k, v) in raw.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(format!("field {:?}[{k}] is not finite ({v})", f.name));
+            match f.name.as_str() {
+                "rho" => put(f, out, o.rho.iter().map(|r| r.clamp(0.0, 3.0))),
+                "line_status" => put(f, out, o.line_status.iter().map(|&b| flag(b))),
+                "topo_bus2" => put(f, out, o.topo_vect.iter().map(|&t| flag(t == 2))),
+                "topo_disconnected" => put(f, out, o.topo_vect.iter().map(|&t| flag(t == -1))),
+                "p_or" => put(f, out, o.p_or.iter().copied()),
+                "gen_p" => put(f, out, o.gen_p.iter().copied()),
+                "gen_q" => put(f, out, o.gen_q.iter().copied()),
+                "load_p" => put(f, out, o.load_p.iter().copied()),
+                "load_q" => put(f, out, o.load_q.iter().copied()),
+                "actual_dispatch" => put(f, out, o.actual_dispatch.iter().copied()),
+                "target_dispatch" => put(f, out, o.target_dispatch.iter().copied()),
+                "timestep_overflow" => {
+                    put(f, out, o.timestep_overflow.iter().map(|&x| f64::from(x)))
                 }
-                out[f.offset + k] = (v / f.scale) as f32;
-            }
+                "cooldown_line" => put(
+                    f,
+                    out,
+                    o.time_before_cooldown_line.iter().map(|&x| f64::from(x)),
+                ),
+                "cooldown_sub" => put(
+                    f,
+                    out,
+                    o.time_before_cooldown_sub.iter().map(|&x| f64::from(x)),
+                ),
+                other => Err(format!("unknown field {other:?} in the spec")),
+            }?;
         }
         Ok(())
     }
+}
+
+/// Write one field's raw values, divided by its scale, into its slots of `out`.
+fn put(f: &Field, out: &mut [f32], raw: impl ExactSizeIterator<Item = f64>) -> Result<(), String> {
+    if raw.len() != f.len {
+        return Err(format!(
+            "field {:?}: {} values, the spec says {}",
+            f.name,
+            raw.len(),
+            f.len
+        ));
+    }
+    let size = out.len();
+    let slots = f
+        .offset
+        .checked_add(f.len)
+        .and_then(|end| out.get_mut(f.offset..end))
+        .ok_or_else(|| {
+            format!(
+                "field {:?}: slots {}..{} lie outside the observation's {} slots",
+                f.name,
+                f.offset,
+                f.offset.saturating_add(f.len),
+                size
+            )
+        })?;
+    for (k, (slot, v)) in slots.iter_mut().zip(raw).enumerate() {
+        if !v.is_finite() {
+            return Err(format!("field {:?}[{k}] is not finite ({v})", f.name));
+        }
+        *slot = (v / f.scale) as f32;
+    }
+    Ok(())
 }
 
 /// The spec of an environment's grid.

@@ -15,6 +15,7 @@ use numpy::{
     PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use serde_json::Value;
@@ -194,26 +195,44 @@ fn info_dict<'py>(py: Python<'py>, core: &Core, out: &StepOut) -> PyResult<Bound
     let r = &out.result;
     let d = PyDict::new(py);
     let game_over = r.done && r.obs.is_none();
-    d.set_item("step", core.env.current_step())?;
-    d.set_item("is_illegal", r.info.is_illegal)?;
-    d.set_item("is_ambiguous", r.info.is_ambiguous)?;
-    d.set_item("failed_redispatching", r.info.failed_redispatching)?;
-    d.set_item("exception", PyList::new(py, &r.info.exception)?)?;
-    d.set_item("reward_l2rpn", r.reward_l2rpn)?;
-    d.set_item("score", r.score)?;
-    d.set_item("opponent_attack_line", r.info.opponent_attack_line)?;
-    d.set_item("opponent_attack_duration", r.info.opponent_attack_duration)?;
-    d.set_item("opponent_attack_started", out.attack_started)?;
-    d.set_item("game_over", game_over)?;
-    d.set_item("truncated", r.done && !game_over)?;
+    d.set_item(intern!(py, "step"), core.env.current_step())?;
+    d.set_item(intern!(py, "is_illegal"), r.info.is_illegal)?;
+    d.set_item(intern!(py, "is_ambiguous"), r.info.is_ambiguous)?;
+    d.set_item(
+        intern!(py, "failed_redispatching"),
+        r.info.failed_redispatching,
+    )?;
+    d.set_item(
+        intern!(py, "exception"),
+        PyList::new(py, &r.info.exception)?,
+    )?;
+    d.set_item(intern!(py, "reward_l2rpn"), r.reward_l2rpn)?;
+    d.set_item(intern!(py, "score"), r.score)?;
+    d.set_item(
+        intern!(py, "opponent_attack_line"),
+        r.info.opponent_attack_line,
+    )?;
+    d.set_item(
+        intern!(py, "opponent_attack_duration"),
+        r.info.opponent_attack_duration,
+    )?;
+    d.set_item(intern!(py, "opponent_attack_started"), out.attack_started)?;
+    d.set_item(intern!(py, "game_over"), game_over)?;
+    d.set_item(intern!(py, "truncated"), r.done && !game_over)?;
     if let Some(e) = out.episode_end {
-        d.set_item("final_score", e.score)?;
-        d.set_item("final_reward", e.reward)?;
-        d.set_item("episode_steps", e.survived)?;
-        d.set_item("episode_length", e.steps)?;
-        d.set_item("chronic", core.chronic.map(|c| core.chronic_name(c)))?;
-        d.set_item("adversary", &core.adversaries[out.adversary].label)?;
-        d.set_item("episode_id", out.episode)?;
+        d.set_item(intern!(py, "final_score"), e.score)?;
+        d.set_item(intern!(py, "final_reward"), e.reward)?;
+        d.set_item(intern!(py, "episode_steps"), e.survived)?;
+        d.set_item(intern!(py, "episode_length"), e.steps)?;
+        d.set_item(
+            intern!(py, "chronic"),
+            core.chronic.map(|c| core.chronic_name(c)),
+        )?;
+        d.set_item(
+            intern!(py, "adversary"),
+            &core.adversaries[out.adversary].label,
+        )?;
+        d.set_item(intern!(py, "episode_id"), out.episode)?;
     }
     Ok(d)
 }
@@ -346,7 +365,7 @@ impl PyEnv {
             .map_err(runtime_err)?;
         let info = info_dict(py, &self.core, &out)?;
         info.set_item(
-            "disc_lines",
+            intern!(py, "disc_lines"),
             PyArray1::from_slice(py, &out.result.info.disc_lines),
         )?;
         let (reward, done) = (out.reward, out.done);
@@ -644,13 +663,15 @@ fn step_one(i: usize, id: usize, e: EnvSlot<'_>) -> Result<StepOutcome, String> 
     let (mut final_obs, mut chronic) = (None, None);
     if out.done {
         let mut f = vec![0f32; row.len()];
-        c.encode_current(&mut f)?;
+        c.encode_current(&mut f)
+            .map_err(|e| format!("env {i}: final observation: {e}"))?;
         final_obs = Some(f);
         chronic = c.chronic.map(|k| c.chronic_name(k));
         c.reset(ChronicRef::Next, 0, None)
             .map_err(|e| format!("env {i}: auto-reset: {e}"))?;
     }
-    c.encode_current(row)?;
+    c.encode_current(row)
+        .map_err(|e| format!("env {i}: observation: {e}"))?;
     Ok((out, final_obs, chronic))
 }
 
@@ -787,10 +808,13 @@ impl PyVecEnv {
                 }
                 let slots = env_slots(cores, obs_s, rew_s, done_s, size);
                 let Some(pool) = pool else {
-                    return slots
+                    // Every env steps even after one fails, as with threads: the first error is
+                    // raised either way, and the same envs have stepped.
+                    let outcomes: Vec<_> = slots
                         .enumerate()
                         .map(|(i, e)| step_one(i, ids[i], e))
                         .collect();
+                    return outcomes.into_iter().collect();
                 };
                 // The calling thread and the pool's threads claim envs one at a time from a
                 // shared counter: the caller starts at once and the workers join as they wake,
@@ -832,10 +856,10 @@ impl PyVecEnv {
         for (i, (out, final_obs, chronic)) in outcomes.into_iter().enumerate() {
             let d = info_dict(py, &self.cores[i], &out)?;
             if let Some(f) = final_obs {
-                d.set_item("final_obs", PyArray1::from_vec(py, f))?;
+                d.set_item(intern!(py, "final_obs"), PyArray1::from_vec(py, f))?;
                 // info_dict read the chronic after the auto-reset: give the finished one.
-                d.set_item("chronic", chronic)?;
-                d.set_item("step", out.episode_end.map_or(0, |e| e.steps))?;
+                d.set_item(intern!(py, "chronic"), chronic)?;
+                d.set_item(intern!(py, "step"), out.episode_end.map_or(0, |e| e.steps))?;
             }
             infos.append(d)?;
             self.cores[i].env.recycle(out.result);
@@ -1167,10 +1191,10 @@ impl PyAdversaryEnv {
             .detach(|| inner.step(action))
             .map_err(|e| value_err(e.to_string()))?;
         let info = PyDict::new(py);
-        info.set_item("attacked", r.attacked)?;
-        info.set_item("steps", r.steps)?;
-        info.set_item("game_over", r.game_over)?;
-        info.set_item("step", self.inner.env.current_step())?;
+        info.set_item(intern!(py, "attacked"), r.attacked)?;
+        info.set_item(intern!(py, "steps"), r.steps)?;
+        info.set_item(intern!(py, "game_over"), r.game_over)?;
+        info.set_item(intern!(py, "step"), self.inner.env.current_step())?;
         Ok((PyArray1::from_vec(py, r.obs), r.reward, r.done, info))
     }
 }

@@ -456,6 +456,26 @@ def test_vecenv_threads_give_the_single_thread_results():
         VecEnv(cfg, 2, threads=0)
 
 
+def test_a_failed_vecenv_step_has_stepped_the_same_envs_with_or_without_threads(tmp_path):
+    """An env whose auto-reset fails (its next chronic was corrupted on disk after the VecEnv
+    started) raises a RuntimeError naming it; the envs after it have stepped all the same, with
+    one thread as with two."""
+    import shutil
+
+    after = {}
+    for threads in (1, 2):
+        ds = tmp_path / f"sandbox_{threads}"
+        shutil.copytree(SANDBOX, ds)
+        venv = VecEnv({"dataset": str(ds), "max_steps": 2}, 2, threads=threads)
+        venv.reset()  # env 0 on chronic 0000, env 1 on 0001; their next ones: 0001 and 0002
+        venv.step([0, 0])
+        (ds / "chronics" / "0001" / "load_p.csv.bz2").write_bytes(b"not a bz2 stream")
+        with pytest.raises(RuntimeError, match=r"env 0: auto-reset.*0001"):
+            venv.step([0, 0])  # both episodes end (max_steps 2) and auto-reset
+        after[threads] = (venv.raw_observation(1)["step"], venv.chronics[1])
+    assert after[1] == after[2] == (0, "0002")
+
+
 def _step_in_child(venv, queue):
     obs, *_ = venv.step(np.zeros(venv.num_envs, dtype=np.int64), copy=True)
     queue.put(obs.shape)
