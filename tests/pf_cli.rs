@@ -543,7 +543,37 @@ fn chronic_nan_cell_fails_cleanly() {
     assert_clean_failure(
         &out,
         "NaN in load_p",
-        &[path_str(&file), "row 0", &format!("{:?}", names[3]), "NaN"],
+        &[
+            path_str(&file),
+            "row 0 (line 2)",
+            &format!("{:?}", names[3]),
+            "NaN",
+        ],
+    );
+}
+
+#[test]
+fn generator_characteristics_bad_cell_fails_cleanly() {
+    let (_tmp, dir) = sandbox_copy("charac");
+    let file = dir.join("prods_charac.csv");
+    let text = std::fs::read_to_string(&file).expect("prods_charac.csv");
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    // The third generator's max_ramp_up (column 5), after a blank line: row 2 sits on line 5.
+    let mut cells: Vec<String> = lines[3].split(',').map(str::to_string).collect();
+    cells[5] = "fast".to_string();
+    lines[3] = cells.join(",");
+    lines.insert(1, String::new());
+    std::fs::write(&file, lines.join("\n")).expect("write prods_charac.csv");
+    let out = gridsentry(&["pf", path_str(&dir)]);
+    assert_clean_failure(
+        &out,
+        "bad max_ramp_up",
+        &[
+            path_str(&file),
+            "row 2 (line 5)",
+            "\"max_ramp_up\"",
+            "\"fast\" is not a number",
+        ],
     );
 }
 

@@ -100,14 +100,24 @@ pub fn count_rows(path: &Path) -> Result<usize, GridError> {
         .ok_or_else(|| GridError::invalid(path.display(), "empty file: no header row"))
 }
 
+/// The non-blank lines of a text table with their 1-based line numbers in the file, for errors
+/// that name both the data row (0-based, as `row_by_names` and the episodes count them) and the
+/// line an editor shows.
+pub fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(n, l)| (n + 1, l))
+}
+
 pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Table, GridError> {
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header = lines
+    let mut lines = numbered_lines(text);
+    let (_, header) = lines
         .next()
         .ok_or_else(|| GridError::invalid(path, "empty file: no header row"))?;
     let columns: Vec<String> = header.split(';').map(|c| c.trim().to_string()).collect();
     let mut rows = Vec::new();
-    for (i, line) in lines.enumerate() {
+    for (i, (line_no, line)) in lines.enumerate() {
         if max_rows.is_some_and(|m| rows.len() >= m) {
             break;
         }
@@ -117,7 +127,10 @@ pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Ta
         if cells != columns.len() {
             return Err(GridError::invalid(
                 path,
-                format!("row {i}: {cells} values for {} columns", columns.len()),
+                format!(
+                    "row {i} (line {line_no}): {cells} values for {} columns",
+                    columns.len()
+                ),
             ));
         }
         let mut row = Vec::with_capacity(cells);
@@ -126,13 +139,13 @@ pub fn parse_table(text: &str, max_rows: Option<usize>, path: &str) -> Result<Ta
             let v: f32 = c.trim().parse().map_err(|_| {
                 GridError::invalid(
                     path,
-                    format!("row {i} column {name:?}: {c:?} is not a number"),
+                    format!("row {i} (line {line_no}) column {name:?}: {c:?} is not a number"),
                 )
             })?;
             if !v.is_finite() {
                 return Err(GridError::invalid(
                     path,
-                    format!("row {i} column {name:?}: {v}"),
+                    format!("row {i} (line {line_no}) column {name:?}: {v}"),
                 ));
             }
             row.push(f64::from(v));
@@ -215,11 +228,18 @@ mod tests {
         let msg = parse_table("a;b\n1;x\n", None, "x.csv")
             .expect_err("bad")
             .to_string();
-        assert!(msg.contains("x.csv") && msg.contains("\"b\""), "{msg}");
-        let msg = parse_table("a;b\n1;NaN\n", None, "x.csv")
+        assert!(
+            msg.contains("x.csv") && msg.contains("row 0 (line 2) column \"b\""),
+            "{msg}"
+        );
+        // Blank lines count in the file's line numbers, not in the rows.
+        let msg = parse_table("\na;b\n1;2\n\n3;NaN\n", None, "x.csv")
             .expect_err("nan")
             .to_string();
-        assert!(msg.contains("NaN"), "{msg}");
+        assert!(
+            msg.contains("row 1 (line 5) column \"b\"") && msg.contains("NaN"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -230,7 +250,7 @@ mod tests {
                 .to_string();
             assert!(
                 msg.contains("x.csv")
-                    && msg.contains(&format!("row 1: {width} values for 2 columns")),
+                    && msg.contains(&format!("row 1 (line 3): {width} values for 2 columns")),
                 "{msg}"
             );
         }

@@ -539,10 +539,11 @@ fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristic
         path: shown.clone(),
         error: source,
     })?;
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let mut lines = chronics::numbered_lines(&text);
     let header: Vec<&str> = lines
         .next()
         .ok_or_else(|| GridError::invalid(&shown, "empty file"))?
+        .1
         .split(',')
         .map(str::trim)
         .collect();
@@ -565,13 +566,13 @@ fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristic
     ]
     .map(optional);
     let mut by_name = HashMap::new();
-    for (i, line) in lines.enumerate() {
+    for (i, (line_no, line)) in lines.enumerate() {
         let cells: Vec<&str> = line.split(',').map(str::trim).collect();
         if cells.len() != header.len() {
             return Err(GridError::invalid(
                 &shown,
                 format!(
-                    "row {i}: {} cells for {} columns",
+                    "row {i} (line {line_no}): {} cells for {} columns",
                     cells.len(),
                     header.len()
                 ),
@@ -585,7 +586,10 @@ fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristic
                 .ok_or_else(|| {
                     GridError::invalid(
                         &shown,
-                        format!("row {i} column {what:?}: {:?} is not a number", cells[c]),
+                        format!(
+                            "row {i} (line {line_no}) column {what:?}: {:?} is not a number",
+                            cells[c]
+                        ),
                     )
                 })
         };
