@@ -290,8 +290,9 @@ def cli_evaluation(onnx_path, args) -> dict:
     """`gridsentry eval` of the exported model (and of do-nothing, the baseline) on the
     `eval_split` episodes against each `eval_adversaries` entry: measured figures + commands."""
     ev = {"protocol": (f"Rust CLI `gridsentry eval --json` (the daemon's decision path: argmax over legal actions, "
-                       f"no guard) on the first {args.eval_episodes} episodes of the {args.eval_split!r} split "
-                       f"({args.episode_length} steps each), seed {args.eval_seed}; survival = steps survived, "
+                       f"no guard) on the first {args.eval_episodes} episodes of the {args.eval_split!r} split of "
+                       f"{args.dataset} ({args.episode_length} steps each; all of them if it has fewer: "
+                       f"n_episodes gives the number run), seed {args.eval_seed}; survival = steps survived, "
                        f"reward = sum of the per-step [0, 1] score")}
     for adv in args.eval_adversaries:
         name = pathlib.Path(adv).stem

@@ -369,7 +369,8 @@ def finish(args: Args, game: Game, policy, epochs: int, steps: int, wall: float)
     if args.eval_split:
         evaluation["protocol"] = (
             f"Rust CLI `gridsentry eval --json` on the first {args.eval_episodes} episodes of the {args.eval_split!r} "
-            f"split ({args.episode_length} steps), seed {args.eval_seed}, paper schedule: the protagonist (argmax over "
+            f"split of {args.dataset} ({args.episode_length} steps; all of them if it has fewer: n_episodes gives the "
+            f"number run), seed {args.eval_seed}, paper schedule: the protagonist (argmax over "
             "legal actions) against this adversary (the best-scored connected attackable line at each attack time), "
             "and against the random adversary and no adversary for comparison")
         evaluation["steps_counted"] = "adversary decisions (each runs the protagonist ~20 env steps)"
