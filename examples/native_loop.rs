@@ -1,7 +1,8 @@
 //! The native Rust baseline of `tools/bench/vecenv_vs_native.py`: N environments stepped in turn
 //! with do-nothing, one thread, as the Python `VecEnv` steps them (env i on chronic i mod the
-//! number of chronics, where `VecEnv.reset(seed=...)` puts it). With N = 1 it is the `gridsentry episode` loop; with N = the VecEnv's size it pays the
-//! same cache misses of N environment states, so the ratio measures the bindings alone.
+//! number of chronics, where `VecEnv.reset(seed=...)` puts it). With N = 1 it is the
+//! `gridsentry episode` loop; with N = the VecEnv's size it pays the same cache misses of N
+//! environment states, so the ratio measures the bindings alone.
 //!
 //!     cargo run --release --example native_loop -- DATASET ENVS STEPS [RUNS]
 //!

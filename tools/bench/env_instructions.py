@@ -27,7 +27,6 @@ import json
 import os
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
 import warnings
@@ -49,20 +48,14 @@ def instructions(args):
     """Instructions inside Env::step_with for one `episode` process."""
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
            "--toggle-collect=*Env*step_with*"] + args
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode != 0:
-        raise SystemExit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
-    m = REFS.search(p.stderr)
+    m = REFS.search(bench.run_checked(cmd).stderr)
     if not m:
         raise SystemExit(f"no instruction count in valgrind's output: {' '.join(cmd)}")
     return int(m.group(1).replace(",", ""))
 
 
 def step_lines(args):
-    p = subprocess.run(args + ["--json"], capture_output=True, text=True)
-    if p.returncode != 0:
-        raise SystemExit(f"failed ({p.returncode}): {' '.join(args)}\n{p.stderr[-2000:]}")
-    return p.stdout
+    return bench.run_checked(args + ["--json"]).stdout
 
 
 def main():

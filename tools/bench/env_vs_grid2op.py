@@ -249,6 +249,19 @@ INPROC = re.compile(r"env\.step ([0-9.]+) ms for (\d+) steps")
 ONE_PROCESS = re.compile(r"(\d+) episodes: env\.step ([0-9.]+) ms for (\d+) steps")
 
 
+def run_checked(cmd, **kw):
+    """Run `cmd` to completion (text output captured): the CompletedProcess. A command that cannot
+    start or exits non-zero ends the script with one message naming it, its status and stderr."""
+    cmd = [str(c) for c in cmd]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    except OSError as e:
+        raise SystemExit(f"{cmd[0]}: cannot run: {e.strerror}") from None
+    if p.returncode != 0:
+        raise SystemExit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr.strip()}")
+    return p
+
+
 def gs_run(cmd):
     """Run one process: (wall s, stdout, stderr, return code)."""
     t = time.perf_counter()

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import pathlib
 import re
-import subprocess
 import sys
 import time
 
@@ -38,22 +37,11 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools/bench"))
-from env_vs_grid2op import DEFAULT_BIN, INPROC  # noqa: E402  (the summary-line timer regex)
-
-
-def run_checked(cmd, **kw):
-    """The stdout of `cmd`; a failure exits with the command and its stderr."""
-    try:
-        run = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
-    except OSError as e:
-        raise SystemExit(f"{cmd[0]}: cannot run: {e.strerror}") from None
-    if run.returncode != 0:
-        raise SystemExit(f"{' '.join(map(str, cmd))} failed:\n{run.stderr.strip()}")
-    return run.stdout
+from env_vs_grid2op import DEFAULT_BIN, INPROC, run_checked  # noqa: E402  (INPROC: the summary-line timer regex)
 
 
 def native(binary, dataset, chronic, steps):
-    out = run_checked([binary, "episode", "--dataset", dataset, "--chronic", chronic, "--max-steps", steps])
+    out = run_checked([binary, "episode", "--dataset", dataset, "--chronic", chronic, "--max-steps", steps]).stdout
     m = INPROC.search(out)
     if not m:
         raise SystemExit(f"unexpected `gridsentry episode` output: {out!r}")
@@ -69,7 +57,7 @@ def native_loop_binary(given):
 
 
 def native_envs(binary, dataset, envs, steps):
-    out = run_checked([binary, dataset, envs, steps, 2])
+    out = run_checked([binary, dataset, envs, steps, 2]).stdout
     m = re.search(r"native_loop: \d+ envs x \d+ steps: (\d+) env-steps/s", out)
     if not m:
         raise SystemExit(f"unexpected native_loop output: {out!r}")
