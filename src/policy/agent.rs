@@ -11,7 +11,8 @@ use std::time::Instant;
 use super::exposure::ExposureCheck;
 use super::history::HistoryRing;
 use super::onnx::{MemoryShape, OnnxModel, PolicyError};
-use super::speculate::{SimKey, SimSummary, Speculator, simulate_key};
+use super::simulation::{SimKey, SimSummary, max_rho, simulate_key};
+use super::speculate::Speculator;
 use crate::env::action_table::{ActionTable, CompiledTable, TableAction};
 use crate::env::encoding::{ObsSpec, spec_for};
 use crate::env::{Env, Observation};
@@ -175,16 +176,6 @@ const MAX_SPECULATED: usize = 24;
 /// Simulations still to run in one list from which the worker takes half (below this the
 /// hand-off costs about what it saves).
 const PARALLEL_BATCH_MIN: usize = 8;
-
-/// The largest rho over connected lines (0 when none).
-pub fn max_rho(obs: &Observation) -> f64 {
-    obs.rho
-        .iter()
-        .zip(&obs.line_status)
-        .filter(|(_, on)| **on)
-        .map(|(r, _)| *r)
-        .fold(0.0, f64::max)
-}
 
 impl Agent {
     /// An agent over `env`'s grid with `table` (the model's action table).

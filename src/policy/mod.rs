@@ -11,6 +11,7 @@ pub mod agent;
 pub mod exposure;
 pub mod history;
 pub mod onnx;
+pub mod simulation;
 pub mod speculate;
 
 pub use onnx::{OnnxModel, PolicyError};

@@ -10,14 +10,15 @@
 //! when no top-k candidate is safe) is split: the worker takes every second simulation of it
 //! from the same live state (`start_batch` / `finish`) while the main thread runs the others.
 //!
-//! A simulation is a pure function of the live state and the action: the environment is put in
-//! the observed state by `Env::restore_live` (which clears every warm start), each simulation
-//! starts from that state's own solution, and the decision path's power flows are history-free
-//! (`PowerFlow::set_history_free`: no factorisation state carried from earlier cases). The
-//! worker's results are therefore the same bits the main thread would compute, whichever
-//! simulations each of them ran before (`tests/agent_speculation.rs`). The worker restores every
-//! live state the agent decides on (each decision starts a job), so the little history
-//! `restore_live` keeps (the last busbar of each line, for reconnections) is the same on both.
+//! A simulation (`policy::simulation::simulate_key`) is a pure function of the live state and
+//! the action: the environment is put in the observed state by `Env::restore_live` (which clears
+//! every warm start), each simulation starts from that state's own solution, and the decision
+//! path's power flows are history-free (`PowerFlow::set_history_free`: no factorisation state
+//! carried from earlier cases). The worker's results are therefore the same bits the main thread
+//! would compute, whichever simulations each of them ran before (`tests/agent_speculation.rs`).
+//! The worker restores every live state the agent decides on (each decision starts a job), so the
+//! little history `restore_live` keeps (the last busbar of each line, for reconnections) is the
+//! same on both.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -25,66 +26,9 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::thread::JoinHandle;
 
 use super::exposure::ExposureCheck;
+use super::simulation::{SimKey, SimSummary, simulate_key};
 use crate::env::{Action, Env, Observation};
 
-/// One simulation: table action `index`, with attackable line `outage` tripped in the same step
-/// (the guard's N-1 check) or none.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub struct SimKey {
-    pub index: usize,
-    pub outage: Option<usize>,
-}
-
-/// What the decision path keeps of one simulation.
-#[derive(Clone, Debug, PartialEq)]
-pub enum SimSummary {
-    /// The simulation itself failed (e.g. the action does not apply to this state).
-    Failed(String),
-    Done {
-        /// Max rho of the predicted state; `None` when the prediction is a game over.
-        max_rho: Option<f64>,
-        illegal: bool,
-        ambiguous: bool,
-        exception: String,
-        /// Attackable lines exposed in the predicted state (topological check), when weighed.
-        exposed: u32,
-    },
-}
-
-/// Simulate `key` on `env` (already in the live state). `exposure` is given when the guard
-/// weighs the exposure of the predicted state (only for simulations without an outage).
-pub fn simulate_key(
-    env: &mut Env,
-    actions: &[Action],
-    key: SimKey,
-    exposure: Option<(&mut ExposureCheck, &[usize])>,
-) -> SimSummary {
-    let Some(action) = actions.get(key.index) else {
-        return SimSummary::Failed(format!("no action {} in the table", key.index));
-    };
-    match env.simulate_with_outage(action, key.outage) {
-        Ok(r) => {
-            let exposed = match (&r.obs, exposure, key.outage) {
-                (Some(o), Some((check, attackable)), None) => {
-                    check.count(&env.layout, o, attackable)
-                }
-                _ => 0,
-            };
-            let summary = SimSummary::Done {
-                max_rho: r.obs.as_ref().map(super::agent::max_rho),
-                illegal: r.info.is_illegal,
-                ambiguous: r.info.is_ambiguous,
-                exception: r.info.exception.join("; "),
-                exposed,
-            };
-            env.recycle(r);
-            summary
-        }
-        Err(e) => SimSummary::Failed(e.to_string()),
-    }
-}
-
-/// A speculation: the live state and the simulations to run from it.
 /// The live state a job simulates from; shared by the decision's speculation job and any batch
 /// of the same decision, so the worker restores it once.
 struct LiveState {

@@ -1,0 +1,77 @@
+//! One simulation of a candidate for the decision path: which one (`SimKey`: a table action,
+//! optionally with an attackable line tripped in the same step), what the decision keeps of it
+//! (`SimSummary`), and `simulate_key`, from the live state and the key to that summary. The agent
+//! (`policy::agent`) and its speculation worker (`policy::speculate`) both simulate through
+//! `simulate_key` and import it from here, neither from the other. Its contract, a pure function
+//! of the live state and the key (the same bits on either thread), is stated in
+//! `policy::speculate` and held by `tests/agent_speculation.rs`.
+
+use super::exposure::ExposureCheck;
+use crate::env::{Action, Env, Observation};
+
+/// The largest rho over connected lines (0 when none).
+pub fn max_rho(obs: &Observation) -> f64 {
+    obs.rho
+        .iter()
+        .zip(&obs.line_status)
+        .filter(|(_, on)| **on)
+        .map(|(r, _)| *r)
+        .fold(0.0, f64::max)
+}
+
+/// One simulation: table action `index`, with attackable line `outage` tripped in the same step
+/// (the guard's N-1 check) or none.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SimKey {
+    pub index: usize,
+    pub outage: Option<usize>,
+}
+
+/// What the decision path keeps of one simulation.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SimSummary {
+    /// The simulation itself failed (e.g. the action does not apply to this state).
+    Failed(String),
+    Done {
+        /// Max rho of the predicted state; `None` when the prediction is a game over.
+        max_rho: Option<f64>,
+        illegal: bool,
+        ambiguous: bool,
+        exception: String,
+        /// Attackable lines exposed in the predicted state (topological check), when weighed.
+        exposed: u32,
+    },
+}
+
+/// Simulate `key` on `env` (already in the live state). `exposure` is given when the guard
+/// weighs the exposure of the predicted state (only for simulations without an outage).
+pub fn simulate_key(
+    env: &mut Env,
+    actions: &[Action],
+    key: SimKey,
+    exposure: Option<(&mut ExposureCheck, &[usize])>,
+) -> SimSummary {
+    let Some(action) = actions.get(key.index) else {
+        return SimSummary::Failed(format!("no action {} in the table", key.index));
+    };
+    match env.simulate_with_outage(action, key.outage) {
+        Ok(r) => {
+            let exposed = match (&r.obs, exposure, key.outage) {
+                (Some(o), Some((check, attackable)), None) => {
+                    check.count(&env.layout, o, attackable)
+                }
+                _ => 0,
+            };
+            let summary = SimSummary::Done {
+                max_rho: r.obs.as_ref().map(max_rho),
+                illegal: r.info.is_illegal,
+                ambiguous: r.info.is_ambiguous,
+                exception: r.info.exception.join("; "),
+                exposed,
+            };
+            env.recycle(r);
+            summary
+        }
+        Err(e) => SimSummary::Failed(e.to_string()),
+    }
+}
