@@ -13,6 +13,21 @@ use crate::env::Observation;
 use crate::msgs::reason;
 use crate::policy::simulation::max_rho;
 
+/// The policy's view of one decision: probabilities over the table (0 where illegal), the legal
+/// actions by decreasing probability, and the first of them.
+struct PolicyChoice {
+    probs: Vec<f32>,
+    order: Vec<usize>,
+    argmax: usize,
+}
+
+/// The live grid's exposure, when it was counted before the policy ran, and what counting took.
+#[derive(Clone, Copy)]
+struct ExposureChecked {
+    exposed: u32,
+    exposure_us: u64,
+}
+
 impl Agent {
     /// Decide for one observed state. `forecast`: next-step injections (see `Env::restore_live`).
     pub fn decide(
@@ -32,6 +47,8 @@ impl Agent {
         decided
     }
 
+    /// Restore the observed state, mask the illegal actions, and decide: the baselines here, a
+    /// model in `decide_with_model`.
     fn decide_here(
         &mut self,
         obs: &Observation,
@@ -88,6 +105,10 @@ impl Agent {
         Ok(decision)
     }
 
+    /// A model's decision, on one of three paths: on a safe grid not exposed to an attack, with
+    /// `memory_only_when_safe` and a memory sidecar, the sidecar alone (`decide_by_sidecar_only`);
+    /// otherwise the policy runs, and then, on a grid safe by rho under the guard (exposed or
+    /// not), `decide_on_safe_grid`, else `decide_by_ranking`.
     fn decide_with_model(
         &mut self,
         obs: &Observation,
@@ -104,8 +125,7 @@ impl Agent {
         // check that first, and if this one is not either, append the ring entry with the
         // sidecar alone. Otherwise the network runs first, as its inference then hides the
         // exposure's simulations on the speculation worker. The decision is the same either way.
-        let mut exposed_now = None;
-        let mut exposure_us = 0;
+        let mut checked = None;
         if safe
             && self.opts.memory_only_when_safe
             && (!aware || !self.exposed_last)
@@ -113,24 +133,56 @@ impl Agent {
         {
             let sim = Instant::now();
             let exposed = self.exposure_now(obs, aware);
-            exposure_us = sim.elapsed().as_micros() as u64;
-            exposed_now = Some(exposed);
+            let exposure_us = sim.elapsed().as_micros() as u64;
             self.exposed_last = exposed > 0;
             if exposed == 0 {
-                let Brain::Model(policy) = &mut self.brain else {
-                    return Ok(());
-                };
-                let started = Instant::now();
-                policy.advance_memory(&self.encoded)?;
-                decision.inference_us = started.elapsed().as_micros() as u64;
-                decision.value = f32::NAN;
-                self.simulation_counts.memory_only_decisions += 1;
-                self.finish_safe(current, decision, Instant::now(), exposure_us);
-                return Ok(());
+                return self.decide_by_sidecar_only(current, decision, exposure_us);
             }
+            checked = Some(ExposureChecked {
+                exposed,
+                exposure_us,
+            });
         }
+        let Some(choice) = self.run_policy(decision)? else {
+            return Ok(());
+        };
+        if !self.opts.simulate && !self.opts.guard {
+            return Ok(());
+        }
+        if safe {
+            self.decide_on_safe_grid(obs, current, decision, &choice, aware, checked);
+        } else {
+            self.decide_by_ranking(obs, decision, &choice, aware);
+        }
+        Ok(())
+    }
+
+    /// A safe grid not exposed to an attack, with a memory sidecar: only the sidecar runs, to
+    /// append this step's ring entry (no logits, no critic value), and the decision is the one
+    /// `finish_safe` makes.
+    fn decide_by_sidecar_only(
+        &mut self,
+        current: f64,
+        decision: &mut Decision,
+        exposure_us: u64,
+    ) -> Result<(), AgentError> {
         let Brain::Model(policy) = &mut self.brain else {
             return Ok(());
+        };
+        let started = Instant::now();
+        policy.advance_memory(&self.encoded)?;
+        decision.inference_us = started.elapsed().as_micros() as u64;
+        decision.value = f32::NAN;
+        self.simulation_counts.memory_only_decisions += 1;
+        self.finish_safe(current, decision, Instant::now(), exposure_us);
+        Ok(())
+    }
+
+    /// Run the policy network on the encoded observation: the decision takes its argmax over the
+    /// legal actions (reason `Policy`) and its critic value. None when the brain is no model.
+    fn run_policy(&mut self, decision: &mut Decision) -> Result<Option<PolicyChoice>, AgentError> {
+        let Brain::Model(policy) = &mut self.brain else {
+            return Ok(None);
         };
         let started = Instant::now();
         let out = policy.evaluate(&self.encoded)?;
@@ -142,46 +194,78 @@ impl Agent {
         let argmax = order.first().copied().unwrap_or(0);
         decision.index = argmax;
         decision.reason = reason::POLICY;
-        if !self.opts.simulate && !self.opts.guard {
-            return Ok(());
-        }
+        Ok(Some(PolicyChoice {
+            probs,
+            order,
+            argmax,
+        }))
+    }
+
+    /// A safe grid under the guard: do nothing or the best harmless reconnection (`finish_safe`),
+    /// unless the grid is exposed to an attack and one of the policy's top-k candidates (or a
+    /// remedy) keeps it safe with fewer exposed lines: then that candidate (reason `Guard`).
+    fn decide_on_safe_grid(
+        &mut self,
+        obs: &Observation,
+        current: f64,
+        decision: &mut Decision,
+        choice: &PolicyChoice,
+        aware: bool,
+        checked: Option<ExposureChecked>,
+    ) {
         let sim = Instant::now();
-        if safe {
-            decision.index = 0;
-            decision.reason = reason::SAFE;
-            let exposed_now = match exposed_now {
-                Some(e) => e,
-                None => self.exposure_now(obs, aware),
-            };
-            self.exposed_last = exposed_now > 0;
-            if exposed_now > 0 {
-                let mut picks: Vec<(usize, f32)> = order
-                    .iter()
-                    .filter(|&&k| k != 0)
-                    .take(self.opts.top_k.max(1))
-                    .map(|&k| (k, probs[k]))
-                    .collect();
-                self.add_remedies(obs, &probs, &mut picks);
-                let mut outcomes = self.simulate_all(&picks);
-                rank(&mut outcomes);
-                self.simulate_outages(&mut outcomes, Some(exposed_now));
-                if let Some(best) = outcomes.first()
-                    && !best.game_over
-                    && best.max_rho < self.opts.safe_rho
-                    && best.exposed < exposed_now
-                {
-                    decision.index = best.index;
-                    decision.reason = reason::GUARD;
-                    decision.simulated_max_rho = best.max_rho;
-                    decision.candidates = outcomes;
-                    decision.simulation_us = exposure_us + sim.elapsed().as_micros() as u64;
-                    return Ok(());
-                }
+        decision.index = 0;
+        decision.reason = reason::SAFE;
+        let (exposed_now, exposure_us) = match checked {
+            Some(c) => (c.exposed, c.exposure_us),
+            None => (self.exposure_now(obs, aware), 0),
+        };
+        self.exposed_last = exposed_now > 0;
+        if exposed_now > 0 {
+            let probs = &choice.probs;
+            let mut picks: Vec<(usize, f32)> = choice
+                .order
+                .iter()
+                .filter(|&&k| k != 0)
+                .take(self.opts.top_k.max(1))
+                .map(|&k| (k, probs[k]))
+                .collect();
+            self.add_remedies(obs, probs, &mut picks);
+            let mut outcomes = self.simulate_all(&picks);
+            rank(&mut outcomes);
+            self.simulate_outages(&mut outcomes, Some(exposed_now));
+            if let Some(best) = outcomes.first()
+                && !best.game_over
+                && best.max_rho < self.opts.safe_rho
+                && best.exposed < exposed_now
+            {
+                decision.index = best.index;
+                decision.reason = reason::GUARD;
+                decision.simulated_max_rho = best.max_rho;
+                decision.candidates = outcomes;
+                decision.simulation_us = exposure_us + sim.elapsed().as_micros() as u64;
+                return;
             }
-            self.finish_safe(current, decision, sim, exposure_us);
-            return Ok(());
         }
-        let mut picks: Vec<(usize, f32)> = order
+        self.finish_safe(current, decision, sim, exposure_us);
+    }
+
+    /// A grid not safe by rho (or no guard, with `simulate`): the policy's top-k candidates and
+    /// doing nothing (and the remedies, on an exposed grid) are simulated and ranked, the rest of
+    /// the legal table too when none is safe (`fallback_full_search`). Under the guard the best
+    /// ranked one is taken (reason `Policy` when it is the argmax, `Guard` when not,
+    /// `NoSafeAction` when every candidate ends the game); without it the argmax stays.
+    fn decide_by_ranking(
+        &mut self,
+        obs: &Observation,
+        decision: &mut Decision,
+        choice: &PolicyChoice,
+        aware: bool,
+    ) {
+        let sim = Instant::now();
+        let (probs, argmax) = (&choice.probs, choice.argmax);
+        let mut picks: Vec<(usize, f32)> = choice
+            .order
             .iter()
             .take(self.opts.top_k.max(1))
             .map(|&k| (k, probs[k]))
@@ -190,7 +274,7 @@ impl Agent {
             picks.push((0, probs.first().copied().unwrap_or(0.0)));
         }
         if aware && self.exposure_of(obs) > 0 {
-            self.add_remedies(obs, &probs, &mut picks);
+            self.add_remedies(obs, probs, &mut picks);
         }
         let mut outcomes = self.simulate_all(&picks);
         rank(&mut outcomes);
@@ -229,7 +313,6 @@ impl Agent {
             decision.simulated_max_rho = o.max_rho;
         }
         decision.candidates = outcomes;
-        Ok(())
     }
 
     /// The end of a decision on a safe grid: do nothing, or the best harmless reconnection.
