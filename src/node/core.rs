@@ -147,7 +147,7 @@ impl DaemonCore {
             step: t.step,
             model_id: self.agent.model_id().to_string(),
             action: self.agent.grid_action(decision.index),
-            reason: decision.reason,
+            reason: decision.reason.code(),
             current_max_rho: finite_or_max(decision.current_max_rho),
             simulated_max_rho: finite_or_max(decision.simulated_max_rho),
             value: decision.value,

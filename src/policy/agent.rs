@@ -1,9 +1,18 @@
-//! The daemon's decision path, shared by `run`, `sim`'s closed loop and `eval`: a live
-//! observation in, a decision out. It restores the embedded environment to the observed state,
-//! masks illegal actions (cooldowns, grid2op's limits), runs the ONNX policy (keeping the GTrXL
-//! history ring for history models), simulates the top-k candidates on the embedded power flow
-//! (grid2op's `simulate` semantics) and picks the best safe one. Baseline agents (do-nothing,
-//! reconnect-only, greedy expert) go through the same code.
+//! The daemon's agent, shared by `run`, `sim`'s closed loop and `eval`: a live observation in, a
+//! decision out. It restores the embedded environment to the observed state, masks illegal
+//! actions (cooldowns, grid2op's limits), runs the ONNX policy (keeping the GTrXL history ring for
+//! history models), simulates the top-k candidates on the embedded power flow (grid2op's
+//! `simulate` semantics) and picks the best safe one. Baseline agents (do-nothing, reconnect-only,
+//! greedy expert) go through the same code.
+//!
+//! This module owns the agent's types (options, brain, `Decision` and its `Reason`) and the wire
+//! form of its actions and candidates (`grid_action`, `candidates`). Its jobs lie in submodules:
+//! `model` loads a model and checks it and its memory sidecar, `decide` is the decision path,
+//! `ranking` ranks the candidates and counts their attack exposure, `simulations` says where a
+//! simulation comes from (the speculation worker or this thread). `Reason::code` is the one map
+//! from a decision's reason to `msgs::reason`, held by the unit test below; the decisions
+//! themselves by `tests/agent_speculation.rs` and `tests/node_daemon.rs` (the closed loop takes
+//! the decisions `eval` takes).
 
 use super::exposure::ExposureCheck;
 use super::onnx::PolicyError;
@@ -12,7 +21,7 @@ use super::speculate::Speculator;
 use crate::env::Env;
 use crate::env::action_table::{ActionTable, CompiledTable, TableAction};
 use crate::env::encoding::{ObsSpec, spec_for};
-use crate::msgs::{self, GridAction, action_kind};
+use crate::msgs::{self, GridAction, action_kind, reason};
 
 mod decide;
 mod model;
@@ -94,10 +103,40 @@ pub enum AgentError {
     State(String),
 }
 
+/// Why a decision takes its action. On the wire it is `Recommendation.reason`, whose codes and
+/// names are `msgs::reason`'s: `code` maps one to the other where the node builds the message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reason {
+    /// Do nothing: the grid is safe, or the agent found nothing to do.
+    Safe,
+    /// The policy's argmax (under the guard: it is also the best-ranked candidate).
+    Policy,
+    /// A candidate chosen by simulation instead of the policy's argmax: the guard's best-ranked
+    /// one, the one that lowers a safe grid's attack exposure, or the greedy expert's best.
+    Guard,
+    /// A harmless reconnection of a disconnected line on a safe grid.
+    Reconnect,
+    /// Under the guard, every candidate simulated ends the game: the policy's argmax stays.
+    NoSafeAction,
+}
+
+impl Reason {
+    /// The `Recommendation.reason` code (`msgs::reason`).
+    pub fn code(self) -> u8 {
+        match self {
+            Reason::Safe => reason::SAFE,
+            Reason::Policy => reason::POLICY,
+            Reason::Guard => reason::GUARD,
+            Reason::Reconnect => reason::RECONNECT,
+            Reason::NoSafeAction => reason::NO_SAFE_ACTION,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Decision {
     pub index: usize,
-    pub reason: u8,
+    pub reason: Reason,
     pub current_max_rho: f64,
     pub simulated_max_rho: f64,
     /// The critic's value; NaN when only the memory sidecar ran (`memory_only_when_safe`).
@@ -286,4 +325,27 @@ impl Agent {
 /// CDR has no trouble with infinities, but JSON consumers do: report a game over as f64::MAX.
 pub fn finite_or_max(x: f64) -> f64 {
     if x.is_finite() { x } else { f64::MAX }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Reason;
+    use crate::msgs::reason;
+
+    /// Each reason has its own wire code, named as `msgs::reason` names it.
+    #[test]
+    fn each_reason_has_its_own_wire_code() {
+        let all = [
+            Reason::Safe,
+            Reason::Policy,
+            Reason::Guard,
+            Reason::Reconnect,
+            Reason::NoSafeAction,
+        ];
+        let names: Vec<&str> = all.iter().map(|r| reason::name(r.code())).collect();
+        assert_eq!(
+            names,
+            ["safe", "policy", "guard", "reconnect", "no_safe_action"]
+        );
+    }
 }

@@ -8,9 +8,8 @@
 use std::time::Instant;
 
 use super::ranking::{masked_softmax, rank};
-use super::{Agent, AgentError, Brain, Decision};
+use super::{Agent, AgentError, Brain, Decision, Reason};
 use crate::env::Observation;
-use crate::msgs::reason;
 use crate::policy::simulation::max_rho;
 
 /// The policy's view of one decision: probabilities over the table (0 where illegal), the legal
@@ -61,7 +60,7 @@ impl Agent {
         let current = max_rho(obs);
         let mut decision = Decision {
             index: 0,
-            reason: reason::SAFE,
+            reason: Reason::Safe,
             current_max_rho: current,
             simulated_max_rho: current,
             value: 0.0,
@@ -75,7 +74,7 @@ impl Agent {
                 let sim = Instant::now();
                 if let Some(best) = self.best_reconnection(current) {
                     decision.index = best.index;
-                    decision.reason = reason::RECONNECT;
+                    decision.reason = Reason::Reconnect;
                     decision.simulated_max_rho = best.max_rho;
                     decision.candidates.push(best);
                 }
@@ -93,7 +92,7 @@ impl Agent {
                     if let Some(best) = outcomes.first() {
                         decision.index = best.index;
                         decision.simulated_max_rho = best.max_rho;
-                        decision.reason = reason::GUARD;
+                        decision.reason = Reason::Guard;
                     }
                     outcomes.truncate(self.opts.top_k.max(1));
                     decision.candidates = outcomes;
@@ -193,7 +192,7 @@ impl Agent {
         order.sort_by(|&a, &b| probs[b].total_cmp(&probs[a]).then(a.cmp(&b)));
         let argmax = order.first().copied().unwrap_or(0);
         decision.index = argmax;
-        decision.reason = reason::POLICY;
+        decision.reason = Reason::Policy;
         Ok(Some(PolicyChoice {
             probs,
             order,
@@ -215,7 +214,7 @@ impl Agent {
     ) {
         let sim = Instant::now();
         decision.index = 0;
-        decision.reason = reason::SAFE;
+        decision.reason = Reason::Safe;
         let (exposed_now, exposure_us) = match checked {
             Some(c) => (c.exposed, c.exposure_us),
             None => (self.exposure_now(obs, aware), 0),
@@ -240,7 +239,7 @@ impl Agent {
                 && best.exposed < exposed_now
             {
                 decision.index = best.index;
-                decision.reason = reason::GUARD;
+                decision.reason = Reason::Guard;
                 decision.simulated_max_rho = best.max_rho;
                 decision.candidates = outcomes;
                 decision.simulation_us = exposure_us + sim.elapsed().as_micros() as u64;
@@ -301,12 +300,12 @@ impl Agent {
                     decision.index = best.index;
                     decision.simulated_max_rho = best.max_rho;
                     decision.reason = if best.index == argmax {
-                        reason::POLICY
+                        Reason::Policy
                     } else {
-                        reason::GUARD
+                        Reason::Guard
                     };
                 }
-                _ => decision.reason = reason::NO_SAFE_ACTION,
+                _ => decision.reason = Reason::NoSafeAction,
             }
         }
         if let Some(o) = outcomes.iter().find(|o| o.index == decision.index) {
@@ -324,10 +323,10 @@ impl Agent {
         earlier_simulation_us: u64,
     ) {
         decision.index = 0;
-        decision.reason = reason::SAFE;
+        decision.reason = Reason::Safe;
         if let Some(best) = self.best_reconnection(current) {
             decision.index = best.index;
-            decision.reason = reason::RECONNECT;
+            decision.reason = Reason::Reconnect;
             decision.simulated_max_rho = best.max_rho;
             decision.candidates.push(best);
         }
