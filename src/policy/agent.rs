@@ -1,21 +1,35 @@
-//! The daemon's decision path, shared by `run`, `sim`'s closed loop and `eval`: a live
-//! observation in, a decision out. It restores the embedded environment to the observed state,
-//! masks illegal actions (cooldowns, grid2op's limits), runs the ONNX policy (keeping the GTrXL
-//! history ring for history models), simulates the top-k candidates on the embedded power flow
-//! (grid2op's `simulate` semantics) and picks the best safe one. Baseline agents (do-nothing,
-//! reconnect-only, greedy expert) go through the same code.
-
-use std::path::Path;
-use std::time::Instant;
+//! The daemon's agent, shared by `run`, `sim`'s closed loop and `eval`: a live observation in, a
+//! decision out. It restores the embedded environment to the observed state, masks illegal
+//! actions (cooldowns, grid2op's limits), runs the ONNX policy (keeping the GTrXL history ring for
+//! history models), simulates the top-k candidates on the embedded power flow (grid2op's
+//! `simulate` semantics) and picks the best safe one. Baseline agents (do-nothing, reconnect-only,
+//! greedy expert) go through the same code.
+//!
+//! This module owns the agent's types (options, brain, `Decision` and its `Reason`) and the wire
+//! form of its actions and candidates (`grid_action`, `candidates`). Its jobs lie in submodules:
+//! `model` loads a model and checks it and its memory sidecar, `decide` is the decision path,
+//! `ranking` ranks the candidates and counts their attack exposure, `simulations` says where a
+//! simulation comes from (the speculation worker or this thread). `Reason::code` is the one map
+//! from a decision's reason to `msgs::reason`, held by the unit test below; the decisions
+//! themselves by `tests/agent_speculation.rs` and `tests/node_daemon.rs` (the closed loop takes
+//! the decisions `eval` takes).
 
 use super::exposure::ExposureCheck;
-use super::history::HistoryRing;
-use super::onnx::{MemoryShape, OnnxModel, PolicyError};
-use super::speculate::{SimKey, SimSummary, Speculator, simulate_key};
+use super::onnx::PolicyError;
+use super::simulation::{SimKey, SimSummary};
+use super::speculate::Speculator;
+use crate::env::Env;
 use crate::env::action_table::{ActionTable, CompiledTable, TableAction};
 use crate::env::encoding::{ObsSpec, spec_for};
-use crate::env::{Env, Observation};
 use crate::msgs::{self, GridAction, action_kind, reason};
+
+mod decide;
+mod model;
+mod ranking;
+mod simulations;
+
+pub use model::{ModelPolicy, sidecar_path};
+pub use ranking::{Outcome, masked_softmax};
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -81,14 +95,6 @@ pub enum Brain {
     Model(Box<ModelPolicy>),
 }
 
-pub struct ModelPolicy {
-    pub model: OnnxModel,
-    pub model_id: String,
-    memory: Option<(MemoryShape, HistoryRing)>,
-    /// The history model's memory sidecar (obs → memory_out alone), when one lies beside it.
-    sidecar: Option<OnnxModel>,
-}
-
 #[derive(Debug, thiserror::Error)]
 pub enum AgentError {
     #[error(transparent)]
@@ -97,27 +103,40 @@ pub enum AgentError {
     State(String),
 }
 
-/// The simulated outcome of one candidate.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Outcome {
-    pub index: usize,
-    pub probability: f32,
-    /// `f64::INFINITY` on a simulated game over.
-    pub max_rho: f64,
-    pub game_over: bool,
-    /// How exposed the grid is to one attack right after this candidate: the attackable lines
-    /// whose loss islands a bus (topological check) or, once simulated (`attack_n1`), 2 per
-    /// outage that ends the game + 1 per outage that overloads a line (0 when the check is off).
-    /// The simulated count stops as soon as the candidate cannot be chosen any more (it is then
-    /// a lower bound, already above the chosen candidate's: see `Agent::simulate_outages`).
-    pub exposed: u32,
-    pub exception: String,
+/// Why a decision takes its action. On the wire it is `Recommendation.reason`, whose codes and
+/// names are `msgs::reason`'s: `code` maps one to the other where the node builds the message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reason {
+    /// Do nothing: the grid is safe, or the agent found nothing to do.
+    Safe,
+    /// The policy's argmax (under the guard: it is also the best-ranked candidate).
+    Policy,
+    /// A candidate chosen by simulation instead of the policy's argmax: the guard's best-ranked
+    /// one, the one that lowers a safe grid's attack exposure, or the greedy expert's best.
+    Guard,
+    /// A harmless reconnection of a disconnected line on a safe grid.
+    Reconnect,
+    /// Under the guard, every candidate simulated ends the game: the policy's argmax stays.
+    NoSafeAction,
+}
+
+impl Reason {
+    /// The `Recommendation.reason` code (`msgs::reason`).
+    pub fn code(self) -> u8 {
+        match self {
+            Reason::Safe => reason::SAFE,
+            Reason::Policy => reason::POLICY,
+            Reason::Guard => reason::GUARD,
+            Reason::Reconnect => reason::RECONNECT,
+            Reason::NoSafeAction => reason::NO_SAFE_ACTION,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Decision {
     pub index: usize,
-    pub reason: u8,
+    pub reason: Reason,
     pub current_max_rho: f64,
     pub simulated_max_rho: f64,
     /// The critic's value; NaN when only the memory sidecar ran (`memory_only_when_safe`).
@@ -169,23 +188,6 @@ pub struct SimulationCounts {
     pub memory_only_decisions: u64,
 }
 
-/// At most this many simulations are handed to the worker per decision (the guard's full-table
-/// fallback asks for more than a policy evaluation lasts).
-const MAX_SPECULATED: usize = 24;
-/// Simulations still to run in one list from which the worker takes half (below this the
-/// hand-off costs about what it saves).
-const PARALLEL_BATCH_MIN: usize = 8;
-
-/// The largest rho over connected lines (0 when none).
-pub fn max_rho(obs: &Observation) -> f64 {
-    obs.rho
-        .iter()
-        .zip(&obs.line_status)
-        .filter(|(_, on)| **on)
-        .map(|(r, _)| *r)
-        .fold(0.0, f64::max)
-}
-
 impl Agent {
     /// An agent over `env`'s grid with `table` (the model's action table).
     pub fn new(
@@ -222,107 +224,6 @@ impl Agent {
         }
     }
 
-    /// Load a protagonist model for this grid: its metadata must name this observation spec and
-    /// action table (hashes), this grid if it names one, kind "protagonist" if it says; its logits
-    /// must cover the table; a model card beside it (`X.json`), if any, must agree.
-    pub fn load_model(
-        path: &Path,
-        env: &Env,
-        grid: &str,
-        table: &ActionTable,
-        runtime: Option<&Path>,
-    ) -> Result<ModelPolicy, PolicyError> {
-        let mut model = OnnxModel::load(path, runtime)?;
-        model.check_feed_forward()?;
-        let shown = path.display().to_string();
-        let fail = |message: String| PolicyError::Model {
-            path: shown.clone(),
-            message,
-        };
-        let spec = spec_for(grid, &env.layout, &env.gens);
-        let want = [
-            ("gridsentry.obs_spec_hash", spec.hash(), "observation spec"),
-            ("gridsentry.action_table", table.hash(), "action table"),
-        ];
-        for (key, expected, what) in &want {
-            match model.meta(key) {
-                Some(h) if h == expected => {}
-                Some(h) => {
-                    return Err(fail(format!(
-                        "{key} is {h}, but this grid's {what} hashes to {expected} (the model was built for another {what})"
-                    )));
-                }
-                None => return Err(fail(format!("metadata {key} is missing"))),
-            }
-        }
-        if let Some(g) = model.meta("gridsentry.grid")
-            && g != grid
-        {
-            return Err(fail(format!(
-                "gridsentry.grid is {g:?}, this daemon serves {grid:?}"
-            )));
-        }
-        if let Some(kind) = model.meta("gridsentry.kind")
-            && kind != "protagonist"
-        {
-            return Err(fail(format!(
-                "gridsentry.kind is {kind:?}, expected \"protagonist\""
-            )));
-        }
-        let card = path.with_extension("json");
-        if card.is_file() {
-            let text = std::fs::read_to_string(&card)
-                .map_err(|e| fail(format!("model card {}: {e}", card.display())))?;
-            let v: serde_json::Value = serde_json::from_str(&text)
-                .map_err(|e| fail(format!("model card {}: not JSON: {e}", card.display())))?;
-            for (field, key) in [
-                ("obs_spec_hash", "gridsentry.obs_spec_hash"),
-                ("action_table_hash", "gridsentry.action_table"),
-            ] {
-                if let (Some(c), Some(m)) = (v.get(field).and_then(|x| x.as_str()), model.meta(key))
-                    && c != m
-                {
-                    return Err(fail(format!(
-                        "model card {} says {field} {c}, the model's metadata {m}",
-                        card.display()
-                    )));
-                }
-            }
-        } else {
-            tracing::warn!("{}: no model card beside the model", path.display());
-        }
-        let memory = model.memory_shape()?;
-        let model_id = model
-            .meta("gridsentry.model_id")
-            .map(str::to_string)
-            .unwrap_or_else(|| {
-                path.file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_default()
-            });
-        let sidecar = match memory {
-            Some(shape) => load_sidecar(path, &mut model, shape, spec.size, runtime)?,
-            None => None,
-        };
-        let mut policy = ModelPolicy {
-            model,
-            model_id,
-            memory: memory.map(|m| (m, HistoryRing::new(m.layers, m.slots, m.dim))),
-            sidecar,
-        };
-        let dry = vec![0.0; spec.size];
-        let out = policy.evaluate(&dry)?;
-        policy.reset_history();
-        if out.logits.len() != table.len() {
-            return Err(fail(format!(
-                "logits have {} entries for an action table of {}",
-                out.logits.len(),
-                table.len()
-            )));
-        }
-        Ok(policy)
-    }
-
     pub fn model_id(&self) -> &str {
         match &self.brain {
             Brain::DoNothing => "do-nothing",
@@ -344,531 +245,6 @@ impl Agent {
     }
     pub fn env(&self) -> &Env {
         &self.env
-    }
-
-    /// Decide for one observed state. `forecast`: next-step injections (see `Env::restore_live`).
-    pub fn decide(
-        &mut self,
-        obs: &Observation,
-        forecast: Option<[&[f64]; 4]>,
-    ) -> Result<Decision, AgentError> {
-        self.start_speculation(obs, forecast);
-        let decided = self.decide_here(obs, forecast);
-        if !self.collected {
-            // Nothing was simulated: let the worker stop without waiting for it.
-            self.collected = true;
-            if let Some(s) = self.speculator.as_mut() {
-                s.cancel();
-            }
-        }
-        decided
-    }
-
-    /// Hand the worker the previous decision's simulations (do-nothing first), for a policy that
-    /// simulates, when `parallel_simulation` is on and the machine has a second core.
-    fn start_speculation(&mut self, obs: &Observation, forecast: Option<[&[f64]; 4]>) {
-        self.speculated.clear();
-        self.collected = true;
-        let previous = std::mem::take(&mut self.requested);
-        let simulates = self.opts.simulate || self.opts.guard;
-        if !(self.opts.parallel_simulation && simulates && matches!(self.brain, Brain::Model(_))) {
-            return;
-        }
-        if self.speculator.is_none() {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            if cores < 2 {
-                self.opts.parallel_simulation = false;
-                return;
-            }
-            match Speculator::spawn(&self.env, &self.table.actions, &self.exposure) {
-                Ok(s) => self.speculator = Some(s),
-                Err(e) => {
-                    tracing::warn!("no speculation worker ({e}): simulating on one thread");
-                    self.opts.parallel_simulation = false;
-                    return;
-                }
-            }
-        }
-        if self.speculator.as_ref().is_some_and(|s| !s.is_alive()) {
-            self.speculator = None;
-            self.opts.parallel_simulation = false;
-            return;
-        }
-        let nothing = SimKey {
-            index: 0,
-            outage: None,
-        };
-        let mut keys = vec![nothing];
-        keys.extend(
-            previous
-                .into_iter()
-                .filter(|k| *k != nothing)
-                .take(MAX_SPECULATED - 1),
-        );
-        let weigh = self.weighs_exposure();
-        if let Some(s) = self.speculator.as_mut() {
-            s.start(obs, forecast, &self.attackable, weigh, keys);
-            self.collected = false;
-        }
-    }
-
-    /// Take the worker's results for this decision, once (the first simulation asks for them).
-    fn collect_speculation(&mut self) {
-        if !self.collected {
-            self.collected = true;
-            if let Some(s) = self.speculator.as_mut() {
-                self.speculated = s.collect();
-            }
-        }
-    }
-
-    /// One simulation for the current decision: the worker's result if it has it, else run here.
-    fn simulation(&mut self, key: SimKey) -> SimSummary {
-        if !self.requested.contains(&key) {
-            self.requested.push(key);
-        }
-        self.collect_speculation();
-        self.simulation_counts.run += 1;
-        if let Some((_, found)) = self.speculated.iter().find(|(k, _)| *k == key) {
-            self.simulation_counts.speculated += 1;
-            return found.clone();
-        }
-        let weigh = self.weighs_exposure() && key.outage.is_none();
-        let exposure = weigh.then_some((&mut self.exposure, self.attackable.as_slice()));
-        simulate_key(&mut self.env, &self.table.actions, key, exposure)
-    }
-
-    fn decide_here(
-        &mut self,
-        obs: &Observation,
-        forecast: Option<[&[f64]; 4]>,
-    ) -> Result<Decision, AgentError> {
-        self.env
-            .restore_live(obs, forecast)
-            .map_err(|e| AgentError::State(e.to_string()))?;
-        self.table.legal_mask(&self.env, &mut self.mask);
-        let current = max_rho(obs);
-        let mut decision = Decision {
-            index: 0,
-            reason: reason::SAFE,
-            current_max_rho: current,
-            simulated_max_rho: current,
-            value: 0.0,
-            candidates: Vec::new(),
-            inference_us: 0,
-            simulation_us: 0,
-        };
-        match &mut self.brain {
-            Brain::DoNothing => {}
-            Brain::Reconnect => {
-                let sim = Instant::now();
-                if let Some(best) = self.best_reconnection(current) {
-                    decision.index = best.index;
-                    decision.reason = reason::RECONNECT;
-                    decision.simulated_max_rho = best.max_rho;
-                    decision.candidates.push(best);
-                }
-                decision.simulation_us = sim.elapsed().as_micros() as u64;
-            }
-            Brain::Greedy => {
-                if current > self.opts.greedy_rho {
-                    let sim = Instant::now();
-                    let all: Vec<(usize, f32)> = (0..self.table.len())
-                        .filter(|&k| self.mask[k])
-                        .map(|k| (k, 0.0))
-                        .collect();
-                    let mut outcomes = self.simulate_all(&all);
-                    rank(&mut outcomes);
-                    if let Some(best) = outcomes.first() {
-                        decision.index = best.index;
-                        decision.simulated_max_rho = best.max_rho;
-                        decision.reason = reason::GUARD;
-                    }
-                    outcomes.truncate(self.opts.top_k.max(1));
-                    decision.candidates = outcomes;
-                    decision.simulation_us = sim.elapsed().as_micros() as u64;
-                }
-            }
-            Brain::Model(_) => self.decide_with_model(obs, current, &mut decision)?,
-        }
-        Ok(decision)
-    }
-
-    fn decide_with_model(
-        &mut self,
-        obs: &Observation,
-        current: f64,
-        decision: &mut Decision,
-    ) -> Result<(), AgentError> {
-        self.spec
-            .encode(obs, &mut self.encoded)
-            .map_err(|m| AgentError::State(format!("encoding the observation: {m}")))?;
-        let aware = self.weighs_exposure();
-        let safe = self.opts.guard && current < self.opts.safe_rho;
-        // On a safe grid the decision needs the logits only when the grid is exposed to an
-        // attack. When the last safe grid was not exposed (always, without the exposure check),
-        // check that first, and if this one is not either, append the ring entry with the
-        // sidecar alone. Otherwise the network runs first, as its inference then hides the
-        // exposure's simulations on the speculation worker. The decision is the same either way.
-        let mut exposed_now = None;
-        let mut exposure_us = 0;
-        if safe
-            && self.opts.memory_only_when_safe
-            && (!aware || !self.exposed_last)
-            && matches!(&self.brain, Brain::Model(p) if p.has_sidecar())
-        {
-            let sim = Instant::now();
-            let exposed = self.exposure_now(obs, aware);
-            exposure_us = sim.elapsed().as_micros() as u64;
-            exposed_now = Some(exposed);
-            self.exposed_last = exposed > 0;
-            if exposed == 0 {
-                let Brain::Model(policy) = &mut self.brain else {
-                    return Ok(());
-                };
-                let started = Instant::now();
-                policy.advance_memory(&self.encoded)?;
-                decision.inference_us = started.elapsed().as_micros() as u64;
-                decision.value = f32::NAN;
-                self.simulation_counts.memory_only_decisions += 1;
-                self.finish_safe(current, decision, Instant::now(), exposure_us);
-                return Ok(());
-            }
-        }
-        let Brain::Model(policy) = &mut self.brain else {
-            return Ok(());
-        };
-        let started = Instant::now();
-        let out = policy.evaluate(&self.encoded)?;
-        decision.inference_us = started.elapsed().as_micros() as u64;
-        decision.value = out.value;
-        let probs = masked_softmax(&out.logits, &self.mask);
-        let mut order: Vec<usize> = (0..probs.len()).filter(|&k| self.mask[k]).collect();
-        order.sort_by(|&a, &b| probs[b].total_cmp(&probs[a]).then(a.cmp(&b)));
-        let argmax = order.first().copied().unwrap_or(0);
-        decision.index = argmax;
-        decision.reason = reason::POLICY;
-        if !self.opts.simulate && !self.opts.guard {
-            return Ok(());
-        }
-        let sim = Instant::now();
-        if safe {
-            decision.index = 0;
-            decision.reason = reason::SAFE;
-            let exposed_now = match exposed_now {
-                Some(e) => e,
-                None => self.exposure_now(obs, aware),
-            };
-            self.exposed_last = exposed_now > 0;
-            if exposed_now > 0 {
-                let mut picks: Vec<(usize, f32)> = order
-                    .iter()
-                    .filter(|&&k| k != 0)
-                    .take(self.opts.top_k.max(1))
-                    .map(|&k| (k, probs[k]))
-                    .collect();
-                self.add_remedies(obs, &probs, &mut picks);
-                let mut outcomes = self.simulate_all(&picks);
-                rank(&mut outcomes);
-                self.simulate_outages(&mut outcomes, Some(exposed_now));
-                if let Some(best) = outcomes.first()
-                    && !best.game_over
-                    && best.max_rho < self.opts.safe_rho
-                    && best.exposed < exposed_now
-                {
-                    decision.index = best.index;
-                    decision.reason = reason::GUARD;
-                    decision.simulated_max_rho = best.max_rho;
-                    decision.candidates = outcomes;
-                    decision.simulation_us = exposure_us + sim.elapsed().as_micros() as u64;
-                    return Ok(());
-                }
-            }
-            self.finish_safe(current, decision, sim, exposure_us);
-            return Ok(());
-        }
-        let mut picks: Vec<(usize, f32)> = order
-            .iter()
-            .take(self.opts.top_k.max(1))
-            .map(|&k| (k, probs[k]))
-            .collect();
-        if !picks.iter().any(|(k, _)| *k == 0) {
-            picks.push((0, probs.first().copied().unwrap_or(0.0)));
-        }
-        if aware && self.exposure_of(obs) > 0 {
-            self.add_remedies(obs, &probs, &mut picks);
-        }
-        let mut outcomes = self.simulate_all(&picks);
-        rank(&mut outcomes);
-        let unsafe_best = outcomes
-            .first()
-            .is_none_or(|b| b.game_over || b.max_rho >= self.opts.safe_rho);
-        if self.opts.guard && self.opts.fallback_full_search && unsafe_best {
-            let rest: Vec<(usize, f32)> = (0..probs.len())
-                .filter(|&k| self.mask[k] && !picks.iter().any(|(p, _)| *p == k))
-                .map(|k| (k, probs[k]))
-                .collect();
-            let more = self.simulate_all(&rest);
-            outcomes.extend(more);
-            rank(&mut outcomes);
-            outcomes.truncate(self.opts.top_k.max(1) + 1);
-        }
-        if aware {
-            self.simulate_outages(&mut outcomes, None);
-        }
-        decision.simulation_us = sim.elapsed().as_micros() as u64;
-        if self.opts.guard {
-            match outcomes.first() {
-                Some(best) if !best.game_over => {
-                    decision.index = best.index;
-                    decision.simulated_max_rho = best.max_rho;
-                    decision.reason = if best.index == argmax {
-                        reason::POLICY
-                    } else {
-                        reason::GUARD
-                    };
-                }
-                _ => decision.reason = reason::NO_SAFE_ACTION,
-            }
-        }
-        if let Some(o) = outcomes.iter().find(|o| o.index == decision.index) {
-            decision.simulated_max_rho = o.max_rho;
-        }
-        decision.candidates = outcomes;
-        Ok(())
-    }
-
-    /// How exposed the live grid is to one attack if nothing is done (0 when not weighed).
-    fn exposure_now(&mut self, obs: &Observation, aware: bool) -> u32 {
-        match (aware, self.opts.attack_n1) {
-            (false, _) => 0,
-            (true, true) => self.simulated_exposure(0, None),
-            (true, false) => self.exposure_of(obs),
-        }
-    }
-
-    /// The end of a decision on a safe grid: do nothing, or the best harmless reconnection.
-    fn finish_safe(
-        &mut self,
-        current: f64,
-        decision: &mut Decision,
-        sim: Instant,
-        earlier_simulation_us: u64,
-    ) {
-        decision.index = 0;
-        decision.reason = reason::SAFE;
-        if let Some(best) = self.best_reconnection(current) {
-            decision.index = best.index;
-            decision.reason = reason::RECONNECT;
-            decision.simulated_max_rho = best.max_rho;
-            decision.candidates.push(best);
-        }
-        decision.simulation_us = earlier_simulation_us + sim.elapsed().as_micros() as u64;
-    }
-
-    /// Whether the guard weighs attack exposure: a policy under the guard with `attack_aware` and
-    /// lines to attack (the baselines, greedy and reconnect, rank by max rho alone).
-    fn weighs_exposure(&self) -> bool {
-        self.opts.guard
-            && self.opts.attack_aware
-            && !self.attackable.is_empty()
-            && matches!(self.brain, Brain::Model(_))
-    }
-
-    /// Attackable lines exposed in `obs`, when the guard weighs exposure (else 0).
-    fn exposure_of(&mut self, obs: &Observation) -> u32 {
-        if !self.weighs_exposure() {
-            return 0;
-        }
-        self.exposure.count(&self.env.layout, obs, &self.attackable)
-    }
-
-    /// The simulated exposure of table action `index` to the loss of each attackable line
-    /// connected now, in the same step: 2 per game over, 1 per overload (see `attack_n1`).
-    /// With `stop_at`, the count stops once it reaches that value (the caller needs no more than
-    /// "at least `stop_at`"); the lines that were fatal when doing nothing are simulated first,
-    /// as they are the likeliest to be fatal again.
-    fn simulated_exposure(&mut self, index: usize, stop_at: Option<u32>) -> u32 {
-        let fatal_before = |l: &usize| self.fatal_last.contains(l);
-        let mut order: Vec<usize> = self
-            .attackable
-            .iter()
-            .copied()
-            .filter(fatal_before)
-            .collect();
-        order.extend(self.attackable.iter().copied().filter(|l| !fatal_before(l)));
-        // Only an exact count of doing nothing sets the order of the next counts.
-        let record = index == 0 && stop_at.is_none();
-        let mut fatal_lines = Vec::new();
-        let mut fatal = 0;
-        for line in order {
-            if stop_at.is_some_and(|s| fatal >= s) {
-                break;
-            }
-            if !self
-                .env
-                .observation()
-                .line_status
-                .get(line)
-                .copied()
-                .unwrap_or(false)
-            {
-                continue;
-            }
-            let key = SimKey {
-                index,
-                outage: Some(line),
-            };
-            let hit = match self.simulation(key) {
-                // An overload the outage causes trips its line within 3 steps unless fixed.
-                SimSummary::Done {
-                    max_rho: Some(m), ..
-                } if m >= 1.0 => 1,
-                SimSummary::Done {
-                    max_rho: Some(_), ..
-                } => 0,
-                SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => 2,
-            };
-            fatal += hit;
-            if record && hit > 0 {
-                fatal_lines.push(line);
-            }
-        }
-        if record {
-            self.fatal_last = fatal_lines;
-        }
-        fatal
-    }
-
-    /// With `attack_n1`: replace the topological exposure of the best few ranked candidates that
-    /// survive without overload by their simulated fatal attacks, and rank again. A count stops
-    /// once its candidate can no longer come first: at `ceiling` (a decision that takes a
-    /// candidate only below it) or one above the lowest count so far (a tie may still win on max
-    /// rho). The candidates with the lowest exposure are thus counted in full and ranked exactly
-    /// as with every count complete: the same one comes first.
-    fn simulate_outages(&mut self, outcomes: &mut [Outcome], ceiling: Option<u32>) {
-        if !self.opts.attack_n1 {
-            return;
-        }
-        let shortlist = outcomes
-            .iter()
-            .take_while(|o| !o.game_over && o.max_rho < 1.0)
-            .count()
-            .min(N1_SHORTLIST);
-        let indices: Vec<usize> = outcomes[..shortlist].iter().map(|o| o.index).collect();
-        let counts = bounded_counts(shortlist, ceiling, |k, stop| {
-            self.simulated_exposure(indices[k], stop)
-        });
-        for (o, exposed) in outcomes.iter_mut().zip(counts) {
-            o.exposed = exposed;
-        }
-        rank(&mut outcomes[..shortlist]);
-    }
-
-    /// Candidates that can remove an exposure, added to `picks` when legal and not there yet: the
-    /// line reconnections, and re-merging every split substation onto busbar 1.
-    fn add_remedies(&self, obs: &Observation, probs: &[f32], picks: &mut Vec<(usize, f32)>) {
-        let layout = &self.env.layout;
-        for (k, a) in self.table.table.actions.iter().enumerate() {
-            let remedy = match a {
-                TableAction::Reconnect { .. } => true,
-                TableAction::SetSubstation { sub, buses } => {
-                    buses.iter().all(|&b| b == 1)
-                        && layout
-                            .sub_positions(*sub)
-                            .any(|p| obs.topo_vect.get(p).copied() == Some(2))
-                }
-                _ => false,
-            };
-            if remedy && self.mask[k] && !picks.iter().any(|(p, _)| *p == k) {
-                picks.push((k, probs.get(k).copied().unwrap_or(0.0)));
-            }
-        }
-    }
-
-    fn simulate_all(&mut self, picks: &[(usize, f32)]) -> Vec<Outcome> {
-        let key = |index| SimKey {
-            index,
-            outage: None,
-        };
-        let mut here = self.share_with_worker(picks.iter().map(|&(k, _)| key(k)));
-        picks
-            .iter()
-            .map(|&(index, probability)| {
-                let summary = match here.iter().position(|(k, _)| *k == key(index)) {
-                    Some(p) => here.swap_remove(p).1,
-                    None => self.simulation(key(index)),
-                };
-                outcome_of(index, probability, summary)
-            })
-            .collect()
-    }
-
-    /// For a long list (the full-table search), split the simulations nobody has run yet between
-    /// this thread and the speculation worker: the worker takes every second one (from the same
-    /// live state, so the same results), this thread runs the others, which it returns; the
-    /// worker's land among the speculated ones. A short list, or no worker: nothing to do here.
-    fn share_with_worker(
-        &mut self,
-        keys: impl Iterator<Item = SimKey>,
-    ) -> Vec<(SimKey, SimSummary)> {
-        if !self.opts.parallel_simulation || self.speculator.is_none() {
-            return Vec::new();
-        }
-        self.collect_speculation();
-        let mut missing: Vec<SimKey> = Vec::new();
-        for k in keys {
-            if !missing.contains(&k) && !self.speculated.iter().any(|(s, _)| *s == k) {
-                missing.push(k);
-            }
-        }
-        if missing.len() < PARALLEL_BATCH_MIN {
-            return Vec::new();
-        }
-        let theirs: Vec<SimKey> = missing.iter().copied().skip(1).step_by(2).collect();
-        let started = self
-            .speculator
-            .as_mut()
-            .is_some_and(|s| s.start_batch(theirs));
-        if !started {
-            return Vec::new();
-        }
-        let mine: Vec<(SimKey, SimSummary)> = missing
-            .iter()
-            .copied()
-            .step_by(2)
-            .map(|k| (k, self.simulation(k)))
-            .collect();
-        if let Some(s) = self.speculator.as_mut() {
-            let done = s.finish();
-            self.simulation_counts.shared += done.len() as u64;
-            self.speculated.extend(done);
-        }
-        mine
-    }
-
-    /// The legal reconnection whose simulation gives the lowest max rho, if it keeps the grid
-    /// below max(current, safe_rho) and does not end the game.
-    fn best_reconnection(&mut self, current: f64) -> Option<Outcome> {
-        let picks: Vec<(usize, f32)> = self
-            .table
-            .table
-            .actions
-            .iter()
-            .enumerate()
-            .filter(|(k, a)| matches!(a, TableAction::Reconnect { .. }) && self.mask[*k])
-            .map(|(k, _)| (k, 0.0))
-            .collect();
-        if picks.is_empty() {
-            return None;
-        }
-        let mut outcomes = self.simulate_all(&picks);
-        rank(&mut outcomes);
-        let limit = current.max(self.opts.safe_rho);
-        outcomes
-            .into_iter()
-            .next()
-            .filter(|o| !o.game_over && o.max_rho <= limit)
     }
 
     /// The wire form of table entry `index`.
@@ -951,306 +327,25 @@ pub fn finite_or_max(x: f64) -> f64 {
     if x.is_finite() { x } else { f64::MAX }
 }
 
-impl ModelPolicy {
-    pub fn is_history(&self) -> bool {
-        self.memory.is_some()
-    }
-    pub fn reset_history(&mut self) {
-        if let Some((_, ring)) = &mut self.memory {
-            ring.reset();
-        }
-    }
-    /// One evaluation; a history model's `memory_out` is appended to the ring.
-    pub fn evaluate(&mut self, encoded: &[f32]) -> Result<super::onnx::PolicyOutput, PolicyError> {
-        match &mut self.memory {
-            None => self.model.run(encoded, None),
-            Some((shape, ring)) => {
-                let valid = ring.len();
-                let out = self
-                    .model
-                    .run(encoded, Some((ring.window(), *shape, valid)))?;
-                ring.push(&out.memory_out).map_err(|m| PolicyError::Model {
-                    path: self.model.path.display().to_string(),
-                    message: m,
-                })?;
-                Ok(out)
-            }
-        }
-    }
-
-    /// Whether a memory sidecar was loaded beside the model.
-    pub fn has_sidecar(&self) -> bool {
-        self.sidecar.is_some()
-    }
-
-    /// Append this step's ring entry with the memory sidecar alone (no logits, no value).
-    /// Without a sidecar (or for a feed-forward model) this runs the whole model.
-    pub fn advance_memory(&mut self, encoded: &[f32]) -> Result<(), PolicyError> {
-        match (&mut self.sidecar, &mut self.memory) {
-            (Some(sidecar), Some((_, ring))) => {
-                let entry = sidecar.memory_out(encoded)?;
-                ring.push(&entry).map_err(|m| PolicyError::Model {
-                    path: sidecar.path.display().to_string(),
-                    message: m,
-                })
-            }
-            _ => self.evaluate(encoded).map(|_| ()),
-        }
-    }
-}
-
-/// Where a history model's memory sidecar lies: `X.onnx` → `X.memory.onnx`.
-pub fn sidecar_path(model: &Path) -> std::path::PathBuf {
-    let stem = model
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    model.with_file_name(format!("{stem}.memory.onnx"))
-}
-
-/// Probe observations for the sidecar check: deterministic, spread over [-4, 4].
-fn probe_observation(k: usize, size: usize) -> Vec<f32> {
-    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
-    (0..size)
-        .map(|_| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 8.0
-        })
-        .collect()
-}
-
-/// Load the sidecar beside `path`, if any, and check that it computes exactly the model's
-/// `memory_out`: its metadata names kind "memory" and the model's observation spec and memory
-/// width, and on a few probe observations its output has the same bits as the model's.
-fn load_sidecar(
-    path: &Path,
-    model: &mut OnnxModel,
-    shape: MemoryShape,
-    obs_size: usize,
-    runtime: Option<&Path>,
-) -> Result<Option<OnnxModel>, PolicyError> {
-    let side_path = sidecar_path(path);
-    if !side_path.is_file() {
-        return Ok(None);
-    }
-    let shown = side_path.display().to_string();
-    let fix = format!(
-        "regenerate it with `tools/train/memory_sidecar.py --model {}` or delete it",
-        path.display()
-    );
-    let fail = |message: String| PolicyError::Model {
-        path: shown.clone(),
-        message: format!("memory sidecar of {}: {message}; {fix}", path.display()),
-    };
-    let mut sidecar = OnnxModel::load(&side_path, runtime).map_err(|e| fail(e.to_string()))?;
-    if !sidecar.inputs.iter().any(|i| i == "obs")
-        || !sidecar.outputs.iter().any(|o| o == "memory_out")
-    {
-        return Err(fail(format!(
-            "needs input \"obs\" and output \"memory_out\" (inputs {:?}, outputs {:?})",
-            sidecar.inputs, sidecar.outputs
-        )));
-    }
-    if sidecar.meta("gridsentry.kind") != Some("memory") {
-        return Err(fail(format!(
-            "gridsentry.kind is {:?}, expected \"memory\"",
-            sidecar.meta("gridsentry.kind")
-        )));
-    }
-    for key in ["gridsentry.obs_spec_hash", "gridsentry.memory_dim"] {
-        if sidecar.meta(key) != model.meta(key) {
-            return Err(fail(format!(
-                "{key} is {:?}, the model's is {:?}",
-                sidecar.meta(key),
-                model.meta(key)
-            )));
-        }
-    }
-    // The full model's memory_out does not depend on the ring; an empty one is enough.
-    let ring = vec![0.0f32; shape.layers * shape.slots * shape.dim];
-    for k in 0..4 {
-        let obs = probe_observation(k, obs_size);
-        let want = model.run(&obs, Some((&ring, shape, 0)))?.memory_out;
-        let got = sidecar.memory_out(&obs).map_err(|e| fail(e.to_string()))?;
-        let same = got.len() == want.len()
-            && got
-                .iter()
-                .zip(&want)
-                .all(|(a, b)| a.to_bits() == b.to_bits());
-        if !same {
-            let worst = got
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
-            return Err(fail(format!(
-                "its memory_out differs from the model's on probe observation {k} ({} vs {} values, up to {worst:e} apart): it was made from another model",
-                got.len(),
-                want.len()
-            )));
-        }
-    }
-    tracing::info!("{}: memory sidecar {} checked", path.display(), shown);
-    Ok(Some(sidecar))
-}
-
-/// A candidate's outcome from its simulation.
-fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Outcome {
-    match sim {
-        SimSummary::Done {
-            max_rho,
-            illegal,
-            ambiguous,
-            mut exception,
-            exposed,
-        } => {
-            if illegal && exception.is_empty() {
-                exception = "illegal".into();
-            }
-            Outcome {
-                index,
-                probability,
-                max_rho: match max_rho {
-                    Some(m) if !illegal && !ambiguous => m,
-                    _ => f64::INFINITY,
-                },
-                game_over: max_rho.is_none(),
-                exposed,
-                exception,
-            }
-        }
-        SimSummary::Failed(e) => Outcome {
-            index,
-            probability,
-            max_rho: f64::INFINITY,
-            game_over: true,
-            exposed: 0,
-            exception: e,
-        },
-    }
-}
-
-/// Softmax over the legal entries; illegal ones get probability 0.
-pub fn masked_softmax(logits: &[f32], mask: &[bool]) -> Vec<f32> {
-    let max = logits
-        .iter()
-        .zip(mask)
-        .filter(|(_, m)| **m)
-        .map(|(l, _)| *l)
-        .fold(f32::NEG_INFINITY, f32::max);
-    let mut p: Vec<f32> = logits
-        .iter()
-        .zip(mask)
-        .map(|(l, m)| {
-            if *m && l.is_finite() {
-                (l - max).exp()
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    let sum: f32 = p.iter().sum();
-    if sum > 0.0 {
-        p.iter_mut().for_each(|x| *x /= sum);
-    }
-    p
-}
-
-/// The exposure counts of `n` candidates in turn, each stopped (`count(k, stop)` may return any
-/// value in [stop, its full count] once it reaches `stop`) where it can no longer have the lowest
-/// count: at `ceiling`, or one above the lowest full count so far (a tie may still win on the
-/// ranking's later keys). Every candidate whose full count is the lowest, and below `ceiling`,
-/// is counted in full, and every other one ends above that lowest count.
-fn bounded_counts(
-    n: usize,
-    ceiling: Option<u32>,
-    mut count: impl FnMut(usize, Option<u32>) -> u32,
-) -> Vec<u32> {
-    let mut lowest: Option<u32> = None;
-    (0..n)
-        .map(|k| {
-            let stop = match (ceiling, lowest) {
-                (Some(c), Some(l)) => Some(c.min(l + 1)),
-                (c, l) => c.or(l.map(|l| l + 1)),
-            };
-            let exposed = count(k, stop);
-            if stop.is_none_or(|s| exposed < s) {
-                lowest = Some(lowest.map_or(exposed, |l| l.min(exposed)));
-            }
-            exposed
-        })
-        .collect()
-}
-
-/// Candidates (best ranked first) whose attacks are simulated under `attack_n1`.
-const N1_SHORTLIST: usize = 4;
-
-/// Safest first: no game over, then no overload (max rho below 1), then the fewest exposed
-/// attackable lines, then lowest simulated max rho, then the policy's preference.
-fn rank(outcomes: &mut [Outcome]) {
-    outcomes.sort_by(|a, b| {
-        a.game_over
-            .cmp(&b.game_over)
-            .then((a.max_rho >= 1.0).cmp(&(b.max_rho >= 1.0)))
-            .then(a.exposed.cmp(&b.exposed))
-            .then(a.max_rho.total_cmp(&b.max_rho))
-            .then(b.probability.total_cmp(&a.probability))
-            .then(a.index.cmp(&b.index))
-    });
-}
-
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::Reason;
+    use crate::msgs::reason;
 
-    fn outcome(index: usize, exposed: u32, max_rho: f64) -> Outcome {
-        Outcome {
-            index,
-            probability: 0.0,
-            max_rho,
-            game_over: false,
-            exposed,
-            exception: String::new(),
-        }
-    }
-
-    /// Stopped counts pick the same first candidate as full counts, with and without a ceiling,
-    /// whatever value a stopped count returns in [stop, full]: random cases from a fixed LCG.
+    /// Each reason has its own wire code, named as `msgs::reason` names it.
     #[test]
-    fn stopped_exposure_counts_rank_the_same_candidate_first() {
-        let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
-        let mut next = |m: u64| {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (state >> 33) % m
-        };
-        for case in 0..20_000 {
-            let n = 1 + next(N1_SHORTLIST as u64) as usize;
-            let full: Vec<u32> = (0..n).map(|_| next(7) as u32).collect();
-            let rho: Vec<f64> = (0..n).map(|_| 0.5 + next(4) as f64 * 0.1).collect();
-            let ceiling = (next(2) == 0).then(|| 1 + next(4) as u32);
-            let stopped = bounded_counts(n, ceiling, |k, stop| match stop {
-                Some(s) if full[k] >= s => s + next(u64::from(full[k] - s) + 1) as u32,
-                _ => full[k],
-            });
-            let ranked = |counts: &[u32]| {
-                let mut o: Vec<Outcome> = (0..n).map(|k| outcome(k, counts[k], rho[k])).collect();
-                rank(&mut o);
-                o.remove(0)
-            };
-            let (a, b) = (ranked(&full), ranked(&stopped));
-            match ceiling {
-                None => assert_eq!((a.index, a.exposed), (b.index, b.exposed), "case {case}"),
-                Some(c) => {
-                    assert_eq!(a.exposed < c, b.exposed < c, "case {case}");
-                    if a.exposed < c {
-                        assert_eq!((a.index, a.exposed), (b.index, b.exposed), "case {case}");
-                    }
-                }
-            }
-        }
+    fn each_reason_has_its_own_wire_code() {
+        let all = [
+            Reason::Safe,
+            Reason::Policy,
+            Reason::Guard,
+            Reason::Reconnect,
+            Reason::NoSafeAction,
+        ];
+        let names: Vec<&str> = all.iter().map(|r| reason::name(r.code())).collect();
+        assert_eq!(
+            names,
+            ["safe", "policy", "guard", "reconnect", "no_safe_action"]
+        );
     }
 }
