@@ -5,8 +5,12 @@
 //! - **Domain**: [`Ros2Options::domain_id`], else `ROS_DOMAIN_ID`, else 0 (`Context::new()` would
 //!   always use 0 and ignore the variable).
 //! - **Network**: [`Ros2Options::loopback_only`] (the default) restricts the participant to
-//!   `127.0.0.1` (`DomainParticipantBuilder::with_only_networks`): discovery and data stay on the
-//!   host. `false` uses RustDDS's defaults (every multicast-capable interface) for real networks.
+//!   `127.0.0.1`: it advertises and joins multicast only there
+//!   (`DomainParticipantBuilder::with_only_networks`), and every UDP socket is bound to
+//!   127.0.0.1, the multicast listeners to their group with loopback membership only
+//!   (`with_bind_address`, a patch of the vendored RustDDS: upstream binds `0.0.0.0`), so a
+//!   datagram sent to any other address of the host never reaches the node. `false` uses
+//!   RustDDS's defaults (every multicast-capable interface, wildcard sockets) for real networks.
 //! - **Names**: absolute topic names (`/gridsentry/telemetry` → DDS `rt/gridsentry/telemetry`), type
 //!   names `gridsentry_msgs/msg/X` (DDS `gridsentry_msgs::msg::dds_::X_`). Relative names on a root
 //!   node would map to `rt//x` in ros2-client 0.12.1, so none are used.
@@ -285,7 +289,12 @@ impl Ros2Transport {
 
         let mut builder = DomainParticipantBuilder::new(domain_id);
         if opts.loopback_only {
-            builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
+            // Advertise and join only on 127.0.0.1, and bind every socket there (the vendored
+            // RustDDS patch, vendor/rustdds/PATCHES.md): nothing addressed to another interface
+            // reaches the participant.
+            builder = builder
+                .with_only_networks([Ipv4Addr::LOCALHOST])
+                .with_bind_address(Ipv4Addr::LOCALHOST);
         }
         let participant = builder
             .build()
