@@ -62,6 +62,7 @@ use iceoryx2::prelude::*;
 use tokio::sync::Notify;
 use tokio::sync::mpsc::{Sender, error::TrySendError};
 
+use super::iceoryx_setup::{apply_paths, open_error, restrict_private_files};
 use super::{Inbound, Transport, TransportError, TransportStats};
 use crate::msgs::{Message, Topic, now_ns};
 
@@ -230,6 +231,15 @@ pub struct IceoryxOptions {
     /// relative to the working directory, then `$HOME/.config/iceoryx2/`, then `/etc/iceoryx2/`,
     /// then built-in defaults).
     pub config_file: Option<PathBuf>,
+    /// iceoryx2's root path (`global.root-path`: the node and service files); `None` = the
+    /// config's (iceoryx2's default is the shared `/tmp/iceoryx2/`). Any other root path must be
+    /// private to this user ([`prepare_private_root`]): created with mode 0700 when missing,
+    /// refused when another user owns it or can reach it. The shared memory itself is always
+    /// `/dev/shm/<file_prefix>…`, so give a private setup its own [`Self::file_prefix`] too.
+    pub root_path: Option<PathBuf>,
+    /// iceoryx2's file prefix (`global.prefix`, names in `/dev/shm`); `None` = the config's
+    /// (`iox2_`). Processes that talk to each other must use the same root path and prefix.
+    pub file_prefix: Option<String>,
 }
 
 impl Default for IceoryxOptions {
@@ -245,6 +255,8 @@ impl Default for IceoryxOptions {
             dead_node_cleanup_interval: Duration::from_secs(1),
             receive: ReceiveMode::Auto,
             config_file: None,
+            root_path: None,
+            file_prefix: None,
         }
     }
 }
@@ -383,6 +395,8 @@ impl IceoryxTransport {
                     .clone()
             }
         };
+        let mut config = config;
+        let private_root = apply_paths(&mut config, &opts)?;
         let node_name = NodeName::new(&opts.node_name)
             .map_err(|e| failed(format!("node name {:?}: {e:?}", opts.node_name)))?;
         // Creating a node also removes the resources of dead nodes (crashed processes).
@@ -408,6 +422,10 @@ impl IceoryxTransport {
         let mut subs = Vec::new();
         for topic in subscribe {
             subs.push(open_subscriber(&node, &opts, topic)?);
+        }
+
+        if let Some(root) = &private_root {
+            restrict_private_files(root, &config);
         }
 
         let pubs = Arc::new(pubs);
@@ -654,7 +672,7 @@ fn open_publisher(
     let q = topic_qos(topic);
     let pubsub = pubsub_builder(node, &service, topic)?
         .open_or_create()
-        .map_err(|e| failed(format!("pub/sub service {service}: {e:?}")))?;
+        .map_err(|e| open_error(node, &service, &q, e))?;
     let timeout = opts.send_timeout;
     let c = counters.clone();
     let publisher = pubsub
@@ -703,7 +721,7 @@ fn open_subscriber(
     let q = topic_qos(topic);
     let pubsub = pubsub_builder(node, &service, topic)?
         .open_or_create()
-        .map_err(|e| failed(format!("pub/sub service {service}: {e:?}")))?;
+        .map_err(|e| open_error(node, &service, &q, e))?;
     let buffer = opts
         .subscriber_buffer_size
         .unwrap_or(q.subscriber_max_buffer_size)

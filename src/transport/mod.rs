@@ -1,11 +1,13 @@
 //! Transports behind one small interface: messages of the contract (`crate::msgs::Message`) out,
 //! received messages (or why they could not be decoded) in, through a tokio channel.
 //! - [`ros2`]: ROS 2 topics through `ros2-client` (RustDDS), loopback-only by default.
-//! - [`iceoryx`]: iceoryx2 shared-memory services carrying the same CDR bytes, woken by events.
+//! - [`iceoryx`]: iceoryx2 shared-memory services carrying the same CDR bytes, woken by events;
+//!   [`iceoryx_setup`]: its root path and file prefix, and its start-up errors.
 
 use crate::msgs::{Message, Topic};
 
 pub mod iceoryx;
+pub mod iceoryx_setup;
 pub mod ros2;
 
 /// One received sample.
