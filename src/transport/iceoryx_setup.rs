@@ -125,9 +125,9 @@ pub fn prepare_private_root(root: &StdPath) -> Result<(), TransportError> {
 }
 
 /// After the node and the ports exist: take away the group/other access iceoryx2 gives what it
-/// creates under a private root (its directories are 0750 and its event sockets and global
-/// management segment world-writable by design, for multi-user setups), and make the global
-/// management segment of this prefix in `/dev/shm` owner-only. Best effort: a failure is logged.
+/// creates under a private root (its directories are 0750), and make the global management
+/// segment of this prefix in `/dev/shm` (0666 by design, for multi-user setups) owner-only. Best
+/// effort: a failure is logged.
 pub(crate) fn restrict_private_files(root: &StdPath, config: &Config) {
     let mut stack = vec![root.to_path_buf()];
     while let Some(dir) = stack.pop() {
@@ -149,10 +149,11 @@ pub(crate) fn restrict_private_files(root: &StdPath, config: &Config) {
     if let Ok(entries) = std::fs::read_dir("/dev/shm") {
         for entry in entries.flatten() {
             let name = entry.file_name().to_string_lossy().into_owned();
-            if name.starts_with(&prefix) && name.ends_with(".global_mgmt") {
-                if let Ok(meta) = std::fs::symlink_metadata(entry.path()) {
-                    restrict(&entry.path(), &meta);
-                }
+            if name.starts_with(&prefix)
+                && name.ends_with(".global_mgmt")
+                && let Ok(meta) = std::fs::symlink_metadata(entry.path())
+            {
+                restrict(&entry.path(), &meta);
             }
         }
     }
@@ -266,5 +267,5 @@ fn existing_config(node: &Node<ipc_threadsafe::Service>, service: &str) -> Optio
         .user_header::<FrameHeader>()
         .open()
         .ok()?;
-    Some(factory.static_config().clone())
+    Some(*factory.static_config())
 }
