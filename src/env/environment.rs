@@ -223,7 +223,7 @@ impl Env {
             chronics: dataset.chronics,
             opponent: None,
             thermal_limits,
-            params: Parameters::default(),
+            params: super::dataset_params::load(&dataset.dir)?,
             pf: PowerFlow::new(),
             pf_opts: AcOptions {
                 tol: 1e-8,
@@ -1054,7 +1054,7 @@ impl Env {
         }
         let mut attack: Option<Attack> = None;
         if let Some(o) = self.opponent.as_mut() {
-            attack = o.step(self.t, &connected_before, chooser);
+            attack = o.step_observed(self.t, &connected_before, &self.obs.rho, chooser);
         }
         if let Some(a) = attack {
             self.cooldown_line[a.line] = self.cooldown_line[a.line].max(a.remaining as i32);

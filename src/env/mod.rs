@@ -2,11 +2,12 @@
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
 //! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents,
 //! `encoding` the observation vector,
-//! `opponent` trips lines, `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
+//! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent), `dataset_params` reads a dataset's game parameters, `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
 
 pub mod action;
 pub mod action_table;
 pub mod chronics;
+pub mod dataset_params;
 pub mod encoding;
 pub mod environment;
 pub mod generator;
@@ -16,6 +17,7 @@ pub mod redispatch;
 pub mod reward;
 pub mod scenario;
 pub mod split;
+pub mod weighted_opponent;
 
 pub use action::{Action, ActionError};
 pub use environment::{Env, EnvError, Observation, Parameters, StepInfo, StepResult};

@@ -4,6 +4,8 @@
 //! come from a policy: uniform over the connected attackable lines (grid2op's
 //! RandomLineOpponent), or a caller-supplied chooser (the learned ONNX adversary plugs in there).
 
+use super::weighted_opponent::WeightedRandom;
+
 /// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1), by name.
 pub const GRID2OP_OPPONENT_LINES: [&str; 6] = [
     "1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13", "12_13_14",
@@ -101,9 +103,15 @@ pub struct Opponent {
     rng: Rng,
     seed: u64,
     budget: f64,
+    /// grid2op keeps the budget in float32 until the first attack's cost (a numpy int64) turns
+    /// it into float64.
+    budget_single: bool,
     remaining: usize,
     cooldown: usize,
     current: Option<usize>,
+    /// grid2op's WeightedRandomOpponent decides when and where to attack instead of `policy`
+    /// (Budget schedule only; `weighted_opponent`).
+    pub weighted: Option<WeightedRandom>,
 }
 
 impl Opponent {
@@ -115,9 +123,11 @@ impl Opponent {
             rng: Rng::new(seed),
             seed,
             budget: 0.0,
+            budget_single: true,
             remaining: 0,
             cooldown: 0,
             current: None,
+            weighted: None,
         };
         o.reset(seed);
         o
@@ -128,13 +138,19 @@ impl Opponent {
         self.rng = Rng::new(seed);
         self.remaining = 0;
         self.current = None;
+        if let Some(w) = self.weighted.as_mut() {
+            w.forget_delay();
+            w.replay_delays(Vec::new());
+        }
         match self.schedule {
             Schedule::Budget {
                 attack_cooldown,
                 init_budget,
                 ..
             } => {
-                self.budget = init_budget;
+                // grid2op casts both settings to float32 (BaseEnv).
+                self.budget = f64::from(init_budget as f32);
+                self.budget_single = true;
                 self.cooldown = attack_cooldown;
             }
             Schedule::Periodic { .. } => {
@@ -144,7 +160,20 @@ impl Opponent {
         }
     }
 
-    fn choose(&mut self, line_connected: &[bool], chooser: Chooser<'_>) -> Option<usize> {
+    /// The opponent's budget (grid2op's `OpponentSpace.budget`; 0 for the periodic schedule).
+    pub fn budget(&self) -> f64 {
+        self.budget
+    }
+
+    fn choose(
+        &mut self,
+        line_connected: &[bool],
+        rho: &[f64],
+        chooser: Chooser<'_>,
+    ) -> Option<usize> {
+        if let Some(w) = self.weighted.as_mut() {
+            return w.attack(&mut self.rng, &self.lines, line_connected, rho, chooser);
+        }
         let candidates: Vec<usize> = self
             .lines
             .iter()
@@ -170,6 +199,17 @@ impl Opponent {
         line_connected: &[bool],
         chooser: Chooser<'_>,
     ) -> Option<Attack> {
+        self.step_observed(step, line_connected, &[], chooser)
+    }
+
+    /// `step`, also given the rho of the previous observation (the weighted opponent's weights).
+    pub fn step_observed(
+        &mut self,
+        step: usize,
+        line_connected: &[bool],
+        rho: &[f64],
+        chooser: Chooser<'_>,
+    ) -> Option<Attack> {
         match self.schedule.clone() {
             Schedule::Budget {
                 attack_cooldown,
@@ -177,14 +217,22 @@ impl Opponent {
                 budget_per_ts,
                 ..
             } => {
-                self.budget += budget_per_ts;
+                self.budget += f64::from(budget_per_ts as f32);
+                if self.budget_single {
+                    self.budget = f64::from(self.budget as f32);
+                }
                 self.remaining = self.remaining.saturating_sub(1);
                 self.cooldown = self.cooldown.saturating_sub(1);
                 let mut started = false;
+                // grid2op's opponent is told the attack continues whenever it is not consulted.
+                let consulted = self.remaining == 0 && self.cooldown <= attack_cooldown;
+                if !consulted && let Some(w) = self.weighted.as_mut() {
+                    w.forget_delay();
+                }
                 if self.remaining == 0 {
                     self.current = None;
                     if self.cooldown <= attack_cooldown {
-                        let target = self.choose(line_connected, chooser);
+                        let target = self.choose(line_connected, rho, chooser);
                         let cost = attack_duration as f64;
                         if let Some(line) = target
                             && cost <= self.budget
@@ -198,6 +246,7 @@ impl Opponent {
                 }
                 let line = self.current?;
                 self.budget -= 1.0;
+                self.budget_single = false;
                 Some(Attack {
                     line,
                     remaining: self.remaining,
@@ -217,7 +266,7 @@ impl Opponent {
                 let mut started = false;
                 if due
                     && self.current.is_none()
-                    && let Some(line) = self.choose(line_connected, chooser)
+                    && let Some(line) = self.choose(line_connected, rho, chooser)
                 {
                     self.current = Some(line);
                     self.remaining = duration;

@@ -65,6 +65,7 @@ pub fn is_dataset(path: &Path) -> bool {
 }
 
 pub fn load(dir: &Path) -> Result<Dataset, GridError> {
+    super::dataset_features::check(dir)?;
     let grid_path = dir.join("grid.json");
     let shown = grid_path.display().to_string();
     let text = std::fs::read_to_string(&grid_path).map_err(|source| GridError::Io {
@@ -236,6 +237,8 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
 
     let mut branches = Vec::new();
     let line = pp.table("line")?;
+    // grid2op (PandaPowerBackend) takes the powerline names from the table when every row has one.
+    let line_names = line.all_names();
     for r in 0..line.len() {
         let from = line.bus(r, "from_bus", &lookup)?;
         let to = line.bus(r, "to_bus", &lookup)?;
@@ -246,8 +249,11 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
         let omega = 2.0 * std::f64::consts::PI * pp.f_hz;
         let max_i_ka = line.f64_or(r, "max_i_ka", f64::NAN)?;
         branches.push(Branch {
-            // grid2op names lines "{from_bus}_{to_bus}_{id}" with pandapower bus indices.
-            name: format!("{}_{}_{}", bus.index[from], bus.index[to], r),
+            // Otherwise "{from_bus}_{to_bus}_{id}" with pandapower bus indices.
+            name: match &line_names {
+                Some(names) => names[r].clone(),
+                None => format!("{}_{}_{}", bus.index[from], bus.index[to], r),
+            },
             kind: BranchKind::Line,
             from_sub: from,
             to_sub: to,
@@ -263,6 +269,7 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
     }
     let n_line = line.len();
     let trafo = pp.table("trafo")?;
+    let trafo_names = trafo.all_names();
     for r in 0..trafo.len() {
         let hv = trafo.bus(r, "hv_bus", &lookup)?;
         let lv = trafo.bus(r, "lv_bus", &lookup)?;
@@ -340,7 +347,10 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
         let mut names = [bus.index[hv].to_string(), bus.index[lv].to_string()];
         names.sort();
         branches.push(Branch {
-            name: format!("{}_{}_{}", names[0], names[1], r + n_line),
+            name: match &trafo_names {
+                Some(given) => given[r].clone(),
+                None => format!("{}_{}_{}", names[0], names[1], r + n_line),
+            },
             kind: BranchKind::Transformer,
             from_sub: hv,
             to_sub: lv,
@@ -595,6 +605,8 @@ fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristic
         };
         let opt = |k: usize| -> Result<f64, GridError> {
             match extra[k] {
+                // grid2op reads an empty ramp cell (wind and solar rows) as a ramp of 0.
+                Some(c) if k < 2 && cells[c].is_empty() => Ok(0.0),
                 Some(c) => num(c, header[c]),
                 None => Ok(0.0),
             }

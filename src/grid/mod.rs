@@ -3,6 +3,7 @@
 //! each element end sits on). Loaders for grid2op dataset folders and MATPOWER `.m` cases live in
 //! the submodules; the power flow (`crate::powerflow`) only reads this model.
 
+pub mod dataset_features;
 pub mod grid2op;
 pub mod matpower;
 mod pandapower;

@@ -220,4 +220,9 @@ impl Table {
             _ => None,
         }
     }
+
+    /// The `name` column when every row has a string there (grid2op then uses these names).
+    pub fn all_names(&self) -> Option<Vec<String>> {
+        (0..self.len()).map(|r| self.str(r, "name")).collect()
+    }
 }
