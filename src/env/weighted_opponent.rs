@@ -154,7 +154,8 @@ mod tests {
         let connected = [true, true];
         let rho = [0.5, 0.25];
         let mut starts = vec![];
-        for t in 1..=900 {
+        // The window opening at step 576 + 288 would draw from the RNG: stop before it.
+        for t in 1..864 {
             if let Some(a) = o.step_observed(t, &connected, &rho, None)
                 && a.started
             {

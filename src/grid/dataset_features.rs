@@ -257,7 +257,15 @@ impl<'a> Evaluator<'a> {
                     if !self.eat(':') {
                         return None;
                     }
-                    entries.push((key, self.expr()?));
+                    let start = self.at;
+                    let value = match self.expr() {
+                        Some(v) if matches!(self.peek(), Some(Token::Punct(',' | '}'))) => v,
+                        _ => {
+                            self.at = start;
+                            self.skip_value()?
+                        }
+                    };
+                    entries.push((key, value));
                     if !self.eat(',') && self.peek() != Some(&Token::Punct('}')) {
                         return None;
                     }
@@ -266,6 +274,31 @@ impl<'a> Evaluator<'a> {
             }
             Token::Punct(_) => None,
         }
+    }
+}
+
+impl Evaluator<'_> {
+    /// Skip one dict value the evaluator does not understand (up to the `,` or `}` that ends it),
+    /// kept as `Unparsed` so that only the keys that need it refuse the dataset.
+    fn skip_value(&mut self) -> Option<ConfigValue> {
+        let mut depth = 0i32;
+        let mut shown = Vec::new();
+        while let Some(token) = self.peek() {
+            match token {
+                Token::Punct(',' | '}') if depth == 0 => break,
+                Token::Punct('[' | '{' | '(') => depth += 1,
+                Token::Punct(']' | '}' | ')') => depth -= 1,
+                _ => {}
+            }
+            shown.push(match token {
+                Token::Num(v) => v.to_string(),
+                Token::Str(s) => format!("{s:?}"),
+                Token::Ident(n) => n.clone(),
+                Token::Punct(c) => c.to_string(),
+            });
+            self.at += 1;
+        }
+        (self.peek().is_some() && !shown.is_empty()).then(|| ConfigValue::Unparsed(shown.join(" ")))
     }
 }
 
