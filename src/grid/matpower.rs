@@ -46,6 +46,7 @@ pub fn parse(text: &str, name: &str, path: &str) -> Result<Network, GridError> {
                 )
             })
     };
+    check_version(&fields, path)?;
     let base_mva = scalar("baseMVA")?;
     let matrix = |key: &str, min_cols: usize| -> Result<Matrix, GridError> {
         let (value, line) = fields
@@ -216,6 +217,39 @@ pub fn parse(text: &str, name: &str, path: &str) -> Result<Network, GridError> {
 
 /// Split `mpc.KEY = VALUE;` statements (VALUE may span lines inside brackets or braces), dropping
 /// `%` comments. Returns key → (value text, line number of the assignment).
+/// Only the version-2 case format is read. A file without `mpc.version` is read as version 2
+/// (the columns read here mean the same in both versions). Version 1 is refused: MATPOWER
+/// converts it (`loadcase`, `idx_*`) before use, which this reader does not.
+fn check_version(fields: &HashMap<String, (String, usize)>, path: &str) -> Result<(), GridError> {
+    let Some((value, line)) = fields.get("version") else {
+        return Ok(());
+    };
+    let text = value.trim().trim_end_matches(';').trim();
+    let version = text
+        .strip_prefix('\'')
+        .and_then(|t| t.strip_suffix('\''))
+        .or_else(|| text.strip_prefix('"').and_then(|t| t.strip_suffix('"')))
+        .map(str::trim);
+    match version {
+        Some("2") => Ok(()),
+        Some("1") => Err(GridError::invalid(
+            path,
+            format!(
+                "line {line}: mpc.version = '1': the MATPOWER version-1 case format is not \
+                 supported; convert the case to version 2 first (in MATPOWER: \
+                 savecase('case_v2.m', loadcase('{path}')))"
+            ),
+        )),
+        _ => Err(GridError::invalid(
+            path,
+            format!(
+                "line {line}: mpc.version is {text:?}; only MATPOWER case format version '2' is \
+                 supported"
+            ),
+        )),
+    }
+}
+
 fn split_assignments(
     text: &str,
     path: &str,
@@ -389,6 +423,40 @@ mod tests {
         assert_eq!(net.shunts[0].q_mvar, -5.0);
         assert!(net.gens[0].is_slack);
         assert_eq!(net.branches[0].tap, 1.0);
+    }
+
+    /// MATPOWER's version-1 case format is refused naming the line, not read as version 2;
+    /// any other version text too. No `mpc.version` reads as version 2, as before.
+    #[test]
+    fn version_1_is_refused() {
+        let v1 = TINY.replace("mpc.version = '2';", "mpc.version = '1';");
+        let msg = parse(&v1, "tiny", "tiny.m")
+            .expect_err("version 1")
+            .to_string();
+        assert!(
+            msg.contains("tiny.m")
+                && msg.contains("line 2")
+                && msg.contains("mpc.version = '1'")
+                && msg.contains("version-1 case format is not supported"),
+            "{msg}"
+        );
+        let v1_double = TINY.replace("mpc.version = '2';", "mpc.version = \"1\";");
+        assert!(parse(&v1_double, "tiny", "tiny.m").is_err());
+        for other in ["'3'", "2", "'two'"] {
+            let bad = TINY.replace("mpc.version = '2';", &format!("mpc.version = {other};"));
+            let msg = parse(&bad, "tiny", "tiny.m")
+                .expect_err("unknown version")
+                .to_string();
+            assert!(
+                msg.contains("only MATPOWER case format version '2'"),
+                "{other}: {msg}"
+            );
+        }
+        let none = TINY.replace("mpc.version = '2';\n", "");
+        assert_eq!(
+            parse(&none, "tiny", "tiny.m").expect("no version field"),
+            parse(TINY, "tiny", "tiny.m").expect("version 2")
+        );
     }
 
     #[test]
