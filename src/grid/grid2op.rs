@@ -64,7 +64,93 @@ pub fn is_dataset(path: &Path) -> bool {
     path.is_dir() && path.join("grid.json").is_file()
 }
 
+/// Where the powerlines' thermal limits (the denominators of every rho) come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ThermalLimitSource {
+    /// The `"thermal_limits"` list of the dataset's `config.py`, as every grid2op dataset has
+    /// it. A folder without `config.py` (grid2op refuses it too) or whose `config.py` has no
+    /// such list is refused: grid.json's own ratings are not operating limits (on the case14
+    /// datasets they are 40 to 1000 times higher, so rho would read near 0 on an overloaded grid).
+    #[default]
+    ConfigPy,
+    /// Opt-in: `config.py`'s list when it has one, else grid.json's ratings (`max_i_ka` of the
+    /// lines, `sn_mva / (√3 · vn_hv_kv)` of the transformers) — what grid2op's PandaPowerBackend
+    /// uses when `config.py` has no `"thermal_limits"`. Logs a warning when it falls back.
+    GridJsonFallback,
+}
+
+/// How [`load_with`] reads a dataset folder.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LoadOptions {
+    pub thermal_limits: ThermalLimitSource,
+}
+
+/// Load a dataset folder; its thermal limits must come from `config.py` ([`ThermalLimitSource::ConfigPy`]).
 pub fn load(dir: &Path) -> Result<Dataset, GridError> {
+    load_with(dir, &LoadOptions::default())
+}
+
+/// The thermal limits of `config.py` applied to `network`'s powerlines (or, where `source`
+/// allows it, grid.json's ratings kept with a warning).
+fn apply_thermal_limits(
+    dir: &Path,
+    network: &mut Network,
+    source: ThermalLimitSource,
+) -> Result<(), GridError> {
+    let config = dir.join("config.py");
+    let cfg_shown = config.display().to_string();
+    let limits = if config.is_file() {
+        let text = std::fs::read_to_string(&config).map_err(|source| GridError::Io {
+            path: cfg_shown.clone(),
+            error: source,
+        })?;
+        parse_thermal_limits(&text, &cfg_shown)?
+    } else {
+        None
+    };
+    let Some(limits) = limits else {
+        let missing = if config.is_file() {
+            "config.py has no \"thermal_limits\" list"
+        } else {
+            "no config.py"
+        };
+        if source == ThermalLimitSource::GridJsonFallback {
+            tracing::warn!(
+                "{}: {missing}: the thermal limits are grid.json's ratings (max_i_ka of the lines, \
+                 sn_mva of the transformers), as grid2op's PandaPowerBackend uses them",
+                dir.display()
+            );
+            return Ok(());
+        }
+        return Err(GridError::invalid(
+            dir.display(),
+            format!(
+                "{missing}, so the powerlines have no thermal limits (grid.json's ratings are not \
+                 operating limits: rho would be far too small); add `\"thermal_limits\": [...]` \
+                 with {} values in A (lines then transformers, grid2op's powerline order) to the \
+                 dataset's config.py",
+                network.branches.len()
+            ),
+        ));
+    };
+    if limits.len() != network.branches.len() {
+        return Err(GridError::invalid(
+            &cfg_shown,
+            format!(
+                "thermal_limits has {} values for {} powerlines",
+                limits.len(),
+                network.branches.len()
+            ),
+        ));
+    }
+    for (b, l) in network.branches.iter_mut().zip(limits) {
+        b.thermal_limit_a = Some(l);
+    }
+    Ok(())
+}
+
+/// Load a dataset folder with explicit options (see [`LoadOptions`]).
+pub fn load_with(dir: &Path, options: &LoadOptions) -> Result<Dataset, GridError> {
     let grid_path = dir.join("grid.json");
     let shown = grid_path.display().to_string();
     let text = std::fs::read_to_string(&grid_path).map_err(|source| GridError::Io {
@@ -77,29 +163,7 @@ pub fn load(dir: &Path) -> Result<Dataset, GridError> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "grid".to_string());
 
-    let config = dir.join("config.py");
-    if config.is_file() {
-        let cfg_shown = config.display().to_string();
-        let text = std::fs::read_to_string(&config).map_err(|source| GridError::Io {
-            path: cfg_shown.clone(),
-            error: source,
-        })?;
-        if let Some(limits) = parse_thermal_limits(&text, &cfg_shown)? {
-            if limits.len() != network.branches.len() {
-                return Err(GridError::invalid(
-                    &cfg_shown,
-                    format!(
-                        "thermal_limits has {} values for {} powerlines",
-                        limits.len(),
-                        network.branches.len()
-                    ),
-                ));
-            }
-            for (b, l) in network.branches.iter_mut().zip(limits) {
-                b.thermal_limit_a = Some(l);
-            }
-        }
-    }
+    apply_thermal_limits(dir, &mut network, options.thermal_limits)?;
 
     let charac_path = dir.join("prods_charac.csv");
     let gen_characteristics = if charac_path.is_file() {

@@ -103,3 +103,25 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// Copy a folder tree (a dataset) file by file.
+pub fn copy_dir(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).expect("create dir");
+    for entry in std::fs::read_dir(src).expect("read dir") {
+        let entry = entry.expect("dir entry");
+        let to = dst.join(entry.file_name());
+        if entry.file_type().expect("file type").is_dir() {
+            copy_dir(&entry.path(), &to);
+        } else {
+            std::fs::copy(entry.path(), &to).expect("copy file");
+        }
+    }
+}
+
+/// A copy of the shipped dataset `data/<name>` in a fresh temp dir; returns (guard, its folder).
+pub fn dataset_copy(name: &str, tag: &str) -> (TempDir, PathBuf) {
+    let tmp = TempDir::new(tag);
+    let dir = tmp.path().join(name);
+    copy_dir(&root().join("data").join(name), &dir);
+    (tmp, dir)
+}
