@@ -161,7 +161,12 @@ fn bad_actions_are_errors_not_panics() {
 
 #[test]
 fn episode_split_is_fixed() {
-    use gridsentry::env::split::{Split, episodes};
+    use gridsentry::env::split::{self, BadChronics, Split};
+    let episodes = |chronics: &[PathBuf], length: usize| {
+        split::episodes(chronics, length, BadChronics::Fail)
+            .expect("the shipped chronics are all usable")
+            .episodes
+    };
     let realistic = dataset("rte_case14_realistic");
     let eps = episodes(&realistic.chronics, 864);
     // Two chronics of 8064 steps: nine 864-step episodes each.

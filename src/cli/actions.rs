@@ -5,6 +5,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
+
 use crate::env::Env;
 use crate::env::action_table::{ActionTable, TableAction, TableOptions};
 use crate::env::split;
@@ -38,7 +40,14 @@ pub fn run(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
     };
     let n_chronics = ds.chronics.len();
     let length = 1;
-    let samples: Vec<(usize, usize)> = split::episodes(&ds.chronics, length)
+    let episodes = if args.samples == 0 {
+        Vec::new()
+    } else {
+        split::episodes(&ds.chronics, length, split::BadChronics::Fail)
+            .with_context(|| format!("{}: sampling states", args.dataset.display()))?
+            .episodes
+    };
+    let samples: Vec<(usize, usize)> = episodes
         .into_iter()
         .filter(|e| e.split == split::Split::Train)
         .map(|e| (e.chronic, e.start))

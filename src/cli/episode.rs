@@ -207,14 +207,27 @@ fn run_episode(
 
 pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
     let ds = grid2op::load(&args.dataset)?;
+    if ds.chronics.is_empty() {
+        return Err(grid2op::no_chronics(&args.dataset).into());
+    }
     let chronic = match &args.chronic {
         Some(name) => ds
             .chronics
             .iter()
             .position(|p| p.file_name().is_some_and(|f| f == name.as_str()))
-            .with_context(|| format!("{}: no chronic named {name:?}", args.dataset.display()))?,
+            .with_context(|| {
+                format!(
+                    "{}: no chronic named {name:?} ({} under chronics/)",
+                    args.dataset.display(),
+                    ds.chronics.len()
+                )
+            })?,
         None => 0,
     };
+    let chronic_name = ds.chronics[chronic]
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let mut env = Env::new(ds)?;
     let grid = env.base.name.clone();
     let spec = super::setup::AdversarySpec {
@@ -235,10 +248,6 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
             .collect::<anyhow::Result<_>>()?
     };
     let several = logs.len() > 1;
-    let chronic_name = env.chronics[chronic]
-        .file_name()
-        .map(|f| f.to_string_lossy().into_owned())
-        .unwrap_or_default();
     let mut out = String::new();
     let (mut env_seconds, mut steps) = (0.0, 0);
     for (i, scripted) in logs.iter().enumerate() {
@@ -247,7 +256,8 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
             Some(p) if several => Some(format!("episode {i} ({})", p.display())),
             _ => None,
         };
-        env.reset(chronic, args.start, args.max_steps, args.seed)?;
+        env.reset(chronic, args.start, args.max_steps, args.seed)
+            .with_context(|| format!("chronic {chronic_name}"))?;
         let o = run_episode(
             &mut env,
             args,

@@ -7,11 +7,14 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
 use super::setup;
 use crate::config::Config;
+use crate::env::split::BadChronics;
+use crate::grid::grid2op;
 use crate::node::core::{DaemonCore, SimCore};
 use crate::node::telemetry::{Expect, grid_info};
 use crate::policy::agent::AgentOptions;
@@ -47,6 +50,10 @@ pub struct EvalArgs {
     /// One JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Leave out chronics that cannot give episodes (a table missing, unreadable or without
+    /// rows), listing each on stderr, instead of refusing the dataset; the split then changes.
+    #[arg(long)]
+    pub skip_bad_chronics: bool,
 }
 
 pub fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -68,6 +75,9 @@ pub fn evaluate(
     progress: bool,
 ) -> anyhow::Result<Evaluation> {
     let (env, grid) = setup::load_env(&args.dataset)?;
+    if env.chronics.is_empty() {
+        return Err(grid2op::no_chronics(&args.dataset).into());
+    }
     let opts = AgentOptions {
         guard: args.guard,
         simulate: args.guard,
@@ -95,7 +105,13 @@ pub fn evaluate(
     let line_names = info.line_names.clone();
     let mut daemon = DaemonCore::new(agent, info.clone(), Expect::of(&env, &grid), 0);
     let mut sim = SimCore::new(sim_env, &grid, info, learned);
-    let episodes = setup::split_episodes(&env, &args.split, args.length)?;
+    let bad = if args.skip_bad_chronics {
+        BadChronics::Skip
+    } else {
+        BadChronics::Fail
+    };
+    let episodes = setup::split_episodes_with(&env, &args.split, args.length, bad)
+        .with_context(|| args.dataset.display().to_string())?;
     let chosen: Vec<_> = episodes.into_iter().take(args.episodes).collect();
     if chosen.len() < args.episodes {
         eprintln!(
@@ -108,7 +124,9 @@ pub fn evaluate(
     let mut rows = Vec::new();
     for (k, ep) in chosen.iter().enumerate() {
         let seed = args.seed.wrapping_add(ep.id as u64);
-        let mut pending = sim.start(ep.chronic, ep.start, Some(ep.length), seed)?;
+        let mut pending = sim
+            .start(ep.chronic, ep.start, Some(ep.length), seed)
+            .with_context(|| format!("episode {} (chronic {})", ep.id, ep.chronic_name))?;
         loop {
             let tel = pending.iter().find_map(|m| match m {
                 crate::msgs::Message::Telemetry(t) => Some(t.clone()),

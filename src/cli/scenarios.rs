@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 
 use crate::env::generator::{self, GeneratorOptions};
 use crate::env::split::{self, Split};
@@ -30,6 +30,10 @@ pub struct ScenariosArgs {
     out: Option<PathBuf>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Leave out chronics that cannot give episodes (a table missing, unreadable or without
+    /// rows), listing each on stderr, instead of refusing the dataset; the split then changes.
+    #[arg(long)]
+    skip_bad_chronics: bool,
 }
 
 pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
@@ -60,7 +64,15 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
         },
         None => None,
     };
-    let all = split::episodes(&ds.chronics, args.length);
+    let bad = if args.skip_bad_chronics {
+        split::BadChronics::Skip
+    } else {
+        split::BadChronics::Fail
+    };
+    let list = split::episodes(&ds.chronics, args.length, bad)
+        .with_context(|| args.dataset.display().to_string())?;
+    super::setup::report_skipped(&list.skipped);
+    let all = list.episodes;
     let chosen: Vec<_> = all
         .iter()
         .filter(|e| only.is_none_or(|s| e.split == s))

@@ -10,7 +10,7 @@ use crate::env::Env;
 use crate::env::action_table::{ActionTable, TableOptions};
 use crate::env::encoding::spec_for;
 use crate::env::opponent::{DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
-use crate::env::split::{self, Split};
+use crate::env::split::{self, BadChronics, Split};
 use crate::grid::grid2op;
 use crate::policy::adversary::LearnedAdversary;
 use crate::policy::agent::{Agent, AgentOptions, Brain};
@@ -158,22 +158,59 @@ pub fn adversary(
     Ok(learned)
 }
 
-/// The episodes of a split (864-step episodes of the fixed split, `env::split`).
+/// The episodes of a split (864-step episodes of the fixed split, `env::split`); a chronic that
+/// cannot give episodes is an error.
 pub fn split_episodes(
     env: &Env,
     split_name: &str,
     length: usize,
 ) -> anyhow::Result<Vec<split::Episode>> {
+    split_episodes_with(env, split_name, length, BadChronics::Fail)
+}
+
+/// [`split_episodes`], with `bad` saying whether bad chronics are skipped; each skipped one is
+/// listed on stderr with the reason.
+pub fn split_episodes_with(
+    env: &Env,
+    split_name: &str,
+    length: usize,
+    bad: BadChronics,
+) -> anyhow::Result<Vec<split::Episode>> {
     let which = Split::parse(split_name)
         .with_context(|| format!("split {split_name:?}: expected train, validation or test"))?;
-    let eps: Vec<split::Episode> = split::episodes(&env.chronics, length)
+    let list = split::episodes(&env.chronics, length, bad)?;
+    report_skipped(&list.skipped);
+    let eps: Vec<split::Episode> = list
+        .episodes
         .into_iter()
         .filter(|e| e.split == which)
         .collect();
     if eps.is_empty() {
-        bail!("no {split_name} episode of {length} steps in this dataset");
+        bail!(
+            "no {split_name} episode of {length} steps in {} ({} chronics, each cut into episodes \
+             of {length} steps from row 0; a chronic shorter than that has none)",
+            env.base.name,
+            env.chronics.len()
+        );
     }
     Ok(eps)
+}
+
+/// One stderr line per chronic that `--skip-bad-chronics` left out of the split.
+pub fn report_skipped(skipped: &[split::SkippedChronic]) {
+    for s in skipped {
+        eprintln!(
+            "warning: skipped chronic {} (index {}): {}",
+            s.name, s.chronic, s.reason
+        );
+    }
+    if !skipped.is_empty() {
+        eprintln!(
+            "warning: {} chronic(s) skipped: the episodes are numbered without them, so this split \
+             differs from the whole dataset's",
+            skipped.len()
+        );
+    }
 }
 
 /// Chronic index of a folder name (empty = the first test-split episode's chronic).

@@ -97,6 +97,7 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
         seed: args.seed,
         config: args.config.clone(),
         json: true,
+        skip_bad_chronics: false,
     };
     let started = std::time::Instant::now();
     let mut out = Vec::new();

@@ -48,6 +48,19 @@ impl Table {
     }
 }
 
+/// The tables every chronic has (grid2op's GridStateFromFile needs them).
+pub const REQUIRED_TABLES: [&str; 3] = ["load_p", "load_q", "prod_p"];
+/// The tables a chronic may have; each has as many rows as `load_p` when present.
+pub const OPTIONAL_TABLES: [&str; 7] = [
+    "prod_v",
+    "maintenance",
+    "hazards",
+    "load_p_forecasted",
+    "load_q_forecasted",
+    "prod_p_forecasted",
+    "prod_v_forecasted",
+];
+
 /// Find `<dir>/<stem>.csv` or `<dir>/<stem>.csv.bz2`.
 pub fn find_table(dir: &Path, stem: &str) -> Option<PathBuf> {
     ["csv", "csv.bz2"]

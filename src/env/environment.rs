@@ -353,7 +353,8 @@ impl Env {
         let rows = self.scenario.as_ref().map_or(0, |s| s.rows());
         if start >= rows.saturating_sub(1) {
             return Err(EnvError::Usage(format!(
-                "start row {start} leaves no step ({rows} rows)"
+                "{}: start row {start} leaves no step ({rows} rows)",
+                dir.display()
             )));
         }
         let available = rows - 1 - start;

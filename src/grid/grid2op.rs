@@ -177,13 +177,29 @@ pub fn load_with(dir: &Path, options: &LoadOptions) -> Result<Dataset, GridError
         Vec::new()
     };
 
+    // No chronics/ is allowed (a grid without scenarios still gives power flows and a daemon);
+    // the commands that need scenarios refuse it with `no_chronics`. One that cannot be read is
+    // an error here.
     let chronics_dir = dir.join("chronics");
     let mut chronics: Vec<PathBuf> = match std::fs::read_dir(&chronics_dir) {
         Ok(entries) => entries
-            .filter_map(|e| e.ok().map(|e| e.path()))
+            .map(|e| {
+                e.map(|e| e.path()).map_err(|source| GridError::Io {
+                    path: chronics_dir.display().to_string(),
+                    error: source,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
             .filter(|p| p.is_dir())
             .collect(),
-        Err(_) => Vec::new(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(source) => {
+            return Err(GridError::Io {
+                path: chronics_dir.display().to_string(),
+                error: source,
+            });
+        }
     };
     chronics.sort();
     network.validate(&shown)?;
@@ -193,6 +209,26 @@ pub fn load_with(dir: &Path, options: &LoadOptions) -> Result<Dataset, GridError
         gen_characteristics,
         chronics,
     })
+}
+
+/// The error for a dataset folder without scenarios, for the commands that need them: names
+/// its `chronics/` folder and whether it is missing or empty.
+pub fn no_chronics(dir: &Path) -> GridError {
+    let chronics = dir.join("chronics");
+    let what = if chronics.is_dir() {
+        "has no scenario folders"
+    } else if chronics.exists() {
+        "is not a folder"
+    } else {
+        "is missing"
+    };
+    GridError::invalid(
+        chronics.display(),
+        format!(
+            "{what}: this command needs the dataset's scenarios (one folder per scenario under \
+             chronics/, each with load_p, load_q and prod_p tables)"
+        ),
+    )
 }
 
 /// The injections of one chronic row, in the network's element order.

@@ -656,11 +656,14 @@ impl Core {
                 };
                 let length = episode_length.unwrap_or(EPISODE_LENGTH);
                 normal.insert("episode_length".into(), Value::from(length));
-                let list: Vec<Episode> = split::episodes(&env.chronics, length)
-                    .into_iter()
-                    .filter(|e| split_of.is_none_or(|s| e.split == s))
-                    .filter(|e| chronics.contains(&e.chronic))
-                    .collect();
+                let list: Vec<Episode> =
+                    split::episodes(&env.chronics, length, split::BadChronics::Fail)
+                        .or_else(|e| bad("episodes", e.to_string()))?
+                        .episodes
+                        .into_iter()
+                        .filter(|e| split_of.is_none_or(|s| e.split == s))
+                        .filter(|e| chronics.contains(&e.chronic))
+                        .collect();
                 if list.is_empty() {
                     return bad(
                         "episodes",
