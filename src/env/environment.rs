@@ -811,7 +811,11 @@ impl Env {
                 other => other,
             };
             let solution = match attempt {
-                Ok(s) if s.converged => s,
+                Ok(s) if s.converged && finite_results(&s) => s,
+                Ok(s) if s.converged => {
+                    self.pf.recycle(s);
+                    return Err("Divergence of the AC power flow: non-finite flows".into());
+                }
                 Ok(_) => return Err("Divergence of the AC power flow".into()),
                 Err(PfError::Model(ModelError::Islanded(r))) => {
                     return Err(format!(
@@ -1184,6 +1188,26 @@ impl Env {
             sim.spare_obs = Some(obs);
         }
     }
+}
+
+/// Whether every flow, current, voltage and generator output the observation takes from `s` is
+/// finite (every grid2op dataset has its voltage bases, so a NaN here is a failed solve).
+fn finite_results(s: &Solution) -> bool {
+    s.branches.iter().all(|b| {
+        [
+            b.p_or_mw,
+            b.q_or_mvar,
+            b.a_or_a,
+            b.v_or_kv,
+            b.p_ex_mw,
+            b.a_ex_a,
+        ]
+        .iter()
+        .all(|x| x.is_finite())
+    }) && s
+        .gens
+        .iter()
+        .all(|g| g.p_mw.is_finite() && g.q_mvar.is_finite() && g.v_kv.is_finite())
 }
 
 /// Overwrite `v` with `items`, keeping its allocation (observations are refilled every step).

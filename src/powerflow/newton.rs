@@ -213,6 +213,9 @@ pub fn solve(
         // Mismatch F = [ΔP(pvpq); ΔQ(pq)] with ΔS = V·conj(Y V) − S.
         y.mul_vec(v, &mut work.ibus);
         let mut max_mis: f64 = 0.0;
+        // `f64::max` drops a NaN operand, so NaN mismatches (an iterate that overflowed) would
+        // leave `max_mis` small and pass as converged: they are counted on their own.
+        let mut nan_mismatch = false;
         let per_bus = v
             .iter()
             .zip(&work.ibus)
@@ -223,11 +226,16 @@ pub fn solve(
             if tv != NONE {
                 work.rhs[tv as usize] = mis.re;
                 max_mis = max_mis.max(mis.re.abs());
+                nan_mismatch |= mis.re.is_nan();
             }
             if vv != NONE {
                 work.rhs[vv as usize] = mis.im;
                 max_mis = max_mis.max(mis.im.abs());
+                nan_mismatch |= mis.im.is_nan();
             }
+        }
+        if nan_mismatch {
+            max_mis = f64::NAN;
         }
         if !max_mis.is_finite() {
             return NewtonOutcome {
