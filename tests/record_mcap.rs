@@ -1030,7 +1030,8 @@ fn bad_input_gives_clear_errors_and_partial_recovery() {
     assert_eq!((rep.messages, rep.corrupt_records), (ok as u64, 1));
     assert!(rep.was_finished && !rep.truncated);
 
-    // recover_dir: unrecoverable files are reported and left alone.
+    // recover_dir: unrecoverable files are reported and moved aside as `.corrupt` (issue 30:
+    // an old log never stops a start, nor is it met again at the next one).
     let d = recover_dir(&dir).unwrap();
     let failed: Vec<String> = d
         .failed
@@ -1039,8 +1040,11 @@ fn bad_input_gives_clear_errors_and_partial_recovery() {
         .collect();
     for f in ["notes.mcap", "empty.mcap", "magic.mcap", "short.mcap"] {
         assert!(failed.contains(&f.to_string()), "{f} not in {failed:?}");
-        assert!(dir.join(f).exists());
+        assert!(!dir.join(f).exists());
+        assert!(dir.join(format!("{f}.corrupt")).exists());
     }
+    let again = recover_dir(&dir).unwrap();
+    assert!(again.failed.is_empty(), "{again:?}");
 }
 
 #[test]

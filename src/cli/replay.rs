@@ -17,7 +17,7 @@ use super::setup;
 use crate::msgs::{Message, Recommendation, Topic, reason};
 use crate::node::core::DaemonCore;
 use crate::node::telemetry::{Expect, grid_info};
-use crate::record::read_log;
+use crate::record::read_contract_messages;
 
 #[derive(Args, Debug)]
 pub struct ReplayArgs {
@@ -45,37 +45,18 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// The log's contract messages as (topic, log time, message), and how many did not decode.
-type Decoded = (Vec<(Topic, u64, Message)>, usize);
+/// The log's contract messages as (topic, log time, message), how many did not decode, and how
+/// many damaged records were skipped (each logged).
+type Decoded = (Vec<(Topic, u64, Message)>, usize, usize);
 
 fn decoded(args: &ReplayArgs) -> anyhow::Result<Decoded> {
-    let reader = read_log(&args.log)?;
-    let mut out = Vec::new();
-    let mut undecodable = 0;
-    for item in reader {
-        let m = item.with_context(|| format!("reading {}", args.log.display()))?;
-        let Some(topic) = m.channel.contract_topic() else {
-            continue;
-        };
-        match Message::from_cdr(topic, &m.data) {
-            Ok(msg) => out.push((topic, m.log_time, msg)),
-            Err(e) => {
-                undecodable += 1;
-                tracing::warn!(
-                    "{}: message {} on {}: {e}",
-                    args.log.display(),
-                    m.sequence,
-                    topic.ros_name()
-                );
-            }
-        }
-    }
-    Ok((out, undecodable))
+    let log = read_contract_messages(&args.log)?;
+    Ok((log.messages, log.undecodable, log.damaged.len()))
 }
 
 fn compare(args: &ReplayArgs, model: &str) -> anyhow::Result<ExitCode> {
     let cfg = load_config(&args.node)?;
-    let (messages, undecodable) = decoded(args)?;
+    let (messages, undecodable, damaged) = decoded(args)?;
     let (env, grid) = setup::load_env(&cfg.grid.dataset)?;
     let agent = setup::agent(&cfg, &env, &grid, model, cfg.agent.clone())?;
     let info = grid_info(&env, &grid, &agent.table.table.hash(), &[]);
@@ -133,6 +114,7 @@ fn compare(args: &ReplayArgs, model: &str) -> anyhow::Result<ExitCode> {
         "compared": compared,
         "rejected": rejected,
         "undecodable": undecodable,
+        "damaged_records": damaged,
         "different": differences.len(),
         "agreement": if compared > 0 { 1.0 - differences.len() as f64 / compared as f64 } else { 0.0 },
         "differences": differences,
@@ -141,12 +123,13 @@ fn compare(args: &ReplayArgs, model: &str) -> anyhow::Result<ExitCode> {
         super::emit(&format!("{out}\n"));
     } else {
         super::emit(&format!(
-            "{} telemetry snapshots, {} with a recorded recommendation: {} differ ({:.1}% agreement), {} rejected\n",
+            "{} telemetry snapshots, {} with a recorded recommendation: {} differ ({:.1}% agreement), {} rejected{}\n",
             telemetry.len(),
             compared,
             out["different"],
             100.0 * out["agreement"].as_f64().unwrap_or(0.0),
-            rejected
+            rejected,
+            damaged_note(damaged)
         ));
         for d in out["differences"].as_array().into_iter().flatten().take(50) {
             super::emit(&format!(
@@ -165,7 +148,7 @@ fn compare(args: &ReplayArgs, model: &str) -> anyhow::Result<ExitCode> {
 
 fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     let cfg = load_config(&args.node)?;
-    let (messages, undecodable) = decoded(args)?;
+    let (messages, undecodable, damaged) = decoded(args)?;
     let wanted: Vec<Topic> = if args.topics.is_empty() {
         Topic::ALL.to_vec()
     } else {
@@ -226,16 +209,26 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         bar.finish_and_clear();
         anyhow::Ok(count)
     })?;
-    let out = json!({"log": args.log, "messages": messages.len(), "published": published, "undecodable": undecodable});
+    let out = json!({"log": args.log, "messages": messages.len(), "published": published, "undecodable": undecodable, "damaged_records": damaged});
     if args.json {
         super::emit(&format!("{out}\n"));
     } else {
         super::emit(&format!(
-            "re-published {} messages of {} ({} undecodable)\n",
+            "re-published {} messages of {} ({} undecodable){}\n",
             published,
             args.log.display(),
-            undecodable
+            undecodable,
+            damaged_note(damaged)
         ));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// ", N damaged records skipped (their messages are missing)" when there were any.
+fn damaged_note(damaged: usize) -> String {
+    if damaged == 0 {
+        String::new()
+    } else {
+        format!(", {damaged} damaged records of the log skipped (their messages are missing)")
+    }
 }

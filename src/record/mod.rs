@@ -16,11 +16,13 @@
 //!
 //! - [`Recorder`]: one writer, rotation by size or time into `<prefix>-<UTC>-<index>.mcap`.
 //! - [`RecorderHandle`]: a dedicated thread owning a [`Recorder`], fed without blocking.
-//! - [`LogReader`] / [`read_log`]: messages of finished and unfinished files, errors with offsets.
+//! - [`LogReader`] / [`read_log`]: messages of finished and unfinished files, errors with offsets;
+//!   [`read_contract_messages`]: the decoded contract messages of a log (for `replay`).
 //! - [`recover`], [`recover_to`], [`recover_dir`]: finished copies of unfinished files.
 //! - [`summarize`], [`LogSummary`], [`print_summary`]: what is in a log, as text, JSON or CSV.
 
 mod background;
+mod frame;
 mod reader;
 mod recover;
 mod summary;
@@ -33,7 +35,8 @@ use crate::msgs::Topic;
 
 pub use background::{HandleStats, RecordSender, RecorderHandle};
 pub use reader::{
-    LogChannel, LogHeader, LogMessage, LogReader, LogSchema, LogTail, is_finished, read_log,
+    ContractLog, LogChannel, LogHeader, LogMessage, LogReader, LogSchema, LogTail, is_finished,
+    read_contract_messages, read_log,
 };
 pub use recover::{DirRecovery, FailedRecovery, RecoverReport, recover, recover_dir, recover_to};
 pub use summary::{

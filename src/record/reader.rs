@@ -4,9 +4,16 @@
 //! reader knows the offset of everything it reads, never allocates more than the file holds,
 //! and stops cleanly where a crash cut the file: a record whose length runs past the end of the
 //! file (or an all-zero tail) ends the iteration and is reported by [`LogReader::tail`]. Records
-//! are parsed with `mcap::parse_record` and chunks decompressed (CRC checked) with
-//! `mcap::read::ChunkReader`. A corrupt chunk whose framing is intact is reported as an
-//! `Err` item and skipped; reading goes on with the next record.
+//! are parsed, and chunks decompressed (CRC checked), with every length bounded (`frame`).
+//!
+//! Damage is skipped, reported as an `Err` item, and reading goes on:
+//! - a chunk or record whose framing is intact but whose content is not (bad CRC, bad
+//!   compression, a field running past the record) is skipped as a whole;
+//! - damaged framing (an opcode MCAP does not define, a length running past the end of the
+//!   file, a chunk header that disagrees with its record length) makes the reader look for the
+//!   next chunk, Data End or footer whose header is consistent and go on from there; the bytes in
+//!   between are counted in [`LogTail::bytes_skipped`]. When there is none, the file ends there
+//!   (the usual end of a file cut by a crash).
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fs::File;
@@ -14,8 +21,9 @@ use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use mcap::records::{Record, op};
+use mcap::records::op;
 
+use super::frame::{self, ChunkInfo, Parsed, RECORD_HEADER_LEN};
 use super::{PROFILE, RecordError};
 use crate::msgs::{CodecError, Message, Topic};
 
@@ -102,9 +110,15 @@ pub struct LogTail {
     /// Why reading stopped before a footer (cut-off record, no Data End, …).
     pub reason: Option<String>,
     pub file_len: u64,
+    /// Bytes skipped over damaged framing in the middle of the file (each skip is also an `Err`
+    /// item), not counting the unreadable end from `truncated_at`.
+    pub bytes_skipped: u64,
 }
 
-const RECORD_HEADER_LEN: u64 = 9;
+/// How far [`LogReader`] reads ahead when it looks for a record to resynchronize on.
+const SCAN_BLOCK: usize = 1 << 20;
+/// Bytes that decide whether a record start is plausible (a chunk header with a short name).
+const SCAN_WINDOW: usize = 64;
 /// Footer record (opcode, length, 20-byte body) + end magic.
 const FOOTER_TAIL_LEN: u64 = RECORD_HEADER_LEN + 20 + 8;
 
@@ -155,9 +169,22 @@ pub fn is_finished(path: &Path) -> Result<bool, RecordError> {
 }
 
 enum Frame {
-    Record { offset: u64, op: u8, body: Vec<u8> },
+    Record {
+        offset: u64,
+        op: u8,
+        body: Vec<u8>,
+    },
     End,
-    Truncated { offset: u64, reason: String },
+    /// The framing at `offset` is unreadable (`reason`); the caller resynchronizes.
+    Damaged {
+        offset: u64,
+        reason: String,
+    },
+}
+
+/// Opcodes the MCAP specification defines (0x01–0x0F).
+fn known_opcode(op: u8) -> bool {
+    (op::HEADER..=op::DATA_END).contains(&op)
 }
 
 /// Iterates over the messages of one log (see the module doc). Items are `Err` for damaged
@@ -240,23 +267,20 @@ impl LogReader {
         }
         r.offset = 8;
         match r.next_frame()? {
-            Frame::Record { offset, op, body } if op == op::HEADER => {
-                match mcap::parse_record(op, &body) {
-                    Ok(Record::Header(h)) => {
-                        r.header = LogHeader {
-                            profile: h.profile,
-                            library: h.library,
-                        }
-                    }
-                    Ok(_) | Err(_) => {
-                        return Err(RecordError::Corrupt {
-                            path: r.path,
-                            offset,
-                            detail: "unreadable header record".into(),
-                        });
-                    }
+            Frame::Record { offset, op, body } if op == op::HEADER => match frame::parse(op, &body)
+            {
+                Ok(Parsed::Header { profile, library }) => {
+                    r.header = LogHeader { profile, library }
                 }
-            }
+                other => {
+                    let why = other.err().unwrap_or_default();
+                    return Err(RecordError::Corrupt {
+                        path: r.path,
+                        offset,
+                        detail: format!("unreadable header record: {why}"),
+                    });
+                }
+            },
             Frame::Record { offset, op, .. } => {
                 return Err(RecordError::Corrupt {
                     path: r.path,
@@ -274,7 +298,7 @@ impl LogReader {
                     detail: "the file ends after the magic, without a header record".into(),
                 });
             }
-            Frame::Truncated { offset, reason } => {
+            Frame::Damaged { offset, reason } => {
                 return Err(RecordError::Corrupt {
                     path: r.path,
                     offset,
@@ -321,7 +345,7 @@ impl LogReader {
             return Ok(Frame::End);
         }
         if remaining < RECORD_HEADER_LEN {
-            return Ok(Frame::Truncated {
+            return Ok(Frame::Damaged {
                 offset,
                 reason: format!("record header cut off ({remaining} of 9 bytes)"),
             });
@@ -333,14 +357,20 @@ impl LogReader {
         let op = head[0];
         let len = u64::from_le_bytes(head[1..9].try_into().unwrap_or([0; 8]));
         if op == 0 {
-            return Ok(Frame::Truncated {
+            return Ok(Frame::Damaged {
                 offset,
                 reason: "opcode 0 (zero-filled or garbage tail)".into(),
             });
         }
+        if !known_opcode(op) {
+            return Ok(Frame::Damaged {
+                offset,
+                reason: format!("opcode {op:#04x} is not an MCAP record"),
+            });
+        }
         let avail = remaining - RECORD_HEADER_LEN;
         if len > avail {
-            return Ok(Frame::Truncated {
+            return Ok(Frame::Damaged {
                 offset,
                 reason: format!(
                     "{} record declares {len} bytes, only {avail} left in the file",
@@ -376,26 +406,32 @@ impl LogReader {
         });
     }
 
-    fn add_channel(&mut self, c: mcap::records::Channel) -> Result<(), String> {
-        let schema = if c.schema_id == 0 {
+    fn add_channel(
+        &mut self,
+        id: u16,
+        schema_id: u16,
+        topic: String,
+        message_encoding: String,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), String> {
+        let schema = if schema_id == 0 {
             None
         } else {
-            match self.schemas.get(&c.schema_id) {
+            match self.schemas.get(&schema_id) {
                 Some(s) => Some(s.clone()),
                 None => {
                     return Err(format!(
-                        "channel {} ({}) refers to unknown schema {}",
-                        c.id, c.topic, c.schema_id
+                        "channel {id} ({topic}) refers to unknown schema {schema_id}"
                     ));
                 }
             }
         };
-        self.channels.entry(c.id).or_insert_with(|| {
+        self.channels.entry(id).or_insert_with(|| {
             Arc::new(LogChannel {
-                id: c.id,
-                topic: c.topic,
-                message_encoding: c.message_encoding,
-                metadata: c.metadata,
+                id,
+                topic,
+                message_encoding,
+                metadata,
                 schema,
             })
         });
@@ -406,57 +442,134 @@ impl LogReader {
     fn handle(
         &mut self,
         offset: u64,
-        record: Record<'_>,
+        opcode: u8,
+        body: &[u8],
         out: &mut Vec<LogMessage>,
     ) -> Result<(), String> {
-        match record {
-            Record::Schema { header, data } => {
-                self.add_schema(header.id, header.name, header.encoding, &data);
-            }
-            Record::Channel(c) => self.add_channel(c)?,
-            Record::Message { header, data } => {
-                let Some(channel) = self.channels.get(&header.channel_id) else {
+        match frame::parse(opcode, body)? {
+            Parsed::Schema {
+                id,
+                name,
+                encoding,
+                data,
+            } => self.add_schema(id, name, encoding, data),
+            Parsed::Channel {
+                id,
+                schema_id,
+                topic,
+                message_encoding,
+                metadata,
+            } => self.add_channel(id, schema_id, topic, message_encoding, metadata)?,
+            Parsed::Message {
+                channel_id,
+                sequence,
+                log_time,
+                publish_time,
+                data,
+            } => {
+                let Some(channel) = self.channels.get(&channel_id) else {
                     return Err(format!(
-                        "message (sequence {}) on unknown channel {}",
-                        header.sequence, header.channel_id
+                        "message (sequence {sequence}) on unknown channel {channel_id}"
                     ));
                 };
                 out.push(LogMessage {
                     channel: channel.clone(),
-                    sequence: header.sequence,
-                    log_time: header.log_time,
-                    publish_time: header.publish_time,
-                    data: data.into_owned(),
+                    sequence,
+                    log_time,
+                    publish_time,
+                    data: data.to_vec(),
                     offset,
                 });
             }
-            Record::Metadata(m) => self.metadata.push((m.name, m.metadata)),
-            _ => {}
+            Parsed::Metadata { name, entries } => self.metadata.push((name, entries)),
+            Parsed::Header { .. } | Parsed::Other => {}
         }
         Ok(())
     }
 
     fn read_chunk(&mut self, offset: u64, body: &[u8]) -> Result<Vec<LogMessage>, String> {
-        let (header, data) = match mcap::parse_record(op::CHUNK, body) {
-            Ok(Record::Chunk { header, data }) => (header, data),
-            Ok(_) => return Err("not a chunk".into()),
-            Err(e) => return Err(format!("chunk header: {e}")),
-        };
-        let compression = header.compression.clone();
-        let reader = mcap::read::ChunkReader::new(header, &data)
-            .map_err(|e| format!("chunk ({compression:?}): {e}"))?;
+        let info = ChunkInfo::parse(body)?;
         // Decode the whole chunk before taking anything from it: a CRC or decompression error
         // discards the chunk as a whole.
-        let mut records = Vec::new();
-        for rec in reader {
-            records.push(rec.map_err(|e| format!("chunk ({compression:?}): {e}"))?);
-        }
+        let mut records: Vec<(u8, Vec<u8>)> = Vec::new();
+        frame::chunk_records(body, &info, |opcode, data| {
+            records.push((opcode, data.to_vec()));
+            Ok(())
+        })?;
         let mut out = Vec::new();
-        for rec in records {
-            self.handle(offset, rec, &mut out)
+        for (opcode, data) in records {
+            self.handle(offset, opcode, &data, &mut out)
                 .map_err(|e| format!("in chunk: {e}"))?;
         }
         Ok(out)
+    }
+
+    /// After damaged framing at `offset`: the next offset after it where a plausible record
+    /// starts (see `frame::plausible_record_start`), if any. Reads the rest of the file in
+    /// blocks of [`SCAN_BLOCK`] bytes at most.
+    fn find_resync(&mut self, offset: u64) -> Result<Option<u64>, RecordError> {
+        let mut start = offset + 1;
+        let mut buf = Vec::new();
+        while start < self.file_len {
+            let len = (self.file_len - start).min((SCAN_BLOCK + SCAN_WINDOW) as u64) as usize;
+            buf.resize(len, 0);
+            self.file
+                .seek(SeekFrom::Start(start))
+                .and_then(|_| self.file.read_exact(&mut buf))
+                .map_err(|e| RecordError::io(&self.path, "reading", e))?;
+            // Candidates in this block; the window overlap covers those near its end.
+            let last = if start + len as u64 >= self.file_len {
+                len
+            } else {
+                SCAN_BLOCK
+            };
+            for i in 0..last {
+                let at = start + i as u64;
+                let window = &buf[i..len.min(i + SCAN_WINDOW)];
+                if frame::plausible_record_start(window, self.file_len - at) {
+                    return Ok(Some(at));
+                }
+            }
+            start += last as u64;
+        }
+        Ok(None)
+    }
+
+    /// Damaged framing at `offset`: goes on at the next plausible record (reporting the skipped
+    /// bytes as a corrupt record), or ends the file there.
+    fn resync(&mut self, offset: u64, reason: String) {
+        match self.find_resync(offset) {
+            Ok(Some(next)) => {
+                let skipped = next - offset;
+                self.tail.bytes_skipped += skipped;
+                let err = self.corrupt(
+                    offset,
+                    format!(
+                        "{reason}; skipped {skipped} bytes to the next readable record at offset \
+                         {next}"
+                    ),
+                );
+                self.pending.push_back(Err(err));
+                if let Err(e) = self.file.seek(SeekFrom::Start(next)) {
+                    self.pending
+                        .push_back(Err(RecordError::io(&self.path, "seeking", e)));
+                    self.end_at(next, "read error".into());
+                } else {
+                    self.offset = next;
+                }
+            }
+            Ok(None) => self.end_at(offset, format!("cut off at offset {offset}: {reason}")),
+            Err(e) => {
+                self.pending.push_back(Err(e));
+                self.end_at(offset, "read error".into());
+            }
+        }
+    }
+
+    fn end_at(&mut self, offset: u64, reason: String) {
+        self.tail.truncated_at = Some(offset);
+        self.tail.reason = Some(reason);
+        self.done = true;
     }
 
     /// Reads records until messages (or an error) are pending or the file ends.
@@ -466,9 +579,7 @@ impl LogReader {
                 Ok(f) => f,
                 Err(e) => {
                     self.pending.push_back(Err(e));
-                    self.tail.truncated_at = Some(self.offset);
-                    self.tail.reason = Some("read error".into());
-                    self.done = true;
+                    self.end_at(self.offset, "read error".into());
                     return;
                 }
             };
@@ -486,11 +597,9 @@ impl LogReader {
                     self.done = true;
                     return;
                 }
-                Frame::Truncated { offset, reason } => {
-                    self.tail.truncated_at = Some(offset);
-                    self.tail.reason = Some(format!("cut off at offset {offset}: {reason}"));
-                    self.done = true;
-                    return;
+                Frame::Damaged { offset, reason } => {
+                    self.resync(offset, reason);
+                    continue;
                 }
             };
             // After the Data End record: the summary section (it repeats schemas and channels).
@@ -505,6 +614,11 @@ impl LogReader {
             match op {
                 op::CHUNK => match self.read_chunk(offset, &body) {
                     Ok(msgs) => self.pending.extend(msgs.into_iter().map(Ok)),
+                    // A chunk that does not fill its record exactly: its length is damaged, so
+                    // the next record is not where it says.
+                    Err(e) if ChunkInfo::parse(&body).is_err() => {
+                        self.resync(offset, format!("chunk record: {e}"));
+                    }
                     Err(e) => {
                         let err = self.corrupt(offset, e);
                         self.pending.push_back(Err(err));
@@ -518,11 +632,7 @@ impl LogReader {
                 }
                 op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA => {
                     let mut out = Vec::new();
-                    let res = match mcap::parse_record(op, &body) {
-                        Ok(rec) => self.handle(offset, rec, &mut out),
-                        Err(e) => Err(format!("{} record: {e}", op_name(op))),
-                    };
-                    match res {
+                    match self.handle(offset, op, &body, &mut out) {
                         Ok(()) => self.pending.extend(out.into_iter().map(Ok)),
                         Err(e) => {
                             let err = self.corrupt(offset, e);
@@ -530,7 +640,7 @@ impl LogReader {
                         }
                     }
                 }
-                // Indexes, statistics, attachments, private records: nothing to read here.
+                // Indexes, statistics, attachments: nothing to read here.
                 _ => {}
             }
         }
@@ -560,4 +670,52 @@ impl Iterator for LogReader {
         }
         self.pending.pop_front()
     }
+}
+
+/// The contract messages of a log (what `replay` re-publishes or re-runs), in file order, and
+/// what could not be used.
+#[derive(Debug, Default)]
+pub struct ContractLog {
+    /// (topic, log time, message).
+    pub messages: Vec<(Topic, u64, Message)>,
+    /// Messages on a contract topic whose payload did not decode (each logged).
+    pub undecodable: usize,
+    /// Damaged records that were skipped (each logged): their messages are missing.
+    pub damaged: Vec<String>,
+    pub tail: LogTail,
+}
+
+/// Reads the contract messages of one log; damaged records and undecodable payloads are
+/// counted and logged, not fatal. An error only when the file cannot be opened as a log.
+pub fn read_contract_messages(path: impl AsRef<Path>) -> Result<ContractLog, RecordError> {
+    let path = path.as_ref();
+    let mut reader = LogReader::open(path)?;
+    let mut out = ContractLog::default();
+    for item in reader.by_ref() {
+        let m = match item {
+            Ok(m) => m,
+            Err(e) => {
+                tracing::warn!("skipping a damaged record: {e}");
+                out.damaged.push(e.to_string());
+                continue;
+            }
+        };
+        let Some(topic) = m.channel.contract_topic() else {
+            continue;
+        };
+        match Message::from_cdr(topic, &m.data) {
+            Ok(msg) => out.messages.push((topic, m.log_time, msg)),
+            Err(e) => {
+                out.undecodable += 1;
+                tracing::warn!(
+                    "{}: message {} on {}: {e}",
+                    path.display(),
+                    m.sequence,
+                    topic.ros_name()
+                );
+            }
+        }
+    }
+    out.tail = reader.tail().clone();
+    Ok(out)
 }

@@ -9,7 +9,9 @@
 //!   unfinished `x.mcap` by its recovered copy and keeps the original bytes as
 //!   `x.mcap.unfinished` (a hard link made before the swap, so `x.mcap` exists at every moment;
 //!   an atomic rename puts the copy in place). Nothing is deleted: the `.unfinished` files are
-//!   left for the operator.
+//!   left for the operator. A log that cannot be recovered at all (not MCAP, empty, no readable
+//!   header) is moved aside as `x.mcap.corrupt`, so that it is reported once and never stops a
+//!   start; damaged chunks of a log that can be recovered are skipped and reported.
 //!
 //! Every copy is written to `<output>.recover-tmp`, fsynced, then renamed into place (and the
 //! directory fsynced), so a crash during recovery leaves the original untouched and at worst a
@@ -29,6 +31,7 @@ use crate::msgs::now_ns;
 
 const TMP_SUFFIX: &str = ".recover-tmp";
 const KEPT_SUFFIX: &str = ".unfinished";
+const CORRUPT_SUFFIX: &str = ".corrupt";
 /// At most this many error messages are kept in a report (all are counted).
 const MAX_ERRORS: usize = 50;
 
@@ -53,6 +56,8 @@ pub struct RecoverReport {
     pub bytes_not_read: u64,
     /// Damaged records skipped (their messages are lost).
     pub corrupt_records: u64,
+    /// Bytes skipped over damaged framing before the end (see `LogTail::bytes_skipped`).
+    pub bytes_skipped: u64,
     /// Why the input ended where it did, when it was not finished.
     pub tail_reason: Option<String>,
     /// The damaged records' errors (the first 50).
@@ -64,6 +69,9 @@ pub struct RecoverReport {
 pub struct FailedRecovery {
     pub path: PathBuf,
     pub error: String,
+    /// Where [`recover_dir`] moved a file it cannot recover (`x.mcap.corrupt`); `None` when the
+    /// failure was not the file's content (an I/O error) and the file was left where it is.
+    pub moved_to: Option<PathBuf>,
 }
 
 /// What [`recover_dir`] did.
@@ -165,6 +173,7 @@ fn write_recovered(input: &Path, tmp: &Path) -> Result<RecoverReport, RecordErro
         .truncated_at
         .map_or(0, |o| tail.file_len.saturating_sub(o));
     report.corrupt_records = reader.corrupt_records();
+    report.bytes_skipped = tail.bytes_skipped;
     report.tail_reason = tail.reason.clone();
     let mut info = BTreeMap::new();
     info.insert("source".to_string(), input.display().to_string());
@@ -232,14 +241,14 @@ pub fn recover(path: impl AsRef<Path>) -> Result<RecoverReport, RecordError> {
     recover_to(path, output)
 }
 
-/// A free name `x.mcap.unfinished`, `x.mcap.unfinished-2`, …
-fn kept_name(path: &Path) -> PathBuf {
+/// A free name `x.mcap<suffix>`, `x.mcap<suffix>-2`, …
+fn free_name(path: &Path, kept_suffix: &str) -> PathBuf {
     let mut n = 1;
     loop {
         let suffix = if n == 1 {
-            KEPT_SUFFIX.to_string()
+            kept_suffix.to_string()
         } else {
-            format!("{KEPT_SUFFIX}-{n}")
+            format!("{kept_suffix}-{n}")
         };
         let p = with_suffix(path, &suffix);
         if !p.exists() {
@@ -259,7 +268,7 @@ fn recover_in_place(path: &Path) -> Result<RecoverReport, RecordError> {
             return Err(e);
         }
     };
-    let kept = kept_name(path);
+    let kept = free_name(path, KEPT_SUFFIX);
     let dir = path.parent().unwrap_or(Path::new("."));
     if std::fs::hard_link(path, &kept).is_ok() {
         sync_dir(dir)?;
@@ -279,10 +288,51 @@ fn recover_in_place(path: &Path) -> Result<RecoverReport, RecordError> {
     Ok(report)
 }
 
+/// Whether a recovery failed because of what is in the file (rather than an I/O error).
+fn content_error(e: &RecordError) -> bool {
+    matches!(
+        e,
+        RecordError::NotMcap { .. }
+            | RecordError::Empty { .. }
+            | RecordError::WrongProfile { .. }
+            | RecordError::Corrupt { .. }
+    )
+}
+
+/// A failed recovery of `path`: a file whose content is the reason is moved aside as
+/// `path.corrupt` (so that the next start does not meet it again); either way it is logged.
+fn failed(path: PathBuf, e: &RecordError) -> FailedRecovery {
+    let mut moved_to = None;
+    if content_error(e) {
+        let target = free_name(&path, CORRUPT_SUFFIX);
+        match std::fs::rename(&path, &target) {
+            Ok(()) => moved_to = Some(target),
+            Err(re) => tracing::warn!(
+                path = %path.display(),
+                "could not move an unrecoverable log aside: {re}"
+            ),
+        }
+    }
+    match &moved_to {
+        Some(t) => tracing::warn!(
+            path = %path.display(),
+            moved_to = %t.display(),
+            "cannot recover this log ({e}); moved it aside"
+        ),
+        None => tracing::warn!(path = %path.display(), "cannot recover this log: {e}"),
+    }
+    FailedRecovery {
+        path,
+        error: e.to_string(),
+        moved_to,
+    }
+}
+
 /// Recovery on start: every `.mcap` file in `dir` (not recursive) without a valid footer and end
 /// magic is recovered in place (see the module doc). Files that cannot be recovered (not MCAP,
-/// empty, no header) are reported and left alone. Call it before a recorder starts writing into
-/// `dir`: a file being written is unfinished too.
+/// empty, no header) are reported and moved aside as `x.mcap.corrupt`. Call it before a recorder
+/// starts writing into `dir`: a file being written is unfinished too. Only listing `dir` can
+/// fail; what happens to each file is in the result (and logged).
 pub fn recover_dir(dir: impl AsRef<Path>) -> Result<DirRecovery, RecordError> {
     let dir = dir.as_ref();
     let mut out = DirRecovery::default();
@@ -300,9 +350,13 @@ pub fn recover_dir(dir: impl AsRef<Path>) -> Result<DirRecovery, RecordError> {
             continue;
         }
         if name.ends_with(TMP_SUFFIX) {
-            std::fs::remove_file(&path)
-                .map_err(|e| RecordError::io(&path, "removing a stale recovery file", e))?;
-            out.stale_temps_removed += 1;
+            match std::fs::remove_file(&path) {
+                Ok(()) => out.stale_temps_removed += 1,
+                Err(e) => tracing::warn!(
+                    path = %path.display(),
+                    "could not remove a stale recovery file: {e}"
+                ),
+            }
         } else if name.ends_with(&format!(".{EXTENSION}")) {
             logs.push(path);
         } else if name.ends_with(&format!(".{EXTENSION}{KEPT_SUFFIX}")) {
@@ -317,18 +371,18 @@ pub fn recover_dir(dir: impl AsRef<Path>) -> Result<DirRecovery, RecordError> {
             Ok(true) => out.finished += 1,
             Ok(false) => match recover_in_place(&path) {
                 Ok(r) => {
-                    tracing::warn!(path = %path.display(), messages = r.messages, truncated = r.truncated, "recovered an unfinished log");
+                    tracing::warn!(
+                        path = %path.display(),
+                        messages = r.messages,
+                        truncated = r.truncated,
+                        corrupt_records = r.corrupt_records,
+                        "recovered an unfinished log"
+                    );
                     out.recovered.push(r)
                 }
-                Err(e) => out.failed.push(FailedRecovery {
-                    path,
-                    error: e.to_string(),
-                }),
+                Err(e) => out.failed.push(failed(path, &e)),
             },
-            Err(e) => out.failed.push(FailedRecovery {
-                path,
-                error: e.to_string(),
-            }),
+            Err(e) => out.failed.push(failed(path, &e)),
         }
     }
     // An original kept by an interrupted swap whose log is missing: recover it again.
@@ -341,10 +395,7 @@ pub fn recover_dir(dir: impl AsRef<Path>) -> Result<DirRecovery, RecordError> {
                 r.original_kept = Some(path);
                 out.recovered.push(r);
             }
-            Err(e) => out.failed.push(FailedRecovery {
-                path,
-                error: e.to_string(),
-            }),
+            Err(e) => out.failed.push(failed(path, &e)),
         }
     }
     Ok(out)

@@ -30,6 +30,8 @@ pub struct FileSummary {
     /// Why an unfinished file ends where it does.
     pub end: Option<String>,
     pub corrupt_records: u64,
+    /// Bytes skipped over damaged framing (the unreadable end not counted).
+    pub bytes_skipped: u64,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -540,6 +542,7 @@ impl Summarizer {
             truncated_at: tail.truncated_at,
             end: tail.reason.clone(),
             corrupt_records: reader.corrupt_records(),
+            bytes_skipped: tail.bytes_skipped,
         });
         Ok(())
     }
@@ -696,7 +699,11 @@ pub fn print_summary(s: &LogSummary, json: bool) -> String {
         };
         let _ = writeln!(o, "file {} ({} messages, {state})", f.path, f.messages);
         if f.corrupt_records > 0 {
-            let _ = writeln!(o, "  {} damaged records skipped", f.corrupt_records);
+            let _ = write!(o, "  {} damaged records skipped", f.corrupt_records);
+            if f.bytes_skipped > 0 {
+                let _ = write!(o, " ({} bytes of damaged framing)", f.bytes_skipped);
+            }
+            o.push('\n');
         }
     }
     let _ = writeln!(
