@@ -1,6 +1,7 @@
 //! `gridsentry inspect LOG.mcap`: what a log holds — channels, counts, span, attacks, trips,
 //! recommendations, game overs — as text, JSON, or one CSV row per message.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -22,10 +23,20 @@ pub struct InspectArgs {
 
 pub fn run(args: &InspectArgs) -> anyhow::Result<ExitCode> {
     if args.csv {
-        let stdout = std::io::stdout();
-        let mut out = stdout.lock();
-        record::write_csv_files(&args.logs, &mut out)?;
-        return Ok(ExitCode::SUCCESS);
+        let mut out = super::Stdout::lock();
+        let written = record::write_csv_files(&args.logs, &mut out).and_then(|_| {
+            out.flush().map_err(|e| record::RecordError::Io {
+                path: "<csv output>".into(),
+                op: "writing",
+                source: e,
+            })
+        });
+        return match written {
+            // `inspect --csv LOG | head`: the reader has what it wanted.
+            Err(_) if out.closed() => Ok(ExitCode::SUCCESS),
+            Err(e) => Err(e.into()),
+            Ok(()) => Ok(ExitCode::SUCCESS),
+        };
     }
     let summary = record::summarize_files(&args.logs)?;
     super::emit(&record::print_summary(&summary, args.json));

@@ -56,10 +56,50 @@ enum Command {
     Doctor(doctor::DoctorArgs),
 }
 
+/// Standard output that notes when its reader went away (`gridsentry … | head`): the write
+/// that meets the closed pipe still fails (so a streaming command stops), and
+/// [`Stdout::closed`] tells the command to end quietly with success.
+pub(crate) struct Stdout {
+    inner: std::io::StdoutLock<'static>,
+    closed: bool,
+}
+
+impl Stdout {
+    pub(crate) fn lock() -> Stdout {
+        Stdout {
+            inner: std::io::stdout().lock(),
+            closed: false,
+        }
+    }
+    /// Whether a write met a closed pipe.
+    pub(crate) fn closed(&self) -> bool {
+        self.closed
+    }
+    fn note<T>(&mut self, r: std::io::Result<T>) -> std::io::Result<T> {
+        if let Err(e) = &r
+            && e.kind() == std::io::ErrorKind::BrokenPipe
+        {
+            self.closed = true;
+        }
+        r
+    }
+}
+
+impl std::io::Write for Stdout {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let r = self.inner.write(buf);
+        self.note(r)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        let r = self.inner.flush();
+        self.note(r)
+    }
+}
+
 /// Write to stdout; a closed pipe (`gridsentry pf … | head`) ends the output quietly.
 pub(crate) fn emit(text: &str) {
     use std::io::Write;
-    let mut out = std::io::stdout().lock();
+    let mut out = Stdout::lock();
     let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
 }
 
