@@ -1,14 +1,19 @@
-//! The log commands as a user runs them (issue 30): `gridsentry inspect --csv LOG | head -1`
-//! ends quietly with success (defect 13).
+//! The log commands as a user runs them (issue 30): `gridsentry recover` makes a SIGKILLed
+//! recording readable by the `mcap` Python reader and rosbags without starting a node (defect
+//! 9); `gridsentry inspect --csv LOG | head -1` ends quietly with success (defect 13).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 use gridsentry::msgs::{GridTelemetry, Message, Time};
 use gridsentry::record::{Recorder, RecorderConfig};
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_gridsentry")
+}
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -80,5 +85,185 @@ fn inspect_csv_into_a_closed_pipe_exits_quietly() {
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("No space left on device"),
         "{out:?}"
+    );
+}
+
+fn json(cmd: &mut Command) -> (bool, serde_json::Value) {
+    let out = cmd.output().unwrap();
+    let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{cmd:?}: {e}\n{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (out.status.success(), v)
+}
+
+/// tools/tests/check_mcap_log.py (mcap `make_reader` + mcap-ros2-support, and rosbags) on `log`.
+fn python_check(log: &Path, expect: &serde_json::Value) -> std::process::Output {
+    Command::new(root().join(".venv/bin/python"))
+        .arg(root().join("tools/tests/check_mcap_log.py"))
+        .arg(log)
+        .arg("--expect")
+        .arg(expect.to_string())
+        .output()
+        .expect("run the Python checker (tools/setup-python.sh makes .venv)")
+}
+
+#[test]
+fn recover_makes_a_sigkilled_recording_readable_by_mcap_and_rosbags() {
+    let dir = scratch("sigkill");
+    let mut demo = Command::new(bin())
+        .args([
+            "demo",
+            "--model",
+            "greedy",
+            "--adversary",
+            "none",
+            "--steps",
+            "570",
+        ])
+        .args(["--chronic", "0000", "--dataset"])
+        .arg(root().join("data/l2rpn_case14_sandbox"))
+        .arg("--record")
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill once a flush (1 s period) has put messages in the file.
+    let started = Instant::now();
+    let find_log = || {
+        std::fs::read_dir(&dir)
+            .ok()?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+    };
+    let probe = dir.with_extension("probe.mcap");
+    let flushed = loop {
+        std::thread::sleep(Duration::from_millis(200));
+        let seen = find_log()
+            .and_then(|log| gridsentry::record::recover_to(&log, &probe).ok())
+            .is_some_and(|r| r.messages > 0);
+        if seen || started.elapsed() > Duration::from_secs(60) {
+            break seen;
+        }
+    };
+    demo.kill().unwrap(); // SIGKILL
+    let _ = demo.wait();
+    let _ = std::fs::remove_file(&probe);
+    assert!(flushed, "no flushed message in the demo's log within 60 s");
+    let log = find_log().unwrap();
+    let killed = std::fs::read(&log).unwrap();
+
+    // As the kill left it, the indexed mcap reader does not take it.
+    let before = python_check(&log, &serde_json::json!({}));
+    assert!(!before.status.success(), "{before:?}");
+
+    let (ok, rep) = json(Command::new(bin()).arg("recover").arg(&dir).arg("--json"));
+    assert!(ok, "{rep}");
+    let recovered = rep["recovered"].as_array().unwrap();
+    assert_eq!(recovered.len(), 1, "{rep}");
+    let r = &recovered[0];
+    assert_eq!(r["output"], log.to_string_lossy().as_ref(), "{rep}");
+    let messages = r["messages"].as_u64().unwrap();
+    assert!(messages > 0 && r["channels"] == 5, "{rep}");
+    assert!(
+        r["bytes_not_read"].is_u64() && r["bytes_skipped"] == 0,
+        "{rep}"
+    );
+    let kept = PathBuf::from(r["original_kept"].as_str().unwrap());
+    assert_eq!(std::fs::read(&kept).unwrap(), killed);
+
+    // Now both Python readers decode every message, channel by channel as inspect counts them.
+    let (ok, summary) = json(Command::new(bin()).arg("inspect").arg(&log).arg("--json"));
+    assert!(ok && summary["files"][0]["finished"] == true, "{summary}");
+    let counts: serde_json::Map<String, serde_json::Value> = summary["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            (
+                c["topic"].as_str().unwrap().to_string(),
+                c["messages"].clone(),
+            )
+        })
+        .collect();
+    let total: u64 = counts.values().filter_map(|v| v.as_u64()).sum();
+    assert_eq!(total, messages);
+    let after = python_check(
+        &log,
+        &serde_json::json!({ "counts": counts, "sequences": true }),
+    );
+    assert!(
+        after.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&after.stdout),
+        String::from_utf8_lossy(&after.stderr)
+    );
+
+    // Again: nothing left to do, success. The text form says so.
+    let out = Command::new(bin())
+        .arg("recover")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("0 recovered, 1 already finished"),
+        "{out:?}"
+    );
+
+    // One file, into --output: the input untouched; the text names what was recovered.
+    let copy = dir.join("copy.mcap");
+    let out = Command::new(bin())
+        .arg("recover")
+        .arg(&kept)
+        .arg("--output")
+        .arg(&copy)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    assert!(
+        text.contains(&format!(
+            "recovered {}: {messages} messages on 5 channels",
+            copy.display()
+        )),
+        "{text}"
+    );
+    assert_eq!(std::fs::read(&kept).unwrap(), killed);
+    assert!(
+        python_check(&copy, &serde_json::json!({ "counts": counts }))
+            .status
+            .success()
+    );
+
+    // Nothing could be done: a file that is not a log is an error naming it, exit 1.
+    let junk = scratch("sigkill_junk").join("junk.mcap");
+    std::fs::write(&junk, b"not a log").unwrap();
+    let out = Command::new(bin())
+        .arg("recover")
+        .arg(&junk)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("junk.mcap: not an MCAP file"),
+        "{out:?}"
+    );
+    // In a directory the same file is moved aside, and as nothing was recovered: exit 1.
+    let (ok, rep) = json(
+        Command::new(bin())
+            .arg("recover")
+            .arg(junk.parent().unwrap())
+            .arg("--json"),
+    );
+    assert!(!ok, "{rep}");
+    assert_eq!(
+        rep["failed"][0]["moved_to"],
+        format!("{}.corrupt", junk.display()),
+        "{rep}"
     );
 }

@@ -461,7 +461,7 @@ fn mutated_logs_give_errors_or_partial_results() {
     }
     let work = scratch("fuzz_work");
     let file = work.join("mutated.mcap");
-    let mut rng = Rng(0x5eed_30_4);
+    let mut rng = Rng(0x05ee_d304);
     let started = Instant::now();
     let mut mutations = 0;
     let mut partial = 0;

@@ -8,6 +8,7 @@ mod eval;
 mod inspect;
 mod node;
 mod pf;
+mod recover;
 mod replay;
 mod scenarios;
 pub mod setup;
@@ -52,6 +53,9 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// What an MCAP log holds.
     Inspect(inspect::InspectArgs),
+    /// Finish unfinished MCAP logs (a recorder killed before closing its file), in a record
+    /// directory or one file, so that every MCAP reader takes them.
+    Recover(recover::RecoverArgs),
     /// What this installation will use, and whether it works.
     Doctor(doctor::DoctorArgs),
 }
@@ -123,6 +127,7 @@ pub fn main() -> ExitCode {
         Command::Eval(args) => eval::run(&args),
         Command::AttackSurvey(args) => survey::run(&args),
         Command::Inspect(args) => inspect::run(&args),
+        Command::Recover(args) => recover::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Doctor(args) => doctor::run(&args),
     };

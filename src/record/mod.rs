@@ -12,13 +12,21 @@
 //! Crash safety: the writer never seeks (`disable_seeking` + `NoSeek`), so only complete chunks
 //! reach the file, and it flushes every `flush_interval` / `flush_bytes`: after a SIGKILL every
 //! message written before the last flush is in the file. Such a file has no summary or footer;
-//! [`LogReader`] reads it anyway and [`recover`] / [`recover_dir`] turn it into a finished one.
+//! [`LogReader`] reads it anyway and [`recover`] / [`recover_dir`] (`gridsentry recover`, and
+//! every node that starts with `--record` on the directory) turn it into a finished one.
+//!
+//! Loss bound: a kill loses at most the messages handed to the recorder during the last flush
+//! period before it — `flush_interval` (the node's `record.flush_ms`, 1 s by default), or less
+//! when `flush_bytes` (1 MiB by default) of payload arrived sooner — plus any still waiting in the
+//! [`RecorderHandle`]'s queue; with `sync_on_flush` (the default) the same holds for a power
+//! loss. Everything recorded before that is in the file and recovery salvages it.
 //!
 //! - [`Recorder`]: one writer, rotation by size or time into `<prefix>-<UTC>-<index>.mcap`.
 //! - [`RecorderHandle`]: a dedicated thread owning a [`Recorder`], fed without blocking.
 //! - [`LogReader`] / [`read_log`]: messages of finished and unfinished files, errors with offsets;
 //!   [`read_contract_messages`]: the decoded contract messages of a log (for `replay`).
-//! - [`recover`], [`recover_to`], [`recover_dir`]: finished copies of unfinished files.
+//! - [`recover`], [`recover_to`], [`recover_in_place`], [`recover_dir`]: finished copies of
+//!   unfinished files (`gridsentry recover`, and every node with `--record` on start).
 //! - [`summarize`], [`LogSummary`], [`print_summary`]: what is in a log, as text, JSON or CSV.
 
 mod background;
@@ -38,7 +46,9 @@ pub use reader::{
     ContractLog, LogChannel, LogHeader, LogMessage, LogReader, LogSchema, LogTail, is_finished,
     read_contract_messages, read_log,
 };
-pub use recover::{DirRecovery, FailedRecovery, RecoverReport, recover, recover_dir, recover_to};
+pub use recover::{
+    DirRecovery, FailedRecovery, RecoverReport, recover, recover_dir, recover_in_place, recover_to,
+};
 pub use summary::{
     ChannelSummary, EventInfo, EventSummary, FileSummary, GridSummary, LogRow, LogSummary,
     MetadataSummary, NodeStatusLast, RecommendationSummary, TelemetrySummary, print_summary,

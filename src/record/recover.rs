@@ -5,6 +5,7 @@
 //! Where the result goes:
 //! - [`recover`]`(x.mcap)` writes `x.recovered.mcap` beside it and leaves `x.mcap` alone.
 //! - [`recover_to`] writes where it is told.
+//! - [`recover_in_place`] replaces `x.mcap` by its recovered copy (as below, for one file).
 //! - [`recover_dir`] (on start, before a recorder writes into the directory) replaces every
 //!   unfinished `x.mcap` by its recovered copy and keeps the original bytes as
 //!   `x.mcap.unfinished` (a hard link made before the swap, so `x.mcap` exists at every moment;
@@ -258,8 +259,9 @@ fn free_name(path: &Path, kept_suffix: &str) -> PathBuf {
     }
 }
 
-/// Replaces `path` by its recovered copy, keeping the original as `path.unfinished`.
-fn recover_in_place(path: &Path) -> Result<RecoverReport, RecordError> {
+/// Replaces `path` by its recovered copy, keeping the original as `path.unfinished` (what
+/// [`recover_dir`] does to each unfinished file).
+pub fn recover_in_place(path: &Path) -> Result<RecoverReport, RecordError> {
     let tmp = with_suffix(path, TMP_SUFFIX);
     let mut report = match write_recovered(path, &tmp) {
         Ok(r) => r,

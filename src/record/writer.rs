@@ -1,4 +1,5 @@
-//! [`Recorder`]: one crash-safe MCAP writer with periodic flushes and rotation.
+//! [`Recorder`]: one crash-safe MCAP writer with periodic flushes and rotation. What a kill can
+//! lose (the last flush period) is stated in the [`super`] module doc.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
