@@ -1,7 +1,8 @@
 //! The nodes: the dispatch-assistant daemon and the scenario simulator, their transport-free
 //! logic (`core`), the conversions and validation between grid state and wire messages
-//! (`telemetry`), and the async runners over the transports (`run`).
+//! (`telemetry`, `plausibility`), and the async runners over the transports (`run`).
 
 pub mod core;
+pub mod plausibility;
 pub mod run;
 pub mod telemetry;

@@ -1,8 +1,11 @@
 //! Between the environment and the wire: `GridInfo` from a grid, `GridTelemetry` from an
 //! observation (what a simulator or a SCADA bridge publishes), and back — the validation that
-//! every received snapshot passes before the daemon uses it (lengths, finite values, busbar
-//! codes, grid id, sequence order, age), with a short reason code for the status counters.
+//! every received snapshot passes before the daemon uses it (grid id, lengths, finite values,
+//! busbar codes, then the physical checks of `node::plausibility`), with a short reason code
+//! for the status counters. Sequence order, stamps and the input queue are `node::core`'s and
+//! `node::run`'s; `node::core`'s module doc lists every reason code.
 
+use super::plausibility::{self, GridRatings, Plausibility};
 use crate::env::encoding::spec_for;
 use crate::env::{Env, Observation};
 use crate::msgs::{GridInfo, GridTelemetry, Time};
@@ -115,6 +118,9 @@ pub struct Expect {
     pub n_sub: usize,
     pub dim_topo: usize,
     pub thermal_limits: Vec<f64>,
+    /// Nominal voltages for the plausibility checks.
+    pub ratings: GridRatings,
+    pub plausibility: Plausibility,
 }
 
 impl Expect {
@@ -128,12 +134,29 @@ impl Expect {
             n_sub: l.n_sub,
             dim_topo: l.dim_topo,
             thermal_limits: env.thermal_limits.clone(),
+            ratings: GridRatings {
+                line_or_kv: env
+                    .base
+                    .branches
+                    .iter()
+                    .map(|b| env.base.substations[b.from_sub].vn_kv)
+                    .collect(),
+                gen_kv: env
+                    .base
+                    .gens
+                    .iter()
+                    .map(|g| env.base.substations[g.sub].vn_kv)
+                    .collect(),
+                gen_pos: l.gen_pos.clone(),
+            },
+            plausibility: Plausibility::default(),
         }
     }
 }
 
 /// Check a snapshot and turn it into the environment's observation (rho from a_or and the
-/// thermal limits). Forecast arrays must be empty or complete.
+/// thermal limits). Forecast arrays must be empty or complete; the physical checks of
+/// `node::plausibility` come last.
 pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject> {
     if t.grid_id != want.grid_id {
         return Err(reject(
@@ -256,6 +279,7 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
             ));
         }
     }
+    plausibility::check(t, &want.ratings, &want.plausibility)?;
     let rho = t
         .a_or
         .iter()
