@@ -64,6 +64,19 @@ pub struct DaemonConfig {
     pub status_period_ms: u64,
     /// Telemetry stamped longer ago than this is rejected as stale (0 = no limit).
     pub max_age_ms: u64,
+    /// Telemetry stamped further ahead of the daemon's clock than this is rejected
+    /// (`future_stamp`; 0 = no limit).
+    pub max_future_ms: u64,
+    /// Largest forward step of the telemetry sequence number accepted (`seq_jump` beyond it;
+    /// 0 = any). The sequence contract is in `node::core`.
+    pub seq_window: u64,
+    /// This many consecutive consistent `seq_jump` snapshots resynchronise the sequence.
+    pub seq_resync: u32,
+    /// Telemetry snapshots waiting for a decision at most; when more arrive, the oldest are
+    /// dropped (`superseded`), so a fresh snapshot is never behind a backlog.
+    pub input_queue: usize,
+    /// Physical plausibility checks of every snapshot.
+    pub plausibility: crate::node::plausibility::Plausibility,
 }
 impl Default for DaemonConfig {
     fn default() -> Self {
@@ -71,6 +84,11 @@ impl Default for DaemonConfig {
             node_name: "gridsentry_daemon".into(),
             status_period_ms: 1000,
             max_age_ms: 5000,
+            max_future_ms: 5000,
+            seq_window: 1_000_000,
+            seq_resync: 3,
+            input_queue: 4,
+            plausibility: Default::default(),
         }
     }
 }

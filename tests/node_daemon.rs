@@ -67,8 +67,12 @@ fn bad_telemetry_is_rejected_counted_and_the_daemon_keeps_serving() {
     let mut t = telemetry_from_env(&env, &grid, 15);
     t.grid_id = "some_other_grid".into();
     cases.push(("unknown_grid", t));
-    cases.push(("duplicate", telemetry_from_env(&env, &grid, 10)));
-    cases.push(("out_of_order", telemetry_from_env(&env, &grid, 3)));
+    // A duplicate is the same message again; an out-of-order one was sent before the last one
+    // used (a lower number stamped later is a restarted source: tests/node_input.rs).
+    cases.push(("duplicate", good.clone()));
+    let mut t = telemetry_from_env(&env, &grid, 3);
+    t.stamp = Time::from_nanos(good.stamp.nanos() - 1_000_000);
+    cases.push(("out_of_order", t));
     let mut t = telemetry_from_env(&env, &grid, 16);
     t.stamp = Time::from_nanos(now() - 60_000_000_000);
     cases.push(("stale", t));

@@ -261,12 +261,9 @@ fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
     let agent = setup::agent(cfg, &env, &grid, &cfg.model.path, cfg.agent.clone())?;
     let attackable = setup::attack_lines(&env, Some(&cfg.sim.attack_lines))?;
     let info = grid_info(&env, &grid, &agent.table.table.hash(), &attackable);
-    Ok(DaemonCore::new(
-        agent,
-        info,
-        Expect::of(&env, &grid),
-        cfg.daemon.max_age_ms,
-    ))
+    let mut core = DaemonCore::new(agent, info, Expect::of(&env, &grid), cfg.daemon.max_age_ms);
+    core.configure(&cfg.daemon);
+    Ok(core)
 }
 
 fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {

@@ -1,8 +1,11 @@
 //! The async runners: the daemon loop (telemetry in → recommendation out, a `NodeStatus` every
-//! period, graceful stop) and the simulator loop (publish telemetry and events, wait for the
+//! period, graceful stop; what is waiting is taken at once and only the newest
+//! `daemon.input_queue` telemetry snapshots are decided, the older ones counted as
+//! `superseded`) and the simulator loop (publish telemetry and events, wait for the
 //! matching recommendation in closed loop, step), both over any set of transports, recording
 //! every message in and out.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -53,8 +56,11 @@ impl Bus {
         }
     }
 
+    /// Samples the transports lost (saturating: a transport's counter cannot wrap the sum).
     pub fn dropped(&self) -> u64 {
-        self.transports.iter().map(|t| t.stats().dropped).sum()
+        self.transports
+            .iter()
+            .fold(0u64, |n, t| n.saturating_add(t.stats().dropped))
     }
 }
 
@@ -78,18 +84,60 @@ pub async fn run_daemon(
                     break;
                 }
             }
-            inbound = rx.recv() => {
-                let Some(inbound) = inbound else { break };
-                handle_daemon_inbound(core, bus, inbound);
-            }
+            // Before the input: a flood must not hold the status back.
             _ = tick.tick() => {
                 core.dropped = bus.dropped();
+                core.flush_reject_log();
                 bus.publish(&Message::Status(core.status(node, "running")));
+            }
+            inbound = rx.recv() => {
+                let Some(inbound) = inbound else { break };
+                handle_daemon_batch(core, bus, rx, inbound);
             }
         }
     }
+    core.flush_reject_log();
     core.dropped = bus.dropped();
     bus.publish(&Message::Status(core.status(node, "stopped")));
+}
+
+/// Most inbound samples taken from the channel in one go.
+const MAX_BATCH: usize = 4096;
+
+/// Handle `first` and everything already waiting behind it: other messages in arrival order,
+/// telemetry only the newest `core.input_queue` snapshots (the older are recorded and counted as
+/// `superseded`, never decided).
+fn handle_daemon_batch(
+    core: &mut DaemonCore,
+    bus: &Bus,
+    rx: &mut mpsc::Receiver<Inbound>,
+    first: Inbound,
+) {
+    let mut telemetry: VecDeque<Inbound> = VecDeque::new();
+    let mut next = Some(first);
+    let mut taken = 0;
+    while let Some(inbound) = next.take() {
+        taken += 1;
+        if matches!(inbound.result, Ok((Message::Telemetry(_), _))) {
+            telemetry.push_back(inbound);
+            if telemetry.len() > core.input_queue.max(1)
+                && let Some(old) = telemetry.pop_front()
+            {
+                bus.record_inbound(&old);
+                if let Ok((Message::Telemetry(t), _)) = &old.result {
+                    core.supersede(t, telemetry.len());
+                }
+            }
+        } else {
+            handle_daemon_inbound(core, bus, inbound);
+        }
+        if taken < MAX_BATCH {
+            next = rx.try_recv().ok();
+        }
+    }
+    for inbound in telemetry {
+        handle_daemon_inbound(core, bus, inbound);
+    }
 }
 
 fn handle_daemon_inbound(core: &mut DaemonCore, bus: &Bus, inbound: Inbound) {
