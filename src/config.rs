@@ -213,6 +213,38 @@ impl Default for SimConfig {
     }
 }
 
+/// Largest `agent.top_k`: candidates simulated per decision (the daemon also refuses more
+/// than its action table holds).
+pub const MAX_TOP_K: usize = 1024;
+
+/// `key` within `lo..=hi`, or an error naming the key and the range.
+fn in_range<T: PartialOrd + std::fmt::Display>(
+    key: &str,
+    v: T,
+    lo: T,
+    hi: T,
+) -> anyhow::Result<()> {
+    if v < lo || v > hi {
+        anyhow::bail!("{key} is {v}; it must be between {lo} and {hi}");
+    }
+    Ok(())
+}
+
+/// A node name both transports accept (ROS 2's rule): letters, digits and underscores, not
+/// starting with a digit, at most 255 characters.
+fn node_name(key: &str, name: &str) -> anyhow::Result<()> {
+    let ok = !name.is_empty()
+        && name.len() <= 255
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        && !name.starts_with(|c: char| c.is_ascii_digit());
+    if !ok {
+        anyhow::bail!(
+            "{key} is {name:?}; it must be 1 to 255 letters, digits or underscores, not starting with a digit"
+        );
+    }
+    Ok(())
+}
+
 impl Config {
     /// Read `path`; `None` or a missing default file gives the defaults.
     pub fn load(path: Option<&Path>) -> anyhow::Result<Config> {
@@ -237,65 +269,126 @@ impl Config {
         Ok(cfg)
     }
 
+    /// Check every value's range, naming the key and what it accepts (called wherever a
+    /// configuration is loaded or a flag changed it).
     pub fn validate(&self) -> anyhow::Result<()> {
-        if !(1..=64).contains(&self.model.intra_threads) {
+        let path_set = |key: &str, p: &Path| {
+            if p.as_os_str().is_empty() {
+                anyhow::bail!("{key} is empty; it must name a path");
+            }
+            Ok(())
+        };
+        path_set("grid.dataset", &self.grid.dataset)?;
+        if self.model.path.is_empty() {
             anyhow::bail!(
-                "model.intra_threads is {}; it must be between 1 and 64",
-                self.model.intra_threads
+                "model.path is empty; it must name an .onnx model or do-nothing, reconnect or greedy"
             );
         }
+        in_range("model.intra_threads", self.model.intra_threads, 1, 64)?;
         let a = &self.agent;
-        if a.top_k == 0 {
-            anyhow::bail!("agent.top_k must be at least 1");
-        }
+        in_range("agent.top_k", a.top_k, 1, MAX_TOP_K)?;
         for (k, v) in [
             ("agent.safe_rho", a.safe_rho),
             ("agent.greedy_rho", a.greedy_rho),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                anyhow::bail!("{k} must be a positive number, got {v}");
+            if !(v.is_finite() && v > 0.0 && v <= 10.0) {
+                anyhow::bail!("{k} must be a max rho above 0 and at most 10, got {v}");
             }
         }
-        if !(1..=64).contains(&self.transport.runtime_threads) {
+        let d = &self.daemon;
+        node_name("daemon.node_name", &d.node_name)?;
+        in_range("daemon.status_period_ms", d.status_period_ms, 1, 3_600_000)?;
+        in_range("daemon.max_age_ms", d.max_age_ms, 0, 86_400_000)?;
+        in_range("daemon.max_future_ms", d.max_future_ms, 0, 86_400_000)?;
+        in_range("daemon.seq_resync", d.seq_resync, 2, 1000)?;
+        in_range("daemon.input_queue", d.input_queue, 1, 1024)?;
+        let p = &d.plausibility;
+        for (k, v, hi) in [
+            ("daemon.plausibility.flow_tolerance", p.flow_tolerance, 1.0),
+            (
+                "daemon.plausibility.flow_tolerance_mva",
+                p.flow_tolerance_mva,
+                1e6,
+            ),
+            (
+                "daemon.plausibility.disconnected_tolerance",
+                p.disconnected_tolerance,
+                1e6,
+            ),
+            (
+                "daemon.plausibility.balance_tolerance",
+                p.balance_tolerance,
+                1.0,
+            ),
+            (
+                "daemon.plausibility.balance_tolerance_mw",
+                p.balance_tolerance_mw,
+                1e6,
+            ),
+        ] {
+            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                anyhow::bail!("{k} must be between 0 and {hi}, got {v}");
+            }
+        }
+        if !(p.voltage_min_pu.is_finite() && p.voltage_min_pu > 0.0 && p.voltage_min_pu < 1.0) {
             anyhow::bail!(
-                "transport.runtime_threads is {}; it must be between 1 and 64",
-                self.transport.runtime_threads
+                "daemon.plausibility.voltage_min_pu must be above 0 and below 1 (per unit of the nominal voltage), got {}",
+                p.voltage_min_pu
             );
         }
-        if self.daemon.status_period_ms == 0 {
-            anyhow::bail!("daemon.status_period_ms must be at least 1");
+        if !(p.voltage_max_pu.is_finite() && p.voltage_max_pu > 1.0 && p.voltage_max_pu <= 10.0) {
+            anyhow::bail!(
+                "daemon.plausibility.voltage_max_pu must be above 1 and at most 10 (per unit of the nominal voltage), got {}",
+                p.voltage_max_pu
+            );
         }
+        in_range(
+            "transport.runtime_threads",
+            self.transport.runtime_threads,
+            1,
+            64,
+        )?;
         if !(-1..=232).contains(&self.transport.ros2_options.domain_id) {
             anyhow::bail!(
                 "transport.ros2_options.domain_id must be -1 (ROS_DOMAIN_ID) or 0..=232, got {}",
                 self.transport.ros2_options.domain_id
             );
         }
-        if !["paper", "grid2op"].contains(&self.sim.schedule.as_str()) {
+        let r = &self.record;
+        if r.enabled {
+            path_set("record.dir", &r.dir)?;
+            in_range("record.flush_ms", r.flush_ms, 1, 3_600_000)?;
+        }
+        // rotate_mib is shifted into bytes: bounded so that cannot overflow.
+        in_range("record.rotate_mib", r.rotate_mib, 0, 1 << 30)?;
+        in_range("record.rotate_s", r.rotate_s, 0, 365 * 86_400)?;
+        let sim = &self.sim;
+        node_name("sim.node_name", &sim.node_name)?;
+        if !["paper", "grid2op"].contains(&sim.schedule.as_str()) {
             anyhow::bail!(
                 "sim.schedule must be \"paper\" or \"grid2op\", got {:?}",
-                self.sim.schedule
+                sim.schedule
             );
         }
-        let adv = self.sim.adversary.as_str();
+        let adv = sim.adversary.as_str();
         if !(adv == "none" || adv == "random" || adv.ends_with(".onnx")) {
             anyhow::bail!("sim.adversary must be none, random or a .onnx file, got {adv:?}");
         }
-        if self.sim.attack_duration == 0 {
-            anyhow::bail!("sim.attack_duration must be at least 1");
+        in_range("sim.attack_duration", sim.attack_duration, 1, 100_000)?;
+        if let Some(k) = sim.attack_lines.iter().position(|l| l.is_empty()) {
+            anyhow::bail!("sim.attack_lines[{k}] is empty; it must name a line of the grid");
         }
-        if !(self.sim.rate_hz.is_finite() && self.sim.rate_hz >= 0.0)
-            || (self.sim.rate_hz > 0.0
-                && std::time::Duration::try_from_secs_f64(1.0 / self.sim.rate_hz).is_err())
+        in_range("sim.timeout_ms", sim.timeout_ms, 1, 3_600_000)?;
+        if !(sim.rate_hz.is_finite() && sim.rate_hz >= 0.0)
+            || (sim.rate_hz > 0.0
+                && std::time::Duration::try_from_secs_f64(1.0 / sim.rate_hz).is_err())
         {
             anyhow::bail!(
                 "sim.rate_hz must be 0 (as fast as possible) or a positive rate whose period fits a duration, got {}",
-                self.sim.rate_hz
+                sim.rate_hz
             );
         }
-        if self.record.enabled && self.record.flush_ms == 0 {
-            anyhow::bail!("record.flush_ms must be at least 1");
-        }
+        in_range("sim.steps", sim.steps, 1, 100_000_000)?;
         Ok(())
     }
 
@@ -342,6 +435,86 @@ mod tests {
             assert!(e.contains("sim.rate_hz"), "{rate}: {e}");
         }
         assert!(Config::parse("[sim]\nrate_hz = 250.0\n").is_ok());
+        for (text, key) in [
+            ("[sim]\ntimeout_ms = 0\n", "sim.timeout_ms"),
+            ("[sim]\nsteps = 0\n", "sim.steps"),
+            ("[sim]\nnode_name = \"\"\n", "sim.node_name"),
+            ("[sim]\nattack_duration = 0\n", "sim.attack_duration"),
+            (
+                "[sim]\nattack_lines = [\"1_3_3\", \"\"]\n",
+                "sim.attack_lines[1]",
+            ),
+            ("[agent]\ntop_k = 100000\n", "agent.top_k"),
+            ("[agent]\nsafe_rho = 0.0\n", "agent.safe_rho"),
+            ("[agent]\ngreedy_rho = 1e9\n", "agent.greedy_rho"),
+            ("[daemon]\nnode_name = \"\"\n", "daemon.node_name"),
+            ("[daemon]\nnode_name = \"has space\"\n", "daemon.node_name"),
+            ("[daemon]\nnode_name = \"9lives\"\n", "daemon.node_name"),
+            (
+                "[daemon]\nstatus_period_ms = 0\n",
+                "daemon.status_period_ms",
+            ),
+            ("[daemon]\nmax_age_ms = 100000000000\n", "daemon.max_age_ms"),
+            (
+                "[daemon]\nmax_future_ms = 100000000000\n",
+                "daemon.max_future_ms",
+            ),
+            ("[daemon]\nseq_resync = 1\n", "daemon.seq_resync"),
+            ("[daemon]\ninput_queue = 0\n", "daemon.input_queue"),
+            ("[daemon]\ninput_queue = 5000\n", "daemon.input_queue"),
+            (
+                "[daemon.plausibility]\nflow_tolerance = -0.1\n",
+                "daemon.plausibility.flow_tolerance",
+            ),
+            (
+                "[daemon.plausibility]\nflow_tolerance_mva = nan\n",
+                "daemon.plausibility.flow_tolerance_mva",
+            ),
+            (
+                "[daemon.plausibility]\ndisconnected_tolerance = inf\n",
+                "daemon.plausibility.disconnected_tolerance",
+            ),
+            (
+                "[daemon.plausibility]\nvoltage_min_pu = 0.0\n",
+                "daemon.plausibility.voltage_min_pu",
+            ),
+            (
+                "[daemon.plausibility]\nvoltage_max_pu = 0.9\n",
+                "daemon.plausibility.voltage_max_pu",
+            ),
+            (
+                "[daemon.plausibility]\nbalance_tolerance = 2.0\n",
+                "daemon.plausibility.balance_tolerance",
+            ),
+            (
+                "[daemon.plausibility]\nbalance_tolerance_mw = -1.0\n",
+                "daemon.plausibility.balance_tolerance_mw",
+            ),
+            ("[grid]\ndataset = \"\"\n", "grid.dataset"),
+            ("[model]\npath = \"\"\n", "model.path"),
+            ("[record]\ndir = \"\"\n", "record.dir"),
+            ("[record]\nflush_ms = 0\n", "record.flush_ms"),
+            (
+                "[record]\nrotate_mib = 18446744073709551615\n",
+                "record.rotate_mib",
+            ),
+            ("[record]\nrotate_s = 100000000000\n", "record.rotate_s"),
+            (
+                "[transport]\nruntime_threads = 0\n",
+                "transport.runtime_threads",
+            ),
+            (
+                "[transport.ros2_options]\ndomain_id = 300\n",
+                "transport.ros2_options.domain_id",
+            ),
+        ] {
+            let e = Config::parse(text).unwrap_err().to_string();
+            assert!(e.contains(key), "{text:?}: {e}");
+        }
+        // 0 keeps meaning "no limit" / "never" where the file says so.
+        let ok = "[daemon]\nmax_age_ms = 0\nmax_future_ms = 0\nseq_window = 0\n\
+                  [record]\nrotate_mib = 0\nrotate_s = 0\n[sim]\nrate_hz = 0.0\n";
+        assert!(Config::parse(ok).is_ok());
         for threads in ["0", "1000"] {
             let e = Config::parse(&format!("[model]\nintra_threads = {threads}\n"))
                 .unwrap_err()

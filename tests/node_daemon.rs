@@ -137,6 +137,19 @@ fn a_corrupt_model_file_and_a_bad_config_are_clear_errors() {
         err.contains("bad.toml") && err.contains("agent.top_k"),
         "{err}"
     );
+    // agent.top_k within the config's range but above this grid's action table.
+    std::fs::write(&cfg, "[agent]\ntop_k = 500\n").expect("write");
+    let out = Command::new(bin())
+        .args(["demo", "--no-record", "--model", "greedy", "--config"])
+        .arg(&cfg)
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("agent.top_k") && err.contains("action table"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -260,6 +260,13 @@ fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
     let (env, grid) = setup::load_env(&cfg.grid.dataset)?;
     let agent = setup::agent(cfg, &env, &grid, &cfg.model.path, cfg.agent.clone())?;
     let attackable = setup::attack_lines(&env, Some(&cfg.sim.attack_lines))?;
+    let table_len = agent.table.table.len();
+    if cfg.agent.top_k > table_len {
+        anyhow::bail!(
+            "agent.top_k is {}; this grid's action table has {table_len} actions, so it must be between 1 and {table_len}",
+            cfg.agent.top_k
+        );
+    }
     let info = grid_info(&env, &grid, &agent.table.table.hash(), &attackable);
     let mut core = DaemonCore::new(agent, info, Expect::of(&env, &grid), cfg.daemon.max_age_ms);
     core.configure(&cfg.daemon);
