@@ -142,6 +142,12 @@ pub struct IceoryxConfig {
     /// Where subscriptions are served: "auto" (tasks of the node's tokio runtime), "runtime"
     /// (the same, required), or "thread" (a receive thread per transport).
     pub receive: crate::transport::iceoryx::ReceiveMode,
+    /// iceoryx2 root path (node and service files); "" = iceoryx2's own config (by default the
+    /// shared /tmp/iceoryx2/). Any other path must be private: created 0700, refused if other
+    /// users can reach it (docs/DEPLOYMENT.md).
+    pub root_path: String,
+    /// iceoryx2 file prefix (shared-memory names in /dev/shm); "" = iceoryx2's own config.
+    pub file_prefix: String,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -228,6 +228,9 @@ pub(crate) fn transports(
         let mut o = IceoryxOptions::new(node_name, publish, subscribe);
         o.service_prefix = cfg.transport.iceoryx2_options.service_prefix.clone();
         o.receive = cfg.transport.iceoryx2_options.receive;
+        let iox = &cfg.transport.iceoryx2_options;
+        o.root_path = (!iox.root_path.is_empty()).then(|| std::path::PathBuf::from(&iox.root_path));
+        o.file_prefix = (!iox.file_prefix.is_empty()).then(|| iox.file_prefix.clone());
         out.push(Arc::new(IceoryxTransport::start(o, tx.clone())?));
     }
     if use_ros2 {

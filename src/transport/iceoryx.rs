@@ -84,6 +84,10 @@ const MAX_SAMPLES_PER_DRAIN: usize = 1024;
 /// Publishers whose last sequence number a subscriber remembers (cleared beyond that; costs at
 /// most one undetected gap per publisher).
 const MAX_TRACKED_PUBLISHERS: usize = 1024;
+/// The largest gap in a publisher's frame sequence counted as lost samples. The header is written
+/// by the publishing process, so a larger jump says nothing about losses: it is not counted, and
+/// counting goes on from the new number (a hostile header cannot inflate the dropped count).
+const MAX_COUNTED_GAP: u64 = 1 << 20;
 
 /// The user header of every sample (24 bytes, align 8; type name `FrameHeader`). The
 /// `ZeroCopySend` derive (which refuses types without `#[repr(C)]`) is sound here: three `u64`,
@@ -884,7 +888,16 @@ impl SeqTracker {
             self.last.clear();
         }
         let missing = match self.last.get(&publisher) {
-            Some(&last) if seq > last => seq - last - 1,
+            Some(&last) if seq > last && seq - last - 1 <= MAX_COUNTED_GAP => seq - last - 1,
+            Some(&last) if seq > last => {
+                tracing::warn!(
+                    publisher,
+                    seq,
+                    last,
+                    "iceoryx2: implausible sequence jump, not counted"
+                );
+                0
+            }
             Some(&last) => {
                 tracing::warn!(publisher, seq, last, "iceoryx2: sequence number went back");
                 0
@@ -1165,5 +1178,15 @@ mod tests {
         assert_eq!(t.observe(1, 9), 2);
         assert_eq!(t.observe(2, 0), 0);
         assert_eq!(t.observe(1, 9), 0);
+    }
+
+    #[test]
+    fn seq_tracker_does_not_count_a_hostile_jump() {
+        let mut t = SeqTracker::default();
+        assert_eq!(t.observe(1, 1), 0);
+        assert_eq!(t.observe(1, u64::MAX), 0);
+        assert_eq!(t.observe(1, 0), 0);
+        assert_eq!(t.observe(1, 3), 2);
+        assert_eq!(t.observe(1, 3 + MAX_COUNTED_GAP + 1), MAX_COUNTED_GAP);
     }
 }
