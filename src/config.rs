@@ -154,12 +154,13 @@ impl Default for RecordConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
     pub node_name: String,
-    /// "none", "random" or a learned adversary's .onnx file.
+    /// "none", "random", "dataset" (the dataset's own opponent) or a learned adversary's .onnx.
     pub adversary: String,
     /// "paper" (first attack after 20 steps, then every 20) or "grid2op" (budget/cooldown).
     pub schedule: String,
     pub attack_duration: usize,
-    /// Attackable lines by name (a learned adversary must have been trained on this list).
+    /// Attackable lines by name (a learned adversary must have been trained on this list); empty:
+    /// the dataset's default (`cli::setup::default_attack_lines`).
     pub attack_lines: Vec<String>,
     /// Apply the daemon's recommendations (closed loop).
     pub closed_loop: bool,
@@ -180,10 +181,7 @@ impl Default for SimConfig {
             adversary: "random".into(),
             schedule: "paper".into(),
             attack_duration: 10,
-            attack_lines: crate::env::opponent::DEFAULT_ATTACK_LINES
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+            attack_lines: Vec::new(),
             closed_loop: true,
             timeout_ms: 2000,
             rate_hz: 0.0,
@@ -260,8 +258,10 @@ impl Config {
             );
         }
         let adv = self.sim.adversary.as_str();
-        if !(adv == "none" || adv == "random" || adv.ends_with(".onnx")) {
-            anyhow::bail!("sim.adversary must be none, random or a .onnx file, got {adv:?}");
+        if crate::env::opponent::AdversaryKind::parse(adv).is_err() {
+            anyhow::bail!(
+                "sim.adversary must be none, random, dataset or a .onnx file, got {adv:?}"
+            );
         }
         if self.sim.attack_duration == 0 {
             anyhow::bail!("sim.attack_duration must be at least 1");

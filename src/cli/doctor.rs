@@ -115,7 +115,7 @@ pub fn run(args: &DoctorArgs) -> anyhow::Result<ExitCode> {
                 Ok(k) if k == "memory" => {}
                 Ok(k) if k == "adversary" => {
                     let spec = crate::env::encoding::spec_for(grid, &env.layout, &env.gens);
-                    let checked = setup::attack_lines(env, None)
+                    let checked = setup::attack_lines(env, &cfg.grid.dataset, None)
                         .map_err(|e| e.to_string())
                         .and_then(|lines| {
                             crate::policy::adversary::LearnedAdversary::load(

@@ -34,8 +34,9 @@ pub struct EpisodeArgs {
     /// the summary ends with the total env.step time.
     #[arg(long, value_name = "FILE.jsonl")]
     actions: Vec<PathBuf>,
-    /// Adversary: none, random (uniform over the connected attackable lines), or a learned
-    /// adversary ONNX file (it attacks its best-scoring connected line).
+    /// Adversary: none, random (uniform over the connected attackable lines), dataset (the
+    /// dataset's own opponent, from its config.py), or a learned adversary ONNX file (it attacks
+    /// its best-scoring connected line).
     #[arg(long, default_value = "none")]
     adversary: String,
     /// When the adversary attacks: paper (every 20 steps from step 20) or grid2op (budget 0.5/step,
@@ -45,7 +46,7 @@ pub struct EpisodeArgs {
     /// Steps an attacked line stays out (paper schedule: 10; grid2op schedule: 48).
     #[arg(long)]
     attack_duration: Option<usize>,
-    /// Attackable lines by name, comma-separated.
+    /// Attackable lines by name, comma-separated (default: the dataset's).
     #[arg(long, value_delimiter = ',')]
     attack_lines: Option<Vec<String>>,
     #[arg(long, default_value_t = 0)]
@@ -223,6 +224,7 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
         attack_duration: args.attack_duration,
         lines: args.attack_lines.as_deref(),
         seed: args.seed,
+        dataset: &args.dataset,
     };
     let mut learned = super::setup::adversary(&mut env, &grid, &spec, None)?;
     // Every log is read (and so checked) before the first step.

@@ -24,7 +24,8 @@ pub struct EvalArgs {
     /// Rank the policy's top-k candidates by simulation and take the best safe one.
     #[arg(long)]
     pub guard: bool,
-    /// none, random, or a learned adversary .onnx model.
+    /// none, random, dataset (the dataset's own opponent, from its config.py), or a learned
+    /// adversary .onnx model.
     #[arg(long, default_value = "none")]
     pub adversary: String,
     /// Attack schedule: paper (every 20 steps from step 20) or grid2op.
@@ -83,13 +84,14 @@ pub fn evaluate(
         attack_duration: Some(cfg.sim.attack_duration),
         lines: Some(lines.unwrap_or(&cfg.sim.attack_lines)),
         seed: args.seed,
+        dataset: &args.dataset,
     };
     let learned = setup::adversary(&mut sim_env, &grid, &spec, runtime.as_deref())?;
     // The threat model the daemon guards against is the configured one, attack or not (as `sim`
     // publishes it in grid_info), so the no-attack column runs the same guard as the others.
     let attackable = match &sim_env.opponent {
         Some(o) => o.lines.clone(),
-        None => setup::attack_lines(&env, spec.lines)?,
+        None => setup::attack_lines(&env, &args.dataset, spec.lines)?,
     };
     let info = grid_info(&env, &grid, &table_hash, &attackable);
     let line_names = info.line_names.clone();
@@ -199,7 +201,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         "agent": args.agent,
         "guard": args.guard,
         "adversary": args.adversary,
-        "schedule": args.schedule,
+        "schedule": match crate::env::opponent::AdversaryKind::parse(&args.adversary) {
+            Ok(crate::env::opponent::AdversaryKind::Dataset) => "dataset",
+            _ => args.schedule.as_str(),
+        },
         "attack_lines": attack_lines,
         "dataset": grid,
         "split": args.split,

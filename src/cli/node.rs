@@ -259,7 +259,7 @@ const SIM_SUB: [Topic; 2] = [Topic::Recommendation, Topic::Status];
 fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
     let (env, grid) = setup::load_env(&cfg.grid.dataset)?;
     let agent = setup::agent(cfg, &env, &grid, &cfg.model.path, cfg.agent.clone())?;
-    let attackable = setup::attack_lines(&env, Some(&cfg.sim.attack_lines))?;
+    let attackable = setup::attack_lines(&env, &cfg.grid.dataset, Some(&cfg.sim.attack_lines))?;
     let info = grid_info(&env, &grid, &agent.table.table.hash(), &attackable);
     Ok(DaemonCore::new(
         agent,
@@ -279,11 +279,12 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
         attack_duration: Some(cfg.sim.attack_duration),
         lines: Some(&cfg.sim.attack_lines),
         seed: cfg.sim.seed,
+        dataset: &cfg.grid.dataset,
     };
     let learned = setup::adversary(&mut env, &grid, &spec, runtime.as_deref())?;
     let attackable = match &env.opponent {
         Some(o) => o.lines.clone(),
-        None => setup::attack_lines(&env, Some(&cfg.sim.attack_lines))?,
+        None => setup::attack_lines(&env, &cfg.grid.dataset, Some(&cfg.sim.attack_lines))?,
     };
     let info = grid_info(&env, &grid, &table.hash(), &attackable);
     let episodes = if cfg.sim.chronic.is_empty() {

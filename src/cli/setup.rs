@@ -9,8 +9,10 @@ use crate::config::Config;
 use crate::env::Env;
 use crate::env::action_table::{ActionTable, TableOptions};
 use crate::env::encoding::spec_for;
-use crate::env::opponent::{DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
+use crate::env::opponent::{AdversaryKind, DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
 use crate::env::split::{self, Split};
+use crate::env::weighted_opponent::dataset_opponent;
+use crate::grid::dataset_features;
 use crate::grid::grid2op;
 use crate::policy::adversary::LearnedAdversary;
 use crate::policy::agent::{Agent, AgentOptions, Brain};
@@ -63,36 +65,64 @@ pub fn agent(
     Ok(Agent::new(env.clone(), grid, table, brain, opts))
 }
 
-/// The attackable lines (names → indices).
-pub fn attack_lines(env: &Env, names: Option<&[String]>) -> anyhow::Result<Vec<usize>> {
+/// The dataset's default attackable lines: on the 14-bus grids `DEFAULT_ATTACK_LINES` (the
+/// paper's five), on another grid the lines of the opponent its `config.py` declares.
+pub fn default_attack_lines(env: &Env, dataset: &Path) -> anyhow::Result<Vec<String>> {
+    if env.layout.n_sub == 14 {
+        return Ok(DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect());
+    }
+    match dataset_features::opponent(dataset)? {
+        Some(config) if !config.lines_attacked.is_empty() => Ok(config.lines_attacked),
+        _ => bail!(
+            "attack lines: {} has {} substations and its config.py declares no opponent, so it \
+             has no default attackable lines: name them (sim.attack_lines, --attack-lines)",
+            dataset.display(),
+            env.layout.n_sub
+        ),
+    }
+}
+
+/// The attackable lines (names → indices): `names`, or the dataset's default when none or empty.
+pub fn attack_lines(
+    env: &Env,
+    dataset: &Path,
+    names: Option<&[String]>,
+) -> anyhow::Result<Vec<usize>> {
     let names: Vec<String> = match names {
-        Some(v) => v.to_vec(),
-        None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
+        Some(v) if !v.is_empty() => v.to_vec(),
+        _ => default_attack_lines(env, dataset)?,
     };
     names
         .iter()
         .map(|n| {
-            env.base
-                .branch_index(n)
-                .with_context(|| format!("attack lines: no powerline named {n:?}"))
+            env.base.branch_index(n).with_context(|| {
+                format!(
+                    "attack lines: {} has no powerline named {n:?} (sim.attack_lines, \
+                     --attack-lines: name lines of this grid, or leave them unset for the \
+                     dataset's default)",
+                    dataset.display()
+                )
+            })
         })
         .collect()
 }
 
-/// Install the adversary `spec` (none | random | FILE.onnx) on `env`; a learned one is returned
-/// (its scores pick the line among the attackable connected ones).
 /// Which adversary to install and how it attacks.
 pub struct AdversarySpec<'a> {
-    /// none, random or a learned adversary's .onnx file.
+    /// none, random, dataset or a learned adversary's .onnx file (`AdversaryKind`).
     pub kind: &'a str,
-    /// paper or grid2op.
+    /// paper or grid2op (not for the dataset's own opponent, which has its own).
     pub schedule: &'a str,
     pub attack_duration: Option<usize>,
-    /// Attackable line names (default: the six lines of rte_case14_opponent).
+    /// Attackable line names (default: the dataset's, `default_attack_lines`).
     pub lines: Option<&'a [String]>,
     pub seed: u64,
+    /// The dataset folder (its config.py declares its own opponent).
+    pub dataset: &'a Path,
 }
 
+/// Install the adversary `a.kind` on `env`; a learned one is returned (its scores pick the line
+/// among the attackable connected ones).
 pub fn adversary(
     env: &mut Env,
     grid: &str,
@@ -101,14 +131,19 @@ pub fn adversary(
 ) -> anyhow::Result<Option<LearnedAdversary>> {
     let (spec, schedule, attack_duration, lines, seed) =
         (a.kind, a.schedule, a.attack_duration, a.lines, a.seed);
-    if spec == "none" {
-        env.opponent = None;
-        return Ok(None);
+    let kind = AdversaryKind::parse(spec)?;
+    match kind {
+        AdversaryKind::None => {
+            env.opponent = None;
+            return Ok(None);
+        }
+        AdversaryKind::Dataset => {
+            env.opponent = Some(own_opponent(env, a)?);
+            return Ok(None);
+        }
+        AdversaryKind::Random | AdversaryKind::Learned(_) => {}
     }
-    if spec != "random" && !spec.ends_with(".onnx") {
-        bail!("adversary {spec:?}: expected none, random or a .onnx file");
-    }
-    let lines = attack_lines(env, lines)?;
+    let lines = attack_lines(env, a.dataset, lines)?;
     let schedule = match schedule {
         "grid2op" => match Schedule::grid2op_default() {
             Schedule::Budget {
@@ -131,7 +166,7 @@ pub fn adversary(
         },
         other => bail!("schedule {other:?}: expected paper or grid2op"),
     };
-    let learned = if spec.ends_with(".onnx") {
+    let learned = if let AdversaryKind::Learned(spec) = kind {
         let obs_spec = spec_for(grid, &env.layout, &env.gens);
         Some(LearnedAdversary::load(
             Path::new(spec),
@@ -156,6 +191,28 @@ pub fn adversary(
     }
     env.opponent = Some(Opponent::new(lines, schedule, Policy::Random, seed));
     Ok(learned)
+}
+
+/// The dataset's own opponent (`--adversary dataset`), seeded with `a.seed`. Configured attack
+/// lines must be the opponent's own, in its order.
+fn own_opponent(env: &Env, a: &AdversarySpec<'_>) -> anyhow::Result<Opponent> {
+    let shown = a.dataset.display();
+    let config = dataset_features::opponent(a.dataset)?.with_context(|| {
+        format!("adversary dataset: {shown} declares no opponent in its config.py")
+    })?;
+    if let Some(names) = a.lines
+        && !names.is_empty()
+        && names != config.lines_attacked.as_slice()
+    {
+        bail!(
+            "adversary dataset: the opponent of {shown} attacks [{}], the configured attack lines \
+             are [{}] (leave sim.attack_lines / --attack-lines unset with this adversary)",
+            config.lines_attacked.join(","),
+            names.join(",")
+        );
+    }
+    dataset_opponent(&config, &env.base, a.seed)
+        .with_context(|| format!("adversary dataset: {shown}"))
 }
 
 /// The episodes of a split (864-step episodes of the fixed split, `env::split`).

@@ -131,12 +131,12 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
             .find(|r| r["line"] == name)
             .and_then(|r| r["attackable"].as_bool())
     };
-    let configured: Vec<serde_json::Value> = cfg
-        .sim
-        .attack_lines
-        .iter()
-        .map(|l| json!({"line": l, "attackable": verdict(l)}))
-        .collect();
+    let configured: Vec<serde_json::Value> =
+        setup::attack_lines(&env, &args.dataset, Some(&cfg.sim.attack_lines))?
+            .iter()
+            .map(|&l| env.base.branches[l].name.as_str())
+            .map(|l| json!({"line": l, "attackable": verdict(l)}))
+            .collect();
     if args.json {
         let summary = json!({
             "agent": args.agent,

@@ -19,6 +19,38 @@ pub const GRID2OP_OPPONENT_LINES: [&str; 6] = [
 /// attacks for each of the other five.
 pub const DEFAULT_ATTACK_LINES: [&str; 5] = ["1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13"];
 
+/// Which adversary a run installs: the one reading of `sim.adversary` and `--adversary`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AdversaryKind<'a> {
+    None,
+    /// Uniform over the connected attackable lines, on the chosen schedule.
+    Random,
+    /// The dataset's own opponent as its `config.py` declares it: its lines, its class
+    /// (RandomLine or WeightedRandom) and its budget, cooldown and duration.
+    Dataset,
+    /// A learned adversary's .onnx file.
+    Learned(&'a str),
+}
+
+/// An adversary spec that is none of the kinds above.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "adversary {0:?}: expected none, random, dataset (the dataset's own opponent) or a .onnx file"
+)]
+pub struct UnknownAdversary(pub String);
+
+impl<'a> AdversaryKind<'a> {
+    pub fn parse(spec: &'a str) -> Result<AdversaryKind<'a>, UnknownAdversary> {
+        match spec {
+            "none" => Ok(AdversaryKind::None),
+            "random" => Ok(AdversaryKind::Random),
+            "dataset" => Ok(AdversaryKind::Dataset),
+            path if path.ends_with(".onnx") => Ok(AdversaryKind::Learned(path)),
+            other => Err(UnknownAdversary(other.to_string())),
+        }
+    }
+}
+
 /// A small, seedable generator (SplitMix64) so that runs are reproducible.
 #[derive(Clone, Debug)]
 pub struct Rng(u64);

@@ -1,0 +1,263 @@
+//! `gridsentry eval` and `episode` on l2rpn_neurips_2020_track1 with the dataset's own opponent
+//! (`--adversary dataset`), the dataset-aware default attack lines and the refusal of a line the
+//! grid lacks. The opponent's settings are read here from the dataset's config.py text (grid2op's
+//! source of them), not from gridsentry's parser.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn track1() -> String {
+    root()
+        .join("data/l2rpn_neurips_2020_track1")
+        .display()
+        .to_string()
+}
+
+fn gridsentry(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gridsentry"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("gridsentry runs")
+}
+
+fn json_of(out: &Output) -> Value {
+    assert!(
+        out.status.success(),
+        "gridsentry failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let last = text.lines().last().expect("a JSON line");
+    serde_json::from_str(last).expect("JSON")
+}
+
+/// `lines_attacked` of track1's config.py, read from its text.
+fn config_lines() -> Vec<String> {
+    let text = std::fs::read_to_string(root().join("data/l2rpn_neurips_2020_track1/config.py"))
+        .expect("config.py");
+    let start = text.find("lines_attacked = [").expect("lines_attacked") + 18;
+    let end = start + text[start..].find(']').expect("end of the list");
+    text[start..end]
+        .split(',')
+        .map(|s| s.trim().trim_matches('"').to_string())
+        .filter(|s| !s.is_empty())
+        .collect()
+}
+
+fn names(v: &Value) -> Vec<String> {
+    v.as_array()
+        .expect("a list")
+        .iter()
+        .map(|x| x.as_str().expect("a name").to_string())
+        .collect()
+}
+
+/// The dataset's opponent in `eval`: its ten lines, at most one attack per cooldown window of 288
+/// steps, each within the attack period of its window.
+#[test]
+fn eval_runs_track1_with_the_datasets_opponent() {
+    let ds = track1();
+    let out = gridsentry(&[
+        "eval",
+        "--dataset",
+        &ds,
+        "--split",
+        "train",
+        "--episodes",
+        "2",
+        "--adversary",
+        "dataset",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    let v = json_of(&out);
+    let lines = config_lines();
+    assert_eq!(lines.len(), 10);
+    assert_eq!(names(&v["attack_lines"]), lines);
+    assert_eq!(v["schedule"], "dataset");
+    let episodes = v["episodes"].as_array().expect("episodes");
+    assert_eq!(episodes.len(), 2, "the two shipped chronics");
+    let mut attacks = 0;
+    for ep in episodes {
+        let log = ep["attack_log"].as_array().expect("attack_log");
+        let starts: Vec<u64> = log.iter().map(|a| a[0].as_u64().expect("step")).collect();
+        for a in log {
+            let line = a[1].as_str().expect("line");
+            assert!(lines.iter().any(|l| l == line), "{line} is not attackable");
+        }
+        // grid2op's OpponentSpace consults the opponent again 288 steps (the cooldown) after the
+        // previous consultation window opened; the delay then falls within the attack period.
+        for (k, &start) in starts.iter().enumerate() {
+            let k = k as u64;
+            assert!(
+                (288 * k).max(1) <= start && start <= 288 * (k + 1),
+                "attack {k} at step {start}: {starts:?}"
+            );
+        }
+        attacks += starts.len();
+    }
+    assert!(attacks > 0, "the opponent attacked");
+}
+
+/// The random adversary's default lines on track1 are its config.py opponent's (before: the
+/// 14-bus defaults, "no powerline named \"1_3_3\""); on the 14-bus grid still the paper's five.
+#[test]
+fn default_attack_lines_follow_the_dataset() {
+    let ds = track1();
+    let v = json_of(&gridsentry(&[
+        "eval",
+        "--dataset",
+        &ds,
+        "--split",
+        "train",
+        "--episodes",
+        "1",
+        "--length",
+        "100",
+        "--adversary",
+        "random",
+        "--json",
+    ]));
+    assert_eq!(names(&v["attack_lines"]), config_lines());
+    let v = json_of(&gridsentry(&[
+        "eval",
+        "--dataset",
+        "data/rte_case14_realistic",
+        "--episodes",
+        "1",
+        "--length",
+        "30",
+        "--adversary",
+        "random",
+        "--json",
+    ]));
+    assert_eq!(
+        names(&v["attack_lines"]),
+        ["1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13"]
+    );
+}
+
+/// A configured line the grid lacks is refused with an error naming the dataset and the line;
+/// the dataset adversary on a grid without an opponent, and an unknown adversary, are refused.
+#[test]
+fn bad_adversary_settings_are_refused_naming_the_dataset() {
+    let dir = std::env::temp_dir().join(format!("gridsentry-cli-track1-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let cfg = dir.join("c.toml");
+    std::fs::write(&cfg, "[sim]\nattack_lines = [\"1_3_3\"]\n").expect("write");
+    let ds = track1();
+    let cfg_s = cfg.display().to_string();
+    let out = gridsentry(&[
+        "eval",
+        "--dataset",
+        &ds,
+        "--split",
+        "train",
+        "--episodes",
+        "1",
+        "--adversary",
+        "random",
+        "--config",
+        &cfg_s,
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("l2rpn_neurips_2020_track1") && err.contains("\"1_3_3\""),
+        "{err}"
+    );
+    let out = gridsentry(&[
+        "eval",
+        "--dataset",
+        &ds,
+        "--split",
+        "train",
+        "--episodes",
+        "1",
+        "--adversary",
+        "dataset",
+        "--config",
+        &cfg_s,
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("adversary dataset") && err.contains("62_58_180"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = gridsentry(&[
+        "episode",
+        "--dataset",
+        "data/rte_case14_realistic",
+        "--adversary",
+        "dataset",
+        "--max-steps",
+        "5",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("rte_case14_realistic") && err.contains("declares no opponent"),
+        "{err}"
+    );
+    let out = gridsentry(&["eval", "--adversary", "bogus", "--episodes", "1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("dataset"), "{err}");
+}
+
+/// `episode --adversary dataset`: every attack lasts the config's 48 steps on one of its lines.
+#[test]
+fn episode_runs_track1_with_the_datasets_opponent() {
+    let ds = track1();
+    let out = gridsentry(&[
+        "episode",
+        "--dataset",
+        &ds,
+        "--adversary",
+        "dataset",
+        "--agent",
+        "reconnect",
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines = config_lines();
+    let line_names: Vec<String> = {
+        let ds = gridsentry::grid::grid2op::load(std::path::Path::new(&ds)).expect("dataset");
+        ds.network.branches.iter().map(|b| b.name.clone()).collect()
+    };
+    let text = String::from_utf8_lossy(&out.stdout);
+    let steps: Vec<Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v.get("opponent_attack_duration").is_some())
+        .collect();
+    assert!(!steps.is_empty(), "step lines");
+    let mut started = 0;
+    for s in &steps {
+        for l in s["opponent_attack_line"].as_array().expect("list") {
+            let name = &line_names[l.as_u64().expect("index") as usize];
+            assert!(lines.contains(name), "{name} attacked");
+        }
+        if s["opponent_attack_duration"].as_u64() == Some(48) {
+            started += 1;
+        }
+        assert!(s["opponent_attack_duration"].as_u64().unwrap_or(0) <= 48);
+    }
+    assert!(started > 0, "an attack of 48 steps started");
+}
