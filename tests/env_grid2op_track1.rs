@@ -383,8 +383,8 @@ fixture_tests!(
 );
 
 /// A dataset whose config asks for a feature gridsentry does not implement is refused at load,
-/// naming the feature: l2rpn_icaps_2021's opponent and reward classes and a voltage controller,
-/// written into a copy of track1's config, then DC power flows and storage units.
+/// naming the feature: an opponent class and a reward class it does not reproduce and a voltage
+/// controller, written into a copy of track1's config, then DC power flows and storage units.
 #[test]
 fn unimplemented_features_are_refused_at_load() {
     let tmp =
@@ -399,13 +399,13 @@ fn unimplemented_features_are_refused_at_load() {
     for (from, to, feature) in [
         (
             "\"opponent_class\": WeightedRandomOpponent",
-            "\"opponent_class\": GeometricOpponent",
-            "GeometricOpponent",
+            "\"opponent_class\": GeometricOpponentMultiArea",
+            "GeometricOpponentMultiArea",
         ),
         (
             "\"reward_class\": RedispReward",
-            "\"reward_class\": AlarmReward",
-            "AlarmReward",
+            "\"reward_class\": L2RPNSandBoxScore",
+            "L2RPNSandBoxScore",
         ),
         (
             "\"volagecontroler_class\": None",

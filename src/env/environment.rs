@@ -7,7 +7,7 @@ use super::action::Action;
 use super::layout::TopoLayout;
 use super::opponent::{Attack, Opponent};
 use super::redispatch::{DispatchOutcome, DispatchState};
-use super::reward::{self, RedispReward, StepFacts};
+use super::reward::{self, DatasetReward, StepFacts};
 use super::scenario::Scenario;
 use crate::grid::grid2op::{Dataset, GenCharacteristics};
 use crate::grid::{Busbar, GridError, Network, SubElement, Topology};
@@ -115,7 +115,8 @@ pub struct StepInfo {
 pub struct StepResult {
     /// None on a game over (grid2op's obs is then invalid).
     pub obs: Option<Observation>,
-    /// RedispReward (the env reward of the L2RPN case14 datasets).
+    /// The dataset's env reward (`reward::DatasetReward`: RedispReward unless its config.py
+    /// names AlarmReward).
     pub reward: f64,
     pub reward_l2rpn: f64,
     /// Per-step evaluation score in [0, 1] (L2RPNReward / n_line, 0 on game over).
@@ -183,7 +184,7 @@ pub struct Env {
     cooldown_sub: Vec<i32>,
     timestep_overflow: Vec<i32>,
     protection: Vec<i32>,
-    reward: RedispReward,
+    reward: DatasetReward,
     obs: Observation,
     /// An observation handed back with `recycle`, whose allocations the next step's result reuses.
     spare_obs: Option<Observation>,
@@ -211,7 +212,7 @@ impl Env {
                 dataset.dir.display()
             )));
         }
-        let reward = RedispReward::new(&dataset.gen_characteristics, 5.0);
+        let reward = DatasetReward::for_dataset(&dataset.dir, &dataset.gen_characteristics, 5.0)?;
         let n_gen = dataset.network.gens.len();
         Ok(Env {
             net: dataset.network.clone(),
@@ -370,7 +371,7 @@ impl Env {
         self.timestep_overflow.iter_mut().for_each(|c| *c = 0);
         self.protection.iter_mut().for_each(|c| *c = 0);
         if let Some(o) = self.opponent.as_mut() {
-            o.reset(seed);
+            o.reset_episode(seed, self.max_step);
         }
         self.pf.clear_warm_start();
         if let Some(sim) = self.sim_scratch.0.as_mut() {

@@ -2,7 +2,7 @@
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
 //! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents,
 //! `encoding` the observation vector,
-//! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent), `dataset_params` reads a dataset's game parameters, `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
+//! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent, `geometric_opponent`: its GeometricOpponent), `dataset_params` reads a dataset's game parameters, `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
 
 pub mod action;
 pub mod action_table;
@@ -11,6 +11,7 @@ pub mod dataset_params;
 pub mod encoding;
 pub mod environment;
 pub mod generator;
+pub mod geometric_opponent;
 pub mod layout;
 pub mod opponent;
 pub mod redispatch;

@@ -4,6 +4,7 @@
 //! come from a policy: uniform over the connected attackable lines (grid2op's
 //! RandomLineOpponent), or a caller-supplied chooser (the learned ONNX adversary plugs in there).
 
+use super::geometric_opponent::Geometric;
 use super::weighted_opponent::WeightedRandom;
 
 /// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1), by name.
@@ -112,6 +113,13 @@ pub struct Opponent {
     /// grid2op's WeightedRandomOpponent decides when and where to attack instead of `policy`
     /// (Budget schedule only; `weighted_opponent`).
     pub weighted: Option<WeightedRandom>,
+    /// grid2op's GeometricOpponent decides when, where and how long to attack instead of
+    /// `policy` (Budget schedule only; `geometric_opponent`).
+    pub geometric: Option<Geometric>,
+    /// grid2op's `OpponentSpace.previous_fails`: the last consultation's attack was refused.
+    previous_fails: bool,
+    /// The episode's length in steps (the geometric opponent's horizon).
+    horizon: usize,
 }
 
 impl Opponent {
@@ -128,6 +136,9 @@ impl Opponent {
             cooldown: 0,
             current: None,
             weighted: None,
+            geometric: None,
+            previous_fails: false,
+            horizon: 0,
         };
         o.reset(seed);
         o
@@ -138,6 +149,10 @@ impl Opponent {
         self.rng = Rng::new(seed);
         self.remaining = 0;
         self.current = None;
+        self.previous_fails = false;
+        if let Some(g) = self.geometric.as_mut() {
+            g.reset(self.horizon);
+        }
         if let Some(w) = self.weighted.as_mut() {
             w.forget_delay();
             w.replay_delays(Vec::new());
@@ -158,6 +173,12 @@ impl Opponent {
                 self.cooldown = 0;
             }
         }
+    }
+
+    /// `reset` for an episode of `horizon` steps (what the geometric opponent's schedule spans).
+    pub fn reset_episode(&mut self, seed: u64, horizon: usize) {
+        self.horizon = horizon;
+        self.reset(seed);
     }
 
     /// The opponent's budget (grid2op's `OpponentSpace.budget`; 0 for the periodic schedule).
@@ -226,19 +247,39 @@ impl Opponent {
                 let mut started = false;
                 // grid2op's opponent is told the attack continues whenever it is not consulted.
                 let consulted = self.remaining == 0 && self.cooldown <= attack_cooldown;
-                if !consulted && let Some(w) = self.weighted.as_mut() {
-                    w.forget_delay();
+                if !consulted {
+                    if let Some(w) = self.weighted.as_mut() {
+                        w.forget_delay();
+                    }
+                    if let Some(g) = self.geometric.as_mut() {
+                        g.tell_attack_continues();
+                    }
+                    self.previous_fails = false;
                 }
                 if self.remaining == 0 {
                     self.current = None;
                     if self.cooldown <= attack_cooldown {
-                        let target = self.choose(line_connected, rho, chooser);
-                        let cost = attack_duration as f64;
+                        let (target, duration) = match self.geometric.as_mut() {
+                            Some(g) => g.attack(
+                                &mut self.rng,
+                                &self.lines,
+                                line_connected,
+                                rho,
+                                self.previous_fails,
+                                chooser,
+                            ),
+                            None => (self.choose(line_connected, rho, chooser), None),
+                        };
+                        // OpponentSpace: an attack longer than the maximum, or costing more
+                        // than the budget (one per step of its duration), is refused.
+                        let duration = duration.unwrap_or(attack_duration);
+                        self.previous_fails = target.is_some()
+                            && (duration > attack_duration || duration as f64 > self.budget);
                         if let Some(line) = target
-                            && cost <= self.budget
+                            && !self.previous_fails
                         {
                             self.current = Some(line);
-                            self.remaining = attack_duration;
+                            self.remaining = duration;
                             self.cooldown += attack_cooldown;
                             started = true;
                         }

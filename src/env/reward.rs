@@ -1,6 +1,12 @@
 //! grid2op's rewards (spec §6): RedispReward (the default of the L2RPN case14 envs), L2RPNReward,
-//! LinesCapacityReward, and the per-step [0, 1] score used for evaluation (L2RPNReward / n_line).
+//! LinesCapacityReward, AlarmReward as it scores an episode without alarms (l2rpn_icaps_2021's),
+//! the env reward a dataset's `config.py` names ([`DatasetReward`]), and the per-step [0, 1] score
+//! used for evaluation (L2RPNReward / n_line).
 
+use std::path::Path;
+
+use crate::grid::GridError;
+use crate::grid::dataset_features;
 use crate::grid::grid2op::GenCharacteristics;
 
 /// What a reward needs from one step.
@@ -140,4 +146,65 @@ pub fn step_score(f: &StepFacts) -> f64 {
     // The score of the step itself (not zeroed on a successful last step).
     let survived = StepFacts { done: false, ..*f };
     l2rpn_reward(&survived) / n
+}
+
+/// grid2op's AlarmReward when no alarm is ever raised (gridsentry's actions have no alarm): 0
+/// while the episode runs, +1 when it ends without a game over (the chronic's end), -1 on a game
+/// over (`_all_successful_alarms` is empty, so grid2op returns `reward_min`). Illegal and
+/// ambiguous actions do not change it.
+pub fn alarm_reward_without_alarms(f: &StepFacts) -> f64 {
+    match (f.done || f.error, f.error) {
+        (false, _) => 0.0,
+        (true, false) => 1.0,
+        (true, true) => -1.0,
+    }
+}
+
+/// The env reward of a dataset: its `config.py`'s `reward_class` (RedispReward when it names none).
+#[derive(Debug, PartialEq)]
+pub struct DatasetReward {
+    redisp: RedispReward,
+    /// AlarmReward (without alarms) instead of RedispReward.
+    alarm: bool,
+    pub reward_min: f64,
+    pub reward_max: f64,
+}
+
+clone_reusing!(DatasetReward {
+    redisp,
+    alarm,
+    reward_min,
+    reward_max,
+});
+
+impl DatasetReward {
+    /// The reward `dir`'s `config.py` names; `dataset_features::check` refuses the classes this
+    /// does not implement, so anything but AlarmReward is RedispReward here.
+    pub fn for_dataset(
+        dir: &Path,
+        gens: &[GenCharacteristics],
+        delta_minutes: f64,
+    ) -> Result<DatasetReward, GridError> {
+        let alarm = dataset_features::reward_class(dir)?.as_deref() == Some("AlarmReward");
+        let redisp = RedispReward::new(gens, delta_minutes);
+        let (reward_min, reward_max) = if alarm {
+            (-1.0, 1.0)
+        } else {
+            (redisp.reward_min, redisp.reward_max)
+        };
+        Ok(DatasetReward {
+            redisp,
+            alarm,
+            reward_min,
+            reward_max,
+        })
+    }
+
+    pub fn compute(&self, f: &StepFacts) -> f64 {
+        if self.alarm {
+            alarm_reward_without_alarms(f)
+        } else {
+            self.redisp.compute(f)
+        }
+    }
 }

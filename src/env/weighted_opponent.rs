@@ -5,10 +5,11 @@
 //! delay is forgotten whenever the opponent is not consulted (during an attack or its cooldown).
 //! Draws come from gridsentry's RNG; a test replays grid2op's delays with
 //! [`WeightedRandom::replay_delays`] and its lines with the step's chooser. Also builds a
-//! dataset's own opponent from its `config.py`.
+//! dataset's own opponent from its `config.py` (this one, or `geometric_opponent`'s).
 
 use std::collections::VecDeque;
 
+use super::geometric_opponent::Geometric;
 use super::opponent::{Chooser, Opponent, Policy, Rng, Schedule};
 use crate::grid::Network;
 use crate::grid::dataset_features::{OpponentConfig, OpponentKind};
@@ -128,6 +129,10 @@ pub fn dataset_opponent(
             config.rho_normalization.clone()
         };
         opponent.weighted = Some(WeightedRandom::new(norm, config.attack_period));
+    }
+    if let (OpponentKind::Geometric, Some(g)) = (config.kind, config.geometric.as_ref()) {
+        // The env's steps are 5 minutes long (as its reward assumes): 12 to the hour.
+        opponent.geometric = Some(Geometric::new(g, 12.0));
     }
     Ok(opponent)
 }

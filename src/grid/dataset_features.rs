@@ -354,6 +354,18 @@ pub enum OpponentKind {
     RandomLine,
     /// `WeightedRandomOpponent`: a uniform delay in the attack period, then a rho-weighted line.
     WeightedRandom,
+    /// `GeometricOpponent`: geometric waiting times and durations drawn at reset, a line weighted
+    /// by its rho rank (`env::geometric_opponent`).
+    Geometric,
+}
+
+/// GeometricOpponent's arguments (`kwargs_opponent`, in hours; grid2op's defaults when missing).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GeometricConfig {
+    pub attack_every_xxx_hour: f64,
+    pub average_attack_duration_hour: f64,
+    pub minimum_attack_duration_hour: f64,
+    pub pmax_pmin_ratio: f64,
 }
 
 /// A dataset's own opponent, from its `config.py` (grid2op's defaults where a key is missing).
@@ -369,6 +381,8 @@ pub struct OpponentConfig {
     pub attack_duration: usize,
     pub budget_per_ts: f64,
     pub init_budget: f64,
+    /// GeometricOpponent's arguments (None for the other opponents).
+    pub geometric: Option<GeometricConfig>,
 }
 
 /// Keys of `config.py` and what gridsentry accepts for them.
@@ -391,7 +405,9 @@ const ACCEPTED_ANY: [&str; 8] = [
 
 /// The (key, accepted class names) pairs: any other class is refused.
 const ACCEPTED_CLASSES: [(&str, &[&str]); 7] = [
-    ("reward_class", &["RedispReward"]),
+    // AlarmReward: without alarms (gridsentry's actions raise none) it is grid2op's 0 / +1 / -1
+    // (env::reward::DatasetReward).
+    ("reward_class", &["RedispReward", "AlarmReward"]),
     ("gamerules_class", &["DefaultRules"]),
     ("chronics_class", &["Multifolder", "MultifolderWithCache"]),
     (
@@ -403,6 +419,7 @@ const ACCEPTED_CLASSES: [(&str, &[&str]); 7] = [
         &[
             "RandomLineOpponent",
             "WeightedRandomOpponent",
+            "GeometricOpponent",
             "BaseOpponent",
         ],
     ),
@@ -419,6 +436,29 @@ const OPPONENT_NUMBERS: [&str; 4] = [
     "opponent_budget_per_ts",
     "opponent_init_budget",
 ];
+
+/// `kwargs_opponent` keys of the opponents gridsentry reproduces.
+const OPPONENT_ARGUMENTS: [&str; 7] = [
+    "lines_attacked",
+    // WeightedRandomOpponent
+    "rho_normalization",
+    "attack_period",
+    // GeometricOpponent
+    "attack_every_xxx_hour",
+    "average_attack_duration_hour",
+    "minimum_attack_duration_hour",
+    "pmax_pmin_ratio",
+];
+
+/// The dataset's `reward_class` (None when it has no `config.py` or names none).
+pub fn reward_class(dir: &Path) -> Result<Option<String>, GridError> {
+    Ok(read_config(dir)?.and_then(|(config, _)| {
+        config
+            .get("reward_class")
+            .and_then(ConfigValue::class_name)
+            .map(String::from)
+    }))
+}
 
 /// Dataset files that ask for features gridsentry does not implement.
 const UNSUPPORTED_FILES: [(&str, &str); 2] = [
@@ -484,9 +524,7 @@ pub fn check(dir: &Path) -> Result<(), GridError> {
                     return refuse(key, format!("{value:?} is not a dict"));
                 };
                 for (k, _) in entries {
-                    if !["lines_attacked", "rho_normalization", "attack_period"]
-                        .contains(&k.as_str())
-                    {
+                    if !OPPONENT_ARGUMENTS.contains(&k.as_str()) {
                         return refuse(key, format!("opponent argument {k:?}"));
                     }
                 }
@@ -525,6 +563,7 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
     {
         Some("RandomLineOpponent") => OpponentKind::RandomLine,
         Some("WeightedRandomOpponent") => OpponentKind::WeightedRandom,
+        Some("GeometricOpponent") => OpponentKind::Geometric,
         _ => return Ok(None),
     };
     if config
@@ -599,8 +638,13 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
             }
         },
     };
+    let geometric = match kind {
+        OpponentKind::Geometric => Some(geometric_from(kwargs, &bad)?),
+        _ => None,
+    };
     Ok(Some(OpponentConfig {
         kind,
+        geometric,
         lines_attacked,
         rho_normalization,
         attack_period,
@@ -609,6 +653,50 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
         budget_per_ts: number("opponent_budget_per_ts", 0.0)?,
         init_budget: number("opponent_init_budget", 0.0)?,
     }))
+}
+
+/// GeometricOpponent's arguments, refused where grid2op's `init` raises (OpponentError).
+fn geometric_from(
+    kwargs: Option<&ConfigValue>,
+    bad: &dyn Fn(String) -> GridError,
+) -> Result<GeometricConfig, GridError> {
+    let hours = |key: &str, default: f64| -> Result<f64, GridError> {
+        match kwargs.and_then(|k| k.get(key)) {
+            None => Ok(default),
+            Some(v) => v
+                .as_f64()
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .ok_or_else(|| bad(format!("{key} = {v:?} is not a non-negative number"))),
+        }
+    };
+    // grid2op's defaults (GeometricOpponent.init).
+    let g = GeometricConfig {
+        attack_every_xxx_hour: hours("attack_every_xxx_hour", 24.0)?,
+        average_attack_duration_hour: hours("average_attack_duration_hour", 4.0)?,
+        minimum_attack_duration_hour: hours("minimum_attack_duration_hour", 2.0)?,
+        pmax_pmin_ratio: hours("pmax_pmin_ratio", 4.0)?,
+    };
+    if g.average_attack_duration_hour <= g.minimum_attack_duration_hour {
+        return Err(bad(format!(
+            "average_attack_duration_hour {} must exceed minimum_attack_duration_hour {} \
+             (grid2op's GeometricOpponent refuses it)",
+            g.average_attack_duration_hour, g.minimum_attack_duration_hour
+        )));
+    }
+    if g.attack_every_xxx_hour <= g.average_attack_duration_hour {
+        return Err(bad(format!(
+            "attack_every_xxx_hour {} must exceed average_attack_duration_hour {} \
+             (grid2op's GeometricOpponent refuses it)",
+            g.attack_every_xxx_hour, g.average_attack_duration_hour
+        )));
+    }
+    if g.pmax_pmin_ratio <= 0.0 {
+        return Err(bad(format!(
+            "pmax_pmin_ratio = {} is not a positive number",
+            g.pmax_pmin_ratio
+        )));
+    }
+    Ok(g)
 }
 
 #[cfg(test)]
