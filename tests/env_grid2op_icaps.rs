@@ -249,10 +249,16 @@ fn replay(name: &str) -> Seen {
                 )
             });
         let line_draw = line_draw_at(s);
-        let mut choose = |_: &[usize]| line_draw;
+        // grid2op drew a line exactly where our opponent asks for one.
+        let mut asked = false;
+        let mut choose = |_: &[usize]| {
+            asked = true;
+            line_draw
+        };
         let r = env
             .step_with(&action, Some(&mut choose))
             .expect("step runs");
+        m.equal(at("line drawn"), line_draw.is_some(), asked);
         seen.last_step = t;
         m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
         m.equal(
