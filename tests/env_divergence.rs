@@ -71,6 +71,7 @@ fn a_diverging_power_flow_ends_the_episode_without_a_nan_observation() {
         attack_duration: adv["attack_duration"].as_u64().map(|d| d as usize),
         lines: Some(&lines),
         seed,
+        dataset: &dataset,
     };
     assert!(
         setup::adversary(&mut env, &grid, &spec, None)

@@ -125,6 +125,7 @@ fn real_telemetry_passes_the_plausibility_checks() {
             attack_duration: Some(10),
             lines: None,
             seed: 3,
+            dataset: &dataset(name),
         };
         setup::adversary(&mut env, &grid, &spec, None).expect("adversary");
         let mut seen = Seen::default();
