@@ -12,7 +12,7 @@ turned into a grid2op action dict.
     agent = GridsentryAgent(env.action_space, "models/adv_tppo.onnx", "data/l2rpn_case14_sandbox")
     grid2op.Runner.Runner(**env.get_params_for_runner(), agentClass=None, agentInstance=agent).run(nb_episode=2)
 
-The model must follow DESIGN.md §4: input `obs` f32[B, OBS] (feed-forward models; history models
+The model must follow docs/spec/DESIGN.md §4: input `obs` f32[B, OBS] (feed-forward models; history models
 also take `memory`/`memory_len`, which this agent fills from its own ring of `memory_out`), output
 `logits` f32[B, A], metadata `gridsentry.obs_spec_hash` equal to the encoder's, and
 `gridsentry.action_table` (the action table's hash) matching the table the agent builds, as the

@@ -1,4 +1,4 @@
-//! The L2RPN environment: grid2op's rules (`../shared/spec/grid2op-case14-semantics.md`) on top of
+//! The L2RPN environment: grid2op's rules (`docs/spec/grid2op-case14-semantics.md`) on top of
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
 //! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents,
 //! `encoding` the observation vector,

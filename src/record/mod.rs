@@ -1,7 +1,7 @@
 //! The MCAP logs: the crash-safe recorder (and its background thread), the reader that also
 //! takes unfinished files, recovery of unfinished files, and log summaries for `inspect`.
 //!
-//! File format (DESIGN.md §4 "MCAP", `../shared/spec/interop-ros2-iceoryx2-mcap.md` §4–5):
+//! File format (docs/spec/DESIGN.md §4 "MCAP", `docs/spec/interop-ros2-iceoryx2-mcap.md` §4–5):
 //! header profile `ros2`; one schema per message type (`name` = `gridsentry_msgs/msg/X`,
 //! encoding `ros2msg`, data = the `.msg` text with its dependency closure from [`crate::msgs`]);
 //! one channel per topic (ROS name with its leading slash, message encoding `cdr`, metadata

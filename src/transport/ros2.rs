@@ -1,6 +1,6 @@
 //! ROS 2 transport through `ros2-client` 0.12 (pure-Rust DDS, RustDDS 0.15): one DDS participant
 //! and one ROS node per [`Ros2Transport`], a typed publisher per published topic and a forwarding
-//! task per subscribed topic. See `../shared/spec/interop-ros2-iceoryx2-mcap.md` §1–§2.
+//! task per subscribed topic. See `docs/spec/interop-ros2-iceoryx2-mcap.md` §1–§2.
 //!
 //! - **Domain**: [`Ros2Options::domain_id`], else `ROS_DOMAIN_ID`, else 0 (`Context::new()` would
 //!   always use 0 and ignore the variable).
