@@ -6,42 +6,12 @@
 mod common;
 
 use std::io::Read;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 use serde_json::Value;
 
-use common::{TempDir, dataset_copy, json_of_stdout, root};
-
-fn gridsentry(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gridsentry"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("cannot start the gridsentry binary")
-}
-
-fn realistic_copy(tag: &str) -> (TempDir, PathBuf) {
-    dataset_copy("rte_case14_realistic", tag)
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// Exit status 1 (an error, not success and not a panic's 101) with every `needles` on stderr.
-fn assert_refused(out: &Output, needles: &[&str]) {
-    let err = stderr(out);
-    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
-    for n in needles {
-        assert!(err.contains(n), "{n:?} not in stderr: {err}");
-    }
-    assert!(!err.contains("panicked"), "stderr: {err}");
-}
-
-fn path_str(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 temp path")
-}
+use common::{assert_refused, gridsentry, json_of_stdout, path_str, realistic_copy, stderr};
 
 #[test]
 fn a_dataset_without_chronics_is_refused_naming_the_folder() {

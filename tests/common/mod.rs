@@ -125,3 +125,35 @@ pub fn dataset_copy(name: &str, tag: &str) -> (TempDir, PathBuf) {
     copy_dir(&root().join("data").join(name), &dir);
     (tmp, dir)
 }
+
+/// Run the gridsentry binary from the repository root.
+pub fn gridsentry(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_gridsentry"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("cannot start the gridsentry binary")
+}
+
+/// A copy of `data/rte_case14_realistic` in a fresh temporary folder.
+pub fn realistic_copy(tag: &str) -> (TempDir, PathBuf) {
+    dataset_copy("rte_case14_realistic", tag)
+}
+
+pub fn stderr(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Exit status 1 (an error, not success and not a panic's 101) with every `needles` on stderr.
+pub fn assert_refused(out: &std::process::Output, needles: &[&str]) {
+    let err = stderr(out);
+    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{n:?} not in stderr: {err}");
+    }
+    assert!(!err.contains("panicked"), "stderr: {err}");
+}
+
+pub fn path_str(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 temp path")
+}
