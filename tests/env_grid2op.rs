@@ -4,16 +4,14 @@
 //! runs. Each is replayed here with the same actions (and, for opponents, the same attacked lines:
 //! the lines come from numpy's RNG stream, which is not reproduced) and compared field by field.
 
-use std::path::PathBuf;
+mod common;
 
 use gridsentry::env::opponent::{Opponent, Policy, Schedule};
 use gridsentry::env::{Action, Env};
 use gridsentry::grid::grid2op;
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use common::{bools, floats, ints, root};
 
 fn read_fixture(name: &str) -> (Value, Vec<Value>) {
     let path = root()
@@ -25,22 +23,6 @@ fn read_fixture(name: &str) -> (Value, Vec<Value>) {
     });
     let header = lines.next().expect("header line");
     (header, lines.collect())
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
-        .unwrap_or_default()
-}
-fn ints(v: &Value) -> Vec<i64> {
-    v.as_array()
-        .map(|a| a.iter().map(|x| x.as_i64().unwrap_or(i64::MIN)).collect())
-        .unwrap_or_default()
-}
-fn bools(v: &Value) -> Vec<bool> {
-    v.as_array()
-        .map(|a| a.iter().map(|x| x.as_bool().unwrap_or(false)).collect())
-        .unwrap_or_default()
 }
 
 struct Mismatches(Vec<String>);

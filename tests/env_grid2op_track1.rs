@@ -5,7 +5,8 @@
 //! random draws (attack delays and lines) grid2op recorded. Each is replayed step by step with the
 //! same actions and draws and compared field by field.
 
-use std::io::Read;
+mod common;
+
 use std::path::PathBuf;
 
 use gridsentry::env::weighted_opponent::dataset_opponent;
@@ -13,53 +14,14 @@ use gridsentry::env::{Action, Env};
 use gridsentry::grid::{dataset_features, grid2op};
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use common::{bools, floats, ints, read_bz2_fixture, root, strings};
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_neurips_2020_track1")
 }
 
 fn read_fixture(name: &str) -> (Value, Vec<Value>) {
-    let path = root()
-        .join("tests/fixtures/env/track1")
-        .join(format!("{name}.jsonl.bz2"));
-    let raw = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut text = String::new();
-    bzip2::read::BzDecoder::new(raw.as_slice())
-        .read_to_string(&mut text)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty()).map(|l| {
-        serde_json::from_str::<Value>(l).unwrap_or_else(|e| panic!("{name}: bad JSON line: {e}"))
-    });
-    let header = lines.next().expect("header line");
-    (header, lines.collect())
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
-        .unwrap_or_default()
-}
-fn ints(v: &Value) -> Vec<i64> {
-    v.as_array()
-        .map(|a| a.iter().map(|x| x.as_i64().unwrap_or(i64::MIN)).collect())
-        .unwrap_or_default()
-}
-fn bools(v: &Value) -> Vec<bool> {
-    v.as_array()
-        .map(|a| a.iter().map(|x| x.as_bool().unwrap_or(false)).collect())
-        .unwrap_or_default()
-}
-fn strings(v: &Value) -> Vec<String> {
-    v.as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|x| x.as_str().map(String::from))
-                .collect()
-        })
-        .unwrap_or_default()
+    read_bz2_fixture("track1", name)
 }
 
 #[derive(Default)]

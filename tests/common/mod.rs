@@ -157,3 +157,55 @@ pub fn assert_refused(out: &std::process::Output, needles: &[&str]) {
 pub fn path_str(p: &Path) -> &str {
     p.to_str().expect("UTF-8 temp path")
 }
+
+/// A bzip2-compressed JSON-lines fixture `tests/fixtures/env/<subdir>/<name>.jsonl.bz2`: its
+/// header line and its step lines.
+pub fn read_bz2_fixture(subdir: &str, name: &str) -> (Value, Vec<Value>) {
+    use std::io::Read;
+    let path = root()
+        .join("tests/fixtures/env")
+        .join(subdir)
+        .join(format!("{name}.jsonl.bz2"));
+    let raw = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut text = String::new();
+    bzip2::read::BzDecoder::new(raw.as_slice())
+        .read_to_string(&mut text)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty()).map(|l| {
+        serde_json::from_str::<Value>(l).unwrap_or_else(|e| panic!("{name}: bad JSON line: {e}"))
+    });
+    let header = lines.next().expect("header line");
+    (header, lines.collect())
+}
+
+/// A fixture's JSON array as numbers (NaN where an entry is not one).
+pub fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
+        .unwrap_or_default()
+}
+
+/// A fixture's JSON array as integers (i64::MIN where an entry is not one).
+pub fn ints(v: &Value) -> Vec<i64> {
+    v.as_array()
+        .map(|a| a.iter().map(|x| x.as_i64().unwrap_or(i64::MIN)).collect())
+        .unwrap_or_default()
+}
+
+/// A fixture's JSON array as booleans (false where an entry is not one).
+pub fn bools(v: &Value) -> Vec<bool> {
+    v.as_array()
+        .map(|a| a.iter().map(|x| x.as_bool().unwrap_or(false)).collect())
+        .unwrap_or_default()
+}
+
+/// A fixture's JSON array of strings (entries that are not strings left out).
+pub fn strings(v: &Value) -> Vec<String> {
+    v.as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|x| x.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default()
+}
