@@ -25,7 +25,7 @@ import gtrxl  # noqa: E402
 
 
 @dataclass
-class Args:
+class Args(common.RolloutArgs):
     # run
     run_dir: str = "runs/ppo"
     """metrics.csv, tb/, checkpoint.pt go here"""
@@ -128,6 +128,11 @@ def train(args: Args) -> dict:
     if args.resume:
         start_epoch, global_step, wall_before = common.restore_checkpoint(args.resume, policy=policy,
                                                                           optimizer=optimizer)
+    pool = common.rollout_pool(args, cfg, start_epoch)  # --workers: rollouts on Ray (or in process)
+    if pool is not None:
+        n = pool.n_envs
+        batch = n * t_len
+        mb_size = batch // args.num_minibatches
     clock = common.Clock(wall_before)
     logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
                            resume_step=global_step if args.resume else None)
@@ -162,30 +167,35 @@ def train(args: Args) -> dict:
         finished = []
         illegal = 0
         policy.eval()
-        for t in range(t_len):
-            b_obs[t], b_masks[t] = obs, masks
-            with torch.no_grad():
-                logits, value = policy(obs)
-                dist = Categorical(logits=gtrxl.masked_logits(logits, masks))
-                action = dist.sample()
-            b_act[t], b_logp[t], b_val[t] = action, dist.log_prob(action), value
-            o, r, d, infos = venv.step(action.numpy(), copy=True)
-            rew = common.step_reward(args.reward, r, infos, args.reward_scale)
-            for i in np.flatnonzero(d):
-                info = infos[i]
-                finished.append(info)
-                if info["truncated"]:  # end of chronic / max_steps: bootstrap V(final obs)
-                    with torch.no_grad():
-                        _, v_final = policy(torch.from_numpy(np.asarray(info["final_obs"], np.float32))[None])
-                    rew[i] += args.gamma * float(v_final[0])
-            illegal += sum(bool(i["is_illegal"]) for i in infos)
-            b_rew[t] = torch.from_numpy(rew)
-            b_done[t] = torch.from_numpy(d.astype(np.float32))
-            obs = torch.from_numpy(o)
-            masks = torch.from_numpy(common.safe_masks(venv.action_masks()))
+        if pool is not None:
+            finished, illegal, next_value = pool.rollout_into(policy, t_len, b_obs, b_masks, b_act, b_logp, b_val,
+                                                              b_rew, b_done)
+        else:
+            for t in range(t_len):
+                b_obs[t], b_masks[t] = obs, masks
+                with torch.no_grad():
+                    logits, value = policy(obs)
+                    dist = Categorical(logits=gtrxl.masked_logits(logits, masks))
+                    action = dist.sample()
+                b_act[t], b_logp[t], b_val[t] = action, dist.log_prob(action), value
+                o, r, d, infos = venv.step(action.numpy(), copy=True)
+                rew = common.step_reward(args.reward, r, infos, args.reward_scale)
+                for i in np.flatnonzero(d):
+                    info = infos[i]
+                    finished.append(info)
+                    if info["truncated"]:  # end of chronic / max_steps: bootstrap V(final obs)
+                        with torch.no_grad():
+                            _, v_final = policy(torch.from_numpy(np.asarray(info["final_obs"], np.float32))[None])
+                        rew[i] += args.gamma * float(v_final[0])
+                illegal += sum(bool(i["is_illegal"]) for i in infos)
+                b_rew[t] = torch.from_numpy(rew)
+                b_done[t] = torch.from_numpy(d.astype(np.float32))
+                obs = torch.from_numpy(o)
+                masks = torch.from_numpy(common.safe_masks(venv.action_masks()))
         global_step += batch
-        with torch.no_grad():
-            _, next_value = policy(obs)
+        if pool is None:
+            with torch.no_grad():
+                _, next_value = policy(obs)
         adv, ret = common.gae(b_rew, b_val, b_done, next_value, args.gamma, args.gae_lambda)
         rollout_s = time.time() - t0
 
@@ -252,6 +262,7 @@ def train(args: Args) -> dict:
             "time/update_s": update_s,
             "time/sps": batch / (rollout_s + update_s),
             "time/wall_s": clock.elapsed(),
+            **(pool.metrics() if pool is not None else {}),
         }
         logger.log(global_step, metrics)
         if bar is not None:
@@ -267,7 +278,11 @@ def train(args: Args) -> dict:
     common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                            global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
     logger.close()
-    return finish(args, venv, policy, "ppo", epoch, global_step, wall)
+    notes = None
+    if pool is not None:
+        pool.close()
+        notes = "; ".join(x for x in (args.notes, pool.describe()) if x)
+    return finish(args, venv, policy, "ppo", epoch, global_step, wall, notes=notes)
 
 
 def episode_metrics(finished: list) -> dict:

@@ -56,6 +56,50 @@ def parse_args(cls, argv=None, description: str | None = None):
 
 
 # ---------------------------------------------------------------------------------------------
+# rollout workers (tools/train/ray_rollout.py): the settings every learner shares
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class RolloutArgs:
+    workers: int = 0
+    """rollout workers (each a VecEnv + a CPU policy copy); 0 = the single-process loop, no workers"""
+    envs_per_worker: int = 0
+    """envs of each worker (0 = num_envs / workers); the run has workers x envs_per_worker envs"""
+    ray_address: str = ""
+    """with --workers: "" starts a local Ray instance on 127.0.0.1, HOST:PORT joins that cluster,
+    inprocess runs the same workers in this process without Ray"""
+    worker_restarts: int = 3
+    """restarts allowed per worker and epoch (a worker that dies redoes its share of the rollout)"""
+    fault_drill: tuple = ()
+    """W@E,...: worker W dies during epoch E's rollout (a drill of the recovery; default none)"""
+
+
+def rollout_pool(args, net_cfg, start_epoch: int = 0):
+    """The RolloutPool of `args` (None with --workers 0): workers x envs_per_worker envs of the
+    run's env config, policy copies of `net_cfg` (gtrxl.NetConfig), seeded from args.seed and
+    `start_epoch` (see ray_rollout.worker_seed)."""
+    if not args.workers:
+        return None
+    import ray_rollout
+
+    per = args.envs_per_worker or args.num_envs // args.workers
+    if per < 1 or (not args.envs_per_worker and args.num_envs % args.workers):
+        raise SystemExit(f"--num-envs {args.num_envs} does not split over --workers {args.workers}: "
+                         f"set --envs-per-worker")
+    plan = set()
+    for item in args.fault_drill:
+        w, sep, e = str(item).partition("@")
+        if not sep or not w.isdigit() or not e.isdigit() or int(w) >= args.workers:
+            raise SystemExit(f"--fault-drill {item!r}: expected W@E with W < --workers {args.workers}, E an epoch")
+        plan.add((int(w), int(e)))
+    spec = ray_rollout.WorkerSpec(env_config=env_config(args), n_envs=per, net=net_cfg.to_dict(), reward=args.reward,
+                                  reward_scale=float(args.reward_scale), gamma=float(args.gamma))
+    return ray_rollout.RolloutPool(spec, args.workers, args.seed, address=args.ray_address, start_epoch=start_epoch,
+                                   max_restarts=args.worker_restarts, fault_plan=plan)
+
+
+# ---------------------------------------------------------------------------------------------
 # environment
 # ---------------------------------------------------------------------------------------------
 
@@ -106,9 +150,12 @@ def env_config(args, adversary: str | None = None, split: str | None = None) -> 
 
 
 def make_vec_env(args):
+    """The run's VecEnv; with rollout workers (--workers) a one-env VecEnv for the learner's
+    metadata (observation spec, action table, episodes), the workers holding the envs."""
     import gridsentry
 
-    return gridsentry.VecEnv(env_config(args), args.num_envs, seed=args.seed)
+    n = 1 if getattr(args, "workers", 0) else args.num_envs
+    return gridsentry.VecEnv(env_config(args), n, seed=args.seed)
 
 
 def step_reward(kind: str, env_reward: np.ndarray, infos, scale: float) -> np.ndarray:
