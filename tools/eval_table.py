@@ -61,6 +61,25 @@ def run_cell(dataset, agent, extra, adversary, episodes, seed):
     return json.loads(out.stdout.strip().splitlines()[-1]), cmd
 
 
+def run_cell_timed(dataset, agent, extra, adversary, episodes, seed):
+    """run_cell with its own wall time (a Ray task's, when the cells are spread over a cluster)."""
+    t0 = time.time()
+    r, cmd = run_cell(dataset, agent, extra, adversary, episodes, seed)
+    return r, cmd, time.time() - t0
+
+
+def run_cells(calls: list[tuple], ray_address: str | None) -> list:
+    """run_cell_timed(*call) for each call, in order: here one after the other (lazily, as the
+    caller reads them), or with --ray-address spread over the Ray cluster's CPUs
+    (tools/train/ray_rollout.map_calls)."""
+    if ray_address is None:
+        return (run_cell_timed(*c) for c in calls)
+    sys.path.insert(0, str(ROOT / "tools/train"))
+    import ray_rollout
+
+    return ray_rollout.map_calls(run_cell_timed, calls, ray_address, code_paths=[ROOT / "tools"])
+
+
 def pooled(runs: list[dict]) -> dict:
     """One cell from the `gridsentry eval` runs of several attack seeds: their episodes pooled,
     mean ± std over all of them, each seed's own means kept."""
@@ -112,6 +131,9 @@ def main():
                     "kept from OUT/table.json (same dataset, episodes and seed)")
     ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
                     "retraining adversary_test); the other cells are kept from OUT/table.json")
+    ap.add_argument("--ray-address", default=None, help="spread the cells over Ray workers: \"\" = a local "
+                    "instance on 127.0.0.1 (one worker per core), HOST:PORT = that cluster (each node needs the "
+                    "repository and target/release/gridsentry at the same path); default: one after the other here")
     args = ap.parse_args()
     label = args.label or args.dataset
     if not BIN.exists():
@@ -137,6 +159,7 @@ def main():
                 (args.dataset, args.episodes, args.seed, random_seeds):
             raise SystemExit(f"--only: {out / 'table.json'} was made with other settings; run the whole table")
         kept = {r["row"]: r for r in old["rows"]}
+    pending = []  # (row name, row, column, its run_cell calls): run after the walk, here or on Ray
     for name, agent, extra in ROWS:
         if only and name not in only:
             if name in kept:
@@ -154,23 +177,29 @@ def main():
                 continue
             if adversary.endswith(".onnx") and not (ROOT / adversary).exists():
                 continue
-            t0 = time.time()
             seeds = random_seeds if adversary == "random" else [args.seed]
-            runs = []
-            for seed in seeds:
-                r, cmd = run_cell(args.dataset, agent, extra, adversary, args.episodes, seed)
-                r["command"] = " ".join(cmd[1:])
-                for e in r["episodes"]:
-                    e["actions_applied_steps"] = len(e.pop("actions", []))
-                    e["attack_seed"] = seed
-                runs.append(r)
-            res = pooled(runs)
-            res["wall_s"] = time.time() - t0
-            row["cells"][col] = res
-            print(f"{name:22s} {col:10s} steps {res['steps_mean']:6.1f} ± {res['steps_std']:6.1f}  "
-                  f"reward {res['reward_mean']:6.1f} ± {res['reward_std']:6.1f}  ({len(res['episodes'])} episodes, "
-                  f"{res['wall_s']:.0f} s)", flush=True)
+            row["cells"][col] = None  # filled below, in this column order
+            pending.append((name, row, col, [(args.dataset, agent, extra, adversary, args.episodes, seed)
+                                             for seed in seeds]))
         table["rows"].append(row)
+    results = iter(run_cells([c for *_, calls in pending for c in calls], args.ray_address))
+    for name, row, col, calls in pending:
+        runs, wall = [], 0.0
+        for call in calls:
+            r, cmd, run_s = next(results)
+            seed = call[-1]
+            r["command"] = " ".join(cmd[1:])
+            for e in r["episodes"]:
+                e["actions_applied_steps"] = len(e.pop("actions", []))
+                e["attack_seed"] = seed
+            runs.append(r)
+            wall += run_s
+        res = pooled(runs)
+        res["wall_s"] = wall
+        row["cells"][col] = res
+        print(f"{name:22s} {col:10s} steps {res['steps_mean']:6.1f} ± {res['steps_std']:6.1f}  "
+              f"reward {res['reward_mean']:6.1f} ± {res['reward_std']:6.1f}  ({len(res['episodes'])} episodes, "
+              f"{res['wall_s']:.0f} s)", flush=True)
     (out / "table.json").write_text(json.dumps(table, indent=1))
     n = max((len(r["cells"]["no attack"]["episodes"]) for r in table["rows"] if "no attack" in r["cells"]), default=0)
     lines = [f"Dataset `{label}`, test split, {n} episodes of 864 steps, seed {args.seed}; the random column pools "

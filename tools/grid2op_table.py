@@ -95,6 +95,35 @@ def run_episode(env, agent, chronic_index: int, seed: int) -> dict:
     return {"steps": steps, "reward": reward, "game_over": exception}
 
 
+def run_cell(dataset: str, agent_spec: str, adversary: str, episodes: list, chronics: list) -> dict:
+    """One cell: the agent against the adversary on these (id, chronic, start, seed) episodes."""
+    env = make_env(dataset, adversary)
+    agent = make_agent(env, agent_spec, dataset)
+    t0 = time.time()
+    results = []
+    for ep_id, chronic, _, seed in episodes:
+        r = run_episode(env, agent, chronics.index(chronic), seed)
+        results.append({"id": ep_id, "chronic": chronic, "seed": seed, **r})
+    steps = [r["steps"] for r in results]
+    rewards = [r["reward"] for r in results]
+    cell = {"episodes": results, "steps_mean": statistics.fmean(steps), "steps_std": float(np.std(steps)),
+            "reward_mean": statistics.fmean(rewards), "reward_std": float(np.std(rewards)),
+            "wall_s": time.time() - t0}
+    env.close()
+    return cell
+
+
+def run_cells(calls: list[tuple], ray_address: str | None):
+    """run_cell(*call) for each call, in order: here one after the other (lazily, as the caller
+    reads them), or with --ray-address spread over the Ray cluster's CPUs."""
+    if ray_address is None:
+        return (run_cell(*c) for c in calls)
+    sys.path.insert(0, str(ROOT / "tools/train"))
+    import ray_rollout
+
+    return ray_rollout.map_calls(run_cell, calls, ray_address, code_paths=[ROOT / "tools"])
+
+
 def write_card_evaluation(model_dir: pathlib.Path, row: dict, args) -> None:
     """A baseline trained here (PPO_SB3) keeps its held-out figures in its own card."""
     card_path = model_dir / "PPO_SB3.json"
@@ -122,6 +151,9 @@ def main():
                     "kept from OUT/grid2op_table.json (same dataset)")
     ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
                     "retraining adversary_test); the other cells are kept from OUT/grid2op_table.json")
+    ap.add_argument("--ray-address", default=None, help="spread the cells over Ray workers: \"\" = a local "
+                    "instance on 127.0.0.1 (one worker per core), HOST:PORT = that cluster (each node needs the "
+                    "repository and the dataset at the same path); default: one after the other here")
     args = ap.parse_args()
     source = json.loads((ROOT / args.episodes_from).read_text())
     first_cell = source["rows"][0]["cells"]["no attack"]
@@ -144,6 +176,8 @@ def main():
     if columns - {c for c, _ in COLUMNS}:
         raise SystemExit(f"--columns: no column named {sorted(columns - {c for c, _ in COLUMNS})}")
     kept = {}
+    pending = []  # (row name, row, column, its run_cell call): run after the walk, here or on Ray
+    made = []  # the rows run (not kept) by this call
     if only or columns:
         unknown = only - {name for name, _ in ROWS}
         if unknown:
@@ -164,31 +198,25 @@ def main():
             skipped.append(f"{name} ({agent_spec} missing)")
             continue
         row = {"row": name, "agent": agent_spec, "cells": {}}
+        made.append(row)
         for column, adversary in COLUMNS:
             if columns and column not in columns:
                 if column not in kept.get(name, {}).get("cells", {}):
                     raise SystemExit(f"--columns: row {name!r} has no {column!r} cell to keep; run it too")
                 row["cells"][column] = kept[name]["cells"][column]
                 continue
-            env = make_env(args.dataset, adversary)
-            agent = make_agent(env, agent_spec, args.dataset)
-            t0 = time.time()
-            results = []
-            for ep_id, chronic, _, seed in column_episodes[column]:
-                r = run_episode(env, agent, chronics.index(chronic), seed)
-                results.append({"id": ep_id, "chronic": chronic, "seed": seed, **r})
-            steps = [r["steps"] for r in results]
-            rewards = [r["reward"] for r in results]
-            cell = {"episodes": results, "steps_mean": statistics.fmean(steps), "steps_std": float(np.std(steps)),
-                    "reward_mean": statistics.fmean(rewards), "reward_std": float(np.std(rewards)),
-                    "wall_s": time.time() - t0}
-            row["cells"][column] = cell
-            print(f"{name:15s} {column:10s} steps {cell['steps_mean']:6.1f} ± {cell['steps_std']:6.1f}  "
-                  f"reward {cell['reward_mean']:6.1f} ± {cell['reward_std']:6.1f}  ({cell['wall_s']:.0f} s)", flush=True)
-            env.close()
+            row["cells"][column] = None  # filled below, in this column order
+            pending.append((name, row, column, (args.dataset, agent_spec, adversary, column_episodes[column],
+                                                chronics)))
         table["rows"].append(row)
-        if agent_spec.startswith("sb3:"):
-            write_card_evaluation(path, row, args)
+    cells = iter(run_cells([call for *_, call in pending], args.ray_address))
+    for name, row, column, _ in pending:
+        cell = row["cells"][column] = next(cells)
+        print(f"{name:15s} {column:10s} steps {cell['steps_mean']:6.1f} ± {cell['steps_std']:6.1f}  "
+              f"reward {cell['reward_mean']:6.1f} ± {cell['reward_std']:6.1f}  ({cell['wall_s']:.0f} s)", flush=True)
+    for row in made:
+        if row["agent"].startswith("sb3:"):
+            write_card_evaluation(ROOT / row["agent"].removeprefix("sb3:"), row, args)
     ours = {r["row"]: r for r in source["rows"]}
     lines = [f"grid2op {grid2op.__version__} + LightSimBackend on `{args.dataset}`, the {len(episodes)} test episodes "
              f"and seeds of `{args.episodes_from}` (random column: its {len(column_episodes['random'])} episode runs, "

@@ -158,7 +158,7 @@ def test_ray_cluster_in_a_private_network_namespace():
     out = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=600)
     print(out.stdout[-6000:], out.stderr[-3000:])
     assert out.returncode == 0, out.stdout[-6000:]
-    assert re.search(r"\b2 passed", out.stdout), out.stdout[-2000:]
+    assert re.search(r"\b3 passed", out.stdout), out.stdout[-2000:]
 
 
 def ppo_args(run_dir, **kw):
@@ -282,6 +282,23 @@ def test_cluster_killed_worker_is_replaced_and_its_share_redone(cluster):
     # worker 1's new incarnations play columns 2, 3 from fresh episodes at epochs 1 and 3
     ref[1]["fresh_columns"] = ref[3]["fresh_columns"] = [2, 3]
     assert check_episodes_exact(ref, 2, 2) > 4 * 2 * 2  # episodes of at most 9 steps in 40-step rollouts
+
+
+@in_private_netns
+def test_cluster_grid2op_table_cells_on_ray_equal_the_sequential_ones(cluster):
+    """tools/grid2op_table.py --ray-address: its cells run as Ray tasks on the cluster come back in
+    order and equal, figure for figure, the same cells run one after the other here."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    import grid2op_table
+
+    chronics = sorted(p.name for p in (pathlib.Path(REALISTIC) / "chronics").iterdir() if p.is_dir())
+    calls = [(REALISTIC, "do-nothing", adv, [(0, chronics[0], 0, seed)], chronics)
+             for adv, seed in (("none", 0), ("random", 5), ("random", 6))]
+    here = list(grid2op_table.run_cells(calls, None))
+    on_ray = grid2op_table.run_cells(calls, cluster)
+    strip = lambda c: {k: v for k, v in c.items() if k != "wall_s"}  # noqa: E731
+    assert [strip(c) for c in on_ray] == [strip(c) for c in here]
+    assert here[0]["episodes"][0]["steps"] > 0
 
 
 def test_unreachable_ray_address_is_a_clear_error_at_once(tmp_path):

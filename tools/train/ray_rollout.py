@@ -9,8 +9,10 @@ worker's whole share; the dead one's partial rollout and its episodes are droppe
 Seeds: worker w, incarnation k of a run (or of a resume at epoch e) seeds its VecEnv and its
 sampling generator from (seed, w, k, e) only, so a run is reproducible from its seed, its
 `--workers` / `--envs-per-worker` layout and the epochs at which workers died, whichever nodes the
-workers run on. `ray_address`: "" starts a local Ray instance bound to 127.0.0.1, "inprocess"
-runs the workers in this process without Ray, HOST:PORT joins an existing cluster.
+workers run on. `ray_address`: "" starts a local Ray instance with node address 127.0.0.1,
+"inprocess" runs the workers in this process without Ray, HOST:PORT joins an existing cluster.
+Ray's gcs_server and raylet listen on every interface whatever the node address; run under
+`unshare -n` (loopback only) where that matters, as the tests and the benchmark do.
 """
 from __future__ import annotations
 

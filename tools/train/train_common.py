@@ -67,10 +67,11 @@ class RolloutArgs:
     envs_per_worker: int = 0
     """envs of each worker (0 = num_envs / workers); the run has workers x envs_per_worker envs"""
     ray_address: str = ""
-    """with --workers: "" starts a local Ray instance on 127.0.0.1, HOST:PORT joins that cluster,
+    """with --workers: "" starts a local Ray instance (node address 127.0.0.1, though Ray's servers
+    listen on every interface: `unshare -n` keeps them private), HOST:PORT joins that cluster,
     inprocess runs the same workers in this process without Ray"""
     worker_restarts: int = 3
-    """restarts allowed per worker and epoch (a worker that dies redoes its share of the rollout)"""
+    """rounds of restarts an epoch may need (a worker that dies redoes its share of the rollout)"""
     fault_drill: tuple = ()
     """W@E,...: worker W dies during epoch E's rollout (a drill of the recovery; default none)"""
 
