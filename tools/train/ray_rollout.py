@@ -96,7 +96,7 @@ class RolloutWorker:
         import gtrxl
         import train_common as common
 
-        t0 = time.time()
+        t0, cpu0 = time.time(), time.process_time()
         self.policy.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
         n, spec = self.spec.n_envs, self.spec
         out = {
@@ -134,7 +134,8 @@ class RolloutWorker:
             self.steps_done += 1
         out["next_value"] = self._value(self.obs)
         out = {k: v.numpy() for k, v in out.items()}
-        out.update(finished=finished, illegal=illegal, pid=os.getpid(), rollout_s=time.time() - t0)
+        out.update(finished=finished, illegal=illegal, pid=os.getpid(), rollout_s=time.time() - t0,
+                   cpu_s=time.process_time() - cpu0)
         return out
 
 
@@ -290,6 +291,7 @@ class RolloutPool:
                               for e in p["finished"]]
         merged["illegal"] = sum(p["illegal"] for p in parts)
         merged["worker_rollout_s"] = [p["rollout_s"] for p in parts]
+        merged["worker_cpu_s"] = [p["cpu_s"] for p in parts]  # the worker process's CPU time (in process: the learner's)
         merged["wall_s"] = time.time() - t0
         return merged
 
