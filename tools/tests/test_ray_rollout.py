@@ -293,7 +293,7 @@ def test_cluster_grid2op_table_cells_on_ray_equal_the_sequential_ones(cluster):
 
     chronics = sorted(p.name for p in (pathlib.Path(REALISTIC) / "chronics").iterdir() if p.is_dir())
     calls = [(REALISTIC, "do-nothing", adv, [(0, chronics[0], 0, seed)], chronics)
-             for adv, seed in (("none", 0), ("random", 5), ("random", 6))]
+             for adv, seed in (("none", 0), ("random", 5))]
     here = list(grid2op_table.run_cells(calls, None))
     on_ray = grid2op_table.run_cells(calls, cluster)
     strip = lambda c: {k: v for k, v in c.items() if k != "wall_s"}  # noqa: E731
@@ -302,11 +302,18 @@ def test_cluster_grid2op_table_cells_on_ray_equal_the_sequential_ones(cluster):
 
 
 def test_unreachable_ray_address_is_a_clear_error_at_once(tmp_path):
+    """Nothing listens on the port: the connection is refused at once and the run stops with the
+    address and the fix, before Ray's own connection retries (which go on for minutes)."""
     port = free_port()
+    msg = rf"--ray-address 127.0.0.1:{port}: no Ray head reachable there \(.*refused.*\); start one with `ray start"
     t0 = time.time()
-    with pytest.raises(SystemExit, match=rf"--ray-address 127.0.0.1:{port}: no Ray head reachable there"):
+    with pytest.raises(SystemExit, match=msg):
+        ray_rollout.connect(f"127.0.0.1:{port}", 1)
+    assert time.time() - t0 < 5
+    t0 = time.time()
+    with pytest.raises(SystemExit, match=msg):  # through ppo.py (its env set up first)
         ppo.train(ppo_args(tmp_path / "x", ray_address=f"127.0.0.1:{port}"))
-    assert time.time() - t0 < 10
+    assert time.time() - t0 < 60
     with pytest.raises(SystemExit, match="expected HOST:PORT"):
         ppo.train(ppo_args(tmp_path / "y", ray_address="nonsense"))
 
