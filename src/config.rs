@@ -140,7 +140,9 @@ pub struct IceoryxConfig {
     /// Prefix of the service names (to run several independent setups on one host).
     pub service_prefix: String,
     /// Where subscriptions are served: "auto" (tasks of the node's tokio runtime), "runtime"
-    /// (the same, required), or "thread" (a receive thread per transport).
+    /// (the same, required), or "thread" (a receive thread per transport). Only in builds with
+    /// the transports (feature `daemon`).
+    #[cfg(feature = "daemon")]
     pub receive: crate::transport::iceoryx::ReceiveMode,
     /// iceoryx2 root path (node and service files); "" = iceoryx2's own config (by default the
     /// shared /tmp/iceoryx2/). Any other path must be private: created 0700, refused if other

@@ -8,11 +8,16 @@
 //! - [`env`]: the L2RPN environment (grid2op's rules), actions, observation encoding, scenarios.
 //! - [`policy`]: ONNX models through ONNX Runtime, the learned adversary.
 //! - [`msgs`]: the wire messages (mirrors of `msgs/msg/*.msg`), CDR encoding, topics.
-//! - [`transport`]: ROS 2 (ros2-client) and iceoryx2 behind one interface.
+//! - [`transport`]: ROS 2 (ros2-client) and iceoryx2 behind one interface (feature `daemon`).
 //! - [`record`]: the MCAP recorder (crash-safe), reader, recovery and log summaries.
-//! - [`node`]: the daemon and simulator nodes (logic, telemetry validation, async runners).
+//! - [`node`]: the daemon and simulator nodes (logic, telemetry validation; the async runners
+//!   with feature `daemon`).
 //! - [`config`]: the TOML configuration with its documented defaults.
-//! - [`cli`]: the command-line front end used by `main.rs`.
+//! - [`cli`]: the command-line front end used by `main.rs` (feature `cli`).
+//!
+//! Features (both on by default): `daemon` (transports, tokio, node runners), `cli` (clap, the
+//! binary; implies `daemon`). `--no-default-features` leaves the simulator, policy, messages,
+//! recorder and config: what the Python bindings build on.
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
 #![allow(clippy::needless_range_loop)]
@@ -20,6 +25,7 @@
 #[macro_use]
 mod reuse;
 
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod config;
 pub mod env;
@@ -29,4 +35,5 @@ pub mod node;
 pub mod policy;
 pub mod powerflow;
 pub mod record;
+#[cfg(feature = "daemon")]
 pub mod transport;
