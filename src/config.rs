@@ -186,7 +186,7 @@ pub struct SimConfig {
     pub schedule: String,
     pub attack_duration: usize,
     /// Attackable lines by name (a learned adversary must have been trained on this list); empty:
-    /// the dataset's default (`cli::setup::default_attack_lines`).
+    /// the dataset's default (`node::setup::default_attack_lines`).
     pub attack_lines: Vec<String>,
     /// Apply the daemon's recommendations (closed loop).
     pub closed_loop: bool,

@@ -8,9 +8,9 @@
 
 mod common;
 
-use gridsentry::cli::setup::{self, AdversarySpec};
 use gridsentry::env::{Action, Env, Observation};
 use gridsentry::grid::grid2op;
+use gridsentry::node::setup::{self, AdversarySpec};
 use gridsentry::powerflow::{AcOptions, Init, PowerFlow};
 use serde_json::Value;
 

@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use gridsentry::cli::setup;
 use gridsentry::config::Config;
 use gridsentry::msgs::Time;
 use gridsentry::node::core::DaemonCore;
+use gridsentry::node::setup;
 use gridsentry::node::telemetry::{Expect, grid_info, telemetry_from_env};
 use gridsentry::policy::agent::{Agent, AgentOptions};
 use serde_json::Value;

@@ -9,12 +9,12 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use gridsentry::cli::setup;
 use gridsentry::config::Config;
 use gridsentry::env::Env;
 use gridsentry::msgs::{GridTelemetry, Message, Recommendation, Time, Topic, now_ns};
 use gridsentry::node::core::{DaemonCore, SimCore};
 use gridsentry::node::run::{Bus, RecordFn, run_daemon};
+use gridsentry::node::setup;
 use gridsentry::node::telemetry::{Expect, grid_info, telemetry_from_env};
 use gridsentry::policy::agent::AgentOptions;
 use gridsentry::transport::Inbound;

@@ -6,9 +6,9 @@
 
 use std::path::PathBuf;
 
-use gridsentry::cli::setup;
 use gridsentry::env::{Action, Env};
 use gridsentry::node::plausibility::{Margins, margins};
+use gridsentry::node::setup;
 use gridsentry::node::telemetry::{Expect, telemetry_from_env, validate};
 
 fn dataset(name: &str) -> PathBuf {

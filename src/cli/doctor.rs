@@ -7,8 +7,8 @@ use std::process::ExitCode;
 
 use clap::Args;
 
-use super::setup;
 use crate::config::Config;
+use crate::node::setup;
 
 #[derive(Args, Debug)]
 pub struct DoctorArgs {

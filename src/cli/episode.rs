@@ -231,7 +231,7 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_default();
     let mut env = Env::new(ds)?;
     let grid = env.base.name.clone();
-    let spec = super::setup::AdversarySpec {
+    let spec = crate::node::setup::AdversarySpec {
         kind: &args.adversary,
         schedule: &args.schedule,
         attack_duration: args.attack_duration,
@@ -239,7 +239,7 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
         seed: args.seed,
         dataset: &args.dataset,
     };
-    let mut learned = super::setup::adversary(&mut env, &grid, &spec, None)?;
+    let mut learned = crate::node::setup::adversary(&mut env, &grid, &spec, None)?;
     // Every log is read (and so checked) before the first step.
     let logs: Vec<Vec<(usize, Value)>> = if args.actions.is_empty() {
         vec![vec![]]

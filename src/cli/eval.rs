@@ -11,11 +11,11 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
-use super::setup;
 use crate::config::Config;
 use crate::env::split::BadChronics;
 use crate::grid::grid2op;
 use crate::node::core::{DaemonCore, SimCore};
+use crate::node::setup;
 use crate::node::telemetry::{Expect, grid_info};
 use crate::policy::agent::AgentOptions;
 

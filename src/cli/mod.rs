@@ -2,6 +2,7 @@
 //! its own file and returns an exit code; errors are printed with their full cause chain.
 
 mod actions;
+mod demo;
 mod doctor;
 mod episode;
 mod eval;
@@ -10,8 +11,9 @@ mod node;
 mod pf;
 mod recover;
 mod replay;
+mod run;
 mod scenarios;
-pub mod setup;
+mod sim;
 mod survey;
 
 use std::process::ExitCode;
@@ -40,11 +42,11 @@ enum Command {
     /// List a dataset's episodes and their train / validation / test split.
     Scenarios(scenarios::ScenariosArgs),
     /// The closed-loop demo: simulator + daemon in one process over iceoryx2 (or ROS 2).
-    Demo(node::DemoArgs),
+    Demo(demo::DemoArgs),
     /// The daemon: telemetry in, recommendations out.
-    Run(node::RunArgs),
+    Run(run::RunArgs),
     /// The scenario replayer: telemetry and events out, recommendations applied in closed loop.
-    Sim(node::SimCmdArgs),
+    Sim(sim::SimCmdArgs),
     /// Evaluate an agent on held-out episodes (the paper's tables).
     Eval(eval::EvalArgs),
     /// Which lines a one-line attack turns into an immediate blackout (the attackable subset).
@@ -121,9 +123,9 @@ pub fn main() -> ExitCode {
         Command::Episode(args) => episode::run(&args),
         Command::Scenarios(args) => scenarios::run(&args),
         Command::Actions(args) => actions::run(&args),
-        Command::Demo(args) => node::run_demo(&args),
-        Command::Run(args) => node::run_daemon_cmd(&args),
-        Command::Sim(args) => node::run_sim_cmd(&args),
+        Command::Demo(args) => demo::run(&args),
+        Command::Run(args) => run::run(&args),
+        Command::Sim(args) => sim::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::AttackSurvey(args) => survey::run(&args),
         Command::Inspect(args) => inspect::run(&args),

@@ -12,10 +12,11 @@ use clap::Args;
 use serde_json::json;
 use tokio::sync::mpsc;
 
-use super::node::{NodeArgs, load_config, transports};
-use super::setup;
+use super::node::{NodeArgs, load_config};
 use crate::msgs::{Message, Recommendation, Topic, reason};
+use crate::node::assemble::{runtime, transports};
 use crate::node::core::DaemonCore;
+use crate::node::setup;
 use crate::node::telemetry::{Expect, grid_info};
 use crate::record::read_contract_messages;
 
@@ -169,7 +170,7 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         anyhow::bail!("--speed must be ≥ 0, got {}", args.speed);
     }
-    let rt = super::node::runtime(&cfg)?;
+    let rt = runtime(&cfg)?;
     let published = rt.block_on(async {
         let (tx, _rx) = mpsc::channel(16);
         let ts = transports(

@@ -71,7 +71,7 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
     };
     let list = split::episodes(&ds.chronics, args.length, bad)
         .with_context(|| args.dataset.display().to_string())?;
-    super::setup::report_skipped(&list.skipped);
+    crate::node::setup::report_skipped(&list.skipped);
     let all = list.episodes;
     let chosen: Vec<_> = all
         .iter()

@@ -11,8 +11,8 @@ use clap::Args;
 use serde_json::json;
 
 use super::eval::{EvalArgs, evaluate};
-use super::setup;
 use crate::config::Config;
+use crate::node::setup;
 
 #[derive(Args, Debug)]
 pub struct SurveyArgs {

@@ -1,10 +1,14 @@
 //! The nodes: the dispatch-assistant daemon and the scenario simulator, their transport-free
 //! logic (`core`), the conversions and validation between grid state and wire messages
-//! (`telemetry`, `plausibility`), and the async runners over the transports (`run`, feature
-//! `daemon`).
+//! (`telemetry`, `plausibility`), the grid, agent and adversary loaded from the configuration
+//! (`setup`), and, with feature `daemon`, the async runners over the transports (`run`) and the
+//! nodes assembled from the configuration (`assemble`).
 
+#[cfg(feature = "daemon")]
+pub mod assemble;
 pub mod core;
 pub mod plausibility;
 #[cfg(feature = "daemon")]
 pub mod run;
+pub mod setup;
 pub mod telemetry;

@@ -1,5 +1,5 @@
-//! What the node commands share: loading the grid, the action table, the agent (a model or a
-//! baseline) and the adversary from the configuration and flags.
+//! What the nodes and the commands share: loading the grid, the action table, the agent (a model
+//! or a baseline) and the adversary from the configuration and flags.
 
 use std::path::{Path, PathBuf};
 
