@@ -1,4 +1,4 @@
-"""Policy distillation: a trained GTrXL protagonist (the teacher) into a smaller GTrXL, one file.
+"""Policy distillation: a trained GTrXL protagonist (the teacher) into a smaller GTrXL.
 
     .venv/bin/python tools/train/distill_gtrxl.py --teacher models/adv_tppo.onnx --epochs 150 \
         --threads 2 --run-dir runs/adv_tppo_small --out models/adv_tppo_small.onnx
@@ -41,36 +41,18 @@ import torch.nn.functional as F
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
 import gtrxl  # noqa: E402
-from ppo import episode_metrics, finish  # noqa: E402
-from ppo_gtrxl import chunk_plan, chunk_steps, chunk_tokens, net_config, rebuild_ring  # noqa: E402
 
 
 @dataclass
-class Args:
+class Args(common.RunArgs):
     # run
     teacher: str = "models/adv_tppo.onnx"
     """the GTrXL model to distil (an exported .onnx with its card, or a checkpoint.pt)"""
     run_dir: str = "runs/distill"
-    out: str = ""
-    """ONNX file to export at the end (default <run_dir>/model.onnx); the card is beside it"""
-    model_id: str = ""
-    """default adv_tppo_small-<grid>-<weights digest> (tppo_small without a learned adversary)"""
-    seed: int = 1
-    threads: int = 1
-    resume: str = ""
-    """checkpoint to continue from (weights, optimizer, counters, RNG)"""
     checkpoint_every: int = 5
-    tensorboard: bool = True
-    progress: bool = True
     # stopping: whichever comes first (0 = no limit)
     epochs: int = 150
-    total_steps: int = 0
-    max_wall_s: float = 0.0
     # env (defaults: the teacher adv_tppo's training mix)
-    dataset: str = "data/rte_case14_realistic"
-    split: str = "train"
-    episode_length: int = 864
-    chronics: tuple = ()
     max_steps: int = 0
     adversary: str = "none,random,models/adversary_train.onnx"
     adversary_weights: tuple = (1, 1, 1)
@@ -88,7 +70,6 @@ class Args:
     # update
     update_epochs: int = 4
     chunk_len: int = 125
-    num_minibatches: int = 4
     learning_rate: float = 1e-3
     anneal_lr: bool = True
     tau: float = 1.0
@@ -109,10 +90,6 @@ class Args:
     # evaluation of the exported model (as ppo_gtrxl.py)
     eval_chronics: tuple = ()
     eval_adversaries: tuple = ("none", "random", "models/adversary_test.onnx")
-    eval_split: str = "test"
-    eval_episodes: int = 30
-    eval_seed: int = 0
-    notes: str = ""
 
 
 def sha256(path: pathlib.Path) -> str:
@@ -150,9 +127,9 @@ def train(args: Args) -> dict:
     teacher = load_teacher(args.teacher, venv)
     m = teacher.cfg.memory_slots
     n, t_len = args.num_envs, args.num_steps
-    chunk, chunks = chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
+    chunk, chunks = gtrxl.chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
     n_chunks = len(chunks)
-    cfg = net_config(args, venv, memory_slots=m)
+    cfg = gtrxl.net_config(args, venv, memory_slots=m)
     student = gtrxl.GTrXLPolicy(cfg)
     optimizer = torch.optim.Adam(student.parameters(), lr=args.learning_rate, eps=1e-5)
     start_epoch, global_step, wall_before = 0, 0, 0.0
@@ -209,8 +186,8 @@ def train(args: Args) -> dict:
         finished = {"teacher": [], "student": []}
         agree_roll, legal_steps = 0, 0
         student.eval()
-        s_ring = rebuild_ring(student, ctx_obs, ctx_ep, ep_id)
-        t_ring = rebuild_ring(teacher, ctx_obs, ctx_ep, ep_id)
+        s_ring = gtrxl.rebuild_ring(student, ctx_obs, ctx_ep, ep_id)
+        t_ring = gtrxl.rebuild_ring(teacher, ctx_obs, ctx_ep, ep_id)
         seq_obs[:, :m], seq_ep[:, :m] = ctx_obs, ctx_ep
         for t in range(t_len):
             seq_obs[:, m + t], seq_ep[:, m + t], b_masks[t] = obs, ep_id, masks
@@ -244,9 +221,9 @@ def train(args: Args) -> dict:
 
         # ---- targets: the teacher on every chunk (tokens seq[env, start : start + M + chunk])
         t1 = time.time()
-        c_obs = chunk_tokens(seq_obs, chunks, m, chunk)
-        c_ep = chunk_tokens(seq_ep, chunks, m, chunk)
-        c_masks = chunk_steps(b_masks, chunks, chunk)
+        c_obs = gtrxl.chunk_tokens(seq_obs, chunks, m, chunk)
+        c_ep = gtrxl.chunk_tokens(seq_ep, chunks, m, chunk)
+        c_masks = gtrxl.chunk_steps(b_masks, chunks, chunk)
         with torch.no_grad():
             tl, tv = [], []
             for i in range(0, len(chunks), 4):
@@ -288,7 +265,7 @@ def train(args: Args) -> dict:
                 agree += int((gtrxl.masked_logits(lg, c_masks[i : i + 4]).argmax(-1) == t_best[i : i + 4]).sum())
         update_s = time.time() - t2
         epoch += 1
-        tm, sm = episode_metrics(finished["teacher"]), episode_metrics(finished["student"])
+        tm, sm = common.episode_metrics(finished["teacher"]), common.episode_metrics(finished["student"])
         metrics = {
             "epoch": epoch,
             "distill/beta": beta,
@@ -328,7 +305,7 @@ def train(args: Args) -> dict:
     teacher_id = json.loads(teacher_card.read_text())["model_id"] if teacher_card.exists() else None
     notes = args.notes or (f"policy distillation (DAgger + KL) of {teacher_path.name} ({teacher_id}); "
                            f"{n_student:,} parameters against the teacher's {n_teacher:,}")
-    result = finish(args, venv, student, "tppo_small", epoch, global_step, wall, notes=notes)
+    result = common.finish(args, venv, student, "tppo_small", epoch, global_step, wall, notes=notes)
     card_path = pathlib.Path(result["card"])
     card = json.loads(card_path.read_text())
     card["distillation"] = {

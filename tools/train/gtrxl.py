@@ -1,4 +1,5 @@
-"""The policy networks of gridsentry's protagonist / adversary, their ONNX export and model cards.
+"""The policy networks of gridsentry's protagonist / adversary, their ONNX export and model cards,
+the rollout chunks GTrXL training runs on, and the memory sidecar of a GTrXL export.
 
 This file is the one definition of the networks used by every training script (`ppo.py`,
 `ppo_gtrxl.py`) and of the ONNX graph the Rust daemon runs (DESIGN.md §4).
@@ -685,4 +686,157 @@ def write_card(onnx_path, *, metadata: dict, policy: nn.Module, data: dict, sett
         card["notes"] = notes
     out = onnx_path.with_suffix(".json")
     out.write_text(json.dumps(card, indent=2) + "\n")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# training on chunks of a rollout (ppo_gtrxl.py, distill_gtrxl.py)
+# ---------------------------------------------------------------------------------------------
+
+
+def net_config(args, venv, memory_slots: int | None = None) -> NetConfig:
+    """The network of `args` (this file's Args, or any with the same network fields) on `venv`'s
+    observation and action sizes; `memory_slots` overrides args.memory_slots."""
+    return NetConfig(
+        obs_size=venv.obs_size, n_actions=venv.n_actions, embed=args.embed, shared=args.shared,
+        actor=tuple(args.actor), critic=tuple(args.critic), d_head=args.d_head, d_ff=args.d_ff,
+        memory_slots=args.memory_slots if memory_slots is None else memory_slots,
+        gate_bias=args.gate_bias, alibi_slope=args.alibi_slope, alibi_learned=args.alibi_learned,
+    )
+
+
+def chunk_plan(n_envs: int, t_len: int, chunk_len: int, num_minibatches: int):
+    """The training sequences of a rollout of `t_len` steps per env: (chunk, chunks) with chunk the
+    steps per sequence (`chunk_len`, 0 = the whole rollout) and chunks the (env, start) of each."""
+    chunk = chunk_len or t_len
+    if t_len % chunk:
+        raise SystemExit("chunk_len must divide num_steps")
+    n_chunks = n_envs * (t_len // chunk)
+    if n_chunks % num_minibatches:
+        raise SystemExit(f"num_minibatches must divide the {n_chunks} chunks")
+    return chunk, [(e, s) for e in range(n_envs) for s in range(0, t_len, chunk)]
+
+
+def chunk_tokens(seq: torch.Tensor, chunks, m: int, chunk: int) -> torch.Tensor:
+    """[N, M+T, ...] token sequences → [C, M+chunk, ...]: chunk (e, s) is seq[e, s : s + M + chunk],
+    its `chunk` steps with the M tokens before them as context."""
+    return torch.stack([seq[e, s : s + m + chunk] for e, s in chunks])
+
+
+def chunk_steps(x: torch.Tensor, chunks, chunk: int) -> torch.Tensor:
+    """[T, N, ...] per-step rollout tensors → [C, chunk, ...], aligned with `chunk_tokens`."""
+    return torch.stack([x[s : s + chunk, e] for e, s in chunks])
+
+
+def rebuild_ring(policy, ctx_obs: torch.Tensor, ctx_ep: torch.Tensor, ep_id: torch.Tensor) -> Ring:
+    """The ring of each env from its context with the current weights: k ‖ v of the context tokens,
+    the trailing ones of the current episode valid."""
+    n, m, _ = ctx_obs.shape
+    ring = Ring(n, m, policy.cfg.memory_dim)
+    with torch.no_grad():
+        ring.memory = policy.memory_of(ctx_obs)[:, None]
+    ring.length = (ctx_ep == ep_id[:, None]).sum(1)
+    return ring
+
+
+# ---------------------------------------------------------------------------------------------
+# the memory sidecar X.memory.onnx: obs -> memory_out of a history model (memory_sidecar.py)
+# ---------------------------------------------------------------------------------------------
+
+SIDECAR_KIND = "memory"
+
+
+def sidecar_path(model) -> pathlib.Path:
+    """Where the daemon looks for a model's sidecar: X.onnx -> X.memory.onnx."""
+    model = pathlib.Path(model)
+    return model.with_name(model.stem + ".memory.onnx")
+
+
+def _session(path):
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    so.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+
+
+def _dims(value_info) -> list:
+    return [d.dim_value or d.dim_param for d in value_info.type.tensor_type.shape.dim]
+
+
+def extract(model_path):
+    """The subgraph obs -> memory_out of a history model (an onnx.ModelProto), with the sidecar's
+    metadata."""
+    import onnx
+    from onnx import utils as onnx_utils
+
+    model_path = pathlib.Path(model_path)
+    model = onnx.load(str(model_path))
+    inputs = {i.name for i in model.graph.input}
+    outputs = {o.name for o in model.graph.output}
+    missing = [n for n in ("obs", "memory", "memory_len") if n not in inputs] + (
+        [] if "memory_out" in outputs else ["memory_out (output)"])
+    if missing:
+        raise ValueError(f"{model_path}: not a history model of DESIGN.md §4 (missing {', '.join(missing)})")
+    sub = onnx_utils.Extractor(model).extract_model(["obs"], ["memory_out"])
+    used = {name for node in sub.graph.node for name in node.input}
+    needs = sorted(used & (inputs - {"obs"}))
+    if needs:
+        raise ValueError(f"{model_path}: memory_out depends on {needs}, not on obs alone")
+    meta = {p.key: p.value for p in model.metadata_props}
+    if "gridsentry.memory_dim" not in meta:
+        raise ValueError(f"{model_path}: metadata gridsentry.memory_dim is missing")
+    meta["gridsentry.kind"] = SIDECAR_KIND
+    meta["gridsentry.memory_of"] = model_path.name
+    meta["gridsentry.memory_of_sha256"] = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    del sub.metadata_props[:]
+    for k, v in meta.items():
+        sub.metadata_props.add(key=k, value=str(v))
+    sub.producer_name = "gridsentry memory_sidecar.py"
+    sub.graph.name = f"{model.graph.name or 'policy'}_memory"
+    onnx.checker.check_model(sub)
+    return sub
+
+
+def verify(model_path, sidecar_path_, n: int, seed: int = 0) -> dict:
+    """memory_out of the sidecar vs the full model on `n` random observations (and random rings)."""
+    full, side = _session(model_path), _session(sidecar_path_)
+    shapes = {i.name: i.shape for i in full.get_inputs()}
+    obs_size = shapes["obs"][1]
+    _, layers, slots, dim = shapes["memory"]
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for k in range(n):
+        obs = rng.standard_normal((1, obs_size)).astype(np.float32) * (1.0 + k % 4)
+        memory = rng.standard_normal((1, layers, slots, dim)).astype(np.float32)
+        length = np.array([int(rng.integers(0, slots + 1))], np.int64)
+        want = full.run(["memory_out"], {"obs": obs, "memory": memory, "memory_len": length})[0]
+        got = side.run(["memory_out"], {"obs": obs})[0]
+        if got.shape != want.shape:
+            raise ValueError(f"sidecar memory_out shape {got.shape}, the model's {want.shape}")
+        if not np.array_equal(got.view(np.uint32), want.view(np.uint32)):
+            worst = max(worst, float(np.max(np.abs(got - want))))
+    if worst > 0:
+        raise ValueError(f"{sidecar_path_}: memory_out differs from {model_path}'s (up to {worst:g}); not written")
+    return {"observations": n, "bit_identical": True}
+
+
+def write_sidecar(model_path, out=None, check: int = 64, seed: int = 0) -> pathlib.Path:
+    """Extract, verify, write X.memory.onnx (atomically: nothing is left behind on a failure)."""
+    import onnx
+    import tempfile
+
+    out = pathlib.Path(out) if out else sidecar_path(model_path)
+    sub = extract(model_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".onnx", delete=False) as tmp:
+        tmp_path = pathlib.Path(tmp.name)
+    try:
+        onnx.save(sub, str(tmp_path))
+        verify(model_path, tmp_path, check, seed)
+        tmp_path.chmod(0o644)
+        tmp_path.replace(out)
+    finally:
+        tmp_path.unlink(missing_ok=True)
     return out

@@ -15,8 +15,8 @@
   last 3 steps. `full_ring` holds the same for the same observations with the ring cleared only
   at step 0: the sandbox's episodes are shorter than M, so this is the part that exercises a
   full ring (memory_len = M, oldest entries dropped).
-* gtrxl_parity.int8.onnx: the same model through tools/train/quantize.py's `quantize_file` with
-  the settings it chose for models/*.int8.onnx (dynamic int8, QInt8 weights per tensor, no
+* gtrxl_parity.int8.onnx: the same model through `train_common.quantize_file` (what
+  tools/train/quantize.py runs) with the settings it chose for models/*.int8.onnx (dynamic int8, QInt8 weights per tensor, no
   reduce_range, the observation embedding and the head float32); its onnxruntime outputs, run
   the same way on its own ring, are the JSON's `int8` section (`checkpoints` and
   `full_ring.checkpoints`), with how far they are from the float32 model's. Integer kernels
@@ -39,7 +39,7 @@ import torch
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import gtrxl  # noqa: E402
-import quantize  # noqa: E402
+import train_common as common  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 OUT = ROOT / "tests/fixtures/policy"
@@ -187,7 +187,7 @@ def main(argv=None):
         "tolerance": "PyTorch and onnxruntime agree to 1e-5 (tools/tests/test_gtrxl.py)",
     }
     int8_path = out / "gtrxl_parity.int8.onnx"
-    settings = quantize.quantize_file(onnx_path, int8_path, **INT8)
+    settings = common.quantize_file(onnx_path, int8_path, **INT8)
     sess8 = ort.InferenceSession(str(int8_path), providers=["CPUExecutionProvider"])
     int8 = {
         "model": int8_path.name,

@@ -26,21 +26,16 @@ What it does:
 """
 from __future__ import annotations
 
-import hashlib
 import pathlib
 import sys
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 import onnx
-import onnxruntime as ort
-from onnx import utils as onnx_utils
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
-
-SIDECAR_KIND = "memory"
+from gtrxl import SIDECAR_KIND, extract, sidecar_path, verify, write_sidecar  # noqa: E402,F401
 
 
 @dataclass
@@ -52,93 +47,6 @@ class Args:
     check: int = 64
     """random observations on which the sidecar must reproduce X's memory_out bit for bit"""
     seed: int = 0
-
-
-def sidecar_path(model) -> pathlib.Path:
-    """Where the daemon looks for a model's sidecar: X.onnx -> X.memory.onnx."""
-    model = pathlib.Path(model)
-    return model.with_name(model.stem + ".memory.onnx")
-
-
-def _session(path) -> ort.InferenceSession:
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = 1
-    so.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
-
-
-def _dims(value_info) -> list:
-    return [d.dim_value or d.dim_param for d in value_info.type.tensor_type.shape.dim]
-
-
-def extract(model_path) -> onnx.ModelProto:
-    """The subgraph obs -> memory_out of a history model, with the sidecar's metadata."""
-    model_path = pathlib.Path(model_path)
-    model = onnx.load(str(model_path))
-    inputs = {i.name for i in model.graph.input}
-    outputs = {o.name for o in model.graph.output}
-    missing = [n for n in ("obs", "memory", "memory_len") if n not in inputs] + (
-        [] if "memory_out" in outputs else ["memory_out (output)"])
-    if missing:
-        raise ValueError(f"{model_path}: not a history model of DESIGN.md §4 (missing {', '.join(missing)})")
-    sub = onnx_utils.Extractor(model).extract_model(["obs"], ["memory_out"])
-    used = {name for node in sub.graph.node for name in node.input}
-    needs = sorted(used & (inputs - {"obs"}))
-    if needs:
-        raise ValueError(f"{model_path}: memory_out depends on {needs}, not on obs alone")
-    meta = {p.key: p.value for p in model.metadata_props}
-    if "gridsentry.memory_dim" not in meta:
-        raise ValueError(f"{model_path}: metadata gridsentry.memory_dim is missing")
-    meta["gridsentry.kind"] = SIDECAR_KIND
-    meta["gridsentry.memory_of"] = model_path.name
-    meta["gridsentry.memory_of_sha256"] = hashlib.sha256(model_path.read_bytes()).hexdigest()
-    del sub.metadata_props[:]
-    for k, v in meta.items():
-        sub.metadata_props.add(key=k, value=str(v))
-    sub.producer_name = "gridsentry memory_sidecar.py"
-    sub.graph.name = f"{model.graph.name or 'policy'}_memory"
-    onnx.checker.check_model(sub)
-    return sub
-
-
-def verify(model_path, sidecar_path_, n: int, seed: int = 0) -> dict:
-    """memory_out of the sidecar vs the full model on `n` random observations (and random rings)."""
-    full, side = _session(model_path), _session(sidecar_path_)
-    shapes = {i.name: i.shape for i in full.get_inputs()}
-    obs_size = shapes["obs"][1]
-    _, layers, slots, dim = shapes["memory"]
-    rng = np.random.default_rng(seed)
-    worst = 0.0
-    for k in range(n):
-        obs = rng.standard_normal((1, obs_size)).astype(np.float32) * (1.0 + k % 4)
-        memory = rng.standard_normal((1, layers, slots, dim)).astype(np.float32)
-        length = np.array([int(rng.integers(0, slots + 1))], np.int64)
-        want = full.run(["memory_out"], {"obs": obs, "memory": memory, "memory_len": length})[0]
-        got = side.run(["memory_out"], {"obs": obs})[0]
-        if got.shape != want.shape:
-            raise ValueError(f"sidecar memory_out shape {got.shape}, the model's {want.shape}")
-        if not np.array_equal(got.view(np.uint32), want.view(np.uint32)):
-            worst = max(worst, float(np.max(np.abs(got - want))))
-    if worst > 0:
-        raise ValueError(f"{sidecar_path_}: memory_out differs from {model_path}'s (up to {worst:g}); not written")
-    return {"observations": n, "bit_identical": True}
-
-
-def write_sidecar(model_path, out=None, check: int = 64, seed: int = 0) -> pathlib.Path:
-    """Extract, verify, write X.memory.onnx (atomically: nothing is left behind on a failure)."""
-    out = pathlib.Path(out) if out else sidecar_path(model_path)
-    sub = extract(model_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".onnx", delete=False) as tmp:
-        tmp_path = pathlib.Path(tmp.name)
-    try:
-        onnx.save(sub, str(tmp_path))
-        verify(model_path, tmp_path, check, seed)
-        tmp_path.chmod(0o644)
-        tmp_path.replace(out)
-    finally:
-        tmp_path.unlink(missing_ok=True)
-    return out
 
 
 def main(argv=None):

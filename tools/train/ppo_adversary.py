@@ -38,37 +38,17 @@ from torch.distributions import Categorical
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
 import gtrxl  # noqa: E402
-from ppo import summarize_cli  # noqa: E402
 
 
 @dataclass
-class Args:
+class Args(common.PpoLossArgs):
     # run
     run_dir: str = "runs/adversary"
-    out: str = ""
-    """ONNX file to export at the end (default <run_dir>/model.onnx); the card is beside it"""
-    model_id: str = ""
-    """default adversary-<grid>-<weights digest>"""
-    seed: int = 1
-    threads: int = 1
-    resume: str = ""
-    """checkpoint to continue from (weights, optimizer, counters, RNG; the games start fresh episodes)"""
-    checkpoint_every: int = 10
-    tensorboard: bool = True
-    progress: bool = True
     # stopping: whichever comes first (0 = no limit)
     epochs: int = 1000
-    total_steps: int = 0
-    """adversary decisions"""
-    max_wall_s: float = 0.0
     # the game
     protagonist: str = "models/ppo.onnx"
     """the fixed protagonist ONNX model (feed-forward or GTrXL) it attacks"""
-    dataset: str = "data/rte_case14_realistic"
-    split: str = "train"
-    """episodes: train | validation | test | all (src/env/split.rs through the bindings)"""
-    episode_length: int = 864
-    chronics: tuple = ()
     attack_lines: tuple = ()
     """attackable line names (default gridsentry.DEFAULT_ATTACK_LINES: rte_case14_opponent's six without 12_13_14)"""
     first: int = 20
@@ -78,34 +58,11 @@ class Args:
     reward_scale: float = 0.05
     """the env's reward (−Σ score over ~20 steps, + bonus) × this"""
     # PPO
-    num_envs: int = 4
     num_steps: int = 64
-    """adversary decisions per env per epoch"""
-    update_epochs: int = 10
-    num_minibatches: int = 4
-    learning_rate: float = 3e-4
-    gamma: float = 0.99
-    """per adversary decision (20 env steps)"""
-    gae_lambda: float = 0.95
-    clip_coef: float = 0.2
-    clip_vloss: bool = True
-    norm_adv: bool = True
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    target_kl: float = 0.0
-    # network
-    embed: int = 400
-    shared: int = 200
-    actor: tuple = (200, 200)
-    critic: tuple = (200, 200)
+    """adversary decisions per env per epoch (gamma: per adversary decision, 20 env steps)"""
     # evaluation with the Rust CLI (`gridsentry eval --adversary OUT.onnx`), "" = none
-    eval_split: str = "test"
-    eval_episodes: int = 30
-    eval_seed: int = 0
     eval_protagonists: tuple = ()
     """protagonists to evaluate against (default: the one it was trained against)"""
-    notes: str = ""
 
 
 class Game:
@@ -379,7 +336,7 @@ def finish(args: Args, game: Game, policy, epochs: int, steps: int, wall: float)
             for adv, name in ((str(out), "learned"), ("random", "random"), ("none", "none")):
                 r = common.cli_eval(p, args.dataset, adversary=adv, split=args.eval_split,
                                     episodes=args.eval_episodes, seed=args.eval_seed, length=args.episode_length)
-                evaluation[f"{args.eval_split}_{tag}_vs_{name}"] = summarize_cli(r)
+                evaluation[f"{args.eval_split}_{tag}_vs_{name}"] = common.summarize_cli(r)
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
 

@@ -1,4 +1,4 @@
-"""TPPO: PPO with the GTrXL actor-critic (gtrxl.GTrXLPolicy) on the gridsentry env, one file.
+"""TPPO: PPO with the GTrXL actor-critic (gtrxl.GTrXLPolicy) on the gridsentry env.
 
     .venv/bin/python tools/train/ppo_gtrxl.py --max-wall-s 600 --out models/tppo.onnx
 
@@ -30,132 +30,23 @@ from torch.distributions import Categorical
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
 import gtrxl  # noqa: E402
-from ppo import episode_metrics, finish  # noqa: E402
 
 
 @dataclass
-class Args:
+class Args(common.PpoArgs):
     # run
     run_dir: str = "runs/tppo"
-    out: str = ""
-    """ONNX file to export at the end (default <run_dir>/model.onnx); the card is beside it"""
-    model_id: str = ""
-    """default tppo-<grid>-<weights digest>"""
-    seed: int = 1
-    threads: int = 1
-    resume: str = ""
-    """checkpoint to continue from (weights, optimizer, counters, RNG)"""
-    init_from: str = ""
-    """start from these weights (a checkpoint.pt or an exported .onnx with its card); fresh optimizer and counters"""
-    checkpoint_every: int = 10
-    tensorboard: bool = True
-    progress: bool = True
-    # stopping: whichever comes first (0 = no limit)
-    epochs: int = 2000
-    total_steps: int = 0
-    max_wall_s: float = 0.0
-    # env
-    dataset: str = "data/rte_case14_realistic"
-    split: str = "train"
-    """episodes the env samples: train | validation | test | all (the fixed split of src/env/split.rs, through
-    the bindings' `episodes` config) or none (whole chronics from row 0)"""
-    episode_length: int = 864
-    chronics: tuple = ()
-    """chronic folder names to restrict to (default all)"""
-    max_steps: int = 0
-    adversary: str = "none"
-    """none | random | FILE.onnx, or a comma-separated mix drawn per episode (e.g. none,random)"""
-    adversary_weights: tuple = ()
-    """weights of the mix (default equal), e.g. 1,1"""
-    schedule: str = "paper"
-    reward: str = "score"
-    """score: per-step [0, 1] score (0 on game over); redisp: RedispReward × reward_scale"""
-    reward_scale: float = 0.01
     # PPO (paper: 2,000 steps per epoch, 10 updates, γ 0.99, clip 0.2)
-    num_envs: int = 4
-    num_steps: int = 500
-    update_epochs: int = 10
     chunk_len: int = 0
     """steps per training sequence (0 = the whole rollout of an env); must divide num_steps"""
-    num_minibatches: int = 4
-    """minibatches per pass, made of the num_envs × num_steps / chunk_len chunks"""
     learning_rate: float = 2.5e-4
-    anneal_lr: bool = False
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_coef: float = 0.2
-    clip_vloss: bool = True
-    norm_adv: bool = True
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    target_kl: float = 0.0
     # network (paper: 400 / one block / 200 / [200, 200]; M = 864)
-    embed: int = 400
-    shared: int = 200
-    actor: tuple = (200, 200)
-    critic: tuple = (200, 200)
     d_head: int = 128
     d_ff: int = 400
     memory_slots: int = 864
     gate_bias: float = 2.0
     alibi_slope: float = 1.0 / 256.0
     alibi_learned: bool = True
-    # evaluation of the exported model (argmax, through the env)
-    eval_chronics: tuple = ()
-    """Python-side evaluation (through the env) on these whole chronics (default none)"""
-    eval_adversaries: tuple = ("none",)
-    eval_split: str = "test"
-    """evaluation with the Rust CLI `gridsentry eval` on this split ("" = none), for each eval adversary"""
-    eval_episodes: int = 30
-    eval_seed: int = 0
-    notes: str = ""
-    """free text for the model card"""
-
-
-def net_config(args, venv, memory_slots: int | None = None) -> gtrxl.NetConfig:
-    """The network of `args` (this file's Args, or any with the same network fields) on `venv`'s
-    observation and action sizes; `memory_slots` overrides args.memory_slots."""
-    return gtrxl.NetConfig(
-        obs_size=venv.obs_size, n_actions=venv.n_actions, embed=args.embed, shared=args.shared,
-        actor=tuple(args.actor), critic=tuple(args.critic), d_head=args.d_head, d_ff=args.d_ff,
-        memory_slots=args.memory_slots if memory_slots is None else memory_slots,
-        gate_bias=args.gate_bias, alibi_slope=args.alibi_slope, alibi_learned=args.alibi_learned,
-    )
-
-
-def chunk_plan(n_envs: int, t_len: int, chunk_len: int, num_minibatches: int):
-    """The training sequences of a rollout of `t_len` steps per env: (chunk, chunks) with chunk the
-    steps per sequence (`chunk_len`, 0 = the whole rollout) and chunks the (env, start) of each."""
-    chunk = chunk_len or t_len
-    if t_len % chunk:
-        raise SystemExit("chunk_len must divide num_steps")
-    n_chunks = n_envs * (t_len // chunk)
-    if n_chunks % num_minibatches:
-        raise SystemExit(f"num_minibatches must divide the {n_chunks} chunks")
-    return chunk, [(e, s) for e in range(n_envs) for s in range(0, t_len, chunk)]
-
-
-def chunk_tokens(seq: torch.Tensor, chunks, m: int, chunk: int) -> torch.Tensor:
-    """[N, M+T, ...] token sequences → [C, M+chunk, ...]: chunk (e, s) is seq[e, s : s + M + chunk],
-    its `chunk` steps with the M tokens before them as context."""
-    return torch.stack([seq[e, s : s + m + chunk] for e, s in chunks])
-
-
-def chunk_steps(x: torch.Tensor, chunks, chunk: int) -> torch.Tensor:
-    """[T, N, ...] per-step rollout tensors → [C, chunk, ...], aligned with `chunk_tokens`."""
-    return torch.stack([x[s : s + chunk, e] for e, s in chunks])
-
-
-def rebuild_ring(policy, ctx_obs: torch.Tensor, ctx_ep: torch.Tensor, ep_id: torch.Tensor) -> gtrxl.Ring:
-    """The ring of each env from its context with the current weights: k ‖ v of the context tokens,
-    the trailing ones of the current episode valid."""
-    n, m, _ = ctx_obs.shape
-    ring = gtrxl.Ring(n, m, policy.cfg.memory_dim)
-    with torch.no_grad():
-        ring.memory = policy.memory_of(ctx_obs)[:, None]
-    ring.length = (ctx_ep == ep_id[:, None]).sum(1)
-    return ring
 
 
 def train(args: Args) -> dict:
@@ -169,10 +60,10 @@ def train(args: Args) -> dict:
 
     venv = common.make_vec_env(args)
     n, t_len, m = args.num_envs, args.num_steps, args.memory_slots
-    chunk, chunks = chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
+    chunk, chunks = gtrxl.chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
     n_chunks = len(chunks)
     batch = n * t_len
-    cfg = net_config(args, venv)
+    cfg = gtrxl.net_config(args, venv)
     policy = gtrxl.GTrXLPolicy(cfg)
     if args.init_from and not args.resume:
         policy = common.init_policy(args.init_from, gtrxl.GTrXLPolicy, venv)
@@ -222,7 +113,7 @@ def train(args: Args) -> dict:
         t0 = time.time()
         finished, illegal = [], 0
         policy.eval()
-        ring = rebuild_ring(policy, ctx_obs, ctx_ep, ep_id)
+        ring = gtrxl.rebuild_ring(policy, ctx_obs, ctx_ep, ep_id)
         seq_obs[:, :m], seq_ep[:, :m] = ctx_obs, ctx_ep
         for t in range(t_len):
             seq_obs[:, m + t], seq_ep[:, m + t], b_masks[t] = obs, ep_id, masks
@@ -261,11 +152,11 @@ def train(args: Args) -> dict:
         t1 = time.time()
         policy.train()
         per_mb = n_chunks // args.num_minibatches
-        c_obs = chunk_tokens(seq_obs, chunks, m, chunk)  # [C, M+chunk, OBS]
-        c_ep = chunk_tokens(seq_ep, chunks, m, chunk)
+        c_obs = gtrxl.chunk_tokens(seq_obs, chunks, m, chunk)  # [C, M+chunk, OBS]
+        c_ep = gtrxl.chunk_tokens(seq_ep, chunks, m, chunk)
 
         def take(x):  # [T, N, ...] → [C, chunk, ...]
-            return chunk_steps(x, chunks, chunk)
+            return gtrxl.chunk_steps(x, chunks, chunk)
 
         c_masks, c_act, c_logp, c_val = take(b_masks), take(b_act), take(b_logp), take(b_val)
         c_adv, c_ret = take(adv), take(ret)
@@ -308,7 +199,7 @@ def train(args: Args) -> dict:
         epoch += 1
         metrics = {
             "epoch": epoch,
-            **episode_metrics(finished),
+            **common.episode_metrics(finished),
             "charts/rollout_reward_mean": b_rew.mean().item(),
             "charts/legal_actions_mean": b_masks.float().sum(-1).mean().item(),
             "charts/illegal_steps": illegal,
@@ -344,7 +235,7 @@ def train(args: Args) -> dict:
     common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                            global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
     logger.close()
-    return finish(args, venv, policy, "tppo", epoch, global_step, wall)
+    return common.finish(args, venv, policy, "tppo", epoch, global_step, wall)
 
 
 if __name__ == "__main__":

@@ -143,80 +143,9 @@ def sha256(path) -> str:
     return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
-def gridsentry_metadata(path) -> dict:
-    return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props
-            if p.key.startswith("gridsentry.")}
-
-
 def candidate_name(per_channel: bool, reduce_range: bool, float32_layers: str) -> str:
     f32 = "" if float32_layers in ("", "none") else f"-f32:{float32_layers}"
     return f"pc{int(per_channel)}rr{int(reduce_range)}{f32}"
-
-
-def matmuls_of(model: onnx.ModelProto, prefixes) -> list[str]:
-    """Names of the MatMul nodes whose weight initializer belongs to a module of `prefixes`
-    (initializers are named after their state_dict keys: `embed.weight.T`, `a.weight+b.weight.T`)."""
-    inits = {i.name for i in model.graph.initializer}
-    out = []
-    for n in model.graph.node:
-        if n.op_type == "MatMul" and len(n.input) == 2 and n.input[1] in inits:
-            keys = n.input[1].removesuffix(".T").split("+")
-            if any(k.startswith(p + ".") for k in keys for p in prefixes):
-                out.append(n.name)
-    return out
-
-
-def quantize_file(src, dst, per_channel: bool, reduce_range: bool, float32_layers: str = "") -> dict:
-    """`quantize_dynamic` of src into dst (QInt8 weights), the MatMuls of the modules in
-    `float32_layers` ("+"-separated state_dict prefixes) left float32; the source's
-    metadata_props are kept (checked) and `gridsentry.quantization` added. Returns the settings
-    as recorded."""
-    import logging
-
-    from onnxruntime.quantization import QuantType, quantize_dynamic
-
-    model = onnx.load(str(src))
-    for i, n in enumerate(model.graph.node):  # nodes_to_exclude works by node name
-        n.name = n.name or f"{n.op_type}_{i}"
-    prefixes = [p for p in float32_layers.split("+") if p and p != "none"]
-    exclude = matmuls_of(model, prefixes)
-    if prefixes and not exclude:
-        raise SystemExit(f"{src}: no MatMul belongs to {float32_layers!r}")
-
-    settings = {
-        "function": "onnxruntime.quantization.quantize_dynamic",
-        "weight_type": "QInt8",
-        "activation_type": "QUInt8, quantized per call, one scale and zero point per tensor (dynamic)",
-        "per_channel": bool(per_channel),
-        "reduce_range": bool(reduce_range),
-        "op_types": "onnxruntime's defaults for dynamic mode; MatMulConstBOnly (only MatMuls with a constant weight)",
-        "float32_layers": prefixes,
-        "float32_matmuls": len(exclude),
-    }
-    log = logging.getLogger()
-    level = log.level
-    log.setLevel(logging.ERROR)  # its advice to run shape-inference pre-processing: shapes are static here
-    try:
-        quantize_dynamic(model, str(dst), weight_type=QuantType.QInt8, per_channel=per_channel,
-                         reduce_range=reduce_range, nodes_to_exclude=exclude)
-    finally:
-        log.setLevel(level)
-    model = onnx.load(str(dst))
-    props = {p.key: p.value for p in model.metadata_props}
-    want = {p.key: p.value for p in onnx.load(str(src), load_external_data=False).metadata_props}
-    for k, v in want.items():
-        props.setdefault(k, v)  # (quantize_dynamic keeps them; this only guards against a change)
-    props["gridsentry.quantization"] = (f"dynamic int8 (onnxruntime {ort.__version__} quantize_dynamic, QInt8 weights, "
-                                        f"per_channel={per_channel}, reduce_range={reduce_range}"
-                                        + (f", float32: {'+'.join(prefixes)}" if prefixes else "") + ")")
-    del model.metadata_props[:]
-    onnx.helper.set_model_props(model, props)
-    onnx.save(model, str(dst))
-    got = gridsentry_metadata(dst)
-    lost = {k: v for k, v in want.items() if k.startswith("gridsentry.") and got.get(k) != v}
-    if lost:
-        raise SystemExit(f"{dst}: metadata changed by quantization: {lost}")
-    return settings
 
 
 # ---------------------------------------------------------------------------------------------
@@ -427,7 +356,7 @@ def main(argv=None):
     src = pathlib.Path(args.model)
     card_path = src.with_suffix(".json")
     dst = pathlib.Path(args.out) if args.out else src.with_name(src.stem + ".int8.onnx")
-    meta = gridsentry_metadata(src)
+    meta = common.gridsentry_metadata(src)
     src_card = json.loads(card_path.read_text()) if card_path.is_file() else None
 
     # observations
@@ -468,7 +397,7 @@ def main(argv=None):
     files, results = {}, {}
     for name, (pc, rr, f32) in grid.items():
         files[name] = tmp / f"{name.replace(':', '_').replace('+', '_')}.onnx"
-        settings = quantize_file(src, files[name], bool(pc), bool(rr), f32)
+        settings = common.quantize_file(src, files[name], bool(pc), bool(rr), f32)
         sess = session(files[name], args.threads)
         results[name] = {"settings": settings, "file_bytes": files[name].stat().st_size,
                          "accuracy": {p: compare(ref[p], run_over(sess, obs, r), masks) for p, r in passes.items()}}

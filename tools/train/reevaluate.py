@@ -2,7 +2,7 @@
 when the evaluation protocol changed after the model was trained (e.g. the default attackable
 lines). The model file is untouched; the card's previous `evaluation` moves to
 `evaluation_history` with the date and the reason, and the new one is measured exactly as the
-training scripts do at the end of a run (`ppo.cli_evaluation`: the card's eval split, episodes,
+training scripts do at the end of a run (`train_common.cli_evaluation`: the card's eval split, episodes,
 seed and adversaries, and do-nothing as the baseline).
 
     .venv/bin/python tools/train/reevaluate.py --model models/ppo.onnx --reason "..."
@@ -17,7 +17,7 @@ import sys
 import types
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-import ppo  # noqa: E402
+import train_common as common  # noqa: E402
 
 
 def main(argv=None):
@@ -38,7 +38,7 @@ def main(argv=None):
         eval_seed=st.get("eval_seed", 0), episode_length=st.get("episode_length", 864),
         eval_adversaries=(a.adversaries.split(",") if a.adversaries else st.get("eval_adversaries", ["none"])),
     )
-    new = ppo.cli_evaluation(model, args)
+    new = common.cli_evaluation(model, args)
     errors = [k for k, v in new.items() if isinstance(v, dict) and "error" in v]
     if errors:
         raise SystemExit(f"evaluation failed for {errors}: {new[errors[0]]['error']}")
