@@ -86,10 +86,11 @@ from grid2op.Opponent import BaseActionBudget, RandomLineOpponent  # noqa: E402
 from grid2op.Reward import L2RPNReward  # noqa: E402
 from lightsim2grid import LightSimBackend  # noqa: E402
 
-ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from fixture_common import ROOT, SOURCE, blist, ilist, to_g2op  # noqa: E402,F401
+
 DATA = os.path.join(ROOT, "data")
 OUT = os.path.join(ROOT, "tests", "fixtures", "env")
-SOURCE = f"grid2op {grid2op.__version__} + lightsim2grid 1.2.0"
 
 STEP_KEYS = [
     "step", "action", "reward", "reward_l2rpn", "done", "exception", "is_illegal", "is_ambiguous",
@@ -131,25 +132,6 @@ OPPONENT_MAKE_KWARGS = dict(
 # ----------------------------------------------------------------------------------------------
 def flist(a):
     return [float(x) for x in np.asarray(a).ravel()]
-
-
-def ilist(a):
-    return [int(x) for x in np.asarray(a).ravel()]
-
-
-def blist(a):
-    return [bool(x) for x in np.asarray(a).ravel()]
-
-
-def to_g2op(d):
-    """JSON action dict -> the dict given to env.action_space (substations_id pairs -> tuples)."""
-    out = {}
-    for k, v in d.items():
-        if k in ("set_bus", "change_bus") and isinstance(v, dict) and "substations_id" in v:
-            v = dict(v)
-            v["substations_id"] = [(int(s), list(t)) for s, t in v["substations_id"]]
-        out[k] = v
-    return out
 
 
 def make_env(dataset, opponent=False):

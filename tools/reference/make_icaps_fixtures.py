@@ -9,8 +9,8 @@ Run from the repository root with the project venv:
 
 Versions: grid2op 1.12.6, lightsim2grid 1.2.0 (tools/requirements.txt).
 
-The sibling of make_track1_fixtures.py (same line format, same helpers, imported from it) for the
-same 36-substation grid with its ICAPS 2021 settings: every env is `grid2op.make(<repo>/data/
+The sibling of make_track1_fixtures.py (the same line format and helpers: fixture_common.py) for
+the same 36-substation grid with its ICAPS 2021 settings: every env is `grid2op.make(<repo>/data/
 l2rpn_icaps_2021, backend=LightSimBackend(), other_rewards={"l2rpn": L2RPNReward}[,
 **get_kwargs_no_opponent()])`, so the parameters ("competition" level of difficulty_levels.json) and
 the reward (AlarmReward: no alarm is ever raised here) are the dataset's own; every episode starts
@@ -25,39 +25,28 @@ chosen for what their schedules exercise (reset(seed=s) on chronic 0: seed 3 dra
 seed 4 two, the first lasting 100 steps, more than opponent_attack_duration 96, which grid2op's
 OpponentSpace refuses).
 """
-import argparse
 import os
 import sys
-import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import make_track1_fixtures as t1  # noqa: E402
+import fixture_common as fc  # noqa: E402
 
-import grid2op  # noqa: E402
-from grid2op.Agent import RecoPowerlineAgent  # noqa: E402
-from grid2op.Opponent import GeometricOpponent, get_kwargs_no_opponent  # noqa: E402
-from grid2op.Reward import L2RPNReward  # noqa: E402
-from lightsim2grid import LightSimBackend  # noqa: E402
+from grid2op.Opponent import GeometricOpponent  # noqa: E402
 
 DATASET = "l2rpn_icaps_2021"
-DATA = os.path.join(t1.ROOT, "data", DATASET)
-OUT = os.path.join(t1.ROOT, "tests", "fixtures", "env", "icaps")
+DATA = os.path.join(fc.ROOT, "data", DATASET)
+OUT = os.path.join(fc.ROOT, "tests", "fixtures", "env", "icaps")
 
 
 def make_env(opponent):
-    kw = dict(backend=LightSimBackend(), other_rewards={"l2rpn": L2RPNReward})
-    if not opponent:
-        kw.update(get_kwargs_no_opponent())
-    return grid2op.make(DATA, **kw)
+    return fc.make_env(DATA, opponent)
 
 
 def header_of(name, env, chronic_index, seed, agent, opponent, notes):
-    h = t1.header_of(name, env, chronic_index, agent, False, notes)
-    h["dataset"] = DATASET
-    h["seed"] = seed
+    h = fc.header(name, DATASET, env, chronic_index, seed, agent, notes)
     h["reward_class"] = type(env._reward_helper.template_reward).__name__
     h["max_episode_duration"] = int(env.max_episode_duration())
     if opponent:
@@ -83,46 +72,27 @@ def header_of(name, env, chronic_index, seed, agent, opponent, notes):
             "attack_hazard_rate": float(o._attack_hazard_rate),
             "episode_max_time": int(o._episode_max_time),
             "schedule": {
-                "waiting_times": t1.ilist(o._attack_waiting_times),
-                "durations": t1.ilist(o._attack_durations),
+                "waiting_times": fc.ilist(o._attack_waiting_times),
+                "durations": fc.ilist(o._attack_durations),
             },
         }
     return h
 
 
-def run(name, chronic_index, agent, seed=0, opponent=False, script=None, notes=""):
+def run(name, chronic_index, agent, seed=0, opponent=False, script=None, notes="", out=OUT):
     env = make_env(opponent)
     obs = env.reset(seed=seed, options={"time serie id": chronic_index})
     recorder = None
     if opponent:
-        recorder = t1.DrawRecorder(env._opponent.space_prng)
+        recorder = fc.DrawRecorder(env._opponent.space_prng)
         env._opponent.space_prng = recorder
     header = header_of(name, env, chronic_index, seed, agent, opponent, notes)
-    lines = [t1.reset_line(obs, env, [] if opponent else None)]
-    agent_obj = RecoPowerlineAgent(env.action_space) if agent == "reconnect" else None
-    survived, reward, done, t = 0, 0.0, False, 0
-    while not done:
-        t += 1
-        if agent_obj is not None:
-            ad = t1.reco_dict(agent_obj.act(obs, reward, done))
-        else:
-            ad = (script or {}).get(t, {})
-        act = env.action_space(t1.to_g2op(ad))
-        if recorder is not None:
-            recorder.log = []
-        obs, reward, done, info = env.step(act)
-        draws = list(recorder.log) if recorder is not None else None
-        rec, game_over = t1.step_line(t, ad, obs, reward, done, info, env, draws)
-        lines.append(rec)
-        if not game_over:
-            survived = t
+    lines = [fc.reset_line(obs, env, [] if opponent else None)]
+    steps, survived = fc.play(env, obs, agent, script, recorder)
+    lines += steps
     header["survived"] = survived
     header["steps"] = len(lines) - 1
-    os.makedirs(OUT, exist_ok=True)
-    path = os.path.join(OUT, name + ".jsonl.bz2")
-    text = t1.json.dumps(header) + "\n" + "".join(t1.json.dumps(r) + "\n" for r in lines)
-    with open(path, "wb") as fh:
-        fh.write(t1.bz2.compress(text.encode(), compresslevel=9))
+    fc.write_fixture(out, name, header, lines)
     env.close()
     return header, lines
 
@@ -147,27 +117,14 @@ def fixture_specs():
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--only", nargs="+", metavar="NAME")
-    ap.add_argument("--list", action="store_true")
-    args = ap.parse_args()
     specs = fixture_specs()
-    names = list(specs)
-    if args.list:
-        print("\n".join(names))
-        return 0
-    wanted = args.only or names
-    bad = [n for n in wanted if n not in names]
-    if bad:
-        print(f"unknown fixture(s): {bad}; known: {names}", file=sys.stderr)
-        return 2
-    for n in wanted:
-        t0 = time.time()
-        header, lines = run(n, **specs[n])
+
+    def generate(n, out):
+        header, lines = run(n, **specs[n], out=out)
         sched = (header["opponent"] or {}).get("schedule")
-        print(t1.summary(header, lines) + (f" schedule {sched}" if sched else "")
-              + f" [{time.time() - t0:.1f}s]", flush=True)
-    return 0
+        return fc.summary(header, lines) + (f" schedule {sched}" if sched else "")
+
+    return fc.main(__doc__, list(specs), OUT, generate)
 
 
 if __name__ == "__main__":

@@ -30,177 +30,29 @@ A Rust test replays these draws and checks the attack steps, lines, durations an
 Two full runs give byte-identical files (bzip2 is deterministic; the only RNG is grid2op's, seeded
 by reset(seed=0)).
 """
-import argparse
-import bz2
 import itertools
-import json
 import os
 import sys
-import time
-import warnings
 
 import numpy as np
 
-warnings.filterwarnings("ignore")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import grid2op  # noqa: E402
-from grid2op.Agent import RecoPowerlineAgent  # noqa: E402
-from grid2op.Opponent import WeightedRandomOpponent, get_kwargs_no_opponent  # noqa: E402
-from grid2op.Reward import L2RPNReward  # noqa: E402
-from lightsim2grid import LightSimBackend  # noqa: E402
+import fixture_common as fc  # noqa: E402
 
-ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+from grid2op.Opponent import WeightedRandomOpponent  # noqa: E402
+
 DATASET = "l2rpn_neurips_2020_track1"
-DATA = os.path.join(ROOT, "data", DATASET)
-OUT = os.path.join(ROOT, "tests", "fixtures", "env", "track1")
-SOURCE = f"grid2op {grid2op.__version__} + lightsim2grid 1.2.0"
-
-STEP_KEYS = [
-    "step", "action", "reward", "reward_l2rpn", "done", "exception", "is_illegal", "is_ambiguous",
-    "failed_redispatching", "rho", "line_status", "topo_vect", "gen_p", "actual_dispatch",
-    "target_dispatch", "timestep_overflow", "time_before_cooldown_line", "time_before_cooldown_sub",
-    "time_next_maintenance", "duration_next_maintenance", "disc_lines", "opponent_attack_line",
-    "opponent_attack_duration", "opponent_budget", "opponent_draws",
-]
-OBS_KEYS = [
-    "rho", "line_status", "topo_vect", "gen_p", "actual_dispatch", "target_dispatch",
-    "timestep_overflow", "time_before_cooldown_line", "time_before_cooldown_sub",
-    "time_next_maintenance", "duration_next_maintenance",
-]
-
-
-def f32list(a):
-    """float32 values as their shortest decimal (exact float32 round trip)."""
-    return [float(str(np.float32(x))) for x in np.asarray(a, dtype=np.float32).ravel()]
-
-
-def ilist(a):
-    return [int(x) for x in np.asarray(a).ravel()]
-
-
-def blist(a):
-    return [bool(x) for x in np.asarray(a).ravel()]
-
-
-def to_g2op(d):
-    out = {}
-    for k, v in d.items():
-        if k in ("set_bus", "change_bus") and isinstance(v, dict) and "substations_id" in v:
-            v = dict(v)
-            v["substations_id"] = [(int(s), list(t)) for s, t in v["substations_id"]]
-        out[k] = v
-    return out
-
-
-class DrawRecorder:
-    """Stands in for the opponent's numpy RandomState: forwards every draw, records what it gave."""
-
-    def __init__(self, prng):
-        self.prng = prng
-        self.log = []
-
-    def randint(self, *args, **kwargs):
-        v = self.prng.randint(*args, **kwargs)
-        self.log.append(["delay", int(v)])
-        return v
-
-    def choice(self, a, *args, **kwargs):
-        v = self.prng.choice(a, *args, **kwargs)
-        line = np.nonzero(np.asarray(v.line_set_status))[0]
-        assert len(line) == 1, line
-        self.log.append(["line", int(line[0])])
-        return v
-
-    def __getattr__(self, name):
-        return getattr(self.prng, name)
+DATA = os.path.join(fc.ROOT, "data", DATASET)
+OUT = os.path.join(fc.ROOT, "tests", "fixtures", "env", "track1")
 
 
 def make_env(opponent):
-    kw = dict(backend=LightSimBackend(), other_rewards={"l2rpn": L2RPNReward})
-    if not opponent:
-        kw.update(get_kwargs_no_opponent())
-    return grid2op.make(DATA, **kw)
-
-
-def obs_fields(obs):
-    return {
-        "rho": f32list(obs.rho),
-        "line_status": blist(obs.line_status),
-        "topo_vect": ilist(obs.topo_vect),
-        "gen_p": f32list(obs.gen_p),
-        "actual_dispatch": f32list(obs.actual_dispatch),
-        "target_dispatch": f32list(obs.target_dispatch),
-        "timestep_overflow": ilist(obs.timestep_overflow),
-        "time_before_cooldown_line": ilist(obs.time_before_cooldown_line),
-        "time_before_cooldown_sub": ilist(obs.time_before_cooldown_sub),
-        "time_next_maintenance": ilist(obs.time_next_maintenance),
-        "duration_next_maintenance": ilist(obs.duration_next_maintenance),
-    }
-
-
-def budget_of(env):
-    return float(env._oppSpace.budget) if env._oppSpace is not None else None
-
-
-def reset_line(obs, env, draws):
-    rec = {
-        "step": int(obs.current_step), "action": None, "reward": None, "reward_l2rpn": None,
-        "done": False, "exception": [], "is_illegal": False, "is_ambiguous": False,
-        "failed_redispatching": False,
-    }
-    rec.update(obs_fields(obs))
-    rec.update({"disc_lines": None, "opponent_attack_line": [], "opponent_attack_duration": 0,
-                "opponent_budget": budget_of(env), "opponent_draws": draws})
-    return {k: rec[k] for k in STEP_KEYS}
-
-
-def step_line(t, action_dict, obs, reward, done, info, env, draws):
-    exc = [str(e) for e in info["exception"]]
-    game_over = bool(done) and len(exc) > 0
-    assert int(obs.current_step) == t, (obs.current_step, t)
-    att = info.get("opponent_attack_line")
-    rec = {
-        "step": t, "action": action_dict, "reward": float(np.float32(reward)),
-        "reward_l2rpn": float(np.float32(info["rewards"]["l2rpn"])), "done": bool(done),
-        "exception": exc, "is_illegal": bool(info["is_illegal"]),
-        "is_ambiguous": bool(info["is_ambiguous"]),
-        "failed_redispatching": bool(info["failed_redispatching"]),
-    }
-    if game_over:
-        rec.update({k: None for k in OBS_KEYS})
-    else:
-        rec.update(obs_fields(obs))
-    rec.update({
-        "disc_lines": ilist(info["disc_lines"]),
-        "opponent_attack_line": [] if att is None else ilist(np.nonzero(np.asarray(att))[0]),
-        "opponent_attack_duration": int(info.get("opponent_attack_duration") or 0),
-        "opponent_budget": budget_of(env),
-        "opponent_draws": draws,
-    })
-    return {k: rec[k] for k in STEP_KEYS}, game_over
-
-
-def reco_dict(act):
-    ls = np.asarray(act.line_set_status)
-    ids = np.nonzero(ls)[0]
-    if len(ids) == 0:
-        return {}
-    assert len(ids) == 1 and ls[ids[0]] == 1, ls
-    return {"set_line_status": [[int(ids[0]), 1]]}
+    return fc.make_env(DATA, opponent)
 
 
 def header_of(name, env, chronic_index, agent, opponent, notes):
-    h = {
-        "fixture": name, "dataset": DATASET,
-        "chronic": os.path.basename(str(env.chronics_handler.get_id())),
-        "chronic_index": chronic_index, "max_step": None, "seed": 0, "agent": agent,
-        "source": SOURCE, "survived": None, "steps": None, "notes": notes,
-        "parameters": env.parameters.to_dict(),
-        "name_line": [str(n) for n in env.name_line],
-        "name_gen": [str(n) for n in env.name_gen],
-        "name_load": [str(n) for n in env.name_load],
-        "opponent": None,
-    }
+    h = fc.header(name, DATASET, env, chronic_index, 0, agent, notes)
     if opponent:
         assert env._opponent_class is WeightedRandomOpponent
         kw = env._kwargs_opponent
@@ -220,43 +72,20 @@ def header_of(name, env, chronic_index, agent, opponent, notes):
     return h
 
 
-def run(name, chronic_index, agent, n_steps=None, opponent=False, script=None, notes=""):
+def run(name, chronic_index, agent, n_steps=None, opponent=False, script=None, notes="", out=OUT):
     env = make_env(opponent)
     obs = env.reset(seed=0, options={"time serie id": chronic_index})
     recorder = None
     if opponent:
-        recorder = DrawRecorder(env._opponent.space_prng)
+        recorder = fc.DrawRecorder(env._opponent.space_prng)
         env._opponent.space_prng = recorder
     header = header_of(name, env, chronic_index, agent, opponent, notes)
-    lines = [reset_line(obs, env, [] if opponent else None)]
-    agent_obj = RecoPowerlineAgent(env.action_space) if agent == "reconnect" else None
-    survived, reward, done, t = 0, 0.0, False, 0
-    while not done:
-        t += 1
-        if n_steps is not None and t > n_steps:
-            break
-        if agent == "do-nothing":
-            ad = {}
-        elif agent == "reconnect":
-            ad = reco_dict(agent_obj.act(obs, reward, done))
-        else:
-            ad = script.get(t, {})
-        act = env.action_space(to_g2op(ad))
-        if recorder is not None:
-            recorder.log = []
-        obs, reward, done, info = env.step(act)
-        draws = list(recorder.log) if recorder is not None else None
-        rec, game_over = step_line(t, ad, obs, reward, done, info, env, draws)
-        lines.append(rec)
-        if not game_over:
-            survived = t
+    lines = [fc.reset_line(obs, env, [] if opponent else None)]
+    steps, survived = fc.play(env, obs, agent, script, recorder, n_steps)
+    lines += steps
     header["survived"] = survived
     header["steps"] = len(lines) - 1
-    os.makedirs(OUT, exist_ok=True)
-    path = os.path.join(OUT, name + ".jsonl.bz2")
-    text = json.dumps(header) + "\n" + "".join(json.dumps(r) + "\n" for r in lines)
-    with open(path, "wb") as fh:
-        fh.write(bz2.compress(text.encode(), compresslevel=9))
+    fc.write_fixture(out, name, header, lines)
     env.close()
     return header, lines
 
@@ -382,52 +211,21 @@ def fixture_specs():
     return specs
 
 
-def summary(header, lines):
-    att = []
-    prev = []
-    for r in lines[1:]:
-        if r["opponent_attack_line"] and r["opponent_attack_line"] != prev:
-            att.append(f"t{r['step']}:{r['opponent_attack_line']}")
-        prev = r["opponent_attack_line"]
-    flags = []
-    for key in ("is_illegal", "is_ambiguous", "failed_redispatching"):
-        ts = [r["step"] for r in lines[1:] if r[key]]
-        if ts:
-            flags.append(f"{key}@{ts}")
-    if att:
-        flags.append("attacks " + " ".join(att))
-    if lines[-1]["exception"]:
-        flags.append("game over: " + lines[-1]["exception"][0][:60])
-    return (f"{header['fixture']}: steps={header['steps']} survived={header['survived']} "
-            f"sum_reward={sum(r['reward'] for r in lines[1:]):.4f} " + "; ".join(flags))
+SCRIPTED = ["scripted_track1_topology", "scripted_track1_lines", "scripted_track1_redispatch",
+            "scripted_track1_mixed"]
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--only", nargs="+", metavar="NAME")
-    ap.add_argument("--list", action="store_true")
-    args = ap.parse_args()
     specs = fixture_specs()
-    scripted = ["scripted_track1_topology", "scripted_track1_lines", "scripted_track1_redispatch",
-                "scripted_track1_mixed"]
-    names = list(specs) + scripted
-    if args.list:
-        print("\n".join(names))
-        return 0
-    wanted = args.only or names
-    bad = [n for n in wanted if n not in names]
-    if bad:
-        print(f"unknown fixture(s): {bad}; known: {names}", file=sys.stderr)
-        return 2
-    if any(n in scripted for n in wanted):
-        for n, (chronic, steps, script, notes) in scripts().items():
-            specs[n] = dict(chronic_index=chronic, agent="scripted", n_steps=steps, script=script,
-                            notes=notes + f" Stopped after {steps} steps unless game over.")
-    for n in wanted:
-        t0 = time.time()
-        header, lines = run(n, **specs[n])
-        print(summary(header, lines) + f" [{time.time() - t0:.1f}s]", flush=True)
-    return 0
+
+    def generate(n, out):
+        if n in SCRIPTED and n not in specs:
+            for k, (chronic, steps, script, notes) in scripts().items():
+                specs[k] = dict(chronic_index=chronic, agent="scripted", n_steps=steps, script=script,
+                                notes=notes + f" Stopped after {steps} steps unless game over.")
+        return fc.summary(*run(n, **specs[n], out=out))
+
+    return fc.main(__doc__, list(specs) + SCRIPTED, OUT, generate)
 
 
 if __name__ == "__main__":
