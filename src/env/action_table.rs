@@ -119,8 +119,10 @@ pub fn unitary_topologies(layout: &TopoLayout, sub: usize, add_alone_line: bool)
     if out.len() < 2 { vec![] } else { out }
 }
 
-/// How to build a table.
-#[derive(Clone, Debug)]
+/// How to build a table. Deserialized (the Python bindings' `table` config): missing keys take
+/// the defaults, unknown keys are refused.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct TableOptions {
     pub add_alone_line: bool,
     /// Drop the all-on-bus-1 configurations (one "go back to reference" action per substation is

@@ -6,11 +6,13 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Map, Value};
 
+use crate::config::{ChronicSel, EnvConfig, OneOrMany, bad};
+
 use gridsentry::env::action_table::{ActionTable, CompiledTable, TableAction, TableOptions};
 use gridsentry::env::encoding::{ObsSpec, spec_for};
-use gridsentry::env::opponent::{Opponent, Policy, Schedule};
+use gridsentry::env::opponent::{AdversaryKind as AdversarySpec, Opponent, Policy, Schedule};
 use gridsentry::env::split::{self, Episode, Split};
-use gridsentry::env::{Action, Env, Observation, Parameters, StepResult};
+use gridsentry::env::{Action, Env, Observation, StepResult};
 use gridsentry::grid::grid2op;
 use gridsentry::policy::OnnxModel;
 use gridsentry::policy::adversary::LearnedAdversary;
@@ -23,53 +25,6 @@ pub const EPISODE_LENGTH: usize = 864;
 
 /// The dataset used when the config names none, relative to the working directory.
 pub const DEFAULT_DATASET: &str = "data/l2rpn_case14_sandbox";
-
-const KEYS: [&str; 15] = [
-    "dataset",
-    "chronics",
-    "episodes",
-    "episode_length",
-    "max_steps",
-    "adversary",
-    "adversary_weights",
-    "schedule",
-    "attack_duration",
-    "attack_lines",
-    "seed",
-    "table",
-    "action_table",
-    "thermal_limits",
-    "parameters",
-];
-const TABLE_KEYS: [&str; 5] = [
-    "add_alone_line",
-    "drop_reference",
-    "reconnections",
-    "redispatch_steps",
-    "drop_game_overs",
-];
-
-/// A configuration error: the message names the key.
-fn bad<T>(key: &str, msg: impl std::fmt::Display) -> Result<T, String> {
-    Err(format!("config[{key:?}]: {msg}"))
-}
-
-fn as_usize(v: &Value, key: &str) -> Result<usize, String> {
-    match v.as_u64() {
-        Some(x) => usize::try_from(x).or_else(|_| bad(key, format!("{x} is too large"))),
-        None => bad(key, format!("expected a non-negative integer, got {v}")),
-    }
-}
-
-fn as_bool(v: &Value, key: &str) -> Result<bool, String> {
-    v.as_bool()
-        .map_or_else(|| bad(key, format!("expected true or false, got {v}")), Ok)
-}
-
-fn as_str<'a>(v: &'a Value, key: &str) -> Result<&'a str, String> {
-    v.as_str()
-        .map_or_else(|| bad(key, format!("expected a string, got {v}")), Ok)
-}
 
 /// SplitMix64 finaliser: decorrelates derived seeds (per env of a VecEnv, per episode).
 pub fn mix(a: u64, b: u64) -> u64 {
@@ -197,121 +152,73 @@ fn step_env(
     }
 }
 
-/// Parse `adversary` (a name or a list of names) and `adversary_weights`.
+/// `adversary` (a name or a list of names, each read by the root crate's `AdversaryKind`) and
+/// `adversary_weights`: the labels (a learned model's path made absolute), the weights and the
+/// normalised config value.
 fn parse_adversaries(
-    v: Option<&Value>,
-    weights: Option<&Value>,
+    v: Option<&OneOrMany>,
+    weights: Option<&[f64]>,
     cwd: &Path,
 ) -> Result<(Vec<String>, Vec<f64>, Value), String> {
-    let single = |x: &Value| -> Result<String, String> {
-        let s = as_str(x, "adversary")?;
-        if s == "none" || s == "random" {
-            return Ok(s.to_string());
+    let single = |s: &str| -> Result<String, String> {
+        match AdversarySpec::parse(s) {
+            Ok(AdversarySpec::None) => Ok("none".to_string()),
+            Ok(AdversarySpec::Random) => Ok("random".to_string()),
+            Ok(AdversarySpec::Learned(path)) => {
+                let p = PathBuf::from(path);
+                let p = if p.is_absolute() { p } else { cwd.join(p) };
+                Ok(p.to_string_lossy().into_owned())
+            }
+            Ok(AdversarySpec::Dataset) => bad(
+                "adversary",
+                "\"dataset\" (the dataset's own opponent) is not available in the bindings; \
+                 expected \"none\", \"random\" or a learned adversary .onnx file",
+            ),
+            Err(_) => bad(
+                "adversary",
+                format!(
+                    "expected \"none\", \"random\" or a learned adversary .onnx file, got {s:?}"
+                ),
+            ),
         }
-        if s.ends_with(".onnx") {
-            let p = PathBuf::from(s);
-            let p = if p.is_absolute() { p } else { cwd.join(p) };
-            return Ok(p.to_string_lossy().into_owned());
-        }
-        bad(
-            "adversary",
-            format!("expected \"none\", \"random\" or a learned adversary .onnx file, got {s:?}"),
-        )
     };
     let (names, normal) = match v {
         None => (vec!["none".to_string()], None),
-        Some(Value::Array(items)) => {
+        Some(OneOrMany::Many(items)) => {
             if items.is_empty() {
                 return bad("adversary", "an empty list");
             }
-            let names = items.iter().map(single).collect::<Result<Vec<_>, _>>()?;
+            let names = items
+                .iter()
+                .map(|s| single(s))
+                .collect::<Result<Vec<_>, _>>()?;
             let normal = Value::Array(names.iter().cloned().map(Value::from).collect());
             (names, Some(normal))
         }
-        Some(x) => {
+        Some(OneOrMany::One(x)) => {
             let name = single(x)?;
             (vec![name.clone()], Some(Value::from(name)))
         }
     };
     let w = match weights {
         None => vec![1.0; names.len()],
-        Some(Value::Array(items)) => {
+        Some(items) => {
             if items.len() != names.len() {
                 return bad(
                     "adversary_weights",
                     format!("{} weights for {} adversaries", items.len(), names.len()),
                 );
             }
-            items
-                .iter()
-                .map(|x| match x.as_f64() {
-                    Some(f) if f.is_finite() && f >= 0.0 => Ok(f),
-                    _ => bad("adversary_weights", format!("{x} is not a number ≥ 0")),
-                })
-                .collect::<Result<Vec<_>, _>>()?
+            if let Some(x) = items.iter().find(|f| !(f.is_finite() && **f >= 0.0)) {
+                return bad("adversary_weights", format!("{x} is not a number ≥ 0"));
+            }
+            items.to_vec()
         }
-        Some(x) => return bad("adversary_weights", format!("expected a list, got {x}")),
     };
     if w.iter().sum::<f64>() <= 0.0 {
         return bad("adversary_weights", "the weights sum to 0");
     }
     Ok((names, w, normal.unwrap_or(Value::from("none"))))
-}
-
-/// The `table` options and the sample states `(chronic, row)` of its game-over filter.
-fn parse_table(v: &Value) -> Result<(TableOptions, Vec<(usize, usize)>), String> {
-    let mut opts = TableOptions::default();
-    let mut samples = Vec::new();
-    let Some(map) = v.as_object() else {
-        return bad("table", format!("expected a dict, got {v}"));
-    };
-    for (k, x) in map {
-        let key = format!("table.{k}");
-        match k.as_str() {
-            "add_alone_line" => opts.add_alone_line = as_bool(x, &key)?,
-            "drop_reference" => opts.drop_reference = as_bool(x, &key)?,
-            "reconnections" => opts.reconnections = as_bool(x, &key)?,
-            "redispatch_steps" => {
-                let Some(items) = x.as_array() else {
-                    return bad(&key, format!("expected a list of MW steps, got {x}"));
-                };
-                opts.redispatch_steps = items
-                    .iter()
-                    .map(|s| match s.as_f64() {
-                        Some(mw) if mw.is_finite() && mw > 0.0 => Ok(mw),
-                        _ => bad(&key, format!("{s} is not a positive number of MW")),
-                    })
-                    .collect::<Result<_, _>>()?;
-            }
-            "drop_game_overs" => {
-                let pairs = x.as_array().map(|items| {
-                    items
-                        .iter()
-                        .map(|p| match p.as_array().map(Vec::as_slice) {
-                            Some([c, r]) => Some((c.as_u64()? as usize, r.as_u64()? as usize)),
-                            _ => None,
-                        })
-                        .collect::<Option<Vec<_>>>()
-                });
-                match pairs.flatten() {
-                    Some(p) => samples = p,
-                    None => {
-                        return bad(
-                            &key,
-                            format!("expected a list of [chronic index, row] pairs, got {x}"),
-                        );
-                    }
-                }
-            }
-            other => {
-                return bad(
-                    "table",
-                    format!("unknown key {other:?} (known: {})", TABLE_KEYS.join(", ")),
-                );
-            }
-        }
-    }
-    Ok((opts, samples))
 }
 
 /// Check that a loaded table fits the grid (so `to_action` cannot index out of range).
@@ -341,49 +248,13 @@ fn check_table(table: &ActionTable, env: &Env) -> Result<(), String> {
     Ok(())
 }
 
-fn parse_parameters(v: &Value) -> Result<Parameters, String> {
-    let Some(user) = v.as_object() else {
-        return bad("parameters", format!("expected a dict, got {v}"));
-    };
-    let defaults = serde_json::to_value(Parameters::default()).map_err(|e| e.to_string())?;
-    let mut merged = defaults.as_object().cloned().unwrap_or_default();
-    for (k, x) in user {
-        if !merged.contains_key(k) {
-            let known: Vec<&str> = merged.keys().map(String::as_str).collect();
-            return bad(
-                "parameters",
-                format!("unknown key {k:?} (known: {})", known.join(", ")),
-            );
-        }
-        // Check each override alone first, so that an error names its field.
-        let mut one = defaults.as_object().cloned().unwrap_or_default();
-        one.insert(k.clone(), x.clone());
-        if let Err(e) = serde_json::from_value::<Parameters>(Value::Object(one)) {
-            return bad(&format!("parameters.{k}"), e);
-        }
-        merged.insert(k.clone(), x.clone());
-    }
-    serde_json::from_value(Value::Object(merged)).or_else(|e| bad("parameters", e))
-}
-
 impl Core {
     /// Build from a config object (see README.md for the keys). `cwd` resolves a relative dataset.
     pub fn new(config: &Value, cwd: &Path) -> Result<Core, String> {
-        let Some(map) = config.as_object() else {
-            return Err(format!("config: expected a dict, got {config}"));
-        };
-        for k in map.keys() {
-            if !KEYS.contains(&k.as_str()) {
-                return bad(k, format!("unknown key (known: {})", KEYS.join(", ")));
-            }
-        }
-        let get = |k: &str| map.get(k).filter(|v| !v.is_null());
-        let mut normal: Map<String, Value> = map.clone();
+        let cfg = EnvConfig::from_value(config)?;
+        let mut normal: Map<String, Value> = config.as_object().cloned().unwrap_or_default();
 
-        let dataset = match get("dataset") {
-            Some(v) => PathBuf::from(as_str(v, "dataset")?),
-            None => PathBuf::from(DEFAULT_DATASET),
-        };
+        let dataset = PathBuf::from(cfg.dataset.as_deref().unwrap_or(DEFAULT_DATASET));
         let dataset = if dataset.is_absolute() {
             dataset
         } else {
@@ -409,17 +280,16 @@ impl Core {
                     .unwrap_or_default()
             })
             .collect();
-        let chronics: Vec<usize> = match get("chronics") {
+        let chronics: Vec<usize> = match &cfg.chronics {
             None => (0..names.len()).collect(),
-            Some(Value::Array(items)) => items
+            Some(items) => items
                 .iter()
                 .map(|x| match x {
-                    Value::String(s) => names
+                    ChronicSel::Name(s) => names
                         .iter()
                         .position(|n| n == s)
                         .map_or_else(|| bad("chronics", format!("no chronic named {s:?}")), Ok),
-                    _ => {
-                        let i = as_usize(x, "chronics")?;
+                    &ChronicSel::Index(i) => {
                         if i < names.len() {
                             Ok(i)
                         } else {
@@ -431,7 +301,6 @@ impl Core {
                     }
                 })
                 .collect::<Result<_, _>>()?,
-            Some(v) => return bad("chronics", format!("expected a list, got {v}")),
         };
         if chronics.is_empty() {
             return bad(
@@ -439,31 +308,22 @@ impl Core {
                 format!("no chronic selected ({} in the dataset)", names.len()),
             );
         }
-        let max_steps = match get("max_steps") {
-            None => None,
-            Some(v) => match as_usize(v, "max_steps")? {
-                0 => return bad("max_steps", "must be at least 1"),
-                m => Some(m),
-            },
+        let max_steps = match cfg.max_steps {
+            Some(0) => return bad("max_steps", "must be at least 1"),
+            m => m,
         };
-        let seed = match get("seed") {
-            None => 0,
-            Some(v) => v.as_u64().map_or_else(
-                || bad("seed", format!("expected an integer ≥ 0, got {v}")),
-                Ok,
-            )?,
-        };
-        let (table_opts, samples) = match get("table") {
+        let seed = cfg.seed.unwrap_or(0);
+        let (table_opts, samples) = match &cfg.table {
             None => (TableOptions::default(), vec![]),
-            Some(v) => parse_table(v)?,
+            Some(map) => crate::config::table_options(map)?,
         };
-        let table_file = match get("action_table") {
+        let table_file = match &cfg.action_table {
             None => None,
-            Some(_) if get("table").is_some() => {
+            Some(_) if cfg.table.is_some() => {
                 return bad("action_table", "give either \"table\" or \"action_table\"");
             }
             Some(v) => {
-                let path = PathBuf::from(as_str(v, "action_table")?);
+                let path = PathBuf::from(v);
                 let path = if path.is_absolute() {
                     path
                 } else {
@@ -478,56 +338,37 @@ impl Core {
         };
 
         let mut env = Env::new(ds).or_else(|e| bad("dataset", e))?;
-        if let Some(v) = get("parameters") {
-            env.params = parse_parameters(v)?;
+        if let Some(map) = &cfg.parameters {
+            env.params = crate::config::parameters(map)?;
         }
-        if let Some(v) = get("thermal_limits") {
-            let limits: Vec<f64> = match v.as_array() {
-                Some(items) => items
-                    .iter()
-                    .map(|x| {
-                        x.as_f64().map_or_else(
-                            || bad("thermal_limits", format!("{x} is not a number")),
-                            Ok,
-                        )
-                    })
-                    .collect::<Result<_, _>>()?,
-                None => return bad("thermal_limits", format!("expected a list, got {v}")),
-            };
-            env.set_thermal_limits(&limits)
+        if let Some(limits) = &cfg.thermal_limits {
+            env.set_thermal_limits(limits)
                 .or_else(|e| bad("thermal_limits", e))?;
         }
 
-        let (adv_names, adv_weights, adv_normal) =
-            parse_adversaries(get("adversary"), get("adversary_weights"), cwd)?;
-        if get("adversary_weights").is_some() {
+        let (adv_names, adv_weights, adv_normal) = parse_adversaries(
+            cfg.adversary.as_ref(),
+            cfg.adversary_weights.as_deref(),
+            cwd,
+        )?;
+        if cfg.adversary_weights.is_some() {
             normal.insert("adversary_weights".into(), Value::from(adv_weights.clone()));
         }
         normal.insert("adversary".into(), adv_normal);
-        let schedule_name = match get("schedule") {
-            None => "paper",
-            Some(v) => as_str(v, "schedule")?,
-        };
+        let schedule_name = cfg.schedule.as_deref().unwrap_or("paper");
         if !["paper", "grid2op"].contains(&schedule_name) {
             return bad(
                 "schedule",
                 format!("expected \"paper\" or \"grid2op\", got {schedule_name:?}"),
             );
         }
-        let attack_duration = match get("attack_duration") {
-            None => None,
-            Some(v) => match as_usize(v, "attack_duration")? {
-                0 => return bad("attack_duration", "must be at least 1"),
-                d => Some(d),
-            },
+        let attack_duration = match cfg.attack_duration {
+            Some(0) => return bad("attack_duration", "must be at least 1"),
+            d => d,
         };
-        let attack_names: Vec<String> = match get("attack_lines") {
+        let attack_names: Vec<String> = match &cfg.attack_lines {
             None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
-            Some(Value::Array(items)) => items
-                .iter()
-                .map(|x| as_str(x, "attack_lines").map(str::to_string))
-                .collect::<Result<_, _>>()?,
-            Some(v) => return bad("attack_lines", format!("expected a list of names, got {v}")),
+            Some(names) => names.clone(),
         };
         let spec = spec_for(&env.base.name, &env.layout, &env.gens);
         let mut duration = 0;
@@ -628,20 +469,18 @@ impl Core {
         }
         env.opponent = opponent.clone();
 
-        let episode_length = match get("episode_length") {
+        let episode_length = match cfg.episode_length {
             None => None,
-            Some(_) if get("episodes").is_none() => {
+            Some(_) if cfg.episodes.is_none() => {
                 return bad("episode_length", "only with \"episodes\"");
             }
-            Some(v) => match as_usize(v, "episode_length")? {
-                0 => return bad("episode_length", "must be at least 1"),
-                n => Some(n),
-            },
+            Some(0) => return bad("episode_length", "must be at least 1"),
+            n => n,
         };
-        let episode_list = match get("episodes") {
+        let episode_list = match &cfg.episodes {
             None => None,
-            Some(v) => {
-                let which = as_str(v, "episodes")?;
+            Some(which) => {
+                let which = which.as_str();
                 let split_of = match which {
                     "all" => None,
                     other => Some(Split::parse(other).map_or_else(

@@ -251,6 +251,23 @@ def test_action_mask_for_a_given_observation():
         other.action_mask_for([1, 2, 3])
 
 
+def test_config_errors_name_the_key():
+    """The config is one serde type (tools/py/src/config.rs): a wrong value names its key, nested
+    keys included; the adversary is read by the crate's AdversaryKind, whose "dataset" the
+    bindings refuse by name."""
+    with pytest.raises(ValueError, match=r'config\["seed"\]'):
+        sandbox(seed="one")
+    with pytest.raises(ValueError, match=r'config\["table.reconnections"\]'):
+        sandbox(table={"reconnections": "yes"})
+    with pytest.raises(ValueError, match=r'config\["table.drop_game_overs"\]'):
+        sandbox(table={"drop_game_overs": [[0]]})
+    with pytest.raises(ValueError, match=r'config\["parameters.max_sub_changed"\]'):
+        sandbox(parameters={"max_sub_changed": "two"})
+    with pytest.raises(ValueError, match="not available in the bindings"):
+        sandbox(adversary="dataset")
+    assert sandbox(seed=None).config["seed"] is None  # null = the key left out
+
+
 def test_value_errors():
     with pytest.raises(ValueError, match="bogus"):
         Env({"dataset": SANDBOX, "bogus": 1})
