@@ -11,12 +11,13 @@ mod common;
 
 use std::path::PathBuf;
 
+use gridsentry::env::Env;
 use gridsentry::env::weighted_opponent::dataset_opponent;
-use gridsentry::env::{Action, Env};
 use gridsentry::grid::dataset_features::OpponentKind;
 use gridsentry::grid::{dataset_features, grid2op};
 use serde_json::Value;
 
+use common::replay::{Mismatches, grid2op_action};
 use common::{bools, floats, ints, read_bz2_fixture, root, strings};
 
 fn dataset_dir() -> PathBuf {
@@ -29,43 +30,6 @@ fn read_fixture(name: &str) -> (Value, Vec<Value>) {
 
 fn usizes(v: &Value) -> Vec<usize> {
     ints(v).iter().map(|&x| x as usize).collect()
-}
-
-#[derive(Default)]
-struct Mismatches {
-    list: Vec<String>,
-    max_rho: f64,
-}
-
-impl Mismatches {
-    fn close(&mut self, what: String, expected: &[f64], got: &[f64], abs: f64) -> f64 {
-        if expected.len() != got.len() {
-            self.list.push(format!(
-                "{what}: length {} vs {}",
-                expected.len(),
-                got.len()
-            ));
-            return f64::INFINITY;
-        }
-        let mut worst = 0.0f64;
-        for (i, (e, g)) in expected.iter().zip(got).enumerate() {
-            let d = (e - g).abs();
-            worst = worst.max(d);
-            // A NaN difference is not within the tolerance.
-            let within = d <= abs + 1e-6 * e.abs();
-            if !within {
-                self.list
-                    .push(format!("{what}[{i}]: expected {e}, got {g}"));
-            }
-        }
-        worst
-    }
-    fn equal<T: PartialEq + std::fmt::Debug>(&mut self, what: String, expected: T, got: T) {
-        if expected != got {
-            self.list
-                .push(format!("{what}: expected {expected:?}, got {got:?}"));
-        }
-    }
 }
 
 /// No redispatch in these episodes: rho within 1e-4, MW within 2e-3; AlarmReward is 0 / ±1.
@@ -97,33 +61,7 @@ fn replay(name: &str) -> Seen {
     let chronic = header["chronic_index"].as_u64().expect("chronic_index") as usize;
     let mut env = Env::new(ds).expect("env");
     assert_eq!(env.reward_range(), (-1.0, 1.0), "AlarmReward's range");
-    let p = &header["parameters"];
-    let params = &env.params;
-    assert_eq!(
-        (
-            p["NB_TIMESTEP_OVERFLOW_ALLOWED"].as_i64(),
-            p["NB_TIMESTEP_RECONNECTION"].as_i64(),
-            p["NB_TIMESTEP_COOLDOWN_LINE"].as_i64(),
-            p["NB_TIMESTEP_COOLDOWN_SUB"].as_i64(),
-            p["MAX_SUB_CHANGED"].as_u64(),
-            p["MAX_LINE_STATUS_CHANGED"].as_u64(),
-            p["HARD_OVERFLOW_THRESHOLD"].as_f64(),
-            p["SOFT_OVERFLOW_THRESHOLD"].as_f64(),
-            p["NO_OVERFLOW_DISCONNECTION"].as_bool(),
-        ),
-        (
-            Some(i64::from(params.nb_timestep_overflow_allowed)),
-            Some(i64::from(params.nb_timestep_reconnection)),
-            Some(i64::from(params.nb_timestep_cooldown_line)),
-            Some(i64::from(params.nb_timestep_cooldown_sub)),
-            Some(params.max_sub_changed as u64),
-            Some(params.max_line_status_changed as u64),
-            Some(params.hard_overflow_threshold),
-            Some(params.soft_overflow_threshold),
-            Some(params.no_overflow_disconnection),
-        ),
-        "parameters (difficulty_levels.json, competition level)"
-    );
+    common::replay::assert_parameters(&header, &env.params);
     let opp = &header["opponent"];
     let with_opponent = !opp.is_null();
     if with_opponent {
@@ -204,13 +142,7 @@ fn replay(name: &str) -> Seen {
             m.list.push(at("our episode is already over"));
             break;
         }
-        let action =
-            Action::from_grid2op(&s["action"], &env.layout, &env.base).unwrap_or_else(|e| {
-                panic!(
-                    "{name} t={t}: grid2op built {} but we refuse it: {e}",
-                    s["action"]
-                )
-            });
+        let action = grid2op_action(s, &env, name, t);
         let line_draw = line_draw_at(s);
         // grid2op drew a line exactly where our opponent asks for one.
         let mut asked = false;
@@ -295,12 +227,7 @@ fn replay(name: &str) -> Seen {
         m.max_rho,
         seen.attack_starts
     );
-    assert!(
-        m.list.is_empty(),
-        "{} mismatches:\n{}",
-        m.list.len(),
-        m.list.join("\n")
-    );
+    m.assert_none();
     assert_eq!(seen.last_step, header["steps"].as_u64().expect("steps"));
     seen
 }

@@ -1,7 +1,9 @@
 //! Helpers shared by the tests: fixture loading, reference solver settings and the tolerances of
-//! issue 2 (power-flow references), the JSON summary line of a CLI run.
+//! the power-flow comparisons with pandapower and grid2op, the JSON summary line of a CLI run.
 
 #![allow(dead_code)]
+
+pub mod replay;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
