@@ -1,5 +1,5 @@
 //! Dataset folders whose scenarios are missing or damaged are refused with an error that names
-//! the folder or chronic and why, never a panic or a silently smaller split (issue 30, item 6);
+//! the folder or chronic and why, never a panic or a silently smaller split;
 //! a bad chronic is left out only when asked (`--skip-bad-chronics`), and then listed on stderr.
 //! Each case is a temporary copy of data/rte_case14_realistic, run through the CLI as a user would.
 

@@ -1,5 +1,5 @@
 //! A power flow that fails must end the episode as grid2op does (game over, "Divergence of the
-//! AC power flow"), never give an observation with NaN flows (issue 30, item 11). The episode of
+//! AC power flow"), never give an observation with NaN flows. The episode of
 //! `tests/fixtures/env/divergence_realistic_000.jsonl` (the actions the closed loop applied on
 //! chronic 000 from row 2592 with the random adversary, seed 155000468) reaches at step 89 a
 //! state where grid2op's lightsim2grid and pandapower backends both diverge

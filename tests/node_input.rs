@@ -1,4 +1,4 @@
-//! What the daemon does with hostile, broken or overwhelming input (issue 30): the sequence
+//! What the daemon does with hostile, broken or overwhelming input: the sequence
 //! contract of `node::core` (a restarted simulator is followed, one absurd sequence number
 //! does not shut the stream out), stamps far in the future, physically impossible snapshots,
 //! one WARN line per reason and second however many are rejected, and a flood of telemetry

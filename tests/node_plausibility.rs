@@ -1,7 +1,7 @@
 //! The daemon's physical plausibility checks (`node::plausibility`) against the environment's
 //! own telemetry: every snapshot `telemetry_from_env` produces over episodes with topology
 //! changes, line disconnections, overflow trips and attacks passes (no false positive), with
-//! the measured margins printed; and the impossible snapshots of issue 30 (no or negative
+//! the measured margins printed; and impossible snapshots (no or negative
 //! current on a loaded line, a connected generator at 0 kV) are rejected with their reason.
 
 use std::path::PathBuf;

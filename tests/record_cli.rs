@@ -1,6 +1,6 @@
-//! The log commands as a user runs them (issue 30): `gridsentry recover` makes a SIGKILLed
-//! recording readable by the `mcap` Python reader and rosbags without starting a node (defect
-//! 9); `gridsentry inspect --csv LOG | head -1` ends quietly with success (defect 13).
+//! The log commands as a user runs them: `gridsentry recover` makes a SIGKILLed recording
+//! readable by the `mcap` Python reader and rosbags without starting a node; `gridsentry inspect
+//! --csv LOG | head -1` ends quietly with success.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -1,4 +1,4 @@
-//! Damaged logs (issue 30, defect 4): a corrupted unfinished log in the record directory never
+//! Damaged logs: a corrupted unfinished log in the record directory never
 //! stops a start, and no reader of logs (start-up recovery, `recover`, `inspect`, `replay`)
 //! panics, aborts or makes a huge allocation on a mutated log: each gives an error naming the
 //! problem or a partial result.

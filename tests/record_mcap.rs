@@ -1030,8 +1030,8 @@ fn bad_input_gives_clear_errors_and_partial_recovery() {
     assert_eq!((rep.messages, rep.corrupt_records), (ok as u64, 1));
     assert!(rep.was_finished && !rep.truncated);
 
-    // recover_dir: unrecoverable files are reported and moved aside as `.corrupt` (issue 30:
-    // an old log never stops a start, nor is it met again at the next one).
+    // recover_dir: unrecoverable files are reported and moved aside as `.corrupt` (an
+    // old log never stops a start, nor is it met again at the next one).
     let d = recover_dir(&dir).unwrap();
     let failed: Vec<String> = d
         .failed

@@ -1,4 +1,4 @@
-//! iceoryx2 local hardening (issue 30, defect 12; `docs/DEPLOYMENT.md`): a service that another
+//! iceoryx2 local hardening (`docs/DEPLOYMENT.md`): a service that another
 //! process created first with settings gridsentry cannot use stops the start with an error that
 //! names the service, the setting and the fix (the service created by iceoryx2's Python binding,
 //! `tools/tests/iceoryx_peer.py`); a private root path (`IceoryxOptions::root_path`) is created

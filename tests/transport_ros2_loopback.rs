@@ -1,5 +1,5 @@
 //! `transport.ros2_options.loopback_only` (the default) keeps `gridsentry run --ros2` on
-//! 127.0.0.1 (issue 30, defect 1): every UDP socket of the daemon is bound to the loopback
+//! 127.0.0.1: every UDP socket of the daemon is bound to the loopback
 //! address or to the DDS multicast group (`ss -ulpn`), an Eclipse Cyclone DDS writer in another
 //! network namespace that addresses the host's veth address is never matched and none of its
 //! samples reach the daemon, while a peer on loopback still gets its recommendations.

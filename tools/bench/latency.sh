@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Daemon latency benchmark (issue 4): telemetry published -> recommendation received, p50/p99/max
+# Daemon latency benchmark: telemetry published -> recommendation received, p50/p99/max
 # over >= 10,000 closed-loop steps of `gridsentry demo` (simulator + daemon, one process), with the
 # guard forced to simulate the top-8 candidates at every step (safe_rho ~ 0), the GTrXL model with
 # its 864-slot history, over iceoryx2 and over ROS 2 (DDS on loopback). Also reports the daemon's

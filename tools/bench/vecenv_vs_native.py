@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""The Python vector env against the native Rust loop, per env step (issue 3: "the Python vector
-env within 2x of the native Rust loop per step").
+"""The Python vector env against the native Rust loop, per env step (the target: the Python
+vector env within 2x of the native Rust loop per step).
 
 * native: `gridsentry episode --dataset DIR --chronic C --max-steps T` (do-nothing), the env.step
   time its summary line reports;
