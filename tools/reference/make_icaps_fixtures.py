@@ -41,10 +41,6 @@ DATA = os.path.join(fc.ROOT, "data", DATASET)
 OUT = os.path.join(fc.ROOT, "tests", "fixtures", "env", "icaps")
 
 
-def make_env(opponent):
-    return fc.make_env(DATA, opponent)
-
-
 def header_of(name, env, chronic_index, seed, agent, opponent, notes):
     h = fc.header(name, DATASET, env, chronic_index, seed, agent, notes)
     h["reward_class"] = type(env._reward_helper.template_reward).__name__
@@ -80,7 +76,7 @@ def header_of(name, env, chronic_index, seed, agent, opponent, notes):
 
 
 def run(name, chronic_index, agent, seed=0, opponent=False, script=None, notes="", out=OUT):
-    env = make_env(opponent)
+    env = fc.make_env(DATA, opponent)
     obs = env.reset(seed=seed, options={"time serie id": chronic_index})
     recorder = None
     if opponent:

@@ -47,10 +47,6 @@ DATA = os.path.join(fc.ROOT, "data", DATASET)
 OUT = os.path.join(fc.ROOT, "tests", "fixtures", "env", "track1")
 
 
-def make_env(opponent):
-    return fc.make_env(DATA, opponent)
-
-
 def header_of(name, env, chronic_index, agent, opponent, notes):
     h = fc.header(name, DATASET, env, chronic_index, 0, agent, notes)
     if opponent:
@@ -73,7 +69,7 @@ def header_of(name, env, chronic_index, agent, opponent, notes):
 
 
 def run(name, chronic_index, agent, n_steps=None, opponent=False, script=None, notes="", out=OUT):
-    env = make_env(opponent)
+    env = fc.make_env(DATA, opponent)
     obs = env.reset(seed=0, options={"time serie id": chronic_index})
     recorder = None
     if opponent:
@@ -119,7 +115,7 @@ def find_split(env, obs, sub):
 
 
 def scripts():
-    env = make_env(False)
+    env = fc.make_env(DATA, False)
     obs = env.reset(seed=0, options={"time serie id": 0})
     s16, s23, s26, s21 = (find_split(env, obs, s) for s in (16, 23, 26, 21))
     ones = lambda s: [1] * int(env.sub_info[s])  # noqa: E731
