@@ -1,4 +1,4 @@
-//! What the daemon does with hostile, broken or overwhelming input (issue 30): the sequence
+//! What the daemon does with hostile, broken or overwhelming input: the sequence
 //! contract of `node::core` (a restarted simulator is followed, one absurd sequence number
 //! does not shut the stream out), stamps far in the future, physically impossible snapshots,
 //! one WARN line per reason and second however many are rejected, and a flood of telemetry
@@ -9,12 +9,12 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use gridsentry::cli::setup;
 use gridsentry::config::Config;
 use gridsentry::env::Env;
 use gridsentry::msgs::{GridTelemetry, Message, Recommendation, Time, Topic, now_ns};
 use gridsentry::node::core::{DaemonCore, SimCore};
 use gridsentry::node::run::{Bus, RecordFn, run_daemon};
+use gridsentry::node::setup;
 use gridsentry::node::telemetry::{Expect, grid_info, telemetry_from_env};
 use gridsentry::policy::agent::AgentOptions;
 use gridsentry::transport::Inbound;
