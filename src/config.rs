@@ -186,7 +186,8 @@ pub struct SimConfig {
     /// Attackable lines by name (a learned adversary must have been trained on this list); empty:
     /// the dataset's default (`cli::setup::default_attack_lines`).
     pub attack_lines: Vec<String>,
-    /// Apply the daemon's recommendations (closed loop).
+    /// `sim` applies the daemon's recommendations (closed loop; `--closed-loop` / `--open-loop`
+    /// override it); `demo` always does.
     pub closed_loop: bool,
     /// How long to wait for a recommendation before doing nothing (ms).
     pub timeout_ms: u64,
@@ -206,7 +207,7 @@ impl Default for SimConfig {
             schedule: "paper".into(),
             attack_duration: 10,
             attack_lines: Vec::new(),
-            closed_loop: true,
+            closed_loop: false,
             timeout_ms: 2000,
             rate_hz: 0.0,
             chronic: String::new(),

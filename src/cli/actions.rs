@@ -14,6 +14,7 @@ use crate::grid::grid2op;
 
 #[derive(clap::Args)]
 pub struct ActionsArgs {
+    /// grid2op dataset folder.
     #[arg(long, default_value = "data/l2rpn_case14_sandbox")]
     dataset: PathBuf,
     /// Keep topologies that leave a line end alone on a busbar (grid2op's default enumeration).

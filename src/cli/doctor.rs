@@ -12,6 +12,7 @@ use crate::config::Config;
 
 #[derive(Args, Debug)]
 pub struct DoctorArgs {
+    /// Configuration file (default: config/gridsentry.toml when present).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Also print the full effective configuration.

@@ -23,6 +23,7 @@ pub struct EpisodeArgs {
     /// Row of the chronic the episode starts on.
     #[arg(long, default_value_t = 0)]
     start: usize,
+    /// Stop after this many steps (default: the end of the chronic or a game over).
     #[arg(long)]
     max_steps: Option<usize>,
     /// Built-in agent used where no scripted action is given.
@@ -49,6 +50,7 @@ pub struct EpisodeArgs {
     /// Attackable lines by name, comma-separated (default: the dataset's).
     #[arg(long, value_delimiter = ',')]
     attack_lines: Option<Vec<String>>,
+    /// Seed of the episode (the adversary's draws).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// One JSON object per step.

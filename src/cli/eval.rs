@@ -34,8 +34,10 @@ pub struct EvalArgs {
     /// Attack schedule: paper (every 20 steps from step 20) or grid2op.
     #[arg(long, default_value = "paper")]
     pub schedule: String,
+    /// grid2op dataset folder.
     #[arg(long, default_value = "data/rte_case14_realistic")]
     pub dataset: PathBuf,
+    /// The split whose episodes are evaluated: train, validation or test.
     #[arg(long, default_value = "test")]
     pub split: String,
     /// Number of episodes (the first N of the split).
@@ -44,8 +46,11 @@ pub struct EvalArgs {
     /// Episode length in steps (the paper: 864 = 3 days).
     #[arg(long, default_value_t = 864)]
     pub length: usize,
+    /// Seed of the adversary (each episode adds its id).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Configuration file (default: config/gridsentry.toml when present): the agent's settings,
+    /// sim.attack_lines and sim.attack_duration; the flags above have their own defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// One JSON object instead of the table.
@@ -55,6 +60,9 @@ pub struct EvalArgs {
     /// rows), listing each on stderr, instead of refusing the dataset; the split then changes.
     #[arg(long)]
     pub skip_bad_chronics: bool,
+    /// No progress bar and no per-episode lines on stderr.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 pub fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -123,8 +131,10 @@ pub fn evaluate(
             args.length
         );
     }
+    let bar = super::progress_bar(Some(chosen.len() as u64), "eval", args.quiet);
     let mut rows = Vec::new();
     for (k, ep) in chosen.iter().enumerate() {
+        bar.set_message(format!("{} row {}", ep.chronic_name, ep.start));
         let seed = args.seed.wrapping_add(ep.id as u64);
         let mut pending = sim
             .start(ep.chronic, ep.start, Some(ep.length), seed)
@@ -143,23 +153,26 @@ pub fn evaluate(
             }
         }
         let t = &sim.totals;
-        if progress {
-            eprintln!(
-                "episode {}/{} (id {}, {} row {}): {} of {} steps, reward {:.1}{}",
-                k + 1,
-                chosen.len(),
-                ep.id,
-                ep.chronic_name,
-                ep.start,
-                t.steps_survived,
-                t.max_steps,
-                t.reward,
-                if t.game_over {
-                    format!(" — game over: {}", t.game_over_reason)
-                } else {
-                    String::new()
-                }
-            );
+        bar.inc(1);
+        if progress && !args.quiet {
+            bar.suspend(|| {
+                eprintln!(
+                    "episode {}/{} (id {}, {} row {}): {} of {} steps, reward {:.1}{}",
+                    k + 1,
+                    chosen.len(),
+                    ep.id,
+                    ep.chronic_name,
+                    ep.start,
+                    t.steps_survived,
+                    t.max_steps,
+                    t.reward,
+                    if t.game_over {
+                        format!(" — game over: {}", t.game_over_reason)
+                    } else {
+                        String::new()
+                    }
+                )
+            });
         }
         let attack_log: Vec<serde_json::Value> = t
             .attack_log
@@ -181,6 +194,7 @@ pub fn evaluate(
             "actions": t.actions,
         }));
     }
+    bar.finish_and_clear();
     let attack_lines = attackable
         .iter()
         .map(|&l| env.base.branches[l].name.clone())

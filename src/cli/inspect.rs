@@ -14,6 +14,7 @@ pub struct InspectArgs {
     /// One or more MCAP files (finished or not).
     #[arg(required = true)]
     pub logs: Vec<PathBuf>,
+    /// The summary as JSON instead of text.
     #[arg(long)]
     pub json: bool,
     /// One CSV row per message instead of the summary.

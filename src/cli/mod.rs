@@ -40,16 +40,37 @@ enum Command {
     /// List a dataset's episodes and their train / validation / test split.
     Scenarios(scenarios::ScenariosArgs),
     /// The closed-loop demo: simulator + daemon in one process over iceoryx2 (or ROS 2).
+    #[command(mut_arg("ros2", |a| a.help(
+        "Also publish both nodes' messages on ROS 2 (iceoryx2 keeps carrying the closed loop); \
+         with --no-iceoryx2 the loop itself runs over ROS 2 (DDS on loopback unless the config \
+         says otherwise; ROS_DOMAIN_ID honoured; default: the config's transport.ros2)"
+    )))]
     Demo(node::DemoArgs),
     /// The daemon: telemetry in, recommendations out.
+    #[command(mut_arg("ros2", |a| a.help(
+        "Also take telemetry and publish recommendations and status on ROS 2 (DDS on loopback \
+         unless the config says otherwise; ROS_DOMAIN_ID honoured; default: the config's \
+         transport.ros2)"
+    )))]
     Run(node::RunArgs),
-    /// The scenario replayer: telemetry and events out, recommendations applied in closed loop.
+    /// The scenario replayer: telemetry and events out; with --closed-loop (or the config's
+    /// sim.closed_loop) the recommendations received are applied.
+    #[command(mut_arg("ros2", |a| a.help(
+        "Also publish telemetry and events and take recommendations on ROS 2 (DDS on loopback \
+         unless the config says otherwise; ROS_DOMAIN_ID honoured; default: the config's \
+         transport.ros2)"
+    )))]
     Sim(node::SimCmdArgs),
     /// Evaluate an agent on held-out episodes (the paper's tables).
     Eval(eval::EvalArgs),
     /// Which lines a one-line attack turns into an immediate blackout (the attackable subset).
     AttackSurvey(survey::SurveyArgs),
     /// Re-publish an MCAP log, or re-run a model over its telemetry and compare.
+    #[command(mut_arg("ros2", |a| a.help(
+        "Also re-publish on ROS 2 (DDS on loopback unless the config says otherwise; \
+         ROS_DOMAIN_ID honoured; default: the config's transport.ros2); with iceoryx2 on too, \
+         each message is published once per transport"
+    )))]
     Replay(replay::ReplayArgs),
     /// What an MCAP log holds.
     Inspect(inspect::InspectArgs),
@@ -105,6 +126,35 @@ pub(crate) fn emit(text: &str) {
     use std::io::Write;
     let mut out = Stdout::lock();
     let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+}
+
+/// The whole command line (every subcommand and flag), for tests that walk its help.
+pub fn command() -> clap::Command {
+    <Cli as clap::CommandFactory>::command()
+}
+
+/// A progress bar (`what`, count, ETA) on stderr, drawn only when stderr is a terminal
+/// (indicatif's own check) and not `quiet`; `len` None: a spinner with the elapsed time.
+pub(crate) fn progress_bar(len: Option<u64>, what: &str, quiet: bool) -> indicatif::ProgressBar {
+    let target = if quiet {
+        indicatif::ProgressDrawTarget::hidden()
+    } else {
+        indicatif::ProgressDrawTarget::stderr()
+    };
+    let bar = indicatif::ProgressBar::with_draw_target(len, target);
+    let template = if len.is_some() {
+        "{prefix} [{bar:30}] {pos}/{len} {msg} (elapsed {elapsed}, ETA {eta})"
+    } else {
+        "{prefix} {spinner} {msg} (elapsed {elapsed})"
+    };
+    if let Ok(style) = indicatif::ProgressStyle::with_template(template) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix(what.to_string());
+    if len.is_none() && !quiet {
+        bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    }
+    bar
 }
 
 pub fn main() -> ExitCode {

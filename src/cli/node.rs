@@ -29,14 +29,15 @@ pub struct NodeArgs {
     /// Configuration file (default: config/gridsentry.toml when present).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// grid2op dataset folder (default: the config's grid.dataset).
     #[arg(long)]
     pub dataset: Option<PathBuf>,
     /// Protagonist .onnx, or do-nothing / reconnect / greedy.
     #[arg(long)]
     pub model: Option<String>,
     /// Also use ROS 2 (DDS on loopback unless the config says otherwise; ROS_DOMAIN_ID
-    /// honoured). In `demo`, iceoryx2 keeps carrying the closed loop and ROS 2 mirrors every
-    /// message; add --no-iceoryx2 to run the loop over ROS 2.
+    /// honoured): see each command's help for what goes over it (default: the config's
+    /// transport.ros2).
     #[arg(long)]
     pub ros2: bool,
     /// Do not use iceoryx2.
@@ -53,20 +54,31 @@ pub struct NodeArgs {
     pub service_prefix: Option<String>,
 }
 
+/// The scenario flags of `sim` and `demo`. Which scenario plays is chosen by `--chronic` /
+/// `--start` (one scenario) or `--episodes` / `--split` (consecutive episodes of the split, each
+/// the split's 864-step episode); `--steps` only says after how many steps each one stops.
 #[derive(Args, Debug, Clone)]
 pub struct SimArgs {
-    /// none, random or a learned adversary .onnx.
+    /// none, random, dataset (the dataset's own opponent) or a learned adversary .onnx
+    /// (default: the config's sim.adversary).
     #[arg(long)]
     pub adversary: Option<String>,
-    /// paper or grid2op.
+    /// Attack schedule: paper or grid2op (default: the config's sim.schedule).
     #[arg(long)]
     pub schedule: Option<String>,
+    /// Stop each scenario after this many steps; the scenario itself does not change
+    /// (default: the config's sim.steps).
     #[arg(long)]
     pub steps: Option<usize>,
+    /// Play this chronic (folder name) from row --start (default: the config's sim.chronic;
+    /// empty: the first test-split episode).
     #[arg(long)]
     pub chronic: Option<String>,
+    /// First row of the scenario: in --chronic, or rows after the first test-split episode's
+    /// start without it (default: the config's sim.start).
     #[arg(long)]
     pub start: Option<usize>,
+    /// Seed of the adversary and of each episode (default: the config's sim.seed).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Run this many consecutive episodes of `--split` instead of one scenario.
@@ -95,12 +107,17 @@ pub struct SimCmdArgs {
     pub node: NodeArgs,
     #[command(flatten)]
     pub sim: SimArgs,
-    /// Apply the recommendations received (closed loop).
-    #[arg(long)]
+    /// Apply the recommendations received (closed loop; default: the config's
+    /// sim.closed_loop).
+    #[arg(long, conflicts_with = "open_loop")]
     pub closed_loop: bool,
-    /// Open-loop pace, steps/s (0 = as fast as possible).
+    /// Do not wait for recommendations (open loop), whatever the config's sim.closed_loop says.
+    #[arg(long)]
+    pub open_loop: bool,
+    /// Open-loop pace, steps/s (0 = as fast as possible; default: the config's sim.rate_hz).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Print one JSON summary object.
     #[arg(long)]
     pub json: bool,
 }
@@ -295,8 +312,7 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     };
     let info = grid_info(&env, &grid, &table.hash(), &attackable);
     let episodes = if cfg.sim.chronic.is_empty() {
-        let eps = setup::split_episodes(&env, "test", cfg.sim.steps)
-            .or_else(|_| setup::split_episodes(&env, "test", 864))?;
+        let eps = scenario_episodes(&env, "test", cfg.sim.steps)?;
         vec![EpisodeSpec {
             chronic: eps[0].chronic,
             start: eps[0].start.saturating_add(cfg.sim.start),
@@ -314,13 +330,25 @@ fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     Ok((SimCore::new(env, &grid, info, learned), episodes))
 }
 
+/// The split's episodes that `sim` and `demo` play: cut at the split's own length
+/// ([`setup::EPISODE_LENGTH`]), so that `--steps` stops the same scenario early; a dataset whose
+/// chronics are shorter than that is cut at `steps`.
+fn scenario_episodes(
+    env: &crate::env::Env,
+    split: &str,
+    steps: usize,
+) -> anyhow::Result<Vec<crate::env::split::Episode>> {
+    setup::split_episodes(env, split, setup::EPISODE_LENGTH)
+        .or_else(|_| setup::split_episodes(env, split, steps))
+}
+
 fn multi_episodes(
     sim: &SimCore,
     cfg: &Config,
     split: &str,
     n: usize,
 ) -> anyhow::Result<Vec<EpisodeSpec>> {
-    let eps = setup::split_episodes(&sim.env, split, cfg.sim.steps)?;
+    let eps = scenario_episodes(&sim.env, split, cfg.sim.steps)?;
     // More episodes than the split holds: cycle through them again with other seeds.
     Ok((0..n)
         .map(|k| {
@@ -444,10 +472,13 @@ pub fn run_daemon_cmd(args: &RunArgs) -> anyhow::Result<ExitCode> {
             json!({"status": status_json(&status), "mcap": files})
         ));
     } else {
-        eprintln!(
-            "stopped: {} received, {} rejected, {} published; log: {:?}",
-            status.received, status.rejected, status.published, files
-        );
+        super::emit(&format!(
+            "stopped: {} received, {} rejected, {} published; log: {}\n",
+            status.received,
+            status.rejected,
+            status.published,
+            log_text(&files)
+        ));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -463,7 +494,12 @@ fn status_json(s: &crate::msgs::NodeStatus) -> serde_json::Value {
 pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = load_config(&args.node)?;
     apply_sim_args(&mut cfg, &args.sim)?;
-    cfg.sim.closed_loop = args.closed_loop;
+    if args.closed_loop {
+        cfg.sim.closed_loop = true;
+    }
+    if args.open_loop {
+        cfg.sim.closed_loop = false;
+    }
     if let Some(r) = args.rate {
         cfg.sim.rate_hz = r;
         cfg.validate().context("--rate")?;
@@ -472,6 +508,7 @@ pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     if let Some(n) = args.sim.episodes {
         episodes = multi_episodes(&core, &cfg, &args.sim.split, n)?;
     }
+    let scenarios = scenarios_of(&core, &episodes);
     let rec = recorder(&cfg, "gridsentry-sim")?.map(Arc::new);
     let rt = runtime(&cfg)?;
     let report = rt.block_on(async {
@@ -508,6 +545,8 @@ pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     let (p50, p99, max) = report.latency();
     let out = json!({
         "episodes": report.episodes,
+        "scenarios": scenarios,
+        "closed_loop": cfg.sim.closed_loop,
         "timeouts": report.timeouts,
         "latency_us": {"p50": p50, "p99": p99, "max": max},
         "wall_s": report.wall_s,
@@ -516,13 +555,21 @@ pub fn run_sim_cmd(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         super::emit(&format!("{out}\n"));
     } else {
-        for e in &report.episodes {
-            eprintln!(
-                "{} of {} steps survived, {} attacks, {} actions applied, reward {:.1}",
-                e.steps_survived, e.max_steps, e.attacks, e.actions_applied, e.reward
-            );
+        let mut text = String::new();
+        for (k, e) in report.episodes.iter().enumerate() {
+            text += &episode_line(k, report.episodes.len(), &scenarios, e, &cfg.sim.adversary);
         }
-        eprintln!("log: {files:?}");
+        text += &if cfg.sim.closed_loop {
+            format!(
+                "closed loop: {} timeouts (steps that went on without a recommendation after \
+                 sim.timeout_ms = {} ms)\n",
+                report.timeouts, cfg.sim.timeout_ms
+            )
+        } else {
+            "open loop: recommendations not applied\n".to_string()
+        };
+        text += &format!("log: {}\n", log_text(&files));
+        super::emit(&text);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -540,6 +587,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     if let Some(n) = args.sim.episodes {
         episodes = multi_episodes(&sim, &cfg, &args.sim.split, n)?;
     }
+    let scenarios = scenarios_of(&sim, &episodes);
     let rec = recorder(&cfg, "gridsentry-demo")?.map(Arc::new);
     let rt = runtime(&cfg)?;
     // iceoryx2 carries the closed loop when it is on; `--ros2` then also publishes every
@@ -641,6 +689,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         "reward": report.episodes.iter().map(|e| e.reward).sum::<f64>(),
         "game_over": totals.game_over_reason,
         "episodes": report.episodes.len(),
+        "scenarios": scenarios,
         "model": cfg.model.path,
         "adversary": cfg.sim.adversary,
         "transport": match (ice, ros2) {
@@ -654,19 +703,31 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         super::emit(&format!("{out}\n"));
     } else {
-        super::emit(&format!(
-            "gridsentry demo: {} of {} steps survived ({}), {} attacks by the {} adversary, {} recommendations, {} actions applied, {} rejected\n\
-             round trip telemetry → recommendation: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {}\n\
+        let n = report.episodes.len();
+        let mut text = String::new();
+        if n > 1 {
+            for (k, e) in report.episodes.iter().enumerate() {
+                text += &episode_line(k, n, &scenarios, e, &cfg.sim.adversary);
+            }
+        }
+        let survived = report.episodes.iter().filter(|e| !e.game_over).count();
+        let ending = match (n, totals.game_over) {
+            (1, true) => format!("game over: {}", totals.game_over_reason),
+            (1, false) => "survived".into(),
+            _ => format!("{survived} of {n} episodes survived"),
+        };
+        text += &format!(
+            "gridsentry demo{}: {} of {} steps survived ({ending}), {}, {} recommendations, {} actions applied, {} rejected\n\
+             round trip telemetry → recommendation: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {}, {} timeouts\n\
              log: {}\n",
+            if n > 1 {
+                format!(", total of {n} episodes")
+            } else {
+                String::new()
+            },
             out["steps_survived"],
             out["max_steps"],
-            if totals.game_over {
-                format!("game over: {}", totals.game_over_reason)
-            } else {
-                "survived".into()
-            },
-            out["attacks"],
-            cfg.sim.adversary,
+            attacks_text(out["attacks"].as_u64().unwrap_or(0), &cfg.sim.adversary),
             out["recommendations"],
             out["actions_applied"],
             out["rejected"],
@@ -674,11 +735,82 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             p99,
             max,
             out["transport"].as_str().unwrap_or(""),
-            files
-                .first()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| "(not recorded)".into()),
-        ));
+            report.timeouts,
+            log_text(&files),
+        );
+        super::emit(&text);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Each episode's chronic (folder name) and start row, as the summaries report them.
+fn scenarios_of(sim: &SimCore, episodes: &[EpisodeSpec]) -> Vec<serde_json::Value> {
+    episodes
+        .iter()
+        .map(|e| {
+            let name = sim
+                .env
+                .chronics
+                .get(e.chronic)
+                .and_then(|p| p.file_name())
+                .map_or_else(
+                    || e.chronic.to_string(),
+                    |f| f.to_string_lossy().into_owned(),
+                );
+            json!({"chronic": name, "start": e.start})
+        })
+        .collect()
+}
+
+/// "N attacks by the X adversary", or "no adversary".
+fn attacks_text(attacks: u64, adversary: &str) -> String {
+    if adversary == "none" {
+        "no adversary".into()
+    } else {
+        format!("{attacks} attacks by the {adversary} adversary")
+    }
+}
+
+/// One summary line of episode `k` of `n`.
+fn episode_line(
+    k: usize,
+    n: usize,
+    scenarios: &[serde_json::Value],
+    e: &crate::node::core::SimTotals,
+    adversary: &str,
+) -> String {
+    let scenario = scenarios.get(k).map_or(String::new(), |s| {
+        format!(
+            " (chronic {} row {})",
+            s["chronic"].as_str().unwrap_or("?"),
+            s["start"]
+        )
+    });
+    format!(
+        "episode {}/{n}{scenario}: {} of {} steps survived ({}), {}, {} actions applied, reward {:.1}\n",
+        k + 1,
+        e.steps_survived,
+        e.max_steps,
+        if e.game_over {
+            format!("game over: {}", e.game_over_reason)
+        } else {
+            "survived".into()
+        },
+        attacks_text(e.attacks as u64, adversary),
+        e.actions_applied,
+        e.reward
+    )
+}
+
+/// The log files written, or "(not recorded)".
+fn log_text(files: &[PathBuf]) -> String {
+    if files.is_empty() {
+        "(not recorded)".into()
+    } else {
+        files
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }

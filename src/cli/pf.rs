@@ -37,6 +37,7 @@ pub struct PfArgs {
     /// Convergence tolerance on the power mismatch (pu).
     #[arg(long, default_value_t = 1e-8)]
     tol: f64,
+    /// Newton-Raphson iterations before giving up (exit 2: not converged).
     #[arg(long, default_value_t = 10)]
     max_iter: usize,
     /// Also time N solves (flat start, warm start after +1 % injections, DC) and report medians.

@@ -21,6 +21,7 @@ use crate::record::read_contract_messages;
 
 #[derive(Args, Debug)]
 pub struct ReplayArgs {
+    /// The MCAP log (one file) to re-publish or compare.
     pub log: PathBuf,
     #[command(flatten)]
     pub node: NodeArgs,
@@ -34,8 +35,12 @@ pub struct ReplayArgs {
     /// Only re-publish these topics (default: all the contract's topics in the log).
     #[arg(long, value_delimiter = ',')]
     pub topics: Vec<String>,
+    /// One JSON object instead of the text summary.
     #[arg(long)]
     pub json: bool,
+    /// No progress bar on stderr.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 pub fn run(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
@@ -75,10 +80,7 @@ fn compare(args: &ReplayArgs, model: &str) -> anyhow::Result<ExitCode> {
             _ => None,
         })
         .collect();
-    let bar = indicatif::ProgressBar::new(telemetry.len() as u64);
-    if args.json {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+    let bar = super::progress_bar(Some(telemetry.len() as u64), "replay", args.quiet);
     let mut differences = Vec::new();
     let mut compared = 0;
     let mut rejected = 0;
@@ -182,10 +184,7 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
             cfg.transport.ros2,
             true,
         )?;
-        let bar = indicatif::ProgressBar::new(messages.len() as u64);
-        if args.json {
-            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-        }
+        let bar = super::progress_bar(Some(messages.len() as u64), "replay", args.quiet);
         let started = Instant::now();
         // The file order need not be log-time order (inbound messages carry their receive time).
         let first = messages.iter().map(|(_, l, _)| *l).min().unwrap_or(0);
@@ -207,16 +206,21 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
             bar.inc(1);
         }
         bar.finish_and_clear();
-        anyhow::Ok(count)
+        let names: Vec<String> = ts.iter().map(|t| t.name().to_string()).collect();
+        anyhow::Ok((count, names))
     })?;
-    let out = json!({"log": args.log, "messages": messages.len(), "published": published, "undecodable": undecodable, "damaged_records": damaged});
+    let (published, names) = published;
+    // `published` counts publications: each message once per transport.
+    let out = json!({"log": args.log, "messages": messages.len(), "transports": names, "published": published, "undecodable": undecodable, "damaged_records": damaged});
     if args.json {
         super::emit(&format!("{out}\n"));
     } else {
         super::emit(&format!(
-            "re-published {} messages of {} ({} undecodable){}\n",
-            published,
+            "re-published {} messages of {} on {} ({} publications: each message once per transport; {} undecodable){}\n",
+            messages.len(),
             args.log.display(),
+            names.join(" + "),
+            published,
             undecodable,
             damaged_note(damaged)
         ));

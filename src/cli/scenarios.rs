@@ -12,6 +12,7 @@ use crate::grid::grid2op;
 
 #[derive(clap::Args)]
 pub struct ScenariosArgs {
+    /// grid2op dataset folder.
     #[arg(long, default_value = "data/rte_case14_realistic")]
     dataset: PathBuf,
     /// Episode length in steps (the paper: 864 = 3 days at 5 minutes).
@@ -20,6 +21,7 @@ pub struct ScenariosArgs {
     /// Only this split: train, validation or test.
     #[arg(long)]
     split: Option<String>,
+    /// The episodes as one JSON array.
     #[arg(long)]
     json: bool,
     /// Generate this many new scenarios (of --length steps) into --out instead of listing.
@@ -28,12 +30,16 @@ pub struct ScenariosArgs {
     /// Output dataset folder for --generate.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Seed of --generate (the same seed gives the same scenarios).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Leave out chronics that cannot give episodes (a table missing, unreadable or without
     /// rows), listing each on stderr, instead of refusing the dataset; the split then changes.
     #[arg(long)]
     skip_bad_chronics: bool,
+    /// No progress indicator on stderr.
+    #[arg(long)]
+    quiet: bool,
 }
 
 pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
@@ -48,7 +54,11 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
             seed: args.seed,
             ..Default::default()
         };
-        let folders = generator::generate(&ds, out, &opts)?;
+        let bar = super::progress_bar(None, "scenarios --generate", args.quiet);
+        bar.set_message(format!("{count} scenarios of {} steps", args.length));
+        let folders = generator::generate(&ds, out, &opts);
+        bar.finish_and_clear();
+        let folders = folders?;
         super::emit(&format!(
             "wrote {} scenarios of {} steps to {}\n",
             folders.len(),

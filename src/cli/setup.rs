@@ -215,8 +215,12 @@ fn own_opponent(env: &Env, a: &AdversarySpec<'_>) -> anyhow::Result<Opponent> {
         .with_context(|| format!("adversary dataset: {shown}"))
 }
 
-/// The episodes of a split (864-step episodes of the fixed split, `env::split`); a chronic that
-/// cannot give episodes is an error.
+/// The length of the fixed split's episodes (the paper's 3 days at 5 minutes): the default of
+/// every `--length`, and the cut of the scenarios `sim` and `demo` play.
+pub const EPISODE_LENGTH: usize = 864;
+
+/// The episodes of a split (`length`-step episodes of the fixed split, `env::split`); a chronic
+/// that cannot give episodes is an error.
 pub fn split_episodes(
     env: &Env,
     split_name: &str,

@@ -22,15 +22,19 @@ pub struct SurveyArgs {
     /// Rank the policy's top-k candidates by simulation (ONNX agents).
     #[arg(long)]
     pub guard: bool,
+    /// grid2op dataset folder.
     #[arg(long, default_value = "data/rte_case14_realistic")]
     pub dataset: PathBuf,
     /// The split whose episodes are attacked (never the test split when choosing lines).
     #[arg(long, default_value = "train")]
     pub split: String,
+    /// Episodes of --split attacked per line (the first N).
     #[arg(long, default_value_t = 10)]
     pub episodes: usize,
+    /// Episode length in steps (the paper: 864 = 3 days).
     #[arg(long, default_value_t = 864)]
     pub length: usize,
+    /// Seed of the attacks (each episode adds its id).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// An attack is a blackout when the game ends at most this many steps after it.
@@ -42,10 +46,16 @@ pub struct SurveyArgs {
     /// Comma-separated line names to survey (default: every line of the grid).
     #[arg(long, value_delimiter = ',')]
     pub lines: Vec<String>,
+    /// Configuration file (default: config/gridsentry.toml when present): the agent's settings
+    /// and the configured sim.attack_lines the verdicts are checked against.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// One JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// No progress bar and no per-line results on stderr.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// Attacks and the blackouts among them, over an evaluation's episodes.
@@ -98,10 +108,13 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
         config: args.config.clone(),
         json: true,
         skip_bad_chronics: false,
+        quiet: true,
     };
     let started = std::time::Instant::now();
     let mut out = Vec::new();
+    let bar = super::progress_bar(Some(lines.len() as u64), "attack-survey", args.quiet);
     for line in &lines {
+        bar.set_message(line.clone());
         let rows = evaluate(&cfg, &eval, Some(std::slice::from_ref(line)), false)?.rows;
         let (attacks, blacked) = blackouts(&rows, args.within);
         let steps: Vec<f64> = rows.iter().filter_map(|r| r["steps"].as_f64()).collect();
@@ -112,10 +125,13 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
             Some(blacked as f64 / attacks as f64)
         };
         let attackable = rate.is_some_and(|r| r < args.threshold);
-        if !args.json {
-            eprintln!(
-                "{line}: {attacks} attacks, {blacked} blackouts, {steps_mean:.1} steps survived"
-            );
+        bar.inc(1);
+        if !args.json && !args.quiet {
+            bar.suspend(|| {
+                eprintln!(
+                    "{line}: {attacks} attacks, {blacked} blackouts, {steps_mean:.1} steps survived"
+                )
+            });
         }
         out.push(json!({
             "line": line,
@@ -127,6 +143,7 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
             "attackable": attackable,
         }));
     }
+    bar.finish_and_clear();
     let verdict = |name: &str| {
         out.iter()
             .find(|r| r["line"] == name)

@@ -44,6 +44,24 @@ impl Agent {
             path: shown.clone(),
             message,
         };
+        // The kind first: an adversary's metadata lacks the action table, and saying so would
+        // hide that the wrong kind of model was given.
+        match model.meta("gridsentry.kind") {
+            Some("adversary") => {
+                return Err(fail(
+                    "this is an adversary model (gridsentry.kind = \"adversary\": it chooses lines \
+                     to attack), not a protagonist (an agent choosing grid actions); give it to \
+                     --adversary, and a protagonist .onnx or do-nothing / reconnect / greedy here"
+                        .into(),
+                ));
+            }
+            Some(kind) if kind != "protagonist" => {
+                return Err(fail(format!(
+                    "gridsentry.kind is {kind:?}, expected \"protagonist\""
+                )));
+            }
+            _ => {}
+        }
         let spec = spec_for(grid, &env.layout, &env.gens);
         let want = [
             ("gridsentry.obs_spec_hash", spec.hash(), "observation spec"),
@@ -65,13 +83,6 @@ impl Agent {
         {
             return Err(fail(format!(
                 "gridsentry.grid is {g:?}, this daemon serves {grid:?}"
-            )));
-        }
-        if let Some(kind) = model.meta("gridsentry.kind")
-            && kind != "protagonist"
-        {
-            return Err(fail(format!(
-                "gridsentry.kind is {kind:?}, expected \"protagonist\""
             )));
         }
         let card = path.with_extension("json");
