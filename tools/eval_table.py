@@ -1,11 +1,14 @@
 """The paper's Table 1/2 on our simulator: every agent row × every attack column, each cell from
 `gridsentry eval --json` (the daemon's own decision code) on the same held-out episodes and seeds.
 
-    .venv/bin/python tools/eval_table.py [--dataset DIR] [--episodes 30] [--seed 0] [--out docs/results]
+    .venv/bin/python tools/eval_table.py [--dataset DIR] [--episodes 30] [--seed 0] [--out runs/eval_table]
+    .venv/bin/python tools/eval_table.py --episodes 1 --only DoNothing --random-seeds 0 --out runs/smoke
 
 Writes OUT/table.json (every cell with its per-episode figures), OUT/table.md (steps survived and
 reward, mean ± std) and OUT/steps.png (a bar chart). Rows whose model file is missing are skipped
 and listed; the paper's published numbers are printed beside ours as reference rows, marked so.
+Replacing a committed table (docs/results/...) needs --force; a progress bar (cells done, ETA)
+goes to stderr when it is a terminal.
 """
 from __future__ import annotations
 
@@ -17,6 +20,9 @@ import sys
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+import outputs  # noqa: E402
 BIN = ROOT / "target/release/gridsentry"
 
 ROWS = [
@@ -101,10 +107,13 @@ def row_names(text: str, names: list[str]) -> set[str]:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dataset", default="data/rte_case14_realistic")
-    ap.add_argument("--episodes", type=int, default=30)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="docs/results")
+    ap.add_argument("--dataset", default="data/rte_case14_realistic", help="grid2op dataset folder")
+    ap.add_argument("--episodes", type=int, default=30, help="test-split episodes per cell")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the no-attack and learned columns")
+    ap.add_argument("--out", default="runs/eval_table",
+                    help="folder for table.json, table.md, steps.png (default git-ignored)")
+    ap.add_argument("--force", action="store_true", help="allow replacing files git tracks (a committed table)")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--label", default=None, help="dataset name shown in the table and chart")
     ap.add_argument("--random-seeds", default="0,100,200,300,400",
                     help="attack seeds of the random column, pooled (one draw of attack sequences is noisy)")
@@ -117,6 +126,7 @@ def main():
     if not BIN.exists():
         raise SystemExit(f"{BIN} missing: cargo build --release")
     out = ROOT / args.out
+    outputs.check_writable([out / "table.json", out / "table.md", out / "steps.png"], args.force)
     out.mkdir(parents=True, exist_ok=True)
     random_seeds = [int(x) for x in args.random_seeds.split(",") if x.strip()] or [args.seed]
     table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed,
@@ -130,13 +140,24 @@ def main():
         unknown = only - {name for name, _, _ in ROWS}
         if unknown:
             raise SystemExit(f"--only: no row named {sorted(unknown)}")
-        if not (out / "table.json").exists():
-            raise SystemExit(f"--only/--columns: {out / 'table.json'} missing; run the whole table")
-        old = json.loads((out / "table.json").read_text())
-        if (old["dataset"], old["episodes_requested"], old["seed"], old.get("random_seeds")) != \
-                (args.dataset, args.episodes, args.seed, random_seeds):
-            raise SystemExit(f"--only: {out / 'table.json'} was made with other settings; run the whole table")
-        kept = {r["row"]: r for r in old["rows"]}
+        if (out / "table.json").exists():
+            old = json.loads((out / "table.json").read_text())
+            if (old["dataset"], old["episodes_requested"], old["seed"], old.get("random_seeds")) != \
+                    (args.dataset, args.episodes, args.seed, random_seeds):
+                raise SystemExit(f"--only: {out / 'table.json'} was made with other settings; run the whole table")
+            kept = {r["row"]: r for r in old["rows"]}
+        elif columns:
+            raise SystemExit(f"--columns: {out / 'table.json'} missing: the other cells of a row come from it")
+        else:
+            print(f"note: no {out / 'table.json'} yet: the table holds the --only rows alone", file=sys.stderr)
+    from tqdm import tqdm
+
+    todo = sum(len(random_seeds) if adv == "random" else 1
+               for name, agent, _ in ROWS if not (only and name not in only)
+               if not (agent.endswith(".onnx") and not (ROOT / agent).exists())
+               for col, adv in COLUMNS if not (columns and col not in columns)
+               if not (adv.endswith(".onnx") and not (ROOT / adv).exists()))
+    bar = tqdm(total=todo, desc="eval_table", unit="run", disable=True if args.quiet else None)
     for name, agent, extra in ROWS:
         if only and name not in only:
             if name in kept:
@@ -158,7 +179,9 @@ def main():
             seeds = random_seeds if adversary == "random" else [args.seed]
             runs = []
             for seed in seeds:
+                bar.set_postfix_str(f"{name} / {col}")
                 r, cmd = run_cell(args.dataset, agent, extra, adversary, args.episodes, seed)
+                bar.update(1)
                 r["command"] = " ".join(cmd[1:])
                 for e in r["episodes"]:
                     e["actions_applied_steps"] = len(e.pop("actions", []))
@@ -167,10 +190,11 @@ def main():
             res = pooled(runs)
             res["wall_s"] = time.time() - t0
             row["cells"][col] = res
-            print(f"{name:22s} {col:10s} steps {res['steps_mean']:6.1f} ± {res['steps_std']:6.1f}  "
-                  f"reward {res['reward_mean']:6.1f} ± {res['reward_std']:6.1f}  ({len(res['episodes'])} episodes, "
-                  f"{res['wall_s']:.0f} s)", flush=True)
+            bar.write(f"{name:22s} {col:10s} steps {res['steps_mean']:6.1f} ± {res['steps_std']:6.1f}  "
+                      f"reward {res['reward_mean']:6.1f} ± {res['reward_std']:6.1f}  ({len(res['episodes'])} episodes, "
+                      f"{res['wall_s']:.0f} s)", file=sys.stdout)
         table["rows"].append(row)
+    bar.close()
     (out / "table.json").write_text(json.dumps(table, indent=1))
     n = max((len(r["cells"]["no attack"]["episodes"]) for r in table["rows"] if "no attack" in r["cells"]), default=0)
     lines = [f"Dataset `{label}`, test split, {n} episodes of 864 steps, seed {args.seed}; the random column pools "

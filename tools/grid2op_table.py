@@ -4,7 +4,9 @@ and seeds, our ONNX policies run by tools/grid2op_agent.py (grid2op's observatio
 gridsentry's encoder), the random adversary on the paper's schedule by tools/grid2op_opponent.py.
 
     .venv/bin/python tools/grid2op_table.py [--dataset /tmp/gen/rte_case14_realistic]
-        [--episodes-from docs/results/generated/table.json] [--out docs/results/generated]
+        [--episodes-from docs/results/generated/table.json] [--out runs/grid2op_table]
+    .venv/bin/python tools/grid2op_table.py --dataset data/rte_case14_realistic \
+        --episodes-from runs/smoke/table.json --only DoNothing --out runs/smoke
 
 Steps survived = env.step calls before the game over (all of them when the episode completes);
 reward = the sum over surviving steps of grid2op's L2RPNReward / n_line (the per-step [0, 1]
@@ -13,7 +15,10 @@ in the loop and are not run here. The learned adversary (models/adversary_test.o
 grid2op opponent (tools/grid2op_opponent.py's LearnedScheduleOpponent: the ONNX model on
 gridsentry's encoding of grid2op's observation, the best-scored connected line).
 
-Writes OUT/grid2op_table.json and OUT/grid2op_table.md.
+Writes OUT/grid2op_table.json and OUT/grid2op_table.md, and the PPO_SB3 row's figures into a copy
+of its model card, OUT/PPO_SB3.json (`--update-card` writes them into models/ppo_sb3/PPO_SB3.json
+itself). Replacing a file git tracks (a committed table, the shipped card) needs --force; a
+progress bar goes to stderr when it is a terminal.
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ from grid2op.Reward import L2RPNReward  # noqa: E402
 from lightsim2grid import LightSimBackend  # noqa: E402
 
 import grid2op_opponent  # noqa: E402
+import outputs  # noqa: E402
 from eval_table import row_names  # noqa: E402  (one --only parser for both tables)
 from grid2op_agent import GridsentryAgent  # noqa: E402
 
@@ -96,33 +102,47 @@ def run_episode(env, agent, chronic_index: int, seed: int) -> dict:
 
 
 def write_card_evaluation(model_dir: pathlib.Path, row: dict, args) -> None:
-    """A baseline trained here (PPO_SB3) keeps its held-out figures in its own card."""
-    card_path = model_dir / "PPO_SB3.json"
-    if not card_path.exists():
+    """A baseline trained here (PPO_SB3) keeps its held-out figures in its card: a copy under
+    OUT, or the model's own card with --update-card. Paths in it are relative to the repository."""
+    source = model_dir / "PPO_SB3.json"
+    if not source.exists():
         return
-    card = json.loads(card_path.read_text())
+    card_path = source if args.update_card else ROOT / args.out / "PPO_SB3.json"
+    card = json.loads(source.read_text())
     card["evaluation"] = {
-        "protocol": (f"tools/grid2op_table.py --dataset {args.dataset}: inside grid2op {grid2op.__version__} + "
-                     f"LightSimBackend, the test episodes and seeds of {args.episodes_from} (gridsentry's test split), "
+        "protocol": (f"tools/grid2op_table.py --dataset {outputs.repo_path(args.dataset)}: inside grid2op "
+                     f"{grid2op.__version__} + LightSimBackend, the test episodes and seeds of "
+                     f"{outputs.repo_path(ROOT / args.episodes_from)} (gridsentry's test split), "
                      "paper schedule for the random and learned (models/adversary_test.onnx) adversaries, "
                      "steps survived and reward (sum of L2RPNReward / n_line)"),
         **{f"test_adversary_{col.replace(' ', '_')}": {k: cell[k] for k in ("steps_mean", "steps_std", "reward_mean", "reward_std")}
            | {"episodes": cell["episodes"]} for col, cell in row["cells"].items()},
     }
+    card_path.parent.mkdir(parents=True, exist_ok=True)
     card_path.write_text(json.dumps(card, indent=2) + "\n")
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--dataset", default="/tmp/gen/rte_case14_realistic")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", default="/tmp/gen/rte_case14_realistic", help="grid2op dataset folder")
     ap.add_argument("--episodes-from", default="docs/results/generated/table.json",
                     help="tools/eval_table.py output: its episodes (chronic, seed) are replayed here")
-    ap.add_argument("--out", default="docs/results/generated")
+    ap.add_argument("--out", default="runs/grid2op_table",
+                    help="folder for grid2op_table.json, grid2op_table.md and the card copy (default git-ignored)")
+    ap.add_argument("--update-card", action="store_true",
+                    help="write the PPO_SB3 figures into models/ppo_sb3/PPO_SB3.json itself (with --force)")
+    ap.add_argument("--force", action="store_true", help="allow replacing files git tracks")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
                     "kept from OUT/grid2op_table.json (same dataset)")
     ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
                     "retraining adversary_test); the other cells are kept from OUT/grid2op_table.json")
     args = ap.parse_args()
+    out = ROOT / args.out
+    targets = [out / "grid2op_table.json", out / "grid2op_table.md", out / "PPO_SB3.json"]
+    if args.update_card:
+        targets.append(ROOT / "models/ppo_sb3/PPO_SB3.json")
+    outputs.check_writable(targets, args.force)
     source = json.loads((ROOT / args.episodes_from).read_text())
     first_cell = source["rows"][0]["cells"]["no attack"]
     episodes = [(e["id"], e["chronic"], e["start"], e["seed"]) for e in first_cell["episodes"]]
@@ -148,10 +168,19 @@ def main():
         unknown = only - {name for name, _ in ROWS}
         if unknown:
             raise SystemExit(f"--only: no row named {sorted(unknown)}")
-        old = json.loads((ROOT / args.out / "grid2op_table.json").read_text())
-        if old["dataset"] != args.dataset:
-            raise SystemExit("--only: the existing table was made on another dataset; run the whole table")
-        kept = {r["row"]: r for r in old["rows"]}
+        old_path = out / "grid2op_table.json"
+        if old_path.exists():
+            old = json.loads(old_path.read_text())
+            if old["dataset"] != args.dataset:
+                raise SystemExit("--only: the existing table was made on another dataset; run the whole table")
+            kept = {r["row"]: r for r in old["rows"]}
+        elif columns:
+            raise SystemExit(f"--columns: {old_path} missing: the other cells of a row come from it")
+    from tqdm import tqdm
+
+    todo = sum(len(column_episodes[c]) for name, _ in ROWS if not (only and name not in only)
+               for c, _ in COLUMNS if not (columns and c not in columns))
+    bar = tqdm(total=todo, desc="grid2op_table", unit="episode", disable=True if args.quiet else None)
     for name, agent_spec in ROWS:
         if only and name not in only:
             if name in kept and all(c in kept[name]["cells"] for c, _ in COLUMNS):
@@ -174,8 +203,10 @@ def main():
             agent = make_agent(env, agent_spec, args.dataset)
             t0 = time.time()
             results = []
+            bar.set_postfix_str(f"{name} / {column}")
             for ep_id, chronic, _, seed in column_episodes[column]:
                 r = run_episode(env, agent, chronics.index(chronic), seed)
+                bar.update(1)
                 results.append({"id": ep_id, "chronic": chronic, "seed": seed, **r})
             steps = [r["steps"] for r in results]
             rewards = [r["reward"] for r in results]
@@ -183,8 +214,9 @@ def main():
                     "reward_mean": statistics.fmean(rewards), "reward_std": float(np.std(rewards)),
                     "wall_s": time.time() - t0}
             row["cells"][column] = cell
-            print(f"{name:15s} {column:10s} steps {cell['steps_mean']:6.1f} ± {cell['steps_std']:6.1f}  "
-                  f"reward {cell['reward_mean']:6.1f} ± {cell['reward_std']:6.1f}  ({cell['wall_s']:.0f} s)", flush=True)
+            bar.write(f"{name:15s} {column:10s} steps {cell['steps_mean']:6.1f} ± {cell['steps_std']:6.1f}  "
+                      f"reward {cell['reward_mean']:6.1f} ± {cell['reward_std']:6.1f}  ({cell['wall_s']:.0f} s)",
+                      file=sys.stdout)
             env.close()
         table["rows"].append(row)
         if agent_spec.startswith("sb3:"):
@@ -206,8 +238,8 @@ def main():
         lines.append(f"| {row['row']} | " + " | ".join(cells) + " |")
     if skipped:
         lines += ["", "Skipped: " + ", ".join(skipped)]
+    bar.close()
     table["skipped"] = skipped
-    out = ROOT / args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "grid2op_table.json").write_text(json.dumps(table, indent=1))
     (out / "grid2op_table.md").write_text("\n".join(lines) + "\n")

@@ -3,7 +3,8 @@
 LightSimBackend, on the TRAIN episodes of gridsentry's fixed split, and written with a model card.
 
     .venv/bin/python tools/baselines/ppo_sb3.py --dataset /tmp/gen/rte_case14_realistic \
-        --iterations 200000 --out models/ppo_sb3
+        --iterations 200000 --out models/ppo_sb3 --force
+(without --out the model goes to runs/ppo_sb3; replacing the shipped models/ppo_sb3 needs --force)
 
 What is the package's and what is ours:
 * `l2rpn_baselines.PPO_SB3.train(env, iterations=N, save_path=OUT, name="PPO_SB3", logs_dir=...)`
@@ -65,11 +66,21 @@ def make_train_env(dataset: str, chronics: list[str]):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dataset", default="/tmp/gen/rte_case14_realistic")
+    ap.add_argument("--dataset", default="/tmp/gen/rte_case14_realistic", help="grid2op dataset folder")
     ap.add_argument("--iterations", type=int, default=200_000, help="environment steps (SB3 total_timesteps)")
-    ap.add_argument("--out", default="models/ppo_sb3")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="runs/ppo_sb3", help="folder for the model and its card")
+    ap.add_argument("--seed", type=int, default=0, help="env seed")
+    ap.add_argument("--force", action="store_true", help="allow replacing files git tracks (models/ppo_sb3)")
     args = ap.parse_args(argv)
+    import sys
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+    import outputs
+
+    out_dir = pathlib.Path(args.out)
+    outputs.check_writable([out_dir / f"{NAME}.json", out_dir / NAME / f"{NAME}.zip",
+                            out_dir / NAME / "act_attr_to_keep.json", out_dir / NAME / "obs_attr_to_keep.json"],
+                           args.force)
     from l2rpn_baselines.PPO_SB3 import train
 
     out = pathlib.Path(args.out)

@@ -1,7 +1,7 @@
 """Policy distillation: a trained GTrXL protagonist (the teacher) into a smaller GTrXL, one file.
 
-    .venv/bin/python tools/train/distill_gtrxl.py --teacher models/adv_tppo.onnx --epochs 150 \
-        --threads 2 --run-dir runs/adv_tppo_small --out models/adv_tppo_small.onnx
+    .venv/bin/python tools/train/distill_gtrxl.py --teacher models/adv_tppo.onnx --epochs 150 --threads 2 --run-dir runs/adv_tppo_small
+(writes runs/adv_tppo_small/model.onnx; replacing the shipped models/adv_tppo_small.onnx needs --out it and --force)
 
 Why: in the daemon's closed loop the ONNX inference of the 2.8 M-parameter teacher is 80-90 % of
 a step (tools/bench/README.md, latency.sh), most of it the two 400-wide GRU gates. The student has
@@ -311,9 +311,10 @@ def train(args: Args) -> dict:
         logger.log(global_step, metrics)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(kl=f"{metrics['distill/kl_last_pass']:.3f}",
-                            agree=f"{metrics['distill/argmax_agreement_rollout']:.3f}",
-                            s_len=f"{sm['charts/episode_length']:.0f}", t_len=f"{tm['charts/episode_length']:.0f}")
+            bar.set_postfix(kl=common.bar_num(metrics['distill/kl_last_pass'], ".3f"),
+                            agree=common.bar_num(metrics['distill/argmax_agreement_rollout'], ".3f"),
+                            s_len=common.bar_num(sm['charts/episode_length']),
+                            t_len=common.bar_num(tm['charts/episode_length']))
         if args.checkpoint_every and epoch % args.checkpoint_every == 0:
             common.save_checkpoint(run_dir / "checkpoint.pt", policy=student, optimizer=optimizer, epoch=epoch,
                                    global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)

@@ -1,6 +1,8 @@
 """The GTrXL ort-path parity fixture for the Rust tests (tests/fixtures/policy/gtrxl_parity.*).
 
-    .venv/bin/python tools/train/make_parity_fixture.py            # writes the three files
+    .venv/bin/python tools/train/make_parity_fixture.py --out runs/parity_fixture
+    .venv/bin/python tools/train/make_parity_fixture.py --out tests/fixtures/policy --force
+(the second replaces the committed fixture; without --out the files go to runs/parity_fixture)
 
 * gtrxl_parity.onnx: a GTrXL export (gtrxl.py) over the sandbox env (data/l2rpn_case14_sandbox,
   default action table), M = 864, memory_dim 256 (d_head 128), random init with a fixed seed (the
@@ -42,6 +44,8 @@ import gtrxl  # noqa: E402
 import quantize  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools"))
+import outputs  # noqa: E402
 OUT = ROOT / "tests/fixtures/policy"
 SEED = 20261213
 INT8 = {"per_channel": False, "reduce_range": False, "float32_layers": "embed+head"}  # as models/*.int8.onnx
@@ -124,11 +128,13 @@ def int8_reference(out_json: pathlib.Path, fixtures: pathlib.Path = OUT) -> dict
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--steps", type=int, default=1100)
-    ap.add_argument("--embed", type=int, default=128)
-    ap.add_argument("--d-ff", type=int, default=128)
-    ap.add_argument("--out", default=str(OUT))
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=1100, help="observations recorded (over several episodes)")
+    ap.add_argument("--embed", type=int, default=128, help="residual width of the fixture GTrXL")
+    ap.add_argument("--d-ff", type=int, default=128, help="feed-forward width of the fixture GTrXL")
+    ap.add_argument("--out", default=str(ROOT / "runs/parity_fixture"),
+                    help="folder for the fixture files (the committed one: tests/fixtures/policy, with --force)")
+    ap.add_argument("--force", action="store_true", help="allow replacing files git tracks")
     ap.add_argument("--int8-reference", metavar="OUT.json",
                     help="only write onnxruntime's outputs for the committed int8 fixture model on this machine")
     args = ap.parse_args(argv)
@@ -141,6 +147,8 @@ def main(argv=None):
 
     torch.set_num_threads(1)
     out = pathlib.Path(args.out)
+    outputs.check_writable([out / n for n in ("gtrxl_parity.onnx", "gtrxl_parity_obs.f32", "gtrxl_parity.json",
+                                              "gtrxl_parity.int8.onnx")], args.force)
     out.mkdir(parents=True, exist_ok=True)
     env = gridsentry.Env({"dataset": str(ROOT / "data/l2rpn_case14_sandbox")})
     torch.manual_seed(SEED)

@@ -142,7 +142,8 @@ def write_sidecar(model_path, out=None, check: int = 64, seed: int = 0) -> pathl
 
 
 def main(argv=None):
-    args = common.parse_args(Args, description=__doc__, argv=argv)
+    args = common.parse_args(Args, description=__doc__, argv=argv,
+                             outputs=lambda a: [pathlib.Path(a.out) if a.out else sidecar_path(a.model)])
     out = write_sidecar(args.model, args.out or None, args.check, args.seed)
     sub = onnx.load(str(out))
     print(f"{out}: {len(sub.graph.node)} nodes, "

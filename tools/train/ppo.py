@@ -1,6 +1,8 @@
 """PPO with a feed-forward actor-critic on the gridsentry L2RPN env (CleanRL style, one file).
 
-    .venv/bin/python tools/train/ppo.py --epochs 50 --out models/ppo.onnx
+    .venv/bin/python tools/train/ppo.py --epochs 1 --num-envs 2 --num-steps 100 --run-dir runs/smoke/ppo
+    .venv/bin/python tools/train/ppo.py --epochs 50 --run-dir runs/ppo50 --out runs/ppo50/model.onnx
+(the first is the smoke scale, about a minute; replacing a shipped model under models/ needs --force)
 
 Rollouts on `gridsentry.VecEnv` (the Rust env; observation encoder and action table come from
 it), illegal actions masked before sampling, clipped objective, GAE, every metric of every epoch
@@ -256,8 +258,9 @@ def train(args: Args) -> dict:
         logger.log(global_step, metrics)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(steps=global_step, ep_len=f"{metrics['charts/episode_length']:.0f}",
-                            score=f"{metrics['charts/episodic_score']:.1f}")
+            bar.set_postfix(steps=common.bar_num(global_step),
+                            ep_len=common.bar_num(metrics['charts/episode_length']),
+                            score=common.bar_num(metrics['charts/episodic_score'], ".1f"))
         if args.checkpoint_every and epoch % args.checkpoint_every == 0:
             common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                                    global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)

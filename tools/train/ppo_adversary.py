@@ -1,7 +1,8 @@
 """The learned adversary (paper §3.2): PPO over the attackable lines against a FIXED protagonist.
 
-    .venv/bin/python tools/train/ppo_adversary.py --protagonist models/ppo.onnx --max-wall-s 460 \\
-        --out models/adversary_train.onnx
+    .venv/bin/python tools/train/ppo_adversary.py --protagonist models/ppo.onnx --epochs 1 --num-steps 64 --run-dir runs/smoke/adv
+    .venv/bin/python tools/train/ppo_adversary.py --protagonist models/ppo.onnx --max-wall-s 460 --out runs/adv/model.onnx
+(replacing a shipped model under models/ needs --force)
 
 The game is `gridsentry.AdversaryEnv` (the Rust environment with the protagonist ONNX model run
 inside it as a black box, greedy over its legal table actions; feed-forward or GTrXL history
@@ -315,7 +316,8 @@ def train(args: Args) -> dict:
         logger.log(global_step, metrics)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(decisions=global_step, prot_steps=f"{metrics['charts/protagonist_steps']:.0f}")
+            bar.set_postfix(decisions=common.bar_num(global_step),
+                            prot_steps=common.bar_num(metrics['charts/protagonist_steps']))
         if args.checkpoint_every and epoch % args.checkpoint_every == 0:
             common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                                    global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)

@@ -1,6 +1,8 @@
 """TPPO: PPO with the GTrXL actor-critic (gtrxl.GTrXLPolicy) on the gridsentry env, one file.
 
-    .venv/bin/python tools/train/ppo_gtrxl.py --max-wall-s 600 --out models/tppo.onnx
+    .venv/bin/python tools/train/ppo_gtrxl.py --epochs 1 --num-envs 2 --num-steps 80 --chunk-len 40 --run-dir runs/smoke/tppo
+    .venv/bin/python tools/train/ppo_gtrxl.py --max-wall-s 600 --run-dir runs/tppo --out runs/tppo/model.onnx
+(replacing a shipped model under models/ needs --force)
 
 How the memory is handled (the ONNX contract of gtrxl.py, newest slot last):
 * each env keeps a context of its last M observations (with their episode ids);
@@ -333,8 +335,9 @@ def train(args: Args) -> dict:
         logger.log(global_step, metrics)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(steps=global_step, ep_len=f"{metrics['charts/episode_length']:.0f}",
-                            score=f"{metrics['charts/episodic_score']:.1f}")
+            bar.set_postfix(steps=common.bar_num(global_step),
+                            ep_len=common.bar_num(metrics['charts/episode_length']),
+                            score=common.bar_num(metrics['charts/episodic_score'], ".1f"))
         if args.checkpoint_every and epoch % args.checkpoint_every == 0:
             common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                                    global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)

@@ -423,7 +423,8 @@ def choose(results: dict, max_logit_diff: float, tolerance: float) -> tuple[str,
 
 
 def main(argv=None):
-    args = common.parse_args(Args, argv, description=__doc__)
+    args = common.parse_args(Args, argv, description=__doc__, outputs=lambda a: common.model_outputs(
+        a.out or pathlib.Path(a.model).with_name(pathlib.Path(a.model).stem + ".int8.onnx")))
     src = pathlib.Path(args.model)
     card_path = src.with_suffix(".json")
     dst = pathlib.Path(args.out) if args.out else src.with_name(src.stem + ".int8.onnx")

@@ -14,6 +14,7 @@ import os
 import pathlib
 import shutil
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -35,29 +36,88 @@ def _parse_bool(s: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true/false, got {s!r}")
 
 
-def parse_args(cls, argv=None, description: str | None = None):
-    """`--field-name VALUE` for every field of the settings dataclass `cls`."""
-    parser = argparse.ArgumentParser(description=description)
+def field_docs(cls) -> dict[str, str]:
+    """The docstring under each field of the settings dataclass `cls` (`x: int = 1` then
+    `\"\"\"what x is\"\"\"`), read from its source; the section comments (`# run`) of the fields
+    that have none."""
+    import ast
+    import inspect
+    import textwrap
+
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError, SyntaxError):
+        return {}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    docs = {}
+    for node, after in zip(body, body[1:] + [None]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(after, ast.Expr) and isinstance(getattr(after, "value", None), ast.Constant)
+                and isinstance(after.value.value, str)):
+            docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def model_outputs(out) -> list[pathlib.Path]:
+    """The files an export to `out` writes: the model, its card, a history model's sidecar."""
+    out = pathlib.Path(out)
+    return [out, out.with_suffix(".json"), out.with_name(out.stem + ".memory.onnx")]
+
+
+def parse_args(cls, argv=None, description: str | None = None, outputs=None):
+    """`--field-name VALUE` for every field of the settings dataclass `cls`; each flag's help is
+    the field's docstring (or its name) and its default. The description keeps its line breaks
+    (one example command per line). `--force` is added: without it, a run whose outputs
+    (`outputs(args)`, default: the model files of `args.out`) would replace files git tracks (the
+    shipped models) is refused before it starts."""
+    parser = argparse.ArgumentParser(description=description,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--force", action="store_true",
+                        help="allow replacing files git tracks (the shipped models under models/)")
+    docs = field_docs(cls)
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         flag = "--" + f.name.replace("_", "-")
+        what = docs.get(f.name, f.name.replace("_", " "))
+        what = what.replace("%", "%%")
         if isinstance(default, bool):
-            parser.add_argument(flag, type=_parse_bool, default=default, metavar="BOOL", help=f"(default {default})")
+            parser.add_argument(flag, type=_parse_bool, default=default, metavar="BOOL",
+                                help=f"{what} (default {default})")
         elif isinstance(default, (tuple, list)):
             kind = type(default[0]) if default else str
             parser.add_argument(flag, type=lambda s, k=kind: tuple(k(x) for x in s.split(",") if x), default=default,
-                                metavar="A,B,..", help=f"(default {','.join(map(str, default))})")
+                                metavar="A,B,..", help=f"{what} (default {','.join(map(str, default))})")
         elif default is None:
-            parser.add_argument(flag, type=str, default=None, help="(default none)")
+            parser.add_argument(flag, type=str, default=None, help=f"{what} (default none)")
         else:
-            parser.add_argument(flag, type=type(default), default=default, help=f"(default {default})")
-    ns = parser.parse_args(argv)
-    return cls(**vars(ns))
+            shown = str(default).replace('%', '%%') if default != "" else "empty"
+            parser.add_argument(flag, type=type(default), default=default, help=f"{what} (default {shown})")
+    ns = vars(parser.parse_args(argv))
+    force = ns.pop("force")
+    args = cls(**ns)
+    if outputs is None:
+        def outputs(a):
+            return model_outputs(a.out) if getattr(a, "out", "") else []
+    sys.path.insert(0, str(ROOT / "tools"))
+    import outputs as output_rule
+
+    output_rule.check_writable(outputs(args), force)
+    return args
 
 
 # ---------------------------------------------------------------------------------------------
 # environment
 # ---------------------------------------------------------------------------------------------
+
+
+def bar_num(x, spec: str = ".0f") -> str:
+    """A number for a tqdm postfix: `spec`-formatted, "-" when there is none (NaN: no episode
+    ended in this epoch); integers in full (tqdm would print 10000 as 1e+4)."""
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "-"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    return format(float(x), spec)
 
 
 def resolve_dataset(dataset: str) -> str:
