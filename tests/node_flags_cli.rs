@@ -274,7 +274,11 @@ fn replay_counts_messages_and_publications_and_names_an_adversary_model() {
     let v = json_of_stdout(&ok_stdout(&out));
     let messages = v["messages"].as_u64().expect("messages");
     assert!(messages > 20, "{v}");
-    assert_eq!(v["transports"], serde_json::json!(["iceoryx2", "ros2"]), "{v}");
+    assert_eq!(
+        v["transports"],
+        serde_json::json!(["iceoryx2", "ros2"]),
+        "{v}"
+    );
     assert_eq!(v["published"].as_u64(), Some(2 * messages), "{v}");
     let out = gridsentry(&[
         "replay",
@@ -296,7 +300,10 @@ fn replay_counts_messages_and_publications_and_names_an_adversary_model() {
         "--dataset",
         &ds,
         "--compare-model",
-        &root().join("models/adversary_test.onnx").display().to_string(),
+        &root()
+            .join("models/adversary_test.onnx")
+            .display()
+            .to_string(),
     ]);
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(1), "{err}");
