@@ -1,0 +1,128 @@
+"""Every command shown in the project's READMEs and docs (fenced sh / bash blocks), and how
+tools/tests/test_documented_commands.py runs it at its smallest scale.
+
+COMMANDS maps each documented command (backslash continuations joined, runs of blanks made one,
+as `documented()` extracts it) to either
+* ("run", CMD): CMD is the same command with its scale flags made small (episodes, epochs,
+  steps) and its outputs sent to {tmp} (a scratch folder), or
+* ("skip", REASON): not run, with the reason.
+A command in the docs with no entry here fails the test (so new docs stay covered); an entry
+whose command left the docs fails it too. {tmp} is the scratch folder, {bin} the release binary.
+Shell variables the docs set (`P=.venv/bin/python`) are expanded before matching.
+"""
+
+P = ".venv/bin/python"
+BIN = "./target/release/gridsentry"
+TINY_PPO = "--epochs 1 --num-envs 2 --num-steps 40 --update-epochs 1 --num-minibatches 2 --max-steps 20 " \
+           "--eval-split '' --progress false --tensorboard false"
+TINY_TPPO = TINY_PPO + " --chunk-len 20 --memory-slots 24"
+TINY_ADV = "--epochs 1 --num-envs 2 --num-steps 40 --update-epochs 1 --num-minibatches 2 --eval-split '' " \
+           "--progress false --tensorboard false"
+
+DOCS = ["README.md", "tools/py/README.md", "tools/train/README.md", "models/README.md", "docs/RESULTS.md"]
+
+COMMANDS = {
+    # README.md
+    "bash tools/setup-python.sh && cargo run --release -- demo":
+        ("run", f"{BIN} demo --steps 20 --no-record"),
+    "./tools/test.sh": ("skip", "the whole test suite, which runs this test"),
+    "gridsentry demo [--steps N] [--dataset DIR] [--adversary none|random|ADV.onnx] [--schedule paper|grid2op]":
+        ("run", f"{BIN} demo --help"),
+    "[--model M.onnx] [--ros2] [--no-iceoryx2] [--record DIR | --no-record]":
+        ("skip", "continuation of the demo synopsis above"),
+    "[--chronic NAME --start ROW] [--seed S] [--episodes N --split train|validation|test]":
+        ("skip", "continuation of the demo synopsis above"),
+    "[--config FILE] [--json]": ("skip", "continuation of the demo synopsis above"),
+    "gridsentry run [--config FILE] [--model M.onnx] [--ros2] [--no-iceoryx2] [--record DIR] [--duration S] [--json]":
+        ("run", f"{BIN} run --no-record --duration 0.2 --service-prefix doccmd/"),
+    "gridsentry sim [--closed-loop] [--rate HZ] [--adversary …] [--steps N] [--chronic NAME] [--ros2] [--json]":
+        ("run", f"{BIN} sim --no-record --steps 5 --service-prefix doccmd/"),
+    # tools/py/README.md
+    "bash tools/py/build_and_test.sh": ("skip", "builds and tests the bindings; tools/test.sh runs it"),
+    ".venv/bin/pip install maturin": ("skip", "installs a package (network); tools/setup-python.sh does it"),
+    "cd tools/py && CARGO_TARGET_DIR=target VIRTUAL_ENV=../../.venv ../../.venv/bin/maturin develop --release":
+        ("skip", "a release build of the bindings (minutes); tools/py/build_and_test.sh runs it"),
+    # tools/train/README.md
+    f"{P} tools/train/ppo.py --epochs 1 --num-envs 2 --num-steps 100 --eval-split test --eval-episodes 1 "
+    "--eval-adversaries none --run-dir runs/smoke/ppo":
+        ("run", f"{P} tools/train/ppo.py {TINY_PPO} --run-dir {{tmp}}/ppo"),
+    f"{P} tools/train/ppo_gtrxl.py --epochs 2000 --threads 2 --run-dir /tmp/gs/runs/tppo_full --out models/tppo.onnx "
+    "--adversary none,random --adversary-weights 1,1 --eval-adversaries none,random --force":
+        ("run", f"{P} tools/train/ppo_gtrxl.py {TINY_TPPO} --run-dir {{tmp}}/tppo --out {{tmp}}/tppo.onnx "
+                "--adversary none,random --adversary-weights 1,1"),
+    f"{P} tools/train/ppo.py --epochs 2000 --run-dir /tmp/gs/runs/ppo_full --out models/ppo.onnx "
+    "--adversary none,random --adversary-weights 1,1 --eval-adversaries none,random --force":
+        ("run", f"{P} tools/train/ppo.py {TINY_PPO} --run-dir {{tmp}}/ppo_full --out {{tmp}}/ppo.onnx "
+                "--adversary none,random --adversary-weights 1,1"),
+    f"{P} tools/train/ppo_adversary.py --protagonist models/ppo.onnx --epochs 2000 --out models/adversary_train.onnx "
+    "--eval-protagonists models/ppo.onnx,models/tppo.onnx --force":
+        ("run", f"{P} tools/train/ppo_adversary.py --protagonist models/ppo.onnx {TINY_ADV} "
+                "--run-dir {tmp}/adv --out {tmp}/adversary_train.onnx"),
+    f"{P} tools/train/ppo_adversary.py --protagonist models/adv_ppo.onnx --epochs 2000 --out models/adversary_test.onnx "
+    "--eval-protagonists models/adv_ppo.onnx,models/ppo.onnx,models/tppo.onnx --force":
+        ("skip", "the same script as the line above, another protagonist"),
+    f"{P} tools/train/ppo.py --epochs 2000 --init-from models/ppo.onnx --out models/adv_ppo.onnx "
+    "--adversary none,random,models/adversary_train.onnx --adversary-weights 1,1,1 "
+    "--eval-adversaries none,random,models/adversary_test.onnx --force":
+        ("run", f"{P} tools/train/ppo.py {TINY_PPO} --init-from models/ppo.onnx --run-dir {{tmp}}/adv_ppo "
+                "--out {tmp}/adv_ppo.onnx --adversary none,random,models/adversary_train.onnx "
+                "--adversary-weights 1,1,1"),
+    f"{P} tools/train/ppo_gtrxl.py --epochs 2000 --threads 2 --init-from models/tppo.onnx --run-dir runs/adv_tppo_full "
+    "--out models/adv_tppo.onnx --adversary none,random,models/adversary_train.onnx --adversary-weights 1,1,1 "
+    "--eval-adversaries none,random,models/adversary_test.onnx --force":
+        ("skip", "ppo_gtrxl.py with --init-from: the full-width GTrXL (2.8 M weights) takes minutes per epoch "
+                 "here even at the smallest rollout; ppo_gtrxl.py itself runs above"),
+    f"{P} tools/train/ppo.py --epochs 2000 --out models/ablation/adv_ppo_scratch.onnx "
+    "--adversary none,random,models/adversary_train.onnx --adversary-weights 1,1,1 "
+    "--eval-adversaries none,random,models/adversary_test.onnx --force":
+        ("skip", "ppo.py with the same flags as the adv_ppo line above, without --init-from"),
+    f"{P} tools/train/ppo_gtrxl.py --epochs 81 --out models/ablation/adv_tppo_scratch.onnx "
+    "--adversary none,random,models/adversary_train.onnx --adversary-weights 1,1,1 "
+    "--eval-adversaries none,random,models/adversary_test.onnx --force":
+        ("skip", "ppo_gtrxl.py with the flags of the lines above"),
+    f"{P} tools/baselines/ppo_sb3.py --dataset /tmp/gen/rte_case14_realistic --iterations 300000 "
+    "--out models/ppo_sb3 --force":
+        ("skip", "stable-baselines3 inside grid2op on generated scenarios: not measured at small scale here"),
+    f"{P} tools/train/make_parity_fixture.py --out tests/fixtures/policy --force":
+        ("run", f"{P} tools/train/make_parity_fixture.py --steps 120 --out {{tmp}}/parity"),
+    f"{P} tools/train/quantize.py --model models/tppo.onnx --force":
+        ("skip", "quantize.py measures every setting on a validation rollout and times each (minutes)"),
+    f"{P} tools/train/quantize.py --model models/adv_tppo.onnx --force":
+        ("skip", "as the line above"),
+    f"{P} tools/train/distill_gtrxl.py --teacher models/adv_tppo.onnx --epochs 250 --threads 2 "
+    "--run-dir runs/adv_tppo_small --out models/adv_tppo_small.onnx --force":
+        ("skip", "the teacher is the full-width GTrXL: minutes per epoch at any rollout size"),
+    "mkdir -p runs && cp -r models/checkpoints/adv_tppo_full runs/":
+        ("skip", "history: the block says its checkpoint folder is gone since the run finished"),
+    f"{P} tools/train/ppo_gtrxl.py --epochs 2000 --threads 2 --init-from models/tppo.onnx --run-dir runs/adv_tppo_full "
+    "--out runs/adv_tppo_full/model.onnx --adversary none,random,models/adversary_train.onnx "
+    "--adversary-weights 1,1,1 --eval-adversaries none,random,models/adversary_test.onnx "
+    "--resume runs/adv_tppo_full/checkpoint.pt":
+        ("skip", "resumes the checkpoint of the line above, which is gone"),
+    # docs/RESULTS.md
+    "cargo build --release": ("skip", "the build this test runs on"),
+    f"{BIN} scenarios --dataset data/rte_case14_realistic --generate 180 --length 864 "
+    "--out /tmp/gen/rte_case14_realistic --seed 0":
+        ("run", f"{BIN} scenarios --dataset data/rte_case14_realistic --generate 6 --length 864 "
+                "--out {tmp}/gen/rte_case14_realistic --seed 0"),
+    f"{P} tools/eval_table.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 --out docs/results/generated "
+    "--label \"rte_case14_realistic, 180 generated scenarios (seed 0)\" --force":
+        ("run", f"{P} tools/eval_table.py --dataset {{tmp}}/gen/rte_case14_realistic --episodes 1 --only DoNothing "
+                "--random-seeds 0 --out {tmp}/table --label smoke --quiet"),
+    f"{P} tools/grid2op_table.py --dataset /tmp/gen/rte_case14_realistic --out docs/results/generated "
+    "--update-card --force":
+        ("run", f"{P} tools/grid2op_table.py --dataset {{tmp}}/gen/rte_case14_realistic "
+                "--episodes-from {tmp}/table/table.json --only DoNothing --out {tmp}/g2t --quiet"),
+    f"{P} tools/attack_bound.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 "
+    "--margins 0,0.05,0.10,0.15 --json docs/results/generated/attack_bound.json --verify 30 --verify-grid2op 30 "
+    "--pairs 3":
+        ("skip", "searches the attack bound over every episode and margin and verifies it in grid2op: not measured "
+                 "at small scale here"),
+}
+
+# Commands in the order they must run (later ones read what earlier ones wrote under {tmp}).
+ORDER = [
+    "scenarios --dataset data/rte_case14_realistic --generate",
+    "tools/eval_table.py",
+    "tools/grid2op_table.py",
+]
