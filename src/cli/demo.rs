@@ -6,7 +6,10 @@ use std::process::ExitCode;
 use clap::Args;
 use serde_json::json;
 
-use super::node::{NodeArgs, SimArgs, apply_sim_args, load_config};
+use super::node::{
+    NodeArgs, SimArgs, apply_sim_args, attacks_text, episode_line, load_config, log_text,
+    scenarios_of,
+};
 use crate::node::assemble;
 
 #[derive(Args, Debug)]
@@ -33,6 +36,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     if let Some(n) = args.sim.episodes {
         episodes = assemble::multi_episodes(&sim, &cfg, &args.sim.split, n)?;
     }
+    let scenarios = scenarios_of(&sim, &episodes);
     // iceoryx2 carries the closed loop when it is on; `--ros2` then also publishes every
     // message of both nodes on ROS 2 (telemetry, events, recommendations, status) for ROS 2
     // tools. With `--no-iceoryx2 --ros2` the loop itself runs over ROS 2.
@@ -77,6 +81,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         "reward": report.episodes.iter().map(|e| e.reward).sum::<f64>(),
         "game_over": totals.game_over_reason,
         "episodes": report.episodes.len(),
+        "scenarios": scenarios,
         "model": cfg.model.path,
         "adversary": cfg.sim.adversary,
         "transport": match (ice, ros2) {
@@ -90,19 +95,31 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         super::emit(&format!("{out}\n"));
     } else {
-        super::emit(&format!(
-            "gridsentry demo: {} of {} steps survived ({}), {} attacks by the {} adversary, {} recommendations, {} actions applied, {} rejected\n\
-             round trip telemetry → recommendation: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {}\n\
+        let n = report.episodes.len();
+        let mut text = String::new();
+        if n > 1 {
+            for (k, e) in report.episodes.iter().enumerate() {
+                text += &episode_line(k, n, &scenarios, e, &cfg.sim.adversary);
+            }
+        }
+        let survived = report.episodes.iter().filter(|e| !e.game_over).count();
+        let ending = match (n, totals.game_over) {
+            (1, true) => format!("game over: {}", totals.game_over_reason),
+            (1, false) => "survived".into(),
+            _ => format!("{survived} of {n} episodes survived"),
+        };
+        text += &format!(
+            "gridsentry demo{}: {} of {} steps survived ({ending}), {}, {} recommendations, {} actions applied, {} rejected\n\
+             round trip telemetry → recommendation: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {}, {} timeouts\n\
              log: {}\n",
+            if n > 1 {
+                format!(", total of {n} episodes")
+            } else {
+                String::new()
+            },
             out["steps_survived"],
             out["max_steps"],
-            if totals.game_over {
-                format!("game over: {}", totals.game_over_reason)
-            } else {
-                "survived".into()
-            },
-            out["attacks"],
-            cfg.sim.adversary,
+            attacks_text(out["attacks"].as_u64().unwrap_or(0), &cfg.sim.adversary),
             out["recommendations"],
             out["actions_applied"],
             out["rejected"],
@@ -110,11 +127,10 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             p99,
             max,
             out["transport"].as_str().unwrap_or(""),
-            files
-                .first()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| "(not recorded)".into()),
-        ));
+            report.timeouts,
+            log_text(&files),
+        );
+        super::emit(&text);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -5,8 +5,11 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use serde_json::json;
 
 use crate::config::Config;
+use crate::node::core::{SimCore, SimTotals};
+use crate::node::run::EpisodeSpec;
 
 /// Flags shared by the node commands.
 #[derive(Args, Debug, Clone)]
@@ -14,14 +17,15 @@ pub struct NodeArgs {
     /// Configuration file (default: config/gridsentry.toml when present).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// grid2op dataset folder (default: the config's grid.dataset).
     #[arg(long)]
     pub dataset: Option<PathBuf>,
     /// Protagonist .onnx, or do-nothing / reconnect / greedy.
     #[arg(long)]
     pub model: Option<String>,
     /// Also use ROS 2 (DDS on loopback unless the config says otherwise; ROS_DOMAIN_ID
-    /// honoured). In `demo`, iceoryx2 keeps carrying the closed loop and ROS 2 mirrors every
-    /// message; add --no-iceoryx2 to run the loop over ROS 2.
+    /// honoured): see each command's help for what goes over it (default: the config's
+    /// transport.ros2).
     #[arg(long)]
     pub ros2: bool,
     /// Do not use iceoryx2.
@@ -38,20 +42,31 @@ pub struct NodeArgs {
     pub service_prefix: Option<String>,
 }
 
+/// The scenario flags of `sim` and `demo`. Which scenario plays is chosen by `--chronic` /
+/// `--start` (one scenario) or `--episodes` / `--split` (consecutive episodes of the split, each
+/// the split's 864-step episode); `--steps` only says after how many steps each one stops.
 #[derive(Args, Debug, Clone)]
 pub struct SimArgs {
-    /// none, random or a learned adversary .onnx.
+    /// none, random, dataset (the dataset's own opponent) or a learned adversary .onnx
+    /// (default: the config's sim.adversary).
     #[arg(long)]
     pub adversary: Option<String>,
-    /// paper or grid2op.
+    /// Attack schedule: paper or grid2op (default: the config's sim.schedule).
     #[arg(long)]
     pub schedule: Option<String>,
+    /// Stop each scenario after this many steps; the scenario itself does not change
+    /// (default: the config's sim.steps).
     #[arg(long)]
     pub steps: Option<usize>,
+    /// Play this chronic (folder name) from row --start (default: the config's sim.chronic;
+    /// empty: the first test-split episode).
     #[arg(long)]
     pub chronic: Option<String>,
+    /// First row of the scenario: in --chronic, or rows after the first test-split episode's
+    /// start without it (default: the config's sim.start).
     #[arg(long)]
     pub start: Option<usize>,
+    /// Seed of the adversary and of each episode (default: the config's sim.seed).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Run this many consecutive episodes of `--split` instead of one scenario.
@@ -110,4 +125,76 @@ pub(crate) fn apply_sim_args(cfg: &mut Config, sim: &SimArgs) -> anyhow::Result<
         cfg.sim.seed = s;
     }
     cfg.validate()
+}
+
+/// Each episode's chronic (folder name) and start row, as the summaries report them.
+pub(crate) fn scenarios_of(sim: &SimCore, episodes: &[EpisodeSpec]) -> Vec<serde_json::Value> {
+    episodes
+        .iter()
+        .map(|e| {
+            let name = sim
+                .env
+                .chronics
+                .get(e.chronic)
+                .and_then(|p| p.file_name())
+                .map_or_else(
+                    || e.chronic.to_string(),
+                    |f| f.to_string_lossy().into_owned(),
+                );
+            json!({"chronic": name, "start": e.start})
+        })
+        .collect()
+}
+
+/// "N attacks by the X adversary", or "no adversary".
+pub(crate) fn attacks_text(attacks: u64, adversary: &str) -> String {
+    if adversary == "none" {
+        "no adversary".into()
+    } else {
+        format!("{attacks} attacks by the {adversary} adversary")
+    }
+}
+
+/// One summary line of episode `k` of `n`.
+pub(crate) fn episode_line(
+    k: usize,
+    n: usize,
+    scenarios: &[serde_json::Value],
+    e: &SimTotals,
+    adversary: &str,
+) -> String {
+    let scenario = scenarios.get(k).map_or(String::new(), |s| {
+        format!(
+            " (chronic {} row {})",
+            s["chronic"].as_str().unwrap_or("?"),
+            s["start"]
+        )
+    });
+    format!(
+        "episode {}/{n}{scenario}: {} of {} steps survived ({}), {}, {} actions applied, reward {:.1}\n",
+        k + 1,
+        e.steps_survived,
+        e.max_steps,
+        if e.game_over {
+            format!("game over: {}", e.game_over_reason)
+        } else {
+            "survived".into()
+        },
+        attacks_text(e.attacks as u64, adversary),
+        e.actions_applied,
+        e.reward
+    )
+}
+
+/// The log files written, or "(not recorded)".
+pub(crate) fn log_text(files: &[PathBuf]) -> String {
+    if files.is_empty() {
+        "(not recorded)".into()
+    } else {
+        files
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }

@@ -7,7 +7,7 @@ use std::time::Duration;
 use clap::Args;
 use serde_json::json;
 
-use super::node::{NodeArgs, load_config};
+use super::node::{NodeArgs, load_config, log_text};
 use crate::node::assemble;
 
 #[derive(Args, Debug)]
@@ -50,10 +50,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             json!({"status": status_json(&status), "mcap": files})
         ));
     } else {
-        eprintln!(
-            "stopped: {} received, {} rejected, {} published; log: {:?}",
-            status.received, status.rejected, status.published, files
-        );
+        super::emit(&format!(
+            "stopped: {} received, {} rejected, {} published; log: {}\n",
+            status.received,
+            status.rejected,
+            status.published,
+            log_text(&files)
+        ));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -7,7 +7,9 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
-use super::node::{NodeArgs, SimArgs, apply_sim_args, load_config};
+use super::node::{
+    NodeArgs, SimArgs, apply_sim_args, episode_line, load_config, log_text, scenarios_of,
+};
 use crate::node::assemble;
 
 #[derive(Args, Debug)]
@@ -16,12 +18,17 @@ pub struct SimCmdArgs {
     pub node: NodeArgs,
     #[command(flatten)]
     pub sim: SimArgs,
-    /// Apply the recommendations received (closed loop).
-    #[arg(long)]
+    /// Apply the recommendations received (closed loop; default: the config's
+    /// sim.closed_loop).
+    #[arg(long, conflicts_with = "open_loop")]
     pub closed_loop: bool,
-    /// Open-loop pace, steps/s (0 = as fast as possible).
+    /// Do not wait for recommendations (open loop), whatever the config's sim.closed_loop says.
+    #[arg(long)]
+    pub open_loop: bool,
+    /// Open-loop pace, steps/s (0 = as fast as possible; default: the config's sim.rate_hz).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Print one JSON summary object.
     #[arg(long)]
     pub json: bool,
 }
@@ -29,7 +36,12 @@ pub struct SimCmdArgs {
 pub fn run(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = load_config(&args.node)?;
     apply_sim_args(&mut cfg, &args.sim)?;
-    cfg.sim.closed_loop = args.closed_loop;
+    if args.closed_loop {
+        cfg.sim.closed_loop = true;
+    }
+    if args.open_loop {
+        cfg.sim.closed_loop = false;
+    }
     if let Some(r) = args.rate {
         cfg.sim.rate_hz = r;
         cfg.validate().context("--rate")?;
@@ -38,10 +50,13 @@ pub fn run(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     if let Some(n) = args.sim.episodes {
         episodes = assemble::multi_episodes(&core, &cfg, &args.sim.split, n)?;
     }
+    let scenarios = scenarios_of(&core, &episodes);
     let (report, files) = assemble::serve_sim(&cfg, core, episodes)?;
     let (p50, p99, max) = report.latency();
     let out = json!({
         "episodes": report.episodes,
+        "scenarios": scenarios,
+        "closed_loop": cfg.sim.closed_loop,
         "timeouts": report.timeouts,
         "latency_us": {"p50": p50, "p99": p99, "max": max},
         "wall_s": report.wall_s,
@@ -50,13 +65,21 @@ pub fn run(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         super::emit(&format!("{out}\n"));
     } else {
-        for e in &report.episodes {
-            eprintln!(
-                "{} of {} steps survived, {} attacks, {} actions applied, reward {:.1}",
-                e.steps_survived, e.max_steps, e.attacks, e.actions_applied, e.reward
-            );
+        let mut text = String::new();
+        for (k, e) in report.episodes.iter().enumerate() {
+            text += &episode_line(k, report.episodes.len(), &scenarios, e, &cfg.sim.adversary);
         }
-        eprintln!("log: {files:?}");
+        text += &if cfg.sim.closed_loop {
+            format!(
+                "closed loop: {} timeouts (steps that went on without a recommendation after \
+                 sim.timeout_ms = {} ms)\n",
+                report.timeouts, cfg.sim.timeout_ms
+            )
+        } else {
+            "open loop: recommendations not applied\n".to_string()
+        };
+        text += &format!("log: {}\n", log_text(&files));
+        super::emit(&text);
     }
     Ok(ExitCode::SUCCESS)
 }

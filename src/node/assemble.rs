@@ -154,8 +154,7 @@ pub fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     };
     let info = grid_info(&env, &grid, &table.hash(), &attackable);
     let episodes = if cfg.sim.chronic.is_empty() {
-        let eps = setup::split_episodes(&env, "test", cfg.sim.steps)
-            .or_else(|_| setup::split_episodes(&env, "test", 864))?;
+        let eps = scenario_episodes(&env, "test", cfg.sim.steps)?;
         vec![EpisodeSpec {
             chronic: eps[0].chronic,
             start: eps[0].start.saturating_add(cfg.sim.start),
@@ -174,13 +173,25 @@ pub fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
 }
 
 /// `n` consecutive episodes of `split` (cycled with other seeds past the split's end).
+/// The split's episodes that `sim` and `demo` play: cut at the split's own length
+/// ([`setup::EPISODE_LENGTH`]), so that `--steps` stops the same scenario early; a dataset whose
+/// chronics are shorter than that is cut at `steps`.
+fn scenario_episodes(
+    env: &crate::env::Env,
+    split: &str,
+    steps: usize,
+) -> anyhow::Result<Vec<crate::env::split::Episode>> {
+    setup::split_episodes(env, split, setup::EPISODE_LENGTH)
+        .or_else(|_| setup::split_episodes(env, split, steps))
+}
+
 pub fn multi_episodes(
     sim: &SimCore,
     cfg: &Config,
     split: &str,
     n: usize,
 ) -> anyhow::Result<Vec<EpisodeSpec>> {
-    let eps = setup::split_episodes(&sim.env, split, cfg.sim.steps)?;
+    let eps = scenario_episodes(&sim.env, split, cfg.sim.steps)?;
     // More episodes than the split holds: cycle through them again with other seeds.
     Ok((0..n)
         .map(|k| {

@@ -50,7 +50,8 @@ class Args:
 
 
 def main(argv=None):
-    args = common.parse_args(Args, description=__doc__, argv=argv)
+    args = common.parse_args(Args, description=__doc__, argv=argv,
+                             outputs=lambda a: [pathlib.Path(a.out) if a.out else sidecar_path(a.model)])
     out = write_sidecar(args.model, args.out or None, args.check, args.seed)
     sub = onnx.load(str(out))
     print(f"{out}: {len(sub.graph.node)} nodes, "
