@@ -11,6 +11,8 @@
 //! - [`transport`]: ROS 2 (ros2-client) and iceoryx2 behind one interface.
 //! - [`record`]: the MCAP recorder (crash-safe), reader, recovery and log summaries.
 //! - [`node`]: the daemon and simulator nodes (logic, telemetry validation, async runners).
+//! - [`hash`]: FNV-1a, the one hash of the ids peers compare.
+//! - [`logging`]: the default log filter and rate-limited WARN lines (first in full, then counts).
 //! - [`config`]: the TOML configuration with its documented defaults.
 //! - [`cli`]: the command-line front end used by `main.rs`.
 
@@ -24,6 +26,8 @@ pub mod cli;
 pub mod config;
 pub mod env;
 pub mod grid;
+pub mod hash;
+pub mod logging;
 pub mod msgs;
 pub mod node;
 pub mod policy;

@@ -483,3 +483,61 @@ fn learned_adversary_on_other_attack_lines_is_an_error() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `demo --ros2` at the default log filter (no `RUST_LOG`, no `IOX2_LOG_LEVEL`), and with
+/// `RUST_LOG=debug`: stderr, and the summary line.
+fn demo_ros2_stderr(rust_log: Option<&str>) -> String {
+    let mut cmd = Command::new(bin());
+    cmd.args([
+        "demo",
+        "--ros2",
+        "--model",
+        "greedy",
+        "--steps",
+        "60",
+        "--no-record",
+    ])
+    .arg("--dataset")
+    .arg(sandbox())
+    .args(["--chronic", "0000"])
+    .env_remove("RUST_LOG")
+    .env_remove("IOX2_LOG_LEVEL")
+    // A DDS domain of its own (tests/transport_ros2.rs uses 100..212 by process id).
+    .env("ROS_DOMAIN_ID", (150 + std::process::id() % 60).to_string());
+    if let Some(level) = rust_log {
+        cmd.env("RUST_LOG", level);
+    }
+    let out = cmd.output().expect("run demo");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("60 recommendations"), "{stdout}");
+    stderr
+}
+
+#[test]
+fn demo_over_ros2_keeps_stderr_quiet_unless_asked() {
+    // Before: ≈ 140 KB of RustDDS WARN/ERROR lines for 60 steps (`No locators for
+    // RtpsReaderProxy`, `leave_multicast_group: AddrNotAvailable`), and iceoryx2's warnings,
+    // among them a several-KB `Lost chunk` port dump.
+    let quiet = demo_ros2_stderr(None);
+    eprintln!("default filter: {} bytes of stderr", quiet.len());
+    assert!(quiet.len() < 2048, "{} bytes:\n{quiet}", quiet.len());
+    for noise in [
+        "RtpsReaderProxy",
+        "leave_multicast_group",
+        "Lost chunk",
+        "rustdds",
+    ] {
+        assert!(!quiet.contains(noise), "{noise}:\n{quiet}");
+    }
+    // RUST_LOG still reaches the third-party detail.
+    let detailed = demo_ros2_stderr(Some("debug"));
+    eprintln!("RUST_LOG=debug: {} bytes of stderr", detailed.len());
+    assert!(
+        detailed.contains("rustdds"),
+        "{}",
+        &detailed[..detailed.len().min(4000)]
+    );
+    assert!(detailed.len() > 100 * quiet.len().max(1000));
+}

@@ -17,7 +17,7 @@ use gridsentry::node::core::{DaemonCore, SimCore};
 use gridsentry::node::run::{Bus, RecordFn, run_daemon};
 use gridsentry::node::telemetry::{Expect, grid_info, telemetry_from_env};
 use gridsentry::policy::agent::AgentOptions;
-use gridsentry::transport::Inbound;
+use gridsentry::transport::{Inbound, Source};
 
 fn sandbox() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/l2rpn_case14_sandbox")
@@ -318,7 +318,7 @@ fn a_flood_of_telemetry_does_not_delay_a_fresh_snapshot() {
         let bytes = m.to_cdr().expect("cdr");
         Inbound {
             topic: Topic::Telemetry,
-            transport: "test",
+            source: Source::UNKNOWN,
             received_ns: now_ns(),
             result: Ok((m, bytes)),
         }

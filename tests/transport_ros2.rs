@@ -280,7 +280,11 @@ fn start(
 async fn recv(rx: &mut mpsc::Receiver<Inbound>, timeout: Duration) -> Option<(Message, Vec<u8>)> {
     match tokio::time::timeout(timeout, rx.recv()).await {
         Ok(Some(inbound)) => {
-            assert_eq!(inbound.transport, "ros2");
+            assert_eq!(inbound.source.transport, "ros2");
+            assert!(
+                inbound.source.publisher.is_some(),
+                "a DDS sample names its writer"
+            );
             assert!(inbound.received_ns > 0);
             let (msg, bytes) = inbound.result.expect("sample decodes");
             assert_eq!(msg.topic(), inbound.topic);

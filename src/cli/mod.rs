@@ -110,10 +110,7 @@ pub(crate) fn emit(text: &str) {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
+        .with_env_filter(crate::logging::env_filter())
         .with_writer(std::io::stderr)
         .init();
     let result = match cli.command {

@@ -201,18 +201,8 @@ impl ActionTable {
 
     /// FNV-1a 64 of the canonical JSON, as 16 hex digits: the id models and the daemon compare.
     pub fn hash(&self) -> String {
-        fnv1a_hex(self.to_json().as_bytes())
+        crate::hash::fnv1a64_hex(self.to_json().as_bytes())
     }
-}
-
-/// FNV-1a 64-bit hash as 16 hex digits.
-pub fn fnv1a_hex(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
 }
 
 impl ActionTable {

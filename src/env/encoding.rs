@@ -5,7 +5,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::action_table::fnv1a_hex;
 use super::environment::Observation;
 use crate::grid::grid2op::GenCharacteristics;
 
@@ -115,7 +114,7 @@ impl ObsSpec {
     }
 
     pub fn hash(&self) -> String {
-        fnv1a_hex(self.to_json().as_bytes())
+        crate::hash::fnv1a64_hex(self.to_json().as_bytes())
     }
 
     /// Encode a raw observation into `out` (length `size`). Errors name the field whose length

@@ -2,7 +2,8 @@
 //! so serde's order is the CDR order), their ROS 2 type names, the `ros2msg` schema texts with
 //! their dependency closure (for MCAP), and CDR encoding with the 4-byte encapsulation header
 //! (the bytes DDS carries, MCAP records and the iceoryx2 services transport).
-//! `tests/msgs_contract.rs` holds these types to the `.msg` files.
+//! `tests/msgs_contract.rs` holds these types to the `.msg` files. [`Source`] says which
+//! publisher a received message came from, as far as its transport can tell.
 
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 
@@ -471,5 +472,35 @@ impl Message {
             Topic::Events => Message::Event(from_cdr(bytes)?),
             Topic::Status => Message::Status(from_cdr(bytes)?),
         })
+    }
+}
+
+/// Who published a sample, as far as its transport can tell. The daemon keeps the sequence
+/// state of each source apart (`node::sequence`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Source {
+    /// Which transport delivered it (`ros2`, `iceoryx2`).
+    pub transport: &'static str,
+    /// The publisher's identity on that transport: the unique id of the iceoryx2 publisher port
+    /// (from the sample header), the DDS writer GUID (the ROS 2 publisher gid, from the sample
+    /// info). `None` where there is none (in-process callers, a replayed log).
+    pub publisher: Option<u128>,
+}
+
+impl Source {
+    /// A sample whose publisher nobody can tell: all such samples share one sequence state.
+    pub const UNKNOWN: Source = Source {
+        transport: "",
+        publisher: None,
+    };
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.transport, self.publisher) {
+            ("", None) => write!(f, "an unidentified source"),
+            (t, None) => write!(f, "an unidentified {t} publisher"),
+            (t, Some(id)) => write!(f, "{t} publisher {id:032x}"),
+        }
     }
 }

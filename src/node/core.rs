@@ -5,20 +5,8 @@
 //! `node::run` move their messages over the transports; `eval` calls them directly, so the
 //! closed loop over topics and the in-process evaluation share every decision.
 //!
-//! **Sequence contract.** The daemon serves one telemetry stream; the transports do not tell
-//! it which publisher sent a snapshot, so its stamp orders snapshots in time and its sequence
-//! number detects duplicates, losses and jumps. Against the last accepted snapshot (seq S,
-//! stamp T), a snapshot with seq s and stamp t (both valid otherwise) is:
-//! - `duplicate` if s = S and t ≤ T (the same message again, e.g. over a second transport);
-//! - `out_of_order` if s < S and t ≤ T (sent before the one already used);
-//! - accepted as a **restart** of its source if s ≤ S and t > T: a restarted simulator or
-//!   bridge numbers from 1 again, and its snapshots are newer than the last one used;
-//! - accepted if S < s ≤ S + `daemon.seq_window` (0 = no window);
-//! - `seq_jump` if s > S + `daemon.seq_window`: rejected, S and T stay, so one hostile or
-//!   corrupt number (2^64 − 1) cannot shut the stream out. Only `daemon.seq_resync`
-//!   consecutive such snapshots, each numbered 1..=seq_window after the previous one and
-//!   stamped later, move S: the last of them is accepted (a source whose numbering really
-//!   jumped, e.g. after a long outage, is followed again).
+//! **Sequence contract**: per source (the publisher, as the transport identifies it), in
+//! `node::sequence`.
 //!
 //! Stamps beyond `daemon.max_future_ms` ahead of the daemon's clock (`future_stamp`) or older
 //! than `daemon.max_age_ms` (`stale`) are rejected first, so a far-future stamp cannot make
@@ -27,19 +15,22 @@
 //! **Reason codes** (the keys of `NodeStatus.reject_reasons`; this list is their one place):
 //! `unknown_grid`, `wrong_length`, `non_finite`, `bad_value` (`node::telemetry::validate`);
 //! `negative_current`, `flow_mismatch`, `disconnected_flow`, `voltage_out_of_range`,
-//! `power_imbalance` (`node::plausibility`); `duplicate`, `out_of_order`, `seq_jump`, `stale`,
-//! `future_stamp`, `policy_error` and `superseded` (dropped from the input queue, never
-//! decided) here; `undecodable` and `grid_info_mismatch` (`node::run`).
+//! `power_imbalance` (`node::plausibility`); `duplicate`, `out_of_order`, `seq_jump`
+//! (`node::sequence`); `stale`, `future_stamp`, `policy_error` and `superseded` (dropped from the
+//! input queue, never decided) here; `undecodable` and `grid_info_mismatch` (`node::run`).
 //!
 //! **Rejection log.** Every rejection is counted in `NodeStatus.reject_reasons`; the WARN log
-//! says at most one line per reason per [`REJECT_LOG_WINDOW`]: the first rejection in full,
-//! then how many followed and the latest.
+//! says at most one line per reason per [`REJECT_LOG_WINDOW`] (`crate::logging`): the first
+//! rejection in full, then how many followed and the latest.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
+use super::sequence::{SeqRules, Sequences};
 use super::telemetry::{self, Expect, Reject};
 use crate::env::{Action, Env, StepResult};
+use crate::logging::{RateLimited, Say};
+use crate::msgs::Source;
 use crate::msgs::{
     GridAction, GridEvent, GridInfo, GridTelemetry, Message, NodeStatus, Recommendation, Time,
     event_kind, now_ns,
@@ -51,94 +42,41 @@ use crate::policy::agent::{Agent, finite_or_max};
 const LATENCY_WINDOW: usize = 4096;
 
 /// At most one WARN line per rejection reason this often.
-pub const REJECT_LOG_WINDOW: Duration = Duration::from_secs(1);
+pub const REJECT_LOG_WINDOW: Duration = crate::logging::LOG_WINDOW;
 
 /// The rate limit of the rejection WARN lines, per reason code.
 #[derive(Debug, Default)]
 pub struct RejectLog {
-    open: BTreeMap<&'static str, LogWindow>,
-}
-
-#[derive(Debug)]
-struct LogWindow {
-    since: Instant,
-    suppressed: u64,
-    latest: String,
+    limits: RateLimited<&'static str>,
 }
 
 impl RejectLog {
     /// The line to log for this rejection, if any: the first of a reason in full, then nothing
     /// until [`REJECT_LOG_WINDOW`] has passed, then one line with the count since.
     pub fn note(&mut self, r: &Reject, now: Instant) -> Option<String> {
-        match self.open.get_mut(r.code) {
-            None => {
-                self.open.insert(
-                    r.code,
-                    LogWindow {
-                        since: now,
-                        suppressed: 0,
-                        latest: String::new(),
-                    },
-                );
-                Some(format!("rejected input: {r}"))
-            }
-            Some(w) if now.duration_since(w.since) < REJECT_LOG_WINDOW => {
-                w.suppressed += 1;
-                w.latest = r.detail.clone();
-                None
-            }
-            Some(w) => {
-                let line = format!(
-                    "rejected {} inputs ({}) in the last {:.1} s; latest: {}",
-                    w.suppressed + 1,
-                    r.code,
-                    now.duration_since(w.since).as_secs_f64(),
-                    r.detail
-                );
-                *w = LogWindow {
-                    since: now,
-                    suppressed: 0,
-                    latest: String::new(),
-                };
-                Some(line)
-            }
-        }
+        Some(match self.limits.note(&r.code, &r.detail, now)? {
+            Say::First => format!("rejected input: {r}"),
+            Say::Repeated { count, secs } => format!(
+                "rejected {count} inputs ({}) in the last {secs:.1} s; latest: {}",
+                r.code, r.detail
+            ),
+        })
     }
 
     /// The count lines of windows that have passed with rejections not yet logged (called on
     /// the status tick, so a burst that stops is still reported); quiet windows are closed.
     pub fn flush(&mut self, now: Instant) -> Vec<String> {
-        let mut lines = Vec::new();
-        self.open.retain(|code, w| {
-            let elapsed = now.duration_since(w.since);
-            if elapsed < REJECT_LOG_WINDOW {
-                return true;
-            }
-            if w.suppressed == 0 {
-                return false;
-            }
-            lines.push(format!(
-                "rejected {} inputs ({code}) in the last {:.1} s; latest: {}",
-                w.suppressed,
-                elapsed.as_secs_f64(),
-                w.latest
-            ));
-            *w = LogWindow {
-                since: now,
-                suppressed: 0,
-                latest: String::new(),
-            };
-            true
-        });
-        lines
+        self.limits
+            .flush(now)
+            .into_iter()
+            .map(|p| {
+                format!(
+                    "rejected {} inputs ({}) in the last {:.1} s; latest: {}",
+                    p.count, p.key, p.secs, p.latest
+                )
+            })
+            .collect()
     }
-}
-
-/// How a snapshot's sequence number relates to the last accepted one (module doc).
-enum Order {
-    Next,
-    Restart,
-    Jump,
 }
 
 pub struct DaemonCore {
@@ -156,10 +94,8 @@ pub struct DaemonCore {
     pub seq_resync: u32,
     /// Telemetry snapshots the daemon keeps waiting (oldest dropped first, `superseded`).
     pub input_queue: usize,
-    /// (seq, stamp ns) of the last accepted snapshot.
-    last: Option<(u64, u64)>,
-    /// (seq, stamp ns, count) of the current run of consistent `seq_jump` snapshots.
-    jumps: Option<(u64, u64, u32)>,
+    /// The sequence state per source.
+    pub sequences: Sequences,
     log: RejectLog,
     last_step: Option<(String, u32)>,
     pub received: u64,
@@ -197,8 +133,7 @@ impl DaemonCore {
             seq_window: d.seq_window,
             seq_resync: d.seq_resync,
             input_queue: d.input_queue,
-            last: None,
-            jumps: None,
+            sequences: Sequences::default(),
             log: RejectLog::default(),
             last_step: None,
             received: 0,
@@ -256,67 +191,44 @@ impl DaemonCore {
         });
     }
 
-    /// Where `seq`/`stamp` stands in the sequence contract (module doc); `Err` for duplicates
-    /// and older snapshots.
-    fn order(&self, seq: u64, stamp: u64) -> Result<Order, Reject> {
-        let Some((last, last_stamp)) = self.last else {
-            return Ok(Order::Next);
-        };
-        if seq > last {
-            let step = seq - last;
-            return Ok(if self.seq_window == 0 || step <= self.seq_window {
-                Order::Next
-            } else {
-                Order::Jump
-            });
-        }
-        if stamp > last_stamp {
-            return Ok(Order::Restart);
-        }
-        let code = if seq == last {
-            "duplicate"
-        } else {
-            "out_of_order"
-        };
-        Err(Reject {
-            code,
-            detail: format!(
-                "sequence number {seq} (stamp {stamp} ns) after {last} (stamp {last_stamp} ns)"
-            ),
-        })
-    }
-
-    /// Note one more `seq_jump` snapshot; true when it completes a resynchronising run.
-    fn note_jump(&mut self, seq: u64, stamp: u64) -> bool {
-        let count = match self.jumps {
-            Some((s, t, n))
-                if seq > s && (self.seq_window == 0 || seq - s <= self.seq_window) && stamp > t =>
-            {
-                n + 1
-            }
-            _ => 1,
-        };
-        self.jumps = Some((seq, stamp, count));
-        count >= self.seq_resync
-    }
-
-    /// A recommendation for one snapshot, or why the snapshot was rejected.
+    /// A recommendation for one snapshot whose publisher is not known (all such snapshots share
+    /// one sequence state), or why the snapshot was rejected.
     pub fn on_telemetry(
         &mut self,
         t: &GridTelemetry,
         received_ns: u64,
     ) -> Result<Recommendation, Reject> {
+        self.on_telemetry_from(Source::UNKNOWN, t, received_ns)
+    }
+
+    /// A recommendation for one snapshot from `source` (its sequence judged against that
+    /// source's own, `node::sequence`), or why the snapshot was rejected.
+    pub fn on_telemetry_from(
+        &mut self,
+        source: Source,
+        t: &GridTelemetry,
+        received_ns: u64,
+    ) -> Result<Recommendation, Reject> {
         self.received += 1;
-        let result = self.recommend(t, received_ns);
+        let result = self.recommend(source, t, received_ns);
         if let Err(r) = &result {
             self.reject(r);
         }
         result
     }
 
-    fn recommend(&mut self, t: &GridTelemetry, received_ns: u64) -> Result<Recommendation, Reject> {
+    fn recommend(
+        &mut self,
+        source: Source,
+        t: &GridTelemetry,
+        received_ns: u64,
+    ) -> Result<Recommendation, Reject> {
         let stamp = t.stamp.nanos();
-        let order = self.order(t.seq, stamp)?;
+        let rules = SeqRules {
+            window: self.seq_window,
+            resync: self.seq_resync,
+        };
+        let order = self.sequences.order(source, t.seq, stamp, rules)?;
         if self.max_age_ms > 0 {
             let age_ms = received_ns.saturating_sub(stamp) / 1_000_000;
             if age_ms > self.max_age_ms {
@@ -339,38 +251,7 @@ impl DaemonCore {
             }
         }
         let obs = telemetry::validate(t, &self.expect)?;
-        match order {
-            Order::Next => {}
-            Order::Restart => {
-                if let Some((last, _)) = self.last {
-                    tracing::info!(
-                        "telemetry sequence restarted: {} after {last}, stamped later",
-                        t.seq
-                    );
-                }
-            }
-            Order::Jump => {
-                if !self.note_jump(t.seq, stamp) {
-                    let last = self.last.map_or(0, |(s, _)| s);
-                    return Err(Reject {
-                        code: "seq_jump",
-                        detail: format!(
-                            "sequence number {} jumps {} past {last} (limit {}, daemon.seq_window)",
-                            t.seq,
-                            t.seq - last,
-                            self.seq_window
-                        ),
-                    });
-                }
-                tracing::warn!(
-                    "telemetry sequence resynchronised at {} after {} consistent jumps",
-                    t.seq,
-                    self.seq_resync
-                );
-            }
-        }
-        self.jumps = None;
-        self.last = Some((t.seq, stamp));
+        self.sequences.accept(source, t.seq, stamp, order, rules)?;
         let continuous = self
             .last_step
             .as_ref()

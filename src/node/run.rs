@@ -16,6 +16,9 @@ use super::telemetry::Reject;
 use crate::msgs::{Message, Topic, now_ns};
 use crate::transport::{Inbound, Transport};
 
+/// The rate limit of the runners' per-message warnings (`crate::logging`).
+static WARNINGS: crate::logging::SharedLimiter = crate::logging::SharedLimiter::new();
+
 /// Where recorded messages go: (topic, CDR payload, log time ns, publish time ns).
 pub type RecordFn = Arc<dyn Fn(Topic, &[u8], u64, u64) + Send + Sync>;
 
@@ -33,13 +36,17 @@ impl Bus {
         for t in &self.transports {
             if let Err(e) = t.publish(msg) {
                 failed += 1;
-                tracing::warn!("publishing on {:?}: {e}", msg.topic());
+                WARNINGS.warn("publish failed", || {
+                    format!("publishing on {:?}: {e}", msg.topic())
+                });
             }
         }
         if let Some(rec) = &self.record {
             match msg.to_cdr() {
                 Ok(bytes) => rec(msg.topic(), &bytes, now_ns(), msg.stamp().nanos()),
-                Err(e) => tracing::warn!("recording {:?}: {e}", msg.topic()),
+                Err(e) => WARNINGS.warn("record failed", || {
+                    format!("recording {:?}: {e}", msg.topic())
+                }),
             }
         }
         failed
@@ -148,11 +155,11 @@ fn handle_daemon_inbound(core: &mut DaemonCore, bus: &Bus, inbound: Inbound) {
             detail: format!(
                 "{} on {}: {why}",
                 inbound.topic.ros_name(),
-                inbound.transport
+                inbound.source.transport
             ),
         }),
         Ok((Message::Telemetry(t), _)) => {
-            if let Ok(rec) = core.on_telemetry(&t, inbound.received_ns) {
+            if let Ok(rec) = core.on_telemetry_from(inbound.source, &t, inbound.received_ns) {
                 bus.publish(&Message::Recommendation(rec));
             }
         }
@@ -309,10 +316,12 @@ pub async fn run_sim(
                 }
                 if found.is_none() {
                     report.timeouts += 1;
-                    tracing::warn!(
-                        "no recommendation for telemetry {seq} within {:?}",
-                        pacing.timeout
-                    );
+                    WARNINGS.warn("recommendation timeout", || {
+                        format!(
+                            "no recommendation for telemetry {seq} within {:?}",
+                            pacing.timeout
+                        )
+                    });
                 }
                 found
             } else {

@@ -299,13 +299,10 @@ impl BusModel {
     /// A fingerprint of everything besides the topology that the model is built from: element
     /// statuses and placement, branch and shunt parameters, generator roles.
     pub fn structure_fingerprint(net: &Network) -> u64 {
-        // FNV-1a over 64-bit words: cheap, and collisions only cost a stale model if two
+        // FNV-1a steps over 64-bit words: cheap, and collisions only cost a stale model if two
         // different structures hash alike, which the word-wise mixing makes negligible here.
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut mix = |w: u64| {
-            h ^= w;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        };
+        let mut h = crate::hash::Fnv1a::default();
+        let mut mix = |w: u64| h.word(w);
         mix(net.substations.len() as u64);
         mix(net.base_mva.to_bits());
         for b in &net.branches {
@@ -328,7 +325,7 @@ impl BusModel {
         for l in &net.loads {
             mix((l.sub as u64) ^ (u64::from(l.in_service) << 63));
         }
-        h
+        h.finish()
     }
 
     /// Specified complex injections per bus in pu (PV generators contribute P only; the slack's P

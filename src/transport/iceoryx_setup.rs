@@ -1,6 +1,6 @@
-//! How the iceoryx2 transport sets up its files and explains a failed start
+//! How the iceoryx2 transport sets up its logger and its files and explains a failed start
 //! (`docs/DEPLOYMENT.md`): the root path and file prefix from [`IceoryxOptions`] applied to the
-//! iceoryx2 config, a private root path checked (owner, mode 0700) before iceoryx2 writes into
+//! iceoryx2 config, its logger's level ([`default_log_level`]), a private root path checked (owner, mode 0700) before iceoryx2 writes into
 //! it and the group/other access iceoryx2 grants inside it removed afterwards, and the start-up
 //! error for a service that exists with settings gridsentry cannot use, naming the service, the
 //! setting (its value and the one needed) and the fix.
@@ -16,6 +16,20 @@ use iceoryx2::service::static_config::publish_subscribe::StaticConfig;
 
 use super::TransportError;
 use super::iceoryx::{FrameHeader, IceoryxOptions, TopicQos};
+
+/// iceoryx2's own logger level unless `IOX2_LOG_LEVEL` says otherwise: the most verbose level
+/// `RUST_LOG` asks for, else `Error` (`crate::logging`). iceoryx2 logs to stderr at `Info` by
+/// default, and a warning such as "Lost chunk" comes with the whole port state (kilobytes).
+pub fn default_log_level() -> LogLevel {
+    use tracing_subscriber::filter::LevelFilter;
+    match crate::logging::requested_max_level() {
+        Some(LevelFilter::TRACE) => LogLevel::Trace,
+        Some(LevelFilter::DEBUG) => LogLevel::Debug,
+        Some(LevelFilter::INFO) => LogLevel::Info,
+        Some(LevelFilter::WARN) => LogLevel::Warn,
+        _ => LogLevel::Error,
+    }
+}
 
 /// iceoryx2's built-in root path (Linux), shared by every user of the host.
 pub const SHARED_ROOT_PATH: &str = "/tmp/iceoryx2/";

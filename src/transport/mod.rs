@@ -4,6 +4,7 @@
 //! - [`iceoryx`]: iceoryx2 shared-memory services carrying the same CDR bytes, woken by events;
 //!   [`iceoryx_setup`]: its root path and file prefix, and its start-up errors.
 
+pub use crate::msgs::Source;
 use crate::msgs::{Message, Topic};
 
 pub mod iceoryx;
@@ -14,8 +15,8 @@ pub mod ros2;
 #[derive(Debug)]
 pub struct Inbound {
     pub topic: Topic,
-    /// Which transport delivered it (`ros2`, `iceoryx2`).
-    pub transport: &'static str,
+    /// Which transport delivered it and which publisher sent it.
+    pub source: Source,
     /// Receive time, ns since the UNIX epoch.
     pub received_ns: u64,
     /// The decoded message and its serialized payload (CDR header + body, as recorded), or why

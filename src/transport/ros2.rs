@@ -19,7 +19,8 @@
 //!   volatile, keep-last 10, for writers and readers alike. `grid_info`: reliable, transient
 //!   local, keep-last 1 (ROS "latched"), on the writer and the reader, so a late joiner gets it.
 //! - **Receiving**: each subscribed topic has a tokio task reading the subscription's
-//!   `async_stream()`. Every sample becomes an [`Inbound`] with the decoded [`Message`] and its CDR
+//!   `async_stream()`. Every sample becomes an [`Inbound`] with its writer's GUID (the ROS 2
+//!   publisher gid, as [`Source::publisher`]), the decoded [`Message`] and its CDR
 //!   payload (header + body, re-encoded with [`msgs::to_cdr`]: ros2-client does not expose the
 //!   received bytes; the encoding is deterministic, so these are the bytes a ros2-client or Cyclone
 //!   writer puts on the wire for little-endian CDR), or `Err(reason)` when it could not be decoded.
@@ -66,13 +67,16 @@ use tokio::sync::mpsc;
 use tokio::sync::mpsc::error::{SendTimeoutError, TrySendError};
 use tokio::task::JoinHandle;
 
-use super::{Inbound, Transport, TransportError, TransportStats};
+use super::{Inbound, Source, Transport, TransportError, TransportStats};
 use crate::msgs::{
     self, GridEvent, GridInfo, GridTelemetry, Message, NodeStatus, Recommendation, RosMessage,
     Topic,
 };
 
-/// This transport's name in [`Inbound::transport`] and errors.
+/// The rate limit of the receive tasks' per-sample warnings (`crate::logging`).
+static RECEIVE_WARNINGS: crate::logging::SharedLimiter = crate::logging::SharedLimiter::new();
+
+/// This transport's name in [`Source::transport`] and errors.
 pub const TRANSPORT: &str = "ros2";
 /// Highest DDS domain id the RTPS port mapping allows (ROS 2 uses 0..=232).
 pub const MAX_DOMAIN_ID: u16 = 232;
@@ -647,8 +651,11 @@ async fn forward<M>(
     futures::pin_mut!(stream);
     while let Some(item) = stream.next().await {
         let received_ns = msgs::now_ns();
+        let mut publisher = None;
         let result = match item {
-            Ok((m, _info)) => {
+            Ok((m, info)) => {
+                // The gid's first 16 bytes are the DDS writer GUID (prefix + entity id).
+                publisher = Some(u128::from_be_bytes(info.publisher_gid().to_bytes16()));
                 let msg = wrap(m);
                 match msg.to_cdr() {
                     Ok(bytes) => Ok((msg, bytes)),
@@ -661,7 +668,10 @@ async fn forward<M>(
         Counters::bump(&counters.received);
         let inbound = Inbound {
             topic,
-            transport: TRANSPORT,
+            source: Source {
+                transport: TRANSPORT,
+                publisher,
+            },
             received_ns,
             result,
         };
@@ -676,13 +686,13 @@ async fn forward<M>(
         };
         if lost {
             let n = Counters::bump(&counters.dropped);
-            if n == 1 || n.is_multiple_of(1000) {
-                tracing::warn!(
+            RECEIVE_WARNINGS.warn("ros2 sample dropped", || {
+                format!(
                     "ros2 {}: receive channel full for {} ms, sample dropped ({n} dropped so far)",
                     topic.ros_name(),
                     wait.as_millis()
-                );
-            }
+                )
+            });
         }
     }
     tracing::debug!("ros2 {}: receive task ends", topic.ros_name());
