@@ -524,3 +524,156 @@ fn mutated_logs_give_errors_or_partial_results() {
     );
     assert!(started.elapsed() < Duration::from_secs(120));
 }
+
+/// The environment variable that makes this binary measure one read (the child of
+/// `a_zstd_frame_asking_for_a_huge_window_costs_no_window_memory`).
+const WINDOW_CHILD_ENV: &str = "GRIDSENTRY_ZSTD_WINDOW_CHILD";
+
+/// This process's peak virtual memory (VmPeak), bytes. A buffer the zstd decoder mallocs
+/// counts here in full even if it is never touched (C allocations bypass the watching
+/// allocator above).
+fn vm_peak() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let kb: u64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmPeak:"))
+        .and_then(|v| v.trim().strip_suffix("kB"))
+        .and_then(|v| v.trim().parse().ok())
+        .expect("VmPeak in /proc/self/status");
+    kb * 1024
+}
+
+/// Sets the window descriptor of the zstd frame of every chunk of `bytes` to 2^`log` bytes.
+/// The frames carry no content size (the recorder compresses streaming), so a streaming decoder
+/// allocates the whole window; the data still decodes to the same records (a larger window
+/// admits every smaller one), and the chunk CRC covers the uncompressed records, so the log
+/// stays valid.
+fn ask_for_windows(bytes: &mut [u8], log: u8) -> usize {
+    let mut patched = 0;
+    for (at, op, _) in records(bytes) {
+        if op != 0x06 {
+            continue;
+        }
+        let body = at + 9;
+        let name_len_at = body + 8 + 8 + 8 + 4;
+        let name_len =
+            u32::from_le_bytes(bytes[name_len_at..name_len_at + 4].try_into().unwrap()) as usize;
+        let name = &bytes[name_len_at + 4..name_len_at + 4 + name_len];
+        assert_eq!(name, b"zstd");
+        let frame = name_len_at + 4 + name_len + 8;
+        assert_eq!(
+            bytes[frame..frame + 4],
+            [0x28, 0xb5, 0x2f, 0xfd],
+            "zstd magic"
+        );
+        let descriptor = bytes[frame + 4];
+        assert_eq!(
+            descriptor & 0xe0,
+            0,
+            "frame with a content size or single segment ({descriptor:#x}): no window to ask for"
+        );
+        bytes[frame + 5] = (log - 10) << 3;
+        patched += 1;
+    }
+    patched
+}
+
+/// Messages read from `path` and damaged records reported.
+fn read_counts(path: &Path) -> (usize, u64) {
+    let mut reader = read_log(path).unwrap();
+    let messages = reader.by_ref().filter(|m| m.is_ok()).count();
+    (messages, reader.corrupt_records())
+}
+
+#[test]
+fn a_zstd_frame_asking_for_a_huge_window_costs_no_window_memory() {
+    if let Ok(paths) = std::env::var(WINDOW_CHILD_ENV) {
+        // The child: only this test runs in this process. The same read of the log as written
+        // first warms up this thread's allocator (a new glibc arena reserves address space).
+        let paths: Vec<&str> = paths.split('\n').collect();
+        let (warm, _) = read_counts(Path::new(paths[0]));
+        let before = vm_peak();
+        let (huge, huge_damaged) = read_counts(Path::new(paths[1]));
+        let after = vm_peak();
+        let (large, large_damaged) = read_counts(Path::new(paths[2]));
+        println!("\nWINDOW {warm} {huge} {huge_damaged} {large} {large_damaged} {before} {after}");
+        return;
+    }
+    let dir = scratch("zstd_window");
+    let log = recorder_log(&dir, LogCompression::Zstd);
+    let (plain, _) = read_counts(&log);
+    let original = std::fs::read(&log).unwrap();
+    let variant = |log2: u8| {
+        let mut bytes = original.clone();
+        assert!(ask_for_windows(&mut bytes, log2) >= 2);
+        let path = dir.join(format!("window-2^{log2}.mcap"));
+        std::fs::write(&path, &bytes).unwrap();
+        // Python's mcap reader (zstandard) reads the file: it is a valid log.
+        let py = root().join(".venv/bin/python");
+        let out = run(Command::new(&py)
+            .arg("-c")
+            .arg(
+                "import sys\nfrom mcap.reader import make_reader\n\
+                 r = make_reader(open(sys.argv[1], 'rb'))\n\
+                 print(sum(1 for _ in r.iter_messages()))",
+            )
+            .arg(&path));
+        assert!(out.status.success(), "{}", describe(&out));
+        assert_eq!(
+            String::from_utf8_lossy(&out.stdout).trim(),
+            plain.to_string(),
+            "the log asking for 2^{log2}-byte windows reads as the original in Python"
+        );
+        path
+    };
+    // zstd's default decoder limit (128 MiB), and the largest window admitted for small chunks.
+    let (huge, large) = (variant(27), variant(23));
+    let exe = std::env::current_exe().unwrap();
+    let out = run(Command::new(exe)
+        .args([
+            "--exact",
+            "a_zstd_frame_asking_for_a_huge_window_costs_no_window_memory",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(
+            WINDOW_CHILD_ENV,
+            format!("{}\n{}\n{}", log.display(), huge.display(), large.display()),
+        ));
+    assert!(out.status.success(), "{}", describe(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("WINDOW "))
+        .unwrap_or_else(|| panic!("no measurement: {}", describe(&out)));
+    let v: Vec<u64> = line.split(' ').map(|x| x.parse().unwrap()).collect();
+    let [
+        warm,
+        huge_read,
+        huge_damaged,
+        large_read,
+        large_damaged,
+        before,
+        after,
+    ] = v[..]
+    else {
+        panic!("{line}");
+    };
+    eprintln!(
+        "2^27 windows: {huge_read} messages, {huge_damaged} damaged chunks, peak virtual memory \
+         {before} -> {after} bytes; 2^23 windows: {large_read} of {plain} messages"
+    );
+    assert_eq!(warm, plain as u64);
+    // Before: the decoder allocated the 128 MiB window each header asks for, and read them.
+    assert!(
+        after - before < 16 << 20,
+        "reading a log of small chunks raised the peak virtual memory by {} bytes",
+        after - before
+    );
+    assert!(
+        huge_damaged >= 2,
+        "the chunks asking for 128 MiB are refused"
+    );
+    // A window within the cap still decodes.
+    assert_eq!((large_read, large_damaged), (plain as u64, 0));
+}

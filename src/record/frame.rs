@@ -8,11 +8,19 @@
 //! [`LinearReader`], fed from memory with a record length limit of the chunk's own declared
 //! size, which [`ChunkInfo::parse`] caps at [`MAX_CHUNK_UNCOMPRESSED`]: without that limit the
 //! crate reserves whatever length a damaged chunk decompresses to (an abort, not an error).
+//!
+//! zstd chunks are decompressed by [`BoundedZstd`], whose window is capped at
+//! [`zstd_window_log_max`]: the chunk's declared uncompressed size rounded up to a power of two,
+//! at least [`ZSTD_WINDOW_LOG_FLOOR`] (8 MiB, what zstd levels up to 19 use when the input size
+//! is not known), so a frame header cannot make the decoder allocate zstd's default limit of
+//! 128 MiB for a small chunk; a frame asking for more is refused (the chunk is reported damaged).
 
 use std::collections::BTreeMap;
 
 use mcap::records::op;
+use mcap::sans_io::decompressor::{DecompressResult, Decompressor};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{McapError, McapResult};
 
 /// A chunk that says it decompresses to more than this is damaged (the recorder's chunks are
 /// about its `chunk_size` plus one message; a log file rotates long before this size).
@@ -267,7 +275,8 @@ impl ChunkInfo {
 /// Decompresses a chunk (its record body, header checked by [`ChunkInfo::parse`]), checks its
 /// CRC and calls `each(opcode, body)` for every record in it, in order. Nothing in the chunk can
 /// make this allocate more than the chunk's declared uncompressed size (at most
-/// [`MAX_CHUNK_UNCOMPRESSED`]) plus its compressed size.
+/// [`MAX_CHUNK_UNCOMPRESSED`]) plus its compressed size, and a zstd window of at most
+/// [`zstd_window_log_max`].
 pub fn chunk_records(
     body: &[u8],
     info: &ChunkInfo,
@@ -282,6 +291,13 @@ pub fn chunk_records(
             .with_validate_chunk_crcs(true)
             .with_record_length_limit(limit),
     );
+    if info.compression == "zstd" {
+        let decoder = BoundedZstd::new(zstd_window_log_max(info.uncompressed_size))
+            .map_err(|e| format!("chunk (\"zstd\"): {e}"))?;
+        reader
+            .add_decompressor(decoder)
+            .map_err(|e| format!("chunk (\"zstd\"): {e}"))?;
+    }
     // The chunk record as it is in the file: opcode, length, body.
     let mut head = [0u8; RECORD_HEADER_LEN as usize];
     head[0] = op::CHUNK;
@@ -313,6 +329,73 @@ pub fn chunk_records(
         }
     }
     Ok(())
+}
+
+/// The smallest zstd window cap (log2 bytes): 8 MiB, the largest window zstd's levels up to 19
+/// choose when the input size is not known (the recorder compresses chunks streaming).
+pub const ZSTD_WINDOW_LOG_FLOOR: u32 = 23;
+/// zstd's own default cap (log2 bytes, 128 MiB).
+const ZSTD_WINDOW_LOG_DEFAULT_MAX: u32 = 27;
+
+/// The window cap (log2 bytes) for a zstd chunk of `uncompressed_size` bytes: a window larger
+/// than the whole output is never needed, so the size rounded up to a power of two, at least
+/// [`ZSTD_WINDOW_LOG_FLOOR`], at most zstd's default 27.
+pub fn zstd_window_log_max(uncompressed_size: u64) -> u32 {
+    let needed = u64::BITS - uncompressed_size.saturating_sub(1).leading_zeros();
+    needed.clamp(ZSTD_WINDOW_LOG_FLOOR, ZSTD_WINDOW_LOG_DEFAULT_MAX)
+}
+
+/// `mcap`'s streaming zstd chunk decoder with a window cap (`ZSTD_d_windowLogMax`).
+pub struct BoundedZstd {
+    stream: zstd::zstd_safe::DStream<'static>,
+    need: usize,
+}
+
+fn zstd_error(code: usize) -> McapError {
+    McapError::DecompressionError(zstd::zstd_safe::get_error_name(code).into())
+}
+
+impl BoundedZstd {
+    pub fn new(window_log_max: u32) -> Result<BoundedZstd, McapError> {
+        let mut stream = zstd::zstd_safe::DStream::create();
+        stream.init().map_err(zstd_error)?;
+        stream
+            .set_parameter(zstd::zstd_safe::DParameter::WindowLogMax(window_log_max))
+            .map_err(zstd_error)?;
+        Ok(BoundedZstd { stream, need: 0 })
+    }
+}
+
+impl Decompressor for BoundedZstd {
+    fn next_read_size(&self) -> usize {
+        self.need
+    }
+
+    fn decompress(&mut self, src: &[u8], dst: &mut [u8]) -> McapResult<DecompressResult> {
+        let mut input = zstd::zstd_safe::InBuffer::around(src);
+        let mut output = zstd::zstd_safe::OutBuffer::around(dst);
+        self.need = self
+            .stream
+            .decompress_stream(&mut output, &mut input)
+            .map_err(zstd_error)?;
+        Ok(DecompressResult {
+            consumed: input.pos,
+            wrote: output.pos(),
+        })
+    }
+
+    fn reset(&mut self) -> McapResult<()> {
+        self.need = 0;
+        // Session only: the window cap stays.
+        self.stream
+            .reset(zstd::zstd_safe::ResetDirective::SessionOnly)
+            .map_err(zstd_error)?;
+        Ok(())
+    }
+
+    fn name(&self) -> &'static str {
+        "zstd"
+    }
 }
 
 /// Whether `window` (the bytes at some file offset, `after` bytes to the end of the file from
@@ -354,6 +437,15 @@ pub fn plausible_record_start(window: &[u8], after: u64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zstd_window_cap() {
+        assert_eq!(zstd_window_log_max(0), 23);
+        assert_eq!(zstd_window_log_max(100_000), 23);
+        assert_eq!(zstd_window_log_max(1 << 23), 23);
+        assert_eq!(zstd_window_log_max((1 << 23) + 1), 24);
+        assert_eq!(zstd_window_log_max(MAX_CHUNK_UNCOMPRESSED), 27);
+    }
 
     fn string(s: &str) -> Vec<u8> {
         let mut v = (s.len() as u32).to_le_bytes().to_vec();
