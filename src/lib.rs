@@ -12,6 +12,8 @@
 //! - [`record`]: the MCAP recorder (crash-safe), reader, recovery and log summaries.
 //! - [`node`]: the daemon and simulator nodes (logic, telemetry validation; the async runners
 //!   with feature `daemon`).
+//! - [`hash`]: FNV-1a, the one hash of the ids peers compare.
+//! - [`logging`]: the default log filter and rate-limited WARN lines (first in full, then counts).
 //! - [`config`]: the TOML configuration with its documented defaults.
 //! - [`cli`]: the command-line front end used by `main.rs` (feature `cli`).
 //!
@@ -30,6 +32,8 @@ pub mod cli;
 pub mod config;
 pub mod env;
 pub mod grid;
+pub mod hash;
+pub mod logging;
 pub mod msgs;
 pub mod node;
 pub mod policy;
