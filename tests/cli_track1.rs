@@ -261,3 +261,80 @@ fn episode_runs_track1_with_the_datasets_opponent() {
     }
     assert!(started > 0, "an attack of 48 steps started");
 }
+
+/// FNV-1a 64 of `bytes` as 16 hex digits (the table hash's definition, DESIGN.md §4).
+fn fnv1a(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// `demo` on the 36-bus grid with the greedy expert and the dataset's opponent: every snapshot
+/// gets a recommendation through iceoryx2, nothing is rejected, the log's grid info is the
+/// grid's with the stored reduced table's hash (of the file's bytes), and `inspect` reads it.
+#[test]
+fn demo_runs_track1_with_the_stored_table() {
+    let dir = std::env::temp_dir().join(format!("gridsentry-demo-track1-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let ds = track1();
+    let prefix = format!("gst1{}", std::process::id());
+    let out = gridsentry(&[
+        "demo",
+        "--dataset",
+        &ds,
+        "--model",
+        "greedy",
+        "--adversary",
+        "dataset",
+        "--steps",
+        "8",
+        "--service-prefix",
+        &prefix,
+        "--record",
+        dir.to_str().expect("utf-8 path"),
+    ]);
+    assert!(
+        out.status.success(),
+        "demo failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("8 of 8 steps survived") && text.contains("8 recommendations"),
+        "{text}"
+    );
+    assert!(text.contains(", 0 rejected"), "{text}");
+    let log = std::fs::read_dir(&dir)
+        .expect("log dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("an MCAP log");
+    let inspect = json_of(&gridsentry(&[
+        "inspect",
+        "--json",
+        log.to_str().expect("utf-8"),
+    ]));
+    let grid = &inspect["grid"];
+    assert_eq!(grid["grid_id"], "l2rpn_neurips_2020_track1");
+    assert_eq!(
+        (grid["n_sub"].as_u64(), grid["n_line"].as_u64()),
+        (Some(36), Some(59))
+    );
+    let table = std::fs::read(root().join("data/tables/l2rpn_neurips_2020_track1.json"))
+        .expect("the stored table");
+    assert_eq!(grid["action_table_hash"], fnv1a(&table).as_str());
+    assert_eq!(inspect["recommendations"]["messages"], 8);
+    assert_eq!(inspect["recommendations"]["models"][0], "greedy");
+    let status = inspect["node_status"]
+        .as_array()
+        .and_then(|v| v.last())
+        .expect("node status");
+    assert_eq!(
+        (status["received"].as_u64(), status["rejected"].as_u64()),
+        (Some(8), Some(0))
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -10,6 +10,7 @@ use anyhow::Context;
 use crate::env::Env;
 use crate::env::action_table::{ActionTable, TableAction, TableOptions};
 use crate::env::split;
+use crate::env::table_selection::{self, SelectOptions};
 use crate::grid::grid2op;
 
 #[derive(clap::Args)]
@@ -29,9 +30,53 @@ pub struct ActionsArgs {
     /// Where to write the table (JSON); printed to stdout when absent.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Choose a reduced table of this many topology and redispatch entries by simulation on
+    /// states of the train split under the dataset's own opponent (`env::table_selection`)
+    /// instead of writing the full enumeration.
+    #[arg(long)]
+    select: Option<usize>,
+    /// With --select: how the states are sampled and the candidates screened.
+    #[command(flatten)]
+    selection: SelectionArgs,
+}
+
+#[derive(clap::Args)]
+struct SelectionArgs {
+    /// Sampled states (max rho ≥ --rho-min) the pool is simulated on.
+    #[arg(long, default_value_t = 120)]
+    states: usize,
+    /// States on which substations with more than --screen-above configurations are searched in full.
+    #[arg(long, default_value_t = 4)]
+    screen_states: usize,
+    #[arg(long, default_value_t = 1000)]
+    screen_above: usize,
+    /// Best configurations of such a substation kept per screened state.
+    #[arg(long, default_value_t = 150)]
+    screen_keep: usize,
+    #[arg(long, default_value_t = 0.9)]
+    rho_min: f64,
+    /// A state is covered by an entry whose simulated max rho is within this of the state's best.
+    #[arg(long, default_value_t = 0.02)]
+    within: f64,
+    /// Steps per sampling run, and the steps between the runs' starts in an episode.
+    #[arg(long, default_value_t = 288)]
+    horizon: usize,
+    #[arg(long, default_value_t = 96)]
+    start_every: usize,
+    /// Seeds the opponent of the sampling runs (run k: seed · 1000003 + k) and the reservoir.
+    #[arg(long, default_value_t = 1000)]
+    seed: u64,
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Episode length of the split the states come from (its train part).
+    #[arg(long, default_value_t = 864)]
+    length: usize,
 }
 
 pub fn run(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
+    if let Some(size) = args.select {
+        return select(args, size);
+    }
     let ds = grid2op::load(&args.dataset)?;
     let opts = TableOptions {
         add_alone_line: args.add_alone_line,
@@ -75,6 +120,55 @@ pub fn run(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
                 "{} actions ({topologies} topologies after dropping {removed} game overs on {} sample states of {n_chronics} chronics), hash {} → {}\n",
                 table.len(),
                 samples.len(),
+                table.hash(),
+                path.display()
+            ));
+        }
+        None => super::emit(&format!("{json}\n")),
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--select`: the reduced table (`env::table_selection`), with its report on stderr.
+fn select(args: &ActionsArgs, size: usize) -> anyhow::Result<ExitCode> {
+    let a = &args.selection;
+    let opts = SelectOptions {
+        size,
+        states: a.states,
+        screen_states: a.screen_states,
+        screen_above: a.screen_above,
+        screen_keep: a.screen_keep,
+        rho_min: a.rho_min,
+        within: a.within,
+        horizon: a.horizon,
+        start_every: a.start_every,
+        seed: a.seed,
+        threads: a.threads.max(1),
+    };
+    let (mut env, grid) = super::setup::load_env(&args.dataset)?;
+    let episodes = super::setup::split_episodes(&env, "train", a.length)?;
+    let spec = super::setup::AdversarySpec {
+        kind: "dataset",
+        schedule: "paper",
+        attack_duration: None,
+        lines: None,
+        seed: a.seed,
+        dataset: &args.dataset,
+    };
+    super::setup::adversary(&mut env, &grid, &spec, None)?;
+    let runs = table_selection::runs_of(&episodes, &opts);
+    let (table, report) = table_selection::select(&mut env, &runs, &opts)
+        .with_context(|| format!("{}: selecting the action table", args.dataset.display()))?;
+    eprintln!("{}", serde_json::to_string(&report)?);
+    let json = table.to_json();
+    match &args.out {
+        Some(path) => {
+            std::fs::write(path, &json).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            super::emit(&format!(
+                "{} actions selected from a pool of {} on {} states, hash {} → {}\n",
+                table.len(),
+                report.pool,
+                report.states,
                 table.hash(),
                 path.display()
             ));

@@ -102,7 +102,7 @@ pub fn run(args: &DoctorArgs) -> anyhow::Result<ExitCode> {
                 line(true, "model", format!("{m} (baseline agent)"));
                 continue;
             }
-            let table = setup::action_table(env);
+            let table = setup::action_table(env)?;
             let kind = crate::policy::OnnxModel::load(std::path::Path::new(&m), runtime.as_deref())
                 .map(|model| {
                     model

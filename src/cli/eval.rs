@@ -24,7 +24,8 @@ pub struct EvalArgs {
     /// do-nothing, reconnect, greedy, or a protagonist .onnx model.
     #[arg(long, default_value = "do-nothing")]
     pub agent: String,
-    /// Rank the policy's top-k candidates by simulation and take the best safe one.
+    /// Rank the policy's top-k candidates by simulation and take the best safe one (the greedy
+    /// expert: only with `agent.greedy_guard`).
     #[arg(long)]
     pub guard: bool,
     /// none, random, dataset (the dataset's own opponent, from its config.py), or a learned

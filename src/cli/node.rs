@@ -278,7 +278,7 @@ fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
 
 fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     let (mut env, grid) = setup::load_env(&cfg.grid.dataset)?;
-    let table = setup::action_table(&env);
+    let table = setup::action_table(&env)?;
     let runtime = setup::onnx_runtime(cfg);
     let spec = setup::AdversarySpec {
         kind: &cfg.sim.adversary,

@@ -11,6 +11,7 @@ use crate::env::action_table::{ActionTable, TableOptions};
 use crate::env::encoding::spec_for;
 use crate::env::opponent::{AdversaryKind, DEFAULT_ATTACK_LINES, Opponent, Policy, Schedule};
 use crate::env::split::{self, BadChronics, Split};
+use crate::env::stored_tables;
 use crate::env::weighted_opponent::dataset_opponent;
 use crate::grid::dataset_features;
 use crate::grid::grid2op;
@@ -30,9 +31,18 @@ pub fn load_env(dataset: &Path) -> anyhow::Result<(Env, String)> {
     Ok((Env::new(ds)?, grid_id(dataset)))
 }
 
-/// The agents' action table: the default table of the environment (the bindings' default).
-pub fn action_table(env: &Env) -> ActionTable {
-    ActionTable::build(&env.base, &env.layout, &env.gens, &TableOptions::default())
+/// The agents' action table: the grid's stored reduced table (`env::stored_tables`, the 36-bus
+/// grids) when it has one, else the default table of the environment (the bindings' default).
+pub fn action_table(env: &Env) -> anyhow::Result<ActionTable> {
+    match stored_tables::stored(&env.base.name, &env.layout, &env.gens) {
+        Some(table) => Ok(table?),
+        None => Ok(ActionTable::build(
+            &env.base,
+            &env.layout,
+            &env.gens,
+            &TableOptions::default(),
+        )),
+    }
 }
 
 /// The config's ONNX Runtime settings: applies `model.intra_threads` and `model.intra_spinning`
@@ -51,7 +61,7 @@ pub fn agent(
     model: &str,
     opts: AgentOptions,
 ) -> anyhow::Result<Agent> {
-    let table = action_table(env);
+    let table = action_table(env)?;
     let brain = match model {
         "do-nothing" | "donothing" => Brain::DoNothing,
         "reconnect" => Brain::Reconnect,

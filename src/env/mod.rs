@@ -18,6 +18,8 @@ pub mod redispatch;
 pub mod reward;
 pub mod scenario;
 pub mod split;
+pub mod stored_tables;
+pub mod table_selection;
 pub mod weighted_opponent;
 
 pub use action::{Action, ActionError};

@@ -66,6 +66,12 @@ pub struct AgentOptions {
     /// append this step's ring entry: the same decisions and ring, without the full network.
     /// Such recommendations carry no critic value (NaN).
     pub memory_only_when_safe: bool,
+    /// Under the guard, the greedy expert decides as a guarded model would, with the whole legal
+    /// table as its candidates (`decide_greedy_guarded`): the best harmless reconnection on a safe
+    /// grid, the attack exposure weighed (`attack_aware`, `attack_n1`), and on an exposed safe
+    /// grid the entry that lowers the exposure. Off: greedy ranks by max rho alone, whatever the
+    /// guard.
+    pub greedy_guard: bool,
 }
 
 impl Default for AgentOptions {
@@ -81,6 +87,7 @@ impl Default for AgentOptions {
             attack_n1: true,
             parallel_simulation: true,
             memory_only_when_safe: true,
+            greedy_guard: false,
         }
     }
 }

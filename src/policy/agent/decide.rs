@@ -10,6 +10,7 @@ use std::time::Instant;
 use super::ranking::{masked_softmax, rank};
 use super::{Agent, AgentError, Brain, Decision, Reason};
 use crate::env::Observation;
+use crate::env::action_table::TableAction;
 use crate::policy::simulation::max_rho;
 
 /// The policy's view of one decision: probabilities over the table (0 where illegal), the legal
@@ -79,6 +80,9 @@ impl Agent {
                     decision.candidates.push(best);
                 }
                 decision.simulation_us = sim.elapsed().as_micros() as u64;
+            }
+            Brain::Greedy if self.opts.guard && self.opts.greedy_guard => {
+                self.decide_greedy_guarded(obs, current, &mut decision);
             }
             Brain::Greedy => {
                 if current > self.opts.greedy_rho {
@@ -312,6 +316,107 @@ impl Agent {
             decision.simulated_max_rho = o.max_rho;
         }
         decision.candidates = outcomes;
+    }
+
+    /// The greedy expert under the guard (`greedy_guard`): above `greedy_rho` every legal entry
+    /// is simulated and ranked as the guard ranks (N-1 exposure of the best few under
+    /// `attack_n1`); below it, on a grid exposed to an attack, the entry that keeps it safe with
+    /// fewer exposed lines, else the best harmless reconnection or nothing.
+    fn decide_greedy_guarded(&mut self, obs: &Observation, current: f64, decision: &mut Decision) {
+        let sim = Instant::now();
+        let aware = self.weighs_exposure();
+        let all: Vec<(usize, f32)> = (0..self.table.len())
+            .filter(|&k| self.mask[k])
+            .map(|k| (k, 0.0))
+            .collect();
+        if current > self.opts.greedy_rho {
+            let mut outcomes = self.simulate_all(&all);
+            rank(&mut outcomes);
+            if aware {
+                self.simulate_outages(&mut outcomes, None);
+            }
+            match outcomes.first() {
+                Some(best) if !best.game_over => {
+                    decision.index = best.index;
+                    decision.simulated_max_rho = best.max_rho;
+                    decision.reason = Reason::Guard;
+                }
+                _ => decision.reason = Reason::NoSafeAction,
+            }
+            outcomes.truncate(self.opts.top_k.max(1));
+            decision.candidates = outcomes;
+            decision.simulation_us = sim.elapsed().as_micros() as u64;
+            return;
+        }
+        let exposed_now = self.exposure_now(obs, aware);
+        self.exposed_last = exposed_now > 0;
+        if exposed_now > 0 {
+            let picks: Vec<(usize, f32)> = all.into_iter().filter(|&(k, _)| k != 0).collect();
+            let mut outcomes = self.simulate_all(&picks);
+            rank(&mut outcomes);
+            self.simulate_outages(&mut outcomes, Some(exposed_now));
+            if let Some(best) = outcomes.first()
+                && !best.game_over
+                && best.max_rho < self.opts.safe_rho
+                && best.exposed < exposed_now
+            {
+                decision.index = best.index;
+                decision.reason = Reason::Guard;
+                decision.simulated_max_rho = best.max_rho;
+                outcomes.truncate(self.opts.top_k.max(1));
+                decision.candidates = outcomes;
+                decision.simulation_us = sim.elapsed().as_micros() as u64;
+                return;
+            }
+        }
+        self.finish_safe(current, decision, sim, 0);
+        if decision.index == 0 {
+            self.recover_reference(obs, current, decision, sim);
+        }
+    }
+
+    /// On a safe grid with nothing else to do (`decide_greedy_guarded`): merge a split substation
+    /// back onto busbar 1 when the simulation keeps the grid safe and no more loaded than
+    /// max(current, `safe_rho` − 0.1), the lowest simulated max rho first (the 2020 winners'
+    /// "back to the reference topology").
+    fn recover_reference(
+        &mut self,
+        obs: &Observation,
+        current: f64,
+        decision: &mut Decision,
+        sim: Instant,
+    ) {
+        let layout = &self.env.layout;
+        let picks: Vec<(usize, f32)> = self
+            .table
+            .table
+            .actions
+            .iter()
+            .enumerate()
+            .filter(|(k, a)| {
+                self.mask[*k]
+                    && matches!(a, TableAction::SetSubstation { sub, buses }
+                        if buses.iter().all(|&b| b == 1)
+                            && layout.sub_positions(*sub).any(|p| obs.topo_vect.get(p).copied() == Some(2)))
+            })
+            .map(|(k, _)| (k, 0.0))
+            .collect();
+        if picks.is_empty() {
+            return;
+        }
+        let mut outcomes = self.simulate_all(&picks);
+        rank(&mut outcomes);
+        let bound = current.max(self.opts.safe_rho - 0.1);
+        if let Some(best) = outcomes.first()
+            && !best.game_over
+            && best.max_rho <= bound
+        {
+            decision.index = best.index;
+            decision.reason = Reason::Guard;
+            decision.simulated_max_rho = best.max_rho;
+            decision.candidates = outcomes;
+        }
+        decision.simulation_us = sim.elapsed().as_micros() as u64;
     }
 
     /// The end of a decision on a safe grid: do nothing, or the best harmless reconnection.

@@ -162,13 +162,18 @@ impl Agent {
             .filter(|o| !o.game_over && o.max_rho <= limit)
     }
 
-    /// Whether the guard weighs attack exposure: a policy under the guard with `attack_aware` and
-    /// lines to attack (the baselines, greedy and reconnect, rank by max rho alone).
+    /// Whether the guard weighs attack exposure: a policy (or the greedy expert with
+    /// `greedy_guard`) under the guard with `attack_aware` and lines to attack (the other
+    /// baselines rank by max rho alone).
     pub(super) fn weighs_exposure(&self) -> bool {
         self.opts.guard
             && self.opts.attack_aware
             && !self.attackable.is_empty()
-            && matches!(self.brain, Brain::Model(_))
+            && match self.brain {
+                Brain::Model(_) => true,
+                Brain::Greedy => self.opts.greedy_guard,
+                _ => false,
+            }
     }
 
     /// How exposed the live grid is to one attack if nothing is done (0 when not weighed).

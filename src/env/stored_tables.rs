@@ -1,0 +1,112 @@
+//! The action tables stored in the repository (`data/tables/<grid>.json`, built by
+//! `gridsentry actions --select`, `table_selection`), compiled into the binary: a grid that has
+//! one uses it as its default table instead of the full unitary enumeration. Each is checked
+//! against the grid it is used on (entry kinds, substations, busbars, lines, generators, ramps).
+
+use super::action_table::{ActionTable, TableAction};
+use super::layout::TopoLayout;
+use crate::grid::grid2op::GenCharacteristics;
+
+/// (grid id, table JSON) of every stored table.
+const STORED: &[(&str, &str)] = &[
+    (
+        "l2rpn_neurips_2020_track1",
+        include_str!("../../data/tables/l2rpn_neurips_2020_track1.json"),
+    ),
+    (
+        "l2rpn_icaps_2021",
+        include_str!("../../data/tables/l2rpn_icaps_2021.json"),
+    ),
+];
+
+/// A table that does not fit the grid it is loaded for.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error("action table for {grid}: not a table ({0})", grid = .1)]
+    Json(serde_json::Error, String),
+    #[error("action table for {grid}: entry {index}: {what}")]
+    Entry {
+        grid: String,
+        index: usize,
+        what: String,
+    },
+    #[error("action table for {grid}: built for grid {built}, not this one")]
+    Grid { grid: String, built: String },
+}
+
+/// The stored table of grid `grid`, if there is one, checked against its layout.
+pub fn stored(
+    grid: &str,
+    layout: &TopoLayout,
+    gens: &[GenCharacteristics],
+) -> Option<Result<ActionTable, TableError>> {
+    STORED
+        .iter()
+        .find(|(g, _)| *g == grid)
+        .map(|(g, text)| parse_checked(g, text, layout, gens))
+}
+
+/// Parse a table's JSON and check every entry against the grid `grid`.
+pub fn parse_checked(
+    grid: &str,
+    text: &str,
+    layout: &TopoLayout,
+    gens: &[GenCharacteristics],
+) -> Result<ActionTable, TableError> {
+    let table: ActionTable =
+        serde_json::from_str(text).map_err(|e| TableError::Json(e, grid.to_string()))?;
+    if table.grid != grid {
+        return Err(TableError::Grid {
+            grid: grid.to_string(),
+            built: table.grid,
+        });
+    }
+    for (index, entry) in table.actions.iter().enumerate() {
+        let bad = |what: String| TableError::Entry {
+            grid: grid.to_string(),
+            index,
+            what,
+        };
+        match entry {
+            TableAction::DoNothing => {}
+            TableAction::SetSubstation { sub, buses } => {
+                let Some(&n) = layout.sub_info.get(*sub) else {
+                    return Err(bad(format!(
+                        "substation {sub} (the grid has {})",
+                        layout.n_sub
+                    )));
+                };
+                if buses.len() != n || buses.iter().any(|b| !(1..=2).contains(b)) {
+                    return Err(bad(format!(
+                        "substation {sub} has {n} elements, each on busbar 1 or 2; the entry sets {buses:?}"
+                    )));
+                }
+            }
+            TableAction::Reconnect { line } => {
+                if *line >= layout.n_line {
+                    return Err(bad(format!("line {line} (the grid has {})", layout.n_line)));
+                }
+            }
+            TableAction::Redispatch { generator, mw } => {
+                let Some(c) = gens.get(*generator) else {
+                    return Err(bad(format!(
+                        "generator {generator} (the grid has {})",
+                        gens.len()
+                    )));
+                };
+                let ramp = if *mw >= 0.0 {
+                    c.max_ramp_up
+                } else {
+                    c.max_ramp_down
+                };
+                if !c.redispatchable() || !mw.is_finite() || mw.abs() > ramp {
+                    return Err(bad(format!(
+                        "redispatch of {mw} MW on generator {generator} ({}, {}, ramp {ramp} MW)",
+                        c.name, c.kind
+                    )));
+                }
+            }
+        }
+    }
+    Ok(table)
+}
