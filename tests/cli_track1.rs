@@ -312,11 +312,13 @@ fn demo_runs_track1_with_the_stored_table() {
         .filter_map(|e| e.ok().map(|e| e.path()))
         .find(|p| p.extension().is_some_and(|x| x == "mcap"))
         .expect("an MCAP log");
-    let inspect = json_of(&gridsentry(&[
-        "inspect",
-        "--json",
-        log.to_str().expect("utf-8"),
-    ]));
+    let out = gridsentry(&["inspect", "--json", log.to_str().expect("utf-8")]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let inspect: Value = serde_json::from_slice(&out.stdout).expect("inspect's JSON");
     let grid = &inspect["grid"];
     assert_eq!(grid["grid_id"], "l2rpn_neurips_2020_track1");
     assert_eq!(
