@@ -1,0 +1,76 @@
+"""tools/grid2op_score.py at a tiny scale inside real grid2op 1.12.6 + lightsim2grid: every entry
+of the stored 36-bus tables is an unambiguous grid2op action, the greedy agent's choice is no
+worse than doing nothing by grid2op's own simulate, and the score run gives grid2op's score per
+agent without writing into the repository's dataset folder."""
+import json
+import pathlib
+import sys
+import warnings
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools"))
+
+import grid2op  # noqa: E402
+from lightsim2grid import LightSimBackend  # noqa: E402
+
+import grid2op_score  # noqa: E402
+
+TRACK1 = ROOT / "data/l2rpn_neurips_2020_track1"
+ICAPS = ROOT / "data/l2rpn_icaps_2021"
+
+
+def make(path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return grid2op.make(str(path), backend=LightSimBackend())
+
+
+def test_stored_table_entries_are_grid2op_actions():
+    for path in (TRACK1, ICAPS):
+        env = make(path)
+        entries = grid2op_score.load_table(ROOT / "data/tables" / f"{path.name}.json", path.name)
+        assert 208 <= len(entries) <= 500
+        for e in entries:
+            action = env.action_space(grid2op_score.table_action(e))
+            ambiguous, why = action.is_ambiguous()
+            assert not ambiguous, (e, why)
+        env.close()
+
+
+def test_greedy_choice_is_no_worse_than_doing_nothing():
+    env = make(TRACK1)
+    env.seed(0)
+    obs = env.reset(options={"time serie id": 0})
+    entries = grid2op_score.load_table(ROOT / "data/tables/l2rpn_neurips_2020_track1.json", TRACK1.name)
+    agent = grid2op_score.make_greedy(env.action_space, entries, greedy_rho=0.0)
+    chosen = agent.act(obs, 0.0)
+    assert agent.simulations > 200
+    nothing, *_ = obs.simulate(env.action_space({}))
+    picked, _, done, info = obs.simulate(chosen)
+    assert not done and not info["is_illegal"]
+    assert grid2op_score.max_rho(picked) <= grid2op_score.max_rho(nothing) + 1e-6
+    env.close()
+
+
+def test_score_run_at_tiny_scale(capsys):
+    before = sorted(p.name for p in TRACK1.iterdir())
+    rc = grid2op_score.main(
+        ["--dataset", str(TRACK1), "--agents", "do-nothing,greedy", "--nb-scenario", "1", "--max-step", "5"]
+    )
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["score"] == "ScoreL2RPN2020"
+    for name in ("do-nothing", "greedy"):
+        row = out["agents"][name]
+        assert row["total_steps"] == [5] and row["steps_survived"] == [5]
+        assert np.isfinite(row["score_mean"])
+    assert sorted(p.name for p in TRACK1.iterdir()) == before
+
+
+def test_unknown_grid_and_agent_are_refused(tmp_path, capsys):
+    assert grid2op_score.main(["--dataset", str(ROOT / "data/l2rpn_case14_sandbox")]) == 2
+    assert "no grid2op score" in capsys.readouterr().err
+    assert grid2op_score.main(["--dataset", str(TRACK1), "--agents", "ppo"]) == 2
+    assert "unknown" in capsys.readouterr().err
