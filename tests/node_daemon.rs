@@ -107,7 +107,7 @@ fn a_corrupt_model_file_and_a_bad_config_are_clear_errors() {
     let bad = dir.join("broken.onnx");
     std::fs::write(&bad, b"this is not an onnx model").expect("write");
     let (env, grid) = setup::load_env(&sandbox()).expect("dataset");
-    let table = setup::action_table(&env);
+    let table = setup::action_table(&env).expect("the action table");
     let err = Agent::load_model(&bad, &env, &grid, &table, None)
         .err()
         .expect("refused");

@@ -50,7 +50,7 @@ fn exercise(
     changes: bool,
     seen: &mut Seen,
 ) {
-    let table = setup::action_table(env);
+    let table = setup::action_table(env).expect("the action table");
     let expect = Expect::of(env, grid);
     let mut rng = Lcg(7);
     let mut seq = 0u64;

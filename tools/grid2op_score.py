@@ -185,7 +185,6 @@ def main(argv=None) -> int:
                 if name == "greedy":
                     row["table"] = str(table_path.relative_to(ROOT)) if table_path.is_relative_to(ROOT) else str(table_path)
                     row["table_entries"] = len(entries)
-                    row["simulations"] = agent.simulations
                 out["agents"][name] = row
             env.close()
     text = json.dumps(out)

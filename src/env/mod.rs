@@ -1,6 +1,6 @@
 //! The L2RPN environment: grid2op's rules (`docs/spec/grid2op-case14-semantics.md`) on top of
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
-//! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents,
+//! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents (`table_selection` reduces it by simulation, `stored_tables` holds the stored reduced ones),
 //! `encoding` the observation vector,
 //! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent, `geometric_opponent`: its GeometricOpponent), `dataset_params` reads a dataset's game parameters, `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
 
