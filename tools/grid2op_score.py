@@ -17,8 +17,9 @@ the dataset is copied to a temporary folder first (the repository's copy is neve
     .venv/bin/python tools/grid2op_score.py --dataset data/l2rpn_neurips_2020_track1 \
         --agents do-nothing,reconnect,greedy [--max-step N] [--out FILE.json]
 
-Prints one JSON object: per agent grid2op's per-scenario scores, steps survived and total steps,
-and their mean.
+Prints one JSON object: per agent grid2op's per-scenario scores (ScoreICAPS2021: also its
+operation and alarm parts; our agents raise no alarm), steps survived and total steps, and their
+mean.
 """
 from __future__ import annotations
 
@@ -174,14 +175,20 @@ def main(argv=None) -> int:
                 started = time.time()
                 result = score.get(agent)
                 scores, survived, total = result[0], result[1], result[2]
+                # ScoreICAPS2021 gives (score, operation score, alarm score) per scenario.
+                parts = [x if isinstance(x, (tuple, list)) else (x,) for x in scores]
+                scores = [float(x[0]) for x in parts]
                 row = {
-                    "scores": [float(x) for x in scores],
+                    "scores": scores,
                     "steps_survived": [int(x) for x in survived],
                     "total_steps": [int(x) for x in total],
                     "score_mean": float(np.mean(scores)),
                     "steps_mean": float(np.mean(survived)),
                     "wall_s": time.time() - started,
                 }
+                if all(len(x) == 3 for x in parts):
+                    row["operation_scores"] = [float(x[1]) for x in parts]
+                    row["alarm_scores"] = [float(x[2]) for x in parts]
                 if name == "greedy":
                     row["table"] = str(table_path.relative_to(ROOT)) if table_path.is_relative_to(ROOT) else str(table_path)
                     row["table_entries"] = len(entries)

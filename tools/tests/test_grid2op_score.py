@@ -74,3 +74,14 @@ def test_unknown_grid_and_agent_are_refused(tmp_path, capsys):
     assert "no grid2op score" in capsys.readouterr().err
     assert grid2op_score.main(["--dataset", str(TRACK1), "--agents", "ppo"]) == 2
     assert "unknown" in capsys.readouterr().err
+
+
+def test_icaps_score_has_its_parts(capsys):
+    rc = grid2op_score.main(
+        ["--dataset", str(ICAPS), "--agents", "do-nothing", "--nb-scenario", "1", "--max-step", "5"]
+    )
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["score"] == "ScoreICAPS2021"
+    row = out["agents"]["do-nothing"]
+    assert len(row["operation_scores"]) == len(row["alarm_scores"]) == len(row["scores"]) == 1
