@@ -137,7 +137,7 @@ pub fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
 /// The simulator's core (grid, adversary) and the one episode `sim.*` names.
 pub fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
     let (mut env, grid) = setup::load_env(&cfg.grid.dataset)?;
-    let table = setup::action_table(&env);
+    let table = setup::action_table(&env)?;
     let runtime = setup::onnx_runtime(cfg);
     let spec = setup::AdversarySpec {
         kind: &cfg.sim.adversary,
