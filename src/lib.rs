@@ -12,6 +12,7 @@
 //! - [`record`]: the MCAP recorder (crash-safe), reader, recovery and log summaries.
 //! - [`node`]: the daemon and simulator nodes (logic, telemetry validation, async runners).
 //! - [`config`]: the TOML configuration with its documented defaults.
+//! - [`console`]: the operator console (the grid, attacks and recommendations in a browser).
 //! - [`cli`]: the command-line front end used by `main.rs`.
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
@@ -22,6 +23,7 @@ mod reuse;
 
 pub mod cli;
 pub mod config;
+pub mod console;
 pub mod env;
 pub mod grid;
 pub mod msgs;

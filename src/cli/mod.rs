@@ -2,6 +2,7 @@
 //! its own file and returns an exit code; errors are printed with their full cause chain.
 
 mod actions;
+mod console;
 mod doctor;
 mod episode;
 mod eval;
@@ -53,6 +54,8 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// What an MCAP log holds.
     Inspect(inspect::InspectArgs),
+    /// The operator console over a recorded MCAP log, in a browser.
+    Console(console::ConsoleArgs),
     /// Finish unfinished MCAP logs (a recorder killed before closing its file), in a record
     /// directory or one file, so that every MCAP reader takes them.
     Recover(recover::RecoverArgs),
@@ -127,6 +130,7 @@ pub fn main() -> ExitCode {
         Command::Eval(args) => eval::run(&args),
         Command::AttackSurvey(args) => survey::run(&args),
         Command::Inspect(args) => inspect::run(&args),
+        Command::Console(args) => console::run(&args),
         Command::Recover(args) => recover::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Doctor(args) => doctor::run(&args),

@@ -1,0 +1,260 @@
+//! The operator console: a browser view of the grid, the attacks and the daemon's
+//! recommendations, served by the node itself (`--console ADDR` on `run`, `sim`, `demo`,
+//! `replay`) or over a recorded log (`gridsentry console --log FILE.mcap`).
+//!
+//! Contract:
+//! - The console is fed the messages the node records (the same `RecordFn` tap as the MCAP
+//!   recorder), through a bounded queue that never blocks the caller: a full queue drops the
+//!   message and counts it (`ConsoleStats::dropped`). It runs on its own thread and runtime,
+//!   so neither a slow browser nor a flood of requests takes time from the decision path.
+//! - What it shows is `view::ConsoleView`, a pure fold of those messages; the replay console
+//!   folds the log's messages (`replay::Timeline`) with the same code, so the live page and the
+//!   replay of its log agree (`tests/console_http.rs`, against the `mcap` Python reader).
+//! - HTTP: `GET` only (`/`, `/app.js`, `/style.css`, `/api/info`, `/api/state`, `/api/events`,
+//!   `/api/history`, `/api/stream`); unknown paths 404, other methods 405, requests with a
+//!   body, a long URI or a foreign `Host` refused; no endpoint changes the node's state; at most
+//!   `max_connections` connections at once. `docs/CONSOLE.md` documents the endpoints.
+//! - Binding is done before the node starts: an address that cannot be bound is a start-up
+//!   error naming it. Loopback unless the address says otherwise.
+
+mod assets;
+mod http;
+pub mod layout;
+pub mod replay;
+pub mod view;
+
+use std::net::{SocketAddr, TcpListener};
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, RwLock};
+use std::thread::JoinHandle;
+
+use tokio::sync::{mpsc, oneshot, watch};
+
+use crate::msgs::{Message, Topic};
+use crate::node::run::RecordFn;
+pub use http::{DEFAULT_ADDR, MAX_CONNECTIONS};
+
+/// Messages waiting for the console thread; more are dropped and counted.
+pub const FEED_QUEUE: usize = 8192;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConsoleError {
+    #[error(
+        "--console {addr}: cannot listen there: {source} (is another console or program on that port? pick another with --console 127.0.0.1:PORT)"
+    )]
+    Bind {
+        addr: String,
+        source: std::io::Error,
+    },
+    #[error("--console {0}: not an address (expected HOST:PORT, e.g. 127.0.0.1:8080)")]
+    Address(String),
+    #[error("grid layout: {0}")]
+    Layout(#[from] layout::LayoutError),
+    #[error("starting the console thread: {0}")]
+    Thread(std::io::Error),
+}
+
+/// `--console` with no value means `DEFAULT_ADDR`; a bare port means loopback.
+pub fn parse_addr(s: &str) -> Result<SocketAddr, ConsoleError> {
+    let s = s.trim();
+    let text = if s.is_empty() {
+        DEFAULT_ADDR.to_string()
+    } else if s.chars().all(|c| c.is_ascii_digit()) {
+        format!("127.0.0.1:{s}")
+    } else {
+        s.to_string()
+    };
+    text.parse()
+        .map_err(|_| ConsoleError::Address(s.to_string()))
+}
+
+/// Counters of one console (`/api/state`'s `console` field and the node's summary).
+#[derive(Debug, Default)]
+pub struct ConsoleStats {
+    /// Messages the console took in.
+    pub fed: AtomicU64,
+    /// Messages dropped because the console thread was behind.
+    pub dropped: AtomicU64,
+    /// Messages whose payload did not decode.
+    pub undecodable: AtomicU64,
+    /// Requests answered with 2xx.
+    pub served: AtomicU64,
+    /// Requests refused (404, 405, 4xx).
+    pub refused: AtomicU64,
+}
+
+impl ConsoleStats {
+    pub fn snapshot(&self) -> serde_json::Value {
+        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        serde_json::json!({
+            "fed": g(&self.fed), "dropped": g(&self.dropped), "undecodable": g(&self.undecodable),
+            "served": g(&self.served), "refused": g(&self.refused),
+        })
+    }
+}
+
+/// What the HTTP side serves from.
+pub(crate) enum Source {
+    Live {
+        view: Box<RwLock<view::ConsoleView>>,
+        version: watch::Sender<u64>,
+    },
+    Replay(replay::Timeline),
+}
+
+pub(crate) struct Shared {
+    pub source: Source,
+    pub coords: Option<layout::Coords>,
+    pub stats: Arc<ConsoleStats>,
+    pub addr: SocketAddr,
+}
+
+/// A running console.
+pub struct Console {
+    addr: SocketAddr,
+    feed: Option<mpsc::Sender<(Topic, Vec<u8>)>>,
+    stats: Arc<ConsoleStats>,
+    stop: Option<oneshot::Sender<()>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Console {
+    /// A live console on `addr`, fed through `record_fn`; `dataset` for the layout.
+    pub fn live(addr: SocketAddr, dataset: Option<&Path>) -> Result<Console, ConsoleError> {
+        let coords = layout::read_coords(dataset)?;
+        let (feed_tx, feed_rx) = mpsc::channel(FEED_QUEUE);
+        let (version, _) = watch::channel(0u64);
+        let source = Source::Live {
+            view: Box::new(RwLock::new(view::ConsoleView::new())),
+            version,
+        };
+        Console::start(addr, source, coords, Some((feed_tx, feed_rx)))
+    }
+
+    /// A console over a recorded log's messages.
+    pub fn replay(
+        addr: SocketAddr,
+        dataset: Option<&Path>,
+        messages: Vec<Message>,
+    ) -> Result<Console, ConsoleError> {
+        let coords = layout::read_coords(dataset)?;
+        let source = Source::Replay(replay::Timeline::new(messages));
+        Console::start(addr, source, coords, None)
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn start(
+        addr: SocketAddr,
+        source: Source,
+        coords: Option<layout::Coords>,
+        feed: Option<(
+            mpsc::Sender<(Topic, Vec<u8>)>,
+            mpsc::Receiver<(Topic, Vec<u8>)>,
+        )>,
+    ) -> Result<Console, ConsoleError> {
+        let listener = TcpListener::bind(addr).map_err(|source| ConsoleError::Bind {
+            addr: addr.to_string(),
+            source,
+        })?;
+        let bound = listener.local_addr().map_err(|source| ConsoleError::Bind {
+            addr: addr.to_string(),
+            source,
+        })?;
+        listener
+            .set_nonblocking(true)
+            .map_err(|source| ConsoleError::Bind {
+                addr: addr.to_string(),
+                source,
+            })?;
+        let stats = Arc::new(ConsoleStats::default());
+        let shared = Arc::new(Shared {
+            source,
+            coords,
+            stats: Arc::clone(&stats),
+            addr: bound,
+        });
+        let (stop_tx, stop_rx) = oneshot::channel();
+        let (feed_tx, feed_rx) = match feed {
+            Some((tx, rx)) => (Some(tx), Some(rx)),
+            None => (None, None),
+        };
+        let thread = std::thread::Builder::new()
+            .name("gridsentry-console".into())
+            .spawn(move || http::run(listener, shared, feed_rx, stop_rx))
+            .map_err(ConsoleError::Thread)?;
+        Ok(Console {
+            addr: bound,
+            feed: feed_tx,
+            stats,
+            stop: Some(stop_tx),
+            thread: Some(thread),
+        })
+    }
+
+    /// The address it listens on (the port chosen when `addr` asked for port 0).
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    pub fn url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+
+    pub fn stats(&self) -> &Arc<ConsoleStats> {
+        &self.stats
+    }
+
+    /// The tap to feed it: (topic, CDR payload, log time, publish time), as the recorder takes.
+    /// Never blocks; `None` for a replay console.
+    pub fn record_fn(&self) -> Option<RecordFn> {
+        let tx = self.feed.clone()?;
+        let stats = Arc::clone(&self.stats);
+        Some(Arc::new(
+            move |topic: Topic, bytes: &[u8], _log, _publish| {
+                match tx.try_send((topic, bytes.to_vec())) {
+                    Ok(()) => stats.fed.fetch_add(1, Ordering::Relaxed),
+                    Err(_) => stats.dropped.fetch_add(1, Ordering::Relaxed),
+                };
+            },
+        ))
+    }
+
+    /// Stop serving and wait for the thread.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    /// Serve until the process is asked to stop (SIGINT/SIGTERM), then stop.
+    pub fn wait_for_signal(self) {
+        http::wait_for_signal();
+        self.stop();
+    }
+
+    fn shutdown(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Console {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// Both taps in one: the recorder's and the console's (either may be absent).
+pub fn tee(a: Option<RecordFn>, b: Option<RecordFn>) -> Option<RecordFn> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(Arc::new(move |t: Topic, bytes: &[u8], log, publish| {
+            a(t, bytes, log, publish);
+            b(t, bytes, log, publish);
+        })),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
