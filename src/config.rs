@@ -193,7 +193,7 @@ pub struct SimConfig {
     pub closed_loop: bool,
     /// How long to wait for a recommendation before doing nothing (ms).
     pub timeout_ms: u64,
-    /// Open-loop pace (steps/s; 0 = as fast as possible).
+    /// `sim`'s pace in either loop (steps/s; 0 = as fast as possible; `demo` takes `--rate`).
     pub rate_hz: f64,
     /// Scenario (chronic folder name); empty = the first test-split scenario.
     pub chronic: String,

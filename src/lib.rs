@@ -15,6 +15,8 @@
 //! - [`hash`]: FNV-1a, the one hash of the ids peers compare.
 //! - [`logging`]: the default log filter and rate-limited WARN lines (first in full, then counts).
 //! - [`config`]: the TOML configuration with its documented defaults.
+//! - [`console`]: the operator console (the grid, attacks and recommendations in a browser;
+//!   feature `daemon`).
 //! - [`cli`]: the command-line front end used by `main.rs` (feature `cli`).
 //!
 //! Features (both on by default): `daemon` (transports, tokio, node runners), `cli` (clap, the
@@ -30,6 +32,8 @@ mod reuse;
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod config;
+#[cfg(feature = "daemon")]
+pub mod console;
 pub mod env;
 pub mod grid;
 pub mod hash;

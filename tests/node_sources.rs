@@ -14,12 +14,12 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use gridsentry::node::setup;
 use gridsentry::config::Config;
 use gridsentry::env::Env;
 use gridsentry::msgs::{Message, Topic, now_ns};
 use gridsentry::node::core::DaemonCore;
 use gridsentry::node::run::{Bus, run_daemon};
+use gridsentry::node::setup;
 use gridsentry::node::telemetry::{Expect, grid_info, telemetry_from_env};
 use gridsentry::policy::agent::AgentOptions;
 use gridsentry::transport::iceoryx::{IceoryxOptions, IceoryxTransport};

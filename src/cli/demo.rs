@@ -7,8 +7,8 @@ use clap::Args;
 use serde_json::json;
 
 use super::node::{
-    NodeArgs, SimArgs, apply_sim_args, attacks_text, episode_line, load_config, log_text,
-    scenarios_of,
+    NodeArgs, SimArgs, apply_sim_args, attacks_text, episode_line, keep_serving, live_console,
+    load_config, log_text, scenarios_of,
 };
 use crate::node::assemble;
 
@@ -18,10 +18,17 @@ pub struct DemoArgs {
     pub node: NodeArgs,
     #[command(flatten)]
     pub sim: SimArgs,
+    /// Steps per second, so that a person can follow the loop (default: 5 with --console, else
+    /// as fast as it goes; 0 = as fast as it goes).
+    #[arg(long)]
+    pub rate: Option<f64>,
     /// Print one JSON summary object.
     #[arg(long)]
     pub json: bool,
 }
+
+/// The demo's pace with `--console` and no `--rate`.
+pub const CONSOLE_RATE_HZ: f64 = 5.0;
 
 pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = load_config(&args.node)?;
@@ -37,6 +44,18 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         episodes = assemble::multi_episodes(&sim, &cfg, &args.sim.split, n)?;
     }
     let scenarios = scenarios_of(&sim, &episodes);
+    let rate_hz = match args.rate {
+        Some(r) if !(r.is_finite() && r >= 0.0 && (r == 0.0 || r >= 1e-3)) => {
+            anyhow::bail!(
+                "--rate {r}: steps per second must be 0 (as fast as it goes) or at least 0.001"
+            )
+        }
+        Some(r) => r,
+        None if args.node.console.is_some() => CONSOLE_RATE_HZ,
+        None => 0.0,
+    };
+    let console = live_console(&args.node, &cfg)?;
+    let tap = console.as_ref().and_then(|c| c.record_fn());
     // iceoryx2 carries the closed loop when it is on; `--ros2` then also publishes every
     // message of both nodes on ROS 2 (telemetry, events, recommendations, status) for ROS 2
     // tools. With `--no-iceoryx2 --ros2` the loop itself runs over ROS 2.
@@ -47,7 +66,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         daemon,
         files,
         wall,
-    } = assemble::serve_demo(&cfg, daemon, sim, episodes)?;
+    } = assemble::serve_demo(&cfg, daemon, sim, episodes, tap, rate_hz)?;
     let per = |x: u64| {
         if daemon.published > 0 {
             x as f64 / daemon.published as f64
@@ -132,5 +151,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         );
         super::emit(&text);
     }
+    keep_serving(console);
     Ok(ExitCode::SUCCESS)
 }

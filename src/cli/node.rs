@@ -8,6 +8,7 @@ use clap::Args;
 use serde_json::json;
 
 use crate::config::Config;
+use crate::console::{self, Console};
 use crate::node::core::{SimCore, SimTotals};
 use crate::node::run::EpisodeSpec;
 
@@ -40,6 +41,32 @@ pub struct NodeArgs {
     /// Prefix of the iceoryx2 service names.
     #[arg(long)]
     pub service_prefix: Option<String>,
+    /// Serve the operator console (the grid, attacks and recommendations in a browser) on this
+    /// address: 127.0.0.1:8080 when given without one; a bare port means loopback.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::console::DEFAULT_ADDR)]
+    pub console: Option<String>,
+}
+
+/// The live console `--console` asks for (bound before the node starts: a taken address is a
+/// start-up error), its layout from the configured dataset.
+pub(crate) fn live_console(node: &NodeArgs, cfg: &Config) -> anyhow::Result<Option<Console>> {
+    let Some(addr) = &node.console else {
+        return Ok(None);
+    };
+    let console = Console::live(console::parse_addr(addr)?, Some(&cfg.grid.dataset))?;
+    eprintln!("operator console: {}", console.url());
+    Ok(Some(console))
+}
+
+/// After the node's work is done: keep serving the last state until SIGINT/SIGTERM.
+pub(crate) fn keep_serving(console: Option<Console>) {
+    if let Some(c) = console {
+        eprintln!(
+            "the console keeps showing the last state at {} (Ctrl-C to stop)",
+            c.url()
+        );
+        c.wait_for_signal();
+    }
 }
 
 /// The scenario flags of `sim` and `demo`. Which scenario plays is chosen by `--chronic` /

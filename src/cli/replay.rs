@@ -152,6 +152,19 @@ fn compare(args: &ReplayArgs, model: &str) -> anyhow::Result<ExitCode> {
 fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     let cfg = load_config(&args.node)?;
     let (messages, undecodable, damaged) = decoded(args)?;
+    // --console: the log being re-published, in the replay console (slider, play, step).
+    let console = match &args.node.console {
+        Some(addr) => {
+            let c = crate::console::Console::replay(
+                crate::console::parse_addr(addr)?,
+                Some(&cfg.grid.dataset),
+                messages.iter().map(|(_, _, m)| m.clone()).collect(),
+            )?;
+            eprintln!("operator console: {}", c.url());
+            Some(c)
+        }
+        None => None,
+    };
     let wanted: Vec<Topic> = if args.topics.is_empty() {
         Topic::ALL.to_vec()
     } else {
@@ -226,6 +239,7 @@ fn republish(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
             damaged_note(damaged)
         ));
     }
+    super::node::keep_serving(console);
     Ok(ExitCode::SUCCESS)
 }
 

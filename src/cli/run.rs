@@ -7,7 +7,7 @@ use std::time::Duration;
 use clap::Args;
 use serde_json::json;
 
-use super::node::{NodeArgs, load_config, log_text};
+use super::node::{NodeArgs, live_console, load_config, log_text};
 use crate::node::assemble;
 
 #[derive(Args, Debug)]
@@ -31,7 +31,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
                 .map_err(|e| anyhow::anyhow!("--duration {d}: {e} (seconds, ≥ 0)"))
         })
         .transpose()?;
-    let (status, files) = assemble::serve_daemon(&cfg, stop_after, |core, bus| {
+    let console = live_console(&args.node, &cfg)?;
+    let tap = console.as_ref().and_then(|c| c.record_fn());
+    let (status, files) = assemble::serve_daemon(&cfg, stop_after, tap, |core, bus| {
         eprintln!(
             "gridsentry daemon {} serving {} with {} on {}",
             cfg.daemon.node_name,

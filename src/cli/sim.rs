@@ -8,7 +8,8 @@ use clap::Args;
 use serde_json::json;
 
 use super::node::{
-    NodeArgs, SimArgs, apply_sim_args, episode_line, load_config, log_text, scenarios_of,
+    NodeArgs, SimArgs, apply_sim_args, episode_line, keep_serving, live_console, load_config,
+    log_text, scenarios_of,
 };
 use crate::node::assemble;
 
@@ -25,7 +26,8 @@ pub struct SimCmdArgs {
     /// Do not wait for recommendations (open loop), whatever the config's sim.closed_loop says.
     #[arg(long)]
     pub open_loop: bool,
-    /// Open-loop pace, steps/s (0 = as fast as possible; default: the config's sim.rate_hz).
+    /// Pace, steps/s, in either loop (0 = as fast as possible; default: the config's
+    /// sim.rate_hz).
     #[arg(long)]
     pub rate: Option<f64>,
     /// Print one JSON summary object.
@@ -51,7 +53,9 @@ pub fn run(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
         episodes = assemble::multi_episodes(&core, &cfg, &args.sim.split, n)?;
     }
     let scenarios = scenarios_of(&core, &episodes);
-    let (report, files) = assemble::serve_sim(&cfg, core, episodes)?;
+    let console = live_console(&args.node, &cfg)?;
+    let tap = console.as_ref().and_then(|c| c.record_fn());
+    let (report, files) = assemble::serve_sim(&cfg, core, episodes, tap)?;
     let (p50, p99, max) = report.latency();
     let out = json!({
         "episodes": report.episodes,
@@ -81,5 +85,6 @@ pub fn run(args: &SimCmdArgs) -> anyhow::Result<ExitCode> {
         text += &format!("log: {}\n", log_text(&files));
         super::emit(&text);
     }
+    keep_serving(console);
     Ok(ExitCode::SUCCESS)
 }

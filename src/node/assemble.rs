@@ -258,12 +258,14 @@ pub fn close_recorder(h: Option<Arc<RecorderHandle>>) -> Vec<PathBuf> {
     }
 }
 
-/// Run the daemon of `cfg` until SIGINT/SIGTERM or, with `stop_after`, that long. `on_start`
+/// Run the daemon of `cfg` until SIGINT/SIGTERM or, with `stop_after`, that long; `tap` (the
+/// operator console's feed) sees every message the recorder sees. `on_start`
 /// sees the daemon once its transports are up (the command prints its banner there). Returns
 /// the daemon's last status and the log files it wrote.
 pub fn serve_daemon(
     cfg: &Config,
     stop_after: Option<Duration>,
+    tap: Option<RecordFn>,
     on_start: impl FnOnce(&DaemonCore, &Bus),
 ) -> anyhow::Result<(NodeStatus, Vec<PathBuf>)> {
     let mut core = daemon_core(cfg)?;
@@ -283,7 +285,7 @@ pub fn serve_daemon(
         )?;
         let bus = Bus {
             transports: ts,
-            record: record_fn(&rec),
+            record: crate::console::tee(record_fn(&rec), tap),
         };
         let (stop_tx, stop_rx) = shutdown_on_signals();
         if let Some(d) = stop_after {
@@ -308,11 +310,13 @@ pub fn serve_daemon(
 }
 
 /// Run the simulator of `cfg` over `episodes` (open loop, or closed loop with
-/// `sim.closed_loop`). Returns its report and the log files it wrote.
+/// `sim.closed_loop`); `tap` sees every message the recorder sees. Returns its report and the
+/// log files it wrote.
 pub fn serve_sim(
     cfg: &Config,
     mut core: SimCore,
     episodes: Vec<EpisodeSpec>,
+    tap: Option<RecordFn>,
 ) -> anyhow::Result<(SimReport, Vec<PathBuf>)> {
     let rec = recorder(cfg, "gridsentry-sim")?.map(Arc::new);
     let rt = runtime(cfg)?;
@@ -330,7 +334,7 @@ pub fn serve_sim(
         )?;
         let bus = Bus {
             transports: ts,
-            record: record_fn(&rec),
+            record: crate::console::tee(record_fn(&rec), tap),
         };
         let (_stop_tx, stop_rx) = shutdown_on_signals();
         let pacing = SimPacing {
@@ -361,12 +365,15 @@ pub struct DemoRun {
 
 /// The closed loop in one process: `daemon` and `sim` over iceoryx2 when it is on (`--ros2`
 /// then also publishes every message of both nodes on ROS 2 for ROS 2 tools), or over ROS 2
-/// with iceoryx2 off. The simulator plays `episodes`; the daemon stops after it.
+/// with iceoryx2 off. The simulator plays `episodes` at `rate_hz` steps/s (0: as fast as the
+/// loop goes); the daemon stops after it. `tap` sees every message the recorder sees.
 pub fn serve_demo(
     cfg: &Config,
     mut daemon: DaemonCore,
     mut sim: SimCore,
     episodes: Vec<EpisodeSpec>,
+    tap: Option<RecordFn>,
+    rate_hz: f64,
 ) -> anyhow::Result<DemoRun> {
     let rec = recorder(cfg, "gridsentry-demo")?.map(Arc::new);
     let rt = runtime(cfg)?;
@@ -399,7 +406,7 @@ pub fn serve_demo(
         )?;
         let dbus = Bus {
             transports: dts,
-            record: record_fn(&rec),
+            record: crate::console::tee(record_fn(&rec), tap),
         };
         let sbus = Bus {
             transports: sts,
@@ -424,7 +431,7 @@ pub fn serve_demo(
         let pacing = SimPacing {
             closed_loop: true,
             timeout: Duration::from_millis(cfg.sim.timeout_ms),
-            rate_hz: 0.0,
+            rate_hz,
             wait_for_daemon: Duration::from_secs(20),
         };
         // The simulator runs as a task too (not on this thread's block_on): a recommendation's

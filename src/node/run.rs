@@ -328,11 +328,12 @@ pub async fn run_sim(
                 while let Ok(inbound) = rx.try_recv() {
                     bus.record_inbound(&inbound);
                 }
-                if let Some(p) = period {
-                    tokio::time::sleep(p.saturating_sub(published_at.elapsed())).await;
-                }
                 None
             };
+            // The pace holds in both loops (a closed loop waits for the recommendation first).
+            if let Some(p) = period {
+                tokio::time::sleep(p.saturating_sub(published_at.elapsed())).await;
+            }
             let step = core.step(rec.as_ref())?;
             pending = step.messages;
             if step.done {
