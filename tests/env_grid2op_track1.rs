@@ -346,7 +346,8 @@ fixture_tests!(
 
 /// A dataset whose config asks for a feature gridsentry does not implement is refused at load,
 /// naming the feature: an opponent class and a reward class it does not reproduce and a voltage
-/// controller, written into a copy of track1's config, then DC power flows and storage units.
+/// controller, written into a copy of track1's config, then DC power flows and maintenance that
+/// grid2op would draw at random.
 #[test]
 fn unimplemented_features_are_refused_at_load() {
     let tmp =
@@ -389,8 +390,43 @@ fn unimplemented_features_are_refused_at_load() {
     let ds = grid2op::load(&tmp).expect("the grid itself loads");
     let e = Env::new(ds).err().expect("ENV_DC is refused");
     assert!(e.to_string().contains("ENV_DC"), "{e}");
-    std::fs::write(tmp.join("storage_units_charac.csv"), "name\n").expect("write");
-    let e = grid2op::load(&tmp).expect_err("storage");
-    assert!(e.to_string().contains("storage"), "{e}");
+    // Maintenance drawn at random by grid2op (a month with a non-zero probability).
+    let drawn = config.replace(
+        "GridStateFromFileWithForecasts,",
+        "GridStateFromFileWithForecastsWithMaintenance,",
+    );
+    assert_ne!(drawn, config);
+    std::fs::write(tmp.join("config.py"), drawn).expect("write");
+    let chronic = tmp.join("chronics/0000");
+    std::fs::create_dir_all(&chronic).expect("chronic dir");
+    let august = src.join("chronics/Scenario_august_dummy");
+    for f in [
+        "load_p.csv.bz2",
+        "start_datetime.info",
+        "time_interval.info",
+    ] {
+        std::fs::copy(august.join(f), chronic.join(f)).expect("copy");
+    }
+    let mut proba = [0.0; 12];
+    proba[7] = 0.05;
+    let most = [1; 12];
+    let meta = serde_json::json!({"line_to_maintenance": ["62_58_180"],
+        "daily_proba_per_month_maintenance": proba,
+        "max_daily_number_per_month_maintenance": most,
+        "maintenance_starting_hour": 9, "maintenance_ending_hour": 17});
+    std::fs::write(chronic.join("maintenance_meta.json"), meta.to_string()).expect("write");
+    let e = grid2op::load(&tmp).expect_err("drawn maintenance");
+    assert!(
+        e.to_string()
+            .contains("GridStateFromFileWithForecastsWithMaintenance"),
+        "{e}"
+    );
+    proba[7] = 0.0;
+    let meta = serde_json::json!({"line_to_maintenance": ["62_58_180"],
+        "daily_proba_per_month_maintenance": proba,
+        "max_daily_number_per_month_maintenance": most,
+        "maintenance_starting_hour": 9, "maintenance_ending_hour": 17});
+    std::fs::write(chronic.join("maintenance_meta.json"), meta.to_string()).expect("write");
+    grid2op::load(&tmp).expect("no maintenance is drawn in a month of probability 0");
     let _ = std::fs::remove_dir_all(&tmp);
 }

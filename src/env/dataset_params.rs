@@ -11,9 +11,10 @@ use serde_json::Value;
 use super::environment::Parameters;
 use crate::grid::GridError;
 
-/// Keys that do not change a trajectory on the grids gridsentry loads: storage settings (grids with
-/// storage units are refused at load), the alarm and alert windows (they only feed the alarm and
-/// alert scores) and the curtailment/storage limiting (no curtailment or storage actions).
+/// Keys that do not change a trajectory on the grids gridsentry loads: storage settings (storage
+/// units stay at 0 MW: `set_storage` actions are refused when parsed, and a unit's energy feeds no
+/// power flow), the alarm and alert windows (they only feed the alarm and alert scores) and the
+/// curtailment/storage limiting (no curtailment or storage actions).
 const NO_EFFECT: [&str; 6] = [
     "INIT_STORAGE_CAPACITY",
     "ACTIVATE_STORAGE_LOSS",

@@ -491,6 +491,7 @@ impl Env {
                 SubElement::BranchEx(l) => self.topo.branch_ex[l] = b,
                 SubElement::Gen(g) => self.topo.gens[g] = b,
                 SubElement::Load(l) => self.topo.load[l] = b,
+                SubElement::Storage(k) => self.topo.storage[k] = b,
             }
         }
         for l in 0..lay.n_line {
@@ -776,6 +777,7 @@ impl Env {
             let slot = match *el {
                 SubElement::Gen(g) => &mut self.topo.gens[g],
                 SubElement::Load(l) => &mut self.topo.load[l],
+                SubElement::Storage(k) => &mut self.topo.storage[k],
                 _ => continue,
             };
             let v = a.set_bus[pos];
@@ -890,6 +892,7 @@ impl Env {
                 SubElement::BranchEx(l) => topo.branch_ex[l].to_topo(),
                 SubElement::Gen(g) => topo.gens[g].to_topo(),
                 SubElement::Load(l) => topo.load[l].to_topo(),
+                SubElement::Storage(k) => topo.storage[k].to_topo(),
             }),
         );
         refill(&mut o.gen_p, s.gens.iter().map(|g| g.p_mw));

@@ -1,6 +1,7 @@
 //! grid2op's `topo_vect` layout: every element end has one position, substations in order, and
-//! inside a substation line origins/extremities by line id, then generators, then loads
-//! (`Network::sub_elements`). Also the grid2op names of elements used by action dicts.
+//! inside a substation line origins/extremities by line id, then generators, then loads, then
+//! storage units (`Network::sub_elements`). Also the grid2op names of elements used by action
+//! dicts.
 
 use crate::grid::{Network, SubElement};
 
@@ -19,6 +20,7 @@ pub struct TopoLayout {
     pub line_ex_pos: Vec<usize>,
     pub gen_pos: Vec<usize>,
     pub load_pos: Vec<usize>,
+    pub storage_pos: Vec<usize>,
     /// What sits at each position, and its substation.
     pub element_at: Vec<SubElement>,
     pub sub_of_pos: Vec<usize>,
@@ -39,6 +41,7 @@ impl TopoLayout {
             line_ex_pos: vec![0; net.branches.len()],
             gen_pos: vec![0; net.gens.len()],
             load_pos: vec![0; net.loads.len()],
+            storage_pos: vec![0; net.storages.len()],
             element_at: Vec::new(),
             sub_of_pos: Vec::new(),
         };
@@ -53,6 +56,7 @@ impl TopoLayout {
                     SubElement::BranchEx(i) => layout.line_ex_pos[i] = pos,
                     SubElement::Gen(i) => layout.gen_pos[i] = pos,
                     SubElement::Load(i) => layout.load_pos[i] = pos,
+                    SubElement::Storage(i) => layout.storage_pos[i] = pos,
                 }
                 layout.element_at.push(el);
                 layout.sub_of_pos.push(s);

@@ -412,7 +412,12 @@ const ACCEPTED_CLASSES: [(&str, &[&str]); 7] = [
     ("chronics_class", &["Multifolder", "MultifolderWithCache"]),
     (
         "grid_value_class",
-        &["GridStateFromFileWithForecasts", "GridStateFromFile"],
+        &[
+            "GridStateFromFileWithForecasts",
+            "GridStateFromFile",
+            // Only where its drawn maintenance is certainly empty (generated_maintenance).
+            DRAWN_MAINTENANCE,
+        ],
     ),
     (
         "opponent_class",
@@ -461,13 +466,13 @@ pub fn reward_class(dir: &Path) -> Result<Option<String>, GridError> {
 }
 
 /// Dataset files that ask for features gridsentry does not implement.
-const UNSUPPORTED_FILES: [(&str, &str); 2] = [
-    ("storage_units_charac.csv", "storage units"),
-    (
-        "init_state.json",
-        "an initial state other than the first chronic row",
-    ),
-];
+const UNSUPPORTED_FILES: [(&str, &str); 1] = [(
+    "init_state.json",
+    "an initial state other than the first chronic row",
+)];
+
+/// The chronics class that draws each scenario's maintenance from its `maintenance_meta.json`.
+const DRAWN_MAINTENANCE: &str = "GridStateFromFileWithForecastsWithMaintenance";
 
 /// Refuse a dataset folder whose `config.py` or files need a grid2op feature gridsentry does not
 /// implement; the error names the feature. A folder without `config.py` passes.
@@ -532,7 +537,40 @@ pub fn check(dir: &Path) -> Result<(), GridError> {
             _ => return refuse(key, format!("{value:?}")),
         }
     }
+    if config
+        .get("grid_value_class")
+        .and_then(ConfigValue::class_name)
+        == Some(DRAWN_MAINTENANCE)
+    {
+        for chronic in scenario_folders(dir)? {
+            super::generated_maintenance::check_empty(&chronic)?;
+        }
+    }
     opponent_from(&config, &shown).map(|_| ())
+}
+
+/// The scenario folders under `dir/chronics` (none when it has no such folder).
+fn scenario_folders(dir: &Path) -> Result<Vec<std::path::PathBuf>, GridError> {
+    let chronics = dir.join("chronics");
+    let io = |error| GridError::Io {
+        path: chronics.display().to_string(),
+        error,
+    };
+    match std::fs::read_dir(&chronics) {
+        Ok(entries) => {
+            let mut out = Vec::new();
+            for e in entries {
+                let p = e.map_err(io)?.path();
+                if p.is_dir() {
+                    out.push(p);
+                }
+            }
+            out.sort();
+            Ok(out)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(e) => Err(io(e)),
+    }
 }
 
 fn read_config(dir: &Path) -> Result<Option<(DatasetConfig, String)>, GridError> {

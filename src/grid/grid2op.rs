@@ -1,13 +1,15 @@
 //! grid2op dataset folders: `grid.json` (pandapower), `config.py` (thermal limits),
-//! `prods_charac.csv` (generator characteristics) and `chronics/`. Element order and names follow
-//! grid2op's PandaPowerBackend: lines then transformers as "powerlines", generators in table order,
-//! the generator flagged `slack` (or an ext_grid) as slack; busbar 2 of sub s is bus s + n_sub.
+//! `prods_charac.csv` (generator characteristics), `storage_units_charac.csv` and `chronics/`.
+//! Element order and names follow grid2op's PandaPowerBackend: lines then transformers as
+//! "powerlines", generators in table order, the generator flagged `slack` (or an ext_grid) as
+//! slack; busbar 2 of sub s is bus s + n_sub.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use super::pandapower::PandapowerNet;
-use super::{Branch, BranchKind, Generator, GridError, Load, Network, Shunt, Substation};
+use super::storage_charac::StorageCharacteristics;
+use super::{Branch, BranchKind, Generator, GridError, Load, Network, Shunt, Storage, Substation};
 use crate::env::chronics;
 
 /// Generator data that grid2op reads from `prods_charac.csv`.
@@ -55,6 +57,8 @@ pub struct Dataset {
     pub dir: PathBuf,
     pub network: Network,
     pub gen_characteristics: Vec<GenCharacteristics>,
+    /// From `storage_units_charac.csv`, in the network's storage order (empty without storage).
+    pub storage_characteristics: Vec<StorageCharacteristics>,
     /// Scenario folders under `chronics/`, sorted by name (grid2op's order).
     pub chronics: Vec<PathBuf>,
 }
@@ -178,6 +182,8 @@ pub fn load_with(dir: &Path, options: &LoadOptions) -> Result<Dataset, GridError
         Vec::new()
     };
 
+    let storage_characteristics = super::storage_charac::read(dir, &network)?;
+
     // No chronics/ is allowed (a grid without scenarios still gives power flows and a daemon);
     // the commands that need scenarios refuse it with `no_chronics`. One that cannot be read is
     // an error here.
@@ -208,6 +214,7 @@ pub fn load_with(dir: &Path, options: &LoadOptions) -> Result<Dataset, GridError
         dir: dir.to_path_buf(),
         network,
         gen_characteristics,
+        storage_characteristics,
         chronics,
     })
 }
@@ -305,6 +312,50 @@ impl Injections {
             }
         }
     }
+}
+
+/// A transformer's magnetising branch (iron losses `pfe_kw`, no-load current `i0_percent`) in
+/// the π model, as lightsim2grid's pandapower-2 converter builds it (`get_trafo_param_pp2`):
+/// pandapower's admittance `y = −j·pfe/S − sign(i0)·√((i0/100·Sn)² − pfe²)/S` (system base S,
+/// transformer rating Sn, MW) over the square of the LV tap, then the T model (half the series
+/// impedance on each side of `y`) turned into its π equivalent. Returns (r, x, g, b) in pu; the
+/// series impedance is unchanged without a magnetising branch.
+#[allow(clippy::too_many_arguments)]
+fn magnetising(
+    r: f64,
+    x: f64,
+    pfe_kw: f64,
+    i0_percent: f64,
+    sn_trafo: f64,
+    sn: f64,
+    lv_tap_sq: f64,
+    parallel: f64,
+) -> (f64, f64, f64, f64) {
+    use num_complex::Complex64 as C;
+    let pfe = pfe_kw * 1e-3;
+    let b_real = pfe / sn;
+    let b_img = ((i0_percent * 0.01 * sn_trafo).powi(2) - pfe * pfe)
+        .max(0.0)
+        .sqrt()
+        / sn;
+    let sign = if i0_percent > 0.0 {
+        1.0
+    } else if i0_percent < 0.0 {
+        -1.0
+    } else {
+        0.0
+    };
+    let y = (C::new(-b_img * sign, -b_real) / lv_tap_sq) * parallel;
+    if y == C::new(0.0, 0.0) {
+        return (r, x, 0.0, 0.0);
+    }
+    let za = C::new(r, x) * 0.5;
+    let zc = -C::i() / y;
+    let z_sum = za * za + za * zc * 2.0;
+    let zab = z_sum / zc;
+    let zbc = z_sum / za;
+    let h = C::new(2.0, 0.0) / zbc;
+    (zab.re, zab.im, h.re, h.im)
 }
 
 /// Build the network from a pandapower JSON text with pandapower's per-unit conversion.
@@ -420,18 +471,6 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
                 }
             }
         }
-        let pfe = trafo.f64_or(r, "pfe_kw", 0.0)?;
-        let i0 = trafo.f64_or(r, "i0_percent", 0.0)?;
-        if pfe != 0.0 || i0 != 0.0 {
-            return Err(GridError::invalid(
-                path,
-                format!(
-                    "table \"trafo\" row {}: magnetising branch (pfe_kw={pfe}, i0_percent={i0}) is \
-                     not supported yet",
-                    trafo.index[r]
-                ),
-            ));
-        }
         let sn_trafo = trafo.f64(r, "sn_mva")?;
         let parallel = trafo.f64_or(r, "parallel", 1.0)?;
         let vk = trafo.f64(r, "vk_percent")?;
@@ -443,6 +482,17 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
         let z = vk / 100.0 / sn_trafo * tap_lv / parallel;
         let rr = vkr / 100.0 / sn_trafo * tap_lv / parallel;
         let x = z.signum() * (z * z - rr * rr).max(0.0).sqrt();
+        let lv_tap_sq = (vn_lv / trafo.f64(r, "vn_lv_kv")?).powi(2);
+        let (rr, x, g_pu, b_pu) = magnetising(
+            rr,
+            x,
+            trafo.f64_or(r, "pfe_kw", 0.0)?,
+            trafo.f64_or(r, "i0_percent", 0.0)?,
+            sn_trafo,
+            sn,
+            lv_tap_sq,
+            parallel,
+        );
         let ratio = (vn_hv / vn_lv) / (bus_hv / bus_lv);
         let mut names = [bus.index[hv].to_string(), bus.index[lv].to_string()];
         names.sort();
@@ -456,8 +506,8 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
             to_sub: lv,
             r_pu: rr,
             x_pu: x,
-            b_pu: 0.0,
-            g_pu: 0.0,
+            b_pu,
+            g_pu,
             tap: ratio,
             shift_deg: shift,
             thermal_limit_a: Some(sn_trafo * 1000.0 / (3f64.sqrt() * trafo.f64(r, "vn_hv_kv")?)),
@@ -559,15 +609,22 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
             in_service: shunt.bool_or(r, "in_service", true)?,
         });
     }
-    for name in [
-        "trafo3w",
-        "impedance",
-        "dcline",
-        "ward",
-        "xward",
-        "storage",
-        "switch",
-    ] {
+    // Storage units: their power is the environment's (grid2op starts them at 0 MW), their
+    // characteristics come from the dataset's storage_units_charac.csv (env::storage).
+    let mut storages = Vec::new();
+    let storage = pp.table("storage")?;
+    for r in 0..storage.len() {
+        let sub = storage.bus(r, "bus", &lookup)?;
+        storages.push(Storage {
+            name: storage
+                .str(r, "name")
+                .unwrap_or_else(|| format!("storage_{}_{}", bus.index[sub], r)),
+            sub,
+            p_mw: 0.0,
+            in_service: storage.bool_or(r, "in_service", true)?,
+        });
+    }
+    for name in ["trafo3w", "impedance", "dcline", "ward", "xward", "switch"] {
         let t = pp.table(name)?;
         if !t.is_empty() {
             return Err(GridError::invalid(
@@ -594,6 +651,7 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
         gens,
         loads,
         shunts,
+        storages,
         initial_topology: Default::default(),
         reference_angle_deg,
         case_voltages: None,

@@ -206,6 +206,7 @@ pub fn parse(text: &str, name: &str, path: &str) -> Result<Network, GridError> {
         gens,
         loads,
         shunts,
+        storages: Vec::new(),
         initial_topology: super::Topology::default(),
         reference_angle_deg,
         case_voltages: Some(case_voltages),

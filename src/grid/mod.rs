@@ -1,12 +1,14 @@
 //! The network model: substations with two busbars each, branches (lines and transformers in the
-//! MATPOWER π convention), generators, loads and shunts, plus the per-element topology (which busbar
+//! MATPOWER π convention), generators, loads, shunts and storage units, plus the per-element topology (which busbar
 //! each element end sits on). Loaders for grid2op dataset folders and MATPOWER `.m` cases live in
 //! the submodules; the power flow (`crate::powerflow`) only reads this model.
 
 pub mod dataset_features;
+pub mod generated_maintenance;
 pub mod grid2op;
 pub mod matpower;
 mod pandapower;
+pub mod storage_charac;
 
 use std::fmt;
 
@@ -122,6 +124,17 @@ pub struct Load {
     pub in_service: bool,
 }
 
+/// A storage unit (grid2op's `storage`): an element of its substation's topology whose active
+/// power is a consumption (MW, positive when charging, negative when discharging), no reactive
+/// power. Its energy and limits live with the environment (`env::storage`).
+#[derive(Debug, PartialEq)]
+pub struct Storage {
+    pub name: String,
+    pub sub: usize,
+    pub p_mw: f64,
+    pub in_service: bool,
+}
+
 /// A constant-admittance shunt, given by what it consumes at 1 pu (pandapower convention:
 /// `q_mvar > 0` absorbs reactive power).
 #[derive(Debug, PartialEq)]
@@ -141,16 +154,18 @@ pub struct Topology {
     pub gens: Vec<Busbar>,
     pub load: Vec<Busbar>,
     pub shunt: Vec<Busbar>,
+    pub storage: Vec<Busbar>,
 }
 
 /// One element of a substation, in grid2op's local order (line origins and extremities by line id,
-/// then generators, then loads; shunts are not part of topo_vect).
+/// then generators, then loads, then storage units; shunts are not part of topo_vect).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SubElement {
     BranchOr(usize),
     BranchEx(usize),
     Gen(usize),
     Load(usize),
+    Storage(usize),
 }
 
 #[derive(Debug, PartialEq)]
@@ -162,6 +177,7 @@ pub struct Network {
     pub gens: Vec<Generator>,
     pub loads: Vec<Load>,
     pub shunts: Vec<Shunt>,
+    pub storages: Vec<Storage>,
     /// Topology on load: everything in service on busbar 1.
     pub initial_topology: Topology,
     /// Voltage angle of the slack bus (degrees); 0 for grid2op grids, the case's value for MATPOWER.
@@ -237,6 +253,13 @@ impl Network {
                 .filter(|(_, l)| l.sub == sub)
                 .map(|(i, _)| SubElement::Load(i)),
         );
+        out.extend(
+            self.storages
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.sub == sub)
+                .map(|(i, _)| SubElement::Storage(i)),
+        );
         out
     }
 
@@ -255,6 +278,7 @@ impl Network {
             gens: self.gens.iter().map(|g| bar(g.in_service)).collect(),
             load: self.loads.iter().map(|l| bar(l.in_service)).collect(),
             shunt: self.shunts.iter().map(|s| bar(s.in_service)).collect(),
+            storage: self.storages.iter().map(|s| bar(s.in_service)).collect(),
         }
     }
 
@@ -279,6 +303,7 @@ impl Network {
                 SubElement::BranchEx(i) => topo.branch_ex[i] = bar,
                 SubElement::Gen(i) => topo.gens[i] = bar,
                 SubElement::Load(i) => topo.load[i] = bar,
+                SubElement::Storage(i) => topo.storage[i] = bar,
             }
         }
         Ok(())
@@ -350,6 +375,17 @@ impl Network {
                 return bad(format!("shunt {i} ({}): non-finite value", s.name));
             }
         }
+        for (i, s) in self.storages.iter().enumerate() {
+            if s.sub >= n_sub {
+                return bad(format!(
+                    "storage {i} ({}): bus index {} does not exist",
+                    s.name, s.sub
+                ));
+            }
+            if !s.p_mw.is_finite() {
+                return bad(format!("storage {i} ({}): non-finite power", s.name));
+            }
+        }
         if !self.gens.iter().any(|g| g.is_slack && g.in_service) {
             return bad("no in-service slack generator".to_string());
         }
@@ -404,12 +440,19 @@ clone_reusing!(Shunt {
     q_mvar,
     in_service,
 });
+clone_reusing!(Storage {
+    name,
+    sub,
+    p_mw,
+    in_service,
+});
 clone_reusing!(Topology {
     branch_or,
     branch_ex,
     gens,
     load,
     shunt,
+    storage,
 });
 clone_reusing!(Network {
     name,
@@ -419,6 +462,7 @@ clone_reusing!(Network {
     gens,
     loads,
     shunts,
+    storages,
     initial_topology,
     reference_angle_deg,
     case_voltages,

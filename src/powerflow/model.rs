@@ -16,6 +16,7 @@ pub struct IslandReport {
     pub gens: Vec<usize>,
     pub loads: Vec<usize>,
     pub shunts: Vec<usize>,
+    pub storages: Vec<usize>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -71,6 +72,7 @@ pub struct BusModel {
     pub gen_bus: Vec<Option<usize>>,
     pub load_bus: Vec<Option<usize>>,
     pub shunt_bus: Vec<Option<usize>>,
+    pub storage_bus: Vec<Option<usize>>,
     pub ybus: CscComplex,
     /// (Yff, Yft, Ytf, Ytt) of every branch, computed once per model.
     pub branch_y: Vec<[C; 4]>,
@@ -156,6 +158,8 @@ impl BusModel {
         let gen_node = injection_nodes(net, &net.gens, &topo.gens, |g| (g.in_service, g.sub));
         let load_node = injection_nodes(net, &net.loads, &topo.load, |l| (l.in_service, l.sub));
         let shunt_node = injection_nodes(net, &net.shunts, &topo.shunt, |s| (s.in_service, s.sub));
+        let storage_node =
+            injection_nodes(net, &net.storages, &topo.storage, |s| (s.in_service, s.sub));
 
         let slack_gen = net
             .gens
@@ -177,6 +181,7 @@ impl BusModel {
             .iter()
             .chain(&load_node)
             .chain(&shunt_node)
+            .chain(&storage_node)
             .flatten()
         {
             used[n] = true;
@@ -200,6 +205,7 @@ impl BusModel {
             report.gens = indices(gen_node.iter().copied(), outside);
             report.loads = indices(load_node.iter().copied(), outside);
             report.shunts = indices(shunt_node.iter().copied(), outside);
+            report.storages = indices(storage_node.iter().copied(), outside);
             return Err(ModelError::Islanded(report));
         }
 
@@ -222,6 +228,7 @@ impl BusModel {
         let gen_bus: Vec<Option<usize>> = gen_node.iter().map(|&n| compact(n)).collect();
         let load_bus: Vec<Option<usize>> = load_node.iter().map(|&n| compact(n)).collect();
         let shunt_bus: Vec<Option<usize>> = shunt_node.iter().map(|&n| compact(n)).collect();
+        let storage_bus: Vec<Option<usize>> = storage_node.iter().map(|&n| compact(n)).collect();
         let vn_kv: Vec<f64> = node_of_bus
             .iter()
             .map(|&n| {
@@ -267,6 +274,7 @@ impl BusModel {
             gen_bus,
             load_bus,
             shunt_bus,
+            storage_bus,
             ybus,
             branch_y,
             v_set,
@@ -328,6 +336,9 @@ impl BusModel {
         for l in &net.loads {
             mix((l.sub as u64) ^ (u64::from(l.in_service) << 63));
         }
+        for s in &net.storages {
+            mix((s.sub as u64) ^ (u64::from(s.in_service) << 62));
+        }
         h
     }
 
@@ -350,6 +361,11 @@ impl BusModel {
         for (i, l) in net.loads.iter().enumerate() {
             if let Some(b) = self.load_bus[i] {
                 sbus[b] -= C::new(l.p_mw, l.q_mvar) / base;
+            }
+        }
+        for (i, s) in net.storages.iter().enumerate() {
+            if let Some(b) = self.storage_bus[i] {
+                sbus[b] -= C::new(s.p_mw, 0.0) / base;
             }
         }
     }
@@ -525,6 +541,7 @@ mod tests {
                         crate::grid::SubElement::BranchEx(l) => topo.branch_ex[l] = bar,
                         crate::grid::SubElement::Gen(g) => topo.gens[g] = bar,
                         crate::grid::SubElement::Load(l) => topo.load[l] = bar,
+                        crate::grid::SubElement::Storage(k) => topo.storage[k] = bar,
                     }
                 }
                 let Ok(model) = BusModel::build(net, &topo) else {

@@ -242,6 +242,11 @@ fn generator_outputs(
             load_at[b] += C::new(l.p_mw, l.q_mvar);
         }
     }
+    for (i, st) in net.storages.iter().enumerate() {
+        if let Some(b) = model.storage_bus[i] {
+            load_at[b] += C::new(st.p_mw, 0.0);
+        }
+    }
     let controls = |gi: usize| -> Option<usize> {
         let b = model.gen_bus[gi]?;
         (model.bus_type[b] != BusType::Pq && net.gens[gi].voltage_control).then_some(b)

@@ -1,0 +1,158 @@
+//! grid2op's `GridStateFromFileWithForecastsWithMaintenance` draws each scenario's maintenance at
+//! reset from the scenario's `maintenance_meta.json` (per month: a daily probability per line and
+//! a most-per-day). gridsentry does not draw maintenance; it accepts the class only where the
+//! draw is certainly empty (every month the scenario spans has probability 0 or a most of 0), so
+//! that the trajectory is the one grid2op runs, and refuses the scenario otherwise, naming it.
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use super::GridError;
+use crate::env::chronics;
+
+/// Check that grid2op draws no maintenance for scenario folder `chronic`.
+pub fn check_empty(chronic: &Path) -> Result<(), GridError> {
+    let meta_path = chronic.join("maintenance_meta.json");
+    let shown = meta_path.display().to_string();
+    let text = std::fs::read_to_string(&meta_path).map_err(|error| GridError::Io {
+        path: shown.clone(),
+        error,
+    })?;
+    let meta: Value = serde_json::from_str(&text)
+        .map_err(|e| GridError::invalid(&shown, format!("not valid JSON: {e}")))?;
+    let monthly = |key: &str| -> Result<Vec<f64>, GridError> {
+        meta.get(key)
+            .and_then(Value::as_array)
+            .filter(|a| a.len() == 12)
+            .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
+            .ok_or_else(|| GridError::invalid(&shown, format!("{key:?}: expected 12 numbers")))
+    };
+    let proba = monthly("daily_proba_per_month_maintenance")?;
+    let most = monthly("max_daily_number_per_month_maintenance")?;
+    let no_line = meta
+        .get("line_to_maintenance")
+        .and_then(Value::as_array)
+        .is_some_and(Vec::is_empty);
+    if no_line {
+        return Ok(());
+    }
+    let (start_days, minutes_per_row) = start_and_interval(chronic)?;
+    let rows = match chronics::find_table(chronic, "load_p") {
+        Some(p) => chronics::read_table(&p, None)?.rows.len(),
+        None => {
+            return Err(GridError::invalid(
+                chronic.display(),
+                "missing load_p.csv or load_p.csv.bz2",
+            ));
+        }
+    };
+    let last_day = start_days + (rows as i64 * minutes_per_row) / (24 * 60);
+    for day in start_days..=last_day {
+        let month = civil_from_days(day).1;
+        let k = (month - 1) as usize;
+        if proba[k] > 0.0 && most[k] > 0.0 {
+            return Err(GridError::invalid(
+                &shown,
+                format!(
+                    "grid2op draws this scenario's maintenance at random (grid_value_class \
+                     GridStateFromFileWithForecastsWithMaintenance; month {month} has daily \
+                     probability {} and at most {} lines a day); gridsentry does not implement \
+                     drawn maintenance: write the schedule as maintenance.csv in the scenario \
+                     folder instead",
+                    proba[k], most[k]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Day number (days since 1970-01-01) of `start_datetime.info` and minutes of `time_interval.info`.
+fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
+    let read = |name: &str| -> Result<(String, String), GridError> {
+        let path = chronic.join(name);
+        let shown = path.display().to_string();
+        std::fs::read_to_string(&path)
+            .map(|t| (t.trim().to_string(), shown.clone()))
+            .map_err(|error| GridError::Io { path: shown, error })
+    };
+    let (start, shown) = read("start_datetime.info")?;
+    let date = start.split_whitespace().next().unwrap_or("");
+    let parts: Vec<i64> = date
+        .split('-')
+        .map(|p| p.parse::<i64>().ok())
+        .collect::<Option<Vec<_>>>()
+        .unwrap_or_default();
+    let [y, m, d] = parts[..] else {
+        return Err(GridError::invalid(
+            shown,
+            format!("{start:?} does not start with a date YYYY-MM-DD"),
+        ));
+    };
+    if !(1..=12).contains(&m) || !(1..=31).contains(&d) {
+        return Err(GridError::invalid(
+            shown,
+            format!("{start:?}: no such date"),
+        ));
+    }
+    let (interval, shown) = read("time_interval.info")?;
+    let hm: Vec<i64> = interval
+        .split(':')
+        .map(|p| p.parse::<i64>().ok())
+        .collect::<Option<Vec<_>>>()
+        .unwrap_or_default();
+    let minutes = match hm[..] {
+        [h, m] | [h, m, _] if h >= 0 && m >= 0 && h * 60 + m > 0 => h * 60 + m,
+        _ => {
+            return Err(GridError::invalid(
+                shown,
+                format!("{interval:?} is not a positive HH:MM interval"),
+            ));
+        }
+    };
+    Ok((days_from_civil(y, m, d), minutes))
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// (year, month, day) of a day number (inverse of `days_from_civil`).
+fn civil_from_days(z: i64) -> (i64, i64, i64) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_dates_round_trip() {
+        assert_eq!(days_from_civil(1970, 1, 1), 0);
+        assert_eq!(days_from_civil(2000, 3, 1), 11_017);
+        for (y, m, d) in [(2050, 2, 13), (2050, 2, 28), (2048, 2, 29), (2019, 12, 31)] {
+            assert_eq!(civil_from_days(days_from_civil(y, m, d)), (y, m, d));
+        }
+        assert_eq!(
+            civil_from_days(days_from_civil(2050, 2, 28) + 1),
+            (2050, 3, 1)
+        );
+    }
+}

@@ -1,0 +1,192 @@
+#!/usr/bin/env python3
+"""Generate the l2rpn_wcci_2022_dev reference fixtures (tests/fixtures/env/wcci2022/*.jsonl.bz2).
+
+Run from the repository root with the project venv:
+
+    .venv/bin/python tools/reference/make_wcci2022_fixtures.py            # all fixtures
+    .venv/bin/python tools/reference/make_wcci2022_fixtures.py --only dn_wcci2022_0
+    .venv/bin/python tools/reference/make_wcci2022_fixtures.py --list
+
+Versions: grid2op 1.12.6, lightsim2grid 1.2.0 (tools/requirements.txt).
+
+Every env is `grid2op.make(<repo>/data/l2rpn_wcci_2022_dev, backend=LightSimBackend(),
+other_rewards={"l2rpn": L2RPNReward}, **get_kwargs_no_opponent())` and every episode starts with
+`env.reset(seed=0, options={"time serie id": k})`. The dataset has no parameters.json (its
+params.json is chronix2grid's), so the parameters are grid2op's defaults. Its maintenance is drawn
+by grid2op from maintenance_meta.json, whose probability is 0 in February (the month of its only
+chronic): the header's `maintenance_steps` records that none was drawn.
+
+The format is the one of make_track1_fixtures.py (same float32 shortest decimals, bzip2) with the
+118-bus grid's storage units and curtailment added to each step (`storage_charge`,
+`storage_power`, `curtailment_limit`, `gen_p_before_curtail`); the header also holds the storage
+names and characteristics as grid2op read them, so the Rust side can check it reads the same.
+"""
+import argparse
+import bz2
+import json
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+warnings.filterwarnings("ignore")
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import grid2op  # noqa: E402
+from grid2op.Opponent import get_kwargs_no_opponent  # noqa: E402
+from grid2op.Reward import L2RPNReward  # noqa: E402
+from lightsim2grid import LightSimBackend  # noqa: E402
+
+from make_track1_fixtures import blist, f32list, ilist, to_g2op  # noqa: E402
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+DATASET = "l2rpn_wcci_2022_dev"
+DATA = os.path.join(ROOT, "data", DATASET)
+OUT = os.path.join(ROOT, "tests", "fixtures", "env", "wcci2022")
+SOURCE = f"grid2op {grid2op.__version__} + lightsim2grid 1.2.0"
+
+OBS_KEYS = [
+    "rho", "line_status", "topo_vect", "gen_p", "actual_dispatch", "target_dispatch",
+    "timestep_overflow", "time_before_cooldown_line", "time_before_cooldown_sub",
+    "storage_charge", "storage_power", "storage_power_target", "curtailment_limit",
+    "gen_p_before_curtail",
+]
+STEP_KEYS = ["step", "action", "reward", "reward_l2rpn", "done", "exception", "is_illegal",
+             "is_ambiguous", "failed_redispatching", "disc_lines"] + OBS_KEYS
+
+
+def make_env():
+    return grid2op.make(DATA, backend=LightSimBackend(), other_rewards={"l2rpn": L2RPNReward},
+                        **get_kwargs_no_opponent())
+
+
+def obs_fields(obs):
+    return {
+        "rho": f32list(obs.rho),
+        "line_status": blist(obs.line_status),
+        "topo_vect": ilist(obs.topo_vect),
+        "gen_p": f32list(obs.gen_p),
+        "actual_dispatch": f32list(obs.actual_dispatch),
+        "target_dispatch": f32list(obs.target_dispatch),
+        "timestep_overflow": ilist(obs.timestep_overflow),
+        "time_before_cooldown_line": ilist(obs.time_before_cooldown_line),
+        "time_before_cooldown_sub": ilist(obs.time_before_cooldown_sub),
+        "storage_charge": f32list(obs.storage_charge),
+        "storage_power": f32list(obs.storage_power),
+        "storage_power_target": f32list(obs.storage_power_target),
+        "curtailment_limit": f32list(obs.curtailment_limit),
+        "gen_p_before_curtail": f32list(obs.gen_p_before_curtail),
+    }
+
+
+def header_of(name, env, chronic_index, agent, notes):
+    maint = np.asarray(env.chronics_handler.real_data.data.maintenance)
+    return {
+        "fixture": name, "dataset": DATASET,
+        "chronic": os.path.basename(str(env.chronics_handler.get_id())),
+        "chronic_index": chronic_index, "seed": 0, "agent": agent, "source": SOURCE,
+        "survived": None, "steps": None, "notes": notes,
+        "parameters": env.parameters.to_dict(),
+        "name_line": [str(n) for n in env.name_line],
+        "name_gen": [str(n) for n in env.name_gen],
+        "name_load": [str(n) for n in env.name_load],
+        "name_storage": [str(n) for n in env.name_storage],
+        "gen_renewable": blist(env.gen_renewable),
+        "gen_redispatchable": blist(env.gen_redispatchable),
+        "storage_Emax": [float(x) for x in env.storage_Emax],
+        "storage_Emin": [float(x) for x in env.storage_Emin],
+        "storage_max_p_prod": [float(x) for x in env.storage_max_p_prod],
+        "storage_max_p_absorb": [float(x) for x in env.storage_max_p_absorb],
+        "storage_loss": [float(x) for x in env.storage_loss],
+        "storage_charging_efficiency": [float(x) for x in env.storage_charging_efficiency],
+        "storage_discharging_efficiency": [float(x) for x in env.storage_discharging_efficiency],
+        "storage_pos_topo_vect": ilist(env.storage_pos_topo_vect),
+        "maintenance_steps": int(maint.sum()),
+    }
+
+
+def run(name, chronic_index, agent, n_steps=None, script=None, notes=""):
+    env = make_env()
+    obs = env.reset(seed=0, options={"time serie id": chronic_index})
+    header = header_of(name, env, chronic_index, agent, notes)
+    first = {"step": 0, "action": None, "reward": None, "reward_l2rpn": None, "done": False,
+             "exception": [], "is_illegal": False, "is_ambiguous": False,
+             "failed_redispatching": False, "disc_lines": None}
+    first.update(obs_fields(obs))
+    lines = [{k: first[k] for k in STEP_KEYS}]
+    survived, done, t = 0, False, 0
+    while not done:
+        t += 1
+        if n_steps is not None and t > n_steps:
+            break
+        ad = {} if agent == "do-nothing" else script.get(t, {})
+        obs, reward, done, info = env.step(env.action_space(to_g2op(ad)))
+        exc = [str(e) for e in info["exception"]]
+        game_over = bool(done) and len(exc) > 0
+        rec = {
+            "step": t, "action": ad, "reward": float(np.float32(reward)),
+            "reward_l2rpn": float(np.float32(info["rewards"]["l2rpn"])), "done": bool(done),
+            "exception": exc, "is_illegal": bool(info["is_illegal"]),
+            "is_ambiguous": bool(info["is_ambiguous"]),
+            "failed_redispatching": bool(info["failed_redispatching"]),
+            "disc_lines": ilist(info["disc_lines"]),
+        }
+        rec.update({k: None for k in OBS_KEYS} if game_over else obs_fields(obs))
+        lines.append({k: rec[k] for k in STEP_KEYS})
+        if not game_over:
+            survived = t
+    header["survived"] = survived
+    header["steps"] = len(lines) - 1
+    os.makedirs(OUT, exist_ok=True)
+    text = json.dumps(header) + "\n" + "".join(json.dumps(r) + "\n" for r in lines)
+    with open(os.path.join(OUT, name + ".jsonl.bz2"), "wb") as fh:
+        fh.write(bz2.compress(text.encode(), compresslevel=9))
+    env.close()
+    return header, lines
+
+
+def fixture_specs():
+    return {
+        "dn_wcci2022_0": dict(chronic_index=0, agent="do-nothing",
+                              notes="do-nothing, opponent off, whole episode"),
+    }
+
+
+def summary(header, lines):
+    flags = []
+    for key in ("is_illegal", "is_ambiguous", "failed_redispatching"):
+        ts = [r["step"] for r in lines[1:] if r[key]]
+        if ts:
+            flags.append(f"{key}@{ts}")
+    if lines[-1]["exception"]:
+        flags.append("game over: " + lines[-1]["exception"][0][:60])
+    return (f"{header['fixture']}: steps={header['steps']} survived={header['survived']} "
+            f"sum_reward={sum(r['reward'] for r in lines[1:]):.4f} " + "; ".join(flags))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--only", nargs="+", metavar="NAME")
+    ap.add_argument("--list", action="store_true")
+    args = ap.parse_args()
+    specs = fixture_specs()
+    names = list(specs)
+    if args.list:
+        print("\n".join(names))
+        return 0
+    wanted = args.only or names
+    bad = [n for n in wanted if n not in names]
+    if bad:
+        print(f"unknown fixture(s): {bad}; known: {names}", file=sys.stderr)
+        return 2
+    for n in wanted:
+        t0 = time.time()
+        header, lines = run(n, **specs[n])
+        print(summary(header, lines) + f" [{time.time() - t0:.1f}s]", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
