@@ -1,0 +1,113 @@
+//! `Env::simulate`: grid2op's `obs.simulate`, one step of the same rules on a scratch copy of the
+//! environment (forecast injections, an optional outage in place of the adversary).
+
+use super::{Env, EnvError, StepResult};
+use crate::env::action::Action;
+use crate::env::opponent::Opponent;
+
+impl Env {
+    /// Predict the next step for `action` without advancing (grid2op's `obs.simulate`, spec §5.2):
+    /// the same rules from the current state, the forecast injections, no adversary.
+    pub fn simulate(&mut self, action: &Action) -> Result<StepResult, EnvError> {
+        self.simulate_with_outage(action, None)
+    }
+
+    /// `simulate`, with `outage` (if connected now) tripped in the same step as an adversary's
+    /// attack would be: after the agent's action, outside its legality checks.
+    pub fn simulate_with_outage(
+        &mut self,
+        action: &Action,
+        outage: Option<usize>,
+    ) -> Result<StepResult, EnvError> {
+        let mut sim = match self.sim_scratch.0.take() {
+            Some(mut sim) => {
+                sim.copy_state_from(self);
+                sim
+            }
+            None => Box::new(self.clone()),
+        };
+        sim.opponent = outage.map(|line| {
+            let every_step = crate::env::opponent::Schedule::Periodic {
+                first: 0,
+                every: 1,
+                duration: 1,
+            };
+            Opponent::new(
+                vec![line],
+                every_step,
+                crate::env::opponent::Policy::Random,
+                0,
+            )
+        });
+        sim.use_forecast = true;
+        sim.max_step = usize::MAX;
+        // Every candidate starts from this state's own solution (a DC start if it has none):
+        // another candidate's solution can lead Newton to a different, spurious solution.
+        sim.pf.warm_start_from(&self.pf);
+        let result = sim.step(action);
+        self.sim_scratch.0 = Some(sim);
+        result
+    }
+
+    /// Copies the whole state of `src` into `self`, reusing `self`'s allocations. The opponent,
+    /// the power-flow engine and the scenario cache stay `self`'s own.
+    fn copy_state_from(&mut self, src: &Env) {
+        let Env {
+            base,
+            gens,
+            layout,
+            nothing,
+            params,
+            thermal_limits,
+            chronics,
+            opponent: _,
+            net,
+            topo,
+            last_or,
+            last_ex,
+            pf: _,
+            pf_opts,
+            scenario,
+            scenario_cache: _,
+            use_forecast,
+            sim_scratch: _,
+            start_row,
+            t,
+            max_step,
+            dispatch,
+            cooldown_line,
+            cooldown_sub,
+            timestep_overflow,
+            protection,
+            reward,
+            obs,
+            spare_obs: _,
+            done,
+        } = src;
+        self.base.clone_from(base);
+        self.gens.clone_from(gens);
+        self.layout.clone_from(layout);
+        self.nothing.clone_from(nothing);
+        self.params.clone_from(params);
+        self.thermal_limits.clone_from(thermal_limits);
+        self.chronics.clone_from(chronics);
+        self.net.clone_from(net);
+        self.topo.clone_from(topo);
+        self.last_or.clone_from(last_or);
+        self.last_ex.clone_from(last_ex);
+        self.pf_opts = *pf_opts;
+        self.scenario.clone_from(scenario);
+        self.use_forecast = *use_forecast;
+        self.start_row = *start_row;
+        self.t = *t;
+        self.max_step = *max_step;
+        self.dispatch.clone_from(dispatch);
+        self.cooldown_line.clone_from(cooldown_line);
+        self.cooldown_sub.clone_from(cooldown_sub);
+        self.timestep_overflow.clone_from(timestep_overflow);
+        self.protection.clone_from(protection);
+        self.reward.clone_from(reward);
+        self.obs.clone_from(obs);
+        self.done = *done;
+    }
+}
