@@ -39,7 +39,9 @@ impl Mismatches {
         for (i, (e, g)) in expected.iter().zip(got).enumerate() {
             let d = (e - g).abs();
             worst = worst.max(d);
-            if !(d <= abs + 1e-6 * e.abs()) {
+            // A NaN difference is not within the tolerance.
+            let within = d <= abs + 1e-6 * e.abs();
+            if !within {
                 self.list
                     .push(format!("{what}[{i}]: expected {e}, got {g}"));
             }

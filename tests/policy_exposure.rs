@@ -20,6 +20,7 @@ fn topology_of(net: &Network, env: &Env, obs: &Observation) -> Topology {
             SubElement::BranchEx(l) => topo.branch_ex[l] = b,
             SubElement::Gen(g) => topo.gens[g] = b,
             SubElement::Load(l) => topo.load[l] = b,
+            SubElement::Storage(k) => topo.storage[k] = b,
         }
     }
     for (l, &on) in obs.line_status.iter().enumerate() {

@@ -16,7 +16,6 @@ pub struct IslandReport {
     pub gens: Vec<usize>,
     pub loads: Vec<usize>,
     pub shunts: Vec<usize>,
-    pub storages: Vec<usize>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -205,7 +204,6 @@ impl BusModel {
             report.gens = indices(gen_node.iter().copied(), outside);
             report.loads = indices(load_node.iter().copied(), outside);
             report.shunts = indices(shunt_node.iter().copied(), outside);
-            report.storages = indices(storage_node.iter().copied(), outside);
             return Err(ModelError::Islanded(report));
         }
 
