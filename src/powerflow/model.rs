@@ -71,6 +71,7 @@ pub struct BusModel {
     pub gen_bus: Vec<Option<usize>>,
     pub load_bus: Vec<Option<usize>>,
     pub shunt_bus: Vec<Option<usize>>,
+    pub storage_bus: Vec<Option<usize>>,
     pub ybus: CscComplex,
     /// (Yff, Yft, Ytf, Ytt) of every branch, computed once per model.
     pub branch_y: Vec<[C; 4]>,
@@ -156,6 +157,8 @@ impl BusModel {
         let gen_node = injection_nodes(net, &net.gens, &topo.gens, |g| (g.in_service, g.sub));
         let load_node = injection_nodes(net, &net.loads, &topo.load, |l| (l.in_service, l.sub));
         let shunt_node = injection_nodes(net, &net.shunts, &topo.shunt, |s| (s.in_service, s.sub));
+        let storage_node =
+            injection_nodes(net, &net.storages, &topo.storage, |s| (s.in_service, s.sub));
 
         let slack_gen = net
             .gens
@@ -177,6 +180,7 @@ impl BusModel {
             .iter()
             .chain(&load_node)
             .chain(&shunt_node)
+            .chain(&storage_node)
             .flatten()
         {
             used[n] = true;
@@ -222,6 +226,7 @@ impl BusModel {
         let gen_bus: Vec<Option<usize>> = gen_node.iter().map(|&n| compact(n)).collect();
         let load_bus: Vec<Option<usize>> = load_node.iter().map(|&n| compact(n)).collect();
         let shunt_bus: Vec<Option<usize>> = shunt_node.iter().map(|&n| compact(n)).collect();
+        let storage_bus: Vec<Option<usize>> = storage_node.iter().map(|&n| compact(n)).collect();
         let vn_kv: Vec<f64> = node_of_bus
             .iter()
             .map(|&n| {
@@ -267,6 +272,7 @@ impl BusModel {
             gen_bus,
             load_bus,
             shunt_bus,
+            storage_bus,
             ybus,
             branch_y,
             v_set,
@@ -325,6 +331,9 @@ impl BusModel {
         for l in &net.loads {
             mix((l.sub as u64) ^ (u64::from(l.in_service) << 63));
         }
+        for s in &net.storages {
+            mix((s.sub as u64) ^ (u64::from(s.in_service) << 62));
+        }
         h.finish()
     }
 
@@ -347,6 +356,11 @@ impl BusModel {
         for (i, l) in net.loads.iter().enumerate() {
             if let Some(b) = self.load_bus[i] {
                 sbus[b] -= C::new(l.p_mw, l.q_mvar) / base;
+            }
+        }
+        for (i, s) in net.storages.iter().enumerate() {
+            if let Some(b) = self.storage_bus[i] {
+                sbus[b] -= C::new(s.p_mw, 0.0) / base;
             }
         }
     }
@@ -522,6 +536,7 @@ mod tests {
                         crate::grid::SubElement::BranchEx(l) => topo.branch_ex[l] = bar,
                         crate::grid::SubElement::Gen(g) => topo.gens[g] = bar,
                         crate::grid::SubElement::Load(l) => topo.load[l] = bar,
+                        crate::grid::SubElement::Storage(k) => topo.storage[k] = bar,
                     }
                 }
                 let Ok(model) = BusModel::build(net, &topo) else {
