@@ -35,7 +35,7 @@ COMMANDS = {
     "[--config FILE] [--json]": ("skip", "continuation of the demo synopsis above"),
     "gridsentry run [--config FILE] [--model M.onnx] [--ros2] [--no-iceoryx2] [--record DIR] [--duration S] [--json]":
         ("run", f"{BIN} run --no-record --duration 0.2 --service-prefix doccmd/"),
-    "gridsentry sim [--closed-loop] [--rate HZ] [--adversary …] [--steps N] [--chronic NAME] [--ros2] [--json]":
+    "gridsentry sim [--closed-loop | --open-loop] [--rate HZ] [--adversary …] [--steps N] [--chronic NAME] [--json]":
         ("run", f"{BIN} sim --no-record --steps 5 --service-prefix doccmd/"),
     # tools/py/README.md
     "bash tools/py/build_and_test.sh": ("skip", "builds and tests the bindings; tools/test.sh runs it"),
@@ -99,6 +99,23 @@ COMMANDS = {
     "--adversary-weights 1,1,1 --eval-adversaries none,random,models/adversary_test.onnx "
     "--resume runs/adv_tppo_full/checkpoint.pt":
         ("skip", "resumes the checkpoint of the line above, which is gone"),
+    "unshare -n sh -c 'ip link set lo up && exec .venv/bin/python tools/train/ppo.py --workers 2 "
+    "--envs-per-worker 2 --epochs 2000 --run-dir runs/ppo_ray'":
+        ("skip", "starts a local Ray instance (tens of seconds here): tools/tests/test_ray_rollout.py runs "
+                 "ppo.py on Ray workers at small scale"),
+    f"{P} tools/train/ppo.py --workers 2 --envs-per-worker 2 --epochs 2000 --run-dir runs/ppo_ray":
+        ("skip", "the line above without unshare (Ray's servers would listen on every interface)"),
+    f"{P} tools/train/ppo.py --workers 2 --envs-per-worker 2 --ray-address inprocess --epochs 50":
+        ("run", f"{P} tools/train/ppo.py --workers 2 --envs-per-worker 1 --ray-address inprocess {TINY_PPO} "
+                "--run-dir {tmp}/ppo_inprocess"),
+    ".venv/bin/ray start --head --node-ip-address HEAD_IP --port 6379 --num-cpus 2 --include-dashboard false":
+        ("skip", "a cluster of other machines (HEAD_IP, NODE_IP); the Ray test starts a two-node cluster itself"),
+    ".venv/bin/ray start --address HEAD_IP:6379 --node-ip-address NODE_IP --num-cpus 2":
+        ("skip", "as the line above"),
+    f"{P} tools/train/ppo.py --workers 8 --envs-per-worker 4 --ray-address HEAD_IP:6379 --epochs 2000 "
+    "--num-steps 250 --run-dir runs/ppo_cluster":
+        ("skip", "joins the cluster of the lines above"),
+    ".venv/bin/ray stop": ("skip", "stops the cluster of the lines above"),
     # docs/RESULTS.md
     "cargo build --release": ("skip", "the build this test runs on"),
     f"{BIN} scenarios --dataset data/rte_case14_realistic --generate 180 --length 864 "
