@@ -61,7 +61,11 @@ fn replay(name: &str) -> Seen {
     let chronic = header["chronic_index"].as_u64().expect("chronic_index") as usize;
     let mut env = Env::new(ds).expect("env");
     assert_eq!(env.reward_range(), (-1.0, 1.0), "AlarmReward's range");
-    common::replay::assert_parameters(&header, &env.params);
+    common::replay::assert_parameters(
+        &header,
+        &env.params,
+        "parameters (difficulty_levels.json, competition level)",
+    );
     let opp = &header["opponent"];
     let with_opponent = !opp.is_null();
     if with_opponent {

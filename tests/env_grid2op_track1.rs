@@ -80,7 +80,11 @@ fn replay(name: &str, tol: &Tol) {
     );
     let chronic = header["chronic_index"].as_u64().expect("chronic_index") as usize;
     let mut env = Env::new(ds).expect("env");
-    common::replay::assert_parameters(&header, &env.params);
+    common::replay::assert_parameters(
+        &header,
+        &env.params,
+        "parameters (difficulty_levels.json, competition level)",
+    );
     let with_opponent = !header["opponent"].is_null();
     if with_opponent {
         let config = dataset_features::opponent(&dir)

@@ -8,52 +8,15 @@ mod common;
 
 use std::path::PathBuf;
 
-use gridsentry::env::{Action, Env};
+use gridsentry::env::Env;
 use gridsentry::grid::grid2op;
 use serde_json::Value;
 
+use common::replay::{Mismatches, assert_parameters, grid2op_action};
 use common::{bools, floats, ints, read_bz2_fixture, root, strings};
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_wcci_2022_dev")
-}
-
-#[derive(Default)]
-struct Mismatches {
-    list: Vec<String>,
-    max_rho: f64,
-    max_gen_p: f64,
-}
-
-impl Mismatches {
-    fn close(&mut self, what: String, expected: &[f64], got: &[f64], abs: f64) -> f64 {
-        if expected.len() != got.len() {
-            self.list.push(format!(
-                "{what}: length {} vs {}",
-                expected.len(),
-                got.len()
-            ));
-            return f64::INFINITY;
-        }
-        let mut worst = 0.0f64;
-        for (i, (e, g)) in expected.iter().zip(got).enumerate() {
-            let d = (e - g).abs();
-            worst = worst.max(d);
-            // A NaN difference is not within the tolerance.
-            let within = d <= abs + 1e-6 * e.abs();
-            if !within {
-                self.list
-                    .push(format!("{what}[{i}]: expected {e}, got {g}"));
-            }
-        }
-        worst
-    }
-    fn equal<T: PartialEq + std::fmt::Debug>(&mut self, what: String, expected: T, got: T) {
-        if expected != got {
-            self.list
-                .push(format!("{what}: expected {expected:?}, got {got:?}"));
-        }
-    }
 }
 
 /// Tolerances: rho (abs), MW (abs), reward (abs).
@@ -145,32 +108,10 @@ fn check_dataset(header: &Value, env: &Env, ds: &grid2op::Dataset) {
             .collect::<Vec<_>>()
     );
     assert_eq!(env.layout.dim_topo, 532);
-    let p = &header["parameters"];
-    let params = &env.params;
-    assert_eq!(
-        (
-            p["NB_TIMESTEP_OVERFLOW_ALLOWED"].as_i64(),
-            p["NB_TIMESTEP_RECONNECTION"].as_i64(),
-            p["NB_TIMESTEP_COOLDOWN_LINE"].as_i64(),
-            p["NB_TIMESTEP_COOLDOWN_SUB"].as_i64(),
-            p["MAX_SUB_CHANGED"].as_u64(),
-            p["MAX_LINE_STATUS_CHANGED"].as_u64(),
-            p["HARD_OVERFLOW_THRESHOLD"].as_f64(),
-            p["SOFT_OVERFLOW_THRESHOLD"].as_f64(),
-            p["NO_OVERFLOW_DISCONNECTION"].as_bool(),
-        ),
-        (
-            Some(i64::from(params.nb_timestep_overflow_allowed)),
-            Some(i64::from(params.nb_timestep_reconnection)),
-            Some(i64::from(params.nb_timestep_cooldown_line)),
-            Some(i64::from(params.nb_timestep_cooldown_sub)),
-            Some(params.max_sub_changed as u64),
-            Some(params.max_line_status_changed as u64),
-            Some(params.hard_overflow_threshold),
-            Some(params.soft_overflow_threshold),
-            Some(params.no_overflow_disconnection),
-        ),
-        "parameters (grid2op's defaults: the dataset has no parameters.json)"
+    assert_parameters(
+        header,
+        &env.params,
+        "parameters (grid2op's defaults: the dataset has no parameters.json)",
     );
     assert_eq!(header["maintenance_steps"].as_u64(), Some(0));
 }
@@ -196,13 +137,7 @@ fn replay(name: &str, tol: &Tol) {
             m.list.push(at("our episode is already over"));
             break;
         }
-        let action =
-            Action::from_grid2op(&s["action"], &env.layout, &env.base).unwrap_or_else(|e| {
-                panic!(
-                    "{name} t={t}: grid2op built {} but we refuse it: {e}",
-                    s["action"]
-                )
-            });
+        let action = grid2op_action(s, &env, name, t);
         let r = env.step(&action).expect("step runs");
         m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
         for (key, got) in [
@@ -265,12 +200,7 @@ fn replay(name: &str, tol: &Tol) {
         m.max_rho,
         m.max_gen_p
     );
-    assert!(
-        m.list.is_empty(),
-        "{} mismatches:\n{}",
-        m.list.len(),
-        m.list.join("\n")
-    );
+    m.assert_none();
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! Replaying a grid2op episode fixture step by step (`env_grid2op_track1`, `env_grid2op_icaps`):
+//! Replaying a grid2op episode fixture step by step (`env_grid2op_track1`, `env_grid2op_icaps`,
+//! `env_grid2op_wcci2022`):
 //! the mismatch list with its tolerances, the parameters check of a fixture's header, and the
 //! grid2op action of a step.
 
@@ -52,9 +53,9 @@ impl Mismatches {
     }
 }
 
-/// The fixture header's grid2op parameters (difficulty_levels.json, competition level) are the
-/// environment's.
-pub fn assert_parameters(header: &Value, params: &Parameters) {
+/// The fixture header's grid2op parameters are the environment's; `source` says where the
+/// dataset's come from (in the failure message).
+pub fn assert_parameters(header: &Value, params: &Parameters, source: &str) {
     let p = &header["parameters"];
     assert_eq!(
         (
@@ -79,7 +80,7 @@ pub fn assert_parameters(header: &Value, params: &Parameters) {
             Some(params.soft_overflow_threshold),
             Some(params.no_overflow_disconnection),
         ),
-        "parameters (difficulty_levels.json, competition level)"
+        "{source}"
     );
 }
 
