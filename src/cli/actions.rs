@@ -36,6 +36,11 @@ pub struct ActionsArgs {
     /// instead of writing the full enumeration.
     #[arg(long)]
     select: Option<usize>,
+    /// Write the table the agents use on this dataset (`eval`, `run`, `sim`, the bindings'
+    /// default) instead of building one: its stored reduced table (`data/tables`, the 36-bus
+    /// grids), else the default enumeration without the game-over filter.
+    #[arg(long, conflicts_with = "select")]
+    in_use: bool,
     /// With --select: how the states are sampled and the candidates screened.
     #[command(flatten)]
     selection: SelectionArgs,
@@ -83,6 +88,9 @@ pub fn run(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
     if let Some(size) = args.select {
         return select(args, size);
     }
+    if args.in_use {
+        return in_use(args);
+    }
     let ds = grid2op::load(&args.dataset)?;
     let opts = TableOptions {
         add_alone_line: args.add_alone_line,
@@ -126,6 +134,32 @@ pub fn run(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
                 "{} actions ({topologies} topologies after dropping {removed} game overs on {} sample states of {n_chronics} chronics), hash {} → {}\n",
                 table.len(),
                 samples.len(),
+                table.hash(),
+                path.display()
+            ));
+        }
+        None => super::emit(&format!("{json}\n")),
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--in-use`: the agents' table (`node::setup::action_table`), as built or stored.
+fn in_use(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
+    let (env, _grid) = crate::node::setup::load_env(&args.dataset)?;
+    let table = crate::node::setup::action_table(&env)?;
+    let source =
+        if crate::env::stored_tables::stored(&env.base.name, &env.layout, &env.gens).is_some() {
+            "the stored table"
+        } else {
+            "the default enumeration"
+        };
+    let json = table.to_json();
+    match &args.out {
+        Some(path) => {
+            std::fs::write(path, &json).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            super::emit(&format!(
+                "{} actions ({source} the agents use), hash {} → {}\n",
+                table.len(),
                 table.hash(),
                 path.display()
             ));

@@ -21,6 +21,9 @@ distillation"):
   logits and value are recomputed on them with `forward_sequence` (no gradient), the student's
   with gradient; loss = KL(teacher || student) over the legal actions at temperature `tau`
   + `vf_coef` * (v_student - v_teacher)^2.
+`--workers N` plays the rollouts on N workers (ray_rollout.DistillRolloutWorker: the teacher's
+weights sent once, the student's every epoch; roles and samples from each worker's own seeded
+generators) on Ray or in this process (`--ray-address inprocess`); the update is the same.
 Logged per epoch: the KL, the argmax agreement on legal actions (teacher's argmax = student's),
 the value error, and the episodes of each acting policy apart.
 """
@@ -44,7 +47,7 @@ import gtrxl  # noqa: E402
 
 
 @dataclass
-class Args(common.RunArgs):
+class Args(common.RunArgs, common.RolloutArgs):
     # run
     teacher: str = "models/adv_tppo.onnx"
     """the GTrXL model to distil (an exported .onnx with its card, or a checkpoint.pt)"""
@@ -136,6 +139,13 @@ def train(args: Args) -> dict:
     if args.resume:
         start_epoch, global_step, wall_before = common.restore_checkpoint(args.resume, policy=student,
                                                                           optimizer=optimizer, net_cfg=cfg)
+    teacher_spec = {"teacher_net": teacher.cfg.to_dict(), "sample_prob": float(args.sample_prob),
+                    "teacher_weights": {k: v.detach().numpy() for k, v in teacher.state_dict().items()}}
+    pool = common.rollout_pool(args, cfg, start_epoch, kind="distill", extra=teacher_spec)
+    if pool is not None:
+        n = pool.n_envs
+        chunk, chunks = gtrxl.chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
+        n_chunks = len(chunks)
     clock = common.Clock(wall_before)
     logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
                            resume_step=global_step if args.resume else None)
@@ -186,10 +196,19 @@ def train(args: Args) -> dict:
         finished = {"teacher": [], "student": []}
         agree_roll, legal_steps = 0, 0
         student.eval()
-        s_ring = gtrxl.rebuild_ring(student, ctx_obs, ctx_ep, ep_id)
-        t_ring = gtrxl.rebuild_ring(teacher, ctx_obs, ctx_ep, ep_id)
-        seq_obs[:, :m], seq_ep[:, :m] = ctx_obs, ctx_ep
-        for t in range(t_len):
+        if pool is not None:
+            r = pool.rollout(student, t_len, beta=beta)
+            seq_obs, seq_ep = torch.from_numpy(r["seq_obs"]), torch.from_numpy(r["seq_ep"])
+            b_masks.copy_(torch.from_numpy(r["masks"]))
+            finished = {"teacher": r["finished_teacher"], "student": r["finished_student"]}
+            agree_roll, legal_steps = r["agree"], r["legal_steps"]
+            memory_len_mean = float(r["memory_len"].mean())
+            pool.last = r
+        else:
+            s_ring = gtrxl.rebuild_ring(student, ctx_obs, ctx_ep, ep_id)
+            t_ring = gtrxl.rebuild_ring(teacher, ctx_obs, ctx_ep, ep_id)
+            seq_obs[:, :m], seq_ep[:, :m] = ctx_obs, ctx_ep
+        for t in range(t_len if pool is None else 0):
             seq_obs[:, m + t], seq_ep[:, m + t], b_masks[t] = obs, ep_id, masks
             with torch.no_grad():
                 t_logits, _, t_mem = teacher.step(obs, t_ring.memory, t_ring.length)
@@ -216,7 +235,9 @@ def train(args: Args) -> dict:
             obs = torch.from_numpy(o)
             masks = torch.from_numpy(common.safe_masks(venv.action_masks()))
         global_step += n * t_len
-        ctx_obs, ctx_ep = seq_obs[:, t_len:].clone(), seq_ep[:, t_len:].clone()
+        if pool is None:
+            ctx_obs, ctx_ep = seq_obs[:, t_len:].clone(), seq_ep[:, t_len:].clone()
+            memory_len_mean = s_ring.length.float().mean().item()
         rollout_s = time.time() - t0
 
         # ---- targets: the teacher on every chunk (tokens seq[env, start : start + M + chunk])
@@ -277,13 +298,14 @@ def train(args: Args) -> dict:
             **{k.replace("charts/", "teacher_acting/"): v for k, v in tm.items()},
             **{k.replace("charts/", "student_acting/"): v for k, v in sm.items()},
             "charts/learning_rate": optimizer.param_groups[0]["lr"],
-            "charts/memory_len_mean": s_ring.length.float().mean().item(),
+            "charts/memory_len_mean": memory_len_mean,
             "charts/alibi_slope": student.slope().item(),
             "losses/grad_norm": float(grad_norm),
             "time/rollout_s": rollout_s,
             "time/teacher_s": teacher_s,
             "time/update_s": update_s,
             "time/wall_s": clock.elapsed(),
+            **(pool.metrics() if pool is not None else {}),
         }
         logger.log(global_step, metrics)
         if bar is not None:
@@ -301,11 +323,16 @@ def train(args: Args) -> dict:
     common.save_checkpoint(run_dir / "checkpoint.pt", policy=student, optimizer=optimizer, epoch=epoch,
                            global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
     logger.close()
+    rollouts = None
+    if pool is not None:
+        pool.close()
+        rollouts = pool.describe()
     teacher_path = pathlib.Path(args.teacher)
     teacher_card = teacher_path.with_suffix(".json")
     teacher_id = json.loads(teacher_card.read_text())["model_id"] if teacher_card.exists() else None
     notes = args.notes or (f"policy distillation (DAgger + KL) of {teacher_path.name} ({teacher_id}); "
                            f"{n_student:,} parameters against the teacher's {n_teacher:,}")
+    notes = "; ".join(x for x in (notes, rollouts) if x)
     result = common.finish(args, venv, student, "tppo_small", epoch, global_step, wall, notes=notes)
     card_path = pathlib.Path(result["card"])
     card = json.loads(card_path.read_text())

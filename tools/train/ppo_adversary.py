@@ -39,10 +39,11 @@ from torch.distributions import Categorical
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
 import gtrxl  # noqa: E402
+import ray_rollout  # noqa: E402
 
 
 @dataclass
-class Args(common.PpoLossArgs):
+class Args(common.PpoLossArgs, common.RolloutArgs):
     # run
     run_dir: str = "runs/adversary"
     # stopping: whichever comes first (0 = no limit)
@@ -66,70 +67,19 @@ class Args(common.PpoLossArgs):
     """protagonists to evaluate against (default: the one it was trained against)"""
 
 
-class Game:
-    """n AdversaryEnvs on the split's episodes (seeded permutation per env), auto-reset."""
-
-    def __init__(self, args: Args):
-        import gridsentry
-
-        self.cfg = {"dataset": common.resolve_dataset(args.dataset), "protagonist": str(pathlib.Path(args.protagonist)
-                                                                                         .resolve()),
-                    "first": args.first, "every": args.every, "duration": args.duration,
-                    "game_over_bonus": args.game_over_bonus}
-        if args.attack_lines:
-            self.cfg["attack_lines"] = list(args.attack_lines)
-        if args.chronics:
-            self.cfg["chronics"] = list(args.chronics)
-        if args.split and args.split != "none":
-            self.cfg["episodes"] = args.split
-            self.cfg["episode_length"] = int(args.episode_length)
-        self.envs = [gridsentry.AdversaryEnv(self.cfg) for _ in range(args.num_envs)]
-        self.episodes = self.envs[0].episodes
-        if not self.episodes:
-            raise SystemExit("ppo_adversary.py needs split episodes (--split train on a dataset that has them)")
-        self.rng = [np.random.default_rng([args.seed, i]) for i in range(args.num_envs)]
-        self.order = [[] for _ in self.envs]
-        self.skipped = 0  # episodes that ended before the first attack time
-        self.current = [None] * len(self.envs)
-        self.obs = np.stack([self._reset(i) for i in range(len(self.envs))])
-
-    @property
-    def n_lines(self) -> int:
-        return self.envs[0].n_actions - 1
-
-    def _reset(self, i: int) -> np.ndarray:
-        for _ in range(10 * len(self.episodes)):
-            if not self.order[i]:
-                self.order[i] = list(self.rng[i].permutation(len(self.episodes)))
-            ep = self.episodes[self.order[i].pop()]
-            seed = int(self.rng[i].integers(2**62))
-            try:
-                obs = self.envs[i].reset(episode=ep["id"], seed=seed)
-            except ValueError as e:
-                if "before the adversary's first decision" in str(e):
-                    self.skipped += 1
-                    continue
-                raise
-            self.current[i] = ep["id"]
-            return obs
-        raise SystemExit("every episode ends before the adversary's first decision")
-
-    def masks(self) -> np.ndarray:
-        m = np.stack([e.action_mask()[: self.n_lines] for e in self.envs])
-        m[~m.any(axis=1)] = True  # no attackable line connected: any choice is "no attack"
-        return m
-
-    def step(self, actions):
-        rewards, dones, infos = np.zeros(len(self.envs), np.float32), np.zeros(len(self.envs), bool), []
-        for i, (env, a) in enumerate(zip(self.envs, actions)):
-            obs, r, done, info = env.step(int(a))
-            rewards[i], dones[i] = r, done
-            info = dict(info, episode_id=self.current[i])
-            if done:
-                obs = self._reset(i)
-            self.obs[i] = obs
-            infos.append(info)
-        return self.obs.copy(), rewards, dones, infos
+def game_config(args: Args) -> dict:
+    """The `gridsentry.AdversaryEnv` config of a run."""
+    cfg = {"dataset": common.resolve_dataset(args.dataset), "protagonist": str(pathlib.Path(args.protagonist).resolve()),
+           "first": args.first, "every": args.every, "duration": args.duration,
+           "game_over_bonus": args.game_over_bonus}
+    if args.attack_lines:
+        cfg["attack_lines"] = list(args.attack_lines)
+    if args.chronics:
+        cfg["chronics"] = list(args.chronics)
+    if args.split and args.split != "none":
+        cfg["episodes"] = args.split
+        cfg["episode_length"] = int(args.episode_length)
+    return cfg
 
 
 def train(args: Args) -> dict:
@@ -140,7 +90,8 @@ def train(args: Args) -> dict:
     torch.manual_seed(args.seed)
     run_dir = pathlib.Path(args.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    game = Game(args)
+    # with --workers the learner's game is one env for the metadata (sizes, episodes, lines)
+    game = ray_rollout.AdversaryGame(game_config(args), 1 if args.workers else args.num_envs, args.seed)
     n, t_len = args.num_envs, args.num_steps
     batch = n * t_len
     mb_size = max(1, batch // args.num_minibatches)
@@ -152,6 +103,12 @@ def train(args: Args) -> dict:
     if args.resume:
         epoch, global_step, wall_before = common.restore_checkpoint(args.resume, policy=policy,
                                                                     optimizer=optimizer, net_cfg=cfg)
+    pool = common.rollout_pool(args, cfg, epoch, kind="adversary", config=game_config(args))
+    if pool is not None:
+        n = pool.n_envs
+        batch = n * t_len
+        mb_size = max(1, batch // args.num_minibatches)
+    r = None  # the workers' last rollout
     clock = common.Clock(wall_before)
     logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
                            resume_step=global_step if args.resume else None)
@@ -180,7 +137,15 @@ def train(args: Args) -> dict:
         ep_ret = np.zeros(n)
         ep_len = np.zeros(n)
         policy.eval()
-        for t in range(t_len):
+        if pool is not None:
+            r = pool.rollout(policy, t_len)
+            for buf, key in ((b_obs, "obs"), (b_masks, "masks"), (b_act, "act"), (b_logp, "logp"), (b_val, "val"),
+                             (b_rew, "rew"), (b_done, "done")):
+                buf.copy_(torch.from_numpy(r[key]))
+            ended, attacks, prot_steps = r["ended"], r["attacks"], r["prot_steps"]
+            next_value = torch.from_numpy(r["next_value"])
+            pool.last = r
+        for t in range(t_len if pool is None else 0):
             b_obs[t], b_masks[t] = obs, masks
             with torch.no_grad():
                 logits, value = policy(obs)
@@ -203,8 +168,9 @@ def train(args: Args) -> dict:
             obs = torch.from_numpy(o)
             masks = torch.from_numpy(game.masks())
         global_step += batch
-        with torch.no_grad():
-            _, next_value = policy(obs)
+        if pool is None:
+            with torch.no_grad():
+                _, next_value = policy(obs)
         adv, ret = common.gae(b_rew, b_val, b_done, next_value, args.gamma, args.gae_lambda)
         rollout_s = time.time() - t0
 
@@ -254,7 +220,7 @@ def train(args: Args) -> dict:
             "charts/protagonist_steps": float(np.mean([e["steps"] for e in ended])) if ended else nan,
             "charts/game_over_fraction": float(np.mean([e["game_over"] for e in ended])) if ended else nan,
             "charts/decision_reward_mean": b_rew.mean().item(),
-            "charts/skipped_episodes": game.skipped,
+            "charts/skipped_episodes": game.skipped if pool is None else r["skipped"],
             "charts/protagonist_steps_run": prot_steps,
             **{f"attacks/line_{k}": int(attacks[k]) for k in range(cfg.n_actions)},
             "losses/policy_loss": pg_loss.item(),
@@ -269,6 +235,7 @@ def train(args: Args) -> dict:
             "time/update_s": update_s,
             "time/sps": batch / (rollout_s + update_s),
             "time/wall_s": clock.elapsed(),
+            **(pool.metrics() if pool is not None else {}),
         }
         logger.log(global_step, metrics)
         if bar is not None:
@@ -284,10 +251,16 @@ def train(args: Args) -> dict:
     common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                            global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
     logger.close()
-    return finish(args, game, policy, epoch, global_step, wall)
+    notes = args.notes or None
+    if pool is not None:
+        pool.close()
+        notes = "; ".join(x for x in (args.notes, pool.describe()) if x)
+        if r is not None:  # the workers' games' skipped episodes, for the card
+            game.skipped = r["skipped"]
+    return finish(args, game, policy, epoch, global_step, wall, notes)
 
 
-def finish(args: Args, game: Game, policy, epochs: int, steps: int, wall: float) -> dict:
+def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes: str | None = None) -> dict:
     grid = pathlib.Path(common.resolve_dataset(args.dataset)).name
     model_id = args.model_id or f"adversary-{grid}-{gtrxl.weights_digest(policy)}"
     lines = game.envs[0].attack_lines
@@ -322,7 +295,7 @@ def finish(args: Args, game: Game, policy, epochs: int, steps: int, wall: float)
         "skipped_episodes": game.skipped,
     }
     card_args = dict(metadata=meta, policy=policy, data=data, settings=dataclasses.asdict(args), steps=steps,
-                     epochs=epochs, wall_time_s=wall, notes=args.notes or None)
+                     epochs=epochs, wall_time_s=wall, notes=notes)
     gtrxl.write_card(out, evaluation={}, **card_args)
     evaluation = {}
     if args.eval_split:

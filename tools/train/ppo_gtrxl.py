@@ -15,7 +15,9 @@ How the memory is handled (the ONNX contract of gtrxl.py, newest slot last):
   of the recomputed forward at the old weights (tested in tools/tests/test_gtrxl.py), so the PPO
   ratio starts at exactly 1.
 Minibatches are chunks of `chunk_len` consecutive steps of one env (with their M-step context),
-shuffled; everything else is as ppo.py.
+shuffled; everything else is as ppo.py. `--workers N` plays the rollout on N workers
+(ray_rollout.GTrXLRolloutWorker: each keeps its envs' contexts and rings, as above) on Ray or in
+this process (`--ray-address inprocess`); the update is the same.
 """
 from __future__ import annotations
 
@@ -35,7 +37,7 @@ import gtrxl  # noqa: E402
 
 
 @dataclass
-class Args(common.PpoArgs):
+class Args(common.PpoArgs, common.RolloutArgs):
     # run
     run_dir: str = "runs/tppo"
     # PPO (paper: 2,000 steps per epoch, 10 updates, γ 0.99, clip 0.2)
@@ -75,6 +77,12 @@ def train(args: Args) -> dict:
     if args.resume:
         start_epoch, global_step, wall_before = common.restore_checkpoint(args.resume, policy=policy,
                                                                           optimizer=optimizer)
+    pool = common.rollout_pool(args, cfg, start_epoch, kind="gtrxl")  # --workers: rollouts on Ray (or in process)
+    if pool is not None:
+        n = pool.n_envs
+        chunk, chunks = gtrxl.chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
+        n_chunks = len(chunks)
+        batch = n * t_len
     clock = common.Clock(wall_before)
     logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
                            resume_step=global_step if args.resume else None)
@@ -115,9 +123,19 @@ def train(args: Args) -> dict:
         t0 = time.time()
         finished, illegal = [], 0
         policy.eval()
-        ring = gtrxl.rebuild_ring(policy, ctx_obs, ctx_ep, ep_id)
-        seq_obs[:, :m], seq_ep[:, :m] = ctx_obs, ctx_ep
-        for t in range(t_len):
+        if pool is not None:
+            r = pool.rollout(policy, t_len)
+            seq_obs, seq_ep = torch.from_numpy(r["seq_obs"]), torch.from_numpy(r["seq_ep"])
+            for buf, key in ((b_masks, "masks"), (b_act, "act"), (b_logp, "logp"), (b_val, "val"), (b_rew, "rew"),
+                             (b_done, "done")):
+                buf.copy_(torch.from_numpy(r[key]))
+            finished, illegal, next_value = r["finished"], r["illegal"], torch.from_numpy(r["next_value"])
+            memory_len_mean = float(r["memory_len"].mean())
+            pool.last = r
+        else:
+            ring = gtrxl.rebuild_ring(policy, ctx_obs, ctx_ep, ep_id)
+            seq_obs[:, :m], seq_ep[:, :m] = ctx_obs, ctx_ep
+        for t in range(t_len if pool is None else 0):
             seq_obs[:, m + t], seq_ep[:, m + t], b_masks[t] = obs, ep_id, masks
             with torch.no_grad():
                 logits, value, mem_out = policy.step(obs, ring.memory, ring.length)
@@ -144,10 +162,12 @@ def train(args: Args) -> dict:
             obs = torch.from_numpy(o)
             masks = torch.from_numpy(common.safe_masks(venv.action_masks()))
         global_step += batch
-        with torch.no_grad():
-            _, next_value, _ = policy.step(obs, ring.memory, ring.length)
+        if pool is None:
+            with torch.no_grad():
+                _, next_value, _ = policy.step(obs, ring.memory, ring.length)
+            memory_len_mean = ring.length.float().mean().item()
+            ctx_obs, ctx_ep = seq_obs[:, t_len:].clone(), seq_ep[:, t_len:].clone()
         adv, ret = common.gae(b_rew, b_val, b_done, next_value, args.gamma, args.gae_lambda)
-        ctx_obs, ctx_ep = seq_obs[:, t_len:].clone(), seq_ep[:, t_len:].clone()
         rollout_s = time.time() - t0
 
         # ---- update on chunks [env, start]: tokens seq[env, start : start + M + chunk]
@@ -206,7 +226,7 @@ def train(args: Args) -> dict:
             "charts/legal_actions_mean": b_masks.float().sum(-1).mean().item(),
             "charts/illegal_steps": illegal,
             "charts/learning_rate": optimizer.param_groups[0]["lr"],
-            "charts/memory_len_mean": ring.length.float().mean().item(),
+            "charts/memory_len_mean": memory_len_mean,
             "charts/alibi_slope": policy.slope().item(),
             "losses/policy_loss": pg_loss.item(),
             "losses/value_loss": v_loss.item(),
@@ -222,6 +242,7 @@ def train(args: Args) -> dict:
             "time/update_s": update_s,
             "time/sps": batch / (rollout_s + update_s),
             "time/wall_s": clock.elapsed(),
+            **(pool.metrics() if pool is not None else {}),
         }
         logger.log(global_step, metrics)
         if bar is not None:
@@ -238,7 +259,11 @@ def train(args: Args) -> dict:
     common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                            global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
     logger.close()
-    return common.finish(args, venv, policy, "tppo", epoch, global_step, wall)
+    notes = None
+    if pool is not None:
+        pool.close()
+        notes = "; ".join(x for x in (args.notes, pool.describe()) if x)
+    return common.finish(args, venv, policy, "tppo", epoch, global_step, wall, notes=notes)
 
 
 if __name__ == "__main__":

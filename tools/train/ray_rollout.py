@@ -48,28 +48,45 @@ class WorkerSpec:
     reward_scale: float
     gamma: float
     threads: int = 1
+    kind: str = "ppo"
+    """the learner whose rollout a worker plays (`WORKERS`): ppo, gtrxl, distill or adversary"""
+    extra: dict = dataclasses.field(default_factory=dict)
+    """what that learner's worker needs besides (distill: the teacher's net and weights)"""
 
 
-class RolloutWorker:
-    """A VecEnv + a CPU policy copy. `rollout` plays `t_len` steps of each env with the given
-    weights and returns the transitions, the episodes that ended, and the bootstrap values."""
+def stacked(parts: list, t_major=(), env_major=(), summed=()) -> dict:
+    """The workers' rollouts as one: `t_major` arrays [T, n, ...] joined on the env axis 1,
+    `env_major` arrays [n, ...] on axis 0, `summed` numbers added."""
+    out = {k: np.concatenate([p[k] for p in parts], axis=1) for k in t_major}
+    out.update({k: np.concatenate([p[k] for p in parts], axis=0) for k in env_major})
+    out.update({k: sum(p[k] for p in parts) for k in summed})
+    return out
 
-    def __init__(self, spec: WorkerSpec, seed: int, on_ray: bool = True):
-        import gridsentry
-        import gtrxl
 
+def renumber(parts: list, key: str, m: int) -> list:
+    """The episodes of every worker's `key` list, env j of worker w renamed column w·m + j."""
+    return [{**e, "worker": w, "env": w * m + e["env"]} for w, p in enumerate(parts) for e in p[key]]
+
+
+def sample(logits: torch.Tensor, masks: torch.Tensor, gen: torch.Generator):
+    """An action per row of the masked softmax, drawn from `gen` (the worker's own stream), and
+    the distribution."""
+    import gtrxl
+
+    dist = Categorical(logits=gtrxl.masked_logits(logits, masks))
+    return torch.multinomial(dist.probs, 1, generator=gen)[:, 0], dist
+
+
+class WorkerBase:
+    """What every worker has: its seed, the process it runs in, the in-process fault drill."""
+
+    def __init__(self, spec: WorkerSpec, seed: int, on_ray: bool):
         if on_ray:  # in process, the learner's --threads stay
             torch.set_num_threads(spec.threads)
         self.on_ray = on_ray
         self.spec = spec
         self.seed = seed
-        self.venv = gridsentry.VecEnv(spec.env_config, spec.n_envs, seed=seed)
-        with torch.random.fork_rng(devices=[]):  # its init draws nothing from the learner's RNG (in process)
-            self.policy = gtrxl.FeedForwardPolicy(gtrxl.NetConfig.from_dict(spec.net))
-        self.policy.eval()
         self.gen = torch.Generator().manual_seed(seed)
-        self.obs = torch.from_numpy(self.venv.reset(copy=True))
-        self.masks = self._masks()
         self.fail_after_steps = -1  # the in-process fault drill: raise after this many steps
         self.steps_done = 0
 
@@ -83,6 +100,38 @@ class RolloutWorker:
 
         return ray.get_runtime_context().get_node_id()
 
+    def tick(self):
+        """One env step done (called before it): the in-process fault drill raises here."""
+        if 0 <= self.fail_after_steps <= self.steps_done:
+            raise RuntimeError(f"fault drill: worker (seed {self.seed}) stops after {self.steps_done} steps")
+        self.steps_done += 1
+
+    def load(self, policy: torch.nn.Module, weights: dict):
+        policy.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
+        policy.eval()
+
+    @staticmethod
+    def new_policy(make):
+        with torch.random.fork_rng(devices=[]):  # its init draws nothing from the learner's RNG (in process)
+            return make()
+
+
+class RolloutWorker(WorkerBase):
+    """ppo.py's worker: a VecEnv + a CPU copy of the feed-forward policy. `rollout` plays `t_len`
+    steps of each env with the given weights and returns the transitions, the episodes that ended,
+    and the bootstrap values."""
+
+    def __init__(self, spec: WorkerSpec, seed: int, on_ray: bool = True):
+        import gridsentry
+        import gtrxl
+
+        super().__init__(spec, seed, on_ray)
+        self.venv = gridsentry.VecEnv(spec.env_config, spec.n_envs, seed=seed)
+        self.policy = self.new_policy(lambda: gtrxl.FeedForwardPolicy(gtrxl.NetConfig.from_dict(spec.net)))
+        self.policy.eval()
+        self.obs = torch.from_numpy(self.venv.reset(copy=True))
+        self.masks = self._masks()
+
     def _masks(self) -> torch.Tensor:
         import train_common as common
 
@@ -92,12 +141,19 @@ class RolloutWorker:
         with torch.no_grad():
             return self.policy(obs)[1]
 
+    @staticmethod
+    def merge(parts: list, m: int) -> dict:
+        out = stacked(parts, t_major=("obs", "masks", "act", "logp", "val", "rew", "done"), env_major=("next_value",),
+                      summed=("illegal",))
+        out["finished"] = renumber(parts, "finished", m)
+        return out
+
     def rollout(self, weights: dict, t_len: int) -> dict:
         import gtrxl
         import train_common as common
 
         t0, cpu0 = time.time(), time.process_time()
-        self.policy.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
+        self.load(self.policy, weights)
         n, spec = self.spec.n_envs, self.spec
         out = {
             "obs": torch.zeros(t_len, n, self.obs.shape[1]),
@@ -110,8 +166,7 @@ class RolloutWorker:
         }
         finished, illegal = [], 0
         for t in range(t_len):
-            if 0 <= self.fail_after_steps <= self.steps_done:
-                raise RuntimeError(f"fault drill: worker (seed {self.seed}) stops after {self.steps_done} steps")
+            self.tick()
             out["obs"][t], out["masks"][t] = self.obs, self.masks
             with torch.no_grad():
                 logits, value = self.policy(self.obs)
@@ -131,12 +186,329 @@ class RolloutWorker:
             out["done"][t] = torch.from_numpy(d.astype(np.float32))
             self.obs = torch.from_numpy(o)
             self.masks = self._masks()
-            self.steps_done += 1
         out["next_value"] = self._value(self.obs)
         out = {k: v.numpy() for k, v in out.items()}
         out.update(finished=finished, illegal=illegal, pid=os.getpid(), rollout_s=time.time() - t0,
                    cpu_s=time.process_time() - cpu0)
         return out
+
+
+class GTrXLRolloutWorker(WorkerBase):
+    """ppo_gtrxl.py's worker: a VecEnv + a CPU copy of the GTrXL policy, and per env the context of
+    its last M observations with their episode ids (as the single-process loop keeps them). Each
+    rollout rebuilds the rings from the contexts with the broadcast weights, steps them as the
+    daemon does (append memory_out, clear at an episode's start), and returns the sequences
+    [n, M + t_len] the update recomputes keys and values from. Episode ids are the worker's own
+    (the update only compares ids within one env's sequence); a new incarnation starts with an
+    empty context."""
+
+    def __init__(self, spec: WorkerSpec, seed: int, on_ray: bool = True):
+        import gridsentry
+        import gtrxl
+
+        super().__init__(spec, seed, on_ray)
+        self.venv = gridsentry.VecEnv(spec.env_config, spec.n_envs, seed=seed)
+        cfg = gtrxl.NetConfig.from_dict(spec.net)
+        self.policy = self.new_policy(lambda: gtrxl.GTrXLPolicy(cfg))
+        self.policy.eval()
+        n, m = spec.n_envs, cfg.memory_slots
+        self.obs = torch.from_numpy(self.venv.reset(copy=True))
+        self.masks = self._masks()
+        self.ctx_obs = torch.zeros(n, m, cfg.obs_size)
+        self.ctx_ep = torch.full((n, m), -1, dtype=torch.long)
+        self.ep_id = torch.arange(n, dtype=torch.long)
+        self.next_ep = n
+
+    _masks = RolloutWorker._masks
+
+    @staticmethod
+    def merge(parts: list, m: int) -> dict:
+        out = stacked(parts, t_major=("masks", "act", "logp", "val", "rew", "done"),
+                      env_major=("seq_obs", "seq_ep", "next_value", "memory_len"), summed=("illegal",))
+        out["finished"] = renumber(parts, "finished", m)
+        return out
+
+    def rollout(self, weights: dict, t_len: int) -> dict:
+        import gtrxl
+        import train_common as common
+
+        t0, cpu0 = time.time(), time.process_time()
+        policy, spec = self.policy, self.spec
+        self.load(policy, weights)
+        n, m = spec.n_envs, policy.cfg.memory_slots
+        ring = gtrxl.rebuild_ring(policy, self.ctx_obs, self.ctx_ep, self.ep_id)
+        seq_obs = torch.zeros(n, m + t_len, policy.cfg.obs_size)
+        seq_ep = torch.zeros(n, m + t_len, dtype=torch.long)
+        seq_obs[:, :m], seq_ep[:, :m] = self.ctx_obs, self.ctx_ep
+        out = {"masks": torch.zeros(t_len, n, self.masks.shape[1], dtype=torch.bool),
+               "act": torch.zeros(t_len, n, dtype=torch.long), "logp": torch.zeros(t_len, n),
+               "val": torch.zeros(t_len, n), "rew": torch.zeros(t_len, n), "done": torch.zeros(t_len, n)}
+        finished, illegal = [], 0
+        ep_id = self.ep_id.clone()
+        for t in range(t_len):
+            self.tick()
+            seq_obs[:, m + t], seq_ep[:, m + t], out["masks"][t] = self.obs, ep_id, self.masks
+            with torch.no_grad():
+                logits, value, mem_out = policy.step(self.obs, ring.memory, ring.length)
+                action, dist = sample(logits, self.masks, self.gen)
+            out["act"][t], out["logp"][t], out["val"][t] = action, dist.log_prob(action), value
+            ring.append(mem_out)
+            o, r, d, infos = self.venv.step(action.numpy(), copy=True)
+            rew = common.step_reward(spec.reward, r, infos, spec.reward_scale)
+            for i in np.flatnonzero(d):
+                info = infos[i]
+                finished.append({"env": int(i), "t": t, **{k: info.get(k) for k in EPISODE_KEYS}})
+                if info["truncated"]:  # end of chronic / max_steps: bootstrap V(final obs) on the ring
+                    fo = torch.from_numpy(np.asarray(info["final_obs"], np.float32))[None]
+                    with torch.no_grad():
+                        _, v_final, _ = policy.step(fo, ring.memory[i : i + 1], ring.length[i : i + 1])
+                    rew[i] += spec.gamma * float(v_final[0])
+                ep_id[i] = self.next_ep
+                self.next_ep += 1
+            illegal += sum(bool(i["is_illegal"]) for i in infos)
+            ring.clear(torch.from_numpy(d.copy()))
+            out["rew"][t] = torch.from_numpy(rew)
+            out["done"][t] = torch.from_numpy(d.astype(np.float32))
+            self.obs = torch.from_numpy(o)
+            self.masks = self._masks()
+        with torch.no_grad():
+            _, next_value, _ = policy.step(self.obs, ring.memory, ring.length)
+        self.ep_id = ep_id
+        self.ctx_obs, self.ctx_ep = seq_obs[:, t_len:].clone(), seq_ep[:, t_len:].clone()
+        out = {k: v.numpy() for k, v in out.items()}
+        out.update(seq_obs=seq_obs.numpy(), seq_ep=seq_ep.numpy(), next_value=next_value.numpy(),
+                   memory_len=ring.length.numpy(), finished=finished, illegal=illegal, pid=os.getpid(),
+                   rollout_s=time.time() - t0, cpu_s=time.process_time() - cpu0)
+        return out
+
+
+class DistillRolloutWorker(WorkerBase):
+    """distill_gtrxl.py's worker (DAgger): a VecEnv, the teacher (its net and weights sent once,
+    in `extra`) and a CPU copy of the student, each with its rings rebuilt per rollout from the
+    envs' contexts. Each episode is acted by the teacher with probability beta (the learner's,
+    per rollout), else by the student, sampling from the masked softmax with probability
+    `sample_prob`, else the argmax; roles and samples drawn from the worker's own generators."""
+
+    def __init__(self, spec: WorkerSpec, seed: int, on_ray: bool = True):
+        import gridsentry
+        import gtrxl
+
+        super().__init__(spec, seed, on_ray)
+        self.venv = gridsentry.VecEnv(spec.env_config, spec.n_envs, seed=seed)
+        self.teacher = self.new_policy(lambda: gtrxl.GTrXLPolicy(gtrxl.NetConfig.from_dict(spec.extra["teacher_net"])))
+        self.load(self.teacher, spec.extra["teacher_weights"])
+        cfg = gtrxl.NetConfig.from_dict(spec.net)
+        self.student = self.new_policy(lambda: gtrxl.GTrXLPolicy(cfg))
+        self.student.eval()
+        self.rng = np.random.default_rng(seed)
+        n, m = spec.n_envs, cfg.memory_slots
+        self.obs = torch.from_numpy(self.venv.reset(copy=True))
+        self.masks = self._masks()
+        self.ctx_obs = torch.zeros(n, m, cfg.obs_size)
+        self.ctx_ep = torch.full((n, m), -1, dtype=torch.long)
+        self.ep_id = torch.arange(n, dtype=torch.long)
+        self.next_ep = n
+        self.roles = None  # (teacher acts, samples) per env: drawn at the first rollout, with its beta
+
+    _masks = RolloutWorker._masks
+
+    def draw_roles(self, k: int, beta: float):
+        return (torch.from_numpy(self.rng.random(k) < beta),
+                torch.from_numpy(self.rng.random(k) < self.spec.extra["sample_prob"]))
+
+    def pick(self, logits, masks, sampled):
+        import gtrxl
+
+        ml = gtrxl.masked_logits(logits, masks)
+        drawn = torch.multinomial(torch.softmax(ml, -1), 1, generator=self.gen)[:, 0]
+        return torch.where(sampled, drawn, ml.argmax(-1))
+
+    @staticmethod
+    def merge(parts: list, m: int) -> dict:
+        out = stacked(parts, t_major=("masks",), env_major=("seq_obs", "seq_ep", "memory_len"),
+                      summed=("agree", "legal_steps"))
+        out["finished_teacher"] = renumber(parts, "finished_teacher", m)
+        out["finished_student"] = renumber(parts, "finished_student", m)
+        return out
+
+    def rollout(self, weights: dict, t_len: int, beta: float) -> dict:
+        import gtrxl
+
+        t0, cpu0 = time.time(), time.process_time()
+        self.load(self.student, weights)
+        n, m = self.spec.n_envs, self.student.cfg.memory_slots
+        if self.roles is None:
+            self.roles = self.draw_roles(n, beta)
+        teacher_acts, sampled = (x.clone() for x in self.roles)
+        s_ring = gtrxl.rebuild_ring(self.student, self.ctx_obs, self.ctx_ep, self.ep_id)
+        t_ring = gtrxl.rebuild_ring(self.teacher, self.ctx_obs, self.ctx_ep, self.ep_id)
+        seq_obs = torch.zeros(n, m + t_len, self.student.cfg.obs_size)
+        seq_ep = torch.zeros(n, m + t_len, dtype=torch.long)
+        seq_obs[:, :m], seq_ep[:, :m] = self.ctx_obs, self.ctx_ep
+        masks_out = torch.zeros(t_len, n, self.masks.shape[1], dtype=torch.bool)
+        finished = {"teacher": [], "student": []}
+        agree, legal = 0, 0
+        ep_id = self.ep_id.clone()
+        for t in range(t_len):
+            self.tick()
+            seq_obs[:, m + t], seq_ep[:, m + t], masks_out[t] = self.obs, ep_id, self.masks
+            with torch.no_grad():
+                t_logits, _, t_mem = self.teacher.step(self.obs, t_ring.memory, t_ring.length)
+                s_logits, _, s_mem = self.student.step(self.obs, s_ring.memory, s_ring.length)
+                t_best = gtrxl.masked_logits(t_logits, self.masks).argmax(-1)
+                s_best = gtrxl.masked_logits(s_logits, self.masks).argmax(-1)
+                agree += int((t_best == s_best).sum())
+                legal += n
+                action = torch.where(teacher_acts, self.pick(t_logits, self.masks, sampled),
+                                     self.pick(s_logits, self.masks, sampled))
+            t_ring.append(t_mem)
+            s_ring.append(s_mem)
+            o, _, d, infos = self.venv.step(action.numpy(), copy=True)
+            done_idx = np.flatnonzero(d)
+            for i in done_idx:
+                info = infos[i]
+                finished["teacher" if bool(teacher_acts[i]) else "student"].append(
+                    {"env": int(i), "t": t, **{k: info.get(k) for k in EPISODE_KEYS}})
+                ep_id[i] = self.next_ep
+                self.next_ep += 1
+            if len(done_idx):
+                new_t, new_s = self.draw_roles(len(done_idx), beta)
+                teacher_acts[done_idx], sampled[done_idx] = new_t, new_s
+            clear = torch.from_numpy(d.copy())
+            t_ring.clear(clear)
+            s_ring.clear(clear)
+            self.obs = torch.from_numpy(o)
+            self.masks = self._masks()
+        self.roles = (teacher_acts, sampled)
+        self.ep_id = ep_id
+        self.ctx_obs, self.ctx_ep = seq_obs[:, t_len:].clone(), seq_ep[:, t_len:].clone()
+        return {"seq_obs": seq_obs.numpy(), "seq_ep": seq_ep.numpy(), "masks": masks_out.numpy(),
+                "memory_len": s_ring.length.numpy(), "finished_teacher": finished["teacher"],
+                "finished_student": finished["student"], "agree": agree, "legal_steps": legal, "pid": os.getpid(),
+                "rollout_s": time.time() - t0, "cpu_s": time.process_time() - cpu0}
+
+
+class AdversaryGame:
+    """n `gridsentry.AdversaryEnv`s of `cfg` on the split's episodes (a seeded permutation per
+    env, generator [seed, i]), auto-reset: the learned adversary's game (ppo_adversary.py)."""
+
+    def __init__(self, cfg: dict, n_envs: int, seed: int):
+        import gridsentry
+
+        self.cfg = cfg
+        self.envs = [gridsentry.AdversaryEnv(cfg) for _ in range(n_envs)]
+        self.episodes = self.envs[0].episodes
+        if not self.episodes:
+            raise SystemExit("ppo_adversary.py needs split episodes (--split train on a dataset that has them)")
+        self.rng = [np.random.default_rng([seed, i]) for i in range(n_envs)]
+        self.order = [[] for _ in self.envs]
+        self.skipped = 0  # episodes that ended before the first attack time
+        self.current = [None] * len(self.envs)
+        self.obs = np.stack([self._reset(i) for i in range(len(self.envs))])
+
+    @property
+    def n_lines(self) -> int:
+        return self.envs[0].n_actions - 1
+
+    def _reset(self, i: int) -> np.ndarray:
+        for _ in range(10 * len(self.episodes)):
+            if not self.order[i]:
+                self.order[i] = list(self.rng[i].permutation(len(self.episodes)))
+            ep = self.episodes[self.order[i].pop()]
+            seed = int(self.rng[i].integers(2**62))
+            try:
+                obs = self.envs[i].reset(episode=ep["id"], seed=seed)
+            except ValueError as e:
+                if "before the adversary's first decision" in str(e):
+                    self.skipped += 1
+                    continue
+                raise
+            self.current[i] = ep["id"]
+            return obs
+        raise SystemExit("every episode ends before the adversary's first decision")
+
+    def masks(self) -> np.ndarray:
+        m = np.stack([e.action_mask()[: self.n_lines] for e in self.envs])
+        m[~m.any(axis=1)] = True  # no attackable line connected: any choice is "no attack"
+        return m
+
+    def step(self, actions):
+        rewards, dones, infos = np.zeros(len(self.envs), np.float32), np.zeros(len(self.envs), bool), []
+        for i, (env, a) in enumerate(zip(self.envs, actions)):
+            obs, r, done, info = env.step(int(a))
+            rewards[i], dones[i] = r, done
+            info = dict(info, episode_id=self.current[i])
+            if done:
+                obs = self._reset(i)
+            self.obs[i] = obs
+            infos.append(info)
+        return self.obs.copy(), rewards, dones, infos
+
+
+class AdversaryRolloutWorker(WorkerBase):
+    """ppo_adversary.py's worker: an `AdversaryGame` of `n_envs` envs (config `env_config`, the
+    protagonist model's path readable on every node) + a CPU copy of the adversary's policy."""
+
+    def __init__(self, spec: WorkerSpec, seed: int, on_ray: bool = True):
+        import gtrxl
+
+        super().__init__(spec, seed, on_ray)
+        self.game = AdversaryGame(spec.env_config, spec.n_envs, seed)
+        self.policy = self.new_policy(lambda: gtrxl.FeedForwardPolicy(gtrxl.NetConfig.from_dict(spec.net)))
+        self.policy.eval()
+        self.obs = torch.from_numpy(self.game.obs.copy())
+        self.masks = torch.from_numpy(self.game.masks())
+
+    @staticmethod
+    def merge(parts: list, m: int) -> dict:
+        out = stacked(parts, t_major=("obs", "masks", "act", "logp", "val", "rew", "done"), env_major=("next_value",),
+                      summed=("attacks", "prot_steps", "skipped"))
+        out["ended"] = [e for p in parts for e in p["ended"]]
+        return out
+
+    def rollout(self, weights: dict, t_len: int) -> dict:
+        t0, cpu0 = time.time(), time.process_time()
+        self.load(self.policy, weights)
+        n, scale = self.spec.n_envs, np.float32(self.spec.reward_scale)
+        out = {"obs": torch.zeros(t_len, n, self.obs.shape[1]),
+               "masks": torch.zeros(t_len, n, self.masks.shape[1], dtype=torch.bool),
+               "act": torch.zeros(t_len, n, dtype=torch.long), "logp": torch.zeros(t_len, n),
+               "val": torch.zeros(t_len, n), "rew": torch.zeros(t_len, n), "done": torch.zeros(t_len, n)}
+        ended, attacks, prot_steps = [], np.zeros(self.masks.shape[1], np.int64), 0
+        ep_ret, ep_len = np.zeros(n), np.zeros(n)
+        for t in range(t_len):
+            self.tick()
+            out["obs"][t], out["masks"][t] = self.obs, self.masks
+            with torch.no_grad():
+                logits, value = self.policy(self.obs)
+                action, dist = sample(logits, self.masks, self.gen)
+            out["act"][t], out["logp"][t], out["val"][t] = action, dist.log_prob(action), value
+            o, r, d, infos = self.game.step(action.numpy())
+            r = r * scale
+            ep_ret += r
+            ep_len += [i["steps"] for i in infos]
+            for i, info in enumerate(infos):
+                prot_steps += info["steps"]
+                if info["attacked"] is not None:
+                    attacks[int(action[i])] += 1
+                if d[i]:
+                    ended.append({"return": ep_ret[i], "steps": ep_len[i], "game_over": info["game_over"]})
+                    ep_ret[i] = ep_len[i] = 0
+            out["rew"][t] = torch.from_numpy(r)
+            out["done"][t] = torch.from_numpy(d.astype(np.float32))
+            self.obs = torch.from_numpy(o)
+            self.masks = torch.from_numpy(self.game.masks())
+        with torch.no_grad():
+            _, next_value = self.policy(self.obs)
+        out = {k: v.numpy() for k, v in out.items()}
+        out.update(next_value=next_value.numpy(), ended=ended, attacks=attacks, prot_steps=prot_steps,
+                   skipped=self.game.skipped, pid=os.getpid(), rollout_s=time.time() - t0,
+                   cpu_s=time.process_time() - cpu0)
+        return out
+
+
+WORKERS = {"ppo": RolloutWorker, "gtrxl": GTrXLRolloutWorker, "distill": DistillRolloutWorker,
+           "adversary": AdversaryRolloutWorker}
 
 
 def check_reachable(address: str, timeout_s: float = 3.0):
@@ -207,8 +579,11 @@ class RolloutPool:
         self.last_failure = ""
         self.incarnation = [0] * workers
         self.ray = None if address == INPROCESS else connect(address, num_cpus=workers)
+        if spec.kind not in WORKERS:
+            raise ValueError(f"worker kind {spec.kind!r}: expected one of {sorted(WORKERS)}")
+        self.worker_cls = WORKERS[spec.kind]
         self.remote_cls = None if self.ray is None else self.ray.remote(num_cpus=1, max_restarts=0,
-                                                                        max_task_retries=0)(RolloutWorker)
+                                                                        max_task_retries=0)(self.worker_cls)
         self.actors = [self._start(w) for w in range(workers)]
         self.nodes = sorted(set(self._call_all("node")))
 
@@ -225,7 +600,7 @@ class RolloutPool:
     def _start(self, w: int):
         seed = worker_seed(self.seed, w, self.incarnation[w], self.start_epoch)
         if self.ray is None:
-            return RolloutWorker(self.spec, seed, on_ray=False)
+            return self.worker_cls(self.spec, seed, on_ray=False)
         return self.remote_cls.options(scheduling_strategy="SPREAD").remote(self.spec, seed)
 
     def _call_all(self, method: str):
@@ -247,7 +622,8 @@ class RolloutPool:
         self.incarnation[w] += 1
         self.actors[w] = self._start(w)
 
-    def rollout(self, policy: torch.nn.Module, t_len: int) -> dict:
+    def rollout(self, policy: torch.nn.Module, t_len: int, **kw) -> dict:
+        """Every worker's `rollout(weights, t_len, **kw)`, merged by its class's `merge`."""
         t0 = time.time()
         weights = {k: v.detach().cpu().numpy() for k, v in policy.state_dict().items()}
         drills = {w for (w, e) in self.fault_plan if e == self.epoch}
@@ -265,12 +641,12 @@ class RolloutPool:
                         if w in drills:
                             drills.discard(w)
                             self.actors[w].fail_after_steps = self.actors[w].steps_done + t_len // 2
-                        parts[w] = self.actors[w].rollout(weights, t_len)
+                        parts[w] = self.actors[w].rollout(weights, t_len, **kw)
                     except RuntimeError as e:
                         parts[w] = e
             else:
                 ref = self.ray.put(weights)
-                pending = {w: self.actors[w].rollout.remote(ref, t_len) for w in todo}
+                pending = {w: self.actors[w].rollout.remote(ref, t_len, **kw) for w in todo}
                 for w in drills & set(pending):
                     self.ray.kill(self.actors[w], no_restart=True)  # the drill: its rollout is under way
                 drills -= set(pending)
@@ -283,13 +659,7 @@ class RolloutPool:
             for w in todo:
                 self._restart(w, str(parts[w]).splitlines()[0] if str(parts[w]) else type(parts[w]).__name__)
         self.epoch += 1
-        merged = {k: np.concatenate([p[k] for p in parts], axis=1) for k in ("obs", "masks", "act", "logp", "val",
-                                                                             "rew", "done")}
-        merged["next_value"] = np.concatenate([p["next_value"] for p in parts])
-        m = self.spec.n_envs
-        merged["finished"] = [{**e, "worker": w, "env": w * m + e["env"]} for w, p in enumerate(parts)
-                              for e in p["finished"]]
-        merged["illegal"] = sum(p["illegal"] for p in parts)
+        merged = self.worker_cls.merge(parts, self.spec.n_envs)
         merged["worker_rollout_s"] = [p["rollout_s"] for p in parts]
         merged["worker_cpu_s"] = [p["cpu_s"] for p in parts]  # the worker process's CPU time (in process: the learner's)
         merged["wall_s"] = time.time() - t0

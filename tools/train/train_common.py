@@ -197,6 +197,8 @@ class PpoArgs(PpoLossArgs):
     adversary_weights: tuple = ()
     """weights of the mix (default equal), e.g. 1,1"""
     schedule: str = "paper"
+    attack_lines: tuple = ()
+    """lines the random adversary attacks (default the bindings': the 14-bus grids' five; name them on other grids)"""
     reward: str = "score"
     """score: per-step [0, 1] score (0 on game over); redisp: RedispReward × reward_scale"""
     reward_scale: float = 0.01
@@ -227,10 +229,12 @@ class RolloutArgs:
     """W@E,...: worker W dies during epoch E's rollout (a drill of the recovery; default none)"""
 
 
-def rollout_pool(args, net_cfg, start_epoch: int = 0):
+def rollout_pool(args, net_cfg, start_epoch: int = 0, kind: str = "ppo", config: dict | None = None,
+                 extra: dict | None = None):
     """The RolloutPool of `args` (None with --workers 0): workers x envs_per_worker envs of the
-    run's env config, policy copies of `net_cfg` (gtrxl.NetConfig), seeded from args.seed and
-    `start_epoch` (see ray_rollout.worker_seed)."""
+    run's env config (or `config`), policy copies of `net_cfg` (gtrxl.NetConfig), seeded from
+    args.seed and `start_epoch` (see ray_rollout.worker_seed); `kind` names the learner's worker
+    (ray_rollout.WORKERS), `extra` what it needs besides."""
     if not args.workers:
         return None
     import ray_rollout
@@ -245,8 +249,10 @@ def rollout_pool(args, net_cfg, start_epoch: int = 0):
         if not sep or not w.isdigit() or not e.isdigit() or int(w) >= args.workers:
             raise SystemExit(f"--fault-drill {item!r}: expected W@E with W < --workers {args.workers}, E an epoch")
         plan.add((int(w), int(e)))
-    spec = ray_rollout.WorkerSpec(env_config=env_config(args), n_envs=per, net=net_cfg.to_dict(), reward=args.reward,
-                                  reward_scale=float(args.reward_scale), gamma=float(args.gamma))
+    spec = ray_rollout.WorkerSpec(env_config=env_config(args) if config is None else config, n_envs=per,
+                                  net=net_cfg.to_dict(), reward=getattr(args, "reward", "score"),
+                                  reward_scale=float(getattr(args, "reward_scale", 1.0)),
+                                  gamma=float(getattr(args, "gamma", 0.99)), kind=kind, extra=extra or {})
     return ray_rollout.RolloutPool(spec, args.workers, args.seed, address=args.ray_address, start_epoch=start_epoch,
                                    max_restarts=args.worker_restarts, fault_plan=plan)
 
@@ -300,6 +306,8 @@ def env_config(args, adversary: str | None = None, split: str | None = None) -> 
         cfg["adversary_weights"] = weights
     if adv != "none":
         cfg["schedule"] = args.schedule
+        if getattr(args, "attack_lines", ()):
+            cfg["attack_lines"] = list(args.attack_lines)
     if args.max_steps > 0:
         cfg["max_steps"] = int(args.max_steps)
     if args.chronics:

@@ -12,6 +12,7 @@ use gridsentry::env::action_table::{ActionTable, CompiledTable, TableAction, Tab
 use gridsentry::env::encoding::{ObsSpec, spec_for};
 use gridsentry::env::opponent::{AdversaryKind as AdversarySpec, Opponent, Policy, Schedule};
 use gridsentry::env::split::{self, Episode, Split};
+use gridsentry::env::stored_tables;
 use gridsentry::env::{Action, Env, Observation, StepResult};
 use gridsentry::grid::grid2op;
 use gridsentry::policy::OnnxModel;
@@ -530,23 +531,37 @@ impl Core {
                     .or_else(|e| bad("action_table", format!("{}: {e}", path.display())))?;
                 table
             }
-            None => {
-                let mut table = ActionTable::build(&env.base, &env.layout, &env.gens, &table_opts);
-                if !samples.is_empty() {
-                    if let Some(&(c, _)) = samples.iter().find(|(c, _)| *c >= env.chronics.len()) {
-                        return bad(
-                            "table.drop_game_overs",
-                            format!("chronic index {c} out of range"),
-                        );
+            // Neither "table" nor "action_table": the grid's stored reduced table when it has
+            // one (the 36-bus grids), the table the Rust side's agents use
+            // (`node::setup::action_table`); else the enumeration from `table`'s options.
+            None => match cfg
+                .table
+                .is_none()
+                .then(|| stored_tables::stored(&env.base.name, &env.layout, &env.gens))
+                .flatten()
+            {
+                Some(stored) => stored.or_else(|e| bad("action_table", e.to_string()))?,
+                None => {
+                    let mut table =
+                        ActionTable::build(&env.base, &env.layout, &env.gens, &table_opts);
+                    if !samples.is_empty() {
+                        if let Some(&(c, _)) =
+                            samples.iter().find(|(c, _)| *c >= env.chronics.len())
+                        {
+                            return bad(
+                                "table.drop_game_overs",
+                                format!("chronic index {c} out of range"),
+                            );
+                        }
+                        // The filter must not see the adversary (simulate ignores it anyway).
+                        let opponent = env.opponent.take();
+                        let removed = table.drop_game_overs(&mut env, &samples);
+                        env.opponent = opponent;
+                        removed.or_else(|e| bad("table.drop_game_overs", e))?;
                     }
-                    // The filter must not see the adversary (simulate ignores it anyway).
-                    let opponent = env.opponent.take();
-                    let removed = table.drop_game_overs(&mut env, &samples);
-                    env.opponent = opponent;
-                    removed.or_else(|e| bad("table.drop_game_overs", e))?;
+                    table
                 }
-                table
-            }
+            },
         };
         let compiled = CompiledTable::new(table.clone(), &env.layout, &env.gens);
         let table_actions = compiled.actions.clone();
