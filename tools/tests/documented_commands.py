@@ -108,6 +108,44 @@ COMMANDS = {
     f"{P} tools/train/ppo.py --workers 2 --envs-per-worker 2 --ray-address inprocess --epochs 50":
         ("run", f"{P} tools/train/ppo.py --workers 2 --envs-per-worker 1 --ray-address inprocess {TINY_PPO} "
                 "--run-dir {tmp}/ppo_inprocess"),
+    f"{P} tools/train/ppo.py --workers 2 --envs-per-worker 1 --ray-address inprocess --epochs 1 --num-envs 2 "
+    "--num-steps 100 --eval-split \"\" --run-dir runs/smoke/ppo_workers":
+        ("run", f"{P} tools/train/ppo.py --workers 2 --envs-per-worker 1 --ray-address inprocess {TINY_PPO} "
+                "--run-dir {tmp}/ppo_workers"),
+    f"{P} tools/train/ppo_gtrxl.py --workers 2 --envs-per-worker 1 --ray-address inprocess --epochs 1 --num-envs 2 "
+    "--num-steps 80 --chunk-len 40 --eval-split \"\" --run-dir runs/smoke/tppo_workers":
+        ("run", f"{P} tools/train/ppo_gtrxl.py --workers 2 --envs-per-worker 1 --ray-address inprocess {TINY_TPPO} "
+                "--run-dir {tmp}/tppo_workers"),
+    f"{P} tools/train/ppo_adversary.py --protagonist models/ppo.onnx --workers 2 --envs-per-worker 1 "
+    "--ray-address inprocess --epochs 1 --num-envs 2 --num-steps 16 --eval-split \"\" --run-dir runs/smoke/adv_workers":
+        ("run", f"{P} tools/train/ppo_adversary.py --protagonist models/ppo.onnx --workers 2 --envs-per-worker 1 "
+                f"--ray-address inprocess {TINY_ADV} --run-dir {{tmp}}/adv_workers"),
+    f"{P} tools/train/distill_gtrxl.py --teacher runs/smoke/tppo_workers/checkpoint.pt --workers 2 "
+    "--envs-per-worker 1 --ray-address inprocess --epochs 1 --num-envs 2 --num-steps 80 --chunk-len 40 "
+    "--eval-split \"\" --run-dir runs/smoke/distill_workers":
+        ("run", f"{P} tools/train/distill_gtrxl.py --teacher {{tmp}}/tppo_workers/checkpoint.pt --workers 2 "
+                "--envs-per-worker 1 --ray-address inprocess --epochs 1 --num-envs 2 --num-steps 40 --chunk-len 20 "
+                "--update-epochs 1 --eval-split '' --progress false --tensorboard false --run-dir {tmp}/distill_workers"),
+    "unshare -n sh -c 'ip link set lo up && exec .venv/bin/python tools/train/ppo_gtrxl.py --workers 2 "
+    "--envs-per-worker 2 --epochs 2000 --run-dir runs/tppo_ray'":
+        ("skip", "a local Ray instance at full scale: tools/tests/test_ray_learners.py runs ppo_gtrxl.py on Ray "
+                 "workers at small scale"),
+    "unshare -n sh -c 'ip link set lo up && exec .venv/bin/python tools/train/ppo_adversary.py --protagonist "
+    "models/ppo.onnx --workers 2 --envs-per-worker 2 --epochs 2000 --run-dir runs/adversary_ray'":
+        ("skip", "as the line above, ppo_adversary.py (tools/tests/test_ray_learners.py)"),
+    "unshare -n sh -c 'ip link set lo up && exec .venv/bin/python tools/train/distill_gtrxl.py --teacher "
+    "models/adv_tppo.onnx --workers 2 --envs-per-worker 4 --epochs 250 --run-dir runs/distill_ray'":
+        ("skip", "as the line above, distill_gtrxl.py (tools/tests/test_ray_learners.py); the full-width teacher "
+                 "takes minutes per epoch"),
+    f"{P} tools/train/ppo_gtrxl.py --workers 8 --envs-per-worker 1 --ray-address HEAD_IP:6379 --epochs 2000 "
+    "--run-dir runs/tppo_cluster":
+        ("skip", "joins the cluster of the ray start lines"),
+    f"{P} tools/train/ppo_adversary.py --protagonist models/ppo.onnx --workers 8 --envs-per-worker 4 "
+    "--ray-address HEAD_IP:6379 --epochs 2000 --run-dir runs/adversary_cluster":
+        ("skip", "joins the cluster of the ray start lines"),
+    f"{P} tools/train/distill_gtrxl.py --teacher models/adv_tppo.onnx --workers 8 --envs-per-worker 1 "
+    "--ray-address HEAD_IP:6379 --epochs 250 --run-dir runs/distill_cluster":
+        ("skip", "joins the cluster of the ray start lines"),
     ".venv/bin/ray start --head --node-ip-address HEAD_IP --port 6379 --num-cpus 2 --include-dashboard false":
         ("skip", "a cluster of other machines (HEAD_IP, NODE_IP); the Ray test starts a two-node cluster itself"),
     ".venv/bin/ray start --address HEAD_IP:6379 --node-ip-address NODE_IP --num-cpus 2":
@@ -139,6 +177,8 @@ COMMANDS = {
 
 # Commands in the order they must run (later ones read what earlier ones wrote under {tmp}).
 ORDER = [
+    "tools/train/ppo_gtrxl.py --workers 2 --envs-per-worker 1",
+    "tools/train/distill_gtrxl.py --teacher {tmp}/tppo_workers",
     "scenarios --dataset data/rte_case14_realistic --generate",
     "tools/eval_table.py",
     "tools/grid2op_table.py",
