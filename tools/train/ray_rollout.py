@@ -1,7 +1,9 @@
-"""Rollout workers for the PPO learners, on Ray or in this process (the same code either way).
+"""Rollout workers for the learners, on Ray or in this process (the same code either way).
 
-Owns: the worker (a `gridsentry.VecEnv` of `envs_per_worker` envs and a CPU copy of the
-policy, its own sampling generator), the pool the learner drives each epoch (weights broadcast,
+Owns: the workers of every learner (`WORKERS`: ppo.py's, ppo_gtrxl.py's with its envs' contexts
+and rings, distill_gtrxl.py's with the teacher, ppo_adversary.py's with its `AdversaryGame`; each
+a `gridsentry` env set of `envs_per_worker` envs, a CPU copy of the policy and its own sampling
+generator, and a `merge` that joins the workers' rollouts), the pool the learner drives each epoch (weights broadcast,
 rollouts gathered in worker order, synchronous), joining or starting a Ray instance, and the
 recovery from a worker that dies during an epoch (a new incarnation with its own seeds redoes the
 worker's whole share; the dead one's partial rollout and its episodes are dropped, never counted).
