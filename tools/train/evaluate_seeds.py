@@ -6,7 +6,7 @@ the figures are pooled over its episodes and also given per chronic. Written int
 `evaluation.seeds_<split>_<adversary>`; the model file is untouched.
 
     .venv/bin/python tools/train/evaluate_seeds.py --model models/ppo_track1.onnx --split train \\
-        --episodes 2 --seeds 0,1,2,3,4 --adversaries dataset,none
+        --episodes 2 --seeds 0,1,2,3,4 --adversaries dataset,none --force
 """
 from __future__ import annotations
 
@@ -19,6 +19,9 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+import outputs  # noqa: E402
 
 
 def pooled(runs: list) -> dict:
@@ -46,9 +49,11 @@ def main(argv=None):
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated adversary seeds")
     ap.add_argument("--adversaries", default="dataset,none")
+    ap.add_argument("--force", action="store_true", help="write into a card that git tracks (models/)")
     a = ap.parse_args(argv)
     model = pathlib.Path(a.model)
     card_path = model.with_suffix(".json")
+    outputs.check_writable([card_path], a.force, "--model's card")
     card = json.loads(card_path.read_text())
     if card.get("kind") != "protagonist":
         raise SystemExit(f"{card_path}: kind {card.get('kind')!r}, only protagonist cards are evaluated")
