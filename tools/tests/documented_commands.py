@@ -19,6 +19,8 @@ TINY_TPPO = TINY_PPO + " --chunk-len 20 --memory-slots 24"
 TINY_ADV = "--epochs 1 --num-envs 2 --num-steps 40 --update-epochs 1 --num-minibatches 2 --eval-split '' " \
            "--progress false --tensorboard false"
 
+TRACK1_LINES = "62_58_180,62_63_160,48_50_136,48_53_141,41_48_131,39_41_121,43_44_125,44_45_126,34_35_110,54_58_154"
+
 DOCS = ["README.md", "tools/py/README.md", "tools/train/README.md", "models/README.md", "docs/RESULTS.md"]
 
 COMMANDS = {
@@ -146,6 +148,31 @@ COMMANDS = {
     f"{P} tools/train/distill_gtrxl.py --teacher models/adv_tppo.onnx --workers 8 --envs-per-worker 1 "
     "--ray-address HEAD_IP:6379 --epochs 250 --run-dir runs/distill_cluster":
         ("skip", "joins the cluster of the ray start lines"),
+    'unshare -n sh -c "ip link set lo up && exec .venv/bin/python tools/train/ppo.py --dataset '
+    f'data/l2rpn_neurips_2020_track1 --chronics Scenario_august_dummy --workers 2 --envs-per-worker 2 --adversary '
+    f'none,random --adversary-weights 1,1 --schedule grid2op --attack-lines {TRACK1_LINES} --epochs 0 --max-wall-s '
+    '2400 --checkpoint-every 5 --eval-split train --eval-episodes 2 --eval-adversaries dataset,none --run-dir '
+    'runs/ppo_track1 --out models/ppo_track1.onnx --force"':
+        ("run", f"{P} tools/train/ppo.py --dataset data/l2rpn_neurips_2020_track1 --chronics Scenario_august_dummy "
+                "--workers 2 --envs-per-worker 1 --ray-address inprocess --adversary none,random --adversary-weights "
+                f"1,1 --schedule grid2op --attack-lines {TRACK1_LINES} {TINY_PPO} --run-dir {{tmp}}/ppo_track1_smoke"),
+    f"{P} tools/train/evaluate_seeds.py --model models/ppo_track1.onnx --split train --episodes 2 --seeds 0,1,2,3,4 "
+    "--adversaries dataset,none --force":
+        ("run", f"cp models/ppo_track1.onnx models/ppo_track1.json {{tmp}}/ && {P} tools/train/evaluate_seeds.py "
+                "--model {tmp}/ppo_track1.onnx --split train --episodes 1 --seeds 0 --adversaries none"),
+    "mkdir -p runs && cp -r models/checkpoints/ppo_track1 runs/":
+        ("skip", "copies the checkpoint for the resume line below, whose small run copies it under {tmp}"),
+    'unshare -n sh -c "ip link set lo up && exec .venv/bin/python tools/train/ppo.py --dataset '
+    f'data/l2rpn_neurips_2020_track1 --chronics Scenario_august_dummy --workers 2 --envs-per-worker 2 --adversary '
+    f'none,random --adversary-weights 1,1 --schedule grid2op --attack-lines {TRACK1_LINES} --epochs 0 --max-wall-s '
+    '4800 --checkpoint-every 5 --eval-split train --eval-episodes 2 --eval-adversaries dataset,none --run-dir '
+    'runs/ppo_track1 --out runs/ppo_track1/model.onnx --resume runs/ppo_track1/checkpoint.pt"':
+        ("run", f"cp -r models/checkpoints/ppo_track1 {{tmp}}/ && {P} tools/train/ppo.py --dataset "
+                "data/l2rpn_neurips_2020_track1 --chronics Scenario_august_dummy --workers 2 --envs-per-worker 1 "
+                "--ray-address inprocess --adversary none,random --adversary-weights 1,1 --schedule grid2op "
+                f"--attack-lines {TRACK1_LINES} --epochs 126 --num-envs 2 --num-steps 40 --update-epochs 1 "
+                "--eval-split '' --progress false --tensorboard false --run-dir {tmp}/ppo_track1 "
+                "--resume {tmp}/ppo_track1/checkpoint.pt"),
     ".venv/bin/ray start --head --node-ip-address HEAD_IP --port 6379 --num-cpus 2 --include-dashboard false":
         ("skip", "a cluster of other machines (HEAD_IP, NODE_IP); the Ray test starts a two-node cluster itself"),
     ".venv/bin/ray start --address HEAD_IP:6379 --node-ip-address NODE_IP --num-cpus 2":
