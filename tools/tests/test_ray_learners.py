@@ -118,3 +118,18 @@ def test_cluster_distillation_on_two_nodes_equals_the_in_process_run(cluster, tm
                   ("distill/kl_last_pass", "distill/argmax_agreement_rollout", "teacher_acting/episodes",
                    "student_acting/episodes"))
     assert sum(float(r["teacher_acting/episodes"]) + float(r["student_acting/episodes"]) for r in a) > 0
+
+
+def test_gtrxl_fault_drill_and_resume_in_process(tmp_path):
+    """`--fault-drill 1@1` through ppo_gtrxl.py (workers in this process): worker 1 raises half-way
+    through epoch 1, its new incarnation (empty contexts, fresh episodes) plays the whole share
+    again, every epoch has its steps; `--resume` continues for one more epoch with workers."""
+    run = tmp_path / "drill"
+    ppo_gtrxl.train(gtrxl_args(run, ray_address="inprocess", fault_drill=("1@1",), checkpoint_every=1))
+    r = rows(run)
+    assert [int(float(x["global_step"])) for x in r] == [4 * 24, 2 * 4 * 24]
+    assert [float(x["workers/restarts"]) for x in r] == [0.0, 1.0]
+    ppo_gtrxl.train(gtrxl_args(run, ray_address="inprocess", epochs=3, resume=str(run / "checkpoint.pt")))
+    r = rows(run)
+    assert [int(float(x["epoch"])) for x in r] == [1, 2, 3]
+    assert float(r[-1]["losses/first_logratio_absmax"]) < 1e-4
