@@ -276,8 +276,8 @@ fixture_tests!(
 
 /// A dataset whose config asks for a feature gridsentry does not implement is refused at load,
 /// naming the feature: an opponent class and a reward class it does not reproduce and a voltage
-/// controller, written into a copy of track1's config, then DC power flows and maintenance that
-/// grid2op would draw at random.
+/// controller, written into a copy of track1's config, then DC power flows; maintenance that
+/// grid2op draws at random is drawn (weekdays, 9:00-17:00 rows), none in a month of probability 0.
 #[test]
 fn unimplemented_features_are_refused_at_load() {
     let tmp =
@@ -292,8 +292,8 @@ fn unimplemented_features_are_refused_at_load() {
     for (from, to, feature) in [
         (
             "\"opponent_class\": WeightedRandomOpponent",
-            "\"opponent_class\": GeometricOpponentMultiArea",
-            "GeometricOpponentMultiArea",
+            "\"opponent_class\": FromEpisodeDataOpponent",
+            "FromEpisodeDataOpponent",
         ),
         (
             "\"reward_class\": RedispReward",
@@ -330,13 +330,17 @@ fn unimplemented_features_are_refused_at_load() {
     let chronic = tmp.join("chronics/0000");
     std::fs::create_dir_all(&chronic).expect("chronic dir");
     let august = src.join("chronics/Scenario_august_dummy");
-    for f in [
-        "load_p.csv.bz2",
-        "start_datetime.info",
-        "time_interval.info",
-    ] {
-        std::fs::copy(august.join(f), chronic.join(f)).expect("copy");
+    for f in std::fs::read_dir(&august).expect("august") {
+        let f = f.expect("entry").path();
+        if f.file_name().is_some_and(|n| n != "maintenance.csv.bz2") {
+            std::fs::copy(&f, chronic.join(f.file_name().expect("name"))).expect("copy");
+        }
     }
+    std::fs::copy(
+        src.join("difficulty_levels.json"),
+        tmp.join("difficulty_levels.json"),
+    )
+    .expect("restore the difficulty levels");
     let mut proba = [0.0; 12];
     proba[7] = 0.05;
     let most = [1; 12];
@@ -345,18 +349,30 @@ fn unimplemented_features_are_refused_at_load() {
         "max_daily_number_per_month_maintenance": most,
         "maintenance_starting_hour": 9, "maintenance_ending_hour": 17});
     std::fs::write(chronic.join("maintenance_meta.json"), meta.to_string()).expect("write");
-    let e = grid2op::load(&tmp).expect_err("drawn maintenance");
-    assert!(
-        e.to_string()
-            .contains("GridStateFromFileWithForecastsWithMaintenance"),
-        "{e}"
-    );
+    // Drawn at reset (grid::generated_maintenance): August, weekdays, 9:00-17:00 rows.
+    let ds = grid2op::load(&tmp).expect("drawn maintenance is implemented");
+    let mut env = Env::new(ds).expect("env");
+    let mut drawn = 0;
+    for seed in 0..20 {
+        env.reset(0, 0, None, seed).expect("reset");
+        let flags = env.scenario().and_then(|s| s.maintenance.clone());
+        for (r, row) in flags.iter().flatten().enumerate() {
+            if row.iter().any(|&out| out) {
+                drawn += 1;
+                assert!((108..204).contains(&(r % 288)), "row {r}");
+            }
+        }
+    }
+    assert!(drawn > 0, "20 August episodes at 5 % a day drew nothing");
     proba[7] = 0.0;
     let meta = serde_json::json!({"line_to_maintenance": ["62_58_180"],
         "daily_proba_per_month_maintenance": proba,
         "max_daily_number_per_month_maintenance": most,
         "maintenance_starting_hour": 9, "maintenance_ending_hour": 17});
     std::fs::write(chronic.join("maintenance_meta.json"), meta.to_string()).expect("write");
+    let mut env = Env::new(grid2op::load(&tmp).expect("loads")).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    assert!(env.scenario().is_some_and(|s| s.maintenance.is_none()));
     grid2op::load(&tmp).expect("no maintenance is drawn in a month of probability 0");
     let _ = std::fs::remove_dir_all(&tmp);
 }

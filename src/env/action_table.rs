@@ -340,10 +340,10 @@ impl CompiledTable {
     }
 
     /// `out[k]` = whether entry k is legal now: not ambiguous, within MAX_LINE_STATUS_CHANGED /
-    /// MAX_SUB_CHANGED, nothing it affects in cooldown, and reconnections only of disconnected
+    /// MAX_SUB_CHANGED (in the whole grid or per area, `rules`), nothing it affects in cooldown, and reconnections only of disconnected
     /// lines. Redispatch entries are not checked against the current dispatch.
     pub fn legal_mask(&self, env: &super::Env, out: &mut [bool]) {
-        self.legal_mask_for(env.observation(), &env.params, &env.layout, out);
+        self.legal_mask_for(env.observation(), &env.params, &env.rules, &env.layout, out);
     }
 
     /// `legal_mask` for any observation of this grid (e.g. one decoded from grid2op's).
@@ -351,6 +351,7 @@ impl CompiledTable {
         &self,
         o: &super::Observation,
         p: &super::environment::Parameters,
+        rules: &super::rules::GameRules,
         layout: &TopoLayout,
         out: &mut [bool],
     ) {
@@ -370,8 +371,7 @@ impl CompiledTable {
                 TableAction::Reconnect { line } => !status[*line] && cd_line(*line) == 0,
                 _ => {
                     touches.affected(&status, &mut lines, &mut subs, &mut by_bus);
-                    lines.len() <= p.max_line_status_changed
-                        && subs.len() <= p.max_sub_changed
+                    rules.too_many(&lines, &subs, p).is_none()
                         && lines.iter().all(|&l| cd_line(l) == 0)
                         && subs.iter().all(|&s| cd_sub(s) == 0)
                 }

@@ -163,6 +163,14 @@ pub struct Env {
     pub layout: std::sync::Arc<TopoLayout>,
     nothing: std::sync::Arc<Action>,
     pub params: Parameters,
+    /// Whether the line and substation maxima apply to the whole grid or per area.
+    pub rules: super::rules::GameRules,
+    /// Forecast rows per chronic row in this dataset's chronics (`h_forecast`'s length).
+    forecast_horizons: usize,
+    /// Whether each reset draws the scenario's maintenance (`grid::generated_maintenance`).
+    draws_maintenance: bool,
+    /// A maintenance schedule the next reset uses instead of drawing one (replaying grid2op's).
+    maintenance_replay: Option<Vec<Vec<bool>>>,
     pub thermal_limits: Vec<f64>,
     pub chronics: Vec<std::path::PathBuf>,
     pub opponent: Option<Opponent>,
@@ -218,7 +226,29 @@ impl Env {
         }
         let reward = DatasetReward::for_dataset(&dataset.dir, &dataset.gen_characteristics, 5.0)?;
         let n_gen = dataset.network.gens.len();
+        let rules = match crate::grid::dataset_features::rule_areas(&dataset.dir)? {
+            Some(areas) => {
+                let line_or_sub: Vec<usize> = (0..n_line)
+                    .map(|l| layout.sub_of_pos[layout.line_or_pos[l]])
+                    .collect();
+                super::rules::GameRules::by_area(&areas, layout.n_sub, &line_or_sub).map_err(
+                    |e| {
+                        EnvError::Usage(format!(
+                            "{}: config.py gamerules_class RulesByArea: {e}",
+                            dataset.dir.display()
+                        ))
+                    },
+                )?
+            }
+            None => super::rules::GameRules::WholeGrid,
+        };
+        let forecast_horizons = crate::grid::dataset_features::forecast_horizons(&dataset.dir)?;
+        let draws_maintenance = crate::grid::dataset_features::draws_maintenance(&dataset.dir)?;
         Ok(Env {
+            rules,
+            forecast_horizons,
+            draws_maintenance,
+            maintenance_replay: None,
             net: dataset.network.clone(),
             topo: dataset.network.initial_topology.clone(),
             last_or: vec![Busbar::One; n_line],
@@ -314,8 +344,11 @@ impl Env {
             return Ok(None);
         }
         let net = self.base.clone();
+        let horizons = self.forecast_horizons;
         Ok(Some(Box::new(move || {
-            Ok(std::sync::Arc::new(Scenario::load(&dir, &net)?))
+            Ok(std::sync::Arc::new(Scenario::load_with_horizons(
+                &dir, &net, horizons,
+            )?))
         })))
     }
 
@@ -336,6 +369,53 @@ impl Env {
         }
     }
 
+    /// The scenario of the current episode (with its drawn maintenance), if one was reset.
+    pub fn scenario(&self) -> Option<&Scenario> {
+        self.scenario.as_deref()
+    }
+
+    /// Use this `[row][line]` maintenance schedule (true = out) at the next reset instead of
+    /// drawing one (datasets whose chronics class draws maintenance: replaying grid2op's).
+    pub fn replay_maintenance(&mut self, flags: Vec<Vec<bool>>) {
+        self.maintenance_replay = Some(flags);
+    }
+
+    /// This episode's maintenance, drawn from the scenario's `maintenance_meta.json` with the
+    /// episode's seed (or the replayed schedule), in place of the current scenario's.
+    fn draw_maintenance(&mut self, dir: &std::path::Path, seed: u64) -> Result<(), EnvError> {
+        let Some(current) = self.scenario.as_ref() else {
+            return Ok(());
+        };
+        let (rows, n_line) = (current.rows(), self.layout.n_line);
+        let flags = match self.maintenance_replay.take() {
+            Some(flags) => {
+                if flags.len() != rows || flags.iter().any(|r| r.len() != n_line) {
+                    return Err(EnvError::Usage(format!(
+                        "replayed maintenance must be {rows} rows of {n_line} lines"
+                    )));
+                }
+                flags
+            }
+            None => {
+                const MAINTENANCE_STREAM: u64 = 0x6d61_696e_7465_6e61;
+                let mut rng = super::opponent::Rng::new(seed ^ MAINTENANCE_STREAM);
+                let mut uniform = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                let names: Vec<String> =
+                    self.base.branches.iter().map(|b| b.name.clone()).collect();
+                crate::grid::generated_maintenance::draw(dir, &names, rows, &mut uniform)?
+            }
+        };
+        let any = flags.iter().any(|r| r.contains(&true));
+        if !any && current.maintenance.is_none() {
+            return Ok(());
+        }
+        let mut scenario = Scenario::clone(current);
+        scenario.maintenance_ahead = any.then(|| Scenario::maintenance_ahead(&flags));
+        scenario.maintenance = any.then_some(flags);
+        self.scenario = Some(std::sync::Arc::new(scenario));
+        Ok(())
+    }
+
     pub fn reset(
         &mut self,
         chronic: usize,
@@ -349,11 +429,18 @@ impl Env {
             let cached = self.scenario_cache.iter().position(|s| s.dir == dir);
             let scenario = match cached {
                 Some(k) => self.scenario_cache.remove(k),
-                None => std::sync::Arc::new(Scenario::load(&dir, &self.base)?),
+                None => std::sync::Arc::new(Scenario::load_with_horizons(
+                    &dir,
+                    &self.base,
+                    self.forecast_horizons,
+                )?),
             };
             // Most recently used last; a few scenarios stay in memory for agents that cycle.
             self.remember_scenario(std::sync::Arc::clone(&scenario));
             self.scenario = Some(scenario);
+        }
+        if self.draws_maintenance {
+            self.draw_maintenance(&dir, seed)?;
         }
         let rows = self.scenario.as_ref().map_or(0, |s| s.rows());
         if start >= rows.saturating_sub(1) {

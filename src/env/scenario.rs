@@ -65,6 +65,17 @@ impl Scenario {
     }
 
     pub fn load(dir: &Path, net: &Network) -> Result<Scenario, GridError> {
+        Scenario::load_with_horizons(dir, net, 1)
+    }
+
+    /// `load` for a dataset whose forecast files hold `horizons` rows per chronic row (grid2op's
+    /// `h_forecast`: row t's forecasts for t + 1, t + 2, ... in a row each); the first horizon's
+    /// rows are kept.
+    pub fn load_with_horizons(
+        dir: &Path,
+        net: &Network,
+        horizons: usize,
+    ) -> Result<Scenario, GridError> {
         let shown = dir.display().to_string();
         let read = |stem: &str| -> Result<Option<(Table, String)>, GridError> {
             match chronics::find_table(dir, stem) {
@@ -116,15 +127,35 @@ impl Scenario {
             read("load_q_forecasted")?,
             read("prod_p_forecasted")?,
         ) {
-            (Some(lp), Some(lq), Some(pp)) => Some(Forecast {
-                load_p: by_name(&lp, &load_names)?,
-                load_q: by_name(&lq, &load_names)?,
-                prod_p: by_name(&pp, &gen_names)?,
-                prod_v: match read("prod_v_forecasted")? {
-                    Some(t) => Some(by_name(&t, &gen_names)?),
-                    None => None,
-                },
-            }),
+            (Some(lp), Some(lq), Some(pp)) => {
+                let first_horizon =
+                    |t: &(Table, String), names: &[String]| -> Result<Vec<Vec<f64>>, GridError> {
+                        let rows = by_name(t, names)?;
+                        if horizons <= 1 {
+                            return Ok(rows);
+                        }
+                        if rows.len() % horizons != 0 {
+                            return Err(GridError::invalid(
+                                &t.1,
+                                format!(
+                                    "{} rows is not a whole number of rows of {horizons} forecast \
+                                 horizons (the dataset's h_forecast)",
+                                    rows.len()
+                                ),
+                            ));
+                        }
+                        Ok(rows.into_iter().step_by(horizons).collect())
+                    };
+                Some(Forecast {
+                    load_p: first_horizon(&lp, &load_names)?,
+                    load_q: first_horizon(&lq, &load_names)?,
+                    prod_p: first_horizon(&pp, &gen_names)?,
+                    prod_v: match read("prod_v_forecasted")? {
+                        Some(t) => Some(first_horizon(&t, &gen_names)?),
+                        None => None,
+                    },
+                })
+            }
             _ => None,
         };
         let maintenance = flags("maintenance")?;

@@ -98,21 +98,32 @@ impl WeightedRandom {
 
 /// Why a dataset's opponent cannot be built on its grid.
 #[derive(Debug, thiserror::Error)]
-#[error("the dataset's opponent attacks line {0:?}, which the grid does not have")]
-pub struct UnknownLine(pub String);
+pub enum DatasetOpponentError {
+    #[error("the dataset's opponent attacks line {0:?}, which the grid does not have")]
+    UnknownLine(String),
+    #[error(
+        "the dataset's opponent is grid2op's GeometricOpponentMultiArea (one geometric opponent \
+         per area, several lines attacked at once), which gridsentry does not implement: use \
+         another adversary (none, random, or a learned one)"
+    )]
+    MultiArea,
+}
 
 /// The opponent a dataset's `config.py` declares, on its grid, seeded with `seed`.
 pub fn dataset_opponent(
     config: &OpponentConfig,
     net: &Network,
     seed: u64,
-) -> Result<Opponent, UnknownLine> {
+) -> Result<Opponent, DatasetOpponentError> {
+    if config.kind == OpponentKind::GeometricMultiArea {
+        return Err(DatasetOpponentError::MultiArea);
+    }
     let lines = config
         .lines_attacked
         .iter()
         .map(|name| {
             net.branch_index(name)
-                .ok_or_else(|| UnknownLine(name.clone()))
+                .ok_or_else(|| DatasetOpponentError::UnknownLine(name.clone()))
         })
         .collect::<Result<Vec<usize>, _>>()?;
     let schedule = Schedule::Budget {

@@ -1,351 +1,12 @@
 //! The grid2op features a dataset folder asks for (its `config.py` classes and keys, its extra
 //! files), checked against what gridsentry implements: a dataset that needs a feature we do not
 //! implement is refused at load time with an error naming it. Also reads the dataset's own
-//! opponent settings. `config.py` is Python; only its top-level assignments are read, with a
-//! small evaluator for literals (numbers, strings, lists, dicts, `*`/`+`/`-`, names assigned
-//! earlier at top level), which is what grid2op's shipped configs use.
+//! opponent settings and game rules.
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use super::GridError;
-
-/// A value of `config.py`, as far as the evaluator understands it.
-#[derive(Clone, Debug, PartialEq)]
-pub enum ConfigValue {
-    Number(f64),
-    Str(String),
-    Bool(bool),
-    None,
-    /// A name that no top-level assignment defines (an imported class, for instance).
-    Name(String),
-    List(Vec<ConfigValue>),
-    Dict(Vec<(String, ConfigValue)>),
-    /// Something the evaluator does not understand (a call, a comprehension, ...).
-    Unparsed(String),
-}
-
-impl ConfigValue {
-    fn as_f64(&self) -> Option<f64> {
-        match self {
-            ConfigValue::Number(v) => Some(*v),
-            _ => None,
-        }
-    }
-    /// The class name of a `*_class` entry (None for Python's `None`).
-    fn class_name(&self) -> Option<&str> {
-        match self {
-            ConfigValue::Name(n) => Some(n.rsplit('.').next().unwrap_or(n)),
-            _ => None,
-        }
-    }
-    fn get(&self, key: &str) -> Option<&ConfigValue> {
-        match self {
-            ConfigValue::Dict(entries) => entries.iter().find(|(k, _)| k == key).map(|(_, v)| v),
-            _ => None,
-        }
-    }
-}
-
-/// The `config = {...}` dict of a grid2op `config.py`, its entries in file order.
-#[derive(Clone, Debug, PartialEq)]
-pub struct DatasetConfig {
-    pub entries: Vec<(String, ConfigValue)>,
-}
-
-impl DatasetConfig {
-    pub fn parse(text: &str, path: &str) -> Result<DatasetConfig, GridError> {
-        let mut vars: HashMap<String, ConfigValue> = HashMap::new();
-        for (name, expr) in top_level_assignments(text) {
-            let value = Evaluator::new(&expr, &vars).value();
-            vars.insert(name, value);
-        }
-        match vars.remove("config") {
-            Some(ConfigValue::Dict(entries)) => Ok(DatasetConfig { entries }),
-            Some(other) => Err(GridError::invalid(
-                path,
-                format!("`config` is not a dict literal ({other:?})"),
-            )),
-            None => Err(GridError::invalid(path, "no top-level `config = {...}`")),
-        }
-    }
-
-    pub fn get(&self, key: &str) -> Option<&ConfigValue> {
-        self.entries.iter().find(|(k, _)| k == key).map(|(_, v)| v)
-    }
-}
-
-/// The top-level `name = expression` statements (expression possibly over several lines).
-fn top_level_assignments(text: &str) -> Vec<(String, String)> {
-    let lines: Vec<&str> = text.lines().collect();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < lines.len() {
-        let line = lines[i];
-        i += 1;
-        if line.starts_with(|c: char| c.is_whitespace()) {
-            continue;
-        }
-        let Some((lhs, rhs)) = line.split_once('=') else {
-            continue;
-        };
-        let name = lhs.trim();
-        if name.is_empty()
-            || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-            || name.starts_with(|c: char| c.is_ascii_digit())
-            || rhs.starts_with('=')
-        {
-            continue;
-        }
-        let mut expr = strip_comment(rhs).to_string();
-        while depth(&expr) > 0 && i < lines.len() {
-            expr.push('\n');
-            expr.push_str(strip_comment(lines[i]));
-            i += 1;
-        }
-        out.push((name.to_string(), expr));
-    }
-    out
-}
-
-/// The line without a trailing `# comment` (a `#` inside a string literal is kept).
-fn strip_comment(line: &str) -> &str {
-    let mut quote: Option<char> = None;
-    for (k, c) in line.char_indices() {
-        match (quote, c) {
-            (None, '"' | '\'') => quote = Some(c),
-            (Some(q), _) if c == q => quote = None,
-            (None, '#') => return &line[..k],
-            _ => {}
-        }
-    }
-    line
-}
-
-/// Open brackets minus closed ones, outside string literals.
-fn depth(text: &str) -> i32 {
-    let mut quote: Option<char> = None;
-    let mut d = 0;
-    for c in text.chars() {
-        match (quote, c) {
-            (None, '"' | '\'') => quote = Some(c),
-            (Some(q), _) if c == q => quote = None,
-            (None, '[' | '{' | '(') => d += 1,
-            (None, ']' | '}' | ')') => d -= 1,
-            _ => {}
-        }
-    }
-    d
-}
-
-#[derive(Clone, Debug, PartialEq)]
-enum Token {
-    Num(f64),
-    Str(String),
-    Ident(String),
-    Punct(char),
-}
-
-struct Evaluator<'a> {
-    tokens: Vec<Token>,
-    at: usize,
-    vars: &'a HashMap<String, ConfigValue>,
-    text: &'a str,
-}
-
-impl<'a> Evaluator<'a> {
-    fn new(text: &'a str, vars: &'a HashMap<String, ConfigValue>) -> Evaluator<'a> {
-        Evaluator {
-            tokens: tokenize(text).unwrap_or_default(),
-            at: 0,
-            vars,
-            text,
-        }
-    }
-
-    /// The whole expression's value, `Unparsed` when it is not a literal expression.
-    fn value(mut self) -> ConfigValue {
-        if self.tokens.is_empty() {
-            return ConfigValue::Unparsed(self.text.trim().to_string());
-        }
-        match self.expr() {
-            Some(v) if self.at == self.tokens.len() => v,
-            _ => ConfigValue::Unparsed(self.text.trim().to_string()),
-        }
-    }
-
-    fn peek(&self) -> Option<&Token> {
-        self.tokens.get(self.at)
-    }
-    fn eat(&mut self, c: char) -> bool {
-        if self.peek() == Some(&Token::Punct(c)) {
-            self.at += 1;
-            true
-        } else {
-            false
-        }
-    }
-
-    fn expr(&mut self) -> Option<ConfigValue> {
-        let mut left = self.product()?;
-        loop {
-            let sign = if self.eat('+') {
-                1.0
-            } else if self.eat('-') {
-                -1.0
-            } else {
-                return Some(left);
-            };
-            let right = self.product()?;
-            left = ConfigValue::Number(left.as_f64()? + sign * right.as_f64()?);
-        }
-    }
-
-    fn product(&mut self) -> Option<ConfigValue> {
-        let mut left = self.atom()?;
-        loop {
-            let divide = if self.eat('*') {
-                false
-            } else if self.eat('/') {
-                true
-            } else {
-                return Some(left);
-            };
-            let right = self.atom()?.as_f64()?;
-            let l = left.as_f64()?;
-            left = ConfigValue::Number(if divide { l / right } else { l * right });
-        }
-    }
-
-    fn atom(&mut self) -> Option<ConfigValue> {
-        let token = self.peek()?.clone();
-        self.at += 1;
-        match token {
-            Token::Num(v) => Some(ConfigValue::Number(v)),
-            Token::Str(s) => Some(ConfigValue::Str(s)),
-            Token::Ident(name) => Some(match name.as_str() {
-                "None" => ConfigValue::None,
-                "True" => ConfigValue::Bool(true),
-                "False" => ConfigValue::Bool(false),
-                _ => self
-                    .vars
-                    .get(&name)
-                    .cloned()
-                    .unwrap_or(ConfigValue::Name(name)),
-            }),
-            Token::Punct('-') => Some(ConfigValue::Number(-self.atom()?.as_f64()?)),
-            Token::Punct('(') => {
-                let v = self.expr()?;
-                self.eat(')').then_some(v)
-            }
-            Token::Punct('[') => {
-                let mut items = Vec::new();
-                while !self.eat(']') {
-                    items.push(self.expr()?);
-                    if !self.eat(',') && self.peek() != Some(&Token::Punct(']')) {
-                        return None;
-                    }
-                }
-                Some(ConfigValue::List(items))
-            }
-            Token::Punct('{') => {
-                let mut entries = Vec::new();
-                while !self.eat('}') {
-                    let ConfigValue::Str(key) = self.atom()? else {
-                        return None;
-                    };
-                    if !self.eat(':') {
-                        return None;
-                    }
-                    let start = self.at;
-                    let value = match self.expr() {
-                        Some(v) if matches!(self.peek(), Some(Token::Punct(',' | '}'))) => v,
-                        _ => {
-                            self.at = start;
-                            self.skip_value()?
-                        }
-                    };
-                    entries.push((key, value));
-                    if !self.eat(',') && self.peek() != Some(&Token::Punct('}')) {
-                        return None;
-                    }
-                }
-                Some(ConfigValue::Dict(entries))
-            }
-            Token::Punct(_) => None,
-        }
-    }
-}
-
-impl Evaluator<'_> {
-    /// Skip one dict value the evaluator does not understand (up to the `,` or `}` that ends it),
-    /// kept as `Unparsed` so that only the keys that need it refuse the dataset.
-    fn skip_value(&mut self) -> Option<ConfigValue> {
-        let mut depth = 0i32;
-        let mut shown = Vec::new();
-        while let Some(token) = self.peek() {
-            match token {
-                Token::Punct(',' | '}') if depth == 0 => break,
-                Token::Punct('[' | '{' | '(') => depth += 1,
-                Token::Punct(']' | '}' | ')') => depth -= 1,
-                _ => {}
-            }
-            shown.push(match token {
-                Token::Num(v) => v.to_string(),
-                Token::Str(s) => format!("{s:?}"),
-                Token::Ident(n) => n.clone(),
-                Token::Punct(c) => c.to_string(),
-            });
-            self.at += 1;
-        }
-        (self.peek().is_some() && !shown.is_empty()).then(|| ConfigValue::Unparsed(shown.join(" ")))
-    }
-}
-
-fn tokenize(text: &str) -> Option<Vec<Token>> {
-    let chars: Vec<char> = text.chars().collect();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < chars.len() {
-        let c = chars[i];
-        if c.is_whitespace() {
-            i += 1;
-        } else if c == '"' || c == '\'' {
-            let end = chars[i + 1..].iter().position(|&d| d == c)? + i + 1;
-            out.push(Token::Str(chars[i + 1..end].iter().collect()));
-            i = end + 1;
-        } else if c.is_ascii_digit()
-            || (c == '.' && chars.get(i + 1).is_some_and(char::is_ascii_digit))
-        {
-            let start = i;
-            while i < chars.len()
-                && (chars[i].is_ascii_digit()
-                    || chars[i] == '.'
-                    || chars[i] == '_'
-                    || matches!(chars[i], 'e' | 'E')
-                    || (matches!(chars[i], '+' | '-') && matches!(chars[i - 1], 'e' | 'E')))
-            {
-                i += 1;
-            }
-            let s: String = chars[start..i].iter().filter(|&&d| d != '_').collect();
-            out.push(Token::Num(s.parse().ok()?));
-        } else if c.is_alphabetic() || c == '_' {
-            let start = i;
-            while i < chars.len()
-                && (chars[i].is_alphanumeric() || chars[i] == '_' || chars[i] == '.')
-            {
-                i += 1;
-            }
-            out.push(Token::Ident(chars[start..i].iter().collect()));
-        } else if "[]{}(),:*+-/".contains(c) {
-            out.push(Token::Punct(c));
-            i += 1;
-        } else {
-            return None;
-        }
-    }
-    Some(out)
-}
+use super::config_py::{ConfigValue, DatasetConfig};
 
 /// The grid2op opponent classes gridsentry reproduces.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -357,6 +18,10 @@ pub enum OpponentKind {
     /// `GeometricOpponent`: geometric waiting times and durations drawn at reset, a line weighted
     /// by its rho rank (`env::geometric_opponent`).
     Geometric,
+    /// `GeometricOpponentMultiArea`: one geometric opponent per area, attacks combined. Read
+    /// (its lines are the random adversary's default) but not run: `env::weighted_opponent`
+    /// refuses it by name.
+    GeometricMultiArea,
 }
 
 /// GeometricOpponent's arguments (`kwargs_opponent`, in hours; grid2op's defaults when missing).
@@ -408,14 +73,15 @@ const ACCEPTED_CLASSES: [(&str, &[&str]); 7] = [
     // AlarmReward: without alarms (gridsentry's actions raise none) it is grid2op's 0 / +1 / -1
     // (env::reward::DatasetReward).
     ("reward_class", &["RedispReward", "AlarmReward"]),
-    ("gamerules_class", &["DefaultRules"]),
+    // RulesByArea: the line and substation maxima per area (env::rules).
+    ("gamerules_class", &["DefaultRules", "RulesByArea"]),
     ("chronics_class", &["Multifolder", "MultifolderWithCache"]),
     (
         "grid_value_class",
         &[
             "GridStateFromFileWithForecasts",
             "GridStateFromFile",
-            // Only where its drawn maintenance is certainly empty (generated_maintenance).
+            // Maintenance drawn at reset (grid::generated_maintenance).
             DRAWN_MAINTENANCE,
         ],
     ),
@@ -425,6 +91,7 @@ const ACCEPTED_CLASSES: [(&str, &[&str]); 7] = [
             "RandomLineOpponent",
             "WeightedRandomOpponent",
             "GeometricOpponent",
+            "GeometricOpponentMultiArea",
             "BaseOpponent",
         ],
     ),
@@ -524,6 +191,11 @@ pub fn check(dir: &Path) -> Result<(), GridError> {
                     return refuse(key, format!("{value:?} is not a non-negative number"));
                 }
             }
+            "data_feeding_kwargs" => {
+                if let Err(what) = feeding_kwargs(value) {
+                    return refuse(key, what);
+                }
+            }
             "kwargs_opponent" => {
                 let ConfigValue::Dict(entries) = value else {
                     return refuse(key, format!("{value:?} is not a dict"));
@@ -537,16 +209,169 @@ pub fn check(dir: &Path) -> Result<(), GridError> {
             _ => return refuse(key, format!("{value:?}")),
         }
     }
-    if config
-        .get("grid_value_class")
-        .and_then(ConfigValue::class_name)
-        == Some(DRAWN_MAINTENANCE)
+    if let Some(rules) = config.get("gamerules_class")
+        && let Err(what) = areas_of(rules)
     {
+        return refuse("gamerules_class", what);
+    }
+    if grid_value_class(&config) == Some(DRAWN_MAINTENANCE) {
         for chronic in scenario_folders(dir)? {
-            super::generated_maintenance::check_empty(&chronic)?;
+            super::generated_maintenance::MaintenanceMeta::read(&chronic)?;
         }
     }
     opponent_from(&config, &shown).map(|_| ())
+}
+
+/// The chronics class, named directly (`grid_value_class`) or in `data_feeding_kwargs`.
+fn grid_value_class(config: &DatasetConfig) -> Option<&str> {
+    config
+        .get("grid_value_class")
+        .or_else(|| config.get("data_feeding_kwargs")?.get("gridvalueClass"))
+        .and_then(ConfigValue::class_name)
+}
+
+/// `data_feeding_kwargs`: the chronics class (one of those `grid_value_class` accepts) and the
+/// forecast horizons in minutes, `h_forecast`, of which gridsentry uses the first.
+fn feeding_kwargs(value: &ConfigValue) -> Result<(), String> {
+    let ConfigValue::Dict(entries) = value else {
+        return Err(format!("{value:?} is not a dict"));
+    };
+    for (k, v) in entries {
+        match k.as_str() {
+            "gridvalueClass" => {
+                let accepted = ACCEPTED_CLASSES
+                    .iter()
+                    .find(|(key, _)| *key == "grid_value_class")
+                    .map_or(&[][..], |(_, names)| *names);
+                match v.class_name() {
+                    Some(name) if accepted.contains(&name) => {}
+                    _ => return Err(format!("chronics class {v:?}")),
+                }
+            }
+            "h_forecast" => {
+                horizons_of(v)?;
+            }
+            other => return Err(format!("chronics argument {other:?}")),
+        }
+    }
+    Ok(())
+}
+
+/// The forecast horizons of `h_forecast`: positive whole minutes, increasing.
+fn horizons_of(value: &ConfigValue) -> Result<Vec<usize>, String> {
+    let ConfigValue::List(items) = value else {
+        return Err(format!("h_forecast = {value:?} is not a list"));
+    };
+    let mut out = Vec::with_capacity(items.len());
+    for item in items {
+        match item.as_f64() {
+            Some(h)
+                if h >= 1.0 && h.fract() == 0.0 && out.last().is_none_or(|&l| (h as usize) > l) =>
+            {
+                out.push(h as usize);
+            }
+            _ => {
+                return Err(format!(
+                    "h_forecast: {item:?} is not a whole number of minutes above the previous one"
+                ));
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err("h_forecast is empty".into());
+    }
+    Ok(out)
+}
+
+/// The areas of a `RulesByArea([[sub, ...], ...])` call (None for `DefaultRules`).
+fn areas_of(rules: &ConfigValue) -> Result<Option<Vec<Vec<usize>>>, String> {
+    let ConfigValue::Call(name, args) = rules else {
+        return Ok(None);
+    };
+    let [ConfigValue::List(areas)] = args.as_slice() else {
+        return Err(format!("{name} expects one list of areas, got {args:?}"));
+    };
+    areas
+        .iter()
+        .map(|area| match area {
+            ConfigValue::List(subs) => subs
+                .iter()
+                .map(|s| match s.as_f64() {
+                    Some(v) if v >= 0.0 && v.fract() == 0.0 => Ok(v as usize),
+                    _ => Err(format!("{name}: {s:?} is not a substation id")),
+                })
+                .collect(),
+            other => Err(format!(
+                "{name}: area {other:?} is not a list of substation ids"
+            )),
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
+}
+
+/// Whether the dataset's chronics class draws each scenario's maintenance at reset
+/// (`generated_maintenance`).
+pub fn draws_maintenance(dir: &Path) -> Result<bool, GridError> {
+    Ok(read_config(dir)?
+        .is_some_and(|(config, _)| grid_value_class(&config) == Some(DRAWN_MAINTENANCE)))
+}
+
+/// The areas of the dataset's `RulesByArea` game rules (None: grid2op's `DefaultRules`).
+pub fn rule_areas(dir: &Path) -> Result<Option<Vec<Vec<usize>>>, GridError> {
+    let Some((config, shown)) = read_config(dir)? else {
+        return Ok(None);
+    };
+    match config.get("gamerules_class") {
+        Some(rules) => areas_of(rules).map_err(|what| GridError::invalid(&shown, what)),
+        None => Ok(None),
+    }
+}
+
+/// How many forecast rows the chronics hold per row (`len(h_forecast)`; 1 without the key).
+pub fn forecast_horizons(dir: &Path) -> Result<usize, GridError> {
+    let Some((config, shown)) = read_config(dir)? else {
+        return Ok(1);
+    };
+    match config
+        .get("data_feeding_kwargs")
+        .and_then(|k| k.get("h_forecast"))
+    {
+        Some(h) => horizons_of(h)
+            .map(|h| h.len())
+            .map_err(|what| GridError::invalid(&shown, what)),
+        None => Ok(1),
+    }
+}
+
+/// The config's `thermal_limits` list (None when it has none), in grid2op's float32.
+pub fn thermal_limits(dir: &Path) -> Result<Option<Vec<f64>>, GridError> {
+    let Some((config, shown)) = read_config(dir)? else {
+        return Ok(None);
+    };
+    let Some(value) = config.get("thermal_limits") else {
+        return Ok(None);
+    };
+    let ConfigValue::List(items) = value else {
+        return Err(GridError::invalid(
+            &shown,
+            "thermal_limits: expected a list [ ... ]",
+        ));
+    };
+    items
+        .iter()
+        .map(|v| {
+            v.as_f64()
+                .map(|x| f64::from(x as f32))
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| {
+                    GridError::invalid(
+                        &shown,
+                        format!("thermal_limits: {v:?} is not a positive number"),
+                    )
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
 }
 
 /// The scenario folders under `dir/chronics` (none when it has no such folder).
@@ -602,6 +427,7 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
         Some("RandomLineOpponent") => OpponentKind::RandomLine,
         Some("WeightedRandomOpponent") => OpponentKind::WeightedRandom,
         Some("GeometricOpponent") => OpponentKind::Geometric,
+        Some("GeometricOpponentMultiArea") => OpponentKind::GeometricMultiArea,
         _ => return Ok(None),
     };
     if config
@@ -633,13 +459,29 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
     let strings = |key: &str| -> Result<Vec<String>, GridError> {
         match kwargs.and_then(|k| k.get(key)) {
             None => Ok(Vec::new()),
-            Some(ConfigValue::List(items)) => items
-                .iter()
-                .map(|v| match v {
-                    ConfigValue::Str(s) => Ok(s.clone()),
-                    other => Err(bad(format!("{key}: {other:?} is not a line name"))),
-                })
-                .collect(),
+            Some(ConfigValue::List(items)) => {
+                let mut names = Vec::new();
+                for v in items {
+                    match v {
+                        ConfigValue::Str(s) => names.push(s.clone()),
+                        // GeometricOpponentMultiArea: one list of lines per area.
+                        ConfigValue::List(area) if kind == OpponentKind::GeometricMultiArea => {
+                            for line in area {
+                                match line {
+                                    ConfigValue::Str(s) => names.push(s.clone()),
+                                    other => {
+                                        return Err(bad(format!(
+                                            "{key}: {other:?} is not a line name"
+                                        )));
+                                    }
+                                }
+                            }
+                        }
+                        other => return Err(bad(format!("{key}: {other:?} is not a line name"))),
+                    }
+                }
+                Ok(names)
+            }
             Some(other) => Err(bad(format!("{key} = {other:?} is not a list"))),
         }
     };
@@ -677,7 +519,9 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
         },
     };
     let geometric = match kind {
-        OpponentKind::Geometric => Some(geometric_from(kwargs, &bad)?),
+        OpponentKind::Geometric | OpponentKind::GeometricMultiArea => {
+            Some(geometric_from(kwargs, &bad)?)
+        }
         _ => None,
     };
     Ok(Some(OpponentConfig {
@@ -735,41 +579,4 @@ fn geometric_from(
         )));
     }
     Ok(g)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn evaluates_top_level_names_products_and_nested_literals() {
-        let text = "from grid2op.Opponent import X\n\
-                    try:\n    from a import B\nexcept ImportError:\n    B = C\n\
-                    lines = [\n    \"a_b_1\",  # first\n    'c_d_2',\n]\n\
-                    cooldown = 12 * 24  # one day\n\
-                    per_ts = (\n    0.5  # comment\n)\n\
-                    config = {\n    \"backend\": grid2op.Backend.PandaPowerBackend,\n    \
-                    \"cooldown\": cooldown,\n    \"kw\": {\"lines\": lines, \"x\": -1.5e1},\n    \
-                    \"per_ts\": per_ts,\n    \"none\": None,\n    \"call\": f(1),\n}\n";
-        let c = DatasetConfig::parse(text, "config.py").expect("parses");
-        assert_eq!(
-            c.get("backend"),
-            Some(&ConfigValue::Name(
-                "grid2op.Backend.PandaPowerBackend".into()
-            ))
-        );
-        assert_eq!(c.get("cooldown"), Some(&ConfigValue::Number(288.0)));
-        assert_eq!(c.get("per_ts"), Some(&ConfigValue::Number(0.5)));
-        assert_eq!(c.get("none"), Some(&ConfigValue::None));
-        assert!(matches!(c.get("call"), Some(ConfigValue::Unparsed(_))));
-        let kw = c.get("kw").expect("kw");
-        assert_eq!(
-            kw.get("lines"),
-            Some(&ConfigValue::List(vec![
-                ConfigValue::Str("a_b_1".into()),
-                ConfigValue::Str("c_d_2".into())
-            ]))
-        );
-        assert_eq!(kw.get("x"), Some(&ConfigValue::Number(-15.0)));
-    }
 }

@@ -1,75 +1,153 @@
 //! grid2op's `GridStateFromFileWithForecastsWithMaintenance` draws each scenario's maintenance at
-//! reset from the scenario's `maintenance_meta.json` (per month: a daily probability per line and
-//! a most-per-day). gridsentry does not draw maintenance; it accepts the class only where the
-//! draw is certainly empty (every month the scenario spans has probability 0 or a most of 0), so
-//! that the trajectory is the one grid2op runs, and refuses the scenario otherwise, naming it.
+//! reset from the scenario's `maintenance_meta.json`: on every day of the scenario but its last
+//! that falls on a maintenance weekday (Monday to Friday unless `maintenance_day_of_week` says
+//! otherwise), each listed line is out with the month's daily probability from the starting to
+//! the ending hour, at most the month's most per day (the excess is dropped at random). [`draw`]
+//! follows `_generate_matenance_static`, its quirks included: day k covers rows k · rows-per-day
+//! onwards whatever the hour of the first row, and the k-th drawn flag goes to the k-th
+//! maintenance line in grid order. The draws come from the caller's uniform generator (not
+//! numpy's): tests replay grid2op's schedule instead.
 
 use std::path::Path;
 
 use serde_json::Value;
 
 use super::GridError;
-use crate::env::chronics;
 
-/// Check that grid2op draws no maintenance for scenario folder `chronic`.
-pub fn check_empty(chronic: &Path) -> Result<(), GridError> {
-    let meta_path = chronic.join("maintenance_meta.json");
-    let shown = meta_path.display().to_string();
-    let text = std::fs::read_to_string(&meta_path).map_err(|error| GridError::Io {
-        path: shown.clone(),
-        error,
-    })?;
-    let meta: Value = serde_json::from_str(&text)
-        .map_err(|e| GridError::invalid(&shown, format!("not valid JSON: {e}")))?;
-    let monthly = |key: &str| -> Result<Vec<f64>, GridError> {
-        meta.get(key)
-            .and_then(Value::as_array)
-            .filter(|a| a.len() == 12)
-            .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
-            .ok_or_else(|| GridError::invalid(&shown, format!("{key:?}: expected 12 numbers")))
-    };
-    let proba = monthly("daily_proba_per_month_maintenance")?;
-    let most = monthly("max_daily_number_per_month_maintenance")?;
-    let no_line = meta
-        .get("line_to_maintenance")
-        .and_then(Value::as_array)
-        .is_some_and(Vec::is_empty);
-    if no_line {
-        return Ok(());
-    }
-    let (start_days, minutes_per_row) = start_and_interval(chronic)?;
-    let rows = match chronics::find_table(chronic, "load_p") {
-        Some(p) => chronics::read_table(&p, None)?.rows.len(),
-        None => {
-            return Err(GridError::invalid(
-                chronic.display(),
-                "missing load_p.csv or load_p.csv.bz2",
-            ));
-        }
-    };
-    let last_day = start_days + (rows as i64 * minutes_per_row) / (24 * 60);
-    for day in start_days..=last_day {
-        let month = civil_from_days(day).1;
-        let k = (month - 1) as usize;
-        if proba[k] > 0.0 && most[k] > 0.0 {
-            return Err(GridError::invalid(
-                &shown,
-                format!(
-                    "grid2op draws this scenario's maintenance at random (grid_value_class \
-                     GridStateFromFileWithForecastsWithMaintenance; month {month} has daily \
-                     probability {} and at most {} lines a day); gridsentry does not implement \
-                     drawn maintenance: write the schedule as maintenance.csv in the scenario \
-                     folder instead",
-                    proba[k], most[k]
-                ),
-            ));
-        }
-    }
-    Ok(())
+/// A scenario's `maintenance_meta.json`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaintenanceMeta {
+    pub starting_hour: f64,
+    pub ending_hour: f64,
+    pub lines: Vec<String>,
+    pub daily_proba_per_month: [f64; 12],
+    pub max_daily_number_per_month: [usize; 12],
+    /// Weekdays (Monday = 0) on which maintenance may start.
+    pub days_of_week: Vec<u32>,
 }
 
-/// Day number (days since 1970-01-01) of `start_datetime.info` and minutes of `time_interval.info`.
-fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
+impl MaintenanceMeta {
+    pub fn read(chronic: &Path) -> Result<MaintenanceMeta, GridError> {
+        let path = chronic.join("maintenance_meta.json");
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(&path).map_err(|error| GridError::Io {
+            path: shown.clone(),
+            error,
+        })?;
+        let meta: Value = serde_json::from_str(&text)
+            .map_err(|e| GridError::invalid(&shown, format!("not valid JSON: {e}")))?;
+        let bad = |what: String| GridError::invalid(&shown, what);
+        let monthly = |key: &str| -> Result<[f64; 12], GridError> {
+            meta.get(key)
+                .and_then(Value::as_array)
+                .filter(|a| a.len() == 12)
+                .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
+                .and_then(|v| <[f64; 12]>::try_from(v).ok())
+                .ok_or_else(|| bad(format!("{key:?}: expected 12 numbers")))
+        };
+        let proba = monthly("daily_proba_per_month_maintenance")?;
+        if let Some(p) = proba.iter().find(|p| !(0.0..=1.0).contains(*p)) {
+            return Err(bad(format!("daily probability {p} is not in [0, 1]")));
+        }
+        let most = monthly("max_daily_number_per_month_maintenance")?;
+        if let Some(m) = most.iter().find(|m| **m < 0.0 || m.fract() != 0.0) {
+            return Err(bad(format!("most per day {m} is not a whole number")));
+        }
+        let hour = |key: &str| -> Result<f64, GridError> {
+            meta.get(key)
+                .and_then(Value::as_f64)
+                .filter(|h| (0.0..=24.0).contains(h))
+                .ok_or_else(|| bad(format!("{key:?}: expected an hour in [0, 24]")))
+        };
+        let mut lines: Vec<String> = meta
+            .get("line_to_maintenance")
+            .and_then(Value::as_array)
+            .and_then(|a| a.iter().map(|v| v.as_str().map(str::to_string)).collect())
+            .ok_or_else(|| bad("\"line_to_maintenance\": expected a list of line names".into()))?;
+        // grid2op keeps them as a set.
+        lines.sort();
+        lines.dedup();
+        let days_of_week = match meta.get("maintenance_day_of_week") {
+            None => (0..5).collect(),
+            Some(v) => v
+                .as_array()
+                .and_then(|a| {
+                    a.iter()
+                        .map(|d| d.as_u64().filter(|d| *d < 7).map(|d| d as u32))
+                        .collect()
+                })
+                .ok_or_else(|| bad("\"maintenance_day_of_week\": expected weekdays 0..6".into()))?,
+        };
+        Ok(MaintenanceMeta {
+            starting_hour: hour("maintenance_starting_hour")?,
+            ending_hour: hour("maintenance_ending_hour")?,
+            lines,
+            daily_proba_per_month: proba,
+            max_daily_number_per_month: most.map(|m| m as usize),
+            days_of_week,
+        })
+    }
+}
+
+/// The maintenance grid2op's class would draw for scenario folder `chronic` of `rows` rows, over
+/// lines `line_names` (grid order): `[row][line]`, true = out. `uniform` draws in [0, 1).
+pub fn draw(
+    chronic: &Path,
+    line_names: &[String],
+    rows: usize,
+    uniform: &mut dyn FnMut() -> f64,
+) -> Result<Vec<Vec<bool>>, GridError> {
+    let meta = MaintenanceMeta::read(chronic)?;
+    let mut out = vec![vec![false; line_names.len()]; rows];
+    let in_grid: Vec<usize> = (0..line_names.len())
+        .filter(|&l| meta.lines.binary_search(&line_names[l]).is_ok())
+        .collect();
+    if in_grid.is_empty() {
+        return Ok(out);
+    }
+    if in_grid.len() != meta.lines.len() {
+        return Err(GridError::invalid(
+            chronic.join("maintenance_meta.json").display(),
+            "some lines of line_to_maintenance are not in the grid (grid2op refuses it too)",
+        ));
+    }
+    let (start_day, start_minute, minutes_per_row) = start_and_interval(chronic)?;
+    let per_day = (24 * 60 / minutes_per_row) as usize;
+    let row_of_hour = |h: f64| (h * 60.0 / minutes_per_row as f64) as usize;
+    let (begin, end) = (
+        row_of_hour(meta.starting_hour),
+        row_of_hour(meta.ending_hour),
+    );
+    // The calendar days the rows span, the last left out.
+    let last_day =
+        start_day + (start_minute + (rows.max(1) as i64 - 1) * minutes_per_row) / (24 * 60);
+    for (k, day) in (start_day..last_day).enumerate() {
+        let weekday = (day + 3).rem_euclid(7) as u32;
+        if !meta.days_of_week.contains(&weekday) {
+            continue;
+        }
+        let month = (civil_from_days(day).1 - 1) as usize;
+        let p = meta.daily_proba_per_month[month];
+        let most = meta.max_daily_number_per_month[month];
+        let mut drawn: Vec<usize> = (0..in_grid.len()).filter(|_| uniform() < p).collect();
+        while drawn.len() > most {
+            let at = ((uniform() * drawn.len() as f64) as usize).min(drawn.len() - 1);
+            drawn.remove(at);
+        }
+        let first = k * per_day;
+        for r in (first + begin)..(first + end).min(first + per_day) {
+            let Some(row) = out.get_mut(r) else { break };
+            for &j in &drawn {
+                row[in_grid[j]] = true;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Day number (days since 1970-01-01) and minute of the day of `start_datetime.info`, and minutes
+/// of `time_interval.info`.
+fn start_and_interval(chronic: &Path) -> Result<(i64, i64, i64), GridError> {
     let read = |name: &str| -> Result<(String, String), GridError> {
         let path = chronic.join(name);
         let shown = path.display().to_string();
@@ -96,6 +174,23 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
             format!("{start:?}: no such date"),
         ));
     }
+    let clock: Vec<i64> = start
+        .split_whitespace()
+        .nth(1)
+        .unwrap_or("00:00")
+        .split(':')
+        .map(|p| p.parse::<i64>().ok())
+        .collect::<Option<Vec<_>>>()
+        .unwrap_or_default();
+    let start_minute = match clock[..] {
+        [h, m] | [h, m, _] if (0..24).contains(&h) && (0..60).contains(&m) => h * 60 + m,
+        _ => {
+            return Err(GridError::invalid(
+                shown,
+                format!("{start:?}: the time after the date is not HH:MM"),
+            ));
+        }
+    };
     let (interval, shown) = read("time_interval.info")?;
     let hm: Vec<i64> = interval
         .split(':')
@@ -111,7 +206,7 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
             ));
         }
     };
-    Ok((days_from_civil(y, m, d), minutes))
+    Ok((days_from_civil(y, m, d), start_minute, minutes))
 }
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).

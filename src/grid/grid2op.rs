@@ -103,15 +103,7 @@ fn apply_thermal_limits(
 ) -> Result<(), GridError> {
     let config = dir.join("config.py");
     let cfg_shown = config.display().to_string();
-    let limits = if config.is_file() {
-        let text = std::fs::read_to_string(&config).map_err(|source| GridError::Io {
-            path: cfg_shown.clone(),
-            error: source,
-        })?;
-        parse_thermal_limits(&text, &cfg_shown)?
-    } else {
-        None
-    };
+    let limits = super::dataset_features::thermal_limits(dir)?;
     let Some(limits) = limits else {
         let missing = if config.is_file() {
             "config.py has no \"thermal_limits\" list"
@@ -658,47 +650,6 @@ pub fn from_pandapower(text: &str, path: &str) -> Result<Network, GridError> {
     };
     net.initial_topology = net.default_topology();
     Ok(net)
-}
-
-/// `"thermal_limits": [ ... ]` from a grid2op `config.py` (values stored as float32 by grid2op).
-fn parse_thermal_limits(text: &str, path: &str) -> Result<Option<Vec<f64>>, GridError> {
-    let Some(at) = text
-        .find("\"thermal_limits\"")
-        .or_else(|| text.find("'thermal_limits'"))
-    else {
-        return Ok(None);
-    };
-    let rest = &text[at..];
-    let (Some(open), Some(close)) = (rest.find('['), rest.find(']')) else {
-        return Err(GridError::invalid(
-            path,
-            "thermal_limits: expected a list [ ... ]",
-        ));
-    };
-    if close < open {
-        return Err(GridError::invalid(
-            path,
-            "thermal_limits: expected a list [ ... ]",
-        ));
-    }
-    rest[open + 1..close]
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| {
-            s.parse::<f32>()
-                .ok()
-                .filter(|v| v.is_finite() && *v > 0.0)
-                .map(f64::from)
-                .ok_or_else(|| {
-                    GridError::invalid(
-                        path,
-                        format!("thermal_limits: {s:?} is not a positive number"),
-                    )
-                })
-        })
-        .collect::<Result<Vec<_>, _>>()
-        .map(Some)
 }
 
 fn read_prods_charac(path: &Path, net: &Network) -> Result<Vec<GenCharacteristics>, GridError> {

@@ -3,6 +3,7 @@
 //! each element end sits on). Loaders for grid2op dataset folders and MATPOWER `.m` cases live in
 //! the submodules; the power flow (`crate::powerflow`) only reads this model.
 
+pub mod config_py;
 pub mod dataset_features;
 pub mod generated_maintenance;
 pub mod grid2op;

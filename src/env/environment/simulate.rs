@@ -58,6 +58,10 @@ impl Env {
             layout,
             nothing,
             params,
+            rules,
+            forecast_horizons,
+            draws_maintenance,
+            maintenance_replay: _,
             thermal_limits,
             chronics,
             opponent: _,
@@ -89,6 +93,9 @@ impl Env {
         self.layout.clone_from(layout);
         self.nothing.clone_from(nothing);
         self.params.clone_from(params);
+        self.rules.clone_from(rules);
+        self.forecast_horizons = *forecast_horizons;
+        self.draws_maintenance = *draws_maintenance;
         self.thermal_limits.clone_from(thermal_limits);
         self.chronics.clone_from(chronics);
         self.net.clone_from(net);

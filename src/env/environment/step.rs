@@ -258,18 +258,8 @@ impl Env {
             act.affected(&self.layout, &connected_before)
         };
         if !info.is_ambiguous {
-            let why = if lines.len() > self.params.max_line_status_changed {
-                Some(format!(
-                    "{} lines affected (max {})",
-                    lines.len(),
-                    self.params.max_line_status_changed
-                ))
-            } else if subs.len() > self.params.max_sub_changed {
-                Some(format!(
-                    "{} substations affected (max {})",
-                    subs.len(),
-                    self.params.max_sub_changed
-                ))
+            let why = if let Some(why) = self.rules.too_many(&lines, &subs, &self.params) {
+                Some(why)
             } else if let Some(&l) = lines.iter().find(|&&l| self.cooldown_line[l] > 0) {
                 Some(format!(
                     "line {l} is in cooldown for {} steps",
