@@ -11,13 +11,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+use gridsentry::cli::inspect;
 use gridsentry::msgs::{
     Candidate, GridAction, GridEvent, GridInfo, GridTelemetry, Message, NodeStatus, Recommendation,
     Time, Topic, action_kind, event_kind, reason, topics,
 };
 use gridsentry::record::{
-    LogReader, RecordError, Recorder, RecorderConfig, RecorderHandle, is_finished, print_summary,
-    read_log, recover, recover_dir, summarize, write_csv, write_csv_files,
+    LogReader, RecordError, Recorder, RecorderConfig, RecorderHandle, is_finished, read_log,
+    recover, recover_dir, summarize,
 };
 use serde_json::json;
 
@@ -508,8 +509,8 @@ fn every_message_type_decodes_in_python_and_summarizes() {
     assert_eq!(s.recommendations.models, vec!["gtrxl-case14-v3"]);
     assert_eq!(s.node_status.len(), 1);
     let n = &s.node_status[0];
-    assert_eq!((n.messages, n.received, n.published), (2, 6, 5));
-    assert_eq!(n.last_error, "simulation diverged at step 5");
+    assert_eq!((n.messages, n.last.received, n.last.published), (2, 6, 5));
+    assert_eq!(n.last.last_error, "simulation diverged at step 5");
     assert!(s.decode_errors.is_empty() && s.read_errors.is_empty());
     assert!(
         s.metadata
@@ -518,7 +519,12 @@ fn every_message_type_decodes_in_python_and_summarizes() {
     );
 
     // CSV: a header and one row per message, quoted where needed.
-    let csv = s.to_csv();
+    let mut streamed = Vec::new();
+    assert_eq!(
+        inspect::csv::write(&[&path], &mut streamed).unwrap(),
+        msgs.len() as u64
+    );
+    let csv = String::from_utf8(streamed).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), msgs.len() + 1);
     assert_eq!(
@@ -535,11 +541,8 @@ fn every_message_type_decodes_in_python_and_summarizes() {
             .iter()
             .any(|l| l.contains("\"sub 1: busbar 2 for gen_1_1, load_1_0 (topology)"))
     );
-    let mut streamed = Vec::new();
-    assert_eq!(write_csv(&path, &mut streamed).unwrap(), msgs.len() as u64);
-    assert_eq!(String::from_utf8(streamed).unwrap(), csv);
     let mut twice = Vec::new();
-    let rows = write_csv_files(&[&path, &path], &mut twice).unwrap();
+    let rows = inspect::csv::write(&[&path, &path], &mut twice).unwrap();
     assert_eq!(rows, 2 * msgs.len() as u64);
     assert_eq!(
         String::from_utf8(twice).unwrap().lines().count(),
@@ -547,7 +550,7 @@ fn every_message_type_decodes_in_python_and_summarizes() {
     );
 
     // Text and JSON forms.
-    let text = print_summary(&s, false);
+    let text = inspect::text::summary(&s);
     for needle in [
         "finished",
         "2 attacks, 1 protection trips, 1 game overs",
@@ -558,7 +561,7 @@ fn every_message_type_decodes_in_python_and_summarizes() {
     ] {
         assert!(text.contains(needle), "{needle:?} not in:\n{text}");
     }
-    let j: serde_json::Value = serde_json::from_str(&print_summary(&s, true)).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&inspect::summary_json(&s)).unwrap();
     assert_eq!(j["events"]["attacks"][1]["line"], 4);
     assert_eq!(j["recommendations"]["by_reason"]["policy"], 1);
 }
@@ -1025,7 +1028,7 @@ fn bad_input_gives_clear_errors_and_partial_recovery() {
     let s = summarize(&bad).unwrap();
     assert_eq!(s.read_errors.len(), 1);
     assert_eq!(s.telemetry.messages, ok as u64);
-    assert!(print_summary(&s, false).contains("read error:"));
+    assert!(inspect::text::summary(&s).contains("read error:"));
     let rep = recover(&bad).unwrap();
     assert_eq!((rep.messages, rep.corrupt_records), (ok as u64, 1));
     assert!(rep.was_finished && !rep.truncated);

@@ -7,7 +7,7 @@ mod demo;
 mod doctor;
 mod episode;
 mod eval;
-mod inspect;
+pub mod inspect;
 mod node;
 mod pf;
 mod recover;

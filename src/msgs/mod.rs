@@ -72,6 +72,14 @@ pub struct GridInfo {
     pub attackable_lines: Vec<i32>,
 }
 
+impl GridInfo {
+    /// The name of line `line` (`None` for -1 or an index past `line_names`).
+    pub fn line_name(&self, line: i32) -> Option<&str> {
+        let i = usize::try_from(line).ok()?;
+        self.line_names.get(i).map(String::as_str)
+    }
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GridTelemetry {
     pub stamp: Time,
@@ -105,12 +113,39 @@ pub struct GridTelemetry {
     pub gen_v_forecast: Vec<f64>,
 }
 
+impl GridTelemetry {
+    /// The highest `a_or / thermal_limit` over the lines with a positive limit in `grid` and a
+    /// finite current, and its line index.
+    pub fn max_rho(&self, grid: &GridInfo) -> Option<(f64, usize)> {
+        let mut best: Option<(f64, usize)> = None;
+        for (i, (&a, &lim)) in self.a_or.iter().zip(&grid.thermal_limits).enumerate() {
+            if lim > 0.0 && a.is_finite() {
+                let rho = a / lim;
+                if best.is_none_or(|(b, _)| rho > b) {
+                    best = Some((rho, i));
+                }
+            }
+        }
+        best
+    }
+}
+
 /// `GridAction.kind` values.
 pub mod action_kind {
     pub const DO_NOTHING: u8 = 0;
     pub const TOPOLOGY: u8 = 1;
     pub const RECONNECT: u8 = 2;
     pub const REDISPATCH: u8 = 3;
+
+    pub fn name(k: u8) -> &'static str {
+        match k {
+            DO_NOTHING => "do_nothing",
+            TOPOLOGY => "topology",
+            RECONNECT => "reconnect",
+            REDISPATCH => "redispatch",
+            _ => "unknown",
+        }
+    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

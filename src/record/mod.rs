@@ -27,7 +27,7 @@
 //!   [`read_contract_messages`]: the decoded contract messages of a log (for `replay`).
 //! - [`recover`], [`recover_to`], [`recover_in_place`], [`recover_dir`]: finished copies of
 //!   unfinished files (`gridsentry recover`, and every node with `--record` on start).
-//! - [`summarize`], [`LogSummary`], [`print_summary`]: what is in a log, as text, JSON or CSV.
+//! - [`summarize`], [`LogSummary`]: what is in a log, as data (`gridsentry inspect` renders it).
 
 mod background;
 mod frame;
@@ -50,9 +50,8 @@ pub use recover::{
     DirRecovery, FailedRecovery, RecoverReport, recover, recover_dir, recover_in_place, recover_to,
 };
 pub use summary::{
-    ChannelSummary, EventInfo, EventSummary, FileSummary, GridSummary, LogRow, LogSummary,
-    MetadataSummary, NodeStatusLast, RecommendationSummary, TelemetrySummary, print_summary,
-    summarize, summarize_files, write_csv, write_csv_files,
+    ChannelSummary, EventInfo, EventSummary, FileSummary, GridSummary, LogSummary, MetadataSummary,
+    NodeStatusLast, RecommendationSummary, TelemetrySummary, summarize, summarize_files,
 };
 pub use writer::{LogCompression, Recorder, RecorderConfig, RecorderStats};
 

@@ -1,20 +1,18 @@
 //! What is in a log (`gridsentry inspect`): channels, counts, span, attacks, trips, game overs,
-//! scenarios, recommendations, node status; as JSON ([`LogSummary`] is `Serialize`), text
-//! ([`print_summary`]) or CSV, one row per message ([`LogSummary::to_csv`], [`write_csv`]).
-//! Messages are decoded with [`crate::msgs`]; one that does not decode is counted per topic.
+//! scenarios, recommendations, node status, as data ([`LogSummary`], `Serialize`); the command
+//! renders it (`cli::inspect`). Messages are decoded with [`crate::msgs`]; one that does not
+//! decode is counted per topic.
 
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use super::reader::{LogMessage, LogReader};
-use super::{EXTENSION, RecordError, utc_iso};
+use super::{EXTENSION, RecordError};
 use crate::msgs::{
-    GridAction, GridEvent, GridInfo, GridTelemetry, Message, NodeStatus, Recommendation,
-    action_kind, event_kind, reason,
+    GridEvent, GridInfo, GridTelemetry, Message, NodeStatus, Recommendation, action_kind,
+    event_kind, reason,
 };
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -118,36 +116,13 @@ pub struct RecommendationSummary {
     pub latency_us_max: Option<u64>,
 }
 
-/// The last status message of one node.
+/// The last status message of one node, when it was logged and how many that node sent.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct NodeStatusLast {
-    pub node: String,
     pub log_time_ns: u64,
     pub messages: u64,
-    pub state: String,
-    pub uptime_ms: u64,
-    pub received: u64,
-    pub rejected: u64,
-    pub published: u64,
-    pub dropped: u64,
-    pub latency_p50_us: f64,
-    pub latency_p99_us: f64,
-    pub latency_max_us: f64,
-    pub reject_reasons: Vec<String>,
-    pub last_error: String,
-}
-
-/// One message, described for a spreadsheet.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct LogRow {
-    pub log_time_ns: u64,
-    pub topic: String,
-    pub ros_type: String,
-    pub sequence: u32,
-    pub step: Option<u32>,
-    /// Event kind, recommendation reason, node state, … (empty when none applies).
-    pub kind: String,
-    pub description: String,
+    #[serde(flatten)]
+    pub last: NodeStatus,
 }
 
 /// What is in a log (one file or several, e.g. a rotated recording).
@@ -170,157 +145,10 @@ pub struct LogSummary {
     pub decode_errors: BTreeMap<String, u64>,
     /// Files or records that could not be read (damaged chunks, unreadable files of a directory).
     pub read_errors: Vec<String>,
-    /// One row per message (for [`LogSummary::to_csv`]); not in the JSON.
-    #[serde(skip)]
-    pub rows: Vec<LogRow>,
-}
-
-const CSV_HEADER: &str = "log_time_ns,log_time_utc,topic,type,sequence,step,kind,description\n";
-
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
-impl LogRow {
-    fn csv_line(&self) -> String {
-        format!(
-            "{},{},{},{},{},{},{},{}\n",
-            self.log_time_ns,
-            utc_iso(self.log_time_ns),
-            csv_field(&self.topic),
-            csv_field(&self.ros_type),
-            self.sequence,
-            self.step.map(|s| s.to_string()).unwrap_or_default(),
-            csv_field(&self.kind),
-            csv_field(&self.description),
-        )
-    }
-}
-
-impl LogSummary {
-    /// One row per message: `log_time_ns, log_time_utc, topic, type, sequence, step, kind,
-    /// description`.
-    pub fn to_csv(&self) -> String {
-        let mut s = String::from(CSV_HEADER);
-        for r in &self.rows {
-            s.push_str(&r.csv_line());
-        }
-        s
-    }
-}
-
-fn action_kind_name(k: u8) -> &'static str {
-    match k {
-        action_kind::DO_NOTHING => "do_nothing",
-        action_kind::TOPOLOGY => "topology",
-        action_kind::RECONNECT => "reconnect",
-        action_kind::REDISPATCH => "redispatch",
-        _ => "unknown",
-    }
 }
 
 fn line_name(grid: Option<&GridInfo>, line: i32) -> Option<String> {
-    let g = grid?;
-    usize::try_from(line)
-        .ok()
-        .and_then(|i| g.line_names.get(i))
-        .cloned()
-}
-
-/// Max `a_or / thermal_limit` and its line.
-fn max_rho(t: &GridTelemetry, grid: Option<&GridInfo>) -> Option<(f64, usize)> {
-    let g = grid?;
-    let mut best: Option<(f64, usize)> = None;
-    for (i, (&a, &lim)) in t.a_or.iter().zip(&g.thermal_limits).enumerate() {
-        if lim > 0.0 && a.is_finite() {
-            let rho = a / lim;
-            if best.is_none_or(|(b, _)| rho > b) {
-                best = Some((rho, i));
-            }
-        }
-    }
-    best
-}
-
-fn action_text(a: &GridAction) -> String {
-    if a.description.is_empty() {
-        action_kind_name(a.kind).to_string()
-    } else {
-        a.description.clone()
-    }
-}
-
-/// (step, kind, description) of a decoded message.
-fn describe(msg: &Message, grid: Option<&GridInfo>) -> (Option<u32>, String, String) {
-    match msg {
-        Message::GridInfo(g) => (
-            None,
-            String::new(),
-            format!(
-                "grid {}: {} substations, {} lines, {} generators, {} loads",
-                g.grid_id, g.n_sub, g.n_line, g.n_gen, g.n_load
-            ),
-        ),
-        Message::Telemetry(t) => {
-            let out = t.line_status.iter().filter(|s| !**s).count();
-            let mut d = format!("scenario {} step {} seq {}", t.scenario, t.step, t.seq);
-            if let Some((rho, i)) = max_rho(t, grid) {
-                let name = line_name(grid, i as i32).unwrap_or_else(|| i.to_string());
-                let _ = write!(d, ", max rho {rho:.3} on {name}");
-            }
-            let _ = write!(d, ", {out} lines out");
-            (Some(t.step), String::new(), d)
-        }
-        Message::Recommendation(r) => (
-            Some(r.step),
-            reason::name(r.reason).to_string(),
-            format!(
-                "{} ({}), rho {:.3} -> {:.3}, {} candidates, {} us, model {}",
-                action_text(&r.action),
-                action_kind_name(r.action.kind),
-                r.current_max_rho,
-                r.simulated_max_rho,
-                r.candidates.len(),
-                r.latency_us,
-                r.model_id
-            ),
-        ),
-        Message::Event(e) => {
-            let mut d = format!("scenario {} step {}", e.scenario, e.step);
-            if e.line >= 0 {
-                let name = line_name(grid, e.line).unwrap_or_else(|| e.line.to_string());
-                let _ = write!(d, ", line {} ({name})", e.line);
-            }
-            if e.duration > 0 {
-                let _ = write!(d, " for {} steps", e.duration);
-            }
-            if !e.detail.is_empty() {
-                let _ = write!(d, ": {}", e.detail);
-            }
-            (Some(e.step), event_kind::name(e.kind).to_string(), d)
-        }
-        Message::Status(s) => {
-            let mut d = format!(
-                "{}: received {} rejected {} published {} dropped {}, latency p50 {:.0} p99 {:.0} max {:.0} us",
-                s.node,
-                s.received,
-                s.rejected,
-                s.published,
-                s.dropped,
-                s.latency_p50_us,
-                s.latency_p99_us,
-                s.latency_max_us
-            );
-            if !s.last_error.is_empty() {
-                let _ = write!(d, ", last error: {}", s.last_error);
-            }
-            (None, s.state.clone(), d)
-        }
-    }
+    grid?.line_name(line).map(str::to_string)
 }
 
 /// Accumulates a summary over messages (in log order).
@@ -332,7 +160,6 @@ struct Summarizer {
     last_seq: Option<u64>,
     latency_sum: f64,
     nodes: BTreeMap<String, NodeStatusLast>,
-    keep_rows: bool,
 }
 
 impl Summarizer {
@@ -348,7 +175,7 @@ impl Summarizer {
         }
     }
 
-    fn add(&mut self, m: &LogMessage) -> Option<LogRow> {
+    fn add(&mut self, m: &LogMessage) {
         let s = &mut self.s;
         s.messages += 1;
         s.first_log_ns = Some(s.first_log_ns.map_or(m.log_time, |t| t.min(m.log_time)));
@@ -365,23 +192,11 @@ impl Summarizer {
         ch.messages += 1;
         ch.first_log_ns = Some(ch.first_log_ns.map_or(m.log_time, |t| t.min(m.log_time)));
         ch.last_log_ns = Some(ch.last_log_ns.map_or(m.log_time, |t| t.max(m.log_time)));
-        let decoded = match m.decode() {
-            Ok(d) => d,
-            Err(e) => {
-                ch.decode_errors += 1;
-                *s.decode_errors.entry(m.topic().to_string()).or_default() += 1;
-                return Some(LogRow {
-                    log_time_ns: m.log_time,
-                    topic: m.topic().to_string(),
-                    ros_type: m.ros_type().to_string(),
-                    sequence: m.sequence,
-                    step: None,
-                    kind: "undecodable".into(),
-                    description: e.to_string(),
-                });
-            }
+        let Ok(decoded) = m.decode() else {
+            ch.decode_errors += 1;
+            *s.decode_errors.entry(m.topic().to_string()).or_default() += 1;
+            return;
         };
-        let (step, kind, description) = describe(&decoded, self.grid.as_ref());
         match &decoded {
             Message::GridInfo(g) => {
                 self.s.grid = Some(GridSummary {
@@ -400,15 +215,6 @@ impl Summarizer {
             Message::Event(e) => self.add_event(e, m.log_time),
             Message::Status(st) => self.add_status(st, m.log_time),
         }
-        Some(LogRow {
-            log_time_ns: m.log_time,
-            topic: m.topic().to_string(),
-            ros_type: m.ros_type().to_string(),
-            sequence: m.sequence,
-            step,
-            kind,
-            description,
-        })
     }
 
     fn add_telemetry(&mut self, t: &GridTelemetry) {
@@ -427,7 +233,7 @@ impl Summarizer {
         self.last_seq = Some(t.seq);
         let out = t.line_status.iter().filter(|s| !**s).count() as u32;
         ts.max_lines_out = ts.max_lines_out.max(out);
-        if let Some((rho, i)) = max_rho(t, self.grid.as_ref())
+        if let Some((rho, i)) = self.grid.as_ref().and_then(|g| t.max_rho(g))
             && ts.max_rho.is_none_or(|b| rho > b)
         {
             ts.max_rho = Some(rho);
@@ -443,7 +249,7 @@ impl Summarizer {
             .entry(reason::name(r.reason).to_string())
             .or_default() += 1;
         *rs.by_action_kind
-            .entry(action_kind_name(r.action.kind).to_string())
+            .entry(action_kind::name(r.action.kind).to_string())
             .or_default() += 1;
         if r.action.kind != action_kind::DO_NOTHING {
             rs.non_do_nothing += 1;
@@ -478,23 +284,9 @@ impl Summarizer {
 
     fn add_status(&mut self, st: &NodeStatus, log_time_ns: u64) {
         let n = self.nodes.entry(st.node.clone()).or_default();
-        let messages = n.messages + 1;
-        *n = NodeStatusLast {
-            node: st.node.clone(),
-            log_time_ns,
-            messages,
-            state: st.state.clone(),
-            uptime_ms: st.uptime_ms,
-            received: st.received,
-            rejected: st.rejected,
-            published: st.published,
-            dropped: st.dropped,
-            latency_p50_us: st.latency_p50_us,
-            latency_p99_us: st.latency_p99_us,
-            latency_max_us: st.latency_max_us,
-            reject_reasons: st.reject_reasons.clone(),
-            last_error: st.last_error.clone(),
-        };
+        n.log_time_ns = log_time_ns;
+        n.messages += 1;
+        n.last = st.clone();
     }
 
     fn read_file(&mut self, path: &Path) -> Result<(), RecordError> {
@@ -504,11 +296,7 @@ impl Summarizer {
             match item {
                 Ok(m) => {
                     messages += 1;
-                    if let Some(row) = self.add(&m)
-                        && self.keep_rows
-                    {
-                        self.s.rows.push(row);
-                    }
+                    self.add(&m);
                 }
                 Err(e) => self.s.read_errors.push(e.to_string()),
             }
@@ -587,10 +375,7 @@ pub fn summarize(path: impl AsRef<Path>) -> Result<LogSummary, RecordError> {
                 path.display()
             )));
         }
-        let mut sum = Summarizer {
-            keep_rows: true,
-            ..Summarizer::default()
-        };
+        let mut sum = Summarizer::default();
         for f in &files {
             if let Err(e) = sum.read_file(f) {
                 sum.s.read_errors.push(e.to_string());
@@ -605,251 +390,9 @@ pub fn summarize(path: impl AsRef<Path>) -> Result<LogSummary, RecordError> {
 /// Summarizes several files as one log (in the order given); any file that cannot be opened is
 /// an error.
 pub fn summarize_files<P: AsRef<Path>>(paths: &[P]) -> Result<LogSummary, RecordError> {
-    let mut sum = Summarizer {
-        keep_rows: true,
-        ..Summarizer::default()
-    };
+    let mut sum = Summarizer::default();
     for p in paths {
         sum.read_file(p.as_ref())?;
     }
     Ok(sum.finish())
-}
-
-/// Streams the CSV of [`LogSummary::to_csv`] for a log (file or directory) without keeping the
-/// rows in memory; returns the number of rows.
-pub fn write_csv(path: impl AsRef<Path>, out: &mut dyn Write) -> Result<u64, RecordError> {
-    let path = path.as_ref();
-    if path.is_dir() {
-        write_csv_files(&mcap_files(path)?, out)
-    } else {
-        write_csv_files(&[path], out)
-    }
-}
-
-/// [`write_csv`] for several files as one log: one header, the rows of each file in turn.
-pub fn write_csv_files<P: AsRef<Path>>(
-    files: &[P],
-    out: &mut dyn Write,
-) -> Result<u64, RecordError> {
-    let werr = |e| RecordError::io(Path::new("<csv output>"), "writing", e);
-    out.write_all(CSV_HEADER.as_bytes()).map_err(werr)?;
-    let mut sum = Summarizer::default();
-    let mut rows = 0;
-    for f in files {
-        for item in LogReader::open(f.as_ref())? {
-            let m = match item {
-                Ok(m) => m,
-                Err(e) => {
-                    tracing::warn!(error = %e, "skipping a damaged record");
-                    continue;
-                }
-            };
-            if let Some(row) = sum.add(&m) {
-                out.write_all(row.csv_line().as_bytes()).map_err(werr)?;
-                rows += 1;
-            }
-        }
-    }
-    Ok(rows)
-}
-
-fn fmt_time(ns: Option<u64>) -> String {
-    ns.map_or_else(|| "-".to_string(), utc_iso)
-}
-
-fn event_line(out: &mut String, what: &str, e: &EventInfo) {
-    let _ = write!(out, "    {what} {} step {}", utc_iso(e.log_time_ns), e.step);
-    if e.line >= 0 {
-        let _ = write!(out, " line {}", e.line);
-        if let Some(n) = &e.line_name {
-            let _ = write!(out, " ({n})");
-        }
-    }
-    if e.duration > 0 {
-        let _ = write!(out, " for {} steps", e.duration);
-    }
-    if !e.scenario.is_empty() {
-        let _ = write!(out, " [{}]", e.scenario);
-    }
-    if !e.detail.is_empty() {
-        let _ = write!(out, ": {}", e.detail);
-    }
-    out.push('\n');
-}
-
-fn counts(map: &BTreeMap<String, u64>) -> String {
-    map.iter()
-        .map(|(k, v)| format!("{k} {v}"))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
-/// The summary as pretty JSON (`json`) or as readable text.
-pub fn print_summary(s: &LogSummary, json: bool) -> String {
-    if json {
-        return serde_json::to_string_pretty(s)
-            .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-    }
-    let mut o = String::new();
-    for f in &s.files {
-        let state = if f.finished {
-            "finished".to_string()
-        } else {
-            format!("UNFINISHED: {}", f.end.as_deref().unwrap_or("no footer"))
-        };
-        let _ = writeln!(o, "file {} ({} messages, {state})", f.path, f.messages);
-        if f.corrupt_records > 0 {
-            let _ = write!(o, "  {} damaged records skipped", f.corrupt_records);
-            if f.bytes_skipped > 0 {
-                let _ = write!(o, " ({} bytes of damaged framing)", f.bytes_skipped);
-            }
-            o.push('\n');
-        }
-    }
-    let _ = writeln!(
-        o,
-        "span {} .. {} ({:.3} s), {} messages",
-        fmt_time(s.first_log_ns),
-        fmt_time(s.last_log_ns),
-        s.span_s,
-        s.messages
-    );
-    let _ = writeln!(o, "channels:");
-    let w = s.channels.iter().map(|c| c.topic.len()).max().unwrap_or(0);
-    let wt = s
-        .channels
-        .iter()
-        .map(|c| c.ros_type.len())
-        .max()
-        .unwrap_or(0);
-    for c in &s.channels {
-        let _ = write!(
-            o,
-            "  {:w$}  {:wt$}  {:>7} msgs  {} .. {}",
-            c.topic,
-            c.ros_type,
-            c.messages,
-            fmt_time(c.first_log_ns),
-            fmt_time(c.last_log_ns)
-        );
-        if c.decode_errors > 0 {
-            let _ = write!(o, "  ({} undecodable)", c.decode_errors);
-        }
-        o.push('\n');
-    }
-    if let Some(m) = s.metadata.iter().find(|m| m.name == super::METADATA_NAME) {
-        let _ = writeln!(
-            o,
-            "metadata: {}",
-            m.entries
-                .iter()
-                .map(|(k, v)| if v.len() > 60 || v.contains('\n') {
-                    format!("{k}=({} bytes; --json shows it)", v.len())
-                } else {
-                    format!("{k}={v}")
-                })
-                .collect::<Vec<_>>()
-                .join(" ")
-        );
-    }
-    if let Some(g) = &s.grid {
-        let _ = writeln!(
-            o,
-            "grid {}: {} substations, {} lines, {} generators, {} loads",
-            g.grid_id, g.n_sub, g.n_line, g.n_gen, g.n_load
-        );
-    }
-    let t = &s.telemetry;
-    let _ = write!(o, "telemetry: {} messages", t.messages);
-    if let (Some(a), Some(b)) = (t.first_step, t.last_step) {
-        let _ = write!(o, ", steps {a}..{b}");
-    }
-    if !t.scenarios.is_empty() {
-        let _ = write!(o, ", scenarios {}", t.scenarios.join(", "));
-    }
-    if let Some(r) = t.max_rho {
-        let _ = write!(
-            o,
-            ", max rho {r:.3} at step {}{}",
-            t.max_rho_step.unwrap_or_default(),
-            t.max_rho_line
-                .as_ref()
-                .map(|l| format!(" on {l}"))
-                .unwrap_or_default()
-        );
-    }
-    if t.max_lines_out > 0 {
-        let _ = write!(o, ", up to {} lines out", t.max_lines_out);
-    }
-    if t.seq_gaps > 0 {
-        let _ = write!(o, ", {} seq gaps", t.seq_gaps);
-    }
-    o.push('\n');
-    let e = &s.events;
-    let _ = writeln!(
-        o,
-        "events: {} ({}); {} attacks, {} protection trips, {} game overs",
-        e.messages,
-        counts(&e.by_kind),
-        e.attacks.len(),
-        e.protection_trips.len(),
-        e.game_overs.len()
-    );
-    // The notable events in log order.
-    let mut notable: Vec<(&str, &EventInfo)> = [
-        ("scenario start", &e.scenario_starts),
-        ("attack", &e.attacks),
-        ("protection trip", &e.protection_trips),
-        ("game over", &e.game_overs),
-        ("scenario end", &e.scenario_ends),
-    ]
-    .into_iter()
-    .flat_map(|(what, list)| list.iter().map(move |ev| (what, ev)))
-    .collect();
-    notable.sort_by_key(|(_, ev)| ev.log_time_ns);
-    for (what, ev) in notable {
-        event_line(&mut o, what, ev);
-    }
-    let r = &s.recommendations;
-    let _ = write!(
-        o,
-        "recommendations: {} ({}), {} not do-nothing",
-        r.messages,
-        counts(&r.by_reason),
-        r.non_do_nothing
-    );
-    if let (Some(mean), Some(max)) = (r.latency_us_mean, r.latency_us_max) {
-        let _ = write!(o, ", latency mean {mean:.0} us max {max} us");
-    }
-    if !r.models.is_empty() {
-        let _ = write!(o, ", models {}", r.models.join(", "));
-    }
-    o.push('\n');
-    for n in &s.node_status {
-        let _ = write!(
-            o,
-            "node {} [{}] at {}: received {} rejected {} published {} dropped {}, latency p50 {:.0} p99 {:.0} max {:.0} us",
-            n.node,
-            n.state,
-            utc_iso(n.log_time_ns),
-            n.received,
-            n.rejected,
-            n.published,
-            n.dropped,
-            n.latency_p50_us,
-            n.latency_p99_us,
-            n.latency_max_us
-        );
-        if !n.last_error.is_empty() {
-            let _ = write!(o, ", last error: {}", n.last_error);
-        }
-        o.push('\n');
-    }
-    if !s.decode_errors.is_empty() {
-        let _ = writeln!(o, "undecodable messages: {}", counts(&s.decode_errors));
-    }
-    for err in &s.read_errors {
-        let _ = writeln!(o, "read error: {err}");
-    }
-    o
 }
