@@ -27,11 +27,7 @@ fn record_demo(dir: &Path) -> PathBuf {
         "--json",
     ]);
     assert!(out.status.success(), "demo failed: {}", stderr(&out));
-    std::fs::read_dir(dir)
-        .expect("record dir")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .expect("the demo wrote no .mcap")
+    common::mcap_in(dir).expect("the demo wrote no .mcap")
 }
 
 struct Served {

@@ -1,22 +1,16 @@
 //! Action parsing, the unitary topology enumeration against grid2op's measured counts (spec §4.5),
 //! the observation encoding contract, and bad input to the environment.
 
+mod common;
+
 use std::path::PathBuf;
 
 use gridsentry::env::action_table::{ActionTable, TableOptions, unitary_topologies};
 use gridsentry::env::encoding::spec_for;
 use gridsentry::env::{Action, Env, TopoLayout};
-use gridsentry::grid::grid2op;
 use serde_json::json;
 
-fn dataset(name: &str) -> grid2op::Dataset {
-    grid2op::load(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("data")
-            .join(name),
-    )
-    .expect("dataset")
-}
+use common::dataset;
 
 /// grid2op 1.12.6 `get_all_unitary_topologies_set`, counted per substation (spec §4.5 table).
 #[test]

@@ -3,22 +3,17 @@
 //! (`data/tables/`, `env::stored_tables`) and the simulation-based selection that builds them
 //! (`env::table_selection`), at a small scale.
 
+mod common;
+
 use std::path::PathBuf;
 
 use gridsentry::env::action_table::{TableAction, unitary_topologies};
 use gridsentry::env::stored_tables::{parse_checked, stored};
 use gridsentry::env::table_selection::{SelectOptions, runs_of, select};
 use gridsentry::env::{Env, TopoLayout};
-use gridsentry::grid::{SubElement, grid2op};
+use gridsentry::grid::SubElement;
 
-fn dataset(name: &str) -> grid2op::Dataset {
-    grid2op::load(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("data")
-            .join(name),
-    )
-    .expect("dataset")
-}
+use common::dataset;
 
 /// `count_unitary_topologies.py data/l2rpn_neurips_2020_track1`: grid2op's per-substation counts
 /// with `add_alone_line=True` (its default: 66,810) and `False` (66,678).

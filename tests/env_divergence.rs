@@ -17,13 +17,7 @@ use serde_json::Value;
 use common::root;
 
 fn fixture() -> (Value, Vec<Value>) {
-    let path = root().join("tests/fixtures/env/divergence_realistic_000.jsonl");
-    let text = std::fs::read_to_string(&path).expect("fixture reads");
-    let mut lines = text
-        .lines()
-        .map(|l| serde_json::from_str::<Value>(l).expect("fixture line is JSON"));
-    let header = lines.next().expect("header");
-    (header, lines.collect())
+    common::read_jsonl_fixture("divergence_realistic_000")
 }
 
 /// Every number of the observation that the telemetry publishes is finite.

@@ -11,19 +11,7 @@ use gridsentry::env::{Action, Env};
 use gridsentry::grid::grid2op;
 use serde_json::Value;
 
-use common::{bools, floats, ints, root};
-
-fn read_fixture(name: &str) -> (Value, Vec<Value>) {
-    let path = root()
-        .join("tests/fixtures/env")
-        .join(format!("{name}.jsonl"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty()).map(|l| {
-        serde_json::from_str::<Value>(l).unwrap_or_else(|e| panic!("{name}: bad JSON line: {e}"))
-    });
-    let header = lines.next().expect("header line");
-    (header, lines.collect())
-}
+use common::{bools, floats, ints, read_jsonl_fixture as read_fixture, root};
 
 struct Mismatches(Vec<String>);
 

@@ -17,8 +17,8 @@ use gridsentry::grid::dataset_features::OpponentKind;
 use gridsentry::grid::{dataset_features, grid2op};
 use serde_json::Value;
 
-use common::replay::{Mismatches, grid2op_action};
-use common::{bools, floats, ints, read_bz2_fixture, root, strings};
+use common::replay::{Mismatches, ObsTol, assert_opponent_config, grid2op_action};
+use common::{floats, ints, read_bz2_fixture, root, strings};
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_icaps_2021")
@@ -73,22 +73,7 @@ fn replay(name: &str) -> Seen {
             .expect("config.py")
             .expect("the dataset declares an opponent");
         assert_eq!(config.kind, OpponentKind::Geometric);
-        assert_eq!(strings(&opp["lines_attacked"]), config.lines_attacked);
-        assert_eq!(
-            (
-                opp["opponent_attack_cooldown"].as_u64(),
-                opp["opponent_attack_duration"].as_u64(),
-                opp["opponent_budget_per_ts"].as_f64(),
-                opp["opponent_init_budget"].as_f64(),
-            ),
-            (
-                Some(config.attack_cooldown as u64),
-                Some(config.attack_duration as u64),
-                // grid2op casts them to float32.
-                Some(f64::from(config.budget_per_ts as f32)),
-                Some(f64::from(config.init_budget as f32)),
-            )
-        );
+        assert_opponent_config(opp, &config);
         let o = dataset_opponent(&config, &env.base, 0).expect("attackable lines exist");
         assert_eq!(o.lines, usizes(&opp["lines_attacked_ids"]));
         let g = o.geometric.as_ref().expect("a geometric opponent");
@@ -159,68 +144,39 @@ fn replay(name: &str) -> Seen {
             .expect("step runs");
         m.equal(at("line drawn"), line_draw.is_some(), asked);
         seen.last_step = t;
-        m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
         m.equal(
             at("is_illegal"),
             s["is_illegal"].as_bool().unwrap_or(false),
             r.info.is_illegal,
         );
-        let game_over = !s["exception"].as_array().is_none_or(Vec::is_empty) && s["rho"].is_null();
         seen.game_over = r.obs.is_none();
-        m.equal(at("game over"), game_over, r.obs.is_none());
-        m.close(
-            at("reward"),
-            &[s["reward"].as_f64().expect("reward")],
-            &[r.reward],
-            REWARD,
-        );
-        let expected_attack = usizes(&s["opponent_attack_line"]);
-        m.equal(
-            at("opponent_attack_line"),
-            expected_attack.clone(),
-            r.info.opponent_attack_line.into_iter().collect(),
-        );
-        m.equal(
-            at("opponent_attack_duration"),
-            s["opponent_attack_duration"].as_u64().unwrap_or(0) as usize,
-            r.info.opponent_attack_duration,
-        );
+        m.outcome(&at, s, &r, REWARD);
+        let budget = with_opponent.then(|| env.opponent.as_ref().map_or(f64::NAN, |o| o.budget()));
+        m.opponent(&at, s, &r, budget);
         if r.info.opponent_attack_started
             && let Some(line) = r.info.opponent_attack_line
         {
             seen.attack_starts
                 .push((t, line, r.info.opponent_attack_duration));
         }
-        if with_opponent {
-            let budget = env.opponent.as_ref().map_or(f64::NAN, |o| o.budget());
-            m.close(
-                at("opponent budget"),
-                &[s["opponent_budget"].as_f64().expect("budget")],
-                &[budget],
-                1e-6,
-            );
-        }
         let Some(o) = &r.obs else { continue };
-        let d = m.close(at("rho"), &floats(&s["rho"]), &o.rho, RHO);
-        m.max_rho = m.max_rho.max(d);
-        m.close(at("gen_p"), &floats(&s["gen_p"]), &o.gen_p, MW);
-        m.equal(
-            at("line_status"),
-            bools(&s["line_status"]),
-            o.line_status.clone(),
+        let obs_tol = ObsTol {
+            rho: RHO,
+            gen_p: MW,
+            dispatch: None,
+        };
+        m.observation(
+            &at,
+            s,
+            o,
+            &obs_tol,
+            &[
+                "topo_vect",
+                "timestep_overflow",
+                "time_before_cooldown_line",
+                "time_next_maintenance",
+            ],
         );
-        for (key, got) in [
-            ("topo_vect", &o.topo_vect),
-            ("timestep_overflow", &o.timestep_overflow),
-            ("time_before_cooldown_line", &o.time_before_cooldown_line),
-            ("time_next_maintenance", &o.time_next_maintenance),
-        ] {
-            m.equal(
-                at(key),
-                ints(&s[key]),
-                got.iter().map(|&v| i64::from(v)).collect(),
-            );
-        }
         if m.list.len() > 30 {
             break;
         }

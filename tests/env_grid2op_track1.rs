@@ -14,8 +14,20 @@ use gridsentry::env::weighted_opponent::dataset_opponent;
 use gridsentry::grid::{dataset_features, grid2op};
 use serde_json::Value;
 
-use common::replay::{Mismatches, grid2op_action};
-use common::{bools, floats, ints, read_bz2_fixture, root, strings};
+use common::replay::{
+    DO_NOTHING, Mismatches, ObsTol, Tol, assert_names, assert_opponent_config, grid2op_action,
+};
+use common::{floats, ints, read_bz2_fixture, root};
+
+/// The integer observation vectors compared at each step.
+const INT_KEYS: [&str; 6] = [
+    "topo_vect",
+    "timestep_overflow",
+    "time_before_cooldown_line",
+    "time_before_cooldown_sub",
+    "time_next_maintenance",
+    "duration_next_maintenance",
+];
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_neurips_2020_track1")
@@ -25,19 +37,6 @@ fn read_fixture(name: &str) -> (Value, Vec<Value>) {
     read_bz2_fixture("track1", name)
 }
 
-/// Tolerances: rho (abs), MW (abs), reward (abs).
-struct Tol {
-    rho: f64,
-    mw: f64,
-    reward: f64,
-}
-
-/// Do-nothing episodes: no redispatch, the flows agree to the power-flow tolerance.
-const DO_NOTHING: Tol = Tol {
-    rho: 1e-4,
-    mw: 2e-3,
-    reward: 2e-3,
-};
 /// Scripted sequences: grid2op balances redispatch with SLSQP, which stops within its tolerance
 /// of the optimum computed here (see tests/env_grid2op.rs).
 const SCRIPTED: Tol = Tol {
@@ -50,34 +49,7 @@ fn replay(name: &str, tol: &Tol) {
     let (header, steps) = read_fixture(name);
     let dir = dataset_dir();
     let ds = grid2op::load(&dir).expect("dataset loads");
-    let names = |kind: &str| strings(&header[kind]);
-    assert_eq!(
-        names("name_line"),
-        ds.network
-            .branches
-            .iter()
-            .map(|b| b.name.clone())
-            .collect::<Vec<_>>(),
-        "powerline names"
-    );
-    assert_eq!(
-        names("name_gen"),
-        ds.network
-            .gens
-            .iter()
-            .map(|g| g.name.clone())
-            .collect::<Vec<_>>(),
-        "generator names"
-    );
-    assert_eq!(
-        names("name_load"),
-        ds.network
-            .loads
-            .iter()
-            .map(|l| l.name.clone())
-            .collect::<Vec<_>>(),
-        "load names"
-    );
+    assert_names(&header, &ds.network);
     let chronic = header["chronic_index"].as_u64().expect("chronic_index") as usize;
     let mut env = Env::new(ds).expect("env");
     common::replay::assert_parameters(
@@ -91,24 +63,11 @@ fn replay(name: &str, tol: &Tol) {
             .expect("config.py")
             .expect("the dataset declares an opponent");
         let opp = &header["opponent"];
-        assert_eq!(strings(&opp["lines_attacked"]), config.lines_attacked);
+        assert_opponent_config(opp, &config);
         assert_eq!(floats(&opp["rho_normalization"]), config.rho_normalization);
         assert_eq!(
-            (
-                opp["opponent_attack_cooldown"].as_u64(),
-                opp["opponent_attack_duration"].as_u64(),
-                opp["opponent_budget_per_ts"].as_f64(),
-                opp["opponent_init_budget"].as_f64(),
-                opp["attack_period"].as_u64(),
-            ),
-            (
-                Some(config.attack_cooldown as u64),
-                Some(config.attack_duration as u64),
-                // grid2op casts them to float32.
-                Some(f64::from(config.budget_per_ts as f32)),
-                Some(f64::from(config.init_budget as f32)),
-                Some(config.attack_period as u64),
-            )
+            opp["attack_period"].as_u64(),
+            Some(config.attack_period as u64)
         );
         let o = dataset_opponent(&config, &env.base, 0).expect("attackable lines exist");
         assert_eq!(
@@ -158,88 +117,18 @@ fn replay(name: &str, tol: &Tol) {
         let r = env
             .step_with(&action, Some(&mut choose))
             .expect("step runs");
-        m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
-        for (key, got) in [
-            ("is_illegal", r.info.is_illegal),
-            ("is_ambiguous", r.info.is_ambiguous),
-            ("failed_redispatching", r.info.failed_redispatching),
-        ] {
-            m.equal(at(key), s[key].as_bool().unwrap_or(false), got);
-        }
-        let game_over = !s["exception"].as_array().is_none_or(Vec::is_empty) && s["rho"].is_null();
-        m.equal(at("game over"), game_over, r.obs.is_none());
-        m.close(
-            at("reward"),
-            &[s["reward"].as_f64().expect("reward")],
-            &[r.reward],
-            tol.reward,
-        );
-        let expected_attack: Vec<usize> = ints(&s["opponent_attack_line"])
-            .iter()
-            .map(|&l| l as usize)
-            .collect();
-        attacks_seen += expected_attack.len();
-        m.equal(
-            at("opponent_attack_line"),
-            expected_attack,
-            r.info.opponent_attack_line.into_iter().collect(),
-        );
-        m.equal(
-            at("opponent_attack_duration"),
-            s["opponent_attack_duration"].as_u64().unwrap_or(0) as usize,
-            r.info.opponent_attack_duration,
-        );
-        if with_opponent {
-            let budget = env.opponent.as_ref().map_or(f64::NAN, |o| o.budget());
-            m.close(
-                at("opponent budget"),
-                &[s["opponent_budget"].as_f64().expect("budget")],
-                &[budget],
-                1e-6,
-            );
-        }
-        if !s["disc_lines"].is_null() && r.obs.is_some() {
-            m.equal(
-                at("disc_lines"),
-                ints(&s["disc_lines"]),
-                r.info.disc_lines.iter().map(|&d| i64::from(d)).collect(),
-            );
-        }
+        m.flags(&at, s, &r);
+        m.outcome(&at, s, &r, tol.reward);
+        let budget = with_opponent.then(|| env.opponent.as_ref().map_or(f64::NAN, |o| o.budget()));
+        attacks_seen += m.opponent(&at, s, &r, budget).len();
+        m.disc_lines(&at, s, &r);
         let Some(o) = &r.obs else { continue };
-        let d = m.close(at("rho"), &floats(&s["rho"]), &o.rho, tol.rho);
-        m.max_rho = m.max_rho.max(d);
-        let d = m.close(
-            at("gen_p"),
-            &floats(&s["gen_p"]),
-            &o.gen_p,
-            tol.mw.max(2e-3),
-        );
-        m.max_gen_p = m.max_gen_p.max(d);
-        for (key, got) in [
-            ("actual_dispatch", &o.actual_dispatch),
-            ("target_dispatch", &o.target_dispatch),
-        ] {
-            m.close(at(key), &floats(&s[key]), got, tol.mw.max(1e-2));
-        }
-        m.equal(
-            at("line_status"),
-            bools(&s["line_status"]),
-            o.line_status.clone(),
-        );
-        for (key, got) in [
-            ("topo_vect", &o.topo_vect),
-            ("timestep_overflow", &o.timestep_overflow),
-            ("time_before_cooldown_line", &o.time_before_cooldown_line),
-            ("time_before_cooldown_sub", &o.time_before_cooldown_sub),
-            ("time_next_maintenance", &o.time_next_maintenance),
-            ("duration_next_maintenance", &o.duration_next_maintenance),
-        ] {
-            m.equal(
-                at(key),
-                ints(&s[key]),
-                got.iter().map(|&v| i64::from(v)).collect(),
-            );
-        }
+        let obs_tol = ObsTol {
+            rho: tol.rho,
+            gen_p: tol.mw.max(2e-3),
+            dispatch: Some(tol.mw.max(1e-2)),
+        };
+        m.observation(&at, s, o, &obs_tol, &INT_KEYS);
         if m.list.len() > 30 {
             break;
         }

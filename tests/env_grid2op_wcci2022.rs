@@ -12,47 +12,29 @@ use gridsentry::env::Env;
 use gridsentry::grid::grid2op;
 use serde_json::Value;
 
-use common::replay::{Mismatches, assert_parameters, grid2op_action};
+use common::replay::{
+    DO_NOTHING, Mismatches, ObsTol, Tol, assert_names, assert_parameters, grid2op_action,
+};
 use common::{bools, floats, ints, read_bz2_fixture, root, strings};
+
+/// The integer observation vectors compared at each step.
+const INT_KEYS: [&str; 4] = [
+    "topo_vect",
+    "timestep_overflow",
+    "time_before_cooldown_line",
+    "time_before_cooldown_sub",
+];
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_wcci_2022_dev")
 }
-
-/// Tolerances: rho (abs), MW (abs), reward (abs).
-struct Tol {
-    rho: f64,
-    mw: f64,
-    reward: f64,
-}
-
-/// Do-nothing episodes: no redispatch, the flows agree to the power-flow tolerance.
-const DO_NOTHING: Tol = Tol {
-    rho: 1e-4,
-    mw: 2e-3,
-    reward: 2e-3,
-};
 
 /// The dataset as grid2op read it: element names, renewable and redispatchable flags, storage
 /// characteristics, topo_vect positions of the storage units, the parameters.
 fn check_dataset(header: &Value, env: &Env, ds: &grid2op::Dataset) {
     let names = |kind: &str| strings(&header[kind]);
     let net = &env.base;
-    assert_eq!(
-        names("name_line"),
-        net.branches
-            .iter()
-            .map(|b| b.name.clone())
-            .collect::<Vec<_>>()
-    );
-    assert_eq!(
-        names("name_gen"),
-        net.gens.iter().map(|g| g.name.clone()).collect::<Vec<_>>()
-    );
-    assert_eq!(
-        names("name_load"),
-        net.loads.iter().map(|l| l.name.clone()).collect::<Vec<_>>()
-    );
+    assert_names(header, net);
     assert_eq!(
         names("name_storage"),
         net.storages
@@ -139,57 +121,16 @@ fn replay(name: &str, tol: &Tol) {
         }
         let action = grid2op_action(s, &env, name, t);
         let r = env.step(&action).expect("step runs");
-        m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
-        for (key, got) in [
-            ("is_illegal", r.info.is_illegal),
-            ("is_ambiguous", r.info.is_ambiguous),
-            ("failed_redispatching", r.info.failed_redispatching),
-        ] {
-            m.equal(at(key), s[key].as_bool().unwrap_or(false), got);
-        }
-        let game_over = !s["exception"].as_array().is_none_or(Vec::is_empty) && s["rho"].is_null();
-        m.equal(at("game over"), game_over, r.obs.is_none());
-        m.close(
-            at("reward"),
-            &[s["reward"].as_f64().expect("reward")],
-            &[r.reward],
-            tol.reward,
-        );
-        if !s["disc_lines"].is_null() && r.obs.is_some() {
-            m.equal(
-                at("disc_lines"),
-                ints(&s["disc_lines"]),
-                r.info.disc_lines.iter().map(|&d| i64::from(d)).collect(),
-            );
-        }
+        m.flags(&at, s, &r);
+        m.outcome(&at, s, &r, tol.reward);
+        m.disc_lines(&at, s, &r);
         let Some(o) = &r.obs else { continue };
-        let d = m.close(at("rho"), &floats(&s["rho"]), &o.rho, tol.rho);
-        m.max_rho = m.max_rho.max(d);
-        let d = m.close(at("gen_p"), &floats(&s["gen_p"]), &o.gen_p, tol.mw);
-        m.max_gen_p = m.max_gen_p.max(d);
-        for (key, got) in [
-            ("actual_dispatch", &o.actual_dispatch),
-            ("target_dispatch", &o.target_dispatch),
-        ] {
-            m.close(at(key), &floats(&s[key]), got, tol.mw.max(1e-2));
-        }
-        m.equal(
-            at("line_status"),
-            bools(&s["line_status"]),
-            o.line_status.clone(),
-        );
-        for (key, got) in [
-            ("topo_vect", &o.topo_vect),
-            ("timestep_overflow", &o.timestep_overflow),
-            ("time_before_cooldown_line", &o.time_before_cooldown_line),
-            ("time_before_cooldown_sub", &o.time_before_cooldown_sub),
-        ] {
-            m.equal(
-                at(key),
-                ints(&s[key]),
-                got.iter().map(|&v| i64::from(v)).collect(),
-            );
-        }
+        let obs_tol = ObsTol {
+            rho: tol.rho,
+            gen_p: tol.mw,
+            dispatch: Some(tol.mw.max(1e-2)),
+        };
+        m.observation(&at, s, o, &obs_tol, &INT_KEYS);
         if m.list.len() > 30 {
             break;
         }

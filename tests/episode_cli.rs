@@ -10,7 +10,7 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-use common::TempDir;
+use common::{TempDir, read_jsonl_fixture as fixture};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -22,17 +22,6 @@ fn gridsentry(args: &[String]) -> Output {
         .current_dir(root())
         .output()
         .expect("cannot start the gridsentry binary")
-}
-
-/// The fixture's header and steps (line 1 = header, line 2 = t=0, then one line per step).
-fn fixture(name: &str) -> (Value, Vec<Value>) {
-    let path = root().join(format!("tests/fixtures/env/{name}.jsonl"));
-    let text = std::fs::read_to_string(&path).expect("fixture reads");
-    let mut lines = text
-        .lines()
-        .map(|l| serde_json::from_str::<Value>(l).expect("fixture line is JSON"));
-    let header = lines.next().expect("header");
-    (header, lines.collect())
 }
 
 /// The fixture's actions as an action log (grid2op's dicts, one per step).

@@ -9,7 +9,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 use gridsentry::config::Config;
 use gridsentry::msgs::Time;
@@ -394,31 +393,9 @@ fn a_daemon_killed_with_sigkill_leaves_a_recoverable_log() {
         .stderr(Stdio::null())
         .spawn()
         .expect("start the demo");
-    // Kill once at least one flush (1 s period) has reached the file: its recovery, read while
-    // the demo writes it, finds messages. Polled, not a fixed wait: a loaded machine may take
-    // longer than the flush period to start the demo.
-    let started = Instant::now();
-    let find_log = || {
-        std::fs::read_dir(&tmp)
-            .ok()?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-    };
     let probe = tmp.with_extension("probe.mcap");
-    let flushed = loop {
-        std::thread::sleep(Duration::from_millis(200));
-        let seen = find_log()
-            .and_then(|log| gridsentry::record::recover_to(&log, &probe).ok())
-            .is_some_and(|r| r.messages > 0);
-        if seen || started.elapsed() > Duration::from_secs(60) {
-            break seen;
-        }
-    };
-    demo.kill().expect("SIGKILL");
-    let _ = demo.wait();
-    let _ = std::fs::remove_file(&probe);
-    assert!(flushed, "no flushed message in the demo's log within 60 s");
-    let log = find_log().expect("an mcap file");
+    let log = common::kill_after_first_flush(&mut demo, &tmp, &probe)
+        .expect("no flushed message in the demo's log within 60 s");
     let report = gridsentry::record::recover(&log).expect("recover");
     assert!(report.messages > 0, "{report:?}");
     let recovered = report.output.clone();

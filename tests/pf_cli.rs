@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 
 mod common;
 
-use common::TempDir;
+use common::{TempDir, copy_dir};
 use gridsentry::grid::grid2op::{self, Injections};
 use serde_json::Value;
 
@@ -56,19 +56,6 @@ fn f(v: &Value, key: &str, what: &str) -> f64 {
     v.get(key)
         .and_then(Value::as_f64)
         .unwrap_or_else(|| panic!("{what}: {key} missing or not a number in {v}"))
-}
-
-fn copy_dir(src: &Path, dst: &Path) {
-    std::fs::create_dir_all(dst).expect("create dir");
-    for entry in std::fs::read_dir(src).expect("read dir") {
-        let entry = entry.expect("dir entry");
-        let to = dst.join(entry.file_name());
-        if entry.file_type().expect("file type").is_dir() {
-            copy_dir(&entry.path(), &to);
-        } else {
-            std::fs::copy(entry.path(), &to).expect("copy file");
-        }
-    }
 }
 
 /// A copy of the sandbox dataset in a temp dir; returns (guard, dataset folder).

@@ -4,10 +4,11 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 use gridsentry::msgs::{GridTelemetry, Message, Time};
 use gridsentry::record::{Recorder, RecorderConfig};
+
+mod common;
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_gridsentry")
@@ -132,29 +133,9 @@ fn recover_makes_a_sigkilled_recording_readable_by_mcap_and_rosbags() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // Kill once a flush (1 s period) has put messages in the file.
-    let started = Instant::now();
-    let find_log = || {
-        std::fs::read_dir(&dir)
-            .ok()?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-    };
     let probe = dir.with_extension("probe.mcap");
-    let flushed = loop {
-        std::thread::sleep(Duration::from_millis(200));
-        let seen = find_log()
-            .and_then(|log| gridsentry::record::recover_to(&log, &probe).ok())
-            .is_some_and(|r| r.messages > 0);
-        if seen || started.elapsed() > Duration::from_secs(60) {
-            break seen;
-        }
-    };
-    demo.kill().unwrap(); // SIGKILL
-    let _ = demo.wait();
-    let _ = std::fs::remove_file(&probe);
-    assert!(flushed, "no flushed message in the demo's log within 60 s");
-    let log = find_log().unwrap();
+    let log = common::kill_after_first_flush(&mut demo, &dir, &probe)
+        .expect("no flushed message in the demo's log within 60 s");
     let killed = std::fs::read(&log).unwrap();
 
     // As the kill left it, the indexed mcap reader does not take it.

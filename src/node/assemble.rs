@@ -66,6 +66,32 @@ fn record_fn(h: &Option<Arc<RecorderHandle>>) -> Option<RecordFn> {
     })
 }
 
+/// One node's bus: the configured transports (subscribing on each) and the recorder, teed to
+/// `tap`.
+fn node_bus(
+    cfg: &Config,
+    node_name: &str,
+    publish: &[Topic],
+    subscribe: &[Topic],
+    tx: &mpsc::Sender<Inbound>,
+    rec: &Option<Arc<RecorderHandle>>,
+    tap: Option<RecordFn>,
+) -> anyhow::Result<Bus> {
+    Ok(Bus {
+        transports: transports(
+            cfg,
+            node_name,
+            publish,
+            subscribe,
+            tx,
+            cfg.transport.iceoryx2,
+            cfg.transport.ros2,
+            true,
+        )?,
+        record: crate::console::tee(record_fn(rec), tap),
+    })
+}
+
 /// Start the configured transports for one node. With `ros2_subscribe` false, ROS 2 only
 /// publishes (a mirror of the node's output beside iceoryx2, so that ROS 2 tools see the traffic
 /// without the node receiving it twice).
@@ -273,20 +299,15 @@ pub fn serve_daemon(
     let rt = runtime(cfg)?;
     let status = rt.block_on(async {
         let (tx, mut rx) = mpsc::channel(1024);
-        let ts = transports(
+        let bus = node_bus(
             cfg,
             &cfg.daemon.node_name,
             &DAEMON_PUB,
             &DAEMON_SUB,
             &tx,
-            cfg.transport.iceoryx2,
-            cfg.transport.ros2,
-            true,
+            &rec,
+            tap,
         )?;
-        let bus = Bus {
-            transports: ts,
-            record: crate::console::tee(record_fn(&rec), tap),
-        };
         let (stop_tx, stop_rx) = shutdown_on_signals();
         if let Some(d) = stop_after {
             let t = stop_tx.clone();
@@ -322,20 +343,7 @@ pub fn serve_sim(
     let rt = runtime(cfg)?;
     let report = rt.block_on(async {
         let (tx, mut rx) = mpsc::channel(1024);
-        let ts = transports(
-            cfg,
-            &cfg.sim.node_name,
-            &SIM_PUB,
-            &SIM_SUB,
-            &tx,
-            cfg.transport.iceoryx2,
-            cfg.transport.ros2,
-            true,
-        )?;
-        let bus = Bus {
-            transports: ts,
-            record: crate::console::tee(record_fn(&rec), tap),
-        };
+        let bus = node_bus(cfg, &cfg.sim.node_name, &SIM_PUB, &SIM_SUB, &tx, &rec, tap)?;
         let (_stop_tx, stop_rx) = shutdown_on_signals();
         let pacing = SimPacing {
             closed_loop: cfg.sim.closed_loop,

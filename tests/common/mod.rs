@@ -76,6 +76,39 @@ pub fn json_of_stdout(text: &str) -> Value {
     serde_json::from_str(line).expect("JSON")
 }
 
+/// The first `.mcap` file in `dir` (a node's `--record` folder), if any.
+pub fn mcap_in(dir: &Path) -> Option<PathBuf> {
+    std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+}
+
+/// SIGKILLs `node` (recording into `dir`) once a flush has put messages in its log, read through
+/// a recovered copy at `probe` while it writes (polled: a loaded machine may take longer than
+/// the flush period to start the node); waits at most 60 s. Returns the log, or `None` when no
+/// message reached it in time.
+pub fn kill_after_first_flush(
+    node: &mut std::process::Child,
+    dir: &Path,
+    probe: &Path,
+) -> Option<PathBuf> {
+    let started = std::time::Instant::now();
+    let flushed = loop {
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let seen = mcap_in(dir)
+            .and_then(|log| gridsentry::record::recover_to(&log, probe).ok())
+            .is_some_and(|r| r.messages > 0);
+        if seen || started.elapsed() > std::time::Duration::from_secs(60) {
+            break seen;
+        }
+    };
+    node.kill().expect("SIGKILL");
+    let _ = node.wait();
+    let _ = std::fs::remove_file(probe);
+    if flushed { mcap_in(dir) } else { None }
+}
+
 /// A scratch folder under the system temp dir, removed when dropped.
 pub struct TempDir(PathBuf);
 
@@ -160,6 +193,24 @@ pub fn path_str(p: &Path) -> &str {
     p.to_str().expect("UTF-8 temp path")
 }
 
+/// The header line and the step lines of a JSON-lines fixture's text.
+fn header_and_steps(text: &str, name: &str) -> (Value, Vec<Value>) {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty()).map(|l| {
+        serde_json::from_str::<Value>(l).unwrap_or_else(|e| panic!("{name}: bad JSON line: {e}"))
+    });
+    let header = lines.next().expect("header line");
+    (header, lines.collect())
+}
+
+/// A JSON-lines fixture `tests/fixtures/env/<name>.jsonl`: its header line and its step lines.
+pub fn read_jsonl_fixture(name: &str) -> (Value, Vec<Value>) {
+    let path = root()
+        .join("tests/fixtures/env")
+        .join(format!("{name}.jsonl"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    header_and_steps(&text, name)
+}
+
 /// A bzip2-compressed JSON-lines fixture `tests/fixtures/env/<subdir>/<name>.jsonl.bz2`: its
 /// header line and its step lines.
 pub fn read_bz2_fixture(subdir: &str, name: &str) -> (Value, Vec<Value>) {
@@ -173,11 +224,12 @@ pub fn read_bz2_fixture(subdir: &str, name: &str) -> (Value, Vec<Value>) {
     bzip2::read::BzDecoder::new(raw.as_slice())
         .read_to_string(&mut text)
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty()).map(|l| {
-        serde_json::from_str::<Value>(l).unwrap_or_else(|e| panic!("{name}: bad JSON line: {e}"))
-    });
-    let header = lines.next().expect("header line");
-    (header, lines.collect())
+    header_and_steps(&text, name)
+}
+
+/// A dataset of `data/` loaded as grid2op would.
+pub fn dataset(name: &str) -> gridsentry::grid::grid2op::Dataset {
+    gridsentry::grid::grid2op::load(&root().join("data").join(name)).expect("dataset")
 }
 
 /// A fixture's JSON array as numbers (NaN where an entry is not one).

@@ -1,10 +1,92 @@
 //! Replaying a grid2op episode fixture step by step (`env_grid2op_track1`, `env_grid2op_icaps`,
 //! `env_grid2op_wcci2022`):
-//! the mismatch list with its tolerances, the parameters check of a fixture's header, and the
-//! grid2op action of a step.
+//! the mismatch list with its tolerances, the comparisons of a step's outcome, opponent and
+//! observation with grid2op's, the parameters check of a fixture's header, and the grid2op action
+//! of a step.
 
-use gridsentry::env::{Action, Env, Parameters};
+use gridsentry::env::{Action, Env, Observation, Parameters, StepResult};
+use gridsentry::grid::Network;
+use gridsentry::grid::dataset_features::OpponentConfig;
 use serde_json::Value;
+
+use super::{bools, floats, ints, strings};
+
+/// Tolerances of a replay: rho (abs), MW (abs), reward (abs).
+pub struct Tol {
+    pub rho: f64,
+    pub mw: f64,
+    pub reward: f64,
+}
+
+/// Do-nothing episodes: no redispatch, the flows agree to the power-flow tolerance.
+pub const DO_NOTHING: Tol = Tol {
+    rho: 1e-4,
+    mw: 2e-3,
+    reward: 2e-3,
+};
+
+/// The fixture header's line, generator and load names are the network's, in order.
+pub fn assert_names(header: &Value, net: &Network) {
+    let names = |kind: &str| strings(&header[kind]);
+    let ours = |v: Vec<&String>| v.into_iter().cloned().collect::<Vec<_>>();
+    assert_eq!(
+        names("name_line"),
+        ours(net.branches.iter().map(|b| &b.name).collect()),
+        "powerline names"
+    );
+    assert_eq!(
+        names("name_gen"),
+        ours(net.gens.iter().map(|g| &g.name).collect()),
+        "generator names"
+    );
+    assert_eq!(
+        names("name_load"),
+        ours(net.loads.iter().map(|l| &l.name).collect()),
+        "load names"
+    );
+}
+
+/// The opponent grid2op built (the fixture header's `opponent`) has the attacked lines,
+/// cooldown, duration and budgets of the dataset's `config.py`, as read here.
+pub fn assert_opponent_config(opp: &Value, config: &OpponentConfig) {
+    assert_eq!(strings(&opp["lines_attacked"]), config.lines_attacked);
+    assert_eq!(
+        (
+            opp["opponent_attack_cooldown"].as_u64(),
+            opp["opponent_attack_duration"].as_u64(),
+            opp["opponent_budget_per_ts"].as_f64(),
+            opp["opponent_init_budget"].as_f64(),
+        ),
+        (
+            Some(config.attack_cooldown as u64),
+            Some(config.attack_duration as u64),
+            // grid2op casts them to float32.
+            Some(f64::from(config.budget_per_ts as f32)),
+            Some(f64::from(config.init_budget as f32)),
+        )
+    );
+}
+
+/// Tolerances of an observation's float vectors.
+pub struct ObsTol {
+    pub rho: f64,
+    pub gen_p: f64,
+    /// `actual_dispatch` and `target_dispatch` (`None`: not compared).
+    pub dispatch: Option<f64>,
+}
+
+/// An observation's integer vector, by its name in the fixtures.
+fn obs_ints<'a>(o: &'a Observation, key: &str) -> &'a [i32] {
+    match key {
+        "topo_vect" => &o.topo_vect,
+        "timestep_overflow" => &o.timestep_overflow,
+        "time_before_cooldown_line" => &o.time_before_cooldown_line,
+        "time_before_cooldown_sub" => &o.time_before_cooldown_sub,
+        "time_next_maintenance" => &o.time_next_maintenance,
+        "duration_next_maintenance" => &o.duration_next_maintenance,
+        _ => panic!("no integer observation field {key:?}"),
+    }
+}
 
 /// Every difference found, and the largest rho and gen_p differences.
 #[derive(Default)]
@@ -43,6 +125,111 @@ impl Mismatches {
                 .push(format!("{what}: expected {expected:?}, got {got:?}"));
         }
     }
+    /// `done`, the game over (grid2op's exception without an observation) and the reward.
+    pub fn outcome(&mut self, at: &dyn Fn(&str) -> String, s: &Value, r: &StepResult, reward: f64) {
+        self.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
+        let game_over = !s["exception"].as_array().is_none_or(Vec::is_empty) && s["rho"].is_null();
+        self.equal(at("game over"), game_over, r.obs.is_none());
+        self.close(
+            at("reward"),
+            &[s["reward"].as_f64().expect("reward")],
+            &[r.reward],
+            reward,
+        );
+    }
+
+    /// The `is_illegal`, `is_ambiguous` and `failed_redispatching` flags (absent = false).
+    pub fn flags(&mut self, at: &dyn Fn(&str) -> String, s: &Value, r: &StepResult) {
+        for (key, got) in [
+            ("is_illegal", r.info.is_illegal),
+            ("is_ambiguous", r.info.is_ambiguous),
+            ("failed_redispatching", r.info.failed_redispatching),
+        ] {
+            self.equal(at(key), s[key].as_bool().unwrap_or(false), got);
+        }
+    }
+
+    /// The opponent's attacked line and duration, and its budget when `budget` is given; returns
+    /// the attacked lines grid2op recorded.
+    pub fn opponent(
+        &mut self,
+        at: &dyn Fn(&str) -> String,
+        s: &Value,
+        r: &StepResult,
+        budget: Option<f64>,
+    ) -> Vec<usize> {
+        let expected: Vec<usize> = ints(&s["opponent_attack_line"])
+            .iter()
+            .map(|&l| l as usize)
+            .collect();
+        self.equal(
+            at("opponent_attack_line"),
+            expected.clone(),
+            r.info.opponent_attack_line.into_iter().collect(),
+        );
+        self.equal(
+            at("opponent_attack_duration"),
+            s["opponent_attack_duration"].as_u64().unwrap_or(0) as usize,
+            r.info.opponent_attack_duration,
+        );
+        if let Some(budget) = budget {
+            self.close(
+                at("opponent budget"),
+                &[s["opponent_budget"].as_f64().expect("budget")],
+                &[budget],
+                1e-6,
+            );
+        }
+        expected
+    }
+
+    /// The lines disconnected this step, when grid2op recorded them and the episode goes on.
+    pub fn disc_lines(&mut self, at: &dyn Fn(&str) -> String, s: &Value, r: &StepResult) {
+        if !s["disc_lines"].is_null() && r.obs.is_some() {
+            self.equal(
+                at("disc_lines"),
+                ints(&s["disc_lines"]),
+                r.info.disc_lines.iter().map(|&d| i64::from(d)).collect(),
+            );
+        }
+    }
+
+    /// rho and gen_p (their largest differences kept), the dispatch vectors, line_status and the
+    /// integer vectors named in `int_keys` of a step's observation.
+    pub fn observation(
+        &mut self,
+        at: &dyn Fn(&str) -> String,
+        s: &Value,
+        o: &Observation,
+        tol: &ObsTol,
+        int_keys: &[&str],
+    ) {
+        let d = self.close(at("rho"), &floats(&s["rho"]), &o.rho, tol.rho);
+        self.max_rho = self.max_rho.max(d);
+        let d = self.close(at("gen_p"), &floats(&s["gen_p"]), &o.gen_p, tol.gen_p);
+        self.max_gen_p = self.max_gen_p.max(d);
+        if let Some(dispatch) = tol.dispatch {
+            for (key, got) in [
+                ("actual_dispatch", &o.actual_dispatch),
+                ("target_dispatch", &o.target_dispatch),
+            ] {
+                self.close(at(key), &floats(&s[key]), got, dispatch);
+            }
+        }
+        self.equal(
+            at("line_status"),
+            bools(&s["line_status"]),
+            o.line_status.clone(),
+        );
+        for &key in int_keys {
+            self.equal(
+                at(key),
+                ints(&s[key]),
+                obs_ints(o, key).iter().map(|&v| i64::from(v)).collect(),
+            );
+        }
+    }
+
     pub fn assert_none(&self) {
         assert!(
             self.list.is_empty(),
