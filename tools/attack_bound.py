@@ -40,7 +40,9 @@ with every table action, in gridsentry and inside grid2op + LightSimBackend (`ve
 
 Usage:
   .venv/bin/python tools/attack_bound.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 \
-      [--margins 0,0.05,0.10] [--json OUT] [--verify N] [--verify-grid2op N]
+      [--margins 0,0.05,0.10] [--out DIR] [--verify N] [--verify-grid2op N]
+The report goes to DIR/attack_bound.json (default runs/attack_bound, git-ignored; relative to the
+repository); replacing a file git tracks (docs/results/generated/attack_bound.json) needs --force.
 """
 
 from __future__ import annotations
@@ -57,6 +59,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools" / "py" / "python"))
+sys.path.insert(0, str(REPO / "tools"))
+
+import outputs  # noqa: E402
 
 FIRST, EVERY, DURATION = 20, 20, 10  # the paper's schedule (src/env/opponent.rs)
 ALLOWED_OVERFLOW_STEPS = 2  # NB_TIMESTEP_OVERFLOW_ALLOWED: trips on the 3rd consecutive step
@@ -515,7 +520,10 @@ def main():
     ap.add_argument("--episodes", type=int, default=30)
     ap.add_argument("--margins", default="0,0.05,0.10")
     ap.add_argument("--attack-lines", default="")
-    ap.add_argument("--json", default="")
+    ap.add_argument("--out", default="runs/attack_bound",
+                    help="folder for attack_bound.json (default git-ignored; relative to the repository)")
+    ap.add_argument("--force", action="store_true",
+                    help="allow replacing a file git tracks (the committed docs/results/generated/attack_bound.json)")
     ap.add_argument("--verify", type=int, default=0, help="replay this many lethal attacks with every table action")
     ap.add_argument("--verify-grid2op", type=int, default=0,
                     help="replay this many of the verified attacks inside grid2op + LightSimBackend too")
@@ -523,11 +531,14 @@ def main():
                     help="search every two-action sequence (one before the attack, one after) at this many of them")
     ap.add_argument("--target", type=float, default=600.0, help="report the voltage margin each bound needs to reach this")
     a = ap.parse_args()
+    report_path = REPO / a.out / "attack_bound.json"
+    outputs.check_writable([report_path], a.force)
     report = compute(a.dataset, a.episodes, [float(x) for x in a.margins.split(",")],
                      a.attack_lines.split(",") if a.attack_lines else None, a.verify, a.verify_grid2op,
                      a.target, a.pairs)
-    if a.json:
-        Path(a.json).write_text(json.dumps(report, indent=1) + "\n")
+    report_path.parent.mkdir(parents=True, exist_ok=True)
+    report_path.write_text(json.dumps(report, indent=1) + "\n")
+    print(f"report: {outputs.repo_path(report_path)}")
     n = report["episodes"]
     print(f"{a.dataset}: {n} test episodes, attack lines {', '.join(report['attack_lines'])}, "
           f"paper schedule (first {FIRST}, every {EVERY}, {DURATION} steps)")

@@ -52,8 +52,8 @@ COMMANDS = {
                 "--adversary none,random --adversary-weights 1,1"),
     f"{P} tools/train/ppo.py --epochs 2000 --run-dir /tmp/gs/runs/ppo_full --out models/ppo.onnx "
     "--adversary none,random --adversary-weights 1,1 --eval-adversaries none,random --force":
-        ("run", f"{P} tools/train/ppo.py {TINY_PPO} --run-dir {{tmp}}/ppo_full --out {{tmp}}/ppo.onnx "
-                "--adversary none,random --adversary-weights 1,1"),
+        ("skip", "ppo.py with a subset of the adv_ppo line's flags (the adversary mix with weights), which runs "
+                 "below at small scale"),
     f"{P} tools/train/ppo_adversary.py --protagonist models/ppo.onnx --epochs 2000 --out models/adversary_train.onnx "
     "--eval-protagonists models/ppo.onnx,models/tppo.onnx --force":
         ("run", f"{P} tools/train/ppo_adversary.py --protagonist models/ppo.onnx {TINY_ADV} "
@@ -131,10 +131,9 @@ COMMANDS = {
         ("run", f"{P} tools/grid2op_table.py --dataset {{tmp}}/gen/rte_case14_realistic "
                 "--episodes-from {tmp}/table/table.json --only DoNothing --out {tmp}/g2t --quiet"),
     f"{P} tools/attack_bound.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 "
-    "--margins 0,0.05,0.10,0.15 --json docs/results/generated/attack_bound.json --verify 30 --verify-grid2op 30 "
-    "--pairs 3":
-        ("skip", "searches the attack bound over every episode and margin and verifies it in grid2op: not measured "
-                 "at small scale here"),
+    "--margins 0,0.05,0.10,0.15 --out docs/results/generated --force --verify 30 --verify-grid2op 30 --pairs 3":
+        ("run", f"{P} tools/attack_bound.py --dataset {{tmp}}/gen/rte_case14_realistic --episodes 1 "
+                "--margins 0,0.15 --out {tmp}/bound --verify 1 --verify-grid2op 1 --pairs 1"),
 }
 
 # Commands in the order they must run (later ones read what earlier ones wrote under {tmp}).
@@ -142,4 +141,5 @@ ORDER = [
     "scenarios --dataset data/rte_case14_realistic --generate",
     "tools/eval_table.py",
     "tools/grid2op_table.py",
+    "tools/attack_bound.py",
 ]

@@ -8,6 +8,7 @@ import re
 import shlex
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -59,26 +60,51 @@ def porcelain() -> list[str]:
     return sorted(out.stdout.splitlines())
 
 
-@pytest.mark.skipif(not BIN.exists(), reason="target/release/gridsentry missing: cargo build --release")
-def test_documented_commands_run_and_change_no_tracked_file(tmp_path):
-    runs = [(doc, cmd, dc.COMMANDS[cmd][1]) for doc, cmd in documented()
-            if dc.COMMANDS.get(cmd, ("skip",))[0] == "run"]
-
+def groups(runs) -> list[list[tuple[str, str, str]]]:
+    """The runs in groups that may run at the same time: the commands of dc.ORDER in that order
+    (each reads what the one before wrote), the release binary's other commands one after the
+    other (they share iceoryx2 services), and every other command alone."""
     def rank(item):
         for k, key in enumerate(dc.ORDER):
             if key in item[2]:
                 return k
         return -1
 
-    runs.sort(key=rank)
+    chain = sorted((r for r in runs if rank(r) >= 0), key=rank)
+    binary = [r for r in runs if rank(r) < 0 and r[2].startswith(dc.BIN)]
+    rest = [[r] for r in runs if r not in chain and r not in binary]
+    return [g for g in [chain, binary, *rest] if g]
+
+
+def test_groups_keep_the_order_and_the_binary_together():
+    runs = [("d", c, small) for c, (kind, small) in dc.COMMANDS.items() if kind == "run"]
+    gs = groups(runs)
+    assert sorted(r for g in gs for r in g) == sorted(runs)
+    chain = [small for _, _, small in gs[0]]
+    assert [next(k for k, key in enumerate(dc.ORDER) if key in small) for small in chain] == list(range(len(dc.ORDER)))
+    assert all(small.startswith(dc.BIN) for _, _, small in gs[1]) and len(gs[1]) >= 3
+    assert all(len(g) == 1 for g in gs[2:])
+
+
+@pytest.mark.skipif(not BIN.exists(), reason="target/release/gridsentry missing: cargo build --release")
+def test_documented_commands_run_and_change_no_tracked_file(tmp_path):
+    runs = [(doc, cmd, dc.COMMANDS[cmd][1]) for doc, cmd in documented()
+            if dc.COMMANDS.get(cmd, ("skip",))[0] == "run"]
     before = porcelain()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    failures = []
-    for doc, cmd, small in runs:
-        line = small.format(tmp=shlex.quote(str(tmp_path)), bin=dc.BIN)
-        out = subprocess.run(line, shell=True, cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
-        if out.returncode != 0:
-            failures.append(f"{doc}: {cmd}\n  ran: {line}\n  exit {out.returncode}: {out.stderr[-2000:]}")
+
+    def run_group(group):
+        failures = []
+        for doc, cmd, small in group:
+            line = small.format(tmp=shlex.quote(str(tmp_path)), bin=dc.BIN)
+            out = subprocess.run(line, shell=True, cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
+            if out.returncode != 0:
+                failures.append(f"{doc}: {cmd}\n  ran: {line}\n  exit {out.returncode}: {out.stderr[-2000:]}")
+        return failures
+
+    # Two at a time: most of each command is one Python process starting (imports, one core).
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        failures = [f for fs in pool.map(run_group, groups(runs)) for f in fs]
     after = porcelain()
     assert not failures, "\n".join(failures)
     assert after == before, ("documented commands changed the working tree:\n"

@@ -56,3 +56,12 @@ def test_training_refuses_to_replace_a_shipped_model():
     out = run_py("tools/train/ppo.py", "--epochs", "1", "--out", "models/ppo.onnx")
     assert out.returncode != 0
     assert "models/ppo.onnx" in out.stderr and "--force" in out.stderr, out.stderr
+
+
+def test_attack_bound_refuses_to_replace_the_committed_report():
+    committed = ROOT / "docs/results/generated/attack_bound.json"
+    before = committed.read_bytes()
+    out = run_py("tools/attack_bound.py", "--episodes", "1", "--out", "docs/results/generated")
+    assert out.returncode != 0
+    assert "docs/results/generated/attack_bound.json" in out.stderr and "--force" in out.stderr, out.stderr
+    assert committed.read_bytes() == before
