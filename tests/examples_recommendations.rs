@@ -234,22 +234,28 @@ fn rust_example_over_iceoryx2() {
     assert_recorded(&lines, &recorded);
 }
 
-#[test]
-fn rust_example_over_ros2() {
-    let domain = domain(0);
-    let sub = Subscriber::spawn(
-        Command::new(rust_example())
-            .args(["--ros2", "--count", &COUNT.to_string()])
-            .env("ROS_DOMAIN_ID", &domain),
-    );
+/// `example` (given the domain) receives the recommendations of a demo that mirrors its
+/// traffic on ROS 2, on a domain of this test run.
+fn over_ros2(slot: u32, tag: &str, example: &mut Command) {
+    let domain = domain(slot);
+    let sub = Subscriber::spawn(example.env("ROS_DOMAIN_ID", &domain));
     sub.subscribed();
-    let prefix = format!("examples-rust-ros2-{}/", std::process::id());
+    let prefix = format!("examples-{tag}-{}/", std::process::id());
     let recorded = demo(
-        &scratch("rust_ros2"),
+        &scratch(tag),
         &["--ros2", "--service-prefix", &prefix],
         &[("ROS_DOMAIN_ID", &domain)],
     );
     assert_recorded(&sub.received(), &recorded);
+}
+
+#[test]
+fn rust_example_over_ros2() {
+    over_ros2(
+        0,
+        "rust_ros2",
+        Command::new(rust_example()).args(["--ros2", "--count", &COUNT.to_string()]),
+    );
 }
 
 #[test]
@@ -271,19 +277,11 @@ fn python_example_over_iceoryx2() {
 
 #[test]
 fn python_example_over_ros2() {
-    let domain = domain(1);
-    let sub = Subscriber::spawn(
+    over_ros2(
+        1,
+        "python_ros2",
         Command::new(python())
             .arg("examples/python/recommendations_ros2.py")
-            .args(["--count", &COUNT.to_string()])
-            .env("ROS_DOMAIN_ID", &domain),
+            .args(["--count", &COUNT.to_string()]),
     );
-    sub.subscribed();
-    let prefix = format!("examples-py-ros2-{}/", std::process::id());
-    let recorded = demo(
-        &scratch("python_ros2"),
-        &["--ros2", "--service-prefix", &prefix],
-        &[("ROS_DOMAIN_ID", &domain)],
-    );
-    assert_recorded(&sub.received(), &recorded);
 }

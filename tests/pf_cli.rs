@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 
 mod common;
 
-use common::{TempDir, copy_dir};
+use common::{TempDir, copy_dir, fixture};
 use gridsentry::grid::grid2op::{self, Injections};
 use serde_json::Value;
 
@@ -41,15 +41,6 @@ fn json_out(out: &Output, what: &str) -> Value {
             stderr(out)
         )
     })
-}
-
-fn fixture(name: &str) -> Value {
-    let path = root()
-        .join("tests/fixtures/pf")
-        .join(format!("{name}.json"));
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("fixture {}: {e}", path.display()))
 }
 
 fn f(v: &Value, key: &str, what: &str) -> f64 {
