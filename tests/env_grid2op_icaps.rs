@@ -18,7 +18,7 @@ use gridsentry::grid::{dataset_features, grid2op};
 use serde_json::Value;
 
 use common::replay::{Mismatches, ObsTol, assert_opponent_config, grid2op_action};
-use common::{floats, ints, read_bz2_fixture, root, strings};
+use common::{ints, read_bz2_fixture, root, strings};
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_icaps_2021")
@@ -112,13 +112,7 @@ fn replay(name: &str) -> Seen {
                 .find_map(|x| x[1].as_u64().map(|v| v as usize))
         })
     };
-    let mut m = Mismatches::default();
-    m.max_rho = m.close(
-        format!("{name} t=0 rho"),
-        &floats(&steps[0]["rho"]),
-        &env.observation().rho,
-        RHO,
-    );
+    let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), RHO);
     let mut seen = Seen {
         attack_starts: Vec::new(),
         last_step: 0,

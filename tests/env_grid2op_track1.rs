@@ -15,19 +15,10 @@ use gridsentry::grid::{dataset_features, grid2op};
 use serde_json::Value;
 
 use common::replay::{
-    DO_NOTHING, Mismatches, ObsTol, Tol, assert_names, assert_opponent_config, grid2op_action,
+    DO_NOTHING, INT_KEYS, Mismatches, ObsTol, Tol, assert_names, assert_opponent_config,
+    grid2op_action,
 };
 use common::{floats, ints, read_bz2_fixture, root};
-
-/// The integer observation vectors compared at each step.
-const INT_KEYS: [&str; 6] = [
-    "topo_vect",
-    "timestep_overflow",
-    "time_before_cooldown_line",
-    "time_before_cooldown_sub",
-    "time_next_maintenance",
-    "duration_next_maintenance",
-];
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_neurips_2020_track1")
@@ -95,14 +86,7 @@ fn replay(name: &str, tol: &Tol) {
     if let Some(w) = env.opponent.as_mut().and_then(|o| o.weighted.as_mut()) {
         w.replay_delays(steps.iter().flat_map(|s| draws_at(s, "delay")).collect());
     }
-    let mut m = Mismatches::default();
-    let t0 = &steps[0];
-    m.max_rho = m.close(
-        format!("{name} t=0 rho"),
-        &floats(&t0["rho"]),
-        &env.observation().rho,
-        tol.rho,
-    );
+    let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), tol.rho);
     let mut attacks_seen = 0;
     for s in &steps[1..] {
         let t = s["step"].as_u64().expect("step");

@@ -13,17 +13,9 @@ use gridsentry::grid::grid2op;
 use serde_json::Value;
 
 use common::replay::{
-    DO_NOTHING, Mismatches, ObsTol, Tol, assert_names, assert_parameters, grid2op_action,
+    DO_NOTHING, INT_KEYS, Mismatches, ObsTol, Tol, assert_names, assert_parameters, grid2op_action,
 };
 use common::{bools, floats, ints, read_bz2_fixture, root, strings};
-
-/// The integer observation vectors compared at each step.
-const INT_KEYS: [&str; 4] = [
-    "topo_vect",
-    "timestep_overflow",
-    "time_before_cooldown_line",
-    "time_before_cooldown_sub",
-];
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_wcci_2022_dev")
@@ -105,13 +97,7 @@ fn replay(name: &str, tol: &Tol) {
     check_dataset(&header, &env, &ds);
     let chronic = header["chronic_index"].as_u64().expect("chronic_index") as usize;
     env.reset(chronic, 0, None, 0).expect("reset");
-    let mut m = Mismatches::default();
-    m.max_rho = m.close(
-        format!("{name} t=0 rho"),
-        &floats(&steps[0]["rho"]),
-        &env.observation().rho,
-        tol.rho,
-    );
+    let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), tol.rho);
     for s in &steps[1..] {
         let t = s["step"].as_u64().expect("step");
         let at = |f: &str| format!("{name} t={t} {f}");
@@ -130,7 +116,7 @@ fn replay(name: &str, tol: &Tol) {
             gen_p: tol.mw,
             dispatch: Some(tol.mw.max(1e-2)),
         };
-        m.observation(&at, s, o, &obs_tol, &INT_KEYS);
+        m.observation(&at, s, o, &obs_tol, &INT_KEYS[..4]);
         if m.list.len() > 30 {
             break;
         }

@@ -75,6 +75,16 @@ pub struct ObsTol {
     pub dispatch: Option<f64>,
 }
 
+/// The integer observation vectors a fixture step holds (the wcci2022 fixtures: the first four).
+pub const INT_KEYS: [&str; 6] = [
+    "topo_vect",
+    "timestep_overflow",
+    "time_before_cooldown_line",
+    "time_before_cooldown_sub",
+    "time_next_maintenance",
+    "duration_next_maintenance",
+];
+
 /// An observation's integer vector, by its name in the fixtures.
 fn obs_ints<'a>(o: &'a Observation, key: &str) -> &'a [i32] {
     match key {
@@ -97,6 +107,18 @@ pub struct Mismatches {
 }
 
 impl Mismatches {
+    /// A fresh list that starts with the reset observation's rho against the fixture's t=0.
+    pub fn from_reset(name: &str, t0: &Value, obs: &Observation, rho: f64) -> Mismatches {
+        let mut m = Mismatches::default();
+        m.max_rho = m.close(
+            format!("{name} t=0 rho"),
+            &floats(&t0["rho"]),
+            &obs.rho,
+            rho,
+        );
+        m
+    }
+
     pub fn close(&mut self, what: String, expected: &[f64], got: &[f64], abs: f64) -> f64 {
         if expected.len() != got.len() {
             self.list.push(format!(
