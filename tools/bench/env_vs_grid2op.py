@@ -32,7 +32,8 @@ The JSON also has CPU time (utime + stime of the child) and the whole-process ra
 in one environment (as the grid2op side runs them in one env, its caches kept across episodes);
 gridsentry's env.step timer summed over the episodes, fastest of --gs-reps runs.
 
-grid2op side: `grid2op.make(DIR, backend=LightSimBackend())`, `env.reset(seed=0,
+grid2op side: `grid2op.make(DIR, backend=LightSimBackend(), **get_kwargs_no_opponent())` (no
+opponent, as gridsentry's `episode` without --adversary), `env.reset(seed=0,
 options={"time serie id": 0, "max step": T})`, then `env.step(act)` until done, with the action
 objects built before timing (`env.action_space(dict)`; one shared do-nothing object);
 time.perf_counter around the step loop only. Steps run = number of env.step calls.
@@ -74,7 +75,20 @@ DEFAULT_BIN = REPO / "target" / "release" / "gridsentry"
 CASES = {
     "l2rpn_case14_sandbox": ("data/l2rpn_case14_sandbox", None),
     "rte_case14_realistic": ("data/rte_case14_realistic", 2016),
+    "l2rpn_neurips_2020_track1": ("data/l2rpn_neurips_2020_track1", None),
+    "l2rpn_wcci_2022_dev": ("data/l2rpn_wcci_2022_dev", None),
 }
+DEFAULT_CASES = ["l2rpn_case14_sandbox", "rte_case14_realistic"]
+
+
+def add_dataset_case(path: str) -> str:
+    """A grid2op dataset folder given with --dataset: a case named after the folder, whole chronic."""
+    p = Path(path).resolve()
+    if not (p / "grid.json").is_file() or not (p / "chronics").is_dir():
+        sys.exit(f"--dataset {path}: not a grid2op dataset folder (needs grid.json and chronics/)")
+    if p.name not in CASES:
+        CASES[p.name] = (str(p), None)
+    return p.name
 AGENTS = ["do-nothing", "random", "random-veto"]
 P_TOPO, P_LINE = 0.10, 0.05
 CHRONIC_INDEX = 0  # "time serie id" 0 = the first chronic folder (sorted), checked below
@@ -476,6 +490,9 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", help="comma-separated subset of: " + ",".join(CASES))
+    ap.add_argument("--dataset", action="append", default=[], metavar="DIR",
+                    help="a grid2op dataset folder (e.g. data/l2rpn_wcci_2022_dev), repeatable: added "
+                    "to --cases (first chronic, all its steps)")
     ap.add_argument("--agents", help="comma-separated subset of: " + ",".join(AGENTS))
     ap.add_argument("--repeats", type=int, default=3, help="measurements per cell (median shown)")
     ap.add_argument("--gs-reps", type=int, default=15, help="gridsentry runs per configuration "
@@ -494,7 +511,10 @@ def main():
     ap.add_argument("--bin", default=str(DEFAULT_BIN), help="gridsentry binary (default %(default)s)")
     args = ap.parse_args()
 
-    names = [c.strip() for c in args.cases.split(",")] if args.cases else list(CASES)
+    datasets = [add_dataset_case(d) for d in args.dataset]
+    names = [c.strip() for c in args.cases.split(",")] if args.cases else \
+        ([] if datasets else list(DEFAULT_CASES))
+    names += [d for d in datasets if d not in names]
     agents = [a.strip() for a in args.agents.split(",")] if args.agents else list(AGENTS)
     bad = [c for c in names if c not in CASES] + [a for a in agents if a not in AGENTS]
     if bad:
@@ -552,6 +572,7 @@ def main():
 
     warnings.filterwarnings("ignore")
     import grid2op
+    from grid2op.Opponent import get_kwargs_no_opponent
     from lightsim2grid import LightSimBackend
 
     rows = []
@@ -559,7 +580,10 @@ def main():
     for case in names:
         ds_dir, cap = CASES[case]
         t = time.perf_counter()
-        env = grid2op.make(str(REPO / ds_dir), backend=LightSimBackend())
+        # gridsentry's `episode` runs without an adversary (its default): grid2op runs without
+        # the opponent that a dataset's config.py declares (the 36- and 118-bus grids), as the
+        # reference fixtures do (tools/reference/make_track1_fixtures.py)
+        env = grid2op.make(str(REPO / ds_dir), backend=LightSimBackend(), **get_kwargs_no_opponent())
         make_s = time.perf_counter() - t
         T = int(env.chronics_handler.max_timestep())
         if cap is not None:
