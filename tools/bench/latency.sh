@@ -7,15 +7,63 @@
 # table runs the daemon's default guard (no forced simulations), with and without the memory
 # sidecar (agent.memory_only_when_safe) and the attack-exposure check.
 #
-# usage: tools/bench/latency.sh ["MODEL.onnx ..."] [DATASET] [EPISODES]
+# usage: tools/bench/latency.sh [--dataset DIR] [--models "M.onnx ..."] [--episodes N] [--steps N]
+#                               [--forced-only | --all] [--console] [--rounds R]
+#                               ["MODEL.onnx ..."] [DATASET] [EPISODES]
 # Default models: the daemon's default (the distilled int8 GTrXL) and the full int8 GTrXL, timed in
 # the same run (transports and models interleaved). Prints a Markdown table; the raw JSON summaries go to
 # target/bench-latency-*.json.
+#
+# --dataset DIR: another grid (e.g. data/l2rpn_wcci_2022_dev). A grid without a trained model gets
+#   an untrained GTrXL of the default model's sizes with that grid's observation and action-table
+#   sizes (tools/bench/untrained_model.py, written to target/bench-models/), and only the forced
+#   top-8 row over iceoryx2 per model runs unless --all is given; its train-split episodes are cut
+#   at --steps (default 48 there: the packaged chronics are short) and --episodes of them
+#   (default 20 there) cycle.
+# --console: the forced top-8 row with and without `--console 127.0.0.1:0` (a server-sent-events
+#   client, curl on /api/stream, connected for the whole loop), --rounds R times each (default 3),
+#   interleaved; prints both p99s and their ratio per round.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-models=${1:-models/adv_tppo_small.int8.onnx models/adv_tppo.int8.onnx}
-dataset=${2:-data/rte_case14_realistic}
-episodes=${3:-16}
+models=""; dataset=""; episodes=""; steps=""; rows=""; console=0; rounds=3
+positional=()
+while [ $# -gt 0 ]; do
+    case $1 in
+        --dataset) dataset=$2; shift 2 ;;
+        --models) models=$2; shift 2 ;;
+        --episodes) episodes=$2; shift 2 ;;
+        --steps) steps=$2; shift 2 ;;
+        --forced-only) rows=forced; shift ;;
+        --all) rows=all; shift ;;
+        --console) console=1; shift ;;
+        --rounds) rounds=$2; shift 2 ;;
+        -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//'; exit 0 ;;
+        --*) echo "latency.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
+        *) positional+=("$1"); shift ;;
+    esac
+done
+[ -z "$models" ] && models=${positional[0]:-}
+[ -z "$dataset" ] && dataset=${positional[1]:-data/rte_case14_realistic}
+[ -z "$episodes" ] && episodes=${positional[2]:-}
+grid=$(basename "$dataset")
+if [ "$grid" = rte_case14_realistic ]; then
+    models=${models:-models/adv_tppo_small.int8.onnx models/adv_tppo.int8.onnx}
+    episodes=${episodes:-16}
+    rows=${rows:-all}
+else
+    episodes=${episodes:-20}
+    steps=${steps:-48}
+    rows=${rows:-forced}
+    if [ -z "$models" ]; then
+        models=target/bench-models/untrained-$grid.onnx
+        if [ ! -f "$models" ]; then
+            PYTHONPATH=$PWD/tools/py/python .venv/bin/python tools/bench/untrained_model.py \
+                --dataset "$dataset" --out "$models" >&2
+        fi
+    fi
+fi
+scenario=(--split train --episodes "$episodes")
+[ -n "$steps" ] && scenario+=(--steps "$steps")
 cargo build --release --quiet
 cfg=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg"' EXIT
@@ -76,31 +124,99 @@ run() {
         *+safe-nosidecar) config=$cfg_safe_off ;;
     esac
     ./target/release/gridsentry demo --config "$config" --model "$model" --dataset "$dataset" \
-        --adversary none --split train --episodes "$episodes" --json "$@" 2>/dev/null \
+        --adversary none "${scenario[@]}" --json "$@" 2>/dev/null \
         | tail -1 > "target/bench-latency-$name.json"
 }
+# The same with the operator console served and a server-sent-events client connected to its
+# live stream for the whole loop (the demo keeps serving after the loop: stopped with SIGTERM
+# once its summary is out).
+run_console() {
+    local name=$1 model=$2; shift 2
+    local out err
+    out=$(mktemp); err=$(mktemp)
+    ./target/release/gridsentry demo --config "$cfg" --model "$model" --dataset "$dataset" \
+        --adversary none "${scenario[@]}" --json --console 127.0.0.1:0 --rate 0 "$@" \
+        > "$out" 2> "$err" &
+    local pid=$! url="" curl_pid=""
+    for _ in $(seq 600); do
+        url=$(grep -o 'http://127\.0\.0\.1:[0-9]*/' "$err" | head -1 || true)
+        [ -n "$url" ] && break
+        sleep 0.05
+    done
+    if [ -z "$url" ]; then
+        kill "$pid" 2>/dev/null || true
+        echo "latency.sh: the console of $name printed no address: $(tail -3 "$err")" >&2
+        exit 1
+    fi
+    curl -sN "${url}api/stream" > "target/bench-latency-$name.sse" &
+    curl_pid=$!
+    while ! grep -q '^{' "$out"; do
+        if ! kill -0 "$pid" 2>/dev/null; then break; fi
+        sleep 0.1
+    done
+    kill -TERM "$pid" 2>/dev/null || true
+    wait "$pid" || true
+    kill "$curl_pid" 2>/dev/null || true
+    wait "$curl_pid" 2>/dev/null || true
+    grep '^{' "$out" | tail -1 > "target/bench-latency-$name.json"
+    local updates
+    updates=$(grep -c '^event: update' "target/bench-latency-$name.sse" || true)
+    echo "$name: the SSE client got $updates updates" >&2
+    rm -f "$out" "$err"
+}
 names=()
+guard_names=()
+if [ "$console" = 1 ]; then
+    console_names=()
+    for round in $(seq "$rounds"); do
+        for model in $models; do
+            tag=$(basename "$model" .onnx)
+            run "iceoryx2-$tag+r$round" "$model"
+            run_console "iceoryx2-$tag+console+r$round" "$model"
+            console_names+=("iceoryx2-$tag+r$round" "iceoryx2-$tag+console+r$round")
+        done
+    done
+    python3 - "${console_names[@]}" <<'PY'
+import json, sys
+print("| model | round | console | steps | round trip p50 / p99 (µs) | daemon p50 / p99 (µs) | steps/s | daemon p99 with / without console |")
+print("|---|---|---|---|---|---|---|---|")
+names = sys.argv[1:]
+for off, on in zip(names[::2], names[1::2]):
+    a, b = (json.load(open(f"target/bench-latency-{n}.json")) for n in (off, on))
+    model, rnd = off.split("-", 1)[1].rsplit("+r", 1)
+    for s, tag in ((a, "off"), (b, "on (SSE client)")):
+        l, d = s["latency_us"], s["daemon_latency_us"]
+        ratio = f"{b['daemon_latency_us']['p99'] / a['daemon_latency_us']['p99']:.3f}" if s is b else ""
+        print(f"| {model} | {rnd} | {tag} | {s['recommendations']} | {l['p50']:.0f} / {l['p99']:.0f} | "
+              f"{d['p50']:.0f} / {d['p99']:.0f} | {s['steps_per_s']:.0f} | {ratio} |")
+PY
+    exit 0
+fi
 for model in $models; do
     tag=$(basename "$model" .onnx)
     run "iceoryx2-$tag" "$model"
+    names+=("iceoryx2-$tag")
+    [ "$rows" = forced ] && continue
     run "ros2-$tag" "$model" --ros2 --no-iceoryx2
     run "iceoryx2-$tag+1thread" "$model"
     run "iceoryx2-$tag+2threads" "$model"
     run "iceoryx2-$tag+2threads-nospin" "$model"
-    names+=("iceoryx2-$tag" "ros2-$tag" "iceoryx2-$tag+1thread" "iceoryx2-$tag+2threads" "iceoryx2-$tag+2threads-nospin")
+    names+=("ros2-$tag" "iceoryx2-$tag+1thread" "iceoryx2-$tag+2threads" "iceoryx2-$tag+2threads-nospin")
 done
-# The full guard (attack exposure + N-1 over the attackable lines) with the first model.
-first=${models%% *}
-run "iceoryx2-$(basename "$first" .onnx)+n1" "$first"
-names+=("iceoryx2-$(basename "$first" .onnx)+n1")
-guard_names=()
-for model in $models; do
-    tag=$(basename "$model" .onnx)
-    for variant in default safe safe-nosidecar; do
-        run "iceoryx2-$tag+$variant" "$model"
-        guard_names+=("iceoryx2-$tag+$variant")
+if [ "$rows" = all ]; then
+    # The full guard (attack exposure + N-1 over the attackable lines) with the first model.
+    first=${models%% *}
+    run "iceoryx2-$(basename "$first" .onnx)+n1" "$first"
+    names+=("iceoryx2-$(basename "$first" .onnx)+n1")
+    for model in $models; do
+        tag=$(basename "$model" .onnx)
+        for variant in default safe safe-nosidecar; do
+            run "iceoryx2-$tag+$variant" "$model"
+            guard_names+=("iceoryx2-$tag+$variant")
+        done
     done
-done
+fi
+echo "dataset $dataset; scenarios: ${scenario[*]}"
 python3 - "${names[@]}" -- "${guard_names[@]}" <<'PY'
 import json, sys
 forced, guard = sys.argv[1:sys.argv.index("--")], sys.argv[sys.argv.index("--") + 1:]
@@ -123,6 +239,8 @@ print("guard simulating the top-8 candidates (+ do-nothing) at every step; '+n1'
       "'+2threads': the same with ONNX Runtime on 2 intra-op threads (model.intra_threads = 2);\n"
       "'+2threads-nospin': the same with model.intra_spinning = false\n")
 table(forced)
+if not guard:
+    sys.exit(0)
 print("\nthe daemon's default guard (do nothing below max rho 0.95 unless exposed): '+default' as shipped (attack-aware, N-1);\n"
       "'+safe' without the attack-exposure check (no attackable lines declared), memory sidecar on;\n"
       "'+safe-nosidecar' the same with agent.memory_only_when_safe = false\n")
