@@ -26,6 +26,7 @@ import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tools" / "train"))
+sys.path.insert(0, str(REPO / "tools"))
 
 
 def main() -> int:
@@ -34,8 +35,13 @@ def main() -> int:
     ap.add_argument("--out", required=True, help="the .onnx to write (its card beside it, .json)")
     ap.add_argument("--like", default=str(REPO / "models" / "adv_tppo_small.json"),
                     help="model card whose architecture.net sizes are copied (default %(default)s)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="torch seed of the initial weights")
+    ap.add_argument("--force", action="store_true", help="replace files tracked by git")
     args = ap.parse_args()
+    import outputs
+
+    out_path = pathlib.Path(args.out)
+    outputs.check_writable([out_path, out_path.with_suffix(".json")], force=args.force)
 
     import torch
     import gridsentry
