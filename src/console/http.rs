@@ -1,6 +1,7 @@
 //! The console's HTTP side: its own thread and single-threaded runtime, the routes, the
-//! request guard (method, body, URI length, `Host`), the connection limit and the pushed
-//! updates (server-sent events, at most one per `PUSH_EVERY` per client).
+//! request guard (method, body, URI length, `Host`), the connection limit, the fold of the
+//! node's feed into the live view (every `PUSH_EVERY`, and before a request reads the view)
+//! and the pushed updates (server-sent events, at most one per `PUSH_EVERY` per client).
 
 use std::convert::Infallible;
 use std::net::SocketAddr;
@@ -20,11 +21,10 @@ use axum::routing::get;
 use serde::Deserialize;
 use serde_json::{Value, json};
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
-use tokio::sync::{OwnedSemaphorePermit, Semaphore, mpsc, oneshot, watch};
+use tokio::sync::{OwnedSemaphorePermit, Semaphore, oneshot, watch};
 
 use super::view::ConsoleView;
 use super::{Shared, Source, assets, layout};
-use crate::msgs::{Message, Topic};
 
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
 /// Connections served at once; more wait in the listen backlog.
@@ -42,7 +42,6 @@ struct App {
 pub(super) fn run(
     listener: std::net::TcpListener,
     shared: Arc<Shared>,
-    feed: Option<mpsc::Receiver<(Topic, Vec<u8>)>>,
     stop: oneshot::Receiver<()>,
 ) {
     let rt = match tokio::runtime::Builder::new_current_thread()
@@ -64,8 +63,8 @@ pub(super) fn run(
             }
         };
         let (stop_tx, stop_rx) = watch::channel(false);
-        if let Some(rx) = feed {
-            tokio::spawn(feed_view(Arc::clone(&shared), rx));
+        if matches!(shared.source, Source::Live { .. }) {
+            tokio::spawn(fold_feed(Arc::clone(&shared)));
         }
         let app = Arc::new(App {
             shared: Arc::clone(&shared),
@@ -90,23 +89,14 @@ pub(super) fn run(
     });
 }
 
-/// Decodes what the node fed and folds it into the view.
-async fn feed_view(shared: Arc<Shared>, mut rx: mpsc::Receiver<(Topic, Vec<u8>)>) {
-    let Source::Live { view, version } = &shared.source else {
-        return;
-    };
-    while let Some((topic, bytes)) = rx.recv().await {
-        match Message::from_cdr(topic, &bytes) {
-            Ok(m) => {
-                if let Ok(mut v) = view.write() {
-                    v.apply(&m);
-                }
-                version.send_modify(|n| *n += 1);
-            }
-            Err(_) => {
-                shared.stats.undecodable.fetch_add(1, Ordering::Relaxed);
-            }
-        }
+/// Folds what the node fed into the view every `PUSH_EVERY` (the page's push rate), so the
+/// feed's buffer stays short with no client connected and the node never wakes this thread.
+async fn fold_feed(shared: Arc<Shared>) {
+    let mut tick = tokio::time::interval(PUSH_EVERY);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
+        shared.catch_up();
     }
 }
 
@@ -233,6 +223,7 @@ struct FrameQuery {
 fn view_for(app: &App, q: &FrameQuery) -> Result<(ConsoleView, Value), Response> {
     match &app.shared.source {
         Source::Live { view, .. } => {
+            app.shared.catch_up();
             if q.frame.is_some() {
                 return Err(refuse(
                     StatusCode::BAD_REQUEST,
@@ -269,6 +260,7 @@ fn merge(mut base: Value, extra: Value) -> Value {
 }
 
 async fn info(State(app): State<Arc<App>>) -> Response {
+    app.shared.catch_up();
     let (grid, frames) = match &app.shared.source {
         Source::Live { view, .. } => (
             view.read().ok().and_then(|v| v.info().cloned()),
@@ -359,6 +351,7 @@ async fn stream(State(app): State<Arc<App>>) -> Response {
                 _ = stop.wait_for(|s| *s) => return None,
             }
         }
+        app.shared.catch_up();
         rx.mark_unchanged();
         let Source::Live { view, .. } = &app.shared.source else {
             return None;

@@ -4,9 +4,11 @@
 //!
 //! Contract:
 //! - The console is fed the messages the node records (the same `RecordFn` tap as the MCAP
-//!   recorder), through a bounded queue that never blocks the caller: a full queue drops the
-//!   message and counts it (`ConsoleStats::dropped`). It runs on its own thread and runtime,
-//!   so neither a slow browser nor a flood of requests takes time from the decision path.
+//!   recorder), through a bounded buffer (`feed::Feed`) that never blocks the caller on the
+//!   console and never wakes its thread: a full buffer drops the message and counts it
+//!   (`ConsoleStats::dropped`). It runs on its own thread and runtime, folds the buffer every
+//!   `PUSH_EVERY` (and before answering a request), so neither a slow browser nor a flood of
+//!   requests nor the feed itself takes time from the decision path.
 //! - What it shows is `view::ConsoleView`, a pure fold of those messages; the replay console
 //!   folds the log's messages (`replay::Timeline`) with the same code, so the live page and the
 //!   replay of its log agree (`tests/console_http.rs`, against the `mcap` Python reader).
@@ -18,6 +20,7 @@
 //!   error naming it. Loopback unless the address says otherwise.
 
 mod assets;
+mod feed;
 mod http;
 pub mod layout;
 pub mod replay;
@@ -29,13 +32,13 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 use std::thread::JoinHandle;
 
-use tokio::sync::{mpsc, oneshot, watch};
+use tokio::sync::{oneshot, watch};
 
 use crate::msgs::{Message, Topic};
 use crate::node::run::RecordFn;
 pub use http::{DEFAULT_ADDR, MAX_CONNECTIONS};
 
-/// Messages waiting for the console thread; more are dropped and counted.
+/// Messages waiting for the console thread to fold them; more are dropped and counted.
 pub const FEED_QUEUE: usize = 8192;
 
 #[derive(Debug, thiserror::Error)]
@@ -99,6 +102,7 @@ pub(crate) enum Source {
     Live {
         view: Box<RwLock<view::ConsoleView>>,
         version: watch::Sender<u64>,
+        feed: Arc<feed::Feed>,
     },
     Replay(replay::Timeline),
 }
@@ -110,10 +114,50 @@ pub(crate) struct Shared {
     pub addr: SocketAddr,
 }
 
+impl Shared {
+    /// Folds what the node fed since the last call into the live view, in the order it was
+    /// recorded, and tells the pushed streams once; nothing for a replay console.
+    pub(crate) fn catch_up(&self) {
+        let Source::Live {
+            view,
+            version,
+            feed,
+        } = &self.source
+        else {
+            return;
+        };
+        let Ok(mut v) = view.write() else {
+            return;
+        };
+        // Taken under the view's lock: two catch-ups cannot fold their batches out of order.
+        let batch = feed.take();
+        if batch.is_empty() {
+            return;
+        }
+        let mut applied = false;
+        for (topic, bytes) in &batch {
+            match Message::from_cdr(*topic, bytes) {
+                Ok(m) => {
+                    v.apply(&m);
+                    applied = true;
+                }
+                Err(_) => {
+                    self.stats.undecodable.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+        drop(v);
+        if applied {
+            version.send_modify(|n| *n += 1);
+        }
+        feed.recycle(batch);
+    }
+}
+
 /// A running console.
 pub struct Console {
     addr: SocketAddr,
-    feed: Option<mpsc::Sender<(Topic, Vec<u8>)>>,
+    feed: Option<Arc<feed::Feed>>,
     stats: Arc<ConsoleStats>,
     stop: Option<oneshot::Sender<()>>,
     thread: Option<JoinHandle<()>>,
@@ -123,13 +167,14 @@ impl Console {
     /// A live console on `addr`, fed through `record_fn`; `dataset` for the layout.
     pub fn live(addr: SocketAddr, dataset: Option<&Path>) -> Result<Console, ConsoleError> {
         let coords = layout::read_coords(dataset)?;
-        let (feed_tx, feed_rx) = mpsc::channel(FEED_QUEUE);
+        let feed = Arc::new(feed::Feed::default());
         let (version, _) = watch::channel(0u64);
         let source = Source::Live {
             view: Box::new(RwLock::new(view::ConsoleView::new())),
             version,
+            feed: Arc::clone(&feed),
         };
-        Console::start(addr, source, coords, Some((feed_tx, feed_rx)))
+        Console::start(addr, source, coords, Some(feed))
     }
 
     /// A console over a recorded log's messages.
@@ -143,15 +188,11 @@ impl Console {
         Console::start(addr, source, coords, None)
     }
 
-    #[allow(clippy::type_complexity)]
     fn start(
         addr: SocketAddr,
         source: Source,
         coords: Option<layout::Coords>,
-        feed: Option<(
-            mpsc::Sender<(Topic, Vec<u8>)>,
-            mpsc::Receiver<(Topic, Vec<u8>)>,
-        )>,
+        feed: Option<Arc<feed::Feed>>,
     ) -> Result<Console, ConsoleError> {
         let listener = TcpListener::bind(addr).map_err(|source| ConsoleError::Bind {
             addr: addr.to_string(),
@@ -175,17 +216,13 @@ impl Console {
             addr: bound,
         });
         let (stop_tx, stop_rx) = oneshot::channel();
-        let (feed_tx, feed_rx) = match feed {
-            Some((tx, rx)) => (Some(tx), Some(rx)),
-            None => (None, None),
-        };
         let thread = std::thread::Builder::new()
             .name("gridsentry-console".into())
-            .spawn(move || http::run(listener, shared, feed_rx, stop_rx))
+            .spawn(move || http::run(listener, shared, stop_rx))
             .map_err(ConsoleError::Thread)?;
         Ok(Console {
             addr: bound,
-            feed: feed_tx,
+            feed,
             stats,
             stop: Some(stop_tx),
             thread: Some(thread),
@@ -208,14 +245,16 @@ impl Console {
     /// The tap to feed it: (topic, CDR payload, log time, publish time), as the recorder takes.
     /// Never blocks; `None` for a replay console.
     pub fn record_fn(&self) -> Option<RecordFn> {
-        let tx = self.feed.clone()?;
+        let feed = self.feed.clone()?;
         let stats = Arc::clone(&self.stats);
         Some(Arc::new(
             move |topic: Topic, bytes: &[u8], _log, _publish| {
-                match tx.try_send((topic, bytes.to_vec())) {
-                    Ok(()) => stats.fed.fetch_add(1, Ordering::Relaxed),
-                    Err(_) => stats.dropped.fetch_add(1, Ordering::Relaxed),
+                let counter = if feed.push(topic, bytes) {
+                    &stats.fed
+                } else {
+                    &stats.dropped
                 };
+                counter.fetch_add(1, Ordering::Relaxed);
             },
         ))
     }
