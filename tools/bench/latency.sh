@@ -23,6 +23,8 @@
 # --console: the forced top-8 row with and without `--console 127.0.0.1:0` (a server-sent-events
 #   client, curl on /api/stream, connected for the whole loop), --rounds R times each (default 3),
 #   interleaved; prints both p99s and their ratio per round.
+# GRIDSENTRY_BIN=PATH: time that gridsentry binary instead of building ./target/release/gridsentry
+#   (e.g. a copy of an older build, to compare two builds in interleaved runs).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 models=""; dataset=""; episodes=""; steps=""; rows=""; console=0; rounds=3
@@ -64,7 +66,7 @@ else
 fi
 scenario=(--split train --episodes "$episodes")
 [ -n "$steps" ] && scenario+=(--steps "$steps")
-cargo build --release --quiet
+[ -n "${GRIDSENTRY_BIN:-}" ] || cargo build --release --quiet
 cfg=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg"' EXIT
 cat > "$cfg" <<TOML
@@ -123,7 +125,7 @@ run() {
         *+safe) config=$cfg_safe ;;
         *+safe-nosidecar) config=$cfg_safe_off ;;
     esac
-    ./target/release/gridsentry demo --config "$config" --model "$model" --dataset "$dataset" \
+    ${GRIDSENTRY_BIN:-./target/release/gridsentry} demo --config "$config" --model "$model" --dataset "$dataset" \
         --adversary none "${scenario[@]}" --json "$@" 2>/dev/null \
         | tail -1 > "target/bench-latency-$name.json"
 }
@@ -134,7 +136,7 @@ run_console() {
     local name=$1 model=$2; shift 2
     local out err
     out=$(mktemp); err=$(mktemp)
-    ./target/release/gridsentry demo --config "$cfg" --model "$model" --dataset "$dataset" \
+    ${GRIDSENTRY_BIN:-./target/release/gridsentry} demo --config "$cfg" --model "$model" --dataset "$dataset" \
         --adversary none "${scenario[@]}" --json --console 127.0.0.1:0 --rate 0 "$@" \
         > "$out" 2> "$err" &
     local pid=$! url="" curl_pid=""
