@@ -1,5 +1,7 @@
 //! Agent actions with grid2op's meaning: `set_bus`, `change_bus` (per topo_vect position),
-//! `set_line_status`, `change_line_status` (per line) and `redispatch` (MW per generator). Parsing
+//! `set_line_status`, `change_line_status` (per line), `redispatch` (MW per generator),
+//! `set_storage` (MW per storage unit, load convention) and `curtail` (limit ratio per renewable
+//! generator). Parsing
 //! of grid2op's action dicts (JSON), the ambiguity rules (spec §4.4) and what an action "affects"
 //! for the legality rules (spec §4.3).
 
@@ -8,6 +10,7 @@ use serde_json::Value;
 use super::layout::TopoLayout;
 use crate::grid::Network;
 use crate::grid::grid2op::GenCharacteristics;
+use crate::grid::storage_charac::StorageCharacteristics;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Action {
@@ -20,6 +23,11 @@ pub struct Action {
     pub change_line_status: Vec<bool>,
     /// MW added to the generators' target dispatch.
     pub redispatch: Vec<f64>,
+    /// MW each storage unit is asked to absorb this step (+ charges, − discharges; 0 = none).
+    pub set_storage: Vec<f64>,
+    /// New curtailment limit per generator as a ratio of its Pmax, −1 = no change (grid2op's
+    /// `_curtail`).
+    pub curtail: Vec<f64>,
 }
 
 /// A malformed action (bad ids, wrong sizes, unknown keys, non-finite numbers).
@@ -39,6 +47,8 @@ impl Action {
             set_line_status: vec![0; layout.n_line],
             change_line_status: vec![false; layout.n_line],
             redispatch: vec![0.0; layout.n_gen],
+            set_storage: vec![0.0; layout.storage_pos.len()],
+            curtail: vec![-1.0; layout.n_gen],
         }
     }
 
@@ -55,14 +65,53 @@ impl Action {
                 .redispatch
                 .iter()
                 .fold(true, |acc, &v| acc & (v == 0.0))
+            && self
+                .set_storage
+                .iter()
+                .fold(true, |acc, &v| acc & (v == 0.0))
+            && self.curtail.iter().fold(true, |acc, &v| acc & (v == -1.0))
+    }
+
+    /// Whether the action asks anything of a storage unit (grid2op's `_modif_storage`: some
+    /// |power| ≥ 1e-7).
+    pub fn modifies_storage(&self) -> bool {
+        self.set_storage.iter().any(|v| v.abs() >= 1e-7)
+    }
+
+    /// Whether the action sets a curtailment limit (grid2op's `_modif_curtailment`).
+    pub fn modifies_curtailment(&self) -> bool {
+        self.curtail.iter().any(|&v| v != -1.0)
     }
 
     /// Parse a grid2op action dict, e.g.
     /// `{"set_bus": {"substations_id": [[1, [1,2,2,1,1,2]]]}, "redispatch": [[0, 5.0]]}`.
+    /// `set_storage` and `curtail` are refused: the environment applies them with grid2op's
+    /// bookkeeping, but the way grid2op's SLSQP splits their power among the generators (it
+    /// stops before the optimum this crate computes) is not reproduced, so trajectories with
+    /// them drift from grid2op's (issue 25); [`Action::from_grid2op_unverified`] accepts them.
     pub fn from_grid2op(
         value: &Value,
         layout: &TopoLayout,
         net: &Network,
+    ) -> Result<Action, ActionError> {
+        Self::parse_grid2op(value, layout, net, false)
+    }
+
+    /// [`Action::from_grid2op`] that also accepts `set_storage` and `curtail`, whose dispatch
+    /// split does not match grid2op's yet: for measuring that gap, not for operation.
+    pub fn from_grid2op_unverified(
+        value: &Value,
+        layout: &TopoLayout,
+        net: &Network,
+    ) -> Result<Action, ActionError> {
+        Self::parse_grid2op(value, layout, net, true)
+    }
+
+    fn parse_grid2op(
+        value: &Value,
+        layout: &TopoLayout,
+        net: &Network,
+        storage_and_curtailment: bool,
     ) -> Result<Action, ActionError> {
         let mut a = Action::do_nothing(layout);
         let Some(map) = value.as_object() else {
@@ -103,7 +152,23 @@ impl Action {
                         a.redispatch[g] = mw;
                     }
                 }
-                "curtail" | "set_storage" | "raise_alarm" | "raise_alert" | "injection" => {
+                "set_storage" | "curtail" if !storage_and_curtailment => {
+                    return err(format!(
+                        "{key:?} actions are not supported: grid2op's split of the storage and \
+                         curtailment power among the generators (SLSQP) is not reproduced yet"
+                    ));
+                }
+                "set_storage" => {
+                    for (k, x) in pairs(v, layout.storage_pos.len(), key, |s| storage_id(s, net))? {
+                        a.set_storage[k] = finite_number(&x, key, k)?;
+                    }
+                }
+                "curtail" => {
+                    for (g, x) in pairs(v, layout.n_gen, key, |s| gen_id(s, net))? {
+                        a.curtail[g] = finite_number(&x, key, g)?;
+                    }
+                }
+                "raise_alarm" | "raise_alert" | "injection" => {
                     return err(format!("{key:?} actions are not supported"));
                 }
                 other => return err(format!("unknown action key {other:?}")),
@@ -112,12 +177,15 @@ impl Action {
         Ok(a)
     }
 
-    /// The ambiguity rules of grid2op (spec §4.4); Err names the first rule broken.
+    /// The ambiguity rules of grid2op (spec §4.4, and `BaseAction._is_storage_ambiguous` /
+    /// `_is_curtailment_ambiguous`); Err names the first rule broken.
     pub fn check_ambiguous(
         &self,
         layout: &TopoLayout,
         gens: &[GenCharacteristics],
+        storage: &[StorageCharacteristics],
     ) -> Result<(), String> {
+        self.check_storage_and_curtailment(gens, storage)?;
         for pos in 0..layout.dim_topo {
             let s = self.set_bus[pos];
             if s != 0 && self.change_bus[pos] {
@@ -184,6 +252,46 @@ impl Action {
                     "redispatch of {d} MW on generator {g} exceeds its ramp ({} up / {} down)",
                     c.max_ramp_up, c.max_ramp_down
                 ));
+            }
+        }
+        Ok(())
+    }
+
+    fn check_storage_and_curtailment(
+        &self,
+        gens: &[GenCharacteristics],
+        storage: &[StorageCharacteristics],
+    ) -> Result<(), String> {
+        if self.modifies_storage() {
+            for (k, &p) in self.set_storage.iter().enumerate() {
+                let Some(c) = storage.get(k) else {
+                    return Err(format!("set_storage on unit {k} without characteristics"));
+                };
+                if p < -c.max_p_prod_mw {
+                    return Err(format!(
+                        "set_storage of {p} MW on unit {k} exceeds its max_p_prod {}",
+                        c.max_p_prod_mw
+                    ));
+                }
+                if p > c.max_p_absorb_mw {
+                    return Err(format!(
+                        "set_storage of {p} MW on unit {k} exceeds its max_p_absorb {}",
+                        c.max_p_absorb_mw
+                    ));
+                }
+            }
+        }
+        if self.modifies_curtailment() {
+            for (g, &r) in self.curtail.iter().enumerate() {
+                if (r < 0.0 && (r + 1.0).abs() >= 1e-7) || r > 1.0 {
+                    return Err(format!(
+                        "curtail ratio {r} on generator {g} is not in [0, 1]"
+                    ));
+                }
+                let renewable = gens.get(g).is_some_and(GenCharacteristics::renewable);
+                if !renewable && (r + 1.0).abs() >= 1e-7 {
+                    return Err(format!("curtail on non-renewable generator {g}"));
+                }
             }
         }
         Ok(())
@@ -340,6 +448,19 @@ fn ids_or_mask(
     items.iter().map(|x| index(x, n, what, &by_name)).collect()
 }
 
+fn finite_number(x: &Value, key: &str, id: usize) -> Result<f64, ActionError> {
+    let v = x
+        .as_f64()
+        .ok_or_else(|| ActionError(format!("{key}[{id}]: {x} is not a number")))?;
+    if !v.is_finite() {
+        return err(format!("{key}[{id}]: {v} is not finite"));
+    }
+    Ok(v)
+}
+
+fn storage_id(name: &str, net: &Network) -> Option<usize> {
+    net.storages.iter().position(|s| s.name == name)
+}
 fn line_id(name: &str, net: &Network) -> Option<usize> {
     net.branch_index(name)
 }

@@ -321,7 +321,8 @@ impl CompiledTable {
         let actions: Vec<Action> = table.actions.iter().map(|a| a.to_action(layout)).collect();
         let unambiguous = actions
             .iter()
-            .map(|a| a.check_ambiguous(layout, gens).is_ok())
+            // Table actions carry no storage or curtailment part, which is all the unit data checks.
+            .map(|a| a.check_ambiguous(layout, gens, &[]).is_ok())
             .collect();
         let touches = actions.iter().map(|a| Touches::of(a, layout)).collect();
         CompiledTable {

@@ -11,21 +11,19 @@ use serde_json::Value;
 use super::environment::Parameters;
 use crate::grid::GridError;
 
-/// Keys that do not change a trajectory on the grids gridsentry loads: storage settings (storage
-/// units stay at 0 MW: `set_storage` actions are refused when parsed, and a unit's energy feeds no
-/// power flow), the alarm and alert windows (they only feed the alarm and alert scores) and the
-/// curtailment/storage limiting (no curtailment or storage actions).
-const NO_EFFECT: [&str; 6] = [
-    "INIT_STORAGE_CAPACITY",
-    "ACTIVATE_STORAGE_LOSS",
-    "ALARM_BEST_TIME",
-    "ALARM_WINDOW_SIZE",
-    "ALERT_TIME_WINDOW",
-    "LIMIT_INFEASIBLE_CURTAILMENT_STORAGE_ACTION",
-];
+/// Keys that do not change a trajectory on the grids gridsentry loads: the alarm and alert
+/// windows (they only feed the alarm and alert scores).
+const NO_EFFECT: [&str; 3] = ["ALARM_BEST_TIME", "ALARM_WINDOW_SIZE", "ALERT_TIME_WINDOW"];
 
-/// Keys whose grid2op default is the only value gridsentry implements, with that default.
-const DEFAULT_ONLY: [(&str, Fixed); 9] = [
+/// Keys whose grid2op default is the only value gridsentry implements, with that default (the
+/// storage ones are `redispatch`'s constants).
+const DEFAULT_ONLY: [(&str, Fixed); 12] = [
+    ("INIT_STORAGE_CAPACITY", Fixed::Float(0.5)),
+    ("ACTIVATE_STORAGE_LOSS", Fixed::Bool(true)),
+    (
+        "LIMIT_INFEASIBLE_CURTAILMENT_STORAGE_ACTION",
+        Fixed::Bool(false),
+    ),
     ("IGNORE_MIN_UP_DOWN_TIME", Fixed::Bool(true)),
     ("ALLOW_DISPATCH_GEN_SWITCH_OFF", Fixed::Bool(true)),
     ("ENV_DC", Fixed::Bool(false)),
@@ -41,6 +39,7 @@ const DEFAULT_ONLY: [(&str, Fixed); 9] = [
 enum Fixed {
     Bool(bool),
     Int(i64),
+    Float(f64),
 }
 
 /// The parameters of the dataset folder `dir` (grid2op's defaults when it sets none).
@@ -144,6 +143,7 @@ pub fn from_json(doc: &Value, shown: &str) -> Result<Parameters, GridError> {
                     let same = match fixed {
                         Fixed::Bool(b) => bool_of(value) == Some(*b),
                         Fixed::Int(n) => value.as_i64() == Some(*n),
+                        Fixed::Float(x) => value.as_f64() == Some(*x),
                     };
                     if !same {
                         return Err(GridError::invalid(

@@ -11,6 +11,7 @@ use super::redispatch::DispatchState;
 use super::reward::DatasetReward;
 use super::scenario::Scenario;
 use crate::grid::grid2op::{Dataset, GenCharacteristics};
+use crate::grid::storage_charac::StorageCharacteristics;
 use crate::grid::{Busbar, GridError, Network, SubElement, Topology};
 use crate::powerflow::{AcOptions, Init, PowerFlow};
 
@@ -74,6 +75,16 @@ pub struct Observation {
     pub time_next_maintenance: Vec<i32>,
     /// Length of that maintenance (remaining steps while in it; 0 if none).
     pub duration_next_maintenance: Vec<i32>,
+    /// Energy in each storage unit (MWh); empty on grids without storage, as the next two.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub storage_charge: Vec<f64>,
+    /// Power each storage unit absorbed this step (MW, + = charging).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub storage_power: Vec<f64>,
+    /// Curtailment limit per generator (ratio of Pmax, 1 = none); empty on grids without
+    /// renewable generators.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub curtailment_limit: Vec<f64>,
 }
 
 clone_reusing!(Observation {
@@ -99,6 +110,9 @@ clone_reusing!(Observation {
     time_before_cooldown_sub,
     time_next_maintenance,
     duration_next_maintenance,
+    storage_charge,
+    storage_power,
+    curtailment_limit,
 });
 
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -159,6 +173,8 @@ impl Clone for SimScratch {
 pub struct Env {
     pub base: Network,
     pub gens: Vec<GenCharacteristics>,
+    /// The storage units' characteristics, in the network's order.
+    pub storage: Vec<StorageCharacteristics>,
     /// Shared so the step loop can hold it while mutating the state.
     pub layout: std::sync::Arc<TopoLayout>,
     nothing: std::sync::Arc<Action>,
@@ -225,6 +241,8 @@ impl Env {
             last_ex: vec![Busbar::One; n_line],
             base: dataset.network,
             gens: dataset.gen_characteristics,
+            dispatch: DispatchState::new(n_gen, &dataset.storage_characteristics),
+            storage: dataset.storage_characteristics,
             chronics: dataset.chronics,
             opponent: None,
             thermal_limits,
@@ -243,7 +261,6 @@ impl Env {
             start_row: 0,
             t: 0,
             max_step: 0,
-            dispatch: DispatchState::new(n_gen),
             cooldown_line: vec![0; n_line],
             cooldown_sub: vec![0; layout.n_sub],
             timestep_overflow: vec![0; n_line],
@@ -370,7 +387,7 @@ impl Env {
         self.topo.clone_from(&self.base.initial_topology);
         self.last_or = vec![Busbar::One; self.layout.n_line];
         self.last_ex = vec![Busbar::One; self.layout.n_line];
-        self.dispatch = DispatchState::new(self.layout.n_gen);
+        self.dispatch = DispatchState::new(self.layout.n_gen, &self.storage);
         self.cooldown_line.iter_mut().for_each(|c| *c = 0);
         self.cooldown_sub.iter_mut().for_each(|c| *c = 0);
         self.timestep_overflow.iter_mut().for_each(|c| *c = 0);
@@ -511,7 +528,15 @@ impl Env {
         self.max_step = 1;
         self.use_forecast = false;
         self.net.clone_from(&self.base);
-        self.dispatch = DispatchState::new(lay.n_gen);
+        self.dispatch = DispatchState::new(lay.n_gen, &self.storage);
+        if obs.storage_charge.len() == self.storage.len() {
+            self.dispatch.storage_charge.clone_from(&obs.storage_charge);
+        }
+        if obs.curtailment_limit.len() == lay.n_gen {
+            self.dispatch
+                .curtail_limit
+                .clone_from(&obs.curtailment_limit);
+        }
         self.dispatch.target = obs.target_dispatch.clone();
         self.dispatch.actual = obs.actual_dispatch.clone();
         self.dispatch.prev_new_p = chronic_p;
@@ -574,7 +599,8 @@ impl Env {
         )
     }
 
-    /// Set loads, generator setpoints (chronic P + actual dispatch) and voltages from row `row`.
+    /// Set loads, generator setpoints (chronic P under its curtailment limit + actual dispatch),
+    /// voltages from row `row`, and the storage units' power of this step.
     fn set_injections(&mut self, row: usize) {
         // A handle on the shared scenario, so its rows can be read while the network is written.
         let Some(sc) = self.scenario.clone() else {
@@ -585,8 +611,16 @@ impl Env {
             l.p_mw = lp[i];
             l.q_mvar = lq[i];
         }
+        for (s, &p) in self
+            .net
+            .storages
+            .iter_mut()
+            .zip(&self.dispatch.storage_power)
+        {
+            s.p_mw = p;
+        }
         for (i, g) in self.net.gens.iter_mut().enumerate() {
-            g.p_mw = pp[i] + self.dispatch.actual[i];
+            g.p_mw = self.dispatch.curtailed_p(i, pp[i], &self.gens) + self.dispatch.actual[i];
             if let Some(v) = pv {
                 g.v_pu = v[i] / self.base.substations[g.sub].vn_kv;
             }

@@ -1,18 +1,49 @@
-//! grid2op's redispatching (spec §3.3): target/actual dispatch bookkeeping and the balancing
-//! problem. grid2op solves a weighted least-squares problem with SLSQP from a starting point x0;
-//! here the same problem (separable weights, one sum constraint, bounds) is solved exactly by
-//! bisection on the multiplier of the sum constraint, with the generators outside the objective
-//! pulled towards x0 by a vanishing weight (what SLSQP does with them in practice).
+//! grid2op's redispatching (spec §3.3) with its storage units and curtailment: target/actual
+//! dispatch bookkeeping, the storage units' charge and power (grid2op 1.12.6
+//! `Environment/dispatch/storageModule.py`, `StorageModule.compute`), the curtailment limits
+//! (`curtailmentModule.py`, `CurtailmentModule.compute`) and the one balancing problem that makes
+//! the dispatchable generators absorb all three (`DefaultRedispatchSolver.solve`, called from
+//! `BaseEnv._make_redisp`). grid2op solves a weighted least-squares problem with SLSQP from a
+//! starting point x0, its sum constraint being the power to compensate
+//! (`dispatch_contributions`: the change of the storage units' power minus the change of the
+//! curtailed MW); here the same problem (separable weights, one sum constraint, bounds) is solved
+//! exactly by bisection on the multiplier of the sum constraint, with the generators outside the
+//! objective pulled towards x0 by a vanishing weight (what SLSQP does with them in practice).
+//! grid2op's defaults are the only storage parameters implemented (INIT_STORAGE_CAPACITY 0.5,
+//! ACTIVATE_STORAGE_LOSS on, LIMIT_INFEASIBLE_CURTAILMENT_STORAGE_ACTION off; see
+//! `dataset_params`).
 
 use crate::grid::grid2op::GenCharacteristics;
+use crate::grid::storage_charac::StorageCharacteristics;
+
+/// Hours per environment step (grid2op's `delta_time_seconds / 3600` on the 5-minute datasets).
+const STEP_HOURS: f64 = 300.0 / 3600.0;
+/// grid2op's `INIT_STORAGE_CAPACITY` default: the share of Emax a unit holds at reset.
+const INIT_STORAGE_CAPACITY: f64 = 0.5;
 
 #[derive(Debug, PartialEq)]
 pub struct DispatchState {
     pub target: Vec<f64>,
     pub actual: Vec<f64>,
     pub already_modified: Vec<bool>,
-    /// Chronic P of the previous step (new_p(t−1)).
+    /// Chronic P of the previous step after curtailment (new_p(t−1)).
     pub prev_new_p: Vec<f64>,
+    /// Energy in each storage unit (MWh).
+    pub storage_charge: Vec<f64>,
+    /// The charge before this step's action (restored when the action is cancelled).
+    storage_prev_charge: Vec<f64>,
+    /// Power each storage unit absorbs this step (MW, load convention; 0 when not acted on).
+    pub storage_power: Vec<f64>,
+    /// Σ storage power of the previous step, and this step's change of it: what the generators
+    /// must add (grid2op's `_amount_storage_prev` / `_amount_storage`).
+    amount_storage_prev: f64,
+    amount_storage: f64,
+    /// Curtailment limit per generator, ratio of Pmax (1 = not curtailed), kept until changed.
+    pub curtail_limit: Vec<f64>,
+    /// MW the curtailment removes this step (≤ 0) and its change since the previous step
+    /// (grid2op's `_sum_curtailment_mw_prev` / `_sum_curtailment_mw`).
+    sum_curtailment_prev: f64,
+    sum_curtailment: f64,
 }
 
 clone_reusing!(DispatchState {
@@ -20,6 +51,14 @@ clone_reusing!(DispatchState {
     actual,
     already_modified,
     prev_new_p,
+    storage_charge,
+    storage_prev_charge,
+    storage_power,
+    amount_storage_prev,
+    amount_storage,
+    curtail_limit,
+    sum_curtailment_prev,
+    sum_curtailment,
 });
 
 #[derive(Debug, PartialEq)]
@@ -35,17 +74,153 @@ const TOL: f64 = 0.01;
 const EPS_BOUND: f64 = 5e-5;
 
 impl DispatchState {
-    pub fn new(n_gen: usize) -> DispatchState {
+    /// The state at reset (grid2op's `StorageModule.reset`, `CurtailmentModule.reset`): each
+    /// storage unit at INIT_STORAGE_CAPACITY × Emax plus one step of its loss, no curtailment.
+    pub fn new(n_gen: usize, storage: &[StorageCharacteristics]) -> DispatchState {
+        let charge: Vec<f64> = storage
+            .iter()
+            .map(|s| INIT_STORAGE_CAPACITY * s.emax_mwh + s.loss_mw * STEP_HOURS)
+            .collect();
         DispatchState {
             target: vec![0.0; n_gen],
             actual: vec![0.0; n_gen],
             already_modified: vec![false; n_gen],
             prev_new_p: vec![0.0; n_gen],
+            storage_prev_charge: charge.clone(),
+            storage_charge: charge,
+            storage_power: vec![0.0; storage.len()],
+            amount_storage_prev: 0.0,
+            amount_storage: 0.0,
+            curtail_limit: vec![1.0; n_gen],
+            sum_curtailment_prev: 0.0,
+            sum_curtailment: 0.0,
         }
     }
 
-    /// Apply the agent's redispatch δ to the targets; an invalid target undoes the change.
-    pub fn apply_action(&mut self, delta: &[f64], gens: &[GenCharacteristics]) -> DispatchOutcome {
+    /// This step's storage action (MW per unit, load convention), as grid2op's
+    /// `StorageModule.compute`: the charge moves by p × Δt × efficiency (charging efficiency
+    /// when charging, 1 / discharging efficiency when discharging), is clipped to [Emin, Emax]
+    /// with the power cut to what the clipped charge allows, and the losses are withdrawn.
+    pub fn apply_storage(&mut self, action: &[f64], storage: &[StorageCharacteristics]) {
+        self.storage_prev_charge.clone_from(&self.storage_charge);
+        self.storage_power.iter_mut().for_each(|p| *p = 0.0);
+        let acted = |p: f64| p.is_finite() && p.abs() >= 1e-7;
+        if action.iter().any(|&p| acted(p)) {
+            for (k, (&p, c)) in action.iter().zip(storage).enumerate() {
+                if !acted(p) {
+                    continue;
+                }
+                let efficiency = if p > 0.0 {
+                    c.charging_efficiency
+                } else if p < 0.0 {
+                    1.0 / c.discharging_efficiency
+                } else {
+                    1.0
+                };
+                self.storage_charge[k] += p * STEP_HOURS * efficiency;
+                self.storage_power[k] = p;
+            }
+            for (k, c) in storage.iter().enumerate() {
+                if self.storage_charge[k] > c.emax_mwh {
+                    let delta = self.storage_charge[k] - c.emax_mwh;
+                    self.storage_power[k] -= delta / STEP_HOURS / c.charging_efficiency;
+                    self.storage_charge[k] = c.emax_mwh;
+                }
+            }
+            for (k, c) in storage.iter().enumerate() {
+                if self.storage_charge[k] < c.emin_mwh {
+                    let delta = self.storage_charge[k] - c.emin_mwh;
+                    self.storage_power[k] -= delta / STEP_HOURS * c.discharging_efficiency;
+                    self.storage_charge[k] = c.emin_mwh;
+                }
+            }
+            self.amount_storage = self.storage_power.iter().sum();
+        } else {
+            self.amount_storage = 0.0;
+        }
+        let now = self.amount_storage;
+        self.amount_storage -= self.amount_storage_prev;
+        self.amount_storage_prev = now;
+        self.withdraw_storage_losses(storage);
+    }
+
+    /// What grid2op does to the storage units when the redispatch of the action is invalid
+    /// (`BaseEnv._aux_apply_redisp`): the charge goes back to its value before the action and
+    /// loses one step of losses, the power to compensate drops the action's storage power; the
+    /// units' power itself is left as the action set it.
+    fn cancel_storage(&mut self, storage: &[StorageCharacteristics]) {
+        self.storage_charge.clone_from(&self.storage_prev_charge);
+        self.amount_storage -= self.amount_storage_prev;
+        self.withdraw_storage_losses(storage);
+    }
+
+    fn withdraw_storage_losses(&mut self, storage: &[StorageCharacteristics]) {
+        for (charge, c) in self.storage_charge.iter_mut().zip(storage) {
+            *charge = (*charge - c.loss_mw * STEP_HOURS).max(0.0);
+        }
+    }
+
+    /// This step's curtailment (`CurtailmentModule.compute`): the action's limits (−1 = keep)
+    /// on the renewable generators, then every curtailed generator's chronic P capped at
+    /// limit × Pmax. Returns the chronic P `new_p` after curtailment when some generator is
+    /// curtailed (`None`: `new_p` as it is).
+    pub fn apply_curtailment(
+        &mut self,
+        action: &[f64],
+        new_p: &[f64],
+        gens: &[GenCharacteristics],
+    ) -> Option<Vec<f64>> {
+        let modifies = action.iter().any(|&r| r != -1.0);
+        let curtailed = |limit: f64| (limit - 1.0).abs() >= 1e-7;
+        if !(modifies || self.curtail_limit.iter().any(|&l| curtailed(l))) {
+            self.sum_curtailment = -self.sum_curtailment_prev;
+            self.sum_curtailment_prev = 0.0;
+            return None;
+        }
+        for (g, &r) in action.iter().enumerate() {
+            if r != -1.0 && gens[g].renewable() {
+                self.curtail_limit[g] = r;
+            }
+        }
+        let mut removed = 0.0;
+        let limited: Vec<f64> = new_p
+            .iter()
+            .enumerate()
+            .map(|(g, &p)| {
+                let after = self.curtailed_p(g, p, gens);
+                removed += after - p;
+                after
+            })
+            .collect();
+        self.sum_curtailment = removed - self.sum_curtailment_prev;
+        self.sum_curtailment_prev = removed;
+        Some(limited)
+    }
+
+    /// The chronic P of generator `g` after its curtailment limit.
+    pub fn curtailed_p(&self, g: usize, p: f64, gens: &[GenCharacteristics]) -> f64 {
+        let limit = self.curtail_limit[g];
+        if (limit - 1.0).abs() >= 1e-7 {
+            p.min(gens[g].pmax_mw * limit)
+        } else {
+            p
+        }
+    }
+
+    /// What the dispatchable generators must produce on top of the chronics this step, per
+    /// source (grid2op's `dispatch_contributions`): storage, curtailment.
+    fn contributions(&self) -> [f64; 2] {
+        [self.amount_storage, -self.sum_curtailment]
+    }
+
+    /// Apply the agent's redispatch δ to the targets; an invalid target undoes the change and
+    /// cancels this step's storage action as grid2op does.
+    pub fn apply_action(
+        &mut self,
+        delta: &[f64],
+        gens: &[GenCharacteristics],
+        storage: &[StorageCharacteristics],
+    ) -> DispatchOutcome {
         let saved = (self.target.clone(), self.already_modified.clone());
         for (g, &d) in delta.iter().enumerate() {
             if d == 0.0 {
@@ -67,20 +242,26 @@ impl DispatchState {
                 );
                 self.target = saved.0;
                 self.already_modified = saved.1;
+                if !storage.is_empty() {
+                    self.cancel_storage(storage);
+                }
                 return DispatchOutcome::InvalidTarget(msg);
             }
         }
         DispatchOutcome::Ok
     }
 
-    /// Update `actual` for this step's chronic setpoints `new_p`.
+    /// Update `actual` for this step's chronic setpoints `new_p` (after curtailment), the
+    /// generators also absorbing the change of storage power and of curtailed MW.
     pub fn balance(&mut self, new_p: &[f64], gens: &[GenCharacteristics]) -> DispatchOutcome {
         let n = new_p.len();
         let sum_actual: f64 = self.actual.iter().sum();
         let max_gap = (0..n)
             .map(|g| (self.actual[g] - self.target[g]).abs())
             .fold(0.0, f64::max);
-        if sum_actual.abs() < TOL && max_gap < TOL {
+        let contributions = self.contributions();
+        let compensate: f64 = contributions.iter().sum();
+        if sum_actual.abs() < TOL && max_gap < TOL && contributions.iter().all(|c| c.abs() < TOL) {
             self.prev_new_p.copy_from_slice(new_p);
             return DispatchOutcome::Ok;
         }
@@ -91,7 +272,7 @@ impl DispatchState {
                 && (new_p[g] > 0.0 || self.actual[g] != 0.0 || self.target[g] != self.actual[g])
         };
         let feasible = |set: &[usize]| {
-            let s: f64 = set.iter().map(|&g| incr[g]).sum();
+            let s: f64 = set.iter().map(|&g| incr[g]).sum::<f64>() + compensate;
             let up: f64 = set
                 .iter()
                 .map(|&g| {
@@ -136,8 +317,8 @@ impl DispatchState {
                     + EPS_BOUND
             })
             .collect();
-        if lo.iter().sum::<f64>() > 0.0
-            || hi.iter().sum::<f64>() < 0.0
+        if lo.iter().sum::<f64>() > compensate
+            || hi.iter().sum::<f64>() < compensate
             || lo.iter().zip(&hi).any(|(l, h)| l > h)
         {
             return DispatchOutcome::Infeasible(
@@ -200,7 +381,7 @@ impl DispatchState {
                 }
             })
             .collect();
-        let x = weighted_projection(&aim, &weights, &lo, &hi);
+        let x = weighted_projection(&aim, &weights, &lo, &hi, compensate);
         for (k, &g) in set.iter().enumerate() {
             self.actual[g] += x[k];
         }
@@ -209,9 +390,9 @@ impl DispatchState {
     }
 }
 
-/// argmin Σ c_i (x_i − z_i)² subject to Σx = 0 and lo ≤ x ≤ hi (assumed feasible):
+/// argmin Σ c_i (x_i − z_i)² subject to Σx = total and lo ≤ x ≤ hi (assumed feasible):
 /// x_i = clip(z_i − λ / c_i), with λ found by bisection.
-fn weighted_projection(z: &[f64], c: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64> {
+fn weighted_projection(z: &[f64], c: &[f64], lo: &[f64], hi: &[f64], total: f64) -> Vec<f64> {
     let at = |lambda: f64| -> Vec<f64> {
         z.iter()
             .zip(c)
@@ -230,7 +411,7 @@ fn weighted_projection(z: &[f64], c: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64>
     let (mut a, mut b) = (-span * c_max, span * c_max);
     for _ in 0..300 {
         let mid = 0.5 * (a + b);
-        if at(mid).iter().sum::<f64>() > 0.0 {
+        if at(mid).iter().sum::<f64>() > total {
             a = mid;
         } else {
             b = mid;
@@ -250,6 +431,7 @@ mod tests {
             &[1.0, 1.0, 1.0],
             &[-10.0, -10.0, -10.0],
             &[4.90005, 10.0, 15.0],
+            0.0,
         );
         assert!((x.iter().sum::<f64>()).abs() < 1e-9);
         assert!((x[0] - 4.90005).abs() < 1e-9);

@@ -19,6 +19,8 @@ pub struct StepFacts<'a> {
     pub gen_p: &'a [f64],
     pub load_p: &'a [f64],
     pub actual_dispatch: &'a [f64],
+    /// Power the storage units absorb (MW, + = charging); empty without storage units.
+    pub storage_power: &'a [f64],
     pub a_or: &'a [f64],
     pub rho: &'a [f64],
     pub line_connected: &'a [bool],
@@ -91,8 +93,12 @@ impl RedispReward {
         let total_load: f64 = f.load_p.iter().sum();
         let losses = (f.gen_p.iter().sum::<f64>() - total_load) * self.delta_hours;
         let redispatch: f64 = f.actual_dispatch.iter().map(|d| d.abs()).sum();
-        let regret =
+        let mut regret =
             marginal_cost * losses + Self::ALPHA * redispatch * marginal_cost * self.delta_hours;
+        if !f.storage_power.is_empty() {
+            let storage: f64 = f.storage_power.iter().map(|p| p.abs()).sum();
+            regret += storage * marginal_cost * self.delta_hours;
+        }
         (self.max_regret - regret) / total_load
     }
 

@@ -309,6 +309,10 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
         time_before_cooldown_sub: t.time_before_cooldown_sub.clone(),
         time_next_maintenance: t.time_next_maintenance.clone(),
         duration_next_maintenance: t.duration_next_maintenance.clone(),
+        // Live telemetry carries no storage or curtailment state.
+        storage_charge: Vec::new(),
+        storage_power: Vec::new(),
+        curtailment_limit: Vec::new(),
     })
 }
 

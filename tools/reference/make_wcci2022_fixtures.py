@@ -16,6 +16,12 @@ params.json is chronix2grid's), so the parameters are grid2op's defaults. Its ma
 by grid2op from maintenance_meta.json, whose probability is 0 in February (the month of its only
 chronic): the header's `maintenance_steps` records that none was drawn.
 
+Fixtures: `dn_wcci2022_0` (do-nothing, whole episode), `scripted_wcci2022_0` and
+`scripted_wcci2022_1` (random legal sequences from `random_legal_script`: each step's action is
+drawn by `draw_action` and kept only if grid2op's `obs.simulate` finds it legal, unambiguous,
+with a valid redispatch, no game over and no new overflow; `_1` draws no redispatch). The
+scripted ones take about 30 s each on one core.
+
 The format is the one of make_track1_fixtures.py (same float32 shortest decimals, bzip2) with the
 118-bus grid's storage units and curtailment added to each step (`storage_charge`,
 `storage_power`, `curtailment_limit`, `gen_p_before_curtail`); the header also holds the storage
@@ -39,7 +45,7 @@ from grid2op.Opponent import get_kwargs_no_opponent  # noqa: E402
 from grid2op.Reward import L2RPNReward  # noqa: E402
 from lightsim2grid import LightSimBackend  # noqa: E402
 
-from make_track1_fixtures import blist, f32list, ilist, to_g2op  # noqa: E402
+from fixture_common import blist, f32list, ilist, to_g2op  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 DATASET = "l2rpn_wcci_2022_dev"
@@ -108,6 +114,8 @@ def header_of(name, env, chronic_index, agent, notes):
 
 
 def run(name, chronic_index, agent, n_steps=None, script=None, notes=""):
+    if callable(script):
+        script = script()
     env = make_env()
     obs = env.reset(seed=0, options={"time serie id": chronic_index})
     header = header_of(name, env, chronic_index, agent, notes)
@@ -147,10 +155,97 @@ def run(name, chronic_index, agent, n_steps=None, script=None, notes=""):
     return header, lines
 
 
+def draw_action(rng, obs, env, redispatch=True):
+    """One random candidate mixing at most one topology or line-status change (MAX_SUB_CHANGED
+    and MAX_LINE_STATUS_CHANGED are 1) with redispatch, set_storage and curtail. Values are
+    multiples of 1/4 MW and curtailment ratios multiples of 1/16, exact in float32."""
+    cls = type(env)
+    ad = {}
+    kind = rng.choice(["none", "bus", "line"], p=[0.6, 0.25, 0.15])
+    if kind == "bus":
+        big = [s for s in range(cls.n_sub) if cls.sub_info[s] >= 4]
+        s = int(rng.choice(big))
+        n = int(cls.sub_info[s])
+        beg = int(np.sum(cls.sub_info[:s]))
+        cur = [int(v) for v in obs.topo_vect[beg:beg + n]]
+        if any(v == 2 for v in cur):
+            new = [1 if v > 0 else v for v in cur]
+        else:
+            k = int(rng.integers(2, n - 1))
+            on2 = set(int(i) for i in rng.choice(n, size=k, replace=False))
+            new = [2 if i in on2 and cur[i] > 0 else cur[i] for i in range(n)]
+        ad["set_bus"] = {"substations_id": [[s, new]]}
+    elif kind == "line":
+        off = np.nonzero(~obs.line_status & (obs.time_before_cooldown_line == 0))[0]
+        if len(off) and rng.random() < 0.7:
+            ad["set_line_status"] = [[int(rng.choice(off)), 1]]
+        else:
+            on = np.nonzero(obs.line_status)[0]
+            ad["set_line_status"] = [[int(rng.choice(on)), -1]]
+    q = lambda x: float(np.round(x * 4.0) / 4.0) + 0.0  # noqa: E731 (+ 0.0: no -0.0)
+    if redispatch and rng.random() < 0.35:
+        gens = np.nonzero(cls.gen_redispatchable & (obs.gen_p > 0.0))[0]
+        ad["redispatch"] = [
+            [int(g), q(rng.uniform(-0.5 * cls.gen_max_ramp_down[g], 0.5 * cls.gen_max_ramp_up[g]))]
+            for g in rng.choice(gens, size=int(rng.integers(1, 3)), replace=False)
+        ]
+    if rng.random() < 0.6:
+        units = rng.choice(cls.n_storage, size=int(rng.integers(1, 4)), replace=False)
+        ad["set_storage"] = [
+            [int(u), q(rng.uniform(-cls.storage_max_p_prod[u], cls.storage_max_p_absorb[u]))]
+            for u in units
+        ]
+    if rng.random() < 0.3:
+        ren = np.nonzero(cls.gen_renewable)[0]
+        ad["curtail"] = [[int(g), float(rng.integers(4, 17)) / 16.0]
+                         for g in rng.choice(ren, size=int(rng.integers(1, 3)), replace=False)]
+    return ad
+
+
+def random_legal_script(chronic_index, seed, n_steps, tries=20, redispatch=True):
+    """{step: action dict}: at each step a random candidate (`draw_action`) that grid2op's
+    `obs.simulate` finds legal, unambiguous, with a valid redispatch, no game over and no line
+    above its thermal limit that was not already (else the next of `tries` candidates, else
+    do-nothing), played in grid2op to get the next state."""
+    rng = np.random.default_rng(seed)
+    env = make_env()
+    obs = env.reset(seed=0, options={"time serie id": chronic_index})
+    script = {}
+    for t in range(1, n_steps + 1):
+        ad = {}
+        for _ in range(tries):
+            cand = draw_action(rng, obs, env, redispatch)
+            sim_obs, _, sim_done, sim_info = obs.simulate(env.action_space(to_g2op(cand)))
+            if not (sim_done or sim_info["is_illegal"] or sim_info["is_ambiguous"]
+                    or sim_info["failed_redispatching"]
+                    or sim_obs.rho.max() >= max(1.0, obs.rho.max())):
+                ad = cand
+                break
+        obs, _, done, info = env.step(env.action_space(to_g2op(ad)))
+        assert not (info["is_illegal"] or info["is_ambiguous"]), (t, ad, info["exception"])
+        if ad:
+            script[t] = ad
+        if done:
+            break
+    env.close()
+    return script
+
+
 def fixture_specs():
     return {
         "dn_wcci2022_0": dict(chronic_index=0, agent="do-nothing",
                               notes="do-nothing, opponent off, whole episode"),
+        "scripted_wcci2022_0": dict(
+            chronic_index=0, agent="scripted",
+            script=lambda: random_legal_script(chronic_index=0, seed=2025, n_steps=288),
+            notes="random legal sequence (random_legal_script, seed 2025): topology, line "
+                  "status, redispatch, set_storage and curtail, filtered by obs.simulate"),
+        "scripted_wcci2022_1": dict(
+            chronic_index=0, agent="scripted",
+            script=lambda: random_legal_script(chronic_index=0, seed=2026, n_steps=288,
+                                               redispatch=False),
+            notes="random legal sequence without redispatch (random_legal_script, seed 2026): "
+                  "topology, line status, set_storage and curtail, filtered by obs.simulate"),
     }
 
 

@@ -55,6 +55,7 @@ impl Env {
         let Env {
             base,
             gens,
+            storage,
             layout,
             nothing,
             params,
@@ -86,6 +87,7 @@ impl Env {
         } = src;
         self.base.clone_from(base);
         self.gens.clone_from(gens);
+        self.storage.clone_from(storage);
         self.layout.clone_from(layout);
         self.nothing.clone_from(nothing);
         self.params.clone_from(params);

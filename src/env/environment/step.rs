@@ -183,6 +183,9 @@ impl Env {
         refill(&mut o.load_p, self.net.loads.iter().map(|l| l.p_mw));
         refill(&mut o.load_q, self.net.loads.iter().map(|l| l.q_mvar));
         o.actual_dispatch.clone_from(&self.dispatch.actual);
+        o.storage_charge.clone_from(&self.dispatch.storage_charge);
+        o.storage_power.clone_from(&self.dispatch.storage_power);
+        o.curtailment_limit.clone_from(&self.dispatch.curtail_limit);
         o.target_dispatch.clone_from(&self.dispatch.target);
         if !reset {
             o.timestep_overflow.clone_from(&self.timestep_overflow);
@@ -203,6 +206,21 @@ impl Env {
             &mut o.duration_next_maintenance,
             (0..n).map(|l| ahead.and_then(|a| a[l]).map_or(0, |(_, len)| len as i32)),
         );
+    }
+
+    /// grid2op's `PreventDiscoStorageModif`: an action may not set the power of a storage unit
+    /// that is disconnected unless it also reconnects it (set or change of its bus).
+    fn storage_power_on_disconnected_unit(&self, a: &Action) -> Option<String> {
+        (0..self.storage.len()).find_map(|k| {
+            let pos = self.layout.storage_pos[k];
+            let p = a.set_storage[k];
+            let acts = p.is_finite() && p.abs() >= 1e-7;
+            (acts
+                && self.topo.storage[k] == Busbar::Disconnected
+                && a.set_bus[pos] <= 0
+                && !a.change_bus[pos])
+                .then(|| format!("set_storage on storage unit {k}, which is disconnected"))
+        })
     }
 
     /// Remaining steps of a maintenance/hazard that is on at `row` for line `l`.
@@ -230,6 +248,8 @@ impl Env {
             || action.set_line_status.len() != self.layout.n_line
             || action.change_line_status.len() != self.layout.n_line
             || action.redispatch.len() != self.layout.n_gen
+            || action.set_storage.len() != self.storage.len()
+            || action.curtail.len() != self.layout.n_gen
         {
             return Err(EnvError::Usage(
                 "action vectors do not match the grid's sizes".into(),
@@ -246,7 +266,7 @@ impl Env {
         // An empty action is unambiguous, affects nothing and changes no topology: its checks
         // are skipped (the same outcome, without scanning every element).
         let empty = action.is_do_nothing();
-        if !empty && let Err(e) = action.check_ambiguous(&self.layout, &self.gens) {
+        if !empty && let Err(e) = action.check_ambiguous(&self.layout, &self.gens, &self.storage) {
             info.is_ambiguous = true;
             info.exception.push(format!("AmbiguousAction: {e}"));
             act = nothing;
@@ -275,13 +295,13 @@ impl Env {
                     "line {l} is in cooldown for {} steps",
                     self.cooldown_line[l]
                 ))
+            } else if let Some(&s) = subs.iter().find(|&&s| self.cooldown_sub[s] > 0) {
+                Some(format!(
+                    "substation {s} is in cooldown for {} steps",
+                    self.cooldown_sub[s]
+                ))
             } else {
-                subs.iter().find(|&&s| self.cooldown_sub[s] > 0).map(|&s| {
-                    format!(
-                        "substation {s} is in cooldown for {} steps",
-                        self.cooldown_sub[s]
-                    )
-                })
+                self.storage_power_on_disconnected_unit(act)
             };
             if let Some(why) = why {
                 info.is_illegal = true;
@@ -303,11 +323,22 @@ impl Env {
             .map(|sc| Self::row_injections(sc, self.use_forecast, row).2)
             .unwrap_or_default();
 
+        // Storage units and curtailment (before the redispatch, as grid2op: an invalid
+        // redispatch cancels the storage action but keeps the curtailment).
+        if !self.storage.is_empty() {
+            self.dispatch.apply_storage(&act.set_storage, &self.storage);
+        }
+        let curtailed = self
+            .dispatch
+            .apply_curtailment(&act.curtail, new_p, &self.gens);
+        let new_p = curtailed.as_deref().unwrap_or(new_p);
+
         // Redispatch.
         let mut game_over: Option<String> = None;
         if act.redispatch.iter().any(|&d| d != 0.0)
             && let DispatchOutcome::InvalidTarget(msg) =
-                self.dispatch.apply_action(&act.redispatch, &self.gens)
+                self.dispatch
+                    .apply_action(&act.redispatch, &self.gens, &self.storage)
         {
             info.failed_redispatching = true;
             info.exception.push(format!("InvalidRedispatching: {msg}"));
@@ -433,6 +464,7 @@ impl Env {
             gen_p: &self.obs.gen_p,
             load_p: &self.obs.load_p,
             actual_dispatch: &self.obs.actual_dispatch,
+            storage_power: &self.obs.storage_power,
             a_or: &self.obs.a_or,
             rho: &self.obs.rho,
             line_connected: &self.obs.line_status,
