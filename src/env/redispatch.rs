@@ -9,6 +9,12 @@
 //! curtailed MW); here the same problem (separable weights, one sum constraint, bounds) is solved
 //! exactly by bisection on the multiplier of the sum constraint, with the generators outside the
 //! objective pulled towards x0 by a vanishing weight (what SLSQP does with them in practice).
+//! Where this differs from grid2op: with storage or curtailment power to compensate, grid2op's
+//! SLSQP often stops after one or two iterations (measured on the scripted 118-bus fixtures:
+//! whenever it reports nit ≤ 2 its answer is, to 1e-15, its first step from x0 with the
+//! identity Hessian, i.e. x0 shifted uniformly onto {Σx = power to compensate} within the
+//! bounds, in its scaled variables), where the exact optimum is computed here; which is why
+//! `Action::from_grid2op` still refuses `set_storage` and `curtail`.
 //! grid2op's defaults are the only storage parameters implemented (INIT_STORAGE_CAPACITY 0.5,
 //! ACTIVATE_STORAGE_LOSS on, LIMIT_INFEASIBLE_CURTAILMENT_STORAGE_ACTION off; see
 //! `dataset_params`).
