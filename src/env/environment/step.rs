@@ -1,6 +1,8 @@
-//! `Env::step`: grid2op's step loop (spec §3.2): ambiguity and legality, redispatch, the agent's
-//! topology, maintenance and hazards, the adversary, the AC power flow with its protections and
-//! cascades, the bookkeeping after a converged step, the observation and the rewards.
+//! `Env::step`: grid2op's step loop (spec §3.2), in its phases: ambiguity and legality
+//! (`screen_action`), storage, curtailment and redispatch (`apply_injections`), the agent's
+//! topology, maintenance and hazards, the adversary (`apply_topology_and_outages`), the AC power
+//! flow with its protections and cascades (`run_power_flow`), the bookkeeping after a converged
+//! step (`update_after_converged_step`), the observation and the rewards (`step_result`).
 
 use super::{Env, EnvError, Observation, StepInfo, StepResult, refill};
 use crate::env::action::Action;
@@ -262,6 +264,66 @@ impl Env {
         };
         let nothing = std::sync::Arc::clone(&self.nothing);
         let nothing: &Action = &nothing;
+        let connected_before: Vec<bool> = (0..n).map(|l| self.line_connected(l)).collect();
+        let screened = self.screen_action(action, nothing, &connected_before, &mut info);
+
+        self.t += 1;
+        let row = self.start_row + self.t;
+        let (screened, mut game_over) = self.apply_injections(screened, nothing, row, &mut info);
+        let outage_cooldown = self.apply_topology_and_outages(
+            &screened,
+            nothing,
+            row,
+            &connected_before,
+            chooser,
+            &mut info,
+        );
+        if game_over.is_none()
+            && (self.topo.gens.contains(&Busbar::Disconnected)
+                || self.topo.load.contains(&Busbar::Disconnected))
+        {
+            game_over = Some("At least one load or generator is disconnected".into());
+        }
+
+        let mut solution = None;
+        if game_over.is_none() {
+            let mut disc = vec![-1; n];
+            match self.run_power_flow(false, &mut disc) {
+                Ok((s, _)) => solution = Some(s),
+                Err(e) => game_over = Some(e),
+            }
+            info.disc_lines = disc;
+        }
+        let done_by_time = self.t >= self.max_step;
+        let Some(solution) = solution else {
+            self.done = true;
+            info.exception.push(game_over.unwrap_or_default());
+            return Ok(StepResult {
+                obs: None,
+                reward: self.reward.reward_min,
+                reward_l2rpn: 0.0,
+                score: 0.0,
+                done: true,
+                info,
+            });
+        };
+
+        self.update_after_converged_step(&solution, &info, &outage_cooldown, &screened);
+        self.record_observation(&solution, false);
+        self.pf.recycle(solution);
+        self.done = done_by_time;
+        Ok(self.step_result(info))
+    }
+
+    /// Ambiguity, then legality (spec §4.3–4.4): the action in force (`nothing` when refused)
+    /// and the lines and substations it affects.
+    fn screen_action<'a>(
+        &self,
+        action: &'a Action,
+        nothing: &'a Action,
+        connected_before: &[bool],
+        info: &mut StepInfo,
+    ) -> Screened<'a> {
         let mut act = action;
         // An empty action is unambiguous, affects nothing and changes no topology: its checks
         // are skipped (the same outcome, without scanning every element).
@@ -271,11 +333,10 @@ impl Env {
             info.exception.push(format!("AmbiguousAction: {e}"));
             act = nothing;
         }
-        let connected_before: Vec<bool> = (0..n).map(|l| self.line_connected(l)).collect();
         let (lines, subs) = if empty {
             (vec![], vec![])
         } else {
-            act.affected(&self.layout, &connected_before)
+            act.affected(&self.layout, connected_before)
         };
         if !info.is_ambiguous {
             let why = if lines.len() > self.params.max_line_status_changed {
@@ -309,22 +370,26 @@ impl Env {
                 act = nothing;
             }
         }
-        let (lines, subs) = if std::ptr::eq(act, nothing) {
-            (vec![], vec![])
-        } else {
-            (lines, subs)
-        };
+        Screened::new(act, nothing, lines, subs, empty)
+    }
 
-        self.t += 1;
-        let row = self.start_row + self.t;
+    /// Storage units, curtailment and redispatch of row `row` (before the redispatch, as
+    /// grid2op: an invalid redispatch cancels the storage action but keeps the curtailment),
+    /// then the network's injections. Returns the action in force and an infeasible balance.
+    fn apply_injections<'a>(
+        &mut self,
+        screened: Screened<'a>,
+        nothing: &'a Action,
+        row: usize,
+        info: &mut StepInfo,
+    ) -> (Screened<'a>, Option<String>) {
+        let mut screened = screened;
+        let act = screened.act;
         let scenario = self.scenario.clone();
         let new_p: &[f64] = scenario
             .as_deref()
             .map(|sc| Self::row_injections(sc, self.use_forecast, row).2)
             .unwrap_or_default();
-
-        // Storage units and curtailment (before the redispatch, as grid2op: an invalid
-        // redispatch cancels the storage action but keeps the curtailment).
         if !self.storage.is_empty() {
             self.dispatch.apply_storage(&act.set_storage, &self.storage);
         }
@@ -333,7 +398,6 @@ impl Env {
             .apply_curtailment(&act.curtail, new_p, &self.gens);
         let new_p = curtailed.as_deref().unwrap_or(new_p);
 
-        // Redispatch.
         let mut game_over: Option<String> = None;
         if act.redispatch.iter().any(|&d| d != 0.0)
             && let DispatchOutcome::InvalidTarget(msg) =
@@ -342,21 +406,35 @@ impl Env {
         {
             info.failed_redispatching = true;
             info.exception.push(format!("InvalidRedispatching: {msg}"));
-            act = nothing;
+            screened = Screened::new(
+                nothing,
+                nothing,
+                screened.lines,
+                screened.subs,
+                screened.empty,
+            );
         }
-        let (lines, subs) = if std::ptr::eq(act, nothing) {
-            (vec![], vec![])
-        } else {
-            (lines, subs)
-        };
         if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(new_p, &self.gens) {
             game_over = Some(format!("ImpossibleRedispatching: {msg}"));
         }
         self.set_injections(row);
+        (screened, game_over)
+    }
 
-        // Agent topology, then the environment's outages, then the adversary (which wins).
-        if !empty && !std::ptr::eq(act, nothing) {
-            self.apply_topology(act);
+    /// The agent's topology, then the environment's outages of row `row`, then the adversary
+    /// (which wins). Returns the outages' cooldown per line.
+    fn apply_topology_and_outages(
+        &mut self,
+        screened: &Screened<'_>,
+        nothing: &Action,
+        row: usize,
+        connected_before: &[bool],
+        chooser: crate::env::opponent::Chooser<'_>,
+        info: &mut StepInfo,
+    ) -> Vec<i32> {
+        let n = self.layout.n_line;
+        if !screened.empty && !std::ptr::eq(screened.act, nothing) {
+            self.apply_topology(screened.act);
         }
         let mut outage_cooldown = vec![0i32; n];
         if let Some(sc) = self.scenario.as_ref() {
@@ -376,7 +454,7 @@ impl Env {
         }
         let mut attack: Option<Attack> = None;
         if let Some(o) = self.opponent.as_mut() {
-            attack = o.step_observed(self.t, &connected_before, &self.obs.rho, chooser);
+            attack = o.step_observed(self.t, connected_before, &self.obs.rho, chooser);
         }
         if let Some(a) = attack {
             self.cooldown_line[a.line] = self.cooldown_line[a.line].max(a.remaining as i32);
@@ -385,37 +463,19 @@ impl Env {
             info.opponent_attack_duration = a.remaining;
             info.opponent_attack_started = a.started;
         }
-        if game_over.is_none()
-            && (self.topo.gens.contains(&Busbar::Disconnected)
-                || self.topo.load.contains(&Busbar::Disconnected))
-        {
-            game_over = Some("At least one load or generator is disconnected".into());
-        }
+        outage_cooldown
+    }
 
-        let mut solution = None;
-        if game_over.is_none() {
-            let mut disc = vec![-1; n];
-            match self.run_power_flow(false, &mut disc) {
-                Ok((s, _)) => solution = Some(s),
-                Err(e) => game_over = Some(e),
-            }
-            info.disc_lines = disc;
-        }
-        let done_by_time = self.t >= self.max_step;
-        let Some(solution) = solution else {
-            self.done = true;
-            info.exception.push(game_over.unwrap_or_default());
-            return Ok(StepResult {
-                obs: None,
-                reward: self.reward.reward_min,
-                reward_l2rpn: 0.0,
-                score: 0.0,
-                done: true,
-                info,
-            });
-        };
-
-        // Bookkeeping after a converged step (spec §3.5).
+    /// Bookkeeping after a converged step (spec §3.5): line cooldowns, overflow and protection
+    /// counters, substation cooldowns, the remembered buses.
+    fn update_after_converged_step(
+        &mut self,
+        solution: &Solution,
+        info: &StepInfo,
+        outage_cooldown: &[i32],
+        screened: &Screened<'_>,
+    ) {
+        let n = self.layout.n_line;
         for l in 0..n {
             if self.cooldown_line[l] > 0 {
                 self.cooldown_line[l] -= 1;
@@ -439,7 +499,7 @@ impl Env {
                 0
             };
         }
-        for &l in &lines {
+        for &l in &screened.lines {
             self.cooldown_line[l] =
                 self.cooldown_line[l].max(self.params.nb_timestep_cooldown_line);
         }
@@ -448,14 +508,14 @@ impl Env {
                 *c -= 1;
             }
         }
-        for &s in &subs {
+        for &s in &screened.subs {
             self.cooldown_sub[s] = self.params.nb_timestep_cooldown_sub;
         }
         self.remember_buses();
-        self.record_observation(&solution, false);
-        self.pf.recycle(solution);
-        self.done = done_by_time;
+    }
 
+    /// The rewards and the observation of a converged step.
+    fn step_result(&mut self, info: StepInfo) -> StepResult {
         let illegal = info.is_illegal || info.is_ambiguous || info.failed_redispatching;
         let facts = StepFacts {
             done: self.done,
@@ -470,14 +530,19 @@ impl Env {
             line_connected: &self.obs.line_status,
             thermal_limits: &self.thermal_limits,
         };
-        Ok(StepResult {
-            reward: self.reward.compute(&facts),
-            reward_l2rpn: reward::l2rpn_reward(&facts),
-            score: reward::step_score(&facts),
+        let (reward, reward_l2rpn, score) = (
+            self.reward.compute(&facts),
+            reward::l2rpn_reward(&facts),
+            reward::step_score(&facts),
+        );
+        StepResult {
+            reward,
+            reward_l2rpn,
+            score,
             done: self.done,
             obs: Some(self.observation_copy()),
             info,
-        })
+        }
     }
 
     /// A copy of the current observation, in the allocations of a recycled one if there is one.
@@ -526,4 +591,36 @@ fn finite_results(s: &Solution) -> bool {
         .gens
         .iter()
         .all(|g| g.p_mw.is_finite() && g.q_mvar.is_finite() && g.v_kv.is_finite())
+}
+
+/// The action in force after the checks (the agent's, or `nothing` when refused) and the lines
+/// and substations it affects (none when refused).
+struct Screened<'a> {
+    act: &'a Action,
+    lines: Vec<usize>,
+    subs: Vec<usize>,
+    /// The agent's action was empty.
+    empty: bool,
+}
+
+impl<'a> Screened<'a> {
+    fn new(
+        act: &'a Action,
+        nothing: &Action,
+        lines: Vec<usize>,
+        subs: Vec<usize>,
+        empty: bool,
+    ) -> Screened<'a> {
+        let (lines, subs) = if std::ptr::eq(act, nothing) {
+            (vec![], vec![])
+        } else {
+            (lines, subs)
+        };
+        Screened {
+            act,
+            lines,
+            subs,
+            empty,
+        }
+    }
 }
