@@ -1,6 +1,8 @@
-//! `Env::step`: grid2op's step loop (spec §3.2): ambiguity and legality, redispatch, the agent's
-//! topology, maintenance and hazards, the adversary, the AC power flow with its protections and
-//! cascades, the bookkeeping after a converged step, the observation and the rewards.
+//! `Env::step`: grid2op's step loop (spec §3.2), in its phases: ambiguity and legality
+//! (`screen_action`), storage, curtailment and redispatch (`apply_injections`), the agent's
+//! topology, maintenance and hazards, the adversary (`apply_topology_and_outages`), the AC power
+//! flow with its protections and cascades (`run_power_flow`), the bookkeeping after a converged
+//! step (`update_after_converged_step`), the observation and the rewards (`step_result`).
 
 use super::{Env, EnvError, Observation, StepInfo, StepResult, refill};
 use crate::env::action::Action;
@@ -183,6 +185,9 @@ impl Env {
         refill(&mut o.load_p, self.net.loads.iter().map(|l| l.p_mw));
         refill(&mut o.load_q, self.net.loads.iter().map(|l| l.q_mvar));
         o.actual_dispatch.clone_from(&self.dispatch.actual);
+        o.storage_charge.clone_from(&self.dispatch.storage_charge);
+        o.storage_power.clone_from(&self.dispatch.storage_power);
+        o.curtailment_limit.clone_from(&self.dispatch.curtail_limit);
         o.target_dispatch.clone_from(&self.dispatch.target);
         if !reset {
             o.timestep_overflow.clone_from(&self.timestep_overflow);
@@ -203,6 +208,21 @@ impl Env {
             &mut o.duration_next_maintenance,
             (0..n).map(|l| ahead.and_then(|a| a[l]).map_or(0, |(_, len)| len as i32)),
         );
+    }
+
+    /// grid2op's `PreventDiscoStorageModif`: an action may not set the power of a storage unit
+    /// that is disconnected unless it also reconnects it (set or change of its bus).
+    fn storage_power_on_disconnected_unit(&self, a: &Action) -> Option<String> {
+        (0..self.storage.len()).find_map(|k| {
+            let pos = self.layout.storage_pos[k];
+            let p = a.set_storage[k];
+            let acts = p.is_finite() && p.abs() >= 1e-7;
+            (acts
+                && self.topo.storage[k] == Busbar::Disconnected
+                && a.set_bus[pos] <= 0
+                && !a.change_bus[pos])
+                .then(|| format!("set_storage on storage unit {k}, which is disconnected"))
+        })
     }
 
     /// Remaining steps of a maintenance/hazard that is on at `row` for line `l`.
@@ -230,6 +250,8 @@ impl Env {
             || action.set_line_status.len() != self.layout.n_line
             || action.change_line_status.len() != self.layout.n_line
             || action.redispatch.len() != self.layout.n_gen
+            || action.set_storage.len() != self.storage.len()
+            || action.curtail.len() != self.layout.n_gen
         {
             return Err(EnvError::Usage(
                 "action vectors do not match the grid's sizes".into(),
@@ -242,108 +264,20 @@ impl Env {
         };
         let nothing = std::sync::Arc::clone(&self.nothing);
         let nothing: &Action = &nothing;
-        let mut act = action;
-        // An empty action is unambiguous, affects nothing and changes no topology: its checks
-        // are skipped (the same outcome, without scanning every element).
-        let empty = action.is_do_nothing();
-        if !empty && let Err(e) = action.check_ambiguous(&self.layout, &self.gens) {
-            info.is_ambiguous = true;
-            info.exception.push(format!("AmbiguousAction: {e}"));
-            act = nothing;
-        }
         let connected_before: Vec<bool> = (0..n).map(|l| self.line_connected(l)).collect();
-        let (lines, subs) = if empty {
-            (vec![], vec![])
-        } else {
-            act.affected(&self.layout, &connected_before)
-        };
-        if !info.is_ambiguous {
-            let why = if let Some(why) = self.rules.too_many(&lines, &subs, &self.params) {
-                Some(why)
-            } else if let Some(&l) = lines.iter().find(|&&l| self.cooldown_line[l] > 0) {
-                Some(format!(
-                    "line {l} is in cooldown for {} steps",
-                    self.cooldown_line[l]
-                ))
-            } else {
-                subs.iter().find(|&&s| self.cooldown_sub[s] > 0).map(|&s| {
-                    format!(
-                        "substation {s} is in cooldown for {} steps",
-                        self.cooldown_sub[s]
-                    )
-                })
-            };
-            if let Some(why) = why {
-                info.is_illegal = true;
-                info.exception.push(format!("IllegalAction: {why}"));
-                act = nothing;
-            }
-        }
-        let (lines, subs) = if std::ptr::eq(act, nothing) {
-            (vec![], vec![])
-        } else {
-            (lines, subs)
-        };
+        let screened = self.screen_action(action, nothing, &connected_before, &mut info);
 
         self.t += 1;
         let row = self.start_row + self.t;
-        let scenario = self.scenario.clone();
-        let new_p: &[f64] = scenario
-            .as_deref()
-            .map(|sc| Self::row_injections(sc, self.use_forecast, row).2)
-            .unwrap_or_default();
-
-        // Redispatch.
-        let mut game_over: Option<String> = None;
-        if act.redispatch.iter().any(|&d| d != 0.0)
-            && let DispatchOutcome::InvalidTarget(msg) =
-                self.dispatch.apply_action(&act.redispatch, &self.gens)
-        {
-            info.failed_redispatching = true;
-            info.exception.push(format!("InvalidRedispatching: {msg}"));
-            act = nothing;
-        }
-        let (lines, subs) = if std::ptr::eq(act, nothing) {
-            (vec![], vec![])
-        } else {
-            (lines, subs)
-        };
-        if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(new_p, &self.gens) {
-            game_over = Some(format!("ImpossibleRedispatching: {msg}"));
-        }
-        self.set_injections(row);
-
-        // Agent topology, then the environment's outages, then the adversary (which wins).
-        if !empty && !std::ptr::eq(act, nothing) {
-            self.apply_topology(act);
-        }
-        let mut outage_cooldown = vec![0i32; n];
-        if let Some(sc) = self.scenario.as_ref() {
-            for flags in [&sc.maintenance, &sc.hazards].into_iter().flatten() {
-                for l in 0..n {
-                    if flags[row][l] {
-                        let remaining = Self::outage_remaining(flags, row, l) as i32;
-                        outage_cooldown[l] = outage_cooldown[l].max(remaining);
-                    }
-                }
-            }
-        }
-        for l in 0..n {
-            if outage_cooldown[l] > 0 {
-                self.disconnect_line(l);
-            }
-        }
-        let mut attack: Option<Attack> = None;
-        if let Some(o) = self.opponent.as_mut() {
-            attack = o.step_observed(self.t, &connected_before, &self.obs.rho, chooser);
-        }
-        if let Some(a) = attack {
-            self.cooldown_line[a.line] = self.cooldown_line[a.line].max(a.remaining as i32);
-            self.disconnect_line(a.line);
-            info.opponent_attack_line = Some(a.line);
-            info.opponent_attack_duration = a.remaining;
-            info.opponent_attack_started = a.started;
-        }
+        let (screened, mut game_over) = self.apply_injections(screened, nothing, row, &mut info);
+        let outage_cooldown = self.apply_topology_and_outages(
+            &screened,
+            nothing,
+            row,
+            &connected_before,
+            chooser,
+            &mut info,
+        );
         if game_over.is_none()
             && (self.topo.gens.contains(&Busbar::Disconnected)
                 || self.topo.load.contains(&Busbar::Disconnected))
@@ -374,7 +308,164 @@ impl Env {
             });
         };
 
-        // Bookkeeping after a converged step (spec §3.5).
+        self.update_after_converged_step(&solution, &info, &outage_cooldown, &screened);
+        self.record_observation(&solution, false);
+        self.pf.recycle(solution);
+        self.done = done_by_time;
+        Ok(self.step_result(info))
+    }
+
+    /// Ambiguity, then legality (spec §4.3–4.4): the action in force (`nothing` when refused)
+    /// and the lines and substations it affects.
+    fn screen_action<'a>(
+        &self,
+        action: &'a Action,
+        nothing: &'a Action,
+        connected_before: &[bool],
+        info: &mut StepInfo,
+    ) -> Screened<'a> {
+        let mut act = action;
+        // An empty action is unambiguous, affects nothing and changes no topology: its checks
+        // are skipped (the same outcome, without scanning every element).
+        let empty = action.is_do_nothing();
+        if !empty && let Err(e) = action.check_ambiguous(&self.layout, &self.gens, &self.storage) {
+            info.is_ambiguous = true;
+            info.exception.push(format!("AmbiguousAction: {e}"));
+            act = nothing;
+        }
+        let (lines, subs) = if empty {
+            (vec![], vec![])
+        } else {
+            act.affected(&self.layout, connected_before)
+        };
+        if !info.is_ambiguous {
+            let why = if let Some(why) = self.rules.too_many(&lines, &subs, &self.params) {
+                Some(why)
+            } else if let Some(&l) = lines.iter().find(|&&l| self.cooldown_line[l] > 0) {
+                Some(format!(
+                    "line {l} is in cooldown for {} steps",
+                    self.cooldown_line[l]
+                ))
+            } else if let Some(&s) = subs.iter().find(|&&s| self.cooldown_sub[s] > 0) {
+                Some(format!(
+                    "substation {s} is in cooldown for {} steps",
+                    self.cooldown_sub[s]
+                ))
+            } else {
+                self.storage_power_on_disconnected_unit(act)
+            };
+            if let Some(why) = why {
+                info.is_illegal = true;
+                info.exception.push(format!("IllegalAction: {why}"));
+                act = nothing;
+            }
+        }
+        Screened::new(act, nothing, lines, subs, empty)
+    }
+
+    /// Storage units, curtailment and redispatch of row `row` (before the redispatch, as
+    /// grid2op: an invalid redispatch cancels the storage action but keeps the curtailment),
+    /// then the network's injections. Returns the action in force and an infeasible balance.
+    fn apply_injections<'a>(
+        &mut self,
+        screened: Screened<'a>,
+        nothing: &'a Action,
+        row: usize,
+        info: &mut StepInfo,
+    ) -> (Screened<'a>, Option<String>) {
+        let mut screened = screened;
+        let act = screened.act;
+        let scenario = self.scenario.clone();
+        let new_p: &[f64] = scenario
+            .as_deref()
+            .map(|sc| Self::row_injections(sc, self.use_forecast, row).2)
+            .unwrap_or_default();
+        if !self.storage.is_empty() {
+            self.dispatch.apply_storage(&act.set_storage, &self.storage);
+        }
+        let curtailed = self
+            .dispatch
+            .apply_curtailment(&act.curtail, new_p, &self.gens);
+        let new_p = curtailed.as_deref().unwrap_or(new_p);
+
+        let mut game_over: Option<String> = None;
+        if act.redispatch.iter().any(|&d| d != 0.0)
+            && let DispatchOutcome::InvalidTarget(msg) =
+                self.dispatch
+                    .apply_action(&act.redispatch, &self.gens, &self.storage)
+        {
+            info.failed_redispatching = true;
+            info.exception.push(format!("InvalidRedispatching: {msg}"));
+            screened = Screened::new(
+                nothing,
+                nothing,
+                screened.lines,
+                screened.subs,
+                screened.empty,
+            );
+        }
+        if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(new_p, &self.gens) {
+            game_over = Some(format!("ImpossibleRedispatching: {msg}"));
+        }
+        self.set_injections(row);
+        (screened, game_over)
+    }
+
+    /// The agent's topology, then the environment's outages of row `row`, then the adversary
+    /// (which wins). Returns the outages' cooldown per line.
+    fn apply_topology_and_outages(
+        &mut self,
+        screened: &Screened<'_>,
+        nothing: &Action,
+        row: usize,
+        connected_before: &[bool],
+        chooser: crate::env::opponent::Chooser<'_>,
+        info: &mut StepInfo,
+    ) -> Vec<i32> {
+        let n = self.layout.n_line;
+        if !screened.empty && !std::ptr::eq(screened.act, nothing) {
+            self.apply_topology(screened.act);
+        }
+        let mut outage_cooldown = vec![0i32; n];
+        if let Some(sc) = self.scenario.as_ref() {
+            for flags in [&sc.maintenance, &sc.hazards].into_iter().flatten() {
+                for l in 0..n {
+                    if flags[row][l] {
+                        let remaining = Self::outage_remaining(flags, row, l) as i32;
+                        outage_cooldown[l] = outage_cooldown[l].max(remaining);
+                    }
+                }
+            }
+        }
+        for l in 0..n {
+            if outage_cooldown[l] > 0 {
+                self.disconnect_line(l);
+            }
+        }
+        let mut attack: Option<Attack> = None;
+        if let Some(o) = self.opponent.as_mut() {
+            attack = o.step_observed(self.t, connected_before, &self.obs.rho, chooser);
+        }
+        if let Some(a) = attack {
+            self.cooldown_line[a.line] = self.cooldown_line[a.line].max(a.remaining as i32);
+            self.disconnect_line(a.line);
+            info.opponent_attack_line = Some(a.line);
+            info.opponent_attack_duration = a.remaining;
+            info.opponent_attack_started = a.started;
+        }
+        outage_cooldown
+    }
+
+    /// Bookkeeping after a converged step (spec §3.5): line cooldowns, overflow and protection
+    /// counters, substation cooldowns, the remembered buses.
+    fn update_after_converged_step(
+        &mut self,
+        solution: &Solution,
+        info: &StepInfo,
+        outage_cooldown: &[i32],
+        screened: &Screened<'_>,
+    ) {
+        let n = self.layout.n_line;
         for l in 0..n {
             if self.cooldown_line[l] > 0 {
                 self.cooldown_line[l] -= 1;
@@ -398,7 +489,7 @@ impl Env {
                 0
             };
         }
-        for &l in &lines {
+        for &l in &screened.lines {
             self.cooldown_line[l] =
                 self.cooldown_line[l].max(self.params.nb_timestep_cooldown_line);
         }
@@ -407,14 +498,14 @@ impl Env {
                 *c -= 1;
             }
         }
-        for &s in &subs {
+        for &s in &screened.subs {
             self.cooldown_sub[s] = self.params.nb_timestep_cooldown_sub;
         }
         self.remember_buses();
-        self.record_observation(&solution, false);
-        self.pf.recycle(solution);
-        self.done = done_by_time;
+    }
 
+    /// The rewards and the observation of a converged step.
+    fn step_result(&mut self, info: StepInfo) -> StepResult {
         let illegal = info.is_illegal || info.is_ambiguous || info.failed_redispatching;
         let facts = StepFacts {
             done: self.done,
@@ -423,19 +514,25 @@ impl Env {
             gen_p: &self.obs.gen_p,
             load_p: &self.obs.load_p,
             actual_dispatch: &self.obs.actual_dispatch,
+            storage_power: &self.obs.storage_power,
             a_or: &self.obs.a_or,
             rho: &self.obs.rho,
             line_connected: &self.obs.line_status,
             thermal_limits: &self.thermal_limits,
         };
-        Ok(StepResult {
-            reward: self.reward.compute(&facts),
-            reward_l2rpn: reward::l2rpn_reward(&facts),
-            score: reward::step_score(&facts),
+        let (reward, reward_l2rpn, score) = (
+            self.reward.compute(&facts),
+            reward::l2rpn_reward(&facts),
+            reward::step_score(&facts),
+        );
+        StepResult {
+            reward,
+            reward_l2rpn,
+            score,
             done: self.done,
             obs: Some(self.observation_copy()),
             info,
-        })
+        }
     }
 
     /// A copy of the current observation, in the allocations of a recycled one if there is one.
@@ -484,4 +581,36 @@ fn finite_results(s: &Solution) -> bool {
         .gens
         .iter()
         .all(|g| g.p_mw.is_finite() && g.q_mvar.is_finite() && g.v_kv.is_finite())
+}
+
+/// The action in force after the checks (the agent's, or `nothing` when refused) and the lines
+/// and substations it affects (none when refused).
+struct Screened<'a> {
+    act: &'a Action,
+    lines: Vec<usize>,
+    subs: Vec<usize>,
+    /// The agent's action was empty.
+    empty: bool,
+}
+
+impl<'a> Screened<'a> {
+    fn new(
+        act: &'a Action,
+        nothing: &Action,
+        lines: Vec<usize>,
+        subs: Vec<usize>,
+        empty: bool,
+    ) -> Screened<'a> {
+        let (lines, subs) = if std::ptr::eq(act, nothing) {
+            (vec![], vec![])
+        } else {
+            (lines, subs)
+        };
+        Screened {
+            act,
+            lines,
+            subs,
+            empty,
+        }
+    }
 }
