@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 
-use crate::env::generator::{self, GeneratorOptions};
+use crate::env::generator::{self, ForecastError, GeneratorOptions, Method};
 use crate::env::split::{self, Split};
 use crate::grid::grid2op;
 
@@ -33,6 +33,27 @@ pub struct ScenariosArgs {
     /// Seed of --generate (the same seed gives the same scenarios).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// How --generate cuts scenarios from the chronics: window (a window of the chronics laid end
+    /// to end), days (assembled day by day from the source's whole days: longer than the source
+    /// chronics), auto (window where the chronics are long enough, days otherwise).
+    /// docs/SCENARIOS.md describes both.
+    #[arg(long, default_value = "auto", value_name = "METHOD")]
+    method: String,
+    /// --generate writes forecasts with the error of the field's datasets' own 5-minute forecasts
+    /// (relative σ 0.01 for loads and generation, docs/SCENARIOS.md) instead of perfect ones.
+    #[arg(long)]
+    forecast_error: bool,
+    /// Relative standard deviation of the load forecast error (implies --forecast-error; its
+    /// default 0.01).
+    #[arg(long, value_name = "SIGMA")]
+    forecast_load_sigma: Option<f64>,
+    /// Relative standard deviation of the generation forecast error (implies --forecast-error;
+    /// its default 0.01).
+    #[arg(long, value_name = "SIGMA")]
+    forecast_prod_sigma: Option<f64>,
+    /// --generate writes bzip2-compressed tables (.csv.bz2), as the packaged datasets are.
+    #[arg(long)]
+    compress: bool,
     /// Leave out chronics that cannot give episodes (a table missing, unreadable or without
     /// rows), listing each on stderr, instead of refusing the dataset; the split then changes.
     #[arg(long)]
@@ -48,15 +69,38 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
         let Some(out) = &args.out else {
             bail!("--generate needs --out DIR");
         };
+        let Some(method) = Method::parse(&args.method) else {
+            bail!("--method {:?}: expected auto, window or days", args.method);
+        };
+        let with_error = args.forecast_error
+            || args.forecast_load_sigma.is_some()
+            || args.forecast_prod_sigma.is_some();
+        let forecast = if with_error {
+            ForecastError {
+                load_sigma: args
+                    .forecast_load_sigma
+                    .unwrap_or(ForecastError::FIELD.load_sigma),
+                prod_sigma: args
+                    .forecast_prod_sigma
+                    .unwrap_or(ForecastError::FIELD.prod_sigma),
+            }
+        } else {
+            ForecastError::PERFECT
+        };
         let opts = GeneratorOptions {
             count,
             length: args.length,
             seed: args.seed,
+            method,
+            forecast,
+            compress: args.compress,
             ..Default::default()
         };
-        let bar = super::progress_bar(None, "scenarios --generate", args.quiet);
-        bar.set_message(format!("{count} scenarios of {} steps", args.length));
-        let folders = generator::generate(&ds, out, &opts);
+        let bar = super::progress_bar(Some(count as u64), "scenarios --generate", args.quiet);
+        bar.set_message(format!("scenarios of {} steps", args.length));
+        let folders = generator::generate_with_progress(&ds, out, &opts, &mut |done, _| {
+            bar.set_position(done as u64);
+        });
         bar.finish_and_clear();
         let folders = folders?;
         super::emit(&format!(

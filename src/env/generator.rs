@@ -1,16 +1,60 @@
-//! Scenario generator for training diversity: new scenarios of a given length derived from a
-//! dataset's chronics (random start day, load scaling, multiplicative noise, renewable variation,
-//! dispatchable generation rebalanced to the new load), seeded and deterministic, written as a
-//! complete grid2op dataset folder (grid files copied, chronics in the same `;` CSV format, with
-//! perfect 5-minute forecasts).
+//! Scenario generator for training diversity and for grids whose packaged chronics are short: new
+//! scenarios of a given length derived from a dataset's chronics, seeded and deterministic,
+//! written as a complete grid2op dataset folder (the dataset's top-level files copied, chronics in
+//! the same `;` CSV format, optionally bzip2-compressed as the packaged datasets are).
+//!
+//! Two methods (docs/SCENARIOS.md):
+//! - **window**: a window of the chronics laid end to end, cut at a random whole day; loads scaled
+//!   by one factor per scenario, per-value multiplicative noise, renewables scaled by one factor,
+//!   dispatchable generation rebalanced to the new load. It needs chronics at least as long as the
+//!   scenario, and writes no maintenance.
+//! - **days** ([`days`]): a scenario assembled day by day from the source's whole days (midnight to
+//!   midnight), so it may be longer than every source chronic: each target day takes a source day
+//!   of the nearest month and, where the source has one, the same day of the week (otherwise the
+//!   same kind of day, otherwise any, with a documented weekend load factor), keeping the time of
+//!   day; joins between days that do not follow each other in the source are smoothed over
+//!   `join_rows` rows; loads and renewables vary by day and by scenario; per-value noise;
+//!   dispatchable generation rebalanced so that generation still covers load plus the source's
+//!   losses. Maintenance follows the dataset's maintenance rules (`maintenance_meta.json`) where
+//!   its `config.py` draws maintenance, otherwise the source days' own maintenance.
+//!
+//! Forecasts (`*_forecasted.csv`, row t = the forecast issued at t for t + 1) are perfect unless
+//! [`ForecastError`] asks for error ([`forecast`]).
+
+mod days;
+pub mod forecast;
+mod maintenance;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+pub use forecast::ForecastError;
 
 use super::opponent::Rng;
 use super::scenario::Scenario;
 use crate::grid::GridError;
 use crate::grid::grid2op::Dataset;
+
+/// How scenarios are cut from the source chronics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Method {
+    /// `Window` where the chronics laid end to end hold a scenario, `Days` otherwise.
+    #[default]
+    Auto,
+    Window,
+    Days,
+}
+
+impl Method {
+    pub fn parse(s: &str) -> Option<Method> {
+        match s {
+            "auto" => Some(Method::Auto),
+            "window" => Some(Method::Window),
+            "days" => Some(Method::Days),
+            _ => None,
+        }
+    }
+}
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct GeneratorOptions {
@@ -25,6 +69,23 @@ pub struct GeneratorOptions {
     /// Renewables are scaled by a factor in [1 − renewable_scale, 1 + renewable_scale].
     pub renewable_scale: f64,
     pub prefix: String,
+    pub method: Method,
+    /// Days method: each day's loads are scaled by a factor in [1 − day_load_scale, 1 +
+    /// day_load_scale] (on top of the scenario's factor).
+    pub day_load_scale: f64,
+    /// Days method: each day's renewables are scaled by a factor in [1 − day_renewable_scale,
+    /// 1 + day_renewable_scale] (weather changes from day to day).
+    pub day_renewable_scale: f64,
+    /// Days method: a weekend day built from a weekday source day has its loads multiplied by this
+    /// factor (a weekday built from a weekend day: divided).
+    pub weekend_load_factor: f64,
+    /// Days method: rows over which a jump at a join between two source days is spread, and over
+    /// which one day's factors ramp into the next.
+    pub join_rows: usize,
+    /// Error of the written forecasts (zero: perfect forecasts).
+    pub forecast: ForecastError,
+    /// Write `.csv.bz2` tables instead of `.csv`.
+    pub compress: bool,
 }
 
 impl Default for GeneratorOptions {
@@ -37,7 +98,53 @@ impl Default for GeneratorOptions {
             noise: 0.01,
             renewable_scale: 0.2,
             prefix: "gen".into(),
+            method: Method::Auto,
+            day_load_scale: 0.03,
+            day_renewable_scale: 0.2,
+            weekend_load_factor: 0.9,
+            join_rows: 12,
+            forecast: ForecastError::PERFECT,
+            compress: false,
         }
+    }
+}
+
+impl GeneratorOptions {
+    /// Refuse options out of range, naming the option.
+    fn check(&self) -> Result<(), GridError> {
+        let bad = |what: &str, why: String| Err(GridError::invalid(what, why));
+        let fractions = [
+            ("load_scale", self.load_scale),
+            ("noise", self.noise),
+            ("renewable_scale", self.renewable_scale),
+            ("day_load_scale", self.day_load_scale),
+            ("day_renewable_scale", self.day_renewable_scale),
+            ("forecast load sigma", self.forecast.load_sigma),
+            ("forecast prod sigma", self.forecast.prod_sigma),
+        ];
+        for (name, v) in fractions {
+            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+                return bad(name, format!("{v} is not in [0, 1)"));
+            }
+        }
+        let w = self.weekend_load_factor;
+        if !(w.is_finite() && w > 0.0 && w <= 2.0) {
+            return bad("weekend_load_factor", format!("{w} is not in (0, 2]"));
+        }
+        if self.join_rows >= days::ROWS_PER_DAY {
+            return bad(
+                "join_rows",
+                format!(
+                    "{} is not below a day ({})",
+                    self.join_rows,
+                    days::ROWS_PER_DAY
+                ),
+            );
+        }
+        if self.length == 0 {
+            return bad("length", "a scenario needs at least one step".into());
+        }
+        Ok(())
     }
 }
 
@@ -54,6 +161,16 @@ impl Rng {
     }
 }
 
+/// The random stream `k` of scenario `index`: stream 0 draws the injections, the others
+/// (forecast error, maintenance) are independent of it, so switching them on leaves the
+/// injections unchanged.
+fn stream(seed: u64, index: usize, k: u64) -> Rng {
+    Rng::new(
+        seed.wrapping_mul(1_000_003).wrapping_add(index as u64)
+            ^ k.wrapping_mul(0xD6E8_FEB8_6659_FD93),
+    )
+}
+
 /// The rows of all chronics end to end (scenarios may span a seam between two chronics when the
 /// chronics are shorter than the requested length, as the sandbox's 2-day chronics are).
 struct Pool {
@@ -63,37 +180,142 @@ struct Pool {
     prod_v: Option<Vec<Vec<f64>>>,
 }
 
-fn pool(ds: &Dataset) -> Result<Pool, GridError> {
+fn pool(sources: &[Scenario]) -> Pool {
     let mut p = Pool {
         load_p: vec![],
         load_q: vec![],
         prod_p: vec![],
         prod_v: Some(vec![]),
     };
-    for dir in &ds.chronics {
-        let sc = Scenario::load(dir, &ds.network)?;
-        p.load_p.extend(sc.load_p);
-        p.load_q.extend(sc.load_q);
-        p.prod_p.extend(sc.prod_p);
-        match (sc.prod_v, p.prod_v.as_mut()) {
-            (Some(v), Some(pv)) => pv.extend(v),
+    for sc in sources {
+        p.load_p.extend(sc.load_p.iter().cloned());
+        p.load_q.extend(sc.load_q.iter().cloned());
+        p.prod_p.extend(sc.prod_p.iter().cloned());
+        match (&sc.prod_v, p.prod_v.as_mut()) {
+            (Some(v), Some(pv)) => pv.extend(v.iter().cloned()),
             _ => p.prod_v = None,
         }
     }
-    Ok(p)
+    p
 }
 
-fn write_table(path: &Path, names: &[String], rows: &[Vec<f64>]) -> Result<(), GridError> {
+fn io_error(path: &Path, error: std::io::Error) -> GridError {
+    GridError::Io {
+        path: path.display().to_string(),
+        error,
+    }
+}
+
+/// Write a table as `<stem>.csv` (or `.csv.bz2`) in `folder`, values as f32 as grid2op stores them.
+fn write_table(
+    folder: &Path,
+    stem: &str,
+    compress: bool,
+    names: &[String],
+    rows: &[Vec<f64>],
+) -> Result<(), GridError> {
     let mut text = names.join(";");
     text.push('\n');
     for row in rows {
         let cells: Vec<String> = row.iter().map(|v| format!("{}", *v as f32)).collect();
         let _ = writeln!(text, "{}", cells.join(";"));
     }
-    std::fs::write(path, text).map_err(|error| GridError::Io {
-        path: path.display().to_string(),
-        error,
-    })
+    if compress {
+        use std::io::Write as _;
+        let path = folder.join(format!("{stem}.csv.bz2"));
+        let file = std::fs::File::create(&path).map_err(|e| io_error(&path, e))?;
+        let mut enc = bzip2::write::BzEncoder::new(file, bzip2::Compression::best());
+        enc.write_all(text.as_bytes())
+            .and_then(|()| enc.finish().map(drop))
+            .map_err(|e| io_error(&path, e))
+    } else {
+        let path = folder.join(format!("{stem}.csv"));
+        std::fs::write(&path, text).map_err(|e| io_error(&path, e))
+    }
+}
+
+/// The tables of one generated scenario, in the network's element order.
+struct Tables {
+    load_p: Vec<Vec<f64>>,
+    load_q: Vec<Vec<f64>>,
+    prod_p: Vec<Vec<f64>>,
+    prod_v: Option<Vec<Vec<f64>>>,
+    /// Lines out for maintenance per row, when the scenario has a maintenance table.
+    maintenance: Option<Vec<Vec<bool>>>,
+}
+
+/// Write the tables and their forecasts into `folder`.
+fn write_scenario(
+    ds: &Dataset,
+    folder: &Path,
+    t: &Tables,
+    opts: &GeneratorOptions,
+    forecast_rng: &mut Rng,
+) -> Result<(), GridError> {
+    std::fs::create_dir_all(folder).map_err(|e| io_error(folder, e))?;
+    let load_names: Vec<String> = ds.network.loads.iter().map(|l| l.name.clone()).collect();
+    let gen_names: Vec<String> = ds.network.gens.iter().map(|g| g.name.clone()).collect();
+    let z = opts.compress;
+    write_table(folder, "load_p", z, &load_names, &t.load_p)?;
+    write_table(folder, "load_q", z, &load_names, &t.load_q)?;
+    write_table(folder, "prod_p", z, &gen_names, &t.prod_p)?;
+    let f = forecast::Forecasts::of(t, &ds.gen_characteristics, &opts.forecast, forecast_rng);
+    write_table(folder, "load_p_forecasted", z, &load_names, &f.load_p)?;
+    write_table(folder, "load_q_forecasted", z, &load_names, &f.load_q)?;
+    write_table(folder, "prod_p_forecasted", z, &gen_names, &f.prod_p)?;
+    if let Some(pv) = &t.prod_v {
+        write_table(folder, "prod_v", z, &gen_names, pv)?;
+        write_table(
+            folder,
+            "prod_v_forecasted",
+            z,
+            &gen_names,
+            &forecast::ahead(pv),
+        )?;
+    }
+    if let Some(m) = &t.maintenance {
+        let line_names: Vec<String> = ds.network.branches.iter().map(|b| b.name.clone()).collect();
+        let rows: Vec<Vec<f64>> = m
+            .iter()
+            .map(|r| r.iter().map(|&out| f64::from(u8::from(out))).collect())
+            .collect();
+        write_table(folder, "maintenance", z, &line_names, &rows)?;
+    }
+    std::fs::write(folder.join("time_interval.info"), "00:05\n").map_err(|e| io_error(folder, e))
+}
+
+/// Copy the dataset's top-level files (grid, config, characteristics, parameters) into `out`.
+/// Where the dataset's `config.py` has grid2op draw maintenance at reset, the copy reads the
+/// generated `maintenance.csv` instead (`GridStateFromFileWithForecasts`), so that grid2op and
+/// gridsentry play the same maintenance; the rules file is not copied.
+fn copy_dataset_files(ds: &Dataset, out: &Path, drawn: bool) -> Result<(), GridError> {
+    let entries = std::fs::read_dir(&ds.dir).map_err(|e| io_error(&ds.dir, e))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    for from in files {
+        let Some(name) = from.file_name() else {
+            continue;
+        };
+        let to = out.join(name);
+        if name == "maintenance_meta.json" {
+            continue;
+        }
+        if name == "config.py" && drawn {
+            let text = std::fs::read_to_string(&from).map_err(|e| io_error(&from, e))?;
+            let text = text.replace(
+                crate::grid::dataset_features::DRAWN_MAINTENANCE,
+                "GridStateFromFileWithForecasts",
+            );
+            std::fs::write(&to, text).map_err(|e| io_error(&to, e))?;
+        } else {
+            std::fs::copy(&from, &to).map_err(|e| io_error(&from, e))?;
+        }
+    }
+    Ok(())
 }
 
 /// Generate `opts.count` scenarios into `out` (created; grid files copied). Returns the folders.
@@ -102,43 +324,85 @@ pub fn generate(
     out: &Path,
     opts: &GeneratorOptions,
 ) -> Result<Vec<PathBuf>, GridError> {
-    let io = |path: &Path, error| GridError::Io {
-        path: path.display().to_string(),
-        error,
-    };
+    generate_with_progress(ds, out, opts, &mut |_, _| {})
+}
+
+/// [`generate`], calling `progress(done, total)` after each scenario is written.
+pub fn generate_with_progress(
+    ds: &Dataset,
+    out: &Path,
+    opts: &GeneratorOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<PathBuf>, GridError> {
+    opts.check()?;
     if ds.gen_characteristics.len() != ds.network.gens.len() {
         return Err(GridError::invalid(
             ds.dir.display().to_string(),
             "prods_charac.csv is required",
         ));
     }
-    let src = pool(ds)?;
-    let rows = opts.length + 1;
-    let day = 288;
-    if src.load_p.len() < rows {
-        return Err(GridError::invalid(
-            ds.dir.display().to_string(),
-            format!(
-                "the chronics hold {} rows in all, fewer than the {rows} a scenario needs",
-                src.load_p.len()
-            ),
-        ));
-    }
+    let sources = ds
+        .chronics
+        .iter()
+        .map(|dir| Scenario::load(dir, &ds.network))
+        .collect::<Result<Vec<_>, _>>()?;
+    let pooled_rows: usize = sources.iter().map(Scenario::rows).sum();
+    let method = match opts.method {
+        Method::Auto if pooled_rows > opts.length => Method::Window,
+        Method::Auto => Method::Days,
+        m => m,
+    };
+    let drawn = crate::grid::dataset_features::draws_maintenance(&ds.dir)?;
     let chronics_dir = out.join("chronics");
-    std::fs::create_dir_all(&chronics_dir).map_err(|e| io(&chronics_dir, e))?;
-    for file in ["grid.json", "config.py", "prods_charac.csv"] {
-        let from = ds.dir.join(file);
-        if from.is_file() {
-            std::fs::copy(&from, out.join(file)).map_err(|e| io(&from, e))?;
+    match method {
+        Method::Days => {
+            let plan = days::Sources::new(ds, sources, drawn)?;
+            std::fs::create_dir_all(&chronics_dir).map_err(|e| io_error(&chronics_dir, e))?;
+            copy_dataset_files(ds, out, drawn)?;
+            let mut folders = Vec::with_capacity(opts.count);
+            for i in 0..opts.count {
+                let folder = chronics_dir.join(format!("{}_{i:04}", opts.prefix));
+                plan.write_one(ds, &folder, opts, i)?;
+                folders.push(folder);
+                progress(i + 1, opts.count);
+            }
+            Ok(folders)
+        }
+        _ => {
+            let src = pool(&sources);
+            if src.load_p.len() <= opts.length {
+                return Err(GridError::invalid(
+                    ds.dir.display().to_string(),
+                    format!(
+                        "the chronics hold {} rows in all, fewer than the {} a scenario needs; \
+                         the days method (--method days) assembles longer scenarios",
+                        src.load_p.len(),
+                        opts.length + 1
+                    ),
+                ));
+            }
+            std::fs::create_dir_all(&chronics_dir).map_err(|e| io_error(&chronics_dir, e))?;
+            copy_dataset_files(ds, out, drawn)?;
+            window(ds, &src, &chronics_dir, opts, progress)
         }
     }
-    let load_names: Vec<String> = ds.network.loads.iter().map(|l| l.name.clone()).collect();
-    let gen_names: Vec<String> = ds.network.gens.iter().map(|g| g.name.clone()).collect();
+}
+
+/// The window method (module doc).
+fn window(
+    ds: &Dataset,
+    src: &Pool,
+    chronics_dir: &Path,
+    opts: &GeneratorOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<PathBuf>, GridError> {
+    let rows = opts.length + 1;
+    let day = days::ROWS_PER_DAY;
     let chars = &ds.gen_characteristics;
     let starts = (src.load_p.len() - rows) / day + 1;
     let mut folders = Vec::with_capacity(opts.count);
     for i in 0..opts.count {
-        let mut rng = Rng::new(opts.seed.wrapping_mul(1_000_003).wrapping_add(i as u64));
+        let mut rng = stream(opts.seed, i, 0);
         let start = rng.below(starts) * day;
         let load_factor = 1.0 + opts.load_scale * (2.0 * rng.uniform() - 1.0);
         let ren_factor = 1.0 + opts.renewable_scale * (2.0 * rng.uniform() - 1.0);
@@ -160,65 +424,52 @@ pub fn generate(
                 }
             }
             let deficit = lp.iter().sum::<f64>() - src.load_p[r].iter().sum::<f64>() - ren_delta;
-            let dispatchable: Vec<usize> =
-                (0..pp.len()).filter(|&g| !chars[g].renewable()).collect();
-            let weight: f64 = dispatchable.iter().map(|&g| pp[g].max(0.0)).sum();
-            for &g in &dispatchable {
-                let share = if weight > 0.0 {
-                    pp[g].max(0.0) / weight
-                } else {
-                    1.0 / dispatchable.len() as f64
-                };
-                pp[g] = (pp[g] + deficit * share).clamp(chars[g].pmin_mw, chars[g].pmax_mw);
-            }
+            rebalance(&mut pp, deficit, chars);
             load_p.push(lp);
             load_q.push(lq);
             prod_p.push(pp);
         }
         let folder = chronics_dir.join(format!("{}_{i:04}", opts.prefix));
-        std::fs::create_dir_all(&folder).map_err(|e| io(&folder, e))?;
-        write_table(&folder.join("load_p.csv"), &load_names, &load_p)?;
-        write_table(&folder.join("load_q.csv"), &load_names, &load_q)?;
-        write_table(&folder.join("prod_p.csv"), &gen_names, &prod_p)?;
-        // Forecasts: row t holds row t + 1 (a perfect 5-minute forecast; the last row repeats).
-        let ahead = |t: &[Vec<f64>]| -> Vec<Vec<f64>> {
-            (0..rows)
-                .map(|r| t[(r + 1).min(rows - 1)].clone())
-                .collect()
+        let tables = Tables {
+            load_p,
+            load_q,
+            prod_p,
+            prod_v: src.prod_v.as_ref().map(|v| v[start..start + rows].to_vec()),
+            maintenance: None,
         };
-        write_table(
-            &folder.join("load_p_forecasted.csv"),
-            &load_names,
-            &ahead(&load_p),
-        )?;
-        write_table(
-            &folder.join("load_q_forecasted.csv"),
-            &load_names,
-            &ahead(&load_q),
-        )?;
-        write_table(
-            &folder.join("prod_p_forecasted.csv"),
-            &gen_names,
-            &ahead(&prod_p),
-        )?;
-        if let Some(v) = &src.prod_v {
-            let pv = &v[start..start + rows];
-            write_table(&folder.join("prod_v.csv"), &gen_names, pv)?;
-            write_table(
-                &folder.join("prod_v_forecasted.csv"),
-                &gen_names,
-                &ahead(pv),
-            )?;
-        }
-        let meta = format!(
-            "{{\"source\": {:?}, \"pool_start_row\": {start}, \"load_factor\": {load_factor}, \"renewable_factor\": {ren_factor}, \"noise\": {}, \"seed\": {}, \"index\": {i}}}\n",
+        write_scenario(ds, &folder, &tables, opts, &mut stream(opts.seed, i, 1))?;
+        let mut meta = format!(
+            "{{\"source\": {:?}, \"pool_start_row\": {start}, \"load_factor\": {load_factor}, \"renewable_factor\": {ren_factor}, \"noise\": {}, \"seed\": {}, \"index\": {i}",
             ds.dir.display().to_string(),
             opts.noise,
             opts.seed
         );
-        std::fs::write(folder.join("generator.json"), meta).map_err(|e| io(&folder, e))?;
-        std::fs::write(folder.join("time_interval.info"), "00:05\n").map_err(|e| io(&folder, e))?;
+        if !opts.forecast.is_perfect() {
+            let _ = write!(
+                meta,
+                ", \"forecast_load_sigma\": {}, \"forecast_prod_sigma\": {}",
+                opts.forecast.load_sigma, opts.forecast.prod_sigma
+            );
+        }
+        meta.push_str("}\n");
+        std::fs::write(folder.join("generator.json"), meta).map_err(|e| io_error(&folder, e))?;
         folders.push(folder);
+        progress(i + 1, opts.count);
     }
     Ok(folders)
+}
+
+/// Spread `deficit` MW over the dispatchable (non-renewable) generators in proportion to their
+/// output (equally when none produces), within their limits.
+fn rebalance(pp: &mut [f64], deficit: f64, chars: &[crate::grid::grid2op::GenCharacteristics]) {
+    let dispatchable: Vec<usize> = (0..pp.len()).filter(|&g| !chars[g].renewable()).collect();
+    let weight: f64 = dispatchable.iter().map(|&g| pp[g].max(0.0)).sum();
+    for &g in &dispatchable {
+        let share = if weight > 0.0 {
+            pp[g].max(0.0) / weight
+        } else {
+            1.0 / dispatchable.len() as f64
+        };
+        pp[g] = (pp[g] + deficit * share).clamp(chars[g].pmin_mw, chars[g].pmax_mw);
+    }
 }

@@ -465,6 +465,17 @@ pub fn reward_class(dir: &Path) -> Result<Option<String>, GridError> {
     }))
 }
 
+/// Whether the dataset's `config.py` has grid2op draw each scenario's maintenance at reset from
+/// `maintenance_meta.json` (its `grid_value_class` is `GridStateFromFileWithForecastsWithMaintenance`).
+pub fn draws_maintenance(dir: &Path) -> Result<bool, GridError> {
+    Ok(read_config(dir)?.is_some_and(|(config, _)| {
+        config
+            .get("grid_value_class")
+            .and_then(ConfigValue::class_name)
+            == Some(DRAWN_MAINTENANCE)
+    }))
+}
+
 /// Dataset files that ask for features gridsentry does not implement.
 const UNSUPPORTED_FILES: [(&str, &str); 1] = [(
     "init_state.json",
@@ -472,7 +483,7 @@ const UNSUPPORTED_FILES: [(&str, &str); 1] = [(
 )];
 
 /// The chronics class that draws each scenario's maintenance from its `maintenance_meta.json`.
-const DRAWN_MAINTENANCE: &str = "GridStateFromFileWithForecastsWithMaintenance";
+pub const DRAWN_MAINTENANCE: &str = "GridStateFromFileWithForecastsWithMaintenance";
 
 /// Refuse a dataset folder whose `config.py` or files need a grid2op feature gridsentry does not
 /// implement; the error names the feature. A folder without `config.py` passes.

@@ -1,8 +1,10 @@
 //! grid2op's `GridStateFromFileWithForecastsWithMaintenance` draws each scenario's maintenance at
 //! reset from the scenario's `maintenance_meta.json` (per month: a daily probability per line and
-//! a most-per-day). gridsentry does not draw maintenance; it accepts the class only where the
-//! draw is certainly empty (every month the scenario spans has probability 0 or a most of 0), so
-//! that the trajectory is the one grid2op runs, and refuses the scenario otherwise, naming it.
+//! a most-per-day). gridsentry does not draw maintenance at reset; it accepts the class only where
+//! the draw is certainly empty (every month the scenario spans has probability 0 or a most of 0),
+//! so that the trajectory is the one grid2op runs, and refuses the scenario otherwise, naming it.
+//! The scenario generator (`env::generator`) draws maintenance from the same rules
+//! ([`MaintenanceRules`]) into the `maintenance.csv` it writes.
 
 use std::path::Path;
 
@@ -11,33 +13,112 @@ use serde_json::Value;
 use super::GridError;
 use crate::env::chronics;
 
+/// The maintenance rules of a `maintenance_meta.json`, as grid2op 1.12.6 reads them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaintenanceRules {
+    /// Maintenance runs from this hour to `ending_hour` on the days it is drawn.
+    pub starting_hour: f64,
+    pub ending_hour: f64,
+    /// The lines that may be maintained, by name, in the file's order.
+    pub lines: Vec<String>,
+    /// Per month (January first): the daily probability that each listed line is maintained.
+    pub daily_proba: Vec<f64>,
+    /// Per month: the most lines maintained on one day.
+    pub max_daily: Vec<f64>,
+    /// The days of the week maintenance is drawn on (0 = Monday); grid2op's default Monday–Friday.
+    pub days_of_week: Vec<u32>,
+}
+
+impl MaintenanceRules {
+    /// Read `path` (a `maintenance_meta.json`).
+    pub fn read(path: &Path) -> Result<MaintenanceRules, GridError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|error| GridError::Io {
+            path: shown.clone(),
+            error,
+        })?;
+        let meta: Value = serde_json::from_str(&text)
+            .map_err(|e| GridError::invalid(&shown, format!("not valid JSON: {e}")))?;
+        let monthly = |key: &str| -> Result<Vec<f64>, GridError> {
+            meta.get(key)
+                .and_then(Value::as_array)
+                .filter(|a| a.len() == 12)
+                .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
+                .ok_or_else(|| GridError::invalid(&shown, format!("{key:?}: expected 12 numbers")))
+        };
+        let hour = |key: &str| -> Result<f64, GridError> {
+            meta.get(key)
+                .and_then(Value::as_f64)
+                .filter(|h| (0.0..=24.0).contains(h))
+                .ok_or_else(|| {
+                    GridError::invalid(&shown, format!("{key:?}: expected an hour in 0..=24"))
+                })
+        };
+        let lines = meta
+            .get("line_to_maintenance")
+            .and_then(Value::as_array)
+            .and_then(|a| {
+                a.iter()
+                    .map(|n| n.as_str().map(String::from))
+                    .collect::<Option<Vec<String>>>()
+            })
+            .ok_or_else(|| {
+                GridError::invalid(
+                    &shown,
+                    "\"line_to_maintenance\": expected a list of line names",
+                )
+            })?;
+        let days_of_week = match meta.get("maintenance_day_of_week") {
+            None => (0..5).collect(),
+            Some(v) => v
+                .as_array()
+                .and_then(|a| {
+                    a.iter()
+                        .map(|d| d.as_u64().filter(|&d| d < 7).map(|d| d as u32))
+                        .collect::<Option<Vec<u32>>>()
+                })
+                .ok_or_else(|| {
+                    GridError::invalid(
+                        &shown,
+                        "\"maintenance_day_of_week\": expected day numbers 0 (Monday) to 6",
+                    )
+                })?,
+        };
+        let (daily_proba, max_daily) = (
+            monthly("daily_proba_per_month_maintenance")?,
+            monthly("max_daily_number_per_month_maintenance")?,
+        );
+        // The hours matter only where maintenance can be drawn (grid2op reads them regardless).
+        let (starting_hour, ending_hour) = if lines.is_empty() {
+            (0.0, 0.0)
+        } else {
+            (
+                hour("maintenance_starting_hour")?,
+                hour("maintenance_ending_hour")?,
+            )
+        };
+        Ok(MaintenanceRules {
+            starting_hour,
+            ending_hour,
+            lines,
+            daily_proba,
+            max_daily,
+            days_of_week,
+        })
+    }
+}
+
 /// Check that grid2op draws no maintenance for scenario folder `chronic`.
 pub fn check_empty(chronic: &Path) -> Result<(), GridError> {
     let meta_path = chronic.join("maintenance_meta.json");
     let shown = meta_path.display().to_string();
-    let text = std::fs::read_to_string(&meta_path).map_err(|error| GridError::Io {
-        path: shown.clone(),
-        error,
-    })?;
-    let meta: Value = serde_json::from_str(&text)
-        .map_err(|e| GridError::invalid(&shown, format!("not valid JSON: {e}")))?;
-    let monthly = |key: &str| -> Result<Vec<f64>, GridError> {
-        meta.get(key)
-            .and_then(Value::as_array)
-            .filter(|a| a.len() == 12)
-            .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
-            .ok_or_else(|| GridError::invalid(&shown, format!("{key:?}: expected 12 numbers")))
-    };
-    let proba = monthly("daily_proba_per_month_maintenance")?;
-    let most = monthly("max_daily_number_per_month_maintenance")?;
-    let no_line = meta
-        .get("line_to_maintenance")
-        .and_then(Value::as_array)
-        .is_some_and(Vec::is_empty);
-    if no_line {
+    let rules = MaintenanceRules::read(&meta_path)?;
+    if rules.lines.is_empty() {
         return Ok(());
     }
-    let (start_days, minutes_per_row) = start_and_interval(chronic)?;
+    let (proba, most) = (&rules.daily_proba, &rules.max_daily);
+    let (start_minutes, minutes_per_row) = start_and_interval(chronic)?;
+    let start_days = start_minutes.div_euclid(24 * 60);
     let rows = match chronics::find_table(chronic, "load_p") {
         Some(p) => chronics::read_table(&p, None)?.rows.len(),
         None => {
@@ -59,7 +140,7 @@ pub fn check_empty(chronic: &Path) -> Result<(), GridError> {
                      GridStateFromFileWithForecastsWithMaintenance; month {month} has daily \
                      probability {} and at most {} lines a day); gridsentry does not implement \
                      drawn maintenance: write the schedule as maintenance.csv in the scenario \
-                     folder instead",
+                     folder instead (`gridsentry scenarios --generate` draws it from these rules)",
                     proba[k], most[k]
                 ),
             ));
@@ -68,8 +149,9 @@ pub fn check_empty(chronic: &Path) -> Result<(), GridError> {
     Ok(())
 }
 
-/// Day number (days since 1970-01-01) of `start_datetime.info` and minutes of `time_interval.info`.
-fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
+/// Minutes since 1970-01-01 00:00 of `start_datetime.info` (`YYYY-MM-DD[ HH:MM[:SS]]`) and the
+/// minutes of `time_interval.info` (`HH:MM[:SS]`).
+pub fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
     let read = |name: &str| -> Result<(String, String), GridError> {
         let path = chronic.join(name);
         let shown = path.display().to_string();
@@ -78,7 +160,9 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
             .map_err(|error| GridError::Io { path: shown, error })
     };
     let (start, shown) = read("start_datetime.info")?;
-    let date = start.split_whitespace().next().unwrap_or("");
+    let mut fields = start.split_whitespace();
+    let date = fields.next().unwrap_or("");
+    let time = fields.next().unwrap_or("00:00");
     let parts: Vec<i64> = date
         .split('-')
         .map(|p| p.parse::<i64>().ok())
@@ -96,6 +180,20 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
             format!("{start:?}: no such date"),
         ));
     }
+    let clock: Vec<i64> = time
+        .split(':')
+        .map(|p| p.parse::<i64>().ok())
+        .collect::<Option<Vec<_>>>()
+        .unwrap_or_default();
+    let minute_of_day = match clock[..] {
+        [h, m] | [h, m, _] if (0..24).contains(&h) && (0..60).contains(&m) => h * 60 + m,
+        _ => {
+            return Err(GridError::invalid(
+                shown,
+                format!("{start:?}: the time after the date is not HH:MM"),
+            ));
+        }
+    };
     let (interval, shown) = read("time_interval.info")?;
     let hm: Vec<i64> = interval
         .split(':')
@@ -111,11 +209,11 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
             ));
         }
     };
-    Ok((days_from_civil(y, m, d), minutes))
+    Ok((days_from_civil(y, m, d) * 24 * 60 + minute_of_day, minutes))
 }
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+pub fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
     let y = if m <= 2 { y - 1 } else { y };
     let era = y.div_euclid(400);
     let yoe = y - era * 400;
@@ -125,8 +223,13 @@ fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
     era * 146_097 + doe - 719_468
 }
 
+/// Day of the week of a day number, 0 = Monday (1970-01-01 was a Thursday).
+pub fn weekday(day: i64) -> u32 {
+    (day + 3).rem_euclid(7) as u32
+}
+
 /// (year, month, day) of a day number (inverse of `days_from_civil`).
-fn civil_from_days(z: i64) -> (i64, i64, i64) {
+pub fn civil_from_days(z: i64) -> (i64, i64, i64) {
     let z = z + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z - era * 146_097;

@@ -19,7 +19,8 @@ TINY_TPPO = TINY_PPO + " --chunk-len 20 --memory-slots 24"
 TINY_ADV = "--epochs 1 --num-envs 2 --num-steps 40 --update-epochs 1 --num-minibatches 2 --eval-split '' " \
            "--progress false --tensorboard false"
 
-DOCS = ["README.md", "tools/py/README.md", "tools/train/README.md", "models/README.md", "docs/RESULTS.md"]
+DOCS = ["README.md", "tools/py/README.md", "tools/train/README.md", "models/README.md", "docs/RESULTS.md",
+        "docs/SCENARIOS.md"]
 
 COMMANDS = {
     # README.md
@@ -135,6 +136,17 @@ COMMANDS = {
     "--pairs 3":
         ("skip", "searches the attack bound over every episode and margin and verifies it in grid2op: not measured "
                  "at small scale here"),
+    # docs/SCENARIOS.md
+    f"{BIN} scenarios --dataset data/l2rpn_neurips_2020_track1 --generate 100 --length 2016 --method days "
+    "--forecast-error --compress --seed 0 --out runs/scenarios/week/l2rpn_neurips_2020_track1":
+        ("run", f"{BIN} scenarios --dataset data/l2rpn_neurips_2020_track1 --generate 2 --length 2016 "
+                "--method days --forecast-error --compress --seed 0 --out {tmp}/week/l2rpn_neurips_2020_track1"),
+    f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 100 --length 2016 --method days "
+    "--forecast-error --compress --seed 0 --out runs/scenarios/week/l2rpn_wcci_2022_dev":
+        ("run", f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 2 --length 2016 "
+                "--method days --forecast-error --compress --seed 0 --out {tmp}/week/l2rpn_wcci_2022_dev"),
+    f"{BIN} scenarios --dataset runs/scenarios/week/l2rpn_neurips_2020_track1 --length 2016 --split test":
+        ("run", f"{BIN} scenarios --dataset {{tmp}}/week/l2rpn_neurips_2020_track1 --length 2016 --split test"),
 }
 
 # Commands in the order they must run (later ones read what earlier ones wrote under {tmp}).
@@ -142,4 +154,6 @@ ORDER = [
     "scenarios --dataset data/rte_case14_realistic --generate",
     "tools/eval_table.py",
     "tools/grid2op_table.py",
+    "--generate 2 --length 2016",
+    "week/l2rpn_neurips_2020_track1 --length 2016 --split test",
 ]
