@@ -182,7 +182,9 @@ fn drawn_maintenance_follows_the_scenarios_rules() {
     let august = 1;
     let mut seen = 0;
     let meta =
-        gridsentry::grid::generated_maintenance::MaintenanceMeta::read(&env.chronics[august])
+        gridsentry::grid::generated_maintenance::MaintenanceRules::read(
+        &env.chronics[august].join("maintenance_meta.json"),
+    )
             .expect("meta");
     let listed: Vec<usize> = meta
         .lines

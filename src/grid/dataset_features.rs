@@ -132,6 +132,17 @@ pub fn reward_class(dir: &Path) -> Result<Option<String>, GridError> {
     }))
 }
 
+/// Whether the dataset's `config.py` has grid2op draw each scenario's maintenance at reset from
+/// `maintenance_meta.json` (its `grid_value_class` is `GridStateFromFileWithForecastsWithMaintenance`).
+pub fn draws_maintenance(dir: &Path) -> Result<bool, GridError> {
+    Ok(read_config(dir)?.is_some_and(|(config, _)| {
+        config
+            .get("grid_value_class")
+            .and_then(ConfigValue::class_name)
+            == Some(DRAWN_MAINTENANCE)
+    }))
+}
+
 /// Dataset files that ask for features gridsentry does not implement.
 const UNSUPPORTED_FILES: [(&str, &str); 1] = [(
     "init_state.json",
@@ -139,7 +150,7 @@ const UNSUPPORTED_FILES: [(&str, &str); 1] = [(
 )];
 
 /// The chronics class that draws each scenario's maintenance from its `maintenance_meta.json`.
-const DRAWN_MAINTENANCE: &str = "GridStateFromFileWithForecastsWithMaintenance";
+pub const DRAWN_MAINTENANCE: &str = "GridStateFromFileWithForecastsWithMaintenance";
 
 /// Refuse a dataset folder whose `config.py` or files need a grid2op feature gridsentry does not
 /// implement; the error names the feature. A folder without `config.py` passes.
@@ -216,7 +227,7 @@ pub fn check(dir: &Path) -> Result<(), GridError> {
     }
     if grid_value_class(&config) == Some(DRAWN_MAINTENANCE) {
         for chronic in scenario_folders(dir)? {
-            super::generated_maintenance::MaintenanceMeta::read(&chronic)?;
+            super::generated_maintenance::MaintenanceRules::read(&chronic.join("maintenance_meta.json"))?;
         }
     }
     opponent_from(&config, &shown).map(|_| ())

@@ -1,12 +1,14 @@
 //! grid2op's `GridStateFromFileWithForecastsWithMaintenance` draws each scenario's maintenance at
-//! reset from the scenario's `maintenance_meta.json`: on every day of the scenario but its last
-//! that falls on a maintenance weekday (Monday to Friday unless `maintenance_day_of_week` says
-//! otherwise), each listed line is out with the month's daily probability from the starting to
-//! the ending hour, at most the month's most per day (the excess is dropped at random). [`draw`]
-//! follows `_generate_matenance_static`, its quirks included: day k covers rows k · rows-per-day
-//! onwards whatever the hour of the first row, and the k-th drawn flag goes to the k-th
+//! reset from the scenario's `maintenance_meta.json` ([`MaintenanceRules`]): on every day of the
+//! scenario but its last that falls on a maintenance weekday (Monday to Friday unless
+//! `maintenance_day_of_week` says otherwise), each listed line is out with the month's daily
+//! probability from the starting to the ending hour, at most the month's most per day (the excess
+//! dropped at random). [`draw`] follows `_generate_matenance_static`, its quirks included: day k
+//! covers rows k · rows-per-day onwards whatever the hour of the first row, its month and weekday
+//! those of the k-th date from the start date, and the k-th drawn flag goes to the k-th
 //! maintenance line in grid order. The draws come from the caller's uniform generator (not
-//! numpy's): tests replay grid2op's schedule instead.
+//! numpy's): tests replay grid2op's schedule (`Env::replay_maintenance`). The scenario generator
+//! (`env::generator`) draws from the same rules into the `maintenance.csv` it writes.
 
 use std::path::Path;
 
@@ -14,76 +16,96 @@ use serde_json::Value;
 
 use super::GridError;
 
-/// A scenario's `maintenance_meta.json`.
+/// The maintenance rules of a `maintenance_meta.json`, as grid2op 1.12.6 reads them.
 #[derive(Clone, Debug, PartialEq)]
-pub struct MaintenanceMeta {
+pub struct MaintenanceRules {
+    /// Maintenance runs from this hour to `ending_hour` on the days it is drawn.
     pub starting_hour: f64,
     pub ending_hour: f64,
+    /// The lines that may be maintained, by name, in the file's order.
     pub lines: Vec<String>,
-    pub daily_proba_per_month: [f64; 12],
-    pub max_daily_number_per_month: [usize; 12],
-    /// Weekdays (Monday = 0) on which maintenance may start.
+    /// Per month (January first): the daily probability that each listed line is maintained.
+    pub daily_proba: Vec<f64>,
+    /// Per month: the most lines maintained on one day.
+    pub max_daily: Vec<f64>,
+    /// The days of the week maintenance is drawn on (0 = Monday); grid2op's default Monday–Friday.
     pub days_of_week: Vec<u32>,
 }
 
-impl MaintenanceMeta {
-    pub fn read(chronic: &Path) -> Result<MaintenanceMeta, GridError> {
-        let path = chronic.join("maintenance_meta.json");
+impl MaintenanceRules {
+    /// Read `path` (a `maintenance_meta.json`).
+    pub fn read(path: &Path) -> Result<MaintenanceRules, GridError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(&path).map_err(|error| GridError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| GridError::Io {
             path: shown.clone(),
             error,
         })?;
         let meta: Value = serde_json::from_str(&text)
             .map_err(|e| GridError::invalid(&shown, format!("not valid JSON: {e}")))?;
-        let bad = |what: String| GridError::invalid(&shown, what);
-        let monthly = |key: &str| -> Result<[f64; 12], GridError> {
+        let monthly = |key: &str| -> Result<Vec<f64>, GridError> {
             meta.get(key)
                 .and_then(Value::as_array)
                 .filter(|a| a.len() == 12)
                 .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
-                .and_then(|v| <[f64; 12]>::try_from(v).ok())
-                .ok_or_else(|| bad(format!("{key:?}: expected 12 numbers")))
+                .ok_or_else(|| GridError::invalid(&shown, format!("{key:?}: expected 12 numbers")))
         };
-        let proba = monthly("daily_proba_per_month_maintenance")?;
-        if let Some(p) = proba.iter().find(|p| !(0.0..=1.0).contains(*p)) {
-            return Err(bad(format!("daily probability {p} is not in [0, 1]")));
-        }
-        let most = monthly("max_daily_number_per_month_maintenance")?;
-        if let Some(m) = most.iter().find(|m| **m < 0.0 || m.fract() != 0.0) {
-            return Err(bad(format!("most per day {m} is not a whole number")));
-        }
         let hour = |key: &str| -> Result<f64, GridError> {
             meta.get(key)
                 .and_then(Value::as_f64)
                 .filter(|h| (0.0..=24.0).contains(h))
-                .ok_or_else(|| bad(format!("{key:?}: expected an hour in [0, 24]")))
+                .ok_or_else(|| {
+                    GridError::invalid(&shown, format!("{key:?}: expected an hour in 0..=24"))
+                })
         };
-        let mut lines: Vec<String> = meta
+        let lines = meta
             .get("line_to_maintenance")
             .and_then(Value::as_array)
-            .and_then(|a| a.iter().map(|v| v.as_str().map(str::to_string)).collect())
-            .ok_or_else(|| bad("\"line_to_maintenance\": expected a list of line names".into()))?;
-        // grid2op keeps them as a set.
-        lines.sort();
-        lines.dedup();
+            .and_then(|a| {
+                a.iter()
+                    .map(|n| n.as_str().map(String::from))
+                    .collect::<Option<Vec<String>>>()
+            })
+            .ok_or_else(|| {
+                GridError::invalid(
+                    &shown,
+                    "\"line_to_maintenance\": expected a list of line names",
+                )
+            })?;
         let days_of_week = match meta.get("maintenance_day_of_week") {
             None => (0..5).collect(),
             Some(v) => v
                 .as_array()
                 .and_then(|a| {
                     a.iter()
-                        .map(|d| d.as_u64().filter(|d| *d < 7).map(|d| d as u32))
-                        .collect()
+                        .map(|d| d.as_u64().filter(|&d| d < 7).map(|d| d as u32))
+                        .collect::<Option<Vec<u32>>>()
                 })
-                .ok_or_else(|| bad("\"maintenance_day_of_week\": expected weekdays 0..6".into()))?,
+                .ok_or_else(|| {
+                    GridError::invalid(
+                        &shown,
+                        "\"maintenance_day_of_week\": expected day numbers 0 (Monday) to 6",
+                    )
+                })?,
         };
-        Ok(MaintenanceMeta {
-            starting_hour: hour("maintenance_starting_hour")?,
-            ending_hour: hour("maintenance_ending_hour")?,
+        let (daily_proba, max_daily) = (
+            monthly("daily_proba_per_month_maintenance")?,
+            monthly("max_daily_number_per_month_maintenance")?,
+        );
+        // The hours matter only where maintenance can be drawn (grid2op reads them regardless).
+        let (starting_hour, ending_hour) = if lines.is_empty() {
+            (0.0, 0.0)
+        } else {
+            (
+                hour("maintenance_starting_hour")?,
+                hour("maintenance_ending_hour")?,
+            )
+        };
+        Ok(MaintenanceRules {
+            starting_hour,
+            ending_hour,
             lines,
-            daily_proba_per_month: proba,
-            max_daily_number_per_month: most.map(|m| m as usize),
+            daily_proba,
+            max_daily,
             days_of_week,
         })
     }
@@ -97,38 +119,39 @@ pub fn draw(
     rows: usize,
     uniform: &mut dyn FnMut() -> f64,
 ) -> Result<Vec<Vec<bool>>, GridError> {
-    let meta = MaintenanceMeta::read(chronic)?;
+    let meta_path = chronic.join("maintenance_meta.json");
+    let rules = MaintenanceRules::read(&meta_path)?;
     let mut out = vec![vec![false; line_names.len()]; rows];
+    // grid2op keeps the listed lines as a set.
+    let mut listed = rules.lines.clone();
+    listed.sort();
+    listed.dedup();
     let in_grid: Vec<usize> = (0..line_names.len())
-        .filter(|&l| meta.lines.binary_search(&line_names[l]).is_ok())
+        .filter(|&l| listed.binary_search(&line_names[l]).is_ok())
         .collect();
     if in_grid.is_empty() {
         return Ok(out);
     }
-    if in_grid.len() != meta.lines.len() {
+    if in_grid.len() != listed.len() {
         return Err(GridError::invalid(
-            chronic.join("maintenance_meta.json").display(),
+            meta_path.display(),
             "some lines of line_to_maintenance are not in the grid (grid2op refuses it too)",
         ));
     }
-    let (start_day, start_minute, minutes_per_row) = start_and_interval(chronic)?;
+    let (start, minutes_per_row) = start_and_interval(chronic)?;
     let per_day = (24 * 60 / minutes_per_row) as usize;
     let row_of_hour = |h: f64| (h * 60.0 / minutes_per_row as f64) as usize;
-    let (begin, end) = (
-        row_of_hour(meta.starting_hour),
-        row_of_hour(meta.ending_hour),
-    );
+    let (begin, end) = (row_of_hour(rules.starting_hour), row_of_hour(rules.ending_hour));
+    let start_day = start.div_euclid(24 * 60);
     // The calendar days the rows span, the last left out.
-    let last_day =
-        start_day + (start_minute + (rows.max(1) as i64 - 1) * minutes_per_row) / (24 * 60);
+    let last_day = (start + (rows.max(1) as i64 - 1) * minutes_per_row).div_euclid(24 * 60);
     for (k, day) in (start_day..last_day).enumerate() {
-        let weekday = (day + 3).rem_euclid(7) as u32;
-        if !meta.days_of_week.contains(&weekday) {
+        if !rules.days_of_week.contains(&weekday(day)) {
             continue;
         }
         let month = (civil_from_days(day).1 - 1) as usize;
-        let p = meta.daily_proba_per_month[month];
-        let most = meta.max_daily_number_per_month[month];
+        let p = rules.daily_proba[month];
+        let most = rules.max_daily[month].max(0.0) as usize;
         let mut drawn: Vec<usize> = (0..in_grid.len()).filter(|_| uniform() < p).collect();
         while drawn.len() > most {
             let at = ((uniform() * drawn.len() as f64) as usize).min(drawn.len() - 1);
@@ -145,9 +168,9 @@ pub fn draw(
     Ok(out)
 }
 
-/// Day number (days since 1970-01-01) and minute of the day of `start_datetime.info`, and minutes
-/// of `time_interval.info`.
-fn start_and_interval(chronic: &Path) -> Result<(i64, i64, i64), GridError> {
+/// Minutes since 1970-01-01 00:00 of `start_datetime.info` (`YYYY-MM-DD[ HH:MM[:SS]]`) and the
+/// minutes of `time_interval.info` (`HH:MM[:SS]`).
+pub fn start_and_interval(chronic: &Path) -> Result<(i64, i64), GridError> {
     let read = |name: &str| -> Result<(String, String), GridError> {
         let path = chronic.join(name);
         let shown = path.display().to_string();
@@ -156,7 +179,9 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64, i64), GridError> {
             .map_err(|error| GridError::Io { path: shown, error })
     };
     let (start, shown) = read("start_datetime.info")?;
-    let date = start.split_whitespace().next().unwrap_or("");
+    let mut fields = start.split_whitespace();
+    let date = fields.next().unwrap_or("");
+    let time = fields.next().unwrap_or("00:00");
     let parts: Vec<i64> = date
         .split('-')
         .map(|p| p.parse::<i64>().ok())
@@ -174,15 +199,12 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64, i64), GridError> {
             format!("{start:?}: no such date"),
         ));
     }
-    let clock: Vec<i64> = start
-        .split_whitespace()
-        .nth(1)
-        .unwrap_or("00:00")
+    let clock: Vec<i64> = time
         .split(':')
         .map(|p| p.parse::<i64>().ok())
         .collect::<Option<Vec<_>>>()
         .unwrap_or_default();
-    let start_minute = match clock[..] {
+    let minute_of_day = match clock[..] {
         [h, m] | [h, m, _] if (0..24).contains(&h) && (0..60).contains(&m) => h * 60 + m,
         _ => {
             return Err(GridError::invalid(
@@ -206,11 +228,11 @@ fn start_and_interval(chronic: &Path) -> Result<(i64, i64, i64), GridError> {
             ));
         }
     };
-    Ok((days_from_civil(y, m, d), start_minute, minutes))
+    Ok((days_from_civil(y, m, d) * 24 * 60 + minute_of_day, minutes))
 }
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+pub fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
     let y = if m <= 2 { y - 1 } else { y };
     let era = y.div_euclid(400);
     let yoe = y - era * 400;
@@ -220,8 +242,13 @@ fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
     era * 146_097 + doe - 719_468
 }
 
+/// Day of the week of a day number, 0 = Monday (1970-01-01 was a Thursday).
+pub fn weekday(day: i64) -> u32 {
+    (day + 3).rem_euclid(7) as u32
+}
+
 /// (year, month, day) of a day number (inverse of `days_from_civil`).
-fn civil_from_days(z: i64) -> (i64, i64, i64) {
+pub fn civil_from_days(z: i64) -> (i64, i64, i64) {
     let z = z + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z - era * 146_097;

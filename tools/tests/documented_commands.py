@@ -21,7 +21,8 @@ TINY_ADV = "--epochs 1 --num-envs 2 --num-steps 40 --update-epochs 1 --num-minib
 
 TRACK1_LINES = "62_58_180,62_63_160,48_50_136,48_53_141,41_48_131,39_41_121,43_44_125,44_45_126,34_35_110,54_58_154"
 
-DOCS = ["README.md", "tools/py/README.md", "tools/train/README.md", "models/README.md", "docs/RESULTS.md"]
+DOCS = ["README.md", "tools/py/README.md", "tools/train/README.md", "models/README.md", "docs/RESULTS.md",
+        "docs/SCENARIOS.md"]
 
 COMMANDS = {
     # README.md
@@ -199,6 +200,17 @@ COMMANDS = {
     "--margins 0,0.05,0.10,0.15 --out docs/results/generated --force --verify 30 --verify-grid2op 30 --pairs 3":
         ("run", f"{P} tools/attack_bound.py --dataset {{tmp}}/gen/rte_case14_realistic --episodes 1 "
                 "--margins 0,0.15 --out {tmp}/bound --verify 1 --verify-grid2op 1 --pairs 1"),
+    # docs/SCENARIOS.md
+    f"{BIN} scenarios --dataset data/l2rpn_neurips_2020_track1 --generate 100 --length 2016 --method days "
+    "--forecast-error --compress --seed 0 --out runs/scenarios/week/l2rpn_neurips_2020_track1":
+        ("run", f"{BIN} scenarios --dataset data/l2rpn_neurips_2020_track1 --generate 2 --length 2016 "
+                "--method days --forecast-error --compress --seed 0 --out {tmp}/week/l2rpn_neurips_2020_track1"),
+    f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 100 --length 2016 --method days "
+    "--forecast-error --compress --seed 0 --out runs/scenarios/week/l2rpn_wcci_2022_dev":
+        ("run", f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 2 --length 2016 "
+                "--method days --forecast-error --compress --seed 0 --out {tmp}/week/l2rpn_wcci_2022_dev"),
+    f"{BIN} scenarios --dataset runs/scenarios/week/l2rpn_neurips_2020_track1 --length 2016 --split test":
+        ("run", f"{BIN} scenarios --dataset {{tmp}}/week/l2rpn_neurips_2020_track1 --length 2016 --split test"),
 }
 
 # Commands in the order they must run (later ones read what earlier ones wrote under {tmp}).
@@ -209,4 +221,6 @@ ORDER = [
     "tools/eval_table.py",
     "tools/grid2op_table.py",
     "tools/attack_bound.py",
+    "--generate 2 --length 2016",
+    "week/l2rpn_neurips_2020_track1 --length 2016 --split test",
 ]
