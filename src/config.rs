@@ -224,6 +224,12 @@ impl Default for SimConfig {
 /// than its action table holds).
 pub const MAX_TOP_K: usize = 1024;
 
+/// Largest `agent.planner.max_simulations`: simulations one decision may ask for.
+pub const MAX_PLANNER_SIMULATIONS: usize = 1_000_000;
+
+/// Largest `agent.planner.max_ms`: the time one decision's search may take.
+pub const MAX_PLANNER_MS: u64 = 60_000;
+
 /// `key` within `lo..=hi`, or an error naming the key and the range.
 fn in_range<T: PartialOrd + std::fmt::Display>(
     key: &str,
@@ -302,6 +308,26 @@ impl Config {
                 anyhow::bail!("{k} must be a max rho above 0 and at most 10, got {v}");
             }
         }
+        let pl = &a.planner;
+        if !(pl.critical_rho.is_finite() && pl.critical_rho > 0.0 && pl.critical_rho <= 10.0) {
+            anyhow::bail!(
+                "agent.planner.critical_rho must be a max rho above 0 and at most 10, got {}",
+                pl.critical_rho
+            );
+        }
+        if !(pl.preventive_margin.is_finite() && (0.0..=1.0).contains(&pl.preventive_margin)) {
+            anyhow::bail!(
+                "agent.planner.preventive_margin must be a rho difference between 0 and 1, got {}",
+                pl.preventive_margin
+            );
+        }
+        in_range(
+            "agent.planner.max_simulations",
+            pl.max_simulations,
+            1,
+            MAX_PLANNER_SIMULATIONS,
+        )?;
+        in_range("agent.planner.max_ms", pl.max_ms, 1, MAX_PLANNER_MS)?;
         let d = &self.daemon;
         node_name("daemon.node_name", &d.node_name)?;
         in_range("daemon.status_period_ms", d.status_period_ms, 1, 3_600_000)?;
@@ -456,6 +482,37 @@ mod tests {
             ("[agent]\ntop_k = 100000\n", "agent.top_k"),
             ("[agent]\nsafe_rho = 0.0\n", "agent.safe_rho"),
             ("[agent]\ngreedy_rho = 1e9\n", "agent.greedy_rho"),
+            (
+                "[agent.planner]\ncritical_rho = 0.0\n",
+                "agent.planner.critical_rho",
+            ),
+            (
+                "[agent.planner]\ncritical_rho = nan\n",
+                "agent.planner.critical_rho",
+            ),
+            (
+                "[agent.planner]\ncritical_rho = 11.0\n",
+                "agent.planner.critical_rho",
+            ),
+            (
+                "[agent.planner]\npreventive_margin = -0.01\n",
+                "agent.planner.preventive_margin",
+            ),
+            (
+                "[agent.planner]\npreventive_margin = 1.5\n",
+                "agent.planner.preventive_margin",
+            ),
+            (
+                "[agent.planner]\nmax_simulations = 0\n",
+                "agent.planner.max_simulations",
+            ),
+            (
+                "[agent.planner]\nmax_simulations = 1000001\n",
+                "agent.planner.max_simulations",
+            ),
+            ("[agent.planner]\nmax_ms = 0\n", "agent.planner.max_ms"),
+            ("[agent.planner]\nmax_ms = 60001\n", "agent.planner.max_ms"),
+            ("[agent.planner]\nmax_sims = 10\n", "max_sims"),
             ("[daemon]\nnode_name = \"\"\n", "daemon.node_name"),
             ("[daemon]\nnode_name = \"has space\"\n", "daemon.node_name"),
             ("[daemon]\nnode_name = \"9lives\"\n", "daemon.node_name"),
@@ -524,6 +581,13 @@ mod tests {
         let ok = "[daemon]\nmax_age_ms = 0\nmax_future_ms = 0\nseq_window = 0\n\
                   [record]\nrotate_mib = 0\nrotate_s = 0\n[sim]\nrate_hz = 0.0\n";
         assert!(Config::parse(ok).is_ok());
+        // The planner's bounds themselves are accepted.
+        let bounds = "[agent.planner]\nenabled = true\ncritical_rho = 10.0\npreventive_margin = 0.0\n\
+                      max_simulations = 1000000\nmax_ms = 1\n";
+        assert!(Config::parse(bounds).is_ok());
+        let bounds = "[agent.planner]\ncritical_rho = 1e-9\npreventive_margin = 1.0\n\
+                      max_simulations = 1\nmax_ms = 60000\n";
+        assert!(Config::parse(bounds).is_ok());
         for threads in ["0", "1000"] {
             let e = Config::parse(&format!("[model]\nintra_threads = {threads}\n"))
                 .unwrap_err()

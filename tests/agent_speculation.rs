@@ -6,7 +6,10 @@
 //! with two cores or more; on one core the worker never starts). The same for the memory
 //! sidecar (`agent.memory_only_when_safe`, `models/adv_tppo.memory.onnx`): on safe grids only
 //! the sidecar runs, and every decision is the one the full network gives; a sidecar made from
-//! another model, or not a sidecar at all, is refused at start-up with its name.
+//! another model, or not a sidecar at all, is refused at start-up with its name. The planner
+//! (`agent.planner`: the whole table and every survivor's outages in critical states, a budget
+//! that runs out, the merge back to the reference topology) is held to the same contract: the
+//! same decisions with the worker and the sidecar on and off.
 
 use std::process::Command;
 
@@ -110,6 +113,87 @@ fn speculative_simulation_leaves_every_decision_unchanged() {
         assert!(acted > 3, "too few actions to compare: {parallel}");
         same_episodes(&parallel, &one_thread, adversary);
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The planner with a simulation budget small enough to run out in some critical states (a time
+/// budget that cannot: the decisions must not depend on the machine's speed).
+const PLANNER: &str = "[agent.planner]\nenabled = true\nmax_simulations = 120\nmax_ms = 60000\n";
+
+#[test]
+fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
+    let dir = std::env::temp_dir().join(format!("gridsentry-plan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let config = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("config");
+        p
+    };
+    let parallel = config("parallel.toml", PLANNER);
+    let sequential = config(
+        "sequential.toml",
+        &format!("[agent]\nparallel_simulation = false\nmemory_only_when_safe = false\n{PLANNER}"),
+    );
+    let default = eval("random", None);
+    for adversary in ["models/adversary_test.onnx", "random"] {
+        let a = eval(adversary, Some(&parallel));
+        let b = eval(adversary, Some(&sequential));
+        let reasons = &a["reasons"];
+        // The new paths are taken: a budget that ran out, and more simulations than the guard.
+        assert!(
+            reasons["budget_exhausted"].as_u64().unwrap_or(0) > 0,
+            "{adversary}: the budget never ran out: {reasons}"
+        );
+        assert!(
+            reasons["guard"].as_u64().unwrap_or(0) > 0,
+            "{adversary}: the planner never acted: {reasons}"
+        );
+        assert_eq!(a["reasons"], b["reasons"], "{adversary}");
+        assert_eq!(
+            a["simulations"]["run"], b["simulations"]["run"],
+            "{adversary}"
+        );
+        assert_eq!(b["simulations"]["speculated"], 0);
+        assert_eq!(b["simulations"]["memory_only_decisions"], 0);
+        assert!(
+            a["simulations"]["memory_only_decisions"]
+                .as_u64()
+                .unwrap_or(0)
+                > 0,
+            "{adversary}: no memory-only decision to compare: {}",
+            a["simulations"]
+        );
+        same_episodes(&a, &b, adversary);
+        if adversary == "random" {
+            assert!(
+                a["simulations"]["run"].as_u64() > default["simulations"]["run"].as_u64(),
+                "the planner simulated no more than the guard"
+            );
+        }
+    }
+    // A budget that always runs out still recommends (the best found so far) at every step.
+    let tiny = config(
+        "tiny.toml",
+        "[agent.planner]\nenabled = true\nmax_simulations = 1\nmax_ms = 60000\n",
+    );
+    let t = eval("random", Some(&tiny));
+    let decided: u64 = t["reasons"]
+        .as_object()
+        .expect("reasons")
+        .values()
+        .filter_map(Value::as_u64)
+        .sum();
+    let steps: u64 = t["episodes"]
+        .as_array()
+        .expect("episodes")
+        .iter()
+        .filter_map(|e| e["steps"].as_u64())
+        .sum();
+    assert!(
+        decided >= steps,
+        "{decided} recommendations for {steps} steps"
+    );
+    assert!(t["reasons"]["budget_exhausted"].as_u64().unwrap_or(0) > 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

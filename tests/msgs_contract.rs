@@ -278,6 +278,7 @@ fn constants_in_msg_files_match_the_rust_constants() {
         ("REASON_GUARD", r::GUARD),
         ("REASON_RECONNECT", r::RECONNECT),
         ("REASON_NO_SAFE_ACTION", r::NO_SAFE_ACTION),
+        ("REASON_BUDGET_EXHAUSTED", r::BUDGET_EXHAUSTED),
     ]
     .map(|(n, v)| (n.to_string(), v))
     .to_vec();

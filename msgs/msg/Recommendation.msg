@@ -4,6 +4,8 @@ uint8 REASON_POLICY=1
 uint8 REASON_GUARD=2
 uint8 REASON_RECONNECT=3
 uint8 REASON_NO_SAFE_ACTION=4
+# The planner's budget ran out: the best candidate found so far.
+uint8 REASON_BUDGET_EXHAUSTED=5
 builtin_interfaces/Time stamp
 string grid_id
 uint64 telemetry_seq

@@ -134,6 +134,7 @@ pub fn evaluate(
     }
     let bar = super::progress_bar(Some(chosen.len() as u64), "eval", args.quiet);
     let mut rows = Vec::new();
+    let mut latencies = DecisionLatencies::default();
     for (k, ep) in chosen.iter().enumerate() {
         bar.set_message(format!("{} row {}", ep.chronic_name, ep.start));
         let seed = args.seed.wrapping_add(ep.id as u64);
@@ -147,6 +148,9 @@ pub fn evaluate(
             });
             let Some(tel) = tel else { break };
             let rec = daemon.on_telemetry(&tel, crate::msgs::now_ns()).ok();
+            if let Some(r) = &rec {
+                latencies.note(r.latency_us, daemon.agent.last_critical, r.reason);
+            }
             let step = sim.step(rec.as_ref())?;
             pending = step.messages;
             if step.done {
@@ -205,7 +209,45 @@ pub fn evaluate(
         grid,
         attack_lines,
         simulations: daemon.agent.simulation_counts,
+        latencies,
     })
+}
+
+/// The decisions' latencies (telemetry in, recommendation out, in microseconds): all of them and
+/// those in critical states (`PlannerOptions::critical_rho`, or a grid exposed to an attack); and
+/// how many decisions gave each reason.
+#[derive(Default)]
+pub struct DecisionLatencies {
+    all: Vec<u64>,
+    critical: Vec<u64>,
+    pub reasons: std::collections::BTreeMap<&'static str, u64>,
+}
+
+impl DecisionLatencies {
+    fn note(&mut self, us: u64, critical: bool, reason: u8) {
+        self.all.push(us);
+        if critical {
+            self.critical.push(us);
+        }
+        *self
+            .reasons
+            .entry(crate::msgs::reason::name(reason))
+            .or_default() += 1;
+    }
+
+    /// `{"all": {n, p50, p99, max}, "critical": {...}}` (nearest-rank percentiles; 0 when empty).
+    pub fn to_json(&self) -> serde_json::Value {
+        let summary = |v: &[u64]| {
+            let mut v = v.to_vec();
+            v.sort_unstable();
+            let rank = |q: f64| {
+                let k = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len().max(1));
+                v.get(k - 1).copied().unwrap_or(0)
+            };
+            json!({"n": v.len(), "p50": rank(0.5), "p99": rank(0.99), "max": v.last().copied().unwrap_or(0)})
+        };
+        json!({"all": summary(&self.all), "critical": summary(&self.critical)})
+    }
 }
 
 /// What `evaluate` returns: one JSON row per episode, the grid id, the attackable lines in force.
@@ -215,6 +257,7 @@ pub struct Evaluation {
     pub attack_lines: Vec<String>,
     /// The decision path's simulations, and how many the speculation worker had run.
     pub simulations: crate::policy::agent::SimulationCounts,
+    pub latencies: DecisionLatencies,
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
@@ -225,6 +268,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         grid,
         attack_lines,
         simulations,
+        latencies,
     } = evaluate(&cfg, args, None, !args.json)?;
     let steps: Vec<f64> = rows.iter().filter_map(|r| r["steps"].as_f64()).collect();
     let rewards: Vec<f64> = rows.iter().filter_map(|r| r["reward"].as_f64()).collect();
@@ -250,6 +294,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         "reward_std": rs,
         "wall_s": started.elapsed().as_secs_f64(),
         "simulations": simulations,
+        "decision_us": latencies.to_json(),
+        "reasons": latencies.reasons,
     });
     if args.json {
         super::emit(&format!("{out}\n"));

@@ -140,6 +140,7 @@ pub mod reason {
     pub const GUARD: u8 = 2;
     pub const RECONNECT: u8 = 3;
     pub const NO_SAFE_ACTION: u8 = 4;
+    pub const BUDGET_EXHAUSTED: u8 = 5;
 
     pub fn name(r: u8) -> &'static str {
         match r {
@@ -148,6 +149,7 @@ pub mod reason {
             GUARD => "guard",
             RECONNECT => "reconnect",
             NO_SAFE_ACTION => "no_safe_action",
+            BUDGET_EXHAUSTED => "budget_exhausted",
             _ => "unknown",
         }
     }

@@ -25,10 +25,12 @@ use crate::msgs::{self, GridAction, action_kind, reason};
 
 mod decide;
 mod model;
+mod planner;
 mod ranking;
 mod simulations;
 
 pub use model::{ModelPolicy, sidecar_path};
+pub use planner::PlannerOptions;
 pub use ranking::{Outcome, masked_softmax};
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -72,6 +74,11 @@ pub struct AgentOptions {
     /// grid the entry that lowers the exposure. Off: greedy ranks by max rho alone, whatever the
     /// guard.
     pub greedy_guard: bool,
+    /// The planner (`[agent.planner]`): under the guard, a model's critical decisions search the
+    /// whole legal table and score candidates by their worst case over the attackable lines'
+    /// outages, within a budget; a safe grid goes back to the reference topology when that does
+    /// no harm. Off by default (the decisions of the committed tables).
+    pub planner: PlannerOptions,
 }
 
 impl Default for AgentOptions {
@@ -88,6 +95,7 @@ impl Default for AgentOptions {
             parallel_simulation: true,
             memory_only_when_safe: true,
             greedy_guard: false,
+            planner: PlannerOptions::default(),
         }
     }
 }
@@ -125,6 +133,10 @@ pub enum Reason {
     Reconnect,
     /// Under the guard, every candidate simulated ends the game: the policy's argmax stays.
     NoSafeAction,
+    /// The planner ran out of its budget (`agent.planner.max_simulations` or `max_ms`) before its
+    /// search was complete: the best candidate found so far (the argmax when none survives; on a
+    /// safe grid, doing nothing or a reconnection when none found is better).
+    BudgetExhausted,
 }
 
 impl Reason {
@@ -136,6 +148,7 @@ impl Reason {
             Reason::Guard => reason::GUARD,
             Reason::Reconnect => reason::RECONNECT,
             Reason::NoSafeAction => reason::NO_SAFE_ACTION,
+            Reason::BudgetExhausted => reason::BUDGET_EXHAUSTED,
         }
     }
 }
@@ -179,6 +192,13 @@ pub struct Agent {
     /// The attackable lines whose loss was fatal (game over or overload) when doing nothing, at
     /// the last exact count: a bounded count (`simulated_exposure`) tries them first.
     fatal_last: Vec<usize>,
+    /// This decision's simulations by key: a key asked for twice is simulated once.
+    memo: std::collections::HashMap<SimKey, SimSummary>,
+    /// The planner's budget for the current decision.
+    budget: planner::Budget,
+    /// Whether the last decision's state was critical (`PlannerOptions::critical_rho`, or exposed
+    /// to an attack), whether or not the planner is on: for latency reports.
+    pub last_critical: bool,
 }
 
 /// The decision path's simulations since the agent was made.
@@ -228,6 +248,9 @@ impl Agent {
             simulation_counts: SimulationCounts::default(),
             exposed_last: false,
             fatal_last: Vec::new(),
+            memo: std::collections::HashMap::new(),
+            budget: planner::Budget::default(),
+            last_critical: false,
         }
     }
 
@@ -348,11 +371,19 @@ mod tests {
             Reason::Guard,
             Reason::Reconnect,
             Reason::NoSafeAction,
+            Reason::BudgetExhausted,
         ];
         let names: Vec<&str> = all.iter().map(|r| reason::name(r.code())).collect();
         assert_eq!(
             names,
-            ["safe", "policy", "guard", "reconnect", "no_safe_action"]
+            [
+                "safe",
+                "policy",
+                "guard",
+                "reconnect",
+                "no_safe_action",
+                "budget_exhausted"
+            ]
         );
     }
 }

@@ -58,7 +58,9 @@ impl Agent {
             .restore_live(obs, forecast)
             .map_err(|e| AgentError::State(e.to_string()))?;
         self.table.legal_mask(&self.env, &mut self.mask);
+        self.start_budget();
         let current = max_rho(obs);
+        self.last_critical = current > self.opts.planner.critical_rho;
         let mut decision = Decision {
             index: 0,
             reason: Reason::Safe,
@@ -128,8 +130,11 @@ impl Agent {
         // check that first, and if this one is not either, append the ring entry with the
         // sidecar alone. Otherwise the network runs first, as its inference then hides the
         // exposure's simulations on the speculation worker. The decision is the same either way.
+        // A planner searches a critical state with the policy's logits, exposed or not.
+        let critical_by_rho = self.planning() && current > self.opts.planner.critical_rho;
         let mut checked = None;
         if safe
+            && !critical_by_rho
             && self.opts.memory_only_when_safe
             && (!aware || !self.exposed_last)
             && matches!(&self.brain, Brain::Model(p) if p.has_sidecar())
@@ -154,8 +159,13 @@ impl Agent {
         }
         if safe {
             self.decide_on_safe_grid(obs, current, decision, &choice, aware, checked);
+        } else if self.planning() {
+            self.decide_by_planner(obs, current, decision, &choice, aware);
         } else {
             self.decide_by_ranking(obs, decision, &choice, aware);
+        }
+        if self.budget_exhausted() {
+            decision.reason = Reason::BudgetExhausted;
         }
         Ok(())
     }
@@ -224,7 +234,22 @@ impl Agent {
             None => (self.exposure_now(obs, aware), 0),
         };
         self.exposed_last = exposed_now > 0;
-        if exposed_now > 0 {
+        self.last_critical = self.is_critical(current, exposed_now);
+        if self.planning() && self.last_critical {
+            let outcomes = self.plan(obs, &choice.probs, &choice.order, true, true);
+            let nothing = outcomes.iter().find(|o| o.index == 0);
+            if let Some(best) = outcomes.first()
+                && self.preventive_gain(best, nothing)
+            {
+                decision.index = best.index;
+                decision.reason = Reason::Guard;
+                decision.simulated_max_rho = best.max_rho;
+                decision.candidates = outcomes;
+                decision.candidates.truncate(self.opts.top_k.max(1) + 1);
+                decision.simulation_us = exposure_us + sim.elapsed().as_micros() as u64;
+                return;
+            }
+        } else if exposed_now > 0 {
             let probs = &choice.probs;
             let mut picks: Vec<(usize, f32)> = choice
                 .order
@@ -276,7 +301,9 @@ impl Agent {
         if !picks.iter().any(|(k, _)| *k == 0) {
             picks.push((0, probs.first().copied().unwrap_or(0.0)));
         }
-        if aware && self.exposure_of(obs) > 0 {
+        let exposed = if aware { self.exposure_of(obs) } else { 0 };
+        self.last_critical |= exposed > 0;
+        if exposed > 0 {
             self.add_remedies(obs, probs, &mut picks);
         }
         let mut outcomes = self.simulate_all(&picks);
@@ -315,6 +342,42 @@ impl Agent {
         if let Some(o) = outcomes.iter().find(|o| o.index == decision.index) {
             decision.simulated_max_rho = o.max_rho;
         }
+        decision.candidates = outcomes;
+    }
+
+    /// A grid not safe by rho, under the planner: its search (`plan`: the whole legal table when
+    /// the state is critical or no top-k candidate is safe, the survivors scored by their
+    /// outages), and the best ranked candidate is taken (reason `Policy` when it is the argmax,
+    /// `Guard` when not, `NoSafeAction` when every candidate ends the game).
+    fn decide_by_planner(
+        &mut self,
+        obs: &Observation,
+        current: f64,
+        decision: &mut Decision,
+        choice: &PolicyChoice,
+        aware: bool,
+    ) {
+        let sim = Instant::now();
+        let exposed_now = self.exposure_now(obs, aware);
+        self.last_critical = self.is_critical(current, exposed_now);
+        let mut outcomes = self.plan(obs, &choice.probs, &choice.order, true, self.last_critical);
+        decision.simulation_us = sim.elapsed().as_micros() as u64;
+        match outcomes.first() {
+            Some(best) if !best.game_over => {
+                decision.index = best.index;
+                decision.simulated_max_rho = best.max_rho;
+                decision.reason = if best.index == choice.argmax {
+                    Reason::Policy
+                } else {
+                    Reason::Guard
+                };
+            }
+            _ => decision.reason = Reason::NoSafeAction,
+        }
+        if let Some(o) = outcomes.iter().find(|o| o.index == decision.index) {
+            decision.simulated_max_rho = o.max_rho;
+        }
+        outcomes.truncate(self.opts.top_k.max(1) + 1);
         decision.candidates = outcomes;
     }
 
@@ -419,7 +482,8 @@ impl Agent {
         decision.simulation_us = sim.elapsed().as_micros() as u64;
     }
 
-    /// The end of a decision on a safe grid: do nothing, or the best harmless reconnection.
+    /// The end of a decision on a safe grid: do nothing, or the best harmless reconnection, or
+    /// under the planner on a grid not exposed, the merge back to the reference topology.
     fn finish_safe(
         &mut self,
         current: f64,
@@ -434,6 +498,13 @@ impl Agent {
             decision.reason = Reason::Reconnect;
             decision.simulated_max_rho = best.max_rho;
             decision.candidates.push(best);
+        } else if !self.exposed_last
+            && let Some(merge) = self.reference_recovery()
+        {
+            decision.index = merge.index;
+            decision.reason = Reason::Guard;
+            decision.simulated_max_rho = merge.max_rho;
+            decision.candidates.push(merge);
         }
         decision.simulation_us = earlier_simulation_us + sim.elapsed().as_micros() as u64;
     }

@@ -29,6 +29,9 @@ pub struct Outcome {
     /// The simulated count stops as soon as the candidate cannot be chosen any more (it is then
     /// a lower bound, already above the chosen candidate's: see `Agent::simulate_outages`).
     pub exposed: u32,
+    /// The planner's worst case: the highest max rho over the simulated outages of the attackable
+    /// lines (`f64::INFINITY` when one ends the game); 0 when they were not scored this way.
+    pub worst_rho: f64,
     pub exception: String,
 }
 
@@ -54,6 +57,7 @@ pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Out
                 },
                 game_over: max_rho.is_none(),
                 exposed,
+                worst_rho: 0.0,
                 exception,
             }
         }
@@ -63,6 +67,7 @@ pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Out
             max_rho: f64::INFINITY,
             game_over: true,
             exposed: 0,
+            worst_rho: 0.0,
             exception: e,
         },
     }
@@ -98,13 +103,15 @@ pub fn masked_softmax(logits: &[f32], mask: &[bool]) -> Vec<f32> {
 const N1_SHORTLIST: usize = 4;
 
 /// Safest first: no game over, then no overload (max rho below 1), then the fewest exposed
-/// attackable lines, then lowest simulated max rho, then the policy's preference.
+/// attackable lines, then the lowest worst case over their outages (the planner's; 0 for all
+/// candidates otherwise), then lowest simulated max rho, then the policy's preference.
 pub(super) fn rank(outcomes: &mut [Outcome]) {
     outcomes.sort_by(|a, b| {
         a.game_over
             .cmp(&b.game_over)
             .then((a.max_rho >= 1.0).cmp(&(b.max_rho >= 1.0)))
             .then(a.exposed.cmp(&b.exposed))
+            .then(a.worst_rho.total_cmp(&b.worst_rho))
             .then(a.max_rho.total_cmp(&b.max_rho))
             .then(b.probability.total_cmp(&a.probability))
             .then(a.index.cmp(&b.index))
@@ -116,7 +123,7 @@ pub(super) fn rank(outcomes: &mut [Outcome]) {
 /// count: at `ceiling`, or one above the lowest full count so far (a tie may still win on the
 /// ranking's later keys). Every candidate whose full count is the lowest, and below `ceiling`,
 /// is counted in full, and every other one ends above that lowest count.
-fn bounded_counts(
+pub(super) fn bounded_counts(
     n: usize,
     ceiling: Option<u32>,
     mut count: impl FnMut(usize, Option<u32>) -> u32,
@@ -199,6 +206,19 @@ impl Agent {
     /// "at least `stop_at`"); the lines that were fatal when doing nothing are simulated first,
     /// as they are the likeliest to be fatal again.
     fn simulated_exposure(&mut self, index: usize, stop_at: Option<u32>) -> u32 {
+        self.outage_scan(index, stop_at, false)
+            .map_or(0, |(fatal, _)| fatal)
+    }
+
+    /// `simulated_exposure`, and the worst case of the outages simulated (the highest max rho,
+    /// infinite for a game over). With `budgeted`, each simulation takes one from the planner's
+    /// budget, and the scan gives None when the budget runs out before it is complete.
+    pub(super) fn outage_scan(
+        &mut self,
+        index: usize,
+        stop_at: Option<u32>,
+        budgeted: bool,
+    ) -> Option<(u32, f64)> {
         let fatal_before = |l: &usize| self.fatal_last.contains(l);
         let mut order: Vec<usize> = self
             .attackable
@@ -211,6 +231,7 @@ impl Agent {
         let record = index == 0 && stop_at.is_none();
         let mut fatal_lines = Vec::new();
         let mut fatal = 0;
+        let mut worst: f64 = 0.0;
         for line in order {
             if stop_at.is_some_and(|s| fatal >= s) {
                 break;
@@ -229,15 +250,21 @@ impl Agent {
                 index,
                 outage: Some(line),
             };
+            if budgeted && self.take_budget(1) == 0 {
+                return None;
+            }
             let hit = match self.simulation(key) {
                 // An overload the outage causes trips its line within 3 steps unless fixed.
                 SimSummary::Done {
                     max_rho: Some(m), ..
-                } if m >= 1.0 => 1,
-                SimSummary::Done {
-                    max_rho: Some(_), ..
-                } => 0,
-                SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => 2,
+                } => {
+                    worst = worst.max(m);
+                    u32::from(m >= 1.0)
+                }
+                SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => {
+                    worst = f64::INFINITY;
+                    2
+                }
             };
             fatal += hit;
             if record && hit > 0 {
@@ -247,7 +274,7 @@ impl Agent {
         if record {
             self.fatal_last = fatal_lines;
         }
-        fatal
+        Some((fatal, worst))
     }
 
     /// With `attack_n1`: replace the topological exposure of the best few ranked candidates that
@@ -313,6 +340,7 @@ mod tests {
             max_rho,
             game_over: false,
             exposed,
+            worst_rho: 0.0,
             exception: String::new(),
         }
     }

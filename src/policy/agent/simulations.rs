@@ -3,7 +3,9 @@
 //! previous decision's simulations (`start_speculation`); its first simulation collects what the
 //! worker finished (`collect_speculation`); a long list nobody has run yet is split between the
 //! two threads (`share_with_worker`). The simulations asked for are remembered as the next
-//! decision's speculation. Contract: the decisions, and every simulation's result, are the same
+//! decision's speculation; a key asked for again in the same decision is answered from the
+//! decision's memo (a simulation is a pure function of the live state and the key). Contract:
+//! the decisions, and every simulation's result, are the same
 //! with `parallel_simulation` on and off; only the time differs. Held by
 //! `tests/agent_speculation.rs`.
 
@@ -26,6 +28,7 @@ impl Agent {
     /// simulates, when `parallel_simulation` is on and the machine has a second core.
     pub(super) fn start_speculation(&mut self, obs: &Observation, forecast: Option<[&[f64]; 4]>) {
         self.speculated.clear();
+        self.memo.clear();
         self.collected = true;
         let previous = std::mem::take(&mut self.requested);
         let simulates = self.opts.simulate || self.opts.guard;
@@ -91,9 +94,14 @@ impl Agent {
             self.simulation_counts.speculated += 1;
             return found.clone();
         }
+        if let Some(found) = self.memo.get(&key) {
+            return found.clone();
+        }
         let weigh = self.weighs_exposure() && key.outage.is_none();
         let exposure = weigh.then_some((&mut self.exposure, self.attackable.as_slice()));
-        simulate_key(&mut self.env, &self.table.actions, key, exposure)
+        let summary = simulate_key(&mut self.env, &self.table.actions, key, exposure);
+        self.memo.insert(key, summary.clone());
+        summary
     }
 
     pub(super) fn simulate_all(&mut self, picks: &[(usize, f32)]) -> Vec<Outcome> {
@@ -128,7 +136,10 @@ impl Agent {
         self.collect_speculation();
         let mut missing: Vec<SimKey> = Vec::new();
         for k in keys {
-            if !missing.contains(&k) && !self.speculated.iter().any(|(s, _)| *s == k) {
+            if !missing.contains(&k)
+                && !self.memo.contains_key(&k)
+                && !self.speculated.iter().any(|(s, _)| *s == k)
+            {
                 missing.push(k);
             }
         }
