@@ -1,6 +1,6 @@
 //! The decision path: a live observation in, a `Decision` out (`Agent::decide`). The embedded
 //! environment is restored to the observed state and illegal actions masked; the baselines decide
-//! here (`decide_here`); a model's decision takes one of three paths (`decide_with_model`).
+//! here (`decide_here`); a model's decision takes one of four paths (`decide_with_model`).
 //! Contract: the decision is the same whichever path's shortcuts are enabled (the sidecar alone on
 //! a safe grid, the speculation worker); held by `tests/agent_speculation.rs`, and the closed loop
 //! over iceoryx2 takes the decisions `eval` takes (`tests/node_daemon.rs`).
@@ -110,10 +110,12 @@ impl Agent {
         Ok(decision)
     }
 
-    /// A model's decision, on one of three paths: on a safe grid not exposed to an attack, with
-    /// `memory_only_when_safe` and a memory sidecar, the sidecar alone (`decide_by_sidecar_only`);
-    /// otherwise the policy runs, and then, on a grid safe by rho under the guard (exposed or
-    /// not), `decide_on_safe_grid`, else `decide_by_ranking`.
+    /// A model's decision, on one of four paths: on a safe grid not exposed to an attack (and,
+    /// under the planner, not critical by rho), with `memory_only_when_safe` and a memory sidecar,
+    /// the sidecar alone (`decide_by_sidecar_only`); otherwise the policy runs, and then, on a
+    /// grid safe by rho under the guard (exposed or not), `decide_on_safe_grid`, else
+    /// `decide_by_planner` under the planner and `decide_by_ranking` without it. A search the
+    /// planner's budget cut gives the reason `BudgetExhausted`.
     fn decide_with_model(
         &mut self,
         obs: &Observation,
