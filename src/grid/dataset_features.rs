@@ -132,17 +132,6 @@ pub fn reward_class(dir: &Path) -> Result<Option<String>, GridError> {
     }))
 }
 
-/// Whether the dataset's `config.py` has grid2op draw each scenario's maintenance at reset from
-/// `maintenance_meta.json` (its `grid_value_class` is `GridStateFromFileWithForecastsWithMaintenance`).
-pub fn draws_maintenance(dir: &Path) -> Result<bool, GridError> {
-    Ok(read_config(dir)?.is_some_and(|(config, _)| {
-        config
-            .get("grid_value_class")
-            .and_then(ConfigValue::class_name)
-            == Some(DRAWN_MAINTENANCE)
-    }))
-}
-
 /// Dataset files that ask for features gridsentry does not implement.
 const UNSUPPORTED_FILES: [(&str, &str); 1] = [(
     "init_state.json",
@@ -320,7 +309,8 @@ fn areas_of(rules: &ConfigValue) -> Result<Option<Vec<Vec<usize>>>, String> {
         .map(Some)
 }
 
-/// Whether the dataset's chronics class draws each scenario's maintenance at reset
+/// Whether the dataset's chronics class (`grid_value_class`, or `data_feeding_kwargs`'s
+/// `gridvalueClass`) draws each scenario's maintenance at reset from `maintenance_meta.json`
 /// (`generated_maintenance`).
 pub fn draws_maintenance(dir: &Path) -> Result<bool, GridError> {
     Ok(read_config(dir)?
