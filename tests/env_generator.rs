@@ -352,17 +352,8 @@ fn week_scenarios_draw_maintenance_from_the_rules() {
         .iter()
         .map(|v| v.as_str().expect("name").to_string())
         .collect();
-    let src = grid2op::load(&strict).expect_err("grid2op would draw maintenance: refused");
-    assert!(src.to_string().contains("maintenance"), "{src}");
+    let src = grid2op::load(&strict).expect("a dataset whose maintenance is drawn loads");
     let out2 = tmp("wcci-drawn");
-    // The generator reads the rules itself; load the dataset without the refusal by generating
-    // from a copy whose config is the packaged one but whose rules are strict.
-    let src = {
-        let mut ds = grid2op::load(&packaged).expect("wcci");
-        ds.dir = strict.clone();
-        ds.chronics = vec![strict.join("chronics/2050-02-14_0")];
-        ds
-    };
     generate(&src, &out2, &week_options(3, ForecastError::PERFECT)).expect("generate");
     let ds = grid2op::load(&out2).expect("generated dataset loads");
     let names: Vec<&str> = ds

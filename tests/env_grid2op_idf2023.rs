@@ -181,11 +181,10 @@ fn drawn_maintenance_follows_the_scenarios_rules() {
     let mut env = Env::new(ds).expect("env");
     let august = 1;
     let mut seen = 0;
-    let meta =
-        gridsentry::grid::generated_maintenance::MaintenanceRules::read(
+    let meta = gridsentry::grid::generated_maintenance::MaintenanceRules::read(
         &env.chronics[august].join("maintenance_meta.json"),
     )
-            .expect("meta");
+    .expect("meta");
     let listed: Vec<usize> = meta
         .lines
         .iter()

@@ -216,7 +216,9 @@ pub fn check(dir: &Path) -> Result<(), GridError> {
     }
     if grid_value_class(&config) == Some(DRAWN_MAINTENANCE) {
         for chronic in scenario_folders(dir)? {
-            super::generated_maintenance::MaintenanceRules::read(&chronic.join("maintenance_meta.json"))?;
+            super::generated_maintenance::MaintenanceRules::read(
+                &chronic.join("maintenance_meta.json"),
+            )?;
         }
     }
     opponent_from(&config, &shown).map(|_| ())

@@ -141,7 +141,10 @@ pub fn draw(
     let (start, minutes_per_row) = start_and_interval(chronic)?;
     let per_day = (24 * 60 / minutes_per_row) as usize;
     let row_of_hour = |h: f64| (h * 60.0 / minutes_per_row as f64) as usize;
-    let (begin, end) = (row_of_hour(rules.starting_hour), row_of_hour(rules.ending_hour));
+    let (begin, end) = (
+        row_of_hour(rules.starting_hour),
+        row_of_hour(rules.ending_hour),
+    );
     let start_day = start.div_euclid(24 * 60);
     // The calendar days the rows span, the last left out.
     let last_day = (start + (rows.max(1) as i64 - 1) * minutes_per_row).div_euclid(24 * 60);
