@@ -796,8 +796,13 @@ impl Core {
 
     /// `action_mask` for an observation given from outside (same rules).
     pub fn action_mask_for(&self, obs: &gridsentry::env::Observation, out: &mut [bool]) {
-        self.compiled
-            .legal_mask_for(obs, &self.env.params, &self.env.rules, &self.env.layout, out);
+        self.compiled.legal_mask_for(
+            obs,
+            &self.env.params,
+            &self.env.rules,
+            &self.env.layout,
+            out,
+        );
     }
 }
 
