@@ -221,6 +221,7 @@ ORDER = [
     "tools/eval_table.py",
     "tools/grid2op_table.py",
     "tools/attack_bound.py",
-    "--generate 2 --length 2016",
+    "--out {tmp}/week/l2rpn_neurips_2020_track1",
+    "--out {tmp}/week/l2rpn_wcci_2022_dev",
     "week/l2rpn_neurips_2020_track1 --length 2016 --split test",
 ]
