@@ -13,32 +13,18 @@ use gridsentry::env::rules::GameRules;
 use gridsentry::grid::grid2op;
 use serde_json::Value;
 
-use common::replay::{Mismatches, assert_parameters, grid2op_action};
-use common::{bools, floats, ints, read_bz2_fixture, root, strings};
+use common::replay::{
+    DO_NOTHING, INT_KEYS, Mismatches, ObsTol, assert_names, assert_parameters, grid2op_action,
+};
+use common::{ints, read_bz2_fixture, root};
 
 fn dataset_dir() -> PathBuf {
     root().join("data/l2rpn_idf_2023")
 }
 
-/// Do-nothing and topology-only episodes: the flows agree to the power-flow tolerance.
-const RHO: f64 = 1e-4;
-const MW: f64 = 2e-3;
-const REWARD: f64 = 2e-3;
-
 /// The dataset as grid2op read it: names, parameters, and the areas of its rules.
 fn check_dataset(header: &Value, env: &Env) {
-    let net = &env.base;
-    assert_eq!(
-        strings(&header["name_line"]),
-        net.branches
-            .iter()
-            .map(|b| b.name.clone())
-            .collect::<Vec<_>>()
-    );
-    assert_eq!(
-        strings(&header["name_gen"]),
-        net.gens.iter().map(|g| g.name.clone()).collect::<Vec<_>>()
-    );
+    assert_names(header, &env.base);
     assert_parameters(
         header,
         &env.params,
@@ -76,13 +62,12 @@ fn replay(name: &str) -> Mismatches {
     env.replay_maintenance(maintenance(&header, env.layout.n_line));
     // The whole chronic (a fixture cut after N steps is not an episode of N steps in grid2op).
     env.reset(chronic, 0, None, 0).expect("reset");
-    let mut m = Mismatches::default();
-    m.max_rho = m.close(
-        format!("{name} t=0 rho"),
-        &floats(&steps[0]["rho"]),
-        &env.observation().rho,
-        RHO,
-    );
+    let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), DO_NOTHING.rho);
+    let obs_tol = ObsTol {
+        rho: DO_NOTHING.rho,
+        gen_p: DO_NOTHING.mw,
+        dispatch: None,
+    };
     for s in &steps[1..] {
         let t = s["step"].as_u64().expect("step");
         let at = |f: &str| format!("{name} t={t} {f}");
@@ -92,49 +77,10 @@ fn replay(name: &str) -> Mismatches {
         }
         let action = grid2op_action(s, &env, name, t);
         let r = env.step(&action).expect("step runs");
-        m.equal(
-            at("is_illegal"),
-            s["is_illegal"].as_bool().unwrap_or(false),
-            r.info.is_illegal,
-        );
-        m.equal(
-            at("is_ambiguous"),
-            s["is_ambiguous"].as_bool().unwrap_or(false),
-            r.info.is_ambiguous,
-        );
-        let game_over = !s["exception"].as_array().is_none_or(Vec::is_empty) && s["rho"].is_null();
-        m.equal(at("game over"), game_over, r.obs.is_none());
-        m.close(
-            at("reward"),
-            &[s["reward"].as_f64().expect("reward")],
-            &[r.reward],
-            REWARD,
-        );
+        m.flags(&at, s, &r);
+        m.outcome(&at, s, &r, DO_NOTHING.reward);
         let Some(o) = &r.obs else { continue };
-        m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
-        let d = m.close(at("rho"), &floats(&s["rho"]), &o.rho, RHO);
-        m.max_rho = m.max_rho.max(d);
-        let d = m.close(at("gen_p"), &floats(&s["gen_p"]), &o.gen_p, MW);
-        m.max_gen_p = m.max_gen_p.max(d);
-        m.equal(
-            at("line_status"),
-            bools(&s["line_status"]),
-            o.line_status.clone(),
-        );
-        for (key, got) in [
-            ("topo_vect", &o.topo_vect),
-            ("timestep_overflow", &o.timestep_overflow),
-            ("time_before_cooldown_line", &o.time_before_cooldown_line),
-            ("time_before_cooldown_sub", &o.time_before_cooldown_sub),
-            ("time_next_maintenance", &o.time_next_maintenance),
-            ("duration_next_maintenance", &o.duration_next_maintenance),
-        ] {
-            m.equal(
-                at(key),
-                ints(&s[key]),
-                got.iter().map(|&v| i64::from(v)).collect(),
-            );
-        }
+        m.observation(&at, s, o, &obs_tol, &INT_KEYS);
         if m.list.len() > 30 {
             break;
         }
