@@ -6,6 +6,7 @@
 use std::path::Path;
 
 use gridsentry::msgs::{self, RosMessage};
+use serde::Deserialize;
 use serde::de::{self, DeserializeSeed, IntoDeserializer, MapAccess, SeqAccess, Visitor};
 
 #[derive(Debug, PartialEq, Clone)]
@@ -333,4 +334,80 @@ fn cdr_round_trip_and_bad_payloads() {
     let mut wrong = bytes.clone();
     wrong[1] = 0x07;
     assert!(msgs::from_cdr::<msgs::GridTelemetry>(&wrong).is_err());
+}
+
+/// Whether `head` reads a leading part of what `full` reads: the same fields in the same order,
+/// the last of which may itself be a leading part of a struct.
+fn is_leading_part(head: &Shape, full: &Shape) -> bool {
+    match (head, full) {
+        (Shape::Struct(_, h), Shape::Struct(_, f)) => {
+            let Some(((last_name, last), rest)) = h.split_last() else {
+                return true;
+            };
+            h.len() <= f.len()
+                && rest[..] == f[..rest.len()]
+                && *last_name == f[rest.len()].0
+                && (*last == f[rest.len()].1 || is_leading_part(last, &f[rest.len()].1))
+        }
+        _ => false,
+    }
+}
+
+fn probe<'de, T: Deserialize<'de>>() -> Shape {
+    let mut shape = Shape::Unknown;
+    T::deserialize(Probe(&mut shape)).expect("probe the head type");
+    shape
+}
+
+#[test]
+fn message_heads_decode_from_full_payloads() {
+    let telemetry_head = probe::<msgs::TelemetryHead>();
+    let telemetry = rust_shape::<msgs::GridTelemetry>();
+    assert!(is_leading_part(&telemetry_head, &telemetry));
+    assert_ne!(telemetry_head, telemetry);
+    let recommendation_head = probe::<msgs::RecommendationHead>();
+    assert!(is_leading_part(
+        &recommendation_head,
+        &rust_shape::<msgs::Recommendation>()
+    ));
+    // A head that skips or reorders a field is caught.
+    let Shape::Struct(name, mut fields) = telemetry_head.clone() else {
+        panic!("a struct");
+    };
+    fields.swap(1, 2);
+    assert!(!is_leading_part(&Shape::Struct(name, fields), &telemetry));
+
+    let t = msgs::GridTelemetry {
+        seq: 9,
+        grid_id: "g".into(),
+        scenario: "s".into(),
+        step: 3,
+        a_or: vec![1.5, 2.5],
+        p_ex: vec![-1.0, 4.0],
+        line_status: vec![true, false],
+        topo_vect: vec![1, 2, 1],
+        load_p_forecast: vec![3.0; 24],
+        gen_v_forecast: vec![1.0; 12],
+        ..Default::default()
+    };
+    let bytes = msgs::to_cdr(&t).expect("encode");
+    let decoded: msgs::TelemetryHead = msgs::from_cdr(&bytes).expect("decode the head");
+    assert_eq!(decoded, t.head());
+    let r = msgs::Recommendation {
+        telemetry_seq: 9,
+        step: 3,
+        model_id: "m".into(),
+        action: msgs::GridAction {
+            kind: msgs::action_kind::TOPOLOGY,
+            description: "substation 4".into(),
+            set_bus: vec![1, 2],
+            ..Default::default()
+        },
+        candidates: vec![Default::default(); 3],
+        ..Default::default()
+    };
+    let bytes = msgs::to_cdr(&r).expect("encode");
+    let decoded: msgs::RecommendationHead = msgs::from_cdr(&bytes).expect("decode the head");
+    assert_eq!(decoded, r.head());
+    assert_eq!(decoded.action.kind, msgs::action_kind::TOPOLOGY);
 }

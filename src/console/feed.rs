@@ -1,11 +1,12 @@
 //! The live console's intake. The node's tap copies each recorded message into a bounded
-//! buffer (into a buffer of an already folded message, so the tap does not allocate once warm)
-//! and wakes no one: the console thread takes the whole batch at most every `PUSH_EVERY`, or
-//! when a request needs the view now, and folds it in the order it was recorded. So feeding
-//! the console costs the decision path one short lock and a copy, not a thread wake-up per
-//! message.
+//! lock-free queue (into the buffer of an already folded message, so the tap does not allocate
+//! once warm) and wakes no one: the console thread takes the whole batch at most every
+//! `PUSH_EVERY`, or when a request needs the view now, and folds it in the order it was
+//! recorded. Neither side ever waits for the other: the console thread runs at the lowest
+//! priority, and a lock it held when preempted would stall the decision path behind it. So
+//! feeding the console costs the decision path two queue operations and a copy.
 
-use std::sync::{Mutex, MutexGuard};
+use crossbeam_queue::ArrayQueue;
 
 use super::FEED_QUEUE;
 use crate::msgs::Topic;
@@ -16,50 +17,58 @@ const SPARE_KEPT: usize = 1024;
 /// Messages in the order they were recorded: (topic, CDR payload).
 pub(crate) type Batch = Vec<(Topic, Vec<u8>)>;
 
-#[derive(Default)]
 pub(crate) struct Feed {
-    queue: Mutex<Queue>,
+    waiting: ArrayQueue<(Topic, Vec<u8>)>,
+    spare: ArrayQueue<Vec<u8>>,
 }
 
-#[derive(Default)]
-struct Queue {
-    waiting: Batch,
-    spare: Vec<Vec<u8>>,
+impl Default for Feed {
+    fn default() -> Feed {
+        Feed {
+            waiting: ArrayQueue::new(FEED_QUEUE),
+            spare: ArrayQueue::new(SPARE_KEPT),
+        }
+    }
 }
 
 impl Feed {
-    fn queue(&self) -> MutexGuard<'_, Queue> {
-        // A panic while holding the lock can only come from an allocation failure in `push`;
-        // the queue is still a valid list of whole messages then.
-        self.queue.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
     /// Copies one message in; false (and nothing kept) when `FEED_QUEUE` messages are waiting.
     pub fn push(&self, topic: Topic, bytes: &[u8]) -> bool {
-        let mut q = self.queue();
-        if q.waiting.len() >= FEED_QUEUE {
+        if self.waiting.is_full() {
             return false;
         }
-        let mut buf = q.spare.pop().unwrap_or_default();
+        let mut buf = self.spare.pop().unwrap_or_default();
         buf.clear();
         buf.extend_from_slice(bytes);
-        q.waiting.push((topic, buf));
-        true
+        match self.waiting.push((topic, buf)) {
+            Ok(()) => true,
+            // Another tap filled the last place in between.
+            Err((_, buf)) => {
+                let _ = self.spare.push(buf);
+                false
+            }
+        }
     }
 
-    /// Everything waiting, oldest first; the queue is left empty.
+    /// Everything waiting when called, oldest first.
     pub fn take(&self) -> Batch {
-        let mut q = self.queue();
-        let capacity = q.waiting.len();
-        std::mem::replace(&mut q.waiting, Vec::with_capacity(capacity))
+        let mut batch = Vec::with_capacity(self.waiting.len());
+        for _ in 0..batch.capacity() {
+            match self.waiting.pop() {
+                Some(m) => batch.push(m),
+                None => break,
+            }
+        }
+        batch
     }
 
     /// Hands the buffers of a folded batch back for the tap to reuse.
     pub fn recycle(&self, batch: Batch) {
-        let mut q = self.queue();
-        let room = SPARE_KEPT.saturating_sub(q.spare.len());
-        q.spare
-            .extend(batch.into_iter().take(room).map(|(_, bytes)| bytes));
+        for (_, bytes) in batch {
+            if self.spare.push(bytes).is_err() {
+                break;
+            }
+        }
     }
 }
 
@@ -81,8 +90,8 @@ mod tests {
             ]
         );
         assert!(feed.take().is_empty());
-        // The spare buffers are handed out last first: "two"'s takes the next message.
-        let reused = batch[1].1.as_ptr();
+        // The spare buffers are handed out first in, first out: "one"'s takes the next message.
+        let reused = batch[0].1.as_ptr();
         feed.recycle(batch);
         assert!(feed.push(Topic::Status, b"six"));
         let again = feed.take();

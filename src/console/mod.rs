@@ -34,7 +34,7 @@ use std::thread::JoinHandle;
 
 use tokio::sync::{oneshot, watch};
 
-use crate::msgs::{Message, Topic};
+use crate::msgs::{Message, RecommendationHead, TelemetryHead, Topic, from_cdr};
 use crate::node::run::RecordFn;
 pub use http::{DEFAULT_ADDR, MAX_CONNECTIONS};
 
@@ -134,13 +134,25 @@ impl Shared {
         if batch.is_empty() {
             return;
         }
+        // Only the newest telemetry and recommendation are kept whole: of the older ones the
+        // view needs their history points, which their heads carry.
+        let newest = |topic| batch.iter().rposition(|(t, _)| *t == topic);
+        let (newest_telemetry, newest_recommendation) =
+            (newest(Topic::Telemetry), newest(Topic::Recommendation));
         let mut applied = false;
-        for (topic, bytes) in &batch {
-            match Message::from_cdr(*topic, bytes) {
-                Ok(m) => {
-                    v.apply(&m);
-                    applied = true;
+        for (k, (topic, bytes)) in batch.iter().enumerate() {
+            let folded = match topic {
+                Topic::Telemetry if Some(k) != newest_telemetry => {
+                    from_cdr::<TelemetryHead>(bytes).map(|h| v.apply_superseded_telemetry(&h))
                 }
+                Topic::Recommendation if Some(k) != newest_recommendation => {
+                    from_cdr::<RecommendationHead>(bytes)
+                        .map(|h| v.apply_superseded_recommendation(&h))
+                }
+                _ => Message::from_cdr(*topic, bytes).map(|m| v.apply(m)),
+            };
+            match folded {
+                Ok(()) => applied = true,
                 Err(_) => {
                     self.stats.undecodable.fetch_add(1, Ordering::Relaxed);
                 }
@@ -295,5 +307,91 @@ pub fn tee(a: Option<RecordFn>, b: Option<RecordFn>) -> Option<RecordFn> {
         })),
         (a, None) => a,
         (None, b) => b,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msgs::{
+        GridAction, GridEvent, GridInfo, GridTelemetry, Recommendation, action_kind, event_kind,
+    };
+
+    /// A live console's view after a stream of messages, folded in uneven batches (so most
+    /// telemetry and recommendations are read only as heads), equals the view that folds each
+    /// message whole.
+    #[test]
+    fn batched_folding_with_heads_equals_folding_every_message_whole() {
+        let mut msgs = vec![Message::GridInfo(GridInfo {
+            line_names: vec!["a".into(), "b".into(), "c".into()],
+            thermal_limits: vec![10.0, 20.0, 0.0],
+            ..Default::default()
+        })];
+        for step in 0..60u32 {
+            let x = f64::from(step);
+            msgs.push(Message::Telemetry(GridTelemetry {
+                step,
+                scenario: "s".into(),
+                a_or: vec![x, 30.0 - x / 2.0, 5.0],
+                line_status: vec![true, step % 9 != 4, true],
+                load_p_forecast: vec![x; 6],
+                ..Default::default()
+            }));
+            msgs.push(Message::Recommendation(Recommendation {
+                step,
+                action: GridAction {
+                    kind: if step % 5 == 0 {
+                        action_kind::TOPOLOGY
+                    } else {
+                        action_kind::DO_NOTHING
+                    },
+                    description: format!("action at {step}"),
+                    ..Default::default()
+                },
+                candidates: vec![Default::default(); 2],
+                ..Default::default()
+            }));
+            if step % 9 == 3 {
+                msgs.push(Message::Event(GridEvent {
+                    kind: event_kind::ADVERSARY_TRIP,
+                    step,
+                    line: 1,
+                    ..Default::default()
+                }));
+            }
+        }
+        let feed = Arc::new(feed::Feed::default());
+        let (version, _) = watch::channel(0u64);
+        let shared = Shared {
+            source: Source::Live {
+                view: Box::new(RwLock::new(view::ConsoleView::new())),
+                version,
+                feed: Arc::clone(&feed),
+            },
+            coords: None,
+            stats: Arc::new(ConsoleStats::default()),
+            addr: SocketAddr::from(([127, 0, 0, 1], 0)),
+        };
+        let mut whole = view::ConsoleView::new();
+        let mut batch_end = 0;
+        for (k, m) in msgs.iter().enumerate() {
+            let bytes = m.to_cdr().expect("encode");
+            assert!(feed.push(m.topic(), &bytes));
+            whole.apply(m.clone());
+            if k == batch_end {
+                shared.catch_up();
+                batch_end += 1 + k % 23;
+            }
+        }
+        shared.catch_up();
+        let Source::Live { view, .. } = &shared.source else {
+            unreachable!()
+        };
+        let live = view.read().expect("view");
+        assert_eq!(live.state(), whole.state());
+        assert_eq!(live.history(), whole.history());
+        assert_eq!(live.events(), whole.events());
+        assert!(live.history().iter().any(|p| p.action) && live.history().iter().any(|p| p.attack));
+        assert_eq!(shared.stats.undecodable.load(Ordering::Relaxed), 0);
     }
 }

@@ -63,7 +63,7 @@ impl Timeline {
         let mut done = 0;
         for (k, &end) in frame_end.iter().enumerate() {
             for m in &messages[done..end] {
-                view.apply(m);
+                view.apply(m.clone());
             }
             done = end;
             if k % every == 0 {
@@ -102,7 +102,7 @@ impl Timeline {
         let mut view = self.snapshots[j].clone();
         let from = self.frame_end[j * self.every];
         for m in &self.messages[from..self.frame_end[frame]] {
-            view.apply(m);
+            view.apply(m.clone());
         }
         view
     }
@@ -149,7 +149,7 @@ mod tests {
                 .position(|m| matches!(m, Message::Telemetry(t) if t.step == last + 1))
                 .unwrap_or(msgs.len());
             for m in &msgs[..end] {
-                full.apply(m);
+                full.apply(m.clone());
             }
             let seek = tl.view_at(frame);
             assert_eq!(seek.state(), full.state(), "frame {frame}");

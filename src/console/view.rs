@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use crate::msgs::{
     GridAction, GridEvent, GridInfo, GridTelemetry, Message, NodeStatus, Recommendation,
-    action_kind, event_kind, reason,
+    RecommendationHead, TelemetryHead, action_kind, event_kind, reason,
 };
 
 /// Events kept for `/api/events` (older ones are dropped and counted).
@@ -149,59 +149,82 @@ impl ConsoleView {
         self.info.as_ref()
     }
 
-    pub fn apply(&mut self, msg: &Message) {
+    /// Folds one message in (taken whole: the newest telemetry, recommendation and status are
+    /// kept as they came).
+    pub fn apply(&mut self, msg: Message) {
         match msg {
             Message::GridInfo(g) => {
                 self.messages.grid_info += 1;
-                if self.info.as_ref() != Some(g) {
+                if self.info.as_ref() != Some(&g) {
                     self.out_reason = vec![None; g.line_names.len()];
                 }
-                self.info = Some(g.clone());
+                self.info = Some(g);
             }
             Message::Telemetry(t) => {
                 self.messages.telemetry += 1;
                 self.on_telemetry(t);
             }
             Message::Recommendation(r) => {
-                self.messages.recommendation += 1;
-                if r.action.kind != action_kind::DO_NOTHING {
-                    self.mark(r.step, |p| p.action = true);
-                }
-                self.recommendation = Some(r.clone());
+                self.recommendation_point(r.step, r.action.kind);
+                self.recommendation = Some(r);
             }
             Message::Event(e) => {
                 self.messages.events += 1;
-                self.on_event(e);
+                self.on_event(&e);
             }
             Message::Status(s) => {
                 self.messages.status += 1;
-                self.status = Some(s.clone());
+                self.status = Some(s);
             }
         }
     }
 
-    fn on_telemetry(&mut self, t: &GridTelemetry) {
-        for (l, on) in t.line_status.iter().enumerate() {
+    /// Folds a telemetry that a newer one supersedes: only its history point and the lines it
+    /// shows back in service count, so the console decodes only the message's head
+    /// (`TelemetryHead`) for it.
+    pub fn apply_superseded_telemetry(&mut self, head: &TelemetryHead) {
+        self.messages.telemetry += 1;
+        self.telemetry_point(head.step, &head.line_status, &head.a_or);
+    }
+
+    /// Folds a recommendation that a newer one supersedes: it only marks its step's action.
+    pub fn apply_superseded_recommendation(&mut self, head: &RecommendationHead) {
+        self.recommendation_point(head.step, head.action.kind);
+    }
+
+    fn recommendation_point(&mut self, step: u32, action: u8) {
+        self.messages.recommendation += 1;
+        if action != action_kind::DO_NOTHING {
+            self.mark(step, |p| p.action = true);
+        }
+    }
+
+    fn on_telemetry(&mut self, t: GridTelemetry) {
+        self.telemetry_point(t.step, &t.line_status, &t.a_or);
+        self.telemetry = Some(t);
+    }
+
+    fn telemetry_point(&mut self, step: u32, line_status: &[bool], a_or: &[f64]) {
+        for (l, on) in line_status.iter().enumerate() {
             if *on && let Some(r) = self.out_reason.get_mut(l) {
                 *r = None;
             }
         }
         let mut point = HistoryPoint {
-            step: t.step,
-            max_rho: self.max_rho_of(t).unwrap_or(0.0),
+            step,
+            max_rho: self.max_rho_of(line_status, a_or).unwrap_or(0.0),
             attack: false,
             action: false,
             scenario_start: false,
         };
-        if let Some((step, p)) = self.pending.take()
-            && step == t.step
+        if let Some((pending_step, p)) = self.pending.take()
+            && pending_step == step
         {
             point.attack = p.attack;
             point.action = p.action;
             point.scenario_start = p.scenario_start;
         }
         self.push_history(point);
-        self.telemetry = Some(t.clone());
     }
 
     fn on_event(&mut self, e: &GridEvent) {
@@ -281,10 +304,9 @@ impl ConsoleView {
     }
 
     /// rho of every line: `a_or / thermal_limit` (0 where the limit is not positive).
-    fn rho_of(&self, t: &GridTelemetry) -> Vec<f64> {
+    fn rho_of(&self, a_or: &[f64]) -> Vec<f64> {
         let limits = self.info.as_ref().map(|g| g.thermal_limits.as_slice());
-        t.a_or
-            .iter()
+        a_or.iter()
             .enumerate()
             .map(|(l, a)| match limits.and_then(|lim| lim.get(l)) {
                 Some(&lim) if lim > 0.0 && a.is_finite() => a / lim,
@@ -294,12 +316,12 @@ impl ConsoleView {
     }
 
     /// The largest rho over connected lines.
-    fn max_rho_of(&self, t: &GridTelemetry) -> Option<f64> {
+    fn max_rho_of(&self, line_status: &[bool], a_or: &[f64]) -> Option<f64> {
         self.info.as_ref()?;
         Some(
-            self.rho_of(t)
+            self.rho_of(a_or)
                 .iter()
-                .zip(&t.line_status)
+                .zip(line_status)
                 .filter(|(_, on)| **on)
                 .map(|(r, _)| *r)
                 .fold(0.0, f64::max),
@@ -332,7 +354,7 @@ impl ConsoleView {
             grid_id: info.map(|g| g.grid_id.clone()).unwrap_or_default(),
             scenario: t.map(|t| t.scenario.clone()).unwrap_or_default(),
             step: t.map(|t| t.step),
-            max_rho: t.and_then(|t| self.max_rho_of(t)),
+            max_rho: t.and_then(|t| self.max_rho_of(&t.line_status, &t.a_or)),
             lines,
             substations: info.map(|g| substations(g, t)).unwrap_or_default(),
             recommendation: self
@@ -347,7 +369,7 @@ impl ConsoleView {
     }
 
     fn lines(&self, g: &GridInfo, t: &GridTelemetry) -> Vec<LineView> {
-        let rho = self.rho_of(t);
+        let rho = self.rho_of(&t.a_or);
         g.line_names
             .iter()
             .enumerate()

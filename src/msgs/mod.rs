@@ -113,7 +113,44 @@ pub struct GridTelemetry {
     pub gen_v_forecast: Vec<f64>,
 }
 
+/// The leading fields of a `GridTelemetry`, in its order, down to `line_status`. CDR is read in
+/// field order, so a `GridTelemetry` payload decodes as this head without the rest being read
+/// (the test `message_heads_decode_from_full_payloads` holds the two orders together).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+pub struct TelemetryHead {
+    pub stamp: Time,
+    pub grid_id: String,
+    pub seq: u64,
+    pub scenario: String,
+    pub step: u32,
+    pub a_or: Vec<f64>,
+    pub p_or: Vec<f64>,
+    pub q_or: Vec<f64>,
+    pub v_or: Vec<f64>,
+    pub a_ex: Vec<f64>,
+    pub p_ex: Vec<f64>,
+    pub line_status: Vec<bool>,
+}
+
 impl GridTelemetry {
+    /// This message's `TelemetryHead`.
+    pub fn head(&self) -> TelemetryHead {
+        TelemetryHead {
+            stamp: self.stamp,
+            grid_id: self.grid_id.clone(),
+            seq: self.seq,
+            scenario: self.scenario.clone(),
+            step: self.step,
+            a_or: self.a_or.clone(),
+            p_or: self.p_or.clone(),
+            q_or: self.q_or.clone(),
+            v_or: self.v_or.clone(),
+            a_ex: self.a_ex.clone(),
+            p_ex: self.p_ex.clone(),
+            line_status: self.line_status.clone(),
+        }
+    }
+
     /// The highest `a_or / thermal_limit` over the lines with a positive limit in `grid` and a
     /// finite current, and its line index.
     pub fn max_rho(&self, grid: &GridInfo) -> Option<(f64, usize)> {
@@ -206,6 +243,41 @@ pub struct Recommendation {
     pub latency_us: u64,
     pub inference_us: u64,
     pub simulation_us: u64,
+}
+
+/// The leading fields of a `Recommendation`, down to its action's `kind`: what the console
+/// needs of a recommendation that a newer one supersedes (see `TelemetryHead`; the test
+/// `message_heads_decode_from_full_payloads` holds the orders together).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+pub struct RecommendationHead {
+    pub stamp: Time,
+    pub grid_id: String,
+    pub telemetry_seq: u64,
+    pub step: u32,
+    pub model_id: String,
+    pub action: ActionKind,
+}
+
+/// The first field of a `GridAction`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+pub struct ActionKind {
+    pub kind: u8,
+}
+
+impl Recommendation {
+    /// This message's `RecommendationHead`.
+    pub fn head(&self) -> RecommendationHead {
+        RecommendationHead {
+            stamp: self.stamp,
+            grid_id: self.grid_id.clone(),
+            telemetry_seq: self.telemetry_seq,
+            step: self.step,
+            model_id: self.model_id.clone(),
+            action: ActionKind {
+                kind: self.action.kind,
+            },
+        }
+    }
 }
 
 /// `GridEvent.kind` values.

@@ -21,8 +21,9 @@
 #   at --steps (default 48 there: the packaged chronics are short) and --episodes of them
 #   (default 20 there) cycle.
 # --console: the forced top-8 row with and without `--console 127.0.0.1:0` (a server-sent-events
-#   client, curl on /api/stream, connected for the whole loop), --rounds R times each (default 3),
-#   interleaved; prints both p99s and their ratio per round.
+#   client, curl on /api/stream, connected for the whole loop), with the guard's simulations in
+#   parallel (the default) and on one thread, --rounds R times each (default 3), interleaved;
+#   prints both p99s and their ratio per round, then the median p99 over the rounds of each.
 # GRIDSENTRY_BIN=PATH: time that gridsentry binary instead of building ./target/release/gridsentry
 #   (e.g. a copy of an older build, to compare two builds in interleaved runs).
 set -euo pipefail
@@ -134,9 +135,10 @@ run() {
 # once its summary is out).
 run_console() {
     local name=$1 model=$2; shift 2
-    local out err
+    local out err config=$cfg
+    case $name in *+1thread*) config=$cfg_seq ;; esac
     out=$(mktemp); err=$(mktemp)
-    ${GRIDSENTRY_BIN:-./target/release/gridsentry} demo --config "$cfg" --model "$model" --dataset "$dataset" \
+    ${GRIDSENTRY_BIN:-./target/release/gridsentry} demo --config "$config" --model "$model" --dataset "$dataset" \
         --adversary none "${scenario[@]}" --json --console 127.0.0.1:0 --rate 0 "$@" \
         > "$out" 2> "$err" &
     local pid=$! url="" curl_pid=""
@@ -173,24 +175,38 @@ if [ "$console" = 1 ]; then
     for round in $(seq "$rounds"); do
         for model in $models; do
             tag=$(basename "$model" .onnx)
-            run "iceoryx2-$tag+r$round" "$model"
-            run_console "iceoryx2-$tag+console+r$round" "$model"
-            console_names+=("iceoryx2-$tag+r$round" "iceoryx2-$tag+console+r$round")
+            for guard in "" "+1thread"; do
+                run "iceoryx2-$tag$guard+r$round" "$model"
+                run_console "iceoryx2-$tag$guard+console+r$round" "$model"
+                console_names+=("iceoryx2-$tag$guard+r$round" "iceoryx2-$tag$guard+console+r$round")
+            done
         done
     done
     python3 - "${console_names[@]}" <<'PY'
-import json, sys
-print("| model | round | console | steps | round trip p50 / p99 (µs) | daemon p50 / p99 (µs) | steps/s | daemon p99 with / without console |")
-print("|---|---|---|---|---|---|---|---|")
+import json, statistics, sys
+print("| model | guard | round | console | steps | round trip p50 / p99 (µs) | daemon p50 / p99 (µs) | steps/s | daemon p99 with / without console |")
+print("|---|---|---|---|---|---|---|---|---|")
 names = sys.argv[1:]
+p99s = {}
 for off, on in zip(names[::2], names[1::2]):
     a, b = (json.load(open(f"target/bench-latency-{n}.json")) for n in (off, on))
     model, rnd = off.split("-", 1)[1].rsplit("+r", 1)
+    model, guard = (model[:-len("+1thread")], "1 thread") if model.endswith("+1thread") else (model, "parallel")
+    pair = p99s.setdefault((model, guard), ([], []))
+    pair[0].append(a["daemon_latency_us"]["p99"])
+    pair[1].append(b["daemon_latency_us"]["p99"])
     for s, tag in ((a, "off"), (b, "on (SSE client)")):
         l, d = s["latency_us"], s["daemon_latency_us"]
         ratio = f"{b['daemon_latency_us']['p99'] / a['daemon_latency_us']['p99']:.3f}" if s is b else ""
-        print(f"| {model} | {rnd} | {tag} | {s['recommendations']} | {l['p50']:.0f} / {l['p99']:.0f} | "
+        print(f"| {model} | {guard} | {rnd} | {tag} | {s['recommendations']} | {l['p50']:.0f} / {l['p99']:.0f} | "
               f"{d['p50']:.0f} / {d['p99']:.0f} | {s['steps_per_s']:.0f} | {ratio} |")
+print()
+print("| model | guard | rounds | daemon p99 off: median (min-max) µs | on: median (min-max) µs | ratio of medians |")
+print("|---|---|---|---|---|---|")
+for (model, guard), (off, on) in p99s.items():
+    mo, mn = statistics.median(off), statistics.median(on)
+    print(f"| {model} | {guard} | {len(off)} | {mo:.0f} ({min(off):.0f}-{max(off):.0f}) | "
+          f"{mn:.0f} ({min(on):.0f}-{max(on):.0f}) | {mn / mo:.3f} |")
 PY
     exit 0
 fi
