@@ -30,24 +30,30 @@ pub struct Bus {
 }
 
 impl Bus {
-    /// Publish on every transport and record once. Returns how many transports failed.
+    /// Publish on every transport and record once. With a recorder the message is encoded
+    /// once, and the transports that send CDR send those bytes. Returns how many transports
+    /// failed.
     pub fn publish(&self, msg: &Message) -> usize {
+        let encoded = self.record.as_ref().map(|rec| (rec, msg.to_cdr()));
         let mut failed = 0;
         for t in &self.transports {
-            if let Err(e) = t.publish(msg) {
+            let result = match &encoded {
+                Some((_, Ok(cdr))) => t.publish_encoded(msg, cdr),
+                _ => t.publish(msg),
+            };
+            if let Err(e) = result {
                 failed += 1;
                 WARNINGS.warn("publish failed", || {
                     format!("publishing on {:?}: {e}", msg.topic())
                 });
             }
         }
-        if let Some(rec) = &self.record {
-            match msg.to_cdr() {
-                Ok(bytes) => rec(msg.topic(), &bytes, now_ns(), msg.stamp().nanos()),
-                Err(e) => WARNINGS.warn("record failed", || {
-                    format!("recording {:?}: {e}", msg.topic())
-                }),
-            }
+        match encoded {
+            Some((rec, Ok(bytes))) => rec(msg.topic(), &bytes, now_ns(), msg.stamp().nanos()),
+            Some((_, Err(e))) => WARNINGS.warn("record failed", || {
+                format!("recording {:?}: {e}", msg.topic())
+            }),
+            None => {}
         }
         failed
     }

@@ -47,5 +47,10 @@ pub trait Transport: Send + Sync {
     fn name(&self) -> &'static str;
     /// Publish one message (non-blocking beyond the transport's own bounded wait).
     fn publish(&self, msg: &Message) -> Result<(), TransportError>;
+    /// Publish `msg` whose CDR encoding (`msg.to_cdr()`) the caller already holds, so a
+    /// transport that sends CDR bytes does not encode it again. By default, `publish`.
+    fn publish_encoded(&self, msg: &Message, _cdr: &[u8]) -> Result<(), TransportError> {
+        self.publish(msg)
+    }
     fn stats(&self) -> TransportStats;
 }

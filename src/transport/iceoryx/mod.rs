@@ -500,6 +500,10 @@ impl Transport for IceoryxTransport {
         self.publish_cdr(topic, &cdr)
     }
 
+    fn publish_encoded(&self, msg: &Message, cdr: &[u8]) -> Result<(), TransportError> {
+        self.publish_cdr(msg.topic(), cdr)
+    }
+
     fn stats(&self) -> TransportStats {
         let s = self.iceoryx_stats();
         TransportStats {
