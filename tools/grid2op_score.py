@@ -1,11 +1,12 @@
 """The L2RPN competition score of our agents, computed by grid2op itself: `ScoreL2RPN2020`
-(l2rpn_neurips_2020_track1) or `ScoreICAPS2021` (l2rpn_icaps_2021), grid2op 1.12.6 +
-LightSimBackend, on the dataset's chronics (the episodes `gridsentry eval --split train` runs:
-both packaged chronics of each dataset) with the dataset's own opponent and parameters.
+(l2rpn_neurips_2020_track1), `ScoreICAPS2021` (l2rpn_icaps_2021), `ScoreL2RPN2022`
+(l2rpn_wcci_2022_dev) or `ScoreL2RPN2023` (l2rpn_idf_2023), grid2op 1.12.6 + LightSimBackend, on
+the dataset's chronics (the episodes `gridsentry eval --split train` runs: every packaged chronic
+of the dataset, by default all of them) with the dataset's own opponent and parameters.
 
 Agents: grid2op's `DoNothingAgent` and `RecoPowerlineAgent` (the reference baselines), and
 `greedy`: the greedy expert over gridsentry's stored reduced action table
-(`data/tables/<grid>.json`), run on grid2op's own `obs.simulate`: when max rho of the connected
+(`data/tables/<grid>.json`, or `--table FILE`), run on grid2op's own `obs.simulate`: when max rho of the connected
 lines exceeds --greedy-rho, every table entry is simulated and the best is taken, ranked as
 gridsentry's greedy ranks (no game over, then max rho below 1, then the lowest max rho, then the
 table order; illegal entries are left out). The guarded agent needs gridsentry's simulator in the
@@ -15,11 +16,13 @@ grid2op's score classes write their do-nothing / reconnect statistics into the d
 the dataset is copied to a temporary folder first (the repository's copy is never written).
 
     .venv/bin/python tools/grid2op_score.py --dataset data/l2rpn_neurips_2020_track1 \
-        --agents do-nothing,reconnect,greedy [--max-step N] [--out FILE.json]
+        --agents do-nothing,reconnect,greedy [--table FILE] [--max-step N] [--out FILE.json]
 
-Prints one JSON object: per agent grid2op's per-scenario scores (ScoreICAPS2021: also its
-operation and alarm parts; our agents raise no alarm), steps survived and total steps, and their
-mean.
+Prints one JSON object: per agent grid2op's per-scenario scores, steps survived and total steps,
+and their mean; where the score class has parts, each part per scenario as grid2op returns it
+(ScoreICAPS2021: operation and alarm; ScoreL2RPN2023: operation, new renewable sources usage and
+assistant confidence). Our agents raise no alarm and no alert, so those parts score them as
+grid2op scores an agent that never alerts.
 """
 from __future__ import annotations
 
@@ -39,7 +42,24 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 SCORES = {
     "l2rpn_neurips_2020_track1": "ScoreL2RPN2020",
     "l2rpn_icaps_2021": "ScoreICAPS2021",
+    "l2rpn_wcci_2022_dev": "ScoreL2RPN2022",
+    "l2rpn_idf_2023": "ScoreL2RPN2023",
 }
+
+# The parts after the score in the tuple a score class gives per scenario, in grid2op's order
+# (`ScoreICAPS2021._compute_episode_score`, `ScoreL2RPN2023._compute_episode_score`).
+SCORE_PARTS = {
+    "ScoreL2RPN2020": (),
+    "ScoreL2RPN2022": (),
+    "ScoreICAPS2021": ("operation_scores", "alarm_scores"),
+    "ScoreL2RPN2023": ("operation_scores", "renewable_scores", "assistant_scores"),
+}
+
+
+def chronics_of(dataset: pathlib.Path) -> list[str]:
+    """The dataset's chronic folders, in the order grid2op's chronics handler lists them."""
+    folder = dataset / "chronics"
+    return sorted(p.name for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
 
 
 def table_action(entry: dict) -> dict:
@@ -113,17 +133,25 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--dataset", default="data/l2rpn_neurips_2020_track1")
     p.add_argument("--agents", default="do-nothing,reconnect,greedy")
-    p.add_argument("--nb-scenario", type=int, default=2)
+    p.add_argument("--nb-scenario", type=int, default=None, help="default: every chronic of the dataset")
     p.add_argument("--max-step", type=int, default=-1, help="-1: whole chronics")
     p.add_argument("--seed", type=int, default=0, help="env and agent seed of every scenario")
+    p.add_argument(
+        "--opponent",
+        choices=("dataset", "none"),
+        default="dataset",
+        help="dataset: the dataset's own opponent (the competition's setting); none: grid2op's "
+        "get_kwargs_no_opponent(), deterministic episodes to set beside `gridsentry eval --adversary none`",
+    )
     p.add_argument("--greedy-rho", type=float, default=0.95)
-    p.add_argument("--table", default=None, help="default: data/tables/<grid>.json")
+    p.add_argument("--table", default=None, help="the greedy's reduced table (default: data/tables/<grid>.json)")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
 
     import grid2op
     import grid2op.utils as g2u
     from grid2op.Agent import DoNothingAgent, RecoPowerlineAgent
+    from grid2op.Opponent import get_kwargs_no_opponent
     from lightsim2grid import LightSimBackend
 
     src = pathlib.Path(args.dataset).resolve()
@@ -137,15 +165,30 @@ def main(argv=None) -> int:
     if unknown:
         print(f"--agents: unknown {unknown} (do-nothing, reconnect, greedy)", file=sys.stderr)
         return 2
+    if "greedy" in agents and not table_path.is_file():
+        print(
+            f"{table_path}: no reduced action table for grid {grid!r}; the greedy agent needs one "
+            f"(make it with `gridsentry actions --dataset {args.dataset} --out FILE`, pass it with "
+            "--table FILE, or leave greedy out of --agents)",
+            file=sys.stderr,
+        )
+        return 2
     entries = load_table(table_path, grid) if "greedy" in agents else []
+    nb_chronics = len(chronics_of(src))
+    nb_scenario = nb_chronics if args.nb_scenario is None else args.nb_scenario
+    if not 1 <= nb_scenario <= nb_chronics:
+        print(f"--nb-scenario {nb_scenario}: {src} has {nb_chronics} chronics", file=sys.stderr)
+        return 2
+    parts_names = SCORE_PARTS[SCORES[grid]]
 
     out = {
         "dataset": grid,
         "score": SCORES[grid],
         "grid2op": grid2op.__version__,
-        "nb_scenario": args.nb_scenario,
+        "nb_scenario": nb_scenario,
         "max_step": args.max_step,
         "seed": args.seed,
+        "opponent": args.opponent,
         "agents": {},
     }
     with tempfile.TemporaryDirectory(prefix="gridsentry-score-") as tmp:
@@ -153,18 +196,21 @@ def main(argv=None) -> int:
         shutil.copytree(src, dst)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            env = grid2op.make(str(dst), backend=LightSimBackend())
-            seeds = [args.seed] * args.nb_scenario
+            kwargs = get_kwargs_no_opponent() if args.opponent == "none" else {}
+            env = grid2op.make(str(dst), backend=LightSimBackend(), **kwargs)
+            seeds = [args.seed] * nb_scenario
             started = time.time()
             score = getattr(g2u, SCORES[grid])(
                 env,
-                nb_scenario=args.nb_scenario,
+                nb_scenario=nb_scenario,
                 env_seeds=seeds,
                 agent_seeds=seeds,
                 max_step=args.max_step,
                 verbose=0,
             )
             out["statistics_s"] = time.time() - started
+            meta = score.stat_dn.get_metadata()
+            out["chronics"] = [pathlib.Path(meta[f"{k}"]["scenario_name"]).name for k in range(nb_scenario)]
             for name in agents:
                 if name == "do-nothing":
                     agent = DoNothingAgent(env.action_space)
@@ -175,8 +221,11 @@ def main(argv=None) -> int:
                 started = time.time()
                 result = score.get(agent)
                 scores, survived, total = result[0], result[1], result[2]
-                # ScoreICAPS2021 gives (score, operation score, alarm score) per scenario.
                 parts = [x if isinstance(x, (tuple, list)) else (x,) for x in scores]
+                if any(len(x) != 1 + len(parts_names) for x in parts):
+                    raise RuntimeError(
+                        f"{SCORES[grid]} gave per-scenario scores {parts}, not (score, {', '.join(parts_names)})"
+                    )
                 scores = [float(x[0]) for x in parts]
                 row = {
                     "scores": scores,
@@ -186,9 +235,8 @@ def main(argv=None) -> int:
                     "steps_mean": float(np.mean(survived)),
                     "wall_s": time.time() - started,
                 }
-                if all(len(x) == 3 for x in parts):
-                    row["operation_scores"] = [float(x[1]) for x in parts]
-                    row["alarm_scores"] = [float(x[2]) for x in parts]
+                for k, part in enumerate(parts_names, start=1):
+                    row[part] = [float(x[k]) for x in parts]
                 if name == "greedy":
                     row["table"] = str(table_path.relative_to(ROOT)) if table_path.is_relative_to(ROOT) else str(table_path)
                     row["table_entries"] = len(entries)
