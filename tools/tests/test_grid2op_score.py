@@ -85,3 +85,47 @@ def test_icaps_score_has_its_parts(capsys):
     assert out["score"] == "ScoreICAPS2021"
     row = out["agents"]["do-nothing"]
     assert len(row["operation_scores"]) == len(row["alarm_scores"]) == len(row["scores"]) == 1
+
+
+IDF = ROOT / "data/l2rpn_idf_2023"
+
+
+def test_118_bus_score_is_grid2ops_own(tmp_path, capsys):
+    """The script's ScoreL2RPN2023 numbers for do-nothing on l2rpn_idf_2023 (5 steps) are those of
+    grid2op's own score class called directly on another copy of the dataset, part by part."""
+    import shutil
+
+    from grid2op.Agent import DoNothingAgent
+    from grid2op.utils import ScoreL2RPN2023
+
+    rc = grid2op_score.main(
+        ["--dataset", str(IDF), "--agents", "do-nothing", "--nb-scenario", "1", "--max-step", "5"]
+    )
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["score"] == "ScoreL2RPN2023" and out["chronics"] == ["2035-01-15_0"]
+    row = out["agents"]["do-nothing"]
+
+    copy = tmp_path / IDF.name
+    shutil.copytree(IDF, copy)
+    env = make(copy)
+    reference = ScoreL2RPN2023(env, nb_scenario=1, env_seeds=[0], agent_seeds=[0], max_step=5)
+    (parts,), survived, total = reference.get(DoNothingAgent(env.action_space))
+    env.close()
+    score, operation, renewable, assistant = (float(x) for x in parts)
+    assert row["scores"] == [score]
+    assert row["operation_scores"] == [operation]
+    assert row["renewable_scores"] == [renewable]
+    assert row["assistant_scores"] == [assistant]
+    assert row["steps_survived"] == list(survived) == [5]
+    assert row["total_steps"] == list(total) == [5]
+    # the renewable part is what keeps do-nothing's score off the operation part's 0
+    assert score != 0.0
+
+
+def test_greedy_without_a_table_is_refused(tmp_path, capsys):
+    missing = tmp_path / "none.json"
+    rc = grid2op_score.main(["--dataset", str(IDF), "--agents", "greedy", "--table", str(missing)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert str(missing) in err and "--table" in err
