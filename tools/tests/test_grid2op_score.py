@@ -90,24 +90,44 @@ def test_icaps_score_has_its_parts(capsys):
 IDF = ROOT / "data/l2rpn_idf_2023"
 
 
+def short_idf(folder: pathlib.Path, rows: int) -> pathlib.Path:
+    """A copy of l2rpn_idf_2023 with its January chronic only, cut to its first `rows` rows (the
+    forecast tables: 12 horizons per row): grid2op reads whole chronics at every reset, and the
+    score class resets several environments."""
+    import bz2
+    import shutil
+
+    dst = folder / IDF.name
+    shutil.copytree(IDF, dst, ignore=shutil.ignore_patterns("2035-08-20_0"))
+    for f in (dst / "chronics").glob("*/*.csv.bz2"):
+        lines = bz2.decompress(f.read_bytes()).decode().splitlines(keepends=True)
+        keep = rows * (12 if f.name.endswith("_forecasted.csv.bz2") else 1)
+        assert len(lines) > keep, f
+        f.write_bytes(bz2.compress("".join(lines[: 1 + keep]).encode()))
+    return dst
+
+
 def test_118_bus_score_is_grid2ops_own(tmp_path, capsys):
     """The script's ScoreL2RPN2023 numbers for do-nothing on l2rpn_idf_2023 (5 steps) are those of
-    grid2op's own score class called directly on another copy of the dataset, part by part."""
+    grid2op's own score class called directly on another copy of the dataset, part by part, and the
+    script leaves its --dataset folder as it found it."""
     import shutil
 
     from grid2op.Agent import DoNothingAgent
     from grid2op.utils import ScoreL2RPN2023
 
-    rc = grid2op_score.main(
-        ["--dataset", str(IDF), "--agents", "do-nothing", "--nb-scenario", "1", "--max-step", "5"]
-    )
+    dataset = short_idf(tmp_path / "given", rows=8)
+    copy = tmp_path / "reference" / IDF.name
+    shutil.copytree(dataset, copy)
+    before = sorted(str(p.relative_to(dataset)) for p in dataset.rglob("*"))
+
+    rc = grid2op_score.main(["--dataset", str(dataset), "--agents", "do-nothing", "--max-step", "5"])
     assert rc == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["score"] == "ScoreL2RPN2023" and out["chronics"] == ["2035-01-15_0"]
     row = out["agents"]["do-nothing"]
+    assert sorted(str(p.relative_to(dataset)) for p in dataset.rglob("*")) == before
 
-    copy = tmp_path / IDF.name
-    shutil.copytree(IDF, copy)
     env = make(copy)
     reference = ScoreL2RPN2023(env, nb_scenario=1, env_seeds=[0], agent_seeds=[0], max_step=5)
     (parts,), survived, total = reference.get(DoNothingAgent(env.action_space))
@@ -119,7 +139,7 @@ def test_118_bus_score_is_grid2ops_own(tmp_path, capsys):
     assert row["assistant_scores"] == [assistant]
     assert row["steps_survived"] == list(survived) == [5]
     assert row["total_steps"] == list(total) == [5]
-    # the renewable part is what keeps do-nothing's score off the operation part's 0
+    # the renewable and assistant parts keep do-nothing's score off the operation part's 0
     assert score != 0.0
 
 
