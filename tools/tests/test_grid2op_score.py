@@ -1,7 +1,8 @@
 """tools/grid2op_score.py at a tiny scale inside real grid2op 1.12.6 + lightsim2grid: every entry
 of the stored 36-bus tables is an unambiguous grid2op action, the greedy agent's choice is no
-worse than doing nothing by grid2op's own simulate, and the score run gives grid2op's score per
-agent without writing into the repository's dataset folder."""
+worse than doing nothing by grid2op's own simulate, the score run gives grid2op's score per
+agent without writing into the repository's dataset folder, and on a 118-bus grid its numbers are
+those of grid2op's score class called directly."""
 import json
 import pathlib
 import sys
