@@ -71,7 +71,7 @@ fn step_line(r: &StepResult, action: &Value) -> Value {
         "is_ambiguous": r.info.is_ambiguous,
         "failed_redispatching": r.info.failed_redispatching,
         "disc_lines": r.info.disc_lines,
-        "opponent_attack_line": r.info.opponent_attack_line.map(|l| vec![l]).unwrap_or_default(),
+        "opponent_attack_line": attacked_lines(&r.info.opponent_attacks),
         "opponent_attack_duration": r.info.opponent_attack_duration,
     });
     if let (Some(o), Some(map)) = (&r.obs, out.as_object_mut()) {
@@ -327,4 +327,11 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<ExitCode> {
         ));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// grid2op's mask of attacked lines, as the ids it sets (ascending).
+fn attacked_lines(attacks: &[crate::env::opponent::Attack]) -> Vec<usize> {
+    let mut lines: Vec<usize> = attacks.iter().map(|a| a.line).collect();
+    lines.sort_unstable();
+    lines
 }

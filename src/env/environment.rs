@@ -6,7 +6,7 @@
 
 use super::action::Action;
 use super::layout::TopoLayout;
-use super::opponent::Opponent;
+use super::opponent::{Attack, Opponent};
 use super::redispatch::DispatchState;
 use super::reward::DatasetReward;
 use super::scenario::Scenario;
@@ -123,10 +123,13 @@ pub struct StepInfo {
     pub exception: Vec<String>,
     /// Per line: −1 if not tripped this step, else the cascade iteration at which it tripped.
     pub disc_lines: Vec<i32>,
+    /// The first of `opponent_attacks`' lines, its duration and whether it began this step.
     pub opponent_attack_line: Option<usize>,
     pub opponent_attack_duration: usize,
     /// The attack in force began this step (rather than continuing).
     pub opponent_attack_started: bool,
+    /// Every line attacked this step (several only with the multi-area opponent).
+    pub opponent_attacks: Vec<Attack>,
 }
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]

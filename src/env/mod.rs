@@ -2,7 +2,7 @@
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
 //! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents (`table_selection` reduces it by simulation, `stored_tables` holds the stored reduced ones),
 //! `encoding` the observation vector,
-//! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent, `geometric_opponent`: its GeometricOpponent), `dataset_params` reads a dataset's game parameters, `rules` limits what one action may affect (whole grid or per area), `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
+//! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent, `geometric_opponent`: its GeometricOpponent, `multi_area_opponent`: its GeometricOpponentMultiArea), `dataset_params` reads a dataset's game parameters, `rules` limits what one action may affect (whole grid or per area), `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
 
 pub mod action;
 pub mod action_table;
@@ -13,6 +13,7 @@ pub mod environment;
 pub mod generator;
 pub mod geometric_opponent;
 pub mod layout;
+pub mod multi_area_opponent;
 pub mod opponent;
 pub mod redispatch;
 pub mod reward;

@@ -5,6 +5,7 @@
 //! RandomLineOpponent), or a caller-supplied chooser (the learned ONNX adversary plugs in there).
 
 use super::geometric_opponent::Geometric;
+use super::multi_area_opponent::MultiArea;
 use super::weighted_opponent::WeightedRandom;
 
 /// The six attackable lines of grid2op's rte_case14_opponent (spec §7.1), by name.
@@ -120,10 +121,16 @@ pub enum Policy {
 }
 
 /// The attack in force this step: which line and how many steps remain (including this one).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct Attack {
     pub line: usize,
+    /// The OpponentSpace's attack duration (grid2op's `opponent_attack_duration`, the line's
+    /// status cooldown): the steps left of a single-line attack, 1 for the multi-area opponent,
+    /// whose space is consulted again at every step.
     pub remaining: usize,
+    /// Steps the line stays attacked, this one included (`remaining` but for the multi-area
+    /// opponent, where it is the area's attack's).
+    pub holds_for: usize,
     /// True on the first step of an attack.
     pub started: bool,
 }
@@ -148,6 +155,9 @@ pub struct Opponent {
     /// grid2op's GeometricOpponent decides when, where and how long to attack instead of
     /// `policy` (Budget schedule only; `geometric_opponent`).
     pub geometric: Option<Geometric>,
+    /// grid2op's GeometricOpponentMultiArea attacks instead of `policy`, several lines at once
+    /// (Budget schedule only; `multi_area_opponent`, stepped by [`Opponent::step_attacks`]).
+    pub multi_area: Option<MultiArea>,
     /// grid2op's `OpponentSpace.previous_fails`: the last consultation's attack was refused.
     previous_fails: bool,
     /// The episode's length in steps (the geometric opponent's horizon).
@@ -169,6 +179,7 @@ impl Opponent {
             current: None,
             weighted: None,
             geometric: None,
+            multi_area: None,
             previous_fails: false,
             horizon: 0,
         };
@@ -184,6 +195,9 @@ impl Opponent {
         self.previous_fails = false;
         if let Some(g) = self.geometric.as_mut() {
             g.reset(self.horizon);
+        }
+        if let Some(m) = self.multi_area.as_mut() {
+            m.reset(&mut self.rng, self.horizon);
         }
         if let Some(w) = self.weighted.as_mut() {
             w.forget_delay();
@@ -323,6 +337,7 @@ impl Opponent {
                 Some(Attack {
                     line,
                     remaining: self.remaining,
+                    holds_for: self.remaining,
                     started,
                 })
             }
@@ -349,10 +364,91 @@ impl Opponent {
                 Some(Attack {
                     line,
                     remaining: self.remaining,
+                    holds_for: self.remaining,
                     started,
                 })
             }
         }
+    }
+
+    /// `step_observed` for every opponent: the attacks in force this step, one per line (several
+    /// for the multi-area opponent, at most one for the others).
+    pub fn step_attacks(
+        &mut self,
+        step: usize,
+        line_connected: &[bool],
+        rho: &[f64],
+        chooser: Chooser<'_>,
+    ) -> Vec<Attack> {
+        match (self.multi_area.is_some(), self.schedule.clone()) {
+            (
+                true,
+                Schedule::Budget {
+                    attack_cooldown,
+                    attack_duration,
+                    budget_per_ts,
+                    ..
+                },
+            ) => self.multi_area_step(
+                (attack_cooldown, attack_duration, budget_per_ts),
+                line_connected,
+                rho,
+                chooser,
+            ),
+            _ => self
+                .step_observed(step, line_connected, rho, chooser)
+                .into_iter()
+                .collect(),
+        }
+    }
+
+    /// grid2op's OpponentSpace consulting the multi-area opponent, whose combined attack lasts 1
+    /// step: refused when it costs (one per line) more than the budget, or when 1 step exceeds
+    /// the maximum duration. Its cooldown is at most 1 (`dataset_opponent` checks it), so the
+    /// space consults it at every step.
+    fn multi_area_step(
+        &mut self,
+        (attack_cooldown, attack_duration, budget_per_ts): (usize, usize, f64),
+        line_connected: &[bool],
+        rho: &[f64],
+        chooser: Chooser<'_>,
+    ) -> Vec<Attack> {
+        self.budget += f64::from(budget_per_ts as f32);
+        if self.budget_single {
+            self.budget = f64::from(self.budget as f32);
+        }
+        self.remaining = self.remaining.saturating_sub(1);
+        self.cooldown = self.cooldown.saturating_sub(1);
+        if self.remaining > 0 || self.cooldown > attack_cooldown {
+            return Vec::new();
+        }
+        let previous_fails = self.previous_fails;
+        let Some(m) = self.multi_area.as_mut() else {
+            return Vec::new();
+        };
+        let attacks = m.attack(line_connected, rho, previous_fails, chooser);
+        let mut lines: Vec<usize> = attacks.iter().map(|a| a.line).collect();
+        lines.sort_unstable();
+        lines.dedup();
+        let cost = lines.len() as f64;
+        // The space checks the duration (1, even with no attack) before the cost.
+        self.previous_fails = 1 > attack_duration || (!attacks.is_empty() && cost > self.budget);
+        if attacks.is_empty() || self.previous_fails {
+            return Vec::new();
+        }
+        self.remaining = 1;
+        self.cooldown += attack_cooldown;
+        self.budget -= cost;
+        self.budget_single = false;
+        attacks
+            .iter()
+            .map(|a| Attack {
+                line: a.line,
+                remaining: 1,
+                holds_for: a.remaining,
+                started: a.started,
+            })
+            .collect()
     }
 }
 

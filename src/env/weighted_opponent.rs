@@ -5,11 +5,13 @@
 //! delay is forgotten whenever the opponent is not consulted (during an attack or its cooldown).
 //! Draws come from gridsentry's RNG; a test replays grid2op's delays with
 //! [`WeightedRandom::replay_delays`] and its lines with the step's chooser. Also builds a
-//! dataset's own opponent from its `config.py` (this one, or `geometric_opponent`'s).
+//! dataset's own opponent from its `config.py` (this one, `geometric_opponent`'s or
+//! `multi_area_opponent`'s).
 
 use std::collections::VecDeque;
 
 use super::geometric_opponent::Geometric;
+use super::multi_area_opponent::MultiArea;
 use super::opponent::{Chooser, Opponent, Policy, Rng, Schedule};
 use crate::grid::Network;
 use crate::grid::dataset_features::{OpponentConfig, OpponentKind};
@@ -102,11 +104,21 @@ pub enum DatasetOpponentError {
     #[error("the dataset's opponent attacks line {0:?}, which the grid does not have")]
     UnknownLine(String),
     #[error(
-        "the dataset's opponent is grid2op's GeometricOpponentMultiArea (one geometric opponent \
-         per area, several lines attacked at once), which gridsentry does not implement: use \
-         another adversary (none, random, or a learned one)"
+        "kwargs_opponent.lines_attacked[{area}]: line {name:?} of area {area} is not a line of \
+         the grid (the dataset's GeometricOpponentMultiArea attacks it)"
     )]
-    MultiArea,
+    UnknownAreaLine { area: usize, name: String },
+    #[error(
+        "kwargs_opponent.lines_attacked: the dataset's GeometricOpponentMultiArea needs one list \
+         of lines per area, the config gives none"
+    )]
+    NoArea,
+    #[error(
+        "opponent_attack_cooldown = {0}: grid2op's GeometricOpponentMultiArea needs its \
+         OpponentSpace to consult it at every step (a cooldown of at most 1; grid2op raises \
+         otherwise)"
+    )]
+    MultiAreaCooldown(usize),
 }
 
 /// The opponent a dataset's `config.py` declares, on its grid, seeded with `seed`.
@@ -115,15 +127,19 @@ pub fn dataset_opponent(
     net: &Network,
     seed: u64,
 ) -> Result<Opponent, DatasetOpponentError> {
-    if config.kind == OpponentKind::GeometricMultiArea {
-        return Err(DatasetOpponentError::MultiArea);
-    }
     let lines = config
         .lines_attacked
         .iter()
         .map(|name| {
-            net.branch_index(name)
-                .ok_or_else(|| DatasetOpponentError::UnknownLine(name.clone()))
+            net.branch_index(name).ok_or_else(|| {
+                match config.area_lines.iter().position(|a| a.contains(name)) {
+                    Some(area) => DatasetOpponentError::UnknownAreaLine {
+                        area,
+                        name: name.clone(),
+                    },
+                    None => DatasetOpponentError::UnknownLine(name.clone()),
+                }
+            })
         })
         .collect::<Result<Vec<usize>, _>>()?;
     let schedule = Schedule::Budget {
@@ -141,9 +157,27 @@ pub fn dataset_opponent(
         };
         opponent.weighted = Some(WeightedRandom::new(norm, config.attack_period));
     }
-    if let (OpponentKind::Geometric, Some(g)) = (config.kind, config.geometric.as_ref()) {
-        // The env's steps are 5 minutes long (as its reward assumes): 12 to the hour.
-        opponent.geometric = Some(Geometric::new(g, 12.0));
+    // The env's steps are 5 minutes long (as its reward assumes): 12 to the hour.
+    match (config.kind, config.geometric.as_ref()) {
+        (OpponentKind::Geometric, Some(g)) => opponent.geometric = Some(Geometric::new(g, 12.0)),
+        (OpponentKind::GeometricMultiArea, Some(g)) => {
+            if config.area_lines.is_empty() {
+                return Err(DatasetOpponentError::NoArea);
+            }
+            if config.attack_cooldown > 1 {
+                return Err(DatasetOpponentError::MultiAreaCooldown(
+                    config.attack_cooldown,
+                ));
+            }
+            let areas = config
+                .area_lines
+                .iter()
+                .map(|names| names.iter().filter_map(|n| net.branch_index(n)).collect())
+                .collect();
+            opponent.multi_area = Some(MultiArea::new(areas, g, 12.0));
+            opponent.reset(seed);
+        }
+        _ => {}
     }
     Ok(opponent)
 }

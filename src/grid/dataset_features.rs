@@ -18,9 +18,8 @@ pub enum OpponentKind {
     /// `GeometricOpponent`: geometric waiting times and durations drawn at reset, a line weighted
     /// by its rho rank (`env::geometric_opponent`).
     Geometric,
-    /// `GeometricOpponentMultiArea`: one geometric opponent per area, attacks combined. Read
-    /// (its lines are the random adversary's default) but not run: `env::weighted_opponent`
-    /// refuses it by name.
+    /// `GeometricOpponentMultiArea`: one geometric opponent per area, attacks combined
+    /// (`env::multi_area_opponent`).
     GeometricMultiArea,
 }
 
@@ -37,7 +36,10 @@ pub struct GeometricConfig {
 #[derive(Clone, Debug, PartialEq)]
 pub struct OpponentConfig {
     pub kind: OpponentKind,
+    /// Every attackable line (GeometricOpponentMultiArea: the areas' lines, area after area).
     pub lines_attacked: Vec<String>,
+    /// GeometricOpponentMultiArea: the attackable lines of each area (empty for the others).
+    pub area_lines: Vec<Vec<String>>,
     /// WeightedRandomOpponent: rho of each attackable line is divided by this (ones when empty).
     pub rho_normalization: Vec<f64>,
     /// WeightedRandomOpponent: the attack falls uniformly within this many steps.
@@ -459,36 +461,41 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
         Ok(v as usize)
     };
     let kwargs = config.get("kwargs_opponent");
-    let strings = |key: &str| -> Result<Vec<String>, GridError> {
+    let name_of = |key: &str, v: &ConfigValue| match v {
+        ConfigValue::Str(s) => Ok(s.clone()),
+        other => Err(bad(format!("{key}: {other:?} is not a line name"))),
+    };
+    // GeometricOpponentMultiArea: one list of lines per area.
+    let mut area_lines: Vec<Vec<String>> = Vec::new();
+    let strings = |key: &str, areas: &mut Vec<Vec<String>>| -> Result<Vec<String>, GridError> {
         match kwargs.and_then(|k| k.get(key)) {
             None => Ok(Vec::new()),
-            Some(ConfigValue::List(items)) => {
+            Some(ConfigValue::List(items)) if kind == OpponentKind::GeometricMultiArea => {
                 let mut names = Vec::new();
-                for v in items {
-                    match v {
-                        ConfigValue::Str(s) => names.push(s.clone()),
-                        // GeometricOpponentMultiArea: one list of lines per area.
-                        ConfigValue::List(area) if kind == OpponentKind::GeometricMultiArea => {
-                            for line in area {
-                                match line {
-                                    ConfigValue::Str(s) => names.push(s.clone()),
-                                    other => {
-                                        return Err(bad(format!(
-                                            "{key}: {other:?} is not a line name"
-                                        )));
-                                    }
-                                }
-                            }
-                        }
-                        other => return Err(bad(format!("{key}: {other:?} is not a line name"))),
+                for (a, v) in items.iter().enumerate() {
+                    let ConfigValue::List(area) = v else {
+                        return Err(bad(format!(
+                            "{key}: area {a} is {v:?}, not a list of line names \
+                             (GeometricOpponentMultiArea takes one list per area)"
+                        )));
+                    };
+                    let area = area
+                        .iter()
+                        .map(|l| name_of(&format!("{key}[{a}]"), l))
+                        .collect::<Result<Vec<String>, _>>()?;
+                    if area.is_empty() {
+                        return Err(bad(format!("{key}: area {a} has no line")));
                     }
+                    names.extend(area.iter().cloned());
+                    areas.push(area);
                 }
                 Ok(names)
             }
+            Some(ConfigValue::List(items)) => items.iter().map(|v| name_of(key, v)).collect(),
             Some(other) => Err(bad(format!("{key} = {other:?} is not a list"))),
         }
     };
-    let lines_attacked = strings("lines_attacked")?;
+    let lines_attacked = strings("lines_attacked", &mut area_lines)?;
     let rho_normalization = match kwargs.and_then(|k| k.get("rho_normalization")) {
         None => Vec::new(),
         Some(ConfigValue::List(items)) => items
@@ -531,6 +538,7 @@ fn opponent_from(config: &DatasetConfig, shown: &str) -> Result<Option<OpponentC
         kind,
         geometric,
         lines_attacked,
+        area_lines,
         rho_normalization,
         attack_period,
         attack_cooldown: whole("opponent_attack_cooldown", 99999.0)?,

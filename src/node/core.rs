@@ -536,15 +536,15 @@ impl SimCore {
                 r.info.exception.join("; "),
             ));
         }
-        if let Some(line) = r.info.opponent_attack_line
-            && r.info.opponent_attack_started
-        {
+        // One event per line whose attack begins (several at once with the multi-area opponent).
+        for a in r.info.opponent_attacks.iter().filter(|a| a.started) {
+            let line = a.line;
             self.totals.attacks += 1;
             self.totals.attack_log.push((self.env.current_step(), line));
             messages.push(self.event(
                 event_kind::ADVERSARY_TRIP,
                 line as i32,
-                r.info.opponent_attack_duration as u32,
+                a.holds_for as u32,
                 format!(
                     "adversary disconnects {}",
                     self.info.line_names.get(line).map_or("?", |s| s.as_str())

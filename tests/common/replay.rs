@@ -184,11 +184,11 @@ impl Mismatches {
             .iter()
             .map(|&l| l as usize)
             .collect();
-        self.equal(
-            at("opponent_attack_line"),
-            expected.clone(),
-            r.info.opponent_attack_line.into_iter().collect(),
-        );
+        // grid2op's mask of attacked lines, as ascending ids.
+        let mut ours: Vec<usize> = r.info.opponent_attacks.iter().map(|a| a.line).collect();
+        ours.sort_unstable();
+        self.equal(at("opponent_attack_line"), expected.clone(), ours);
+
         self.equal(
             at("opponent_attack_duration"),
             s["opponent_attack_duration"].as_u64().unwrap_or(0) as usize,

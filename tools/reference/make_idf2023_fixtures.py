@@ -10,15 +10,24 @@ Run from the repository root with the project venv:
 Versions: grid2op 1.12.6, lightsim2grid 1.2.0 (tools/requirements.txt).
 
 Every env is `grid2op.make(<repo>/data/l2rpn_idf_2023, backend=LightSimBackend(),
-other_rewards={"l2rpn": L2RPNReward}, **get_kwargs_no_opponent())` (its GeometricOpponentMultiArea
-is left out: gridsentry refuses it by name) and every episode starts with
-`env.reset(seed=0, options={"time serie id": k})`. The parameters are the "competition" level of
+other_rewards={"l2rpn": L2RPNReward}, **get_kwargs_no_opponent())` and every episode starts with
+`env.reset(seed=0, options={"time serie id": k})`; the `opp_*` fixtures keep the dataset's
+`GeometricOpponentMultiArea` (one `GeometricOpponent` per area of `kwargs_opponent.lines_attacked`)
+and reset with the seed in their name's spec. The parameters are the "competition" level of
 the dataset's difficulty_levels.json, the game rules its `RulesByArea` (three areas).
 
 The dataset's chronics class draws each scenario's maintenance at reset from maintenance_meta.json
 (numpy's generator, seeded by the reset): the header's `maintenance` lists the [row, line] pairs
 grid2op drew, which the Rust test replays (`Env::replay_maintenance`); `areas` are the rule's
 substation ids per area. The step format is fixture_common's (float32 shortest decimals, bzip2).
+
+With the opponent, each area's opponent draws its schedule at reset (numpy `geometric` draws):
+the header's `opponent.areas[k].schedule` records it as grid2op drew it (`waiting_times`,
+`durations`), with the rates grid2op derived. The line of each area's attack (numpy `choice` over
+the Boltzmann weights of the rho ranks) is recorded per step in `opponent_draws` as ["line", id],
+areas in order. Seeds are chosen for what their schedules exercise (two areas attacking at once
+before the game over): seed 25 on chronic 0 has five area attacks, two at once from step 21;
+seed 98 three, two at once from step 18.
 """
 import os
 import sys
@@ -43,6 +52,82 @@ def header_of(name, env, chronic_index, agent, notes):
     h["areas"] = [[int(s) for s in subs] for subs in rules.substations_id_by_area.values()]
     h["rules_class"] = type(rules).__name__
     return h
+
+
+class AreaRecorders:
+    """fixture_common's DrawRecorder on every area's opponent: `log` is their draws, areas in
+    order (each area draws at most one line a step)."""
+
+    def __init__(self, opponents):
+        self.recorders = []
+        for o in opponents:
+            r = fc.DrawRecorder(o.space_prng)
+            o.space_prng = r
+            self.recorders.append(r)
+
+    @property
+    def log(self):
+        return [d for r in self.recorders for d in r.log]
+
+    @log.setter
+    def log(self, value):
+        for r in self.recorders:
+            r.log = list(value)
+
+
+def opponent_header(env):
+    from grid2op.Opponent import GeometricOpponentMultiArea  # noqa: E402
+
+    assert env._opponent_class is GeometricOpponentMultiArea
+    kw = env._kwargs_opponent
+    ids = lambda names: [int(np.nonzero(env.name_line == n)[0][0]) for n in names]  # noqa: E731
+    areas = []
+    for names, o in zip(kw["lines_attacked"], env._opponent.list_opponents):
+        areas.append({
+            "lines_attacked": list(names),
+            "lines_attacked_ids": ids(names),
+            "attack_hazard_rate": float(o._attack_hazard_rate),
+            "recovery_rate": float(o._recovery_rate),
+            "recovery_minimum_duration": int(o._recovery_minimum_duration),
+            "pmax_pmin_ratio": float(o._pmax_pmin_ratio),
+            "episode_max_time": int(o._episode_max_time),
+            "schedule": {
+                "waiting_times": fc.ilist(o._attack_waiting_times),
+                "durations": fc.ilist(o._attack_durations),
+            },
+        })
+    return {
+        "opponent_class": "GeometricOpponentMultiArea",
+        "opponent_budget_class": env._opponent_budget_class.__name__,
+        "opponent_attack_cooldown": int(env._opponent_attack_cooldown),
+        "opponent_attack_duration": int(env._opponent_attack_duration),
+        "opponent_budget_per_ts": float(env._opponent_budget_per_ts),
+        "opponent_init_budget": float(env._opponent_init_budget),
+        "attack_every_xxx_hour": float(kw["attack_every_xxx_hour"]),
+        "average_attack_duration_hour": float(kw["average_attack_duration_hour"]),
+        "minimum_attack_duration_hour": float(kw["minimum_attack_duration_hour"]),
+        "lines_attacked": [str(n) for names in kw["lines_attacked"] for n in names],
+        "max_episode_duration": int(env.max_episode_duration()),
+        "areas": areas,
+    }
+
+
+def generate_with_opponent(name, out, chronic, seed):
+    env = fc.make_env(DATA, True)
+    obs = env.reset(seed=seed, options={"time serie id": chronic})
+    recorder = AreaRecorders(env._opponent.list_opponents)
+    notes = (f"RecoPowerline agent, the dataset's GeometricOpponentMultiArea, seed {seed}, "
+             "whole episode, grid2op's drawn maintenance")
+    header = header_of(name, env, chronic, "reconnect", notes)
+    header["seed"] = seed
+    header["opponent"] = opponent_header(env)
+    first = fc.reset_line(obs, env, [])
+    lines, survived = fc.play(env, obs, "reconnect", None, recorder)
+    header["survived"] = survived
+    header["steps"] = len(lines)
+    fc.write_fixture(out, name, header, [first] + lines)
+    env.close()
+    return fc.summary(header, [first] + lines)
 
 
 def area_split_script(env, obs):
@@ -87,7 +172,12 @@ def area_split_script(env, obs):
     return script, note
 
 
+OPPONENT_SPECS = {"opp_idf2023_0_seed25": (0, 25), "opp_idf2023_0_seed98": (0, 98)}
+
+
 def generate(name, out):
+    if name in OPPONENT_SPECS:
+        return generate_with_opponent(name, out, *OPPONENT_SPECS[name])
     if name == "dn_idf2023_0" or name == "dn_idf2023_1":
         chronic, script, n_steps = int(name[-1]), None, None
         notes = "do-nothing, opponent off, whole episode, grid2op's drawn maintenance"
@@ -112,7 +202,7 @@ def generate(name, out):
     return fc.summary(header, [first] + lines)
 
 
-NAMES = ["dn_idf2023_0", "dn_idf2023_1", "scripted_idf2023_areas"]
+NAMES = ["dn_idf2023_0", "dn_idf2023_1", "scripted_idf2023_areas"] + list(OPPONENT_SPECS)
 
 if __name__ == "__main__":
     sys.exit(fc.main(__doc__, NAMES, OUT, generate))

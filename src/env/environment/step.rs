@@ -442,17 +442,20 @@ impl Env {
                 self.disconnect_line(l);
             }
         }
-        let mut attack: Option<Attack> = None;
-        if let Some(o) = self.opponent.as_mut() {
-            attack = o.step_observed(self.t, connected_before, &self.obs.rho, chooser);
-        }
-        if let Some(a) = attack {
+        let attacks: Vec<Attack> = match self.opponent.as_mut() {
+            Some(o) => o.step_attacks(self.t, connected_before, &self.obs.rho, chooser),
+            None => Vec::new(),
+        };
+        for a in &attacks {
             self.cooldown_line[a.line] = self.cooldown_line[a.line].max(a.remaining as i32);
             self.disconnect_line(a.line);
+        }
+        if let Some(a) = attacks.first() {
             info.opponent_attack_line = Some(a.line);
             info.opponent_attack_duration = a.remaining;
-            info.opponent_attack_started = a.started;
+            info.opponent_attack_started = attacks.iter().any(|a| a.started);
         }
+        info.opponent_attacks = attacks;
         outage_cooldown
     }
 
