@@ -28,7 +28,8 @@ pub enum AdversaryKind<'a> {
     /// Uniform over the connected attackable lines, on the chosen schedule.
     Random,
     /// The dataset's own opponent as its `config.py` declares it: its lines, its class
-    /// (RandomLine or WeightedRandom) and its budget, cooldown and duration.
+    /// (RandomLine, WeightedRandom, Geometric or GeometricMultiArea) and its budget, cooldown and
+    /// duration.
     Dataset,
     /// A learned adversary's .onnx file.
     Learned(&'a str),
