@@ -99,7 +99,6 @@ pub struct Core {
     pub max_steps: Option<usize>,
     pub seed: u64,
     episodes: u64,
-    attack_duration: usize,
     /// The adversaries episodes are drawn among (`adversary` in the config) and their cumulative
     /// weights; one element = every episode against it.
     pub adversaries: Vec<AdversaryChoice>,
@@ -372,7 +371,6 @@ impl Core {
             Some(names) => names.clone(),
         };
         let spec = spec_for(&env.base.name, &env.layout, &env.gens);
-        let mut duration = 0;
         let mut opponent = None;
         let mut adversaries = Vec::with_capacity(adv_names.len());
         let attacking = adv_names.iter().any(|n| n != "none");
@@ -418,12 +416,6 @@ impl Core {
                     },
                     other => other,
                 }
-            };
-            duration = match schedule {
-                Schedule::Budget {
-                    attack_duration, ..
-                } => attack_duration,
-                Schedule::Periodic { duration, .. } => duration,
             };
             opponent = Some(Opponent::new(lines.clone(), schedule, Policy::Random, seed));
         }
@@ -576,7 +568,6 @@ impl Core {
             max_steps,
             seed,
             episodes: 0,
-            attack_duration: duration,
             adversaries,
             cum_weights,
             opponent,
@@ -776,8 +767,7 @@ impl Core {
         if r.obs.is_some() {
             self.ep.survived += 1;
         }
-        let attack_started = r.info.opponent_attack_line.is_some()
-            && r.info.opponent_attack_duration == self.attack_duration;
+        let attack_started = r.info.opponent_attack_started;
         StepOut {
             reward: r.reward,
             done: r.done,
