@@ -11,35 +11,8 @@ use gridsentry::env::{Action, Env};
 use gridsentry::grid::grid2op;
 use serde_json::Value;
 
-use common::{bools, floats, ints, read_jsonl_fixture as read_fixture, root};
-
-struct Mismatches(Vec<String>);
-
-impl Mismatches {
-    fn close(&mut self, what: String, expected: &[f64], got: &[f64], abs: f64, rel: f64) {
-        if expected.len() != got.len() {
-            self.0.push(format!(
-                "{what}: length {} vs {}",
-                expected.len(),
-                got.len()
-            ));
-            return;
-        }
-        for (i, (e, g)) in expected.iter().zip(got).enumerate() {
-            let tol = abs + rel * e.abs();
-            let within = (e - g).abs() <= tol;
-            if !within {
-                self.0.push(format!("{what}[{i}]: expected {e}, got {g}"));
-            }
-        }
-    }
-    fn equal<T: PartialEq + std::fmt::Debug>(&mut self, what: String, expected: T, got: T) {
-        if expected != got {
-            self.0
-                .push(format!("{what}: expected {expected:?}, got {got:?}"));
-        }
-    }
-}
+use common::replay::{INT_KEYS, Mismatches};
+use common::{floats, read_jsonl_fixture as read_fixture, root};
 
 /// Tolerances: (rho abs, a_or rel, MW abs, reward abs, a_or abs).
 struct Tol(f64, f64, f64, f64, f64);
@@ -86,17 +59,17 @@ fn replay_with(name: &str, tol: &Tol) {
     }
     let max_step = header["max_step"].as_u64().map(|m| m as usize);
     env.reset(chronic, 0, max_step, 0).expect("reset");
-    let mut m = Mismatches(vec![]);
+    let mut m = Mismatches::default();
     let t0 = &steps[0];
     let o = env.observation();
-    m.close(
+    m.close_rel(
         format!("{name} t=0 rho"),
         &floats(&t0["rho"]),
         &o.rho,
         1e-4,
         0.0,
     );
-    m.close(
+    m.close_rel(
         format!("{name} t=0 gen_p"),
         &floats(&t0["gen_p"]),
         &o.gen_p,
@@ -137,109 +110,37 @@ fn replay_with(name: &str, tol: &Tol) {
             .step_with(&action, Some(&mut choose))
             .expect("step runs");
         let at = |f: &str| format!("{name} t={t} {f}");
-        m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
-        m.equal(
-            at("is_illegal"),
-            s["is_illegal"].as_bool().unwrap_or(false),
-            r.info.is_illegal,
-        );
-        m.equal(
-            at("is_ambiguous"),
-            s["is_ambiguous"].as_bool().unwrap_or(false),
-            r.info.is_ambiguous,
-        );
-        m.equal(
-            at("failed_redispatching"),
-            s["failed_redispatching"].as_bool().unwrap_or(false),
-            r.info.failed_redispatching,
-        );
-        let game_over = !s["exception"].as_array().is_none_or(Vec::is_empty) && s["rho"].is_null();
-        m.equal(at("game over"), game_over, r.obs.is_none());
-        m.close(
-            at("reward"),
-            &[s["reward"].as_f64().expect("reward")],
-            &[r.reward],
-            tol.3,
-            1e-6,
-        );
-        m.close(
+        m.flags(&at, s, &r);
+        m.outcome(&at, s, &r, tol.3);
+        m.close_rel(
             at("reward_l2rpn"),
             &[s["reward_l2rpn"].as_f64().expect("l2rpn")],
             &[r.reward_l2rpn],
             1e-3,
             0.0,
         );
-        if !s["disc_lines"].is_null() && r.obs.is_some() {
-            m.equal(
-                at("disc_lines"),
-                ints(&s["disc_lines"]),
-                r.info.disc_lines.iter().map(|&d| i64::from(d)).collect(),
-            );
-        }
+        m.disc_lines(&at, s, &r);
         let Some(o) = &r.obs else { continue };
-        m.close(at("rho"), &floats(&s["rho"]), &o.rho, tol.0, tol.0);
-        m.close(at("a_or"), &floats(&s["a_or"]), &o.a_or, tol.4, tol.1);
-        m.close(at("gen_p"), &floats(&s["gen_p"]), &o.gen_p, tol.2, 0.0);
-        m.close(
-            at("actual_dispatch"),
-            &floats(&s["actual_dispatch"]),
-            &o.actual_dispatch,
-            tol.2.max(1e-2),
-            0.0,
-        );
-        m.close(
-            at("target_dispatch"),
-            &floats(&s["target_dispatch"]),
-            &o.target_dispatch,
-            tol.2.max(1e-2),
-            0.0,
-        );
-        m.equal(
-            at("line_status"),
-            bools(&s["line_status"]),
-            o.line_status.clone(),
-        );
-        m.equal(
-            at("topo_vect"),
-            ints(&s["topo_vect"]),
-            o.topo_vect.iter().map(|&v| i64::from(v)).collect(),
-        );
-        m.equal(
-            at("timestep_overflow"),
-            ints(&s["timestep_overflow"]),
-            o.timestep_overflow.iter().map(|&v| i64::from(v)).collect(),
-        );
-        m.equal(
-            at("time_before_cooldown_line"),
-            ints(&s["time_before_cooldown_line"]),
-            o.time_before_cooldown_line
-                .iter()
-                .map(|&v| i64::from(v))
-                .collect(),
-        );
-        m.equal(
-            at("time_before_cooldown_sub"),
-            ints(&s["time_before_cooldown_sub"]),
-            o.time_before_cooldown_sub
-                .iter()
-                .map(|&v| i64::from(v))
-                .collect(),
-        );
+        m.close_rel(at("rho"), &floats(&s["rho"]), &o.rho, tol.0, tol.0);
+        m.close_rel(at("a_or"), &floats(&s["a_or"]), &o.a_or, tol.4, tol.1);
+        m.close_rel(at("gen_p"), &floats(&s["gen_p"]), &o.gen_p, tol.2, 0.0);
+        for (key, got) in [
+            ("actual_dispatch", &o.actual_dispatch),
+            ("target_dispatch", &o.target_dispatch),
+        ] {
+            m.close_rel(at(key), &floats(&s[key]), got, tol.2.max(1e-2), 0.0);
+        }
+        m.discrete(&at, s, o, &INT_KEYS[..4]);
         m.equal(
             at("opponent_attack_duration"),
             s["opponent_attack_duration"].as_u64().unwrap_or(0) as usize,
             r.info.opponent_attack_duration,
         );
-        if m.0.len() > 30 {
+        if m.list.len() > 30 {
             break;
         }
     }
-    assert!(
-        m.0.is_empty(),
-        "{} mismatches:\n{}",
-        m.0.len(),
-        m.0.join("\n")
-    );
+    m.assert_none();
 }
 
 macro_rules! fixture_tests {

@@ -118,63 +118,61 @@ fn replay(name: &str) -> Seen {
         last_step: 0,
         game_over: false,
     };
-    for s in &steps[1..] {
-        let t = s["step"].as_u64().expect("step");
-        let at = |f: &str| format!("{name} t={t} {f}");
-        if env.is_done() {
-            m.list.push(at("our episode is already over"));
-            break;
-        }
-        let action = grid2op_action(s, &env, name, t);
-        let line_draw = line_draw_at(s);
-        // grid2op drew a line exactly where our opponent asks for one.
-        let mut asked = false;
-        let mut choose = |_: &[usize]| {
-            asked = true;
-            line_draw
-        };
-        let r = env
-            .step_with(&action, Some(&mut choose))
-            .expect("step runs");
-        m.equal(at("line drawn"), line_draw.is_some(), asked);
-        seen.last_step = t;
-        m.equal(
-            at("is_illegal"),
-            s["is_illegal"].as_bool().unwrap_or(false),
-            r.info.is_illegal,
-        );
-        seen.game_over = r.obs.is_none();
-        m.outcome(&at, s, &r, REWARD);
-        let budget = with_opponent.then(|| env.opponent.as_ref().map_or(f64::NAN, |o| o.budget()));
-        m.opponent(&at, s, &r, budget);
-        if r.info.opponent_attack_started
-            && let Some(line) = r.info.opponent_attack_line
-        {
-            seen.attack_starts
-                .push((t, line, r.info.opponent_attack_duration));
-        }
-        let Some(o) = &r.obs else { continue };
-        let obs_tol = ObsTol {
-            rho: RHO,
-            gen_p: MW,
-            dispatch: None,
-        };
-        m.observation(
-            &at,
-            s,
-            o,
-            &obs_tol,
-            &[
-                "topo_vect",
-                "timestep_overflow",
-                "time_before_cooldown_line",
-                "time_next_maintenance",
-            ],
-        );
-        if m.list.len() > 30 {
-            break;
-        }
-    }
+    let obs_tol = ObsTol {
+        rho: RHO,
+        gen_p: MW,
+        dispatch: None,
+    };
+    m.replay(
+        &mut env,
+        name,
+        &steps,
+        grid2op_action,
+        |m, env, s, t, at, action| {
+            let line_draw = line_draw_at(s);
+            // grid2op drew a line exactly where our opponent asks for one.
+            let mut asked = false;
+            let mut choose = |_: &[usize]| {
+                asked = true;
+                line_draw
+            };
+            let r = env
+                .step_with(&action, Some(&mut choose))
+                .expect("step runs");
+            m.equal(at("line drawn"), line_draw.is_some(), asked);
+            seen.last_step = t;
+            m.equal(
+                at("is_illegal"),
+                s["is_illegal"].as_bool().unwrap_or(false),
+                r.info.is_illegal,
+            );
+            seen.game_over = r.obs.is_none();
+            m.outcome(at, s, &r, REWARD);
+            let budget =
+                with_opponent.then(|| env.opponent.as_ref().map_or(f64::NAN, |o| o.budget()));
+            m.opponent(at, s, &r, budget);
+            if r.info.opponent_attack_started
+                && let Some(line) = r.info.opponent_attack_line
+            {
+                seen.attack_starts
+                    .push((t, line, r.info.opponent_attack_duration));
+            }
+            if let Some(o) = &r.obs {
+                m.observation(
+                    at,
+                    s,
+                    o,
+                    &obs_tol,
+                    &[
+                        "topo_vect",
+                        "timestep_overflow",
+                        "time_before_cooldown_line",
+                        "time_next_maintenance",
+                    ],
+                );
+            }
+        },
+    );
     eprintln!(
         "{name}: {} steps, max |Δrho| {:.2e}, attacks {:?}",
         steps.len() - 1,

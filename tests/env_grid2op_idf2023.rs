@@ -68,23 +68,20 @@ fn replay(name: &str) -> Mismatches {
         gen_p: DO_NOTHING.mw,
         dispatch: None,
     };
-    for s in &steps[1..] {
-        let t = s["step"].as_u64().expect("step");
-        let at = |f: &str| format!("{name} t={t} {f}");
-        if env.is_done() {
-            m.list.push(at("our episode is already over"));
-            break;
-        }
-        let action = grid2op_action(s, &env, name, t);
-        let r = env.step(&action).expect("step runs");
-        m.flags(&at, s, &r);
-        m.outcome(&at, s, &r, DO_NOTHING.reward);
-        let Some(o) = &r.obs else { continue };
-        m.observation(&at, s, o, &obs_tol, &INT_KEYS);
-        if m.list.len() > 30 {
-            break;
-        }
-    }
+    m.replay(
+        &mut env,
+        name,
+        &steps,
+        grid2op_action,
+        |m, env, s, _, at, action| {
+            let r = env.step(&action).expect("step runs");
+            m.flags(at, s, &r);
+            m.outcome(at, s, &r, DO_NOTHING.reward);
+            if let Some(o) = &r.obs {
+                m.observation(at, s, o, &obs_tol, &INT_KEYS);
+            }
+        },
+    );
     eprintln!(
         "{name}: {} steps, max |Δrho| {:.2e}, max |Δgen_p| {:.2e} MW",
         steps.len() - 1,

@@ -88,35 +88,33 @@ fn replay(name: &str, tol: &Tol) {
     }
     let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), tol.rho);
     let mut attacks_seen = 0;
-    for s in &steps[1..] {
-        let t = s["step"].as_u64().expect("step");
-        let at = |f: &str| format!("{name} t={t} {f}");
-        if env.is_done() {
-            m.list.push(at("our episode is already over"));
-            break;
-        }
-        let action = grid2op_action(s, &env, name, t);
-        let line_draw = draws_at(s, "line").first().copied();
-        let mut choose = |_: &[usize]| line_draw;
-        let r = env
-            .step_with(&action, Some(&mut choose))
-            .expect("step runs");
-        m.flags(&at, s, &r);
-        m.outcome(&at, s, &r, tol.reward);
-        let budget = with_opponent.then(|| env.opponent.as_ref().map_or(f64::NAN, |o| o.budget()));
-        attacks_seen += m.opponent(&at, s, &r, budget).len();
-        m.disc_lines(&at, s, &r);
-        let Some(o) = &r.obs else { continue };
-        let obs_tol = ObsTol {
-            rho: tol.rho,
-            gen_p: tol.mw.max(2e-3),
-            dispatch: Some(tol.mw.max(1e-2)),
-        };
-        m.observation(&at, s, o, &obs_tol, &INT_KEYS);
-        if m.list.len() > 30 {
-            break;
-        }
-    }
+    let obs_tol = ObsTol {
+        rho: tol.rho,
+        gen_p: tol.mw.max(2e-3),
+        dispatch: Some(tol.mw.max(1e-2)),
+    };
+    m.replay(
+        &mut env,
+        name,
+        &steps,
+        grid2op_action,
+        |m, env, s, _, at, action| {
+            let line_draw = draws_at(s, "line").first().copied();
+            let mut choose = |_: &[usize]| line_draw;
+            let r = env
+                .step_with(&action, Some(&mut choose))
+                .expect("step runs");
+            m.flags(at, s, &r);
+            m.outcome(at, s, &r, tol.reward);
+            let budget =
+                with_opponent.then(|| env.opponent.as_ref().map_or(f64::NAN, |o| o.budget()));
+            attacks_seen += m.opponent(at, s, &r, budget).len();
+            m.disc_lines(at, s, &r);
+            if let Some(o) = &r.obs {
+                m.observation(at, s, o, &obs_tol, &INT_KEYS);
+            }
+        },
+    );
     if with_opponent {
         assert!(attacks_seen > 0, "{name}: the fixture has no attack");
     }

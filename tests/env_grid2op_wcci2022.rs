@@ -10,11 +10,14 @@ mod common;
 
 use std::path::PathBuf;
 
-use gridsentry::env::Env;
+use gridsentry::env::{Action, Env};
 use gridsentry::grid::grid2op;
 use serde_json::Value;
 
-use common::replay::{Mismatches, assert_parameters, grid2op_action, grid2op_action_unverified};
+use common::replay::{
+    INT_KEYS, Mismatches, ObsTol, assert_names, assert_parameters, grid2op_action,
+    grid2op_action_unverified,
+};
 use common::{bools, floats, ints, read_bz2_fixture, root, strings};
 
 fn dataset_dir() -> PathBuf {
@@ -62,23 +65,9 @@ const SCRIPTED_TARGET: Tol = Tol {
 /// The dataset as grid2op read it: element names, renewable and redispatchable flags, storage
 /// characteristics, topo_vect positions of the storage units, the parameters.
 fn check_dataset(header: &Value, env: &Env, ds: &grid2op::Dataset) {
+    assert_names(header, &env.base);
     let names = |kind: &str| strings(&header[kind]);
     let net = &env.base;
-    assert_eq!(
-        names("name_line"),
-        net.branches
-            .iter()
-            .map(|b| b.name.clone())
-            .collect::<Vec<_>>()
-    );
-    assert_eq!(
-        names("name_gen"),
-        net.gens.iter().map(|g| g.name.clone()).collect::<Vec<_>>()
-    );
-    assert_eq!(
-        names("name_load"),
-        net.loads.iter().map(|l| l.name.clone()).collect::<Vec<_>>()
-    );
     assert_eq!(
         names("name_storage"),
         net.storages
@@ -144,7 +133,7 @@ fn check_dataset(header: &Value, env: &Env, ds: &grid2op::Dataset) {
 
 /// How a fixture's actions are read: `Action::from_grid2op`, or its unverified variant that
 /// accepts `set_storage` and `curtail`.
-type Parse = fn(&Value, &Env, &str, u64) -> gridsentry::env::Action;
+type Parse = fn(&Value, &Env, &str, u64) -> Action;
 
 fn replay(name: &str, tol: &Tol) {
     replay_with(name, tol, grid2op_action);
@@ -157,51 +146,20 @@ fn replay_with(name: &str, tol: &Tol, parse: Parse) {
     check_dataset(&header, &env, &ds);
     let chronic = header["chronic_index"].as_u64().expect("chronic_index") as usize;
     env.reset(chronic, 0, None, 0).expect("reset");
-    let mut m = Mismatches::default();
+    let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), tol.rho);
     let mut max_charge = 0.0f64;
-    m.max_rho = m.close(
-        format!("{name} t=0 rho"),
-        &floats(&steps[0]["rho"]),
-        &env.observation().rho,
-        tol.rho,
-    );
-    for s in &steps[1..] {
-        let t = s["step"].as_u64().expect("step");
-        let at = |f: &str| format!("{name} t={t} {f}");
-        if env.is_done() {
-            m.list.push(at("our episode is already over"));
-            break;
-        }
-        let action = parse(s, &env, name, t);
+    let obs_tol = ObsTol {
+        rho: tol.rho,
+        gen_p: tol.mw,
+        dispatch: Some(tol.mw.max(1e-2)),
+    };
+    m.replay(&mut env, name, &steps, parse, |m, env, s, _, at, action| {
         let r = env.step(&action).expect("step runs");
-        m.equal(at("done"), s["done"].as_bool().expect("done"), r.done);
-        for (key, got) in [
-            ("is_illegal", r.info.is_illegal),
-            ("is_ambiguous", r.info.is_ambiguous),
-            ("failed_redispatching", r.info.failed_redispatching),
-        ] {
-            m.equal(at(key), s[key].as_bool().unwrap_or(false), got);
-        }
-        let game_over = !s["exception"].as_array().is_none_or(Vec::is_empty) && s["rho"].is_null();
-        m.equal(at("game over"), game_over, r.obs.is_none());
-        m.close(
-            at("reward"),
-            &[s["reward"].as_f64().expect("reward")],
-            &[r.reward],
-            tol.reward,
-        );
-        if !s["disc_lines"].is_null() && r.obs.is_some() {
-            m.equal(
-                at("disc_lines"),
-                ints(&s["disc_lines"]),
-                r.info.disc_lines.iter().map(|&d| i64::from(d)).collect(),
-            );
-        }
-        let Some(o) = &r.obs else { continue };
-        let d = m.close(at("rho"), &floats(&s["rho"]), &o.rho, tol.rho);
-        m.max_rho = m.max_rho.max(d);
-        let d = m.close(at("gen_p"), &floats(&s["gen_p"]), &o.gen_p, tol.mw);
-        m.max_gen_p = m.max_gen_p.max(d);
+        m.flags(at, s, &r);
+        m.outcome(at, s, &r, tol.reward);
+        m.disc_lines(at, s, &r);
+        let Some(o) = &r.obs else { return };
+        m.observation(at, s, o, &obs_tol, &INT_KEYS[..4]);
         let d = m.close(
             at("storage_charge"),
             &floats(&s["storage_charge"]),
@@ -222,33 +180,7 @@ fn replay_with(name: &str, tol: &Tol, parse: Parse) {
             &o.curtailment_limit,
             1e-6,
         );
-        for (key, got) in [
-            ("actual_dispatch", &o.actual_dispatch),
-            ("target_dispatch", &o.target_dispatch),
-        ] {
-            m.close(at(key), &floats(&s[key]), got, tol.mw.max(1e-2));
-        }
-        m.equal(
-            at("line_status"),
-            bools(&s["line_status"]),
-            o.line_status.clone(),
-        );
-        for (key, got) in [
-            ("topo_vect", &o.topo_vect),
-            ("timestep_overflow", &o.timestep_overflow),
-            ("time_before_cooldown_line", &o.time_before_cooldown_line),
-            ("time_before_cooldown_sub", &o.time_before_cooldown_sub),
-        ] {
-            m.equal(
-                at(key),
-                ints(&s[key]),
-                got.iter().map(|&v| i64::from(v)).collect(),
-            );
-        }
-        if m.list.len() > 30 {
-            break;
-        }
-    }
+    });
     eprintln!(
         "{name}: {} steps, max |Δrho| {:.2e}, max |Δgen_p| {:.2e} MW, max |Δstorage_charge| \
          {:.2e} MWh",
@@ -291,8 +223,7 @@ fn storage_and_curtailment_refused_at_parse() {
             .find(|s| s["action"].get(key).is_some())
             .expect("the fixture uses the key");
         let only = serde_json::json!({ key: s["action"][key].clone() });
-        let e = gridsentry::env::Action::from_grid2op(&only, &env.layout, &env.base)
-            .expect_err("refused");
+        let e = Action::from_grid2op(&only, &env.layout, &env.base).expect_err("refused");
         assert!(e.to_string().contains(key), "{e}");
     }
 }

@@ -1,8 +1,8 @@
 //! Replaying a grid2op episode fixture step by step (`env_grid2op_track1`, `env_grid2op_icaps`,
 //! `env_grid2op_wcci2022`):
 //! the mismatch list with its tolerances, the comparisons of a step's outcome, opponent and
-//! observation with grid2op's, the parameters check of a fixture's header, and the grid2op action
-//! of a step.
+//! observation with grid2op's, the parameters check of a fixture's header, the grid2op action
+//! of a step, and the loop over a fixture's steps.
 
 use gridsentry::env::{Action, Env, Observation, Parameters, StepResult};
 use gridsentry::grid::Network;
@@ -119,7 +119,21 @@ impl Mismatches {
         m
     }
 
+    /// Each element within `abs` plus one millionth of the expected value; returns the largest
+    /// difference.
     pub fn close(&mut self, what: String, expected: &[f64], got: &[f64], abs: f64) -> f64 {
+        self.close_rel(what, expected, got, abs, 1e-6)
+    }
+
+    /// Each element within `abs + rel * |expected|`; returns the largest difference.
+    pub fn close_rel(
+        &mut self,
+        what: String,
+        expected: &[f64],
+        got: &[f64],
+        abs: f64,
+        rel: f64,
+    ) -> f64 {
         if expected.len() != got.len() {
             self.list.push(format!(
                 "{what}: length {} vs {}",
@@ -133,7 +147,7 @@ impl Mismatches {
             let d = (e - g).abs();
             worst = worst.max(d);
             // A NaN difference is not within the tolerance.
-            let within = d <= abs + 1e-6 * e.abs();
+            let within = d <= abs + rel * e.abs();
             if !within {
                 self.list
                     .push(format!("{what}[{i}]: expected {e}, got {g}"));
@@ -238,6 +252,17 @@ impl Mismatches {
                 self.close(at(key), &floats(&s[key]), got, dispatch);
             }
         }
+        self.discrete(at, s, o, int_keys);
+    }
+
+    /// line_status and the integer vectors named in `int_keys` of a step's observation.
+    pub fn discrete(
+        &mut self,
+        at: &dyn Fn(&str) -> String,
+        s: &Value,
+        o: &Observation,
+        int_keys: &[&str],
+    ) {
         self.equal(
             at("line_status"),
             bools(&s["line_status"]),
@@ -252,6 +277,32 @@ impl Mismatches {
         }
     }
 
+    /// Replays the fixture steps after t=0 in `env`: `step(self, env, s, t, at, action)` with each
+    /// step's number, grid2op action (`parse`) and labeller; stops at a step our episode is already over for (a
+    /// mismatch) and once more than 30 mismatches are listed.
+    pub fn replay(
+        &mut self,
+        env: &mut Env,
+        name: &str,
+        steps: &[Value],
+        parse: fn(&Value, &Env, &str, u64) -> Action,
+        mut step: impl FnMut(&mut Mismatches, &mut Env, &Value, u64, At, Action),
+    ) {
+        for s in &steps[1..] {
+            let t = s["step"].as_u64().expect("step");
+            let at = |f: &str| format!("{name} t={t} {f}");
+            if env.is_done() {
+                self.list.push(at("our episode is already over"));
+                break;
+            }
+            let action = parse(s, env, name, t);
+            step(self, env, s, t, &at, action);
+            if self.list.len() > 30 {
+                break;
+            }
+        }
+    }
+
     pub fn assert_none(&self) {
         assert!(
             self.list.is_empty(),
@@ -261,6 +312,9 @@ impl Mismatches {
         );
     }
 }
+
+/// The labeller of a step's mismatches: `at("rho")` is `"{name} t={t} rho"`.
+pub type At<'a> = &'a dyn Fn(&str) -> String;
 
 /// The fixture header's grid2op parameters are the environment's; `source` says where the
 /// dataset's come from (in the failure message).
