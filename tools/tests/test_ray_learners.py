@@ -8,11 +8,7 @@ anything here: the pool gathers the workers' rollouts in worker order and each w
 are seeded from (seed, worker, incarnation) only. The cluster runs inside `unshare -n` (loopback
 only), as in test_ray_rollout.py."""
 import csv
-import os
 import pathlib
-import re
-import shutil
-import subprocess
 import sys
 
 import pytest
@@ -25,7 +21,8 @@ sys.path.insert(0, str(ROOT / "tools/tests"))
 import distill_gtrxl  # noqa: E402
 import ppo_adversary  # noqa: E402
 import ppo_gtrxl  # noqa: E402
-from test_ray_rollout import IN_NETNS, REALISTIC, cluster, in_private_netns  # noqa: E402, F401
+from test_ray_rollout import (  # noqa: E402, F401
+    REALISTIC, cluster, in_private_netns, run_cluster_tests_in_private_netns)
 
 torch.set_num_threads(1)
 BASE = dict(dataset=REALISTIC, epochs=2, num_envs=4, update_epochs=2, num_minibatches=2, progress=False,
@@ -56,17 +53,7 @@ def same_runs(on_ray: dict, local: dict, ray_dir, local_dir, required):
 
 def test_ray_learners_in_a_private_network_namespace():
     """The cluster tests of this file, in a pytest child inside `unshare -n` (loopback only)."""
-    if IN_NETNS:
-        pytest.skip("already inside the namespace")
-    if shutil.which("unshare") is None or subprocess.run(["unshare", "-n", "true"]).returncode != 0:
-        pytest.skip("needs `unshare -n` (root or CAP_SYS_ADMIN): Ray's servers would listen on every interface")
-    env = {**os.environ, "GS_RAY_NETNS": "1"}
-    cmd = ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$0" -m pytest -q -x -p no:cacheprovider "$1" '
-           '-k test_cluster_', sys.executable, __file__]
-    out = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    print(out.stdout[-6000:], out.stderr[-3000:])
-    assert out.returncode == 0, out.stdout[-6000:]
-    assert re.search(r"\b3 passed", out.stdout), out.stdout[-2000:]
+    run_cluster_tests_in_private_netns(__file__, passed=3)
 
 
 def gtrxl_args(run_dir, **kw):

@@ -146,19 +146,25 @@ def cluster():
         assert not left, f"Ray processes left running: {left}"
 
 
-def test_ray_cluster_in_a_private_network_namespace():
-    """The cluster tests of this file, in a pytest child inside `unshare -n` (loopback only)."""
+def run_cluster_tests_in_private_netns(test_file, passed: int):
+    """The `test_cluster_*` tests of `test_file`, in a pytest child inside `unshare -n` (loopback
+    only); all `passed` of them pass."""
     if IN_NETNS:
         pytest.skip("already inside the namespace")
     if shutil.which("unshare") is None or subprocess.run(["unshare", "-n", "true"]).returncode != 0:
         pytest.skip("needs `unshare -n` (root or CAP_SYS_ADMIN): Ray's servers would listen on every interface")
     env = {**os.environ, "GS_RAY_NETNS": "1"}
     cmd = ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$0" -m pytest -q -x -p no:cacheprovider "$1" '
-           '-k test_cluster_', sys.executable, __file__]
+           '-k test_cluster_', sys.executable, str(test_file)]
     out = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=600)
     print(out.stdout[-6000:], out.stderr[-3000:])
     assert out.returncode == 0, out.stdout[-6000:]
-    assert re.search(r"\b3 passed", out.stdout), out.stdout[-2000:]
+    assert re.search(rf"\b{passed} passed", out.stdout), out.stdout[-2000:]
+
+
+def test_ray_cluster_in_a_private_network_namespace():
+    """The cluster tests of this file, in a pytest child inside `unshare -n` (loopback only)."""
+    run_cluster_tests_in_private_netns(__file__, passed=3)
 
 
 def ppo_args(run_dir, **kw):

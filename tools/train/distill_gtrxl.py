@@ -43,6 +43,7 @@ import torch.nn.functional as F
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
+import train_loop as loop  # noqa: E402
 import gtrxl  # noqa: E402
 
 
@@ -177,20 +178,9 @@ def train(args: Args) -> dict:
     b_masks = torch.zeros(t_len, n, cfg.n_actions, dtype=torch.bool)
 
     epoch = start_epoch
-    bar = None
-    if args.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.epochs or None, initial=start_epoch, desc="distill", unit="epoch")
-    while True:
-        if args.epochs and epoch >= args.epochs:
-            break
-        if args.total_steps and global_step >= args.total_steps:
-            break
-        if args.max_wall_s and clock.elapsed() >= args.max_wall_s:
-            break
-        if args.anneal_lr and args.epochs:
-            optimizer.param_groups[0]["lr"] = args.learning_rate * (1.0 - epoch / args.epochs)
+    bar = loop.progress_bar(args, start_epoch, "distill")
+    while not loop.run_over(args, epoch, global_step, clock):
+        loop.anneal_lr(args, optimizer, epoch)
         beta = beta_at(epoch)
         t0 = time.time()
         finished = {"teacher": [], "student": []}
@@ -272,10 +262,7 @@ def train(args: Args) -> dict:
                 kl = (p_t * (t_logp[idx] - s_logp)).masked_fill(~c_masks[idx], 0.0).sum(-1).mean()
                 v_loss = F.mse_loss(value, t_val[idx])
                 loss = kl * args.tau**2 + args.vf_coef * v_loss
-                optimizer.zero_grad()
-                loss.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(student.parameters(), args.max_grad_norm)
-                optimizer.step()
+                grad_norm = loop.optimizer_step(student, optimizer, loss, args.max_grad_norm)
                 kls.append(kl.item())
                 vls.append(v_loss.item())
         with torch.no_grad():  # agreement after the update, on this epoch's states
@@ -308,25 +295,16 @@ def train(args: Args) -> dict:
             **(pool.metrics() if pool is not None else {}),
         }
         logger.log(global_step, metrics)
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(kl=common.bar_num(metrics['distill/kl_last_pass'], ".3f"),
-                            agree=common.bar_num(metrics['distill/argmax_agreement_rollout'], ".3f"),
-                            s_len=common.bar_num(sm['charts/episode_length']),
-                            t_len=common.bar_num(tm['charts/episode_length']))
-        if args.checkpoint_every and epoch % args.checkpoint_every == 0:
-            common.save_checkpoint(run_dir / "checkpoint.pt", policy=student, optimizer=optimizer, epoch=epoch,
-                                   global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)
-    if bar is not None:
-        bar.close()
-    wall = clock.elapsed()
-    common.save_checkpoint(run_dir / "checkpoint.pt", policy=student, optimizer=optimizer, epoch=epoch,
-                           global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
-    logger.close()
-    rollouts = None
-    if pool is not None:
-        pool.close()
-        rollouts = pool.describe()
+
+        def postfix():
+            return dict(kl=common.bar_num(metrics['distill/kl_last_pass'], ".3f"),
+                        agree=common.bar_num(metrics['distill/argmax_agreement_rollout'], ".3f"),
+                        s_len=common.bar_num(sm['charts/episode_length']), t_len=common.bar_num(tm['charts/episode_length']))
+
+        loop.end_epoch(args, run_dir, bar, postfix, policy=student, optimizer=optimizer, epoch=epoch,
+                       global_step=global_step, clock=clock, net_cfg=cfg)
+    wall, rollouts = loop.end_run(args, run_dir, bar, logger, pool, policy=student, optimizer=optimizer, epoch=epoch,
+                                  global_step=global_step, clock=clock, net_cfg=cfg)
     teacher_path = pathlib.Path(args.teacher)
     teacher_card = teacher_path.with_suffix(".json")
     teacher_id = json.loads(teacher_card.read_text())["model_id"] if teacher_card.exists() else None

@@ -23,6 +23,7 @@ from torch.distributions import Categorical
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
+import train_loop as loop  # noqa: E402
 import gtrxl  # noqa: E402
 
 
@@ -80,20 +81,9 @@ def train(args: Args) -> dict:
     b_done = torch.zeros(t_len, n)
 
     epoch = start_epoch
-    bar = None
-    if args.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.epochs or None, initial=start_epoch, desc="ppo", unit="epoch")
-    while True:
-        if args.epochs and epoch >= args.epochs:
-            break
-        if args.total_steps and global_step >= args.total_steps:
-            break
-        if args.max_wall_s and clock.elapsed() >= args.max_wall_s:
-            break
-        if args.anneal_lr and args.epochs:
-            optimizer.param_groups[0]["lr"] = args.learning_rate * (1.0 - epoch / args.epochs)
+    bar = loop.progress_bar(args, start_epoch, "ppo")
+    while not loop.run_over(args, epoch, global_step, clock):
+        loop.anneal_lr(args, optimizer, epoch)
         t0 = time.time()
         finished = []
         illegal = 0
@@ -133,88 +123,22 @@ def train(args: Args) -> dict:
         # ---- update
         t1 = time.time()
         policy.train()
-        f_obs, f_masks = b_obs.reshape(batch, -1), b_masks.reshape(batch, -1)
-        f_act, f_logp, f_val = b_act.reshape(-1), b_logp.reshape(-1), b_val.reshape(-1)
-        f_adv, f_ret = adv.reshape(-1), ret.reshape(-1)
-        clipfracs, stats = [], {}
-        passes = 0
-        for _ in range(args.update_epochs):
-            perm = torch.randperm(batch)
-            for s in range(0, batch, mb_size):
-                idx = perm[s : s + mb_size]
-                logits, value = policy(f_obs[idx])
-                dist = Categorical(logits=gtrxl.masked_logits(logits, f_masks[idx]))
-                logp = dist.log_prob(f_act[idx])
-                entropy = dist.entropy().mean()
-                ratio = (logp - f_logp[idx]).exp()
-                with torch.no_grad():
-                    old_approx_kl = (-(logp - f_logp[idx])).mean()
-                    approx_kl = ((ratio - 1) - (logp - f_logp[idx])).mean()
-                    clipfracs.append(((ratio - 1.0).abs() > args.clip_coef).float().mean().item())
-                a = f_adv[idx]
-                if args.norm_adv and len(idx) > 1:
-                    a = (a - a.mean()) / (a.std() + 1e-8)
-                pg_loss = torch.max(-a * ratio, -a * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
-                if args.clip_vloss:
-                    v_clip = f_val[idx] + (value - f_val[idx]).clamp(-args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((value - f_ret[idx]) ** 2, (v_clip - f_ret[idx]) ** 2).mean()
-                else:
-                    v_loss = 0.5 * ((value - f_ret[idx]) ** 2).mean()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
-                optimizer.zero_grad()
-                loss.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), args.max_grad_norm)
-                optimizer.step()
-            passes += 1
-            if args.target_kl and approx_kl > args.target_kl:
-                break
-        stats = {
-            "losses/policy_loss": pg_loss.item(),
-            "losses/value_loss": v_loss.item(),
-            "losses/entropy": entropy.item(),
-            "losses/old_approx_kl": old_approx_kl.item(),
-            "losses/approx_kl": approx_kl.item(),
-            "losses/clipfrac": float(np.mean(clipfracs)),
-            "losses/grad_norm": float(grad_norm),
-            "losses/explained_variance": common.explained_variance(f_val.numpy(), f_ret.numpy()),
-            "losses/update_passes": passes,
-        }
+        update, explained = loop.ppo_update_feedforward(args, policy, optimizer, batch, mb_size, b_obs, b_masks, b_act,
+                                                        b_logp, b_val, adv, ret)
         update_s = time.time() - t1
         epoch += 1
         metrics = {
             "epoch": epoch,
-            **common.episode_metrics(finished),
-            "charts/rollout_reward_mean": b_rew.mean().item(),
-            "charts/legal_actions_mean": b_masks.float().sum(-1).mean().item(),
-            "charts/illegal_steps": illegal,
-            "charts/learning_rate": optimizer.param_groups[0]["lr"],
-            **stats,
-            "time/rollout_s": rollout_s,
-            "time/update_s": update_s,
-            "time/sps": batch / (rollout_s + update_s),
-            "time/wall_s": clock.elapsed(),
-            **(pool.metrics() if pool is not None else {}),
+            **loop.protagonist_charts(finished, b_rew, b_masks, illegal, optimizer),
+            **loop.loss_metrics(update, explained),
+            **loop.time_metrics(rollout_s, update_s, batch, clock, pool),
         }
         logger.log(global_step, metrics)
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(steps=common.bar_num(global_step),
-                            ep_len=common.bar_num(metrics['charts/episode_length']),
-                            score=common.bar_num(metrics['charts/episodic_score'], ".1f"))
-        if args.checkpoint_every and epoch % args.checkpoint_every == 0:
-            common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
-                                   global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)
-    if bar is not None:
-        bar.close()
-    wall = clock.elapsed()
-    common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
-                           global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
-    logger.close()
-    notes = None
-    if pool is not None:
-        pool.close()
-        notes = "; ".join(x for x in (args.notes, pool.describe()) if x)
-    return common.finish(args, venv, policy, "ppo", epoch, global_step, wall, notes=notes)
+        loop.end_epoch(args, run_dir, bar, lambda: loop.protagonist_postfix(global_step, metrics), policy=policy,
+                       optimizer=optimizer, epoch=epoch, global_step=global_step, clock=clock, net_cfg=cfg)
+    wall, rollouts = loop.end_run(args, run_dir, bar, logger, pool, policy=policy, optimizer=optimizer, epoch=epoch,
+                                  global_step=global_step, clock=clock, net_cfg=cfg)
+    return common.finish(args, venv, policy, "ppo", epoch, global_step, wall, notes=loop.run_notes(args, rollouts))
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ from torch.distributions import Categorical
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
+import train_loop as loop  # noqa: E402
 import gtrxl  # noqa: E402
 import ray_rollout  # noqa: E402
 
@@ -120,18 +121,8 @@ def train(args: Args) -> dict:
     b_masks = torch.zeros(t_len, n, cfg.n_actions, dtype=torch.bool)
     b_act = torch.zeros(t_len, n, dtype=torch.long)
     b_logp, b_val, b_rew, b_done = (torch.zeros(t_len, n) for _ in range(4))
-    bar = None
-    if args.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.epochs or None, initial=epoch, desc="adversary", unit="epoch")
-    while True:
-        if args.epochs and epoch >= args.epochs:
-            break
-        if args.total_steps and global_step >= args.total_steps:
-            break
-        if args.max_wall_s and clock.elapsed() >= args.max_wall_s:
-            break
+    bar = loop.progress_bar(args, epoch, "adversary")
+    while not loop.run_over(args, epoch, global_step, clock):
         t0 = time.time()
         ended, attacks, prot_steps = [], np.zeros(cfg.n_actions, np.int64), 0
         ep_ret = np.zeros(n)
@@ -176,40 +167,8 @@ def train(args: Args) -> dict:
 
         t1 = time.time()
         policy.train()
-        f_obs, f_masks = b_obs.reshape(batch, -1), b_masks.reshape(batch, -1)
-        f_act, f_logp, f_val = b_act.reshape(-1), b_logp.reshape(-1), b_val.reshape(-1)
-        f_adv, f_ret = adv.reshape(-1), ret.reshape(-1)
-        clipfracs, passes = [], 0
-        for _ in range(args.update_epochs):
-            perm = torch.randperm(batch)
-            for s in range(0, batch, mb_size):
-                idx = perm[s : s + mb_size]
-                logits, value = policy(f_obs[idx])
-                dist = Categorical(logits=gtrxl.masked_logits(logits, f_masks[idx]))
-                logp = dist.log_prob(f_act[idx])
-                entropy = dist.entropy().mean()
-                log_ratio = logp - f_logp[idx]
-                ratio = log_ratio.exp()
-                with torch.no_grad():
-                    approx_kl = ((ratio - 1) - log_ratio).mean()
-                    clipfracs.append(((ratio - 1.0).abs() > args.clip_coef).float().mean().item())
-                a = f_adv[idx]
-                if args.norm_adv and len(idx) > 1:
-                    a = (a - a.mean()) / (a.std() + 1e-8)
-                pg_loss = torch.max(-a * ratio, -a * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
-                if args.clip_vloss:
-                    v_clip = f_val[idx] + (value - f_val[idx]).clamp(-args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((value - f_ret[idx]) ** 2, (v_clip - f_ret[idx]) ** 2).mean()
-                else:
-                    v_loss = 0.5 * ((value - f_ret[idx]) ** 2).mean()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
-                optimizer.zero_grad()
-                loss.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), args.max_grad_norm)
-                optimizer.step()
-            passes += 1
-            if args.target_kl and approx_kl > args.target_kl:
-                break
+        update, explained = loop.ppo_update_feedforward(args, policy, optimizer, batch, mb_size, b_obs, b_masks, b_act,
+                                                        b_logp, b_val, adv, ret)
         update_s = time.time() - t1
         epoch += 1
         nan = float("nan")
@@ -223,40 +182,21 @@ def train(args: Args) -> dict:
             "charts/skipped_episodes": game.skipped if pool is None else r["skipped"],
             "charts/protagonist_steps_run": prot_steps,
             **{f"attacks/line_{k}": int(attacks[k]) for k in range(cfg.n_actions)},
-            "losses/policy_loss": pg_loss.item(),
-            "losses/value_loss": v_loss.item(),
-            "losses/entropy": entropy.item(),
-            "losses/approx_kl": approx_kl.item(),
-            "losses/clipfrac": float(np.mean(clipfracs)),
-            "losses/grad_norm": float(grad_norm),
-            "losses/explained_variance": common.explained_variance(f_val.numpy(), f_ret.numpy()),
-            "losses/update_passes": passes,
-            "time/rollout_s": rollout_s,
-            "time/update_s": update_s,
-            "time/sps": batch / (rollout_s + update_s),
-            "time/wall_s": clock.elapsed(),
-            **(pool.metrics() if pool is not None else {}),
+            **loop.loss_metrics(update, explained, old_approx_kl=False),
+            **loop.time_metrics(rollout_s, update_s, batch, clock, pool),
         }
         logger.log(global_step, metrics)
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(decisions=common.bar_num(global_step),
-                            prot_steps=common.bar_num(metrics['charts/protagonist_steps']))
-        if args.checkpoint_every and epoch % args.checkpoint_every == 0:
-            common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
-                                   global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)
-    if bar is not None:
-        bar.close()
-    wall = clock.elapsed()
-    common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
-                           global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
-    logger.close()
-    notes = args.notes or None
-    if pool is not None:
-        pool.close()
-        notes = "; ".join(x for x in (args.notes, pool.describe()) if x)
-        if r is not None:  # the workers' games' skipped episodes, for the card
-            game.skipped = r["skipped"]
+
+        def postfix():
+            return dict(decisions=common.bar_num(global_step), prot_steps=common.bar_num(metrics['charts/protagonist_steps']))
+
+        loop.end_epoch(args, run_dir, bar, postfix, policy=policy, optimizer=optimizer, epoch=epoch,
+                       global_step=global_step, clock=clock, net_cfg=cfg)
+    wall, rollouts = loop.end_run(args, run_dir, bar, logger, pool, policy=policy, optimizer=optimizer, epoch=epoch,
+                                  global_step=global_step, clock=clock, net_cfg=cfg)
+    if pool is not None and r is not None:  # the workers' games' skipped episodes, for the card
+        game.skipped = r["skipped"]
+    notes = loop.run_notes(args, rollouts)
     return finish(args, game, policy, epoch, global_step, wall, notes)
 
 

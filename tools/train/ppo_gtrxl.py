@@ -33,6 +33,7 @@ from torch.distributions import Categorical
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import train_common as common  # noqa: E402
+import train_loop as loop  # noqa: E402
 import gtrxl  # noqa: E402
 
 
@@ -106,20 +107,9 @@ def train(args: Args) -> dict:
     b_done = torch.zeros(t_len, n)
 
     epoch = start_epoch
-    bar = None
-    if args.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.epochs or None, initial=start_epoch, desc="tppo", unit="epoch")
-    while True:
-        if args.epochs and epoch >= args.epochs:
-            break
-        if args.total_steps and global_step >= args.total_steps:
-            break
-        if args.max_wall_s and clock.elapsed() >= args.max_wall_s:
-            break
-        if args.anneal_lr and args.epochs:
-            optimizer.param_groups[0]["lr"] = args.learning_rate * (1.0 - epoch / args.epochs)
+    bar = loop.progress_bar(args, start_epoch, "tppo")
+    while not loop.run_over(args, epoch, global_step, clock):
+        loop.anneal_lr(args, optimizer, epoch)
         t0 = time.time()
         finished, illegal = [], 0
         policy.eval()
@@ -182,88 +172,35 @@ def train(args: Args) -> dict:
 
         c_masks, c_act, c_logp, c_val = take(b_masks), take(b_act), take(b_logp), take(b_val)
         c_adv, c_ret = take(adv), take(ret)
-        clipfracs, passes = [], 0
         first_ratio_dev = None
-        for _ in range(args.update_epochs):
-            perm = torch.randperm(n_chunks)
-            for s in range(0, n_chunks, per_mb):
-                idx = perm[s : s + per_mb]
-                logits, value = policy.forward_sequence(c_obs[idx], c_ep[idx], n_query=chunk)
-                dist = Categorical(logits=gtrxl.masked_logits(logits, c_masks[idx]))
-                logp = dist.log_prob(c_act[idx])
-                entropy = dist.entropy().mean()
-                log_ratio = logp - c_logp[idx]
-                ratio = log_ratio.exp()
-                with torch.no_grad():
-                    if first_ratio_dev is None:  # before any step: recomputed == rollout (≈ 0)
-                        first_ratio_dev = log_ratio.abs().max().item()
-                    old_approx_kl = (-log_ratio).mean()
-                    approx_kl = ((ratio - 1) - log_ratio).mean()
-                    clipfracs.append(((ratio - 1.0).abs() > args.clip_coef).float().mean().item())
-                a = c_adv[idx]
-                if args.norm_adv and a.numel() > 1:
-                    a = (a - a.mean()) / (a.std() + 1e-8)
-                pg_loss = torch.max(-a * ratio, -a * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
-                if args.clip_vloss:
-                    v_clip = c_val[idx] + (value - c_val[idx]).clamp(-args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((value - c_ret[idx]) ** 2, (v_clip - c_ret[idx]) ** 2).mean()
-                else:
-                    v_loss = 0.5 * ((value - c_ret[idx]) ** 2).mean()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
-                optimizer.zero_grad()
-                loss.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), args.max_grad_norm)
-                optimizer.step()
-            passes += 1
-            if args.target_kl and approx_kl > args.target_kl:
-                break
+
+        def minibatch_loss(idx):
+            nonlocal first_ratio_dev
+            logits, value = policy.forward_sequence(c_obs[idx], c_ep[idx], n_query=chunk)
+            loss, parts = loop.ppo_loss(args, logits, value, c_masks[idx], c_act[idx], c_logp[idx], c_adv[idx],
+                                        c_val[idx], c_ret[idx])
+            if first_ratio_dev is None:  # before any step: recomputed == rollout (≈ 0)
+                first_ratio_dev = parts["log_ratio"].abs().max().item()
+            return loss, parts
+
+        update = loop.ppo_update(args, policy, optimizer, n_chunks, per_mb, minibatch_loss)
         update_s = time.time() - t1
         epoch += 1
         metrics = {
             "epoch": epoch,
-            **common.episode_metrics(finished),
-            "charts/rollout_reward_mean": b_rew.mean().item(),
-            "charts/legal_actions_mean": b_masks.float().sum(-1).mean().item(),
-            "charts/illegal_steps": illegal,
-            "charts/learning_rate": optimizer.param_groups[0]["lr"],
+            **loop.protagonist_charts(finished, b_rew, b_masks, illegal, optimizer),
             "charts/memory_len_mean": memory_len_mean,
             "charts/alibi_slope": policy.slope().item(),
-            "losses/policy_loss": pg_loss.item(),
-            "losses/value_loss": v_loss.item(),
-            "losses/entropy": entropy.item(),
-            "losses/old_approx_kl": old_approx_kl.item(),
-            "losses/approx_kl": approx_kl.item(),
-            "losses/clipfrac": float(np.mean(clipfracs)),
-            "losses/grad_norm": float(grad_norm),
-            "losses/explained_variance": common.explained_variance(b_val.numpy().ravel(), ret.numpy().ravel()),
-            "losses/update_passes": passes,
+            **loop.loss_metrics(update, common.explained_variance(b_val.numpy().ravel(), ret.numpy().ravel())),
             "losses/first_logratio_absmax": first_ratio_dev,
-            "time/rollout_s": rollout_s,
-            "time/update_s": update_s,
-            "time/sps": batch / (rollout_s + update_s),
-            "time/wall_s": clock.elapsed(),
-            **(pool.metrics() if pool is not None else {}),
+            **loop.time_metrics(rollout_s, update_s, batch, clock, pool),
         }
         logger.log(global_step, metrics)
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(steps=common.bar_num(global_step),
-                            ep_len=common.bar_num(metrics['charts/episode_length']),
-                            score=common.bar_num(metrics['charts/episodic_score'], ".1f"))
-        if args.checkpoint_every and epoch % args.checkpoint_every == 0:
-            common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
-                                   global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=cfg)
-    if bar is not None:
-        bar.close()
-    wall = clock.elapsed()
-    common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
-                           global_step=global_step, wall_time_s=wall, args=args, net_cfg=cfg)
-    logger.close()
-    notes = None
-    if pool is not None:
-        pool.close()
-        notes = "; ".join(x for x in (args.notes, pool.describe()) if x)
-    return common.finish(args, venv, policy, "tppo", epoch, global_step, wall, notes=notes)
+        loop.end_epoch(args, run_dir, bar, lambda: loop.protagonist_postfix(global_step, metrics), policy=policy,
+                       optimizer=optimizer, epoch=epoch, global_step=global_step, clock=clock, net_cfg=cfg)
+    wall, rollouts = loop.end_run(args, run_dir, bar, logger, pool, policy=policy, optimizer=optimizer, epoch=epoch,
+                                  global_step=global_step, clock=clock, net_cfg=cfg)
+    return common.finish(args, venv, policy, "tppo", epoch, global_step, wall, notes=loop.run_notes(args, rollouts))
 
 
 if __name__ == "__main__":
