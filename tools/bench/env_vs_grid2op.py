@@ -53,20 +53,17 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-import hashlib
-import importlib.metadata as md
 import json
 import os
-import platform
 import re
-import shutil
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_common as bench  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BIN = REPO / "target" / "release" / "gridsentry"
@@ -95,35 +92,8 @@ CHRONIC_INDEX = 0  # "time serie id" 0 = the first chronic folder (sorted), chec
 
 
 # --------------------------------------------------------------------------------------------
-# helpers (copied from pf_vs_lightsim2grid.py)
+# helpers
 # --------------------------------------------------------------------------------------------
-
-
-def sh(cmd):
-    try:
-        return subprocess.run(cmd, capture_output=True, text=True, check=False).stdout.strip()
-    except OSError:
-        return ""
-
-
-def versions():
-    out = {}
-    for p in ("grid2op", "lightsim2grid", "pandapower", "numpy"):
-        try:
-            out[p] = md.version(p)
-        except md.PackageNotFoundError:
-            out[p] = None
-    return out
-
-
-def cpu_model():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def fmt(x):
@@ -524,27 +494,9 @@ def main():
         sys.exit(f"{binary} not found: build it first (cargo build --release)")
 
     # snapshot of the binary: the lead may rebuild it during the run
-    st = binary.stat()
-    tmpdir = tempfile.mkdtemp(prefix="gs_envbench_")
-    snap = Path(tmpdir) / "gridsentry"
-    shutil.copy2(binary, snap)
-    sha = hashlib.sha256(snap.read_bytes()).hexdigest()[:16]
-    commit = sh(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"])
-    dirty = sh(["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"])
-    meta = {
-        "date_utc": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
-        "host_cpu": cpu_model(),
-        "nproc": os.cpu_count(),
-        "loadavg_start": os.getloadavg(),
-        "python": platform.python_version(),
-        "versions": versions(),
-        "gridsentry_version": sh([str(snap), "--version"]),
-        "gridsentry_binary": str(binary),
-        "gridsentry_binary_mtime_utc": dt.datetime.fromtimestamp(st.st_mtime, dt.timezone.utc)
-        .strftime("%Y-%m-%d %H:%M:%S UTC"),
-        "gridsentry_binary_sha256_16": sha,
-        "git_commit": commit,
-        "git_worktree_modified_files": len(dirty.splitlines()) if dirty else 0,
+    st, tmpdir, snap = bench.snapshot(binary, "gs_envbench_")
+    meta = bench.run_meta(binary, st, snap, ("grid2op", "lightsim2grid", "pandapower", "numpy"))
+    meta.update({
         "repeats": args.repeats,
         "gs_reps": args.gs_reps,
         "gs_stat": args.gs_stat,
@@ -554,16 +506,14 @@ def main():
         "lookahead": args.lookahead,
         "p_topo": P_TOPO,
         "p_line": P_LINE,
-    }
+    })
     v = meta["versions"]
     print("# gridsentry episode vs grid2op + LightSimBackend: env steps per second, one core")
     print(f"# date {meta['date_utc']}; CPU {meta['host_cpu']}, nproc {meta['nproc']}, "
           f"load avg {meta['loadavg_start'][0]:.2f}; Python {meta['python']}")
     print(f"# grid2op {v['grid2op']}, lightsim2grid {v['lightsim2grid']}, pandapower {v['pandapower']}, "
           f"numpy {v['numpy']}")
-    print(f"# {meta['gridsentry_version']}: git {commit}"
-          f"{' (+%d modified tracked files)' % meta['git_worktree_modified_files'] if dirty else ''}, "
-          f"binary mtime {meta['gridsentry_binary_mtime_utc']}, sha256 {sha}… (snapshot copy used)")
+    print(bench.binary_line(meta))
     print(f"# medians of {args.repeats} measurements; gs steps/s = (steps_T-1)/(t_T-t_1), process wall "
           f"times, each the {args.gs_stat} of {args.gs_reps} runs; ratio = gs/g2op (>1: gridsentry faster)",
           flush=True)
@@ -599,11 +549,7 @@ def main():
             rows.append(row)
         env.close()
 
-    st2 = binary.stat() if binary.exists() else None
-    meta["total_wall_s"] = time.perf_counter() - t_all
-    meta["loadavg_end"] = os.getloadavg()
-    meta["binary_changed_during_run"] = st2 is None or st2.st_mtime != st.st_mtime
-    shutil.rmtree(tmpdir, ignore_errors=True)
+    bench.end_meta(meta, binary, st, t_all, tmpdir)
 
     print_tables(rows, meta, args.markdown)
     if args.json:
@@ -648,35 +594,22 @@ def print_tables(rows, meta, markdown):
                                                         else f" ({r['gs_python_steps']} steps)"),
                      (fmt(r["gs_python_steps_per_s"] / r["g2op_steps_per_s"]) + "×")
                      if r["gs_python_steps_per_s"] and r["g2op_steps_per_s"] else "–"])
-    w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(hdr)]
-    print()
-    print("  ".join(h.rjust(w[i]) for i, h in enumerate(hdr)))
-    for b in body:
-        print("  ".join(c.rjust(w[i]) for i, c in enumerate(b)))
+    bench.print_aligned(hdr, body)
     print("\nratio = gridsentry steps/s / grid2op steps/s: > 1 means gridsentry is FASTER.")
     print(f"gs t_T-t_1 = the wall time the gridsentry rate rests on (summed over episodes, {meta['gs_stat']} "
           "of runs, median of repeats); (noisy) = the repeats spread by more than 1.5x or one had "
           "t_T <= t_1; unresolved = they spread by more than 3x (or most had t_T <= t_1): the steps "
           "are lost in the process start-up noise.")
-    print(f"load average: {meta['loadavg_start'][0]:.2f} at start, {meta['loadavg_end'][0]:.2f} at end "
-          f"({meta['nproc']} CPUs); total {meta['total_wall_s']:.0f} s")
-    if meta["binary_changed_during_run"]:
-        print("\nNOTE: the gridsentry binary was rebuilt during the run; numbers are from the snapshot "
-              "taken at the start (mtime/sha above).")
+    bench.print_run_end(meta)
     if markdown:
         print()
-        print(f"gridsentry {meta['gridsentry_version'].split()[-1]} (git {meta['git_commit']}"
-              f"{', worktree modified' if meta['git_worktree_modified_files'] else ''}, binary "
-              f"{meta['gridsentry_binary_mtime_utc']}, sha256 {meta['gridsentry_binary_sha256_16']}…) vs "
+        print(bench.markdown_binary(meta) + f", sha256 {meta['gridsentry_binary_sha256_16']}…) vs "
               f"grid2op {meta['versions']['grid2op']} + LightSimBackend (lightsim2grid "
               f"{meta['versions']['lightsim2grid']}); {meta['host_cpu']}, {meta['nproc']} CPUs; "
               f"{meta['date_utc']}. Medians of {meta['repeats']} measurements; "
               "ratio = gs/g2op, > 1 = gridsentry faster.")
         print()
-        print("| " + " | ".join(hdr) + " |")
-        print("|" + "|".join("---" if i in (0, 1) else "---:" for i in range(len(hdr))) + "|")
-        for b in body:
-            print("| " + " | ".join(b) + " |")
+        bench.print_markdown(hdr, body, (0, 1))
 
 
 if __name__ == "__main__":

@@ -205,6 +205,43 @@ def play(env, obs, agent, script=None, recorder=None, n_steps=None):
     return lines, survived
 
 
+def opponent_header(env, opponent_class):
+    """The header's opponent fields every opponent class has: its budget and attack timings as
+    grid2op set them, the attackable lines by name and id."""
+    kw = env._kwargs_opponent
+    return {
+        "opponent_class": opponent_class,
+        "opponent_budget_class": env._opponent_budget_class.__name__,
+        "opponent_attack_cooldown": int(env._opponent_attack_cooldown),
+        "opponent_attack_duration": int(env._opponent_attack_duration),
+        "opponent_budget_per_ts": float(env._opponent_budget_per_ts),
+        "opponent_init_budget": float(env._opponent_init_budget),
+        "lines_attacked": list(kw["lines_attacked"]),
+        "lines_attacked_ids": [int(np.nonzero(env.name_line == n)[0][0]) for n in kw["lines_attacked"]],
+    }
+
+
+def record_draws(env):
+    """Records the opponent's draws from its RNG (`DrawRecorder` in place of its `space_prng`)."""
+    recorder = DrawRecorder(env._opponent.space_prng)
+    env._opponent.space_prng = recorder
+    return recorder
+
+
+def play_and_write(out, name, env, obs, header, agent, script=None, recorder=None, n_steps=None, opponent=False):
+    """The reset line, then the episode from the reset observation `obs` (`play`); the header's
+    `survived` and `steps` filled in, the fixture written to `out` and the env closed. Returns the
+    header and the lines."""
+    lines = [reset_line(obs, env, [] if opponent else None)]
+    steps, survived = play(env, obs, agent, script, recorder, n_steps)
+    lines += steps
+    header["survived"] = survived
+    header["steps"] = len(lines) - 1
+    write_fixture(out, name, header, lines)
+    env.close()
+    return header, lines
+
+
 def write_fixture(out, name, header, lines):
     """out/name.jsonl.bz2: the header line, then one line per step (bzip2 level 9)."""
     os.makedirs(out, exist_ok=True)
@@ -219,9 +256,10 @@ def summary(header, lines):
     att = []
     prev = []
     for r in lines[1:]:
-        if r["opponent_attack_line"] and r["opponent_attack_line"] != prev:
-            att.append(f"t{r['step']}:{r['opponent_attack_line']}")
-        prev = r["opponent_attack_line"]
+        line = r.get("opponent_attack_line")  # absent from the fixtures of a grid without opponent
+        if line and line != prev:
+            att.append(f"t{r['step']}:{line}")
+        prev = line
     flags = []
     for key in ("is_illegal", "is_ambiguous", "failed_redispatching"):
         ts = [r["step"] for r in lines[1:] if r[key]]

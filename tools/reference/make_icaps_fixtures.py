@@ -28,8 +28,6 @@ OpponentSpace refuses).
 import os
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import fixture_common as fc  # noqa: E402
@@ -50,15 +48,7 @@ def header_of(name, env, chronic_index, seed, agent, opponent, notes):
         kw = env._kwargs_opponent
         o = env._opponent
         h["opponent"] = {
-            "opponent_class": "GeometricOpponent",
-            "opponent_budget_class": env._opponent_budget_class.__name__,
-            "opponent_attack_cooldown": int(env._opponent_attack_cooldown),
-            "opponent_attack_duration": int(env._opponent_attack_duration),
-            "opponent_budget_per_ts": float(env._opponent_budget_per_ts),
-            "opponent_init_budget": float(env._opponent_init_budget),
-            "lines_attacked": list(kw["lines_attacked"]),
-            "lines_attacked_ids": [int(np.nonzero(env.name_line == n)[0][0])
-                                   for n in kw["lines_attacked"]],
+            **fc.opponent_header(env, "GeometricOpponent"),
             "attack_every_xxx_hour": float(kw["attack_every_xxx_hour"]),
             "average_attack_duration_hour": float(kw["average_attack_duration_hour"]),
             "minimum_attack_duration_hour": float(kw["minimum_attack_duration_hour"]),
@@ -78,19 +68,9 @@ def header_of(name, env, chronic_index, seed, agent, opponent, notes):
 def run(name, chronic_index, agent, seed=0, opponent=False, script=None, notes="", out=OUT):
     env = fc.make_env(DATA, opponent)
     obs = env.reset(seed=seed, options={"time serie id": chronic_index})
-    recorder = None
-    if opponent:
-        recorder = fc.DrawRecorder(env._opponent.space_prng)
-        env._opponent.space_prng = recorder
+    recorder = fc.record_draws(env) if opponent else None
     header = header_of(name, env, chronic_index, seed, agent, opponent, notes)
-    lines = [fc.reset_line(obs, env, [] if opponent else None)]
-    steps, survived = fc.play(env, obs, agent, script, recorder)
-    lines += steps
-    header["survived"] = survived
-    header["steps"] = len(lines) - 1
-    fc.write_fixture(out, name, header, lines)
-    env.close()
-    return header, lines
+    return fc.play_and_write(out, name, env, obs, header, agent, script, recorder, opponent=opponent)
 
 
 def fixture_specs():

@@ -34,8 +34,6 @@ import itertools
 import os
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import fixture_common as fc  # noqa: E402
@@ -53,15 +51,7 @@ def header_of(name, env, chronic_index, agent, opponent, notes):
         assert env._opponent_class is WeightedRandomOpponent
         kw = env._kwargs_opponent
         h["opponent"] = {
-            "opponent_class": "WeightedRandomOpponent",
-            "opponent_budget_class": env._opponent_budget_class.__name__,
-            "opponent_attack_cooldown": int(env._opponent_attack_cooldown),
-            "opponent_attack_duration": int(env._opponent_attack_duration),
-            "opponent_budget_per_ts": float(env._opponent_budget_per_ts),
-            "opponent_init_budget": float(env._opponent_init_budget),
-            "lines_attacked": list(kw["lines_attacked"]),
-            "lines_attacked_ids": [int(np.nonzero(env.name_line == n)[0][0])
-                                   for n in kw["lines_attacked"]],
+            **fc.opponent_header(env, "WeightedRandomOpponent"),
             "rho_normalization": [float(x) for x in kw["rho_normalization"]],
             "attack_period": int(kw["attack_period"]),
         }
@@ -71,19 +61,9 @@ def header_of(name, env, chronic_index, agent, opponent, notes):
 def run(name, chronic_index, agent, n_steps=None, opponent=False, script=None, notes="", out=OUT):
     env = fc.make_env(DATA, opponent)
     obs = env.reset(seed=0, options={"time serie id": chronic_index})
-    recorder = None
-    if opponent:
-        recorder = fc.DrawRecorder(env._opponent.space_prng)
-        env._opponent.space_prng = recorder
+    recorder = fc.record_draws(env) if opponent else None
     header = header_of(name, env, chronic_index, agent, opponent, notes)
-    lines = [fc.reset_line(obs, env, [] if opponent else None)]
-    steps, survived = fc.play(env, obs, agent, script, recorder, n_steps)
-    lines += steps
-    header["survived"] = survived
-    header["steps"] = len(lines) - 1
-    fc.write_fixture(out, name, header, lines)
-    env.close()
-    return header, lines
+    return fc.play_and_write(out, name, env, obs, header, agent, script, recorder, n_steps, opponent)
 
 
 # ----------------------------------------------------------------------------------------------

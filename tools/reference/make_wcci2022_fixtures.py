@@ -6,6 +6,7 @@ Run from the repository root with the project venv:
     .venv/bin/python tools/reference/make_wcci2022_fixtures.py            # all fixtures
     .venv/bin/python tools/reference/make_wcci2022_fixtures.py --only dn_wcci2022_0
     .venv/bin/python tools/reference/make_wcci2022_fixtures.py --list
+    .venv/bin/python tools/reference/make_wcci2022_fixtures.py --only dn_wcci2022_0 --out /tmp/wcci  # elsewhere
 
 Versions: grid2op 1.12.6, lightsim2grid 1.2.0 (tools/requirements.txt).
 
@@ -27,12 +28,8 @@ The format is the one of make_track1_fixtures.py (same float32 shortest decimals
 `storage_power`, `curtailment_limit`, `gen_p_before_curtail`); the header also holds the storage
 names and characteristics as grid2op read them, so the Rust side can check it reads the same.
 """
-import argparse
-import bz2
-import json
 import os
 import sys
-import time
 import warnings
 
 import numpy as np
@@ -45,6 +42,7 @@ from grid2op.Opponent import get_kwargs_no_opponent  # noqa: E402
 from grid2op.Reward import L2RPNReward  # noqa: E402
 from lightsim2grid import LightSimBackend  # noqa: E402
 
+import fixture_common as fc  # noqa: E402
 from fixture_common import blist, f32list, ilist, to_g2op  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
@@ -69,16 +67,9 @@ def make_env():
 
 
 def obs_fields(obs):
+    """fixture_common's observation fields and the storage and curtailment ones."""
     return {
-        "rho": f32list(obs.rho),
-        "line_status": blist(obs.line_status),
-        "topo_vect": ilist(obs.topo_vect),
-        "gen_p": f32list(obs.gen_p),
-        "actual_dispatch": f32list(obs.actual_dispatch),
-        "target_dispatch": f32list(obs.target_dispatch),
-        "timestep_overflow": ilist(obs.timestep_overflow),
-        "time_before_cooldown_line": ilist(obs.time_before_cooldown_line),
-        "time_before_cooldown_sub": ilist(obs.time_before_cooldown_sub),
+        **fc.obs_fields(obs),
         "storage_charge": f32list(obs.storage_charge),
         "storage_power": f32list(obs.storage_power),
         "storage_power_target": f32list(obs.storage_power_target),
@@ -113,7 +104,7 @@ def header_of(name, env, chronic_index, agent, notes):
     }
 
 
-def run(name, chronic_index, agent, n_steps=None, script=None, notes=""):
+def run(name, chronic_index, agent, n_steps=None, script=None, notes="", out=OUT):
     if callable(script):
         script = script()
     env = make_env()
@@ -147,10 +138,7 @@ def run(name, chronic_index, agent, n_steps=None, script=None, notes=""):
             survived = t
     header["survived"] = survived
     header["steps"] = len(lines) - 1
-    os.makedirs(OUT, exist_ok=True)
-    text = json.dumps(header) + "\n" + "".join(json.dumps(r) + "\n" for r in lines)
-    with open(os.path.join(OUT, name + ".jsonl.bz2"), "wb") as fh:
-        fh.write(bz2.compress(text.encode(), compresslevel=9))
+    fc.write_fixture(out, name, header, lines)
     env.close()
     return header, lines
 
@@ -249,38 +237,9 @@ def fixture_specs():
     }
 
 
-def summary(header, lines):
-    flags = []
-    for key in ("is_illegal", "is_ambiguous", "failed_redispatching"):
-        ts = [r["step"] for r in lines[1:] if r[key]]
-        if ts:
-            flags.append(f"{key}@{ts}")
-    if lines[-1]["exception"]:
-        flags.append("game over: " + lines[-1]["exception"][0][:60])
-    return (f"{header['fixture']}: steps={header['steps']} survived={header['survived']} "
-            f"sum_reward={sum(r['reward'] for r in lines[1:]):.4f} " + "; ".join(flags))
-
-
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--only", nargs="+", metavar="NAME")
-    ap.add_argument("--list", action="store_true")
-    args = ap.parse_args()
     specs = fixture_specs()
-    names = list(specs)
-    if args.list:
-        print("\n".join(names))
-        return 0
-    wanted = args.only or names
-    bad = [n for n in wanted if n not in names]
-    if bad:
-        print(f"unknown fixture(s): {bad}; known: {names}", file=sys.stderr)
-        return 2
-    for n in wanted:
-        t0 = time.time()
-        header, lines = run(n, **specs[n])
-        print(summary(header, lines) + f" [{time.time() - t0:.1f}s]", flush=True)
-    return 0
+    return fc.main(__doc__, list(specs), OUT, lambda n, out: fc.summary(*run(n, **specs[n], out=out)))
 
 
 if __name__ == "__main__":
