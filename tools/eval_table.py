@@ -105,6 +105,33 @@ def pooled(runs: list[dict]) -> dict:
     return res
 
 
+def add_rerun_arguments(ap, table_file: str, kept_if: str, ray_nodes_need: str):
+    """`--only`, `--columns` and `--ray-address`, the same for both tables: the cells not re-run
+    are kept from OUT/`table_file` (made with the settings `kept_if`)."""
+    ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
+                    f"kept from OUT/{table_file} ({kept_if})")
+    ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
+                    f"retraining adversary_test); the other cells are kept from OUT/{table_file}")
+    ap.add_argument("--ray-address", default=None, help="spread the cells over Ray workers: \"\" = a local "
+                    "instance on 127.0.0.1 (one worker per core), HOST:PORT = that cluster (each node needs the "
+                    f"repository and {ray_nodes_need} at the same path); default: one after the other here")
+
+
+def column_names(text: str, columns) -> set[str]:
+    """`--columns`' comma-separated names, each one of `columns` (the table's `COLUMNS`)."""
+    names = {c.strip() for c in text.split(",") if c.strip()}
+    if names - {c for c, _ in columns}:
+        raise SystemExit(f"--columns: no column named {sorted(names - {c for c, _ in columns})}")
+    return names
+
+
+def kept_cell(kept: dict, row: str, column: str):
+    """The cell of the kept table's `row` in a column `--columns` does not re-run."""
+    if column not in kept.get(row, {}).get("cells", {}):
+        raise SystemExit(f"--columns: row {row!r} has no {column!r} cell to keep; run it too")
+    return kept[row]["cells"][column]
+
+
 def row_names(text: str, names: list[str]) -> set[str]:
     """`--only`'s comma-separated row names; a name that itself holds a comma ("Adv-TPPO
     (guarded, rho only)") is matched whole: pieces are joined back while they make a known
@@ -136,13 +163,7 @@ def main():
     ap.add_argument("--label", default=None, help="dataset name shown in the table and chart")
     ap.add_argument("--random-seeds", default="0,100,200,300,400",
                     help="attack seeds of the random column, pooled (one draw of attack sequences is noisy)")
-    ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
-                    "kept from OUT/table.json (same dataset, episodes and seed)")
-    ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
-                    "retraining adversary_test); the other cells are kept from OUT/table.json")
-    ap.add_argument("--ray-address", default=None, help="spread the cells over Ray workers: \"\" = a local "
-                    "instance on 127.0.0.1 (one worker per core), HOST:PORT = that cluster (each node needs the "
-                    "repository and target/release/gridsentry at the same path); default: one after the other here")
+    add_rerun_arguments(ap, "table.json", "same dataset, episodes and seed", "target/release/gridsentry")
     args = ap.parse_args()
     label = args.label or args.dataset
     if not BIN.exists():
@@ -154,9 +175,7 @@ def main():
     table = {"dataset": args.dataset, "episodes_requested": args.episodes, "seed": args.seed,
              "random_seeds": random_seeds, "rows": [], "skipped": []}
     only = row_names(args.only, [name for name, _, _ in ROWS])
-    columns = {c.strip() for c in args.columns.split(",") if c.strip()}
-    if columns - {c for c, _ in COLUMNS}:
-        raise SystemExit(f"--columns: no column named {sorted(columns - {c for c, _ in COLUMNS})}")
+    columns = column_names(args.columns, COLUMNS)
     kept = {}
     if only or columns:
         unknown = only - {name for name, _, _ in ROWS}
@@ -192,9 +211,7 @@ def main():
         row = {"row": name, "agent": agent, "flags": extra, "cells": {}}
         for col, adversary in COLUMNS:
             if columns and col not in columns:
-                if col not in kept.get(name, {}).get("cells", {}):
-                    raise SystemExit(f"--columns: row {name!r} has no {col!r} cell to keep; run it too")
-                row["cells"][col] = kept[name]["cells"][col]
+                row["cells"][col] = kept_cell(kept, name, col)
                 continue
             if adversary.endswith(".onnx") and not (ROOT / adversary).exists():
                 continue

@@ -41,7 +41,7 @@ from lightsim2grid import LightSimBackend  # noqa: E402
 
 import grid2op_opponent  # noqa: E402
 import outputs  # noqa: E402
-from eval_table import row_names  # noqa: E402  (one --only parser for both tables)
+from eval_table import add_rerun_arguments, column_names, kept_cell, row_names  # noqa: E402  (shared by both tables)
 from grid2op_agent import GridsentryAgent  # noqa: E402
 
 ROWS = [
@@ -162,13 +162,7 @@ def main():
                     help="write the PPO_SB3 figures into models/ppo_sb3/PPO_SB3.json itself (with --force)")
     ap.add_argument("--force", action="store_true", help="allow replacing files git tracks")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    ap.add_argument("--only", default="", help="comma-separated row names to re-run; the other rows are "
-                    "kept from OUT/grid2op_table.json (same dataset)")
-    ap.add_argument("--columns", default="", help="comma-separated columns to re-run (e.g. learned, after "
-                    "retraining adversary_test); the other cells are kept from OUT/grid2op_table.json")
-    ap.add_argument("--ray-address", default=None, help="spread the cells over Ray workers: \"\" = a local "
-                    "instance on 127.0.0.1 (one worker per core), HOST:PORT = that cluster (each node needs the "
-                    "repository and the dataset at the same path); default: one after the other here")
+    add_rerun_arguments(ap, "grid2op_table.json", "same dataset", "the dataset")
     args = ap.parse_args()
     out = ROOT / args.out
     targets = [out / "grid2op_table.json", out / "grid2op_table.md", out / "PPO_SB3.json"]
@@ -192,9 +186,7 @@ def main():
              "episodes_from": args.episodes_from, "rows": []}
     skipped = []
     only = row_names(args.only, [name for name, _ in ROWS])
-    columns = {c.strip() for c in args.columns.split(",") if c.strip()}
-    if columns - {c for c, _ in COLUMNS}:
-        raise SystemExit(f"--columns: no column named {sorted(columns - {c for c, _ in COLUMNS})}")
+    columns = column_names(args.columns, COLUMNS)
     kept = {}
     pending = []  # (row name, row, column, its run_cell call): run after the walk, here or on Ray
     made = []  # the rows run (not kept) by this call
@@ -230,9 +222,7 @@ def main():
         made.append(row)
         for column, adversary in COLUMNS:
             if columns and column not in columns:
-                if column not in kept.get(name, {}).get("cells", {}):
-                    raise SystemExit(f"--columns: row {name!r} has no {column!r} cell to keep; run it too")
-                row["cells"][column] = kept[name]["cells"][column]
+                row["cells"][column] = kept_cell(kept, name, column)
                 continue
             row["cells"][column] = None  # filled below, in this column order
             pending.append((name, row, column, (args.dataset, agent_spec, adversary, column_episodes[column],

@@ -63,6 +63,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))  # fixture_common
 import bench_common as bench  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
@@ -141,17 +142,6 @@ def draw_action(rng, env, masks):
     return {}
 
 
-def to_g2op(d):
-    """JSON dict -> the dict given to env.action_space (substations_id pairs must be tuples)."""
-    out = {}
-    for k, v in d.items():
-        if k in ("set_bus", "change_bus") and isinstance(v, dict) and "substations_id" in v:
-            v = dict(v)
-            v["substations_id"] = [(int(s), list(t)) for s, t in v["substations_id"]]
-        out[k] = v
-    return out
-
-
 def plain_sequence(env, masks, T, seed):
     import numpy as np
 
@@ -165,6 +155,7 @@ def veto_sequence(env, masks, T, seed, reset_opts, lookahead):
     forward with the chosen actions (not timed). After a real game over the remaining steps are
     plain draws (only used if the other engine survives that step)."""
     import numpy as np
+    from fixture_common import to_g2op  # imports grid2op
 
     rng = np.random.default_rng(seed)
     env.reset(seed=0, options=reset_opts)
@@ -289,6 +280,7 @@ def measure(case, agent, env, chronic_name, T, snap, tmpdir, args, reset_opts):
     ds_dir, _ = CASES[case]
     masks = sub_line_masks(env)
     import gridsentry
+    from fixture_common import to_g2op  # imports grid2op
 
     py_env = gridsentry.Env({"dataset": str(REPO / ds_dir)})
     if agent == "do-nothing":
