@@ -127,11 +127,10 @@ def reset_line(obs, env, draws):
     return {k: rec[k] for k in STEP_KEYS}
 
 
-def step_line(t, action_dict, obs, reward, done, info, env, draws):
+def step_record(t, action_dict, reward, done, info):
+    """A step's outcome fields (rewards as float32) and whether it ended the game (done with an
+    exception)."""
     exc = [str(e) for e in info["exception"]]
-    game_over = bool(done) and len(exc) > 0
-    assert int(obs.current_step) == t, (obs.current_step, t)
-    att = info.get("opponent_attack_line")
     rec = {
         "step": t, "action": action_dict, "reward": float(np.float32(reward)),
         "reward_l2rpn": float(np.float32(info["rewards"]["l2rpn"])), "done": bool(done),
@@ -139,6 +138,13 @@ def step_line(t, action_dict, obs, reward, done, info, env, draws):
         "is_ambiguous": bool(info["is_ambiguous"]),
         "failed_redispatching": bool(info["failed_redispatching"]),
     }
+    return rec, bool(done) and len(exc) > 0
+
+
+def step_line(t, action_dict, obs, reward, done, info, env, draws):
+    assert int(obs.current_step) == t, (obs.current_step, t)
+    att = info.get("opponent_attack_line")
+    rec, game_over = step_record(t, action_dict, reward, done, info)
     if game_over:
         rec.update({k: None for k in OBS_KEYS})
     else:

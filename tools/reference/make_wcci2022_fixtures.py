@@ -122,16 +122,8 @@ def run(name, chronic_index, agent, n_steps=None, script=None, notes="", out=OUT
             break
         ad = {} if agent == "do-nothing" else script.get(t, {})
         obs, reward, done, info = env.step(env.action_space(to_g2op(ad)))
-        exc = [str(e) for e in info["exception"]]
-        game_over = bool(done) and len(exc) > 0
-        rec = {
-            "step": t, "action": ad, "reward": float(np.float32(reward)),
-            "reward_l2rpn": float(np.float32(info["rewards"]["l2rpn"])), "done": bool(done),
-            "exception": exc, "is_illegal": bool(info["is_illegal"]),
-            "is_ambiguous": bool(info["is_ambiguous"]),
-            "failed_redispatching": bool(info["failed_redispatching"]),
-            "disc_lines": ilist(info["disc_lines"]),
-        }
+        rec, game_over = fc.step_record(t, ad, reward, done, info)
+        rec["disc_lines"] = ilist(info["disc_lines"])
         rec.update({k: None for k in OBS_KEYS} if game_over else obs_fields(obs))
         lines.append({k: rec[k] for k in STEP_KEYS})
         if not game_over:
