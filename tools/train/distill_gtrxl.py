@@ -119,13 +119,7 @@ def pick(logits: torch.Tensor, masks: torch.Tensor, sample: torch.Tensor) -> tor
 
 
 def train(args: Args) -> dict:
-    if not (args.epochs or args.total_steps or args.max_wall_s):
-        raise SystemExit("set --epochs, --total-steps or --max-wall-s")
-    torch.set_num_threads(args.threads)
-    np.random.seed(args.seed)
-    torch.manual_seed(args.seed)
-    run_dir = pathlib.Path(args.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = loop.start_run(args)
 
     venv = common.make_vec_env(args)
     teacher = load_teacher(args.teacher, venv)

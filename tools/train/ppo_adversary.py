@@ -84,13 +84,7 @@ def game_config(args: Args) -> dict:
 
 
 def train(args: Args) -> dict:
-    if not (args.epochs or args.total_steps or args.max_wall_s):
-        raise SystemExit("set --epochs, --total-steps or --max-wall-s")
-    torch.set_num_threads(args.threads)
-    np.random.seed(args.seed)
-    torch.manual_seed(args.seed)
-    run_dir = pathlib.Path(args.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = loop.start_run(args)
     # with --workers the learner's game is one env for the metadata (sizes, episodes, lines)
     game = ray_rollout.AdversaryGame(game_config(args), 1 if args.workers else args.num_envs, args.seed)
     n, t_len = args.num_envs, args.num_steps

@@ -1,9 +1,11 @@
 """The epoch loop the learners share (ppo.py, ppo_gtrxl.py, ppo_adversary.py, distill_gtrxl.py):
-when a run stops (`run_over`), the learning-rate annealing, the progress bar, the clipped PPO loss
-of a minibatch and the update passes over a batch (`ppo_update`, CleanRL's), the loss metrics of
-an epoch, the end of an epoch (bar, periodic checkpoint) and of a run (final checkpoint, logger
-and rollout pool closed)."""
+a run's start (`start_run`: bounds, threads, seeds, folder), when it stops (`run_over`), the
+learning-rate annealing, the progress bar, the clipped PPO loss of a minibatch and the update
+passes over a batch (`ppo_update`, CleanRL's), the loss metrics of an epoch, the end of an epoch
+(bar, periodic checkpoint) and of a run (final checkpoint, logger and rollout pool closed)."""
 from __future__ import annotations
+
+import pathlib
 
 import numpy as np
 import torch
@@ -11,6 +13,19 @@ from torch.distributions import Categorical
 
 import gtrxl
 import train_common as common
+
+
+def start_run(args) -> pathlib.Path:
+    """A run's start: its length is bounded, the torch threads set, numpy's and torch's RNGs
+    seeded with `--seed`; returns the run folder, created."""
+    if not (args.epochs or args.total_steps or args.max_wall_s):
+        raise SystemExit("set --epochs, --total-steps or --max-wall-s")
+    torch.set_num_threads(args.threads)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    run_dir = pathlib.Path(args.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return run_dir
 
 
 def run_over(args, epoch: int, global_step: int, clock) -> bool:
