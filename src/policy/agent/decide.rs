@@ -7,10 +7,9 @@
 
 use std::time::Instant;
 
-use super::ranking::{masked_softmax, rank};
+use super::ranking::{Outcome, masked_softmax, rank};
 use super::{Agent, AgentError, Brain, Decision, Reason};
 use crate::env::Observation;
-use crate::env::action_table::TableAction;
 use crate::policy::simulation::max_rho;
 
 /// The policy's view of one decision: probabilities over the table (0 where illegal), the legal
@@ -261,17 +260,10 @@ impl Agent {
                 .map(|&k| (k, probs[k]))
                 .collect();
             self.add_remedies(obs, probs, &mut picks);
-            let mut outcomes = self.simulate_all(&picks);
-            rank(&mut outcomes);
-            self.simulate_outages(&mut outcomes, Some(exposed_now));
-            if let Some(best) = outcomes.first()
-                && !best.game_over
-                && best.max_rho < self.opts.safe_rho
-                && best.exposed < exposed_now
-            {
-                decision.index = best.index;
+            if let Some(outcomes) = self.guarding(&picks, exposed_now) {
+                decision.index = outcomes[0].index;
                 decision.reason = Reason::Guard;
-                decision.simulated_max_rho = best.max_rho;
+                decision.simulated_max_rho = outcomes[0].max_rho;
                 decision.candidates = outcomes;
                 decision.simulation_us = exposure_us + sim.elapsed().as_micros() as u64;
                 return;
@@ -417,17 +409,10 @@ impl Agent {
         self.exposed_last = exposed_now > 0;
         if exposed_now > 0 {
             let picks: Vec<(usize, f32)> = all.into_iter().filter(|&(k, _)| k != 0).collect();
-            let mut outcomes = self.simulate_all(&picks);
-            rank(&mut outcomes);
-            self.simulate_outages(&mut outcomes, Some(exposed_now));
-            if let Some(best) = outcomes.first()
-                && !best.game_over
-                && best.max_rho < self.opts.safe_rho
-                && best.exposed < exposed_now
-            {
-                decision.index = best.index;
+            if let Some(mut outcomes) = self.guarding(&picks, exposed_now) {
+                decision.index = outcomes[0].index;
                 decision.reason = Reason::Guard;
-                decision.simulated_max_rho = best.max_rho;
+                decision.simulated_max_rho = outcomes[0].max_rho;
                 outcomes.truncate(self.opts.top_k.max(1));
                 decision.candidates = outcomes;
                 decision.simulation_us = sim.elapsed().as_micros() as u64;
@@ -438,6 +423,19 @@ impl Agent {
         if decision.index == 0 {
             self.recover_reference(obs, current, decision, sim);
         }
+    }
+
+    /// The candidates `picks` simulated, ranked and weighed by their exposure to outages, best
+    /// first, when the best one ends no game, stays below `safe_rho` and is less exposed than the
+    /// grid now (`exposed_now`); `None` otherwise.
+    fn guarding(&mut self, picks: &[(usize, f32)], exposed_now: u32) -> Option<Vec<Outcome>> {
+        let mut outcomes = self.simulate_all(picks);
+        rank(&mut outcomes);
+        self.simulate_outages(&mut outcomes, Some(exposed_now));
+        let best = outcomes.first()?;
+        let guards =
+            !best.game_over && best.max_rho < self.opts.safe_rho && best.exposed < exposed_now;
+        guards.then_some(outcomes)
     }
 
     /// On a safe grid with nothing else to do (`decide_greedy_guarded`): merge a split substation
@@ -451,21 +449,7 @@ impl Agent {
         decision: &mut Decision,
         sim: Instant,
     ) {
-        let layout = &self.env.layout;
-        let picks: Vec<(usize, f32)> = self
-            .table
-            .table
-            .actions
-            .iter()
-            .enumerate()
-            .filter(|(k, a)| {
-                self.mask[*k]
-                    && matches!(a, TableAction::SetSubstation { sub, buses }
-                        if buses.iter().all(|&b| b == 1)
-                            && layout.sub_positions(*sub).any(|p| obs.topo_vect.get(p).copied() == Some(2)))
-            })
-            .map(|(k, _)| (k, 0.0))
-            .collect();
+        let picks = self.reference_merges(&obs.topo_vect);
         if picks.is_empty() {
             return;
         }

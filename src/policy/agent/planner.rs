@@ -18,7 +18,6 @@ use std::time::Instant;
 use super::ranking::{Outcome, bounded_counts, rank};
 use super::{Agent, Brain};
 use crate::env::Observation;
-use crate::env::action_table::TableAction;
 
 /// `[agent.planner]` in the configuration (ranges checked by `Config::validate`).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -240,22 +239,7 @@ impl Agent {
         if !(self.planning() && self.opts.planner.recover_reference) {
             return None;
         }
-        let layout = &self.env.layout;
-        let topo = &self.env.observation().topo_vect;
-        let picks: Vec<(usize, f32)> = self
-            .table
-            .table
-            .actions
-            .iter()
-            .enumerate()
-            .filter(|(k, a)| {
-                self.mask[*k]
-                    && matches!(a, TableAction::SetSubstation { sub, buses }
-                        if buses.iter().all(|&b| b == 1)
-                            && layout.sub_positions(*sub).any(|p| topo.get(p).copied() == Some(2)))
-            })
-            .map(|(k, _)| (k, 0.0))
-            .collect();
+        let picks = self.reference_merges(&self.env.observation().topo_vect);
         if picks.is_empty() {
             return None;
         }

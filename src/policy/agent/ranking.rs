@@ -145,18 +145,33 @@ pub(super) fn bounded_counts(
 }
 
 impl Agent {
-    /// The legal reconnection whose simulation gives the lowest max rho, if it keeps the grid
-    /// below max(current, safe_rho) and does not end the game.
-    pub(super) fn best_reconnection(&mut self, current: f64) -> Option<Outcome> {
-        let picks: Vec<(usize, f32)> = self
-            .table
+    /// The legal table actions that `keep` accepts, as candidates without a probability.
+    pub(super) fn masked_picks(&self, keep: impl Fn(&TableAction) -> bool) -> Vec<(usize, f32)> {
+        self.table
             .table
             .actions
             .iter()
             .enumerate()
-            .filter(|(k, a)| matches!(a, TableAction::Reconnect { .. }) && self.mask[*k])
+            .filter(|(k, a)| self.mask[*k] && keep(a))
             .map(|(k, _)| (k, 0.0))
-            .collect();
+            .collect()
+    }
+
+    /// The legal merges of a split substation back onto busbar 1: the actions setting every
+    /// element of a substation that has one on busbar 2 in `topo_vect` to busbar 1.
+    pub(super) fn reference_merges(&self, topo_vect: &[i32]) -> Vec<(usize, f32)> {
+        let layout = &self.env.layout;
+        self.masked_picks(|a| {
+            matches!(a, TableAction::SetSubstation { sub, buses }
+                if buses.iter().all(|&b| b == 1)
+                    && layout.sub_positions(*sub).any(|p| topo_vect.get(p).copied() == Some(2)))
+        })
+    }
+
+    /// The legal reconnection whose simulation gives the lowest max rho, if it keeps the grid
+    /// below max(current, safe_rho) and does not end the game.
+    pub(super) fn best_reconnection(&mut self, current: f64) -> Option<Outcome> {
+        let picks = self.masked_picks(|a| matches!(a, TableAction::Reconnect { .. }));
         if picks.is_empty() {
             return None;
         }
