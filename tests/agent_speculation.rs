@@ -25,11 +25,7 @@ fn eval_agent(agent: &str, adversary: &str, config: Option<&std::path::Path>) ->
     let out = eval_command(agent, adversary, config)
         .output()
         .expect("run gridsentry eval");
-    assert!(
-        out.status.success(),
-        "eval of {agent} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ran(&out, &format!("eval of {agent}"));
     common::json_of_stdout(&String::from_utf8_lossy(&out.stdout))
 }
 
@@ -75,8 +71,8 @@ fn same_episodes(a: &Value, b: &Value, what: &str) {
 
 #[test]
 fn speculative_simulation_leaves_every_decision_unchanged() {
-    let dir = std::env::temp_dir().join(format!("gridsentry-spec-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let tmp = common::TempDir::new("spec");
+    let dir = tmp.path();
     let sequential = dir.join("sequential.toml");
     std::fs::write(&sequential, "[agent]\nparallel_simulation = false\n").expect("config");
     for adversary in ["models/adversary_test.onnx", "random"] {
@@ -113,7 +109,6 @@ fn speculative_simulation_leaves_every_decision_unchanged() {
         assert!(acted > 3, "too few actions to compare: {parallel}");
         same_episodes(&parallel, &one_thread, adversary);
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The planner with a simulation budget small enough to run out in some critical states (a time
@@ -122,8 +117,8 @@ const PLANNER: &str = "[agent.planner]\nenabled = true\nmax_simulations = 120\nm
 
 #[test]
 fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
-    let dir = std::env::temp_dir().join(format!("gridsentry-plan-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let tmp = common::TempDir::new("plan");
+    let dir = tmp.path();
     let config = |name: &str, text: &str| {
         let p = dir.join(name);
         std::fs::write(&p, text).expect("config");
@@ -183,18 +178,12 @@ fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
         .values()
         .filter_map(Value::as_u64)
         .sum();
-    let steps: u64 = t["episodes"]
-        .as_array()
-        .expect("episodes")
-        .iter()
-        .filter_map(|e| e["steps"].as_u64())
-        .sum();
+    let steps = steps_of(&t);
     assert!(
         decided >= steps,
         "{decided} recommendations for {steps} steps"
     );
     assert!(t["reasons"]["budget_exhausted"].as_u64().unwrap_or(0) > 0);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -204,8 +193,8 @@ fn memory_sidecar_leaves_every_decision_unchanged() {
         root.join("models/adv_tppo.memory.onnx").is_file(),
         "models/adv_tppo.memory.onnx is missing (tools/train/memory_sidecar.py)"
     );
-    let dir = std::env::temp_dir().join(format!("gridsentry-sidecar-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let tmp = common::TempDir::new("sidecar");
+    let dir = tmp.path();
     let config = |name: &str, text: &str| {
         let p = dir.join(name);
         std::fs::write(&p, text).expect("config");
@@ -247,12 +236,7 @@ fn memory_sidecar_leaves_every_decision_unchanged() {
         let memory_only = a["simulations"]["memory_only_decisions"]
             .as_u64()
             .expect("memory_only_decisions");
-        let steps: u64 = a["episodes"]
-            .as_array()
-            .expect("episodes")
-            .iter()
-            .filter_map(|e| e["steps"].as_u64())
-            .sum();
+        let steps = steps_of(&a);
         assert!(
             memory_only * least > steps,
             "{what}: only {memory_only} of {steps} decisions were memory-only"
@@ -261,14 +245,13 @@ fn memory_sidecar_leaves_every_decision_unchanged() {
         assert_eq!(a["simulations"]["run"], b["simulations"]["run"], "{what}");
         same_episodes(&a, &b, what);
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_sidecar_of_another_model_is_refused() {
     let root = common::root();
-    let dir = std::env::temp_dir().join(format!("gridsentry-badsidecar-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let tmp = common::TempDir::new("badsidecar");
+    let dir = tmp.path();
     for f in ["adv_tppo.onnx", "adv_tppo.json"] {
         std::fs::copy(root.join("models").join(f), dir.join(f)).expect("copy model");
     }
@@ -297,5 +280,14 @@ fn a_sidecar_of_another_model_is_refused() {
     std::fs::remove_file(&sidecar).expect("remove sidecar");
     // Without a sidecar the model loads and runs.
     eval_agent(agent, "none", None);
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The steps of every episode of an `eval --json` report.
+fn steps_of(report: &Value) -> u64 {
+    report["episodes"]
+        .as_array()
+        .expect("episodes")
+        .iter()
+        .filter_map(|e| e["steps"].as_u64())
+        .sum()
 }

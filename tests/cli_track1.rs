@@ -3,14 +3,12 @@
 //! grid lacks. The opponent's settings are read here from the dataset's config.py text (grid2op's
 //! source of them), not from gridsentry's parser.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{gridsentry, root};
 
 fn track1() -> String {
     root()
@@ -19,20 +17,8 @@ fn track1() -> String {
         .to_string()
 }
 
-fn gridsentry(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gridsentry"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("gridsentry runs")
-}
-
 fn json_of(out: &Output) -> Value {
-    assert!(
-        out.status.success(),
-        "gridsentry failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ran(&out, "gridsentry");
     let text = String::from_utf8_lossy(&out.stdout);
     let last = text.lines().last().expect("a JSON line");
     serde_json::from_str(last).expect("JSON")
@@ -149,51 +135,32 @@ fn default_attack_lines_follow_the_dataset() {
 /// the dataset adversary on a grid without an opponent, and an unknown adversary, are refused.
 #[test]
 fn bad_adversary_settings_are_refused_naming_the_dataset() {
-    let dir = std::env::temp_dir().join(format!("gridsentry-cli-track1-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let tmp = common::TempDir::new("cli-track1");
+    let dir = tmp.path();
     let cfg = dir.join("c.toml");
     std::fs::write(&cfg, "[sim]\nattack_lines = [\"1_3_3\"]\n").expect("write");
     let ds = track1();
     let cfg_s = cfg.display().to_string();
-    let out = gridsentry(&[
-        "eval",
-        "--dataset",
-        &ds,
-        "--split",
-        "train",
-        "--episodes",
-        "1",
-        "--adversary",
-        "random",
-        "--config",
-        &cfg_s,
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("l2rpn_neurips_2020_track1") && err.contains("\"1_3_3\""),
-        "{err}"
+    let eval_with = |adversary: &str| {
+        gridsentry(&[
+            "eval",
+            "--dataset",
+            &ds,
+            "--split",
+            "train",
+            "--episodes",
+            "1",
+            "--adversary",
+            adversary,
+            "--config",
+            &cfg_s,
+        ])
+    };
+    fails_saying(
+        &eval_with("random"),
+        &["l2rpn_neurips_2020_track1", "\"1_3_3\""],
     );
-    let out = gridsentry(&[
-        "eval",
-        "--dataset",
-        &ds,
-        "--split",
-        "train",
-        "--episodes",
-        "1",
-        "--adversary",
-        "dataset",
-        "--config",
-        &cfg_s,
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("adversary dataset") && err.contains("62_58_180"),
-        "{err}"
-    );
-    let _ = std::fs::remove_dir_all(&dir);
+    fails_saying(&eval_with("dataset"), &["adversary dataset", "62_58_180"]);
     let out = gridsentry(&[
         "episode",
         "--dataset",
@@ -203,16 +170,18 @@ fn bad_adversary_settings_are_refused_naming_the_dataset() {
         "--max-steps",
         "5",
     ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("rte_case14_realistic") && err.contains("declares no opponent"),
-        "{err}"
-    );
+    fails_saying(&out, &["rte_case14_realistic", "declares no opponent"]);
     let out = gridsentry(&["eval", "--adversary", "bogus", "--episodes", "1"]);
+    fails_saying(&out, &["dataset"]);
+}
+
+/// The command failed with every one of `needles` in its stderr.
+fn fails_saying(out: &std::process::Output, needles: &[&str]) {
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert!(err.contains("dataset"), "{err}");
+    assert!(!out.status.success(), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "{n:?} not in: {err}");
+    }
 }
 
 /// `episode --adversary dataset`: every attack lasts the config's 48 steps on one of its lines.
@@ -277,8 +246,8 @@ fn fnv1a(bytes: &[u8]) -> String {
 /// grid's with the stored reduced table's hash (of the file's bytes), and `inspect` reads it.
 #[test]
 fn demo_runs_track1_with_the_stored_table() {
-    let dir = std::env::temp_dir().join(format!("gridsentry-demo-track1-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let tmp = common::TempDir::new("demo-track1");
+    let dir = tmp.path();
     let ds = track1();
     let prefix = format!("gst1{}", std::process::id());
     let out = gridsentry(&[
@@ -296,11 +265,7 @@ fn demo_runs_track1_with_the_stored_table() {
         "--record",
         dir.to_str().expect("utf-8 path"),
     ]);
-    assert!(
-        out.status.success(),
-        "demo failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ran(&out, "demo");
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.contains("8 of 8 steps survived") && text.contains("8 recommendations"),
@@ -338,5 +303,4 @@ fn demo_runs_track1_with_the_stored_table() {
         (status["received"].as_u64(), status["rejected"].as_u64()),
         (Some(8), Some(0))
     );
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -51,12 +51,7 @@ fn a_diverging_power_flow_ends_the_episode_without_a_nan_observation() {
     let ds = grid2op::load(&dataset).expect("dataset loads");
     let mut env = Env::new(ds).expect("env");
     let adv = &header["adversary"];
-    let lines: Vec<String> = adv["attack_lines"]
-        .as_array()
-        .expect("attack_lines")
-        .iter()
-        .map(|l| l.as_str().expect("line name").to_string())
-        .collect();
+    let lines = common::string_list(&adv["attack_lines"], "attack_lines");
     let seed = header["seed"].as_u64().expect("seed");
     let grid = env.base.name.clone();
     let spec = AdversarySpec {

@@ -13,6 +13,8 @@ use gridsentry::env::scenario::Scenario;
 use gridsentry::env::{Action, Env};
 use gridsentry::grid::grid2op;
 
+mod common;
+
 fn tmp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gridsentry-gen-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -346,12 +348,7 @@ fn week_scenarios_draw_maintenance_from_the_rules() {
     rules["daily_proba_per_month_maintenance"][1] = 1.0.into();
     rules["max_daily_number_per_month_maintenance"][1] = 2.into();
     std::fs::write(&rules_path, rules.to_string()).expect("write rules");
-    let listed: Vec<String> = rules["line_to_maintenance"]
-        .as_array()
-        .expect("lines")
-        .iter()
-        .map(|v| v.as_str().expect("name").to_string())
-        .collect();
+    let listed = common::string_list(&rules["line_to_maintenance"], "line_to_maintenance");
     let src = grid2op::load(&strict).expect("a dataset whose maintenance is drawn loads");
     let out2 = tmp("wcci-drawn");
     generate(&src, &out2, &week_options(3, ForecastError::PERFECT)).expect("generate");

@@ -10,7 +10,7 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-use common::{TempDir, read_jsonl_fixture as fixture};
+use common::{TempDir, floats, read_jsonl_fixture as fixture};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -33,12 +33,6 @@ fn write_log(dir: &Path, name: &str, steps: &[Value]) -> PathBuf {
         .collect();
     std::fs::write(&path, text).expect("log writes");
     path
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
-        .unwrap_or_default()
 }
 
 #[test]

@@ -42,13 +42,7 @@ fn rust_example() -> PathBuf {
 }
 
 fn python() -> PathBuf {
-    let python = root().join(".venv/bin/python");
-    assert!(
-        python.exists(),
-        "{} missing: the Python examples need the project's .venv (tools/setup-python.sh)",
-        python.display()
-    );
-    python
+    common::venv_python("the Python examples need the project's .venv")
 }
 
 /// A DDS domain of this test run (1..=98, away from the other ROS 2 tests' 100..=232).
@@ -156,11 +150,7 @@ fn demo(dir: &Path, extra: &[&str], envs: &[(&str, &str)]) -> BTreeMap<u64, Reco
         .envs(envs.iter().copied())
         .output()
         .expect("run gridsentry demo");
-    assert!(
-        out.status.success(),
-        "demo: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ran(&out, "demo");
     let log = common::mcap_in(dir).expect("an MCAP log");
     let recorded = read_contract_messages(&log).expect("the demo's log");
     let by_seq: BTreeMap<u64, Recommendation> = recorded

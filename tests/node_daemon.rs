@@ -130,12 +130,7 @@ fn a_corrupt_model_file_and_a_bad_config_are_clear_errors() {
         .arg(&cfg)
         .output()
         .expect("run");
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("bad.toml") && err.contains("agent.top_k"),
-        "{err}"
-    );
+    common::assert_refused(&out, &["bad.toml", "agent.top_k"]);
     // agent.top_k within the config's range but above this grid's action table.
     std::fs::write(&cfg, "[agent]\ntop_k = 500\n").expect("write");
     let out = Command::new(bin())
@@ -143,12 +138,7 @@ fn a_corrupt_model_file_and_a_bad_config_are_clear_errors() {
         .arg(&cfg)
         .output()
         .expect("run");
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("agent.top_k") && err.contains("action table"),
-        "{err}"
-    );
+    common::assert_refused(&out, &["agent.top_k", "action table"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -355,14 +345,7 @@ fn demo_prints_its_summary_and_its_log_is_inspectable() {
 /// The demo's log decodes completely with the mcap + mcap-ros2-support readers and rosbags, and
 /// meets `expect` (tools/tests/check_mcap_log.py's --expect).
 fn check_with_python(mcap: &Path, expect: &Value) {
-    let py = root().join(".venv/bin/python");
-    let out = Command::new(&py)
-        .arg(root().join("tools/tests/check_mcap_log.py"))
-        .arg(mcap)
-        .arg("--expect")
-        .arg(expect.to_string())
-        .output()
-        .expect("run the Python checker (tools/setup-python.sh makes .venv)");
+    let out = common::check_mcap_log(&[mcap], expect);
     assert!(
         out.status.success(),
         "check_mcap_log.py: {}\n{}",
@@ -374,28 +357,7 @@ fn check_with_python(mcap: &Path, expect: &Value) {
 #[test]
 fn a_daemon_killed_with_sigkill_leaves_a_recoverable_log() {
     let tmp = std::env::temp_dir().join(format!("gridsentry-kill-{}", std::process::id()));
-    let mut demo = Command::new(bin())
-        .args([
-            "demo",
-            "--model",
-            "greedy",
-            "--adversary",
-            "none",
-            "--steps",
-            "570",
-            "--dataset",
-        ])
-        .arg(sandbox())
-        .arg("--record")
-        .arg(&tmp)
-        .args(["--chronic", "0000"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start the demo");
-    let probe = tmp.with_extension("probe.mcap");
-    let log = common::kill_after_first_flush(&mut demo, &tmp, &probe)
-        .expect("no flushed message in the demo's log within 60 s");
+    let log = common::sigkilled_demo_log(&tmp);
     let report = gridsentry::record::recover(&log).expect("recover");
     assert!(report.messages > 0, "{report:?}");
     let recovered = report.output.clone();

@@ -7,7 +7,7 @@ mod common;
 
 use std::process::{Command, Stdio};
 
-use common::{TempDir, gridsentry, json_of_stdout, path_str, root, stderr};
+use common::{TempDir, greedy_demo, gridsentry, json_of_stdout, path_str, root, stderr};
 use serde_json::Value;
 
 fn sandbox() -> String {
@@ -243,22 +243,21 @@ fn replay_counts_messages_and_publications_and_names_an_adversary_model() {
     let tmp = TempDir::new("replay");
     let ds = sandbox();
     let prefix = format!("replay{}/", std::process::id());
-    let rec = gridsentry(&[
-        "demo",
-        "--model",
-        "greedy",
-        "--adversary",
-        "none",
-        "--steps",
-        "10",
-        "--dataset",
-        &ds,
-        "--record",
-        path_str(tmp.path()),
-        "--service-prefix",
-        &prefix,
-        "--json",
-    ]);
+    let rec = gridsentry(
+        &[
+            &greedy_demo("10")[..],
+            &[
+                "--dataset",
+                &ds,
+                "--record",
+                path_str(tmp.path()),
+                "--service-prefix",
+                &prefix,
+                "--json",
+            ],
+        ]
+        .concat(),
+    );
     let demo = json_of_stdout(&ok_stdout(&rec));
     let log = demo["mcap"].as_str().expect("the log's path").to_string();
     let out = gridsentry(&[

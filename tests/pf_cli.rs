@@ -5,25 +5,13 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 mod common;
 
-use common::{TempDir, copy_dir, fixture};
+use common::{TempDir, copy_dir, fixture, gridsentry, root};
 use gridsentry::grid::grid2op::{self, Injections};
 use serde_json::Value;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn gridsentry(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gridsentry"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("cannot start the gridsentry binary")
-}
 
 fn stdout(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()

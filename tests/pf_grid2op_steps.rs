@@ -7,38 +7,16 @@
 // The spec's rounded rho values include 0.3010 and 0.5235, which clippy takes for log10(2) and π/6.
 #![allow(clippy::approx_constant)]
 
-use std::path::PathBuf;
-
 use gridsentry::grid::Network;
 use gridsentry::grid::grid2op::{self, Injections};
 use gridsentry::powerflow::{AcOptions, PowerFlow, Solution};
-use serde_json::Value;
+mod common;
+use common::pf::f64_list;
+use common::{fixture, root};
 
 const TOL_RHO: f64 = 1e-4;
 const TOL_A: f64 = 1e-2;
 const TOL_GEN_P: f64 = 1e-3;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn steps_fixture() -> Value {
-    let path = root().join("tests/fixtures/pf/sandbox_0000_steps.json");
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("fixture {}: {e}", path.display()))
-}
-
-fn f64_list(v: &Value, what: &str) -> Vec<f64> {
-    v.as_array()
-        .unwrap_or_else(|| panic!("{what}: not a list"))
-        .iter()
-        .map(|x| {
-            x.as_f64()
-                .unwrap_or_else(|| panic!("{what}: {x} is not a number"))
-        })
-        .collect()
-}
 
 /// AC solutions (default options, as grid2op's LightSim: DC start, tol 1e-8, 10 iterations) for
 /// rows 0..=5 of chronic 0000, with one engine as an environment would use it.
@@ -91,7 +69,7 @@ fn check(
 
 #[test]
 fn do_nothing_steps_match_grid2op_lightsim() {
-    let fx = steps_fixture();
+    let fx = fixture("sandbox_0000_steps");
     let (net, sols) = solve_steps();
     let name_gen: Vec<&str> = fx["name_gen"]
         .as_array()

@@ -2,10 +2,6 @@
 //! fixtures, island reports for the splits that cut a generator off, and the reuse of the Newton
 //! symbolic analysis across solves.
 
-// `!(diff <= tol)` on purpose: a NaN must count as a mismatch.
-#![allow(clippy::neg_cmp_op_on_partial_ord)]
-
-use std::collections::HashMap;
 use std::path::PathBuf;
 
 use gridsentry::grid::grid2op::{self, Injections};
@@ -14,10 +10,7 @@ use gridsentry::powerflow::{AcOptions, ModelError, PfError, PowerFlow, Solution}
 use serde_json::Value;
 
 mod common;
-use common::{
-    TOL_A, TOL_GEN, TOL_PQ, TOL_RHO, TOL_VA_DEG, TOL_VM_PU, angle_diff, fixture, id_of, num,
-    ref_opts, root,
-};
+use common::{fixture, ref_opts, root};
 
 /// The sandbox dataset and its chronic 0000.
 fn sandbox() -> (Network, PathBuf) {
@@ -61,126 +54,7 @@ fn split_topology(case: &str, net: &Network, fx: &Value) -> Topology {
 
 /// Every bus, branch and generator of the fixture against the solution; all mismatches listed.
 fn compare(case: &str, sol: &Solution, fx: &Value) {
-    let mut errors = Vec::new();
-    let mut checked = 0usize;
-    let mut check = |errors: &mut Vec<String>,
-                     what: &str,
-                     id: usize,
-                     field: &str,
-                     expected: f64,
-                     got: f64,
-                     tol: f64| {
-        checked += 1;
-        let diff = (got - expected).abs();
-        if !(diff <= tol) {
-            errors.push(format!(
-                "{case}: {what} {id} {field}: expected {expected}, got {got} (|diff| {diff:.3e} > {tol:e})"
-            ));
-        }
-    };
-    if !sol.converged {
-        errors.push(format!(
-            "{case}: did not converge ({} iterations, mismatch {:e})",
-            sol.iterations, sol.max_mismatch
-        ));
-    }
-
-    let buses: HashMap<usize, _> = sol.buses.iter().map(|b| (b.id, b)).collect();
-    let fx_buses = fx["buses"].as_array().expect("fixture buses");
-    let mut fx_ids: Vec<usize> = fx_buses.iter().map(id_of).collect();
-    let mut our_ids: Vec<usize> = sol.buses.iter().map(|b| b.id).collect();
-    fx_ids.sort_unstable();
-    our_ids.sort_unstable();
-    if fx_ids != our_ids {
-        errors.push(format!(
-            "{case}: bus ids: expected {fx_ids:?}, got {our_ids:?}"
-        ));
-    }
-    for fb in fx_buses {
-        let id = id_of(fb);
-        let Some(b) = buses.get(&id) else {
-            errors.push(format!("{case}: bus {id}: missing from the solution"));
-            continue;
-        };
-        check(
-            &mut errors,
-            "bus",
-            id,
-            "vm_pu",
-            num(fb, "vm_pu").expect("vm_pu"),
-            b.vm_pu,
-            TOL_VM_PU,
-        );
-        let va = num(fb, "va_deg").expect("va_deg");
-        let d = angle_diff(b.va_deg, va).abs();
-        if !(d <= TOL_VA_DEG) {
-            errors.push(format!(
-                "{case}: bus {id} va_deg: expected {va}, got {} (|diff| {d:.3e} > {TOL_VA_DEG:e})",
-                b.va_deg
-            ));
-        }
-    }
-
-    for fb in fx["branches"].as_array().expect("fixture branches") {
-        let id = id_of(fb);
-        let Some(b) = sol.branches.iter().find(|b| b.id == id) else {
-            errors.push(format!("{case}: branch {id}: missing from the solution"));
-            continue;
-        };
-        for (field, got, tol) in [
-            ("p_or_mw", b.p_or_mw, TOL_PQ),
-            ("q_or_mvar", b.q_or_mvar, TOL_PQ),
-            ("p_ex_mw", b.p_ex_mw, TOL_PQ),
-            ("q_ex_mvar", b.q_ex_mvar, TOL_PQ),
-            ("a_or_a", b.a_or_a, TOL_A),
-            ("a_ex_a", b.a_ex_a, TOL_A),
-        ] {
-            if let Some(expected) = num(fb, field) {
-                check(&mut errors, "branch", id, field, expected, got, tol);
-            }
-        }
-        if let Some(expected) = num(fb, "rho") {
-            match b.rho {
-                Some(got) => check(&mut errors, "branch", id, "rho", expected, got, TOL_RHO),
-                None => errors.push(format!(
-                    "{case}: branch {id} rho: expected {expected}, got None"
-                )),
-            }
-        }
-    }
-
-    for fg in fx["gens"].as_array().expect("fixture gens") {
-        let id = id_of(fg);
-        let Some(g) = sol.gens.iter().find(|g| g.id == id) else {
-            errors.push(format!("{case}: gen {id}: missing from the solution"));
-            continue;
-        };
-        check(
-            &mut errors,
-            "gen",
-            id,
-            "p_mw",
-            num(fg, "p_mw").expect("p_mw"),
-            g.p_mw,
-            TOL_GEN,
-        );
-        check(
-            &mut errors,
-            "gen",
-            id,
-            "q_mvar",
-            num(fg, "q_mvar").expect("q_mvar"),
-            g.q_mvar,
-            TOL_GEN,
-        );
-    }
-    assert!(checked > 0, "{case}: nothing compared");
-    assert!(
-        errors.is_empty(),
-        "{} mismatch(es) out of {checked} checks:\n{}",
-        errors.len(),
-        errors.join("\n")
-    );
+    common::pf::compare(case, sol, fx).assert_ok();
 }
 
 fn split_case(case: &str) {
@@ -227,26 +101,15 @@ fn islanded_case(case: &str) {
     match pf.solve_ac(&net, &topo, &ref_opts()) {
         Err(PfError::Model(ModelError::Islanded(report))) => {
             let island = &fx["island"];
-            assert_eq!(
-                report.buses,
-                usize_list(&island["buses"], "island.buses"),
-                "{case}: island buses"
-            );
-            assert_eq!(
-                report.gens,
-                usize_list(&island["gens"], "island.gens"),
-                "{case}: island gens"
-            );
-            assert_eq!(
-                report.loads,
-                usize_list(&island["loads"], "island.loads"),
-                "{case}: island loads"
-            );
-            assert_eq!(
-                report.branches,
-                usize_list(&island["branches"], "island.branches"),
-                "{case}: island branches"
-            );
+            for (key, got) in [
+                ("buses", &report.buses),
+                ("gens", &report.gens),
+                ("loads", &report.loads),
+                ("branches", &report.branches),
+            ] {
+                let expected = usize_list(&island[key], &format!("island.{key}"));
+                assert_eq!(*got, expected, "{case}: island {key}");
+            }
         }
         Err(other) => panic!("{case}: expected Err(Islanded), got Err({other:?})"),
         Ok(sol) => panic!(

@@ -14,16 +14,11 @@ use gridsentry::policy::history::HistoryRing;
 use gridsentry::policy::onnx::{MemoryShape, OnnxModel};
 use serde_json::Value;
 
+mod common;
+use common::floats;
+
 fn fixture_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/policy")
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
 }
 
 fn run_block(model_file: &str, resets: &[usize], checkpoints: &[Value], obs: &[f32], n: usize) {
@@ -164,12 +159,7 @@ fn gtrxl_int8_ring_matches_onnxruntime_over_1100_steps() {
 /// onnxruntime's outputs for the int8 fixture model, computed now on this machine.
 fn int8_reference_here() -> Value {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let python = root.join(".venv/bin/python");
-    assert!(
-        python.exists(),
-        "{} missing: run tools/setup-python.sh (onnxruntime in Python is the reference)",
-        python.display()
-    );
+    let python = common::venv_python("onnxruntime in Python is the reference");
     let out_file = std::env::temp_dir().join(format!(
         "gridsentry-int8-reference-{}.json",
         std::process::id()

@@ -12,22 +12,13 @@ use gridsentry::policy::adversary::LearnedAdversary;
 use gridsentry::policy::{OnnxModel, PolicyError};
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{floats, root};
 
 fn fixture() -> Value {
     let text = std::fs::read_to_string(root().join("tests/fixtures/policy/adversary_linear.json"))
         .expect("fixture");
     serde_json::from_str(&text).expect("json")
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
 }
 
 fn model_path() -> PathBuf {
@@ -90,12 +81,7 @@ fn learned_adversary_attacks_its_best_line() {
     let b = floats(&fx["b"]);
     let ds = grid2op::load(&root().join("data/l2rpn_case14_sandbox")).expect("sandbox");
     let mut env = Env::new(ds).expect("env");
-    let names: Vec<String> = fx["lines"]
-        .as_array()
-        .expect("lines")
-        .iter()
-        .map(|v| v.as_str().expect("name").to_string())
-        .collect();
+    let names = common::string_list(&fx["lines"], "lines");
     let lines: Vec<usize> = names
         .iter()
         .map(|n| env.base.branch_index(n).expect("line"))

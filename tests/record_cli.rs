@@ -3,7 +3,7 @@
 //! --csv LOG | head -1` ends quietly with success.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use gridsentry::msgs::{GridTelemetry, Message, Time};
 use gridsentry::record::{Recorder, RecorderConfig};
@@ -13,17 +13,9 @@ mod common;
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_gridsentry")
 }
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("record_cli")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("record_cli", name)
 }
 
 /// A finished log of `n` telemetry messages (its CSV is far larger than a pipe's buffer).
@@ -103,39 +95,13 @@ fn json(cmd: &mut Command) -> (bool, serde_json::Value) {
 
 /// tools/tests/check_mcap_log.py (mcap `make_reader` + mcap-ros2-support, and rosbags) on `log`.
 fn python_check(log: &Path, expect: &serde_json::Value) -> std::process::Output {
-    Command::new(root().join(".venv/bin/python"))
-        .arg(root().join("tools/tests/check_mcap_log.py"))
-        .arg(log)
-        .arg("--expect")
-        .arg(expect.to_string())
-        .output()
-        .expect("run the Python checker (tools/setup-python.sh makes .venv)")
+    common::check_mcap_log(&[log], expect)
 }
 
 #[test]
 fn recover_makes_a_sigkilled_recording_readable_by_mcap_and_rosbags() {
     let dir = scratch("sigkill");
-    let mut demo = Command::new(bin())
-        .args([
-            "demo",
-            "--model",
-            "greedy",
-            "--adversary",
-            "none",
-            "--steps",
-            "570",
-        ])
-        .args(["--chronic", "0000", "--dataset"])
-        .arg(root().join("data/l2rpn_case14_sandbox"))
-        .arg("--record")
-        .arg(&dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let probe = dir.with_extension("probe.mcap");
-    let log = common::kill_after_first_flush(&mut demo, &dir, &probe)
-        .expect("no flushed message in the demo's log within 60 s");
+    let log = common::sigkilled_demo_log(&dir);
     let killed = std::fs::read(&log).unwrap();
 
     // As the kill left it, the indexed mcap reader does not take it.

@@ -25,6 +25,8 @@ use gridsentry::record::{
 };
 use serde_json::Value;
 
+mod common;
+
 /// The system allocator, recording the largest single request.
 struct Watch;
 
@@ -68,12 +70,7 @@ fn sandbox() -> PathBuf {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("record_fuzz")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("record_fuzz", name)
 }
 
 fn run(cmd: &mut Command) -> Output {

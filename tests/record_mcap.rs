@@ -22,38 +22,19 @@ use gridsentry::record::{
 };
 use serde_json::json;
 
+mod common;
+
 const CHILD_ENV: &str = "GRIDSENTRY_RECORD_CRASH_CHILD";
 const T0: u64 = 1_700_000_000_000_000_000;
 const N_LINE: usize = 6;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
 fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("record_mcap")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("record_mcap", name)
 }
 
 /// Runs the Python checker on `logs`; panics with its stderr unless it exits 0.
 fn python_check(logs: &[PathBuf], expect: serde_json::Value) -> serde_json::Value {
-    let python = root().join(".venv/bin/python");
-    assert!(
-        python.exists(),
-        "{} missing: run tools/setup-python.sh (the Python readers are the reference)",
-        python.display()
-    );
-    let out = Command::new(&python)
-        .arg(root().join("tools/tests/check_mcap_log.py"))
-        .args(logs)
-        .arg("--expect")
-        .arg(expect.to_string())
-        .output()
-        .unwrap();
+    let out = common::check_mcap_log(logs, &expect);
     assert!(
         out.status.success(),
         "check_mcap_log.py failed ({}):\n{}{}",

@@ -20,10 +20,13 @@ use gridsentry::msgs::{
 };
 use gridsentry::transport::iceoryx::{
     EVENT_MAX_LISTENERS, EVENT_MAX_NODES, EVENT_MAX_NOTIFIERS, FrameHeader, IceoryxOptions,
-    IceoryxTransport, ReceiveMode, TopicQos, schema_hash, service_name, topic_qos,
+    IceoryxTransport, ReceiveMode, schema_hash, service_name, topic_qos,
 };
 use gridsentry::transport::{Inbound, Transport};
 use tokio::sync::mpsc;
+
+mod common;
+use common::iceoryx_peer;
 
 const PEER_ENV: &str = "GRIDSENTRY_ICEORYX_PEER";
 const PREFIX_ENV: &str = "GRIDSENTRY_ICEORYX_PREFIX";
@@ -564,31 +567,12 @@ fn two_processes_telemetry_and_recommendations() {
     );
 }
 
-fn qos_json(q: TopicQos) -> serde_json::Value {
-    serde_json::json!({
-        "subscriber_max_buffer_size": q.subscriber_max_buffer_size,
-        "history_size": q.history_size,
-        "max_publishers": q.max_publishers,
-        "max_subscribers": q.max_subscribers,
-        "max_nodes": q.max_nodes,
-        "subscriber_max_borrowed_samples": q.subscriber_max_borrowed_samples,
-        "enable_safe_overflow": q.enable_safe_overflow,
-        "initial_max_slice_len": q.initial_max_slice_len,
-    })
-}
-
 /// Python peer (iceoryx2's Python binding, rosbags as the independent CDR codec): it checks
 /// every field of the recommendations Rust publishes, then publishes telemetry it encoded itself,
 /// which Rust decodes (and re-encodes to the same bytes).
 #[test]
 fn python_peer_decodes_and_encodes() {
     const N: u64 = 12;
-    let python = root().join(".venv/bin/python");
-    assert!(
-        python.exists(),
-        "{} is missing: run tools/setup-python.sh (iceoryx2==0.10.0, rosbags==0.11.9)",
-        python.display()
-    );
     let prefix = unique_prefix("python");
     let (t, mut rx) = start(
         opts(
@@ -627,29 +611,14 @@ fn python_peer_decodes_and_encodes() {
                   "max_nodes": EVENT_MAX_NODES},
         "recv": {"service": service_name(&prefix, Topic::Recommendation),
                  "type": Topic::Recommendation.ros_type(),
-                 "qos": qos_json(topic_qos(Topic::Recommendation)),
+                 "qos": iceoryx_peer::qos_json(topic_qos(Topic::Recommendation)),
                  "expected": recs},
         "send": {"service": service_name(&prefix, Topic::Telemetry),
                  "type": Topic::Telemetry.ros_type(),
-                 "qos": qos_json(topic_qos(Topic::Telemetry)),
+                 "qos": iceoryx_peer::qos_json(topic_qos(Topic::Telemetry)),
                  "messages": tels},
     });
-    let cfg_path = std::env::temp_dir().join(format!(
-        "gridsentry_iox_peer_{}_{}.json",
-        std::process::id(),
-        now_ns()
-    ));
-    std::fs::write(&cfg_path, serde_json::to_vec(&cfg).expect("json")).expect("write config");
-
-    let mut child = Command::new(&python)
-        .arg(root().join("tools/tests/iceoryx_peer.py"))
-        .arg(&cfg_path)
-        .current_dir(root())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn the Python peer");
+    let (mut child, cfg_path) = iceoryx_peer::spawn(&cfg, "peer");
     let mut peer = Peer::wrap(&mut child, "python").with_child(child);
     peer.expect("READY", Duration::from_secs(30));
 

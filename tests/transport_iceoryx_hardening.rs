@@ -9,15 +9,18 @@
 use std::io::{BufRead, BufReader};
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use gridsentry::msgs::{GridTelemetry, Message, Topic, now_ns};
 use gridsentry::transport::iceoryx::{
-    IceoryxOptions, IceoryxTransport, ReceiveMode, TopicQos, service_name, topic_qos,
+    IceoryxOptions, IceoryxTransport, ReceiveMode, service_name, topic_qos,
 };
 use gridsentry::transport::{Inbound, Transport};
 use tokio::sync::mpsc;
+
+mod common;
+use common::iceoryx_peer;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -35,19 +38,6 @@ fn opts(prefix: &str, node: &str, publish: &[Topic], subscribe: &[Topic]) -> Ice
     }
 }
 
-fn qos_json(q: TopicQos) -> serde_json::Value {
-    serde_json::json!({
-        "subscriber_max_buffer_size": q.subscriber_max_buffer_size,
-        "history_size": q.history_size,
-        "max_publishers": q.max_publishers,
-        "max_subscribers": q.max_subscribers,
-        "max_nodes": q.max_nodes,
-        "subscriber_max_borrowed_samples": q.subscriber_max_borrowed_samples,
-        "enable_safe_overflow": q.enable_safe_overflow,
-        "initial_max_slice_len": q.initial_max_slice_len,
-    })
-}
-
 /// The mode bits of `path` from `stat` (an outside reader of the file system).
 fn stat_mode(path: &Path) -> u32 {
     let out = Command::new("stat")
@@ -61,16 +51,10 @@ fn stat_mode(path: &Path) -> u32 {
 
 #[test]
 fn existing_service_with_other_settings_is_a_clear_startup_error() {
-    let python = root().join(".venv/bin/python");
-    assert!(
-        python.exists(),
-        "{} missing (tools/setup-python.sh)",
-        python.display()
-    );
     let prefix = format!("{}/", unique("gsincompat"));
     let service = service_name(&prefix, Topic::Telemetry);
     // Another process creates the telemetry service first, allowing one publisher only.
-    let mut qos = qos_json(topic_qos(Topic::Telemetry));
+    let mut qos = iceoryx_peer::qos_json(topic_qos(Topic::Telemetry));
     qos["max_publishers"] = 1.into();
     let cfg = serde_json::json!({
         "msg_dir": root().join("msgs/msg"),
@@ -79,17 +63,7 @@ fn existing_service_with_other_settings_is_a_clear_startup_error() {
                  "messages": []},
         "event": {"max_notifiers": 16, "max_listeners": 16, "max_nodes": 20},
     });
-    let cfg_path = std::env::temp_dir().join(format!("gridsentry_iox_incompat_{}.json", now_ns()));
-    std::fs::write(&cfg_path, serde_json::to_vec(&cfg).expect("json")).expect("write");
-    let mut peer = Command::new(&python)
-        .arg(root().join("tools/tests/iceoryx_peer.py"))
-        .arg(&cfg_path)
-        .current_dir(root())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn the Python peer");
+    let (mut peer, cfg_path) = iceoryx_peer::spawn(&cfg, "incompat");
     let mut lines = BufReader::new(peer.stdout.take().expect("stdout")).lines();
     let ready = lines.next().and_then(Result::ok).unwrap_or_default();
     assert_eq!(ready, "READY", "the Python peer did not create the service");

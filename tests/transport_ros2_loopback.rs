@@ -25,6 +25,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use gridsentry::msgs::{GridTelemetry, RosMessage, Time, Topic};
 
+mod common;
+
 const HOST_ADDR: &str = "10.200.0.1";
 const NS_ADDR: &str = "10.200.0.2";
 /// The DDS multicast group RustDDS listens on (SPDP and user traffic).
@@ -38,13 +40,7 @@ fn root() -> PathBuf {
 }
 
 fn python() -> PathBuf {
-    let python = root().join(".venv/bin/python");
-    assert!(
-        python.exists(),
-        "{} missing: the Cyclone DDS peer needs the project's .venv (tools/setup-python.sh)",
-        python.display()
-    );
-    python
+    common::venv_python("the Cyclone DDS peer needs the project's .venv")
 }
 
 /// A domain of its own (213..=232), away from tests/transport_ros2.rs (100..212).

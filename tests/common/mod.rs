@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod iceoryx_peer;
+pub mod pf;
 pub mod replay;
 
 use std::path::{Path, PathBuf};
@@ -109,6 +111,71 @@ pub fn kill_after_first_flush(
     if flushed { mcap_in(dir) } else { None }
 }
 
+/// The arguments of a `demo` of the greedy model without adversary, `steps` steps long.
+pub fn greedy_demo(steps: &str) -> [&str; 7] {
+    [
+        "demo",
+        "--model",
+        "greedy",
+        "--adversary",
+        "none",
+        "--steps",
+        steps,
+    ]
+}
+
+/// A 570-step greedy demo on the sandbox's chronic 0000 recording into `dir`, SIGKILLed once a
+/// flush has put messages in its log (`kill_after_first_flush`); returns the log.
+pub fn sigkilled_demo_log(dir: &Path) -> PathBuf {
+    let mut demo = std::process::Command::new(env!("CARGO_BIN_EXE_gridsentry"))
+        .args(greedy_demo("570"))
+        .args(["--chronic", "0000", "--dataset"])
+        .arg(root().join("data/l2rpn_case14_sandbox"))
+        .arg("--record")
+        .arg(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start the demo");
+    let probe = dir.with_extension("probe.mcap");
+    kill_after_first_flush(&mut demo, dir, &probe)
+        .expect("no flushed message in the demo's log within 60 s")
+}
+
+/// The project venv's Python (tools/setup-python.sh makes it); `needed_for` says what needs it
+/// in the failure.
+pub fn venv_python(needed_for: &str) -> PathBuf {
+    let python = root().join(".venv/bin/python");
+    assert!(
+        python.exists(),
+        "{} missing: run tools/setup-python.sh ({needed_for})",
+        python.display()
+    );
+    python
+}
+
+/// An empty folder `group/name` under Cargo's temp dir for integration tests.
+pub fn scratch(group: &str, name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(group)
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create the scratch folder");
+    d
+}
+
+/// tools/tests/check_mcap_log.py (mcap `make_reader` + mcap-ros2-support, and rosbags) on `logs`
+/// with its `--expect`.
+pub fn check_mcap_log<P: AsRef<Path>>(logs: &[P], expect: &Value) -> std::process::Output {
+    std::process::Command::new(venv_python("the Python readers are the reference"))
+        .arg(root().join("tools/tests/check_mcap_log.py"))
+        .args(logs.iter().map(AsRef::as_ref))
+        .arg("--expect")
+        .arg(expect.to_string())
+        .output()
+        .expect("run the Python checker")
+}
+
 /// A scratch folder under the system temp dir, removed when dropped.
 pub struct TempDir(PathBuf);
 
@@ -173,6 +240,11 @@ pub fn gridsentry(args: &[&str]) -> std::process::Output {
 /// A copy of `data/rte_case14_realistic` in a fresh temporary folder.
 pub fn realistic_copy(tag: &str) -> (TempDir, PathBuf) {
     dataset_copy("rte_case14_realistic", tag)
+}
+
+/// The command exited with success (else the failure shows `what` and its stderr).
+pub fn assert_ran(out: &std::process::Output, what: &str) {
+    assert!(out.status.success(), "{what} failed: {}", stderr(out));
 }
 
 pub fn stderr(out: &std::process::Output) -> String {
@@ -254,6 +326,19 @@ pub fn bools(v: &Value) -> Vec<bool> {
 }
 
 /// A fixture's JSON array of strings (entries that are not strings left out).
+/// The strings of the fixture list `v`; `what` names it in the failure.
+pub fn string_list(v: &Value, what: &str) -> Vec<String> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("{what}: not a list"))
+        .iter()
+        .map(|x| {
+            x.as_str()
+                .unwrap_or_else(|| panic!("{what}: {x} is not a string"))
+                .to_string()
+        })
+        .collect()
+}
+
 pub fn strings(v: &Value) -> Vec<String> {
     v.as_array()
         .map(|a| {
