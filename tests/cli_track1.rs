@@ -18,7 +18,7 @@ fn track1() -> String {
 }
 
 fn json_of(out: &Output) -> Value {
-    common::assert_ran(&out, "gridsentry");
+    common::assert_ran(out, "gridsentry");
     let text = String::from_utf8_lossy(&out.stdout);
     let last = text.lines().last().expect("a JSON line");
     serde_json::from_str(last).expect("JSON")
@@ -272,7 +272,7 @@ fn demo_runs_track1_with_the_stored_table() {
         "{text}"
     );
     assert!(text.contains(", 0 rejected"), "{text}");
-    let log = std::fs::read_dir(&dir)
+    let log = std::fs::read_dir(dir)
         .expect("log dir")
         .filter_map(|e| e.ok().map(|e| e.path()))
         .find(|p| p.extension().is_some_and(|x| x == "mcap"))
