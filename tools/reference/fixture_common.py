@@ -127,11 +127,10 @@ def reset_line(obs, env, draws):
     return {k: rec[k] for k in STEP_KEYS}
 
 
-def step_line(t, action_dict, obs, reward, done, info, env, draws):
+def step_record(t, action_dict, reward, done, info):
+    """A step's outcome fields (rewards as float32) and whether it ended the game (done with an
+    exception)."""
     exc = [str(e) for e in info["exception"]]
-    game_over = bool(done) and len(exc) > 0
-    assert int(obs.current_step) == t, (obs.current_step, t)
-    att = info.get("opponent_attack_line")
     rec = {
         "step": t, "action": action_dict, "reward": float(np.float32(reward)),
         "reward_l2rpn": float(np.float32(info["rewards"]["l2rpn"])), "done": bool(done),
@@ -139,6 +138,13 @@ def step_line(t, action_dict, obs, reward, done, info, env, draws):
         "is_ambiguous": bool(info["is_ambiguous"]),
         "failed_redispatching": bool(info["failed_redispatching"]),
     }
+    return rec, bool(done) and len(exc) > 0
+
+
+def step_line(t, action_dict, obs, reward, done, info, env, draws):
+    assert int(obs.current_step) == t, (obs.current_step, t)
+    att = info.get("opponent_attack_line")
+    rec, game_over = step_record(t, action_dict, reward, done, info)
     if game_over:
         rec.update({k: None for k in OBS_KEYS})
     else:
@@ -205,6 +211,43 @@ def play(env, obs, agent, script=None, recorder=None, n_steps=None):
     return lines, survived
 
 
+def opponent_header(env, opponent_class):
+    """The header's opponent fields every opponent class has: its budget and attack timings as
+    grid2op set them, the attackable lines by name and id."""
+    kw = env._kwargs_opponent
+    return {
+        "opponent_class": opponent_class,
+        "opponent_budget_class": env._opponent_budget_class.__name__,
+        "opponent_attack_cooldown": int(env._opponent_attack_cooldown),
+        "opponent_attack_duration": int(env._opponent_attack_duration),
+        "opponent_budget_per_ts": float(env._opponent_budget_per_ts),
+        "opponent_init_budget": float(env._opponent_init_budget),
+        "lines_attacked": list(kw["lines_attacked"]),
+        "lines_attacked_ids": [int(np.nonzero(env.name_line == n)[0][0]) for n in kw["lines_attacked"]],
+    }
+
+
+def record_draws(env):
+    """Records the opponent's draws from its RNG (`DrawRecorder` in place of its `space_prng`)."""
+    recorder = DrawRecorder(env._opponent.space_prng)
+    env._opponent.space_prng = recorder
+    return recorder
+
+
+def play_and_write(out, name, env, obs, header, agent, script=None, recorder=None, n_steps=None, opponent=False):
+    """The reset line, then the episode from the reset observation `obs` (`play`); the header's
+    `survived` and `steps` filled in, the fixture written to `out` and the env closed. Returns the
+    header and the lines."""
+    lines = [reset_line(obs, env, [] if opponent else None)]
+    steps, survived = play(env, obs, agent, script, recorder, n_steps)
+    lines += steps
+    header["survived"] = survived
+    header["steps"] = len(lines) - 1
+    write_fixture(out, name, header, lines)
+    env.close()
+    return header, lines
+
+
 def write_fixture(out, name, header, lines):
     """out/name.jsonl.bz2: the header line, then one line per step (bzip2 level 9)."""
     os.makedirs(out, exist_ok=True)
@@ -219,9 +262,10 @@ def summary(header, lines):
     att = []
     prev = []
     for r in lines[1:]:
-        if r["opponent_attack_line"] and r["opponent_attack_line"] != prev:
-            att.append(f"t{r['step']}:{r['opponent_attack_line']}")
-        prev = r["opponent_attack_line"]
+        line = r.get("opponent_attack_line")  # absent from the fixtures of a grid without opponent
+        if line and line != prev:
+            att.append(f"t{r['step']}:{line}")
+        prev = line
     flags = []
     for key in ("is_illegal", "is_ambiguous", "failed_redispatching"):
         ts = [r["step"] for r in lines[1:] if r[key]]
