@@ -3,6 +3,7 @@
 //! grid lacks. The opponent's settings are read here from the dataset's config.py text (grid2op's
 //! source of them), not from gridsentry's parser.
 
+use std::path::Path;
 use std::process::Output;
 
 use serde_json::Value;
@@ -187,35 +188,8 @@ fn fails_saying(out: &std::process::Output, needles: &[&str]) {
 /// `episode --adversary dataset`: every attack lasts the config's 48 steps on one of its lines.
 #[test]
 fn episode_runs_track1_with_the_datasets_opponent() {
-    let ds = track1();
-    let out = gridsentry(&[
-        "episode",
-        "--dataset",
-        &ds,
-        "--adversary",
-        "dataset",
-        "--agent",
-        "reconnect",
-        "--seed",
-        "1",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (steps, line_names) = common::dataset_opponent_episode(Path::new(&track1()));
     let lines = config_lines();
-    let line_names: Vec<String> = {
-        let ds = gridsentry::grid::grid2op::load(std::path::Path::new(&ds)).expect("dataset");
-        ds.network.branches.iter().map(|b| b.name.clone()).collect()
-    };
-    let text = String::from_utf8_lossy(&out.stdout);
-    let steps: Vec<Value> = text
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-        .filter(|v| v.get("opponent_attack_duration").is_some())
-        .collect();
     assert!(!steps.is_empty(), "step lines");
     let mut started = 0;
     for s in &steps {

@@ -118,11 +118,7 @@ fn replay(name: &str) -> Seen {
         last_step: 0,
         game_over: false,
     };
-    let obs_tol = ObsTol {
-        rho: RHO,
-        gen_p: MW,
-        dispatch: None,
-    };
+    let obs_tol = ObsTol::without_dispatch(RHO, MW);
     m.replay(
         &mut env,
         name,

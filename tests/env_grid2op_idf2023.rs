@@ -68,11 +68,7 @@ fn replay(name: &str) -> Mismatches {
     // The whole chronic (a fixture cut after N steps is not an episode of N steps in grid2op).
     env.reset(chronic, 0, None, 0).expect("reset");
     let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), DO_NOTHING.rho);
-    let obs_tol = ObsTol {
-        rho: DO_NOTHING.rho,
-        gen_p: DO_NOTHING.mw,
-        dispatch: None,
-    };
+    let obs_tol = ObsTol::without_dispatch(DO_NOTHING.rho, DO_NOTHING.mw);
     m.replay(
         &mut env,
         name,
@@ -270,11 +266,7 @@ fn replay_with_opponent(name: &str) -> (Mismatches, Attacks) {
         );
     }
     let mut m = Mismatches::from_reset(name, &steps[0], env.observation(), DO_NOTHING.rho);
-    let obs_tol = ObsTol {
-        rho: DO_NOTHING.rho,
-        gen_p: DO_NOTHING.mw,
-        dispatch: None,
-    };
+    let obs_tol = ObsTol::without_dispatch(DO_NOTHING.rho, DO_NOTHING.mw);
     let mut seen = Attacks::default();
     for s in &steps[1..] {
         let t = s["step"].as_u64().expect("step");
@@ -435,36 +427,12 @@ fn bad_multi_area_opponent_settings_are_refused_naming_the_key() {
 /// areas' lines, several at once allowed, each reported with grid2op's duration 1.
 #[test]
 fn episode_runs_idf2023_with_the_datasets_multi_area_opponent() {
-    let ds = dataset_dir().display().to_string();
-    let out = common::gridsentry(&[
-        "episode",
-        "--dataset",
-        &ds,
-        "--adversary",
-        "dataset",
-        "--agent",
-        "reconnect",
-        "--seed",
-        "1",
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
+    let (steps, names) = common::dataset_opponent_episode(&dataset_dir());
     let config = dataset_features::opponent(&dataset_dir())
         .expect("config.py")
         .expect("opponent");
-    let names: Vec<String> = grid2op::load(&dataset_dir())
-        .expect("dataset")
-        .network
-        .branches
-        .iter()
-        .map(|b| b.name.clone())
-        .collect();
-    let text = String::from_utf8_lossy(&out.stdout);
     let mut attacked_steps = 0;
-    for v in text
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-    {
+    for v in &steps {
         let Some(lines) = v.get("opponent_attack_line").and_then(Value::as_array) else {
             continue;
         };

@@ -237,6 +237,38 @@ pub fn gridsentry(args: &[&str]) -> std::process::Output {
         .expect("cannot start the gridsentry binary")
 }
 
+/// The step lines of `gridsentry episode --agent reconnect --seed 1 --json` against the
+/// dataset's own opponent (`--adversary dataset`), and the dataset's line names.
+pub fn dataset_opponent_episode(dataset: &Path) -> (Vec<serde_json::Value>, Vec<String>) {
+    let ds = dataset.display().to_string();
+    let out = gridsentry(&[
+        "episode",
+        "--dataset",
+        &ds,
+        "--adversary",
+        "dataset",
+        "--agent",
+        "reconnect",
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    assert_ran(&out, "episode --adversary dataset");
+    let line_names = gridsentry::grid::grid2op::load(dataset)
+        .expect("dataset")
+        .network
+        .branches
+        .iter()
+        .map(|b| b.name.clone())
+        .collect();
+    let steps = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v.get("opponent_attack_duration").is_some())
+        .collect();
+    (steps, line_names)
+}
+
 /// A copy of `data/rte_case14_realistic` in a fresh temporary folder.
 pub fn realistic_copy(tag: &str) -> (TempDir, PathBuf) {
     dataset_copy("rte_case14_realistic", tag)

@@ -75,6 +75,17 @@ pub struct ObsTol {
     pub dispatch: Option<f64>,
 }
 
+impl ObsTol {
+    /// rho and generator P compared, the dispatch not.
+    pub fn without_dispatch(rho: f64, gen_p: f64) -> ObsTol {
+        ObsTol {
+            rho,
+            gen_p,
+            dispatch: None,
+        }
+    }
+}
+
 /// The integer observation vectors a fixture step holds (the wcci2022 fixtures: the first four).
 pub const INT_KEYS: [&str; 6] = [
     "topo_vect",
