@@ -1,7 +1,8 @@
 //! `gridsentry eval` and `episode` on l2rpn_neurips_2020_track1 with the dataset's own opponent
 //! (`--adversary dataset`), the dataset-aware default attack lines and the refusal of a line the
-//! grid lacks. The opponent's settings are read here from the dataset's config.py text (grid2op's
-//! source of them), not from gridsentry's parser.
+//! grid lacks; `demo` (the daemon) on the 36- and 118-bus grids with their stored reduced tables.
+//! The opponent's settings are read here from the dataset's config.py text (grid2op's source of
+//! them), not from gridsentry's parser.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -272,15 +273,24 @@ fn fnv1a(bytes: &[u8]) -> String {
     format!("{h:016x}")
 }
 
-/// `demo` on the 36-bus grid with the greedy expert and the dataset's opponent: every snapshot
-/// gets a recommendation through iceoryx2, nothing is rejected, the log's grid info is the
-/// grid's with the stored reduced table's hash (of the file's bytes), and `inspect` reads it.
-#[test]
-fn demo_runs_track1_with_the_stored_table() {
-    let dir = std::env::temp_dir().join(format!("gridsentry-demo-track1-{}", std::process::id()));
+/// `demo` with the greedy expert and `adversary` (the dataset's opponent where gridsentry has it)
+/// on a grid that has a stored reduced table: every snapshot gets a recommendation through iceoryx2, nothing is rejected, the log's
+/// grid info is the grid's with the stored table's hash (of the file's bytes), and `inspect`
+/// reads it.
+fn demo_runs_with_the_stored_table(
+    grid_name: &str,
+    adversary: &str,
+    tag: &str,
+    n_sub: u64,
+    n_line: u64,
+) {
+    let dir = std::env::temp_dir().join(format!(
+        "gridsentry-demo-{grid_name}-{}",
+        std::process::id()
+    ));
     std::fs::create_dir_all(&dir).expect("dir");
-    let ds = track1();
-    let prefix = format!("gst1{}", std::process::id());
+    let ds = root().join("data").join(grid_name).display().to_string();
+    let prefix = format!("{tag}{}", std::process::id());
     let out = gridsentry(&[
         "demo",
         "--dataset",
@@ -288,7 +298,7 @@ fn demo_runs_track1_with_the_stored_table() {
         "--model",
         "greedy",
         "--adversary",
-        "dataset",
+        adversary,
         "--steps",
         "8",
         "--service-prefix",
@@ -320,12 +330,12 @@ fn demo_runs_track1_with_the_stored_table() {
     );
     let inspect: Value = serde_json::from_slice(&out.stdout).expect("inspect's JSON");
     let grid = &inspect["grid"];
-    assert_eq!(grid["grid_id"], "l2rpn_neurips_2020_track1");
+    assert_eq!(grid["grid_id"], grid_name);
     assert_eq!(
         (grid["n_sub"].as_u64(), grid["n_line"].as_u64()),
-        (Some(36), Some(59))
+        (Some(n_sub), Some(n_line))
     );
-    let table = std::fs::read(root().join("data/tables/l2rpn_neurips_2020_track1.json"))
+    let table = std::fs::read(root().join(format!("data/tables/{grid_name}.json")))
         .expect("the stored table");
     assert_eq!(grid["action_table_hash"], fnv1a(&table).as_str());
     assert_eq!(inspect["recommendations"]["messages"], 8);
@@ -339,4 +349,20 @@ fn demo_runs_track1_with_the_stored_table() {
         (Some(8), Some(0))
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn demo_runs_track1_with_the_stored_table() {
+    demo_runs_with_the_stored_table("l2rpn_neurips_2020_track1", "dataset", "gst1", 36, 59);
+}
+
+#[test]
+fn demo_runs_wcci_2022_with_the_stored_table() {
+    demo_runs_with_the_stored_table("l2rpn_wcci_2022_dev", "dataset", "gsw2", 118, 186);
+}
+
+/// (Its GeometricOpponentMultiArea is not implemented: no adversary.)
+#[test]
+fn demo_runs_idf_2023_with_the_stored_table() {
+    demo_runs_with_the_stored_table("l2rpn_idf_2023", "none", "gsi3", 118, 186);
 }

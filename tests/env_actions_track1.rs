@@ -1,7 +1,7 @@
 //! The 36-substation grid's action tables: the unitary enumeration against grid2op's own counts
-//! (`tools/reference/count_unitary_topologies.py`, grid2op 1.12.6), the stored reduced tables
-//! (`data/tables/`, `env::stored_tables`) and the simulation-based selection that builds them
-//! (`env::table_selection`), at a small scale.
+//! (`tools/reference/count_unitary_topologies.py`, grid2op 1.12.6), the stored reduced tables of
+//! the 36- and 118-bus grids (`data/tables/`, `env::stored_tables`) and the simulation-based
+//! selection that builds them (`env::table_selection`), at a small scale.
 
 mod common;
 
@@ -80,14 +80,16 @@ fn unitary_topology_counts_match_grid2op_on_track1() {
     }
 }
 
-/// The stored reduced tables load for both 36-bus datasets, keep their recorded hashes (the
-/// files stay bit for bit), hold only unitary topologies of the strict enumeration, every line
-/// reconnection, and are within the size the 2020 winners used (208–500).
+/// The stored reduced tables load for the 36- and 118-bus datasets, keep their recorded hashes
+/// (the files stay bit for bit), hold only unitary topologies of the strict enumeration, every
+/// line reconnection, and are within the size the 2020 winners used (208–500).
 #[test]
-fn stored_tables_fit_the_36_bus_grids() {
+fn stored_tables_fit_their_grids() {
     for (name, hash) in [
         ("l2rpn_neurips_2020_track1", TRACK1_TABLE_HASH),
         ("l2rpn_icaps_2021", ICAPS_TABLE_HASH),
+        ("l2rpn_wcci_2022_dev", WCCI_2022_TABLE_HASH),
+        ("l2rpn_idf_2023", IDF_2023_TABLE_HASH),
     ] {
         let ds = dataset(name);
         let env = Env::new(ds).expect("env");
@@ -134,6 +136,8 @@ fn stored_tables_fit_the_36_bus_grids() {
 
 const TRACK1_TABLE_HASH: &str = "2fe3d1cbd16b936b";
 const ICAPS_TABLE_HASH: &str = "97ff2320e1792888";
+const WCCI_2022_TABLE_HASH: &str = "cf87b5e9333e61a8";
+const IDF_2023_TABLE_HASH: &str = "a381d207d555a585";
 
 /// A table that does not fit its grid is refused, naming the entry.
 #[test]
@@ -226,5 +230,27 @@ fn selection_is_deterministic_and_covers_its_states() {
                 "no screen state: the 17-element substation is not searched"
             );
         }
+    }
+}
+
+/// The train episodes the 118-bus selections draw their states from: l2rpn_idf_2023's forecast
+/// tables hold 12 rows per chronic row (grid2op's `h_forecast`), which the split counts as one
+/// chronic row each (it refused the chronics as tables of different lengths before).
+#[test]
+fn the_118_bus_train_splits_have_episodes() {
+    for (name, length, expected) in [("l2rpn_wcci_2022_dev", 288, 1), ("l2rpn_idf_2023", 287, 4)] {
+        let ds = dataset(name);
+        let eps = gridsentry::env::split::episodes(
+            &ds.chronics,
+            length,
+            gridsentry::env::split::BadChronics::Fail,
+        )
+        .expect("episodes")
+        .episodes;
+        let train = eps
+            .iter()
+            .filter(|e| e.split == gridsentry::env::split::Split::Train)
+            .count();
+        assert_eq!((eps.len(), train), (expected, expected), "{name}");
     }
 }

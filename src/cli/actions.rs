@@ -37,8 +37,8 @@ pub struct ActionsArgs {
     #[arg(long)]
     select: Option<usize>,
     /// Write the table the agents use on this dataset (`eval`, `run`, `sim`, the bindings'
-    /// default) instead of building one: its stored reduced table (`data/tables`, the 36-bus
-    /// grids), else the default enumeration without the game-over filter.
+    /// default) instead of building one: its stored reduced table (`data/tables`, the 36- and
+    /// 118-bus grids), else the default enumeration without the game-over filter.
     #[arg(long, conflicts_with = "select")]
     in_use: bool,
     /// With --select: how the states are sampled and the candidates screened.
@@ -82,6 +82,10 @@ struct SelectionArgs {
     /// Episode length of the split the states come from (its train part).
     #[arg(long, default_value_t = 864)]
     length: usize,
+    /// The adversary of the sampling runs: the dataset's own opponent, or none (for a dataset
+    /// whose opponent gridsentry does not implement, e.g. l2rpn_idf_2023's).
+    #[arg(long, default_value = "dataset", value_parser = ["dataset", "none"])]
+    adversary: String,
 }
 
 pub fn run(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
@@ -188,7 +192,7 @@ fn select(args: &ActionsArgs, size: usize) -> anyhow::Result<ExitCode> {
     let (mut env, grid) = crate::node::setup::load_env(&args.dataset)?;
     let episodes = crate::node::setup::split_episodes(&env, "train", a.length)?;
     let spec = crate::node::setup::AdversarySpec {
-        kind: "dataset",
+        kind: &a.adversary,
         schedule: "paper",
         attack_duration: None,
         lines: None,

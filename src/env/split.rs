@@ -91,7 +91,8 @@ pub struct EpisodeList {
 }
 
 /// The rows of a chronic, counted in its tables without parsing the values: every required table
-/// present, every table present readable with the same number of rows, at least two (one step).
+/// present, every table present readable with the same number of rows (a forecast table: a whole
+/// multiple of them, one row per horizon), at least two (one step).
 /// A bad value is reported when the chronic is loaded, naming the row.
 fn rows(dir: &Path) -> Result<usize, String> {
     let mut n: Option<(usize, &str)> = None;
@@ -112,6 +113,10 @@ fn rows(dir: &Path) -> Result<usize, String> {
         let count = chronics::count_rows(&table).map_err(|e| e.to_string())?;
         match n {
             None => n = Some((count, stem)),
+            // A forecast table may hold several rows per chronic row (grid2op's `h_forecast`,
+            // l2rpn_idf_2023: 12); `Scenario::load_with_horizons` checks the dataset's count.
+            Some((first, _))
+                if stem.ends_with("_forecasted") && first > 0 && count % first == 0 => {}
             Some((first, first_stem)) if first != count => {
                 return Err(format!(
                     "{} has {count} rows, {first_stem} has {first}",

@@ -17,6 +17,14 @@ const STORED: &[(&str, &str)] = &[
         "l2rpn_icaps_2021",
         include_str!("../../data/tables/l2rpn_icaps_2021.json"),
     ),
+    (
+        "l2rpn_wcci_2022_dev",
+        include_str!("../../data/tables/l2rpn_wcci_2022_dev.json"),
+    ),
+    (
+        "l2rpn_idf_2023",
+        include_str!("../../data/tables/l2rpn_idf_2023.json"),
+    ),
 ];
 
 /// A table that does not fit the grid it is loaded for.

@@ -1,6 +1,8 @@
 //! Reduced action tables, chosen by simulation, for grids whose unitary enumeration is too large
 //! to search at every decision (l2rpn_neurips_2020_track1: 66,678 topologies, 65,493 of them at
-//! one 17-element substation). The method, seeded and deterministic for a given build:
+//! one 17-element substation; the 118-bus grids: 72,487 splits over 118 substations, all screened
+//! with `screen_above = 0`). The method, seeded and deterministic for a given build (the stored
+//! tables' commands: `data/tables/README.md`):
 //!
 //! 1. **States.** Runs of `horizon` steps from every `start_every`-th step of the given train
 //!    episodes, under the opponent installed on the environment, with a reconnect-when-legal

@@ -1,4 +1,4 @@
-"""The bindings' default action table on the 36-bus grids is the stored reduced table
+"""The bindings' default action table on the 36- and 118-bus grids is the stored reduced table
 (`data/tables/<grid>.json`, compiled into the crate by `env::stored_tables`), the one the Rust
 side's agents use: its size and hash equal what `gridsentry actions --dataset D --in-use` reports
 and writes, and the FNV-1a 64 of the stored file's bytes computed here; a grid without a stored
@@ -14,7 +14,7 @@ import gridsentry
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 CLI = ROOT / "target/release/gridsentry"
-STORED = ["l2rpn_neurips_2020_track1", "l2rpn_icaps_2021"]
+STORED = ["l2rpn_neurips_2020_track1", "l2rpn_icaps_2021", "l2rpn_wcci_2022_dev", "l2rpn_idf_2023"]
 
 
 def fnv1a64_hex(data: bytes) -> str:
@@ -31,7 +31,7 @@ def test_default_table_is_the_stored_one(grid):
     assert env.n_actions == len(json.loads(stored)["actions"])
     assert env.action_table_hash == fnv1a64_hex(stored)
     assert env.action_table_json.encode() == stored
-    assert env.n_actions < 1000  # not the full unitary enumeration (66,746 entries on track1)
+    assert env.n_actions < 1000  # not the full unitary enumeration (66,746 entries on track1, 72,731 topologies on the 118-bus grids)
 
 
 @pytest.mark.skipif(not CLI.exists(), reason="needs target/release/gridsentry (cargo build --release)")
