@@ -19,6 +19,11 @@ fn track1() -> String {
         .to_string()
 }
 
+/// `gridsentry eval --dataset DATASET ARGS...`.
+fn eval(dataset: &str, args: &[&str]) -> Output {
+    gridsentry(&[&["eval", "--dataset", dataset], args].concat())
+}
+
 fn json_of(out: &Output) -> Value {
     common::assert_ran(out, "gridsentry");
     let text = String::from_utf8_lossy(&out.stdout);
@@ -52,20 +57,20 @@ fn names(v: &Value) -> Vec<String> {
 #[test]
 fn eval_runs_track1_with_the_datasets_opponent() {
     let ds = track1();
-    let out = gridsentry(&[
-        "eval",
-        "--dataset",
+    let out = eval(
         &ds,
-        "--split",
-        "train",
-        "--episodes",
-        "2",
-        "--adversary",
-        "dataset",
-        "--seed",
-        "3",
-        "--json",
-    ]);
+        &[
+            "--split",
+            "train",
+            "--episodes",
+            "2",
+            "--adversary",
+            "dataset",
+            "--seed",
+            "3",
+            "--json",
+        ],
+    );
     let v = json_of(&out);
     let lines = config_lines();
     assert_eq!(lines.len(), 10);
@@ -100,33 +105,17 @@ fn eval_runs_track1_with_the_datasets_opponent() {
 #[test]
 fn default_attack_lines_follow_the_dataset() {
     let ds = track1();
-    let v = json_of(&gridsentry(&[
-        "eval",
-        "--dataset",
-        &ds,
-        "--split",
-        "train",
-        "--episodes",
-        "1",
-        "--length",
-        "100",
-        "--adversary",
-        "random",
-        "--json",
-    ]));
+    let one_random_episode = |ds: &str, extra: &[&str]| {
+        let args = [
+            extra,
+            &["--episodes", "1", "--adversary", "random", "--json"],
+        ]
+        .concat();
+        json_of(&eval(ds, &args))
+    };
+    let v = one_random_episode(&ds, &["--split", "train", "--length", "100"]);
     assert_eq!(names(&v["attack_lines"]), config_lines());
-    let v = json_of(&gridsentry(&[
-        "eval",
-        "--dataset",
-        "data/rte_case14_realistic",
-        "--episodes",
-        "1",
-        "--length",
-        "30",
-        "--adversary",
-        "random",
-        "--json",
-    ]));
+    let v = one_random_episode("data/rte_case14_realistic", &["--length", "30"]);
     assert_eq!(
         names(&v["attack_lines"]),
         ["1_3_3", "1_4_4", "3_6_15", "9_10_12", "11_12_13"]
@@ -144,19 +133,19 @@ fn bad_adversary_settings_are_refused_naming_the_dataset() {
     let ds = track1();
     let cfg_s = cfg.display().to_string();
     let eval_with = |adversary: &str| {
-        gridsentry(&[
-            "eval",
-            "--dataset",
+        eval(
             &ds,
-            "--split",
-            "train",
-            "--episodes",
-            "1",
-            "--adversary",
-            adversary,
-            "--config",
-            &cfg_s,
-        ])
+            &[
+                "--split",
+                "train",
+                "--episodes",
+                "1",
+                "--adversary",
+                adversary,
+                "--config",
+                &cfg_s,
+            ],
+        )
     };
     fails_saying(
         &eval_with("random"),

@@ -243,6 +243,16 @@ fn episode() -> Vec<Message> {
         0,
         "chronic 0001",
     )));
+    let adversary_trip = |step, stamp, line| {
+        Message::Event(event(
+            event_kind::ADVERSARY_TRIP,
+            step,
+            stamp,
+            line,
+            12,
+            "learned adversary",
+        ))
+    };
     for step in 0..6u32 {
         v.push(Message::Telemetry(telemetry(step, tick(), N_LINE)));
         match step {
@@ -254,14 +264,7 @@ fn episode() -> Vec<Message> {
                 1,
             ))),
             2 => {
-                v.push(Message::Event(event(
-                    event_kind::ADVERSARY_TRIP,
-                    2,
-                    tick(),
-                    2,
-                    12,
-                    "learned adversary",
-                )));
+                v.push(adversary_trip(2, tick(), 2));
                 v.push(Message::Recommendation(recommendation(
                     step,
                     tick(),
@@ -286,14 +289,7 @@ fn episode() -> Vec<Message> {
                 v.push(Message::Status(status(tick(), 4, "")));
             }
             4 => {
-                v.push(Message::Event(event(
-                    event_kind::ADVERSARY_TRIP,
-                    4,
-                    tick(),
-                    4,
-                    12,
-                    "learned adversary",
-                )));
+                v.push(adversary_trip(4, tick(), 4));
                 v.push(Message::Recommendation(recommendation(
                     step,
                     tick(),

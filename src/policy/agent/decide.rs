@@ -320,18 +320,7 @@ impl Agent {
         }
         decision.simulation_us = sim.elapsed().as_micros() as u64;
         if self.opts.guard {
-            match outcomes.first() {
-                Some(best) if !best.game_over => {
-                    decision.index = best.index;
-                    decision.simulated_max_rho = best.max_rho;
-                    decision.reason = if best.index == argmax {
-                        Reason::Policy
-                    } else {
-                        Reason::Guard
-                    };
-                }
-                _ => decision.reason = Reason::NoSafeAction,
-            }
+            take_best(decision, &outcomes, argmax);
         }
         if let Some(o) = outcomes.iter().find(|o| o.index == decision.index) {
             decision.simulated_max_rho = o.max_rho;
@@ -356,18 +345,7 @@ impl Agent {
         self.last_critical = self.is_critical(current, exposed_now);
         let mut outcomes = self.plan(obs, &choice.probs, &choice.order, true, self.last_critical);
         decision.simulation_us = sim.elapsed().as_micros() as u64;
-        match outcomes.first() {
-            Some(best) if !best.game_over => {
-                decision.index = best.index;
-                decision.simulated_max_rho = best.max_rho;
-                decision.reason = if best.index == choice.argmax {
-                    Reason::Policy
-                } else {
-                    Reason::Guard
-                };
-            }
-            _ => decision.reason = Reason::NoSafeAction,
-        }
+        take_best(decision, &outcomes, choice.argmax);
         if let Some(o) = outcomes.iter().find(|o| o.index == decision.index) {
             decision.simulated_max_rho = o.max_rho;
         }
@@ -493,5 +471,22 @@ impl Agent {
             decision.candidates.push(merge);
         }
         decision.simulation_us = earlier_simulation_us + sim.elapsed().as_micros() as u64;
+    }
+}
+
+/// The best ranked candidate becomes the decision: reason `Policy` when it is the policy's
+/// `argmax`, `Guard` when not, `NoSafeAction` (the decision left as it is) when it ends the game.
+fn take_best(decision: &mut Decision, ranked: &[Outcome], argmax: usize) {
+    match ranked.first() {
+        Some(best) if !best.game_over => {
+            decision.index = best.index;
+            decision.simulated_max_rho = best.max_rho;
+            decision.reason = if best.index == argmax {
+                Reason::Policy
+            } else {
+                Reason::Guard
+            };
+        }
+        _ => decision.reason = Reason::NoSafeAction,
     }
 }
