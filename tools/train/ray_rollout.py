@@ -70,6 +70,18 @@ def renumber(parts: list, key: str, m: int) -> list:
     return [{**e, "worker": w, "env": w * m + e["env"]} for w, p in enumerate(parts) for e in p[key]]
 
 
+def start_with_empty_memory(worker, n: int, cfg) -> None:
+    """A GTrXL worker's first state: its envs reset (observations, masks), an empty memory of
+    `cfg.memory_slots` per env, and each env on an episode id of its own (0..n-1)."""
+    m = cfg.memory_slots
+    worker.obs = torch.from_numpy(worker.venv.reset(copy=True))
+    worker.masks = worker._masks()
+    worker.ctx_obs = torch.zeros(n, m, cfg.obs_size)
+    worker.ctx_ep = torch.full((n, m), -1, dtype=torch.long)
+    worker.ep_id = torch.arange(n, dtype=torch.long)
+    worker.next_ep = n
+
+
 def sample(logits: torch.Tensor, masks: torch.Tensor, gen: torch.Generator):
     """An action per row of the masked softmax, drawn from `gen` (the worker's own stream), and
     the distribution."""
@@ -213,13 +225,7 @@ class GTrXLRolloutWorker(WorkerBase):
         cfg = gtrxl.NetConfig.from_dict(spec.net)
         self.policy = self.new_policy(lambda: gtrxl.GTrXLPolicy(cfg))
         self.policy.eval()
-        n, m = spec.n_envs, cfg.memory_slots
-        self.obs = torch.from_numpy(self.venv.reset(copy=True))
-        self.masks = self._masks()
-        self.ctx_obs = torch.zeros(n, m, cfg.obs_size)
-        self.ctx_ep = torch.full((n, m), -1, dtype=torch.long)
-        self.ep_id = torch.arange(n, dtype=torch.long)
-        self.next_ep = n
+        start_with_empty_memory(self, spec.n_envs, cfg)
 
     _masks = RolloutWorker._masks
 
@@ -303,13 +309,7 @@ class DistillRolloutWorker(WorkerBase):
         self.student = self.new_policy(lambda: gtrxl.GTrXLPolicy(cfg))
         self.student.eval()
         self.rng = np.random.default_rng(seed)
-        n, m = spec.n_envs, cfg.memory_slots
-        self.obs = torch.from_numpy(self.venv.reset(copy=True))
-        self.masks = self._masks()
-        self.ctx_obs = torch.zeros(n, m, cfg.obs_size)
-        self.ctx_ep = torch.full((n, m), -1, dtype=torch.long)
-        self.ep_id = torch.arange(n, dtype=torch.long)
-        self.next_ep = n
+        start_with_empty_memory(self, spec.n_envs, cfg)
         self.roles = None  # (teacher acts, samples) per env: drawn at the first rollout, with its beta
 
     _masks = RolloutWorker._masks
