@@ -125,10 +125,13 @@ pub fn greedy_demo(steps: &str) -> [&str; 7] {
 }
 
 /// A 570-step greedy demo on the sandbox's chronic 0000 recording into `dir`, SIGKILLed once a
-/// flush has put messages in its log (`kill_after_first_flush`); returns the log.
+/// flush has put messages in its log (`kill_after_first_flush`); returns the log. Paced at 200
+/// steps/s, so the loop (≈ 2.9 s) outlasts the recorder's first flush (`record.flush_ms`, 1 s)
+/// however fast the machine: unpaced, it could finish and close its log before the kill.
 pub fn sigkilled_demo_log(dir: &Path) -> PathBuf {
     let mut demo = std::process::Command::new(env!("CARGO_BIN_EXE_gridsentry"))
         .args(greedy_demo("570"))
+        .args(["--rate", "200"])
         .args(["--chronic", "0000", "--dataset"])
         .arg(root().join("data/l2rpn_case14_sandbox"))
         .arg("--record")
