@@ -52,8 +52,9 @@ impl Feed {
 
     /// Everything waiting when called, oldest first.
     pub fn take(&self) -> Batch {
-        let mut batch = Vec::with_capacity(self.waiting.len());
-        for _ in 0..batch.capacity() {
+        let waiting = self.waiting.len();
+        let mut batch = Vec::with_capacity(waiting);
+        for _ in 0..waiting {
             match self.waiting.pop() {
                 Some(m) => batch.push(m),
                 None => break,
