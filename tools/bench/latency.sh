@@ -114,18 +114,25 @@ trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_2t_nospin" "$cfg_default
 printf '[record]\nenabled = false\n' > "$cfg_default"
 printf '[agent]\nattack_aware = false\n[record]\nenabled = false\n' > "$cfg_safe"
 printf '[agent]\nattack_aware = false\nmemory_only_when_safe = false\n[record]\nenabled = false\n' > "$cfg_safe_off"
+# The config of a row, from its name's variant tag (the console's round and `+console` tags
+# left out).
+config_of() {
+    local name=${1%+r[0-9]*}
+    case ${name%+console} in
+        *+n1) echo "$cfg_n1" ;;
+        *+1thread) echo "$cfg_seq" ;;
+        *+2threads) echo "$cfg_2t" ;;
+        *+2threads-nospin) echo "$cfg_2t_nospin" ;;
+        *+default) echo "$cfg_default" ;;
+        *+safe) echo "$cfg_safe" ;;
+        *+safe-nosidecar) echo "$cfg_safe_off" ;;
+        *) echo "$cfg" ;;
+    esac
+}
 run() {
     local name=$1 model=$2; shift 2
-    local config=$cfg
-    case $name in
-        *+n1) config=$cfg_n1 ;;
-        *+1thread) config=$cfg_seq ;;
-        *+2threads) config=$cfg_2t ;;
-        *+2threads-nospin) config=$cfg_2t_nospin ;;
-        *+default) config=$cfg_default ;;
-        *+safe) config=$cfg_safe ;;
-        *+safe-nosidecar) config=$cfg_safe_off ;;
-    esac
+    local config
+    config=$(config_of "$name")
     ${GRIDSENTRY_BIN:-./target/release/gridsentry} demo --config "$config" --model "$model" --dataset "$dataset" \
         --adversary none "${scenario[@]}" --json "$@" 2>/dev/null \
         | tail -1 > "target/bench-latency-$name.json"
@@ -135,8 +142,8 @@ run() {
 # once its summary is out).
 run_console() {
     local name=$1 model=$2; shift 2
-    local out err config=$cfg
-    case $name in *+1thread*) config=$cfg_seq ;; esac
+    local out err config
+    config=$(config_of "$name")
     out=$(mktemp); err=$(mktemp)
     ${GRIDSENTRY_BIN:-./target/release/gridsentry} demo --config "$config" --model "$model" --dataset "$dataset" \
         --adversary none "${scenario[@]}" --json --console 127.0.0.1:0 --rate 0 "$@" \
