@@ -77,6 +77,10 @@ pub struct DaemonConfig {
     pub input_queue: usize,
     /// Physical plausibility checks of every snapshot.
     pub plausibility: crate::node::plausibility::Plausibility,
+    /// `SCHED_FIFO` priority of the node's threads (1–99), so that no other process on the
+    /// machine takes a core from a decision; the console and the recorder step down below
+    /// (`realtime`). 0: the ordinary scheduler.
+    pub realtime_priority: u32,
 }
 impl Default for DaemonConfig {
     fn default() -> Self {
@@ -89,6 +93,7 @@ impl Default for DaemonConfig {
             seq_resync: 3,
             input_queue: 4,
             plausibility: Default::default(),
+            realtime_priority: 0,
         }
     }
 }
@@ -230,6 +235,9 @@ pub const MAX_PLANNER_SIMULATIONS: usize = 1_000_000;
 /// Largest `agent.planner.max_ms`: the time one decision's search may take.
 pub const MAX_PLANNER_MS: u64 = 60_000;
 
+/// Highest `daemon.realtime_priority`: the highest `SCHED_FIFO` priority Linux accepts.
+pub const MAX_REALTIME_PRIORITY: u32 = 99;
+
 /// `key` within `lo..=hi`, or an error naming the key and the range.
 fn in_range<T: PartialOrd + std::fmt::Display>(
     key: &str,
@@ -335,6 +343,12 @@ impl Config {
         in_range("daemon.max_future_ms", d.max_future_ms, 0, 86_400_000)?;
         in_range("daemon.seq_resync", d.seq_resync, 2, 1000)?;
         in_range("daemon.input_queue", d.input_queue, 1, 1024)?;
+        in_range(
+            "daemon.realtime_priority",
+            d.realtime_priority,
+            0,
+            MAX_REALTIME_PRIORITY,
+        )?;
         let p = &d.plausibility;
         for (k, v, hi) in [
             ("daemon.plausibility.flow_tolerance", p.flow_tolerance, 1.0),
@@ -528,6 +542,10 @@ mod tests {
             ("[daemon]\nseq_resync = 1\n", "daemon.seq_resync"),
             ("[daemon]\ninput_queue = 0\n", "daemon.input_queue"),
             ("[daemon]\ninput_queue = 5000\n", "daemon.input_queue"),
+            (
+                "[daemon]\nrealtime_priority = 100\n",
+                "daemon.realtime_priority",
+            ),
             (
                 "[daemon.plausibility]\nflow_tolerance = -0.1\n",
                 "daemon.plausibility.flow_tolerance",

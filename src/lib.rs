@@ -15,6 +15,8 @@
 //! - [`hash`]: FNV-1a, the one hash of the ids peers compare.
 //! - [`logging`]: the default log filter and rate-limited WARN lines (first in full, then counts).
 //! - [`config`]: the TOML configuration with its documented defaults.
+//! - [`realtime`]: the decision path at real-time priority, the best-effort threads below it
+//!   (feature `daemon`).
 //! - [`console`]: the operator console (the grid, attacks and recommendations in a browser;
 //!   feature `daemon`).
 //! - [`cli`]: the command-line front end used by `main.rs` (feature `cli`).
@@ -42,6 +44,8 @@ pub mod msgs;
 pub mod node;
 pub mod policy;
 pub mod powerflow;
+#[cfg(feature = "daemon")]
+pub mod realtime;
 pub mod record;
 #[cfg(feature = "daemon")]
 pub mod transport;

@@ -39,34 +39,13 @@ struct App {
     stop: watch::Receiver<bool>,
 }
 
-/// The console is a best-effort view: its thread runs under `SCHED_IDLE`, so folding the feed
-/// and serving clients takes only CPU time that nothing else wants. A daemon thread that wakes
-/// up (a decision, or one of its parallel simulations) preempts it at once, which a low nice
-/// value does not promise. Linux applies the policy to the calling thread only; elsewhere the
-/// call is skipped.
-fn yield_to_the_decision_path() {
-    #[cfg(target_os = "linux")]
-    {
-        let param = libc::sched_param { sched_priority: 0 };
-        // SAFETY: `param` is a valid, initialised `sched_param` that outlives the call, which
-        // only reads it; `pid = 0` names the calling thread, and a failure (reported by the
-        // return value) changes nothing.
-        let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
-        if rc != 0 {
-            tracing::debug!(
-                "console: could not lower its thread's priority: {}",
-                std::io::Error::last_os_error()
-            );
-        }
-    }
-}
-
 pub(super) fn run(
     listener: std::net::TcpListener,
     shared: Arc<Shared>,
     stop: oneshot::Receiver<()>,
 ) {
-    yield_to_the_decision_path();
+    // A best-effort view: only CPU time nothing else wants, whatever the node's priority.
+    crate::realtime::idle();
     let rt = match tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

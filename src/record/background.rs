@@ -166,6 +166,9 @@ pub struct RecorderHandle {
 }
 
 fn run(mut rec: Recorder, rx: Receiver<Command>, shared: Arc<Shared>) -> Result<(), RecordError> {
+    // Below a node at real-time priority: its queue absorbs a late write, a decision would not.
+    #[cfg(feature = "daemon")]
+    crate::realtime::normal();
     let idle = Duration::from_millis(500);
     let handle = |rec: &mut Recorder, cmd: Command| -> bool {
         match cmd {

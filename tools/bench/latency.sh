@@ -8,7 +8,7 @@
 # sidecar (agent.memory_only_when_safe) and the attack-exposure check.
 #
 # usage: tools/bench/latency.sh [--dataset DIR] [--models "M.onnx ..."] [--episodes N] [--steps N]
-#                               [--forced-only | --all] [--console] [--rounds R]
+#                               [--forced-only | --all] [--console] [--rounds R] [--realtime P]
 #                               ["MODEL.onnx ..."] [DATASET] [EPISODES]
 # Default models: the daemon's default (the distilled int8 GTrXL) and the full int8 GTrXL, timed in
 # the same run (transports and models interleaved). Prints a Markdown table; the raw JSON summaries go to
@@ -24,11 +24,14 @@
 #   client, curl on /api/stream, connected for the whole loop), with the guard's simulations in
 #   parallel (the default) and on one thread, --rounds R times each (default 3), interleaved;
 #   prints both p99s and their ratio per round, then the median p99 over the rounds of each.
+# --realtime P: every row with daemon.realtime_priority = P (the node's threads under SCHED_FIFO,
+#   the console and recorder below them; needs root or CAP_SYS_NICE), so that no other process
+#   (a build, the SSE client) takes a core from the decision path.
 # GRIDSENTRY_BIN=PATH: time that gridsentry binary instead of building ./target/release/gridsentry
 #   (e.g. a copy of an older build, to compare two builds in interleaved runs).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-models=""; dataset=""; episodes=""; steps=""; rows=""; console=0; rounds=3
+models=""; dataset=""; episodes=""; steps=""; rows=""; console=0; rounds=3; realtime=0
 positional=()
 while [ $# -gt 0 ]; do
     case $1 in
@@ -40,6 +43,7 @@ while [ $# -gt 0 ]; do
         --all) rows=all; shift ;;
         --console) console=1; shift ;;
         --rounds) rounds=$2; shift 2 ;;
+        --realtime) realtime=$2; shift 2 ;;
         -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//'; exit 0 ;;
         --*) echo "latency.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
         *) positional+=("$1"); shift ;;
@@ -114,6 +118,12 @@ trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_2t_nospin" "$cfg_default
 printf '[record]\nenabled = false\n' > "$cfg_default"
 printf '[agent]\nattack_aware = false\n[record]\nenabled = false\n' > "$cfg_safe"
 printf '[agent]\nattack_aware = false\nmemory_only_when_safe = false\n[record]\nenabled = false\n' > "$cfg_safe_off"
+if [ "$realtime" != 0 ]; then
+    for f in "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_2t_nospin" "$cfg_default" "$cfg_safe" "$cfg_safe_off"; do
+        printf '[daemon]\nrealtime_priority = %s\n' "$realtime" >> "$f"
+    done
+    echo "every row with daemon.realtime_priority = $realtime (SCHED_FIFO)" >&2
+fi
 # The config of a row, from its name's variant tag (the console's round and `+console` tags
 # left out).
 config_of() {
