@@ -99,6 +99,46 @@ fn bad_telemetry_is_rejected_counted_and_the_daemon_keeps_serving() {
     assert_eq!(core.status("test", "running").published, 2);
 }
 
+/// Doing nothing decides from the snapshot alone: over an episode the agent solves no power flow
+/// (it restores no state to simulate from), and every recommendation is do-nothing, reason
+/// safe, with the max rho of the simulator's own state.
+#[test]
+fn a_do_nothing_decision_solves_no_power_flow() {
+    use gridsentry::msgs::{Message, action_kind, reason};
+    let (mut core, _, grid) = daemon("do-nothing");
+    let (env, _) = setup::load_env(&sandbox()).expect("dataset");
+    let mut sim = gridsentry::node::core::SimCore::new(env, &grid, core.info.clone(), None);
+    let mut pending = sim.start(0, 0, Some(30), 0).expect("start");
+    let mut decisions = 0;
+    while let Some(t) = pending.iter().find_map(|m| match m {
+        Message::Telemetry(t) => Some(t.clone()),
+        _ => None,
+    }) {
+        let rec = core
+            .on_telemetry(&t, gridsentry::msgs::now_ns())
+            .expect("recommendation");
+        let rho = sim
+            .env
+            .observation()
+            .rho
+            .iter()
+            .copied()
+            .fold(0.0, f64::max);
+        assert_eq!(rec.action.kind, action_kind::DO_NOTHING, "step {}", t.step);
+        assert_eq!(rec.reason, reason::SAFE, "step {}", t.step);
+        assert!((rec.current_max_rho - rho).abs() < 1e-9, "step {}", t.step);
+        decisions += 1;
+        let step = sim.step(Some(&rec)).expect("step");
+        if step.done {
+            break;
+        }
+        pending = step.messages;
+    }
+    assert!(decisions >= 30, "{decisions} decisions");
+    let stats = core.agent.env().solver_stats();
+    assert_eq!((stats.ac_solves, stats.dc_solves), (0, 0));
+}
+
 #[test]
 fn a_corrupt_model_file_and_a_bad_config_are_clear_errors() {
     let dir = std::env::temp_dir().join(format!("gridsentry-badmodel-{}", std::process::id()));

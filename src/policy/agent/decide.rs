@@ -53,11 +53,6 @@ impl Agent {
         obs: &Observation,
         forecast: Option<[&[f64]; 4]>,
     ) -> Result<Decision, AgentError> {
-        self.env
-            .restore_live(obs, forecast)
-            .map_err(|e| AgentError::State(e.to_string()))?;
-        self.table.legal_mask(&self.env, &mut self.mask);
-        self.start_budget();
         let current = max_rho(obs);
         self.last_critical = current > self.opts.planner.critical_rho;
         let mut decision = Decision {
@@ -70,6 +65,15 @@ impl Agent {
             inference_us: 0,
             simulation_us: 0,
         };
+        if matches!(self.brain, Brain::DoNothing) {
+            // Doing nothing needs neither the restored state (a power flow) nor the legal mask.
+            return Ok(decision);
+        }
+        self.env
+            .restore_live(obs, forecast)
+            .map_err(|e| AgentError::State(e.to_string()))?;
+        self.table.legal_mask(&self.env, &mut self.mask);
+        self.start_budget();
         match &mut self.brain {
             Brain::DoNothing => {}
             Brain::Reconnect => {
