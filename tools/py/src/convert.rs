@@ -208,6 +208,10 @@ pub(crate) fn info_dict<'py>(
         r.info.opponent_attack_line,
     )?;
     d.set_item(
+        intern!(py, "opponent_attack_lines"),
+        PyList::new(py, r.info.opponent_attacks.iter().map(|a| a.line))?,
+    )?;
+    d.set_item(
         intern!(py, "opponent_attack_duration"),
         r.info.opponent_attack_duration,
     )?;

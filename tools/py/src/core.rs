@@ -13,8 +13,9 @@ use gridsentry::env::encoding::{ObsSpec, spec_for};
 use gridsentry::env::opponent::{AdversaryKind as AdversarySpec, Opponent, Policy, Schedule};
 use gridsentry::env::split::{self, Episode, Split};
 use gridsentry::env::stored_tables;
+use gridsentry::env::weighted_opponent::dataset_opponent;
 use gridsentry::env::{Action, Env, Observation, StepResult};
-use gridsentry::grid::grid2op;
+use gridsentry::grid::{dataset_features, grid2op};
 use gridsentry::policy::OnnxModel;
 use gridsentry::policy::adversary::LearnedAdversary;
 
@@ -69,6 +70,8 @@ pub enum AdversaryKind {
     Random,
     /// `policy::adversary::LearnedAdversary`: the best-scored connected attackable line.
     Learned(Box<LearnedAdversary>),
+    /// The dataset's own opponent (its config.py: `gridsentry eval --adversary dataset`).
+    Dataset,
 }
 
 pub struct AdversaryChoice {
@@ -104,8 +107,10 @@ pub struct Core {
     pub adversaries: Vec<AdversaryChoice>,
     cum_weights: Vec<f64>,
     /// The scheduled opponent (attackable lines + schedule) put in the env for an episode whose
-    /// adversary is not "none".
+    /// adversary is "random" or learned.
     opponent: Option<Opponent>,
+    /// The dataset's own opponent, for an episode whose adversary is "dataset".
+    dataset_opponent: Option<Opponent>,
     /// This episode's adversary (index into `adversaries`).
     pub current_adversary: usize,
     /// The split's episodes this env samples from (`episodes` in the config), or None.
@@ -169,15 +174,12 @@ fn parse_adversaries(
                 let p = if p.is_absolute() { p } else { cwd.join(p) };
                 Ok(p.to_string_lossy().into_owned())
             }
-            Ok(AdversarySpec::Dataset) => bad(
-                "adversary",
-                "\"dataset\" (the dataset's own opponent) is not available in the bindings; \
-                 expected \"none\", \"random\" or a learned adversary .onnx file",
-            ),
+            Ok(AdversarySpec::Dataset) => Ok("dataset".to_string()),
             Err(_) => bad(
                 "adversary",
                 format!(
-                    "expected \"none\", \"random\" or a learned adversary .onnx file, got {s:?}"
+                    "expected \"none\", \"random\", \"dataset\" or a learned adversary .onnx \
+                     file, got {s:?}"
                 ),
             ),
         }
@@ -373,7 +375,29 @@ impl Core {
         let spec = spec_for(&env.base.name, &env.layout, &env.gens);
         let mut opponent = None;
         let mut adversaries = Vec::with_capacity(adv_names.len());
-        let attacking = adv_names.iter().any(|n| n != "none");
+        let attacking = adv_names.iter().any(|n| n != "none" && n != "dataset");
+        let dataset_opponent = if adv_names.iter().any(|n| n == "dataset") {
+            let config = dataset_features::opponent(&dataset)
+                .or_else(|e| bad("adversary", e))?
+                .map_or_else(
+                    || {
+                        bad(
+                            "adversary",
+                            format!(
+                                "\"dataset\": {} declares no opponent in its config.py",
+                                dataset.display()
+                            ),
+                        )
+                    },
+                    Ok,
+                )?;
+            Some(
+                dataset_opponent(&config, &env.base, seed)
+                    .or_else(|e| bad("adversary", format!("\"dataset\": {e}")))?,
+            )
+        } else {
+            None
+        };
         let mut lines = Vec::new();
         if attacking {
             lines = attack_names
@@ -423,6 +447,7 @@ impl Core {
             let kind = match name.as_str() {
                 "none" => AdversaryKind::None,
                 "random" => AdversaryKind::Random,
+                "dataset" => AdversaryKind::Dataset,
                 path => {
                     let p = Path::new(path);
                     if !p.is_file() {
@@ -571,6 +596,7 @@ impl Core {
             adversaries,
             cum_weights,
             opponent,
+            dataset_opponent,
             current_adversary: 0,
             order: Vec::new(),
             order_pos: episode_list.as_ref().map_or(0, Vec::len),
@@ -630,6 +656,7 @@ impl Core {
         self.current_adversary = k;
         self.env.opponent = match self.adversaries[k].kind {
             AdversaryKind::None => None,
+            AdversaryKind::Dataset => self.dataset_opponent.clone(),
             _ => self.opponent.clone(),
         };
     }

@@ -253,8 +253,8 @@ def test_action_mask_for_a_given_observation():
 
 def test_config_errors_name_the_key():
     """The config is one serde type (tools/py/src/config.rs): a wrong value names its key, nested
-    keys included; the adversary is read by the crate's AdversaryKind, whose "dataset" the
-    bindings refuse by name."""
+    keys included; the adversary is read by the crate's AdversaryKind, and "dataset" on a dataset
+    whose config.py declares no opponent (the sandbox) is refused naming the file."""
     with pytest.raises(ValueError, match=r'config\["seed"\]'):
         sandbox(seed="one")
     with pytest.raises(ValueError, match=r'config\["table.reconnections"\]'):
@@ -263,7 +263,7 @@ def test_config_errors_name_the_key():
         sandbox(table={"drop_game_overs": [[0]]})
     with pytest.raises(ValueError, match=r'config\["parameters.max_sub_changed"\]'):
         sandbox(parameters={"max_sub_changed": "two"})
-    with pytest.raises(ValueError, match="not available in the bindings"):
+    with pytest.raises(ValueError, match=r'config\["adversary"\]: "dataset": .*declares no opponent in its config.py'):
         sandbox(adversary="dataset")
     assert sandbox(seed=None).config["seed"] is None  # null = the key left out
 
