@@ -10,8 +10,9 @@
 //!   machine (a browser, a build, an SSE client) can then take a core from a decision.
 //! - The best-effort threads step down as they start, whatever the node's policy: the
 //!   console's thread to `SCHED_IDLE` ([`idle`]: it runs only on a core nothing else wants),
-//!   the MCAP recorder's to `SCHED_OTHER` ([`normal`]: a chunk compressed at the decision's
-//!   priority would hold a core from it; the recorder's queue absorbs the delay).
+//!   the MCAP recorder's and the simulator's chronic prefetch to `SCHED_OTHER` ([`normal`]: a
+//!   chunk compressed or a chronic decoded at the decision's priority would hold a core from
+//!   it; the recorder's queue and the episode's length absorb the delay).
 //! - Not allowed to (no `CAP_SYS_NICE` and `RLIMIT_RTPRIO` below N) is a start-up error naming
 //!   the key and the ways to grant it; 0 (the default) changes nothing.
 //! - Elsewhere than Linux, 0 is the only accepted value and the step-downs are skipped.

@@ -281,7 +281,12 @@ pub async fn run_sim(
         if let Some(next) = episodes.get(k + 1)
             && let Ok(Some(load)) = core.env.scenario_loader(next.chronic)
         {
-            prefetch = Some(tokio::task::spawn_blocking(load));
+            // Best effort, below a decision at real-time priority (`realtime`); the pool's
+            // threads run nothing else.
+            prefetch = Some(tokio::task::spawn_blocking(move || {
+                crate::realtime::normal();
+                load()
+            }));
         }
         loop {
             let mut seq = None;
