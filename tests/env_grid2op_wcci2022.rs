@@ -41,19 +41,6 @@ const DO_NOTHING: Tol = Tol {
     reward: 2e-3,
 };
 
-/// Scripted sequences with storage and curtailment, as far as they match today. grid2op's
-/// SLSQP (`DefaultRedispatchSolver`) often stops after one or two iterations when storage or
-/// curtailment power is to be compensated (close to a uniform split over the generators), where
-/// we compute the exact weighted optimum: the generators' P differs by up to 4.7 MW and rho by
-/// up to 1.4e-2 on `scripted_wcci2022_0` (issue 25's target is 1e-3), while every discrete
-/// outcome and the storage charges (float32 sums in grid2op) agree.
-const SCRIPTED_MEASURED: Tol = Tol {
-    rho: 2e-2,
-    mw: 5.0,
-    mwh: 1e-4,
-    reward: 0.5,
-};
-
 /// Issue 25's tolerances for scripted sequences.
 const SCRIPTED_TARGET: Tol = Tol {
     rho: 1e-3,
@@ -200,39 +187,10 @@ fn dn_wcci2022_0() {
 /// A random legal sequence (topology, line status, redispatch, set_storage, curtail) through an
 /// overflow trip to grid2op's game over: same flags, topology, line status, trips, cooldowns,
 /// game-over step, storage charge and power, curtailment limits at every step; rho, generator P
-/// and reward within the measured gap (`SCRIPTED_MEASURED`).
+/// and reward within issue 25's tolerances (measured: rho 3.2e-7, generator P 6.9e-5 MW, storage
+/// charge 6.2e-6 MWh), the dispatch split being grid2op's SLSQP iterations (`env::slsqp`).
 #[test]
 fn scripted_wcci2022_0() {
-    replay_with(
-        "scripted_wcci2022_0",
-        &SCRIPTED_MEASURED,
-        grid2op_action_unverified,
-    );
-}
-
-/// `Action::from_grid2op` refuses the storage and curtailment parts of the scripted fixture,
-/// naming the feature, while the dispatch split does not match grid2op's.
-#[test]
-fn storage_and_curtailment_refused_at_parse() {
-    let (_, steps) = read_bz2_fixture("wcci2022", "scripted_wcci2022_0");
-    let ds = grid2op::load(&dataset_dir()).expect("dataset loads");
-    let env = Env::new(ds).expect("env");
-    for key in ["set_storage", "curtail"] {
-        let s = steps
-            .iter()
-            .find(|s| s["action"].get(key).is_some())
-            .expect("the fixture uses the key");
-        let only = serde_json::json!({ key: s["action"][key].clone() });
-        let e = Action::from_grid2op(&only, &env.layout, &env.base).expect_err("refused");
-        assert!(e.to_string().contains(key), "{e}");
-    }
-}
-
-/// The target of issue 25 on the sequence above; fails on the dispatch split (see
-/// `SCRIPTED_MEASURED`).
-#[test]
-#[ignore = "grid2op's SLSQP dispatch split with storage/curtailment is not reproduced (issue 25)"]
-fn scripted_wcci2022_0_target() {
     replay_with(
         "scripted_wcci2022_0",
         &SCRIPTED_TARGET,
@@ -240,11 +198,9 @@ fn scripted_wcci2022_0_target() {
     );
 }
 
-/// A random legal sequence without redispatch (topology, line status, set_storage, curtail):
-/// the dispatch split drifts from t=8, an overflow counter from t=19, trips from t=21, and
-/// grid2op's game over at t=25 is not reached.
+/// A random legal sequence without redispatch (topology, line status, set_storage, curtail),
+/// through trips to grid2op's game over at t=25 (measured: rho 1.8e-7, generator P 5.3e-5 MW).
 #[test]
-#[ignore = "grid2op's SLSQP dispatch split with storage/curtailment is not reproduced (issue 25)"]
 fn scripted_wcci2022_1() {
     replay_with(
         "scripted_wcci2022_1",

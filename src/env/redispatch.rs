@@ -3,24 +3,22 @@
 //! `Environment/dispatch/storageModule.py`, `StorageModule.compute`), the curtailment limits
 //! (`curtailmentModule.py`, `CurtailmentModule.compute`) and the one balancing problem that makes
 //! the dispatchable generators absorb all three (`DefaultRedispatchSolver.solve`, called from
-//! `BaseEnv._make_redisp`). grid2op solves a weighted least-squares problem with SLSQP from a
-//! starting point x0, its sum constraint being the power to compensate
+//! `BaseEnv._make_redisp`): the weighted least-squares split of the power to compensate
 //! (`dispatch_contributions`: the change of the storage units' power minus the change of the
-//! curtailed MW); here the same problem (separable weights, one sum constraint, bounds) is solved
-//! exactly by bisection on the multiplier of the sum constraint, with the generators outside the
-//! objective pulled towards x0 by a vanishing weight (what SLSQP does with them in practice).
-//! Where this differs from grid2op: with storage or curtailment power to compensate, grid2op's
-//! SLSQP often stops after one or two iterations (measured on the scripted 118-bus fixtures:
-//! whenever it reports nit ≤ 2 its answer is, to 1e-15, its first step from x0 with the
-//! identity Hessian, i.e. x0 shifted uniformly onto {Σx = power to compensate} within the
-//! bounds, in its scaled variables), where the exact optimum is computed here; which is why
-//! `Action::from_grid2op` still refuses `set_storage` and `curtail`.
+//! curtailed MW) over the participating generators, built as grid2op builds it and solved by
+//! the same SLSQP iterations as scipy's (`dispatch_split`, `slsqp`). grid2op's objective only
+//! weights the generators already redispatched, so its optimum is not unique and the point
+//! SLSQP stops at (often after a few iterations) is what grid2op plays: that point is
+//! reproduced, not the exact optimum.
 //! grid2op's defaults are the only storage parameters implemented (INIT_STORAGE_CAPACITY 0.5,
 //! ACTIVATE_STORAGE_LOSS on, LIMIT_INFEASIBLE_CURTAILMENT_STORAGE_ACTION off; see
 //! `dataset_params`).
 
+use crate::env::dispatch_split::{self, GenInput};
 use crate::grid::grid2op::GenCharacteristics;
 use crate::grid::storage_charac::StorageCharacteristics;
+
+const EPS_BOUND: f64 = 5e-5;
 
 /// Hours per environment step (grid2op's `delta_time_seconds / 3600` on the 5-minute datasets).
 const STEP_HOURS: f64 = 300.0 / 3600.0;
@@ -77,7 +75,6 @@ pub enum DispatchOutcome {
 }
 
 const TOL: f64 = 0.01;
-const EPS_BOUND: f64 = 5e-5;
 
 impl DispatchState {
     /// The state at reset (grid2op's `StorageModule.reset`, `CurtailmentModule.reset`): each
@@ -232,12 +229,18 @@ impl DispatchState {
             if d == 0.0 {
                 continue;
             }
-            if self.already_modified[g] {
-                self.target[g] += d;
+            // grid2op's float32 target dispatch (on the storage grids, see `exact_split`).
+            let base = if self.already_modified[g] {
+                self.target[g]
             } else {
-                self.target[g] = self.actual[g] + d;
                 self.already_modified[g] = true;
-            }
+                self.actual[g]
+            };
+            self.target[g] = if storage.is_empty() {
+                base + d
+            } else {
+                f64::from(base as f32 + d as f32)
+            };
         }
         for (g, c) in gens.iter().enumerate() {
             let span = c.pmax_mw - c.pmin_mw;
@@ -275,7 +278,9 @@ impl DispatchState {
         let dispatchable = |g: usize| gens[g].redispatchable();
         let participates = |g: usize| {
             dispatchable(g)
-                && (new_p[g] > 0.0 || self.actual[g] != 0.0 || self.target[g] != self.actual[g])
+                && (new_p[g] > 0.0
+                    || self.actual[g].abs() >= 1e-7
+                    || self.target[g] != self.actual[g])
         };
         let feasible = |set: &[usize]| {
             let s: f64 = set.iter().map(|&g| incr[g]).sum::<f64>() + compensate;
@@ -308,6 +313,68 @@ impl DispatchState {
             self.prev_new_p.copy_from_slice(new_p);
             return DispatchOutcome::Ok;
         }
+        if self.storage_charge.is_empty() {
+            return self.exact_split(&set, new_p, &incr, compensate, gens);
+        }
+        // grid2op's DefaultRedispatchSolver: its float32 inputs, scaling and x0, scipy's SLSQP.
+        let f32_of = |v: f64| v as f32;
+        let inputs: Vec<GenInput> = set
+            .iter()
+            .map(|&g| GenInput {
+                target: f32_of(self.target[g]),
+                actual: f32_of(self.actual[g]),
+                modified: self.already_modified[g],
+                new_p: f32_of(new_p[g]),
+                // new_p − (gen_activeprod_t_redisp − actual), the middle term stored as
+                // float32(new_p(t−1) + actual) by grid2op.
+                incr: f32_of(new_p[g])
+                    - ((f32_of(self.prev_new_p[g]) + f32_of(self.actual[g]))
+                        - f32_of(self.actual[g])),
+                pmin: f32_of(gens[g].pmin_mw),
+                pmax: f32_of(gens[g].pmax_mw),
+                ramp_up: f32_of(gens[g].max_ramp_up),
+                ramp_down: f32_of(gens[g].max_ramp_down),
+            })
+            .collect();
+        let scale_x = f64::from(
+            self.actual
+                .iter()
+                .map(|&a| f32_of(a).abs())
+                .fold(0.0f32, f32::max)
+                .max(1.0),
+        );
+        let any_started = (0..n).any(|g| f32_of(self.target[g]).abs() >= 1e-7)
+            || self.already_modified.iter().any(|&m| m);
+        // grid2op's float32 contributions, summed in float64 (`total_power_to_compensate`).
+        let to_compensate =
+            f64::from(f32_of(contributions[0])) - f64::from(f32_of(-contributions[1]));
+        let problem = dispatch_split::build(&inputs, scale_x, any_started, to_compensate);
+        let res = problem.solve();
+        if !problem.accepts(&res) {
+            return DispatchOutcome::Infeasible(format!(
+                "the redispatch solver (SLSQP) stopped with exit mode {} after {} iterations",
+                res.mode, res.nit
+            ));
+        }
+        for (k, &g) in set.iter().enumerate() {
+            self.actual[g] =
+                f64::from((f64::from(f32_of(self.actual[g])) + res.x[k] * scale_x) as f32);
+        }
+        self.prev_new_p.copy_from_slice(new_p);
+        DispatchOutcome::Ok
+    }
+
+    /// On datasets without storage units (the 14- and 36-bus grids) the split is the exact
+    /// weighted optimum: grid2op's SLSQP path reproduces grid2op's dispatch there too, but the
+    /// committed fixtures of those grids were matched with this one and it stays bit for bit.
+    fn exact_split(
+        &mut self,
+        set: &[usize],
+        new_p: &[f64],
+        incr: &[f64],
+        compensate: f64,
+        gens: &[GenCharacteristics],
+    ) -> DispatchOutcome {
         let lo: Vec<f64> = set
             .iter()
             .map(|&g| {
