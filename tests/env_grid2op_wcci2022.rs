@@ -16,7 +16,6 @@ use serde_json::Value;
 
 use common::replay::{
     INT_KEYS, Mismatches, ObsTol, assert_names, assert_parameters, grid2op_action,
-    grid2op_action_unverified,
 };
 use common::{bools, floats, ints, read_bz2_fixture, root, strings};
 
@@ -191,20 +190,64 @@ fn dn_wcci2022_0() {
 /// charge 6.2e-6 MWh), the dispatch split being grid2op's SLSQP iterations (`env::slsqp`).
 #[test]
 fn scripted_wcci2022_0() {
-    replay_with(
-        "scripted_wcci2022_0",
-        &SCRIPTED_TARGET,
-        grid2op_action_unverified,
-    );
+    replay("scripted_wcci2022_0", &SCRIPTED_TARGET);
 }
 
 /// A random legal sequence without redispatch (topology, line status, set_storage, curtail),
 /// through trips to grid2op's game over at t=25 (measured: rho 1.8e-7, generator P 5.3e-5 MW).
 #[test]
 fn scripted_wcci2022_1() {
-    replay_with(
-        "scripted_wcci2022_1",
-        &SCRIPTED_TARGET,
-        grid2op_action_unverified,
-    );
+    replay("scripted_wcci2022_1", &SCRIPTED_TARGET);
+}
+
+/// `Action::from_grid2op` takes the fixture's `set_storage` and `curtail` parts (as the replays
+/// above do) and refuses bad values naming the field: a value that is not a number, an unknown
+/// storage unit or generator, a curtailment ratio outside [0, 1]; a storage power beyond the
+/// unit's limits and curtailment of a non-renewable generator make the action ambiguous.
+#[test]
+fn storage_and_curtailment_parse_and_bad_values_are_refused() {
+    let (_, steps) = read_bz2_fixture("wcci2022", "scripted_wcci2022_0");
+    let ds = grid2op::load(&dataset_dir()).expect("dataset loads");
+    let env = Env::new(ds).expect("env");
+    let parse = |v: Value| Action::from_grid2op(&v, &env.layout, &env.base);
+    for key in ["set_storage", "curtail"] {
+        let s = steps
+            .iter()
+            .find(|s| s["action"].get(key).is_some())
+            .expect("the fixture uses the key");
+        let a = parse(serde_json::json!({ key: s["action"][key].clone() })).expect("accepted");
+        assert!(a.modifies_storage() || a.modifies_curtailment());
+    }
+    let n_storage = env.layout.storage_pos.len();
+    for (bad, field) in [
+        (
+            serde_json::json!({"set_storage": [[0, "x"]]}),
+            "set_storage",
+        ),
+        (
+            serde_json::json!({"set_storage": [[n_storage, 1.0]]}),
+            "set_storage",
+        ),
+        (serde_json::json!({"curtail": [[0, 1.5]]}), "curtail"),
+        (serde_json::json!({"curtail": [[0, -0.5]]}), "curtail"),
+        (serde_json::json!({"curtail": [[9999, 0.5]]}), "curtail"),
+    ] {
+        let e = parse(bad.clone()).expect_err(&bad.to_string());
+        assert!(e.to_string().contains(field), "{bad}: {e}");
+    }
+    let gens = &env.gens;
+    let thermal = gens
+        .iter()
+        .position(|g| !g.renewable())
+        .expect("a thermal unit");
+    let a = parse(serde_json::json!({"curtail": [[thermal, 0.5]]})).expect("parses");
+    let e = a
+        .check_ambiguous(&env.layout, gens, &env.storage)
+        .expect_err("ambiguous");
+    assert!(e.contains("curtail"), "{e}");
+    let a = parse(serde_json::json!({"set_storage": [[0, 1e6]]})).expect("parses");
+    let e = a
+        .check_ambiguous(&env.layout, gens, &env.storage)
+        .expect_err("ambiguous");
+    assert!(e.contains("set_storage"), "{e}");
 }

@@ -84,34 +84,17 @@ impl Action {
     }
 
     /// Parse a grid2op action dict, e.g.
-    /// `{"set_bus": {"substations_id": [[1, [1,2,2,1,1,2]]]}, "redispatch": [[0, 5.0]]}`.
-    /// `set_storage` and `curtail` are refused: the environment applies them with grid2op's
-    /// bookkeeping, but the way grid2op's SLSQP splits their power among the generators (it
-    /// stops before the optimum this crate computes) is not reproduced, so trajectories with
-    /// them drift from grid2op's (issue 25); [`Action::from_grid2op_unverified`] accepts them.
+    /// `{"set_bus": {"substations_id": [[1, [1,2,2,1,1,2]]]}, "redispatch": [[0, 5.0]],
+    /// "set_storage": [[0, -2.5]], "curtail": [[17, 0.5]]}` (storage in MW, load convention;
+    /// curtailment limits as ratios of Pmax, −1 = no change). Values that are not finite
+    /// numbers, unknown ids and curtailment ratios outside [0, 1] are refused here, naming the
+    /// field; what depends on the grid's characteristics (storage power beyond max_p_prod /
+    /// max_p_absorb, curtailment of a non-renewable generator) makes the action ambiguous when
+    /// it is applied, as in grid2op ([`Action::check_ambiguous`]).
     pub fn from_grid2op(
         value: &Value,
         layout: &TopoLayout,
         net: &Network,
-    ) -> Result<Action, ActionError> {
-        Self::parse_grid2op(value, layout, net, false)
-    }
-
-    /// [`Action::from_grid2op`] that also accepts `set_storage` and `curtail`, whose dispatch
-    /// split does not match grid2op's yet: for measuring that gap, not for operation.
-    pub fn from_grid2op_unverified(
-        value: &Value,
-        layout: &TopoLayout,
-        net: &Network,
-    ) -> Result<Action, ActionError> {
-        Self::parse_grid2op(value, layout, net, true)
-    }
-
-    fn parse_grid2op(
-        value: &Value,
-        layout: &TopoLayout,
-        net: &Network,
-        storage_and_curtailment: bool,
     ) -> Result<Action, ActionError> {
         let mut a = Action::do_nothing(layout);
         let Some(map) = value.as_object() else {
@@ -152,12 +135,6 @@ impl Action {
                         a.redispatch[g] = mw;
                     }
                 }
-                "set_storage" | "curtail" if !storage_and_curtailment => {
-                    return err(format!(
-                        "{key:?} actions are not supported: grid2op's split of the storage and \
-                         curtailment power among the generators (SLSQP) is not reproduced yet"
-                    ));
-                }
                 "set_storage" => {
                     for (k, x) in pairs(v, layout.storage_pos.len(), key, |s| storage_id(s, net))? {
                         a.set_storage[k] = finite_number(&x, key, k)?;
@@ -165,7 +142,14 @@ impl Action {
                 }
                 "curtail" => {
                     for (g, x) in pairs(v, layout.n_gen, key, |s| gen_id(s, net))? {
-                        a.curtail[g] = finite_number(&x, key, g)?;
+                        let ratio = finite_number(&x, key, g)?;
+                        if ratio != -1.0 && !(0.0..=1.0).contains(&ratio) {
+                            return err(format!(
+                                "{key}[{g}]: {ratio} is not a ratio of Pmax in [0, 1] (or -1 \
+                                 for no change)"
+                            ));
+                        }
+                        a.curtail[g] = ratio;
                     }
                 }
                 "raise_alarm" | "raise_alert" | "injection" => {

@@ -229,14 +229,14 @@ impl DispatchState {
             if d == 0.0 {
                 continue;
             }
-            // grid2op's float32 target dispatch (on the storage grids, see `exact_split`).
+            // grid2op's float32 target dispatch (when the split follows SLSQP).
             let base = if self.already_modified[g] {
                 self.target[g]
             } else {
                 self.already_modified[g] = true;
                 self.actual[g]
             };
-            self.target[g] = if storage.is_empty() {
+            self.target[g] = if !self.follows_slsqp() {
                 base + d
             } else {
                 f64::from(base as f32 + d as f32)
@@ -313,7 +313,7 @@ impl DispatchState {
             self.prev_new_p.copy_from_slice(new_p);
             return DispatchOutcome::Ok;
         }
-        if self.storage_charge.is_empty() {
+        if !self.follows_slsqp() {
             return self.exact_split(&set, new_p, &incr, compensate, gens);
         }
         // grid2op's DefaultRedispatchSolver: its float32 inputs, scaling and x0, scipy's SLSQP.
@@ -364,7 +364,16 @@ impl DispatchState {
         DispatchOutcome::Ok
     }
 
-    /// On datasets without storage units (the 14- and 36-bus grids) the split is the exact
+    /// Whether the split follows grid2op's SLSQP iterations: on a grid with storage units, or
+    /// once curtailment has been used; otherwise `exact_split`.
+    fn follows_slsqp(&self) -> bool {
+        !self.storage_charge.is_empty()
+            || self.sum_curtailment != 0.0
+            || self.sum_curtailment_prev != 0.0
+            || self.curtail_limit.iter().any(|&l| l != 1.0)
+    }
+
+    /// Without storage units nor curtailment (the 14- and 36-bus grids) the split is the exact
     /// weighted optimum: grid2op's SLSQP path reproduces grid2op's dispatch there too, but the
     /// committed fixtures of those grids were matched with this one and it stays bit for bit.
     fn exact_split(

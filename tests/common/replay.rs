@@ -367,14 +367,3 @@ pub fn grid2op_action(s: &Value, env: &Env, name: &str, t: u64) -> Action {
         )
     })
 }
-
-/// `grid2op_action` also accepting `set_storage` and `curtail`
-/// (`Action::from_grid2op_unverified`).
-pub fn grid2op_action_unverified(s: &Value, env: &Env, name: &str, t: u64) -> Action {
-    Action::from_grid2op_unverified(&s["action"], &env.layout, &env.base).unwrap_or_else(|e| {
-        panic!(
-            "{name} t={t}: grid2op built {} but we refuse it: {e}",
-            s["action"]
-        )
-    })
-}
