@@ -29,6 +29,24 @@ pub struct QpSolution {
 
 const EPS: f64 = f64::EPSILON;
 
+/// Append the rows x_i + `lower` ≥ 0 and −x_i + `upper` ≥ 0 (n variables).
+pub fn push_box_rows(
+    rows: &mut Vec<Vec<f64>>,
+    rhs: &mut Vec<f64>,
+    n: usize,
+    i: usize,
+    lower: f64,
+    upper: f64,
+) {
+    let mut e = vec![0.0; n];
+    e[i] = 1.0;
+    rows.push(e.clone());
+    rhs.push(lower);
+    e[i] = -1.0;
+    rows.push(e);
+    rhs.push(upper);
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -329,13 +347,7 @@ mod tests {
         let mut rows = vec![vec![1.0, 1.0, 1.0]];
         let mut rhs = vec![-1.5];
         for i in 0..3 {
-            let mut e = vec![0.0; 3];
-            e[i] = 1.0;
-            rows.push(e.clone());
-            rhs.push(0.2);
-            e[i] = -1.0;
-            rows.push(e);
-            rhs.push(0.6);
+            push_box_rows(&mut rows, &mut rhs, 3, i, 0.2, 0.6);
         }
         let cons = Constraints {
             rows: &rows,

@@ -230,13 +230,7 @@ impl Problem<'_> {
             })
             .collect();
         let mut rhs: Vec<f64> = d.to_vec();
-        let mut unit = vec![0.0; n + 1];
-        unit[n] = 1.0;
-        rows.push(unit.clone());
-        rhs.push(0.0);
-        unit[n] = -1.0;
-        rows.push(unit);
-        rhs.push(1.0);
+        dual_qp::push_box_rows(&mut rows, &mut rhs, n + 1, n, 0.0, 1.0);
         let mut g_aug = g.to_vec();
         g_aug.push(0.0);
         let mut rho = 100.0;
@@ -272,6 +266,17 @@ impl Problem<'_> {
         }
         Err(4)
     }
+}
+
+/// scipy's RESET_BFGS: B back to the identity, unless it was reset five times already (then
+/// true: the run ends with the relaxed stop test).
+fn reset_exhausted(reset: &mut usize, ldl: &mut Ldl) -> bool {
+    *reset += 1;
+    if *reset > 5 {
+        return true;
+    }
+    *ldl = Ldl::identity(ldl.n);
+    false
 }
 
 /// scipy's `minimize(fun, x0, jac=grad, method="SLSQP", constraints=..., options={"ftol":
@@ -331,12 +336,9 @@ pub fn minimize(problem: &Problem<'_>, x0: &[f64], acc: f64, maxiter: usize) -> 
         let t0 = f + penalty;
         let mut h3 = gs - penalty * h4;
         if h3 >= 0.0 {
-            reset += 1;
-            if reset > 5 {
-                let mode = relaxed(f, f0, &s, &d, badlin);
-                return done(x, iter, mode);
+            if reset_exhausted(&mut reset, &mut ldl) {
+                return done(x, iter, relaxed(f, f0, &s, &d, badlin));
             }
-            ldl = Ldl::identity(n);
             continue;
         }
         let mut line = 0;
@@ -378,12 +380,9 @@ pub fn minimize(problem: &Problem<'_>, x0: &[f64], acc: f64, maxiter: usize) -> 
             }
         }
         if h1 == 0.0 || h2 == 0.0 {
-            reset += 1;
-            if reset > 5 {
-                let mode = relaxed(f, f0, &s, &d, false);
-                return done(x, iter, mode);
+            if reset_exhausted(&mut reset, &mut ldl) {
+                return done(x, iter, relaxed(f, f0, &s, &d, false));
             }
-            ldl = Ldl::identity(n);
             continue;
         }
         ldl.update(&mut u, 1.0 / h1, &mut v);
