@@ -251,3 +251,10 @@ fn storage_and_curtailment_parse_and_bad_values_are_refused() {
         .expect_err("ambiguous");
     assert!(e.contains("set_storage"), "{e}");
 }
+
+/// A third random legal sequence (seed 2027: topology, line status, redispatch, set_storage,
+/// curtail) up to grid2op's game over at t=81 (a power-flow divergence).
+#[test]
+fn scripted_wcci2022_2() {
+    replay("scripted_wcci2022_2", &SCRIPTED_TARGET);
+}

@@ -18,7 +18,7 @@ by grid2op from maintenance_meta.json, whose probability is 0 in February (the m
 chronic): the header's `maintenance_steps` records that none was drawn.
 
 Fixtures: `dn_wcci2022_0` (do-nothing, whole episode), `scripted_wcci2022_0` and
-`scripted_wcci2022_1` (random legal sequences from `random_legal_script`: each step's action is
+`scripted_wcci2022_1`, `scripted_wcci2022_2` (random legal sequences from `random_legal_script`: each step's action is
 drawn by `draw_action` and kept only if grid2op's `obs.simulate` finds it legal, unambiguous,
 with a valid redispatch, no game over and no new overflow; `_1` draws no redispatch). The
 scripted ones take about 30 s each on one core.
@@ -226,6 +226,11 @@ def fixture_specs():
                                                redispatch=False),
             notes="random legal sequence without redispatch (random_legal_script, seed 2026): "
                   "topology, line status, set_storage and curtail, filtered by obs.simulate"),
+        "scripted_wcci2022_2": dict(
+            chronic_index=0, agent="scripted",
+            script=lambda: random_legal_script(chronic_index=0, seed=2027, n_steps=288),
+            notes="random legal sequence (random_legal_script, seed 2027): topology, line "
+                  "status, redispatch, set_storage and curtail, filtered by obs.simulate"),
     }
 
 
