@@ -116,6 +116,15 @@ fn scripted_idf2023_areas_legality_by_area() {
     replay("scripted_idf2023_areas").assert_none();
 }
 
+/// A random legal sequence of 60 steps with topology, line status, redispatch, set_storage and
+/// curtail (the dataset's storage units and renewables; `make_wcci2022_fixtures.random_legal_script`)
+/// through the same parser: same flags, topology, line status at every step, rho and generator P
+/// within the do-nothing tolerances.
+#[test]
+fn scripted_idf2023_storage_and_curtailment() {
+    replay("scripted_idf2023_storage").assert_none();
+}
+
 /// Without grid2op's schedule the maintenance is drawn with gridsentry's generator: only on the
 /// listed lines, on weekdays from 9:00 to 17:00 of the day as grid2op counts rows, at most the
 /// month's most per day, the same for the same seed.

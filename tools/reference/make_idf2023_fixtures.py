@@ -181,6 +181,13 @@ def generate(name, out):
     if name == "dn_idf2023_0" or name == "dn_idf2023_1":
         chronic, script, n_steps = int(name[-1]), None, None
         notes = "do-nothing, opponent off, whole episode, grid2op's drawn maintenance"
+    elif name == "scripted_idf2023_storage":
+        import make_wcci2022_fixtures as w
+        script = w.random_legal_script(0, seed=2028, n_steps=60,
+                                       make=lambda: fc.make_env(DATA, False))
+        notes = ("random legal sequence (make_wcci2022_fixtures.random_legal_script, seed 2028, "
+                 "60 steps): topology, line status, redispatch, set_storage and curtail")
+        chronic, n_steps = 0, 60
     elif name == "scripted_idf2023_areas":
         env = fc.make_env(DATA, False)
         obs = env.reset(seed=0, options={"time serie id": 0})
@@ -202,7 +209,8 @@ def generate(name, out):
     return fc.summary(header, [first] + lines)
 
 
-NAMES = ["dn_idf2023_0", "dn_idf2023_1", "scripted_idf2023_areas"] + list(OPPONENT_SPECS)
+NAMES = ["dn_idf2023_0", "dn_idf2023_1", "scripted_idf2023_areas",
+         "scripted_idf2023_storage"] + list(OPPONENT_SPECS)
 
 if __name__ == "__main__":
     sys.exit(fc.main(__doc__, NAMES, OUT, generate))

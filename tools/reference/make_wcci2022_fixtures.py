@@ -182,13 +182,14 @@ def draw_action(rng, obs, env, redispatch=True):
     return ad
 
 
-def random_legal_script(chronic_index, seed, n_steps, tries=20, redispatch=True):
+def random_legal_script(chronic_index, seed, n_steps, tries=20, redispatch=True, make=None):
     """{step: action dict}: at each step a random candidate (`draw_action`) that grid2op's
     `obs.simulate` finds legal, unambiguous, with a valid redispatch, no game over and no line
     above its thermal limit that was not already (else the next of `tries` candidates, else
-    do-nothing), played in grid2op to get the next state."""
+    do-nothing), played in grid2op to get the next state. `make` builds the env (default: this
+    dataset's)."""
     rng = np.random.default_rng(seed)
-    env = make_env()
+    env = (make or make_env)()
     obs = env.reset(seed=0, options={"time serie id": chronic_index})
     script = {}
     for t in range(1, n_steps + 1):
