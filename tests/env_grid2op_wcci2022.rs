@@ -16,7 +16,6 @@ use serde_json::Value;
 
 use common::replay::{
     INT_KEYS, Mismatches, ObsTol, assert_names, assert_parameters, grid2op_action,
-    grid2op_action_unverified,
 };
 use common::{bools, floats, ints, read_bz2_fixture, root, strings};
 
@@ -39,19 +38,6 @@ const DO_NOTHING: Tol = Tol {
     mw: 2e-3,
     mwh: 1e-5,
     reward: 2e-3,
-};
-
-/// Scripted sequences with storage and curtailment, as far as they match today. grid2op's
-/// SLSQP (`DefaultRedispatchSolver`) often stops after one or two iterations when storage or
-/// curtailment power is to be compensated (close to a uniform split over the generators), where
-/// we compute the exact weighted optimum: the generators' P differs by up to 4.7 MW and rho by
-/// up to 1.4e-2 on `scripted_wcci2022_0` (issue 25's target is 1e-3), while every discrete
-/// outcome and the storage charges (float32 sums in grid2op) agree.
-const SCRIPTED_MEASURED: Tol = Tol {
-    rho: 2e-2,
-    mw: 5.0,
-    mwh: 1e-4,
-    reward: 0.5,
 };
 
 /// Issue 25's tolerances for scripted sequences.
@@ -200,55 +186,75 @@ fn dn_wcci2022_0() {
 /// A random legal sequence (topology, line status, redispatch, set_storage, curtail) through an
 /// overflow trip to grid2op's game over: same flags, topology, line status, trips, cooldowns,
 /// game-over step, storage charge and power, curtailment limits at every step; rho, generator P
-/// and reward within the measured gap (`SCRIPTED_MEASURED`).
+/// and reward within issue 25's tolerances (measured: rho 3.2e-7, generator P 6.9e-5 MW, storage
+/// charge 6.2e-6 MWh), the dispatch split being grid2op's SLSQP iterations (`env::slsqp`).
 #[test]
 fn scripted_wcci2022_0() {
-    replay_with(
-        "scripted_wcci2022_0",
-        &SCRIPTED_MEASURED,
-        grid2op_action_unverified,
-    );
+    replay("scripted_wcci2022_0", &SCRIPTED_TARGET);
 }
 
-/// `Action::from_grid2op` refuses the storage and curtailment parts of the scripted fixture,
-/// naming the feature, while the dispatch split does not match grid2op's.
+/// A random legal sequence without redispatch (topology, line status, set_storage, curtail),
+/// through trips to grid2op's game over at t=25 (measured: rho 1.8e-7, generator P 5.3e-5 MW).
 #[test]
-fn storage_and_curtailment_refused_at_parse() {
+fn scripted_wcci2022_1() {
+    replay("scripted_wcci2022_1", &SCRIPTED_TARGET);
+}
+
+/// `Action::from_grid2op` takes the fixture's `set_storage` and `curtail` parts (as the replays
+/// above do) and refuses bad values naming the field: a value that is not a number, an unknown
+/// storage unit or generator, a curtailment ratio outside [0, 1]; a storage power beyond the
+/// unit's limits and curtailment of a non-renewable generator make the action ambiguous.
+#[test]
+fn storage_and_curtailment_parse_and_bad_values_are_refused() {
     let (_, steps) = read_bz2_fixture("wcci2022", "scripted_wcci2022_0");
     let ds = grid2op::load(&dataset_dir()).expect("dataset loads");
     let env = Env::new(ds).expect("env");
+    let parse = |v: Value| Action::from_grid2op(&v, &env.layout, &env.base);
     for key in ["set_storage", "curtail"] {
         let s = steps
             .iter()
             .find(|s| s["action"].get(key).is_some())
             .expect("the fixture uses the key");
-        let only = serde_json::json!({ key: s["action"][key].clone() });
-        let e = Action::from_grid2op(&only, &env.layout, &env.base).expect_err("refused");
-        assert!(e.to_string().contains(key), "{e}");
+        let a = parse(serde_json::json!({ key: s["action"][key].clone() })).expect("accepted");
+        assert!(a.modifies_storage() || a.modifies_curtailment());
     }
+    let n_storage = env.layout.storage_pos.len();
+    for (bad, field) in [
+        (
+            serde_json::json!({"set_storage": [[0, "x"]]}),
+            "set_storage",
+        ),
+        (
+            serde_json::json!({"set_storage": [[n_storage, 1.0]]}),
+            "set_storage",
+        ),
+        (serde_json::json!({"curtail": [[0, 1.5]]}), "curtail"),
+        (serde_json::json!({"curtail": [[0, -0.5]]}), "curtail"),
+        (serde_json::json!({"curtail": [[9999, 0.5]]}), "curtail"),
+    ] {
+        let e = parse(bad.clone()).expect_err(&bad.to_string());
+        assert!(e.to_string().contains(field), "{bad}: {e}");
+    }
+    let gens = &env.gens;
+    let thermal = gens
+        .iter()
+        .position(|g| !g.renewable())
+        .expect("a thermal unit");
+    let a = parse(serde_json::json!({"curtail": [[thermal, 0.5]]})).expect("parses");
+    let e = a
+        .check_ambiguous(&env.layout, gens, &env.storage)
+        .expect_err("ambiguous");
+    assert!(e.contains("curtail"), "{e}");
+    let a = parse(serde_json::json!({"set_storage": [[0, 1e6]]})).expect("parses");
+    let e = a
+        .check_ambiguous(&env.layout, gens, &env.storage)
+        .expect_err("ambiguous");
+    assert!(e.contains("set_storage"), "{e}");
 }
 
-/// The target of issue 25 on the sequence above; fails on the dispatch split (see
-/// `SCRIPTED_MEASURED`).
+/// A third random legal sequence (seed 2027: topology, line status, redispatch, set_storage,
+/// curtail) up to grid2op's game over at t=81 (a power-flow divergence).
 #[test]
-#[ignore = "grid2op's SLSQP dispatch split with storage/curtailment is not reproduced (issue 25)"]
-fn scripted_wcci2022_0_target() {
-    replay_with(
-        "scripted_wcci2022_0",
-        &SCRIPTED_TARGET,
-        grid2op_action_unverified,
-    );
-}
-
-/// A random legal sequence without redispatch (topology, line status, set_storage, curtail):
-/// the dispatch split drifts from t=8, an overflow counter from t=19, trips from t=21, and
-/// grid2op's game over at t=25 is not reached.
-#[test]
-#[ignore = "grid2op's SLSQP dispatch split with storage/curtailment is not reproduced (issue 25)"]
-fn scripted_wcci2022_1() {
-    replay_with(
-        "scripted_wcci2022_1",
-        &SCRIPTED_TARGET,
-        grid2op_action_unverified,
-    );
+fn scripted_wcci2022_2() {
+    replay("scripted_wcci2022_2", &SCRIPTED_TARGET);
 }

@@ -18,7 +18,7 @@ by grid2op from maintenance_meta.json, whose probability is 0 in February (the m
 chronic): the header's `maintenance_steps` records that none was drawn.
 
 Fixtures: `dn_wcci2022_0` (do-nothing, whole episode), `scripted_wcci2022_0` and
-`scripted_wcci2022_1` (random legal sequences from `random_legal_script`: each step's action is
+`scripted_wcci2022_1`, `scripted_wcci2022_2` (random legal sequences from `random_legal_script`: each step's action is
 drawn by `draw_action` and kept only if grid2op's `obs.simulate` finds it legal, unambiguous,
 with a valid redispatch, no game over and no new overflow; `_1` draws no redispatch). The
 scripted ones take about 30 s each on one core.
@@ -182,13 +182,14 @@ def draw_action(rng, obs, env, redispatch=True):
     return ad
 
 
-def random_legal_script(chronic_index, seed, n_steps, tries=20, redispatch=True):
+def random_legal_script(chronic_index, seed, n_steps, tries=20, redispatch=True, make=None):
     """{step: action dict}: at each step a random candidate (`draw_action`) that grid2op's
     `obs.simulate` finds legal, unambiguous, with a valid redispatch, no game over and no line
     above its thermal limit that was not already (else the next of `tries` candidates, else
-    do-nothing), played in grid2op to get the next state."""
+    do-nothing), played in grid2op to get the next state. `make` builds the env (default: this
+    dataset's)."""
     rng = np.random.default_rng(seed)
-    env = make_env()
+    env = (make or make_env)()
     obs = env.reset(seed=0, options={"time serie id": chronic_index})
     script = {}
     for t in range(1, n_steps + 1):
@@ -226,6 +227,11 @@ def fixture_specs():
                                                redispatch=False),
             notes="random legal sequence without redispatch (random_legal_script, seed 2026): "
                   "topology, line status, set_storage and curtail, filtered by obs.simulate"),
+        "scripted_wcci2022_2": dict(
+            chronic_index=0, agent="scripted",
+            script=lambda: random_legal_script(chronic_index=0, seed=2027, n_steps=288),
+            notes="random legal sequence (random_legal_script, seed 2027): topology, line "
+                  "status, redispatch, set_storage and curtail, filtered by obs.simulate"),
     }
 
 
