@@ -230,6 +230,12 @@ pub const MAX_PLANNER_SIMULATIONS: usize = 1_000_000;
 /// Largest `agent.planner.max_ms`: the time one decision's search may take.
 pub const MAX_PLANNER_MS: u64 = 60_000;
 
+/// Largest `agent.planner.lookahead_depth`: steps the planner's look-ahead follows.
+pub const MAX_LOOKAHEAD_DEPTH: usize = 6;
+
+/// Largest `agent.planner.beam_width`: candidates (and paths per candidate) the look-ahead keeps.
+pub const MAX_BEAM_WIDTH: usize = 16;
+
 /// `key` within `lo..=hi`, or an error naming the key and the range.
 fn in_range<T: PartialOrd + std::fmt::Display>(
     key: &str,
@@ -328,6 +334,13 @@ impl Config {
             MAX_PLANNER_SIMULATIONS,
         )?;
         in_range("agent.planner.max_ms", pl.max_ms, 1, MAX_PLANNER_MS)?;
+        in_range(
+            "agent.planner.lookahead_depth",
+            pl.lookahead_depth,
+            1,
+            MAX_LOOKAHEAD_DEPTH,
+        )?;
+        in_range("agent.planner.beam_width", pl.beam_width, 1, MAX_BEAM_WIDTH)?;
         let d = &self.daemon;
         node_name("daemon.node_name", &d.node_name)?;
         in_range("daemon.status_period_ms", d.status_period_ms, 1, 3_600_000)?;
@@ -512,6 +525,23 @@ mod tests {
             ),
             ("[agent.planner]\nmax_ms = 0\n", "agent.planner.max_ms"),
             ("[agent.planner]\nmax_ms = 60001\n", "agent.planner.max_ms"),
+            (
+                "[agent.planner]\nlookahead_depth = 0\n",
+                "agent.planner.lookahead_depth",
+            ),
+            (
+                "[agent.planner]\nlookahead_depth = 7\n",
+                "agent.planner.lookahead_depth",
+            ),
+            (
+                "[agent.planner]\nbeam_width = 0\n",
+                "agent.planner.beam_width",
+            ),
+            (
+                "[agent.planner]\nbeam_width = 17\n",
+                "agent.planner.beam_width",
+            ),
+            ("[agent.planner]\nbeam = 3\n", "beam"),
             ("[agent.planner]\nmax_sims = 10\n", "max_sims"),
             ("[daemon]\nnode_name = \"\"\n", "daemon.node_name"),
             ("[daemon]\nnode_name = \"has space\"\n", "daemon.node_name"),
@@ -583,10 +613,10 @@ mod tests {
         assert!(Config::parse(ok).is_ok());
         // The planner's bounds themselves are accepted.
         let bounds = "[agent.planner]\nenabled = true\ncritical_rho = 10.0\npreventive_margin = 0.0\n\
-                      max_simulations = 1000000\nmax_ms = 1\n";
+                      max_simulations = 1000000\nmax_ms = 1\nlookahead_depth = 6\nbeam_width = 16\n";
         assert!(Config::parse(bounds).is_ok());
         let bounds = "[agent.planner]\ncritical_rho = 1e-9\npreventive_margin = 1.0\n\
-                      max_simulations = 1\nmax_ms = 60000\n";
+                      max_simulations = 1\nmax_ms = 60000\nlookahead_depth = 1\nbeam_width = 1\n";
         assert!(Config::parse(bounds).is_ok());
         for threads in ["0", "1000"] {
             let e = Config::parse(&format!("[model]\nintra_threads = {threads}\n"))

@@ -9,7 +9,8 @@
 //! another model, or not a sidecar at all, is refused at start-up with its name. The planner
 //! (`agent.planner`: the whole table and every survivor's outages in critical states, a budget
 //! that runs out, the merge back to the reference topology) is held to the same contract: the
-//! same decisions with the worker and the sidecar on and off.
+//! same decisions with the worker and the sidecar on and off, and so is its look-ahead over the
+//! attack window searching the wider planner's table (`lookahead_depth`, `wide_table`).
 
 use std::process::Command;
 
@@ -184,6 +185,69 @@ fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
         "{decided} recommendations for {steps} steps"
     );
     assert!(t["reasons"]["budget_exhausted"].as_u64().unwrap_or(0) > 0);
+}
+
+/// The planner's look-ahead (a beam over 3 steps) searching the wider planner's table, with a
+/// budget that runs out in some of its critical states.
+const LOOKAHEAD: &str = "[agent.planner]\nenabled = true\nmax_simulations = 400\nmax_ms = 60000\n\
+                         lookahead_depth = 3\nbeam_width = 3\nwide_table = true\n";
+
+#[test]
+fn the_lookahead_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
+    let tmp = common::TempDir::new("lookahead");
+    let dir = tmp.path();
+    let config = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("config");
+        p
+    };
+    let parallel = config("parallel.toml", LOOKAHEAD);
+    let sequential = config(
+        "sequential.toml",
+        &format!(
+            "[agent]\nparallel_simulation = false\nmemory_only_when_safe = false\n{LOOKAHEAD}"
+        ),
+    );
+    let one_step = config(
+        "one_step.toml",
+        &LOOKAHEAD.replace("lookahead_depth = 3", "lookahead_depth = 1"),
+    );
+    for adversary in ["models/adversary_test.onnx", "random"] {
+        let a = eval(adversary, Some(&parallel));
+        let b = eval(adversary, Some(&sequential));
+        let lookahead = a["simulations"]["lookahead"].as_u64().unwrap_or(0);
+        assert!(
+            lookahead > 0,
+            "{adversary}: no look-ahead step: {}",
+            a["simulations"]
+        );
+        for count in ["run", "lookahead"] {
+            assert_eq!(
+                a["simulations"][count], b["simulations"][count],
+                "{adversary}: {count}"
+            );
+        }
+        assert_eq!(b["simulations"]["speculated"], 0);
+        assert_eq!(b["simulations"]["memory_only_decisions"], 0);
+        assert_eq!(a["reasons"], b["reasons"], "{adversary}");
+        same_episodes(&a, &b, adversary);
+        // The look-ahead is what differs from the one-step planner: some decision changes.
+        let c = eval(adversary, Some(&one_step));
+        assert_eq!(c["simulations"]["lookahead"], 0, "{adversary}");
+        let actions = |r: &Value| -> Vec<Value> {
+            r["episodes"]
+                .as_array()
+                .expect("episodes")
+                .iter()
+                .map(|e| e["actions"].clone())
+                .collect()
+        };
+        assert_ne!(
+            actions(&a),
+            actions(&c),
+            "{adversary}: the look-ahead changed no decision"
+        );
+    }
 }
 
 #[test]

@@ -235,3 +235,68 @@ fn episodes_replay_bit_for_bit() {
     let again = run(&mut env, 0);
     assert_eq!(first, again);
 }
+
+/// `tools/reference/count_unitary_topologies.py data/rte_case14_realistic` (grid2op 1.12.6):
+/// `get_all_unitary_topologies_set` per substation with `add_alone_line=True`, 150 in all, of
+/// which 13 are the all-on-busbar-1 references: 137 real bus splits.
+const GRID2OP_ALONE_REALISTIC: [usize; 14] = [3, 29, 5, 31, 15, 29, 4, 0, 15, 3, 3, 3, 7, 3];
+
+/// The stored planner's table of rte_case14_realistic (`agent.planner.wide_table`): the agents'
+/// table first, entry for entry (a model's indexes keep their meaning), then every other
+/// unitary configuration grid2op enumerates, and the redispatch steps; written bit for bit by
+/// `gridsentry actions --planner`.
+#[test]
+fn the_planner_table_extends_the_agents_table_with_every_unitary_split() {
+    use gridsentry::env::action_table::TableAction;
+    let env = Env::new(dataset("rte_case14_realistic")).unwrap();
+    let agents = gridsentry::node::setup::action_table(&env).unwrap();
+    let wide = gridsentry::env::stored_tables::stored_planner(
+        "rte_case14_realistic",
+        &env.layout,
+        &env.gens,
+    )
+    .expect("a stored planner's table")
+    .unwrap();
+    assert_eq!(agents.len(), 126);
+    assert!(wide.starts_with(&agents));
+    let mut per_sub = [0usize; 14];
+    let (mut splits, mut reconnections, mut redispatch) = (0, 0, 0);
+    for a in &wide.actions {
+        match a {
+            TableAction::SetSubstation { sub, buses } => {
+                per_sub[*sub] += 1;
+                splits += usize::from(buses.iter().any(|&b| b == 2));
+            }
+            TableAction::Reconnect { .. } => reconnections += 1,
+            TableAction::Redispatch { .. } => redispatch += 1,
+            TableAction::DoNothing => {}
+        }
+    }
+    assert_eq!(per_sub, GRID2OP_ALONE_REALISTIC);
+    assert_eq!(splits, 137);
+    assert_eq!(reconnections, env.layout.n_line);
+    // ±5 and ±10 MW on each of the 3 redispatchable generators, but ±5 only on the one whose
+    // ramp is below 10 MW.
+    assert_eq!(redispatch, 10);
+    assert_eq!(wide.len(), 1 + 150 + env.layout.n_line + redispatch);
+    let tmp = common::TempDir::new("planner_table");
+    let out = tmp.path().join("planner.json");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_gridsentry"))
+        .current_dir(common::root())
+        .args([
+            "actions",
+            "--dataset",
+            "data/rte_case14_realistic",
+            "--add-alone-line",
+            "--samples",
+            "0",
+            "--planner",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    common::assert_ran(&run, "gridsentry actions --planner");
+    let stored = common::root().join("data/tables/rte_case14_realistic.planner.json");
+    assert_eq!(std::fs::read(out).unwrap(), std::fs::read(stored).unwrap());
+}

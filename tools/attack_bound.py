@@ -294,7 +294,16 @@ def reconnects(action: dict, line: int) -> bool:
     return any(int(x[0]) == line and int(x[1]) == 1 for x in action.get("set_line_status", []))
 
 
-def verify(dataset, report, s, radial, n_events, margin_key):
+def env_config(dataset, table, **more):
+    """The bindings' Env configuration: the dataset, and `table` (an action-table JSON file) in
+    place of the agents' default table when given."""
+    cfg = {"dataset": dataset, **more}
+    if table:
+        cfg["action_table"] = str(table)
+    return cfg
+
+
+def verify(dataset, report, s, radial, n_events, margin_key, table=None):
     """Replay the first n_events lethal attacks of the bound with the given margin in the Rust environment: the
     attacked line cut at the attack step, then every action of the agents' action table (except
     reconnecting the attacked line, which the attack forbids) at the next step, do-nothing after.
@@ -303,7 +312,7 @@ def verify(dataset, report, s, radial, n_events, margin_key):
     predicted trip step."""
     import gridsentry
 
-    env = gridsentry.Env({"dataset": dataset, "episodes": "test", "episode_length": 864})
+    env = gridsentry.Env(env_config(dataset, table, episodes="test", episode_length=864))
     n_actions = env.n_actions
     events = []
     for e in report["margins"][margin_key]["per_episode"]:
@@ -353,14 +362,14 @@ def verify(dataset, report, s, radial, n_events, margin_key):
     return results
 
 
-def pair_search(dataset, events, s, radial, n_events):
+def pair_search(dataset, events, s, radial, n_events, table=None):
     """Two-action sequences at the first n_events verified attacks: every table action a one step
     before the attack (unaware of it), the cut, then every table action b at the next step
     (reconnecting the attacked line excluded): the highest voltage at the lethal line's feeding
     end after b, and the pairs that survive to the predicted trip step."""
     import gridsentry
 
-    env = gridsentry.Env({"dataset": dataset, "episodes": "test", "episode_length": 864})
+    env = gridsentry.Env(env_config(dataset, table, episodes="test", episode_length=864))
     chronic = {e["id"]: e["chronic_name"] for e in env.episodes}
     start = {e["id"]: e["start"] for e in env.episodes}
     lethal_line = {name: cs[0]["line"] for name, cs in radial.items() if cs}
@@ -397,7 +406,7 @@ def pair_search(dataset, events, s, radial, n_events):
     return out
 
 
-def verify_in_grid2op(dataset, events, s, radial, n_events):
+def verify_in_grid2op(dataset, events, s, radial, n_events, table=None):
     """The same replays as `verify`, inside grid2op + LightSimBackend (the reference engine):
     reset at the chronic's row one step before the attack, the attacked line cut, each table
     action, do-nothing up to the predicted trip step."""
@@ -409,7 +418,7 @@ def verify_in_grid2op(dataset, events, s, radial, n_events):
     sys.path.insert(0, str(REPO / "tools"))
     from grid2op_agent import as_grid2op
 
-    table = gridsentry.Env({"dataset": dataset})
+    table = gridsentry.Env(env_config(dataset, table))
     env = grid2op.make(dataset, backend=LightSimBackend())
     names = [Path(p).name for p in env.chronics_handler.real_data.subpaths]
     dn = env.action_space({})
@@ -458,7 +467,7 @@ def verify_in_grid2op(dataset, events, s, radial, n_events):
 
 def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_lines=None,
             verify_events: int = 0, verify_grid2op_events: int = 0, target: float = 600.0,
-            pair_events: int = 0) -> dict:
+            pair_events: int = 0, action_table=None) -> dict:
     """The bounds (and the verification replays) as one JSON-able report."""
     import gridsentry
 
@@ -477,6 +486,7 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
              for cs in cases.values() for c in cs}
     report = {"dataset": dataset, "episodes": len(runs), "attack_lines": attack_lines,
               "schedule": {"first": FIRST, "every": EVERY, "duration": DURATION},
+              "action_table": str(action_table) if action_table else "the agents' default",
               "radial_cases": {k: [{"sub": c["sub"], "line": s["name_line"][c["line"]], "feed_sub": c["feed"],
                                     "feed_voltage": "generator set-point" if c["feed_gens"]
                                     else f"do-nothing max {v_max[c['line']]:.3f} kV x (1 + margin)",
@@ -504,13 +514,14 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
         report["margin_to_reach"][which] = hi
     if verify_events:
         key = str(float(max(margins)))
-        report["verification"] = {"margin": key, "events": verify(dataset, report, s, cases, verify_events, key)}
+        report["verification"] = {"margin": key, "events": verify(dataset, report, s, cases, verify_events, key,
+                                                                   action_table)}
         if pair_events:
             report["verification"]["pairs"] = pair_search(dataset, report["verification"]["events"], s, cases,
-                                                          pair_events)
+                                                          pair_events, action_table)
         if verify_grid2op_events:
             report["verification"]["grid2op"] = verify_in_grid2op(
-                dataset, report["verification"]["events"], s, cases, verify_grid2op_events)
+                dataset, report["verification"]["events"], s, cases, verify_grid2op_events, action_table)
     return report
 
 
@@ -529,13 +540,16 @@ def main():
                     help="replay this many of the verified attacks inside grid2op + LightSimBackend too")
     ap.add_argument("--pairs", type=int, default=0,
                     help="search every two-action sequence (one before the attack, one after) at this many of them")
+    ap.add_argument("--action-table", default=None,
+                    help="an action-table JSON file the replays (--verify, --pairs, --verify-grid2op) try "
+                         "instead of the agents' default table (e.g. data/tables/rte_case14_realistic.planner.json)")
     ap.add_argument("--target", type=float, default=600.0, help="report the voltage margin each bound needs to reach this")
     a = ap.parse_args()
     report_path = REPO / a.out / "attack_bound.json"
     outputs.check_writable([report_path], a.force)
     report = compute(a.dataset, a.episodes, [float(x) for x in a.margins.split(",")],
                      a.attack_lines.split(",") if a.attack_lines else None, a.verify, a.verify_grid2op,
-                     a.target, a.pairs)
+                     a.target, a.pairs, a.action_table)
     report_path.parent.mkdir(parents=True, exist_ok=True)
     report_path.write_text(json.dumps(report, indent=1) + "\n")
     print(f"report: {outputs.repo_path(report_path)}")

@@ -41,6 +41,12 @@ pub struct ActionsArgs {
     /// 118-bus grids), else the default enumeration without the game-over filter.
     #[arg(long, conflicts_with = "select")]
     in_use: bool,
+    /// Write the planner's wider table (`agent.planner.wide_table`,
+    /// `data/tables/<grid>.planner.json`): the agents' table (--in-use) followed by the entries
+    /// of the enumeration built by the options above that it lacks, so that every entry of the
+    /// agents' table (a model's action space) keeps its index.
+    #[arg(long, conflicts_with_all = ["select", "in_use"])]
+    planner: bool,
     /// With --select: how the states are sampled and the candidates screened.
     #[command(flatten)]
     selection: SelectionArgs,
@@ -125,19 +131,44 @@ pub fn run(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
         &opts,
     );
     let removed = table.drop_game_overs(&mut env, &samples)?;
+    if args.planner {
+        let agents = crate::node::setup::action_table(&env)?;
+        let wide = agents.extended_with(&table);
+        return write_table(
+            &wide,
+            args.out.as_ref(),
+            &format!(
+                "{} actions (the agents' {} and {} more of the enumeration)",
+                wide.len(),
+                agents.len(),
+                wide.len() - agents.len()
+            ),
+        );
+    }
     let topologies = table
         .actions
         .iter()
         .filter(|a| matches!(a, TableAction::SetSubstation { .. }))
         .count();
+    write_table(
+        &table,
+        args.out.as_ref(),
+        &format!(
+            "{} actions ({topologies} topologies after dropping {removed} game overs on {} sample states of {n_chronics} chronics)",
+            table.len(),
+            samples.len(),
+        ),
+    )
+}
+
+/// Write `table` to `out` and say what it is (`what`) with its hash, or print it.
+fn write_table(table: &ActionTable, out: Option<&PathBuf>, what: &str) -> anyhow::Result<ExitCode> {
     let json = table.to_json();
-    match &args.out {
+    match out {
         Some(path) => {
             std::fs::write(path, &json).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             super::emit(&format!(
-                "{} actions ({topologies} topologies after dropping {removed} game overs on {} sample states of {n_chronics} chronics), hash {} → {}\n",
-                table.len(),
-                samples.len(),
+                "{what}, hash {} → {}\n",
                 table.hash(),
                 path.display()
             ));
@@ -157,20 +188,11 @@ fn in_use(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
         } else {
             "the default enumeration"
         };
-    let json = table.to_json();
-    match &args.out {
-        Some(path) => {
-            std::fs::write(path, &json).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            super::emit(&format!(
-                "{} actions ({source} the agents use), hash {} → {}\n",
-                table.len(),
-                table.hash(),
-                path.display()
-            ));
-        }
-        None => super::emit(&format!("{json}\n")),
-    }
-    Ok(ExitCode::SUCCESS)
+    write_table(
+        &table,
+        args.out.as_ref(),
+        &format!("{} actions ({source} the agents use)", table.len()),
+    )
 }
 
 /// `--select`: the reduced table (`env::table_selection`), with its report on stderr.
@@ -204,20 +226,14 @@ fn select(args: &ActionsArgs, size: usize) -> anyhow::Result<ExitCode> {
     let (table, report) = table_selection::select(&mut env, &runs, &opts)
         .with_context(|| format!("{}: selecting the action table", args.dataset.display()))?;
     eprintln!("{}", serde_json::to_string(&report)?);
-    let json = table.to_json();
-    match &args.out {
-        Some(path) => {
-            std::fs::write(path, &json).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            super::emit(&format!(
-                "{} actions selected from a pool of {} on {} states, hash {} → {}\n",
-                table.len(),
-                report.pool,
-                report.states,
-                table.hash(),
-                path.display()
-            ));
-        }
-        None => super::emit(&format!("{json}\n")),
-    }
-    Ok(ExitCode::SUCCESS)
+    write_table(
+        &table,
+        args.out.as_ref(),
+        &format!(
+            "{} actions selected from a pool of {} on {} states",
+            table.len(),
+            report.pool,
+            report.states
+        ),
+    )
 }

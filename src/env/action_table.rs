@@ -205,6 +205,27 @@ impl ActionTable {
     pub fn hash(&self) -> String {
         crate::hash::fnv1a64_hex(self.to_json().as_bytes())
     }
+
+    /// This table followed by the entries of `more` that it lacks, in `more`'s order: a wider
+    /// table in which every entry of this one keeps its index (the planner's table).
+    pub fn extended_with(&self, more: &ActionTable) -> ActionTable {
+        let mut actions = self.actions.clone();
+        for a in &more.actions {
+            if !actions.contains(a) {
+                actions.push(a.clone());
+            }
+        }
+        ActionTable {
+            version: self.version,
+            grid: self.grid.clone(),
+            actions,
+        }
+    }
+
+    /// Whether this table's first entries are `prefix`'s, in its order.
+    pub fn starts_with(&self, prefix: &ActionTable) -> bool {
+        self.grid == prefix.grid && self.actions.starts_with(&prefix.actions)
+    }
 }
 
 impl ActionTable {

@@ -45,6 +45,43 @@ impl Scenario {
         self.load_p.len()
     }
 
+    /// Extend every per-row table to `rows` rows (at least), each new row a copy of the last:
+    /// injections held where the scenario ends (the planner's look-ahead past a live state's
+    /// one-step forecast). A table without rows stays empty.
+    pub fn hold_last_row(&mut self, rows: usize) {
+        fn hold<T: Clone>(table: &mut Vec<T>, rows: usize) {
+            while table.len() < rows {
+                let Some(last) = table.last().cloned() else {
+                    return;
+                };
+                table.push(last);
+            }
+        }
+        hold(&mut self.load_p, rows);
+        hold(&mut self.load_q, rows);
+        hold(&mut self.prod_p, rows);
+        if let Some(v) = &mut self.prod_v {
+            hold(v, rows);
+        }
+        for flags in [&mut self.maintenance, &mut self.hazards]
+            .into_iter()
+            .flatten()
+        {
+            hold(flags, rows);
+        }
+        if let Some(m) = &mut self.maintenance_ahead {
+            hold(m, rows);
+        }
+        if let Some(f) = &mut self.forecast {
+            hold(&mut f.load_p, rows);
+            hold(&mut f.load_q, rows);
+            hold(&mut f.prod_p, rows);
+            if let Some(v) = &mut f.prod_v {
+                hold(v, rows);
+            }
+        }
+    }
+
     /// `maintenance_ahead` of these flags: one backward pass over the rows.
     pub fn maintenance_ahead(flags: &[Vec<bool>]) -> Vec<Vec<MaintenanceAhead>> {
         let mut ahead = vec![Vec::new(); flags.len()];

@@ -2,6 +2,9 @@
 //! `gridsentry actions --select`, `table_selection`), compiled into the binary: a grid that has
 //! one uses it as its default table instead of the full unitary enumeration. Each is checked
 //! against the grid it is used on (entry kinds, substations, busbars, lines, generators, ramps).
+//! A grid may also have a planner's table (`data/tables/<grid>.planner.json`, written by
+//! `gridsentry actions --planner`): the agents' table followed by more entries, which only the
+//! planner searches (`agent.planner.wide_table`); it is never a grid's default.
 
 use super::action_table::{ActionTable, TableAction};
 use super::layout::TopoLayout;
@@ -27,6 +30,12 @@ const STORED: &[(&str, &str)] = &[
     ),
 ];
 
+/// (grid id, table JSON) of every stored planner's table: the grid's agents' table first.
+const STORED_PLANNER: &[(&str, &str)] = &[(
+    "rte_case14_realistic",
+    include_str!("../../data/tables/rte_case14_realistic.planner.json"),
+)];
+
 /// A table that does not fit the grid it is loaded for.
 #[derive(Debug, thiserror::Error)]
 pub enum TableError {
@@ -49,6 +58,19 @@ pub fn stored(
     gens: &[GenCharacteristics],
 ) -> Option<Result<ActionTable, TableError>> {
     STORED
+        .iter()
+        .find(|(g, _)| *g == grid)
+        .map(|(g, text)| parse_checked(g, text, layout, gens))
+}
+
+/// The stored planner's table of grid `grid` (`agent.planner.wide_table`), if there is one,
+/// checked against its layout.
+pub fn stored_planner(
+    grid: &str,
+    layout: &TopoLayout,
+    gens: &[GenCharacteristics],
+) -> Option<Result<ActionTable, TableError>> {
+    STORED_PLANNER
         .iter()
         .find(|(g, _)| *g == grid)
         .map(|(g, text)| parse_checked(g, text, layout, gens))

@@ -72,7 +72,35 @@ pub fn agent(
             Brain::Model(Box::new(policy))
         }
     };
+    let planning = opts.guard && opts.planner.enabled && matches!(brain, Brain::Model(_));
+    let table = if planning && opts.planner.wide_table {
+        planner_table(env, &table)?
+    } else {
+        table
+    };
     Ok(Agent::new(env.clone(), grid, table, brain, opts))
+}
+
+/// `agent.planner.wide_table`: the grid's stored planner's table, which must begin with the
+/// agents' table `policy` (the model's action space) entry for entry.
+fn planner_table(env: &Env, policy: &ActionTable) -> anyhow::Result<ActionTable> {
+    let grid = &env.base.name;
+    let Some(wide) = stored_tables::stored_planner(grid, &env.layout, &env.gens) else {
+        anyhow::bail!(
+            "agent.planner.wide_table is true, but grid {grid} has no planner's table \
+             (data/tables/{grid}.planner.json, `gridsentry actions --planner`); set it to false"
+        );
+    };
+    let wide = wide?;
+    if !wide.starts_with(policy) {
+        anyhow::bail!(
+            "agent.planner.wide_table: data/tables/{grid}.planner.json does not begin with the \
+             agents' table ({} entries, hash {}); rebuild it with `gridsentry actions --planner`",
+            policy.len(),
+            policy.hash()
+        );
+    }
+    Ok(wide)
 }
 
 /// The dataset's default attackable lines: on the 14-bus grids `DEFAULT_ATTACK_LINES` (the

@@ -24,6 +24,7 @@ use crate::env::encoding::{ObsSpec, spec_for};
 use crate::msgs::{self, GridAction, action_kind, reason};
 
 mod decide;
+mod lookahead;
 mod model;
 mod planner;
 mod ranking;
@@ -196,6 +197,8 @@ pub struct Agent {
     memo: std::collections::HashMap<SimKey, SimSummary>,
     /// The planner's budget for the current decision.
     budget: planner::Budget,
+    /// The planner's look-ahead environments, reused from one decision to the next.
+    lookahead: lookahead::LookaheadScratch,
     /// Whether the last decision's state was critical (`PlannerOptions::critical_rho`, or exposed
     /// to an attack), whether or not the planner is on: for latency reports.
     pub last_critical: bool,
@@ -213,6 +216,8 @@ pub struct SimulationCounts {
     pub shared: u64,
     /// Decisions for which only the memory sidecar ran (`memory_only_when_safe`): no logits.
     pub memory_only_decisions: u64,
+    /// Steps the planner's look-ahead simulated (`agent.planner.lookahead_depth`), not in `run`.
+    pub lookahead: u64,
 }
 
 impl Agent {
@@ -250,6 +255,7 @@ impl Agent {
             fatal_last: Vec::new(),
             memo: std::collections::HashMap::new(),
             budget: planner::Budget::default(),
+            lookahead: lookahead::LookaheadScratch::default(),
             last_critical: false,
         }
     }

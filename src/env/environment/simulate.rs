@@ -26,19 +26,7 @@ impl Env {
             }
             None => Box::new(self.clone()),
         };
-        sim.opponent = outage.map(|line| {
-            let every_step = crate::env::opponent::Schedule::Periodic {
-                first: 0,
-                every: 1,
-                duration: 1,
-            };
-            Opponent::new(
-                vec![line],
-                every_step,
-                crate::env::opponent::Policy::Random,
-                0,
-            )
-        });
+        sim.opponent = outage.map(outage_opponent);
         sim.use_forecast = true;
         sim.max_step = usize::MAX;
         // Every candidate starts from this state's own solution (a DC start if it has none):
@@ -47,6 +35,50 @@ impl Env {
         let result = sim.step(action);
         self.sim_scratch.0 = Some(sim);
         result
+    }
+
+    /// One step of a look-ahead (the planner's beam): `into` (a scratch environment, made on
+    /// first use and reused after) takes this state, the live one or an earlier look-ahead
+    /// step's, and steps `action` on it as `simulate` does: the same rules, the forecast
+    /// injections, no adversary but `outage` (if connected) tripped in the step and kept out for
+    /// `hold` steps (its status cooldown, as an attack of that length sets it). A row past the
+    /// scenario's end repeats its last one: from a live state (`restore_live`) the telemetry's
+    /// one-step forecast is held for the steps after the first.
+    pub fn lookahead_step(
+        &self,
+        into: &mut Option<Box<Env>>,
+        action: &Action,
+        outage: Option<usize>,
+        hold: usize,
+    ) -> Result<StepResult, EnvError> {
+        let sim = match into {
+            Some(sim) => {
+                sim.copy_state_from(self);
+                sim
+            }
+            None => into.insert(Box::new(self.clone())),
+        };
+        sim.opponent = outage.map(outage_opponent);
+        sim.use_forecast = true;
+        sim.max_step = usize::MAX;
+        let next_row = sim.start_row + sim.t + 1;
+        if let Some(sc) = sim.scenario.as_mut()
+            && next_row >= sc.rows()
+        {
+            std::sync::Arc::make_mut(sc).hold_last_row(next_row + 1);
+        }
+        sim.pf.warm_start_from(&self.pf);
+        let result = sim.step(action)?;
+        if let Some(line) = outage
+            && result.info.opponent_attack_line == Some(line)
+        {
+            let hold = i32::try_from(hold).unwrap_or(i32::MAX);
+            sim.cooldown_line[line] = sim.cooldown_line[line].max(hold);
+            if let Some(c) = sim.obs.time_before_cooldown_line.get_mut(line) {
+                *c = (*c).max(hold);
+            }
+        }
+        Ok(result)
     }
 
     /// Copies the whole state of `src` into `self`, reusing `self`'s allocations. The opponent,
@@ -119,4 +151,19 @@ impl Env {
         self.obs.clone_from(obs);
         self.done = *done;
     }
+}
+
+/// An adversary that trips `line` in the next step (the outage of a simulation).
+fn outage_opponent(line: usize) -> Opponent {
+    let every_step = crate::env::opponent::Schedule::Periodic {
+        first: 0,
+        every: 1,
+        duration: 1,
+    };
+    Opponent::new(
+        vec![line],
+        every_step,
+        crate::env::opponent::Policy::Random,
+        0,
+    )
 }

@@ -202,7 +202,10 @@ impl Agent {
         let out = policy.evaluate(&self.encoded)?;
         decision.inference_us = started.elapsed().as_micros() as u64;
         decision.value = out.value;
-        let probs = masked_softmax(&out.logits, &self.mask);
+        let mut probs = masked_softmax(&out.logits, &self.mask);
+        // The planner's wider table (`wide_table`) goes on past the policy's action space: its
+        // other entries have no logit, probability 0.
+        probs.resize(self.mask.len(), 0.0);
         let mut order: Vec<usize> = (0..probs.len()).filter(|&k| self.mask[k]).collect();
         order.sort_by(|&a, &b| probs[b].total_cmp(&probs[a]).then(a.cmp(&b)));
         let argmax = order.first().copied().unwrap_or(0);

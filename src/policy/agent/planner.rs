@@ -9,7 +9,9 @@
 //! simulations the decision asked for, and `max_ms`): the decision then takes the best candidate
 //! scored so far and says so (`Reason::BudgetExhausted`). On a safe grid that is not exposed, a
 //! split substation is merged back onto busbar 1 when the simulation says that does no harm
-//! (`recover_reference`). Contract: with `max_ms` not reached, the decisions are a pure function
+//! (`recover_reference`). With `lookahead_depth` > 1, a critical state's best candidates are
+//! followed over the next steps (`lookahead`); with `wide_table`, the searches run over the
+//! grid's wider planner's table (`env::stored_tables`). Contract: with `max_ms` not reached, the decisions are a pure function
 //! of the telemetry (and of the decisions before, through the history ring), the same with and
 //! without the speculation worker and the memory sidecar: held by `tests/agent_speculation.rs`.
 
@@ -39,6 +41,17 @@ pub struct PlannerOptions {
     /// substation back onto busbar 1 when its simulation is no more loaded than doing nothing's
     /// and no more exposed to the attackable lines' outages.
     pub recover_reference: bool,
+    /// Steps the look-ahead follows a critical state's best candidates over (`lookahead`): 1 is
+    /// no look-ahead, the one-step search alone.
+    pub lookahead_depth: usize,
+    /// Candidates the look-ahead follows (the best of the one-step search), and the paths it
+    /// keeps per candidate from one step to the next.
+    pub beam_width: usize,
+    /// Search the grid's stored planner's table (`data/tables/<grid>.planner.json`): the agents'
+    /// table, whose entries keep their indexes (the policy's action space is unchanged), followed
+    /// by more bus splits and redispatch steps, which only the searches simulate. A start-up
+    /// error on a grid without one.
+    pub wide_table: bool,
 }
 
 impl Default for PlannerOptions {
@@ -50,6 +63,9 @@ impl Default for PlannerOptions {
             max_simulations: 2000,
             max_ms: 200,
             recover_reference: true,
+            lookahead_depth: 1,
+            beam_width: 3,
+            wide_table: false,
         }
     }
 }
@@ -60,6 +76,8 @@ impl Default for PlannerOptions {
 pub(super) struct Budget {
     started: Instant,
     exhausted: bool,
+    /// Simulations taken outside the decision's keyed ones (the look-ahead's steps).
+    unkeyed: usize,
 }
 
 impl Default for Budget {
@@ -67,6 +85,7 @@ impl Default for Budget {
         Budget {
             started: Instant::now(),
             exhausted: false,
+            unkeyed: 0,
         }
     }
 }
@@ -82,10 +101,7 @@ impl Agent {
 
     /// Start the current decision's budget.
     pub(super) fn start_budget(&mut self) {
-        self.budget = Budget {
-            started: Instant::now(),
-            exhausted: false,
-        };
+        self.budget = Budget::default();
     }
 
     /// Whether a search of the current decision stopped at the budget.
@@ -104,12 +120,21 @@ impl Agent {
         let left = if timed_out {
             0
         } else {
-            p.max_simulations.saturating_sub(self.requested.len())
+            p.max_simulations
+                .saturating_sub(self.requested.len() + self.budget.unkeyed)
         };
         if left < wanted {
             self.budget.exhausted = true;
         }
         left.min(wanted)
+    }
+
+    /// `take_budget` for simulations that have no key (the look-ahead's steps): those allowed
+    /// are counted as taken.
+    pub(super) fn take_unkeyed_budget(&mut self, wanted: usize) -> usize {
+        let allowed = self.take_budget(wanted);
+        self.budget.unkeyed += allowed;
+        allowed
     }
 
     /// Whether the state is critical for the planner: max rho above `critical_rho`, or exposed.
@@ -176,6 +201,9 @@ impl Agent {
         if aware && self.opts.attack_n1 {
             self.score_worst_case(&mut outcomes);
         }
+        if critical {
+            self.look_ahead(&mut outcomes);
+        }
         outcomes
     }
 
@@ -190,16 +218,16 @@ impl Agent {
             .take_while(|o| !o.game_over && o.max_rho < 1.0)
             .count();
         let indices: Vec<usize> = outcomes[..shortlist].iter().map(|o| o.index).collect();
-        let mut worst = vec![0.0; shortlist];
+        let mut worst = vec![(0.0, None); shortlist];
         let mut scored = shortlist;
         let counts = bounded_counts(shortlist, None, |k, stop| {
             if scored < shortlist {
                 return 0;
             }
             match self.outage_scan(indices[k], stop, true) {
-                Some((fatal, w)) => {
-                    worst[k] = w;
-                    fatal
+                Some(scan) => {
+                    worst[k] = (scan.worst, scan.worst_line);
+                    scan.fatal
                 }
                 None => {
                     scored = k;
@@ -207,9 +235,10 @@ impl Agent {
                 }
             }
         });
-        for ((o, exposed), w) in outcomes[..scored].iter_mut().zip(counts).zip(worst) {
+        for ((o, exposed), (w, line)) in outcomes[..scored].iter_mut().zip(counts).zip(worst) {
             o.exposed = exposed;
             o.worst_rho = w;
+            o.worst_outage = line;
         }
         rank(&mut outcomes[..scored]);
     }
@@ -267,7 +296,7 @@ impl Agent {
                 continue;
             }
             match self.outage_scan(o.index, Some(1), true) {
-                Some((0, _)) => return Some(o),
+                Some(scan) if scan.fatal == 0 => return Some(o),
                 Some(_) => continue,
                 None => return None,
             }
