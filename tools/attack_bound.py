@@ -40,7 +40,11 @@ with every table action, in gridsentry and inside grid2op + LightSimBackend (`ve
 
 Usage:
   .venv/bin/python tools/attack_bound.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 \
-      [--margins 0,0.05,0.10] [--out DIR] [--verify N] [--verify-grid2op N]
+      [--margins 0,0.05,0.10] [--out DIR] [--verify N] [--verify-grid2op N] [--pairs N] \
+      [--action-table data/tables/rte_case14_realistic.planner.json]
+The bounds themselves hold for any table of unitary bus splits, reconnections and redispatch
+(no such action changes a radial load-only substation's load); --action-table changes the
+actions the replays and the pair search try, i.e. the searched voltage margin at the feed.
 The report goes to DIR/attack_bound.json (default runs/attack_bound, git-ignored; relative to the
 repository); replacing a file git tracks (docs/results/generated/attack_bound.json) needs --force.
 """

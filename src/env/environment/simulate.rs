@@ -26,7 +26,19 @@ impl Env {
             }
             None => Box::new(self.clone()),
         };
-        sim.opponent = outage.map(outage_opponent);
+        sim.opponent = outage.map(|line| {
+            let every_step = crate::env::opponent::Schedule::Periodic {
+                first: 0,
+                every: 1,
+                duration: 1,
+            };
+            Opponent::new(
+                vec![line],
+                every_step,
+                crate::env::opponent::Policy::Random,
+                0,
+            )
+        });
         sim.use_forecast = true;
         sim.max_step = usize::MAX;
         // Every candidate starts from this state's own solution (a DC start if it has none):
@@ -40,16 +52,13 @@ impl Env {
     /// One step of a look-ahead (the planner's beam): `into` (a scratch environment, made on
     /// first use and reused after) takes this state, the live one or an earlier look-ahead
     /// step's, and steps `action` on it as `simulate` does: the same rules, the forecast
-    /// injections, no adversary but `outage` (if connected) tripped in the step and kept out for
-    /// `hold` steps (its status cooldown, as an attack of that length sets it). A row past the
-    /// scenario's end repeats its last one: from a live state (`restore_live`) the telemetry's
-    /// one-step forecast is held for the steps after the first.
+    /// injections, no adversary (a line under attack stays out for its status cooldown). A row
+    /// past the scenario's end repeats its last one: from a live state (`restore_live`) the
+    /// telemetry's one-step forecast is held for the steps after the first.
     pub fn lookahead_step(
         &self,
         into: &mut Option<Box<Env>>,
         action: &Action,
-        outage: Option<usize>,
-        hold: usize,
     ) -> Result<StepResult, EnvError> {
         let sim = match into {
             Some(sim) => {
@@ -58,7 +67,7 @@ impl Env {
             }
             None => into.insert(Box::new(self.clone())),
         };
-        sim.opponent = outage.map(outage_opponent);
+        sim.opponent = None;
         sim.use_forecast = true;
         sim.max_step = usize::MAX;
         let next_row = sim.start_row + sim.t + 1;
@@ -68,17 +77,7 @@ impl Env {
             std::sync::Arc::make_mut(sc).hold_last_row(next_row + 1);
         }
         sim.pf.warm_start_from(&self.pf);
-        let result = sim.step(action)?;
-        if let Some(line) = outage
-            && result.info.opponent_attack_line == Some(line)
-        {
-            let hold = i32::try_from(hold).unwrap_or(i32::MAX);
-            sim.cooldown_line[line] = sim.cooldown_line[line].max(hold);
-            if let Some(c) = sim.obs.time_before_cooldown_line.get_mut(line) {
-                *c = (*c).max(hold);
-            }
-        }
-        Ok(result)
+        sim.step(action)
     }
 
     /// Copies the whole state of `src` into `self`, reusing `self`'s allocations. The opponent,
@@ -151,19 +150,4 @@ impl Env {
         self.obs.clone_from(obs);
         self.done = *done;
     }
-}
-
-/// An adversary that trips `line` in the next step (the outage of a simulation).
-fn outage_opponent(line: usize) -> Opponent {
-    let every_step = crate::env::opponent::Schedule::Periodic {
-        first: 0,
-        every: 1,
-        duration: 1,
-    };
-    Opponent::new(
-        vec![line],
-        every_step,
-        crate::env::opponent::Policy::Random,
-        0,
-    )
 }

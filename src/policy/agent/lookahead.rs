@@ -4,9 +4,10 @@
 //! best path after them reaches: the steps it survives, then the steps it ends overloaded (a
 //! line overloaded 3 steps running trips). A tie keeps the one-step order, so the look-ahead
 //! changes a decision only where it sees a game over or an overload that the first step does
-//! not. Each path keeps out the attacked line for the rest of the window: a line under attack now
-//! by its status cooldown (from the telemetry), on a grid not under attack the outage that is
-//! the candidate's worst case (`Outcome::worst_outage`). The steps after the first follow up with
+//! not. It runs while an attackable line is under attack (out, with a status cooldown in the
+//! telemetry): each path keeps that line out for the rest of the attack (its cooldown), as the
+//! environment does. (Also following, on a grid not yet attacked, each candidate's worst outage
+//! over its steps was measured worse: docs/RESULTS.md.) The steps after the first follow up with
 //! doing nothing, the candidates themselves or a reconnection, and keep the `beam_width` best
 //! paths per candidate. Injections: the first step's are the telemetry's forecast (its one
 //! horizon), held for the steps after it (`Env::lookahead_step`); without forecasts, the
@@ -93,7 +94,7 @@ fn slots(pool: &mut Vec<Option<Box<Env>>>, n: usize) {
 impl Agent {
     /// Re-order the best `beam_width` surviving candidates of a critical state's ranked search
     /// (`outcomes`, best first) by their look-ahead (module doc); nothing when
-    /// `lookahead_depth` is 1 or fewer than two candidates survive.
+    /// `lookahead_depth` is 1, no attack is in force, or fewer than two candidates survive.
     pub(super) fn look_ahead(&mut self, outcomes: &mut [Outcome]) {
         let (depth, width) = (
             self.opts.planner.lookahead_depth,
@@ -134,8 +135,7 @@ impl Agent {
         }
         let mut scored: Vec<(Outcome, PathScore)> = Vec::with_capacity(firsts);
         for o in &outcomes[..firsts] {
-            let outage = if under_attack { None } else { o.worst_outage };
-            match self.best_path(o.index, outage, &follow_ups) {
+            match self.best_path(o.index, &follow_ups) {
                 Some(score) => scored.push((o.clone(), score)),
                 None => break,
             }
@@ -150,15 +150,10 @@ impl Agent {
         }
     }
 
-    /// The best path after table action `first` (`outage` tripped with it and kept out): each
-    /// step follows every kept path with each of `follow_ups` and keeps the `beam_width` best.
-    /// None when the budget runs out before the last step.
-    fn best_path(
-        &mut self,
-        first: usize,
-        outage: Option<usize>,
-        follow_ups: &[usize],
-    ) -> Option<PathScore> {
+    /// The best path after table action `first`: each step follows every kept path with each of
+    /// `follow_ups` and keeps the `beam_width` best. None when the budget runs out before the
+    /// last step.
+    fn best_path(&mut self, first: usize, follow_ups: &[usize]) -> Option<PathScore> {
         let (depth, width) = (
             self.opts.planner.lookahead_depth,
             self.opts.planner.beam_width,
@@ -171,7 +166,7 @@ impl Agent {
         slots(&mut self.lookahead.paths, 1);
         let result = self
             .env
-            .lookahead_step(&mut self.lookahead.paths[0], action, outage, depth);
+            .lookahead_step(&mut self.lookahead.paths[0], action);
         let mut best = match &result {
             Ok(r) => PathScore::START.then(r),
             Err(_) => PathScore {
@@ -203,7 +198,7 @@ impl Agent {
                         continue;
                     };
                     let slot = grown.len();
-                    let result = parent.lookahead_step(&mut scratch.next[slot], action, None, 0);
+                    let result = parent.lookahead_step(&mut scratch.next[slot], action);
                     let next = match &result {
                         Ok(r) => score.then(r),
                         Err(_) => PathScore {

@@ -218,16 +218,16 @@ impl Agent {
             .take_while(|o| !o.game_over && o.max_rho < 1.0)
             .count();
         let indices: Vec<usize> = outcomes[..shortlist].iter().map(|o| o.index).collect();
-        let mut worst = vec![(0.0, None); shortlist];
+        let mut worst = vec![0.0; shortlist];
         let mut scored = shortlist;
         let counts = bounded_counts(shortlist, None, |k, stop| {
             if scored < shortlist {
                 return 0;
             }
             match self.outage_scan(indices[k], stop, true) {
-                Some(scan) => {
-                    worst[k] = (scan.worst, scan.worst_line);
-                    scan.fatal
+                Some((fatal, w)) => {
+                    worst[k] = w;
+                    fatal
                 }
                 None => {
                     scored = k;
@@ -235,10 +235,9 @@ impl Agent {
                 }
             }
         });
-        for ((o, exposed), (w, line)) in outcomes[..scored].iter_mut().zip(counts).zip(worst) {
+        for ((o, exposed), w) in outcomes[..scored].iter_mut().zip(counts).zip(worst) {
             o.exposed = exposed;
             o.worst_rho = w;
-            o.worst_outage = line;
         }
         rank(&mut outcomes[..scored]);
     }
@@ -296,7 +295,7 @@ impl Agent {
                 continue;
             }
             match self.outage_scan(o.index, Some(1), true) {
-                Some(scan) if scan.fatal == 0 => return Some(o),
+                Some((0, _)) => return Some(o),
                 Some(_) => continue,
                 None => return None,
             }

@@ -32,8 +32,6 @@ pub struct Outcome {
     /// The planner's worst case: the highest max rho over the simulated outages of the attackable
     /// lines (`f64::INFINITY` when one ends the game); 0 when they were not scored this way.
     pub worst_rho: f64,
-    /// The attackable line whose outage gave `worst_rho` (the first of equals), when scored.
-    pub worst_outage: Option<usize>,
     pub exception: String,
 }
 
@@ -60,7 +58,6 @@ pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Out
                 game_over: max_rho.is_none(),
                 exposed,
                 worst_rho: 0.0,
-                worst_outage: None,
                 exception,
             }
         }
@@ -71,7 +68,6 @@ pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Out
             game_over: true,
             exposed: 0,
             worst_rho: 0.0,
-            worst_outage: None,
             exception: e,
         },
     }
@@ -101,17 +97,6 @@ pub fn masked_softmax(logits: &[f32], mask: &[bool]) -> Vec<f32> {
         p.iter_mut().for_each(|x| *x /= sum);
     }
     p
-}
-
-/// What `Agent::outage_scan` found over the attackable lines' outages of one candidate.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct OutageScan {
-    /// 2 per outage that ends the game, 1 per outage that leaves a line overloaded.
-    pub fatal: u32,
-    /// The highest max rho over the outages simulated (infinite for a game over; 0 for none).
-    pub worst: f64,
-    /// The outage that gave `worst`, when one was simulated.
-    pub worst_line: Option<usize>,
 }
 
 /// Candidates (best ranked first) whose attacks are simulated under `attack_n1`.
@@ -237,19 +222,18 @@ impl Agent {
     /// as they are the likeliest to be fatal again.
     fn simulated_exposure(&mut self, index: usize, stop_at: Option<u32>) -> u32 {
         self.outage_scan(index, stop_at, false)
-            .map_or(0, |scan| scan.fatal)
+            .map_or(0, |(fatal, _)| fatal)
     }
 
     /// `simulated_exposure`, and the worst case of the outages simulated (the highest max rho,
-    /// infinite for a game over, and its line). With `budgeted`, each simulation takes one from
-    /// the planner's budget, and the scan gives None when the budget runs out before it is
-    /// complete.
+    /// infinite for a game over). With `budgeted`, each simulation takes one from the planner's
+    /// budget, and the scan gives None when the budget runs out before it is complete.
     pub(super) fn outage_scan(
         &mut self,
         index: usize,
         stop_at: Option<u32>,
         budgeted: bool,
-    ) -> Option<OutageScan> {
+    ) -> Option<(u32, f64)> {
         let fatal_before = |l: &usize| self.fatal_last.contains(l);
         let mut order: Vec<usize> = self
             .attackable
@@ -263,7 +247,6 @@ impl Agent {
         let mut fatal_lines = Vec::new();
         let mut fatal = 0;
         let mut worst: f64 = 0.0;
-        let mut worst_line = None;
         for line in order {
             if stop_at.is_some_and(|s| fatal >= s) {
                 break;
@@ -285,20 +268,19 @@ impl Agent {
             if budgeted && self.take_budget(1) == 0 {
                 return None;
             }
-            let (hit, rho) = match self.simulation(key) {
+            let hit = match self.simulation(key) {
                 // An overload the outage causes trips its line within 3 steps unless fixed.
                 SimSummary::Done {
                     max_rho: Some(m), ..
-                } => (u32::from(m >= 1.0), m),
+                } => {
+                    worst = worst.max(m);
+                    u32::from(m >= 1.0)
+                }
                 SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => {
-                    (2, f64::INFINITY)
+                    worst = f64::INFINITY;
+                    2
                 }
             };
-            let higher = worst.max(rho);
-            if worst_line.is_none() || higher > worst {
-                worst_line = Some(line);
-            }
-            worst = higher;
             fatal += hit;
             if record && hit > 0 {
                 fatal_lines.push(line);
@@ -307,11 +289,7 @@ impl Agent {
         if record {
             self.fatal_last = fatal_lines;
         }
-        Some(OutageScan {
-            fatal,
-            worst,
-            worst_line,
-        })
+        Some((fatal, worst))
     }
 
     /// With `attack_n1`: replace the topological exposure of the best few ranked candidates that
@@ -378,7 +356,6 @@ mod tests {
             game_over: false,
             exposed,
             worst_rho: 0.0,
-            worst_outage: None,
             exception: String::new(),
         }
     }
