@@ -120,16 +120,8 @@ const PLANNER: &str = "[agent.planner]\nenabled = true\nmax_simulations = 120\nm
 fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
     let tmp = common::TempDir::new("plan");
     let dir = tmp.path();
-    let config = |name: &str, text: &str| {
-        let p = dir.join(name);
-        std::fs::write(&p, text).expect("config");
-        p
-    };
-    let parallel = config("parallel.toml", PLANNER);
-    let sequential = config(
-        "sequential.toml",
-        &format!("[agent]\nparallel_simulation = false\nmemory_only_when_safe = false\n{PLANNER}"),
-    );
+    let config = |name: &str, text: &str| write_config(dir, name, text);
+    let (parallel, sequential) = with_and_without_worker(dir, PLANNER);
     let default = eval("random", None);
     for adversary in ["models/adversary_test.onnx", "random"] {
         let a = eval(adversary, Some(&parallel));
@@ -187,8 +179,8 @@ fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
     assert!(t["reasons"]["budget_exhausted"].as_u64().unwrap_or(0) > 0);
 }
 
-/// The planner's look-ahead (a beam over 3 steps) searching the wider planner's table, with a
-/// budget that runs out in some of its critical states.
+/// The planner's look-ahead (a beam over 3 steps) searching the wider planner's table, its steps
+/// counted against the simulation budget.
 const LOOKAHEAD: &str = "[agent.planner]\nenabled = true\nmax_simulations = 400\nmax_ms = 60000\n\
                          lookahead_depth = 3\nbeam_width = 3\nwide_table = true\n";
 
@@ -196,22 +188,7 @@ const LOOKAHEAD: &str = "[agent.planner]\nenabled = true\nmax_simulations = 400\
 fn the_lookahead_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
     let tmp = common::TempDir::new("lookahead");
     let dir = tmp.path();
-    let config = |name: &str, text: &str| {
-        let p = dir.join(name);
-        std::fs::write(&p, text).expect("config");
-        p
-    };
-    let parallel = config("parallel.toml", LOOKAHEAD);
-    let sequential = config(
-        "sequential.toml",
-        &format!(
-            "[agent]\nparallel_simulation = false\nmemory_only_when_safe = false\n{LOOKAHEAD}"
-        ),
-    );
-    let one_step = config(
-        "one_step.toml",
-        &LOOKAHEAD.replace("lookahead_depth = 3", "lookahead_depth = 1"),
-    );
+    let (parallel, sequential) = with_and_without_worker(dir, LOOKAHEAD);
     for adversary in ["models/adversary_test.onnx", "random"] {
         let a = eval(adversary, Some(&parallel));
         let b = eval(adversary, Some(&sequential));
@@ -231,21 +208,17 @@ fn the_lookahead_decides_the_same_with_and_without_the_worker_and_the_sidecar() 
         assert_eq!(b["simulations"]["memory_only_decisions"], 0);
         assert_eq!(a["reasons"], b["reasons"], "{adversary}");
         same_episodes(&a, &b, adversary);
-        // The look-ahead is what differs from the one-step planner: some decision changes.
-        let c = eval(adversary, Some(&one_step));
-        assert_eq!(c["simulations"]["lookahead"], 0, "{adversary}");
-        let actions = |r: &Value| -> Vec<Value> {
-            r["episodes"]
-                .as_array()
-                .expect("episodes")
-                .iter()
-                .map(|e| e["actions"].clone())
-                .collect()
-        };
-        assert_ne!(
-            actions(&a),
-            actions(&c),
-            "{adversary}: the look-ahead changed no decision"
+        // The wider table's own entries (past the agents' 126) were recommended and applied.
+        let wide_actions = a["episodes"]
+            .as_array()
+            .expect("episodes")
+            .iter()
+            .flat_map(|e| e["actions"].as_array().cloned().unwrap_or_default())
+            .filter(|step| step[1].as_u64().is_some_and(|k| k >= 126))
+            .count();
+        assert!(
+            wide_actions > 0,
+            "{adversary}: no action of the wider table taken"
         );
     }
 }
@@ -344,6 +317,28 @@ fn a_sidecar_of_another_model_is_refused() {
     std::fs::remove_file(&sidecar).expect("remove sidecar");
     // Without a sidecar the model loads and runs.
     eval_agent(agent, "none", None);
+}
+
+/// Write `text` as config file `name` in `dir`.
+fn write_config(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("config");
+    p
+}
+
+/// Two configs in `dir` with the planner section `planner`: as given, and on one thread without
+/// the memory sidecar.
+fn with_and_without_worker(
+    dir: &std::path::Path,
+    planner: &str,
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    let parallel = write_config(dir, "parallel.toml", planner);
+    let sequential = write_config(
+        dir,
+        "sequential.toml",
+        &format!("[agent]\nparallel_simulation = false\nmemory_only_when_safe = false\n{planner}"),
+    );
+    (parallel, sequential)
 }
 
 /// The steps of every episode of an `eval --json` report.

@@ -250,13 +250,9 @@ fn the_planner_table_extends_the_agents_table_with_every_unitary_split() {
     use gridsentry::env::action_table::TableAction;
     let env = Env::new(dataset("rte_case14_realistic")).unwrap();
     let agents = gridsentry::node::setup::action_table(&env).unwrap();
-    let wide = gridsentry::env::stored_tables::stored_planner(
-        "rte_case14_realistic",
-        &env.layout,
-        &env.gens,
-    )
-    .expect("a stored planner's table")
-    .unwrap();
+    let wide = gridsentry::env::stored_tables::stored_planner(&env)
+        .expect("a stored planner's table")
+        .unwrap();
     assert_eq!(agents.len(), 126);
     assert!(wide.starts_with(&agents));
     let mut per_sub = [0usize; 14];
@@ -265,7 +261,7 @@ fn the_planner_table_extends_the_agents_table_with_every_unitary_split() {
         match a {
             TableAction::SetSubstation { sub, buses } => {
                 per_sub[*sub] += 1;
-                splits += usize::from(buses.iter().any(|&b| b == 2));
+                splits += usize::from(buses.contains(&2));
             }
             TableAction::Reconnect { .. } => reconnections += 1,
             TableAction::Redispatch { .. } => redispatch += 1,

@@ -293,9 +293,16 @@ def bounds(runs, cases, s, margin, v_max):
     return per_episode
 
 
-def reconnects(action: dict, line: int) -> bool:
-    """Whether a table action (grid2op dict) reconnects `line`: what an attack on it forbids."""
-    return any(int(x[0]) == line and int(x[1]) == 1 for x in action.get("set_line_status", []))
+def reconnects(action: dict, line: int, s: dict) -> bool:
+    """Whether a table action (grid2op dict) reconnects `line`: what an attack on it forbids. A
+    set_line_status to 1, or a bus split at a substation that holds one of its ends: a unitary
+    set_bus sets every element of the substation, and setting the bus of a disconnected line's end
+    reconnects the line (a wider table has such splits at substations 9 and 10, whose lines
+    include 9_10_12)."""
+    if any(int(x[0]) == line and int(x[1]) == 1 for x in action.get("set_line_status", [])):
+        return True
+    ends = (s["line_or"][line], s["line_ex"][line])
+    return any(int(sub) in ends for sub, _ in action.get("set_bus", {}).get("substations_id", []))
 
 
 def env_config(dataset, table, **more):
@@ -337,7 +344,7 @@ def verify(dataset, report, s, radial, n_events, margin_key, table=None):
         feed_kv = []  # |V| at the lethal line's feeding end after the action, per action
         for a in range(n_actions):
             act = env.table_action(a)
-            if reconnects(act, L):
+            if reconnects(act, L, s):
                 continue
             tried += 1
             # the state one step before the attack, from the chronic with the reference topology
@@ -383,7 +390,7 @@ def pair_search(dataset, events, s, radial, n_events, table=None):
         L, M = s["name_line"].index(ev["line"]), lethal_line[ev["line"]]
         t, trip = ev["attack_step"], ev["predicted_trip_step"]
         acts = [a for a in range(env.n_actions)
-                if not reconnects(env.table_action(a), L)]
+                if not reconnects(env.table_action(a), L, s)]
         v_max, survivors, pairs = 0.0, [], 0
         for a in acts:
             for b in acts:
@@ -444,7 +451,7 @@ def verify_in_grid2op(dataset, events, s, radial, n_events, table=None):
         M = min(radial[ev["line"]], key=lambda c: bool(c["feed_gens"]))["line"]  # the load-fed case first
         for a in range(table.n_actions):
             act = table.table_action(a)
-            if reconnects(act, L):
+            if reconnects(act, L, s):
                 continue
             tried += 1
             env.reset(seed=0, options={"time serie id": idx, "init ts": ev["start"] + ev["attack_step"] - 1})

@@ -57,20 +57,23 @@ pub fn stored(
     layout: &TopoLayout,
     gens: &[GenCharacteristics],
 ) -> Option<Result<ActionTable, TableError>> {
-    STORED
-        .iter()
-        .find(|(g, _)| *g == grid)
-        .map(|(g, text)| parse_checked(g, text, layout, gens))
+    find_checked(STORED, grid, layout, gens)
 }
 
-/// The stored planner's table of grid `grid` (`agent.planner.wide_table`), if there is one,
-/// checked against its layout.
-pub fn stored_planner(
+/// The stored planner's table of `env`'s grid (`agent.planner.wide_table`), if there is one,
+/// checked against it.
+pub fn stored_planner(env: &super::Env) -> Option<Result<ActionTable, TableError>> {
+    find_checked(STORED_PLANNER, &env.base.name, &env.layout, &env.gens)
+}
+
+/// Grid `grid`'s table in `tables`, if it has one, checked against its layout.
+fn find_checked(
+    tables: &[(&str, &str)],
     grid: &str,
     layout: &TopoLayout,
     gens: &[GenCharacteristics],
 ) -> Option<Result<ActionTable, TableError>> {
-    STORED_PLANNER
+    tables
         .iter()
         .find(|(g, _)| *g == grid)
         .map(|(g, text)| parse_checked(g, text, layout, gens))

@@ -85,7 +85,7 @@ pub fn agent(
 /// agents' table `policy` (the model's action space) entry for entry.
 fn planner_table(env: &Env, policy: &ActionTable) -> anyhow::Result<ActionTable> {
     let grid = &env.base.name;
-    let Some(wide) = stored_tables::stored_planner(grid, &env.layout, &env.gens) else {
+    let Some(wide) = stored_tables::stored_planner(env) else {
         anyhow::bail!(
             "agent.planner.wide_table is true, but grid {grid} has no planner's table \
              (data/tables/{grid}.planner.json, `gridsentry actions --planner`); set it to false"
