@@ -49,6 +49,37 @@ impl Env {
         result
     }
 
+    /// One step of a look-ahead (the planner's beam): `into` (a scratch environment, made on
+    /// first use and reused after) takes this state, the live one or an earlier look-ahead
+    /// step's, and steps `action` on it as `simulate` does: the same rules, the forecast
+    /// injections, no adversary (a line under attack stays out for its status cooldown). A row
+    /// past the scenario's end repeats its last one: from a live state (`restore_live`) the
+    /// telemetry's one-step forecast is held for the steps after the first.
+    pub fn lookahead_step(
+        &self,
+        into: &mut Option<Box<Env>>,
+        action: &Action,
+    ) -> Result<StepResult, EnvError> {
+        let sim = match into {
+            Some(sim) => {
+                sim.copy_state_from(self);
+                sim
+            }
+            None => into.insert(Box::new(self.clone())),
+        };
+        sim.opponent = None;
+        sim.use_forecast = true;
+        sim.max_step = usize::MAX;
+        let next_row = sim.start_row + sim.t + 1;
+        if let Some(sc) = sim.scenario.as_mut()
+            && next_row >= sc.rows()
+        {
+            std::sync::Arc::make_mut(sc).hold_last_row(next_row + 1);
+        }
+        sim.pf.warm_start_from(&self.pf);
+        sim.step(action)
+    }
+
     /// Copies the whole state of `src` into `self`, reusing `self`'s allocations. The opponent,
     /// the power-flow engine and the scenario cache stay `self`'s own.
     fn copy_state_from(&mut self, src: &Env) {
