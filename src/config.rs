@@ -77,7 +77,7 @@ pub struct DaemonConfig {
     pub input_queue: usize,
     /// Physical plausibility checks of every snapshot.
     pub plausibility: crate::node::plausibility::Plausibility,
-    /// `SCHED_FIFO` priority of the node's threads (1–99), so that no other process on the
+    /// `SCHED_FIFO` priority of `run`'s and `demo`'s threads (1–99), so that no other process on the
     /// machine takes a core from a decision; the console and the recorder step down below
     /// (`realtime`). 0: the ordinary scheduler.
     pub realtime_priority: u32,

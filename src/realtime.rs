@@ -2,8 +2,9 @@
 //! the best-effort threads below everything else.
 //!
 //! Contract:
-//! - With a priority N in 1..=99, [`enter`] puts the calling thread (the node's main thread,
-//!   before it starts anything) under `SCHED_FIFO` at N. Linux threads inherit their creator's
+//! - With a priority N in 1..=99, [`enter`] puts the calling thread (the main thread of `run`
+//!   and `demo`, before they start anything) under `SCHED_FIFO` at N. `replay` and `sim` stay
+//!   on the ordinary scheduler: batch work at a live daemon's priority would starve it. Linux threads inherit their creator's
 //!   policy, so every thread the node starts afterwards inherits it: the tokio runtime's
 //!   workers (the daemon's decisions, the simulator's loop), the transports' receive threads,
 //!   the guard's speculation worker, ONNX Runtime's pool. No normal-priority process on the
@@ -22,7 +23,7 @@
 #[derive(Debug, thiserror::Error)]
 pub enum RealtimeError {
     #[error(
-        "daemon.realtime_priority = {priority}: cannot run the decision path under SCHED_FIFO: {source} (grant CAP_SYS_NICE, e.g. run as root or `setcap cap_sys_nice+ep` on the binary, or raise RLIMIT_RTPRIO to at least {priority}, e.g. systemd's LimitRTPRIO={priority}; or set it to 0)"
+        "daemon.realtime_priority = {priority}: cannot run the decision path under SCHED_FIFO: {source} (grant CAP_SYS_NICE, e.g. run as root or `setcap cap_sys_nice+ep` on the binary, or raise RLIMIT_RTPRIO to at least {priority}, e.g. systemd's LimitRTPRIO={priority}; in a container the cgroup also needs a real-time budget, cpu.rt_runtime_us; or set it to 0)"
     )]
     NotPermitted {
         priority: u32,

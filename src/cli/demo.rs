@@ -34,6 +34,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = load_config(&args.node)?;
     apply_sim_args(&mut cfg, &args.sim)?;
     cfg.sim.closed_loop = true;
+    // Before any thread starts, so that the loop's threads inherit it.
+    crate::realtime::enter(cfg.daemon.realtime_priority)?;
     if args.node.service_prefix.is_none() {
         // One demo's services never meet another's.
         cfg.transport.iceoryx2_options.service_prefix = format!("demo{}/", std::process::id());

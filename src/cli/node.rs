@@ -104,8 +104,7 @@ pub struct SimArgs {
     pub split: String,
 }
 
-/// The node's configuration with the flags applied. Also puts this thread at
-/// `daemon.realtime_priority` before the node starts any thread, so that they all inherit it.
+/// The node's configuration with the flags applied.
 pub(crate) fn load_config(node: &NodeArgs) -> anyhow::Result<Config> {
     let mut cfg = Config::load(node.config.as_deref())?;
     if let Some(d) = &node.dataset {
@@ -131,7 +130,6 @@ pub(crate) fn load_config(node: &NodeArgs) -> anyhow::Result<Config> {
         cfg.transport.iceoryx2_options.service_prefix = p.clone();
     }
     cfg.validate()?;
-    crate::realtime::enter(cfg.daemon.realtime_priority)?;
     Ok(cfg)
 }
 

@@ -24,6 +24,8 @@ pub struct RunArgs {
 
 pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let cfg = load_config(&args.node)?;
+    // Before any thread starts, so that the daemon's threads inherit it.
+    crate::realtime::enter(cfg.daemon.realtime_priority)?;
     let stop_after = args
         .duration
         .map(|d| {

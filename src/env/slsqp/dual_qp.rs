@@ -18,6 +18,9 @@ pub enum QpError {
     Inconsistent,
     /// The equality rows are linearly dependent (scipy's mode 6).
     DependentEqualities,
+    /// The active-set iterations did not end within their bound (scipy's mode 3, "more than 3*n
+    /// iterations in LSQ subproblem"); exact arithmetic never gets here, rounding might cycle.
+    IterationLimit,
 }
 
 /// Solution s and multipliers λ (one per constraint, ≥ 0 for the inequalities) with
@@ -85,6 +88,10 @@ impl Factors {
     /// Append a constraint whose d = Jᵀ n is given; false when it depends on the active ones.
     fn add(&mut self, mut d: Vec<f64>, index: usize, multiplier: f64) -> bool {
         let iq = self.active.len();
+        // No free dimension left (n active already, or n = 0): dependent by definition.
+        if iq >= self.n {
+            return false;
+        }
         for k in (iq + 1..self.n).rev() {
             let (mut cc, mut ss) = (d[k - 1], d[k]);
             let h = cc.hypot(ss);
@@ -215,7 +222,14 @@ pub fn solve(chol: &[Vec<f64>], g: &[f64], cons: &Constraints<'_>) -> Result<QpS
     }
 
     let mut excluded = vec![false; m];
+    // Each pass adds or excludes one constraint; drops in between can revisit one, so the bound
+    // is generous: it only stops a cycle that rounding could cause.
+    let mut passes = 0usize;
     loop {
+        passes += 1;
+        if passes > 10 * (m + n) + 10 {
+            return Err(QpError::IterationLimit);
+        }
         let slack: Vec<f64> = (0..m).map(|i| value(i, &x)).collect();
         let psi: f64 = (cons.n_eq..m).map(|i| slack[i].min(0.0)).sum();
         if psi.abs() <= (m as f64) * EPS * trace_b * trace_j * 100.0 {
@@ -365,6 +379,31 @@ mod tests {
         assert!(matches!(
             solve(&chol, &g, &cons),
             Err(QpError::Inconsistent)
+        ));
+    }
+
+    #[test]
+    fn more_equalities_than_variables_are_dependent_not_a_panic() {
+        // n = 0 with the sum row, and n = 1 with two equalities: no free dimension is left.
+        let rows: Vec<Vec<f64>> = vec![vec![]];
+        let cons = Constraints {
+            rows: &rows,
+            rhs: &[0.5],
+            n_eq: 1,
+        };
+        assert!(matches!(
+            solve(&[], &[], &cons),
+            Err(QpError::DependentEqualities)
+        ));
+        let rows = vec![vec![1.0], vec![2.0]];
+        let cons = Constraints {
+            rows: &rows,
+            rhs: &[-1.0, -1.0],
+            n_eq: 2,
+        };
+        assert!(matches!(
+            solve(&[vec![1.0]], &[0.0], &cons),
+            Err(QpError::DependentEqualities)
         ));
     }
 }

@@ -213,6 +213,7 @@ impl Problem<'_> {
         match dual_qp::solve(&chol, g, &cons) {
             Ok(sol) => return Ok((sol.s, sol.multipliers, 1.0, false)),
             Err(QpError::DependentEqualities) => return Err(6),
+            Err(QpError::IterationLimit) => return Err(3),
             Err(QpError::Inconsistent) => {}
         }
         // Augmented: variable ζ ∈ [0, 1] with weight ρ² in the objective; the equalities
@@ -261,6 +262,7 @@ impl Problem<'_> {
                     return Ok((s, mult, 1.0 - zeta, true));
                 }
                 Err(QpError::DependentEqualities) => return Err(6),
+                Err(QpError::IterationLimit) => return Err(3),
                 Err(QpError::Inconsistent) => rho *= 10.0,
             }
         }

@@ -1,5 +1,6 @@
-//! The decision path: a live observation in, a `Decision` out (`Agent::decide`). The embedded
-//! environment is restored to the observed state and illegal actions masked; the baselines decide
+//! The decision path: a live observation in, a `Decision` out (`Agent::decide`). Except for
+//! do-nothing, the embedded environment is restored to the observed state and illegal actions
+//! masked; the baselines decide
 //! here (`decide_here`); a model's decision takes one of four paths (`decide_with_model`).
 //! Contract: the decision is the same whichever path's shortcuts are enabled (the sidecar alone on
 //! a safe grid, the speculation worker); held by `tests/agent_speculation.rs`, and the closed loop
@@ -46,8 +47,8 @@ impl Agent {
         decided
     }
 
-    /// Restore the observed state, mask the illegal actions, and decide: the baselines here, a
-    /// model in `decide_with_model`.
+    /// Restore the observed state, mask the illegal actions (neither for do-nothing), and decide:
+    /// the baselines here, a model in `decide_with_model`.
     fn decide_here(
         &mut self,
         obs: &Observation,
