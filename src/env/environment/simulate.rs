@@ -19,13 +19,8 @@ impl Env {
         action: &Action,
         outage: Option<usize>,
     ) -> Result<StepResult, EnvError> {
-        let mut sim = match self.sim_scratch.0.take() {
-            Some(mut sim) => {
-                sim.copy_state_from(self);
-                sim
-            }
-            None => Box::new(self.clone()),
-        };
+        let slot = self.sim_scratch.0.take();
+        let mut sim = self.scratch_of(slot);
         sim.opponent = outage.map(|line| {
             let every_step = crate::env::opponent::Schedule::Periodic {
                 first: 0,
@@ -39,11 +34,6 @@ impl Env {
                 0,
             )
         });
-        sim.use_forecast = true;
-        sim.max_step = usize::MAX;
-        // Every candidate starts from this state's own solution (a DC start if it has none):
-        // another candidate's solution can lead Newton to a different, spurious solution.
-        sim.pf.warm_start_from(&self.pf);
         let result = sim.step(action);
         self.sim_scratch.0 = Some(sim);
         result
@@ -60,24 +50,34 @@ impl Env {
         into: &mut Option<Box<Env>>,
         action: &Action,
     ) -> Result<StepResult, EnvError> {
-        let sim = match into {
-            Some(sim) => {
-                sim.copy_state_from(self);
-                sim
-            }
-            None => into.insert(Box::new(self.clone())),
-        };
+        let slot = into.take();
+        let sim = into.insert(self.scratch_of(slot));
         sim.opponent = None;
-        sim.use_forecast = true;
-        sim.max_step = usize::MAX;
         let next_row = sim.start_row + sim.t + 1;
         if let Some(sc) = sim.scenario.as_mut()
             && next_row >= sc.rows()
         {
             std::sync::Arc::make_mut(sc).hold_last_row(next_row + 1);
         }
-        sim.pf.warm_start_from(&self.pf);
         sim.step(action)
+    }
+
+    /// `slot` (or a new clone) holding this state, ready to step as `simulate` does: forecast
+    /// injections, no step limit, the power flow started from this state's own solution (a DC
+    /// start if it has none: another candidate's solution can lead Newton to a different,
+    /// spurious solution).
+    fn scratch_of(&self, slot: Option<Box<Env>>) -> Box<Env> {
+        let mut sim = match slot {
+            Some(mut sim) => {
+                sim.copy_state_from(self);
+                sim
+            }
+            None => Box::new(self.clone()),
+        };
+        sim.use_forecast = true;
+        sim.max_step = usize::MAX;
+        sim.pf.warm_start_from(&self.pf);
+        sim
     }
 
     /// Copies the whole state of `src` into `self`, reusing `self`'s allocations. The opponent,
