@@ -40,15 +40,16 @@ pub struct ScenariosArgs {
     #[arg(long, default_value = "auto", value_name = "METHOD")]
     method: String,
     /// --generate writes forecasts with the error of the field's datasets' own 5-minute forecasts
-    /// (relative σ 0.01 for loads and generation, docs/SCENARIOS.md) instead of perfect ones.
+    /// (relative σ 0.01 for loads and generation, growing as √h over a dataset's h_forecast
+    /// horizons, docs/SCENARIOS.md) instead of perfect ones.
     #[arg(long)]
     forecast_error: bool,
-    /// Relative standard deviation of the load forecast error (implies --forecast-error; its
-    /// default 0.01).
+    /// Relative standard deviation of the load forecast error 5 minutes ahead (implies
+    /// --forecast-error; its default 0.01).
     #[arg(long, value_name = "SIGMA")]
     forecast_load_sigma: Option<f64>,
-    /// Relative standard deviation of the generation forecast error (implies --forecast-error;
-    /// its default 0.01).
+    /// Relative standard deviation of the generation forecast error 5 minutes ahead (implies
+    /// --forecast-error; its default 0.01).
     #[arg(long, value_name = "SIGMA")]
     forecast_prod_sigma: Option<f64>,
     /// --generate writes bzip2-compressed tables (.csv.bz2), as the packaged datasets are.

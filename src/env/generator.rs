@@ -18,8 +18,8 @@
 //!   losses. Maintenance follows the dataset's maintenance rules (`maintenance_meta.json`) where
 //!   its `config.py` draws maintenance, otherwise the source days' own maintenance.
 //!
-//! Forecasts (`*_forecasted.csv`, row t = the forecast issued at t for t + 1) are perfect unless
-//! [`ForecastError`] asks for error ([`forecast`]).
+//! Forecasts (`*_forecasted.csv`, as many horizons per row as the dataset's `h_forecast`) are
+//! perfect unless [`ForecastError`] asks for error ([`forecast`]).
 
 mod days;
 pub mod forecast;
@@ -259,7 +259,14 @@ fn write_scenario(
     write_table(folder, "load_p", z, &load_names, &t.load_p)?;
     write_table(folder, "load_q", z, &load_names, &t.load_q)?;
     write_table(folder, "prod_p", z, &gen_names, &t.prod_p)?;
-    let f = forecast::Forecasts::of(t, &ds.gen_characteristics, &opts.forecast, forecast_rng);
+    let horizons = crate::grid::dataset_features::forecast_horizons(&ds.dir)?;
+    let f = forecast::Forecasts::of(
+        t,
+        &ds.gen_characteristics,
+        &opts.forecast,
+        horizons,
+        forecast_rng,
+    );
     write_table(folder, "load_p_forecasted", z, &load_names, &f.load_p)?;
     write_table(folder, "load_q_forecasted", z, &load_names, &f.load_q)?;
     write_table(folder, "prod_p_forecasted", z, &gen_names, &f.prod_p)?;
@@ -270,7 +277,7 @@ fn write_scenario(
             "prod_v_forecasted",
             z,
             &gen_names,
-            &forecast::ahead(pv),
+            &forecast::ahead(pv, horizons),
         )?;
     }
     if let Some(m) = &t.maintenance {
@@ -341,10 +348,11 @@ pub fn generate_with_progress(
             "prods_charac.csv is required",
         ));
     }
+    let horizons = crate::grid::dataset_features::forecast_horizons(&ds.dir)?;
     let sources = ds
         .chronics
         .iter()
-        .map(|dir| Scenario::load(dir, &ds.network))
+        .map(|dir| Scenario::load_with_horizons(dir, &ds.network, horizons))
         .collect::<Result<Vec<_>, _>>()?;
     let pooled_rows: usize = sources.iter().map(Scenario::rows).sum();
     let method = match opts.method {

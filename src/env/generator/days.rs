@@ -1,6 +1,7 @@
 //! The days method of the scenario generator (the `generator` module doc, docs/SCENARIOS.md): a
-//! scenario assembled from the source chronics' whole days (288 five-minute rows from midnight),
-//! as long as asked, whatever the length of the source chronics.
+//! scenario assembled from the source chronics' whole days (288 five-minute rows from midnight;
+//! a chronic's last day may lack its 23:55 row, as `l2rpn_icaps_2021`'s do, which then repeats
+//! the 23:50 one), as long as asked, whatever the length of the source chronics.
 
 use std::path::Path;
 
@@ -21,6 +22,9 @@ struct SourceDay {
     chronic: usize,
     /// The chronic's row at that day's midnight.
     first_row: usize,
+    /// Rows the chronic holds of that day: `ROWS_PER_DAY`, or one fewer for a chronic that ends
+    /// at 23:50 (its 23:55 row is then the 23:50 one repeated).
+    rows: usize,
     /// Days since 1970-01-01.
     day: i64,
     /// 0 = Monday.
@@ -74,12 +78,13 @@ impl Sources {
                 ));
             }
             let mut first_row = (to_midnight / MINUTES_PER_ROW as i64) as usize;
-            while first_row + ROWS_PER_DAY <= sc.rows() {
+            while first_row + ROWS_PER_DAY <= sc.rows() + 1 {
                 let day =
                     (start + (first_row * MINUTES_PER_ROW) as i64).div_euclid(MINUTES_PER_DAY);
                 days.push(SourceDay {
                     chronic: c,
                     first_row,
+                    rows: ROWS_PER_DAY.min(sc.rows() - first_row),
                     day,
                     weekday: weekday(day),
                     month: civil_from_days(day).1 as u32,
@@ -99,7 +104,8 @@ impl Sources {
         if days.is_empty() {
             return Err(GridError::invalid(
                 ds.dir.join("chronics").display(),
-                "no chronic holds a whole day (288 rows from a midnight); the days method needs one",
+                "no chronic holds a whole day (288 rows from a midnight, or 287 ending at 23:50); \
+                 the days method needs one",
             ));
         }
         Ok(Sources {
@@ -176,7 +182,9 @@ impl Sources {
         let mut source: Vec<(usize, usize)> =
             vec![(first.chronic, first.first_row.saturating_sub(1))];
         for &(pick, _, _) in &picks {
-            source.extend((0..ROWS_PER_DAY).map(|k| (pick.chronic, pick.first_row + k)));
+            source.extend(
+                (0..ROWS_PER_DAY).map(|k| (pick.chronic, pick.first_row + k.min(pick.rows - 1))),
+            );
         }
         source.truncate(rows);
         let sc = &self.scenarios;
@@ -194,8 +202,9 @@ impl Sources {
         for d in 1..n_days {
             let s = 1 + d * ROWS_PER_DAY;
             let (prev, cur) = (picks[d - 1].0, picks[d].0);
-            let follows =
-                prev.chronic == cur.chronic && prev.first_row + ROWS_PER_DAY == cur.first_row;
+            let follows = prev.chronic == cur.chronic
+                && prev.rows == ROWS_PER_DAY
+                && prev.first_row + ROWS_PER_DAY == cur.first_row;
             if s >= rows || follows || w == 0 {
                 continue;
             }

@@ -1,19 +1,21 @@
 //! The forecasts written beside generated scenarios and their error model.
 //!
-//! grid2op's `GridStateFromFileWithForecasts` reads one horizon: row t of `*_forecasted.csv` is
-//! the forecast issued at t for t + 1 (5 minutes ahead). Perfect forecasts copy row t + 1 (the
-//! last row repeats itself). With error, every forecast value is the true value times
-//! (1 + σ·ε), ε independent standard normal draws, σ = `load_sigma` for `load_p` and `load_q`
-//! and `prod_sigma` for `prod_p`; a generator's forecast is kept within [0, Pmax] for renewables
-//! and [Pmin, Pmax] for the others (never pushed outside a limit that the true value respects).
-//! Voltage set-points (`prod_v`) are set, not forecast: they stay perfect.
+//! grid2op's `GridStateFromFileWithForecasts` reads `H` horizons per row (`h_forecast` in the
+//! dataset's `config.py`; one, 5 minutes ahead, where it has none): row `t·H + h − 1` of
+//! `*_forecasted.csv` is the forecast issued at t for t + h. Perfect forecasts copy row t + h (the
+//! last row stands for the rows past the end). With error, every forecast value is the true value
+//! times (1 + σ·√h·ε), ε independent standard normal draws, σ = `load_sigma` for `load_p` and
+//! `load_q` and `prod_sigma` for `prod_p`; a generator's forecast is kept within [0, Pmax] for
+//! renewables and [Pmin, Pmax] for the others (never pushed outside a limit that the true value
+//! respects). Voltage set-points (`prod_v`) are set, not forecast: they stay perfect.
 //!
 //! [`ForecastError::FIELD`] is calibrated on the forecasts that the field's datasets ship
 //! (measured by docs/SCENARIOS.md's script on `l2rpn_neurips_2020_track1`,
 //! `l2rpn_wcci_2022_dev` and `rte_case14_realistic`): their 5-minute forecasts differ from the
 //! next row by a relative error of standard deviation ≈ 0.01 for loads and for generation, with no
-//! correlation from one step to the next. An error growing with the horizon (chronix2grid's
-//! noise) has nothing to act on with one horizon; a multi-horizon format would need it.
+//! correlation from one step to the next. The growth with the horizon, √h, is that of
+//! `l2rpn_idf_2023`'s 12-horizon load forecasts (measured σ 0.0226·√h for h = 1…12, its
+//! `params_forecasts.json`'s `h_std_load`).
 
 use super::{Rng, Tables};
 use crate::grid::grid2op::GenCharacteristics;
@@ -41,12 +43,18 @@ impl ForecastError {
     }
 }
 
-/// Perfect forecasts: row t holds row t + 1 (the last row repeats).
-pub fn ahead(t: &[Vec<f64>]) -> Vec<Vec<f64>> {
+/// Perfect forecasts of `horizons` horizons: row `t·horizons + h − 1` holds row t + h (the last
+/// row stands for the rows past the end).
+pub fn ahead(t: &[Vec<f64>], horizons: usize) -> Vec<Vec<f64>> {
     let rows = t.len();
-    (0..rows)
-        .map(|r| t[(r + 1).min(rows - 1)].clone())
+    (0..rows * horizons)
+        .map(|k| t[(k / horizons + k % horizons + 1).min(rows - 1)].clone())
         .collect()
+}
+
+/// The horizon (1, 2, …) of forecast row `k` of a table of `horizons` horizons.
+fn horizon_of(k: usize, horizons: usize) -> f64 {
+    (k % horizons + 1) as f64
 }
 
 pub(super) struct Forecasts {
@@ -60,26 +68,31 @@ impl Forecasts {
         t: &Tables,
         chars: &[GenCharacteristics],
         error: &ForecastError,
+        horizons: usize,
         rng: &mut Rng,
     ) -> Forecasts {
         let mut f = Forecasts {
-            load_p: ahead(&t.load_p),
-            load_q: ahead(&t.load_q),
-            prod_p: ahead(&t.prod_p),
+            load_p: ahead(&t.load_p, horizons),
+            load_q: ahead(&t.load_q, horizons),
+            prod_p: ahead(&t.prod_p, horizons),
         };
         if error.load_sigma > 0.0 {
             for table in [&mut f.load_p, &mut f.load_q] {
-                for v in table.iter_mut().flatten() {
-                    *v *= 1.0 + error.load_sigma * rng.normal();
+                for (k, row) in table.iter_mut().enumerate() {
+                    let sigma = error.load_sigma * horizon_of(k, horizons).sqrt();
+                    for v in row {
+                        *v *= 1.0 + sigma * rng.normal();
+                    }
                 }
             }
         }
         if error.prod_sigma > 0.0 {
-            for row in &mut f.prod_p {
+            for (k, row) in f.prod_p.iter_mut().enumerate() {
+                let sigma = error.prod_sigma * horizon_of(k, horizons).sqrt();
                 for (v, c) in row.iter_mut().zip(chars) {
                     let lo = if c.renewable() { 0.0 } else { c.pmin_mw };
                     let (lo, hi) = (lo.min(*v), c.pmax_mw.max(*v));
-                    *v = (*v * (1.0 + error.prod_sigma * rng.normal())).clamp(lo, hi);
+                    *v = (*v * (1.0 + sigma * rng.normal())).clamp(lo, hi);
                 }
             }
         }
@@ -121,10 +134,10 @@ mod tests {
     fn perfect_forecasts_are_the_next_row() {
         let t = tables(4);
         let g = [chars("solar", 0.0, 100.0), chars("thermal", 10.0, 100.0)];
-        let f = Forecasts::of(&t, &g, &ForecastError::PERFECT, &mut Rng::new(1));
+        let f = Forecasts::of(&t, &g, &ForecastError::PERFECT, 1, &mut Rng::new(1));
         assert_eq!(f.load_p[0], t.load_p[1]);
         assert_eq!(f.load_p[3], t.load_p[3]);
-        assert_eq!(f.prod_p, ahead(&t.prod_p));
+        assert_eq!(f.prod_p, ahead(&t.prod_p, 1));
     }
 
     /// The error's measured relative standard deviation and lag-1 correlation match the model's,
@@ -138,7 +151,7 @@ mod tests {
             load_sigma: 0.02,
             prod_sigma: 0.05,
         };
-        let f = Forecasts::of(&t, &g, &err, &mut Rng::new(3));
+        let f = Forecasts::of(&t, &g, &err, 1, &mut Rng::new(3));
         let rel: Vec<f64> = (0..rows - 1)
             .map(|r| f.load_p[r][0] / t.load_p[r + 1][0] - 1.0)
             .collect();
@@ -161,5 +174,46 @@ mod tests {
             assert!((10.0..=100.0).contains(&row[1]), "{}", row[1]);
         }
         assert!(f.prod_p.iter().any(|r| r[1] == 100.0), "clamped at Pmax");
+    }
+
+    /// Several horizons: row t·H + h − 1 is the forecast for t + h (the last row past the end),
+    /// and the error grows as √h.
+    #[test]
+    fn horizons_are_laid_out_as_grid2op_reads_them_and_the_error_grows_as_the_root() {
+        let rows = 6;
+        let t = tables(rows);
+        let g = [chars("solar", 0.0, 100.0), chars("thermal", 10.0, 100.0)];
+        let h = 3;
+        let f = Forecasts::of(&t, &g, &ForecastError::PERFECT, h, &mut Rng::new(1));
+        assert_eq!(f.load_p.len(), rows * h);
+        assert_eq!(f.load_p[0], t.load_p[1]);
+        assert_eq!(f.load_p[2], t.load_p[3]);
+        assert_eq!(f.load_p[3 * h + 1], t.load_p[5]);
+        assert_eq!(
+            f.load_p[4 * h + 2],
+            t.load_p[5],
+            "past the end: the last row"
+        );
+
+        let rows = 20_000;
+        let t = tables(rows);
+        let err = ForecastError {
+            load_sigma: 0.01,
+            prod_sigma: 0.0,
+        };
+        let h = 4;
+        let f = Forecasts::of(&t, &g, &err, h, &mut Rng::new(5));
+        for k in 1..=h {
+            let rel: Vec<f64> = (0..rows - h)
+                .map(|r| f.load_p[r * h + k - 1][0] / t.load_p[r + k][0] - 1.0)
+                .collect();
+            let n = rel.len() as f64;
+            let sd = (rel.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+            let want = 0.01 * (k as f64).sqrt();
+            assert!(
+                (sd / want - 1.0).abs() < 0.05,
+                "horizon {k}: σ {sd}, want {want}"
+            );
+        }
     }
 }
