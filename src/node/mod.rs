@@ -9,6 +9,7 @@
 pub mod assemble;
 pub mod core;
 pub mod plausibility;
+pub mod protagonist;
 #[cfg(feature = "daemon")]
 pub mod run;
 pub mod sequence;

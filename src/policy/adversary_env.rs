@@ -5,6 +5,11 @@
 //! only at the attack times of the paper's schedule, choosing one attackable line (or none), and is
 //! rewarded with the opposite of the protagonist's score over the steps until its next decision,
 //! plus a bonus when the protagonist's episode ends in a game over.
+//!
+//! An adaptive attacker trains against a protagonist that decides as the daemon does, guard and
+//! planner included ([`Protagonist`], `node::protagonist::DaemonProtagonist`: the daemon core fed
+//! the environment's telemetry, as `gridsentry eval` feeds it), instead of the model's bare
+//! argmax.
 
 use std::path::Path;
 
@@ -13,7 +18,16 @@ use super::onnx::PolicyError;
 use crate::env::action_table::{ActionTable, CompiledTable};
 use crate::env::encoding::{ObsSpec, spec_for};
 use crate::env::opponent::{Opponent, Policy, Schedule};
-use crate::env::{Env, EnvError};
+use crate::env::{Action, Env, EnvError};
+
+/// A protagonist other than the model's bare argmax: it sees the environment and answers the
+/// action it takes. Implemented outside `policy` by the daemon's own decision path.
+pub trait Protagonist: Send {
+    /// A new episode starts.
+    fn reset(&mut self);
+    /// The action taken in `env`'s current state.
+    fn act(&mut self, env: &Env) -> Result<Action, String>;
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum AdversaryEnvError {
@@ -52,6 +66,8 @@ pub struct AdversaryEnv {
     pub game_over_bonus: f64,
     obs: Vec<f32>,
     mask: Vec<bool>,
+    /// When set, it decides the protagonist's actions (the model above is then not run).
+    decider: Option<Box<dyn Protagonist>>,
 }
 
 impl AdversaryEnv {
@@ -101,7 +117,14 @@ impl AdversaryEnv {
             every,
             duration,
             game_over_bonus,
+            decider: None,
         })
+    }
+
+    /// Let `decider` take the protagonist's decisions from now on (the adaptive attacker's
+    /// target: the daemon's decision path, guard included).
+    pub fn set_protagonist(&mut self, decider: Box<dyn Protagonist>) {
+        self.decider = Some(decider);
     }
 
     /// Whether the protagonist is a history (GTrXL) model.
@@ -148,8 +171,13 @@ impl AdversaryEnv {
         let mut steps = 0;
         let mut attacked = None;
         loop {
-            let k = self.protagonist_action()?;
-            let action = self.table.actions[k].clone();
+            let action = match self.decider.as_mut() {
+                Some(d) => d.act(&self.env).map_err(AdversaryEnvError::Usage)?,
+                None => {
+                    let k = self.protagonist_action()?;
+                    self.table.actions[k].clone()
+                }
+            };
             let mut choose = |candidates: &[usize]| attack.filter(|l| candidates.contains(l));
             let r = self.env.step_with(&action, Some(&mut choose))?;
             if r.info.opponent_attack_line.is_some()
@@ -179,6 +207,9 @@ impl AdversaryEnv {
     ) -> Result<Vec<f32>, AdversaryEnvError> {
         self.env.reset(chronic, start, max_steps, seed)?;
         self.protagonist.reset_history();
+        if let Some(d) = self.decider.as_mut() {
+            d.reset();
+        }
         if !self.is_decision_step(1) {
             let (_, _, game_over, _) = self.run(None)?;
             if game_over || self.env.is_done() {

@@ -52,6 +52,11 @@ class Args(common.PpoLossArgs, common.RolloutArgs):
     # the game
     protagonist: str = "models/ppo.onnx"
     """the fixed protagonist ONNX model (feed-forward or GTrXL) it attacks"""
+    protagonist_guard: bool = False
+    """the protagonist decides as `gridsentry eval --guard` does (the daemon core: guard, planner) instead of its
+    bare argmax: an adaptive attacker of the guarded agent; its evaluation then also runs `--guard`"""
+    protagonist_config: str = ""
+    """with --protagonist-guard: the gridsentry TOML whose agent options the guarded protagonist uses ("" = defaults)"""
     attack_lines: tuple = ()
     """attackable line names (default gridsentry.DEFAULT_ATTACK_LINES: rte_case14_opponent's six without 12_13_14)"""
     first: int = 20
@@ -73,6 +78,10 @@ def game_config(args: Args) -> dict:
     cfg = {"dataset": common.resolve_dataset(args.dataset), "protagonist": str(pathlib.Path(args.protagonist).resolve()),
            "first": args.first, "every": args.every, "duration": args.duration,
            "game_over_bonus": args.game_over_bonus}
+    if args.protagonist_guard:
+        cfg["protagonist_guard"] = True
+        if args.protagonist_config:
+            cfg["protagonist_config"] = str(pathlib.Path(args.protagonist_config).resolve())
     if args.attack_lines:
         cfg["attack_lines"] = list(args.attack_lines)
     if args.chronics:
@@ -220,7 +229,11 @@ def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes
         "test_episodes_used": sum(1 for e in game.episodes if e["split"] == "test"),
         "protagonist": rel(prot),
         "protagonist_model_id": prot_id,
-        "protagonist_policy": "greedy: highest logit among its legal table actions (run inside the Rust env)",
+        "protagonist_policy": (
+            "the daemon's decision path with the guard (node::protagonist: `gridsentry eval --guard`"
+            + (f" --config {args.protagonist_config}" if args.protagonist_config else "") + ")"
+            if args.protagonist_guard else
+            "greedy: highest logit among its legal table actions (run inside the Rust env)"),
         "game": (f"AdversaryEnv: decisions at steps {args.first}, {args.first + args.every}, ... (every {args.every}), "
                  f"attacks {args.duration} steps long; reward = (-sum of the protagonist's per-step score until the "
                  f"next decision + {args.game_over_bonus} on a game over) x {args.reward_scale}; the policy "
@@ -236,15 +249,17 @@ def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes
         evaluation["protocol"] = (
             f"Rust CLI `gridsentry eval --json` on the first {args.eval_episodes} episodes of the {args.eval_split!r} "
             f"split of {args.dataset} ({args.episode_length} steps; all of them if it has fewer: n_episodes gives the "
-            f"number run), seed {args.eval_seed}, paper schedule: the protagonist (argmax over "
-            "legal actions) against this adversary (the best-scored connected attackable line at each attack time), "
+            f"number run), seed {args.eval_seed}, paper schedule: the protagonist ("
+            + ("guarded: --guard" if args.protagonist_guard else "argmax over legal actions")
+            + ") against this adversary (the best-scored connected attackable line at each attack time), "
             "and against the random adversary and no adversary for comparison")
         evaluation["steps_counted"] = "adversary decisions (each runs the protagonist ~20 env steps)"
         for p in args.eval_protagonists or (args.protagonist,):
             tag = pathlib.Path(p).stem
             for adv, name in ((str(out), "learned"), ("random", "random"), ("none", "none")):
                 r = common.cli_eval(p, args.dataset, adversary=adv, split=args.eval_split,
-                                    episodes=args.eval_episodes, seed=args.eval_seed, length=args.episode_length)
+                                    episodes=args.eval_episodes, seed=args.eval_seed, length=args.episode_length,
+                                    guard=args.protagonist_guard, config=args.protagonist_config or None)
                 evaluation[f"{args.eval_split}_{tag}_vs_{name}"] = common.summarize_cli(r)
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}

@@ -435,17 +435,18 @@ def data_section(venv, args) -> dict:
 
 def cli_eval(onnx_path, dataset: str, adversary: str = "none", split: str = "test", episodes: int = 30,
              seed: int = 0, length: int = 864, agent: str | None = None, timeout: float = 1200,
-             guard: bool = False) -> dict:
+             guard: bool = False, config: str | None = None) -> dict:
     """`gridsentry eval --json` (the daemon's decision path on the fixed split's episodes) for a
     protagonist model (or `agent`: do-nothing, reconnect, greedy) against `adversary`, with the
-    guard if `guard`. Returns the CLI's JSON with the exact command, or {"error": ...}."""
+    guard if `guard` and the gridsentry TOML `config` if given. Returns the CLI's JSON with the
+    exact command, or {"error": ...}."""
     exe = gridsentry_binary()
     rel = lambda p: os.path.relpath(p, ROOT) if str(p).startswith(str(ROOT)) else str(p)  # noqa: E731
     agent_arg = agent or rel(pathlib.Path(onnx_path).resolve())
     adv_arg = rel(pathlib.Path(adversary).resolve()) if adversary.endswith(".onnx") else adversary
     cmd = ["gridsentry", "eval", "--agent", agent_arg, "--adversary", adv_arg, "--dataset",
            rel(resolve_dataset(dataset)), "--split", split, "--episodes", str(episodes), "--seed", str(seed),
-           "--length", str(length), "--json"] + (["--guard"] if guard else [])
+           "--length", str(length), "--json"] + (["--guard"] if guard else []) + (["--config", config] if config else [])
     if exe is None:
         return {"command": " ".join(cmd), "error": "gridsentry binary not found (target/release/gridsentry)"}
     try:

@@ -15,7 +15,10 @@ use crate::core::DEFAULT_ATTACK_LINES;
 /// config plus `protagonist` (ONNX path over the config's action table: feed-forward or GTrXL
 /// history model, run as the daemon runs it), `attack_lines` (names; default
 /// rte_case14_opponent's six), `first`/`every`/`duration` (the paper's schedule: 20/20/10) and
-/// `game_over_bonus` (default 1.0): the crate's `policy::adversary_env::AdversaryEnv`. The
+/// `game_over_bonus` (default 1.0): the crate's `policy::adversary_env::AdversaryEnv`. With
+/// `protagonist_guard: true` the protagonist decides as `gridsentry eval --guard` does (the
+/// daemon core, guard and planner, `node::protagonist`), with the agent options of
+/// `protagonist_config` (a gridsentry TOML; default: the defaults): an adaptive attacker's target. The
 /// adversary acts only at attack times: action k < n_lines attacks line k of `attack_lines`,
 /// n_lines is "no attack". With the `episodes` key, `episodes` lists the split's episodes and
 /// `reset(episode=id)` plays one of them.
@@ -55,6 +58,29 @@ impl PyAdversaryEnv {
         let every = num(take(map, "every"), "every", 20.0)? as usize;
         let duration = num(take(map, "duration"), "duration", 10.0)? as usize;
         let bonus = num(take(map, "game_over_bonus"), "game_over_bonus", 1.0)?;
+        let guard = match take(map, "protagonist_guard") {
+            None | Some(Value::Null) => false,
+            Some(Value::Bool(b)) => b,
+            Some(other) => {
+                return Err(value_err(format!(
+                    "config: protagonist_guard: expected true or false, got {other}"
+                )));
+            }
+        };
+        let protagonist_config = match take(map, "protagonist_config") {
+            None | Some(Value::Null) => None,
+            Some(Value::String(p)) => Some(std::path::PathBuf::from(p)),
+            Some(other) => {
+                return Err(value_err(format!(
+                    "config: protagonist_config: expected a TOML file path, got {other}"
+                )));
+            }
+        };
+        if protagonist_config.is_some() && !guard {
+            return Err(value_err(
+                "config: protagonist_config is read only with protagonist_guard: true",
+            ));
+        }
         if map
             .get("adversary")
             .is_some_and(|v| v != "none" && !v.is_null())
@@ -92,7 +118,23 @@ impl PyAdversaryEnv {
             .collect::<PyResult<Vec<usize>>>()?;
         let episodes = core.episode_list.clone().unwrap_or_default();
         let table = core.table.clone();
-        let inner = Box::new(
+        let decider = if guard {
+            let grid = core.env.base.name.clone();
+            Some(
+                gridsentry::node::protagonist::DaemonProtagonist::new(
+                    &core.env,
+                    &grid,
+                    &protagonist,
+                    protagonist_config.as_deref(),
+                    true,
+                    &lines,
+                )
+                .map_err(|e| value_err(format!("config: protagonist: {e:#}")))?,
+            )
+        } else {
+            None
+        };
+        let mut inner = Box::new(
             gridsentry::policy::adversary_env::AdversaryEnv::new(
                 core.env,
                 std::path::Path::new(&protagonist),
@@ -103,6 +145,9 @@ impl PyAdversaryEnv {
             )
             .map_err(|e| value_err(e.to_string()))?,
         );
+        if let Some(d) = decider {
+            inner.set_protagonist(Box::new(d));
+        }
         Ok(PyAdversaryEnv {
             inner,
             config: full,

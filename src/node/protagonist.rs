@@ -1,0 +1,76 @@
+//! The daemon's decision path as the learned adversary's protagonist
+//! (`policy::adversary_env::Protagonist`): each step the environment's telemetry
+//! (`telemetry_from_env`, as the simulator node publishes it) goes through a `DaemonCore` built as
+//! `gridsentry eval` builds it (`setup::agent` with the config's agent options and the guard on,
+//! the attackable lines as its threat model), and the recommendation comes back through
+//! `action_from_wire`, the way the simulator node applies it. So an adaptive attacker trains
+//! against exactly the decisions `eval --guard` evaluates; `tools/tests/test_adversary_env.py`
+//! holds the two together.
+
+use std::path::Path;
+
+use super::core::{DaemonCore, action_from_wire};
+use super::setup;
+use super::telemetry::{Expect, grid_info, telemetry_from_env};
+use crate::config::Config;
+use crate::env::{Action, Env};
+use crate::policy::adversary_env::Protagonist;
+use crate::policy::agent::AgentOptions;
+
+pub struct DaemonProtagonist {
+    core: DaemonCore,
+    grid: String,
+    seq: u64,
+    /// Steps played as do-nothing because the snapshot or the action was refused.
+    pub rejected: u64,
+}
+
+impl DaemonProtagonist {
+    /// `model`: an ONNX path or do-nothing / reconnect / greedy; `config`: a gridsentry TOML
+    /// (None: the defaults); `guard`: as `eval --guard`; `attackable`: the threat model's lines.
+    pub fn new(
+        env: &Env,
+        grid: &str,
+        model: &str,
+        config: Option<&Path>,
+        guard: bool,
+        attackable: &[usize],
+    ) -> anyhow::Result<DaemonProtagonist> {
+        let cfg = Config::load(config)?;
+        let opts = AgentOptions {
+            guard,
+            simulate: guard,
+            ..cfg.agent.clone()
+        };
+        let agent = setup::agent(&cfg, env, grid, model, opts)?;
+        let info = grid_info(env, grid, &agent.table.table.hash(), attackable);
+        Ok(DaemonProtagonist {
+            core: DaemonCore::new(agent, info, Expect::of(env, grid), 0),
+            grid: grid.to_string(),
+            seq: 0,
+            rejected: 0,
+        })
+    }
+}
+
+impl Protagonist for DaemonProtagonist {
+    fn reset(&mut self) {
+        self.core.agent.reset_history();
+    }
+
+    /// As the simulator node under `eval`: a rejected snapshot or an action that does not apply
+    /// is a do-nothing step (counted in `rejected`).
+    fn act(&mut self, env: &Env) -> Result<Action, String> {
+        self.seq += 1;
+        let telemetry = telemetry_from_env(env, &self.grid, self.seq);
+        let applied = self
+            .core
+            .on_telemetry(&telemetry, crate::msgs::now_ns())
+            .map_err(|r| r.detail)
+            .and_then(|rec| action_from_wire(env, &rec.action));
+        Ok(applied.unwrap_or_else(|_| {
+            self.rejected += 1;
+            Action::do_nothing(&env.layout)
+        }))
+    }
+}

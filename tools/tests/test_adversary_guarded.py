@@ -1,0 +1,80 @@
+"""The adaptive attacker's game: `gridsentry.AdversaryEnv` with `protagonist_guard` plays the
+daemon's guarded decisions (`node::protagonist`), so an adversary trained in it attacks what
+`gridsentry eval --guard` evaluates. Held against the CLI: the shipped learned adversary
+(models/adversary_test.onnx, run here by onnxruntime, attacking its best-scored connected line at
+each decision) gives in the AdversaryEnv the same steps survived, episode by episode, as `gridsentry
+eval --guard --adversary models/adversary_test.onnx` reports; without the guard the same
+harness reproduces `eval` without it, and the two protagonists differ (the guard survives longer on
+one episode at least, else the test could not tell them apart)."""
+import json
+import pathlib
+import subprocess
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+
+import gridsentry
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+BIN = ROOT / "target/release/gridsentry"
+DATASET = ROOT / "data/rte_case14_realistic"
+PROTAGONIST = ROOT / "models/adv_tppo_small.int8.onnx"
+ADVERSARY = ROOT / "models/adversary_test.onnx"
+CONFIG = ROOT / "config/greedy_guard.toml"  # any agent options: both sides read the same file
+EPISODES = 2
+
+
+def attack_lines(model: pathlib.Path) -> list[str]:
+    meta = {p.key: p.value for p in onnx.load(str(model)).metadata_props}
+    return meta["gridsentry.attack_lines"].split(",")
+
+
+def cli_steps(guard: bool) -> list[int]:
+    cmd = [str(BIN), "eval", "--agent", str(PROTAGONIST), "--adversary", str(ADVERSARY), "--dataset", str(DATASET),
+           "--split", "test", "--episodes", str(EPISODES), "--seed", "0", "--json", "--quiet",
+           "--config", str(CONFIG)] + (["--guard"] if guard else [])
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=ROOT, timeout=600)
+    return [e["steps"] for e in json.loads(out.stdout)["episodes"]]
+
+
+def game_steps(guard: bool) -> list[int]:
+    lines = attack_lines(ADVERSARY)
+    cfg = {"dataset": str(DATASET), "protagonist": str(PROTAGONIST), "attack_lines": lines,
+           "episodes": "test", "episode_length": 864}
+    if guard:
+        cfg.update(protagonist_guard=True, protagonist_config=str(CONFIG))
+    env = gridsentry.AdversaryEnv(cfg)
+    session = ort.InferenceSession(str(ADVERSARY), providers=["CPUExecutionProvider"])
+    steps = []
+    for ep in [e for e in env.episodes if e["split"] == "test"][:EPISODES]:
+        obs = env.reset(episode=ep["id"], seed=ep["id"])
+        done = False
+        while not done:
+            scores = session.run(["logits"], {"obs": obs[None, :].astype(np.float32)})[0][0]
+            mask = np.asarray(env.action_mask())[: len(lines)]
+            best = max((k for k in range(len(lines)) if mask[k]), key=lambda k: (scores[k], k), default=len(lines))
+            obs, _, done, info = env.step(best)
+        # `step` is the env step reached; a game over's step is not survived (eval's count).
+        steps.append(info["step"] - (1 if info["game_over"] else 0))
+    return steps
+
+
+@pytest.mark.skipif(not BIN.exists(), reason="needs target/release/gridsentry")
+def test_guarded_protagonist_decides_as_eval_guard():
+    guarded = game_steps(True)
+    assert guarded == cli_steps(True)
+    bare = game_steps(False)
+    assert bare == cli_steps(False)
+    assert guarded != bare, "the guard changed nothing: the test cannot tell the protagonists apart"
+
+
+def test_protagonist_guard_keys_are_checked():
+    base = {"dataset": str(DATASET), "protagonist": str(PROTAGONIST)}
+    with pytest.raises(ValueError, match="protagonist_guard"):
+        gridsentry.AdversaryEnv({**base, "protagonist_guard": "yes"})
+    with pytest.raises(ValueError, match="protagonist_config is read only with protagonist_guard"):
+        gridsentry.AdversaryEnv({**base, "protagonist_config": str(CONFIG)})
+    with pytest.raises(ValueError, match="no such config file"):
+        gridsentry.AdversaryEnv({**base, "protagonist_guard": True, "protagonist_config": "/nonexistent.toml"})
