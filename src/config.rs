@@ -139,16 +139,31 @@ impl Default for Ros2Config {
     }
 }
 
+/// How an iceoryx2 transport waits for its subscribers' samples (`transport::iceoryx`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReceiveMode {
+    /// `Runtime` when `start` is called inside a tokio runtime, else `Thread`.
+    #[default]
+    Auto,
+    /// One std thread waits on all listeners in an iceoryx2 WaitSet and forwards into the channel
+    /// (two thread wake-ups per sample: the receive thread, then the task reading the channel).
+    Thread,
+    /// One task per subscriber in the current tokio runtime, its listener's socket registered with
+    /// the runtime's reactor (`AsyncFd`), plus one housekeeping task: a sample wakes the runtime
+    /// directly, and the task reading the channel usually runs right after on the same thread.
+    Runtime,
+}
+
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IceoryxConfig {
     /// Prefix of the service names (to run several independent setups on one host).
     pub service_prefix: String,
     /// Where subscriptions are served: "auto" (tasks of the node's tokio runtime), "runtime"
-    /// (the same, required), or "thread" (a receive thread per transport). Only in builds with
-    /// the transports (feature `daemon`).
-    #[cfg(feature = "daemon")]
-    pub receive: crate::transport::iceoryx::ReceiveMode,
+    /// (the same, required), or "thread" (a receive thread per transport). Read by every build
+    /// (the same files load with or without feature `daemon`); used by the transports.
+    pub receive: ReceiveMode,
     /// iceoryx2 root path (node and service files); "" = iceoryx2's own config (by default the
     /// shared /tmp/iceoryx2/). Any other path must be private: created 0700, refused if other
     /// users can reach it (docs/DEPLOYMENT.md).

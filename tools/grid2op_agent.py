@@ -12,6 +12,14 @@ turned into a grid2op action dict.
     agent = GridsentryAgent(env.action_space, "models/adv_tppo.onnx", "data/l2rpn_case14_sandbox")
     grid2op.Runner.Runner(**env.get_params_for_runner(), agentClass=None, agentInstance=agent).run(nb_episode=2)
 
+`AdvisorAgent` instead runs gridsentry's daemon itself inside grid2op (`gridsentry.Advisor`: its
+validation, agent, guard and simulator; the same decision code as `gridsentry run` and `eval`):
+each observation becomes a daemon telemetry snapshot (`telemetry_from_grid2op`) and the daemon's
+`grid2op_json` is the action taken. It scores every gridsentry agent, guarded or not:
+
+    agent = AdvisorAgent(env.action_space, dataset="data/l2rpn_case14_sandbox", agent="greedy",
+                         guard=True, config="config/greedy_guard.toml")
+
 The model must follow docs/spec/DESIGN.md §4: input `obs` f32[B, OBS] (feed-forward models; history models
 also take `memory`/`memory_len`, which this agent fills from its own ring of `memory_out`), output
 `logits` f32[B, A], metadata `gridsentry.obs_spec_hash` equal to the encoder's, and
@@ -25,6 +33,7 @@ import json
 import numpy as np
 import onnxruntime as ort
 from grid2op.Agent import BaseAgent
+from grid2op.Exceptions import NoForecastAvailable
 
 import gridsentry
 
@@ -51,6 +60,14 @@ RAW_FIELDS = {
 }
 
 
+# The fields of a daemon telemetry snapshot (`msgs::GridTelemetry`, what `gridsentry.Advisor.decide`
+# reads) beyond the encoder's (rho is the daemon's own: a_or over its thermal limits).
+TELEMETRY_FIELDS = [k for k in RAW_FIELDS if k != "rho"] + ["time_next_maintenance", "duration_next_maintenance"]
+
+# The next step's forecast in a snapshot, by the names of grid2op's `get_forecast_arrays()`.
+FORECAST_FIELDS = {"load_p_forecast": 0, "load_q_forecast": 1, "gen_p_forecast": 2, "gen_v_forecast": 3}
+
+
 def as_grid2op(action: dict) -> dict:
     """gridsentry's JSON action dict in the form grid2op's constructor takes: it wants
     `(sub_id, topo)` tuples under `set_bus.substations_id` / `change_bus.substations_id`."""
@@ -68,6 +85,45 @@ def raw_from_grid2op(obs) -> dict:
     raw = {ours: np.asarray(getattr(obs, theirs)) for ours, theirs in RAW_FIELDS.items()}
     raw["step"] = int(obs.current_step)
     return raw
+
+
+def telemetry_from_grid2op(obs, scenario: str = "") -> dict:
+    """A daemon telemetry snapshot (the dict `gridsentry.Advisor.decide` takes) of a grid2op
+    observation: the measured state, cooldowns, overflow counters and maintenance, and the
+    forecast grid2op's own `obs.simulate` uses for the next step (`get_forecast_arrays()` row 1:
+    load P and Q, the chronic's generator P, generator V in kV; without forecasts, none: the
+    daemon then assumes persistence). Storage and curtailment state are not part of a snapshot."""
+    t = {k: np.asarray(getattr(obs, RAW_FIELDS.get(k, k))) for k in TELEMETRY_FIELDS}
+    t["step"] = int(obs.current_step)
+    t["scenario"] = scenario
+    try:
+        arrays = obs.get_forecast_arrays()
+    except NoForecastAvailable:
+        return t
+    if arrays[0].shape[0] > 1:
+        for name, k in FORECAST_FIELDS.items():
+            t[name] = np.asarray(arrays[k][1], float)
+    return t
+
+
+class AdvisorAgent(BaseAgent):
+    """gridsentry's daemon deciding inside grid2op: every observation becomes a telemetry snapshot
+    (`telemetry_from_grid2op`), `gridsentry.Advisor` (the daemon's own validation, agent, guard
+    and simulator) recommends, and its `grid2op_json` is the action taken. `advisor_args` are
+    `gridsentry.Advisor`'s (config, dataset, agent, guard)."""
+
+    def __init__(self, action_space, **advisor_args):
+        super().__init__(action_space)
+        self.advisor = gridsentry.Advisor(**advisor_args)
+        self.episode = 0
+        self.last = None
+
+    def reset(self, obs):
+        self.episode += 1
+
+    def act(self, observation, reward, done=False):
+        self.last = self.advisor.decide(telemetry_from_grid2op(observation, scenario=f"episode {self.episode}"))
+        return self.action_space(as_grid2op(json.loads(self.last["grid2op_json"])))
 
 
 class GridsentryAgent(BaseAgent):

@@ -9,14 +9,23 @@ Agents: grid2op's `DoNothingAgent` and `RecoPowerlineAgent` (the reference basel
 (`data/tables/<grid>.json`, or `--table FILE`), run on grid2op's own `obs.simulate`: when max rho of the connected
 lines exceeds --greedy-rho, every table entry is simulated and the best is taken, ranked as
 gridsentry's greedy ranks (no game over, then max rho below 1, then the lowest max rho, then the
-table order; illegal entries are left out). The guarded agent needs gridsentry's simulator in the
-loop and is not run here.
+table order; illegal entries are left out): a re-implementation on grid2op's simulator, kept
+beside the daemon's own as a cross-check.
+
+gridsentry's own agents run as its daemon decides, inside grid2op (`grid2op_agent.AdvisorAgent`:
+`gridsentry.Advisor`, the daemon's validation, agent, guard and simulator, fed grid2op's
+observations; the action taken is the daemon's `grid2op_json`): `gridsentry-greedy` (as
+`gridsentry eval --agent greedy`), `gridsentry-guarded-greedy` (as `eval --agent greedy --guard
+--config config/greedy_guard.toml`), and `model:PATH` / `model:PATH:guard` (an ONNX policy, as
+`eval --agent PATH [--guard]`). They take --config (default: config/gridsentry.toml; the guarded
+greedy: config/greedy_guard.toml).
 
 grid2op's score classes write their do-nothing / reconnect statistics into the dataset folder, so
 the dataset is copied to a temporary folder first (the repository's copy is never written).
 
     .venv/bin/python tools/grid2op_score.py --dataset data/l2rpn_neurips_2020_track1 \
-        --agents do-nothing,reconnect,greedy [--table FILE] [--max-step N] [--out FILE.json]
+        --agents do-nothing,reconnect,greedy,gridsentry-greedy,gridsentry-guarded-greedy,model:models/ppo_track1.onnx:guard \
+        [--table FILE] [--config FILE.toml] [--max-step N] [--out FILE.json]
 
 Prints one JSON object: per agent grid2op's per-scenario scores, steps survived and total steps,
 and their mean; where the score class has parts, each part per scenario as grid2op returns it
@@ -129,6 +138,26 @@ def make_greedy(action_space, entries: list[dict], greedy_rho: float):
     return TableGreedyAgent()
 
 
+BUILTIN_AGENTS = ("do-nothing", "reconnect", "greedy", "gridsentry-greedy", "gridsentry-guarded-greedy")
+
+
+def advisor_args(name: str, dataset: pathlib.Path, config: str | None) -> dict | None:
+    """`gridsentry.Advisor`'s arguments for one of gridsentry's own agents (None for another name):
+    the agent and the guard as `gridsentry eval` takes them, and its configuration file."""
+    default = config or str(ROOT / "config" / "gridsentry.toml")
+    if name == "gridsentry-greedy":
+        return {"config": default, "dataset": str(dataset), "agent": "greedy", "guard": False}
+    if name == "gridsentry-guarded-greedy":
+        guarded = config or str(ROOT / "config" / "greedy_guard.toml")
+        return {"config": guarded, "dataset": str(dataset), "agent": "greedy", "guard": True}
+    if name.startswith("model:"):
+        path, _, guard = name[len("model:"):].partition(":")
+        if not path or guard not in ("", "guard"):
+            raise ValueError(f"agent {name!r}: expected model:PATH or model:PATH:guard")
+        return {"config": default, "dataset": str(dataset), "agent": path, "guard": guard == "guard"}
+    return None
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--dataset", default="data/l2rpn_neurips_2020_track1")
@@ -145,6 +174,12 @@ def main(argv=None) -> int:
     )
     p.add_argument("--greedy-rho", type=float, default=0.95)
     p.add_argument("--table", default=None, help="the greedy's reduced table (default: data/tables/<grid>.json)")
+    p.add_argument(
+        "--config",
+        default=None,
+        help="gridsentry's configuration for its own agents (default: config/gridsentry.toml; "
+        "gridsentry-guarded-greedy: config/greedy_guard.toml)",
+    )
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
 
@@ -161,9 +196,14 @@ def main(argv=None) -> int:
         return 2
     table_path = pathlib.Path(args.table) if args.table else ROOT / "data" / "tables" / f"{grid}.json"
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
-    unknown = [a for a in agents if a not in ("do-nothing", "reconnect", "greedy")]
+    unknown = [a for a in agents if a not in BUILTIN_AGENTS and not a.startswith("model:")]
     if unknown:
-        print(f"--agents: unknown {unknown} (do-nothing, reconnect, greedy)", file=sys.stderr)
+        print(f"--agents: unknown {unknown} ({', '.join(BUILTIN_AGENTS)}, model:PATH[:guard])", file=sys.stderr)
+        return 2
+    try:
+        advisors = {a: advisor_args(a, src, args.config) for a in agents}
+    except ValueError as e:
+        print(f"--agents: {e}", file=sys.stderr)
         return 2
     if "greedy" in agents and not table_path.is_file():
         print(
@@ -216,6 +256,10 @@ def main(argv=None) -> int:
                     agent = DoNothingAgent(env.action_space)
                 elif name == "reconnect":
                     agent = RecoPowerlineAgent(env.action_space)
+                elif advisors[name] is not None:
+                    from grid2op_agent import AdvisorAgent
+
+                    agent = AdvisorAgent(env.action_space, **advisors[name])
                 else:
                     agent = make_greedy(env.action_space, entries, args.greedy_rho)
                 started = time.time()
@@ -237,6 +281,10 @@ def main(argv=None) -> int:
                 }
                 for k, part in enumerate(parts_names, start=1):
                     row[part] = [float(x[k]) for x in parts]
+                if advisors[name] is not None:
+                    row["advisor"] = {k: v for k, v in advisors[name].items() if k != "dataset"}
+                    row["model_id"] = agent.advisor.model_id
+                    row["daemon_status"] = agent.advisor.status()
                 if name == "greedy":
                     row["table"] = str(table_path.relative_to(ROOT)) if table_path.is_relative_to(ROOT) else str(table_path)
                     row["table_entries"] = len(entries)

@@ -40,7 +40,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         // One demo's services never meet another's.
         cfg.transport.iceoryx2_options.service_prefix = format!("demo{}/", std::process::id());
     }
-    let daemon = assemble::daemon_core(&cfg)?;
+    let daemon = crate::node::setup::daemon_core(&cfg)?;
     let (sim, mut episodes) = assemble::sim_core(&cfg)?;
     if let Some(n) = args.sim.episodes {
         episodes = assemble::multi_episodes(&sim, &cfg, &args.sim.split, n)?;

@@ -13,7 +13,7 @@ use tokio::sync::{mpsc, watch};
 use super::core::{DaemonCore, SimCore};
 use super::run::{Bus, EpisodeSpec, RecordFn, SimPacing, SimReport, run_daemon, run_sim};
 use super::setup;
-use super::telemetry::{Expect, grid_info};
+use super::telemetry::grid_info;
 use crate::config::Config;
 use crate::msgs::{NodeStatus, Topic};
 use crate::record::{RecorderConfig, RecorderHandle};
@@ -141,24 +141,6 @@ const DAEMON_PUB: [Topic; 3] = [Topic::Recommendation, Topic::Status, Topic::Gri
 const DAEMON_SUB: [Topic; 3] = [Topic::Telemetry, Topic::GridInfo, Topic::Events];
 const SIM_PUB: [Topic; 3] = [Topic::GridInfo, Topic::Telemetry, Topic::Events];
 const SIM_SUB: [Topic; 2] = [Topic::Recommendation, Topic::Status];
-
-/// The daemon's core: grid, agent, action table and the checks of its telemetry.
-pub fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
-    let (env, grid) = setup::load_env(&cfg.grid.dataset)?;
-    let agent = setup::agent(cfg, &env, &grid, &cfg.model.path, cfg.agent.clone())?;
-    let attackable = setup::attack_lines(&env, &cfg.grid.dataset, Some(&cfg.sim.attack_lines))?;
-    let table_len = agent.table.table.len();
-    if cfg.agent.top_k > table_len {
-        anyhow::bail!(
-            "agent.top_k is {}; this grid's action table has {table_len} actions, so it must be between 1 and {table_len}",
-            cfg.agent.top_k
-        );
-    }
-    let info = grid_info(&env, &grid, &agent.table.table.hash(), &attackable);
-    let mut core = DaemonCore::new(agent, info, Expect::of(&env, &grid), cfg.daemon.max_age_ms);
-    core.configure(&cfg.daemon);
-    Ok(core)
-}
 
 /// The simulator's core (grid, adversary) and the one episode `sim.*` names.
 pub fn sim_core(cfg: &Config) -> anyhow::Result<(SimCore, Vec<EpisodeSpec>)> {
@@ -294,7 +276,7 @@ pub fn serve_daemon(
     tap: Option<RecordFn>,
     on_start: impl FnOnce(&DaemonCore, &Bus),
 ) -> anyhow::Result<(NodeStatus, Vec<PathBuf>)> {
-    let mut core = daemon_core(cfg)?;
+    let mut core = setup::daemon_core(cfg)?;
     let rec = recorder(cfg, "gridsentry-run")?.map(Arc::new);
     let rt = runtime(cfg)?;
     let status = rt.block_on(async {

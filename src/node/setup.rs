@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 
+use super::core::DaemonCore;
+use super::telemetry::{Expect, grid_info};
 use crate::config::Config;
 use crate::env::Env;
 use crate::env::action_table::{ActionTable, TableOptions};
@@ -326,4 +328,24 @@ pub fn chronic_index(env: &Env, name: &str) -> anyhow::Result<usize> {
                 env.chronics.len()
             )
         })
+}
+
+/// The daemon's core as `run` builds it from the configuration: grid, agent (`model.path` with
+/// the `[agent]` options), action table, attackable lines, the checks of its telemetry and the
+/// `[daemon]` input rules. `demo` and the Python bindings' `Advisor` build theirs here too.
+pub fn daemon_core(cfg: &Config) -> anyhow::Result<DaemonCore> {
+    let (env, grid) = load_env(&cfg.grid.dataset)?;
+    let agent = agent(cfg, &env, &grid, &cfg.model.path, cfg.agent.clone())?;
+    let attackable = attack_lines(&env, &cfg.grid.dataset, Some(&cfg.sim.attack_lines))?;
+    let table_len = agent.table.table.len();
+    if cfg.agent.top_k > table_len {
+        anyhow::bail!(
+            "agent.top_k is {}; this grid's action table has {table_len} actions, so it must be between 1 and {table_len}",
+            cfg.agent.top_k
+        );
+    }
+    let info = grid_info(&env, &grid, &agent.table.table.hash(), &attackable);
+    let mut core = DaemonCore::new(agent, info, Expect::of(&env, &grid), cfg.daemon.max_age_ms);
+    core.configure(&cfg.daemon);
+    Ok(core)
 }

@@ -150,3 +150,26 @@ def test_greedy_without_a_table_is_refused(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert str(missing) in err and "--table" in err
+
+
+def test_gridsentry_agents_score_through_the_daemon(capsys):
+    """gridsentry's own agents run inside grid2op as its daemon decides (`AdvisorAgent`): the
+    greedy and guarded greedy get grid2op's score, with the daemon's counters (nothing rejected)."""
+    rc = grid2op_score.main(
+        ["--dataset", str(TRACK1), "--agents", "gridsentry-greedy,gridsentry-guarded-greedy",
+         "--nb-scenario", "1", "--max-step", "5"]
+    )
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for name, guard in (("gridsentry-greedy", False), ("gridsentry-guarded-greedy", True)):
+        row = out["agents"][name]
+        assert row["total_steps"] == [5] and row["steps_survived"] == [5]
+        assert np.isfinite(row["score_mean"])
+        assert row["model_id"] == "greedy" and row["advisor"]["guard"] is guard
+        assert row["daemon_status"]["published"] == 5 and row["daemon_status"]["rejected"] == 0
+    assert out["agents"]["gridsentry-guarded-greedy"]["advisor"]["config"].endswith("config/greedy_guard.toml")
+
+
+def test_bad_model_agent_is_refused(capsys):
+    assert grid2op_score.main(["--dataset", str(TRACK1), "--agents", "model:x.onnx:guarded"]) == 2
+    assert "model:PATH:guard" in capsys.readouterr().err

@@ -100,21 +100,9 @@ const MAX_SAMPLES_PER_DRAIN: usize = 1024;
 /// The rate limit of this transport's per-sample warnings (`crate::logging`).
 static WARNINGS: SharedLimiter = SharedLimiter::new();
 
-/// How a transport waits for its subscribers' samples.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ReceiveMode {
-    /// `Runtime` when `start` is called inside a tokio runtime, else `Thread`.
-    #[default]
-    Auto,
-    /// One std thread waits on all listeners in an iceoryx2 WaitSet and forwards into the channel
-    /// (two thread wake-ups per sample: the receive thread, then the task reading the channel).
-    Thread,
-    /// One task per subscriber in the current tokio runtime, its listener's socket registered with
-    /// the runtime's reactor (`AsyncFd`), plus one housekeeping task: a sample wakes the runtime
-    /// directly, and the task reading the channel usually runs right after on the same thread.
-    Runtime,
-}
+/// How a transport waits for its subscribers' samples (`transport.iceoryx2_options.receive`;
+/// defined with the configuration, which every build reads).
+pub use crate::config::ReceiveMode;
 
 /// What to start.
 #[derive(Clone, Debug)]

@@ -303,15 +303,23 @@ pub(crate) fn raw_to_observation(raw: &Bound<'_, PyAny>) -> PyResult<gridsentry:
     let Ok(d) = raw.cast::<PyDict>() else {
         return Err(value_err("expected a raw observation: a dict of arrays"));
     };
-    let mut get = |k: &str| -> Result<Option<Vec<f64>>, String> {
-        let item = d.get_item(k).map_err(|e| e.to_string())?;
-        let Some(item) = item.filter(|x| !x.is_none()) else {
-            return Ok(None);
-        };
-        let arr = item
-            .extract::<PyArrayLike1<'_, f64, AllowTypeChange>>()
-            .map_err(|e| format!("raw observation: {k:?} is not a 1-D numeric array ({e})"))?;
-        Ok(Some(arr.as_array().iter().copied().collect()))
-    };
+    let mut get = |k: &str| f64_field(d, k, "raw observation");
     observation_from(&mut get).map_err(value_err)
+}
+
+/// Field `k` of the dict `d` (`what` names the dict in errors) as floats: None when absent or
+/// None, an error naming the field when it is not a 1-D numeric array.
+pub(crate) fn f64_field(
+    d: &Bound<'_, PyDict>,
+    k: &str,
+    what: &str,
+) -> Result<Option<Vec<f64>>, String> {
+    let item = d.get_item(k).map_err(|e| e.to_string())?;
+    let Some(item) = item.filter(|x| !x.is_none()) else {
+        return Ok(None);
+    };
+    let arr = item
+        .extract::<PyArrayLike1<'_, f64, AllowTypeChange>>()
+        .map_err(|e| format!("{what}: {k:?} is not a 1-D numeric array ({e})"))?;
+    Ok(Some(arr.as_array().iter().copied().collect()))
 }

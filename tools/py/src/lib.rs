@@ -1,8 +1,8 @@
 //! `gridsentry._native`: the Python face of the simulator (DESIGN: "tools/py/ the PyO3 crate
 //! exposing the simulator"). `Env` is one environment, `VecEnv` n of them stepped together with
-//! auto-reset. Both are built from a plain config dict (so they can be rebuilt inside Ray actors)
+//! auto-reset, `Advisor` the daemon's decision code (telemetry in, recommendation out). Both are built from a plain config dict (so they can be rebuilt inside Ray actors)
 //! and pickle as that config. Bad input raises ValueError, misuse (step before reset) RuntimeError;
-//! nothing here unwraps user data. One file per class (`env`, `vec_env`, `adversary_env`), the
+//! nothing here unwraps user data. One file per class (`env`, `vec_env`, `adversary_env`, `daemon`), the
 //! conversions between Python and the crate in `convert`, the config in `config`, the
 //! Python-independent environment in `core`.
 
@@ -10,12 +10,14 @@ mod adversary_env;
 mod config;
 mod convert;
 mod core;
+mod daemon;
 mod env;
 mod vec_env;
 
 use pyo3::prelude::*;
 
 use crate::adversary_env::PyAdversaryEnv;
+use crate::daemon::PyAdvisor;
 use crate::env::PyEnv;
 use crate::vec_env::PyVecEnv;
 
@@ -24,6 +26,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_class::<PyVecEnv>()?;
     m.add_class::<PyAdversaryEnv>()?;
+    m.add_class::<PyAdvisor>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("OBS_VERSION", gridsentry::env::encoding::OBS_VERSION)?;
     m.add("DEFAULT_DATASET", core::DEFAULT_DATASET)?;
