@@ -1,7 +1,7 @@
 """gridsentry's daemon deciding inside real grid2op 1.12.6 + lightsim2grid (`gridsentry.Advisor`,
 `grid2op_agent.AdvisorAgent`): fed grid2op's observations, it takes step by step the actions that
 `gridsentry eval` takes in gridsentry's own environment on the same chronic without an opponent
-(greedy and guarded greedy), grid2op accepts every action it returns as legal and unambiguous, and
+(greedy, guarded greedy, and an ONNX policy with and without the guard), grid2op accepts every action it returns as legal and unambiguous, and
 a bad snapshot raises ValueError naming the field while the advisor keeps serving."""
 import json
 import math
@@ -15,6 +15,7 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "tools" / "tests"))
 
 import grid2op  # noqa: E402
 from grid2op.Opponent import get_kwargs_no_opponent  # noqa: E402
@@ -72,24 +73,39 @@ def run_in_grid2op(dataset, agent, guard, config, length):
     return actions, survived, infos, g2o.advisor
 
 
+def random_policy(path):
+    """A random linear ONNX policy over the sandbox's table (test_grid2op_agent's), with the
+    metadata the daemon checks."""
+    from test_grid2op_agent import make_policy
+
+    env = gridsentry.Env({"dataset": str(SANDBOX)})
+    make_policy(path, env.obs_size, env.n_actions, env.obs_spec_hash, env.action_table_hash)
+    return str(path)
+
+
 @pytest.mark.parametrize(
     "dataset,agent,guard,config,length",
     [
         (SANDBOX, "greedy", False, GREEDY, STEPS),
         (SANDBOX, "greedy", True, GUARDED, STEPS),
+        (SANDBOX, "model", False, GREEDY, STEPS),
+        (SANDBOX, "model", True, GUARDED, STEPS),
         # 18 steps: at step 18 nine candidates tie on max rho to the last bit and the N-1 worst
         # rho over the attackable lines, at the 1e-7 level of grid2op's float32 observations,
         # picks another of them than gridsentry's own float64 state does.
         (TRACK1, "greedy", True, GUARDED, 18),
     ],
-    ids=["sandbox-greedy", "sandbox-guarded-greedy", "track1-guarded-greedy"],
+    ids=["sandbox-greedy", "sandbox-guarded-greedy", "sandbox-model", "sandbox-guarded-model", "track1-guarded-greedy"],
 )
 def test_advisor_in_grid2op_takes_evals_actions(tmp_path, dataset, agent, guard, config, length):
     cfg = tmp_path / "agent.toml"
     cfg.write_text(config)
+    if agent == "model":
+        agent = random_policy(tmp_path / "policy.onnx")
     ours = gridsentry_eval(dataset, agent, guard, cfg, length)
     actions, survived, infos, advisor = run_in_grid2op(dataset, agent, guard, cfg, length)
-    assert len(ours["actions"]) >= 3, "the thresholds make the agent act"
+    # the thresholds make the agents act (the random policy unguarded acts once and loses)
+    assert len(ours["actions"]) >= 1 if agent.endswith(".onnx") and not guard else len(ours["actions"]) >= 3
     assert actions == ours["actions"]
     assert survived == ours["steps"]
     for step, info in enumerate(infos):

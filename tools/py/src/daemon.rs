@@ -169,6 +169,8 @@ fn telemetry_from(d: &Bound<'_, PyDict>, grid_id: &str, seq: u64) -> Result<Grid
             _ => Ok(default.to_string()),
         }
     };
+    // Fields the message gains later (and this dict does not name) keep their defaults.
+    #[allow(clippy::needless_update)]
     Ok(GridTelemetry {
         stamp: Time::now(),
         grid_id: text("grid_id", grid_id)?,
