@@ -27,6 +27,7 @@ from grid2op_agent import AdvisorAgent, telemetry_from_grid2op  # noqa: E402
 BIN = ROOT / "target/release/gridsentry"
 SANDBOX = ROOT / "data/l2rpn_case14_sandbox"
 TRACK1 = ROOT / "data/l2rpn_neurips_2020_track1"
+WCCI = ROOT / "data/l2rpn_wcci_2022_dev"
 STEPS = 288
 
 # Low thresholds so that the agents act often on a calm grid without an opponent.
@@ -94,8 +95,10 @@ def random_policy(path):
         # rho over the attackable lines, at the 1e-7 level of grid2op's float32 observations,
         # picks another of them than gridsentry's own float64 state does.
         (TRACK1, "greedy", True, GUARDED, 18),
+        # 45 steps (45 actions): at step 45 two splits of substation 68 tie on max rho to 1.4e-14.
+        (WCCI, "greedy", False, GREEDY, 45),
     ],
-    ids=["sandbox-greedy", "sandbox-guarded-greedy", "sandbox-model", "sandbox-guarded-model", "track1-guarded-greedy"],
+    ids=["sandbox-greedy", "sandbox-guarded-greedy", "sandbox-model", "sandbox-guarded-model", "track1-guarded-greedy", "wcci-greedy"],
 )
 def test_advisor_in_grid2op_takes_evals_actions(tmp_path, dataset, agent, guard, config, length):
     cfg = tmp_path / "agent.toml"
