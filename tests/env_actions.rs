@@ -266,6 +266,7 @@ fn the_planner_table_extends_the_agents_table_with_every_unitary_split() {
             TableAction::Reconnect { .. } => reconnections += 1,
             TableAction::Redispatch { .. } => redispatch += 1,
             TableAction::DoNothing => {}
+            other => panic!("the 14-bus grid has no storage or renewables: {other:?}"),
         }
     }
     assert_eq!(per_sub, GRID2OP_ALONE_REALISTIC);

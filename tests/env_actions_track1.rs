@@ -93,7 +93,7 @@ fn stored_tables_fit_their_grids() {
     ] {
         let ds = dataset(name);
         let env = Env::new(ds).expect("env");
-        let table = stored(name, &env.layout, &env.gens)
+        let table = stored(name, &env.layout, &env.gens, &env.storage)
             .expect("a stored table")
             .expect("it fits the grid");
         assert_eq!(table.hash(), hash, "{name}");
@@ -127,6 +127,13 @@ fn stored_tables_fit_their_grids() {
                     let c = &env.gens[*generator];
                     assert!(c.redispatchable() && mw.abs() <= c.max_ramp_up.max(c.max_ramp_down));
                 }
+                TableAction::Storage { unit, mw } => {
+                    let c = &env.storage[*unit];
+                    assert!(*mw != 0.0 && mw.abs() <= c.max_p_absorb_mw.max(c.max_p_prod_mw));
+                }
+                TableAction::Curtail { generator, ratio } => {
+                    assert!(env.gens[*generator].renewable() && (0.0..=1.0).contains(ratio));
+                }
                 TableAction::DoNothing => {}
             }
         }
@@ -138,6 +145,51 @@ const TRACK1_TABLE_HASH: &str = "2fe3d1cbd16b936b";
 const ICAPS_TABLE_HASH: &str = "97ff2320e1792888";
 const WCCI_2022_TABLE_HASH: &str = "cf87b5e9333e61a8";
 const IDF_2023_TABLE_HASH: &str = "a381d207d555a585";
+
+/// Storage and curtailment entries are checked against the 118-bus grid's units when a table is
+/// loaded: an unknown unit, a power beyond max_p_absorb (charge) or max_p_prod (discharge), a
+/// non-finite power, curtailment of a non-renewable generator or outside [0, 1] are refused,
+/// naming the entry; valid ones load. On a grid without storage any storage entry is refused.
+#[test]
+fn storage_and_curtail_entries_are_checked_against_the_grid() {
+    let grid = "l2rpn_wcci_2022_dev";
+    let env = Env::new(dataset(grid)).expect("env");
+    let renewable = env.gens.iter().position(|g| g.renewable()).expect("a renewable");
+    let thermal = env.gens.iter().position(|g| !g.renewable()).expect("a thermal");
+    let table = |entry: &str| format!(r#"{{"version":1,"grid":"{grid}","actions":[{{"kind":"do_nothing"}},{entry}]}}"#);
+    let check = |text: &str| parse_checked(grid, text, &env.layout, &env.gens, &env.storage);
+    let good = check(&table(&format!(
+        r#"{{"kind":"storage","unit":6,"mw":-12.0}},{{"kind":"storage","unit":0,"mw":12.0}},{{"kind":"curtail","generator":{renewable},"ratio":0.0}}"#
+    )))
+    .expect("valid entries load");
+    assert_eq!(
+        good.actions[1],
+        TableAction::Storage { unit: 6, mw: -12.0 }
+    );
+    for (entry, expect) in [
+        (r#"{"kind":"storage","unit":7,"mw":1.0}"#.to_string(), "entry 1: storage unit 7 (the grid has 7)"),
+        (r#"{"kind":"storage","unit":0,"mw":12.5}"#.to_string(), "entry 1: set_storage of 12.5 MW on storage unit 0 (storage_22_0, max_p_absorb 12 MW)"),
+        (r#"{"kind":"storage","unit":2,"mw":-13.0}"#.to_string(), "max_p_prod 12 MW"),
+        (format!(r#"{{"kind":"curtail","generator":{thermal},"ratio":0.5}}"#), "only renewable generators"),
+        (format!(r#"{{"kind":"curtail","generator":{renewable},"ratio":1.5}}"#), "curtailment to 1.5 of Pmax"),
+        (format!(r#"{{"kind":"curtail","generator":{renewable},"ratio":-0.5}}"#), "entry 1: curtailment to -0.5"),
+        (r#"{"kind":"curtail","generator":62,"ratio":0.5}"#.to_string(), "entry 1: generator 62 (the grid has 62)"),
+    ] {
+        let e = check(&table(&entry)).expect_err(&entry).to_string();
+        assert!(e.contains(expect), "{e} (expected {expect:?})");
+    }
+    let track1 = Env::new(dataset("l2rpn_neurips_2020_track1")).expect("env");
+    let e = parse_checked(
+        "l2rpn_neurips_2020_track1",
+        r#"{"version":1,"grid":"l2rpn_neurips_2020_track1","actions":[{"kind":"storage","unit":0,"mw":1.0}]}"#,
+        &track1.layout,
+        &track1.gens,
+        &track1.storage,
+    )
+    .expect_err("no storage on track1")
+    .to_string();
+    assert!(e.contains("storage unit 0 (the grid has 0)"), "{e}");
+}
 
 /// A table that does not fit its grid is refused, naming the entry.
 #[test]
@@ -173,7 +225,7 @@ fn a_table_that_does_not_fit_is_refused() {
         (r#"{"version":1,"grid":"#, "not a table"),
     ];
     for (text, expect) in bad {
-        let e = parse_checked(grid, text, &env.layout, &env.gens)
+        let e = parse_checked(grid, text, &env.layout, &env.gens, &env.storage)
             .expect_err(text)
             .to_string();
         assert!(e.contains(expect), "{e} (expected {expect:?})");

@@ -269,6 +269,8 @@ fn constants_in_msg_files_match_the_rust_constants() {
         ("KIND_TOPOLOGY", a::TOPOLOGY),
         ("KIND_RECONNECT", a::RECONNECT),
         ("KIND_REDISPATCH", a::REDISPATCH),
+        ("KIND_STORAGE", a::STORAGE),
+        ("KIND_CURTAIL", a::CURTAIL),
     ]
     .map(|(n, v)| (n.to_string(), v))
     .to_vec();

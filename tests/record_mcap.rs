@@ -145,6 +145,8 @@ fn action(kind: u8, index: i32, description: &str) -> GridAction {
             vec![]
         },
         redispatch: vec![],
+        set_storage: vec![],
+        curtail: vec![],
         grid2op_json: if kind == action_kind::DO_NOTHING {
             "{}".into()
         } else {

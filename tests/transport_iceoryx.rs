@@ -173,6 +173,8 @@ fn action(i: u64) -> GridAction {
             .collect(),
         set_line_status: vec![0; 20],
         redispatch: vec![0.0, -2.5, 0.0, 1.25, 0.0, 1e-7],
+        set_storage: vec![0.0, -6.0, 12.0],
+        curtail: vec![-1.0, 0.5, -1.0, 0.0, -1.0, 1.0],
         grid2op_json: format!(
             r#"{{"set_bus": {{"substations_id": [[{}, [2, 1]]]}}}}"#,
             i % 14

@@ -138,6 +138,8 @@ fn action(r: &mut Rng, kind: u8, index: i32) -> GridAction {
         set_bus: Vec::new(),
         set_line_status: Vec::new(),
         redispatch: Vec::new(),
+        set_storage: Vec::new(),
+        curtail: Vec::new(),
         grid2op_json: "{}".to_string(),
     };
     match kind {
@@ -163,6 +165,15 @@ fn action(r: &mut Rng, kind: u8, index: i32) -> GridAction {
             a.redispatch[0] = -0.0;
             a.description = "redispatch".to_string();
         }
+        action_kind::STORAGE => {
+            a.set_storage = r.vec(3, -12.0, 12.0);
+            a.description = "storage 1 discharge 6.0 MW".to_string();
+        }
+        action_kind::CURTAIL => {
+            a.curtail = vec![-1.0; N_GEN];
+            a.curtail[index as usize % N_GEN] = 0.5;
+            a.description = format!("curtail gen {} to 50 %", index as usize % N_GEN);
+        }
         _ => a.description = "do nothing".to_string(),
     }
     a
@@ -173,7 +184,7 @@ fn recommendation(grid_id: &str, telemetry_seq: u64) -> Recommendation {
     let n_candidates = (telemetry_seq % 4) as usize; // 0..=3, so also an empty list
     let candidates: Vec<Candidate> = (0..n_candidates)
         .map(|i| Candidate {
-            action: action(&mut r, (i % 4) as u8, 10 * i as i32 + 3),
+            action: action(&mut r, ((i as u64 + telemetry_seq) % 6) as u8, 10 * i as i32 + 3),
             probability: [0.1f32, 0.25, 1.0 / 3.0][i % 3],
             simulated_max_rho: r.range(0.3, 1.4),
             simulated_game_over: i == 2,

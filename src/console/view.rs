@@ -476,7 +476,7 @@ fn recommendation_view(r: &Recommendation, info: Option<&GridInfo>) -> Recommend
         step: r.step,
         telemetry_seq: r.telemetry_seq,
         model_id: r.model_id.clone(),
-        kind: kind_name(r.action.kind),
+        kind: action_kind::name(r.action.kind),
         description: describe_action(&r.action, info),
         reason: reason::name(r.reason),
         current_max_rho: r.current_max_rho,
@@ -492,16 +492,6 @@ fn recommendation_view(r: &Recommendation, info: Option<&GridInfo>) -> Recommend
                 simulated_game_over: c.simulated_game_over,
             })
             .collect(),
-    }
-}
-
-fn kind_name(kind: u8) -> &'static str {
-    match kind {
-        action_kind::DO_NOTHING => "do_nothing",
-        action_kind::TOPOLOGY => "topology",
-        action_kind::RECONNECT => "reconnect",
-        action_kind::REDISPATCH => "redispatch",
-        _ => "unknown",
     }
 }
 

@@ -1,13 +1,15 @@
 //! The discrete action table agents choose from (DESIGN.md §4): do-nothing, unitary substation
 //! topologies (grid2op's `get_all_unitary_topologies_set` enumeration, spec §4.5, optionally
-//! filtered by simulation on sample states), line reconnections and redispatch steps. The table is
-//! generated here, serialised to JSON with a content hash, and stored beside every model.
+//! filtered by simulation on sample states), line reconnections, redispatch steps and, on grids
+//! that have them, storage setpoints and curtailment limits. The table is generated here,
+//! serialised to JSON with a content hash, and stored beside every model.
 
 use serde::{Deserialize, Serialize};
 
 use super::action::Action;
 use super::layout::TopoLayout;
 use crate::grid::grid2op::GenCharacteristics;
+use crate::grid::storage_charac::StorageCharacteristics;
 use crate::grid::{Network, SubElement};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -26,6 +28,18 @@ pub enum TableAction {
         generator: usize,
         mw: f64,
     },
+    /// Ask storage unit `unit` for `mw` this step (grid2op's `set_storage`, load convention:
+    /// + charges, − discharges); the setpoint holds for one step.
+    Storage {
+        unit: usize,
+        mw: f64,
+    },
+    /// Limit renewable generator `generator` to `ratio` of its Pmax (grid2op's `curtail`); the
+    /// limit holds until changed, ratio 1 lifts it.
+    Curtail {
+        generator: usize,
+        ratio: f64,
+    },
 }
 
 impl TableAction {
@@ -40,8 +54,35 @@ impl TableAction {
             }
             TableAction::Reconnect { line } => a.set_line_status[*line] = 1,
             TableAction::Redispatch { generator, mw } => a.redispatch[*generator] = *mw,
+            TableAction::Storage { unit, mw } => a.set_storage[*unit] = *mw,
+            TableAction::Curtail { generator, ratio } => a.curtail[*generator] = *ratio,
         }
         a
+    }
+
+    /// The entry in an operator's words ("storage 3 charge 5.0 MW", "curtail gen 41 to 50 %"),
+    /// with the line's name for a reconnection.
+    pub fn describe(&self, net: &Network) -> String {
+        match self {
+            TableAction::DoNothing => "do nothing".to_string(),
+            TableAction::SetSubstation { sub, buses } => {
+                format!("substation {sub}: busbars {buses:?}")
+            }
+            TableAction::Reconnect { line } => format!(
+                "reconnect line {line} ({})",
+                net.branches.get(*line).map_or("", |b| b.name.as_str())
+            ),
+            TableAction::Redispatch { generator, mw } => {
+                format!("redispatch generator {generator} by {mw:+} MW")
+            }
+            TableAction::Storage { unit, mw } => {
+                let way = if *mw >= 0.0 { "charge" } else { "discharge" };
+                format!("storage {unit} {way} {:.1} MW", mw.abs())
+            }
+            TableAction::Curtail { generator, ratio } => {
+                format!("curtail gen {generator} to {:.0} %", ratio * 100.0)
+            }
+        }
     }
 
     /// The grid2op action dict of this entry.
@@ -54,6 +95,10 @@ impl TableAction {
             TableAction::Reconnect { line } => serde_json::json!({"set_line_status": [[line, 1]]}),
             TableAction::Redispatch { generator, mw } => {
                 serde_json::json!({"redispatch": [[generator, mw]]})
+            }
+            TableAction::Storage { unit, mw } => serde_json::json!({"set_storage": [[unit, mw]]}),
+            TableAction::Curtail { generator, ratio } => {
+                serde_json::json!({"curtail": [[generator, ratio]]})
             }
         }
     }
@@ -268,6 +313,8 @@ pub struct CompiledTable {
     pub actions: Vec<Action>,
     unambiguous: Vec<bool>,
     touches: Vec<Touches>,
+    /// topo_vect position of each storage unit (its connection decides a storage entry).
+    storage_pos: Vec<usize>,
 }
 
 /// What `Action::affected_into` reads of one action, kept sparse: the legality mask checks every
@@ -338,12 +385,12 @@ impl CompiledTable {
         table: ActionTable,
         layout: &TopoLayout,
         gens: &[GenCharacteristics],
+        storage: &[StorageCharacteristics],
     ) -> CompiledTable {
         let actions: Vec<Action> = table.actions.iter().map(|a| a.to_action(layout)).collect();
         let unambiguous = actions
             .iter()
-            // Table actions carry no storage or curtailment part, which is all the unit data checks.
-            .map(|a| a.check_ambiguous(layout, gens, &[]).is_ok())
+            .map(|a| a.check_ambiguous(layout, gens, storage).is_ok())
             .collect();
         let touches = actions.iter().map(|a| Touches::of(a, layout)).collect();
         CompiledTable {
@@ -351,6 +398,7 @@ impl CompiledTable {
             actions,
             unambiguous,
             touches,
+            storage_pos: layout.storage_pos.clone(),
         }
     }
 
@@ -363,7 +411,9 @@ impl CompiledTable {
 
     /// `out[k]` = whether entry k is legal now: not ambiguous, within MAX_LINE_STATUS_CHANGED /
     /// MAX_SUB_CHANGED (in the whole grid or per area, `rules`), nothing it affects in cooldown, and reconnections only of disconnected
-    /// lines. Redispatch entries are not checked against the current dispatch.
+    /// lines. Redispatch entries are not checked against the current dispatch. As in grid2op, a
+    /// storage setpoint is illegal only on a disconnected unit and a curtailment limit is
+    /// never illegal (neither affects a line or substation, so no cooldown applies).
     pub fn legal_mask(&self, env: &super::Env, out: &mut [bool]) {
         self.legal_mask_for(env.observation(), &env.params, &env.rules, &env.layout, out);
     }
@@ -391,6 +441,12 @@ impl CompiledTable {
                 TableAction::DoNothing => true,
                 _ if !self.unambiguous[k] => false,
                 TableAction::Reconnect { line } => !status[*line] && cd_line(*line) == 0,
+                TableAction::Storage { unit, .. } => self
+                    .storage_pos
+                    .get(*unit)
+                    .and_then(|&p| o.topo_vect.get(p))
+                    .is_none_or(|&bus| bus > 0),
+                TableAction::Curtail { .. } => true,
                 _ => {
                     touches.affected(&status, &mut lines, &mut subs, &mut by_bus);
                     rules.too_many(&lines, &subs, p).is_none()
@@ -417,7 +473,7 @@ mod tests {
             let env = crate::env::Env::new(ds).expect("env");
             let table =
                 ActionTable::build(&env.base, &env.layout, &env.gens, &TableOptions::default());
-            let compiled = CompiledTable::new(table, &env.layout, &env.gens);
+            let compiled = CompiledTable::new(table, &env.layout, &env.gens, &env.storage);
             let mut actions = compiled.actions.clone();
             // set_bus with -1 / 1 / 2 on line ends and change_bus, beside the table's entries
             for l in 0..env.layout.n_line {

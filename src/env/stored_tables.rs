@@ -1,7 +1,8 @@
 //! The action tables stored in the repository (`data/tables/<grid>.json`, built by
 //! `gridsentry actions --select`, `table_selection`), compiled into the binary: a grid that has
 //! one uses it as its default table instead of the full unitary enumeration. Each is checked
-//! against the grid it is used on (entry kinds, substations, busbars, lines, generators, ramps).
+//! against the grid it is used on (entry kinds, substations, busbars, lines, generators, ramps,
+//! storage units' powers, renewable generators' curtailment ratios).
 //! A grid may also have a planner's table (`data/tables/<grid>.planner.json`, written by
 //! `gridsentry actions --planner`): the agents' table followed by more entries, which only the
 //! planner searches (`agent.planner.wide_table`); it is never a grid's default.
@@ -9,6 +10,7 @@
 use super::action_table::{ActionTable, TableAction};
 use super::layout::TopoLayout;
 use crate::grid::grid2op::GenCharacteristics;
+use crate::grid::storage_charac::StorageCharacteristics;
 
 /// (grid id, table JSON) of every stored table.
 const STORED: &[(&str, &str)] = &[
@@ -56,14 +58,21 @@ pub fn stored(
     grid: &str,
     layout: &TopoLayout,
     gens: &[GenCharacteristics],
+    storage: &[StorageCharacteristics],
 ) -> Option<Result<ActionTable, TableError>> {
-    find_checked(STORED, grid, layout, gens)
+    find_checked(STORED, grid, layout, gens, storage)
 }
 
 /// The stored planner's table of `env`'s grid (`agent.planner.wide_table`), if there is one,
 /// checked against it.
 pub fn stored_planner(env: &super::Env) -> Option<Result<ActionTable, TableError>> {
-    find_checked(STORED_PLANNER, &env.base.name, &env.layout, &env.gens)
+    find_checked(
+        STORED_PLANNER,
+        &env.base.name,
+        &env.layout,
+        &env.gens,
+        &env.storage,
+    )
 }
 
 /// Grid `grid`'s table in `tables`, if it has one, checked against its layout.
@@ -72,11 +81,12 @@ fn find_checked(
     grid: &str,
     layout: &TopoLayout,
     gens: &[GenCharacteristics],
+    storage: &[StorageCharacteristics],
 ) -> Option<Result<ActionTable, TableError>> {
     tables
         .iter()
         .find(|(g, _)| *g == grid)
-        .map(|(g, text)| parse_checked(g, text, layout, gens))
+        .map(|(g, text)| parse_checked(g, text, layout, gens, storage))
 }
 
 /// Parse a table's JSON and check every entry against the grid `grid`.
@@ -85,6 +95,7 @@ pub fn parse_checked(
     text: &str,
     layout: &TopoLayout,
     gens: &[GenCharacteristics],
+    storage: &[StorageCharacteristics],
 ) -> Result<ActionTable, TableError> {
     let table: ActionTable =
         serde_json::from_str(text).map_err(|e| TableError::Json(e, grid.to_string()))?;
@@ -135,6 +146,39 @@ pub fn parse_checked(
                 if !c.redispatchable() || !mw.is_finite() || mw.abs() > ramp {
                     return Err(bad(format!(
                         "redispatch of {mw} MW on generator {generator} ({}, {}, ramp {ramp} MW)",
+                        c.name, c.kind
+                    )));
+                }
+            }
+            TableAction::Storage { unit, mw } => {
+                let Some(c) = storage.get(*unit) else {
+                    return Err(bad(format!(
+                        "storage unit {unit} (the grid has {})",
+                        storage.len()
+                    )));
+                };
+                let (max, what) = if *mw >= 0.0 {
+                    (c.max_p_absorb_mw, "max_p_absorb")
+                } else {
+                    (c.max_p_prod_mw, "max_p_prod")
+                };
+                if !mw.is_finite() || mw.abs() > max {
+                    return Err(bad(format!(
+                        "set_storage of {mw} MW on storage unit {unit} ({}, {what} {max} MW)",
+                        c.name
+                    )));
+                }
+            }
+            TableAction::Curtail { generator, ratio } => {
+                let Some(c) = gens.get(*generator) else {
+                    return Err(bad(format!(
+                        "generator {generator} (the grid has {})",
+                        gens.len()
+                    )));
+                };
+                if !c.renewable() || !(0.0..=1.0).contains(ratio) {
+                    return Err(bad(format!(
+                        "curtailment to {ratio} of Pmax on generator {generator} ({}, {}): only renewable generators, ratio in [0, 1]",
                         c.name, c.kind
                     )));
                 }

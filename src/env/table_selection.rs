@@ -11,9 +11,12 @@
 //! 2. **Screen.** Substations with more than `screen_above` configurations are searched in full
 //!    on the `screen_states` highest-rho states only; the best `screen_keep` of them on each such
 //!    state (simulated max rho, game overs left out) join the pool.
-//! 3. **Pool.** Every configuration of the other substations, the screened ones and the
-//!    redispatch steps (± the ramp and ± half the ramp of every redispatchable generator) are
-//!    simulated (grid2op's `simulate`: forecast injections, the same rules) on every state.
+//! 3. **Pool.** Every configuration of the other substations, the screened ones, the
+//!    redispatch steps (± the ramp and ± half the ramp of every redispatchable generator), on
+//!    grids with storage the storage steps (charge and discharge at the unit's max power and at
+//!    half of it) and on grids with renewables the curtailment steps ([`CURTAIL_RATIOS`] of
+//!    every renewable generator) are simulated (grid2op's `simulate`: forecast injections, the
+//!    same rules) on every state.
 //! 4. **Cover.** Greedy: the entry that brings the most states, not yet covered, within `within`
 //!    of that state's best simulated max rho (ties: the largest total reduction of max rho
 //!    against doing nothing, then the lower pool index) is kept, until `size` entries are kept
@@ -21,7 +24,9 @@
 //!    within `within` of the best. A state no pool entry improves on doing nothing is covered.
 //!
 //! The table is do-nothing, the kept topologies (with the all-on-bus-1 configuration of each of
-//! their substations, to undo a split), every line reconnection and the kept redispatch steps.
+//! their substations, to undo a split), every line reconnection, the kept redispatch and storage
+//! steps, and the kept curtailment steps (with a ratio-1 entry for each of their generators, to
+//! lift the limit, which grid2op keeps until changed).
 
 use super::action::Action;
 use super::action_table::{ActionTable, TableAction, unitary_topologies};
@@ -239,6 +244,43 @@ fn redispatch_candidates(env: &Env) -> Vec<TableAction> {
     out
 }
 
+/// The curtailment limits (ratios of Pmax) offered on every renewable generator.
+pub const CURTAIL_RATIOS: [f64; 2] = [0.5, 0.0];
+
+/// The storage candidates: charge at max_p_absorb and half of it, discharge at max_p_prod and
+/// half of it (0.1 MW steps), of every storage unit.
+fn storage_candidates(env: &Env) -> Vec<TableAction> {
+    let mut out = Vec::new();
+    for (unit, c) in env.storage.iter().enumerate() {
+        for (max, sign) in [(c.max_p_absorb_mw, 1.0), (c.max_p_prod_mw, -1.0)] {
+            for frac in [1.0, 0.5] {
+                let mw = (max * frac * 10.0).floor() / 10.0;
+                if mw > 0.0 {
+                    out.push(TableAction::Storage {
+                        unit,
+                        mw: sign * mw,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The curtailment candidates: [`CURTAIL_RATIOS`] of every renewable generator.
+fn curtail_candidates(env: &Env) -> Vec<TableAction> {
+    env.gens
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.renewable())
+        .flat_map(|(generator, _)| {
+            CURTAIL_RATIOS
+                .iter()
+                .map(move |&ratio| TableAction::Curtail { generator, ratio })
+        })
+        .collect()
+}
+
 /// Choose the reduced table (module comment). `runs` are (chronic, start row, steps) of train
 /// episodes ([`runs_of`]); the opponent installed on `env` attacks during the runs.
 pub fn select(
@@ -301,6 +343,8 @@ pub fn select(
         }
     }
     pool.extend(redispatch_candidates(env));
+    pool.extend(storage_candidates(env));
+    pool.extend(curtail_candidates(env));
     report.pool = pool.len();
 
     // Step 3: the pool on every state.
@@ -408,9 +452,34 @@ pub fn select(
     actions.extend(
         chosen
             .iter()
-            .filter(|&&k| matches!(pool[k], TableAction::Redispatch { .. }))
+            .filter(|&&k| {
+                matches!(
+                    pool[k],
+                    TableAction::Redispatch { .. } | TableAction::Storage { .. }
+                )
+            })
             .map(|&k| pool[k].clone()),
     );
+    let mut curtailed: Vec<usize> = chosen
+        .iter()
+        .filter_map(|&k| match pool[k] {
+            TableAction::Curtail { generator, .. } => Some(generator),
+            _ => None,
+        })
+        .collect();
+    curtailed.dedup();
+    for &generator in &curtailed {
+        actions.push(TableAction::Curtail {
+            generator,
+            ratio: 1.0,
+        });
+        actions.extend(
+            chosen
+                .iter()
+                .filter(|&&k| matches!(pool[k], TableAction::Curtail { generator: g, .. } if g == generator))
+                .map(|&k| pool[k].clone()),
+        );
+    }
     report.seconds = started.elapsed().as_secs_f64();
     Ok((
         ActionTable {

@@ -173,6 +173,8 @@ pub mod action_kind {
     pub const TOPOLOGY: u8 = 1;
     pub const RECONNECT: u8 = 2;
     pub const REDISPATCH: u8 = 3;
+    pub const STORAGE: u8 = 4;
+    pub const CURTAIL: u8 = 5;
 
     pub fn name(k: u8) -> &'static str {
         match k {
@@ -180,6 +182,8 @@ pub mod action_kind {
             TOPOLOGY => "topology",
             RECONNECT => "reconnect",
             REDISPATCH => "redispatch",
+            STORAGE => "storage",
+            CURTAIL => "curtail",
             _ => "unknown",
         }
     }
@@ -193,6 +197,10 @@ pub struct GridAction {
     pub set_bus: Vec<i32>,
     pub set_line_status: Vec<i32>,
     pub redispatch: Vec<f64>,
+    /// Per storage unit, MW (+ charges, − discharges); 0 = no setpoint.
+    pub set_storage: Vec<f64>,
+    /// Per generator, the curtailment limit as a ratio of Pmax; −1 = unchanged.
+    pub curtail: Vec<f64>,
     pub grid2op_json: String,
 }
 

@@ -336,47 +336,53 @@ pub fn percentiles(samples: &[u64]) -> (f64, f64, f64) {
 }
 
 /// The environment action a recommendation asks for; an error names what does not fit.
+/// Every vector is empty (no change) or full length; `set_storage` 0 and `curtail` −1 leave a
+/// unit or generator unchanged (`msgs/msg/GridAction.msg`).
 pub fn action_from_wire(env: &Env, a: &GridAction) -> Result<Action, String> {
     let lay = &env.layout;
     let mut action = Action::do_nothing(lay);
-    if !a.set_bus.is_empty() {
-        if a.set_bus.len() != lay.dim_topo {
-            return Err(format!(
-                "set_bus has {} entries, the grid {}",
-                a.set_bus.len(),
-                lay.dim_topo
-            ));
+    let full = |field: &str, got: usize, want: usize| -> Result<bool, String> {
+        match got {
+            0 => Ok(false),
+            n if n == want => Ok(true),
+            n => Err(format!("{field} has {n} entries, the grid {want}")),
         }
+    };
+    if full("set_bus", a.set_bus.len(), lay.dim_topo)? {
         if let Some(b) = a.set_bus.iter().find(|b| ![-1, 0, 1, 2].contains(*b)) {
             return Err(format!("set_bus value {b} (expected -1, 0, 1 or 2)"));
         }
         action.set_bus.copy_from_slice(&a.set_bus);
     }
-    if !a.set_line_status.is_empty() {
-        if a.set_line_status.len() != lay.n_line {
-            return Err(format!(
-                "set_line_status has {} entries, the grid {}",
-                a.set_line_status.len(),
-                lay.n_line
-            ));
-        }
+    if full("set_line_status", a.set_line_status.len(), lay.n_line)? {
         if let Some(s) = a.set_line_status.iter().find(|s| ![-1, 0, 1].contains(*s)) {
             return Err(format!("set_line_status value {s} (expected -1, 0 or 1)"));
         }
         action.set_line_status.copy_from_slice(&a.set_line_status);
     }
-    if !a.redispatch.is_empty() {
-        if a.redispatch.len() != lay.n_gen {
-            return Err(format!(
-                "redispatch has {} entries, the grid {}",
-                a.redispatch.len(),
-                lay.n_gen
-            ));
-        }
+    if full("redispatch", a.redispatch.len(), lay.n_gen)? {
         if let Some(x) = a.redispatch.iter().find(|x| !x.is_finite()) {
             return Err(format!("redispatch value {x} is not finite"));
         }
         action.redispatch.copy_from_slice(&a.redispatch);
+    }
+    if full("set_storage", a.set_storage.len(), lay.storage_pos.len())? {
+        if let Some(x) = a.set_storage.iter().find(|x| !x.is_finite()) {
+            return Err(format!("set_storage value {x} is not finite"));
+        }
+        action.set_storage.copy_from_slice(&a.set_storage);
+    }
+    if full("curtail", a.curtail.len(), lay.n_gen)? {
+        if let Some(x) = a
+            .curtail
+            .iter()
+            .find(|&&x| x != -1.0 && !(0.0..=1.0).contains(&x))
+        {
+            return Err(format!(
+                "curtail value {x} (expected a ratio in [0, 1], or -1 for unchanged)"
+            ));
+        }
+        action.curtail.copy_from_slice(&a.curtail);
     }
     Ok(action)
 }

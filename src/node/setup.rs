@@ -34,7 +34,7 @@ pub fn load_env(dataset: &Path) -> anyhow::Result<(Env, String)> {
 /// The agents' action table: the grid's stored reduced table (`env::stored_tables`, the 36- and
 /// 118-bus grids) when it has one, else the default table of the environment (the bindings' default).
 pub fn action_table(env: &Env) -> anyhow::Result<ActionTable> {
-    match stored_tables::stored(&env.base.name, &env.layout, &env.gens) {
+    match stored_tables::stored(&env.base.name, &env.layout, &env.gens, &env.storage) {
         Some(table) => Ok(table?),
         None => Ok(ActionTable::build(
             &env.base,

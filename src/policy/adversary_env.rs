@@ -88,7 +88,7 @@ impl AdversaryEnv {
             Policy::Random,
             0,
         ));
-        let compiled = CompiledTable::new(table, &env.layout, &env.gens);
+        let compiled = CompiledTable::new(table, &env.layout, &env.gens, &env.storage);
         Ok(AdversaryEnv {
             obs: vec![0.0; spec.size],
             mask: vec![false; compiled.len()],

@@ -232,7 +232,7 @@ impl Agent {
         let mut env = env;
         // Simulations on the worker and here must give the same bits (`policy::speculate`).
         env.set_history_free_power_flow(true);
-        let compiled = CompiledTable::new(table, &env.layout, &env.gens);
+        let compiled = CompiledTable::new(table, &env.layout, &env.gens, &env.storage);
         let spec = spec_for(grid, &env.layout, &env.gens);
         let exposure = ExposureCheck::new(&env.base);
         let n = compiled.len();
@@ -295,50 +295,36 @@ impl Agent {
             };
         };
         let action = &self.table.actions[index];
-        let (kind, description) = match entry {
-            TableAction::DoNothing => (action_kind::DO_NOTHING, "do nothing".to_string()),
-            TableAction::SetSubstation { sub, buses } => (
-                action_kind::TOPOLOGY,
-                format!("substation {sub}: busbars {buses:?}"),
-            ),
-            TableAction::Reconnect { line } => (
-                action_kind::RECONNECT,
-                format!(
-                    "reconnect line {line} ({})",
-                    self.env
-                        .base
-                        .branches
-                        .get(*line)
-                        .map_or("", |b| b.name.as_str())
-                ),
-            ),
-            TableAction::Redispatch { generator, mw } => (
-                action_kind::REDISPATCH,
-                format!("redispatch generator {generator} by {mw:+} MW"),
-            ),
+        let kind = match entry {
+            TableAction::DoNothing => action_kind::DO_NOTHING,
+            TableAction::SetSubstation { .. } => action_kind::TOPOLOGY,
+            TableAction::Reconnect { .. } => action_kind::RECONNECT,
+            TableAction::Redispatch { .. } => action_kind::REDISPATCH,
+            TableAction::Storage { .. } => action_kind::STORAGE,
+            TableAction::Curtail { .. } => action_kind::CURTAIL,
         };
-        let touched_bus = action.set_bus.iter().any(|&b| b != 0);
-        let touched_line = action.set_line_status.iter().any(|&s| s != 0);
-        let touched_gen = action.redispatch.iter().any(|&d| d != 0.0);
+        let description = entry.describe(&self.env.base);
+        let touched = |used: bool, v: &[f64]| if used { v.to_vec() } else { vec![] };
         GridAction {
             kind,
             table_index: index as i32,
             description,
-            set_bus: if touched_bus {
+            set_bus: if action.set_bus.iter().any(|&b| b != 0) {
                 action.set_bus.clone()
             } else {
                 vec![]
             },
-            set_line_status: if touched_line {
+            set_line_status: if action.set_line_status.iter().any(|&s| s != 0) {
                 action.set_line_status.clone()
             } else {
                 vec![]
             },
-            redispatch: if touched_gen {
-                action.redispatch.clone()
-            } else {
-                vec![]
-            },
+            redispatch: touched(
+                action.redispatch.iter().any(|&d| d != 0.0),
+                &action.redispatch,
+            ),
+            set_storage: touched(action.modifies_storage(), &action.set_storage),
+            curtail: touched(action.modifies_curtailment(), &action.curtail),
             grid2op_json: entry.to_grid2op().to_string(),
         }
     }

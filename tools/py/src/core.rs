@@ -242,6 +242,10 @@ fn check_table(table: &ActionTable, env: &Env) -> Result<(), String> {
             }
             TableAction::Reconnect { line } => *line < lay.n_line,
             TableAction::Redispatch { generator, mw } => *generator < lay.n_gen && mw.is_finite(),
+            TableAction::Storage { unit, mw } => *unit < lay.storage_pos.len() && mw.is_finite(),
+            TableAction::Curtail { generator, ratio } => {
+                *generator < lay.n_gen && ratio.is_finite()
+            }
         };
         if !ok {
             return Err(format!("entry {k} ({a:?}) does not fit the grid"));
@@ -554,7 +558,7 @@ impl Core {
             None => match cfg
                 .table
                 .is_none()
-                .then(|| stored_tables::stored(&env.base.name, &env.layout, &env.gens))
+                .then(|| stored_tables::stored(&env.base.name, &env.layout, &env.gens, &env.storage))
                 .flatten()
             {
                 Some(stored) => stored.or_else(|e| bad("action_table", e.to_string()))?,
@@ -580,7 +584,7 @@ impl Core {
                 }
             },
         };
-        let compiled = CompiledTable::new(table.clone(), &env.layout, &env.gens);
+        let compiled = CompiledTable::new(table.clone(), &env.layout, &env.gens, &env.storage);
         let table_actions = compiled.actions.clone();
         Ok(Core {
             env,
