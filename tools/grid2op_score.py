@@ -62,19 +62,16 @@ def chronics_of(dataset: pathlib.Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
 
 
-def table_action(entry: dict) -> dict:
-    """One gridsentry table entry (data/tables/*.json) as a grid2op action dict (the same forms as
-    gridsentry's `TableAction::to_grid2op`)."""
-    kind = entry["kind"]
-    if kind == "do_nothing":
-        return {}
-    if kind == "set_substation":
-        return {"set_bus": {"substations_id": [(entry["sub"], list(entry["buses"]))]}}
-    if kind == "reconnect":
-        return {"set_line_status": [(entry["line"], 1)]}
-    if kind == "redispatch":
-        return {"redispatch": [(entry["generator"], entry["mw"])]}
-    raise ValueError(f"unknown table entry kind {kind!r}")
+def table_actions(path: pathlib.Path, dataset: pathlib.Path) -> list[dict]:
+    """The grid2op action dict of every entry of gridsentry table `path` (all kinds: topologies,
+    reconnections, redispatch, storage, curtailment), by gridsentry's own conversion
+    (`TableAction::to_grid2op`, through the bindings' `table_action`, which checks the table
+    against `dataset` first), in the form grid2op's action space takes."""
+    import gridsentry
+    from grid2op_agent import as_grid2op
+
+    ours = gridsentry.Env({"dataset": str(dataset), "action_table": str(path)})
+    return [as_grid2op(ours.table_action(k)) for k in range(ours.n_actions)]
 
 
 def load_table(path: pathlib.Path, grid: str) -> list[dict]:
@@ -90,7 +87,7 @@ def max_rho(obs) -> float:
     return float(rho[on].max()) if on.any() else 0.0
 
 
-def make_greedy(action_space, entries: list[dict], greedy_rho: float):
+def make_greedy(action_space, entries: list[dict], actions: list[dict], greedy_rho: float):
     from grid2op.Agent import BaseAgent
 
     class TableGreedyAgent(BaseAgent):
@@ -98,7 +95,7 @@ def make_greedy(action_space, entries: list[dict], greedy_rho: float):
 
         def __init__(self):
             super().__init__(action_space)
-            self.actions = [action_space(table_action(e)) for e in entries]
+            self.actions = [action_space(a) for a in actions]
             self.kinds = [e["kind"] for e in entries]
             self.lines = [e.get("line") for e in entries]
             self.simulations = 0
@@ -174,6 +171,7 @@ def main(argv=None) -> int:
         )
         return 2
     entries = load_table(table_path, grid) if "greedy" in agents else []
+    actions = table_actions(table_path, src) if "greedy" in agents else []
     nb_chronics = len(chronics_of(src))
     nb_scenario = nb_chronics if args.nb_scenario is None else args.nb_scenario
     if not 1 <= nb_scenario <= nb_chronics:
@@ -217,7 +215,7 @@ def main(argv=None) -> int:
                 elif name == "reconnect":
                     agent = RecoPowerlineAgent(env.action_space)
                 else:
-                    agent = make_greedy(env.action_space, entries, args.greedy_rho)
+                    agent = make_greedy(env.action_space, entries, actions, args.greedy_rho)
                 started = time.time()
                 result = score.get(agent)
                 scores, survived, total = result[0], result[1], result[2]

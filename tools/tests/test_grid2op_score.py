@@ -31,10 +31,13 @@ def make(path):
 def test_stored_table_entries_are_grid2op_actions():
     for path in (TRACK1, ICAPS):
         env = make(path)
-        entries = grid2op_score.load_table(ROOT / "data/tables" / f"{path.name}.json", path.name)
+        table = ROOT / "data/tables" / f"{path.name}.json"
+        entries = grid2op_score.load_table(table, path.name)
         assert 208 <= len(entries) <= 500
-        for e in entries:
-            action = env.action_space(grid2op_score.table_action(e))
+        actions = grid2op_score.table_actions(table, path)
+        assert len(actions) == len(entries)
+        for e, a in zip(entries, actions):
+            action = env.action_space(a)
             ambiguous, why = action.is_ambiguous()
             assert not ambiguous, (e, why)
         env.close()
@@ -44,8 +47,10 @@ def test_greedy_choice_is_no_worse_than_doing_nothing():
     env = make(TRACK1)
     env.seed(0)
     obs = env.reset(options={"time serie id": 0})
-    entries = grid2op_score.load_table(ROOT / "data/tables/l2rpn_neurips_2020_track1.json", TRACK1.name)
-    agent = grid2op_score.make_greedy(env.action_space, entries, greedy_rho=0.0)
+    table = ROOT / "data/tables/l2rpn_neurips_2020_track1.json"
+    entries = grid2op_score.load_table(table, TRACK1.name)
+    actions = grid2op_score.table_actions(table, TRACK1)
+    agent = grid2op_score.make_greedy(env.action_space, entries, actions, greedy_rho=0.0)
     chosen = agent.act(obs, 0.0)
     assert agent.simulations > 200
     nothing, *_ = obs.simulate(env.action_space({}))

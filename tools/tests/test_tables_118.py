@@ -1,13 +1,16 @@
 """The stored reduced action tables of the 118-bus grids (data/tables/l2rpn_wcci_2022_dev.json,
 data/tables/l2rpn_idf_2023.json) inside real grid2op 1.12.6 + lightsim2grid: every entry, converted
-as tools/grid2op_score.py converts it (the forms of `TableAction::to_grid2op`), is an action grid2op
+by gridsentry's own conversion as tools/grid2op_score.py gets it (`TableAction::to_grid2op`, through the
+bindings), is an action grid2op
 builds without an exception, finds unambiguous, and plays from the first state of the dataset's
 first chronic (`obs.simulate`, the dataset's own game rules: `RulesByArea` on idf_2023) without
-declaring it illegal or ambiguous."""
+declaring it illegal or ambiguous. The tables hold storage and curtailment entries (the selection's
+pool has them on these grids); their grid2op forms carry exactly the entry's unit and value."""
 import pathlib
 import sys
 import warnings
 
+import numpy as np
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -29,14 +32,24 @@ def test_stored_118_bus_table_entries_are_legal_grid2op_actions(grid):
         warnings.simplefilter("ignore")
         env = grid2op.make(str(ROOT / "data" / grid), backend=LightSimBackend(), **get_kwargs_no_opponent())
     obs = env.reset(seed=0, options={"time serie id": 0})
-    entries = grid2op_score.load_table(ROOT / "data/tables" / f"{grid}.json", grid)
+    table = ROOT / "data/tables" / f"{grid}.json"
+    entries = grid2op_score.load_table(table, grid)
     assert 208 <= len(entries) <= 500
     kinds = {e["kind"] for e in entries}
-    assert kinds <= {"do_nothing", "set_substation", "reconnect", "redispatch"}, kinds
+    assert kinds <= {"do_nothing", "set_substation", "reconnect", "redispatch", "storage", "curtail"}, kinds
     assert {"set_substation", "reconnect"} <= kinds
     assert sum(e["kind"] == "reconnect" for e in entries) == env.n_line
-    for e in entries:
-        action = env.action_space(grid2op_score.table_action(e))
+    actions = grid2op_score.table_actions(table, ROOT / "data" / grid)
+    assert len(actions) == len(entries)
+    for e, a in zip(entries, actions):
+        action = env.action_space(a)
+        if e["kind"] == "storage":
+            assert action.storage_p[e["unit"]] == pytest.approx(e["mw"]) and e["mw"] != 0.0, e
+            assert np.count_nonzero(action.storage_p) == 1, e
+        if e["kind"] == "curtail":
+            assert type(env).gen_renewable[e["generator"]], e
+            assert action.curtail[e["generator"]] == pytest.approx(e["ratio"]), e
+            assert np.count_nonzero(action.curtail != -1.0) == 1, e
         ambiguous, why = action.is_ambiguous()
         assert not ambiguous, (e, why)
         legal, reason = env._game_rules(action=action, env=env)
