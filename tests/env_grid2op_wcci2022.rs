@@ -10,6 +10,7 @@ mod common;
 
 use std::path::PathBuf;
 
+use gridsentry::env::action_table::{ActionTable, CompiledTable, TableAction};
 use gridsentry::env::{Action, Env};
 use gridsentry::grid::grid2op;
 use serde_json::Value;
@@ -198,6 +199,50 @@ fn scripted_wcci2022_0() {
 #[test]
 fn scripted_wcci2022_1() {
     replay("scripted_wcci2022_1", &SCRIPTED_TARGET);
+}
+
+/// Action-table storage and curtailment entries (`table_wcci2022_0`): each step's `entry` is
+/// converted by `TableAction::to_grid2op` into the very dict grid2op stepped (the fixture
+/// generator took it from the bindings' `table_action`), and our env applying the entry itself
+/// (`TableAction::to_action`) reaches grid2op's next state: storage charge and power,
+/// curtailment limits, generator P, rho. The table's legal mask for the entry is grid2op's
+/// verdict (a storage setpoint on a unit that set_bus disconnected is illegal).
+#[test]
+fn table_storage_and_curtail_entries_step_as_in_grid2op() {
+    fn table_entry(s: &Value, env: &Env, name: &str, t: u64) -> Action {
+        let Some(entry) = s.get("entry") else {
+            return grid2op_action(s, env, name, t);
+        };
+        let entry: TableAction = serde_json::from_value(entry.clone())
+            .unwrap_or_else(|e| panic!("{name} t={t}: entry {entry}: {e}"));
+        assert_eq!(
+            entry.to_grid2op(),
+            s["action"],
+            "{name} t={t}: the dict grid2op stepped is not our conversion of {entry:?}"
+        );
+        let table = ActionTable {
+            version: 1,
+            grid: env.base.name.clone(),
+            actions: vec![TableAction::DoNothing, entry.clone()],
+        };
+        let compiled = CompiledTable::new(table, &env.layout, &env.gens, &env.storage);
+        let mut legal = [false; 2];
+        compiled.legal_mask(env, &mut legal);
+        assert_eq!(
+            legal[1],
+            !s["is_illegal"].as_bool().expect("is_illegal"),
+            "{name} t={t}: legal mask of {entry:?} against grid2op's is_illegal"
+        );
+        entry.to_action(&env.layout)
+    }
+    let (_, steps) = read_bz2_fixture("wcci2022", "table_wcci2022_0");
+    let kinds: Vec<&str> = steps
+        .iter()
+        .filter_map(|s| s.get("entry").and_then(|e| e["kind"].as_str()))
+        .collect();
+    assert!(kinds.contains(&"storage") && kinds.contains(&"curtail"));
+    assert!(steps.iter().any(|s| s.get("entry").is_some() && s["is_illegal"] == true));
+    replay_with("table_wcci2022_0", &SCRIPTED_TARGET, table_entry);
 }
 
 /// `Action::from_grid2op` takes the fixture's `set_storage` and `curtail` parts (as the replays

@@ -499,6 +499,7 @@ fn element_part<'a>(
         "lines_ex_id" => (layout.n_line, &layout.line_ex_pos, line_id),
         "loads_id" => (layout.n_load, &layout.load_pos, load_id),
         "generators_id" => (layout.n_gen, &layout.gen_pos, gen_id),
+        "storages_id" => (layout.storage_pos.len(), &layout.storage_pos, storage_id),
         _ => return None,
     })
 }

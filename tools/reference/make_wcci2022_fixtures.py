@@ -21,7 +21,10 @@ Fixtures: `dn_wcci2022_0` (do-nothing, whole episode), `scripted_wcci2022_0` and
 `scripted_wcci2022_1`, `scripted_wcci2022_2` (random legal sequences from `random_legal_script`: each step's action is
 drawn by `draw_action` and kept only if grid2op's `obs.simulate` finds it legal, unambiguous,
 with a valid redispatch, no game over and no new overflow; `_1` draws no redispatch). The
-scripted ones take about 30 s each on one core.
+scripted ones take about 30 s each on one core. `table_wcci2022_0` plays action-table entries
+(storage setpoints, curtailment limits: `table_script`), each converted to a grid2op action by
+gridsentry's own conversion (the bindings' `table_action`, `TableAction::to_grid2op`; build them
+first, tools/py/README.md), and records the entry beside the action (`entry`).
 
 The format is the one of make_track1_fixtures.py (same float32 shortest decimals, bzip2) with the
 118-bus grid's storage units and curtailment added to each step (`storage_charge`,
@@ -105,8 +108,12 @@ def header_of(name, env, chronic_index, agent, notes):
 
 
 def run(name, chronic_index, agent, n_steps=None, script=None, notes="", out=OUT):
+    entries = {}
     if callable(script):
         script = script()
+    if isinstance(script, tuple):
+        script, entries = script
+        n_steps = max(script) + 2 if n_steps is None else n_steps
     env = make_env()
     obs = env.reset(seed=0, options={"time serie id": chronic_index})
     header = header_of(name, env, chronic_index, agent, notes)
@@ -126,6 +133,8 @@ def run(name, chronic_index, agent, n_steps=None, script=None, notes="", out=OUT
         rec["disc_lines"] = ilist(info["disc_lines"])
         rec.update({k: None for k in OBS_KEYS} if game_over else obs_fields(obs))
         lines.append({k: rec[k] for k in STEP_KEYS})
+        if t in entries:
+            lines[-1]["entry"] = entries[t]
         if not game_over:
             survived = t
     header["survived"] = survived
@@ -212,6 +221,62 @@ def random_legal_script(chronic_index, seed, n_steps, tries=20, redispatch=True,
     return script
 
 
+def table_script():
+    """({step: grid2op action dict}, {step: table entry}) for `table_wcci2022_0`: storage
+    charge and discharge at full and half power; storage unit 1 disconnected by set_bus (not a
+    table entry), then asked to charge (grid2op: illegal) and reconnected; curtailment of the
+    renewable generator that produces least (above 1 MW) at reset to 50 %, kept a step, to 0, then
+    lifted (ratio 1); then every storage and curtailment entry of the stored table
+    (data/tables/l2rpn_wcci_2022_dev.json), in its order, until grid2op's game over (curtailing
+    its renewables to 0 one after the other, then lifting, asks more than the ramps allow). The
+    dicts are gridsentry's conversion of each entry (the bindings' `table_action` of a table made
+    of these entries)."""
+    import json
+    import tempfile
+
+    from gridsentry import Env as GsEnv
+
+    env = make_env()
+    obs = env.reset(seed=0, options={"time serie id": 0})
+    ren = np.nonzero(type(env).gen_renewable)[0]
+    producing = [int(k) for k in ren if obs.gen_p[k] > 1.0]
+    g = min(producing, key=lambda k: float(obs.gen_p[k]))
+    env.close()
+    plan = [
+        {"kind": "storage", "unit": 0, "mw": 12.0},
+        {"kind": "storage", "unit": 0, "mw": -6.0},
+        {"kind": "storage", "unit": 3, "mw": -12.0},
+        {"kind": "storage", "unit": 5, "mw": 6.0},
+        {"set_bus": {"storages_id": [[1, -1]]}},
+        {"kind": "storage", "unit": 1, "mw": 6.0},
+        {"set_bus": {"storages_id": [[1, 1]]}},
+        {"kind": "storage", "unit": 1, "mw": 6.0},
+        {"kind": "curtail", "generator": g, "ratio": 0.5},
+        None,
+        {"kind": "curtail", "generator": g, "ratio": 0.0},
+        {"kind": "curtail", "generator": g, "ratio": 1.0},
+    ]
+    with open(os.path.join(ROOT, "data", "tables", DATASET + ".json")) as fh:
+        plan += [e for e in json.load(fh)["actions"] if e["kind"] in ("storage", "curtail")]
+    entries = [e for e in plan if e is not None and "kind" in e]
+    table = {"version": 1, "grid": DATASET, "actions": [{"kind": "do_nothing"}] + entries}
+    with tempfile.NamedTemporaryFile("w", suffix=".json") as fh:
+        json.dump(table, fh)
+        fh.flush()
+        ours = GsEnv({"dataset": DATA, "action_table": fh.name})
+        converted = [ours.table_action(k + 1) for k in range(len(entries))]
+    script, by_step, k = {}, {}, 0
+    for t, item in enumerate(plan, start=1):
+        if item is None:
+            continue
+        if "kind" in item:
+            script[t], by_step[t] = converted[k], item
+            k += 1
+        else:
+            script[t] = item
+    return script, by_step
+
+
 def fixture_specs():
     return {
         "dn_wcci2022_0": dict(chronic_index=0, agent="do-nothing",
@@ -232,6 +297,10 @@ def fixture_specs():
             script=lambda: random_legal_script(chronic_index=0, seed=2027, n_steps=288),
             notes="random legal sequence (random_legal_script, seed 2027): topology, line "
                   "status, redispatch, set_storage and curtail, filtered by obs.simulate"),
+        "table_wcci2022_0": dict(
+            chronic_index=0, agent="scripted", script=table_script,
+            notes="action-table storage and curtailment entries (table_script), converted by "
+                  "gridsentry's TableAction::to_grid2op"),
     }
 
 
