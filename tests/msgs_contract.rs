@@ -390,6 +390,9 @@ fn message_heads_decode_from_full_payloads() {
         topo_vect: vec![1, 2, 1],
         load_p_forecast: vec![3.0; 24],
         gen_v_forecast: vec![1.0; 12],
+        storage_charge: vec![2.0; 2],
+        storage_power: vec![-0.5; 2],
+        curtailment_limit: vec![1.0; 12],
         ..Default::default()
     };
     let bytes = msgs::to_cdr(&t).expect("encode");

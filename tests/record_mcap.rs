@@ -126,6 +126,9 @@ fn telemetry(step: u32, ns: u64, n_line: usize) -> GridTelemetry {
         load_q_forecast: vec![12.8, 19.1, -3.8],
         gen_p_forecast: vec![82.0, 80.0],
         gen_v_forecast: vec![142.1, 141.6],
+        storage_charge: vec![3.5],
+        storage_power: vec![-1.25],
+        curtailment_limit: vec![1.0, 0.5],
     }
 }
 

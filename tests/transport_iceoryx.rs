@@ -160,6 +160,9 @@ fn telemetry(i: u64, tag: &str) -> GridTelemetry {
         load_q_forecast: vec_f64(11, |j| 15.5 - j as f64),
         gen_p_forecast: vec_f64(6, |j| 51.0 + j as f64),
         gen_v_forecast: vec_f64(6, |j| 142.0 + j as f64),
+        storage_charge: Vec::new(),
+        storage_power: Vec::new(),
+        curtailment_limit: Vec::new(),
     }
 }
 

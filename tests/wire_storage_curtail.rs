@@ -135,4 +135,117 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
     assert!(e.contains("set_storage value NaN is not finite"), "{e}");
     let e = with(&|a| a.set_storage = vec![0.0; n_storage + 1]);
     assert!(e.contains("set_storage has 8 entries, the grid 7"), "{e}");
+    // grid2op's ambiguity rules (`_is_storage_ambiguous`, `_is_curtailment_ambiguous`): past the
+    // unit's power, or a curtailment of a generator that is not renewable.
+    let too_much = env.storage[3].max_p_absorb_mw * 2.0;
+    let e = with(&|a| {
+        a.set_storage = vec![0.0; n_storage];
+        a.set_storage[3] = too_much;
+    });
+    assert!(e.contains("exceeds its max_p_absorb"), "{e}");
+    let thermal = env
+        .gens
+        .iter()
+        .position(|g| !g.renewable())
+        .expect("a dispatchable generator");
+    let e = with(&|a| a.curtail[thermal] = 0.5);
+    assert!(
+        e.contains(&format!("curtail on non-renewable generator {thermal}")),
+        "{e}"
+    );
+}
+
+/// The daemon sees the grid's storage and curtailment state in its telemetry: after charging a
+/// unit and curtailing a renewable, the snapshot that crosses the wire (CDR) restores an
+/// environment (`Env::restore_live`, the daemon's simulator) whose simulation of a discharge
+/// gives the simulator's own result. Before the telemetry carried the state, the daemon
+/// simulated from every unit's initial charge and no curtailment.
+#[test]
+fn the_daemon_simulates_from_the_telemetrys_storage_and_curtailment_state() {
+    use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
+    use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
+
+    let mut env = Env::new(dataset(GRID)).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let renewable = env
+        .gens
+        .iter()
+        .position(|g| g.renewable() && g.pmax_mw > 10.0)
+        .expect("a renewable generator");
+    let unit = 3;
+    let charge = TableAction::Storage {
+        unit,
+        mw: env.storage[unit].max_p_absorb_mw,
+    }
+    .to_action(&env.layout);
+    let curtail = TableAction::Curtail {
+        generator: renewable,
+        ratio: 0.0,
+    }
+    .to_action(&env.layout);
+    let before = env.observation().storage_charge[unit];
+    for action in [&charge, &charge, &charge] {
+        let r = env.step(action).expect("step");
+        assert!(!r.done && !r.info.is_ambiguous, "{:?}", r.info);
+    }
+    let obs = env.observation().clone();
+    assert!(obs.storage_charge[unit] > before + 0.1, "the unit charged");
+
+    let t = telemetry_from_env(&env, GRID, 7);
+    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
+    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
+    assert_eq!(seen.storage_charge, obs.storage_charge);
+    assert_eq!(seen.curtailment_limit, obs.curtailment_limit);
+
+    let discharge = TableAction::Storage {
+        unit,
+        mw: -env.storage[unit].max_p_prod_mw,
+    }
+    .to_action(&env.layout);
+    let want = env.clone().simulate(&discharge).expect("simulate");
+    let mut daemon = Env::new(dataset(GRID)).expect("env");
+    daemon
+        .restore_live(&seen, forecast_of(&t))
+        .expect("restore");
+    let got = daemon.simulate(&discharge).expect("simulate");
+    assert!(
+        got.obs.is_some(),
+        "daemon: {:?}; sim: {:?}",
+        got.info,
+        want.info
+    );
+    let (want, got) = (
+        want.obs.expect("no game over"),
+        got.obs.expect("no game over"),
+    );
+    for k in 0..want.storage_charge.len() {
+        let d = (want.storage_charge[k] - got.storage_charge[k]).abs();
+        assert!(
+            d < 1e-9,
+            "unit {k}: charge {} vs {}",
+            got.storage_charge[k],
+            want.storage_charge[k]
+        );
+    }
+    for (k, (g, w)) in got.gen_p.iter().zip(&want.gen_p).enumerate() {
+        assert!((g - w).abs() < 1e-6, "generator {k}: {g} vs {w} MW");
+    }
+
+    // The curtailment limits in force cross the wire too.
+    env.step(&curtail).expect("step");
+    let t = telemetry_from_env(&env, GRID, 8);
+    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
+    assert_eq!(seen.curtailment_limit[renewable], 0.0);
+    assert_eq!(seen.curtailment_limit, env.observation().curtailment_limit);
+
+    // A snapshot with a state that does not fit the grid is refused, naming the field.
+    let mut bad = t.clone();
+    bad.storage_charge.pop();
+    let e = validate(&bad, &Expect::of(&env, GRID)).expect_err("refused");
+    assert_eq!(e.code, "wrong_length", "{e:?}");
+    assert!(e.detail.contains("storage_charge"), "{e:?}");
+    let mut bad = t.clone();
+    bad.curtailment_limit[0] = 1.5;
+    let e = validate(&bad, &Expect::of(&env, GRID)).expect_err("refused");
+    assert!(e.detail.contains("curtailment_limit[0]"), "{e:?}");
 }

@@ -32,3 +32,10 @@ float64[] load_p_forecast
 float64[] load_q_forecast
 float64[] gen_p_forecast
 float64[] gen_v_forecast
+# Storage units (grids with storage; empty elsewhere, or where the source does not measure them:
+# the daemon then assumes every unit at its initial charge): energy held (MWh) and power absorbed
+# this step (MW, + = charging).
+float64[] storage_charge
+float64[] storage_power
+# Curtailment limit per generator, as a ratio of Pmax (1 = none; empty = none anywhere).
+float64[] curtailment_limit

@@ -241,7 +241,8 @@ impl Action {
         Ok(())
     }
 
-    fn check_storage_and_curtailment(
+    /// grid2op's storage and curtailment ambiguity rules alone (part of `check_ambiguous`).
+    pub fn check_storage_and_curtailment(
         &self,
         gens: &[GenCharacteristics],
         storage: &[StorageCharacteristics],

@@ -619,8 +619,11 @@ impl Env {
         self.use_forecast = false;
         self.net.clone_from(&self.base);
         self.dispatch = DispatchState::new(lay.n_gen, &self.storage);
-        if obs.storage_charge.len() == self.storage.len() {
-            self.dispatch.storage_charge.clone_from(&obs.storage_charge);
+        if obs.storage_charge.len() == self.storage.len()
+            && obs.storage_power.len() == self.storage.len()
+        {
+            self.dispatch
+                .restore_storage(&obs.storage_charge, &obs.storage_power);
         }
         if obs.curtailment_limit.len() == lay.n_gen {
             self.dispatch

@@ -349,6 +349,18 @@ pub fn generate_with_progress(
         ));
     }
     let horizons = crate::grid::dataset_features::forecast_horizons(&ds.dir)?;
+    if let Some(minutes) = crate::grid::dataset_features::forecast_horizon_minutes(&ds.dir)? {
+        let every_step: Vec<usize> = (1..=minutes.len()).map(|h| 5 * h).collect();
+        if minutes != every_step {
+            return Err(GridError::invalid(
+                ds.dir.join("config.py").display(),
+                format!(
+                    "h_forecast {minutes:?}: the generator writes one horizon per 5-minute step \
+                     ({every_step:?})"
+                ),
+            ));
+        }
+    }
     let sources = ds
         .chronics
         .iter()

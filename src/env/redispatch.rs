@@ -100,6 +100,15 @@ impl DispatchState {
         }
     }
 
+    /// A live state's storage units (`Env::restore_live`): their charge and the power they took
+    /// in the observed step, from which the next step's change of storage power is measured.
+    pub fn restore_storage(&mut self, charge: &[f64], power: &[f64]) {
+        self.storage_charge.clone_from_slice(charge);
+        self.storage_prev_charge.clone_from_slice(charge);
+        self.storage_power.clone_from_slice(power);
+        self.amount_storage_prev = power.iter().sum();
+    }
+
     /// This step's storage action (MW per unit, load convention), as grid2op's
     /// `StorageModule.compute`: the charge moves by p × Δt × efficiency (charging efficiency
     /// when charging, 1 / discharging efficiency when discharging), is clipped to [Emin, Emax]

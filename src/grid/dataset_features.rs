@@ -334,17 +334,22 @@ pub fn rule_areas(dir: &Path) -> Result<Option<Vec<Vec<usize>>>, GridError> {
 
 /// How many forecast rows the chronics hold per row (`len(h_forecast)`; 1 without the key).
 pub fn forecast_horizons(dir: &Path) -> Result<usize, GridError> {
+    Ok(forecast_horizon_minutes(dir)?.map_or(1, |m| m.len()))
+}
+
+/// The config's `h_forecast` minutes (None where it lists none: one horizon, the next step).
+pub fn forecast_horizon_minutes(dir: &Path) -> Result<Option<Vec<usize>>, GridError> {
     let Some((config, shown)) = read_config(dir)? else {
-        return Ok(1);
+        return Ok(None);
     };
     match config
         .get("data_feeding_kwargs")
         .and_then(|k| k.get("h_forecast"))
     {
         Some(h) => horizons_of(h)
-            .map(|h| h.len())
+            .map(Some)
             .map_err(|what| GridError::invalid(&shown, what)),
-        None => Ok(1),
+        None => Ok(None),
     }
 }
 

@@ -111,6 +111,9 @@ pub struct GridTelemetry {
     pub load_q_forecast: Vec<f64>,
     pub gen_p_forecast: Vec<f64>,
     pub gen_v_forecast: Vec<f64>,
+    pub storage_charge: Vec<f64>,
+    pub storage_power: Vec<f64>,
+    pub curtailment_limit: Vec<f64>,
 }
 
 /// The leading fields of a `GridTelemetry`, in its order, down to `line_status`. CDR is read in

@@ -384,6 +384,9 @@ pub fn action_from_wire(env: &Env, a: &GridAction) -> Result<Action, String> {
         }
         action.curtail.copy_from_slice(&a.curtail);
     }
+    // A setpoint past the unit's power or a curtailment of a non-renewable generator would be
+    // played as an ambiguous do-nothing: refused here, named, as the other bad values are.
+    action.check_storage_and_curtailment(&env.gens, &env.storage)?;
     Ok(action)
 }
 

@@ -4,7 +4,7 @@
 //! `gridsentry eval` builds it (`setup::agent` with the config's agent options and the guard on,
 //! the attackable lines as its threat model), and the recommendation comes back through
 //! `action_from_wire`, the way the simulator node applies it. So an adaptive attacker trains
-//! against exactly the decisions `eval --guard` evaluates; `tools/tests/test_adversary_env.py`
+//! against exactly the decisions `eval --guard` evaluates; `tools/tests/test_adversary_guarded.py`
 //! holds the two together.
 
 use std::path::Path;
@@ -27,7 +27,8 @@ pub struct DaemonProtagonist {
 
 impl DaemonProtagonist {
     /// `model`: an ONNX path or do-nothing / reconnect / greedy; `config`: a gridsentry TOML
-    /// (None: the defaults); `guard`: as `eval --guard`; `attackable`: the threat model's lines.
+    /// (None: `Config::load`'s default, config/gridsentry.toml where the process runs, else the
+    /// built-in defaults); `guard`: as `eval --guard`; `attackable`: the threat model's lines.
     pub fn new(
         env: &Env,
         grid: &str,

@@ -88,6 +88,9 @@ pub fn telemetry_from_env(env: &Env, grid_id: &str, seq: u64) -> GridTelemetry {
         load_q_forecast: flq,
         gen_p_forecast: fgp,
         gen_v_forecast: fgv,
+        storage_charge: o.storage_charge.clone(),
+        storage_power: o.storage_power.clone(),
+        curtailment_limit: o.curtailment_limit.clone(),
     }
 }
 
@@ -117,6 +120,7 @@ pub struct Expect {
     pub n_load: usize,
     pub n_sub: usize,
     pub dim_topo: usize,
+    pub n_storage: usize,
     pub thermal_limits: Vec<f64>,
     /// Nominal voltages for the plausibility checks.
     pub ratings: GridRatings,
@@ -133,6 +137,7 @@ impl Expect {
             n_load: l.n_load,
             n_sub: l.n_sub,
             dim_topo: l.dim_topo,
+            n_storage: l.storage_pos.len(),
             thermal_limits: env.thermal_limits.clone(),
             ratings: GridRatings {
                 line_or_kv: env
@@ -217,6 +222,48 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
         }
         if let Some(k) = v.iter().position(|x| !x.is_finite()) {
             return Err(reject("non_finite", format!("{name}[{k}] is {}", v[k])));
+        }
+    }
+    // Storage and curtailment state: empty (not measured: the daemon's simulations then start
+    // from every unit's initial charge and no curtailment) or complete.
+    let state: [(&str, &[f64], usize, f64, f64); 3] = [
+        (
+            "storage_charge",
+            &t.storage_charge,
+            want.n_storage,
+            0.0,
+            f64::MAX,
+        ),
+        (
+            "storage_power",
+            &t.storage_power,
+            want.n_storage,
+            f64::MIN,
+            f64::MAX,
+        ),
+        (
+            "curtailment_limit",
+            &t.curtailment_limit,
+            want.n_gen,
+            0.0,
+            1.0,
+        ),
+    ];
+    for (name, v, n, lo, hi) in &state {
+        if !v.is_empty() && v.len() != *n {
+            return Err(reject(
+                "wrong_length",
+                format!("{name} has {} values, the grid has {n}", v.len()),
+            ));
+        }
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(reject("non_finite", format!("{name}[{k}] is {}", v[k])));
+        }
+        if let Some(k) = v.iter().position(|x| x < lo || x > hi) {
+            return Err(reject(
+                "bad_value",
+                format!("{name}[{k}] is {}, outside [{lo}, {hi}]", v[k]),
+            ));
         }
     }
     let ints: [(&str, &[i32], usize); 6] = [
@@ -309,10 +356,9 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
         time_before_cooldown_sub: t.time_before_cooldown_sub.clone(),
         time_next_maintenance: t.time_next_maintenance.clone(),
         duration_next_maintenance: t.duration_next_maintenance.clone(),
-        // Live telemetry carries no storage or curtailment state.
-        storage_charge: Vec::new(),
-        storage_power: Vec::new(),
-        curtailment_limit: Vec::new(),
+        storage_charge: t.storage_charge.clone(),
+        storage_power: t.storage_power.clone(),
+        curtailment_limit: t.curtailment_limit.clone(),
     })
 }
 

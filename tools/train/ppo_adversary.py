@@ -56,7 +56,8 @@ class Args(common.PpoLossArgs, common.RolloutArgs):
     """the protagonist decides as `gridsentry eval --guard` does (the daemon core: guard, planner) instead of its
     bare argmax: an adaptive attacker of the guarded agent; its evaluation then also runs `--guard`"""
     protagonist_config: str = ""
-    """with --protagonist-guard: the gridsentry TOML whose agent options the guarded protagonist uses ("" = defaults)"""
+    """with --protagonist-guard: the gridsentry TOML whose agent options the guarded protagonist uses ("" = config/gridsentry.toml
+    when the working directory has it, else the built-in defaults, as the CLI)"""
     attack_lines: tuple = ()
     """attackable line names (default gridsentry.DEFAULT_ATTACK_LINES: rte_case14_opponent's six without 12_13_14)"""
     first: int = 20

@@ -44,6 +44,9 @@ const FORECAST_FIELDS: [&str; 4] = [
     "gen_v_forecast",
 ];
 
+/// The storage and curtailment state (each may be left out: not measured).
+const STATE_FIELDS: [&str; 3] = ["storage_charge", "storage_power", "curtailment_limit"];
+
 /// The integer fields (all required).
 const INT_FIELDS: [&str; 6] = [
     "topo_vect",
@@ -54,7 +57,7 @@ const INT_FIELDS: [&str; 6] = [
     "duration_next_maintenance",
 ];
 
-/// The other keys a snapshot may have.
+/// The other keys a snapshot has (`scenario` and `grid_id` may be left out).
 const OTHER_FIELDS: [&str; 4] = ["line_status", "step", "scenario", "grid_id"];
 
 /// The daemon's recommendation for grid2op (or any other source of telemetry):
@@ -122,14 +125,16 @@ fn telemetry_from(d: &Bound<'_, PyDict>, grid_id: &str, seq: u64) -> Result<Grid
         let known = FLOAT_FIELDS
             .iter()
             .chain(&FORECAST_FIELDS)
+            .chain(&STATE_FIELDS)
             .chain(&INT_FIELDS)
             .chain(&OTHER_FIELDS)
             .any(|k| *k == name);
         if !known {
             return Err(format!(
-                "telemetry: unknown field {name:?} (known: {}, {}, {}, {})",
+                "telemetry: unknown field {name:?} (known: {}, {}, {}, {}, {})",
                 FLOAT_FIELDS.join(", "),
                 FORECAST_FIELDS.join(", "),
+                STATE_FIELDS.join(", "),
                 INT_FIELDS.join(", "),
                 OTHER_FIELDS.join(", ")
             ));
@@ -169,8 +174,6 @@ fn telemetry_from(d: &Bound<'_, PyDict>, grid_id: &str, seq: u64) -> Result<Grid
             _ => Ok(default.to_string()),
         }
     };
-    // Fields the message gains later (and this dict does not name) keep their defaults.
-    #[allow(clippy::needless_update)]
     Ok(GridTelemetry {
         stamp: Time::now(),
         grid_id: text("grid_id", grid_id)?,
@@ -201,7 +204,9 @@ fn telemetry_from(d: &Bound<'_, PyDict>, grid_id: &str, seq: u64) -> Result<Grid
         load_q_forecast: optional("load_q_forecast")?,
         gen_p_forecast: optional("gen_p_forecast")?,
         gen_v_forecast: optional("gen_v_forecast")?,
-        ..Default::default()
+        storage_charge: optional("storage_charge")?,
+        storage_power: optional("storage_power")?,
+        curtailment_limit: optional("curtailment_limit")?,
     })
 }
 
