@@ -154,26 +154,54 @@ const IDF_2023_TABLE_HASH: &str = "7616858d572bcdb3";
 fn storage_and_curtail_entries_are_checked_against_the_grid() {
     let grid = "l2rpn_wcci_2022_dev";
     let env = Env::new(dataset(grid)).expect("env");
-    let renewable = env.gens.iter().position(|g| g.renewable()).expect("a renewable");
-    let thermal = env.gens.iter().position(|g| !g.renewable()).expect("a thermal");
-    let table = |entry: &str| format!(r#"{{"version":1,"grid":"{grid}","actions":[{{"kind":"do_nothing"}},{entry}]}}"#);
+    let renewable = env
+        .gens
+        .iter()
+        .position(|g| g.renewable())
+        .expect("a renewable");
+    let thermal = env
+        .gens
+        .iter()
+        .position(|g| !g.renewable())
+        .expect("a thermal");
+    let table = |entry: &str| {
+        format!(r#"{{"version":1,"grid":"{grid}","actions":[{{"kind":"do_nothing"}},{entry}]}}"#)
+    };
     let check = |text: &str| parse_checked(grid, text, &env.layout, &env.gens, &env.storage);
     let good = check(&table(&format!(
         r#"{{"kind":"storage","unit":6,"mw":-12.0}},{{"kind":"storage","unit":0,"mw":12.0}},{{"kind":"curtail","generator":{renewable},"ratio":0.0}}"#
     )))
     .expect("valid entries load");
-    assert_eq!(
-        good.actions[1],
-        TableAction::Storage { unit: 6, mw: -12.0 }
-    );
+    assert_eq!(good.actions[1], TableAction::Storage { unit: 6, mw: -12.0 });
     for (entry, expect) in [
-        (r#"{"kind":"storage","unit":7,"mw":1.0}"#.to_string(), "entry 1: storage unit 7 (the grid has 7)"),
-        (r#"{"kind":"storage","unit":0,"mw":12.5}"#.to_string(), "entry 1: set_storage of 12.5 MW on storage unit 0 (storage_22_0, max_p_absorb 12 MW)"),
-        (r#"{"kind":"storage","unit":2,"mw":-13.0}"#.to_string(), "max_p_prod 12 MW"),
-        (format!(r#"{{"kind":"curtail","generator":{thermal},"ratio":0.5}}"#), "only renewable generators"),
-        (format!(r#"{{"kind":"curtail","generator":{renewable},"ratio":1.5}}"#), "curtailment to 1.5 of Pmax"),
-        (format!(r#"{{"kind":"curtail","generator":{renewable},"ratio":-0.5}}"#), "entry 1: curtailment to -0.5"),
-        (r#"{"kind":"curtail","generator":62,"ratio":0.5}"#.to_string(), "entry 1: generator 62 (the grid has 62)"),
+        (
+            r#"{"kind":"storage","unit":7,"mw":1.0}"#.to_string(),
+            "entry 1: storage unit 7 (the grid has 7)",
+        ),
+        (
+            r#"{"kind":"storage","unit":0,"mw":12.5}"#.to_string(),
+            "entry 1: set_storage of 12.5 MW on storage unit 0 (storage_22_0, max_p_absorb 12 MW)",
+        ),
+        (
+            r#"{"kind":"storage","unit":2,"mw":-13.0}"#.to_string(),
+            "max_p_prod 12 MW",
+        ),
+        (
+            format!(r#"{{"kind":"curtail","generator":{thermal},"ratio":0.5}}"#),
+            "only renewable generators",
+        ),
+        (
+            format!(r#"{{"kind":"curtail","generator":{renewable},"ratio":1.5}}"#),
+            "curtailment to 1.5 of Pmax",
+        ),
+        (
+            format!(r#"{{"kind":"curtail","generator":{renewable},"ratio":-0.5}}"#),
+            "entry 1: curtailment to -0.5",
+        ),
+        (
+            r#"{"kind":"curtail","generator":62,"ratio":0.5}"#.to_string(),
+            "entry 1: generator 62 (the grid has 62)",
+        ),
     ] {
         let e = check(&table(&entry)).expect_err(&entry).to_string();
         assert!(e.contains(expect), "{e} (expected {expect:?})");

@@ -241,7 +241,11 @@ fn table_storage_and_curtail_entries_step_as_in_grid2op() {
         .filter_map(|s| s.get("entry").and_then(|e| e["kind"].as_str()))
         .collect();
     assert!(kinds.contains(&"storage") && kinds.contains(&"curtail"));
-    assert!(steps.iter().any(|s| s.get("entry").is_some() && s["is_illegal"] == true));
+    assert!(
+        steps
+            .iter()
+            .any(|s| s.get("entry").is_some() && s["is_illegal"] == true)
+    );
     replay_with("table_wcci2022_0", &SCRIPTED_TARGET, table_entry);
 }
 

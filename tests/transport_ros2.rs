@@ -184,7 +184,11 @@ fn recommendation(grid_id: &str, telemetry_seq: u64) -> Recommendation {
     let n_candidates = (telemetry_seq % 4) as usize; // 0..=3, so also an empty list
     let candidates: Vec<Candidate> = (0..n_candidates)
         .map(|i| Candidate {
-            action: action(&mut r, ((i as u64 + telemetry_seq) % 6) as u8, 10 * i as i32 + 3),
+            action: action(
+                &mut r,
+                ((i as u64 + telemetry_seq) % 6) as u8,
+                10 * i as i32 + 3,
+            ),
             probability: [0.1f32, 0.25, 1.0 / 3.0][i % 3],
             simulated_max_rho: r.range(0.3, 1.4),
             simulated_game_over: i == 2,

@@ -183,7 +183,9 @@ fn in_use(args: &ActionsArgs) -> anyhow::Result<ExitCode> {
     let (env, _grid) = crate::node::setup::load_env(&args.dataset)?;
     let table = crate::node::setup::action_table(&env)?;
     let source =
-        if crate::env::stored_tables::stored(&env.base.name, &env.layout, &env.gens, &env.storage).is_some() {
+        if crate::env::stored_tables::stored(&env.base.name, &env.layout, &env.gens, &env.storage)
+            .is_some()
+        {
             "the stored table"
         } else {
             "the default enumeration"

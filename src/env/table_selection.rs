@@ -281,6 +281,30 @@ fn curtail_candidates(env: &Env) -> Vec<TableAction> {
         .collect()
 }
 
+/// The kept pool entries (`chosen`, in pool order) that `unit_of` maps to a unit (substation,
+/// generator), unit by unit in the order they first appear, each unit's entries after `reset`
+/// of it (the entry that undoes them).
+fn grouped_with_reset(
+    chosen: &[usize],
+    pool: &[TableAction],
+    unit_of: impl Fn(&TableAction) -> Option<usize>,
+    reset: impl Fn(usize) -> TableAction,
+) -> Vec<TableAction> {
+    let mut units: Vec<usize> = chosen.iter().filter_map(|&k| unit_of(&pool[k])).collect();
+    units.dedup();
+    let mut out = Vec::new();
+    for unit in units {
+        out.push(reset(unit));
+        out.extend(
+            chosen
+                .iter()
+                .filter(|&&k| unit_of(&pool[k]) == Some(unit))
+                .map(|&k| pool[k].clone()),
+        );
+    }
+    out
+}
+
 /// Choose the reduced table (module comment). `runs` are (chronic, start row, steps) of train
 /// episodes ([`runs_of`]); the opponent installed on `env` attacks during the runs.
 pub fn select(
@@ -428,26 +452,18 @@ pub fn select(
     // The table, in enumeration order.
     chosen.sort_unstable();
     let mut actions = vec![TableAction::DoNothing];
-    let mut subs: Vec<usize> = chosen
-        .iter()
-        .filter_map(|&k| match &pool[k] {
+    actions.extend(grouped_with_reset(
+        &chosen,
+        &pool,
+        |a| match a {
             TableAction::SetSubstation { sub, .. } => Some(*sub),
             _ => None,
-        })
-        .collect();
-    subs.dedup();
-    for &sub in &subs {
-        actions.push(TableAction::SetSubstation {
+        },
+        |sub| TableAction::SetSubstation {
             sub,
             buses: vec![1; layout.sub_info[sub]],
-        });
-        actions.extend(
-            chosen
-                .iter()
-                .filter(|&&k| matches!(&pool[k], TableAction::SetSubstation { sub: s, .. } if *s == sub))
-                .map(|&k| pool[k].clone()),
-        );
-    }
+        },
+    ));
     actions.extend((0..layout.n_line).map(|line| TableAction::Reconnect { line }));
     actions.extend(
         chosen
@@ -460,26 +476,18 @@ pub fn select(
             })
             .map(|&k| pool[k].clone()),
     );
-    let mut curtailed: Vec<usize> = chosen
-        .iter()
-        .filter_map(|&k| match pool[k] {
-            TableAction::Curtail { generator, .. } => Some(generator),
+    actions.extend(grouped_with_reset(
+        &chosen,
+        &pool,
+        |a| match a {
+            TableAction::Curtail { generator, .. } => Some(*generator),
             _ => None,
-        })
-        .collect();
-    curtailed.dedup();
-    for &generator in &curtailed {
-        actions.push(TableAction::Curtail {
+        },
+        |generator| TableAction::Curtail {
             generator,
             ratio: 1.0,
-        });
-        actions.extend(
-            chosen
-                .iter()
-                .filter(|&&k| matches!(pool[k], TableAction::Curtail { generator: g, .. } if g == generator))
-                .map(|&k| pool[k].clone()),
-        );
-    }
+        },
+    ));
     report.seconds = started.elapsed().as_secs_f64();
     Ok((
         ActionTable {

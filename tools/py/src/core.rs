@@ -558,7 +558,9 @@ impl Core {
             None => match cfg
                 .table
                 .is_none()
-                .then(|| stored_tables::stored(&env.base.name, &env.layout, &env.gens, &env.storage))
+                .then(|| {
+                    stored_tables::stored(&env.base.name, &env.layout, &env.gens, &env.storage)
+                })
                 .flatten()
             {
                 Some(stored) => stored.or_else(|e| bad("action_table", e.to_string()))?,
