@@ -1,5 +1,7 @@
 //! `Env`: one L2RPN environment (`Env(config)`, `reset`, `step`, masks, encodings, pickling).
 
+use std::sync::Mutex;
+
 use numpy::PyArray1;
 
 use pyo3::intern;
@@ -12,11 +14,15 @@ use crate::convert::{
     info_dict, parse_step_action, raw_dict, raw_to_observation, runtime_err, value_err,
 };
 use crate::core::{ChronicRef, Core};
+use crate::expert::Expert;
 
 /// One L2RPN environment: `Env(config)`, then `reset()` and `step(action)`.
 #[pyclass(module = "gridsentry._native", name = "Env")]
 pub(crate) struct PyEnv {
     core: Core,
+    /// The greedy expert of `expert_action`, made at its first call (in a mutex: a pyclass is
+    /// `Sync`, the agent's speculation channel is not).
+    expert: Option<Mutex<Expert>>,
 }
 
 impl PyEnv {
@@ -35,6 +41,7 @@ impl PyEnv {
         let v = config_value(config)?;
         Ok(PyEnv {
             core: build_core(py, &v)?,
+            expert: None,
         })
     }
 
@@ -130,6 +137,26 @@ impl PyEnv {
         Ok(PyArray1::from_vec(py, m))
     }
 
+    /// The table index `gridsentry eval --agent greedy` would apply in the current state: the
+    /// daemon's greedy decision (every legal entry simulated above `agent.greedy_rho`, the best
+    /// taken; 0, do nothing, below it) on this state's telemetry snapshot (`expert::Expert`).
+    fn expert_action(&mut self, py: Python<'_>) -> PyResult<usize> {
+        if self.core.chronic.is_none() || self.core.env.is_done() {
+            return Err(runtime_err(
+                "expert_action: the episode is over (or was never started): call reset",
+            ));
+        }
+        let core = &self.core;
+        let expert = self
+            .expert
+            .get_or_insert_with(|| Mutex::new(Expert::new(&core.env, &core.table)));
+        py.detach(|| match expert.get_mut() {
+            Ok(expert) => expert.choose(&core.env),
+            Err(_) => Err("expert_action: an earlier call panicked".to_string()),
+        })
+        .map_err(runtime_err)
+    }
+
     /// The grid2op action dict of table entry `i`.
     fn table_action<'py>(&self, py: Python<'py>, i: i64) -> PyResult<Bound<'py, PyAny>> {
         let id = self.core.check_id(i).map_err(value_err)?;
@@ -142,6 +169,8 @@ impl PyEnv {
             .env
             .set_thermal_limits(&limits)
             .map_err(|e| value_err(e.to_string()))?;
+        // The expert checks snapshots against the limits it was made with.
+        self.expert = None;
         if let Some(m) = self.core.config.as_object_mut() {
             let list = limits
                 .iter()

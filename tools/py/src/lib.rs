@@ -3,6 +3,7 @@
 //! auto-reset. Both are built from a plain config dict (so they can be rebuilt inside Ray actors)
 //! and pickle as that config. Bad input raises ValueError, misuse (step before reset) RuntimeError;
 //! nothing here unwraps user data. One file per class (`env`, `vec_env`, `adversary_env`), the
+//! greedy expert of `Env.expert_action` in `expert`, the
 //! conversions between Python and the crate in `convert`, the config in `config`, the
 //! Python-independent environment in `core`.
 
@@ -11,6 +12,7 @@ mod config;
 mod convert;
 mod core;
 mod env;
+mod expert;
 mod vec_env;
 
 use pyo3::prelude::*;
