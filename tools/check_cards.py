@@ -3,7 +3,7 @@
 `source_evaluation` cells (`gridsentry eval ... --json`) is run again with the current binary and
 the committed files, and its per-episode figures are compared with the card's.
 
-    .venv/bin/python tools/check_cards.py [CARD.json ...] [--bin PATH] [--reward-rtol 1e-9]
+    .venv/bin/python tools/check_cards.py [CARD.json ...] [--bin PATH] [--reward-rtol 1e-9] [--generated]
 
 Default: every card under models/. Per cell one line:
 
@@ -13,7 +13,12 @@ Default: every card under models/. Per cell one line:
 * `FAILED`: the command does not run from a clone: it names a file that git does not track or
   that differs from the committed one, or it exits with an error;
 * `measured against an earlier file`: the cell says (`measured_against`) that another model it
-  names has been replaced since; it is run and its figure now printed, not compared.
+  names has been replaced since; it is run and its figure now printed, not compared;
+* `skipped`: the command names a generated data set (not committed: the card's `generated_data`
+  gives its folder under runs/, the command that makes it and its fingerprint); with
+  `--generated` such a cell is run when the folder is there with that fingerprint (the
+  docs/SCENARIOS.md one: sha256 over the sorted `sha256sum` lines of its chronics' files but
+  generator.json) and FAILED when it is missing or differs.
 
 Exit status 1 when any cell is DIFFERENT or FAILED. A cell that differs on another CPU may come
 from ONNX Runtime's CPU-specific kernels (the float results of a network differ in the last bits, so
@@ -23,6 +28,7 @@ the figures are expected to be identical.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import pathlib
@@ -68,12 +74,13 @@ def compare(stored: list, now: list, rtol: float) -> str | None:
     return None
 
 
-def uncommitted(argv: list[str]) -> str | None:
+def uncommitted(argv: list[str], generated=()) -> str | None:
     """The first argument that names a file in the tree which git does not track, or whose
-    contents differ from the committed ones; None when every named file is committed."""
+    contents differ from the committed ones; None when every named file is committed. The
+    folders of `generated` (checked by fingerprint instead) are left out."""
     for arg in argv:
         path = ROOT / arg
-        if "/" not in arg or not (path.exists() or arg.endswith(".onnx")):
+        if "/" not in arg or not (path.exists() or arg.endswith(".onnx")) or arg.rstrip("/") in generated:
             continue
         tracked = subprocess.run(["git", "ls-files", "--error-unmatch", arg], cwd=ROOT, capture_output=True)
         if tracked.returncode != 0:
@@ -83,13 +90,51 @@ def uncommitted(argv: list[str]) -> str | None:
     return None
 
 
-def run_cell(command: str, binary: pathlib.Path) -> tuple[dict | None, str]:
+def generated_data(card: dict) -> dict:
+    """The card's generated data sets (`generated_data`: path, command, fingerprint) by path."""
+    entries = card.get("generated_data") if isinstance(card, dict) else None
+    return {e["path"].rstrip("/"): e for e in entries or [] if isinstance(e, dict) and isinstance(e.get("path"), str)}
+
+
+_fingerprints: dict[str, str] = {}
+
+
+def fingerprint(folder: pathlib.Path) -> str:
+    """docs/SCENARIOS.md's fingerprint of a generated data set: sha256 of the `sha256sum` lines
+    (`HASH  chronics/...`) of every file under chronics/ but generator.json, sorted by path."""
+    key = str(folder)
+    if key not in _fingerprints:
+        files = sorted(p.relative_to(folder).as_posix() for p in (folder / "chronics").rglob("*")
+                       if p.is_file() and p.name != "generator.json")
+        lines = "".join(f"{hashlib.sha256((folder / f).read_bytes()).hexdigest()}  {f}\n" for f in files)
+        _fingerprints[key] = hashlib.sha256(lines.encode()).hexdigest()
+    return _fingerprints[key]
+
+
+def generated_problem(entry: dict) -> str | None:
+    """None when the generated folder is there with the card's fingerprint, else what is wrong."""
+    folder = ROOT / entry["path"]
+    make = f"make it with: {entry.get('command', '(the card gives no command)')}"
+    if not (folder / "chronics").is_dir():
+        return f"{entry['path']} is missing ({make})"
+    now = fingerprint(folder)
+    want = str(entry.get("fingerprint", ""))
+    if not want or now != want:
+        return f"{entry['path']} has fingerprint {now}, the card's is {want or 'missing'} ({make})"
+    return None
+
+
+def run_cell(command: str, binary: pathlib.Path, generated: dict | None = None) -> tuple[dict | None, str]:
     argv = shlex.split(command)
     if not argv or argv[0] != "gridsentry":
         return None, f"not a gridsentry command: {command!r}"
-    problem = uncommitted(argv[1:])
+    generated = generated or {}
+    problem = uncommitted(argv[1:], generated)
     if problem:
         return None, problem
+    for arg in argv[1:]:
+        if arg.rstrip("/") in generated and (problem := generated_problem(generated[arg.rstrip("/")])):
+            return None, problem
     argv[0] = str(binary)
     p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True)
     if p.returncode != 0:
@@ -100,6 +145,11 @@ def run_cell(command: str, binary: pathlib.Path) -> tuple[dict | None, str]:
         return None, f"output is not one JSON document: {e}"
 
 
+def names_generated(command: str, generated: dict) -> str | None:
+    """The generated data set a command names, if any."""
+    return next((a.rstrip("/") for a in shlex.split(command) if a.rstrip("/") in generated), None)
+
+
 def read_card(path: pathlib.Path) -> tuple[dict | None, str]:
     """(card, "") or (None, what is wrong with the file)."""
     try:
@@ -108,16 +158,24 @@ def read_card(path: pathlib.Path) -> tuple[dict | None, str]:
         return None, f"cannot read the card: {e}"
 
 
-def check(card_path: pathlib.Path, binary: pathlib.Path, rtol: float) -> list[tuple[str, str, str, str]]:
+def check(card_path: pathlib.Path, binary: pathlib.Path, rtol: float,
+          run_generated: bool = False) -> list[tuple[str, str, str, str]]:
     """[(cell, status, detail, command)] for one card; status same / DIFFERENT / FAILED /
-    earlier-file. An unreadable card is one FAILED row."""
+    earlier-file / skipped (generated data, without `run_generated`). An unreadable card is one
+    FAILED row."""
     card, err = read_card(card_path)
     if card is None:
         return [("(card)", "FAILED", err, "")]
+    generated = generated_data(card)
     out = []
     for section, name, cell in cells(card):
         label = f"{section}.{name}"
-        result, err = run_cell(cell["command"], binary)
+        needs = names_generated(cell["command"], generated)
+        if needs and not run_generated:
+            out.append((label, "skipped", f"names the generated data set {needs} (--generated runs it)",
+                        cell["command"]))
+            continue
+        result, err = run_cell(cell["command"], binary, generated)
         if result is None:
             out.append((label, "FAILED", err, cell["command"]))
             continue
@@ -136,6 +194,8 @@ def main(argv=None) -> int:
     ap.add_argument("cards", nargs="*", type=pathlib.Path, help="card files (default: models/**/*.json)")
     ap.add_argument("--bin", type=pathlib.Path, default=DEFAULT_BIN)
     ap.add_argument("--reward-rtol", type=float, default=1e-9)
+    ap.add_argument("--generated", action="store_true",
+                    help="also run the cells on generated data sets (the card's generated_data, under runs/)")
     a = ap.parse_args(argv)
     a.bin = a.bin.resolve()
     if not a.bin.exists():
@@ -145,10 +205,13 @@ def main(argv=None) -> int:
     cards = a.cards or sorted(
         p for p in (ROOT / "models").rglob("*.json") if (c := read_card(p)[0]) is None or any(cells(c))
     )
-    bad = checked = 0
+    bad = checked = skipped = 0
     for card in cards:
-        for label, status, detail, command in check(card, a.bin, a.reward_rtol):
-            checked += 1
+        for label, status, detail, command in check(card, a.bin, a.reward_rtol, a.generated):
+            if status == "skipped":
+                skipped += 1
+            else:
+                checked += 1
             shown = {"earlier-file": "measured against an earlier file"}.get(status, status)
             shown_card = card.relative_to(ROOT) if card.is_relative_to(ROOT) else card
             print(f"{shown_card} {label}: {shown}{': ' + detail if detail else ''}")
@@ -156,10 +219,15 @@ def main(argv=None) -> int:
                 bad += 1
                 if command:
                     print(f"    {command}")
+    skips = f"; {skipped} skipped (generated data: --generated runs them)" if skipped else ""
+    if not checked and skipped:
+        print(f"no cell run: {skipped} skipped (generated data: --generated runs them)")
+        return 0
     if not checked:
         print("no evaluation cell with a command in these cards")
         return 1
-    print(f"{bad} of {checked} cell(s) DIFFERENT or FAILED" if bad else f"every cell reproduces ({checked} cells)")
+    print(f"{bad} of {checked} cell(s) DIFFERENT or FAILED{skips}" if bad
+          else f"every cell reproduces ({checked} cells){skips}")
     return 1 if bad else 0
 
 
