@@ -200,6 +200,15 @@ COMMANDS = {
     "--margins 0,0.05,0.10,0.15 --out docs/results/generated --force --verify 30 --verify-grid2op 30 --pairs 3":
         ("run", f"{P} tools/attack_bound.py --dataset {{tmp}}/gen/rte_case14_realistic --episodes 1 "
                 "--margins 0,0.15 --out {tmp}/bound --verify 1 --verify-grid2op 1 --pairs 1"),
+    # tools/train/README.md: imitate_greedy
+    f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 100 --length 2016 --method days "
+    "--forecast-error --seed 0 --out runs/scenarios/week-csv/l2rpn_wcci_2022_dev":
+        ("run", f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 2 --length 2016 "
+                "--method days --forecast-error --seed 0 --out {tmp}/week-csv/l2rpn_wcci_2022_dev"),
+    f"nice -n 10 {P} tools/train/imitate_greedy.py --max-wall-s 2100 --steps-per-epoch 500 "
+    "--run-dir runs/imitate_greedy_wcci --out models/imitate_greedy_wcci.onnx --force":
+        ("run", f"{P} tools/train/imitate_greedy.py --dataset data/l2rpn_wcci_2022_dev --episode-length 288 "
+                "--epochs 1 --steps-per-epoch 20 --eval-split '' --tensorboard false --run-dir {tmp}/imitate_greedy"),
     # docs/SCENARIOS.md
     f"{BIN} scenarios --dataset data/l2rpn_neurips_2020_track1 --generate 100 --length 2016 --method days "
     "--forecast-error --compress --seed 0 --out runs/scenarios/week/l2rpn_neurips_2020_track1":

@@ -17,8 +17,9 @@ baseline rows measure. Each epoch, top to bottom:
    policy's argmax over the legal actions; every visited state is labelled with the expert's
    action;
 2. the labelled states join the aggregate data set: every state whose label is an action, and a
-   state labelled do-nothing with probability `keep_do_nothing` (weighted by its inverse in the
-   loss, so the objective is that of the whole stream);
+   state labelled do-nothing with probability `keep_do_nothing` (`reweight_do_nothing`: weighted
+   by its inverse in the loss, the objective of the whole stream; by default weight 1, so the rare
+   action states weigh more);
 3. `update_epochs` passes of weighted cross-entropy over the aggregate, the logits of illegal
    actions masked (the expert chooses among the legal ones).
 
@@ -52,33 +53,16 @@ DATASET_FILE = "dataset.npz"
 
 
 @dataclass
-class Args:
-    # run
+class Args(common.AdversaryMixArgs, common.RunControlArgs):
     run_dir: str = "runs/imitate_greedy"
     """metrics.csv, tb/, checkpoint.pt and the aggregate data set (dataset.npz) go here"""
-    out: str = ""
-    """ONNX file to export at the end (default <run_dir>/model.onnx); the card is beside it"""
     model_id: str = ""
     """default imitate_greedy-<grid>-<weights digest>"""
-    seed: int = 1
-    """seeds numpy, torch and the env (episode order, opponent draws)"""
-    threads: int = 1
-    """torch.set_num_threads"""
     resume: str = ""
     """checkpoint to continue from (weights, optimizer, counters, RNGs; the aggregate beside it)"""
     checkpoint_every: int = 5
-    """epochs between checkpoints (and one at the end)"""
-    tensorboard: bool = True
-    """TensorBoard event files under <run_dir>/tb beside metrics.csv"""
     progress: bool = False
-    """a tqdm bar over the epochs"""
-    # stopping: whichever comes first (0 = no limit; at least one must be set)
     epochs: int = 0
-    """stop after this many epochs"""
-    total_steps: int = 0
-    """stop after this many env steps"""
-    max_wall_s: float = 0.0
-    """stop after this much wall time (checked between epochs; the export and evaluation come after)"""
     # env
     dataset: str = "runs/scenarios/week-csv/l2rpn_wcci_2022_dev"
     """grid2op dataset folder (docs/SCENARIOS.md: the generated weeks, plain CSV)"""
@@ -92,18 +76,8 @@ class Args:
     """steps per split episode"""
     chronics: tuple = ()
     """chronic folder names to restrict to (default all)"""
-    max_steps: int = 0
-    """cap on the episode length (0 = the split episode's length)"""
     adversary: str = "none,dataset"
-    """none | random | dataset | FILE.onnx, or a comma-separated mix drawn per episode"""
-    adversary_weights: tuple = ()
-    """weights of the mix (default equal)"""
-    schedule: str = "paper"
-    """the random adversary's schedule (unused by the dataset's own opponent)"""
-    attack_lines: tuple = ()
-    """lines a random adversary attacks (unused by the dataset's own opponent)"""
-    reward: str = "score"
-    """what the episode metrics report (the per-step [0, 1] score); the loss does not use it"""
+    """none | random | dataset (its own opponent) | FILE.onnx, or a comma-separated mix drawn per episode"""
     # DAgger
     steps_per_epoch: int = 1000
     """env steps rolled out (and labelled) per epoch"""
@@ -114,7 +88,10 @@ class Args:
     beta_min: float = 0.0
     """floor of beta"""
     keep_do_nothing: float = 0.2
-    """probability of keeping a state labelled do-nothing (weight 1/p in the loss); action labels are all kept"""
+    """probability of keeping a state labelled do-nothing; the states labelled with an action are all kept"""
+    reweight_do_nothing: bool = False
+    """weigh a kept do-nothing state 1/keep_do_nothing in the loss (the objective of the whole stream); off: every
+    kept state weighs 1, so the rare action states count 1/keep_do_nothing times more than in the stream"""
     max_samples: int = 40000
     """cap on the aggregate (when it is full, a new state replaces a random do-nothing one)"""
     # update
@@ -135,7 +112,10 @@ class Args:
     eval_seed: int = 0
     eval_adversaries: tuple = ("dataset", "none")
     eval_guarded: bool = True
-    """also evaluate the model under the guard (`--guard`) and the greedy expert, same episodes"""
+    """also evaluate the model under the guard (`--guard`) and the greedy expert on the eval split"""
+    eval_guarded_episodes: int = 4
+    """episodes of the guarded model's cells: the first N of the split (the guard's N-1 simulations over the
+    attackable lines make them slow on week-long episodes; the greedy expert's cells run eval_episodes)"""
     eval_chronics: tuple = ()
     """Python-side evaluation on whole chronics (train_common.finish; default none)"""
     notes: str = ""
@@ -189,16 +169,17 @@ def policy_argmax(policy, obs: np.ndarray, mask: np.ndarray) -> int:
     return int(gtrxl.masked_logits(logits, torch.from_numpy(mask)[None]).argmax(-1)[0])
 
 
-def evaluate_export(out: pathlib.Path, args: Args) -> dict:
-    """The guarded model and the greedy expert on the same episodes as `train_common.finish`'s cells."""
-    cells = {}
+def evaluate_export(out: pathlib.Path, args: Args, card: dict, card_path: pathlib.Path):
+    """The guarded model (the first `eval_guarded_episodes`) and the greedy expert on the episodes of
+    `train_common.finish`'s cells, into the card's evaluation (written after each cell)."""
     for adv in args.eval_adversaries:
-        for who, agent, guard in (("model_guarded", None, True), ("greedy_baseline", "greedy", False)):
-            r = common.cli_eval(out, args.dataset, adversary=adv, split=args.eval_split, episodes=args.eval_episodes,
+        for who, agent, guard, episodes in (("model_guarded", None, True, args.eval_guarded_episodes),
+                                            ("greedy_baseline", "greedy", False, args.eval_episodes)):
+            r = common.cli_eval(out, args.dataset, adversary=adv, split=args.eval_split, episodes=episodes,
                                 seed=args.eval_seed, length=args.episode_length, agent=agent, guard=guard,
                                 timeout=7200)
-            cells[f"{args.eval_split}_adversary_{adv}_{who}"] = common.summarize_cli(r)
-    return cells
+            card["evaluation"][f"{args.eval_split}_adversary_{adv}_{who}"] = common.summarize_cli(r)
+            card_path.write_text(json.dumps(card, indent=2) + "\n")
 
 
 def generated_data(args: Args) -> list:
@@ -272,7 +253,8 @@ def train(args: Args) -> dict:
                 agree_on_actions += int(label != 0 and mine == label)
                 new_actions += int(label != 0)
                 keep = label != 0 or np.random.rand() < args.keep_do_nothing
-                if keep and data.add(obs, mask, label, 1.0 if label != 0 else 1.0 / args.keep_do_nothing):
+                weight = 1.0 / args.keep_do_nothing if label == 0 and args.reweight_do_nothing else 1.0
+                if keep and data.add(obs, mask, label, weight):
                     new += 1
             use_expert = label is not None and np.random.rand() < beta
             expert_acted += int(use_expert)
@@ -357,9 +339,9 @@ def train(args: Args) -> dict:
     card = json.loads(card_path.read_text())
     if generated:
         card["generated_data"] = generated
-    if args.eval_split and args.eval_guarded:
-        card["evaluation"].update(evaluate_export(pathlib.Path(result["onnx"]), args))
     card_path.write_text(json.dumps(card, indent=2) + "\n")
+    if args.eval_split and args.eval_guarded:
+        evaluate_export(pathlib.Path(result["onnx"]), args, card, card_path)
     result["evaluation"] = card["evaluation"]
     return result
 

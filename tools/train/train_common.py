@@ -120,7 +120,9 @@ def parse_args(cls, argv=None, description: str | None = None, outputs=None):
 
 
 @dataclasses.dataclass
-class RunArgs:
+class RunControlArgs:
+    """Where a run writes, its seed, resumption and when it stops: the settings of every learner
+    (`RunArgs` adds the env, PPO's batch, the network and the evaluation)."""
     # run
     run_dir: str = "runs"
     """metrics.csv, tb/, checkpoint.pt go here"""
@@ -140,6 +142,10 @@ class RunArgs:
     epochs: int = 2000
     total_steps: int = 0
     max_wall_s: float = 0.0
+
+
+@dataclasses.dataclass
+class RunArgs(RunControlArgs):
     # env
     dataset: str = "data/rte_case14_realistic"
     split: str = "train"
@@ -185,15 +191,13 @@ class PpoLossArgs(RunArgs):
 
 
 @dataclasses.dataclass
-class PpoArgs(PpoLossArgs):
-    """The protagonist PPO runs (ppo.py, ppo_gtrxl.py): the env's adversary mix and reward and the
-    evaluation of the export."""
-    init_from: str = ""
-    """start from these weights (a checkpoint.pt or an exported .onnx with its card); fresh optimizer and counters"""
+class AdversaryMixArgs:
+    """A protagonist's episodes: their length cap, the adversary mix and the reward (ppo.py,
+    ppo_gtrxl.py, imitate_greedy.py; `env_config` and `data_section` read them)."""
     max_steps: int = 0
     """cap on the episode length (0 = to the end of the chronic)"""
     adversary: str = "none"
-    """none | random | FILE.onnx, or a comma-separated mix drawn per episode (e.g. none,random)"""
+    """none | random | dataset | FILE.onnx, or a comma-separated mix drawn per episode (e.g. none,random)"""
     adversary_weights: tuple = ()
     """weights of the mix (default equal), e.g. 1,1"""
     schedule: str = "paper"
@@ -201,6 +205,14 @@ class PpoArgs(PpoLossArgs):
     """lines the random adversary attacks (default the bindings': the 14-bus grids' five; name them on other grids)"""
     reward: str = "score"
     """score: per-step [0, 1] score (0 on game over); redisp: RedispReward × reward_scale"""
+
+
+@dataclasses.dataclass
+class PpoArgs(AdversaryMixArgs, PpoLossArgs):
+    """The protagonist PPO runs (ppo.py, ppo_gtrxl.py): the env's adversary mix and reward and the
+    evaluation of the export."""
+    init_from: str = ""
+    """start from these weights (a checkpoint.pt or an exported .onnx with its card); fresh optimizer and counters"""
     reward_scale: float = 0.01
     anneal_lr: bool = False
     eval_chronics: tuple = ()
