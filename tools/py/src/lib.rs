@@ -1,8 +1,10 @@
 //! `gridsentry._native`: the Python face of the simulator (DESIGN: "tools/py/ the PyO3 crate
 //! exposing the simulator"). `Env` is one environment, `VecEnv` n of them stepped together with
-//! auto-reset, `Advisor` the daemon's decision code (telemetry in, recommendation out). Both are built from a plain config dict (so they can be rebuilt inside Ray actors)
-//! and pickle as that config. Bad input raises ValueError, misuse (step before reset) RuntimeError;
-//! nothing here unwraps user data. One file per class (`env`, `vec_env`, `adversary_env`, `daemon`), the
+//! auto-reset, `Advisor` the daemon's decision code (telemetry in, recommendation out). They are
+//! built from a plain config dict (so they can be rebuilt inside Ray actors) and pickle as that
+//! config. Bad input raises ValueError, misuse (step before reset) RuntimeError; nothing here
+//! unwraps user data. One file per class (`env`, `vec_env`, `adversary_env`, `daemon`), the
+//! greedy expert of `Env.expert_action` in `expert`, the
 //! conversions between Python and the crate in `convert`, the config in `config`, the
 //! Python-independent environment in `core`.
 
@@ -12,6 +14,7 @@ mod convert;
 mod core;
 mod daemon;
 mod env;
+mod expert;
 mod vec_env;
 
 use pyo3::prelude::*;
