@@ -144,7 +144,7 @@ fn stored_tables_fit_their_grids() {
 const TRACK1_TABLE_HASH: &str = "2fe3d1cbd16b936b";
 const ICAPS_TABLE_HASH: &str = "97ff2320e1792888";
 const WCCI_2022_TABLE_HASH: &str = "96af8ada8e2c7adb";
-const IDF_2023_TABLE_HASH: &str = "7616858d572bcdb3";
+const IDF_2023_TABLE_HASH: &str = "a381d207d555a585";
 
 /// Storage and curtailment entries are checked against the 118-bus grid's units when a table is
 /// loaded: an unknown unit, a power beyond max_p_absorb (charge) or max_p_prod (discharge), a
