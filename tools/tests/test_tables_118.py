@@ -4,7 +4,7 @@ by gridsentry's own conversion as tools/grid2op_score.py gets it (`TableAction::
 bindings), is an action grid2op
 builds without an exception, finds unambiguous, and plays from the first state of the dataset's
 first chronic (`obs.simulate`, the dataset's own game rules: `RulesByArea` on idf_2023) without
-declaring it illegal or ambiguous. The tables hold storage and curtailment entries (the selection's
+declaring it illegal or ambiguous. The wcci table holds storage and curtailment entries (the selection's
 pool has them on these grids); their grid2op forms carry exactly the entry's unit and value."""
 import pathlib
 import sys
