@@ -218,6 +218,14 @@ COMMANDS = {
     "--forecast-error --compress --seed 0 --out runs/scenarios/week/l2rpn_wcci_2022_dev":
         ("run", f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 2 --length 2016 "
                 "--method days --forecast-error --compress --seed 0 --out {tmp}/week/l2rpn_wcci_2022_dev"),
+    f"{BIN} scenarios --dataset data/l2rpn_icaps_2021 --generate 100 --length 2016 --method days "
+    "--forecast-error --compress --seed 0 --out runs/scenarios/week/l2rpn_icaps_2021":
+        ("run", f"{BIN} scenarios --dataset data/l2rpn_icaps_2021 --generate 2 --length 2016 "
+                "--method days --forecast-error --compress --seed 0 --out {tmp}/week/l2rpn_icaps_2021"),
+    f"{BIN} scenarios --dataset data/l2rpn_idf_2023 --generate 100 --length 2016 --method days "
+    "--forecast-load-sigma 0.0226 --compress --seed 0 --out runs/scenarios/week/l2rpn_idf_2023":
+        ("run", f"{BIN} scenarios --dataset data/l2rpn_idf_2023 --generate 1 --length 2016 "
+                "--method days --forecast-load-sigma 0.0226 --compress --seed 0 --out {tmp}/week/l2rpn_idf_2023"),
     f"{BIN} scenarios --dataset runs/scenarios/week/l2rpn_neurips_2020_track1 --length 2016 --split test":
         ("run", f"{BIN} scenarios --dataset {{tmp}}/week/l2rpn_neurips_2020_track1 --length 2016 --split test"),
 }
