@@ -159,6 +159,20 @@ impl Expect {
     }
 }
 
+/// An array a snapshot may leave empty: otherwise `n` finite values.
+fn check_optional(name: &str, v: &[f64], n: usize) -> Result<(), Reject> {
+    if !v.is_empty() && v.len() != n {
+        return Err(reject(
+            "wrong_length",
+            format!("{name} has {} values, the grid has {n}", v.len()),
+        ));
+    }
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(k) => Err(reject("non_finite", format!("{name}[{k}] is {}", v[k]))),
+        None => Ok(()),
+    }
+}
+
 /// Check a snapshot and turn it into the environment's observation (rho from a_or and the
 /// thermal limits). Forecast arrays must be empty or complete; the physical checks of
 /// `node::plausibility` come last.
@@ -214,15 +228,7 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
         ));
     }
     for (name, v, n) in &forecasts {
-        if !v.is_empty() && v.len() != *n {
-            return Err(reject(
-                "wrong_length",
-                format!("{name} has {} values, the grid has {n}", v.len()),
-            ));
-        }
-        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-            return Err(reject("non_finite", format!("{name}[{k}] is {}", v[k])));
-        }
+        check_optional(name, v, *n)?;
     }
     // Storage and curtailment state: empty (not measured: the daemon's simulations then start
     // from every unit's initial charge and no curtailment) or complete.
@@ -250,15 +256,7 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
         ),
     ];
     for (name, v, n, lo, hi) in &state {
-        if !v.is_empty() && v.len() != *n {
-            return Err(reject(
-                "wrong_length",
-                format!("{name} has {} values, the grid has {n}", v.len()),
-            ));
-        }
-        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-            return Err(reject("non_finite", format!("{name}[{k}] is {}", v[k])));
-        }
+        check_optional(name, v, *n)?;
         if let Some(k) = v.iter().position(|x| x < lo || x > hi) {
             return Err(reject(
                 "bad_value",
