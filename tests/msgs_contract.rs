@@ -393,6 +393,8 @@ fn message_heads_decode_from_full_payloads() {
         storage_charge: vec![2.0; 2],
         storage_power: vec![-0.5; 2],
         curtailment_limit: vec![1.0; 12],
+        curtailment_mw: vec![0.0; 12],
+        gen_p_delta: vec![0.0; 12],
         ..Default::default()
     };
     let bytes = msgs::to_cdr(&t).expect("encode");

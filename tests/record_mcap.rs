@@ -129,6 +129,8 @@ fn telemetry(step: u32, ns: u64, n_line: usize) -> GridTelemetry {
         storage_charge: vec![3.5],
         storage_power: vec![-1.25],
         curtailment_limit: vec![1.0, 0.5],
+        curtailment_mw: vec![0.0, 12.5],
+        gen_p_delta: vec![-0.75, 0.0],
     }
 }
 

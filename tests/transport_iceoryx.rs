@@ -163,6 +163,8 @@ fn telemetry(i: u64, tag: &str) -> GridTelemetry {
         storage_charge: Vec::new(),
         storage_power: Vec::new(),
         curtailment_limit: Vec::new(),
+        curtailment_mw: Vec::new(),
+        gen_p_delta: Vec::new(),
     }
 }
 

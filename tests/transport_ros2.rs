@@ -130,6 +130,8 @@ fn telemetry(grid_id: &str, seq: u64) -> GridTelemetry {
         storage_charge: Vec::new(),
         storage_power: Vec::new(),
         curtailment_limit: Vec::new(),
+        curtailment_mw: Vec::new(),
+        gen_p_delta: Vec::new(),
     }
 }
 

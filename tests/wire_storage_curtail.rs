@@ -249,3 +249,78 @@ fn the_daemon_simulates_from_the_telemetrys_storage_and_curtailment_state() {
     let e = validate(&bad, &Expect::of(&env, GRID)).expect_err("refused");
     assert!(e.detail.contains("curtailment_limit[0]"), "{e:?}");
 }
+
+/// With a curtailment in force, the MW it removed in the observed step cross the wire
+/// (`GridTelemetry.curtailment_mw`) and the daemon's simulation of the next step balances only
+/// the change of curtailed MW, as the simulator does: generator P within 1e-6 MW. Before the
+/// telemetry carried them, the daemon took the whole curtailment as new and made the
+/// dispatchable generators compensate it a second time.
+#[test]
+fn the_daemon_simulates_the_next_step_under_a_standing_curtailment() {
+    use gridsentry::env::Action;
+    use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
+    use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
+
+    let mut env = Env::new(dataset(GRID)).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let obs = env.observation().clone();
+    let generator = (0..env.gens.len())
+        .filter(|&g| env.gens[g].renewable())
+        .max_by(|&a, &b| obs.gen_p[a].total_cmp(&obs.gen_p[b]))
+        .expect("a renewable generator");
+    let ratio = 0.5 * obs.gen_p[generator] / env.gens[generator].pmax_mw;
+    assert!(obs.gen_p[generator] > 10.0, "{} MW", obs.gen_p[generator]);
+    let curtail = TableAction::Curtail { generator, ratio }.to_action(&env.layout);
+    let nothing = Action::do_nothing(&env.layout);
+    for action in [&curtail, &nothing] {
+        let r = env.step(action).expect("step");
+        assert!(!r.done && !r.info.is_ambiguous, "{:?}", r.info);
+    }
+    let obs = env.observation().clone();
+    assert!(
+        obs.curtailment_mw[generator] > 5.0,
+        "the limit removes {} MW",
+        obs.curtailment_mw[generator]
+    );
+
+    let t = telemetry_from_env(&env, GRID, 9);
+    assert_eq!(t.curtailment_mw, obs.curtailment_mw);
+    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
+    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
+    assert_eq!(seen.curtailment_mw, obs.curtailment_mw);
+
+    let want = env.clone().simulate(&nothing).expect("simulate");
+    let mut daemon = Env::new(dataset(GRID)).expect("env");
+    daemon
+        .restore_live(&seen, forecast_of(&t))
+        .expect("restore");
+    let got = daemon.simulate(&nothing).expect("simulate");
+    let (want, got) = (
+        want.obs.expect("the simulator: no game over"),
+        got.obs.expect("the daemon: no game over"),
+    );
+    for (k, (g, w)) in got.gen_p.iter().zip(&want.gen_p).enumerate() {
+        assert!((g - w).abs() < 1e-6, "generator {k}: {g} vs {w} MW");
+    }
+    for (k, (g, w)) in got
+        .curtailment_mw
+        .iter()
+        .zip(&want.curtailment_mw)
+        .enumerate()
+    {
+        assert!(
+            (g - w).abs() < 1e-6,
+            "generator {k}: curtailed {g} vs {w} MW"
+        );
+    }
+
+    // A negative curtailment beyond float noise is refused, naming the field.
+    let mut bad = t.clone();
+    bad.curtailment_mw[generator] = -1.0;
+    let e = validate(&bad, &Expect::of(&env, GRID)).expect_err("refused");
+    assert_eq!(e.code, "bad_value", "{e:?}");
+    assert!(
+        e.detail.contains(&format!("curtailment_mw[{generator}]")),
+        "{e:?}"
+    );
+}

@@ -92,10 +92,12 @@ def telemetry_from_grid2op(obs, scenario: str = "") -> dict:
     observation: the measured state, cooldowns, overflow counters and maintenance, and the
     forecast grid2op's own `obs.simulate` uses for the next step (`get_forecast_arrays()` row 1:
     load P and Q, the chronic's generator P, generator V in kV; without forecasts, none: the
-    daemon then assumes persistence), and the storage units' charge and power and the generators'
-    curtailment limits, so that the daemon simulates from the grid's real storage state."""
+    daemon then assumes persistence), and the storage units' charge and power, the generators'
+    curtailment limits and the MW they removed this step (`obs.curtailment_mw`), and the
+    generators' P beyond their setpoints (`obs.gen_p_delta`: the slack's losses), so that the
+    daemon simulates from the grid's real storage, curtailment and setpoint state."""
     t = {k: np.asarray(getattr(obs, RAW_FIELDS.get(k, k))) for k in TELEMETRY_FIELDS}
-    for k in ("storage_charge", "storage_power", "curtailment_limit"):
+    for k in ("storage_charge", "storage_power", "curtailment_limit", "curtailment_mw", "gen_p_delta"):
         t[k] = np.asarray(getattr(obs, k), float)
     t["step"] = int(obs.current_step)
     t["scenario"] = scenario

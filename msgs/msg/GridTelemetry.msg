@@ -39,3 +39,12 @@ float64[] storage_charge
 float64[] storage_power
 # Curtailment limit per generator, as a ratio of Pmax (1 = none; empty = none anywhere).
 float64[] curtailment_limit
+# MW the curtailment in force removed from each generator in this step (grid2op's
+# obs.curtailment_mw: the chronic's P before the limit minus the P produced; 0 where none; empty =
+# not measured: none). With curtailment_limit it tells the next step's balancing how much of the
+# curtailment the generators already compensate.
+float64[] curtailment_mw
+# Each generator's P minus its setpoint (grid2op's obs.gen_p_delta: the slack's share of the
+# losses; 0 elsewhere; empty = not measured: 0). The setpoint gen_p - gen_p_delta is what the
+# next step's ramps and balancing start from.
+float64[] gen_p_delta

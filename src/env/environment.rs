@@ -85,6 +85,13 @@ pub struct Observation {
     /// renewable generators.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub curtailment_limit: Vec<f64>,
+    /// MW the curtailment removed from each generator this step (grid2op's `curtailment_mw`:
+    /// the chronic's P before the limit minus after it; 0 where none is in force).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub curtailment_mw: Vec<f64>,
+    /// Each generator's P minus its setpoint (grid2op's `gen_p_delta`: the slack's share of
+    /// the losses).
+    pub gen_p_delta: Vec<f64>,
 }
 
 clone_reusing!(Observation {
@@ -113,6 +120,8 @@ clone_reusing!(Observation {
     storage_charge,
     storage_power,
     curtailment_limit,
+    curtailment_mw,
+    gen_p_delta,
 });
 
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -521,7 +530,11 @@ impl Env {
     /// statuses, dispatch, cooldowns and overflow counters from `obs`; the injections of the next
     /// step from `forecast` (load P, load Q, chronic generator P without redispatch, generator
     /// V in kV), or the current ones (persistence) when `None`. The chronic generator P of the
-    /// current step is taken as `gen_p − actual_dispatch`. No maintenance or hazard is known.
+    /// current step is taken as `gen_p − gen_p_delta − actual_dispatch` (the setpoint without the
+    /// redispatch, after the curtailment in force; `gen_p_delta` 0 when not given); the
+    /// storage units' charge and power, the curtailment limits and the MW they removed come from
+    /// `obs` where it carries them (the next step's balancing measures its changes from them;
+    /// persistence keeps the P before curtailment). No maintenance or hazard is known.
     pub fn restore_live(
         &mut self,
         obs: &Observation,
@@ -556,12 +569,26 @@ impl Env {
             obs.time_before_cooldown_sub.len(),
             lay.n_sub,
         )?;
-        let chronic_p: Vec<f64> = obs
-            .gen_p
-            .iter()
-            .zip(&obs.actual_dispatch)
-            .map(|(p, d)| p - d)
+        // The chronic P after the curtailment in force (the observed step's setpoints without
+        // the redispatch), and before it: what persists when no forecast is given.
+        let losses = |g: usize| obs.gen_p_delta.get(g).copied().unwrap_or(0.0);
+        if !obs.gen_p_delta.is_empty() {
+            check("gen_p_delta", obs.gen_p_delta.len(), lay.n_gen)?;
+        }
+        let chronic_p: Vec<f64> = (0..lay.n_gen)
+            .map(|g| obs.gen_p[g] - losses(g) - obs.actual_dispatch[g])
             .collect();
+        let measured_curtailment =
+            obs.curtailment_limit.len() == lay.n_gen && obs.curtailment_mw.len() == lay.n_gen;
+        let before_curtailment: Vec<f64> = if measured_curtailment {
+            chronic_p
+                .iter()
+                .zip(&obs.curtailment_mw)
+                .map(|(p, c)| p + c)
+                .collect()
+        } else {
+            chronic_p.clone()
+        };
         let (next_lp, next_lq, next_gp, next_gv) = match forecast {
             Some([lp, lq, gp, gv]) => {
                 check("load_p forecast", lp.len(), lay.n_load)?;
@@ -573,7 +600,7 @@ impl Env {
             None => (
                 obs.load_p.clone(),
                 obs.load_q.clone(),
-                chronic_p.clone(),
+                before_curtailment,
                 obs.gen_v.clone(),
             ),
         };
@@ -627,8 +654,7 @@ impl Env {
         }
         if obs.curtailment_limit.len() == lay.n_gen {
             self.dispatch
-                .curtail_limit
-                .clone_from(&obs.curtailment_limit);
+                .restore_curtailment(&obs.curtailment_limit, &obs.curtailment_mw);
         }
         self.dispatch.target = obs.target_dispatch.clone();
         self.dispatch.actual = obs.actual_dispatch.clone();

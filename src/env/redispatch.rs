@@ -44,6 +44,9 @@ pub struct DispatchState {
     amount_storage: f64,
     /// Curtailment limit per generator, ratio of Pmax (1 = not curtailed), kept until changed.
     pub curtail_limit: Vec<f64>,
+    /// MW the curtailment removes from each generator this step (≥ 0; grid2op's
+    /// `curtailment_mw`).
+    pub curtailed_mw: Vec<f64>,
     /// MW the curtailment removes this step (≤ 0) and its change since the previous step
     /// (grid2op's `_sum_curtailment_mw_prev` / `_sum_curtailment_mw`).
     sum_curtailment_prev: f64,
@@ -61,6 +64,7 @@ clone_reusing!(DispatchState {
     amount_storage_prev,
     amount_storage,
     curtail_limit,
+    curtailed_mw,
     sum_curtailment_prev,
     sum_curtailment,
 });
@@ -75,6 +79,11 @@ pub enum DispatchOutcome {
 }
 
 const TOL: f64 = 0.01;
+
+/// Whether a curtailment limit is in force (grid2op's `abs(limit - 1) >= 1e-7`).
+fn is_curtailed(limit: f64) -> bool {
+    (limit - 1.0).abs() >= 1e-7
+}
 
 impl DispatchState {
     /// The state at reset (grid2op's `StorageModule.reset`, `CurtailmentModule.reset`): each
@@ -95,6 +104,7 @@ impl DispatchState {
             amount_storage_prev: 0.0,
             amount_storage: 0.0,
             curtail_limit: vec![1.0; n_gen],
+            curtailed_mw: vec![0.0; n_gen],
             sum_curtailment_prev: 0.0,
             sum_curtailment: 0.0,
         }
@@ -107,6 +117,26 @@ impl DispatchState {
         self.storage_prev_charge.clone_from_slice(charge);
         self.storage_power.clone_from_slice(power);
         self.amount_storage_prev = power.iter().sum();
+    }
+
+    /// A live state's curtailment (`Env::restore_live`): the limits in force and the MW they
+    /// removed from each generator in the observed step (empty: not measured, taken as none),
+    /// from which the next step's change of curtailed MW is measured (grid2op's
+    /// `sum_curtailment_mw_prev`: the sum over the curtailed generators of P after the limit
+    /// minus P before it).
+    pub fn restore_curtailment(&mut self, limit: &[f64], removed_mw: &[f64]) {
+        self.curtail_limit.clone_from_slice(limit);
+        self.curtailed_mw.iter_mut().for_each(|x| *x = 0.0);
+        self.sum_curtailment_prev = 0.0;
+        if removed_mw.len() == limit.len() {
+            self.curtailed_mw.clone_from_slice(removed_mw);
+            self.sum_curtailment_prev = -limit
+                .iter()
+                .zip(removed_mw)
+                .filter(|(l, _)| is_curtailed(**l))
+                .map(|(_, mw)| mw)
+                .sum::<f64>();
+        }
     }
 
     /// This step's storage action (MW per unit, load convention), as grid2op's
@@ -183,10 +213,10 @@ impl DispatchState {
         gens: &[GenCharacteristics],
     ) -> Option<Vec<f64>> {
         let modifies = action.iter().any(|&r| r != -1.0);
-        let curtailed = |limit: f64| (limit - 1.0).abs() >= 1e-7;
-        if !(modifies || self.curtail_limit.iter().any(|&l| curtailed(l))) {
+        if !(modifies || self.curtail_limit.iter().any(|&l| is_curtailed(l))) {
             self.sum_curtailment = -self.sum_curtailment_prev;
             self.sum_curtailment_prev = 0.0;
+            self.curtailed_mw.iter_mut().for_each(|x| *x = 0.0);
             return None;
         }
         for (g, &r) in action.iter().enumerate() {
@@ -195,15 +225,13 @@ impl DispatchState {
             }
         }
         let mut removed = 0.0;
-        let limited: Vec<f64> = new_p
-            .iter()
-            .enumerate()
-            .map(|(g, &p)| {
-                let after = self.curtailed_p(g, p, gens);
-                removed += after - p;
-                after
-            })
-            .collect();
+        let mut limited = Vec::with_capacity(new_p.len());
+        for (g, &p) in new_p.iter().enumerate() {
+            let after = self.curtailed_p(g, p, gens);
+            removed += after - p;
+            self.curtailed_mw[g] = p - after;
+            limited.push(after);
+        }
         self.sum_curtailment = removed - self.sum_curtailment_prev;
         self.sum_curtailment_prev = removed;
         Some(limited)
@@ -212,7 +240,7 @@ impl DispatchState {
     /// The chronic P of generator `g` after its curtailment limit.
     pub fn curtailed_p(&self, g: usize, p: f64, gens: &[GenCharacteristics]) -> f64 {
         let limit = self.curtail_limit[g];
-        if (limit - 1.0).abs() >= 1e-7 {
+        if is_curtailed(limit) {
             p.min(gens[g].pmax_mw * limit)
         } else {
             p

@@ -114,6 +114,8 @@ pub struct GridTelemetry {
     pub storage_charge: Vec<f64>,
     pub storage_power: Vec<f64>,
     pub curtailment_limit: Vec<f64>,
+    pub curtailment_mw: Vec<f64>,
+    pub gen_p_delta: Vec<f64>,
 }
 
 /// The leading fields of a `GridTelemetry`, in its order, down to `line_status`. CDR is read in

@@ -91,6 +91,8 @@ pub fn telemetry_from_env(env: &Env, grid_id: &str, seq: u64) -> GridTelemetry {
         storage_charge: o.storage_charge.clone(),
         storage_power: o.storage_power.clone(),
         curtailment_limit: o.curtailment_limit.clone(),
+        curtailment_mw: o.curtailment_mw.clone(),
+        gen_p_delta: o.gen_p_delta.clone(),
     }
 }
 
@@ -158,6 +160,11 @@ impl Expect {
         }
     }
 }
+
+/// How far below 0 a snapshot's curtailed MW may be: grid2op's `curtailment_mw` is the chronic's
+/// P minus the P the backend returns, both float32, so an uncurtailed renewable may show a few
+/// ulps of negative curtailment.
+const CURTAILMENT_MW_SLACK: f64 = 1e-3;
 
 /// An array a snapshot may leave empty: otherwise `n` finite values.
 fn check_optional(name: &str, v: &[f64], n: usize) -> Result<(), Reject> {
@@ -230,9 +237,10 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
     for (name, v, n) in &forecasts {
         check_optional(name, v, *n)?;
     }
-    // Storage and curtailment state: empty (not measured: the daemon's simulations then start
-    // from every unit's initial charge and no curtailment) or complete.
-    let state: [(&str, &[f64], usize, f64, f64); 3] = [
+    // Storage, curtailment and setpoint state: empty (not measured: the daemon's simulations
+    // then start from every unit's initial charge, no curtailment and the measured P as the
+    // setpoints) or complete.
+    let state: [(&str, &[f64], usize, f64, f64); 5] = [
         (
             "storage_charge",
             &t.storage_charge,
@@ -253,6 +261,20 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
             want.n_gen,
             0.0,
             1.0,
+        ),
+        (
+            "curtailment_mw",
+            &t.curtailment_mw,
+            want.n_gen,
+            -CURTAILMENT_MW_SLACK,
+            f64::MAX,
+        ),
+        (
+            "gen_p_delta",
+            &t.gen_p_delta,
+            want.n_gen,
+            f64::MIN,
+            f64::MAX,
         ),
     ];
     for (name, v, n, lo, hi) in &state {
@@ -357,6 +379,8 @@ pub fn validate(t: &GridTelemetry, want: &Expect) -> Result<Observation, Reject>
         storage_charge: t.storage_charge.clone(),
         storage_power: t.storage_power.clone(),
         curtailment_limit: t.curtailment_limit.clone(),
+        curtailment_mw: t.curtailment_mw.clone(),
+        gen_p_delta: t.gen_p_delta.clone(),
     })
 }
 

@@ -180,6 +180,13 @@ impl Env {
             }),
         );
         refill(&mut o.gen_p, s.gens.iter().map(|g| g.p_mw));
+        refill(
+            &mut o.gen_p_delta,
+            s.gens
+                .iter()
+                .zip(&self.net.gens)
+                .map(|(r, g)| r.p_mw - g.p_mw),
+        );
         refill(&mut o.gen_q, s.gens.iter().map(|g| g.q_mvar));
         refill(&mut o.gen_v, s.gens.iter().map(|g| g.v_kv));
         refill(&mut o.load_p, self.net.loads.iter().map(|l| l.p_mw));
@@ -188,6 +195,7 @@ impl Env {
         o.storage_charge.clone_from(&self.dispatch.storage_charge);
         o.storage_power.clone_from(&self.dispatch.storage_power);
         o.curtailment_limit.clone_from(&self.dispatch.curtail_limit);
+        o.curtailment_mw.clone_from(&self.dispatch.curtailed_mw);
         o.target_dispatch.clone_from(&self.dispatch.target);
         if !reset {
             o.timestep_overflow.clone_from(&self.timestep_overflow);

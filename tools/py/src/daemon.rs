@@ -45,7 +45,13 @@ const FORECAST_FIELDS: [&str; 4] = [
 ];
 
 /// The storage and curtailment state (each may be left out: not measured).
-const STATE_FIELDS: [&str; 3] = ["storage_charge", "storage_power", "curtailment_limit"];
+const STATE_FIELDS: [&str; 5] = [
+    "storage_charge",
+    "storage_power",
+    "curtailment_limit",
+    "curtailment_mw",
+    "gen_p_delta",
+];
 
 /// The integer fields (all required).
 const INT_FIELDS: [&str; 6] = [
@@ -207,6 +213,8 @@ fn telemetry_from(d: &Bound<'_, PyDict>, grid_id: &str, seq: u64) -> Result<Grid
         storage_charge: optional("storage_charge")?,
         storage_power: optional("storage_power")?,
         curtailment_limit: optional("curtailment_limit")?,
+        curtailment_mw: optional("curtailment_mw")?,
+        gen_p_delta: optional("gen_p_delta")?,
     })
 }
 
