@@ -81,6 +81,8 @@ fn grid_info(ns: u64) -> GridInfo {
         gen_max_ramp_down: vec![5.0, 10.0],
         gen_redispatchable: vec![true, false],
         attackable_lines: vec![1, 2, 4],
+        n_storage: 1,
+        gen_renewable: vec![false, true],
     }
 }
 
@@ -413,9 +415,13 @@ fn every_message_type_decodes_in_python_and_summarizes() {
         "fields": [
             {"topic": topics::GRID_INFO, "index": 0, "field": "line_names", "value": grid_info(0).line_names},
             {"topic": topics::GRID_INFO, "index": 0, "field": "thermal_limits", "value": grid_info(0).thermal_limits},
+            {"topic": topics::GRID_INFO, "index": 0, "field": "n_storage", "value": 1},
+            {"topic": topics::GRID_INFO, "index": 0, "field": "gen_renewable", "value": [false, true]},
             {"topic": topics::GRID_INFO, "index": 0, "field": "gen_redispatchable", "value": [true, false]},
             {"topic": topics::TELEMETRY, "index": 3, "field": "a_or", "value": t3.a_or, "tol": 1e-12},
             {"topic": topics::TELEMETRY, "index": 3, "field": "topo_vect[5]", "value": 2},
+            {"topic": topics::TELEMETRY, "index": 3, "field": "curtailment_mw", "value": [0.0, 12.5]},
+            {"topic": topics::TELEMETRY, "index": 3, "field": "gen_p_delta", "value": [-0.75, 0.0]},
             {"topic": topics::TELEMETRY, "index": 4, "field": "line_status", "value": [true, true, false, true, true, true]},
             {"topic": topics::TELEMETRY, "index": 0, "field": "_publish_time", "value": first_tele.stamp().nanos()},
             {"topic": topics::TELEMETRY, "index": 0, "field": "_log_time", "value": log_time(first_tele)},
@@ -1041,9 +1047,10 @@ fn recover_dir_completes_an_interrupted_swap() {
     let bytes = std::fs::read(&good).unwrap();
     let dir = scratch("swap");
     // A crash between keeping the original and renaming the copy into place (the rename
-    // fallback), and the temp file of a recovery that was interrupted.
+    // fallback), and the temp file of a recovery that was interrupted. Cut in the data: the
+    // summary section (each schema's text again) is more than a quarter of this small log.
     let kept = dir.join("a.mcap.unfinished");
-    std::fs::write(&kept, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    std::fs::write(&kept, &bytes[..bytes.len() / 2]).unwrap();
     std::fs::write(dir.join("b.mcap.recover-tmp"), b"half a copy").unwrap();
     let d = recover_dir(&dir).unwrap();
     assert_eq!(d.stale_temps_removed, 1);
@@ -1051,7 +1058,7 @@ fn recover_dir_completes_an_interrupted_swap() {
     let r = &d.recovered[0];
     assert_eq!(r.output, dir.join("a.mcap"));
     assert_eq!(r.original_kept.as_deref(), Some(kept.as_path()));
-    assert!(r.messages > 0 && r.messages < 60 && r.truncated);
+    assert!(r.messages > 0 && r.messages < 60 && r.truncated, "{r:?}");
     assert!(is_finished(&dir.join("a.mcap")).unwrap());
     assert!(kept.exists() && !dir.join("b.mcap.recover-tmp").exists());
     let again = recover_dir(&dir).unwrap();

@@ -10,6 +10,7 @@ use gridsentry::env::Env;
 use gridsentry::env::action_table::{ActionTable, TableAction};
 use gridsentry::msgs::{GridAction, Message, Recommendation, Time, action_kind, reason, topics};
 use gridsentry::node::core::action_from_wire;
+use gridsentry::node::telemetry::grid_info;
 use gridsentry::policy::agent::{Agent, AgentOptions, Brain};
 use gridsentry::record::{RecorderConfig, RecorderHandle, read_log};
 use serde_json::json;
@@ -61,6 +62,9 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
     let dir = common::scratch("wire_storage_curtail", "log");
     let handle = RecorderHandle::spawn(RecorderConfig::new(&dir), 16).expect("recorder");
     let path = handle.current_file().expect("a log file");
+    // The grid's description, with the lengths a subscriber checks set_storage and curtail by.
+    let info = grid_info(&env, GRID, &agent.table.table.hash(), &[]);
+    assert!(handle.record_message(&Message::GridInfo(info), 1_699_999_999_000_000_000));
     let msgs: Vec<Message> = [&storage, &curtail]
         .iter()
         .enumerate()
@@ -87,10 +91,22 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
     let mut curtail_wire = vec![-1.0; n_gen];
     curtail_wire[renewable] = 0.5;
     let rec = topics::RECOMMENDATION;
+    let gi = topics::GRID_INFO;
+    // grid2op's own flags and storage units (the wcci 2022 fixtures' header, written by
+    // tools/reference/make_wcci2022_fixtures.py).
+    let (header, _) = common::read_bz2_fixture("wcci2022", "dn_wcci2022_0");
+    let n_storage_g2op = header["name_storage"]
+        .as_array()
+        .expect("name_storage")
+        .len();
+    assert_eq!(n_storage_g2op, n_storage);
     let expect = json!({
-        "counts": {rec: 2},
-        "types": {rec: "gridsentry_msgs/msg/Recommendation"},
+        "counts": {rec: 2, gi: 1},
+        "types": {rec: "gridsentry_msgs/msg/Recommendation", gi: "gridsentry_msgs/msg/GridInfo"},
         "fields": [
+            {"topic": gi, "index": 0, "field": "n_storage", "value": n_storage_g2op},
+            {"topic": gi, "index": 0, "field": "gen_renewable", "value": header["gen_renewable"]},
+            {"topic": gi, "index": 0, "field": "n_gen", "value": n_gen},
             {"topic": rec, "index": 0, "field": "action.kind", "value": action_kind::STORAGE},
             {"topic": rec, "index": 0, "field": "action.set_storage", "value": storage_wire},
             {"topic": rec, "index": 0, "field": "action.curtail", "value": []},
@@ -111,8 +127,9 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
 
     let back: Vec<GridAction> = read_log(&path)
         .expect("our reader")
-        .map(|m| match m.expect("a message").decode().expect("decodes") {
-            Message::Recommendation(r) => r.action,
+        .filter_map(|m| match m.expect("a message").decode().expect("decodes") {
+            Message::Recommendation(r) => Some(r.action),
+            Message::GridInfo(_) => None,
             other => panic!("unexpected {other:?}"),
         })
         .collect();

@@ -32,3 +32,8 @@ float64[] gen_max_ramp_down
 bool[] gen_redispatchable
 # Lines the adversary may attack (indices into line_names).
 int32[] attackable_lines
+# Storage units (the length of GridAction.set_storage, GridTelemetry.storage_charge and
+# storage_power; 0 on grids without storage).
+uint32 n_storage
+# Per generator: renewable (the only ones GridAction.curtail may limit).
+bool[] gen_renewable

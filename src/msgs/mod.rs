@@ -70,6 +70,8 @@ pub struct GridInfo {
     pub gen_max_ramp_down: Vec<f64>,
     pub gen_redispatchable: Vec<bool>,
     pub attackable_lines: Vec<i32>,
+    pub n_storage: u32,
+    pub gen_renewable: Vec<bool>,
 }
 
 impl GridInfo {

@@ -49,6 +49,8 @@ pub fn grid_info(
         gen_max_ramp_down: env.gens.iter().map(|g| g.max_ramp_down).collect(),
         gen_redispatchable: env.gens.iter().map(|g| g.redispatchable()).collect(),
         attackable_lines: i32s(attackable),
+        n_storage: lay.storage_pos.len() as u32,
+        gen_renewable: env.gens.iter().map(|g| g.renewable()).collect(),
     }
 }
 
