@@ -8,7 +8,7 @@ use serde_json::{Map, Value};
 
 use crate::config::{ChronicSel, EnvConfig, OneOrMany, bad};
 
-use gridsentry::env::action_table::{ActionTable, CompiledTable, TableAction, TableOptions};
+use gridsentry::env::action_table::{ActionTable, CompiledTable, TableOptions};
 use gridsentry::env::encoding::{ObsSpec, spec_for};
 use gridsentry::env::opponent::{AdversaryKind as AdversarySpec, Opponent, Policy, Schedule};
 use gridsentry::env::split::{self, Episode, Split};
@@ -221,37 +221,6 @@ fn parse_adversaries(
         return bad("adversary_weights", "the weights sum to 0");
     }
     Ok((names, w, normal.unwrap_or(Value::from("none"))))
-}
-
-/// Check that a loaded table fits the grid (so `to_action` cannot index out of range).
-fn check_table(table: &ActionTable, env: &Env) -> Result<(), String> {
-    let lay = &env.layout;
-    if table.grid != env.base.name {
-        return Err(format!(
-            "the table is for grid {:?}, the dataset is {:?}",
-            table.grid, env.base.name
-        ));
-    }
-    for (k, a) in table.actions.iter().enumerate() {
-        let ok = match a {
-            TableAction::DoNothing => true,
-            TableAction::SetSubstation { sub, buses } => {
-                *sub < lay.n_sub
-                    && buses.len() == lay.sub_info[*sub]
-                    && buses.iter().all(|b| (-1..=2).contains(b))
-            }
-            TableAction::Reconnect { line } => *line < lay.n_line,
-            TableAction::Redispatch { generator, mw } => *generator < lay.n_gen && mw.is_finite(),
-            TableAction::Storage { unit, mw } => *unit < lay.storage_pos.len() && mw.is_finite(),
-            TableAction::Curtail { generator, ratio } => {
-                *generator < lay.n_gen && ratio.is_finite()
-            }
-        };
-        if !ok {
-            return Err(format!("entry {k} ({a:?}) does not fit the grid"));
-        }
-    }
-    Ok(())
 }
 
 impl Core {
@@ -542,15 +511,15 @@ impl Core {
             Some(path) => {
                 let text = std::fs::read_to_string(&path)
                     .or_else(|e| bad("action_table", format!("{}: {e}", path.display())))?;
-                let table: ActionTable = serde_json::from_str(&text).or_else(|e| {
-                    bad(
-                        "action_table",
-                        format!("{}: not an action table: {e}", path.display()),
-                    )
-                })?;
-                check_table(&table, &env)
-                    .or_else(|e| bad("action_table", format!("{}: {e}", path.display())))?;
-                table
+                // The one check of a table against its grid, the stored tables' own.
+                stored_tables::parse_checked(
+                    &env.base.name,
+                    &text,
+                    &env.layout,
+                    &env.gens,
+                    &env.storage,
+                )
+                .or_else(|e| bad("action_table", format!("{}: {e}", path.display())))?
             }
             // Neither "table" nor "action_table": the grid's stored reduced table when it has
             // one (the 36-bus grids), the table the Rust side's agents use

@@ -3,6 +3,7 @@
 import json
 import math
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
@@ -95,7 +96,7 @@ def test_table_game_over_filter_and_stored_tables(tmp_path, monkeypatch):
     bad = json.loads(env.action_table_json)
     bad["actions"].append({"kind": "set_substation", "sub": 99, "buses": [1, 2]})
     path.write_text(json.dumps(bad))
-    with pytest.raises(ValueError, match="does not fit"):
+    with pytest.raises(ValueError, match=rf"entry {len(bad['actions']) - 1}: substation 99 \(the grid has 14\)"):
         sandbox(action_table=str(path))
     bad["grid"] = "another_grid"
     path.write_text(json.dumps(bad))
@@ -105,6 +106,32 @@ def test_table_game_over_filter_and_stored_tables(tmp_path, monkeypatch):
         sandbox(table={"drop_game_overs": [[7, 0]]})
     with pytest.raises(ValueError, match="drop_game_overs"):
         sandbox(table={"drop_game_overs": [0, 0]})
+
+
+@pytest.mark.parametrize(
+    "entry,message",
+    [
+        # A busbar 0 or -1 in a substation's split, a redispatch past the generator's ramp:
+        # the bindings' own check let them through, the tables' check refuses them.
+        ({"kind": "set_substation", "sub": 1, "buses": [1, 0, 1, 2, 1, 2]},
+         "substation 1 has 6 elements, each on busbar 1 or 2"),
+        ({"kind": "set_substation", "sub": 1, "buses": [1, -1, 1, 2, 1, 2]},
+         "substation 1 has 6 elements, each on busbar 1 or 2"),
+        ({"kind": "redispatch", "generator": 0, "mw": 1000.0}, "redispatch of 1000 MW on generator 0"),
+    ],
+    ids=["busbar-0", "busbar-minus-1", "redispatch-past-ramp"],
+)
+def test_a_table_file_is_checked_as_the_stored_tables_are(tmp_path, entry, message):
+    """`action_table` files pass `env::stored_tables::parse_checked`, the one check of a table
+    against its grid (the error names the table's grid, the entry and what is wrong)."""
+    env = sandbox()
+    table = json.loads(env.action_table_json)
+    table["actions"].append(entry)
+    path = tmp_path / "table.json"
+    path.write_text(json.dumps(table))
+    index = len(table["actions"]) - 1
+    with pytest.raises(ValueError, match=rf"action table for l2rpn_case14_sandbox: entry {index}: {re.escape(message)}"):
+        sandbox(action_table=str(path))
 
 
 def test_obs_spec_and_encode_raw_observation():
