@@ -160,3 +160,27 @@ def test_bad_config_is_a_value_error():
         gridsentry.Advisor({"agent": {"greedy_rho": -1.0}}, dataset=str(SANDBOX), agent="greedy")
     with pytest.raises(ValueError, match="no such config file"):
         gridsentry.Advisor(str(ROOT / "config/missing.toml"), dataset=str(SANDBOX))
+
+
+def test_advisor_takes_grid2ops_curtailment_and_setpoint_state():
+    """Under a standing curtailment on the 118-bus grid, the snapshot carries grid2op's
+    `curtailment_mw` (the chronic's P before the limit minus P, on the curtailed renewable) and
+    `gen_p_delta` (the slack's losses), and the daemon's validation accepts grid2op's values."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = grid2op.make(str(WCCI), backend=LightSimBackend(), **get_kwargs_no_opponent())
+    obs = env.reset(seed=0, options={"time serie id": 0})
+    renewable = np.flatnonzero(env.gen_renewable)
+    g = int(renewable[np.argmax(obs.gen_p[renewable])])
+    ratio = 0.5 * float(obs.gen_p[g] / env.gen_pmax[g])
+    obs, *_ = env.step(env.action_space({"curtail": [(g, ratio)]}))
+    obs, *_ = env.step(env.action_space({}))
+    t = telemetry_from_grid2op(obs, scenario="0000")
+    env.close()
+    before = np.where(env.gen_renewable, obs.gen_p_before_curtail - obs.gen_p, 0.0)
+    np.testing.assert_allclose(t["curtailment_mw"], before, atol=1e-4)
+    assert t["curtailment_mw"][g] > 10.0 and t["curtailment_limit"][g] == pytest.approx(ratio, abs=1e-6)
+    assert np.abs(t["gen_p_delta"]).max() > 1.0  # the slack's losses
+    advisor = gridsentry.Advisor(dataset=str(WCCI), agent="do-nothing", guard=True)
+    rec = advisor.decide(t)
+    assert math.isfinite(rec["simulated_max_rho"]) and advisor.status()["rejected"] == 0
