@@ -2,10 +2,13 @@
 //! so serde's order is the CDR order), their ROS 2 type names, the `ros2msg` schema texts with
 //! their dependency closure (for MCAP), and CDR encoding with the 4-byte encapsulation header
 //! (the bytes DDS carries, MCAP records and the iceoryx2 services transport).
-//! `tests/msgs_contract.rs` holds these types to the `.msg` files. [`Source`] says which
-//! publisher a received message came from, as far as its transport can tell.
+//! `tests/msgs_contract.rs` holds these types to the `.msg` files; [`schema`] reads a log's
+//! recorded schema against them. [`Source`] says which publisher a received message came from,
+//! as far as its transport can tell.
 
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+pub mod schema;
 
 /// ROS 2 package name of the interface package in `msgs/`.
 pub const PACKAGE: &str = "gridsentry_msgs";
@@ -451,6 +454,9 @@ pub enum CodecError {
     Decode(String),
     #[error("CDR encoding failed: {0}")]
     Encode(String),
+    /// The recorded schema of the payload's channel does not read as this version's.
+    #[error("{0}")]
+    Schema(schema::SchemaMismatch),
 }
 
 /// Header + CDR body: the serialized payload as DDS carries it.

@@ -97,6 +97,11 @@ pub enum RecordError {
     },
     #[error("encoding a message for the log: {0}")]
     Encode(#[from] crate::msgs::CodecError),
+    #[error("{path}: {source}")]
+    Schema {
+        path: PathBuf,
+        source: crate::msgs::schema::SchemaMismatch,
+    },
     #[error("the recorder is closed")]
     Closed,
     #[error("recorder: {0}")]

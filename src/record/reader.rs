@@ -15,6 +15,7 @@
 //!   between are counted in [`LogTail::bytes_skipped`]. When there is none, the file ends there
 //!   (the usual end of a file cut by a crash).
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -25,6 +26,7 @@ use mcap::records::op;
 
 use super::frame::{self, ChunkInfo, Parsed, RECORD_HEADER_LEN};
 use super::{PROFILE, RecordError};
+use crate::msgs::schema::{RecordedSchema, SchemaMismatch, check_recorded};
 use crate::msgs::{CodecError, Message, Topic};
 
 /// A schema of the log.
@@ -44,6 +46,9 @@ pub struct LogChannel {
     pub message_encoding: String,
     pub metadata: BTreeMap<String, String>,
     pub schema: Option<Arc<LogSchema>>,
+    /// On a contract topic with the contract's type: how its recorded schema reads with this
+    /// version's definition (`msgs::schema`); `None` elsewhere.
+    pub recorded: Option<Result<RecordedSchema, SchemaMismatch>>,
 }
 
 impl LogChannel {
@@ -55,6 +60,33 @@ impl LogChannel {
     pub fn contract_topic(&self) -> Option<Topic> {
         Topic::from_ros_name(&self.topic)
     }
+
+    /// `payload` as this version decodes it: completed when the channel's schema is an older
+    /// prefix of today's; an error when its schema does not read as today's.
+    pub fn payload<'a>(&self, payload: &'a [u8]) -> Result<Cow<'a, [u8]>, SchemaMismatch> {
+        match &self.recorded {
+            Some(Ok(r)) => Ok(r.complete(payload)),
+            Some(Err(e)) => Err(e.clone()),
+            None => Ok(Cow::Borrowed(payload)),
+        }
+    }
+}
+
+/// How channel `topic`'s recorded schema reads, for a contract topic with the contract's type.
+fn recorded_schema(
+    topic: &str,
+    schema: Option<&LogSchema>,
+) -> Option<Result<RecordedSchema, SchemaMismatch>> {
+    let t = Topic::from_ros_name(topic)?;
+    let s = schema.filter(|s| s.name == t.ros_type())?;
+    Some(match std::str::from_utf8(&s.data) {
+        Ok(text) => check_recorded(t, text),
+        Err(e) => Err(SchemaMismatch {
+            topic: topic.to_string(),
+            ros_type: s.name.clone(),
+            detail: format!("the log's schema is not UTF-8 text ({e})"),
+        }),
+    })
 }
 
 /// One message as recorded.
@@ -80,7 +112,13 @@ impl LogMessage {
     /// Decodes the payload as the contract message of its topic.
     pub fn decode(&self) -> Result<Message, CodecError> {
         match self.channel.contract_topic() {
-            Some(t) if t.ros_type() == self.ros_type() => Message::from_cdr(t, &self.data),
+            Some(t) if t.ros_type() == self.ros_type() => {
+                let data = self
+                    .channel
+                    .payload(&self.data)
+                    .map_err(CodecError::Schema)?;
+                Message::from_cdr(t, &data)
+            }
             _ => Err(CodecError::Decode(format!(
                 "topic {} with type {:?} is not a gridsentry topic",
                 self.channel.topic,
@@ -427,12 +465,14 @@ impl LogReader {
             }
         };
         self.channels.entry(id).or_insert_with(|| {
+            let recorded = recorded_schema(&topic, schema.as_deref());
             Arc::new(LogChannel {
                 id,
                 topic,
                 message_encoding,
                 metadata,
                 schema,
+                recorded,
             })
         });
         Ok(())
@@ -686,7 +726,9 @@ pub struct ContractLog {
 }
 
 /// Reads the contract messages of one log; damaged records and undecodable payloads are
-/// counted and logged, not fatal. An error only when the file cannot be opened as a log.
+/// counted and logged, not fatal. An error when the file cannot be opened as a log, and when a
+/// contract channel's recorded schema does not read as this version's (`msgs::schema`: its
+/// messages would misdecode).
 pub fn read_contract_messages(path: impl AsRef<Path>) -> Result<ContractLog, RecordError> {
     let path = path.as_ref();
     let mut reader = LogReader::open(path)?;
@@ -703,7 +745,14 @@ pub fn read_contract_messages(path: impl AsRef<Path>) -> Result<ContractLog, Rec
         let Some(topic) = m.channel.contract_topic() else {
             continue;
         };
-        match Message::from_cdr(topic, &m.data) {
+        let data = m
+            .channel
+            .payload(&m.data)
+            .map_err(|e| RecordError::Schema {
+                path: path.to_path_buf(),
+                source: e,
+            })?;
+        match Message::from_cdr(topic, &data) {
             Ok(msg) => out.messages.push((topic, m.log_time, msg)),
             Err(e) => {
                 out.undecodable += 1;

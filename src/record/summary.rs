@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::reader::{LogMessage, LogReader};
+use super::reader::{LogChannel, LogMessage, LogReader};
 use super::{EXTENSION, RecordError};
 use crate::msgs::{
     GridEvent, GridInfo, GridTelemetry, Message, NodeStatus, Recommendation, action_kind,
@@ -41,6 +41,27 @@ pub struct ChannelSummary {
     pub first_log_ns: Option<u64>,
     pub last_log_ns: Option<u64>,
     pub decode_errors: u64,
+    /// Why the channel's messages are not decoded: its recorded schema does not read as this
+    /// version's (`msgs::schema`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub schema_error: Option<String>,
+}
+
+impl ChannelSummary {
+    /// A channel's summary before its messages are counted.
+    fn of(c: &LogChannel) -> ChannelSummary {
+        ChannelSummary {
+            topic: c.topic.clone(),
+            ros_type: c.ros_type().to_string(),
+            message_encoding: c.message_encoding.clone(),
+            schema_error: c
+                .recorded
+                .as_ref()
+                .and_then(|r| r.as_ref().err())
+                .map(|e| e.to_string()),
+            ..ChannelSummary::default()
+        }
+    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -183,12 +204,7 @@ impl Summarizer {
         let ch = self
             .channels
             .entry(m.topic().to_string())
-            .or_insert_with(|| ChannelSummary {
-                topic: m.topic().to_string(),
-                ros_type: m.ros_type().to_string(),
-                message_encoding: m.channel.message_encoding.clone(),
-                ..ChannelSummary::default()
-            });
+            .or_insert_with(|| ChannelSummary::of(&m.channel));
         ch.messages += 1;
         ch.first_log_ns = Some(ch.first_log_ns.map_or(m.log_time, |t| t.min(m.log_time)));
         ch.last_log_ns = Some(ch.last_log_ns.map_or(m.log_time, |t| t.max(m.log_time)));
@@ -305,12 +321,7 @@ impl Summarizer {
         for c in reader.channels().values() {
             self.channels
                 .entry(c.topic.clone())
-                .or_insert_with(|| ChannelSummary {
-                    topic: c.topic.clone(),
-                    ros_type: c.ros_type().to_string(),
-                    message_encoding: c.message_encoding.clone(),
-                    ..ChannelSummary::default()
-                });
+                .or_insert_with(|| ChannelSummary::of(c));
         }
         let file = path.display().to_string();
         for (name, entries) in reader.metadata() {

@@ -85,6 +85,9 @@ pub fn summary(s: &LogSummary) -> String {
             let _ = write!(o, "  ({} undecodable)", c.decode_errors);
         }
         o.push('\n');
+        if let Some(e) = &c.schema_error {
+            let _ = writeln!(o, "    refused: {e}");
+        }
     }
     if let Some(m) = s.metadata.iter().find(|m| m.name == METADATA_NAME) {
         let _ = writeln!(
