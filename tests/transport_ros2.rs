@@ -270,6 +270,8 @@ fn grid_info(grid_id: &str) -> GridInfo {
         gen_max_ramp_down: r.vec(N_GEN, 0.0, 10.0),
         gen_redispatchable: (0..N_GEN).map(|i| i % 3 != 2).collect(),
         attackable_lines: vec![0, 2, 5, 7, 11],
+        n_storage: 2,
+        gen_renewable: (0..N_GEN).map(|i| i % 3 == 0).collect(),
     }
 }
 
