@@ -130,6 +130,8 @@ fn telemetry(grid_id: &str, seq: u64) -> GridTelemetry {
         storage_charge: Vec::new(),
         storage_power: Vec::new(),
         curtailment_limit: Vec::new(),
+        curtailment_mw: Vec::new(),
+        gen_p_delta: Vec::new(),
     }
 }
 
@@ -268,6 +270,8 @@ fn grid_info(grid_id: &str) -> GridInfo {
         gen_max_ramp_down: r.vec(N_GEN, 0.0, 10.0),
         gen_redispatchable: (0..N_GEN).map(|i| i % 3 != 2).collect(),
         attackable_lines: vec![0, 2, 5, 7, 11],
+        n_storage: 2,
+        gen_renewable: (0..N_GEN).map(|i| i % 3 == 0).collect(),
     }
 }
 

@@ -10,6 +10,7 @@ use gridsentry::env::Env;
 use gridsentry::env::action_table::{ActionTable, TableAction};
 use gridsentry::msgs::{GridAction, Message, Recommendation, Time, action_kind, reason, topics};
 use gridsentry::node::core::action_from_wire;
+use gridsentry::node::telemetry::grid_info;
 use gridsentry::policy::agent::{Agent, AgentOptions, Brain};
 use gridsentry::record::{RecorderConfig, RecorderHandle, read_log};
 use serde_json::json;
@@ -61,6 +62,9 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
     let dir = common::scratch("wire_storage_curtail", "log");
     let handle = RecorderHandle::spawn(RecorderConfig::new(&dir), 16).expect("recorder");
     let path = handle.current_file().expect("a log file");
+    // The grid's description, with the lengths a subscriber checks set_storage and curtail by.
+    let info = grid_info(&env, GRID, &agent.table.table.hash(), &[]);
+    assert!(handle.record_message(&Message::GridInfo(info), 1_699_999_999_000_000_000));
     let msgs: Vec<Message> = [&storage, &curtail]
         .iter()
         .enumerate()
@@ -87,10 +91,22 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
     let mut curtail_wire = vec![-1.0; n_gen];
     curtail_wire[renewable] = 0.5;
     let rec = topics::RECOMMENDATION;
+    let gi = topics::GRID_INFO;
+    // grid2op's own flags and storage units (the wcci 2022 fixtures' header, written by
+    // tools/reference/make_wcci2022_fixtures.py).
+    let (header, _) = common::read_bz2_fixture("wcci2022", "dn_wcci2022_0");
+    let n_storage_g2op = header["name_storage"]
+        .as_array()
+        .expect("name_storage")
+        .len();
+    assert_eq!(n_storage_g2op, n_storage);
     let expect = json!({
-        "counts": {rec: 2},
-        "types": {rec: "gridsentry_msgs/msg/Recommendation"},
+        "counts": {rec: 2, gi: 1},
+        "types": {rec: "gridsentry_msgs/msg/Recommendation", gi: "gridsentry_msgs/msg/GridInfo"},
         "fields": [
+            {"topic": gi, "index": 0, "field": "n_storage", "value": n_storage_g2op},
+            {"topic": gi, "index": 0, "field": "gen_renewable", "value": header["gen_renewable"]},
+            {"topic": gi, "index": 0, "field": "n_gen", "value": n_gen},
             {"topic": rec, "index": 0, "field": "action.kind", "value": action_kind::STORAGE},
             {"topic": rec, "index": 0, "field": "action.set_storage", "value": storage_wire},
             {"topic": rec, "index": 0, "field": "action.curtail", "value": []},
@@ -111,8 +127,9 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
 
     let back: Vec<GridAction> = read_log(&path)
         .expect("our reader")
-        .map(|m| match m.expect("a message").decode().expect("decodes") {
-            Message::Recommendation(r) => r.action,
+        .filter_map(|m| match m.expect("a message").decode().expect("decodes") {
+            Message::Recommendation(r) => Some(r.action),
+            Message::GridInfo(_) => None,
             other => panic!("unexpected {other:?}"),
         })
         .collect();
@@ -248,4 +265,79 @@ fn the_daemon_simulates_from_the_telemetrys_storage_and_curtailment_state() {
     bad.curtailment_limit[0] = 1.5;
     let e = validate(&bad, &Expect::of(&env, GRID)).expect_err("refused");
     assert!(e.detail.contains("curtailment_limit[0]"), "{e:?}");
+}
+
+/// With a curtailment in force, the MW it removed in the observed step cross the wire
+/// (`GridTelemetry.curtailment_mw`) and the daemon's simulation of the next step balances only
+/// the change of curtailed MW, as the simulator does: generator P within 1e-6 MW. Before the
+/// telemetry carried them, the daemon took the whole curtailment as new and made the
+/// dispatchable generators compensate it a second time.
+#[test]
+fn the_daemon_simulates_the_next_step_under_a_standing_curtailment() {
+    use gridsentry::env::Action;
+    use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
+    use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
+
+    let mut env = Env::new(dataset(GRID)).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let obs = env.observation().clone();
+    let generator = (0..env.gens.len())
+        .filter(|&g| env.gens[g].renewable())
+        .max_by(|&a, &b| obs.gen_p[a].total_cmp(&obs.gen_p[b]))
+        .expect("a renewable generator");
+    let ratio = 0.5 * obs.gen_p[generator] / env.gens[generator].pmax_mw;
+    assert!(obs.gen_p[generator] > 10.0, "{} MW", obs.gen_p[generator]);
+    let curtail = TableAction::Curtail { generator, ratio }.to_action(&env.layout);
+    let nothing = Action::do_nothing(&env.layout);
+    for action in [&curtail, &nothing] {
+        let r = env.step(action).expect("step");
+        assert!(!r.done && !r.info.is_ambiguous, "{:?}", r.info);
+    }
+    let obs = env.observation().clone();
+    assert!(
+        obs.curtailment_mw[generator] > 5.0,
+        "the limit removes {} MW",
+        obs.curtailment_mw[generator]
+    );
+
+    let t = telemetry_from_env(&env, GRID, 9);
+    assert_eq!(t.curtailment_mw, obs.curtailment_mw);
+    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
+    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
+    assert_eq!(seen.curtailment_mw, obs.curtailment_mw);
+
+    let want = env.clone().simulate(&nothing).expect("simulate");
+    let mut daemon = Env::new(dataset(GRID)).expect("env");
+    daemon
+        .restore_live(&seen, forecast_of(&t))
+        .expect("restore");
+    let got = daemon.simulate(&nothing).expect("simulate");
+    let (want, got) = (
+        want.obs.expect("the simulator: no game over"),
+        got.obs.expect("the daemon: no game over"),
+    );
+    for (k, (g, w)) in got.gen_p.iter().zip(&want.gen_p).enumerate() {
+        assert!((g - w).abs() < 1e-6, "generator {k}: {g} vs {w} MW");
+    }
+    for (k, (g, w)) in got
+        .curtailment_mw
+        .iter()
+        .zip(&want.curtailment_mw)
+        .enumerate()
+    {
+        assert!(
+            (g - w).abs() < 1e-6,
+            "generator {k}: curtailed {g} vs {w} MW"
+        );
+    }
+
+    // A negative curtailment beyond float noise is refused, naming the field.
+    let mut bad = t.clone();
+    bad.curtailment_mw[generator] = -1.0;
+    let e = validate(&bad, &Expect::of(&env, GRID)).expect_err("refused");
+    assert_eq!(e.code, "bad_value", "{e:?}");
+    assert!(
+        e.detail.contains(&format!("curtailment_mw[{generator}]")),
+        "{e:?}"
+    );
 }
