@@ -59,6 +59,12 @@ pub struct ScenariosArgs {
     /// rows), listing each on stderr, instead of refusing the dataset; the split then changes.
     #[arg(long)]
     skip_bad_chronics: bool,
+    /// Count every chronic's tables and write the dataset's chronics manifest
+    /// (`chronics_manifest.json`: per table file its size, rows and hash), from which listing the
+    /// episodes takes the row counts of the chronics whose files still match it instead of
+    /// decompressing them; `--generate` writes it for the scenarios it writes.
+    #[arg(long)]
+    write_manifest: bool,
     /// No progress indicator on stderr.
     #[arg(long)]
     quiet: bool,
@@ -112,6 +118,9 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
         ));
         return Ok(ExitCode::SUCCESS);
     }
+    if args.write_manifest {
+        return write_manifest(args, &ds);
+    }
     let only = match &args.split {
         Some(s) => match Split::parse(s) {
             Some(x) => Some(x),
@@ -153,5 +162,33 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<ExitCode> {
         }
         super::emit(&out);
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--write-manifest`.
+fn write_manifest(args: &ScenariosArgs, ds: &grid2op::Dataset) -> anyhow::Result<ExitCode> {
+    if ds.chronics.is_empty() {
+        return Err(grid2op::no_chronics(&args.dataset).into());
+    }
+    let total = ds.chronics.len();
+    let bar = super::progress_bar(Some(total as u64), "scenarios --write-manifest", args.quiet);
+    let manifest = split::manifest(&ds.chronics, &mut |done| bar.set_position(done as u64));
+    bar.finish_and_clear();
+    let path = manifest.write(&args.dataset)?;
+    let mut out = format!(
+        "wrote {}: {} of {total} chronics\n",
+        path.display(),
+        manifest.chronics.len()
+    );
+    for dir in &ds.chronics {
+        let name = dir.file_name().map(|f| f.to_string_lossy().into_owned());
+        if name.is_some_and(|n| !manifest.chronics.contains_key(&n)) {
+            out.push_str(&format!(
+                "left out (a table cannot be read; listing counts it and refuses or skips it): {}\n",
+                dir.display()
+            ));
+        }
+    }
+    super::emit(&out);
     Ok(ExitCode::SUCCESS)
 }

@@ -61,6 +61,17 @@ pub const OPTIONAL_TABLES: [&str; 7] = [
     "prod_v_forecasted",
 ];
 
+/// The tables of a chronic in [`REQUIRED_TABLES`] then [`OPTIONAL_TABLES`] order: each stem,
+/// whether it is required, and its file where there is one ([`find_table`]).
+pub fn table_files(dir: &Path) -> Vec<(&'static str, bool, Option<PathBuf>)> {
+    REQUIRED_TABLES
+        .iter()
+        .map(|s| (*s, true))
+        .chain(OPTIONAL_TABLES.iter().map(|s| (*s, false)))
+        .map(|(stem, required)| (stem, required, find_table(dir, stem)))
+        .collect()
+}
+
 /// Find `<dir>/<stem>.csv` or `<dir>/<stem>.csv.bz2`.
 pub fn find_table(dir: &Path, stem: &str) -> Option<PathBuf> {
     ["csv", "csv.bz2"]
@@ -79,16 +90,23 @@ pub fn read_table(path: &Path, max_rows: Option<usize>) -> Result<Table, GridErr
 
 /// A table file's bytes, decompressed when it is `.bz2`.
 fn read_bytes(path: &Path) -> Result<Vec<u8>, GridError> {
-    let io = |source| GridError::Io {
+    let raw = std::fs::read(path).map_err(|error| GridError::Io {
         path: path.display().to_string(),
-        error: source,
-    };
-    let raw = std::fs::read(path).map_err(io)?;
+        error,
+    })?;
+    decompress(path, raw)
+}
+
+/// `raw`, the bytes of the table file `path`, decompressed when it is `.bz2`.
+pub fn decompress(path: &Path, raw: Vec<u8>) -> Result<Vec<u8>, GridError> {
     if path.extension().is_some_and(|e| e == "bz2") {
         let mut out = Vec::new();
         bzip2::read::BzDecoder::new(raw.as_slice())
             .read_to_end(&mut out)
-            .map_err(io)?;
+            .map_err(|error| GridError::Io {
+                path: path.display().to_string(),
+                error,
+            })?;
         Ok(out)
     } else {
         Ok(raw)
@@ -99,10 +117,14 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>, GridError> {
 /// well-formed file) without parsing its values: blank lines skipped, the header not counted.
 /// For the episode split, which only needs each chronic's length.
 pub fn count_rows(path: &Path) -> Result<usize, GridError> {
-    let text = read_bytes(path)?;
+    count_rows_in(path, &read_bytes(path)?)
+}
+
+/// [`count_rows`] of a table's (decompressed) text; `path` names it in the error.
+pub fn count_rows_in(path: &Path, text: &[u8]) -> Result<usize, GridError> {
     let mut lines: usize = 0;
     let mut start = 0;
-    for end in memchr::memchr_iter(b'\n', &text).chain(std::iter::once(text.len())) {
+    for end in memchr::memchr_iter(b'\n', text).chain(std::iter::once(text.len())) {
         if !text[start..end].trim_ascii().is_empty() {
             lines += 1;
         }

@@ -30,6 +30,7 @@ use std::path::{Path, PathBuf};
 
 pub use forecast::ForecastError;
 
+use super::chronics_manifest::{self, ChronicEntry, Manifest, TableEntry};
 use super::opponent::Rng;
 use super::scenario::Scenario;
 use crate::grid::GridError;
@@ -207,31 +208,34 @@ fn io_error(path: &Path, error: std::io::Error) -> GridError {
 }
 
 /// Write a table as `<stem>.csv` (or `.csv.bz2`) in `folder`, values as f32 as grid2op stores them.
+/// Returns its file name and manifest entry ([`chronics_manifest`]).
 fn write_table(
     folder: &Path,
     stem: &str,
     compress: bool,
     names: &[String],
     rows: &[Vec<f64>],
-) -> Result<(), GridError> {
+) -> Result<(String, TableEntry), GridError> {
     let mut text = names.join(";");
     text.push('\n');
     for row in rows {
         let cells: Vec<String> = row.iter().map(|v| format!("{}", *v as f32)).collect();
         let _ = writeln!(text, "{}", cells.join(";"));
     }
-    if compress {
+    let file = format!("{stem}.{}", if compress { "csv.bz2" } else { "csv" });
+    let path = folder.join(&file);
+    let rows = super::chronics::count_rows_in(&path, text.as_bytes())?;
+    let stored = if compress {
         use std::io::Write as _;
-        let path = folder.join(format!("{stem}.csv.bz2"));
-        let file = std::fs::File::create(&path).map_err(|e| io_error(&path, e))?;
-        let mut enc = bzip2::write::BzEncoder::new(file, bzip2::Compression::best());
+        let mut enc = bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::best());
         enc.write_all(text.as_bytes())
-            .and_then(|()| enc.finish().map(drop))
-            .map_err(|e| io_error(&path, e))
+            .and_then(|()| enc.finish())
+            .map_err(|e| io_error(&path, e))?
     } else {
-        let path = folder.join(format!("{stem}.csv"));
-        std::fs::write(&path, text).map_err(|e| io_error(&path, e))
-    }
+        text.into_bytes()
+    };
+    std::fs::write(&path, &stored).map_err(|e| io_error(&path, e))?;
+    Ok((file, TableEntry::of(&stored, rows)))
 }
 
 /// The tables of one generated scenario, in the network's element order.
@@ -244,21 +248,25 @@ struct Tables {
     maintenance: Option<Vec<Vec<bool>>>,
 }
 
-/// Write the tables and their forecasts into `folder`.
+/// Write the tables and their forecasts into `folder`; returns their manifest entries.
 fn write_scenario(
     ds: &Dataset,
     folder: &Path,
     t: &Tables,
     opts: &GeneratorOptions,
     forecast_rng: &mut Rng,
-) -> Result<(), GridError> {
+) -> Result<ChronicEntry, GridError> {
     std::fs::create_dir_all(folder).map_err(|e| io_error(folder, e))?;
     let load_names: Vec<String> = ds.network.loads.iter().map(|l| l.name.clone()).collect();
     let gen_names: Vec<String> = ds.network.gens.iter().map(|g| g.name.clone()).collect();
     let z = opts.compress;
-    write_table(folder, "load_p", z, &load_names, &t.load_p)?;
-    write_table(folder, "load_q", z, &load_names, &t.load_q)?;
-    write_table(folder, "prod_p", z, &gen_names, &t.prod_p)?;
+    let mut entry = ChronicEntry::new();
+    let mut write = |stem: &str, names: &[String], rows: &[Vec<f64>]| {
+        write_table(folder, stem, z, names, rows).map(|(file, e)| entry.insert(file, e))
+    };
+    write("load_p", &load_names, &t.load_p)?;
+    write("load_q", &load_names, &t.load_q)?;
+    write("prod_p", &gen_names, &t.prod_p)?;
     let horizons = crate::grid::dataset_features::forecast_horizons(&ds.dir)?;
     let f = forecast::Forecasts::of(
         t,
@@ -267,15 +275,13 @@ fn write_scenario(
         horizons,
         forecast_rng,
     );
-    write_table(folder, "load_p_forecasted", z, &load_names, &f.load_p)?;
-    write_table(folder, "load_q_forecasted", z, &load_names, &f.load_q)?;
-    write_table(folder, "prod_p_forecasted", z, &gen_names, &f.prod_p)?;
+    write("load_p_forecasted", &load_names, &f.load_p)?;
+    write("load_q_forecasted", &load_names, &f.load_q)?;
+    write("prod_p_forecasted", &gen_names, &f.prod_p)?;
     if let Some(pv) = &t.prod_v {
-        write_table(folder, "prod_v", z, &gen_names, pv)?;
-        write_table(
-            folder,
+        write("prod_v", &gen_names, pv)?;
+        write(
             "prod_v_forecasted",
-            z,
             &gen_names,
             &forecast::ahead(pv, horizons),
         )?;
@@ -286,9 +292,11 @@ fn write_scenario(
             .iter()
             .map(|r| r.iter().map(|&out| f64::from(u8::from(out))).collect())
             .collect();
-        write_table(folder, "maintenance", z, &line_names, &rows)?;
+        write("maintenance", &line_names, &rows)?;
     }
-    std::fs::write(folder.join("time_interval.info"), "00:05\n").map_err(|e| io_error(folder, e))
+    std::fs::write(folder.join("time_interval.info"), "00:05\n")
+        .map_err(|e| io_error(folder, e))?;
+    Ok(entry)
 }
 
 /// Copy the dataset's top-level files (grid, config, characteristics, parameters) into `out`.
@@ -308,7 +316,8 @@ fn copy_dataset_files(ds: &Dataset, out: &Path, drawn: bool) -> Result<(), GridE
             continue;
         };
         let to = out.join(name);
-        if name == "maintenance_meta.json" {
+        // The source's manifest describes the source's chronics; the generator writes its own.
+        if name == "maintenance_meta.json" || name == chronics_manifest::FILE {
             continue;
         }
         if name == "config.py" && drawn {
@@ -379,14 +388,14 @@ pub fn generate_with_progress(
             let plan = days::Sources::new(ds, sources, drawn)?;
             std::fs::create_dir_all(&chronics_dir).map_err(|e| io_error(&chronics_dir, e))?;
             copy_dataset_files(ds, out, drawn)?;
-            let mut folders = Vec::with_capacity(opts.count);
+            let mut written = Vec::with_capacity(opts.count);
             for i in 0..opts.count {
                 let folder = chronics_dir.join(format!("{}_{i:04}", opts.prefix));
-                plan.write_one(ds, &folder, opts, i)?;
-                folders.push(folder);
+                let entry = plan.write_one(ds, &folder, opts, i)?;
+                written.push((folder, entry));
                 progress(i + 1, opts.count);
             }
-            Ok(folders)
+            write_manifest(out, written)
         }
         _ => {
             let src = pool(&sources);
@@ -403,9 +412,30 @@ pub fn generate_with_progress(
             }
             std::fs::create_dir_all(&chronics_dir).map_err(|e| io_error(&chronics_dir, e))?;
             copy_dataset_files(ds, out, drawn)?;
-            window(ds, &src, &chronics_dir, opts, progress)
+            let written = window(ds, &src, &chronics_dir, opts, progress)?;
+            write_manifest(out, written)
         }
     }
+}
+
+/// Add the written chronics to `out`'s manifest (its entries for other chronics kept: the split
+/// checks each against its files) and return their folders.
+fn write_manifest(
+    out: &Path,
+    written: Vec<(PathBuf, ChronicEntry)>,
+) -> Result<Vec<PathBuf>, GridError> {
+    let mut manifest = Manifest::read(out).ok().flatten().unwrap_or_default();
+    let mut folders = Vec::with_capacity(written.len());
+    for (folder, entry) in written {
+        let name = folder
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        manifest.chronics.insert(name, entry);
+        folders.push(folder);
+    }
+    manifest.write(out)?;
+    Ok(folders)
 }
 
 /// The window method (module doc).
@@ -415,7 +445,7 @@ fn window(
     chronics_dir: &Path,
     opts: &GeneratorOptions,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<Vec<PathBuf>, GridError> {
+) -> Result<Vec<(PathBuf, ChronicEntry)>, GridError> {
     let rows = opts.length + 1;
     let day = days::ROWS_PER_DAY;
     let chars = &ds.gen_characteristics;
@@ -457,7 +487,7 @@ fn window(
             prod_v: src.prod_v.as_ref().map(|v| v[start..start + rows].to_vec()),
             maintenance: None,
         };
-        write_scenario(ds, &folder, &tables, opts, &mut stream(opts.seed, i, 1))?;
+        let entry = write_scenario(ds, &folder, &tables, opts, &mut stream(opts.seed, i, 1))?;
         let mut meta = format!(
             "{{\"source\": {:?}, \"pool_start_row\": {start}, \"load_factor\": {load_factor}, \"renewable_factor\": {ren_factor}, \"noise\": {}, \"seed\": {}, \"index\": {i}",
             ds.dir.display().to_string(),
@@ -473,7 +503,7 @@ fn window(
         }
         meta.push_str("}\n");
         std::fs::write(folder.join("generator.json"), meta).map_err(|e| io_error(&folder, e))?;
-        folders.push(folder);
+        folders.push((folder, entry));
         progress(i + 1, opts.count);
     }
     Ok(folders)

@@ -2,11 +2,12 @@
 //! the power flow. `chronics` reads scenario tables, `scenario` holds one in memory, `layout` is
 //! grid2op's topo_vect, `action` parses and checks agent actions, `redispatch` balances dispatch, `action_table` is the discrete action set of agents (`table_selection` reduces it by simulation, `stored_tables` holds the stored reduced ones),
 //! `encoding` the observation vector,
-//! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent, `geometric_opponent`: its GeometricOpponent, `multi_area_opponent`: its GeometricOpponentMultiArea), `dataset_params` reads a dataset's game parameters, `rules` limits what one action may affect (whole grid or per area), `reward` scores steps, `split` fixes the train/validation/test episodes, `generator` derives new scenarios, and `environment` runs the step loop.
+//! `opponent` trips lines (`weighted_opponent`: grid2op's WeightedRandomOpponent, `geometric_opponent`: its GeometricOpponent, `multi_area_opponent`: its GeometricOpponentMultiArea), `dataset_params` reads a dataset's game parameters, `rules` limits what one action may affect (whole grid or per area), `reward` scores steps, `split` fixes the train/validation/test episodes (`chronics_manifest` holds the row counts it may trust), `generator` derives new scenarios, and `environment` runs the step loop.
 
 pub mod action;
 pub mod action_table;
 pub mod chronics;
+pub mod chronics_manifest;
 pub mod dataset_params;
 pub mod dispatch_split;
 pub mod encoding;

@@ -4,13 +4,17 @@
 //! folder order, and assigned by their global number k: k mod 6 = 5 → test, k mod 6 = 4 →
 //! validation, otherwise train. The rule depends only on the folder list and the length, so every
 //! tool (training, evaluation, the daemon's replays) derives the same split; test episodes are never
-//! used in training.
+//! used in training. The row counts come from the dataset's chronics manifest
+//! ([`chronics_manifest`]) for the chronics whose files it still describes, otherwise from the
+//! tables themselves: the same counts either way.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use super::chronics;
+use super::chronics_manifest::{self, Manifest, TableEntry};
+use crate::grid::GridError;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -88,21 +92,62 @@ pub struct SkippedChronic {
 pub struct EpisodeList {
     pub episodes: Vec<Episode>,
     pub skipped: Vec<SkippedChronic>,
+    /// Where the row counts came from.
+    pub manifest: ManifestUse,
+}
+
+/// How [`episodes`] used the dataset's chronics manifest ([`chronics_manifest`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ManifestUse {
+    /// The manifest file, where the dataset has one.
+    pub path: Option<PathBuf>,
+    /// Why the whole manifest was not used (unreadable, another format).
+    pub refused: Option<String>,
+    /// Chronics whose row counts came from the manifest.
+    pub verified: usize,
+    /// Chronics counted from their tables although the manifest was used, and why (each
+    /// reason names the chronic and what differs).
+    pub counted: Vec<String>,
 }
 
 /// The rows of a chronic, counted in its tables without parsing the values: every required table
 /// present, every table present readable with the same number of rows (a forecast table: a whole
 /// multiple of them, one row per horizon), at least two (one step).
 /// A bad value is reported when the chronic is loaded, naming the row.
-fn rows(dir: &Path) -> Result<usize, String> {
+/// Each table's count comes from `manifest` when it lists this chronic with exactly these files,
+/// each of the listed size and hash (the same bytes: the same counts); otherwise from the file.
+/// The second value says why the manifest was not used for this chronic.
+fn rows(
+    dir: &Path,
+    name: &str,
+    manifest: Option<&Manifest>,
+) -> (Result<usize, String>, Option<String>) {
+    let tables = chronics::table_files(dir);
+    let found: Vec<&Path> = tables.iter().filter_map(|(_, _, p)| p.as_deref()).collect();
+    let (mut listed, why) = match manifest.map(|m| m.verified_rows(name, &found)) {
+        Some(Ok(counts)) => (Some(counts.into_iter()), None),
+        Some(Err(why)) => (None, Some(why)),
+        None => (None, None),
+    };
+    let mut count_of = |table: &Path| match listed.as_mut() {
+        Some(counts) => counts
+            .next()
+            .ok_or_else(|| format!("{}: not in the manifest", table.display())),
+        None => chronics::count_rows(table).map_err(|e| e.to_string()),
+    };
+    (count_rows_checked(dir, &tables, &mut count_of), why)
+}
+
+/// [`rows`] with each table's count from `count_of`.
+fn count_rows_checked(
+    dir: &Path,
+    tables: &[(&str, bool, Option<PathBuf>)],
+    count_of: &mut dyn FnMut(&Path) -> Result<usize, String>,
+) -> Result<usize, String> {
     let mut n: Option<(usize, &str)> = None;
-    let tables = chronics::REQUIRED_TABLES
-        .iter()
-        .map(|s| (s, true))
-        .chain(chronics::OPTIONAL_TABLES.iter().map(|s| (s, false)));
-    for (stem, required) in tables {
-        let Some(table) = chronics::find_table(dir, stem) else {
-            if required {
+    for (stem, required, table) in tables {
+        let Some(table) = table else {
+            if *required {
                 return Err(format!(
                     "{}: missing {stem}.csv or {stem}.csv.bz2",
                     dir.display()
@@ -110,7 +155,7 @@ fn rows(dir: &Path) -> Result<usize, String> {
             }
             continue;
         };
-        let count = chronics::count_rows(&table).map_err(|e| e.to_string())?;
+        let count = count_of(table)?;
         match n {
             None => n = Some((count, stem)),
             // A forecast table may hold several rows per chronic row (grid2op's `h_forecast`,
@@ -136,10 +181,68 @@ fn rows(dir: &Path) -> Result<usize, String> {
     Ok(count)
 }
 
+/// The manifest of the dataset folder holding these chronics, and how it was found.
+fn manifest_of(chronic_dirs: &[PathBuf]) -> (Option<Manifest>, ManifestUse) {
+    let Some(dataset) = chronics_manifest::dataset_of(chronic_dirs) else {
+        return (None, ManifestUse::default());
+    };
+    let path = dataset.join(chronics_manifest::FILE);
+    match Manifest::read(dataset) {
+        Ok(None) => (None, ManifestUse::default()),
+        Ok(Some(m)) => (
+            Some(m),
+            ManifestUse {
+                path: Some(path),
+                ..Default::default()
+            },
+        ),
+        Err(why) => (
+            None,
+            ManifestUse {
+                path: Some(path),
+                refused: Some(why),
+                ..Default::default()
+            },
+        ),
+    }
+}
+
+/// The manifest of these chronic folders as they are now: every chronic whose tables can all be
+/// read and counted, with each table file's size, rows and hash (a chronic that cannot is left
+/// out: the split counts it, and refuses or skips it as without a manifest).
+/// `progress(done)` is called after each chronic.
+pub fn manifest(chronic_dirs: &[PathBuf], progress: &mut dyn FnMut(usize)) -> Manifest {
+    let mut m = Manifest::default();
+    for (done, dir) in chronic_dirs.iter().enumerate() {
+        let entry: Result<chronics_manifest::ChronicEntry, GridError> = chronics::table_files(dir)
+            .into_iter()
+            .filter_map(|(_, _, p)| p)
+            .map(|p| {
+                let file = p
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                TableEntry::read(&p).map(|e| (file, e))
+            })
+            .collect();
+        if let Ok(entry) = entry {
+            m.chronics.insert(chronic_name(dir), entry);
+        }
+        progress(done + 1);
+    }
+    m
+}
+
+fn chronic_name(dir: &Path) -> String {
+    dir.file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
 /// All episodes of `length` steps in these chronic folders (sorted as grid2op sorts them). No
 /// folder at all is an error; a bad chronic is one too unless `bad` says to skip it.
 pub fn episodes(
-    chronic_dirs: &[std::path::PathBuf],
+    chronic_dirs: &[PathBuf],
     length: usize,
     bad: BadChronics,
 ) -> Result<EpisodeList, SplitError> {
@@ -150,12 +253,17 @@ pub fn episodes(
     if length == 0 {
         return Ok(out);
     }
+    let (manifest, used) = manifest_of(chronic_dirs);
+    out.manifest = used;
     for (c, dir) in chronic_dirs.iter().enumerate() {
-        let name = dir
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let n = match rows(dir) {
+        let name = chronic_name(dir);
+        let (n, unverified) = rows(dir, &name, manifest.as_ref());
+        match unverified {
+            Some(why) => out.manifest.counted.push(why),
+            None if manifest.is_some() => out.manifest.verified += 1,
+            None => {}
+        }
+        let n = match n {
             Ok(n) => n,
             Err(reason) if bad == BadChronics::Skip => {
                 out.skipped.push(SkippedChronic {
@@ -182,5 +290,25 @@ pub fn episodes(
             start += length;
         }
     }
+    warn_about_manifest(&out.manifest);
     Ok(out)
+}
+
+/// One warning where a manifest was there and some counts still had to be read from the tables.
+fn warn_about_manifest(used: &ManifestUse) {
+    let Some(path) = &used.path else {
+        return;
+    };
+    let fix = "`gridsentry scenarios --dataset DIR --write-manifest` rewrites it";
+    if let Some(why) = &used.refused {
+        tracing::warn!("chronics manifest not used ({why}): every table was counted; {fix}");
+    } else if let Some(first) = used.counted.first() {
+        tracing::warn!(
+            "chronics manifest {}: {} of {} chronics differ from it (first: {first}); their \
+             tables were counted; {fix}",
+            path.display(),
+            used.counted.len(),
+            used.counted.len() + used.verified
+        );
+    }
 }

@@ -228,6 +228,8 @@ COMMANDS = {
                 "--method days --forecast-load-sigma 0.0226 --compress --seed 0 --out {tmp}/week/l2rpn_idf_2023"),
     f"{BIN} scenarios --dataset runs/scenarios/week/l2rpn_neurips_2020_track1 --length 2016 --split test":
         ("run", f"{BIN} scenarios --dataset {{tmp}}/week/l2rpn_neurips_2020_track1 --length 2016 --split test"),
+    f"{BIN} scenarios --dataset runs/scenarios/week/l2rpn_idf_2023 --write-manifest":
+        ("run", f"{BIN} scenarios --dataset {{tmp}}/week/l2rpn_neurips_2020_track1 --write-manifest"),
 }
 
 # Commands in the order they must run (later ones read what earlier ones wrote under {tmp}).
@@ -241,4 +243,5 @@ ORDER = [
     "--out {tmp}/week/l2rpn_neurips_2020_track1",
     "--out {tmp}/week/l2rpn_wcci_2022_dev",
     "week/l2rpn_neurips_2020_track1 --length 2016 --split test",
+    "week/l2rpn_neurips_2020_track1 --write-manifest",
 ]

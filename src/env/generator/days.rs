@@ -115,14 +115,14 @@ impl Sources {
         })
     }
 
-    /// Generate scenario `index` into `folder`.
+    /// Generate scenario `index` into `folder`; returns its tables' manifest entries.
     pub(super) fn write_one(
         &self,
         ds: &Dataset,
         folder: &Path,
         opts: &GeneratorOptions,
         index: usize,
-    ) -> Result<(), GridError> {
+    ) -> Result<super::ChronicEntry, GridError> {
         let chars = &ds.gen_characteristics;
         let mut rng = stream(opts.seed, index, 0);
         let mut anchors: Vec<usize> = self.days.iter().map(|d| d.chronic).collect();
@@ -302,7 +302,8 @@ impl Sources {
             prod_v,
             maintenance,
         };
-        super::write_scenario(ds, folder, &tables, opts, &mut stream(opts.seed, index, 1))?;
+        let entry =
+            super::write_scenario(ds, folder, &tables, opts, &mut stream(opts.seed, index, 1))?;
         let (y, m, d) = civil_from_days(start_minute.div_euclid(MINUTES_PER_DAY));
         let minute = start_minute.rem_euclid(MINUTES_PER_DAY);
         std::fs::write(
@@ -346,6 +347,7 @@ impl Sources {
             "days": days,
         });
         let path = folder.join("generator.json");
-        std::fs::write(&path, format!("{meta:#}\n")).map_err(|e| io_error(&path, e))
+        std::fs::write(&path, format!("{meta:#}\n")).map_err(|e| io_error(&path, e))?;
+        Ok(entry)
     }
 }
