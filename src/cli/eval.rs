@@ -14,10 +14,8 @@ use serde_json::json;
 use crate::config::Config;
 use crate::env::split::BadChronics;
 use crate::grid::grid2op;
-use crate::node::core::{DaemonCore, SimCore};
+use crate::node::core::SimCore;
 use crate::node::setup;
-use crate::node::telemetry::{Expect, grid_info};
-use crate::policy::agent::AgentOptions;
 
 #[derive(Args, Clone, Debug)]
 pub struct EvalArgs {
@@ -88,13 +86,6 @@ pub fn evaluate(
     if env.chronics.is_empty() {
         return Err(grid2op::no_chronics(&args.dataset).into());
     }
-    let opts = AgentOptions {
-        guard: args.guard,
-        simulate: args.guard,
-        ..cfg.agent.clone()
-    };
-    let agent = setup::agent(cfg, &env, &grid, &args.agent, opts)?;
-    let table_hash = agent.table.table.hash();
     let mut sim_env = env.clone();
     let runtime = setup::onnx_runtime(cfg);
     let spec = setup::AdversarySpec {
@@ -112,9 +103,9 @@ pub fn evaluate(
         Some(o) => o.lines.clone(),
         None => setup::attack_lines(&env, &args.dataset, spec.lines)?,
     };
-    let info = grid_info(&env, &grid, &table_hash, &attackable);
+    let mut daemon = setup::eval_daemon(cfg, &env, &grid, &args.agent, args.guard, &attackable)?;
+    let info = daemon.info.clone();
     let line_names = info.line_names.clone();
-    let mut daemon = DaemonCore::new(agent, info.clone(), Expect::of(&env, &grid), 0);
     let mut sim = SimCore::new(sim_env, &grid, info, learned);
     let bad = if args.skip_bad_chronics {
         BadChronics::Skip

@@ -1,8 +1,8 @@
 //! The daemon's decision path as the learned adversary's protagonist
 //! (`policy::adversary_env::Protagonist`): each step the environment's telemetry
-//! (`telemetry_from_env`, as the simulator node publishes it) goes through a `DaemonCore` built as
-//! `gridsentry eval` builds it (`setup::agent` with the config's agent options and the guard on,
-//! the attackable lines as its threat model), and the recommendation comes back through
+//! (`telemetry_from_env`, as the simulator node publishes it) goes through the `DaemonCore` that
+//! `gridsentry eval` decides with (`setup::eval_daemon`: the config's agent options and the guard
+//! on, the attackable lines as its threat model), and the recommendation comes back through
 //! `action_from_wire`, the way the simulator node applies it. So an adaptive attacker trains
 //! against exactly the decisions `eval --guard` evaluates; `tools/tests/test_adversary_guarded.py`
 //! holds the two together.
@@ -11,11 +11,10 @@ use std::path::Path;
 
 use super::core::{DaemonCore, action_from_wire};
 use super::setup;
-use super::telemetry::{Expect, grid_info, telemetry_from_env};
+use super::telemetry::telemetry_from_env;
 use crate::config::Config;
 use crate::env::{Action, Env};
 use crate::policy::adversary_env::Protagonist;
-use crate::policy::agent::AgentOptions;
 
 pub struct DaemonProtagonist {
     core: DaemonCore,
@@ -38,15 +37,8 @@ impl DaemonProtagonist {
         attackable: &[usize],
     ) -> anyhow::Result<DaemonProtagonist> {
         let cfg = Config::load(config)?;
-        let opts = AgentOptions {
-            guard,
-            simulate: guard,
-            ..cfg.agent.clone()
-        };
-        let agent = setup::agent(&cfg, env, grid, model, opts)?;
-        let info = grid_info(env, grid, &agent.table.table.hash(), attackable);
         Ok(DaemonProtagonist {
-            core: DaemonCore::new(agent, info, Expect::of(env, grid), 0),
+            core: setup::eval_daemon(&cfg, env, grid, model, guard, attackable)?,
             grid: grid.to_string(),
             seq: 0,
             rejected: 0,

@@ -330,6 +330,29 @@ pub fn chronic_index(env: &Env, name: &str) -> anyhow::Result<usize> {
         })
 }
 
+/// The daemon core that `eval` decides with, and the adaptive attacker's protagonist
+/// (`node::protagonist`) too, so that an attacker trains against the decisions `eval` evaluates:
+/// `model` through [`agent`] with the config's agent options, the guard and its simulations on
+/// when `guard`, `attackable` the threat model its grid info declares, the input rules at their
+/// defaults and no age limit (the snapshots come from the environment, not over the wire).
+pub fn eval_daemon(
+    cfg: &Config,
+    env: &Env,
+    grid: &str,
+    model: &str,
+    guard: bool,
+    attackable: &[usize],
+) -> anyhow::Result<DaemonCore> {
+    let opts = AgentOptions {
+        guard,
+        simulate: guard,
+        ..cfg.agent.clone()
+    };
+    let agent = agent(cfg, env, grid, model, opts)?;
+    let info = grid_info(env, grid, &agent.table.table.hash(), attackable);
+    Ok(DaemonCore::new(agent, info, Expect::of(env, grid), 0))
+}
+
 /// The daemon's core as `run` builds it from the configuration: grid, agent (`model.path` with
 /// the `[agent]` options), action table, attackable lines, the checks of its telemetry and the
 /// `[daemon]` input rules. `demo` and the Python bindings' `Advisor` build theirs here too.
