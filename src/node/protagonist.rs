@@ -66,4 +66,8 @@ impl Protagonist for DaemonProtagonist {
             Action::do_nothing(&env.layout)
         }))
     }
+
+    fn rejected(&self) -> u64 {
+        self.rejected
+    }
 }

@@ -27,6 +27,11 @@ pub trait Protagonist: Send {
     fn reset(&mut self);
     /// The action taken in `env`'s current state.
     fn act(&mut self, env: &Env) -> Result<Action, String>;
+    /// Steps it played as do-nothing because its input was refused (the daemon's decision path:
+    /// a snapshot the daemon rejected, or a recommendation that did not apply), since it was made.
+    fn rejected(&self) -> u64 {
+        0
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -125,6 +130,12 @@ impl AdversaryEnv {
     /// target: the daemon's decision path, guard included).
     pub fn set_protagonist(&mut self, decider: Box<dyn Protagonist>) {
         self.decider = Some(decider);
+    }
+
+    /// [`Protagonist::rejected`] of the protagonist set by [`Self::set_protagonist`] (None: the
+    /// model's own argmax decides, which refuses nothing).
+    pub fn protagonist_rejected(&self) -> Option<u64> {
+        self.decider.as_ref().map(|d| d.rejected())
     }
 
     /// Whether the protagonist is a history (GTrXL) model.

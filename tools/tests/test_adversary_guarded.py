@@ -5,14 +5,17 @@ daemon's guarded decisions (`node::protagonist`), so an adversary trained in it 
 each decision) gives in the AdversaryEnv the same steps survived, episode by episode, as `gridsentry
 eval --guard --adversary models/adversary_test.onnx` reports; without the guard the same
 harness reproduces `eval` without it, and the two protagonists differ (the guard survives longer on
-one episode at least, else the test could not tell them apart)."""
+one episode at least, else the test could not tell them apart). A snapshot the daemon rejects
+(a generator voltage past its plausibility bound, 1.5 pu) counts in `protagonist_rejected`."""
 import json
 import pathlib
+import shutil
 import subprocess
 
 import numpy as np
 import onnx
 import onnxruntime as ort
+import pandas as pd
 import pytest
 
 import gridsentry
@@ -78,3 +81,34 @@ def test_protagonist_guard_keys_are_checked():
         gridsentry.AdversaryEnv({**base, "protagonist_config": str(CONFIG)})
     with pytest.raises(ValueError, match="no such config file"):
         gridsentry.AdversaryEnv({**base, "protagonist_guard": True, "protagonist_config": "/nonexistent.toml"})
+
+
+def test_a_snapshot_the_daemon_rejects_counts(tmp_path):
+    """At rows BAD of chronic 000, generator gen_7_3's voltage set-point is 1.4 times the packaged
+    13.2 kV (18.5 kV on its 12 kV bus: 1.54 pu, for one step each, which the grid survives): the
+    environment plays it, the daemon's plausibility check (voltages within 0.5..1.5 pu) rejects
+    those snapshots, and each counts; on the packaged dataset none does."""
+    steps, bad = 40, [25, 30, 35]
+    data = tmp_path / DATASET.name
+    shutil.copytree(DATASET, data)
+    table = data / "chronics/000/prod_v.csv.bz2"
+    prod_v = pd.read_csv(table, sep=";")
+    assert (prod_v.loc[bad, "gen_7_3"] == 13.2).all()
+    prod_v.loc[bad, "gen_7_3"] *= 1.4
+    prod_v.to_csv(table, sep=";", index=False)
+    lines = attack_lines(ADVERSARY)
+    counts = {}
+    for name, dataset in [("packaged", DATASET), ("edited", data)]:
+        cfg = {"dataset": str(dataset), "protagonist": str(PROTAGONIST), "attack_lines": lines,
+               "protagonist_guard": True, "protagonist_config": str(CONFIG)}
+        env = gridsentry.AdversaryEnv(cfg)
+        assert env.protagonist_rejected == 0
+        env.reset(chronic=0, start=0, max_steps=steps, seed=0)
+        done = False
+        while not done:
+            _, _, done, info = env.step(len(lines))  # never attack
+        assert not info["game_over"] and info["step"] == steps, (name, info)
+        counts[name] = env.protagonist_rejected
+    assert counts == {"packaged": 0, "edited": len(bad)}
+    bare = gridsentry.AdversaryEnv({"dataset": str(DATASET), "protagonist": str(PROTAGONIST), "attack_lines": lines})
+    assert bare.protagonist_rejected is None

@@ -181,6 +181,15 @@ impl PyAdversaryEnv {
             .collect()
     }
 
+    /// With `protagonist_guard`: the protagonist's steps played as do-nothing because the daemon
+    /// rejected the snapshot (or its recommendation did not apply), counted since the
+    /// environment was made; None without `protagonist_guard` (the model's argmax refuses
+    /// nothing).
+    #[getter]
+    fn protagonist_rejected(&self) -> Option<u64> {
+        self.inner.protagonist_rejected()
+    }
+
     /// Whether the embedded protagonist is a history (GTrXL) model.
     #[getter]
     fn protagonist_is_history(&self) -> bool {
