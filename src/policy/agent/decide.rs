@@ -425,9 +425,9 @@ impl Agent {
     }
 
     /// On a safe grid with nothing else to do (`decide_greedy_guarded`): merge a split substation
-    /// back onto busbar 1 when the simulation keeps the grid safe and no more loaded than
-    /// max(current, `safe_rho` − 0.1), the lowest simulated max rho first (the 2020 winners'
-    /// "back to the reference topology").
+    /// back onto busbar 1 when the simulation keeps the grid safe, no more loaded than
+    /// max(current, `safe_rho` − 0.1) and not exposed to an attack (`unexposed_merge`), the
+    /// lowest simulated max rho first (the 2020 winners' "back to the reference topology").
     fn recover_reference(
         &mut self,
         obs: &Observation,
@@ -442,10 +442,7 @@ impl Agent {
         let mut outcomes = self.simulate_all(&picks);
         rank(&mut outcomes);
         let bound = current.max(self.opts.safe_rho - 0.1);
-        if let Some(best) = outcomes.first()
-            && !best.game_over
-            && best.max_rho <= bound
-        {
+        if let Some(best) = self.unexposed_merge(&outcomes, bound, false) {
             decision.index = best.index;
             decision.reason = Reason::Guard;
             decision.simulated_max_rho = best.max_rho;

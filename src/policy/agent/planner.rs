@@ -280,22 +280,38 @@ impl Agent {
             return None;
         }
         rank(&mut outcomes);
+        self.unexposed_merge(&outcomes, nothing.max_rho, true)
+    }
+
+    /// The first of the ranked merges `ranked` (best first, stopping at the first that ends the
+    /// game or is loaded above `bound`) that, when the exposure is weighed, leaves no attackable
+    /// line exposed: topologically, or under `attack_n1` no simulated outage that overloads or
+    /// ends the game. A merge back to the reference topology must not undo the split that the
+    /// guard made to remove an exposure (it would split again at the next step). With
+    /// `budgeted`, the outage simulations take from the planner's budget and None comes back
+    /// when it runs out.
+    pub(super) fn unexposed_merge(
+        &mut self,
+        ranked: &[Outcome],
+        bound: f64,
+        budgeted: bool,
+    ) -> Option<Outcome> {
         let aware = self.weighs_exposure();
-        for o in outcomes {
-            if o.game_over || o.max_rho > nothing.max_rho {
+        for o in ranked {
+            if o.game_over || o.max_rho > bound {
                 break;
             }
             if !aware {
-                return Some(o);
+                return Some(o.clone());
             }
             if !self.opts.attack_n1 {
                 if o.exposed == 0 {
-                    return Some(o);
+                    return Some(o.clone());
                 }
                 continue;
             }
-            match self.outage_scan(o.index, Some(1), true) {
-                Some((0, _)) => return Some(o),
+            match self.outage_scan(o.index, Some(1), budgeted) {
+                Some((0, _)) => return Some(o.clone()),
                 Some(_) => continue,
                 None => return None,
             }
