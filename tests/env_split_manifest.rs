@@ -106,10 +106,9 @@ fn the_split_from_the_manifest_is_the_split_from_counting() {
     );
     // The generator's manifest is the one counting the files gives.
     let ds = grid2op::load(&out).expect("dataset");
-    assert_eq!(
-        split::manifest(&ds.chronics, &mut |_| {}),
-        read_manifest(&out)
-    );
+    let (counted, left_out) = split::manifest(&ds.chronics, &mut |_| {});
+    assert_eq!(counted, read_manifest(&out));
+    assert!(left_out.is_empty(), "{left_out:?}");
 }
 
 /// Each way a manifest can stop describing the files, on a fresh folder: the listing (both

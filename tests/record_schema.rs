@@ -253,3 +253,48 @@ fn a_channel_recorded_before_fields_were_appended_decodes_them_empty() {
     let s = summarize(&path).expect("summary");
     assert!(s.channels.iter().all(|c| c.schema_error.is_none()));
 }
+
+/// A contract topic whose channel carries a schema of another type is not checked against
+/// today's definition, so `replay`'s reader must not decode it as today's either, even where the
+/// bytes would parse (here today's layout): its messages are counted undecodable, as `decode`
+/// refuses them.
+#[test]
+fn a_contract_topic_recorded_under_another_schema_name_is_not_replayed() {
+    let dir = common::scratch("record_schema", "renamed");
+    let path = dir.join("renamed.mcap");
+    let file = std::fs::File::create(&path).expect("create");
+    let mut w = mcap::WriteOptions::new()
+        .profile(PROFILE)
+        .create(std::io::BufWriter::new(file))
+        .expect("writer");
+    let schema = gridsentry::msgs::Recommendation::schema();
+    let sid = w
+        .add_schema(
+            "legacy_msgs/msg/Recommendation",
+            "ros2msg",
+            schema.as_bytes(),
+        )
+        .expect("schema");
+    let cid = w
+        .add_channel(
+            sid,
+            Topic::Recommendation.ros_name(),
+            "cdr",
+            &channel_metadata(Topic::Recommendation),
+        )
+        .expect("channel");
+    let header = mcap::records::MessageHeader {
+        channel_id: cid,
+        sequence: 1,
+        log_time: 1_000,
+        publish_time: 1_000,
+    };
+    let payload = to_cdr(&gridsentry::msgs::Recommendation::default()).expect("encode");
+    w.write_to_known_channel(&header, &payload)
+        .expect("message");
+    w.finish().expect("finish");
+
+    let log = read_contract_messages(&path).expect("a log");
+    assert!(log.messages.is_empty(), "{:?}", log.messages);
+    assert_eq!(log.undecodable, 1);
+}

@@ -172,7 +172,8 @@ fn write_manifest(args: &ScenariosArgs, ds: &grid2op::Dataset) -> anyhow::Result
     }
     let total = ds.chronics.len();
     let bar = super::progress_bar(Some(total as u64), "scenarios --write-manifest", args.quiet);
-    let manifest = split::manifest(&ds.chronics, &mut |done| bar.set_position(done as u64));
+    let (manifest, left_out) =
+        split::manifest(&ds.chronics, &mut |done| bar.set_position(done as u64));
     bar.finish_and_clear();
     let path = manifest.write(&args.dataset)?;
     let mut out = format!(
@@ -180,14 +181,11 @@ fn write_manifest(args: &ScenariosArgs, ds: &grid2op::Dataset) -> anyhow::Result
         path.display(),
         manifest.chronics.len()
     );
-    for dir in &ds.chronics {
-        let name = dir.file_name().map(|f| f.to_string_lossy().into_owned());
-        if name.is_some_and(|n| !manifest.chronics.contains_key(&n)) {
-            out.push_str(&format!(
-                "left out (a table cannot be read; listing counts it and refuses or skips it): {}\n",
-                dir.display()
-            ));
-        }
+    for (dir, why) in &left_out {
+        out.push_str(&format!(
+            "left out: {}: {why} (listing counts it, and refuses or skips it)\n",
+            dir.display()
+        ));
     }
     super::emit(&out);
     Ok(ExitCode::SUCCESS)

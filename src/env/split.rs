@@ -208,11 +208,15 @@ fn manifest_of(chronic_dirs: &[PathBuf]) -> (Option<Manifest>, ManifestUse) {
 }
 
 /// The manifest of these chronic folders as they are now: every chronic whose tables can all be
-/// read and counted, with each table file's size, rows and hash (a chronic that cannot is left
-/// out: the split counts it, and refuses or skips it as without a manifest).
-/// `progress(done)` is called after each chronic.
-pub fn manifest(chronic_dirs: &[PathBuf], progress: &mut dyn FnMut(usize)) -> Manifest {
+/// read and counted, with each table file's size, rows and hash; a chronic that cannot is left
+/// out (the split counts it, and refuses or skips it as without a manifest) and returned with
+/// why. `progress(done)` is called after each chronic.
+pub fn manifest(
+    chronic_dirs: &[PathBuf],
+    progress: &mut dyn FnMut(usize),
+) -> (Manifest, Vec<(PathBuf, String)>) {
     let mut m = Manifest::default();
+    let mut left_out = Vec::new();
     for (done, dir) in chronic_dirs.iter().enumerate() {
         let entry: Result<chronics_manifest::ChronicEntry, GridError> = chronics::table_files(dir)
             .into_iter()
@@ -225,12 +229,15 @@ pub fn manifest(chronic_dirs: &[PathBuf], progress: &mut dyn FnMut(usize)) -> Ma
                 TableEntry::read(&p).map(|e| (file, e))
             })
             .collect();
-        if let Ok(entry) = entry {
-            m.chronics.insert(chronic_name(dir), entry);
+        match entry {
+            Ok(entry) => {
+                m.chronics.insert(chronic_name(dir), entry);
+            }
+            Err(e) => left_out.push((dir.clone(), e.to_string())),
         }
         progress(done + 1);
     }
-    m
+    (m, left_out)
 }
 
 fn chronic_name(dir: &Path) -> String {

@@ -202,6 +202,10 @@ pub fn layout(schema: &str) -> Result<Vec<Leaf>, String> {
     Ok(out)
 }
 
+/// More fields than any message of the contract has by far: a schema that expands past it is
+/// refused before it can make the reader allocate without bound (nested types multiply).
+const MAX_LEAVES: usize = 4096;
+
 fn expand(
     sections: &[(String, Vec<(String, String)>)],
     k: usize,
@@ -220,6 +224,11 @@ fn expand(
         .find(|p| p != "builtin_interfaces")
         .unwrap_or_default();
     for (ty, field) in &sections[k].1 {
+        if out.len() >= MAX_LEAVES {
+            return Err(format!(
+                "the schema expands to more than {MAX_LEAVES} fields (nested types repeated)"
+            ));
+        }
         let path = format!("{prefix}{field}");
         let (base, array) = match ty.find('[') {
             Some(i) => (&ty[..i], &ty[i..]),
@@ -256,4 +265,30 @@ fn expand(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ten fields of the next type per level, nine levels: 10^9 fields if expanded in full.
+    #[test]
+    fn a_schema_whose_nested_types_multiply_is_refused_without_expanding_it() {
+        let mut text = String::new();
+        for level in 0..9 {
+            if level > 0 {
+                text.push_str(&format!(
+                    "================================================================================\nMSG: gridsentry_msgs/L{level}\n"
+                ));
+            }
+            for f in 0..10 {
+                text.push_str(&format!("L{} f{f}\n", level + 1));
+            }
+        }
+        text.push_str(
+            "================================================================================\nMSG: gridsentry_msgs/L9\nfloat64 x\n",
+        );
+        let err = layout(&text).expect_err("a schema of 10^9 fields must be refused");
+        assert!(err.contains("more than 4096 fields"), "{err}");
+    }
 }

@@ -164,9 +164,10 @@ impl Expect {
 }
 
 /// How far below 0 a snapshot's curtailed MW may be: grid2op's `curtailment_mw` is the chronic's
-/// P minus the P the backend returns, both float32, so an uncurtailed renewable may show a few
-/// ulps of negative curtailment.
-const CURTAILMENT_MW_SLACK: f64 = 1e-3;
+/// P minus the P the backend returns, both float32 (and scaled by Pmax and back), so an
+/// uncurtailed renewable may show some ulps of negative curtailment: 0.01 MW is over a hundred
+/// float32 ulps of a 1,000 MW unit, and still far below any curtailment that matters.
+const CURTAILMENT_MW_SLACK: f64 = 1e-2;
 
 /// An array a snapshot may leave empty: otherwise `n` finite values.
 fn check_optional(name: &str, v: &[f64], n: usize) -> Result<(), Reject> {

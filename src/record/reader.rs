@@ -745,15 +745,14 @@ pub fn read_contract_messages(path: impl AsRef<Path>) -> Result<ContractLog, Rec
         let Some(topic) = m.channel.contract_topic() else {
             continue;
         };
-        let data = m
-            .channel
-            .payload(&m.data)
-            .map_err(|e| RecordError::Schema {
-                path: path.to_path_buf(),
-                source: e,
-            })?;
-        match Message::from_cdr(topic, &data) {
+        match m.decode() {
             Ok(msg) => out.messages.push((topic, m.log_time, msg)),
+            Err(CodecError::Schema(source)) => {
+                return Err(RecordError::Schema {
+                    path: path.to_path_buf(),
+                    source,
+                });
+            }
             Err(e) => {
                 out.undecodable += 1;
                 tracing::warn!(

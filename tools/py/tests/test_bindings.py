@@ -98,9 +98,10 @@ def test_table_game_over_filter_and_stored_tables(tmp_path, monkeypatch):
     path.write_text(json.dumps(bad))
     with pytest.raises(ValueError, match=rf"entry {len(bad['actions']) - 1}: substation 99 \(the grid has 14\)"):
         sandbox(action_table=str(path))
+    bad["actions"].pop()
     bad["grid"] = "another_grid"
     path.write_text(json.dumps(bad))
-    with pytest.raises(ValueError, match="grid"):
+    with pytest.raises(ValueError, match="another_grid"):
         sandbox(action_table=str(path))
     with pytest.raises(ValueError, match="drop_game_overs"):
         sandbox(table={"drop_game_overs": [[7, 0]]})
