@@ -278,13 +278,8 @@ fn the_daemon_simulates_the_next_step_under_a_standing_curtailment() {
     use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
     use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
 
-    let mut env = Env::new(dataset(GRID)).expect("env");
-    env.reset(0, 0, None, 0).expect("reset");
+    let (mut env, generator) = reset_with_its_largest_renewable();
     let obs = env.observation().clone();
-    let generator = (0..env.gens.len())
-        .filter(|&g| env.gens[g].renewable())
-        .max_by(|&a, &b| obs.gen_p[a].total_cmp(&obs.gen_p[b]))
-        .expect("a renewable generator");
     let ratio = 0.5 * obs.gen_p[generator] / env.gens[generator].pmax_mw;
     assert!(obs.gen_p[generator] > 10.0, "{} MW", obs.gen_p[generator]);
     let curtail = TableAction::Curtail { generator, ratio }.to_action(&env.layout);
@@ -340,4 +335,64 @@ fn the_daemon_simulates_the_next_step_under_a_standing_curtailment() {
         e.detail.contains(&format!("curtailment_mw[{generator}]")),
         "{e:?}"
     );
+}
+
+/// Lifting a standing curtailment, the guard's recommendation that ended the guarded model's
+/// wcci 2022 week episodes in `ImpossibleRedispatching` within 6 to 38 steps while the daemon
+/// did not know the MW the limit removed: the daemon's simulation from the telemetry predicts
+/// the simulator's outcome, game over or not, with generator P within 1e-6 MW. Without the
+/// telemetry's `curtailment_mw` and `gen_p_delta` it predicts here an infeasible redispatch
+/// where the simulator's step balances.
+#[test]
+fn the_daemon_simulates_lifting_a_standing_curtailment_as_the_simulator_steps_it() {
+    use gridsentry::env::Action;
+    use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
+    use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
+
+    let (mut env, generator) = reset_with_its_largest_renewable();
+    let curtail = |ratio| TableAction::Curtail { generator, ratio }.to_action(&env.layout);
+    let (cut, lift) = (curtail(0.0), curtail(1.0));
+    let nothing = Action::do_nothing(&env.layout);
+    for action in [&cut, &nothing, &nothing] {
+        let r = env.step(action).expect("step");
+        assert!(!r.done && !r.info.is_ambiguous, "{:?}", r.info);
+    }
+    let removed = env.observation().curtailment_mw[generator];
+    assert!(removed > 10.0, "the limit removes {removed} MW");
+
+    let t = telemetry_from_env(&env, GRID, 10);
+    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
+    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
+    let mut daemon = Env::new(dataset(GRID)).expect("env");
+    daemon
+        .restore_live(&seen, forecast_of(&t))
+        .expect("restore");
+    let want = env.clone().simulate(&lift).expect("simulate");
+    let got = daemon.simulate(&lift).expect("simulate");
+    assert_eq!(
+        got.obs.is_some(),
+        want.obs.is_some(),
+        "daemon: {:?}; simulator: {:?}",
+        got.info.exception,
+        want.info.exception
+    );
+    assert_eq!(got.info.exception, want.info.exception);
+    if let (Some(want), Some(got)) = (want.obs, got.obs) {
+        for (k, (g, w)) in got.gen_p.iter().zip(&want.gen_p).enumerate() {
+            assert!((g - w).abs() < 1e-6, "generator {k}: {g} vs {w} MW");
+        }
+        assert!(got.curtailment_mw[generator].abs() < 1e-9);
+    }
+}
+
+/// The grid at the first row of its first scenario, and its renewable generator producing most.
+fn reset_with_its_largest_renewable() -> (Env, usize) {
+    let mut env = Env::new(dataset(GRID)).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let obs = env.observation();
+    let generator = (0..env.gens.len())
+        .filter(|&g| env.gens[g].renewable())
+        .max_by(|&a, &b| obs.gen_p[a].total_cmp(&obs.gen_p[b]))
+        .expect("a renewable generator");
+    (env, generator)
 }
