@@ -7,10 +7,12 @@
 mod common;
 
 use gridsentry::env::Env;
+use gridsentry::env::Observation;
 use gridsentry::env::action_table::{ActionTable, TableAction};
 use gridsentry::msgs::{GridAction, Message, Recommendation, Time, action_kind, reason, topics};
+use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
 use gridsentry::node::core::action_from_wire;
-use gridsentry::node::telemetry::grid_info;
+use gridsentry::node::telemetry::{Expect, forecast_of, grid_info, telemetry_from_env, validate};
 use gridsentry::policy::agent::{Agent, AgentOptions, Brain};
 use gridsentry::record::{RecorderConfig, RecorderHandle, read_log};
 use serde_json::json;
@@ -179,9 +181,6 @@ fn storage_and_curtail_recommendations_survive_the_wire() {
 /// simulated from every unit's initial charge and no curtailment.
 #[test]
 fn the_daemon_simulates_from_the_telemetrys_storage_and_curtailment_state() {
-    use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
-    use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
-
     let mut env = Env::new(dataset(GRID)).expect("env");
     env.reset(0, 0, None, 0).expect("reset");
     let renewable = env
@@ -208,9 +207,7 @@ fn the_daemon_simulates_from_the_telemetrys_storage_and_curtailment_state() {
     let obs = env.observation().clone();
     assert!(obs.storage_charge[unit] > before + 0.1, "the unit charged");
 
-    let t = telemetry_from_env(&env, GRID, 7);
-    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
-    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
+    let (_, seen, mut daemon) = the_daemon_from_the_wire(&env, 7);
     assert_eq!(seen.storage_charge, obs.storage_charge);
     assert_eq!(seen.curtailment_limit, obs.curtailment_limit);
 
@@ -220,10 +217,6 @@ fn the_daemon_simulates_from_the_telemetrys_storage_and_curtailment_state() {
     }
     .to_action(&env.layout);
     let want = env.clone().simulate(&discharge).expect("simulate");
-    let mut daemon = Env::new(dataset(GRID)).expect("env");
-    daemon
-        .restore_live(&seen, forecast_of(&t))
-        .expect("restore");
     let got = daemon.simulate(&discharge).expect("simulate");
     assert!(
         got.obs.is_some(),
@@ -275,8 +268,6 @@ fn the_daemon_simulates_from_the_telemetrys_storage_and_curtailment_state() {
 #[test]
 fn the_daemon_simulates_the_next_step_under_a_standing_curtailment() {
     use gridsentry::env::Action;
-    use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
-    use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
 
     let (mut env, generator) = reset_with_its_largest_renewable();
     let obs = env.observation().clone();
@@ -295,17 +286,11 @@ fn the_daemon_simulates_the_next_step_under_a_standing_curtailment() {
         obs.curtailment_mw[generator]
     );
 
-    let t = telemetry_from_env(&env, GRID, 9);
+    let (t, seen, mut daemon) = the_daemon_from_the_wire(&env, 9);
     assert_eq!(t.curtailment_mw, obs.curtailment_mw);
-    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
-    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
     assert_eq!(seen.curtailment_mw, obs.curtailment_mw);
 
     let want = env.clone().simulate(&nothing).expect("simulate");
-    let mut daemon = Env::new(dataset(GRID)).expect("env");
-    daemon
-        .restore_live(&seen, forecast_of(&t))
-        .expect("restore");
     let got = daemon.simulate(&nothing).expect("simulate");
     let (want, got) = (
         want.obs.expect("the simulator: no game over"),
@@ -346,8 +331,6 @@ fn the_daemon_simulates_the_next_step_under_a_standing_curtailment() {
 #[test]
 fn the_daemon_simulates_lifting_a_standing_curtailment_as_the_simulator_steps_it() {
     use gridsentry::env::Action;
-    use gridsentry::msgs::{GridTelemetry, from_cdr, to_cdr};
-    use gridsentry::node::telemetry::{Expect, forecast_of, telemetry_from_env, validate};
 
     let (mut env, generator) = reset_with_its_largest_renewable();
     let curtail = |ratio| TableAction::Curtail { generator, ratio }.to_action(&env.layout);
@@ -360,13 +343,7 @@ fn the_daemon_simulates_lifting_a_standing_curtailment_as_the_simulator_steps_it
     let removed = env.observation().curtailment_mw[generator];
     assert!(removed > 10.0, "the limit removes {removed} MW");
 
-    let t = telemetry_from_env(&env, GRID, 10);
-    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
-    let seen = validate(&t, &Expect::of(&env, GRID)).expect("valid");
-    let mut daemon = Env::new(dataset(GRID)).expect("env");
-    daemon
-        .restore_live(&seen, forecast_of(&t))
-        .expect("restore");
+    let (_, _, mut daemon) = the_daemon_from_the_wire(&env, 10);
     let want = env.clone().simulate(&lift).expect("simulate");
     let got = daemon.simulate(&lift).expect("simulate");
     assert_eq!(
@@ -395,4 +372,17 @@ fn reset_with_its_largest_renewable() -> (Env, usize) {
         .max_by(|&a, &b| obs.gen_p[a].total_cmp(&obs.gen_p[b]))
         .expect("a renewable generator");
     (env, generator)
+}
+
+/// What the daemon makes of `env`'s state: its telemetry (snapshot `seq`) through a CDR round
+/// trip, the validated observation, and an env restored from it with the telemetry's forecast.
+fn the_daemon_from_the_wire(env: &Env, seq: u64) -> (GridTelemetry, Observation, Env) {
+    let t = telemetry_from_env(env, GRID, seq);
+    let t: GridTelemetry = from_cdr(&to_cdr(&t).expect("encode")).expect("decode");
+    let seen = validate(&t, &Expect::of(env, GRID)).expect("valid");
+    let mut daemon = Env::new(dataset(GRID)).expect("env");
+    daemon
+        .restore_live(&seen, forecast_of(&t))
+        .expect("restore");
+    (t, seen, daemon)
 }
