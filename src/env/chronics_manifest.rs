@@ -181,11 +181,6 @@ impl Manifest {
             .chronics
             .get(name)
             .ok_or_else(|| format!("chronic {name} is not in the manifest"))?;
-        let file_name = |p: &Path| {
-            p.file_name()
-                .map(|f| f.to_string_lossy().into_owned())
-                .unwrap_or_default()
-        };
         let found: Vec<String> = tables.iter().map(|p| file_name(p)).collect();
         let mut sorted = found.clone();
         sorted.sort();
@@ -206,4 +201,11 @@ impl Manifest {
             })
             .collect()
     }
+}
+
+/// The last component of `path` as the manifest keys chronics and tables by ("" for none).
+pub fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }

@@ -427,11 +427,9 @@ fn write_manifest(
     let mut manifest = Manifest::read(out).ok().flatten().unwrap_or_default();
     let mut folders = Vec::with_capacity(written.len());
     for (folder, entry) in written {
-        let name = folder
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        manifest.chronics.insert(name, entry);
+        manifest
+            .chronics
+            .insert(super::chronics_manifest::file_name(&folder), entry);
         folders.push(folder);
     }
     manifest.write(out)?;

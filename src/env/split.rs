@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::chronics;
-use super::chronics_manifest::{self, Manifest, TableEntry};
+use super::chronics_manifest::{self, Manifest, TableEntry, file_name};
 use crate::grid::GridError;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -221,29 +221,17 @@ pub fn manifest(
         let entry: Result<chronics_manifest::ChronicEntry, GridError> = chronics::table_files(dir)
             .into_iter()
             .filter_map(|(_, _, p)| p)
-            .map(|p| {
-                let file = p
-                    .file_name()
-                    .map(|f| f.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                TableEntry::read(&p).map(|e| (file, e))
-            })
+            .map(|p| TableEntry::read(&p).map(|e| (file_name(&p), e)))
             .collect();
         match entry {
             Ok(entry) => {
-                m.chronics.insert(chronic_name(dir), entry);
+                m.chronics.insert(file_name(dir), entry);
             }
             Err(e) => left_out.push((dir.clone(), e.to_string())),
         }
         progress(done + 1);
     }
     (m, left_out)
-}
-
-fn chronic_name(dir: &Path) -> String {
-    dir.file_name()
-        .map(|f| f.to_string_lossy().into_owned())
-        .unwrap_or_default()
 }
 
 /// All episodes of `length` steps in these chronic folders (sorted as grid2op sorts them). No
@@ -263,7 +251,7 @@ pub fn episodes(
     let (manifest, used) = manifest_of(chronic_dirs);
     out.manifest = used;
     for (c, dir) in chronic_dirs.iter().enumerate() {
-        let name = chronic_name(dir);
+        let name = file_name(dir);
         let (n, unverified) = rows(dir, &name, manifest.as_ref());
         match unverified {
             Some(why) => out.manifest.counted.push(why),
