@@ -5,6 +5,7 @@
 
 pub mod iceoryx_peer;
 pub mod pf;
+pub mod record_messages;
 pub mod replay;
 
 use std::path::{Path, PathBuf};
