@@ -13,29 +13,16 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use gridsentry::msgs::{GridTelemetry, Message, Topic, now_ns};
-use gridsentry::transport::iceoryx::{
-    IceoryxOptions, IceoryxTransport, ReceiveMode, service_name, topic_qos,
-};
+use gridsentry::transport::iceoryx::{IceoryxOptions, IceoryxTransport, service_name, topic_qos};
 use gridsentry::transport::{Inbound, Transport};
 use tokio::sync::mpsc;
 
 mod common;
+use common::iceoryx_local::opts;
 use common::iceoryx_peer;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn unique(test: &str) -> String {
     format!("{test}{}x{}", std::process::id(), now_ns() % 1_000_000_000)
-}
-
-fn opts(prefix: &str, node: &str, publish: &[Topic], subscribe: &[Topic]) -> IceoryxOptions {
-    IceoryxOptions {
-        service_prefix: prefix.to_string(),
-        receive: ReceiveMode::Thread,
-        ..IceoryxOptions::new(node, publish, subscribe)
-    }
 }
 
 /// The mode bits of `path` from `stat` (an outside reader of the file system).
@@ -57,7 +44,7 @@ fn existing_service_with_other_settings_is_a_clear_startup_error() {
     let mut qos = iceoryx_peer::qos_json(topic_qos(Topic::Telemetry));
     qos["max_publishers"] = 1.into();
     let cfg = serde_json::json!({
-        "msg_dir": root().join("msgs/msg"),
+        "msg_dir": common::root().join("msgs/msg"),
         "timeout_s": 10,
         "send": {"service": service, "type": Topic::Telemetry.ros_type(), "qos": qos,
                  "messages": []},
@@ -87,7 +74,7 @@ fn existing_service_with_other_settings_is_a_clear_startup_error() {
     // The daemon says the same at start-up and exits with an error.
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_gridsentry"));
     let out = Command::new(bin)
-        .current_dir(root())
+        .current_dir(common::root())
         .args([
             "run",
             "--no-record",

@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+pub mod iceoryx_local;
 pub mod iceoryx_peer;
 pub mod pf;
 pub mod record_messages;
