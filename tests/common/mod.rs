@@ -8,6 +8,7 @@ pub mod iceoryx_peer;
 pub mod pf;
 pub mod record_messages;
 pub mod replay;
+pub mod ros2_local;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
