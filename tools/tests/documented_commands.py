@@ -22,7 +22,8 @@ TINY_ADV = "--epochs 1 --num-envs 2 --num-steps 40 --update-epochs 1 --num-minib
 TRACK1_LINES = "62_58_180,62_63_160,48_50_136,48_53_141,41_48_131,39_41_121,43_44_125,44_45_126,34_35_110,54_58_154"
 
 DOCS = ["README.md", "tools/py/README.md", "tools/train/README.md", "models/README.md", "docs/RESULTS.md",
-        "docs/SCENARIOS.md"]
+        "docs/results/l2rpn_neurips_2020_track1.md", "docs/results/l2rpn_wcci_2022_dev.md",
+        "docs/results/l2rpn_idf_2023.md", "docs/SCENARIOS.md"]
 
 COMMANDS = {
     # README.md
