@@ -2,18 +2,20 @@
 //! opponent, state untouched), fixture from `tools/reference/make_simulate_fixture.py`. The same
 //! records are also simulated on a second environment restored from the first one's observation
 //! and forecast (`restore_live`, the daemon's path), one candidate after another as the guard does.
+//! On the 118-bus grid, the daemon's simulation from grid2op's own observation (its telemetry)
+//! after a redispatch, a curtailment and a storage setpoint.
+
+mod common;
 
 use std::path::PathBuf;
 
 use gridsentry::env::{Action, Env};
 use gridsentry::grid::grid2op;
+use gridsentry::msgs::GridTelemetry;
+use gridsentry::node::telemetry::{Expect, forecast_of, validate};
 use serde_json::Value;
 
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .map(|a| a.iter().filter_map(Value::as_f64).collect())
-        .unwrap_or_default()
-}
+use common::floats;
 
 #[test]
 fn simulate_matches_grid2op() {
@@ -90,6 +92,65 @@ fn check_fixture(dataset: &str, fixture_name: &str) {
                             failures.push(format!("{label}: {name}[{i}] {w} vs {g}"));
                         }
                     }
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The daemon inside grid2op (`tools/grid2op_agent.py`): each grid2op observation becomes a
+/// telemetry snapshot, validated into the live state the simulator restores. After a redispatch
+/// (and then a curtailment, a storage setpoint) grid2op's `obs.simulate` balances every later
+/// step with the redispatched generator weighed in its objective; a daemon that restored it as
+/// never redispatched split the balancing otherwise: up to 4.5 MW off on a generator and 0.025
+/// in rho on this fixture's candidates.
+#[test]
+fn simulation_from_grid2op_telemetry_matches_obs_simulate_after_a_redispatch() {
+    let name = "simulate_live_wcci2022_0";
+    let (header, states) = common::read_bz2_fixture("wcci2022", name);
+    let grid = header["dataset"].as_str().expect("dataset");
+    let mut live = Env::new(common::dataset(grid)).expect("env");
+    let expect = Expect::of(&live, grid);
+    let mut failures = vec![];
+    for state in &states {
+        let t = state["t"].as_u64().expect("t");
+        let telemetry: GridTelemetry =
+            serde_json::from_value(state["telemetry"].clone()).expect("telemetry");
+        let obs = validate(&telemetry, &expect).expect("grid2op's observation validates");
+        for rec in state["records"].as_array().expect("records") {
+            live.restore_live(&obs, forecast_of(&telemetry))
+                .expect("restore_live");
+            let action =
+                Action::from_grid2op(&rec["action"], &live.layout, &live.base).expect("action");
+            let r = live.simulate(&action).expect("simulate");
+            let label = format!("t={t} action={}", rec["action"]);
+            if rec["done"].as_bool() != Some(r.done) {
+                failures.push(format!("{label}: done {} vs {}", rec["done"], r.done));
+                continue;
+            }
+            let Some(o) = &r.obs else { continue };
+            for (field, want, got, tol) in [
+                ("rho", floats(&rec["rho"]), &o.rho, 1e-5),
+                ("gen_p", floats(&rec["gen_p"]), &o.gen_p, 1e-3),
+                (
+                    "actual_dispatch",
+                    floats(&rec["actual_dispatch"]),
+                    &o.actual_dispatch,
+                    1e-3,
+                ),
+            ] {
+                let worst = want
+                    .iter()
+                    .zip(got)
+                    .map(|(w, g)| (w - g).abs())
+                    .fold(0.0, f64::max);
+                if want.len() != got.len() || worst > tol {
+                    failures.push(format!(
+                        "{label}: {field} off by up to {worst:.2e} ({} values, {} here)",
+                        want.len(),
+                        got.len()
+                    ));
                 }
             }
         }

@@ -656,8 +656,8 @@ impl Env {
             self.dispatch
                 .restore_curtailment(&obs.curtailment_limit, &obs.curtailment_mw);
         }
-        self.dispatch.target = obs.target_dispatch.clone();
-        self.dispatch.actual = obs.actual_dispatch.clone();
+        self.dispatch
+            .restore_redispatch(&obs.target_dispatch, &obs.actual_dispatch);
         self.dispatch.prev_new_p = chronic_p;
         self.set_injections(0);
         self.cooldown_line = obs.time_before_cooldown_line.clone();

@@ -110,6 +110,20 @@ impl DispatchState {
         }
     }
 
+    /// A live state's redispatch (`Env::restore_live`): the targets and actual dispatch it
+    /// observed, and which generators grid2op counts as redispatched (`already_modified_gen`,
+    /// which weighs them in the balancing's objective and makes a new redispatch add to their
+    /// target): those with a target (`|target| ≥ 1e-7`, grid2op's own test of one). grid2op keeps
+    /// the flag once set, so a generator redispatched back to a target of exactly 0 is the one
+    /// case an observation cannot tell.
+    pub fn restore_redispatch(&mut self, target: &[f64], actual: &[f64]) {
+        self.target.clone_from_slice(target);
+        self.actual.clone_from_slice(actual);
+        for (m, t) in self.already_modified.iter_mut().zip(target) {
+            *m = t.abs() >= 1e-7;
+        }
+    }
+
     /// A live state's storage units (`Env::restore_live`): their charge and the power they took
     /// in the observed step, from which the next step's change of storage power is measured.
     pub fn restore_storage(&mut self, charge: &[f64], power: &[f64]) {
