@@ -91,10 +91,10 @@ def random_policy(path):
         (SANDBOX, "greedy", True, GUARDED, STEPS),
         (SANDBOX, "model", False, GREEDY, STEPS),
         (SANDBOX, "model", True, GUARDED, STEPS),
-        # 18 steps: at step 18 nine candidates tie on max rho to the last bit and the N-1 worst
-        # rho over the attackable lines, at the 1e-7 level of grid2op's float32 observations,
-        # picks another of them than gridsentry's own float64 state does.
-        (TRACK1, "greedy", True, GUARDED, 18),
+        # 10 steps: at step 10 five splits of substation 23 (entries 198, 202, 206, 210, 213) tie
+        # on max rho to the last bit from grid2op's float32 observations, and gridsentry's own
+        # float64 state ranks another of them first.
+        (TRACK1, "greedy", True, GUARDED, 10),
         # 45 steps (45 actions): at step 45 two splits of substation 68 tie on max rho to 1.4e-14.
         (WCCI, "greedy", False, GREEDY, 45),
     ],
