@@ -29,6 +29,8 @@ pub struct EnvConfig {
     pub thermal_limits: Option<Vec<f64>>,
     /// Overrides of `env::Parameters` (see [`parameters`]).
     pub parameters: Option<Map<String, Value>>,
+    /// The daemon whose decisions `expert_action` returns (see `expert::ExpertSpec`).
+    pub expert: Option<crate::expert::ExpertSpec>,
 }
 
 /// A chronic by folder name or by index.

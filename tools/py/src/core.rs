@@ -3,10 +3,12 @@
 //! returns `Err(String)` for the caller to turn into a Python exception; nothing panics on user data.
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use serde_json::{Map, Value};
 
 use crate::config::{ChronicSel, EnvConfig, OneOrMany, bad};
+use crate::expert::DaemonExpert;
 
 use gridsentry::env::action_table::{ActionTable, CompiledTable, TableOptions};
 use gridsentry::env::encoding::{ObsSpec, spec_for};
@@ -39,6 +41,7 @@ pub fn mix(a: u64, b: u64) -> u64 {
 }
 
 const NOT_RUNNING: &str = "the episode is over (or was never started): call reset";
+const EXPERT_PANICKED: &str = "expert: an earlier decision panicked";
 
 /// Which chronic a reset asks for.
 pub enum ChronicRef {
@@ -125,6 +128,9 @@ pub struct Core {
     pub config: Value,
     pub chronic: Option<usize>,
     ep: EpisodeEnd,
+    /// The `expert` config's daemon (`expert::DaemonExpert`), asked on every step played; in a
+    /// mutex because a pyclass is `Sync` and the agent's speculation channel is not.
+    pub expert: Option<Mutex<DaemonExpert>>,
 }
 
 /// Step `env` with `action` against this episode's adversary (a learned one scores the lines from
@@ -557,6 +563,19 @@ impl Core {
         };
         let compiled = CompiledTable::new(table.clone(), &env.layout, &env.gens, &env.storage);
         let table_actions = compiled.actions.clone();
+        let expert = match cfg.expert {
+            None => None,
+            Some(spec) => {
+                let spec = spec.normalised(cwd);
+                normal.insert(
+                    "expert".into(),
+                    serde_json::to_value(&spec).or_else(|e| bad("expert", e))?,
+                );
+                Some(Mutex::new(DaemonExpert::new(
+                    &env, &dataset, &table, &spec,
+                )?))
+            }
+        };
         Ok(Core {
             env,
             spec,
@@ -581,6 +600,7 @@ impl Core {
             config: Value::Object(normal),
             chronic: None,
             ep: EpisodeEnd::default(),
+            expert,
         })
     }
 
@@ -703,7 +723,21 @@ impl Core {
         self.chronic = Some(idx);
         self.episode = episode;
         self.ep = EpisodeEnd::default();
+        if let Some(e) = &mut self.expert {
+            e.get_mut().map_err(|_| EXPERT_PANICKED)?.reset();
+        }
         Ok(())
+    }
+
+    /// The `expert` config's label of the current state (None without one): the table index the
+    /// daemon applies here, decided once per step.
+    pub fn daemon_expert_action(&mut self) -> Option<Result<usize, String>> {
+        let expert = self.expert.as_mut()?;
+        let (episode, step) = (self.episodes, self.env.current_step());
+        Some(match expert.get_mut() {
+            Ok(e) => Ok(e.choose(&self.env, episode, step)),
+            Err(_) => Err(EXPERT_PANICKED.into()),
+        })
     }
 
     pub fn encode_current(&self, out: &mut [f32]) -> Result<(), String> {
@@ -738,9 +772,7 @@ impl Core {
 
     /// One step with a parsed action. Err(usage) when no episode is running.
     pub fn step(&mut self, action: &Action) -> Result<StepOut, String> {
-        if self.chronic.is_none() || self.env.is_done() {
-            return Err(NOT_RUNNING.into());
-        }
+        self.ready_to_step()?;
         let adv = &mut self.adversaries[self.current_adversary].kind;
         let r = step_env(&mut self.env, adv, action)?;
         Ok(self.account(r))
@@ -749,17 +781,26 @@ impl Core {
     /// One step with table action `id` (checked by the caller or here).
     pub fn step_id(&mut self, id: usize) -> Result<StepOut, String> {
         let n = self.table_actions.len();
-        let Some(action) = self.table_actions.get(id) else {
+        if id >= n {
             return Err(format!(
                 "action id {id} out of range (the table has {n} actions)"
             ));
-        };
+        }
+        self.ready_to_step()?;
+        let adv = &mut self.adversaries[self.current_adversary].kind;
+        let r = step_env(&mut self.env, adv, &self.table_actions[id])?;
+        Ok(self.account(r))
+    }
+
+    /// Err(usage) when no episode is running; else the expert (if any) has seen this state.
+    fn ready_to_step(&mut self) -> Result<(), String> {
         if self.chronic.is_none() || self.env.is_done() {
             return Err(NOT_RUNNING.into());
         }
-        let adv = &mut self.adversaries[self.current_adversary].kind;
-        let r = step_env(&mut self.env, adv, action)?;
-        Ok(self.account(r))
+        match self.daemon_expert_action() {
+            Some(Err(e)) => Err(e),
+            _ => Ok(()),
+        }
     }
 
     fn account(&mut self, r: StepResult) -> StepOut {

@@ -140,13 +140,20 @@ impl PyEnv {
     /// The table index `gridsentry eval --agent greedy` would apply in the current state: the
     /// daemon's greedy decision (every legal entry simulated above `agent.greedy_rho`, the best
     /// taken; 0, do nothing, below it) on this state's telemetry snapshot (`expert::Expert`).
+    /// With the `expert` config: the index `gridsentry eval --agent MODEL [--guard] --config
+    /// CONFIG` applies here (`expert::DaemonExpert`, which sees every step the env plays).
     fn expert_action(&mut self, py: Python<'_>) -> PyResult<usize> {
         if self.core.chronic.is_none() || self.core.env.is_done() {
             return Err(runtime_err(
                 "expert_action: the episode is over (or was never started): call reset",
             ));
         }
-        let core = &self.core;
+        let core = &mut self.core;
+        if core.expert.is_some() {
+            return py
+                .detach(|| core.daemon_expert_action().unwrap_or(Ok(0)))
+                .map_err(runtime_err);
+        }
         let expert = self
             .expert
             .get_or_insert_with(|| Mutex::new(Expert::new(&core.env, &core.table)));
@@ -155,6 +162,14 @@ impl PyEnv {
             Err(_) => Err("expert_action: an earlier call panicked".to_string()),
         })
         .map_err(runtime_err)
+    }
+
+    /// Steps the `expert` config's daemon played as do-nothing because it refused the snapshot
+    /// or its action did not apply (None without an `expert` config).
+    #[getter]
+    fn expert_rejected(&mut self) -> Option<u64> {
+        let e = self.core.expert.as_mut()?;
+        e.get_mut().ok().map(|e| e.rejected())
     }
 
     /// The grid2op action dict of table entry `i`.

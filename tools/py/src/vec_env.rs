@@ -138,6 +138,17 @@ pub(crate) fn step_one(i: usize, id: usize, e: EnvSlot<'_>) -> Result<StepOutcom
     Ok((out, final_obs, chronic))
 }
 
+impl PyVecEnv {
+    /// A pool of this process's own: a child made by `fork()` has none of its parent's threads.
+    fn own_pool(&mut self) -> PyResult<()> {
+        if self.pool.is_some() && self.pool_pid != std::process::id() {
+            self.pool = step_pool(self.threads.min(self.cores.len())).map_err(runtime_err)?;
+            self.pool_pid = std::process::id();
+        }
+        Ok(())
+    }
+}
+
 #[pymethods]
 impl PyVecEnv {
     #[new]
@@ -246,6 +257,7 @@ impl PyVecEnv {
                     .map_err(|e| value_err(format!("actions[{i}]: {e}")))
             })
             .collect::<PyResult<_>>()?;
+        self.own_pool()?;
         let (obs, rewards, dones) = (
             self.obs.bind(py),
             self.rewards.bind(py),
@@ -258,10 +270,6 @@ impl PyVecEnv {
         let rew_s = rew_rw.as_slice_mut().map_err(as_err)?;
         let done_s = done_rw.as_slice_mut().map_err(as_err)?;
         let cores = &mut self.cores;
-        if self.pool.is_some() && self.pool_pid != std::process::id() {
-            self.pool = step_pool(self.threads.min(n)).map_err(runtime_err)?;
-            self.pool_pid = std::process::id();
-        }
         let pool = self.pool.as_ref();
         let outcomes = py
             .detach(|| -> Result<Vec<StepOutcome>, String> {
@@ -334,6 +342,36 @@ impl PyVecEnv {
             pick(dones.clone().into_any())?,
             infos,
         ))
+    }
+
+    /// int64 [n]: `Env.expert_action()` of every env with the `expert` config (the daemon's
+    /// index in each env's current state, decided once per step; the envs ask it on every step
+    /// they play anyway, so a history model's ring sees the whole episode).
+    fn expert_actions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        if self.cores.iter().any(|c| c.expert.is_none()) {
+            return Err(value_err(
+                "expert_actions: needs the \"expert\" config (the daemon to ask)",
+            ));
+        }
+        self.own_pool()?;
+        let (cores, pool) = (&mut self.cores, self.pool.as_ref());
+        let labels = py
+            .detach(|| -> Result<Vec<i64>, String> {
+                let one = |(i, c): (usize, &mut Core)| match c.daemon_expert_action() {
+                    Some(Ok(k)) => Ok(k as i64),
+                    Some(Err(e)) => Err(format!("env {i}: {e}")),
+                    None => Err(format!("env {i}: no expert")),
+                };
+                match pool {
+                    None => cores.iter_mut().enumerate().map(one).collect(),
+                    Some(pool) => {
+                        use rayon::prelude::*;
+                        pool.install(|| cores.par_iter_mut().enumerate().map(one).collect())
+                    }
+                }
+            })
+            .map_err(runtime_err)?;
+        Ok(PyArray1::from_vec(py, labels))
     }
 
     /// bool [n, n_actions]: `Env.action_mask()` of every env.
