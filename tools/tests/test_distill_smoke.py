@@ -99,3 +99,42 @@ def test_distillation_learns_the_teacher_and_exports_a_student(tmp_path):
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["epoch"])) for r in rows] == [1, 2, 3]
     assert json.loads(pathlib.Path(resumed["card"]).read_text())["steps"] == 360
+
+
+PLANNER_TEACHER = "planner:models/adv_tppo_small.int8.onnx:config/planner.toml"
+
+
+def test_distillation_of_the_planner(tmp_path):
+    """`--teacher planner:MODEL:CONFIG`: the guarded daemon labels and, at beta 1, acts; the
+    student's cross-entropy on its labels falls within an epoch's update passes, and the labels
+    it was trained on are the daemon's (on the teacher's states the student's argmax agrees with
+    them more after the update than before it, starting from adv_tppo_small's weights, which
+    rarely do nothing where the guard does); the card names the daemon; `--resume` continues."""
+    run = tmp_path / "run"
+    args = dict(init_from=str(ROOT / "models/adv_tppo_small.onnx"), embed=256, shared=128,
+                actor=(128, 128), critic=(128, 128), d_head=64, d_ff=256, memory_slots=864, beta_decay_epochs=4,
+                update_epochs=4, adversary="random", adversary_weights=())
+    result = distill_gtrxl.train(small_args(run, PLANNER_TEACHER, **args))
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    assert len(rows) == 2 and "distill/kl_first_pass" not in rows[0]
+    first = rows[0]
+    assert float(first["distill/ce_last_pass"]) < float(first["distill/ce_first_pass"])
+    assert float(first["distill/argmax_agreement_after_update"]) > float(first["distill/argmax_agreement_rollout"])
+    assert float(first["distill/labels_outside_mask"]) == 0
+    assert float(first["teacher_acting/episodes"]) >= 1 and float(first["student_acting/episodes"]) == 0
+    card = json.loads(pathlib.Path(result["card"]).read_text())
+    d = card["distillation"]
+    assert d["teacher_decides_as"] == ("gridsentry eval --agent models/adv_tppo_small.int8.onnx --guard --config "
+                                       "config/planner.toml")
+    assert d["student_initialised_from"].endswith("models/adv_tppo_small.onnx")
+    assert card["model_id"].startswith("tppo_planner-")
+    resumed = distill_gtrxl.train(small_args(run, PLANNER_TEACHER, epochs=3, resume=str(run / "checkpoint.pt"), **args))
+    assert [int(float(r["epoch"])) for r in csv.DictReader((run / "metrics.csv").open())] == [1, 2, 3]
+    assert json.loads(pathlib.Path(resumed["card"]).read_text())["steps"] == 360
+
+
+def test_a_planner_teacher_needs_model_and_config(tmp_path):
+    import pytest
+
+    with pytest.raises(SystemExit, match="planner:MODEL.onnx:CONFIG.toml"):
+        distill_gtrxl.train(small_args(tmp_path / "run", "planner:models/adv_tppo_small.int8.onnx"))

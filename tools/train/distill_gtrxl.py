@@ -21,6 +21,16 @@ distillation"):
   logits and value are recomputed on them with `forward_sequence` (no gradient), the student's
   with gradient; loss = KL(teacher || student) over the legal actions at temperature `tau`
   + `vf_coef` * (v_student - v_teacher)^2.
+`--teacher planner:MODEL:CONFIG` distils the guarded daemon instead (the decisions of `gridsentry eval
+--agent MODEL --guard --config CONFIG`, e.g. config/planner.toml's planner): the env's expert
+(`VecEnv.expert_actions()`, the bindings' `expert` config: the daemon core itself, its GTrXL ring
+stepped on every step the env plays) labels every visited state, and acts on the teacher's
+episodes (its decision is deterministic: `sample_prob` only makes the student's episodes sample);
+loss = cross-entropy over the legal actions on the planner's index (hard labels; a label outside
+the env's mask, if any, is left out and counted). A planner gives no value: the critic gets no
+loss, so its head keeps the weights it starts from (`--init-from`) while the shared layers under
+it move. With `--init-from` (an exported .onnx with its card, or a checkpoint) the student starts
+from those weights (its network sizes are the card's). No rollout workers with a planner.
 `--workers N` plays the rollouts on N workers (ray_rollout.DistillRolloutWorker: the teacher's
 weights sent once, the student's every epoch; roles and samples from each worker's own seeded
 generators) on Ray or in this process (`--ray-address inprocess`); the update is the same.
@@ -51,7 +61,10 @@ import gtrxl  # noqa: E402
 class Args(common.RunArgs, common.RolloutArgs):
     # run
     teacher: str = "models/adv_tppo.onnx"
-    """the GTrXL model to distil (an exported .onnx with its card, or a checkpoint.pt)"""
+    """the GTrXL model to distil (an exported .onnx with its card, or a checkpoint.pt), or
+    planner:MODEL:CONFIG, the daemon `gridsentry eval --agent MODEL --guard --config CONFIG` runs"""
+    init_from: str = ""
+    """start the student from these weights (an exported .onnx with its card, or a checkpoint.pt); its sizes win"""
     run_dir: str = "runs/distill"
     checkpoint_every: int = 5
     # stopping: whichever comes first (0 = no limit)
@@ -81,6 +94,8 @@ class Args(common.RunArgs, common.RolloutArgs):
     """the teacher's values are returns of up to ~100: a small weight keeps the value error from
     dominating the shared layers (the daemon decides on the logits)"""
     max_grad_norm: float = 1.0
+    memory_slots: int = 864
+    """the student's memory with a planner teacher (a network teacher: its own)"""
     # student network (the teacher's: 400 / d_head 128 / d_ff 400 / 200 / [200, 200])
     embed: int = 256
     shared: int = 128
@@ -118,25 +133,165 @@ def pick(logits: torch.Tensor, masks: torch.Tensor, sample: torch.Tensor) -> tor
     return torch.where(sample, drawn, ml.argmax(-1))
 
 
+PLANNER = "planner:"
+
+
+class NetTeacher:
+    """A GTrXL network as the teacher: it acts with its own ring, and its masked softmax at
+    temperature `tau` (KL) and value are the targets, recomputed on the chunks."""
+    kind = "kl"
+
+    def __init__(self, path: str, venv):
+        self.net = load_teacher(path, venv)
+        self.memory_slots = self.net.cfg.memory_slots
+        self.parameters = sum(p.numel() for p in self.net.parameters())
+
+    def start_rollout(self, ctx_obs, ctx_ep, ep_id):
+        self.ring = gtrxl.rebuild_ring(self.net, ctx_obs, ctx_ep, ep_id)
+
+    def act(self, obs, masks, sampled):
+        """(its argmax over the legal actions, the action it takes) in each env."""
+        with torch.no_grad():
+            logits, _, mem = self.net.step(obs, self.ring.memory, self.ring.length)
+        self.ring.append(mem)
+        return gtrxl.masked_logits(logits, masks).argmax(-1), pick(logits, masks, sampled)
+
+    def after_step(self, clear):
+        self.ring.clear(clear)
+
+    def targets(self, args, c_obs, c_ep, c_masks, c_labels, chunk) -> dict:
+        with torch.no_grad():
+            tl, tv = [], []
+            for i in range(0, len(c_obs), 4):
+                lg, v = self.net.forward_sequence(c_obs[i : i + 4], c_ep[i : i + 4], n_query=chunk)
+                tl.append(lg)
+                tv.append(v)
+            t_logits = torch.cat(tl)
+        return {"logp": masked_log_softmax(t_logits, c_masks, args.tau),
+                "best": gtrxl.masked_logits(t_logits, c_masks).argmax(-1), "value": torch.cat(tv)}
+
+    algo = "tppo_small"
+
+    def describe(self, args, n_student: int):
+        """The card's default notes and its `distillation` section."""
+        path = pathlib.Path(args.teacher)
+        card = path.with_suffix(".json")
+        model_id = json.loads(card.read_text())["model_id"] if card.exists() else None
+        notes = (f"policy distillation (DAgger + KL) of {path.name} ({model_id}); "
+                 f"{n_student:,} parameters against the teacher's {self.parameters:,}")
+        return notes, {
+            "teacher": str(path), "teacher_model_id": model_id,
+            "teacher_sha256": sha256(path) if path.suffix == ".onnx" else None, "teacher_parameters": self.parameters,
+            "method": ("DAgger: each episode acted by the teacher with probability beta (linear beta_start -> "
+                       "beta_end over beta_decay_epochs), else by the student; loss KL(teacher || student) over legal "
+                       "actions at temperature tau + vf_coef * (v_student - v_teacher)^2 on the teacher's recomputed "
+                       "forward_sequence; tools/train/distill_gtrxl.py"),
+        }
+
+    def loss(self, args, t, idx, logits, value, masks):
+        """(loss, the distillation term, the value error) on chunks `idx`."""
+        s_logp = masked_log_softmax(logits, masks, args.tau)
+        t_logp = t["logp"][idx]
+        kl = (t_logp.exp() * (t_logp - s_logp)).masked_fill(~masks, 0.0).sum(-1).mean()
+        v_loss = F.mse_loss(value, t["value"][idx])
+        return kl * args.tau**2 + args.vf_coef * v_loss, kl, v_loss
+
+
+class PlannerTeacher:
+    """The guarded daemon as the teacher (`planner:MODEL:CONFIG`): the env's expert labels every
+    state (`VecEnv.expert_actions()`) and acts with that label; cross-entropy on the label."""
+    kind = "ce"
+
+    def __init__(self, spec: str, memory_slots: int):
+        model, sep, config = spec[len(PLANNER):].partition(":")
+        if not model or not sep or not config:
+            raise SystemExit(f"--teacher {spec!r}: expected planner:MODEL.onnx:CONFIG.toml")
+        self.model, self.config = model, config
+        self.memory_slots = memory_slots
+        self.parameters = None
+
+    def expert(self) -> dict:
+        return {"model": str(pathlib.Path(self.model).resolve()), "config": str(pathlib.Path(self.config).resolve()),
+                "guard": True}
+
+    def start_rollout(self, ctx_obs, ctx_ep, ep_id):
+        pass
+
+    def act(self, obs, masks, sampled):
+        label = torch.from_numpy(self.venv.expert_actions())
+        return label, label
+
+    def after_step(self, clear):
+        pass
+
+    def targets(self, args, c_obs, c_ep, c_masks, c_labels, chunk) -> dict:
+        legal = c_masks.gather(-1, c_labels[..., None]).squeeze(-1)
+        return {"best": c_labels, "legal": legal, "outside_mask": int((~legal).sum())}
+
+    algo = "tppo_planner"
+
+    def describe(self, args, n_student: int):
+        model, config = pathlib.Path(self.model), pathlib.Path(self.config)
+        card = model.with_suffix(".json")
+        model_id = json.loads(card.read_text())["model_id"] if card.exists() else None
+        return (f"DAgger distillation of the guarded daemon (gridsentry eval --agent {model} --guard --config "
+                f"{config}) into a GTrXL of {n_student:,} parameters"), {
+            "teacher": args.teacher, "teacher_model": str(model), "teacher_model_id": model_id,
+            "teacher_sha256": sha256(model) if model.suffix == ".onnx" else None,
+            "teacher_config": str(config), "teacher_config_sha256": sha256(config),
+            "teacher_decides_as": f"gridsentry eval --agent {model} --guard --config {config}",
+            "method": ("DAgger: each episode acted by the guarded daemon (the bindings' expert, VecEnv.expert_actions) "
+                       "with probability beta (linear beta_start -> beta_end over beta_decay_epochs), else by the "
+                       "student; every visited state labelled with the daemon's table index; loss = cross-entropy "
+                       "over the legal actions on that index (hard labels); no value target: the critic gets no "
+                       "loss (its head keeps its initial weights); tools/train/distill_gtrxl.py"),
+        }
+
+    def loss(self, args, t, idx, logits, value, masks):
+        s_logp = masked_log_softmax(logits, masks, 1.0)
+        legal = t["legal"][idx]
+        nll = -s_logp.gather(-1, t["best"][idx][..., None]).squeeze(-1)
+        ce = torch.where(legal, nll, torch.zeros_like(nll)).sum() / legal.sum().clamp(min=1)
+        return ce, ce, torch.zeros(())
+
+
 def train(args: Args) -> dict:
     run_dir = loop.start_run(args)
 
-    venv = common.make_vec_env(args)
-    teacher = load_teacher(args.teacher, venv)
-    m = teacher.cfg.memory_slots
+    if args.teacher.startswith(PLANNER):
+        if args.workers:
+            raise SystemExit("--teacher planner:...: the daemon labels in the env, no rollout workers (--workers 0)")
+        import gridsentry
+
+        teacher = PlannerTeacher(args.teacher, args.memory_slots)
+        venv = gridsentry.VecEnv({**common.env_config(args), "expert": teacher.expert()}, args.num_envs,
+                                 seed=args.seed)
+        teacher.venv = venv
+    else:
+        venv = common.make_vec_env(args)
+        teacher = NetTeacher(args.teacher, venv)
+    m = teacher.memory_slots
     n, t_len = args.num_envs, args.num_steps
     chunk, chunks = gtrxl.chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
     n_chunks = len(chunks)
-    cfg = gtrxl.net_config(args, venv, memory_slots=m)
-    student = gtrxl.GTrXLPolicy(cfg)
+    if args.init_from:
+        student = common.init_policy(args.init_from, gtrxl.GTrXLPolicy, venv)
+        cfg = student.cfg
+        if cfg.memory_slots != m:
+            raise SystemExit(f"--init-from {args.init_from}: {cfg.memory_slots} memory slots, the teacher's {m}")
+    else:
+        cfg = gtrxl.net_config(args, venv, memory_slots=m)
+        student = gtrxl.GTrXLPolicy(cfg)
     optimizer = torch.optim.Adam(student.parameters(), lr=args.learning_rate, eps=1e-5)
     start_epoch, global_step, wall_before = 0, 0, 0.0
     if args.resume:
         start_epoch, global_step, wall_before = common.restore_checkpoint(args.resume, policy=student,
                                                                           optimizer=optimizer, net_cfg=cfg)
-    teacher_spec = {"teacher_net": teacher.cfg.to_dict(), "sample_prob": float(args.sample_prob),
-                    "teacher_weights": {k: v.detach().numpy() for k, v in teacher.state_dict().items()}}
-    pool = common.rollout_pool(args, cfg, start_epoch, kind="distill", extra=teacher_spec)
+    pool = None
+    if isinstance(teacher, NetTeacher):
+        teacher_spec = {"teacher_net": teacher.net.cfg.to_dict(), "sample_prob": float(args.sample_prob),
+                        "teacher_weights": {k: v.detach().numpy() for k, v in teacher.net.state_dict().items()}}
+        pool = common.rollout_pool(args, cfg, start_epoch, kind="distill", extra=teacher_spec)
     if pool is not None:
         n = pool.n_envs
         chunk, chunks = gtrxl.chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
@@ -145,9 +300,10 @@ def train(args: Args) -> dict:
     logger = common.Logger(run_dir, resume=bool(args.resume), tensorboard=args.tensorboard,
                            resume_step=global_step if args.resume else None)
     logger.text("settings", str(dataclasses.asdict(args)))
-    n_teacher = sum(p.numel() for p in teacher.parameters())
+    n_teacher = teacher.parameters
     n_student = sum(p.numel() for p in student.parameters())
-    print(f"teacher {n_teacher:,} parameters, student {n_student:,} ({n_teacher / n_student:.1f}x fewer)")
+    if n_teacher:
+        print(f"teacher {n_teacher:,} parameters, student {n_student:,} ({n_teacher / n_student:.1f}x fewer)")
 
     obs = torch.from_numpy(venv.reset(copy=True))
     masks = torch.from_numpy(common.safe_masks(venv.action_masks()))
@@ -170,6 +326,7 @@ def train(args: Args) -> dict:
     seq_obs = torch.zeros(n, m + t_len, cfg.obs_size)
     seq_ep = torch.zeros(n, m + t_len, dtype=torch.long)
     b_masks = torch.zeros(t_len, n, cfg.n_actions, dtype=torch.bool)
+    b_labels = torch.zeros(t_len, n, dtype=torch.long)
 
     epoch = start_epoch
     bar = loop.progress_bar(args, start_epoch, "distill")
@@ -190,19 +347,18 @@ def train(args: Args) -> dict:
             pool.last = r
         else:
             s_ring = gtrxl.rebuild_ring(student, ctx_obs, ctx_ep, ep_id)
-            t_ring = gtrxl.rebuild_ring(teacher, ctx_obs, ctx_ep, ep_id)
+            teacher.start_rollout(ctx_obs, ctx_ep, ep_id)
             seq_obs[:, :m], seq_ep[:, :m] = ctx_obs, ctx_ep
         for t in range(t_len if pool is None else 0):
             seq_obs[:, m + t], seq_ep[:, m + t], b_masks[t] = obs, ep_id, masks
+            t_best, t_action = teacher.act(obs, masks, sampled)
+            b_labels[t] = t_best
             with torch.no_grad():
-                t_logits, _, t_mem = teacher.step(obs, t_ring.memory, t_ring.length)
                 s_logits, _, s_mem = student.step(obs, s_ring.memory, s_ring.length)
-                t_best = gtrxl.masked_logits(t_logits, masks).argmax(-1)
                 s_best = gtrxl.masked_logits(s_logits, masks).argmax(-1)
                 agree_roll += int((t_best == s_best).sum())
                 legal_steps += n
-                action = torch.where(teacher_acts, pick(t_logits, masks, sampled), pick(s_logits, masks, sampled))
-            t_ring.append(t_mem)
+                action = torch.where(teacher_acts, t_action, pick(s_logits, masks, sampled))
             s_ring.append(s_mem)
             o, _, d, infos = venv.step(action.numpy(), copy=True)
             done_idx = np.flatnonzero(d)
@@ -214,7 +370,7 @@ def train(args: Args) -> dict:
                 new_t, new_s = draw_roles(len(done_idx), beta)
                 teacher_acts[done_idx], sampled[done_idx] = new_t, new_s
             clear = torch.from_numpy(d.copy())
-            t_ring.clear(clear)
+            teacher.after_step(clear)
             s_ring.clear(clear)
             obs = torch.from_numpy(o)
             masks = torch.from_numpy(common.safe_masks(venv.action_masks()))
@@ -229,16 +385,8 @@ def train(args: Args) -> dict:
         c_obs = gtrxl.chunk_tokens(seq_obs, chunks, m, chunk)
         c_ep = gtrxl.chunk_tokens(seq_ep, chunks, m, chunk)
         c_masks = gtrxl.chunk_steps(b_masks, chunks, chunk)
-        with torch.no_grad():
-            tl, tv = [], []
-            for i in range(0, len(chunks), 4):
-                lg, v = teacher.forward_sequence(c_obs[i : i + 4], c_ep[i : i + 4], n_query=chunk)
-                tl.append(lg)
-                tv.append(v)
-            t_logits = torch.cat(tl)
-            t_logp = masked_log_softmax(t_logits, c_masks, args.tau)
-            t_best = gtrxl.masked_logits(t_logits, c_masks).argmax(-1)
-            t_val = torch.cat(tv)
+        targets = teacher.targets(args, c_obs, c_ep, c_masks, gtrxl.chunk_steps(b_labels, chunks, chunk), chunk)
+        t_best = targets["best"]
         teacher_s = time.time() - t1
 
         # ---- update
@@ -251,31 +399,32 @@ def train(args: Args) -> dict:
             for s in range(0, n_chunks, per_mb):
                 idx = perm[s : s + per_mb]
                 logits, value = student.forward_sequence(c_obs[idx], c_ep[idx], n_query=chunk)
-                s_logp = masked_log_softmax(logits, c_masks[idx], args.tau)
-                p_t = t_logp[idx].exp()
-                kl = (p_t * (t_logp[idx] - s_logp)).masked_fill(~c_masks[idx], 0.0).sum(-1).mean()
-                v_loss = F.mse_loss(value, t_val[idx])
-                loss = kl * args.tau**2 + args.vf_coef * v_loss
+                loss, kl, v_loss = teacher.loss(args, targets, idx, logits, value, c_masks[idx])
                 grad_norm = loop.optimizer_step(student, optimizer, loss, args.max_grad_norm)
                 kls.append(kl.item())
                 vls.append(v_loss.item())
         with torch.no_grad():  # agreement after the update, on this epoch's states
             student.eval()
-            agree = 0
+            agree, agree_acting = 0, 0
             for i in range(0, len(chunks), 4):
                 lg, _ = student.forward_sequence(c_obs[i : i + 4], c_ep[i : i + 4], n_query=chunk)
-                agree += int((gtrxl.masked_logits(lg, c_masks[i : i + 4]).argmax(-1) == t_best[i : i + 4]).sum())
+                same = gtrxl.masked_logits(lg, c_masks[i : i + 4]).argmax(-1) == t_best[i : i + 4]
+                agree += int(same.sum())
+                agree_acting += int((same & (t_best[i : i + 4] != 0)).sum())
         update_s = time.time() - t2
         epoch += 1
         tm, sm = common.episode_metrics(finished["teacher"]), common.episode_metrics(finished["student"])
         metrics = {
             "epoch": epoch,
             "distill/beta": beta,
-            "distill/kl_first_pass": float(np.mean(kls[: args.num_minibatches])),
-            "distill/kl_last_pass": float(np.mean(kls[-args.num_minibatches:])),
-            "distill/value_mse_last_pass": float(np.mean(vls[-args.num_minibatches:])),
+            f"distill/{teacher.kind}_first_pass": float(np.mean(kls[: args.num_minibatches])),
+            f"distill/{teacher.kind}_last_pass": float(np.mean(kls[-args.num_minibatches:])),
+            **({"distill/value_mse_last_pass": float(np.mean(vls[-args.num_minibatches:]))}
+               if isinstance(teacher, NetTeacher) else {"distill/labels_outside_mask": targets["outside_mask"]}),
             "distill/argmax_agreement_rollout": agree_roll / max(1, legal_steps),
             "distill/argmax_agreement_after_update": agree / float(t_best.numel()),
+            # on the states where the teacher's choice is an action (not index 0, do nothing)
+            "distill/agreement_where_teacher_acts": agree_acting / max(1, int((t_best != 0).sum())),
             **{k.replace("charts/", "teacher_acting/"): v for k, v in tm.items()},
             **{k.replace("charts/", "student_acting/"): v for k, v in sm.items()},
             "charts/learning_rate": optimizer.param_groups[0]["lr"],
@@ -291,7 +440,7 @@ def train(args: Args) -> dict:
         logger.log(global_step, metrics)
 
         def postfix():
-            return dict(kl=common.bar_num(metrics['distill/kl_last_pass'], ".3f"),
+            return dict(loss=common.bar_num(metrics[f'distill/{teacher.kind}_last_pass'], ".3f"),
                         agree=common.bar_num(metrics['distill/argmax_agreement_rollout'], ".3f"),
                         s_len=common.bar_num(sm['charts/episode_length']), t_len=common.bar_num(tm['charts/episode_length']))
 
@@ -299,23 +448,14 @@ def train(args: Args) -> dict:
                        global_step=global_step, clock=clock, net_cfg=cfg)
     wall, rollouts = loop.end_run(args, run_dir, bar, logger, pool, policy=student, optimizer=optimizer, epoch=epoch,
                                   global_step=global_step, clock=clock, net_cfg=cfg)
-    teacher_path = pathlib.Path(args.teacher)
-    teacher_card = teacher_path.with_suffix(".json")
-    teacher_id = json.loads(teacher_card.read_text())["model_id"] if teacher_card.exists() else None
-    notes = args.notes or (f"policy distillation (DAgger + KL) of {teacher_path.name} ({teacher_id}); "
-                           f"{n_student:,} parameters against the teacher's {n_teacher:,}")
-    notes = "; ".join(x for x in (notes, rollouts) if x)
-    result = common.finish(args, venv, student, "tppo_small", epoch, global_step, wall, notes=notes)
+    notes, section = teacher.describe(args, n_student)
+    notes = "; ".join(x for x in (args.notes or notes, rollouts) if x)
+    result = common.finish(args, venv, student, teacher.algo, epoch, global_step, wall, notes=notes)
     card_path = pathlib.Path(result["card"])
     card = json.loads(card_path.read_text())
     card["distillation"] = {
-        "teacher": str(teacher_path), "teacher_model_id": teacher_id,
-        "teacher_sha256": sha256(teacher_path) if teacher_path.suffix == ".onnx" else None,
-        "teacher_parameters": n_teacher, "student_parameters": n_student,
-        "method": ("DAgger: each episode acted by the teacher with probability beta (linear beta_start -> beta_end "
-                   "over beta_decay_epochs), else by the student; loss KL(teacher || student) over legal actions "
-                   "at temperature tau + vf_coef * (v_student - v_teacher)^2 on the teacher's recomputed "
-                   "forward_sequence; tools/train/distill_gtrxl.py"),
+        **section, "student_parameters": n_student,
+        "student_initialised_from": args.init_from or None,
         "final_epoch_metrics": {k: v for k, v in metrics.items() if k.startswith("distill/")} if epoch > start_epoch
         else None,
     }

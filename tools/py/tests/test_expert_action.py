@@ -23,10 +23,10 @@ def cli_greedy(adversary: str, seed: int) -> dict:
     return json.loads(out.stdout)["episodes"][0]
 
 
-def expert_episode(adversary: str, seed: int):
-    env = gridsentry.Env({"dataset": str(WCCI), "episodes": "train", "episode_length": 288,
-                          "adversary": adversary})
-    env.reset(episode=0, seed=seed)
+def play_expert(env, episode: int, seed: int):
+    """Episode `episode` of `env` acted by `env.expert_action()`: the (step, index) of its actions
+    other than do nothing, the (step, line) of the attacks and the steps survived (eval's counts)."""
+    env.reset(episode=episode, seed=seed)
     actions, attacks, survived = [], [], 0
     while True:
         step = env.current_step
@@ -39,6 +39,12 @@ def expert_episode(adversary: str, seed: int):
         if done:
             return actions, attacks, survived + (0 if info["game_over"] else 1)
         survived += 1
+
+
+def expert_episode(adversary: str, seed: int):
+    env = gridsentry.Env({"dataset": str(WCCI), "episodes": "train", "episode_length": 288,
+                          "adversary": adversary})
+    return play_expert(env, 0, seed)
 
 
 @pytest.mark.skipif(not CLI.exists(), reason="needs target/release/gridsentry (cargo build --release)")

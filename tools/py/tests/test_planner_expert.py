@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import gridsentry
+from test_expert_action import play_expert
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 CLI = ROOT / "target/release/gridsentry"
@@ -42,21 +43,8 @@ def expert_episodes(adversary: str, config: str) -> list[dict]:
     env = expert_env(adversary, config)
     rows = []
     for ep in env.episodes[:EPISODES]:
-        env.reset(episode=ep["id"], seed=ep["id"])
-        actions, attacks, survived = [], [], 0
-        while True:
-            step = env.current_step
-            a = env.expert_action()
-            if a != 0:
-                actions.append([step, a])
-            _, _, done, info = env.step(a)
-            if info["opponent_attack_started"]:
-                attacks.append([step + 1, env.line_names[info["opponent_attack_line"]]])
-            if done:
-                survived += 0 if info["game_over"] else 1
-                break
-            survived += 1
-        rows.append({"id": ep["id"], "actions": actions, "attack_log": attacks, "steps": survived})
+        actions, attacks, steps = play_expert(env, ep["id"], ep["id"])
+        rows.append({"id": ep["id"], "actions": actions, "attack_log": attacks, "steps": steps})
     assert env.expert_rejected == 0
     return rows
 
