@@ -39,6 +39,7 @@ the value error, and the episodes of each acting policy apart.
 """
 from __future__ import annotations
 
+import csv
 import dataclasses
 import hashlib
 import json
@@ -70,6 +71,9 @@ class Args(common.RunArgs, common.RolloutArgs):
     # stopping: whichever comes first (0 = no limit)
     epochs: int = 150
     # env (defaults: the teacher adv_tppo's training mix)
+    dataset_command: str = ""
+    """the command that generates `dataset` when git does not track it (e.g. /tmp/gen/...: the card's
+    generated_data, with the folder's fingerprint, so tools/check_cards.py --generated can re-run its cells)"""
     max_steps: int = 0
     adversary: str = "none,random,models/adversary_train.onnx"
     adversary_weights: tuple = (1, 1, 1)
@@ -120,6 +124,12 @@ def load_teacher(path: str, venv) -> gtrxl.GTrXLPolicy:
     for p in teacher.parameters():
         p.requires_grad_(False)
     return teacher
+
+
+def last_logged(path: pathlib.Path, prefix: str) -> dict | None:
+    """The last row of a run's metrics.csv, its columns starting with `prefix`."""
+    rows = list(csv.DictReader(path.open())) if path.exists() else []
+    return {k: float(v) for k, v in rows[-1].items() if k.startswith(prefix) and v != ""} if rows else None
 
 
 def masked_log_softmax(logits: torch.Tensor, masks: torch.Tensor, tau: float) -> torch.Tensor:
@@ -256,6 +266,7 @@ class PlannerTeacher:
 
 
 def train(args: Args) -> dict:
+    generated = common.generated_data(args)  # before the run: a dataset without its command is refused now
     run_dir = loop.start_run(args)
 
     if args.teacher.startswith(PLANNER):
@@ -456,9 +467,12 @@ def train(args: Args) -> dict:
     card["distillation"] = {
         **section, "student_parameters": n_student,
         "student_initialised_from": args.init_from or None,
-        "final_epoch_metrics": {k: v for k, v in metrics.items() if k.startswith("distill/")} if epoch > start_epoch
-        else None,
+        # (a resumed run that had no epoch left: the last ones logged)
+        "final_epoch_metrics": ({k: v for k, v in metrics.items() if k.startswith("distill/")} if epoch > start_epoch
+                                else last_logged(run_dir / "metrics.csv", "distill/")),
     }
+    if generated:
+        card["generated_data"] = generated
     card_path.write_text(json.dumps(card, indent=2) + "\n")
     return result
 

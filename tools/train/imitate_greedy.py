@@ -35,7 +35,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -182,29 +181,10 @@ def evaluate_export(out: pathlib.Path, args: Args, card: dict, card_path: pathli
             card_path.write_text(json.dumps(card, indent=2) + "\n")
 
 
-def generated_data(args: Args) -> list:
-    """The card's `generated_data` entry for a dataset git does not track (a generated one under
-    runs/): its path, the command that makes it and its fingerprint (`tools/check_cards.py`'s)."""
-    path = pathlib.Path(common.resolve_dataset(args.dataset))
-    rel = path.relative_to(common.ROOT).as_posix() if path.is_relative_to(common.ROOT) else str(path)
-    tracked = subprocess.run(["git", "ls-files", "--error-unmatch", f"{rel}/grid.json"], cwd=common.ROOT,
-                             capture_output=True).returncode == 0
-    if tracked:
-        return []
-    if not args.dataset_command:
-        raise SystemExit(f"--dataset {rel} is not committed: give --dataset-command (the command that generates it)")
-    sys.path.insert(0, str(common.ROOT / "tools"))
-    import check_cards
-
-    return [{"path": rel, "command": args.dataset_command, "fingerprint": check_cards.fingerprint(path),
-             "fingerprint_of": "sha256 of the sorted `sha256sum` lines of the files under chronics/ but "
-                               "generator.json (docs/SCENARIOS.md)"}]
-
-
 def train(args: Args) -> dict:
     import gridsentry
 
-    generated = generated_data(args)  # before the run: a dataset without its command is refused now
+    generated = common.generated_data(args)  # before the run: a dataset without its command is refused now
     run_dir = loop.start_run(args)
     # A resumed run's env draws new episodes and opponent seeds, not the first epoch's again.
     resumed_at = common.load_checkpoint(args.resume)["epoch"] if args.resume else 0

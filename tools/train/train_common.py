@@ -402,6 +402,26 @@ def episode_split(dataset: str, length: int = 864):
         return []
 
 
+def generated_data(args) -> list:
+    """The card's `generated_data` entry for a dataset git does not track (a generated one under
+    runs/ or /tmp): its path, the command that makes it (`args.dataset_command`) and its fingerprint
+    (`tools/check_cards.py`'s); empty for a committed dataset."""
+    path = pathlib.Path(resolve_dataset(args.dataset))
+    rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
+    tracked = subprocess.run(["git", "ls-files", "--error-unmatch", f"{rel}/grid.json"], cwd=ROOT,
+                             capture_output=True).returncode == 0
+    if tracked:
+        return []
+    if not args.dataset_command:
+        raise SystemExit(f"--dataset {rel} is not committed: give --dataset-command (the command that generates it)")
+    sys.path.insert(0, str(ROOT / "tools"))
+    import check_cards
+
+    return [{"path": rel, "command": args.dataset_command, "fingerprint": check_cards.fingerprint(path),
+             "fingerprint_of": "sha256 of the sorted `sha256sum` lines of the files under chronics/ but "
+                               "generator.json (docs/SCENARIOS.md)"}]
+
+
 def data_section(venv, args) -> dict:
     """What the model was trained on, for the card."""
     dataset = resolve_dataset(args.dataset)
