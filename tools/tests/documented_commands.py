@@ -105,13 +105,13 @@ COMMANDS = {
                     "--num-minibatches 2", "--num-minibatches 2 --chunk-len 20 --max-steps 30")
                 + " --run-dir {tmp}/distill_planner"),
     f"{P} tools/train/distill_gtrxl.py --teacher planner:models/adv_tppo_small.int8.onnx:config/planner.toml "
-    "--init-from models/adv_tppo_small.onnx --dataset /tmp/gen/rte_case14_realistic --adversary-weights 1,1,1 "
-    "--epochs 150 --max-wall-s 4250 --update-epochs 8 --beta-decay-epochs 30 --sample-prob 0.25 "
-    "--run-dir runs/adv_tppo_planner --dataset-command \"gridsentry scenarios --dataset data/rte_case14_realistic "
+    "--init-from models/adv_tppo_small.onnx --dataset /tmp/gen/rte_case14_realistic --adversary-weights 1,2,2 "
+    "--epochs 40 --max-wall-s 4000 --update-epochs 8 --beta-decay-epochs 30 --sample-prob 0.25 "
+    "--run-dir runs/adv_tppo_planner_epoch40 --dataset-command \"gridsentry scenarios --dataset data/rte_case14_realistic "
     "--generate 180 --length 864 --out /tmp/gen/rte_case14_realistic --seed 0\" "
-    "--resume runs/adv_tppo_planner/checkpoint.pt --out models/adv_tppo_planner.onnx":
-        ("skip", "continues the run above from its checkpoint (--resume of a planner teacher: "
-                 "tools/tests/test_distill_smoke.py)"),
+    "--resume runs/adv_tppo_planner_epoch40/checkpoint.pt --out models/adv_tppo_planner.onnx":
+        ("skip", "exports the run above's epoch-40 checkpoint (a copy the run does not keep); a planner "
+                 "teacher's --resume: tools/tests/test_distill_smoke.py"),
     "mkdir -p runs && cp -r models/checkpoints/adv_tppo_full runs/":
         ("skip", "history: the block says its checkpoint folder is gone since the run finished"),
     f"{P} tools/train/ppo_gtrxl.py --epochs 2000 --threads 2 --init-from models/tppo.onnx --run-dir runs/adv_tppo_full "
