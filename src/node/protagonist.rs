@@ -38,9 +38,20 @@ impl DaemonProtagonist {
         guard: bool,
         attackable: &[usize],
     ) -> anyhow::Result<DaemonProtagonist> {
-        let cfg = Config::load(config)?;
+        Self::with_config(&Config::load(config)?, env, grid, model, guard, attackable)
+    }
+
+    /// As `new`, with the configuration already loaded.
+    pub fn with_config(
+        cfg: &Config,
+        env: &Env,
+        grid: &str,
+        model: &str,
+        guard: bool,
+        attackable: &[usize],
+    ) -> anyhow::Result<DaemonProtagonist> {
         Ok(DaemonProtagonist {
-            core: setup::eval_daemon(&cfg, env, grid, model, guard, attackable)?,
+            core: setup::eval_daemon(cfg, env, grid, model, guard, attackable)?,
             grid: grid.to_string(),
             seq: 0,
             rejected: 0,

@@ -124,15 +124,16 @@ impl DaemonExpert {
         let mut own = env.clone();
         own.opponent = None;
         let config = spec.config.as_deref().map(Path::new);
-        // The threat model as `eval` takes it from the config; the daemon reads the same file.
+        // The threat model as `eval` takes it from the config the daemon is built with.
         let cfg =
             Config::load(config).map_err(|e| format!("config[\"expert\"][\"config\"]: {e:#}"))?;
         let attackable = setup::attack_lines(&own, dataset, Some(&cfg.sim.attack_lines))
             .map_err(|e| format!("config[\"expert\"]: {e:#}"))?;
         let grid = own.base.name.clone();
         let guard = spec.guard.unwrap_or(true);
-        let daemon = DaemonProtagonist::new(&own, &grid, &spec.model, config, guard, &attackable)
-            .map_err(|e| format!("config[\"expert\"][\"model\"]: {e:#}"))?;
+        let daemon =
+            DaemonProtagonist::with_config(&cfg, &own, &grid, &spec.model, guard, &attackable)
+                .map_err(|e| format!("config[\"expert\"][\"model\"]: {e:#}"))?;
         let (theirs, ours) = (daemon.table(), table);
         if theirs.hash() != ours.hash() {
             return Err(format!(
