@@ -341,6 +341,12 @@ impl Env {
     pub fn is_done(&self) -> bool {
         self.done
     }
+    /// Which generators count as redispatched (grid2op's `_already_modified_gen`, which the
+    /// observation does not carry): weighed by the balancing, and a new redispatch adds to their
+    /// target.
+    pub fn already_modified_gen(&self) -> &[bool] {
+        &self.dispatch.already_modified
+    }
     pub fn reward_range(&self) -> (f64, f64) {
         (self.reward.reward_min, self.reward.reward_max)
     }
