@@ -267,48 +267,58 @@ impl DispatchState {
         [self.amount_storage, -self.sum_curtailment]
     }
 
-    /// Apply the agent's redispatch δ to the targets; an invalid target undoes the change and
-    /// cancels this step's storage action as grid2op does.
+    /// Apply the agent's redispatch δ to the targets (grid2op's `_get_already_modified_gen`): a
+    /// generator already redispatched adds δ to its target, one redispatched for the first time
+    /// (|δ| > 1e-7) starts from its actual dispatch and counts as redispatched from then on. A
+    /// target outside ±(Pmax − Pmin) refuses the redispatch as grid2op's `_prepare_redisp` does:
+    /// δ is subtracted again, so a generator redispatched for the first time keeps its actual
+    /// dispatch as target and stays counted as redispatched (the balancing then weighs it, and
+    /// its next redispatch adds to that target); this step's storage action is cancelled.
     pub fn apply_action(
         &mut self,
         delta: &[f64],
         gens: &[GenCharacteristics],
         storage: &[StorageCharacteristics],
     ) -> DispatchOutcome {
-        let saved = (self.target.clone(), self.already_modified.clone());
+        // grid2op's float32 targets (when the split follows SLSQP).
+        let float32 = self.follows_slsqp();
+        let add = |a: f64, b: f64| {
+            if float32 {
+                f64::from(a as f32 + b as f32)
+            } else {
+                a + b
+            }
+        };
         for (g, &d) in delta.iter().enumerate() {
-            if d == 0.0 {
-                continue;
-            }
-            // grid2op's float32 target dispatch (when the split follows SLSQP).
-            let base = if self.already_modified[g] {
-                self.target[g]
-            } else {
-                self.already_modified[g] = true;
-                self.actual[g]
-            };
-            self.target[g] = if !self.follows_slsqp() {
-                base + d
-            } else {
-                f64::from(base as f32 + d as f32)
-            };
-        }
-        for (g, c) in gens.iter().enumerate() {
-            let span = c.pmax_mw - c.pmin_mw;
-            if self.target[g] > span || self.target[g] < -span {
-                let msg = format!(
-                    "target dispatch {} MW of generator {g} is outside [{}, {}]",
-                    self.target[g], -span, span
-                );
-                self.target = saved.0;
-                self.already_modified = saved.1;
-                if !storage.is_empty() {
-                    self.cancel_storage(storage);
+            if self.already_modified[g] {
+                if d != 0.0 {
+                    self.target[g] = add(self.target[g], d);
                 }
-                return DispatchOutcome::InvalidTarget(msg);
+            } else if d.abs() > 1e-7 {
+                self.already_modified[g] = true;
+                self.target[g] = add(self.actual[g], d);
             }
         }
-        DispatchOutcome::Ok
+        let Some((g, span)) = gens.iter().enumerate().find_map(|(g, c)| {
+            let span = c.pmax_mw - c.pmin_mw;
+            (self.target[g] > span || self.target[g] < -span).then_some((g, span))
+        }) else {
+            return DispatchOutcome::Ok;
+        };
+        let msg = format!(
+            "target dispatch {} MW of generator {g} is outside [{}, {span}]",
+            self.target[g], -span
+        );
+        // `_target_dispatch -= redispatch`, over every generator; the flags stay as set.
+        for (t, &d) in self.target.iter_mut().zip(delta) {
+            if d != 0.0 {
+                *t = add(*t, -d);
+            }
+        }
+        if !storage.is_empty() {
+            self.cancel_storage(storage);
+        }
+        DispatchOutcome::InvalidTarget(msg)
     }
 
     /// Update `actual` for this step's chronic setpoints `new_p` (after curtailment), the
