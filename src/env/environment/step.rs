@@ -277,7 +277,7 @@ impl Env {
 
         self.t += 1;
         let row = self.start_row + self.t;
-        let (screened, mut game_over) = self.apply_injections(screened, nothing, row, &mut info);
+        let (screened, mut game_over) = self.apply_injections(screened, row, &mut info);
         let outage_cooldown = self.apply_topology_and_outages(
             &screened,
             nothing,
@@ -372,12 +372,12 @@ impl Env {
     }
 
     /// Storage units, curtailment and redispatch of row `row` (before the redispatch, as
-    /// grid2op: an invalid redispatch cancels the storage action but keeps the curtailment),
-    /// then the network's injections. Returns the action in force and an infeasible balance.
+    /// grid2op: an invalid redispatch cancels the storage action but keeps the curtailment and
+    /// the topology, and sets no cooldown), then the network's injections. Returns the action in
+    /// force and an infeasible balance.
     fn apply_injections<'a>(
         &mut self,
         screened: Screened<'a>,
-        nothing: &'a Action,
         row: usize,
         info: &mut StepInfo,
     ) -> (Screened<'a>, Option<String>) {
@@ -404,13 +404,11 @@ impl Env {
         {
             info.failed_redispatching = true;
             info.exception.push(format!("InvalidRedispatching: {msg}"));
-            screened = Screened::new(
-                nothing,
-                nothing,
-                screened.lines,
-                screened.subs,
-                screened.empty,
-            );
+            // grid2op has already added the action's topology and line status to the backend
+            // action (`_aux_update_backend_action`, before `_aux_apply_redisp`): they are
+            // applied, but the do-nothing that replaces the action sets no cooldown.
+            screened.lines.clear();
+            screened.subs.clear();
         }
         if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(new_p, &self.gens) {
             game_over = Some(format!("ImpossibleRedispatching: {msg}"));
