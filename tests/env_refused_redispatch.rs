@@ -111,7 +111,7 @@ fn replay(name: &str, tol: &Tol) -> Mismatches {
 
 /// Gen 5 refused alone (t=7: its previous target comes back), then with gen 1's first redispatch
 /// (t=8: gen 1 keeps target = its actual dispatch, −43.25 MW, and is weighed from then on, which
-/// holds it there instead of letting it drift by ~25 MW), gen 1's next redispatch adding to that
+/// holds it there instead of letting it drift), gen 1's next redispatch adding to that
 /// target (t=15), gen 0's first redispatch refused with gen 5 (t=20).
 #[test]
 fn refused_redispatch_keeps_the_new_generators_target_and_flag() {

@@ -8,7 +8,7 @@ Run from the repository root with the project venv:
     .venv/bin/python tools/reference/make_refused_redispatch_fixtures.py --list
     .venv/bin/python tools/reference/make_refused_redispatch_fixtures.py --out /tmp/fx   # to compare
 
-Versions: grid2op 1.12.6, lightsim2grid 1.2.0 (tools/requirements.txt). About 10 s on 2 cores.
+Versions: grid2op 1.12.6, lightsim2grid 1.2.0 (tools/requirements.txt). About 5 s on 2 cores.
 
 What they pin: grid2op's handling of a redispatch it refuses because a target dispatch leaves
 [-(Pmax - Pmin), Pmax - Pmin] (`BaseEnv._get_already_modified_gen`, then `_prepare_redisp`,
@@ -53,8 +53,6 @@ lines; the 118-bus grid's storage and curtailment fields on its fixture) plus
 import os
 import sys
 import warnings
-
-import numpy as np
 
 warnings.filterwarnings("ignore")
 
