@@ -127,6 +127,9 @@ pub struct Core {
     /// The normalised config (absolute dataset path): what pickling stores.
     pub config: Value,
     pub chronic: Option<usize>,
+    /// The seed of the episode being played (its adversary's draws: `gridsentry eval` gives
+    /// episode `id` the seed `--seed` + `id`), None before the first reset.
+    pub episode_seed: Option<u64>,
     ep: EpisodeEnd,
     /// The `expert` config's daemon (`expert::DaemonExpert`), asked on every step played; in a
     /// mutex because a pyclass is `Sync` and the agent's speculation channel is not.
@@ -599,6 +602,7 @@ impl Core {
             episode: None,
             config: Value::Object(normal),
             chronic: None,
+            episode_seed: None,
             ep: EpisodeEnd::default(),
             expert,
         })
@@ -716,12 +720,14 @@ impl Core {
         self.episodes += 1;
         self.chronic = None;
         self.episode = None;
+        self.episode_seed = None;
         self.pick_adversary(seed);
         self.env
             .reset(idx, start, max_steps, seed)
             .map_err(|e| e.to_string())?;
         self.chronic = Some(idx);
         self.episode = episode;
+        self.episode_seed = Some(seed);
         self.ep = EpisodeEnd::default();
         if let Some(e) = &mut self.expert {
             e.get_mut().map_err(|_| EXPERT_PANICKED)?.reset();
@@ -729,9 +735,23 @@ impl Core {
         Ok(())
     }
 
+    /// Err(usage) when no episode is running (before the first reset, or after the end of one).
+    pub fn running(&self) -> Result<(), String> {
+        if self.chronic.is_none() || self.env.is_done() {
+            return Err(NOT_RUNNING.into());
+        }
+        Ok(())
+    }
+
     /// The `expert` config's label of the current state (None without one): the table index the
-    /// daemon applies here, decided once per step.
+    /// daemon applies here, decided once per step. Err(usage), the daemon not asked, when no
+    /// episode is running.
     pub fn daemon_expert_action(&mut self) -> Option<Result<usize, String>> {
+        if self.expert.is_some()
+            && let Err(e) = self.running()
+        {
+            return Some(Err(e));
+        }
         let expert = self.expert.as_mut()?;
         let (episode, step) = (self.episodes, self.env.current_step());
         Some(match expert.get_mut() {
@@ -794,9 +814,7 @@ impl Core {
 
     /// Err(usage) when no episode is running; else the expert (if any) has seen this state.
     fn ready_to_step(&mut self) -> Result<(), String> {
-        if self.chronic.is_none() || self.env.is_done() {
-            return Err(NOT_RUNNING.into());
-        }
+        self.running()?;
         match self.daemon_expert_action() {
             Some(Err(e)) => Err(e),
             _ => Ok(()),

@@ -143,11 +143,9 @@ impl PyEnv {
     /// With the `expert` config: the index `gridsentry eval --agent MODEL [--guard] --config
     /// CONFIG` applies here (`expert::DaemonExpert`, which sees every step the env plays).
     fn expert_action(&mut self, py: Python<'_>) -> PyResult<usize> {
-        if self.core.chronic.is_none() || self.core.env.is_done() {
-            return Err(runtime_err(
-                "expert_action: the episode is over (or was never started): call reset",
-            ));
-        }
+        self.core
+            .running()
+            .map_err(|e| runtime_err(format!("expert_action: {e}")))?;
         let core = &mut self.core;
         if core.expert.is_some() {
             return py

@@ -346,12 +346,18 @@ impl PyVecEnv {
 
     /// int64 [n]: `Env.expert_action()` of every env with the `expert` config (the daemon's
     /// index in each env's current state, decided once per step; the envs ask it on every step
-    /// they play anyway, so a history model's ring sees the whole episode).
+    /// they play anyway, so a history model's ring sees the whole episode). RuntimeError, no
+    /// daemon asked, when an env has no running episode (before `reset`).
     fn expert_actions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
         if self.cores.iter().any(|c| c.expert.is_none()) {
             return Err(value_err(
                 "expert_actions: needs the \"expert\" config (the daemon to ask)",
             ));
+        }
+        // Every env checked before any daemon decides: an error leaves them all as they were.
+        for (i, c) in self.cores.iter().enumerate() {
+            c.running()
+                .map_err(|e| runtime_err(format!("expert_actions: env {i}: {e}")))?;
         }
         self.own_pool()?;
         let (cores, pool) = (&mut self.cores, self.pool.as_ref());
@@ -372,6 +378,16 @@ impl PyVecEnv {
             })
             .map_err(runtime_err)?;
         Ok(PyArray1::from_vec(py, labels))
+    }
+
+    /// `Env.expert_rejected` of every env: the steps its daemon played as do-nothing because it
+    /// refused the snapshot or the action did not apply (None without the `expert` config).
+    #[getter]
+    fn expert_rejected(&mut self) -> Option<Vec<u64>> {
+        self.cores
+            .iter_mut()
+            .map(|c| c.expert.as_mut()?.get_mut().ok().map(|e| e.rejected()))
+            .collect()
     }
 
     /// bool [n, n_actions]: `Env.action_mask()` of every env.
@@ -459,6 +475,12 @@ impl PyVecEnv {
     #[getter]
     fn episode_ids(&self) -> Vec<Option<usize>> {
         self.cores.iter().map(|c| c.episode).collect()
+    }
+    /// The seed of each env's current episode (what its adversary draws from; `gridsentry eval
+    /// --seed S` gives split episode `id` the seed S + `id`), None before `reset`.
+    #[getter]
+    fn episode_seeds(&self) -> Vec<Option<u64>> {
+        self.cores.iter().map(|c| c.episode_seed).collect()
     }
     /// Each env's current adversary ("none", "random" or a model path).
     #[getter]
