@@ -74,10 +74,17 @@ fn same_episodes(a: &Value, b: &Value, what: &str) {
 fn speculative_simulation_leaves_every_decision_unchanged() {
     let tmp = common::TempDir::new("spec");
     let dir = tmp.path();
+    // The guard without the planner (the planner's own paths are the next test's): the default
+    // planner's time budget would make the decisions depend on the machine's speed.
+    let guard = common::root().join("config/guard.toml");
     let sequential = dir.join("sequential.toml");
-    std::fs::write(&sequential, "[agent]\nparallel_simulation = false\n").expect("config");
+    std::fs::write(
+        &sequential,
+        "[agent]\nparallel_simulation = false\n[agent.planner]\nenabled = false\n",
+    )
+    .expect("config");
     for adversary in ["models/adversary_test.onnx", "random"] {
-        let parallel = eval(adversary, None);
+        let parallel = eval(adversary, Some(&guard));
         let one_thread = eval(adversary, Some(&sequential));
         let counts = &parallel["simulations"];
         let (run, speculated) = (counts["run"].as_u64(), counts["speculated"].as_u64());
@@ -122,7 +129,7 @@ fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
     let dir = tmp.path();
     let config = |name: &str, text: &str| write_config(dir, name, text);
     let (parallel, sequential) = with_and_without_worker(dir, PLANNER);
-    let default = eval("random", None);
+    let guard = eval("random", Some(&common::root().join("config/guard.toml")));
     for adversary in ["models/adversary_test.onnx", "random"] {
         let a = eval(adversary, Some(&parallel));
         let b = eval(adversary, Some(&sequential));
@@ -154,7 +161,7 @@ fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
         same_episodes(&a, &b, adversary);
         if adversary == "random" {
             assert!(
-                a["simulations"]["run"].as_u64() > default["simulations"]["run"].as_u64(),
+                a["simulations"]["run"].as_u64() > guard["simulations"]["run"].as_u64(),
                 "the planner simulated no more than the guard"
             );
         }

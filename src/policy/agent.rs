@@ -78,7 +78,7 @@ pub struct AgentOptions {
     /// The planner (`[agent.planner]`): under the guard, a model's critical decisions search the
     /// whole legal table and score candidates by their worst case over the attackable lines'
     /// outages, within a budget; a safe grid goes back to the reference topology when that does
-    /// no harm. Off by default (the decisions of the committed tables).
+    /// no harm. On by default; `config/guard.toml` turns it off.
     pub planner: PlannerOptions,
 }
 

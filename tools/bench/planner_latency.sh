@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Decision latency of the guard with and without the planner (agent.planner), from
+# Decision latency of the guard without the planner (config/guard.toml) and with it
+# (config/planner.toml: the default, bounded by simulations alone), from
 # `gridsentry eval --json`'s decision_us: p50 / p99 / max over every decision and over those in
 # critical states (max rho above agent.planner.critical_rho, or a grid exposed to an attack),
 # telemetry in -> recommendation out inside the daemon core, on the same episodes and attacks.
@@ -17,9 +18,8 @@ model=${4:-models/adv_tppo_small.int8.onnx}
 cargo build --release --quiet
 echo "| guard | decisions | p50 µs | p99 µs | max µs | critical decisions | critical p50 µs | critical p99 µs | critical max µs | steps survived |"
 echo "|---|---|---|---|---|---|---|---|---|---|"
-for name in default planner; do
-    config=config/gridsentry.toml
-    [ "$name" = planner ] && config=config/planner.toml
+for name in guard planner; do
+    config=config/$name.toml
     out=target/bench-planner-$name.json
     ./target/release/gridsentry eval --agent "$model" --guard --adversary "$adversary" \
         --dataset "$dataset" --split test --episodes "$episodes" --seed 0 --config "$config" \

@@ -25,7 +25,7 @@ BIN = ROOT / "target/release/gridsentry"
 DATASET = ROOT / "data/rte_case14_realistic"
 PROTAGONIST = ROOT / "models/adv_tppo_small.int8.onnx"
 ADVERSARY = ROOT / "models/adversary_test.onnx"
-CONFIG = ROOT / "config/greedy_guard.toml"  # any agent options: both sides read the same file
+CONFIG = ROOT / "config/guard.toml"  # any options bounded by simulations alone: both sides read the same file
 EPISODES = 2
 
 

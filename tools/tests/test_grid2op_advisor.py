@@ -30,9 +30,11 @@ TRACK1 = ROOT / "data/l2rpn_neurips_2020_track1"
 WCCI = ROOT / "data/l2rpn_wcci_2022_dev"
 STEPS = 288
 
-# Low thresholds so that the agents act often on a calm grid without an opponent.
+# Low thresholds so that the agents act often on a calm grid without an opponent. The guarded
+# model runs the default planner, bounded by simulations alone so that both sides decide alike
+# whatever the machine's load.
 GREEDY = "[agent]\ngreedy_rho = 0.5\n"
-GUARDED = "[agent]\ngreedy_guard = true\nsafe_rho = 0.5\ngreedy_rho = 0.5\n"
+GUARDED = "[agent]\ngreedy_guard = true\nsafe_rho = 0.5\ngreedy_rho = 0.5\n[agent.planner]\nmax_ms = 60000\n"
 
 
 def gridsentry_eval(dataset, agent, guard, config, length):

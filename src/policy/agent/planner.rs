@@ -25,7 +25,8 @@ use crate::env::Observation;
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerOptions {
-    /// Plan (under the guard, for a model): off, the guard decides as without this section.
+    /// Plan (under the guard, for a model; on by default). Off (`config/guard.toml`): the guard
+    /// decides as without this section.
     pub enabled: bool,
     /// Above this max rho the state is critical (so is a grid exposed to an attack): the whole
     /// legal table is searched and every surviving candidate scored by its outages.
@@ -57,7 +58,7 @@ pub struct PlannerOptions {
 impl Default for PlannerOptions {
     fn default() -> Self {
         PlannerOptions {
-            enabled: false,
+            enabled: true,
             critical_rho: 0.9,
             preventive_margin: 0.05,
             max_simulations: 2000,
