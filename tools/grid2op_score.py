@@ -17,7 +17,8 @@ gridsentry's own agents run as its daemon decides, inside grid2op (`grid2op_agen
 observations; the action taken is the daemon's `grid2op_json`): `gridsentry-greedy` (as
 `gridsentry eval --agent greedy`), `gridsentry-guarded-greedy` (as `eval --agent greedy --guard
 --config config/greedy_guard.toml`), and `model:PATH` / `model:PATH:guard` (an ONNX policy, as
-`eval --agent PATH [--guard]`). They take --config (default: config/gridsentry.toml; the guarded
+`eval --agent PATH [--guard]`; `model:PATH:guard:CONFIG` reads CONFIG, e.g. config/guard.toml for
+the guard without the planner). They take --config (default: config/gridsentry.toml; the guarded
 greedy: config/greedy_guard.toml).
 
 grid2op's score classes write their do-nothing / reconnect statistics into the dataset folder, so
@@ -148,9 +149,13 @@ def advisor_args(name: str, dataset: pathlib.Path, config: str | None) -> dict |
         guarded = config or str(ROOT / "config" / "greedy_guard.toml")
         return {"config": guarded, "dataset": str(dataset), "agent": "greedy", "guard": True}
     if name.startswith("model:"):
-        path, _, guard = name[len("model:"):].partition(":")
-        if not path or guard not in ("", "guard"):
-            raise ValueError(f"agent {name!r}: expected model:PATH or model:PATH:guard")
+        path, _, rest = name[len("model:"):].partition(":")
+        guard, _, own = rest.partition(":")
+        if not path or guard not in ("", "guard") or (own and not guard):
+            raise ValueError(f"agent {name!r}: expected model:PATH, model:PATH:guard or model:PATH:guard:CONFIG")
+        if own:
+            own_path = pathlib.Path(own)
+            default = str(own_path if own_path.is_absolute() else ROOT / own_path)
         return {"config": default, "dataset": str(dataset), "agent": path, "guard": guard == "guard"}
     return None
 
@@ -195,7 +200,7 @@ def main(argv=None) -> int:
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     unknown = [a for a in agents if a not in BUILTIN_AGENTS and not a.startswith("model:")]
     if unknown:
-        print(f"--agents: unknown {unknown} ({', '.join(BUILTIN_AGENTS)}, model:PATH[:guard])", file=sys.stderr)
+        print(f"--agents: unknown {unknown} ({', '.join(BUILTIN_AGENTS)}, model:PATH[:guard[:CONFIG]])", file=sys.stderr)
         return 2
     try:
         advisors = {a: advisor_args(a, src, args.config) for a in agents}

@@ -87,6 +87,10 @@ fallback_full_search = false
 attack_aware = false
 [record]
 enabled = false
+# The top-8 path alone: the planner's critical-state searches have their own bench
+# (planner_latency.sh).
+[agent.planner]
+enabled = false
 TOML
 cfg_n1=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg" "$cfg_n1"' EXIT
@@ -107,8 +111,8 @@ cfg_2t_nospin=$(mktemp --suffix .toml)
 trap 'rm -f "$cfg" "$cfg_n1" "$cfg_seq" "$cfg_2t" "$cfg_2t_nospin"' EXIT
 printf '[model]\nintra_threads = 2\nintra_spinning = false\n' > "$cfg_2t_nospin"
 cat "$cfg_seq" >> "$cfg_2t_nospin"
-# The daemon's own guard (config/gridsentry.toml's [agent] defaults: do nothing below safe_rho
-# 0.95 unless exposed), with and without the memory sidecar (`agent.memory_only_when_safe`), and
+# The daemon's own guard (config/gridsentry.toml's [agent] defaults, the planner included: do
+# nothing below safe_rho 0.95 unless exposed), with and without the memory sidecar (`agent.memory_only_when_safe`), and
 # without the attack-exposure check (a grid with no attackable lines declared): what a closed
 # loop costs when most steps are safe.
 cfg_default=$(mktemp --suffix .toml)

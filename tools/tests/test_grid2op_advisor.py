@@ -30,11 +30,12 @@ TRACK1 = ROOT / "data/l2rpn_neurips_2020_track1"
 WCCI = ROOT / "data/l2rpn_wcci_2022_dev"
 STEPS = 288
 
-# Low thresholds so that the agents act often on a calm grid without an opponent. The guarded
-# model runs the default planner, bounded by simulations alone so that both sides decide alike
-# whatever the machine's load.
+# Low thresholds so that the agents act often on a calm grid without an opponent. GUARDED is the
+# guard without the planner; PLANNED the default planner, bounded by simulations alone so that
+# both sides decide alike whatever the machine's load.
 GREEDY = "[agent]\ngreedy_rho = 0.5\n"
-GUARDED = "[agent]\ngreedy_guard = true\nsafe_rho = 0.5\ngreedy_rho = 0.5\n[agent.planner]\nmax_ms = 60000\n"
+GUARDED = "[agent]\ngreedy_guard = true\nsafe_rho = 0.5\ngreedy_rho = 0.5\n[agent.planner]\nenabled = false\n"
+PLANNED = "[agent]\nsafe_rho = 0.5\n[agent.planner]\nmax_ms = 60000\n"
 
 
 def gridsentry_eval(dataset, agent, guard, config, length):
@@ -93,6 +94,9 @@ def random_policy(path):
         (SANDBOX, "greedy", True, GUARDED, STEPS),
         (SANDBOX, "model", False, GREEDY, STEPS),
         (SANDBOX, "model", True, GUARDED, STEPS),
+        # 105 steps (16 actions): at step 105 two splits of substation 1 (entries 1 and 12) tie on
+        # the planner's simulated max rho to 8e-16, and the two sides rank them differently.
+        (SANDBOX, "model", True, PLANNED, 105),
         # 10 steps: at step 10 five splits of substation 23 (entries 198, 202, 206, 210, 213) tie
         # on max rho to the last bit from grid2op's float32 observations, and gridsentry's own
         # float64 state ranks another of them first.
@@ -100,7 +104,8 @@ def random_policy(path):
         # 45 steps (45 actions): at step 45 two splits of substation 68 tie on max rho to 1.4e-14.
         (WCCI, "greedy", False, GREEDY, 45),
     ],
-    ids=["sandbox-greedy", "sandbox-guarded-greedy", "sandbox-model", "sandbox-guarded-model", "track1-guarded-greedy", "wcci-greedy"],
+    ids=["sandbox-greedy", "sandbox-guarded-greedy", "sandbox-model", "sandbox-guarded-model", "sandbox-planner-model",
+         "track1-guarded-greedy", "wcci-greedy"],
 )
 def test_advisor_in_grid2op_takes_evals_actions(tmp_path, dataset, agent, guard, config, length):
     cfg = tmp_path / "agent.toml"

@@ -9,6 +9,7 @@ import sys
 import warnings
 
 import numpy as np
+import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools"))
@@ -178,3 +179,11 @@ def test_gridsentry_agents_score_through_the_daemon(capsys):
 def test_bad_model_agent_is_refused(capsys):
     assert grid2op_score.main(["--dataset", str(TRACK1), "--agents", "model:x.onnx:guarded"]) == 2
     assert "model:PATH:guard" in capsys.readouterr().err
+
+
+def test_a_guarded_model_can_name_its_config():
+    guarded = grid2op_score.advisor_args("model:m.onnx:guard:config/guard.toml", TRACK1, None)
+    assert guarded["guard"] is True and guarded["config"] == str(grid2op_score.ROOT / "config/guard.toml")
+    assert grid2op_score.advisor_args("model:m.onnx:guard", TRACK1, None)["config"].endswith("config/gridsentry.toml")
+    with pytest.raises(ValueError, match="model:PATH:guard:CONFIG"):
+        grid2op_score.advisor_args("model:m.onnx::config/guard.toml", TRACK1, None)
