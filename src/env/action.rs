@@ -225,7 +225,10 @@ impl Action {
                     "redispatch on generator {g} without characteristics"
                 ));
             };
-            if !c.redispatchable() {
+            // grid2op refuses a non-dispatchable generator's delta from 1e-7 up (its float32
+            // redispatch vector); a smaller one only meets the ramp rule below, which grid2op
+            // applies to every generator.
+            if !c.redispatchable() && (d as f32).abs() >= 1e-7_f32 {
                 return Err(format!(
                     "redispatch on non-dispatchable generator {g} ({})",
                     c.name
