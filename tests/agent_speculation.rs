@@ -239,9 +239,11 @@ fn memory_sidecar_leaves_every_decision_unchanged() {
     );
     let tmp = common::TempDir::new("sidecar");
     let dir = tmp.path();
+    // The guard without the planner (whose time budget would make the decisions depend on the
+    // machine's speed); the planner with the sidecar is `the_planner_decides_the_same_...`'s.
     let config = |name: &str, text: &str| {
         let p = dir.join(name);
-        std::fs::write(&p, text).expect("config");
+        std::fs::write(&p, format!("{text}[agent.planner]\nenabled = false\n")).expect("config");
         p
     };
     // Without the attack-exposure check every safe step is memory-only; with it (the default),
@@ -322,8 +324,8 @@ fn a_sidecar_of_another_model_is_refused() {
         );
     }
     std::fs::remove_file(&sidecar).expect("remove sidecar");
-    // Without a sidecar the model loads and runs.
-    eval_agent(agent, "none", None);
+    // Without a sidecar the model loads and runs (the guard alone: quicker than the planner).
+    eval_agent(agent, "none", Some(&root.join("config/guard.toml")));
 }
 
 /// Write `text` as config file `name` in `dir`.

@@ -46,11 +46,13 @@ fn threads(pid: u32) -> Vec<(String, u32, u32)> {
 
 fn config(dir: &std::path::Path, priority: u32) -> std::path::PathBuf {
     let path = dir.join("rt.toml");
-    // The guard simulates at every step, so its speculation worker starts at once.
+    // The guard simulates at every step, so its speculation worker starts at once; without the
+    // planner, whose searches of up to its time budget would hold both cores at real-time
+    // priority.
     std::fs::write(
         &path,
         format!(
-            "[daemon]\nrealtime_priority = {priority}\n[agent]\nsafe_rho = 0.0001\n[record]\nenabled = true\ndir = \"{}\"\n",
+            "[daemon]\nrealtime_priority = {priority}\n[agent]\nsafe_rho = 0.0001\n[agent.planner]\nenabled = false\n[record]\nenabled = true\ndir = \"{}\"\n",
             path_str(&dir.join("logs"))
         ),
     )

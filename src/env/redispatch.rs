@@ -114,8 +114,9 @@ impl DispatchState {
     /// observed, and which generators grid2op counts as redispatched (`already_modified_gen`,
     /// which weighs them in the balancing's objective and makes a new redispatch add to their
     /// target): those with a target (`|target| ≥ 1e-7`, grid2op's own test of one). grid2op keeps
-    /// the flag once set, so a generator redispatched back to a target of exactly 0 is the one
-    /// case an observation cannot tell.
+    /// the flag once set, so an observation cannot tell two cases: a generator redispatched back
+    /// to a target of exactly 0, and one first redispatched by a refused action while its actual
+    /// dispatch was exactly 0 (its target is then 0 again, `apply_action`).
     pub fn restore_redispatch(&mut self, target: &[f64], actual: &[f64]) {
         self.target.clone_from_slice(target);
         self.actual.clone_from_slice(actual);
@@ -269,11 +270,12 @@ impl DispatchState {
 
     /// Apply the agent's redispatch δ to the targets (grid2op's `_get_already_modified_gen`): a
     /// generator already redispatched adds δ to its target, one redispatched for the first time
-    /// (|δ| > 1e-7) starts from its actual dispatch and counts as redispatched from then on. A
-    /// target outside ±(Pmax − Pmin) refuses the redispatch as grid2op's `_prepare_redisp` does:
-    /// δ is subtracted again, so a generator redispatched for the first time keeps its actual
-    /// dispatch as target and stays counted as redispatched (the balancing then weighs it, and
-    /// its next redispatch adds to that target); this step's storage action is cancelled.
+    /// (|δ| > 1e-7 in float32, as grid2op compares its float32 action) starts from its actual
+    /// dispatch and counts as redispatched from then on. A target outside ±(Pmax − Pmin)
+    /// refuses the redispatch as grid2op's `_prepare_redisp` does: δ is subtracted again, so a
+    /// generator redispatched for the first time keeps its actual dispatch as target and stays
+    /// counted as redispatched (the balancing then weighs it, and its next redispatch adds to
+    /// that target); this step's storage action is cancelled.
     pub fn apply_action(
         &mut self,
         delta: &[f64],
@@ -294,7 +296,7 @@ impl DispatchState {
                 if d != 0.0 {
                     self.target[g] = add(self.target[g], d);
                 }
-            } else if d.abs() > 1e-7 {
+            } else if (d as f32).abs() > 1e-7_f32 {
                 self.already_modified[g] = true;
                 self.target[g] = add(self.actual[g], d);
             }

@@ -280,7 +280,7 @@ print("guard simulating the top-8 candidates (+ do-nothing) at every step; '+n1'
 table(forced)
 if not guard:
     sys.exit(0)
-print("\nthe daemon's default guard (do nothing below max rho 0.95 unless exposed): '+default' as shipped (attack-aware, N-1);\n"
+print("\nthe daemon's default guard (do nothing below max rho 0.95 unless exposed): '+default' as shipped (attack-aware, N-1, the planner);\n"
       "'+safe' without the attack-exposure check (no attackable lines declared), memory sidecar on;\n"
       "'+safe-nosidecar' the same with agent.memory_only_when_safe = false\n")
 table(guard, memory_only=True)

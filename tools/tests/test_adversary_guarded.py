@@ -26,6 +26,7 @@ DATASET = ROOT / "data/rte_case14_realistic"
 PROTAGONIST = ROOT / "models/adv_tppo_small.int8.onnx"
 ADVERSARY = ROOT / "models/adversary_test.onnx"
 CONFIG = ROOT / "config/guard.toml"  # any options bounded by simulations alone: both sides read the same file
+PLANNER = ROOT / "config/planner.toml"
 EPISODES = 2
 
 
@@ -34,20 +35,20 @@ def attack_lines(model: pathlib.Path) -> list[str]:
     return meta["gridsentry.attack_lines"].split(",")
 
 
-def cli_steps(guard: bool) -> list[int]:
+def cli_steps(guard: bool, config: pathlib.Path = CONFIG) -> list[int]:
     cmd = [str(BIN), "eval", "--agent", str(PROTAGONIST), "--adversary", str(ADVERSARY), "--dataset", str(DATASET),
            "--split", "test", "--episodes", str(EPISODES), "--seed", "0", "--json", "--quiet",
-           "--config", str(CONFIG)] + (["--guard"] if guard else [])
+           "--config", str(config)] + (["--guard"] if guard else [])
     out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=ROOT, timeout=600)
     return [e["steps"] for e in json.loads(out.stdout)["episodes"]]
 
 
-def game_steps(guard: bool) -> list[int]:
+def game_steps(guard: bool, config: pathlib.Path = CONFIG) -> list[int]:
     lines = attack_lines(ADVERSARY)
     cfg = {"dataset": str(DATASET), "protagonist": str(PROTAGONIST), "attack_lines": lines,
            "episodes": "test", "episode_length": 864}
     if guard:
-        cfg.update(protagonist_guard=True, protagonist_config=str(CONFIG))
+        cfg.update(protagonist_guard=True, protagonist_config=str(config))
     env = gridsentry.AdversaryEnv(cfg)
     session = ort.InferenceSession(str(ADVERSARY), providers=["CPUExecutionProvider"])
     steps = []
@@ -71,6 +72,14 @@ def test_guarded_protagonist_decides_as_eval_guard():
     bare = game_steps(False)
     assert bare == cli_steps(False)
     assert guarded != bare, "the guard changed nothing: the test cannot tell the protagonists apart"
+
+
+def test_guarded_protagonist_with_the_planner_decides_as_eval_guard():
+    """The daemon's default planner (bounded by simulations alone: config/planner.toml), which the
+    adaptive attacker of docs/RESULTS.md was trained against."""
+    planned = game_steps(True, PLANNER)
+    assert planned == cli_steps(True, PLANNER)
+    assert planned != game_steps(True), "the planner changed nothing: the test cannot tell the guards apart"
 
 
 def test_protagonist_guard_keys_are_checked():

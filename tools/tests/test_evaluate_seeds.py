@@ -31,6 +31,8 @@ def test_pooled_figures_are_those_of_the_named_runs(tmp_path):
         assert len(cell[who]["commands"]) == 2
         for cmd in cell[who]["commands"]:
             assert ("--guard" in cmd.split()) == (who == "model_guarded")
+            # the guarded cells name their config: the default's planner has a time budget
+            assert ("--config config/guard.toml" in cmd) == (who == "model_guarded")
             out = subprocess.run([str(BIN)] + cmd.split()[1:], cwd=ROOT, capture_output=True, text=True, check=True)
             steps += [e["steps"] for e in json.loads(out.stdout)["episodes"]]
         assert cell[who]["n_episodes"] == len(steps) == 2

@@ -49,6 +49,9 @@ def main(argv=None):
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated adversary seeds")
     ap.add_argument("--adversaries", default="dataset,none")
+    ap.add_argument("--guard-config", default="config/guard.toml",
+                    help="gridsentry TOML of the guarded runs (default: the guard without the planner, the "
+                    "card's cells; config/planner.toml: the planner bounded by simulations alone)")
     ap.add_argument("--force", action="store_true", help="write into a card that git tracks (models/)")
     a = ap.parse_args(argv)
     model = pathlib.Path(a.model)
@@ -68,7 +71,8 @@ def main(argv=None):
             runs = []
             for seed in seeds:
                 r = common.cli_eval(model, st["dataset"], adversary=adv, split=a.split, episodes=a.episodes,
-                                    seed=seed, length=st.get("episode_length", 864), agent=agent, guard=guard)
+                                    seed=seed, length=st.get("episode_length", 864), agent=agent, guard=guard,
+                                    config=a.guard_config if guard else None)
                 if "error" in r:
                     raise SystemExit(f"{r['command']}: {r['error']}")
                 runs.append(r)

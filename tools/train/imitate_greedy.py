@@ -112,6 +112,9 @@ class Args(common.AdversaryMixArgs, common.RunControlArgs):
     eval_adversaries: tuple = ("dataset", "none")
     eval_guarded: bool = True
     """also evaluate the model under the guard (`--guard`) and the greedy expert on the eval split"""
+    eval_guard_config: str = "config/guard.toml"
+    """gridsentry TOML of the guarded cells (default: the guard without the planner, the committed cards'
+    cells; config/planner.toml: the planner bounded by simulations alone)"""
     eval_guarded_episodes: int = 4
     """episodes of the guarded model's cells: the first N of the split (the guard's N-1 simulations over the
     attackable lines make them slow on week-long episodes; the greedy expert's cells run eval_episodes)"""
@@ -176,7 +179,7 @@ def evaluate_export(out: pathlib.Path, args: Args, card: dict, card_path: pathli
                                             ("greedy_baseline", "greedy", False, args.eval_episodes)):
             r = common.cli_eval(out, args.dataset, adversary=adv, split=args.eval_split, episodes=episodes,
                                 seed=args.eval_seed, length=args.episode_length, agent=agent, guard=guard,
-                                timeout=7200)
+                                config=args.eval_guard_config if guard else None, timeout=7200)
             card["evaluation"][f"{args.eval_split}_adversary_{adv}_{who}"] = common.summarize_cli(r)
             card_path.write_text(json.dumps(card, indent=2) + "\n")
 

@@ -55,9 +55,10 @@ class Args(common.PpoLossArgs, common.RolloutArgs):
     protagonist_guard: bool = False
     """the protagonist decides as `gridsentry eval --guard` does (the daemon core: guard, planner) instead of its
     bare argmax: an adaptive attacker of the guarded agent; its evaluation then also runs `--guard`"""
-    protagonist_config: str = ""
-    """with --protagonist-guard: the gridsentry TOML whose agent options the guarded protagonist uses ("" = config/gridsentry.toml
-    when the working directory has it, else the built-in defaults, as the CLI)"""
+    protagonist_config: str = "config/planner.toml"
+    """with --protagonist-guard: the gridsentry TOML whose agent options the guarded protagonist uses (default: the
+    daemon's planner bounded by simulations alone, so that the game does not depend on the machine's speed;
+    config/guard.toml: the guard without the planner; "" = config/gridsentry.toml, whose planner has a time budget)"""
     attack_lines: tuple = ()
     """attackable line names (default gridsentry.DEFAULT_ATTACK_LINES: rte_case14_opponent's six without 12_13_14)"""
     first: int = 20
@@ -260,7 +261,8 @@ def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes
             for adv, name in ((str(out), "learned"), ("random", "random"), ("none", "none")):
                 r = common.cli_eval(p, args.dataset, adversary=adv, split=args.eval_split,
                                     episodes=args.eval_episodes, seed=args.eval_seed, length=args.episode_length,
-                                    guard=args.protagonist_guard, config=args.protagonist_config or None)
+                                    guard=args.protagonist_guard,
+                                    config=(args.protagonist_config or None) if args.protagonist_guard else None)
                 evaluation[f"{args.eval_split}_{tag}_vs_{name}"] = common.summarize_cli(r)
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
