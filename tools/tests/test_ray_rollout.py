@@ -13,6 +13,7 @@ import csv
 import os
 import pathlib
 import re
+import secrets
 import shutil
 import signal
 import socket
@@ -108,6 +109,15 @@ def cluster():
     temp = tempfile.mkdtemp(prefix="rgs-")
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     env["RAY_USAGE_STATS_ENABLED"] = "0"
+    # Ray's token authentication (on by default for `ray start`): a fresh token for this cluster
+    # alone, readable by this user only, given to both nodes and to the drivers of this process
+    # (the fixture's check and the trainers under test), never to ~/.ray.
+    token = pathlib.Path(temp) / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    env["RAY_AUTH_TOKEN_PATH"] = str(token)
+    driver_token = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     common_flags = ["--node-ip-address", "127.0.0.1", "--num-cpus", "1", "--num-gpus", "0", "--block",
                     "--disable-usage-stats", "--object-store-memory", str(80 * 1024 * 1024)]
     procs = []
@@ -142,6 +152,10 @@ def cluster():
     finally:
         left = stop_nodes(procs)
         log.close()
+        if driver_token is None:
+            os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = driver_token
         shutil.rmtree(temp, ignore_errors=True)
         assert not left, f"Ray processes left running: {left}"
 
