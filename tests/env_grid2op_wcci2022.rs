@@ -148,26 +148,8 @@ fn replay_with(name: &str, tol: &Tol, parse: Parse) {
         m.disc_lines(at, s, &r);
         let Some(o) = &r.obs else { return };
         m.observation(at, s, o, &obs_tol, &INT_KEYS[..4]);
-        let d = m.close(
-            at("storage_charge"),
-            &floats(&s["storage_charge"]),
-            &o.storage_charge,
-            tol.mwh,
-        );
+        let d = m.storage_and_curtailment(at, s, o, tol.mwh, tol.mw);
         max_charge = max_charge.max(d);
-        m.close(
-            at("storage_power"),
-            &floats(&s["storage_power"]),
-            &o.storage_power,
-            tol.mw,
-        );
-        // grid2op's limits are float32 ratios; ours are the action's float64 values.
-        m.close(
-            at("curtailment_limit"),
-            &floats(&s["curtailment_limit"]),
-            &o.curtailment_limit,
-            1e-6,
-        );
         // grid2op's `curtailment_mw`: P before the limit minus P, on the renewables (0 elsewhere).
         let curtailed: Vec<f64> = floats(&s["gen_p_before_curtail"])
             .iter()

@@ -18,7 +18,7 @@ use gridsentry::grid::grid2op;
 use serde_json::Value;
 
 use common::replay::{INT_KEYS, Mismatches, ObsTol, grid2op_action};
-use common::{bools, floats, read_bz2_fixture, root};
+use common::{bools, read_bz2_fixture, root};
 
 /// Tolerances: rho (abs), MW (abs: generator P, dispatch, storage power), reward (abs).
 struct Tol {
@@ -80,24 +80,7 @@ fn replay(name: &str, tol: &Tol) -> Mismatches {
         let Some(o) = &r.obs else { return };
         m.observation(at, s, o, &obs_tol, &INT_KEYS[..4]);
         if s.get("storage_charge").is_some() {
-            m.close(
-                at("storage_charge"),
-                &floats(&s["storage_charge"]),
-                &o.storage_charge,
-                1e-4,
-            );
-            m.close(
-                at("storage_power"),
-                &floats(&s["storage_power"]),
-                &o.storage_power,
-                tol.mw,
-            );
-            m.close(
-                at("curtailment_limit"),
-                &floats(&s["curtailment_limit"]),
-                &o.curtailment_limit,
-                1e-6,
-            );
+            m.storage_and_curtailment(at, s, o, 1e-4, tol.mw);
         }
     });
     eprintln!(

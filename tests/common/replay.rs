@@ -266,6 +266,38 @@ impl Mismatches {
         self.discrete(at, s, o, int_keys);
     }
 
+    /// A step's storage units (charge within `charge_mwh`, power within `power_mw`) and
+    /// curtailment limits (grid2op's float32 ratios against the action's float64 values, within
+    /// 1e-6); returns the largest charge difference.
+    pub fn storage_and_curtailment(
+        &mut self,
+        at: &dyn Fn(&str) -> String,
+        s: &Value,
+        o: &Observation,
+        charge_mwh: f64,
+        power_mw: f64,
+    ) -> f64 {
+        let charge = self.close(
+            at("storage_charge"),
+            &floats(&s["storage_charge"]),
+            &o.storage_charge,
+            charge_mwh,
+        );
+        self.close(
+            at("storage_power"),
+            &floats(&s["storage_power"]),
+            &o.storage_power,
+            power_mw,
+        );
+        self.close(
+            at("curtailment_limit"),
+            &floats(&s["curtailment_limit"]),
+            &o.curtailment_limit,
+            1e-6,
+        );
+        charge
+    }
+
     /// line_status and the integer vectors named in `int_keys` of a step's observation.
     pub fn discrete(
         &mut self,
