@@ -25,6 +25,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 import outputs  # noqa: E402
 BIN = ROOT / "target/release/gridsentry"
 
+# The guarded rows' flags: the guard without the planner (config/guard.toml), as they were measured.
+GUARD = ["--guard", "--config", "config/guard.toml"]
 ROWS = [
     ("DoNothing", "do-nothing", []),
     ("Reconnect-only", "reconnect", []),
@@ -36,18 +38,18 @@ ROWS = [
     # Ablation on pre-training (paper §4.3): the same adversarial training from random weights.
     ("Adv-PPO (no pre-training)", "models/ablation/adv_ppo_scratch.onnx", []),
     ("Adv-TPPO (no pre-training)", "models/ablation/adv_tppo_scratch.onnx", []),
-    ("Adv-TPPO (guarded)", "models/adv_tppo.onnx", ["--guard", "--config", "config/guard.toml"]),
+    ("Adv-TPPO (guarded)", "models/adv_tppo.onnx", GUARD),
     # Ablation: the guard ranking by max rho alone (no attack exposure, no N-1 check).
     ("Adv-TPPO (guarded, rho only)", "models/adv_tppo.onnx",
      ["--guard", "--config", "config/ablation_guard_rho_only.toml"]),
     # The int8 deployment variant (tools/train/quantize.py) of the same network.
     ("Adv-TPPO int8", "models/adv_tppo.int8.onnx", []),
-    ("Adv-TPPO int8 (guarded)", "models/adv_tppo.int8.onnx", ["--guard", "--config", "config/guard.toml"]),
+    ("Adv-TPPO int8 (guarded)", "models/adv_tppo.int8.onnx", GUARD),
     # Adv-TPPO distilled into a narrower GTrXL (tools/train/distill_gtrxl.py; 2.4x fewer weights).
     ("Adv-TPPO small (distilled)", "models/adv_tppo_small.onnx", []),
-    ("Adv-TPPO small (guarded)", "models/adv_tppo_small.onnx", ["--guard", "--config", "config/guard.toml"]),
+    ("Adv-TPPO small (guarded)", "models/adv_tppo_small.onnx", GUARD),
     ("Adv-TPPO small int8", "models/adv_tppo_small.int8.onnx", []),
-    ("Adv-TPPO small int8 (guarded)", "models/adv_tppo_small.int8.onnx", ["--guard", "--config", "config/guard.toml"]),
+    ("Adv-TPPO small int8 (guarded)", "models/adv_tppo_small.int8.onnx", GUARD),
     # The daemon's default: the same model, the guard with its planner (bounded by simulations).
     ("Adv-TPPO small int8 (guarded, planner)", "models/adv_tppo_small.int8.onnx",
      ["--guard", "--config", "config/planner.toml"]),
