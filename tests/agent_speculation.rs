@@ -10,7 +10,8 @@
 //! (`agent.planner`: the whole table and every survivor's outages in critical states, a budget
 //! that runs out, the merge back to the reference topology) is held to the same contract: the
 //! same decisions with the worker and the sidecar on and off, and so is its look-ahead over the
-//! attack window searching the wider planner's table (`lookahead_depth`, `wide_table`).
+//! attack window searching the wider planner's table (`lookahead_depth`, `wide_table`), and its
+//! worst-case scoring shared with the worker by candidate.
 
 use std::process::Command;
 
@@ -184,6 +185,45 @@ fn the_planner_decides_the_same_with_and_without_the_worker_and_the_sidecar() {
         "{decided} recommendations for {steps} steps"
     );
     assert!(t["reasons"]["budget_exhausted"].as_u64().unwrap_or(0) > 0);
+}
+
+/// The planner's worst-case scoring shared with the worker by candidate (`start_scan`): with the
+/// tables' budget (`config/planner.toml`, 2,000 simulations) and with one that runs out in the
+/// middle of the outage scans, the same simulations, reasons and episodes as on one thread, and
+/// the worker ran outage scans (on two cores or more).
+#[test]
+fn the_planners_shared_outage_scans_decide_the_same_as_one_thread() {
+    let tmp = common::TempDir::new("scan");
+    let dir = tmp.path();
+    let tables = std::fs::read_to_string(common::root().join("config/planner.toml"))
+        .expect("config/planner.toml");
+    let cut = "[agent.planner]\nenabled = true\nmax_simulations = 300\nmax_ms = 60000\n";
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for (name, planner) in [("tables", tables.as_str()), ("cut", cut)] {
+        let sub = dir.join(name);
+        std::fs::create_dir_all(&sub).expect("dir");
+        let (parallel, sequential) = with_and_without_worker(&sub, planner);
+        let a = eval("random", Some(&parallel));
+        let b = eval("random", Some(&sequential));
+        assert_eq!(a["reasons"], b["reasons"], "{name}");
+        assert_eq!(a["simulations"]["run"], b["simulations"]["run"], "{name}");
+        assert_eq!(b["simulations"]["outages_by_worker"], 0, "{name}");
+        if cores > 1 {
+            assert!(
+                a["simulations"]["outages_by_worker"].as_u64().unwrap_or(0) > 0,
+                "{name}: the worker scanned no outage: {}",
+                a["simulations"]
+            );
+        }
+        if name == "cut" {
+            assert!(
+                a["reasons"]["budget_exhausted"].as_u64().unwrap_or(0) > 0,
+                "the budget never ran out: {}",
+                a["reasons"]
+            );
+        }
+        same_episodes(&a, &b, name);
+    }
 }
 
 /// The planner's look-ahead (a beam over 3 steps) searching the wider planner's table, its steps

@@ -181,7 +181,9 @@ pub struct Agent {
     /// The speculation worker (started at the first decision that simulates, when enabled).
     speculator: Option<Speculator>,
     /// Simulations the worker finished for the current decision.
-    speculated: Vec<(SimKey, SimSummary)>,
+    speculated: std::collections::HashMap<SimKey, SimSummary>,
+    /// The planner's worst-case scoring shared with the worker, while one runs.
+    shared_scan: Option<simulations::SharedScan>,
     /// Whether the current decision has collected the worker's results.
     collected: bool,
     /// The simulations the current decision asked for, in order: the next one's speculation.
@@ -214,6 +216,10 @@ pub struct SimulationCounts {
     /// Of those, the ones the worker ran as its half of a long list (the full-table search),
     /// while the decision thread ran the other half.
     pub shared: u64,
+    /// Outage simulations the worker ran for the planner's worst-case scoring, of candidates it
+    /// claimed while the decision thread scored others (not all used: the worker's scans stop
+    /// on a count that can lag the decision thread's).
+    pub outages_by_worker: u64,
     /// Decisions for which only the memory sidecar ran (`memory_only_when_safe`): no logits.
     pub memory_only_decisions: u64,
     /// Steps the planner's look-ahead simulated (`agent.planner.lookahead_depth`), not in `run`.
@@ -247,7 +253,8 @@ impl Agent {
             attackable: Vec::new(),
             exposure,
             speculator: None,
-            speculated: Vec::new(),
+            speculated: std::collections::HashMap::new(),
+            shared_scan: None,
             collected: true,
             requested: Vec::new(),
             simulation_counts: SimulationCounts::default(),

@@ -43,6 +43,18 @@ pub enum SimSummary {
     },
 }
 
+/// What an outage simulation says of its candidate: 1 when the outage overloads a line (which
+/// trips within 3 steps unless fixed), 2 for a game over or a failed simulation, else 0; and its
+/// max rho (infinite for a game over or a failure). The planner's fatal counts add these up.
+pub fn outage_hit(summary: &SimSummary) -> (u32, f64) {
+    match summary {
+        SimSummary::Done {
+            max_rho: Some(m), ..
+        } => (u32::from(*m >= 1.0), *m),
+        SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => (2, f64::INFINITY),
+    }
+}
+
 /// Simulate `key` on `env` (already in the live state). `exposure` is given when the guard
 /// weighs the exposure of the predicted state (only for simulations without an outage).
 pub fn simulate_key(

@@ -9,6 +9,13 @@
 //! and simulates the rest itself. A long list still to simulate (the guard's full-table search
 //! when no top-k candidate is safe) is split: the worker takes every second simulation of it
 //! from the same live state (`start_batch` / `finish`) while the main thread runs the others.
+//! The planner's worst-case scoring (every surviving candidate's outages, in rank order, each
+//! scan stopped once its candidate cannot come first) is shared by candidate (`start_scan`):
+//! both threads claim the next unscored candidate from one counter, the worker streams each
+//! outage's result as it finishes, and the decision thread, scoring every candidate in rank
+//! order as before, takes the worker's results for the candidates the worker claimed (waiting
+//! for the one under way) and simulates whatever the worker did not, so the counts, the budget
+//! and the decision are the ones a single thread reaches.
 //!
 //! A simulation (`policy::simulation::simulate_key`) is a pure function of the live state and
 //! the action: the environment is put in the observed state by `Env::restore_live` (which clears
@@ -21,12 +28,12 @@
 //! same on both.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::thread::JoinHandle;
 
 use super::exposure::ExposureCheck;
-use super::simulation::{SimKey, SimSummary, simulate_key};
+use super::simulation::{SimKey, SimSummary, outage_hit, simulate_key};
 use crate::env::{Action, Env, Observation};
 
 /// The live state a job simulates from; shared by the decision's speculation job and any batch
@@ -41,12 +48,129 @@ struct LiveState {
 struct Job {
     state: Arc<LiveState>,
     keys: Vec<SimKey>,
+    scan: Option<ScanJob>,
+}
+
+/// A shared worst-case scoring (`start_scan`) and at most how many simulations the worker runs.
+struct ScanJob {
+    shared: Arc<ScanShared>,
+    max_simulations: usize,
+}
+
+/// Whoever takes a shared scan's results is gone (the decision thread, for the worker).
+#[derive(Debug)]
+pub struct ResultsDropped;
+
+/// What the two threads of a shared scoring share: the candidates' table indices in rank order,
+/// the outages in the order each candidate is scanned, the next rank nobody has claimed, and each
+/// rank's complete fatal count once known (`u32::MAX` until then).
+///
+/// A scan of rank r stops once its count passes the lowest complete count of the ranks before
+/// r: the decision thread's own rule (`bounded_counts`) stops it at the lowest full count of
+/// every rank before r, which is never higher (a rank whose scan stopped early has a full count
+/// above that lowest already), so a shared scan simulates every outage the decision thread's
+/// count asks for, and the decision thread never has to simulate one itself.
+pub struct ScanShared {
+    candidates: Vec<usize>,
+    outages: Vec<usize>,
+    /// Ranks before this one are the decision thread's.
+    first: usize,
+    next: AtomicUsize,
+    complete: Vec<AtomicU32>,
+}
+
+impl ScanShared {
+    /// Claim rank `k` for the decision thread, which scores every rank in order: true when it
+    /// was claimed already (by the worker, or by the decision thread scanning ahead). The ranks
+    /// before the scan's first are the decision thread's own.
+    pub fn claimed_before(&self, k: usize) -> bool {
+        k >= self.first && self.next.fetch_max(k + 1, Ordering::AcqRel) > k
+    }
+
+    /// The rank the next claim gets.
+    pub fn next_unclaimed(&self) -> usize {
+        self.next.load(Ordering::Acquire)
+    }
+
+    /// Rank `rank`'s complete fatal count, for the other thread's stopping rule.
+    pub fn record_complete(&self, rank: usize, fatal: u32) {
+        if let Some(c) = self.complete.get(rank) {
+            c.store(fatal, Ordering::Release);
+        }
+    }
+
+    /// The lowest complete count of the ranks before `rank` (`u32::MAX`: none).
+    fn lowest_before(&self, rank: usize) -> u32 {
+        self.complete[..rank.min(self.complete.len())]
+            .iter()
+            .map(|c| c.load(Ordering::Acquire))
+            .min()
+            .unwrap_or(u32::MAX)
+    }
+
+    /// Claim the next unclaimed rank and scan its candidate's outages in order on `env` (in
+    /// the live state) until its fatal count passes the lowest complete count before it (read
+    /// before every simulation), `stop` says so, or `left` runs out; each result goes to `found`. The rank
+    /// claimed, or None when none is left.
+    pub fn scan_next(
+        &self,
+        env: &mut Env,
+        actions: &[Action],
+        stop: &dyn Fn() -> bool,
+        left: &mut usize,
+        found: &mut dyn FnMut(SimKey, SimSummary) -> Result<(), ResultsDropped>,
+    ) -> Result<Option<usize>, ResultsDropped> {
+        let rank = self.next.fetch_add(1, Ordering::AcqRel);
+        let Some(&index) = self.candidates.get(rank) else {
+            return Ok(None);
+        };
+        let mut fatal = 0u32;
+        let mut complete = true;
+        for &line in &self.outages {
+            if stop() || *left == 0 || fatal > self.lowest_before(rank) {
+                complete = false;
+                break;
+            }
+            let key = SimKey {
+                index,
+                outage: Some(line),
+            };
+            let summary = simulate_key(env, actions, key, None);
+            *left -= 1;
+            fatal += outage_hit(&summary).0;
+            found(key, summary)?;
+        }
+        if complete {
+            self.record_complete(rank, fatal);
+        }
+        Ok(Some(rank))
+    }
+}
+
+/// What the worker sends back: a job's results at its end, and during a scan each result as
+/// it finishes and each claimed candidate once its scan is over.
+enum Message {
+    Done(Vec<(SimKey, SimSummary)>),
+    Outage(SimKey, SimSummary),
+    CandidateScanned(usize),
+}
+
+/// One event of a shared scoring, for the decision thread (`Speculator::next_scan_event`).
+pub enum ScanEvent {
+    Outage(SimKey, SimSummary),
+    /// The worker's scan of this rank is over (complete or stopped).
+    CandidateScanned(usize),
+    /// The worker has stopped scoring (no candidate left, its share of the budget spent,
+    /// cancelled, or gone).
+    Finished,
+    /// Nothing has arrived yet (non-blocking poll only).
+    Pending,
 }
 
 /// The worker thread and its channels. Dropping it stops the thread.
 pub struct Speculator {
     jobs: Option<Sender<Job>>,
-    results: Receiver<Vec<(SimKey, SimSummary)>>,
+    results: Receiver<Message>,
     cancel: Arc<AtomicBool>,
     pending: bool,
     /// The state of the last `start`, for batches of the same decision.
@@ -82,7 +206,11 @@ impl Speculator {
                         restored = ok.then(|| Arc::clone(st));
                         ok
                     };
-                    if ready {
+                    if ready && let Some(scan) = &job.scan {
+                        if scan_candidates(&mut env, &actions, scan, &stop, &res_tx).is_err() {
+                            break;
+                        }
+                    } else if ready {
                         for &key in &job.keys {
                             if stop.load(Ordering::Acquire) {
                                 break;
@@ -93,7 +221,7 @@ impl Speculator {
                             done.push((key, simulate_key(&mut env, &actions, key, weigh)));
                         }
                     }
-                    if res_tx.send(done).is_err() {
+                    if res_tx.send(Message::Done(done)).is_err() {
                         break;
                     }
                 }
@@ -127,7 +255,11 @@ impl Speculator {
             weigh_exposure,
         });
         self.state = Some(Arc::clone(&state));
-        self.send(Job { state, keys });
+        self.send(Job {
+            state,
+            keys,
+            scan: None,
+        });
     }
 
     /// Simulate `keys` on the worker from the state of the last `start` (the current decision's),
@@ -140,8 +272,79 @@ impl Speculator {
         let Some(state) = self.state.clone() else {
             return false;
         };
-        self.send(Job { state, keys });
+        self.send(Job {
+            state,
+            keys,
+            scan: None,
+        });
         self.pending
+    }
+
+    /// Share a worst-case scoring from the state of the last `start`: the worker claims
+    /// candidates (`candidates`: table indices in rank order) from rank `first` on, as the
+    /// decision thread does (`ScanShared::claimed_before`, `ScanShared::scan_next`), and scans each claimed one's
+    /// `outages` in order until its fatal count passes the lowest complete count, running at
+    /// most `max_simulations`; its results arrive through `next_scan_event`. None (nothing sent)
+    /// when a job is still running, no state was given yet, or the worker is gone.
+    pub fn start_scan(
+        &mut self,
+        candidates: Vec<usize>,
+        outages: Vec<usize>,
+        first: usize,
+        max_simulations: usize,
+    ) -> Option<Arc<ScanShared>> {
+        if self.pending || self.jobs.is_none() {
+            return None;
+        }
+        let state = self.state.clone()?;
+        let shared = Arc::new(ScanShared {
+            complete: candidates
+                .iter()
+                .map(|_| AtomicU32::new(u32::MAX))
+                .collect(),
+            candidates,
+            outages,
+            first,
+            next: AtomicUsize::new(first),
+        });
+        self.send(Job {
+            state,
+            keys: Vec::new(),
+            scan: Some(ScanJob {
+                max_simulations,
+                shared: Arc::clone(&shared),
+            }),
+        });
+        self.pending.then_some(shared)
+    }
+
+    /// The next event of the running scan: waiting for it when `block`, else `Pending` when
+    /// none has arrived. `Finished` once the scan's job has ended (and from then on).
+    pub fn next_scan_event(&mut self, block: bool) -> ScanEvent {
+        if !self.pending {
+            return ScanEvent::Finished;
+        }
+        let message = if block {
+            self.results.recv().map_err(|_| true)
+        } else {
+            self.results
+                .try_recv()
+                .map_err(|e| matches!(e, std::sync::mpsc::TryRecvError::Disconnected))
+        };
+        match message {
+            Ok(Message::Outage(key, summary)) => ScanEvent::Outage(key, summary),
+            Ok(Message::CandidateScanned(k)) => ScanEvent::CandidateScanned(k),
+            Ok(Message::Done(_)) => {
+                self.pending = false;
+                ScanEvent::Finished
+            }
+            Err(false) => ScanEvent::Pending,
+            Err(true) => {
+                self.pending = false;
+                self.worker_gone();
+                ScanEvent::Finished
+            }
+        }
     }
 
     /// Wait for the running job to complete (all its keys, unlike `collect`).
@@ -150,11 +353,24 @@ impl Speculator {
             return Vec::new();
         }
         self.pending = false;
-        match self.results.recv() {
-            Ok(done) => done,
-            Err(_) => {
-                self.worker_gone();
-                Vec::new()
+        self.receive_until_done()
+    }
+
+    /// Every result up to the running job's end: a scan's streamed outages, then the job's own.
+    fn receive_until_done(&mut self) -> Vec<(SimKey, SimSummary)> {
+        let mut streamed = Vec::new();
+        loop {
+            match self.results.recv() {
+                Ok(Message::Done(done)) => {
+                    streamed.extend(done);
+                    return streamed;
+                }
+                Ok(Message::Outage(key, summary)) => streamed.push((key, summary)),
+                Ok(Message::CandidateScanned(_)) => {}
+                Err(_) => {
+                    self.worker_gone();
+                    return streamed;
+                }
             }
         }
     }
@@ -190,13 +406,7 @@ impl Speculator {
         }
         self.pending = false;
         self.cancel.store(true, Ordering::Release);
-        match self.results.recv() {
-            Ok(done) => done,
-            Err(_) => {
-                self.worker_gone();
-                Vec::new()
-            }
-        }
+        self.receive_until_done()
     }
 
     /// Ask the running speculation to stop after the simulation under way, without waiting;
@@ -206,6 +416,36 @@ impl Speculator {
             self.cancel.store(true, Ordering::Release);
         }
     }
+}
+
+/// The worker's part of a shared scoring: scan the next unclaimed candidate while any is left,
+/// sending each result and the end of each candidate's scan. Err when the decision thread is gone.
+fn scan_candidates(
+    env: &mut Env,
+    actions: &[Action],
+    scan: &ScanJob,
+    stop: &AtomicBool,
+    results: &Sender<Message>,
+) -> Result<(), ResultsDropped> {
+    let mut left = scan.max_simulations;
+    let stopped = || stop.load(Ordering::Acquire);
+    let mut send = |key, summary| {
+        results
+            .send(Message::Outage(key, summary))
+            .map_err(|_| ResultsDropped)
+    };
+    while left > 0 && !stopped() {
+        let Some(rank) = scan
+            .shared
+            .scan_next(env, actions, &stopped, &mut left, &mut send)?
+        else {
+            break;
+        };
+        results
+            .send(Message::CandidateScanned(rank))
+            .map_err(|_| ResultsDropped)?;
+    }
+    Ok(())
 }
 
 impl Drop for Speculator {

@@ -81,6 +81,13 @@ pub(super) struct Budget {
     unkeyed: usize,
 }
 
+impl Budget {
+    /// When the decision started, and its `max_ms` as a count of milliseconds to compare with.
+    pub(super) fn clock(&self, max_ms: u64) -> (Instant, u128) {
+        (self.started, u128::from(max_ms))
+    }
+}
+
 impl Default for Budget {
     fn default() -> Self {
         Budget {
@@ -101,6 +108,11 @@ impl Agent {
     }
 
     /// Start the current decision's budget.
+    /// Whether the decision has run past its `max_ms`.
+    pub(super) fn out_of_time(&self) -> bool {
+        self.budget.started.elapsed().as_millis() >= u128::from(self.opts.planner.max_ms)
+    }
+
     pub(super) fn start_budget(&mut self) {
         self.budget = Budget::default();
     }
@@ -116,18 +128,23 @@ impl Agent {
         if !self.planning() || wanted == 0 {
             return wanted;
         }
-        let p = &self.opts.planner;
-        let timed_out = self.budget.started.elapsed().as_millis() >= u128::from(p.max_ms);
-        let left = if timed_out {
+        let left = if self.out_of_time() {
             0
         } else {
-            p.max_simulations
-                .saturating_sub(self.requested.len() + self.budget.unkeyed)
+            self.simulations_left()
         };
         if left < wanted {
             self.budget.exhausted = true;
         }
         left.min(wanted)
+    }
+
+    /// Simulations the planner's budget still allows this decision (time apart).
+    pub(super) fn simulations_left(&self) -> usize {
+        self.opts
+            .planner
+            .max_simulations
+            .saturating_sub(self.requested.len() + self.budget.unkeyed)
     }
 
     /// `take_budget` for simulations that have no key (the look-ahead's steps): those allowed
@@ -211,7 +228,8 @@ impl Agent {
     /// Score the ranked candidates that survive without overload by their outages, in rank
     /// order: fatal outages (2 per game over, 1 per overload) and the worst max rho over them,
     /// each count stopped once its candidate cannot come first (`bounded_counts`), and rank them
-    /// again. When the budget runs out, only the candidates scored before are ranked (ahead of
+    /// again. The worker scores candidates beside the decision thread (`start_shared_scan`):
+    /// the same counts, only sooner. When the budget runs out, only the candidates scored before are ranked (ahead of
     /// the others, as they were).
     fn score_worst_case(&mut self, outcomes: &mut [Outcome]) {
         let shortlist = outcomes
@@ -225,9 +243,16 @@ impl Agent {
             if scored < shortlist {
                 return 0;
             }
+            if k == 1 {
+                self.start_shared_scan(&indices);
+            }
+            self.claim_rank(k, indices[k]);
             match self.outage_scan(indices[k], stop, true) {
                 Some((fatal, w)) => {
                     worst[k] = w;
+                    if stop.is_none_or(|s| fatal < s) {
+                        self.record_complete_count(k, fatal);
+                    }
                     fatal
                 }
                 None => {
@@ -236,6 +261,7 @@ impl Agent {
                 }
             }
         });
+        self.end_shared_scan();
         for ((o, exposed), w) in outcomes[..scored].iter_mut().zip(counts).zip(worst) {
             o.exposed = exposed;
             o.worst_rho = w;

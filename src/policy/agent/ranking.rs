@@ -13,7 +13,7 @@
 use super::{Agent, Brain};
 use crate::env::Observation;
 use crate::env::action_table::TableAction;
-use crate::policy::simulation::{SimKey, SimSummary};
+use crate::policy::simulation::{SimKey, SimSummary, outage_hit};
 
 /// The simulated outcome of one candidate.
 #[derive(Clone, Debug, PartialEq)]
@@ -225,6 +225,33 @@ impl Agent {
             .map_or(0, |(fatal, _)| fatal)
     }
 
+    /// The attackable lines connected now, in the order an outage scan simulates them: those
+    /// fatal when doing nothing was last counted in full first.
+    pub(super) fn outage_order(&self) -> Vec<usize> {
+        let connected = |l: &usize| {
+            self.env
+                .observation()
+                .line_status
+                .get(*l)
+                .copied()
+                .unwrap_or(false)
+        };
+        let fatal_before = |l: &usize| self.fatal_last.contains(l);
+        let mut order: Vec<usize> = self
+            .attackable
+            .iter()
+            .copied()
+            .filter(|l| fatal_before(l) && connected(l))
+            .collect();
+        order.extend(
+            self.attackable
+                .iter()
+                .copied()
+                .filter(|l| !fatal_before(l) && connected(l)),
+        );
+        order
+    }
+
     /// `simulated_exposure`, and the worst case of the outages simulated (the highest max rho,
     /// infinite for a game over). With `budgeted`, each simulation takes one from the planner's
     /// budget, and the scan gives None when the budget runs out before it is complete.
@@ -234,32 +261,14 @@ impl Agent {
         stop_at: Option<u32>,
         budgeted: bool,
     ) -> Option<(u32, f64)> {
-        let fatal_before = |l: &usize| self.fatal_last.contains(l);
-        let mut order: Vec<usize> = self
-            .attackable
-            .iter()
-            .copied()
-            .filter(fatal_before)
-            .collect();
-        order.extend(self.attackable.iter().copied().filter(|l| !fatal_before(l)));
         // Only an exact count of doing nothing sets the order of the next counts.
         let record = index == 0 && stop_at.is_none();
         let mut fatal_lines = Vec::new();
         let mut fatal = 0;
         let mut worst: f64 = 0.0;
-        for line in order {
+        for line in self.outage_order() {
             if stop_at.is_some_and(|s| fatal >= s) {
                 break;
-            }
-            if !self
-                .env
-                .observation()
-                .line_status
-                .get(line)
-                .copied()
-                .unwrap_or(false)
-            {
-                continue;
             }
             let key = SimKey {
                 index,
@@ -268,19 +277,8 @@ impl Agent {
             if budgeted && self.take_budget(1) == 0 {
                 return None;
             }
-            let hit = match self.simulation(key) {
-                // An overload the outage causes trips its line within 3 steps unless fixed.
-                SimSummary::Done {
-                    max_rho: Some(m), ..
-                } => {
-                    worst = worst.max(m);
-                    u32::from(m >= 1.0)
-                }
-                SimSummary::Done { max_rho: None, .. } | SimSummary::Failed(_) => {
-                    worst = f64::INFINITY;
-                    2
-                }
-            };
+            let (hit, rho) = outage_hit(&self.simulation(key));
+            worst = worst.max(rho);
             fatal += hit;
             if record && hit > 0 {
                 fatal_lines.push(line);

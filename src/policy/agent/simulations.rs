@@ -4,7 +4,9 @@
 //! worker finished (`collect_speculation`); a long list nobody has run yet is split between the
 //! two threads (`share_with_worker`). The simulations asked for are remembered as the next
 //! decision's speculation; a key asked for again in the same decision is answered from the
-//! decision's memo (a simulation is a pure function of the live state and the key). Contract:
+//! decision's memo (a simulation is a pure function of the live state and the key). The
+//! planner's worst-case scoring is shared by candidate (`start_shared_scan`, `claim_rank`,
+//! `end_shared_scan`; see `policy::speculate`). Contract:
 //! the decisions, and every simulation's result, are the same
 //! with `parallel_simulation` on and off; only the time differs. Held by
 //! `tests/agent_speculation.rs`.
@@ -13,7 +15,8 @@ use super::ranking::{Outcome, outcome_of};
 use super::{Agent, Brain};
 use crate::env::Observation;
 use crate::policy::simulation::{SimKey, SimSummary, simulate_key};
-use crate::policy::speculate::Speculator;
+use crate::policy::speculate::{ResultsDropped, ScanEvent, ScanShared, Speculator};
+use std::sync::Arc;
 
 /// At most this many simulations are handed to the worker per decision (the guard's full-table
 /// fallback asks for more than a policy evaluation lasts).
@@ -22,6 +25,21 @@ const MAX_SPECULATED: usize = 24;
 /// Simulations still to run in one list from which the worker takes half (below this the
 /// hand-off costs about what it saves).
 const PARALLEL_BATCH_MIN: usize = 8;
+
+/// How many ranks past the candidate it waits for the decision thread scans ahead in a shared
+/// scoring (further ahead, its work may fall past the budget's end).
+const SCAN_AHEAD: usize = 2;
+
+/// A worst-case scoring shared with the worker: what the two threads share, which ranks the
+/// worker has finished scanning, and the candidate the decision thread is scoring when the
+/// worker claimed it (its rank and table index).
+pub(super) struct SharedScan {
+    shared: Arc<ScanShared>,
+    scanned: std::collections::HashSet<usize>,
+    claimed: Option<(usize, usize)>,
+    /// The worker's scan job has ended.
+    finished: bool,
+}
 
 impl Agent {
     /// Hand the worker the previous decision's simulations (do-nothing first), for a policy that
@@ -78,7 +96,7 @@ impl Agent {
         if !self.collected {
             self.collected = true;
             if let Some(s) = self.speculator.as_mut() {
-                self.speculated = s.collect();
+                self.speculated = s.collect().into_iter().collect();
             }
         }
     }
@@ -90,7 +108,10 @@ impl Agent {
         }
         self.collect_speculation();
         self.simulation_counts.run += 1;
-        if let Some((_, found)) = self.speculated.iter().find(|(k, _)| *k == key) {
+        if key.outage.is_some() {
+            self.await_scanned(key);
+        }
+        if let Some(found) = self.speculated.get(&key) {
             self.simulation_counts.speculated += 1;
             return found.clone();
         }
@@ -138,7 +159,7 @@ impl Agent {
         for k in keys {
             if !missing.contains(&k)
                 && !self.memo.contains_key(&k)
-                && !self.speculated.iter().any(|(s, _)| *s == k)
+                && !self.speculated.contains_key(&k)
             {
                 missing.push(k);
             }
@@ -166,5 +187,154 @@ impl Agent {
             self.speculated.extend(done);
         }
         mine
+    }
+
+    /// Share the worst-case scoring of `candidates` (table indices in rank order) with the
+    /// worker from rank 2 on, the decision thread scoring rank 1 next (rank 0, scored first,
+    /// may reorder the outages: `outage_order`). Needs the worker, more than two candidates and
+    /// a budget left; otherwise the decision thread scores alone.
+    pub(super) fn start_shared_scan(&mut self, candidates: &[usize]) {
+        if !self.opts.parallel_simulation || candidates.len() <= 2 || self.shared_scan.is_some() {
+            return;
+        }
+        let left = self.simulations_left();
+        let outages = self.outage_order();
+        if left == 0 || outages.is_empty() {
+            return;
+        }
+        self.collect_speculation();
+        let Some(s) = self.speculator.as_mut() else {
+            return;
+        };
+        if let Some(shared) = s.start_scan(candidates.to_vec(), outages, 2, left) {
+            self.shared_scan = Some(SharedScan {
+                shared,
+                scanned: std::collections::HashSet::new(),
+                claimed: None,
+                finished: false,
+            });
+        }
+    }
+
+    /// The decision thread starts scoring rank `rank` (table index `index`): claim it, or note
+    /// that it was claimed before (by the worker, or by this thread scanning ahead): its
+    /// outages are then awaited (`await_scanned`).
+    pub(super) fn claim_rank(&mut self, rank: usize, index: usize) {
+        if let Some(scan) = self.shared_scan.as_mut() {
+            scan.claimed = scan.shared.claimed_before(rank).then_some((rank, index));
+        }
+    }
+
+    /// Rank `rank`'s complete fatal count, counted on the decision thread, for the worker's
+    /// stopping rule.
+    pub(super) fn record_complete_count(&self, rank: usize, fatal: u32) {
+        if let Some(scan) = &self.shared_scan {
+            scan.shared.record_complete(rank, fatal);
+        }
+    }
+
+    /// Stop the shared scoring: the worker stops after its simulation under way, and what it
+    /// sent lands among the decision's speculated simulations.
+    pub(super) fn end_shared_scan(&mut self) {
+        if self.shared_scan.take().is_none() {
+            return;
+        }
+        if let Some(s) = self.speculator.as_mut() {
+            let done = s.collect();
+            self.simulation_counts.outages_by_worker += done.len() as u64;
+            self.speculated.extend(done);
+        }
+    }
+
+    /// During a shared scoring: take what the worker sent; for an outage of a candidate claimed
+    /// before and not yet scanned, scan the next unclaimed candidate here meanwhile (its results
+    /// in the decision's memo) while it is at most `SCAN_AHEAD` ranks past the awaited one, else
+    /// wait for the worker, until the outage is simulated or the candidate's scan is over (the
+    /// caller then simulates what is missing).
+    fn await_scanned(&mut self, key: SimKey) {
+        loop {
+            self.take_scan_events(false);
+            let Some(scan) = self.shared_scan.as_ref() else {
+                return;
+            };
+            let awaited = scan.claimed.filter(|&(rank, index)| {
+                index == key.index
+                    && !scan.scanned.contains(&rank)
+                    && !self.speculated.contains_key(&key)
+                    && !self.memo.contains_key(&key)
+            });
+            let Some((rank, _)) = awaited else {
+                return;
+            };
+            if scan.finished {
+                return;
+            }
+            if scan.shared.next_unclaimed() <= rank + SCAN_AHEAD && self.scan_ahead() {
+                continue;
+            }
+            self.take_scan_events(true);
+        }
+    }
+
+    /// Scan the next unclaimed candidate of the shared scoring here, its results in the memo:
+    /// false when every rank is claimed.
+    fn scan_ahead(&mut self) -> bool {
+        let Some(scan) = self.shared_scan.as_ref() else {
+            return false;
+        };
+        let shared = Arc::clone(&scan.shared);
+        let mut left = self.simulations_left();
+        let (started, max_ms) = self.budget.clock(self.opts.planner.max_ms);
+        let timed_out = || started.elapsed().as_millis() >= max_ms;
+        let memo = &mut self.memo;
+        let mut keep = |k, summary| {
+            memo.insert(k, summary);
+            Ok::<(), ResultsDropped>(())
+        };
+        let claimed = shared
+            .scan_next(
+                &mut self.env,
+                &self.table.actions,
+                &timed_out,
+                &mut left,
+                &mut keep,
+            )
+            .ok()
+            .flatten();
+        match (claimed, self.shared_scan.as_mut()) {
+            (Some(rank), Some(scan)) => {
+                scan.scanned.insert(rank);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Take the worker's scan events: all that have arrived, or (`block`) at least one.
+    fn take_scan_events(&mut self, block: bool) {
+        let mut block = block;
+        loop {
+            let Some(scan) = self.shared_scan.as_mut() else {
+                return;
+            };
+            if scan.finished {
+                return;
+            }
+            let Some(s) = self.speculator.as_mut() else {
+                return;
+            };
+            match s.next_scan_event(block) {
+                ScanEvent::Outage(k, summary) => {
+                    self.simulation_counts.outages_by_worker += 1;
+                    self.speculated.insert(k, summary);
+                }
+                ScanEvent::CandidateScanned(rank) => {
+                    scan.scanned.insert(rank);
+                }
+                ScanEvent::Finished => scan.finished = true,
+                ScanEvent::Pending => return,
+            }
+            block = false;
+        }
     }
 }
