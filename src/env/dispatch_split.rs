@@ -162,6 +162,61 @@ impl SplitProblem {
     }
 }
 
+/// The last problems solved and their results. A step's split is a pure function of its
+/// problem, and the simulations of one decision mostly hand the same one (every candidate that
+/// changes only the topology), so a problem met again takes the result found for it: the same
+/// bits as solving it again.
+#[derive(Clone, Debug, Default)]
+pub struct SolvedSplits {
+    recent: std::collections::VecDeque<(SplitProblem, SlsqpResult)>,
+}
+
+/// How many problems `SolvedSplits` keeps.
+const SOLVED_KEPT: usize = 4;
+
+impl SolvedSplits {
+    /// `problem.solve()`, or the result kept for a problem with the same bits.
+    pub fn solve(&mut self, problem: &SplitProblem) -> SlsqpResult {
+        if let Some((_, res)) = self.recent.iter().find(|(p, _)| same_bits(p, problem)) {
+            return res.clone();
+        }
+        let res = problem.solve();
+        if self.recent.len() == SOLVED_KEPT {
+            self.recent.pop_back();
+        }
+        self.recent.push_front((problem.clone(), res.clone()));
+        res
+    }
+}
+
+/// Whether two problems have the same bits in every field (so that -0.0 and 0.0 differ).
+fn same_bits(a: &SplitProblem, b: &SplitProblem) -> bool {
+    let SplitProblem {
+        weights,
+        steered,
+        targets,
+        scale_objective,
+        total,
+        lo,
+        hi,
+        x0,
+        ftol,
+    } = a;
+    let bits = |x: &[f64], y: &[f64]| {
+        x.len() == y.len() && x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits())
+    };
+    *steered == b.steered
+        && bits(weights, &b.weights)
+        && bits(targets, &b.targets)
+        && bits(lo, &b.lo)
+        && bits(hi, &b.hi)
+        && bits(x0, &b.x0)
+        && bits(
+            &[*scale_objective, *total, *ftol],
+            &[b.scale_objective, b.total, b.ftol],
+        )
+}
+
 /// One generator's inputs as grid2op holds them (float32 state, float32 characteristics).
 pub struct GenInput {
     pub target: f32,
@@ -259,4 +314,40 @@ pub fn build(gens: &[GenInput], scale_x: f64, any_started: bool, compensate: f64
 /// `np.round(v, decimals=4)` (multiply, round half to even, divide).
 fn round4(v: f64) -> f64 {
     (v * 1e4).round_ties_even() / 1e4
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn problem(x0: f64) -> SplitProblem {
+        SplitProblem {
+            weights: vec![0.25, 0.75],
+            steered: vec![true, true],
+            targets: vec![0.4, -0.1],
+            scale_objective: 1.0,
+            total: 0.3,
+            lo: vec![-1.0, -1.0],
+            hi: vec![1.0, 1.0],
+            x0: vec![x0, 0.0],
+            ftol: 1e-6,
+        }
+    }
+
+    #[test]
+    fn a_problem_met_again_takes_its_result_and_a_different_one_is_solved() {
+        let mut solved = SolvedSplits::default();
+        let (a, b) = (problem(0.0), problem(0.5));
+        assert_eq!(solved.solve(&a), a.solve());
+        assert_eq!(solved.solve(&b), b.solve());
+        assert_eq!(solved.solve(&a), a.solve());
+        assert_eq!(solved.recent.len(), 2);
+        // -0.0 == 0.0 but the bits differ: solved again, not taken from the kept one.
+        solved.solve(&problem(-0.0));
+        assert_eq!(solved.recent.len(), 3);
+        for x in 1..=SOLVED_KEPT {
+            solved.solve(&problem(x as f64 / 10.0));
+        }
+        assert_eq!(solved.recent.len(), SOLVED_KEPT);
+    }
 }

@@ -5,6 +5,7 @@
 //! loop is in `step`, `simulate` in `simulate`.
 
 use super::action::Action;
+use super::dispatch_split::SolvedSplits;
 use super::layout::TopoLayout;
 use super::opponent::{Attack, Opponent};
 use super::redispatch::DispatchState;
@@ -228,6 +229,9 @@ pub struct Env {
     obs: Observation,
     /// An observation handed back with `recycle`, whose allocations the next step's result reuses.
     spare_obs: Option<Observation>,
+    /// The last redispatch splits solved (`DispatchState::balance`), kept by each environment
+    /// (a simulation's scratch copy keeps its own across the simulations of a decision).
+    solved_splits: SolvedSplits,
     done: bool,
 }
 
@@ -310,6 +314,7 @@ impl Env {
             reward,
             obs: Observation::default(),
             spare_obs: None,
+            solved_splits: SolvedSplits::default(),
             done: true,
             nothing: std::sync::Arc::new(Action::do_nothing(&layout)),
             layout: std::sync::Arc::new(layout),

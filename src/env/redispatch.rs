@@ -14,7 +14,7 @@
 //! ACTIVATE_STORAGE_LOSS on, LIMIT_INFEASIBLE_CURTAILMENT_STORAGE_ACTION off; see
 //! `dataset_params`).
 
-use crate::env::dispatch_split::{self, GenInput};
+use crate::env::dispatch_split::{self, GenInput, SolvedSplits};
 use crate::grid::grid2op::GenCharacteristics;
 use crate::grid::storage_charac::StorageCharacteristics;
 
@@ -325,7 +325,13 @@ impl DispatchState {
 
     /// Update `actual` for this step's chronic setpoints `new_p` (after curtailment), the
     /// generators also absorbing the change of storage power and of curtailed MW.
-    pub fn balance(&mut self, new_p: &[f64], gens: &[GenCharacteristics]) -> DispatchOutcome {
+    /// `solved` keeps the last splits solved (the same result for the same problem).
+    pub fn balance(
+        &mut self,
+        new_p: &[f64],
+        gens: &[GenCharacteristics],
+        solved: &mut SolvedSplits,
+    ) -> DispatchOutcome {
         let n = new_p.len();
         let sum_actual: f64 = self.actual.iter().sum();
         let max_gap = (0..n)
@@ -412,7 +418,7 @@ impl DispatchState {
         let to_compensate =
             f64::from(f32_of(contributions[0])) - f64::from(f32_of(-contributions[1]));
         let problem = dispatch_split::build(&inputs, scale_x, any_started, to_compensate);
-        let res = problem.solve();
+        let res = solved.solve(&problem);
         if !problem.accepts(&res) {
             return DispatchOutcome::Infeasible(format!(
                 "the redispatch solver (SLSQP) stopped with exit mode {} after {} iterations",

@@ -118,6 +118,7 @@ impl Env {
             reward,
             obs,
             spare_obs: _,
+            solved_splits: _,
             done,
         } = src;
         self.base.clone_from(base);

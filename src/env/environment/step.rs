@@ -410,7 +410,10 @@ impl Env {
             screened.lines.clear();
             screened.subs.clear();
         }
-        if let DispatchOutcome::Infeasible(msg) = self.dispatch.balance(new_p, &self.gens) {
+        if let DispatchOutcome::Infeasible(msg) =
+            self.dispatch
+                .balance(new_p, &self.gens, &mut self.solved_splits)
+        {
             game_over = Some(format!("ImpossibleRedispatching: {msg}"));
         }
         self.set_injections(row);
