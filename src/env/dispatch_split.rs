@@ -177,8 +177,11 @@ const SOLVED_KEPT: usize = 4;
 impl SolvedSplits {
     /// `problem.solve()`, or the result kept for a problem with the same bits.
     pub fn solve(&mut self, problem: &SplitProblem) -> SlsqpResult {
-        if let Some((_, res)) = self.recent.iter().find(|(p, _)| same_bits(p, problem)) {
-            return res.clone();
+        let found = self.recent.iter().position(|(p, _)| same_bits(p, problem));
+        if let Some(hit) = found.and_then(|k| self.recent.remove(k)) {
+            let res = hit.1.clone();
+            self.recent.push_front(hit);
+            return res;
         }
         let res = problem.solve();
         if self.recent.len() == SOLVED_KEPT {

@@ -220,6 +220,9 @@ pub struct SimulationCounts {
     /// claimed while the decision thread scored others (not all used: the worker's scans stop
     /// on a count that can lag the decision thread's).
     pub outages_by_worker: u64,
+    /// Outage simulations the decision thread ran ahead, for candidates it had not reached,
+    /// while the worker scanned the one it was scoring (not all used either).
+    pub outages_ahead: u64,
     /// Decisions for which only the memory sidecar ran (`memory_only_when_safe`): no logits.
     pub memory_only_decisions: u64,
     /// Steps the planner's look-ahead simulated (`agent.planner.lookahead_depth`), not in `run`.

@@ -62,14 +62,17 @@ struct ScanJob {
 pub struct ResultsDropped;
 
 /// What the two threads of a shared scoring share: the candidates' table indices in rank order,
-/// the outages in the order each candidate is scanned, the next rank nobody has claimed, and each
-/// rank's complete fatal count once known (`u32::MAX` until then).
+/// the outages in the order each candidate is scanned, the next rank nobody has claimed, each
+/// rank's complete fatal count once known (`u32::MAX` until then), and the lowest full count
+/// before the rank the decision thread is scoring (`u32::MAX`: none).
 ///
-/// A scan of rank r stops once its count passes the lowest complete count of the ranks before
-/// r: the decision thread's own rule (`bounded_counts`) stops it at the lowest full count of
-/// every rank before r, which is never higher (a rank whose scan stopped early has a full count
-/// above that lowest already), so a shared scan simulates every outage the decision thread's
-/// count asks for, and the decision thread never has to simulate one itself.
+/// A scan of rank r stops once its count passes the lowest of those counts before r. The
+/// decision thread's own rule (`bounded_counts`) stops rank r at the lowest full count of every
+/// rank before r, which is never higher: a rank whose scan stopped early has a full count above
+/// that lowest, and the decision thread's rank is before r. So a scan stopped by this rule has
+/// simulated every outage the decision thread's count of r asks for; a scan stopped for another
+/// reason (the worker's share of the budget, the time, a cancel) leaves the rest to the decision
+/// thread, which simulates what it finds missing.
 pub struct ScanShared {
     candidates: Vec<usize>,
     outages: Vec<usize>,
@@ -77,6 +80,7 @@ pub struct ScanShared {
     first: usize,
     next: AtomicUsize,
     complete: Vec<AtomicU32>,
+    decided_lowest: AtomicU32,
 }
 
 impl ScanShared {
@@ -99,13 +103,22 @@ impl ScanShared {
         }
     }
 
-    /// The lowest complete count of the ranks before `rank` (`u32::MAX`: none).
+    /// The decision thread scores a rank whose count stops at `stop`: the lowest full count
+    /// before it is `stop - 1`.
+    pub fn record_decided_stop(&self, stop: Option<u32>) {
+        if let Some(s) = stop {
+            self.decided_lowest
+                .fetch_min(s.saturating_sub(1), Ordering::AcqRel);
+        }
+    }
+
+    /// The bound of a scan of `rank`: the lowest complete count before it, and the decision
+    /// thread's lowest (`u32::MAX`: none).
     fn lowest_before(&self, rank: usize) -> u32 {
         self.complete[..rank.min(self.complete.len())]
             .iter()
             .map(|c| c.load(Ordering::Acquire))
-            .min()
-            .unwrap_or(u32::MAX)
+            .fold(self.decided_lowest.load(Ordering::Acquire), u32::min)
     }
 
     /// Claim the next unclaimed rank and scan its candidate's outages in order on `env` (in
@@ -306,6 +319,7 @@ impl Speculator {
             outages,
             first,
             next: AtomicUsize::new(first),
+            decided_lowest: AtomicU32::new(u32::MAX),
         });
         self.send(Job {
             state,

@@ -82,9 +82,9 @@ pub(super) struct Budget {
 }
 
 impl Budget {
-    /// When the decision started, and its `max_ms` as a count of milliseconds to compare with.
-    pub(super) fn clock(&self, max_ms: u64) -> (Instant, u128) {
-        (self.started, u128::from(max_ms))
+    /// When a decision with this `max_ms` runs out of time.
+    pub(super) fn deadline(&self, max_ms: u64) -> Instant {
+        self.started + std::time::Duration::from_millis(max_ms)
     }
 }
 
@@ -113,6 +113,7 @@ impl Agent {
         self.budget.started.elapsed().as_millis() >= u128::from(self.opts.planner.max_ms)
     }
 
+    /// Start the current decision's budget.
     pub(super) fn start_budget(&mut self) {
         self.budget = Budget::default();
     }
@@ -246,7 +247,7 @@ impl Agent {
             if k == 1 {
                 self.start_shared_scan(&indices);
             }
-            self.claim_rank(k, indices[k]);
+            self.claim_rank(k, indices[k], stop);
             match self.outage_scan(indices[k], stop, true) {
                 Some((fatal, w)) => {
                     worst[k] = w;

@@ -26,13 +26,14 @@ const MAX_SPECULATED: usize = 24;
 /// hand-off costs about what it saves).
 const PARALLEL_BATCH_MIN: usize = 8;
 
-/// How many ranks past the candidate it waits for the decision thread scans ahead in a shared
-/// scoring (further ahead, its work may fall past the budget's end).
+/// While the decision thread waits for the worker's scan of a rank, it scans the next unclaimed
+/// rank itself only when that rank is at most this many past the awaited one (further ahead,
+/// the work may fall past the budget's end).
 const SCAN_AHEAD: usize = 2;
 
-/// A worst-case scoring shared with the worker: what the two threads share, which ranks the
-/// worker has finished scanning, and the candidate the decision thread is scoring when the
-/// worker claimed it (its rank and table index).
+/// A worst-case scoring shared with the worker: what the two threads share, the ranks whose
+/// shared scan is over (the worker's, and those this thread scanned ahead), and the candidate the
+/// decision thread is scoring when it was claimed before (its rank and table index).
 pub(super) struct SharedScan {
     shared: Arc<ScanShared>,
     scanned: std::collections::HashSet<usize>,
@@ -216,11 +217,13 @@ impl Agent {
         }
     }
 
-    /// The decision thread starts scoring rank `rank` (table index `index`): claim it, or note
-    /// that it was claimed before (by the worker, or by this thread scanning ahead): its
-    /// outages are then awaited (`await_scanned`).
-    pub(super) fn claim_rank(&mut self, rank: usize, index: usize) {
+    /// The decision thread starts scoring rank `rank` (table index `index`, its count stopped
+    /// at `stop`): publish the stop, and claim the rank, or note that it was claimed before (by
+    /// the worker, or by this thread scanning ahead): its outages are then awaited
+    /// (`await_scanned`).
+    pub(super) fn claim_rank(&mut self, rank: usize, index: usize, stop: Option<u32>) {
         if let Some(scan) = self.shared_scan.as_mut() {
+            scan.shared.record_decided_stop(stop);
             scan.claimed = scan.shared.claimed_before(rank).then_some((rank, index));
         }
     }
@@ -284,10 +287,12 @@ impl Agent {
         };
         let shared = Arc::clone(&scan.shared);
         let mut left = self.simulations_left();
-        let (started, max_ms) = self.budget.clock(self.opts.planner.max_ms);
-        let timed_out = || started.elapsed().as_millis() >= max_ms;
+        let deadline = self.budget.deadline(self.opts.planner.max_ms);
+        let timed_out = || std::time::Instant::now() >= deadline;
         let memo = &mut self.memo;
+        let ahead = &mut self.simulation_counts.outages_ahead;
         let mut keep = |k, summary| {
+            *ahead += 1;
             memo.insert(k, summary);
             Ok::<(), ResultsDropped>(())
         };
