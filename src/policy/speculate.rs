@@ -123,8 +123,8 @@ impl ScanShared {
 
     /// Claim the next unclaimed rank and scan its candidate's outages in order on `env` (in
     /// the live state) until its fatal count passes the lowest complete count before it (read
-    /// before every simulation), `stop` says so, or `left` runs out; each result goes to `found`. The rank
-    /// claimed, or None when none is left.
+    /// before every simulation), `stop` says so, or `left` runs out; each result goes to
+    /// `found`. The rank claimed, or None when none is left.
     pub fn scan_next(
         &self,
         env: &mut Env,
@@ -295,8 +295,8 @@ impl Speculator {
 
     /// Share a worst-case scoring from the state of the last `start`: the worker claims
     /// candidates (`candidates`: table indices in rank order) from rank `first` on, as the
-    /// decision thread does (`ScanShared::claimed_before`, `ScanShared::scan_next`), and scans each claimed one's
-    /// `outages` in order until its fatal count passes the lowest complete count, running at
+    /// decision thread does (`ScanShared::claimed_before`, `ScanShared::scan_next`), and scans
+    /// each claimed one's `outages` in order until its fatal count passes the lowest complete count, running at
     /// most `max_simulations`; its results arrive through `next_scan_event`. None (nothing sent)
     /// when a job is still running, no state was given yet, or the worker is gone.
     pub fn start_scan(
@@ -405,6 +405,11 @@ impl Speculator {
         if self.jobs.take().is_some() {
             tracing::error!("the speculation worker stopped; simulating on the decision thread");
         }
+    }
+
+    /// Whether a job sent is still to be received in full (a running scan among them).
+    pub fn job_running(&self) -> bool {
+        self.pending
     }
 
     /// Whether the worker is still there to take jobs.

@@ -107,10 +107,9 @@ impl Agent {
         self.opts.guard && self.opts.planner.enabled && matches!(self.brain, Brain::Model(_))
     }
 
-    /// Start the current decision's budget.
     /// Whether the decision has run past its `max_ms`.
     pub(super) fn out_of_time(&self) -> bool {
-        self.budget.started.elapsed().as_millis() >= u128::from(self.opts.planner.max_ms)
+        Instant::now() >= self.budget.deadline(self.opts.planner.max_ms)
     }
 
     /// Start the current decision's budget.
@@ -230,8 +229,8 @@ impl Agent {
     /// order: fatal outages (2 per game over, 1 per overload) and the worst max rho over them,
     /// each count stopped once its candidate cannot come first (`bounded_counts`), and rank them
     /// again. The worker scores candidates beside the decision thread (`start_shared_scan`):
-    /// the same counts, only sooner. When the budget runs out, only the candidates scored before are ranked (ahead of
-    /// the others, as they were).
+    /// the same counts, only sooner. When the budget runs out, only the candidates scored
+    /// before are ranked (ahead of the others, as they were).
     fn score_worst_case(&mut self, outcomes: &mut [Outcome]) {
         let shortlist = outcomes
             .iter()

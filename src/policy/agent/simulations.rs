@@ -33,13 +33,12 @@ const SCAN_AHEAD: usize = 2;
 
 /// A worst-case scoring shared with the worker: what the two threads share, the ranks whose
 /// shared scan is over (the worker's, and those this thread scanned ahead), and the candidate the
-/// decision thread is scoring when it was claimed before (its rank and table index).
+/// decision thread is scoring when it was claimed before (its rank and table index). The scan
+/// job runs while the speculator has a job to receive (`Speculator::job_running`).
 pub(super) struct SharedScan {
     shared: Arc<ScanShared>,
     scanned: std::collections::HashSet<usize>,
     claimed: Option<(usize, usize)>,
-    /// The worker's scan job has ended.
-    finished: bool,
 }
 
 impl Agent {
@@ -212,7 +211,6 @@ impl Agent {
                 shared,
                 scanned: std::collections::HashSet::new(),
                 claimed: None,
-                finished: false,
             });
         }
     }
@@ -269,7 +267,11 @@ impl Agent {
             let Some((rank, _)) = awaited else {
                 return;
             };
-            if scan.finished {
+            if !self
+                .speculator
+                .as_ref()
+                .is_some_and(Speculator::job_running)
+            {
                 return;
             }
             if scan.shared.next_unclaimed() <= rank + SCAN_AHEAD && self.scan_ahead() {
@@ -319,13 +321,8 @@ impl Agent {
     fn take_scan_events(&mut self, block: bool) {
         let mut block = block;
         loop {
-            let Some(scan) = self.shared_scan.as_mut() else {
-                return;
-            };
-            if scan.finished {
-                return;
-            }
-            let Some(s) = self.speculator.as_mut() else {
+            let (Some(scan), Some(s)) = (self.shared_scan.as_mut(), self.speculator.as_mut())
+            else {
                 return;
             };
             match s.next_scan_event(block) {
@@ -336,8 +333,7 @@ impl Agent {
                 ScanEvent::CandidateScanned(rank) => {
                     scan.scanned.insert(rank);
                 }
-                ScanEvent::Finished => scan.finished = true,
-                ScanEvent::Pending => return,
+                ScanEvent::Finished | ScanEvent::Pending => return,
             }
             block = false;
         }
