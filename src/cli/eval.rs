@@ -11,6 +11,7 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
+use super::eval_trace::Trace;
 use crate::config::Config;
 use crate::env::split::BadChronics;
 use crate::grid::grid2op;
@@ -62,6 +63,10 @@ pub struct EvalArgs {
     /// No progress bar and no per-episode lines on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Write one JSON line per decision to this file: the recommendation (action, reason,
+    /// simulated max rho) and what the step did (max rho after it, trips, game over).
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub trace: Option<PathBuf>,
 }
 
 pub fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -126,6 +131,7 @@ pub fn evaluate(
     let bar = super::progress_bar(Some(chosen.len() as u64), "eval", args.quiet);
     let mut rows = Vec::new();
     let mut latencies = DecisionLatencies::default();
+    let mut trace = args.trace.as_deref().map(Trace::create).transpose()?;
     for (k, ep) in chosen.iter().enumerate() {
         bar.set_message(format!("{} row {}", ep.chronic_name, ep.start));
         let seed = args.seed.wrapping_add(ep.id as u64);
@@ -143,6 +149,9 @@ pub fn evaluate(
                 latencies.note(r.latency_us, daemon.agent.last_critical, r.reason);
             }
             let step = sim.step(rec.as_ref())?;
+            if let Some(trace) = trace.as_mut() {
+                trace.decision(&daemon.info, ep.id, tel.step, rec.as_ref(), &step.messages)?;
+            }
             pending = step.messages;
             if step.done {
                 break;
@@ -191,6 +200,9 @@ pub fn evaluate(
         }));
     }
     bar.finish_and_clear();
+    if let Some(trace) = trace {
+        trace.finish()?;
+    }
     let attack_lines = attackable
         .iter()
         .map(|&l| env.base.branches[l].name.clone())

@@ -7,6 +7,7 @@ mod demo;
 mod doctor;
 mod episode;
 mod eval;
+mod eval_trace;
 pub mod inspect;
 mod node;
 mod pf;

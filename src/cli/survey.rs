@@ -109,6 +109,7 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
         json: true,
         skip_bad_chronics: false,
         quiet: true,
+        trace: None,
     };
     let started = std::time::Instant::now();
     let mut out = Vec::new();
