@@ -203,6 +203,52 @@ fn simulated_outage_is_the_line_disconnection() {
     assert_eq!(env.current_step(), 5);
 }
 
+/// An attack in force goes on whatever the agent does: an outage simulated on a line that the
+/// action reconnects (a bus set at one of its ends, or its status set) keeps the line out, the
+/// next state being the one of doing nothing. Before, the line was tripped only if connected
+/// before the action, so a reconnection under a continuing attack (grid2op's multi-area opponent
+/// re-applies its attacks every step) was predicted to hold.
+#[test]
+fn simulated_outage_holds_against_a_reconnection() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let ds = grid2op::load(&root.join("data/rte_case14_realistic")).expect("dataset");
+    let mut env = Env::new(ds).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let line = 5;
+    let mut cut = Action::do_nothing(&env.layout);
+    cut.set_line_status[line] = -1;
+    env.step(&cut).expect("cut");
+    let nothing = Action::do_nothing(&env.layout);
+    for _ in 0..4 {
+        env.step(&nothing).expect("step");
+    }
+    assert!(!env.observation().line_status[line]);
+    let mut by_bus = Action::do_nothing(&env.layout);
+    by_bus.set_bus[env.layout.line_or_pos[line]] = 1;
+    let mut by_status = Action::do_nothing(&env.layout);
+    by_status.set_line_status[line] = 1;
+    let idle = env.simulate(&nothing).expect("simulate doing nothing");
+    let idle = idle.obs.expect("doing nothing survives");
+    for (name, action) in [("set_bus", &by_bus), ("set_line_status", &by_status)] {
+        let free = env.simulate(action).expect("simulate");
+        assert!(!free.info.is_illegal, "{name}");
+        assert!(
+            free.obs.expect("survives").line_status[line],
+            "{name} reconnects"
+        );
+        let attacked = env
+            .simulate_with_outage(action, Some(line))
+            .expect("simulate with outage");
+        let attacked = attacked.obs.expect("survives");
+        assert!(!attacked.line_status[line], "{name}: the attack holds");
+        assert_eq!(attacked.line_status, idle.line_status, "{name}");
+        assert_eq!(attacked.topo_vect, idle.topo_vect, "{name}");
+        for (x, y) in attacked.rho.iter().zip(&idle.rho) {
+            assert!((x - y).abs() < 1e-9, "{name}: rho {x} vs {y}");
+        }
+    }
+}
+
 /// A scenario decoded on another thread (`scenario_loader`, the simulator's prefetch of its next
 /// episode) and adopted is what `reset` then uses: the episode is step for step the one of an
 /// environment that decoded the chronic itself. A chronic in memory needs no job; a bad index is

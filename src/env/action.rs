@@ -296,6 +296,16 @@ impl Action {
         (scratch.lines, scratch.subs)
     }
 
+    /// Whether this action asks to reconnect powerline `line` (assumed disconnected): by its
+    /// status, or by a bus set at either of its ends (grid2op then reconnects it).
+    pub fn reconnects(&self, layout: &TopoLayout, line: usize) -> bool {
+        let set_end = |pos: Option<&usize>| pos.is_some_and(|&p| self.set_bus.get(p) > Some(&0));
+        self.set_line_status.get(line) == Some(&1)
+            || self.change_line_status.get(line) == Some(&true)
+            || set_end(layout.line_or_pos.get(line))
+            || set_end(layout.line_ex_pos.get(line))
+    }
+
     /// `affected` into reusable buffers (the legality mask checks every table entry each step).
     pub fn affected_into(&self, layout: &TopoLayout, line_connected: &[bool], out: &mut Affected) {
         out.lines.clear();

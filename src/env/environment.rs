@@ -203,6 +203,10 @@ pub struct Env {
     pub thermal_limits: Vec<f64>,
     pub chronics: Vec<std::path::PathBuf>,
     pub opponent: Option<Opponent>,
+    /// A line tripped in the same step after the agent's action whenever the line is connected
+    /// before or after that action, as an adversary's attack that continues whatever the agent
+    /// does (`simulate_with_outage` sets it on its scratch copy; the live environment has none).
+    forced_outage: Option<usize>,
     net: Network,
     topo: Topology,
     last_or: Vec<Busbar>,
@@ -291,6 +295,7 @@ impl Env {
             storage: dataset.storage_characteristics,
             chronics: dataset.chronics,
             opponent: None,
+            forced_outage: None,
             thermal_limits,
             params: super::dataset_params::load(&dataset.dir)?,
             pf: PowerFlow::new(),

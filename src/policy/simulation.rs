@@ -55,6 +55,18 @@ pub fn outage_hit(summary: &SimSummary) -> (u32, f64) {
     }
 }
 
+/// Whether tripping `line` changes the simulation of `action` from the live state of `env`:
+/// the line is connected now, or the action reconnects it (an attack in force goes on whatever
+/// the agent does: `Env::simulate_with_outage`). An outage scan skips the others, whose
+/// simulation would be the one without an outage.
+pub fn outage_applies(env: &Env, action: &Action, line: usize) -> bool {
+    match env.observation().line_status.get(line) {
+        Some(true) => true,
+        Some(false) => action.reconnects(&env.layout, line),
+        None => false,
+    }
+}
+
 /// Simulate `key` on `env` (already in the live state). `exposure` is given when the guard
 /// weighs the exposure of the predicted state (only for simulations without an outage).
 pub fn simulate_key(

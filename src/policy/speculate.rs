@@ -33,7 +33,7 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::thread::JoinHandle;
 
 use super::exposure::ExposureCheck;
-use super::simulation::{SimKey, SimSummary, outage_hit, simulate_key};
+use super::simulation::{SimKey, SimSummary, outage_applies, outage_hit, simulate_key};
 use crate::env::{Action, Env, Observation};
 
 /// The live state a job simulates from; shared by the decision's speculation job and any batch
@@ -140,6 +140,12 @@ impl ScanShared {
         let mut fatal = 0u32;
         let mut complete = true;
         for &line in &self.outages {
+            if actions
+                .get(index)
+                .is_some_and(|a| !outage_applies(env, a, line))
+            {
+                continue;
+            }
             if stop() || *left == 0 || fatal > self.lowest_before(rank) {
                 complete = false;
                 break;

@@ -3,7 +3,6 @@
 
 use super::{Env, EnvError, StepResult};
 use crate::env::action::Action;
-use crate::env::opponent::Opponent;
 
 impl Env {
     /// Predict the next step for `action` without advancing (grid2op's `obs.simulate`, spec §5.2):
@@ -12,8 +11,11 @@ impl Env {
         self.simulate_with_outage(action, None)
     }
 
-    /// `simulate`, with `outage` (if connected now) tripped in the same step as an adversary's
-    /// attack would be: after the agent's action, outside its legality checks.
+    /// `simulate`, with `outage` tripped in the same step as an adversary's attack would be:
+    /// after the agent's action, outside its legality checks. The line is tripped if it is
+    /// connected now or if the action reconnects it: an attack in force goes on whatever the
+    /// agent does (grid2op's multi-area opponent re-applies its attacks at every step, with a
+    /// status cooldown of one step, so an action may legally reconnect an attacked line).
     pub fn simulate_with_outage(
         &mut self,
         action: &Action,
@@ -21,19 +23,8 @@ impl Env {
     ) -> Result<StepResult, EnvError> {
         let slot = self.sim_scratch.0.take();
         let mut sim = self.scratch_of(slot);
-        sim.opponent = outage.map(|line| {
-            let every_step = crate::env::opponent::Schedule::Periodic {
-                first: 0,
-                every: 1,
-                duration: 1,
-            };
-            Opponent::new(
-                vec![line],
-                every_step,
-                crate::env::opponent::Policy::Random,
-                0,
-            )
-        });
+        sim.opponent = None;
+        sim.forced_outage = outage;
         let result = sim.step(action);
         self.sim_scratch.0 = Some(sim);
         result
@@ -53,6 +44,7 @@ impl Env {
         let slot = into.take();
         let sim = into.insert(self.scratch_of(slot));
         sim.opponent = None;
+        sim.forced_outage = None;
         let next_row = sim.start_row + sim.t + 1;
         if let Some(sc) = sim.scenario.as_mut()
             && next_row >= sc.rows()
@@ -97,6 +89,7 @@ impl Env {
             thermal_limits,
             chronics,
             opponent: _,
+            forced_outage: _,
             net,
             topo,
             last_or,

@@ -451,10 +451,21 @@ impl Env {
                 self.disconnect_line(l);
             }
         }
-        let attacks: Vec<Attack> = match self.opponent.as_mut() {
+        let mut attacks: Vec<Attack> = match self.opponent.as_mut() {
             Some(o) => o.step_attacks(self.t, connected_before, &self.obs.rho, chooser),
             None => Vec::new(),
         };
+        if let Some(line) = self.forced_outage
+            && line < n
+            && (connected_before[line] || self.line_connected(line))
+        {
+            attacks.push(Attack {
+                line,
+                remaining: 1,
+                holds_for: 1,
+                started: true,
+            });
+        }
         for a in &attacks {
             self.cooldown_line[a.line] = self.cooldown_line[a.line].max(a.remaining as i32);
             self.disconnect_line(a.line);

@@ -13,7 +13,7 @@
 use super::{Agent, Brain};
 use crate::env::Observation;
 use crate::env::action_table::TableAction;
-use crate::policy::simulation::{SimKey, SimSummary, outage_hit};
+use crate::policy::simulation::{SimKey, SimSummary, outage_applies, outage_hit};
 
 /// The simulated outcome of one candidate.
 #[derive(Clone, Debug, PartialEq)]
@@ -225,8 +225,10 @@ impl Agent {
             .map_or(0, |(fatal, _)| fatal)
     }
 
-    /// The attackable lines connected now, in the order an outage scan simulates them: those
-    /// fatal when doing nothing was last counted in full first.
+    /// The attackable lines in the order an outage scan simulates them: those connected now and
+    /// fatal when doing nothing was last counted in full first, then the other connected ones,
+    /// then those disconnected now (simulated only for a candidate that reconnects them:
+    /// `outage_applies`).
     pub(super) fn outage_order(&self) -> Vec<usize> {
         let connected = |l: &usize| {
             self.env
@@ -249,6 +251,7 @@ impl Agent {
                 .copied()
                 .filter(|l| !fatal_before(l) && connected(l)),
         );
+        order.extend(self.attackable.iter().copied().filter(|l| !connected(l)));
         order
     }
 
@@ -267,6 +270,10 @@ impl Agent {
         let mut fatal = 0;
         let mut worst: f64 = 0.0;
         for line in self.outage_order() {
+            if (self.table.actions.get(index)).is_some_and(|a| !outage_applies(&self.env, a, line))
+            {
+                continue;
+            }
             if stop_at.is_some_and(|s| fatal >= s) {
                 break;
             }
