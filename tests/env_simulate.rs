@@ -249,6 +249,59 @@ fn simulated_outage_holds_against_a_reconnection() {
     }
 }
 
+/// `Action::reconnects` (which outages an outage scan simulates) says what `Env::step` does to a
+/// disconnected line: true exactly for the legal actions after which the line is connected.
+#[test]
+fn reconnects_is_what_the_step_does_to_a_disconnected_line() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let ds = grid2op::load(&root.join("data/rte_case14_realistic")).expect("dataset");
+    let mut env = Env::new(ds).expect("env");
+    env.reset(0, 0, None, 0).expect("reset");
+    let line = 5;
+    let mut cut = Action::do_nothing(&env.layout);
+    cut.set_line_status[line] = -1;
+    env.step(&cut).expect("cut");
+    let nothing = Action::do_nothing(&env.layout);
+    for _ in 0..4 {
+        env.step(&nothing).expect("step");
+    }
+    let (or, ex) = (env.layout.line_or_pos[line], env.layout.line_ex_pos[line]);
+    let variant = |edit: &dyn Fn(&mut Action)| {
+        let mut a = Action::do_nothing(&env.layout);
+        edit(&mut a);
+        a
+    };
+    let cases = [
+        ("nothing", variant(&|_| {})),
+        ("origin bus 1", variant(&|a| a.set_bus[or] = 1)),
+        ("extremity bus 2", variant(&|a| a.set_bus[ex] = 2)),
+        ("status 1", variant(&|a| a.set_line_status[line] = 1)),
+        (
+            "status changed",
+            variant(&|a| a.change_line_status[line] = true),
+        ),
+        ("origin bus changed", variant(&|a| a.change_bus[or] = true)),
+        (
+            "status 1, extremity -1",
+            variant(&|a| {
+                a.set_line_status[line] = 1;
+                a.set_bus[ex] = -1;
+            }),
+        ),
+    ];
+    let mut checked = 0;
+    for (name, action) in &cases {
+        let step = env.simulate(action).expect("simulate");
+        if step.info.is_illegal || step.info.is_ambiguous {
+            continue;
+        }
+        let connected = step.obs.expect("survives").line_status[line];
+        assert_eq!(action.reconnects(&env.layout, line), connected, "{name}");
+        checked += 1;
+    }
+    assert!(checked >= 5, "{checked} legal cases");
+}
+
 /// A scenario decoded on another thread (`scenario_loader`, the simulator's prefetch of its next
 /// episode) and adopted is what `reset` then uses: the episode is step for step the one of an
 /// environment that decoded the chronic itself. A chronic in memory needs no job; a bad index is

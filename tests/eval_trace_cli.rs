@@ -1,8 +1,9 @@
 //! `gridsentry eval --trace FILE.jsonl`: one line per decision, in episode order, whose events
 //! are the episode's: the adversary's trips are the summary's `attack_log` (a trip at step s is
 //! in the line of the decision at s - 1, the step that applied it), the game over ends the
-//! episode's last line, and the actions applied are counted as the summary counts them. A trace
-//! file that cannot be created is refused naming the flag.
+//! episode's last line (whose state after the step is null; a surviving episode's last line has
+//! it), and the actions applied are counted as the summary counts them. A trace file that cannot
+//! be created is refused naming the flag.
 
 mod common;
 
@@ -42,18 +43,29 @@ fn the_trace_holds_every_decision_and_the_episodes_events() {
     assert_eq!(episodes.len(), 3);
     let mut at = 0;
     let mut game_overs = 0;
+    let mut all_trips = 0;
     for ep in episodes {
         let id = ep["id"].as_u64().expect("id");
         let steps = ep["steps"].as_u64().expect("steps") as usize;
         let over = ep["game_over"].as_str().expect("game_over");
         let decisions = steps + usize::from(!over.is_empty());
+        assert!(
+            rows.len() >= at + decisions,
+            "{} lines for {decisions} more",
+            rows.len()
+        );
         let mine = &rows[at..at + decisions];
         at += decisions;
         for (k, r) in mine.iter().enumerate() {
             assert_eq!(r["episode"].as_u64(), Some(id));
             assert_eq!(r["step"].as_u64(), Some(k as u64), "episode {id}");
             assert!(r["action"]["kind"].is_string(), "{r}");
-            assert!(r["max_rho_after"].is_number() || k + 1 == decisions, "{r}");
+            assert!(r["reason"].is_string(), "{r}");
+            assert!(r["simulated_max_rho"].is_number(), "{r}");
+            // The state after the step: null only after a game over.
+            let game_over = k + 1 == decisions && !over.is_empty();
+            assert_eq!(r["max_rho_after"].is_number(), !game_over, "{r}");
+            assert_eq!(r["lines_out_after"].is_array(), !game_over, "{r}");
         }
         let events_of = |kind: &str| -> Vec<(u64, String)> {
             let mut found = Vec::new();
@@ -79,6 +91,7 @@ fn the_trace_holds_every_decision_and_the_episodes_events() {
             })
             .collect();
         assert_eq!(trips, logged, "episode {id}");
+        all_trips += trips.len();
         let applied = events_of("action_applied").len() as u64;
         assert_eq!(
             Some(applied),
@@ -97,6 +110,7 @@ fn the_trace_holds_every_decision_and_the_episodes_events() {
         }
     }
     assert_eq!(at, rows.len(), "no line beyond the episodes'");
+    assert!(all_trips > 0, "the random adversary attacked");
     assert!(
         game_overs > 0,
         "the random attacks end an episode of the reconnect agent"

@@ -87,6 +87,7 @@ pub fn evaluate(
     lines: Option<&[String]>,
     progress: bool,
 ) -> anyhow::Result<Evaluation> {
+    let mut trace = args.trace.as_deref().map(Trace::create).transpose()?;
     let (env, grid) = setup::load_env(&args.dataset)?;
     if env.chronics.is_empty() {
         return Err(grid2op::no_chronics(&args.dataset).into());
@@ -131,7 +132,6 @@ pub fn evaluate(
     let bar = super::progress_bar(Some(chosen.len() as u64), "eval", args.quiet);
     let mut rows = Vec::new();
     let mut latencies = DecisionLatencies::default();
-    let mut trace = args.trace.as_deref().map(Trace::create).transpose()?;
     for (k, ep) in chosen.iter().enumerate() {
         bar.set_message(format!("{} row {}", ep.chronic_name, ep.start));
         let seed = args.seed.wrapping_add(ep.id as u64);
@@ -144,13 +144,17 @@ pub fn evaluate(
                 _ => None,
             });
             let Some(tel) = tel else { break };
-            let rec = daemon.on_telemetry(&tel, crate::msgs::now_ns()).ok();
-            if let Some(r) = &rec {
+            let decision = daemon.on_telemetry(&tel, crate::msgs::now_ns());
+            let rec = decision.as_ref().ok();
+            if let Some(r) = rec {
                 latencies.note(r.latency_us, daemon.agent.last_critical, r.reason);
             }
-            let step = sim.step(rec.as_ref())?;
+            let step = sim.step(rec)?;
             if let Some(trace) = trace.as_mut() {
-                trace.decision(&daemon.info, ep.id, tel.step, rec.as_ref(), &step.messages)?;
+                let decided = decision.as_ref().map_err(|e| format!("{e:#}"));
+                let final_obs = step.result.as_ref().and_then(|r| r.obs.as_ref());
+                let grid = &daemon.info;
+                trace.decision(grid, ep.id, tel.step, decided, &step.messages, final_obs)?;
             }
             pending = step.messages;
             if step.done {

@@ -296,14 +296,25 @@ impl Action {
         (scratch.lines, scratch.subs)
     }
 
-    /// Whether this action asks to reconnect powerline `line` (assumed disconnected): by its
-    /// status, or by a bus set at either of its ends (grid2op then reconnects it).
+    /// Whether this action reconnects powerline `line`, disconnected now, as `Env::step` applies
+    /// it: its status set to 1 or changed, or a bus set at either end (grid2op then reconnects
+    /// it), and no -1 on its status or ends (which keeps it out). A bus change on a disconnected
+    /// end does nothing. Legality is not checked.
     pub fn reconnects(&self, layout: &TopoLayout, line: usize) -> bool {
-        let set_end = |pos: Option<&usize>| pos.is_some_and(|&p| self.set_bus.get(p) > Some(&0));
-        self.set_line_status.get(line) == Some(&1)
-            || self.change_line_status.get(line) == Some(&true)
-            || set_end(layout.line_or_pos.get(line))
-            || set_end(layout.line_ex_pos.get(line))
+        let bus = |pos: Option<&usize>| pos.and_then(|&p| self.set_bus.get(p)).copied();
+        let (or_v, ex_v) = (
+            bus(layout.line_or_pos.get(line)),
+            bus(layout.line_ex_pos.get(line)),
+        );
+        let status = if self.change_line_status.get(line) == Some(&true) {
+            1
+        } else {
+            self.set_line_status.get(line).copied().unwrap_or(0)
+        };
+        if status == -1 || or_v == Some(-1) || ex_v == Some(-1) {
+            return false;
+        }
+        status == 1 || or_v.is_some_and(|v| v > 0) || ex_v.is_some_and(|v| v > 0)
     }
 
     /// `affected` into reusable buffers (the legality mask checks every table entry each step).

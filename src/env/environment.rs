@@ -204,8 +204,9 @@ pub struct Env {
     pub chronics: Vec<std::path::PathBuf>,
     pub opponent: Option<Opponent>,
     /// A line tripped in the same step after the agent's action whenever the line is connected
-    /// before or after that action, as an adversary's attack that continues whatever the agent
-    /// does (`simulate_with_outage` sets it on its scratch copy; the live environment has none).
+    /// before or after that action, as an adversary's attack would trip it, one in force
+    /// included (`simulate_with_outage` sets it on its scratch copy; the live environment has
+    /// none).
     forced_outage: Option<usize>,
     net: Network,
     topo: Topology,

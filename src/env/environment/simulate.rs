@@ -13,9 +13,11 @@ impl Env {
 
     /// `simulate`, with `outage` tripped in the same step as an adversary's attack would be:
     /// after the agent's action, outside its legality checks. The line is tripped if it is
-    /// connected now or if the action reconnects it: an attack in force goes on whatever the
-    /// agent does (grid2op's multi-area opponent re-applies its attacks at every step, with a
-    /// status cooldown of one step, so an action may legally reconnect an attacked line).
+    /// connected now or if the action reconnects it: the worst case over the attacks that can
+    /// follow the action, which includes an attack in force going on whatever the agent does
+    /// (grid2op's multi-area opponent re-applies its attacks at every step, with a status
+    /// cooldown of one step, so an action may legally reconnect an attacked line) and a fresh
+    /// attack on a line the action brings back (after an overflow trip or maintenance).
     pub fn simulate_with_outage(
         &mut self,
         action: &Action,

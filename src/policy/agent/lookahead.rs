@@ -14,7 +14,9 @@
 //! observed ones. Every step takes one simulation from the planner's budget; a look-ahead cut by
 //! the budget ranks only the candidates it finished. The steps run on the decision thread from
 //! the live state alone, so the decisions stay a pure function of the telemetry (held by
-//! `tests/agent_speculation.rs`).
+//! `tests/agent_speculation.rs`). The paths have no adversary: an attack that its opponent
+//! re-applies every step (idf 2023's, status cooldown 1) is not kept on a line that a follow-up
+//! reconnects, unlike the one-step scans (`Env::simulate_with_outage`).
 
 use std::cmp::Ordering;
 

@@ -216,7 +216,9 @@ impl Agent {
     }
 
     /// The simulated exposure of table action `index` to the loss of each attackable line
-    /// connected now, in the same step: 2 per game over, 1 per overload (see `attack_n1`).
+    /// connected now or reconnected by the action, in the same step: 2 per game over, 1 per
+    /// overload (see `attack_n1`). Doing nothing reconnects nothing, so a reconnection or a
+    /// re-merge that brings a line back is also scored against losing it again.
     /// With `stop_at`, the count stops once it reaches that value (the caller needs no more than
     /// "at least `stop_at`"); the lines that were fatal when doing nothing are simulated first,
     /// as they are the likeliest to be fatal again.
