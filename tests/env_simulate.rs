@@ -203,18 +203,13 @@ fn simulated_outage_is_the_line_disconnection() {
     assert_eq!(env.current_step(), 5);
 }
 
-/// An attack in force goes on whatever the agent does: an outage simulated on a line that the
-/// action reconnects (a bus set at one of its ends, or its status set) keeps the line out, the
-/// next state being the one of doing nothing. Before, the line was tripped only if connected
-/// before the action, so a reconnection under a continuing attack (grid2op's multi-area opponent
-/// re-applies its attacks every step) was predicted to hold.
-#[test]
-fn simulated_outage_holds_against_a_reconnection() {
+/// rte_case14_realistic five steps in, `line` disconnected by the agent at the first step and
+/// its status cooldown over: an action may reconnect it.
+fn case14_with_line_out(line: usize) -> Env {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let ds = grid2op::load(&root.join("data/rte_case14_realistic")).expect("dataset");
     let mut env = Env::new(ds).expect("env");
     env.reset(0, 0, None, 0).expect("reset");
-    let line = 5;
     let mut cut = Action::do_nothing(&env.layout);
     cut.set_line_status[line] = -1;
     env.step(&cut).expect("cut");
@@ -222,6 +217,19 @@ fn simulated_outage_holds_against_a_reconnection() {
     for _ in 0..4 {
         env.step(&nothing).expect("step");
     }
+    env
+}
+
+/// An attack in force goes on whatever the agent does: an outage simulated on a line that the
+/// action reconnects (a bus set at one of its ends, or its status set) keeps the line out, the
+/// next state being the one of doing nothing. Before, the line was tripped only if connected
+/// before the action, so a reconnection under a continuing attack (grid2op's multi-area opponent
+/// re-applies its attacks every step) was predicted to hold.
+#[test]
+fn simulated_outage_holds_against_a_reconnection() {
+    let line = 5;
+    let mut env = case14_with_line_out(line);
+    let nothing = Action::do_nothing(&env.layout);
     assert!(!env.observation().line_status[line]);
     let mut by_bus = Action::do_nothing(&env.layout);
     by_bus.set_bus[env.layout.line_or_pos[line]] = 1;
@@ -253,18 +261,8 @@ fn simulated_outage_holds_against_a_reconnection() {
 /// disconnected line: true exactly for the legal actions after which the line is connected.
 #[test]
 fn reconnects_is_what_the_step_does_to_a_disconnected_line() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let ds = grid2op::load(&root.join("data/rte_case14_realistic")).expect("dataset");
-    let mut env = Env::new(ds).expect("env");
-    env.reset(0, 0, None, 0).expect("reset");
     let line = 5;
-    let mut cut = Action::do_nothing(&env.layout);
-    cut.set_line_status[line] = -1;
-    env.step(&cut).expect("cut");
-    let nothing = Action::do_nothing(&env.layout);
-    for _ in 0..4 {
-        env.step(&nothing).expect("step");
-    }
+    let mut env = case14_with_line_out(line);
     let (or, ex) = (env.layout.line_or_pos[line], env.layout.line_ex_pos[line]);
     let variant = |edit: &dyn Fn(&mut Action)| {
         let mut a = Action::do_nothing(&env.layout);

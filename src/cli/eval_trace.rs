@@ -43,7 +43,7 @@ impl Trace {
         let mut events = Vec::new();
         for m in after {
             match m {
-                Message::Telemetry(t) => state = Some((t.max_rho(grid), t.line_status.clone())),
+                Message::Telemetry(t) => state = Some((t.max_rho(grid), &t.line_status[..])),
                 Message::Event(e) => events.push(json!({
                     "kind": event_kind::name(e.kind),
                     "line": grid.line_name(e.line),
@@ -54,7 +54,7 @@ impl Trace {
             }
         }
         if state.is_none() {
-            state = final_obs.map(|o| (max_rho_of(&o.rho), o.line_status.clone()));
+            state = final_obs.map(|o| (max_rho_of(&o.rho), &o.line_status[..]));
         }
         let max_rho_after = state.as_ref().and_then(|(m, _)| *m);
         let lines_out_after = state.as_ref().map(|(_, status)| {

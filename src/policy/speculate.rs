@@ -139,11 +139,9 @@ impl ScanShared {
         };
         let mut fatal = 0u32;
         let mut complete = true;
+        let action = actions.get(index);
         for &line in &self.outages {
-            if actions
-                .get(index)
-                .is_some_and(|a| !outage_applies(env, a, line))
-            {
+            if action.is_some_and(|a| !outage_applies(env, a, line)) {
                 continue;
             }
             if stop() || *left == 0 || fatal > self.lowest_before(rank) {

@@ -271,11 +271,11 @@ impl Agent {
         let mut fatal_lines = Vec::new();
         let mut fatal = 0;
         let mut worst: f64 = 0.0;
-        for line in self.outage_order() {
-            if (self.table.actions.get(index)).is_some_and(|a| !outage_applies(&self.env, a, line))
-            {
-                continue;
-            }
+        let action = self.table.actions.get(index);
+        let lines: Vec<usize> = (self.outage_order().into_iter())
+            .filter(|&line| action.is_none_or(|a| outage_applies(&self.env, a, line)))
+            .collect();
+        for line in lines {
             if stop_at.is_some_and(|s| fatal >= s) {
                 break;
             }
