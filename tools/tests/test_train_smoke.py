@@ -154,3 +154,66 @@ def test_ppo_gtrxl_smoke_and_resume(tmp_path):
     rows2 = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(r["global_step"]) for r in rows2] == [160, 320, 480]
     ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+
+
+def test_critic_warmup_moves_the_critic_alone_and_keeps_checkpoints(tmp_path):
+    run = tmp_path / "tppo"
+    base = dict(dataset=SANDBOX, split="none", num_envs=2, num_steps=40, chunk_len=20, num_minibatches=2,
+                update_epochs=2, max_steps=30, memory_slots=12, d_head=8, d_ff=16, progress=False, eval_split="",
+                **TINY)
+    start = ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(run), epochs=1, **base))
+    before = ppo_gtrxl.common.init_policy(start["onnx"], ppo_gtrxl.gtrxl.GTrXLPolicy,
+                                          ppo_gtrxl.common.make_vec_env(ppo_gtrxl.Args(**base)))
+    warm = tmp_path / "warm"
+    result = ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(warm), epochs=2, init_from=start["onnx"],
+                                            critic_warmup_epochs=2, learning_rate=1e-2, checkpoint_every=1,
+                                            keep_checkpoints=True, **base))
+    after = ppo_gtrxl.common.load_checkpoint(warm / "checkpoint.pt")["policy"]
+    critic = {k for k in after if k.startswith(("head.critic.", "head.critic_out."))}
+    assert critic and len(critic) < len(after)
+    for k, v in before.state_dict().items():
+        if k in critic:
+            continue
+        torch.testing.assert_close(after[k], v, rtol=0, atol=0, msg=k)  # the policy's weights untouched
+    assert any((after[k] - before.state_dict()[k]).abs().max() > 1e-4 for k in critic)  # the critic learned
+    rows = list(csv.DictReader((warm / "metrics.csv").open()))
+    assert [float(r["losses/critic_only"]) for r in rows] == [1.0, 1.0]
+    assert sorted(p.name for p in warm.glob("checkpoint-epoch*.pt")) == ["checkpoint-epoch1.pt", "checkpoint-epoch2.pt"]
+    assert pathlib.Path(result["onnx"]).exists()
+
+    # resuming that fine-tune without the size flags takes the checkpoint's network, not the defaults
+    sizes = ("embed", "shared", "actor", "critic", "d_head", "d_ff", "memory_slots")
+    resumed = ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(warm), epochs=3, resume=str(warm / "checkpoint.pt"),
+                                             **{k: v for k, v in base.items() if k not in sizes}))
+    card = json.loads(pathlib.Path(resumed["card"]).read_text())
+    assert card["epochs"] == 3 and card["architecture"]["net"]["embed"] == TINY["embed"]
+    assert card["architecture"]["memory"]["slots"] == 12
+
+
+def test_anchor_kl_keeps_a_fine_tune_near_its_start(tmp_path):
+    base = dict(dataset=SANDBOX, split="none", num_envs=2, num_steps=40, chunk_len=20, num_minibatches=2,
+                update_epochs=4, max_steps=30, memory_slots=12, d_head=8, d_ff=16, progress=False, eval_split="",
+                ent_coef=0.0, **TINY)
+    start = ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(tmp_path / "start"), epochs=1, **base))
+    venv = ppo_gtrxl.common.make_vec_env(ppo_gtrxl.Args(**base))
+    kl = {}
+    for coef in (0.0, 100.0):
+        run = tmp_path / f"coef{coef}"
+        ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(run), epochs=3, init_from=start["onnx"], learning_rate=3e-3,
+                                       anchor_kl_coef=coef, seed=3, **base))
+        # the two policies' KL on the states of a fixed rollout of the starting policy
+        before = ppo_gtrxl.common.init_policy(start["onnx"], ppo_gtrxl.gtrxl.GTrXLPolicy, venv)
+        after = ppo_gtrxl.common.init_policy(str(run / "checkpoint.pt"), ppo_gtrxl.gtrxl.GTrXLPolicy, venv)
+        obs = torch.from_numpy(np.stack([venv.reset(copy=True)] + [venv.step(np.zeros(2, np.int64), copy=True)[0]
+                                                                   for _ in range(15)], 1))
+        ep = torch.zeros(obs.shape[:2], dtype=torch.long)
+        masks = torch.ones(obs.shape[0], obs.shape[1], after.cfg.n_actions, dtype=torch.bool)
+        with torch.no_grad():
+            kl[coef] = ppo_gtrxl.loop.anchor_kl(before.forward_sequence(obs, ep)[0], after.forward_sequence(obs, ep)[0],
+                                                masks).item()
+        if coef:
+            rows = list(csv.DictReader((run / "metrics.csv").open()))
+            assert all(float(r["losses/anchor_kl"]) >= 0 for r in rows)
+    assert kl[100.0] < 0.5 * kl[0.0], kl  # the anchor held the policy nearer its start
+    with __import__("pytest").raises(SystemExit, match="needs --init-from"):
+        ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(tmp_path / "bad"), epochs=1, anchor_kl_coef=1.0, **base))

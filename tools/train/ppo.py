@@ -44,7 +44,7 @@ def train(args: Args) -> dict:
     n, t_len = args.num_envs, args.num_steps
     batch = n * t_len
     mb_size = batch // args.num_minibatches
-    cfg = net_config(args, venv)
+    cfg = common.resumed_net(args) or net_config(args, venv)
     policy = gtrxl.FeedForwardPolicy(cfg)
     if args.init_from and not args.resume:
         policy = common.init_policy(args.init_from, gtrxl.FeedForwardPolicy, venv)
@@ -118,7 +118,8 @@ def train(args: Args) -> dict:
         t1 = time.time()
         policy.train()
         update, explained = loop.ppo_update_feedforward(args, policy, optimizer, batch, mb_size, b_obs, b_masks, b_act,
-                                                        b_logp, b_val, adv, ret)
+                                                        b_logp, b_val, adv, ret,
+                                                        critic_only=loop.critic_warmup(args, epoch))
         update_s = time.time() - t1
         epoch += 1
         metrics = {

@@ -45,6 +45,9 @@ class Args(common.PpoArgs, common.RolloutArgs):
     chunk_len: int = 0
     """steps per training sequence (0 = the whole rollout of an env); must divide num_steps"""
     learning_rate: float = 2.5e-4
+    anchor_kl_coef: float = 0.0
+    """with --init-from: weight of KL(the starting policy ‖ the policy) over each minibatch's states, added to
+    the loss to keep a fine-tune near the policy it started from (0 = off)"""
     # network (paper: 400 / one block / 200 / [200, 200]; M = 864)
     d_head: int = 128
     d_ff: int = 400
@@ -58,15 +61,17 @@ def train(args: Args) -> dict:
     run_dir = loop.start_run(args)
 
     venv = common.make_vec_env(args)
-    n, t_len, m = args.num_envs, args.num_steps, args.memory_slots
+    n, t_len = args.num_envs, args.num_steps
     chunk, chunks = gtrxl.chunk_plan(n, t_len, args.chunk_len, args.num_minibatches)
     n_chunks = len(chunks)
     batch = n * t_len
-    cfg = gtrxl.net_config(args, venv)
+    cfg = common.resumed_net(args) or gtrxl.net_config(args, venv)
     policy = gtrxl.GTrXLPolicy(cfg)
     if args.init_from and not args.resume:
         policy = common.init_policy(args.init_from, gtrxl.GTrXLPolicy, venv)
         cfg = policy.cfg
+    m = cfg.memory_slots
+    anchor = loop.anchor_policy(args, gtrxl.GTrXLPolicy, venv)
     optimizer = torch.optim.Adam(policy.parameters(), lr=args.learning_rate, eps=1e-5)
     start_epoch, global_step, wall_before = 0, 0, 0.0
     if args.resume:
@@ -173,11 +178,17 @@ def train(args: Args) -> dict:
             logits, value = policy.forward_sequence(c_obs[idx], c_ep[idx], n_query=chunk)
             loss, parts = loop.ppo_loss(args, logits, value, c_masks[idx], c_act[idx], c_logp[idx], c_adv[idx],
                                         c_val[idx], c_ret[idx])
+            if anchor is not None:
+                with torch.no_grad():
+                    anchor_logits, _ = anchor.forward_sequence(c_obs[idx], c_ep[idx], n_query=chunk)
+                parts["anchor_kl"] = loop.anchor_kl(anchor_logits, logits, c_masks[idx])
+                loss = loss + args.anchor_kl_coef * parts["anchor_kl"]
             if first_ratio_dev is None:  # before any step: recomputed == rollout (≈ 0)
                 first_ratio_dev = parts["log_ratio"].abs().max().item()
             return loss, parts
 
-        update = loop.ppo_update(args, policy, optimizer, n_chunks, per_mb, minibatch_loss)
+        update = loop.ppo_update(args, policy, optimizer, n_chunks, per_mb, minibatch_loss,
+                                 critic_only=loop.critic_warmup(args, epoch))
         update_s = time.time() - t1
         epoch += 1
         metrics = {

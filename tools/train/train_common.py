@@ -136,6 +136,8 @@ class RunControlArgs:
     resume: str = ""
     """checkpoint to continue from (weights, optimizer, counters, RNG)"""
     checkpoint_every: int = 10
+    keep_checkpoints: bool = False
+    """also keep each checkpoint as checkpoint-epochN.pt (for choosing one on the validation split)"""
     tensorboard: bool = True
     progress: bool = True
     # stopping: whichever comes first (0 = no limit; at least one must be set)
@@ -213,6 +215,9 @@ class PpoArgs(AdversaryMixArgs, PpoLossArgs):
     evaluation of the export."""
     init_from: str = ""
     """start from these weights (a checkpoint.pt or an exported .onnx with its card); fresh optimizer and counters"""
+    critic_warmup_epochs: int = 0
+    """first epochs of the run in which only the critic's own layers learn (value loss alone, the policy's
+    outputs unchanged): for fine-tuning a policy whose critic was not trained with it (e.g. a distilled one)"""
     reward_scale: float = 0.01
     anneal_lr: bool = False
     eval_chronics: tuple = ()
@@ -581,6 +586,16 @@ def save_checkpoint(path, *, policy, optimizer, epoch, global_step, wall_time_s,
 
 def load_checkpoint(path):
     return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def resumed_net(args):
+    """With `--resume`, the network the checkpoint was trained with (a run started `--init-from`
+    a model has that model's sizes, not the flags'); None without."""
+    import gtrxl
+
+    if not args.resume:
+        return None
+    return gtrxl.NetConfig.from_dict(load_checkpoint(args.resume)["net"])
 
 
 def restore_checkpoint(path, *, policy, optimizer, net_cfg=None):

@@ -1,11 +1,13 @@
 """The epoch loop the learners share (ppo.py, ppo_gtrxl.py, ppo_adversary.py, distill_gtrxl.py):
 a run's start (`start_run`: bounds, threads, seeds, folder), when it stops (`run_over`), the
 learning-rate annealing, the progress bar, the clipped PPO loss of a minibatch and the update
-passes over a batch (`ppo_update`, CleanRL's), the loss metrics of an epoch, the end of an epoch
-(bar, periodic checkpoint) and of a run (final checkpoint, logger and rollout pool closed)."""
+passes over a batch (`ppo_update`, CleanRL's; during `--critic-warmup-epochs` the critic's
+alone), the loss metrics of an epoch, the end of an epoch (bar, periodic checkpoint, kept with
+`--keep-checkpoints`) and of a run (final checkpoint, logger and rollout pool closed)."""
 from __future__ import annotations
 
 import pathlib
+import shutil
 
 import numpy as np
 import torch
@@ -75,6 +77,26 @@ def ppo_loss(args, logits, value, masks, act, old_logp, adv, old_val, ret):
                       old_approx_kl=old_approx_kl, approx_kl=approx_kl, clipfrac=clipfrac)
 
 
+def anchor_kl(anchor_logits, logits, masks):
+    """Mean over the samples of KL(anchor ‖ policy) between the two masked action distributions."""
+    log_a = torch.log_softmax(gtrxl.masked_logits(anchor_logits, masks), -1)
+    log_p = torch.log_softmax(gtrxl.masked_logits(logits, masks), -1)
+    return (log_a.exp() * (log_a - log_p)).sum(-1).mean()
+
+
+def anchor_policy(args, cls, venv):
+    """The frozen starting policy of `--anchor-kl-coef` (`--init-from`'s weights), or None."""
+    if not args.anchor_kl_coef:
+        return None
+    if not args.init_from:
+        raise SystemExit("--anchor-kl-coef needs --init-from (the policy to stay near)")
+    anchor = common.init_policy(args.init_from, cls, venv)
+    anchor.eval()
+    for p in anchor.parameters():
+        p.requires_grad_(False)
+    return anchor
+
+
 def optimizer_step(policy, optimizer, loss, max_grad_norm: float):
     """One gradient step on `loss`, the gradient clipped to `max_grad_norm`; returns its norm."""
     optimizer.zero_grad()
@@ -84,21 +106,53 @@ def optimizer_step(policy, optimizer, loss, max_grad_norm: float):
     return grad_norm
 
 
-def ppo_update(args, policy, optimizer, n: int, mb_size: int, minibatch_loss):
+def critic_parameters(policy) -> list:
+    """The parameters only the value depends on (the head's critic MLP and output layer): a step on
+    them leaves the policy's logits unchanged."""
+    return [*policy.head.critic.parameters(), *policy.head.critic_out.parameters()]
+
+
+def critic_only_step(policy, optimizer, v_loss, max_grad_norm: float):
+    """A gradient step on the critic's own parameters for `v_loss`; every other parameter keeps its
+    value (its gradient is dropped, so Adam leaves it alone)."""
+    optimizer.zero_grad()
+    v_loss.backward()
+    critic = critic_parameters(policy)
+    keep = {id(p) for p in critic}
+    for p in policy.parameters():
+        if id(p) not in keep:
+            p.grad = None
+    grad_norm = torch.nn.utils.clip_grad_norm_(critic, max_grad_norm)
+    optimizer.step()
+    return grad_norm
+
+
+def critic_warmup(args, epoch: int) -> bool:
+    """Whether `epoch` (0-based, counted over the whole run, resumptions included) is one of
+    `--critic-warmup-epochs`."""
+    return epoch < getattr(args, "critic_warmup_epochs", 0)
+
+
+def ppo_update(args, policy, optimizer, n: int, mb_size: int, minibatch_loss, critic_only: bool = False):
     """`--update-epochs` passes over `n` samples in shuffled minibatches of `mb_size`, each a
     gradient step on `minibatch_loss(idx)` (`(loss, parts)` as `ppo_loss`'s); a pass whose last
-    minibatch's approx KL exceeds `--target-kl` is the last. Returns the metrics of the update."""
+    minibatch's approx KL exceeds `--target-kl` is the last. With `critic_only` each step is on
+    the value loss and the critic's own parameters alone (`critic_only_step`). Returns the metrics
+    of the update."""
     clipfracs, passes = [], 0
     for _ in range(args.update_epochs):
         perm = torch.randperm(n)
         for s in range(0, n, mb_size):
             loss, parts = minibatch_loss(perm[s : s + mb_size])
             clipfracs.append(parts["clipfrac"])
-            grad_norm = optimizer_step(policy, optimizer, loss, args.max_grad_norm)
+            if critic_only:
+                grad_norm = critic_only_step(policy, optimizer, args.vf_coef * parts["v_loss"], args.max_grad_norm)
+            else:
+                grad_norm = optimizer_step(policy, optimizer, loss, args.max_grad_norm)
         passes += 1
         if args.target_kl and parts["approx_kl"] > args.target_kl:
             break
-    return dict(parts, clipfracs=clipfracs, grad_norm=grad_norm, passes=passes)
+    return dict(parts, clipfracs=clipfracs, grad_norm=grad_norm, passes=passes, critic_only=critic_only)
 
 
 def loss_metrics(update: dict, explained_variance: float, old_approx_kl: bool = True) -> dict:
@@ -117,6 +171,8 @@ def loss_metrics(update: dict, explained_variance: float, old_approx_kl: bool = 
         "losses/grad_norm": float(update["grad_norm"]),
         "losses/explained_variance": explained_variance,
         "losses/update_passes": update["passes"],
+        "losses/critic_only": int(update.get("critic_only", False)),
+        **({"losses/anchor_kl": update["anchor_kl"].item()} if "anchor_kl" in update else {}),
     }
 
 
@@ -129,6 +185,8 @@ def end_epoch(args, run_dir, bar, postfix, *, policy, optimizer, epoch, global_s
     if args.checkpoint_every and epoch % args.checkpoint_every == 0:
         common.save_checkpoint(run_dir / "checkpoint.pt", policy=policy, optimizer=optimizer, epoch=epoch,
                                global_step=global_step, wall_time_s=clock.elapsed(), args=args, net_cfg=net_cfg)
+        if args.keep_checkpoints:
+            shutil.copyfile(run_dir / "checkpoint.pt", run_dir / f"checkpoint-epoch{epoch}.pt")
 
 
 def end_run(args, run_dir, bar, logger, pool, *, policy, optimizer, epoch, global_step, clock, net_cfg):
@@ -153,7 +211,7 @@ def run_notes(args, rollouts: str | None) -> str | None:
 
 
 def ppo_update_feedforward(args, policy, optimizer, batch: int, mb_size: int, b_obs, b_masks, b_act, b_logp, b_val,
-                           adv, ret):
+                           adv, ret, critic_only: bool = False):
     """`ppo_update` of a feed-forward policy on a rollout's `[T, N, ...]` buffers, flattened to
     `batch` samples; returns the update and the explained variance of the values."""
     f_obs, f_masks = b_obs.reshape(batch, -1), b_masks.reshape(batch, -1)
@@ -164,7 +222,7 @@ def ppo_update_feedforward(args, policy, optimizer, batch: int, mb_size: int, b_
         logits, value = policy(f_obs[idx])
         return ppo_loss(args, logits, value, f_masks[idx], f_act[idx], f_logp[idx], f_adv[idx], f_val[idx], f_ret[idx])
 
-    update = ppo_update(args, policy, optimizer, batch, mb_size, minibatch_loss)
+    update = ppo_update(args, policy, optimizer, batch, mb_size, minibatch_loss, critic_only)
     return update, common.explained_variance(f_val.numpy(), f_ret.numpy())
 
 
