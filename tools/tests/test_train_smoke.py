@@ -217,3 +217,32 @@ def test_anchor_kl_keeps_a_fine_tune_near_its_start(tmp_path):
     assert kl[100.0] < 0.5 * kl[0.0], kl  # the anchor held the policy nearer its start
     with __import__("pytest").raises(SystemExit, match="needs --init-from"):
         ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(tmp_path / "bad"), epochs=1, anchor_kl_coef=1.0, **base))
+
+
+def test_select_checkpoint_exports_each_kept_checkpoint_and_scores_it(tmp_path):
+    import select_checkpoint
+
+    run = tmp_path / "tppo"
+    ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(run), dataset=REALISTIC, epochs=2, num_envs=2, num_steps=40,
+                                   chunk_len=20, num_minibatches=2, update_epochs=1, max_steps=30, memory_slots=12,
+                                   d_head=8, d_ff=16, progress=False, eval_split="", checkpoint_every=1,
+                                   keep_checkpoints=True, **TINY))
+    with __import__("pytest").raises(SystemExit, match="--split test"):
+        select_checkpoint.main(["--run-dir", str(run), "--dataset", REALISTIC, "--split", "test"])
+    if not CLI:
+        return
+    select_checkpoint.main(["--run-dir", str(run), "--dataset", REALISTIC, "--episodes", "1", "--length", "40",
+                            "--adversaries", "none,random", "--targets", "40,1", "--criterion", "targets"])
+    sel = json.loads((run / "select/selection.json").read_text())
+    assert [r["epoch"] for r in sel["rows"]] == [1, 2] and sel["best_epoch"] in (1, 2)
+    assert sel["criterion"].startswith("targets met")
+    for r in sel["rows"]:
+        assert r["targets_met"] == sum(r["cells"][a]["steps_mean"] >= t for a, t in (("none", 40), ("random", 1)))
+        assert all("--split validation" in c["command"] for c in r["cells"].values())
+    # the export of epoch 1 holds epoch 1's weights
+    exported = ppo_gtrxl.common.init_policy(str(run / "select/epoch1/model.onnx"), ppo_gtrxl.gtrxl.GTrXLPolicy,
+                                            ppo_gtrxl.common.make_vec_env(ppo_gtrxl.Args(dataset=REALISTIC)))
+    saved = ppo_gtrxl.common.load_checkpoint(run / "checkpoint-epoch1.pt")["policy"]
+    for k, v in exported.state_dict().items():
+        torch.testing.assert_close(v, saved[k], msg=k)
+    assert (run / "metrics.csv").exists() and len(list(csv.DictReader((run / "metrics.csv").open()))) == 2

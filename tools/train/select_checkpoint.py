@@ -9,7 +9,8 @@ the training script would at epoch N (`ppo_gtrxl.train` with the checkpoint's ow
 `--resume` it and `--epochs N`, in `<run-dir>/select/epochN/`, so the run's own checkpoint and
 metrics are untouched), then evaluated alone by `gridsentry eval --json` (argmax, no guard) on
 the first `--episodes` episodes of `--split`, seed `--seed`, against each adversary. The score of
-a checkpoint is the sum over the adversaries of steps survived / target; the best is reported.
+a checkpoint is the sum over the adversaries of steps survived / target (`--criterion sum`), or
+first the number of targets met and then that sum (`--criterion targets`); the best is reported.
 `--baseline MODEL.onnx` adds that model's row (e.g. the run's `--init-from`) for comparison.
 Writes `<run-dir>/select/selection.json` (every row with its commands) and prints a table.
 """
@@ -59,7 +60,7 @@ def export(ck_path: pathlib.Path, epoch: int, out_dir: pathlib.Path) -> pathlib.
 
 def evaluate(model: pathlib.Path, a) -> dict:
     row = {"model": str(model), "cells": {}}
-    score = 0.0
+    score, met = 0.0, 0
     for adv, target in zip(a.adversaries, a.targets):
         r = common.cli_eval(model, a.dataset, adversary=adv, split=a.split, episodes=a.episodes, seed=a.seed,
                             length=a.length)
@@ -68,8 +69,14 @@ def evaluate(model: pathlib.Path, a) -> dict:
         row["cells"][adv] = {"command": r["command"], "steps_mean": r["steps_mean"], "steps_std": r["steps_std"],
                              "n_episodes": r["n_episodes"]}
         score += r["steps_mean"] / target
+        met += r["steps_mean"] >= target
     row["score"] = score
+    row["targets_met"] = met
     return row
+
+
+def rank(row: dict, criterion: str):
+    return (row["targets_met"], row["score"]) if criterion == "targets" else (row["score"],)
 
 
 def main(argv=None):
@@ -82,6 +89,8 @@ def main(argv=None):
     ap.add_argument("--length", type=int, default=864)
     ap.add_argument("--adversaries", default="none,random,models/adversary_test.onnx")
     ap.add_argument("--targets", default="787,85,60", help="steps per adversary the criterion divides by")
+    ap.add_argument("--criterion", choices=("sum", "targets"), default="sum",
+                    help="sum: Σ steps / target; targets: the number of targets met, then that sum")
     ap.add_argument("--baseline", default="", help="a model evaluated the same way, for comparison")
     ap.add_argument("--every", type=int, default=1, help="only checkpoints whose epoch is a multiple of this")
     a = ap.parse_args(argv)
@@ -104,21 +113,22 @@ def main(argv=None):
         model = export(ck, epoch, run_dir / "select" / f"epoch{epoch}")
         rows.append({"epoch": epoch, **evaluate(model, a)})
         print(f"epoch {epoch}: " + ", ".join(f"{k} {v['steps_mean']:.1f}" for k, v in rows[-1]["cells"].items())
-              + f"; score {rows[-1]['score']:.3f}", flush=True)
-    best = max((r for r in rows if r["epoch"] is not None), key=lambda r: r["score"])
-    summary = {"criterion": "sum of steps survived / target over " + ", ".join(
-        f"{adv} ({t:g})" for adv, t in zip(a.adversaries, a.targets)),
+              + f"; targets met {rows[-1]['targets_met']}, score {rows[-1]['score']:.3f}", flush=True)
+    best = max((r for r in rows if r["epoch"] is not None), key=lambda r: rank(r, a.criterion))
+    over = ", ".join(f"{adv} ({t:g})" for adv, t in zip(a.adversaries, a.targets))
+    summary = {"criterion": ("targets met, then " if a.criterion == "targets" else "")
+               + "sum of steps survived / target over " + over,
         "split": a.split, "episodes": a.episodes, "seed": a.seed, "best_epoch": best["epoch"],
         "best_model": best["model"], "rows": rows}
     out = run_dir / "select" / "selection.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(summary, indent=1) + "\n")
-    print("| epoch | " + " | ".join(a.adversaries) + " | score |")
-    print("|---|" + "---|" * (len(a.adversaries) + 1))
+    print("| epoch | " + " | ".join(a.adversaries) + " | targets met | score |")
+    print("|---|" + "---|" * (len(a.adversaries) + 2))
     for r in rows:
         name = "baseline" if r["epoch"] is None else str(r["epoch"])
         print(f"| {name} | " + " | ".join(f"{r['cells'][adv]['steps_mean']:.1f}" for adv in a.adversaries)
-              + f" | {r['score']:.3f} |")
+              + f" | {r['targets_met']} | {r['score']:.3f} |")
     print(f"best: epoch {best['epoch']} ({best['model']}); {out}")
 
 
