@@ -246,3 +246,12 @@ def test_select_checkpoint_exports_each_kept_checkpoint_and_scores_it(tmp_path):
     for k, v in exported.state_dict().items():
         torch.testing.assert_close(v, saved[k], msg=k)
     assert (run / "metrics.csv").exists() and len(list(csv.DictReader((run / "metrics.csv").open()))) == 2
+
+
+def test_a_dataset_git_does_not_track_needs_its_command(tmp_path):
+    import shutil
+
+    copy = tmp_path / "rte_copy"
+    shutil.copytree(REALISTIC, copy)
+    with __import__("pytest").raises(SystemExit, match="--dataset-command"):
+        ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(tmp_path / "run"), dataset=str(copy), epochs=1, **TINY))

@@ -59,6 +59,7 @@ class Args(common.PpoArgs, common.RolloutArgs):
 
 def train(args: Args) -> dict:
     run_dir = loop.start_run(args)
+    common.generated_data(args)  # before the run: a dataset git does not track needs --dataset-command
 
     venv = common.make_vec_env(args)
     n, t_len = args.num_envs, args.num_steps

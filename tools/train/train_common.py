@@ -215,6 +215,9 @@ class PpoArgs(AdversaryMixArgs, PpoLossArgs):
     evaluation of the export."""
     init_from: str = ""
     """start from these weights (a checkpoint.pt or an exported .onnx with its card); fresh optimizer and counters"""
+    dataset_command: str = ""
+    """the command that generates `dataset` when git does not track it (e.g. /tmp/gen/...: the card's
+    generated_data, with the folder's fingerprint, so tools/check_cards.py --generated can re-run its cells)"""
     critic_warmup_epochs: int = 0
     """first epochs of the run in which only the critic's own layers learn (value loss alone, the policy's
     outputs unchanged): for fine-tuning a policy whose critic was not trained with it (e.g. a distilled one)"""
@@ -829,6 +832,12 @@ def finish(args, venv, policy, algo: str, epochs: int, steps: int, wall: float, 
             py_eval[f"adversary_{name}_do_nothing_baseline"] = evaluate_onnx(None, cfg, list(args.eval_chronics))
         evaluation["python_env_whole_chronics"] = py_eval
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
+    if hasattr(args, "dataset_command"):
+        generated = generated_data(args)
+        if generated:
+            body = json.loads(pathlib.Path(card).read_text())
+            body["generated_data"] = generated
+            pathlib.Path(card).write_text(json.dumps(body, indent=2) + "\n")
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
 
 
