@@ -50,6 +50,10 @@ ROWS = [
     ("Adv-TPPO small (guarded)", "models/adv_tppo_small.onnx", GUARD),
     ("Adv-TPPO small int8", "models/adv_tppo_small.int8.onnx", []),
     ("Adv-TPPO small int8 (guarded)", "models/adv_tppo_small.int8.onnx", GUARD),
+    # adv_tppo_small's GTrXL taught the guarded daemon's decisions (DAgger), then fine-tuned by
+    # adversarial PPO (models/README.md): the learned policy alone.
+    ("Adv-TPPO small from the planner", "models/adv_tppo_planner.onnx", []),
+    ("Adv-TPPO small from the planner + Adv-PPO", "models/adv_tppo_planner_ft.onnx", []),
     # The daemon's default: the same model, the guard with its planner (bounded by simulations).
     ("Adv-TPPO small int8 (guarded, planner)", "models/adv_tppo_small.int8.onnx",
      ["--guard", "--config", "config/planner.toml"]),
