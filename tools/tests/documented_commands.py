@@ -118,7 +118,7 @@ COMMANDS = {
     "--dataset-command \"gridsentry scenarios --dataset data/rte_case14_realistic --generate 180 --length 864 --out /tmp/gen/rte_case14_realistic --seed 0\" "
     "--adversary none,random,models/adversary_train.onnx --adversary-weights 1,2,2 --num-envs 16 --num-steps 500 "
     "--chunk-len 125 --num-minibatches 8 --update-epochs 4 --learning-rate 3e-4 --ent-coef 0.0 --clip-vloss false "
-    "--critic-warmup-epochs 40 --epochs 20 --threads 1 --run-dir runs/ft_warm --eval-split \"\"":
+    "--critic-warmup-epochs 20 --epochs 20 --threads 1 --run-dir runs/ft_warm --eval-split \"\"":
         ("run", f"{P} tools/train/ppo_gtrxl.py --init-from models/adv_tppo_planner.onnx --critic-warmup-epochs 40 "
                 f"--learning-rate 3e-4 --clip-vloss false {TINY_TPPO} --run-dir {{tmp}}/ft_warm"),
     f"{P} tools/train/ppo_gtrxl.py --init-from runs/ft_warm/checkpoint.pt --anchor-kl-coef 0.1 --dataset /tmp/gen/rte_case14_realistic "
@@ -140,8 +140,9 @@ COMMANDS = {
     "--resume runs/adv_tppo_planner_ft_epoch100/checkpoint.pt --out models/adv_tppo_planner_ft.onnx "
     "--eval-split test --eval-adversaries none,random,models/adversary_test.onnx "
     "--model-id adv_tppo_planner_ft-rte_case14_realistic-366d0b06b364 --force":
-        ("skip", "exports the run above's epoch-100 checkpoint (a copy the run does not keep) over the committed "
-                 "model; a fine-tune's --resume: tools/tests/test_train_smoke.py"),
+        ("skip", "exports the run above's kept epoch-100 checkpoint, copied to its own run folder so that the "
+                 "resume leaves the run's metrics alone, over the committed model; a fine-tune's --resume: "
+                 "tools/tests/test_train_smoke.py"),
     "mkdir -p runs && cp -r models/checkpoints/adv_tppo_full runs/":
         ("skip", "history: the block says its checkpoint folder is gone since the run finished"),
     f"{P} tools/train/ppo_gtrxl.py --epochs 2000 --threads 2 --init-from models/tppo.onnx --run-dir runs/adv_tppo_full "

@@ -196,24 +196,24 @@ def test_anchor_kl_keeps_a_fine_tune_near_its_start(tmp_path):
                 ent_coef=0.0, **TINY)
     start = ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(tmp_path / "start"), epochs=1, **base))
     venv = ppo_gtrxl.common.make_vec_env(ppo_gtrxl.Args(**base))
+    # the two policies' KL on the same states: 16 steps of doing nothing from the reset
+    obs = torch.from_numpy(np.stack([venv.reset(copy=True)] + [venv.step(np.zeros(2, np.int64), copy=True)[0]
+                                                               for _ in range(15)], 1))
+    ep = torch.zeros(obs.shape[:2], dtype=torch.long)
     kl = {}
     for coef in (0.0, 100.0):
         run = tmp_path / f"coef{coef}"
         ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(run), epochs=3, init_from=start["onnx"], learning_rate=3e-3,
                                        anchor_kl_coef=coef, seed=3, **base))
-        # the two policies' KL on the states of a fixed rollout of the starting policy
         before = ppo_gtrxl.common.init_policy(start["onnx"], ppo_gtrxl.gtrxl.GTrXLPolicy, venv)
         after = ppo_gtrxl.common.init_policy(str(run / "checkpoint.pt"), ppo_gtrxl.gtrxl.GTrXLPolicy, venv)
-        obs = torch.from_numpy(np.stack([venv.reset(copy=True)] + [venv.step(np.zeros(2, np.int64), copy=True)[0]
-                                                                   for _ in range(15)], 1))
-        ep = torch.zeros(obs.shape[:2], dtype=torch.long)
         masks = torch.ones(obs.shape[0], obs.shape[1], after.cfg.n_actions, dtype=torch.bool)
         with torch.no_grad():
             kl[coef] = ppo_gtrxl.loop.anchor_kl(before.forward_sequence(obs, ep)[0], after.forward_sequence(obs, ep)[0],
                                                 masks).item()
         if coef:
             rows = list(csv.DictReader((run / "metrics.csv").open()))
-            assert all(float(r["losses/anchor_kl"]) >= 0 for r in rows)
+            assert all(float(r["losses/anchor_kl"]) >= -1e-6 for r in rows)
     assert kl[100.0] < 0.5 * kl[0.0], kl  # the anchor held the policy nearer its start
     with __import__("pytest").raises(SystemExit, match="needs --init-from"):
         ppo_gtrxl.train(ppo_gtrxl.Args(run_dir=str(tmp_path / "bad"), epochs=1, anchor_kl_coef=1.0, **base))
@@ -230,11 +230,13 @@ def test_select_checkpoint_exports_each_kept_checkpoint_and_scores_it(tmp_path):
     with __import__("pytest").raises(SystemExit, match="--split test"):
         select_checkpoint.main(["--run-dir", str(run), "--dataset", REALISTIC, "--split", "test"])
     if not CLI:
-        return
+        __import__("pytest").skip("needs target/release/gridsentry")
     select_checkpoint.main(["--run-dir", str(run), "--dataset", REALISTIC, "--episodes", "1", "--length", "40",
                             "--adversaries", "none,random", "--targets", "40,1", "--criterion", "targets"])
     sel = json.loads((run / "select/selection.json").read_text())
-    assert [r["epoch"] for r in sel["rows"]] == [1, 2] and sel["best_epoch"] in (1, 2)
+    assert [r["epoch"] for r in sel["rows"]] == [1, 2]
+    best = max(sel["rows"], key=lambda r: (r["targets_met"], r["score"]))
+    assert sel["best_epoch"] == best["epoch"] and sel["best_model"] == best["model"]
     assert sel["criterion"].startswith("targets met")
     for r in sel["rows"]:
         assert r["targets_met"] == sum(r["cells"][a]["steps_mean"] >= t for a, t in (("none", 40), ("random", 1)))

@@ -38,12 +38,15 @@ def checkpoints(run_dir: pathlib.Path) -> list[tuple[int, pathlib.Path]]:
     return sorted(found)
 
 
-def export(ck_path: pathlib.Path, epoch: int, out_dir: pathlib.Path) -> pathlib.Path:
-    """The checkpoint exported by its own training settings, resumed at its epoch (no training)."""
-    saved = common.load_checkpoint(ck_path)["args"]
+def export(ck_path: pathlib.Path, epoch: int, out_dir: pathlib.Path, dataset_command: str = "") -> pathlib.Path:
+    """The checkpoint exported by its own training settings, resumed at its epoch (no training);
+    `dataset_command` stands in for a run's that did not record one."""
+    saved = dict(common.load_checkpoint(ck_path)["args"])
+    if dataset_command and not saved.get("dataset_command"):
+        saved["dataset_command"] = dataset_command
     fields = {f.name for f in dataclasses.fields(ppo_gtrxl.Args)}
     unknown = sorted(set(saved) - fields)
-    if unknown:
+    if unknown or "chunk_len" not in saved:
         raise SystemExit(f"{ck_path}: settings {unknown} are not ppo_gtrxl.py's (a checkpoint of another script?)")
     out_dir.mkdir(parents=True, exist_ok=True)
     local = out_dir / "checkpoint.pt"
@@ -51,7 +54,7 @@ def export(ck_path: pathlib.Path, epoch: int, out_dir: pathlib.Path) -> pathlib.
     args = ppo_gtrxl.Args(**{**saved, "run_dir": str(out_dir), "resume": str(local), "epochs": epoch,
                              "total_steps": 0, "max_wall_s": 0.0, "out": str(out_dir / "model.onnx"),
                              "eval_split": "", "eval_chronics": (), "progress": False, "tensorboard": False,
-                             "keep_checkpoints": False})
+                             "keep_checkpoints": False, "workers": 0, "fault_drill": ()})
     for k in ("actor", "critic", "adversary_weights", "chronics", "attack_lines", "eval_adversaries"):
         setattr(args, k, tuple(getattr(args, k)))
     result = ppo_gtrxl.train(args)
@@ -92,6 +95,8 @@ def main(argv=None):
     ap.add_argument("--criterion", choices=("sum", "targets"), default="sum",
                     help="sum: Σ steps / target; targets: the number of targets met, then that sum")
     ap.add_argument("--baseline", default="", help="a model evaluated the same way, for comparison")
+    ap.add_argument("--dataset-command", default="",
+                    help="the command that generates the run's dataset, when its checkpoints do not record one")
     ap.add_argument("--every", type=int, default=1, help="only checkpoints whose epoch is a multiple of this")
     a = ap.parse_args(argv)
     if a.split == "test":
@@ -110,7 +115,7 @@ def main(argv=None):
     if a.baseline:
         rows.append({"epoch": None, **evaluate(pathlib.Path(a.baseline), a)})
     for epoch, ck in found:
-        model = export(ck, epoch, run_dir / "select" / f"epoch{epoch}")
+        model = export(ck, epoch, run_dir / "select" / f"epoch{epoch}", a.dataset_command)
         rows.append({"epoch": epoch, **evaluate(model, a)})
         print(f"epoch {epoch}: " + ", ".join(f"{k} {v['steps_mean']:.1f}" for k, v in rows[-1]["cells"].items())
               + f"; targets met {rows[-1]['targets_met']}, score {rows[-1]['score']:.3f}", flush=True)

@@ -413,9 +413,16 @@ def episode_split(dataset: str, length: int = 864):
 def generated_data(args) -> list:
     """The card's `generated_data` entry for a dataset git does not track (a generated one under
     runs/ or /tmp): its path, the command that makes it (`args.dataset_command`) and its fingerprint
-    (`tools/check_cards.py`'s); empty for a committed dataset."""
+    (`tools/check_cards.py`'s); empty for a committed dataset, and outside a git work tree."""
     path = pathlib.Path(resolve_dataset(args.dataset))
     rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
+    try:
+        in_git = subprocess.run(["git", "rev-parse", "--is-inside-work-tree"], cwd=ROOT,
+                                capture_output=True).returncode == 0
+    except FileNotFoundError:  # no git binary
+        in_git = False
+    if not in_git:  # a copy of the tree without git (a tarball): what is committed cannot be told
+        return []
     tracked = subprocess.run(["git", "ls-files", "--error-unmatch", f"{rel}/grid.json"], cwd=ROOT,
                              capture_output=True).returncode == 0
     if tracked:
