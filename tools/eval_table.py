@@ -67,9 +67,10 @@ PAPER = [
 ]
 
 
-def run_cell(dataset, agent, extra, adversary, episodes, seed):
+def run_cell(dataset, agent, extra, adversary, episodes, seed, split="test", length=None):
     cmd = [str(BIN), "eval", "--agent", agent, *extra, "--adversary", adversary, "--dataset", str(dataset),
-           "--split", "test", "--episodes", str(episodes), "--seed", str(seed), "--json"]
+           "--split", split, "--episodes", str(episodes), "--seed", str(seed), "--json",
+           *(["--length", str(length)] if length else [])]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     if out.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{out.stderr}")

@@ -19,10 +19,12 @@ import json
 import math
 import pathlib
 import shlex
-import subprocess
+import statistics
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+import eval_table  # noqa: E402
 
 
 def parse_cell(text: str) -> tuple[str, list[int]]:
@@ -38,22 +40,16 @@ def parse_cell(text: str) -> tuple[str, list[int]]:
     return adversary, parsed
 
 
-def run_eval(binary: str, agent: str, adversary: str, seed: int, a, flags: str) -> dict:
-    cmd = [binary, "eval", "--agent", agent, "--adversary", adversary, "--dataset", a.dataset, "--split", a.split,
-           "--episodes", str(a.episodes), "--seed", str(seed), "--length", str(a.length), "--json",
-           *shlex.split(flags)]
-    out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    if out.returncode != 0:
-        raise SystemExit(f"{shlex.join(cmd)}: {(out.stderr or out.stdout).strip()[-1000:]}")
-    res = json.loads(out.stdout)
+def run_eval(agent: str, adversary: str, seed: int, a, flags: str) -> dict:
+    res, cmd = eval_table.run_cell(a.dataset, agent, shlex.split(flags), adversary, a.episodes, seed,
+                                   split=a.split, length=a.length)
     return {"command": shlex.join(["gridsentry", *cmd[1:]]),
             "steps": {e["id"]: e["steps"] for e in res["episodes"]},
             "simulations": (res.get("simulations") or {}).get("run", 0)}
 
 
 def stats(xs: list[float]) -> tuple[float, float]:
-    m = sum(xs) / len(xs)
-    return m, math.sqrt(sum((x - m) ** 2 for x in xs) / len(xs))
+    return statistics.fmean(xs), statistics.pstdev(xs)
 
 
 def compare(runs_a: list[dict], runs_b: list[dict]) -> dict:
@@ -66,8 +62,8 @@ def compare(runs_a: list[dict], runs_b: list[dict]) -> dict:
             b_steps.append(rb["steps"][k])
     d = [b - x for x, b in zip(a_steps, b_steps)]
     n = len(d)
-    mean_d, std_d = stats(d)
-    se = std_d * math.sqrt(n / (n - 1)) / math.sqrt(n) if n > 1 else float("nan")
+    mean_d = statistics.fmean(d)
+    se = statistics.stdev(d) / math.sqrt(n) if n > 1 else float("nan")
     return {"runs": n, "a": stats(a_steps), "b": stats(b_steps), "diff": mean_d, "diff_se": se,
             "better": sum(x > 0 for x in d), "worse": sum(x < 0 for x in d), "same": sum(x == 0 for x in d),
             "simulations_a": sum(r["simulations"] for r in runs_a),
@@ -86,27 +82,27 @@ def main(argv=None):
     ap.add_argument("--split", default="test")
     ap.add_argument("--episodes", type=int, default=30)
     ap.add_argument("--length", type=int, default=864)
-    ap.add_argument("--binary", default=str(ROOT / "target/release/gridsentry"))
     ap.add_argument("--json", default="", help="write every command and per-run figure here")
     a = ap.parse_args(argv)
     if a.episodes < 1 or a.length < 1:
         raise SystemExit("--episodes and --length must be positive")
-    if not pathlib.Path(a.binary).exists():
-        raise SystemExit(f"{a.binary}: not found (cargo build --release)")
+    if not eval_table.BIN.exists():
+        raise SystemExit(f"{eval_table.BIN}: not found (cargo build --release)")
     cells = [parse_cell(c) for c in a.cells]
     report = {"a": a.a, "b": a.b, "flags_a": a.flags_a, "flags_b": a.flags_b, "cells": []}
+    simulating = bool((a.flags_a + a.flags_b).strip())
     print(f"| cell | runs | A: {a.a} {a.flags_a} | B: {a.b} {a.flags_b} | B − A (± s.e.) | B longer / shorter / same |"
-          + (" simulations A / B |" if (a.flags_a + a.flags_b).strip() else ""))
-    print("|---|---:|---:|---:|---:|---:|" + ("---:|" if (a.flags_a + a.flags_b).strip() else ""))
+          + (" simulations A / B |" if simulating else ""))
+    print("|---|---:|---:|---:|---:|---:|" + ("---:|" if simulating else ""))
     for adversary, seeds in cells:
-        runs_a = [run_eval(a.binary, a.a, adversary, s, a, a.flags_a) for s in seeds]
-        runs_b = [run_eval(a.binary, a.b, adversary, s, a, a.flags_b) for s in seeds]
+        runs_a = [run_eval(a.a, adversary, s, a, a.flags_a) for s in seeds]
+        runs_b = [run_eval(a.b, adversary, s, a, a.flags_b) for s in seeds]
         c = compare(runs_a, runs_b)
         report["cells"].append({"adversary": adversary, "seeds": seeds, **c, "runs_a": runs_a, "runs_b": runs_b})
         line = (f"| {adversary}, seeds {','.join(map(str, seeds))} | {c['runs']} | {c['a'][0]:.1f} ± {c['a'][1]:.1f} "
                 f"| {c['b'][0]:.1f} ± {c['b'][1]:.1f} | {c['diff']:+.1f} ± {c['diff_se']:.1f} "
                 f"| {c['better']} / {c['worse']} / {c['same']} |")
-        if (a.flags_a + a.flags_b).strip():
+        if simulating:
             line += f" {c['simulations_a']:,} / {c['simulations_b']:,} |"
         print(line, flush=True)
     if a.json:

@@ -461,7 +461,8 @@ def train(args: Args) -> dict:
                                   global_step=global_step, clock=clock, net_cfg=cfg)
     notes, section = teacher.describe(args, n_student)
     notes = "; ".join(x for x in (args.notes or notes, rollouts) if x)
-    result = common.finish(args, venv, student, teacher.algo, epoch, global_step, wall, notes=notes)
+    result = common.finish(args, venv, student, teacher.algo, epoch, global_step, wall, notes=notes,
+                           generated=generated)
     card_path = pathlib.Path(result["card"])
     card = json.loads(card_path.read_text())
     card["distillation"] = {
@@ -471,8 +472,6 @@ def train(args: Args) -> dict:
         "final_epoch_metrics": ({k: v for k, v in metrics.items() if k.startswith("distill/")} if epoch > start_epoch
                                 else last_logged(run_dir / "metrics.csv", "distill/")),
     }
-    if generated:
-        card["generated_data"] = generated
     card_path.write_text(json.dumps(card, indent=2) + "\n")
     return result
 

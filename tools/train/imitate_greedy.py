@@ -317,12 +317,10 @@ def train(args: Args) -> dict:
     logger.close()
 
     # ---- export, card, evaluation
-    result = common.finish(args, env, policy, "imitate_greedy", epoch, global_step, wall, notes=args.notes or None)
+    result = common.finish(args, env, policy, "imitate_greedy", epoch, global_step, wall, notes=args.notes or None,
+                           generated=generated)
     card_path = pathlib.Path(result["card"])
     card = json.loads(card_path.read_text())
-    if generated:
-        card["generated_data"] = generated
-    card_path.write_text(json.dumps(card, indent=2) + "\n")
     if args.eval_split and args.eval_guarded:
         evaluate_export(pathlib.Path(result["onnx"]), args, card, card_path)
     result["evaluation"] = card["evaluation"]

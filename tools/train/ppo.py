@@ -39,7 +39,7 @@ def net_config(args: Args, venv) -> gtrxl.NetConfig:
 
 def train(args: Args) -> dict:
     run_dir = loop.start_run(args)
-    common.generated_data(args)  # before the run: a dataset git does not track needs --dataset-command
+    generated = common.generated_data(args)  # before the run: a dataset git does not track needs --dataset-command
 
     venv = common.make_vec_env(args)
     n, t_len = args.num_envs, args.num_steps
@@ -134,7 +134,8 @@ def train(args: Args) -> dict:
                        optimizer=optimizer, epoch=epoch, global_step=global_step, clock=clock, net_cfg=cfg)
     wall, rollouts = loop.end_run(args, run_dir, bar, logger, pool, policy=policy, optimizer=optimizer, epoch=epoch,
                                   global_step=global_step, clock=clock, net_cfg=cfg)
-    return common.finish(args, venv, policy, "ppo", epoch, global_step, wall, notes=loop.run_notes(args, rollouts))
+    return common.finish(args, venv, policy, "ppo", epoch, global_step, wall, notes=loop.run_notes(args, rollouts),
+                         generated=generated)
 
 
 if __name__ == "__main__":

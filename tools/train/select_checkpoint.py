@@ -55,8 +55,6 @@ def export(ck_path: pathlib.Path, epoch: int, out_dir: pathlib.Path, dataset_com
                              "total_steps": 0, "max_wall_s": 0.0, "out": str(out_dir / "model.onnx"),
                              "eval_split": "", "eval_chronics": (), "progress": False, "tensorboard": False,
                              "keep_checkpoints": False, "workers": 0, "fault_drill": ()})
-    for k in ("actor", "critic", "adversary_weights", "chronics", "attack_lines", "eval_adversaries"):
-        setattr(args, k, tuple(getattr(args, k)))
     result = ppo_gtrxl.train(args)
     return pathlib.Path(result["onnx"])
 

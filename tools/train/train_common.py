@@ -800,8 +800,10 @@ def venv_chronics(venv) -> list:
     return sorted(p.name for p in ds.iterdir() if p.is_dir())
 
 
-def finish(args, venv, policy, algo: str, epochs: int, steps: int, wall: float, notes: str | None = None) -> dict:
-    """Export to ONNX, evaluate if asked, write the card. Returns the card's paths and figures."""
+def finish(args, venv, policy, algo: str, epochs: int, steps: int, wall: float, notes: str | None = None,
+           generated: list | None = None) -> dict:
+    """Export to ONNX, evaluate if asked, write the card (with `generated`, `generated_data`'s
+    entry for the dataset, when there is one). Returns the card's paths and figures."""
     grid = pathlib.Path(resolve_dataset(args.dataset)).name
     if any(a.strip().endswith(".onnx") for a in str(args.adversary).split(",")):
         algo = f"adv_{algo}"  # adversarial training with a learned adversary
@@ -839,12 +841,10 @@ def finish(args, venv, policy, algo: str, epochs: int, steps: int, wall: float, 
             py_eval[f"adversary_{name}_do_nothing_baseline"] = evaluate_onnx(None, cfg, list(args.eval_chronics))
         evaluation["python_env_whole_chronics"] = py_eval
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
-    if hasattr(args, "dataset_command"):
-        generated = generated_data(args)
-        if generated:
-            body = json.loads(pathlib.Path(card).read_text())
-            body["generated_data"] = generated
-            pathlib.Path(card).write_text(json.dumps(body, indent=2) + "\n")
+    if generated:
+        body = json.loads(pathlib.Path(card).read_text())
+        body["generated_data"] = generated
+        pathlib.Path(card).write_text(json.dumps(body, indent=2) + "\n")
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
 
 

@@ -97,11 +97,18 @@ def anchor_policy(args, cls, venv):
     return anchor
 
 
-def optimizer_step(policy, optimizer, loss, max_grad_norm: float):
-    """One gradient step on `loss`, the gradient clipped to `max_grad_norm`; returns its norm."""
+def optimizer_step(policy, optimizer, loss, max_grad_norm: float, only: list | None = None):
+    """One gradient step on `loss`, the gradient clipped to `max_grad_norm`; returns its norm.
+    With `only` (a list of the policy's parameters), every other parameter keeps its value: its
+    gradient is dropped, so Adam leaves it alone."""
     optimizer.zero_grad()
     loss.backward()
-    grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), max_grad_norm)
+    if only is not None:
+        keep = {id(p) for p in only}
+        for p in policy.parameters():
+            if id(p) not in keep:
+                p.grad = None
+    grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters() if only is None else only, max_grad_norm)
     optimizer.step()
     return grad_norm
 
@@ -110,21 +117,6 @@ def critic_parameters(policy) -> list:
     """The parameters only the value depends on (the head's critic MLP and output layer): a step on
     them leaves the policy's logits unchanged."""
     return [*policy.head.critic.parameters(), *policy.head.critic_out.parameters()]
-
-
-def critic_only_step(policy, optimizer, v_loss, max_grad_norm: float):
-    """A gradient step on the critic's own parameters for `v_loss`; every other parameter keeps its
-    value (its gradient is dropped, so Adam leaves it alone)."""
-    optimizer.zero_grad()
-    v_loss.backward()
-    critic = critic_parameters(policy)
-    keep = {id(p) for p in critic}
-    for p in policy.parameters():
-        if id(p) not in keep:
-            p.grad = None
-    grad_norm = torch.nn.utils.clip_grad_norm_(critic, max_grad_norm)
-    optimizer.step()
-    return grad_norm
 
 
 def critic_warmup(args, epoch: int) -> bool:
@@ -137,8 +129,8 @@ def ppo_update(args, policy, optimizer, n: int, mb_size: int, minibatch_loss, cr
     """`--update-epochs` passes over `n` samples in shuffled minibatches of `mb_size`, each a
     gradient step on `minibatch_loss(idx)` (`(loss, parts)` as `ppo_loss`'s); a pass whose last
     minibatch's approx KL exceeds `--target-kl` is the last. With `critic_only` each step is on
-    the value loss and the critic's own parameters alone (`critic_only_step`). Returns the metrics
-    of the update."""
+    the value loss and the critic's own parameters alone (`critic_parameters`). Returns the
+    metrics of the update."""
     clipfracs, passes = [], 0
     for _ in range(args.update_epochs):
         perm = torch.randperm(n)
@@ -146,7 +138,8 @@ def ppo_update(args, policy, optimizer, n: int, mb_size: int, minibatch_loss, cr
             loss, parts = minibatch_loss(perm[s : s + mb_size])
             clipfracs.append(parts["clipfrac"])
             if critic_only:
-                grad_norm = critic_only_step(policy, optimizer, args.vf_coef * parts["v_loss"], args.max_grad_norm)
+                grad_norm = optimizer_step(policy, optimizer, args.vf_coef * parts["v_loss"], args.max_grad_norm,
+                                           only=critic_parameters(policy))
             else:
                 grad_norm = optimizer_step(policy, optimizer, loss, args.max_grad_norm)
         passes += 1
