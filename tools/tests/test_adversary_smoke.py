@@ -112,3 +112,27 @@ def test_ppo_adversary_smoke(tmp_path):
     rows3 = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["global_step"])) for r in rows3] == [12, 24, 36]
     assert np.isfinite(float(rows3[-1]["losses/policy_loss"]))
+
+
+def test_a_dataset_git_does_not_track_needs_its_command_and_the_card_records_it(tmp_path):
+    import shutil
+
+    copy = tmp_path / "generated" / "rte_case14_realistic"  # the grid's name, as the protagonist's metadata says
+    shutil.copytree(REALISTIC, copy)
+    prot = do_nothing_protagonist(tmp_path / "prot.onnx", gridsentry.Env({"dataset": str(copy)}))
+    args = ppo_adversary.Args(run_dir=str(tmp_path / "adv"), protagonist=str(prot), dataset=str(copy), epochs=1,
+                              num_envs=1, num_steps=4, update_epochs=1, num_minibatches=1, progress=False,
+                              eval_split="", **TINY)
+    import pytest
+
+    with pytest.raises(SystemExit, match="--dataset-command"):
+        ppo_adversary.train(args)
+    assert not (tmp_path / "adv").exists()  # refused before the run started
+    result = ppo_adversary.train(dataclasses.replace(args, dataset_command="cp -r data/rte_case14_realistic COPY"))
+    card = json.loads(pathlib.Path(result["card"]).read_text())
+    sys.path.insert(0, str(ROOT / "tools"))
+    import check_cards
+
+    [entry] = card["generated_data"]
+    assert entry["command"] == "cp -r data/rte_case14_realistic COPY"
+    assert entry["fingerprint"] == check_cards.fingerprint(copy)

@@ -52,6 +52,9 @@ class Args(common.PpoLossArgs, common.RolloutArgs):
     # the game
     protagonist: str = "models/ppo.onnx"
     """the fixed protagonist ONNX model (feed-forward or GTrXL) it attacks"""
+    dataset_command: str = ""
+    """the command that generates `dataset` when git does not track it (the card's generated_data, with the
+    folder's fingerprint, so tools/check_cards.py --generated can re-run its cells)"""
     protagonist_guard: bool = False
     """the protagonist decides as `gridsentry eval --guard` does (the daemon core: guard, planner) instead of its
     bare argmax: an adaptive attacker of the guarded agent; its evaluation then also runs `--guard`"""
@@ -95,6 +98,7 @@ def game_config(args: Args) -> dict:
 
 
 def train(args: Args) -> dict:
+    generated = common.generated_data(args)  # before the run: a dataset git does not track needs --dataset-command
     run_dir = loop.start_run(args)
     # with --workers the learner's game is one env for the metadata (sizes, episodes, lines)
     game = ray_rollout.AdversaryGame(game_config(args), 1 if args.workers else args.num_envs, args.seed)
@@ -202,10 +206,11 @@ def train(args: Args) -> dict:
     if pool is not None and r is not None:  # the workers' games' skipped episodes, for the card
         game.skipped = r["skipped"]
     notes = loop.run_notes(args, rollouts)
-    return finish(args, game, policy, epoch, global_step, wall, notes)
+    return finish(args, game, policy, epoch, global_step, wall, notes, generated)
 
 
-def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes: str | None = None) -> dict:
+def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes: str | None = None,
+           generated: list | None = None) -> dict:
     grid = pathlib.Path(common.resolve_dataset(args.dataset)).name
     model_id = args.model_id or f"adversary-{grid}-{gtrxl.weights_digest(policy)}"
     lines = game.envs[0].attack_lines
@@ -265,6 +270,10 @@ def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes
                                     config=(args.protagonist_config or None) if args.protagonist_guard else None)
                 evaluation[f"{args.eval_split}_{tag}_vs_{name}"] = common.summarize_cli(r)
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
+    if generated:
+        body = common.json.loads(pathlib.Path(card).read_text())
+        body["generated_data"] = generated
+        pathlib.Path(card).write_text(common.json.dumps(body, indent=2) + "\n")
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
 
 
