@@ -55,6 +55,9 @@ ROWS = [
     # The daemon's default model: Adv-TPPO distilled into a narrower GTrXL (tools/train/distill_gtrxl.py).
     ("Adv-TPPO small (distilled)", "models/adv_tppo_small.onnx"),
     ("Adv-TPPO small int8", "models/adv_tppo_small.int8.onnx"),
+    # The planner's decisions distilled into the small GTrXL, then fine-tuned by adversarial PPO.
+    ("Adv-TPPO small from the planner", "models/adv_tppo_planner.onnx"),
+    ("Adv-TPPO small from the planner + Adv-PPO", "models/adv_tppo_planner_ft.onnx"),
     # Pre-training ablation (models/ablation/): the adversarial runs from random weights.
     ("Adv-PPO (no pre-training)", "models/ablation/adv_ppo_scratch.onnx"),
     ("Adv-TPPO (no pre-training)", "models/ablation/adv_tppo_scratch.onnx"),
