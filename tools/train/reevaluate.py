@@ -6,6 +6,14 @@ training scripts do at the end of a run (`train_common.cli_evaluation`: the card
 seed and adversaries, and do-nothing as the baseline).
 
     .venv/bin/python tools/train/reevaluate.py --model models/ppo.onnx --reason "..."
+
+With `--cells K1,K2` only those cells are re-measured, each by its own command (as
+tools/check_cards.py runs it: the named generated data sets must be there with the card's
+fingerprints), for figures a later build changed; the other cells stay, and the replaced ones go
+to `evaluation_history`. Any card kind.
+
+    .venv/bin/python tools/train/reevaluate.py --model models/imitate_greedy_wcci.onnx \
+        --cells test_adversary_dataset_model_guarded --reason "..."
 """
 from __future__ import annotations
 
@@ -26,10 +34,14 @@ def main(argv=None):
     ap.add_argument("--reason", required=True, help="why the figures are re-measured (kept in the card)")
     ap.add_argument("--adversaries", default=None,
                     help="comma-separated eval adversaries (default: the card's settings.eval_adversaries)")
+    ap.add_argument("--cells", default="", help="comma-separated evaluation cells to re-run by their own commands "
+                    "(default: the whole evaluation, protagonist cards only)")
     a = ap.parse_args(argv)
     model = pathlib.Path(a.model)
     card_path = model.with_suffix(".json")
     card = json.loads(card_path.read_text())
+    if a.cells:
+        return rerun_cells(card, card_path, [c.strip() for c in a.cells.split(",") if c.strip()], a.reason)
     if card.get("kind") != "protagonist":
         raise SystemExit(f"{card_path}: kind {card.get('kind')!r}, only protagonist cards are re-evaluated")
     st = card["settings"]
@@ -56,6 +68,44 @@ def main(argv=None):
     for k, v in new.items():
         if isinstance(v, dict) and "steps_mean" in v:
             print(f"{k}: {v['steps_mean']:.1f} steps, reward {v['reward_mean']:.1f} ({v['n_episodes']} episodes)")
+
+
+def rerun_cells(card: dict, card_path: pathlib.Path, keys: list[str], reason: str) -> None:
+    """Re-run the card's cells `keys` by their own commands with the current binary; the old cells
+    go to `evaluation_history`."""
+    sys.path.insert(0, str(common.ROOT / "tools"))
+    import check_cards
+
+    evaluation = card.get("evaluation") or {}
+    missing = [k for k in keys if not isinstance(evaluation.get(k), dict) or "command" not in evaluation[k]]
+    if missing:
+        raise SystemExit(f"{card_path}: no cell with a command named {missing}")
+    binary = common.gridsentry_binary()
+    if binary is None:
+        raise SystemExit("target/release/gridsentry missing: cargo build --release")
+    generated = check_cards.generated_data(card)
+    new = {}
+    for k in keys:
+        result, err = check_cards.run_cell(evaluation[k]["command"], pathlib.Path(binary), generated)
+        if result is None:
+            raise SystemExit(f"{k}: {err}")
+        result["command"] = evaluation[k]["command"]
+        result["n_episodes"] = len(result.get("episodes", []))
+        new[k] = common.summarize_cli(result)
+    history = card.get("evaluation_history", [])
+    history.append({
+        "replaced": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "reason": reason,
+        "evaluation": {k: evaluation[k] for k in keys},
+    })
+    card["evaluation_history"] = history
+    evaluation.update(new)
+    card["evaluation"] = evaluation
+    card_path.write_text(json.dumps(card, indent=2) + "\n")
+    for k, v in new.items():
+        old = card["evaluation_history"][-1]["evaluation"][k]
+        print(f"{k}: {v['steps_mean']:.1f} steps (was {old.get('steps_mean', float('nan')):.1f}), "
+              f"reward {v['reward_mean']:.1f} ({v['n_episodes']} episodes)")
 
 
 if __name__ == "__main__":
