@@ -58,7 +58,9 @@ ROWS = [
     ("Adv-TPPO small int8 (guarded, planner)", "models/adv_tppo_small.int8.onnx",
      ["--guard", "--config", "config/planner.toml"]),
 ]
-COLUMNS = [("no attack", "none"), ("random", "random"), ("learned", "models/adversary_test.onnx")]
+COLUMNS = [("no attack", "none"), ("random", "random"), ("learned", "models/adversary_test.onnx"),
+           # A fresh adversary trained against the daemon's default (the planner-guarded row), black-box.
+           ("adaptive", "models/adversary_adaptive.onnx")]
 # Seed paper, Table 1: steps survived of 864 (no / random / learned attack). Not run here.
 PAPER = [
     ("PPO (paper)", [619, 45, 21]),
@@ -265,7 +267,8 @@ def main():
                          f"{c['steps_mean']:.1f} ± {c['steps_std']:.1f} / {c['reward_mean']:.1f} ± {c['reward_std']:.1f}")
         lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
     for name, steps in PAPER:
-        lines.append(f"| *{name}, reference, not run here* | " + " | ".join(f"{s} / –" for s in steps) + " |")
+        cells = [f"{s} / –" for s in steps] + ["–"] * (len(COLUMNS) - len(steps))  # the paper has no adaptive column
+        lines.append(f"| *{name}, reference, not run here* | " + " | ".join(cells) + " |")
     if table["skipped"]:
         lines += ["", "Skipped (model file missing): " + ", ".join(table["skipped"])]
     (out / "table.md").write_text("\n".join(lines) + "\n")
@@ -285,7 +288,7 @@ def main():
     for k, (col, _) in enumerate(COLUMNS):
         means = [r["cells"].get(col, {}).get("steps_mean", 0) for r in rows]
         stds = [r["cells"].get(col, {}).get("steps_std", 0) for r in rows]
-        ax.bar(x + (k - 1) * width, means, width, yerr=stds, capsize=2, label=col)
+        ax.bar(x + (k - (len(COLUMNS) - 1) / 2) * width, means, width, yerr=stds, capsize=2, label=col)
     ax.set_xticks(x, [r["row"] for r in rows], rotation=20, ha="right")
     ax.set_ylabel("steps survived (of 864)")
     ax.set_ylim(0, 900)

@@ -65,6 +65,14 @@ COMMANDS = {
     f"{P} tools/train/ppo_adversary.py --protagonist models/adv_ppo.onnx --epochs 2000 --out models/adversary_test.onnx "
     "--eval-protagonists models/adv_ppo.onnx,models/ppo.onnx,models/tppo.onnx --force":
         ("skip", "the same script as the line above, another protagonist"),
+    f"{P} tools/train/ppo_adversary.py --protagonist models/adv_tppo_small.int8.onnx --protagonist-guard true "
+    "--protagonist-config config/planner.toml --dataset /tmp/gen/rte_case14_realistic "
+    "--dataset-command \"gridsentry scenarios --dataset data/rte_case14_realistic --generate 180 --length 864 "
+    "--out /tmp/gen/rte_case14_realistic --seed 0\" "
+    "--num-envs 4 --num-steps 64 --threads 1 --seed 1 --eval-split test --eval-episodes 30 "
+    "--max-wall-s 5400 --run-dir runs/adaptive_adv_planner --out models/adversary_adaptive.onnx":
+        ("skip", "the same script against the guarded protagonist (its game: tools/tests/test_adversary_guarded.py; "
+                 "an untracked dataset and its command: tools/tests/test_adversary_smoke.py)"),
     f"{P} tools/train/ppo.py --epochs 2000 --init-from models/ppo.onnx --out models/adv_ppo.onnx "
     "--adversary none,random,models/adversary_train.onnx --adversary-weights 1,1,1 "
     "--eval-adversaries none,random,models/adversary_test.onnx --force":
