@@ -70,7 +70,7 @@ COMMANDS = {
     "--dataset-command \"gridsentry scenarios --dataset data/rte_case14_realistic --generate 180 --length 864 "
     "--out /tmp/gen/rte_case14_realistic --seed 0\" "
     "--num-envs 4 --num-steps 64 --threads 1 --seed 1 --eval-split test --eval-episodes 30 "
-    "--max-wall-s 5400 --run-dir runs/adaptive_adv_planner --out models/adversary_adaptive.onnx":
+    "--epochs 239 --run-dir runs/adaptive_adv_planner --out models/adversary_adaptive.onnx":
         ("skip", "the same script against the guarded protagonist (its game: tools/tests/test_adversary_guarded.py; "
                  "an untracked dataset and its command: tools/tests/test_adversary_smoke.py)"),
     f"{P} tools/train/ppo.py --epochs 2000 --init-from models/ppo.onnx --out models/adv_ppo.onnx "

@@ -116,6 +116,12 @@ def test_ppo_adversary_smoke(tmp_path):
 
 def test_a_dataset_git_does_not_track_needs_its_command_and_the_card_records_it(tmp_path):
     import shutil
+    import subprocess
+
+    import pytest
+
+    if subprocess.run(["git", "rev-parse", "--is-inside-work-tree"], cwd=ROOT, capture_output=True).returncode:
+        pytest.skip("outside a git work tree what is committed cannot be told (train_common.generated_data)")
 
     copy = tmp_path / "generated" / "rte_case14_realistic"  # the grid's name, as the protagonist's metadata says
     shutil.copytree(REALISTIC, copy)
@@ -123,8 +129,6 @@ def test_a_dataset_git_does_not_track_needs_its_command_and_the_card_records_it(
     args = ppo_adversary.Args(run_dir=str(tmp_path / "adv"), protagonist=str(prot), dataset=str(copy), epochs=1,
                               num_envs=1, num_steps=4, update_epochs=1, num_minibatches=1, progress=False,
                               eval_split="", **TINY)
-    import pytest
-
     with pytest.raises(SystemExit, match="--dataset-command"):
         ppo_adversary.train(args)
     assert not (tmp_path / "adv").exists()  # refused before the run started

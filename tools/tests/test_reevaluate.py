@@ -1,5 +1,6 @@
 """tools/train/reevaluate.py: a card's gridsentry-eval figures re-measured in place, the previous
-ones kept with the reason, the model file untouched; non-protagonist cards refused."""
+ones kept with the reason, the model file untouched; a whole re-evaluation refuses a
+non-protagonist card; `--cells` re-runs only the named cells by their own commands."""
 import json
 import pathlib
 import shutil
@@ -72,5 +73,6 @@ def test_reevaluate_cells_reruns_only_the_named_cells_by_their_commands(tmp_path
     assert after["evaluation"]["kept"] == kept and after["evaluation"]["protocol"] == "p"
     assert after["evaluation_history"][-1]["evaluation"] == {"stale": stale}
     assert after["evaluation_history"][-1]["reason"] == "a later build"
+    assert after["evaluation_history"][-1]["measured_with"] == reevaluate.checkout_commit()
     with pytest.raises(SystemExit, match="no cell with a command named"):
         reevaluate.main(["--model", str(tmp_path / "a.onnx"), "--cells", "protocol", "--reason", "x"])

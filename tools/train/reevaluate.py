@@ -1,4 +1,4 @@
-"""Re-measure a protagonist card's `gridsentry eval` figures with the current binary and config,
+"""Re-measure a card's `gridsentry eval` figures with the current binary and config,
 when the evaluation protocol changed after the model was trained (e.g. the default attackable
 lines). The model file is untouched; the card's previous `evaluation` moves to
 `evaluation_history` with the date and the reason, and the new one is measured exactly as the
@@ -10,7 +10,9 @@ seed and adversaries, and do-nothing as the baseline).
 With `--cells K1,K2` only those cells are re-measured, each by its own command (as
 tools/check_cards.py runs it: the named generated data sets must be there with the card's
 fingerprints), for figures a later build changed; the other cells stay, and the replaced ones go
-to `evaluation_history`. Any card kind.
+to `evaluation_history` with the checkout's commit. A re-run cell holds the figures
+`train_common.summarize_cli` keeps (notes of the old cell, e.g. `build`, stay in the history).
+Any card kind; without `--cells`, protagonist cards only.
 
     .venv/bin/python tools/train/reevaluate.py --model models/imitate_greedy_wcci.onnx \
         --cells test_adversary_dataset_model_guarded --reason "..."
@@ -41,6 +43,8 @@ def main(argv=None):
     card_path = model.with_suffix(".json")
     card = json.loads(card_path.read_text())
     if a.cells:
+        if a.adversaries:
+            raise SystemExit("--adversaries does not apply with --cells (each cell keeps its own command)")
         return rerun_cells(card, card_path, [c.strip() for c in a.cells.split(",") if c.strip()], a.reason)
     if card.get("kind") != "protagonist":
         raise SystemExit(f"{card_path}: kind {card.get('kind')!r}, only protagonist cards are re-evaluated")
@@ -80,15 +84,15 @@ def rerun_cells(card: dict, card_path: pathlib.Path, keys: list[str], reason: st
     missing = [k for k in keys if not isinstance(evaluation.get(k), dict) or "command" not in evaluation[k]]
     if missing:
         raise SystemExit(f"{card_path}: no cell with a command named {missing}")
-    binary = common.gridsentry_binary()
-    if binary is None:
-        raise SystemExit("target/release/gridsentry missing: cargo build --release")
+    binary = check_cards.DEFAULT_BIN
+    if not binary.exists():
+        raise SystemExit(f"{binary} missing: cargo build --release")
     generated = check_cards.generated_data(card)
     new = {}
     for k in keys:
-        result, err = check_cards.run_cell(evaluation[k]["command"], pathlib.Path(binary), generated)
-        if result is None:
-            raise SystemExit(f"{k}: {err}")
+        result, err = check_cards.run_cell(evaluation[k]["command"], binary, generated)
+        if result is None or "error" in result:
+            raise SystemExit(f"{k}: {err or result['error']} (the card is unchanged)")
         result["command"] = evaluation[k]["command"]
         result["n_episodes"] = len(result.get("episodes", []))
         new[k] = common.summarize_cli(result)
@@ -96,6 +100,7 @@ def rerun_cells(card: dict, card_path: pathlib.Path, keys: list[str], reason: st
     history.append({
         "replaced": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "reason": reason,
+        "measured_with": checkout_commit(),
         "evaluation": {k: evaluation[k] for k in keys},
     })
     card["evaluation_history"] = history
@@ -106,6 +111,20 @@ def rerun_cells(card: dict, card_path: pathlib.Path, keys: list[str], reason: st
         old = card["evaluation_history"][-1]["evaluation"][k]
         print(f"{k}: {v['steps_mean']:.1f} steps (was {old.get('steps_mean', float('nan')):.1f}), "
               f"reward {v['reward_mean']:.1f} ({v['n_episodes']} episodes)")
+
+
+def checkout_commit() -> str:
+    """The checkout's HEAD, "+dirty" when the work tree has changes; "unknown" outside git."""
+    import subprocess
+
+    def git(*a):
+        return subprocess.run(["git", *a], cwd=common.ROOT, capture_output=True, text=True)
+
+    head = git("rev-parse", "--short", "HEAD")
+    if head.returncode != 0:
+        return "unknown"
+    dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+    return head.stdout.strip() + ("+dirty" if dirty else "")
 
 
 if __name__ == "__main__":
