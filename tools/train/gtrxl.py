@@ -651,8 +651,9 @@ def software_versions() -> dict:
 
 def write_card(onnx_path, *, metadata: dict, policy: nn.Module, data: dict, settings: dict,
                steps: int, epochs: int, wall_time_s: float, evaluation: dict | None = None,
-               notes: str | None = None) -> pathlib.Path:
-    """JSON model card beside the .onnx (same stem, .json). `evaluation`: measured figures only."""
+               notes: str | None = None, generated_data: list | None = None) -> pathlib.Path:
+    """JSON model card beside the .onnx (same stem, .json). `evaluation`: measured figures only;
+    `generated_data`: train_common.generated_data's entry for a dataset git does not track."""
     onnx_path = pathlib.Path(onnx_path)
     card = {
         "model_id": metadata["gridsentry.model_id"],
@@ -684,6 +685,8 @@ def write_card(onnx_path, *, metadata: dict, policy: nn.Module, data: dict, sett
         card["attack_lines"] = metadata["gridsentry.attack_lines"].split(",")
     if notes:
         card["notes"] = notes
+    if generated_data:
+        card["generated_data"] = generated_data
     out = onnx_path.with_suffix(".json")
     out.write_text(json.dumps(card, indent=2) + "\n")
     return out

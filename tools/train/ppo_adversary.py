@@ -249,7 +249,7 @@ def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes
         "skipped_episodes": game.skipped,
     }
     card_args = dict(metadata=meta, policy=policy, data=data, settings=dataclasses.asdict(args), steps=steps,
-                     epochs=epochs, wall_time_s=wall, notes=notes)
+                     epochs=epochs, wall_time_s=wall, notes=notes, generated_data=generated)
     gtrxl.write_card(out, evaluation={}, **card_args)
     evaluation = {}
     if args.eval_split:
@@ -270,10 +270,6 @@ def finish(args: Args, game, policy, epochs: int, steps: int, wall: float, notes
                                     config=(args.protagonist_config or None) if args.protagonist_guard else None)
                 evaluation[f"{args.eval_split}_{tag}_vs_{name}"] = common.summarize_cli(r)
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
-    if generated:
-        body = common.json.loads(pathlib.Path(card).read_text())
-        body["generated_data"] = generated
-        pathlib.Path(card).write_text(common.json.dumps(body, indent=2) + "\n")
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
 
 

@@ -816,7 +816,7 @@ def finish(args, venv, policy, algo: str, epochs: int, steps: int, wall: float, 
         gtrxl.write_sidecar(out)  # the daemon's fast path on safe grids (X.memory.onnx beside X.onnx)
     card_args = dict(metadata=meta, policy=policy, data=data_section(venv, args),
                      settings=dataclasses.asdict(args), steps=steps, epochs=epochs, wall_time_s=wall,
-                     notes=notes or args.notes or None)
+                     notes=notes or args.notes or None, generated_data=generated)
     # the card first (the Rust loader checks the card beside a model), the evaluation after
     gtrxl.write_card(out, evaluation={}, **card_args)
     evaluation = {}
@@ -841,10 +841,6 @@ def finish(args, venv, policy, algo: str, epochs: int, steps: int, wall: float, 
             py_eval[f"adversary_{name}_do_nothing_baseline"] = evaluate_onnx(None, cfg, list(args.eval_chronics))
         evaluation["python_env_whole_chronics"] = py_eval
     card = gtrxl.write_card(out, evaluation=evaluation, **card_args)
-    if generated:
-        body = json.loads(pathlib.Path(card).read_text())
-        body["generated_data"] = generated
-        pathlib.Path(card).write_text(json.dumps(body, indent=2) + "\n")
     return {"onnx": str(out), "card": str(card), "model_id": model_id, "evaluation": evaluation}
 
 
