@@ -40,9 +40,14 @@ pub struct EvalArgs {
     /// The split whose episodes are evaluated: train, validation or test.
     #[arg(long, default_value = "test")]
     pub split: String,
-    /// Number of episodes (the first N of the split).
+    /// Number of episodes (the first N of the split, from `--first-episode`).
     #[arg(long, default_value_t = 30)]
     pub episodes: usize,
+    /// How many of the split's episodes to pass over first, so that an evaluation can be run in
+    /// shards: each episode's adversary seed is `--seed` plus its id, so the shards' rows are
+    /// those of the whole run.
+    #[arg(long, default_value_t = 0)]
+    pub first_episode: usize,
     /// Episode length in steps (the paper: 864 = 3 days).
     #[arg(long, default_value_t = 864)]
     pub length: usize,
@@ -120,13 +125,27 @@ pub fn evaluate(
     };
     let episodes = setup::split_episodes_with(&env, &args.split, args.length, bad)
         .with_context(|| args.dataset.display().to_string())?;
-    let chosen: Vec<_> = episodes.into_iter().take(args.episodes).collect();
+    let in_split = episodes.len();
+    if args.first_episode > 0 && args.first_episode >= in_split {
+        anyhow::bail!(
+            "--first-episode {}: the {} split has {in_split} episodes of {} steps",
+            args.first_episode,
+            args.split,
+            args.length
+        );
+    }
+    let chosen: Vec<_> = episodes
+        .into_iter()
+        .skip(args.first_episode)
+        .take(args.episodes)
+        .collect();
     if chosen.len() < args.episodes {
         eprintln!(
-            "note: the {} split has only {} episodes of {} steps",
+            "note: the {} split has only {} episodes of {} steps from episode {}",
             args.split,
             chosen.len(),
-            args.length
+            args.length,
+            args.first_episode
         );
     }
     let bar = super::progress_bar(Some(chosen.len() as u64), "eval", args.quiet);
@@ -294,6 +313,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         "split": args.split,
         "length": args.length,
         "seed": args.seed,
+        "first_episode": args.first_episode,
         "episodes": rows,
         "steps_mean": sm,
         "steps_std": ss,

@@ -103,6 +103,7 @@ pub fn run(args: &SurveyArgs) -> anyhow::Result<ExitCode> {
         dataset: args.dataset.clone(),
         split: args.split.clone(),
         episodes: args.episodes,
+        first_episode: 0,
         length: args.length,
         seed: args.seed,
         config: args.config.clone(),
