@@ -73,6 +73,8 @@ def test_reevaluate_cells_reruns_only_the_named_cells_by_their_commands(tmp_path
     assert after["evaluation"]["kept"] == kept and after["evaluation"]["protocol"] == "p"
     assert after["evaluation_history"][-1]["evaluation"] == {"stale": stale}
     assert after["evaluation_history"][-1]["reason"] == "a later build"
-    assert after["evaluation_history"][-1]["measured_with"] == reevaluate.checkout_commit()
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    if head.returncode == 0:
+        assert after["evaluation_history"][-1]["measured_with"].split("+")[0] == head.stdout.strip()
     with pytest.raises(SystemExit, match="no cell with a command named"):
         reevaluate.main(["--model", str(tmp_path / "a.onnx"), "--cells", "protocol", "--reason", "x"])

@@ -637,16 +637,30 @@ def software_versions() -> dict:
         out["gridsentry"] = gridsentry.__version__
     except Exception:  # pragma: no cover
         pass
-    try:
-        import subprocess
-
-        root = pathlib.Path(__file__).resolve().parents[2]
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10)
-        if rev.returncode == 0:
-            out["git"] = rev.stdout.strip()
-    except Exception:  # pragma: no cover
-        pass
+    commit = checkout_commit()
+    if commit is not None:
+        out["git"] = commit
     return out
+
+
+def checkout_commit() -> str | None:
+    """The repository's HEAD (short), with "+dirty" when tracked files have changes; None outside
+    a git work tree or without git."""
+    import subprocess
+
+    root = pathlib.Path(__file__).resolve().parents[2]
+
+    def git(*a):
+        return subprocess.run(["git", "-C", str(root), *a], capture_output=True, text=True, timeout=10)
+
+    try:
+        head = git("rev-parse", "--short", "HEAD")
+        if head.returncode != 0:
+            return None
+        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty else "")
 
 
 def write_card(onnx_path, *, metadata: dict, policy: nn.Module, data: dict, settings: dict,

@@ -27,6 +27,7 @@ import sys
 import types
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import gtrxl  # noqa: E402
 import train_common as common  # noqa: E402
 
 
@@ -100,7 +101,7 @@ def rerun_cells(card: dict, card_path: pathlib.Path, keys: list[str], reason: st
     history.append({
         "replaced": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "reason": reason,
-        "measured_with": checkout_commit(),
+        "measured_with": gtrxl.checkout_commit() or "unknown",
         "evaluation": {k: evaluation[k] for k in keys},
     })
     card["evaluation_history"] = history
@@ -111,20 +112,6 @@ def rerun_cells(card: dict, card_path: pathlib.Path, keys: list[str], reason: st
         old = card["evaluation_history"][-1]["evaluation"][k]
         print(f"{k}: {v['steps_mean']:.1f} steps (was {old.get('steps_mean', float('nan')):.1f}), "
               f"reward {v['reward_mean']:.1f} ({v['n_episodes']} episodes)")
-
-
-def checkout_commit() -> str:
-    """The checkout's HEAD, "+dirty" when the work tree has changes; "unknown" outside git."""
-    import subprocess
-
-    def git(*a):
-        return subprocess.run(["git", *a], cwd=common.ROOT, capture_output=True, text=True)
-
-    head = git("rev-parse", "--short", "HEAD")
-    if head.returncode != 0:
-        return "unknown"
-    dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
-    return head.stdout.strip() + ("+dirty" if dirty else "")
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ import gtrxl  # noqa: E402
 def exporter_revision() -> str:
     """The git commit of the exporter, "+modified" when gtrxl.py differs from it."""
     here = pathlib.Path(__file__).resolve().parent
-    rev = gtrxl.software_versions().get("git", "unknown")
+    rev = (gtrxl.checkout_commit() or "unknown").split("+")[0]
     dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "gtrxl.py"],
                            capture_output=True, text=True).stdout.strip()
     return rev + ("+modified" if dirty else "")
