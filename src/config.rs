@@ -249,6 +249,8 @@ pub const MAX_PLANNER_SIMULATIONS: usize = 1_000_000;
 
 /// Largest `agent.planner.max_ms`: the time one decision's search may take.
 pub const MAX_PLANNER_MS: u64 = 60_000;
+/// Upper bound on `agent.planner.ramp_margin_mw` (a whole large grid's ramp capacity per step).
+pub const MAX_RAMP_MARGIN_MW: f64 = 10_000.0;
 
 /// Highest `daemon.realtime_priority`: the highest `SCHED_FIFO` priority Linux accepts.
 pub const MAX_REALTIME_PRIORITY: u32 = 99;
@@ -348,6 +350,14 @@ impl Config {
             anyhow::bail!(
                 "agent.planner.preventive_margin must be a rho difference between 0 and 1, got {}",
                 pl.preventive_margin
+            );
+        }
+        if !(pl.ramp_margin_mw.is_finite()
+            && (0.0..=MAX_RAMP_MARGIN_MW).contains(&pl.ramp_margin_mw))
+        {
+            anyhow::bail!(
+                "agent.planner.ramp_margin_mw must be MW between 0 and {MAX_RAMP_MARGIN_MW}, got {}",
+                pl.ramp_margin_mw
             );
         }
         in_range(
@@ -543,6 +553,14 @@ mod tests {
             (
                 "[agent.planner]\npreventive_margin = 1.5\n",
                 "agent.planner.preventive_margin",
+            ),
+            (
+                "[agent.planner]\nramp_margin_mw = -1.0\n",
+                "agent.planner.ramp_margin_mw",
+            ),
+            (
+                "[agent.planner]\nramp_margin_mw = inf\n",
+                "agent.planner.ramp_margin_mw",
             ),
             (
                 "[agent.planner]\nmax_simulations = 0\n",

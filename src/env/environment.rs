@@ -140,6 +140,9 @@ pub struct StepInfo {
     pub opponent_attack_started: bool,
     /// Every line attacked this step (several only with the multi-area opponent).
     pub opponent_attacks: Vec<Attack>,
+    /// MW between this step's generator balancing and infeasibility
+    /// (`DispatchState::ramp_slack_mw`); None when there was nothing to balance.
+    pub ramp_slack_mw: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]

@@ -51,6 +51,11 @@ pub struct DispatchState {
     /// (grid2op's `_sum_curtailment_mw_prev` / `_sum_curtailment_mw`).
     sum_curtailment_prev: f64,
     sum_curtailment: f64,
+    /// How far the last `balance` was from infeasible: MW left between the generators' change
+    /// (the chronic's increments and what storage and curtailment hand them) and the nearer of
+    /// the ramp and Pmin/Pmax bounds of the generators that absorbed it; None when it had
+    /// nothing to balance (or was infeasible).
+    pub ramp_slack_mw: Option<f64>,
 }
 
 clone_reusing!(DispatchState {
@@ -67,6 +72,7 @@ clone_reusing!(DispatchState {
     curtailed_mw,
     sum_curtailment_prev,
     sum_curtailment,
+    ramp_slack_mw,
 });
 
 #[derive(Debug, PartialEq)]
@@ -107,6 +113,7 @@ impl DispatchState {
             curtailed_mw: vec![0.0; n_gen],
             sum_curtailment_prev: 0.0,
             sum_curtailment: 0.0,
+            ramp_slack_mw: None,
         }
     }
 
@@ -339,6 +346,7 @@ impl DispatchState {
             .fold(0.0, f64::max);
         let contributions = self.contributions();
         let compensate: f64 = contributions.iter().sum();
+        self.ramp_slack_mw = None;
         if sum_actual.abs() < TOL && max_gap < TOL && contributions.iter().all(|c| c.abs() < TOL) {
             self.prev_new_p.copy_from_slice(new_p);
             return DispatchOutcome::Ok;
@@ -351,7 +359,7 @@ impl DispatchState {
                     || self.actual[g].abs() >= 1e-7
                     || self.target[g] != self.actual[g])
         };
-        let feasible = |set: &[usize]| {
+        let slack = |set: &[usize]| {
             let s: f64 = set.iter().map(|&g| incr[g]).sum::<f64>() + compensate;
             let up: f64 = set
                 .iter()
@@ -367,17 +375,26 @@ impl DispatchState {
                         .max(-gens[g].max_ramp_down)
                 })
                 .sum();
-            s <= up && s >= down
+            // NaN when any bound is (never feasible, as `s <= up && s >= down` would say).
+            let (above, below) = (up - s, s - down);
+            if above.is_nan() || below.is_nan() {
+                f64::NAN
+            } else {
+                above.min(below)
+            }
         };
         let mut set: Vec<usize> = (0..n).filter(|&g| participates(g)).collect();
-        if !feasible(&set) {
+        let mut margin = slack(&set);
+        if margin.is_nan() || margin < 0.0 {
             set = (0..n).filter(|&g| dispatchable(g)).collect();
-            if !feasible(&set) {
+            margin = slack(&set);
+            if margin.is_nan() || margin < 0.0 {
                 return DispatchOutcome::Infeasible(
                     "no redispatch balances the chronic ramps".into(),
                 );
             }
         }
+        self.ramp_slack_mw = Some(margin);
         if set.is_empty() {
             self.prev_new_p.copy_from_slice(new_p);
             return DispatchOutcome::Ok;
@@ -590,5 +607,58 @@ mod tests {
             (x[1] + 1.950025).abs() < 1e-6 && (x[2] + 2.950025).abs() < 1e-6,
             "{x:?}"
         );
+    }
+
+    fn thermal(pmax_mw: f64, ramp: f64) -> GenCharacteristics {
+        GenCharacteristics {
+            name: String::new(),
+            kind: "thermal".into(),
+            pmin_mw: 0.0,
+            pmax_mw,
+            max_ramp_up: ramp,
+            max_ramp_down: ramp,
+            min_up_time: 0.0,
+            min_down_time: 0.0,
+            marginal_cost: 0.0,
+            startup_cost: 0.0,
+            shutdown_cost: 0.0,
+        }
+    }
+
+    /// Two thermal units at 50 MW with ramps of 5 MW, +2 / −2 MW of a +3 / −3 MW redispatch: the
+    /// chronic asking them for 7 MW more leaves 10 − 7 = 3 MW of ramp (by hand: up to
+    /// min(100 − 52, 5) + min(100 − 48, 5) = 10, down to −10); 11 MW more is infeasible, and a
+    /// state with nothing to balance has no slack to report.
+    #[test]
+    fn the_ramp_slack_is_the_distance_to_infeasible() {
+        let gens = [thermal(100.0, 5.0), thermal(100.0, 5.0)];
+        let mut solved = SolvedSplits::default();
+        let start = |state: &mut DispatchState| {
+            state.prev_new_p = vec![50.0, 50.0];
+            state.actual = vec![2.0, -2.0];
+            state.target = vec![3.0, -3.0];
+            state.already_modified = vec![true, true];
+        };
+        let mut state = DispatchState::new(2, &[]);
+        start(&mut state);
+        assert_eq!(
+            state.balance(&[53.0, 54.0], &gens, &mut solved),
+            DispatchOutcome::Ok
+        );
+        let slack = state.ramp_slack_mw.expect("a slack");
+        assert!((slack - 3.0).abs() < 1e-9, "{slack}");
+        let mut state = DispatchState::new(2, &[]);
+        start(&mut state);
+        assert!(matches!(
+            state.balance(&[55.0, 56.0], &gens, &mut solved),
+            DispatchOutcome::Infeasible(_)
+        ));
+        assert_eq!(state.ramp_slack_mw, None);
+        let mut idle = DispatchState::new(2, &[]);
+        assert_eq!(
+            idle.balance(&[60.0, 60.0], &gens, &mut solved),
+            DispatchOutcome::Ok
+        );
+        assert_eq!(idle.ramp_slack_mw, None);
     }
 }

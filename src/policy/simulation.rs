@@ -40,6 +40,8 @@ pub enum SimSummary {
         exception: String,
         /// Attackable lines exposed in the predicted state (topological check), when weighed.
         exposed: u32,
+        /// MW the predicted step's generator balancing was from infeasible (`StepInfo`).
+        ramp_slack_mw: Option<f64>,
     },
 }
 
@@ -92,6 +94,7 @@ pub fn simulate_key(
                 ambiguous: r.info.is_ambiguous,
                 exception: r.info.exception.join("; "),
                 exposed,
+                ramp_slack_mw: r.info.ramp_slack_mw,
             };
             env.recycle(r);
             summary

@@ -416,6 +416,7 @@ impl Env {
         {
             game_over = Some(format!("ImpossibleRedispatching: {msg}"));
         }
+        info.ramp_slack_mw = self.dispatch.ramp_slack_mw;
         self.set_injections(row);
         (screened, game_over)
     }

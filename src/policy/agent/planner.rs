@@ -53,6 +53,11 @@ pub struct PlannerOptions {
     /// by more bus splits and redispatch steps, which only the searches simulate. A start-up
     /// error on a grid without one.
     pub wide_table: bool,
+    /// A candidate whose simulated step balances the generators with fewer MW than this to
+    /// spare before their ramps or limits ranks after the ones with more, just below overload:
+    /// the simulation runs on the telemetry's forecast, and a forecast error that size makes
+    /// the real step's balancing infeasible, a game over (0: off).
+    pub ramp_margin_mw: f64,
 }
 
 impl Default for PlannerOptions {
@@ -67,6 +72,7 @@ impl Default for PlannerOptions {
             lookahead_depth: 1,
             beam_width: 3,
             wide_table: false,
+            ramp_margin_mw: 0.0,
         }
     }
 }
@@ -105,6 +111,16 @@ impl Agent {
     /// Whether the planner decides: a model under the guard with `agent.planner.enabled`.
     pub(super) fn planning(&self) -> bool {
         self.opts.guard && self.opts.planner.enabled && matches!(self.brain, Brain::Model(_))
+    }
+
+    /// The balancing margin candidates are ranked by: the planner's `ramp_margin_mw` while it
+    /// decides, else 0 (no candidate is tight).
+    pub(super) fn ramp_margin_mw(&self) -> f64 {
+        if self.planning() {
+            self.opts.planner.ramp_margin_mw
+        } else {
+            0.0
+        }
     }
 
     /// Whether the decision has run past its `max_ms`.

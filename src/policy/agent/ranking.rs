@@ -1,6 +1,6 @@
 //! Candidate ranking: what a simulated candidate scores (`Outcome`, from its `SimSummary`), the
-//! order the guard takes them in (`rank`: no game over, then no overload, then the fewest exposed
-//! attackable lines, then the lowest simulated max rho, then the policy's preference), the
+//! order the guard takes them in (`rank`: no game over, then no overload, then no balancing tight
+//! on ramps, then the fewest exposed attackable lines, then the lowest simulated max rho, then the policy's preference), the
 //! policy's probabilities over the legal actions (`masked_softmax`), and the attack exposure the
 //! ranking weighs: the topological check of `policy::exposure`, or under `attack_n1` the
 //! simulated loss of each attackable line, counted only as far as a candidate can still come
@@ -32,11 +32,21 @@ pub struct Outcome {
     /// The planner's worst case: the highest max rho over the simulated outages of the attackable
     /// lines (`f64::INFINITY` when one ends the game); 0 when they were not scored this way.
     pub worst_rho: f64,
+    /// The predicted step balanced its generators with less than the planner's
+    /// `ramp_margin_mw` to spare: an error in the forecast it was simulated on may make the real
+    /// step's balancing infeasible (grid2op's ImpossibleRedispatching, a game over).
+    pub ramp_tight: bool,
     pub exception: String,
 }
 
-/// A candidate's outcome from its simulation.
-pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Outcome {
+/// A candidate's outcome from its simulation; `ramp_margin_mw` > 0 marks the ones whose balancing
+/// had less than that to spare (0: none).
+pub(super) fn outcome_of(
+    index: usize,
+    probability: f32,
+    sim: SimSummary,
+    ramp_margin_mw: f64,
+) -> Outcome {
     match sim {
         SimSummary::Done {
             max_rho,
@@ -44,6 +54,7 @@ pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Out
             ambiguous,
             mut exception,
             exposed,
+            ramp_slack_mw,
         } => {
             if illegal && exception.is_empty() {
                 exception = "illegal".into();
@@ -58,6 +69,7 @@ pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Out
                 game_over: max_rho.is_none(),
                 exposed,
                 worst_rho: 0.0,
+                ramp_tight: ramp_slack_mw.is_some_and(|s| s < ramp_margin_mw),
                 exception,
             }
         }
@@ -68,6 +80,7 @@ pub(super) fn outcome_of(index: usize, probability: f32, sim: SimSummary) -> Out
             game_over: true,
             exposed: 0,
             worst_rho: 0.0,
+            ramp_tight: false,
             exception: e,
         },
     }
@@ -102,7 +115,8 @@ pub fn masked_softmax(logits: &[f32], mask: &[bool]) -> Vec<f32> {
 /// Candidates (best ranked first) whose attacks are simulated under `attack_n1`.
 const N1_SHORTLIST: usize = 4;
 
-/// Safest first: no game over, then no overload (max rho below 1), then the fewest exposed
+/// Safest first: no game over, then no overload (max rho below 1), then a balancing not tight on
+/// ramps (the planner's `ramp_margin_mw`; none is tight without it), then the fewest exposed
 /// attackable lines, then the lowest worst case over their outages (the planner's; 0 for all
 /// candidates otherwise), then lowest simulated max rho, then the policy's preference.
 pub(super) fn rank(outcomes: &mut [Outcome]) {
@@ -110,6 +124,7 @@ pub(super) fn rank(outcomes: &mut [Outcome]) {
         a.game_over
             .cmp(&b.game_over)
             .then((a.max_rho >= 1.0).cmp(&(b.max_rho >= 1.0)))
+            .then(a.ramp_tight.cmp(&b.ramp_tight))
             .then(a.exposed.cmp(&b.exposed))
             .then(a.worst_rho.total_cmp(&b.worst_rho))
             .then(a.max_rho.total_cmp(&b.max_rho))
@@ -363,12 +378,39 @@ mod tests {
             game_over: false,
             exposed,
             worst_rho: 0.0,
+            ramp_tight: false,
             exception: String::new(),
         }
     }
 
     /// Stopped counts pick the same first candidate as full counts, with and without a ceiling,
     /// whatever value a stopped count returns in [stop, full]: random cases from a fixed LCG.
+    /// A balancing tight on ramps comes after a safe one, however low its rho and exposure, and
+    /// before an overload; only a positive margin marks a simulated slack as tight.
+    #[test]
+    fn tight_ramps_rank_between_safe_and_overloaded() {
+        let tight = Outcome {
+            ramp_tight: true,
+            ..outcome(1, 0, 0.2)
+        };
+        let mut outcomes = vec![outcome(2, 0, 1.2), tight, outcome(3, 3, 0.95)];
+        rank(&mut outcomes);
+        let order: Vec<usize> = outcomes.iter().map(|o| o.index).collect();
+        assert_eq!(order, [3, 1, 2]);
+        let done = |slack| SimSummary::Done {
+            max_rho: Some(0.5),
+            illegal: false,
+            ambiguous: false,
+            exception: String::new(),
+            exposed: 0,
+            ramp_slack_mw: slack,
+        };
+        assert!(outcome_of(0, 0.0, done(Some(19.9)), 20.0).ramp_tight);
+        assert!(!outcome_of(0, 0.0, done(Some(20.0)), 20.0).ramp_tight);
+        assert!(!outcome_of(0, 0.0, done(None), 20.0).ramp_tight);
+        assert!(!outcome_of(0, 0.0, done(Some(0.0)), 0.0).ramp_tight);
+    }
+
     #[test]
     fn stopped_exposure_counts_rank_the_same_candidate_first() {
         let mut state: u64 = 0x9E37_79B9_7F4A_7C15;

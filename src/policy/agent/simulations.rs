@@ -138,7 +138,7 @@ impl Agent {
                     Some(p) => here.swap_remove(p).1,
                     None => self.simulation(key(index)),
                 };
-                outcome_of(index, probability, summary)
+                outcome_of(index, probability, summary, self.ramp_margin_mw())
             })
             .collect()
     }
