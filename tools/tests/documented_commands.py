@@ -73,6 +73,20 @@ COMMANDS = {
     "--epochs 239 --run-dir runs/adaptive_adv_planner --out models/adversary_adaptive.onnx":
         ("skip", "the same script against the guarded protagonist (its game: tools/tests/test_adversary_guarded.py; "
                  "an untracked dataset and its command: tools/tests/test_adversary_smoke.py)"),
+    f"{P} tools/train/ppo_adversary.py --protagonist models/adv_tppo_small.int8.onnx --protagonist-guard true "
+    "--protagonist-config config/guard.toml --dataset /tmp/gen/rte_case14_realistic "
+    "--dataset-command \"gridsentry scenarios --dataset data/rte_case14_realistic --generate 180 --length 864 "
+    "--out /tmp/gen/rte_case14_realistic --seed 0\" "
+    "--num-envs 4 --num-steps 64 --threads 1 --seed 1 --eval-split test --eval-episodes 30 "
+    "--epochs 239 --run-dir runs/adaptive_adv_guard --out models/adversary_adaptive_guard.onnx":
+        ("skip", "the line above with the guard's config instead of the planner's"),
+    f"{P} tools/train/ppo_adversary.py --protagonist models/adv_tppo_planner_ft.onnx "
+    "--dataset /tmp/gen/rte_case14_realistic "
+    "--dataset-command \"gridsentry scenarios --dataset data/rte_case14_realistic --generate 180 --length 864 "
+    "--out /tmp/gen/rte_case14_realistic --seed 0\" "
+    "--num-envs 4 --num-steps 64 --threads 1 --seed 1 --eval-split test --eval-episodes 30 "
+    "--epochs 239 --run-dir runs/adaptive_adv_policy --out models/adversary_adaptive_policy.onnx":
+        ("skip", "the same script against an unguarded protagonist, as the adversary_train line runs"),
     f"{P} tools/train/ppo.py --epochs 2000 --init-from models/ppo.onnx --out models/adv_ppo.onnx "
     "--adversary none,random,models/adversary_train.onnx --adversary-weights 1,1,1 "
     "--eval-adversaries none,random,models/adversary_test.onnx --force":
@@ -256,6 +270,16 @@ COMMANDS = {
     "--margins 0,0.05,0.10,0.15 --out docs/results/generated --force --verify 30 --verify-grid2op 30 --pairs 3":
         ("run", f"{P} tools/attack_bound.py --dataset {{tmp}}/gen/rte_case14_realistic --episodes 1 "
                 "--margins 0,0.15 --out {tmp}/bound --verify 1 --verify-grid2op 1 --pairs 1"),
+    f"{P} tools/attack_matrix.py --dataset /tmp/gen/rte_case14_realistic "
+    "--agents \"planner=models/adv_tppo_small.int8.onnx --guard --config config/planner.toml\" "
+    "\"guard=models/adv_tppo_small.int8.onnx --guard --config config/guard.toml\" "
+    "\"policy=models/adv_tppo_planner_ft.onnx\" \"DoNothing=do-nothing\" "
+    "--attackers models/adversary_test.onnx models/adversary_adaptive.onnx "
+    "models/adversary_adaptive_guard.onnx models/adversary_adaptive_policy.onnx "
+    "--json docs/results/generated/attack_matrix.json":
+        ("run", f"{P} tools/attack_matrix.py --dataset {{tmp}}/gen/rte_case14_realistic --agents DoNothing=do-nothing "
+                "--attackers models/adversary_test.onnx models/adversary_adaptive_guard.onnx --episodes 1 "
+                "--json {tmp}/matrix.json"),
     # tools/train/README.md: imitate_greedy
     f"{BIN} scenarios --dataset data/l2rpn_wcci_2022_dev --generate 100 --length 2016 --method days "
     "--forecast-error --seed 0 --out runs/scenarios/week-csv/l2rpn_wcci_2022_dev":
@@ -296,6 +320,7 @@ ORDER = [
     "tools/eval_table.py",
     "tools/grid2op_table.py",
     "tools/attack_bound.py",
+    "tools/attack_matrix.py",
     "--out {tmp}/week/l2rpn_neurips_2020_track1",
     "--out {tmp}/week/l2rpn_wcci_2022_dev",
     "week/l2rpn_neurips_2020_track1 --length 2016 --split test",
