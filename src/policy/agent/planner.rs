@@ -9,7 +9,9 @@
 //! simulations the decision asked for, and `max_ms`): the decision then takes the best candidate
 //! scored so far and says so (`Reason::BudgetExhausted`). On a safe grid that is not exposed, a
 //! split substation is merged back onto busbar 1 when the simulation says that does no harm
-//! (`recover_reference`). With `lookahead_depth` > 1, a critical state's best candidates are
+//! (`recover_reference`). With `ramp_margin_mw` > 0, a candidate whose simulated step balances the
+//! generators with less than that to spare ranks after the others (`ranking::rank`). With
+//! `lookahead_depth` > 1, a critical state's best candidates are
 //! followed over the next steps (`lookahead`); with `wide_table`, the searches run over the
 //! grid's wider planner's table (`env::stored_tables`). Contract: with `max_ms` not reached, the decisions are a pure function
 //! of the telemetry (and of the decisions before, through the history ring), the same with and
