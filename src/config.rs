@@ -563,6 +563,14 @@ mod tests {
                 "agent.planner.ramp_margin_mw",
             ),
             (
+                "[agent.planner]\nramp_margin_mw = nan\n",
+                "agent.planner.ramp_margin_mw",
+            ),
+            (
+                "[agent.planner]\nramp_margin_mw = 10000.5\n",
+                "agent.planner.ramp_margin_mw",
+            ),
+            (
                 "[agent.planner]\nmax_simulations = 0\n",
                 "agent.planner.max_simulations",
             ),
@@ -664,7 +672,8 @@ mod tests {
         assert!(Config::parse(ok).is_ok());
         // The planner's bounds themselves are accepted.
         let bounds = "[agent.planner]\nenabled = true\ncritical_rho = 10.0\npreventive_margin = 0.0\n\
-                      max_simulations = 1000000\nmax_ms = 1\nlookahead_depth = 6\nbeam_width = 16\n";
+                      max_simulations = 1000000\nmax_ms = 1\nlookahead_depth = 6\nbeam_width = 16\n\
+                      ramp_margin_mw = 10000.0\n";
         assert!(Config::parse(bounds).is_ok());
         let bounds = "[agent.planner]\ncritical_rho = 1e-9\npreventive_margin = 1.0\n\
                       max_simulations = 1\nmax_ms = 60000\nlookahead_depth = 1\nbeam_width = 1\n";

@@ -10,19 +10,20 @@ use serde_json::Value;
 use common::{assert_refused, gridsentry, json_of_stdout};
 
 fn eval_rows(extra: &[&str]) -> Vec<Value> {
+    eval_rows_of(&["--agent", "reconnect", "--length", "200"], extra)
+}
+
+fn eval_rows_of(agent: &[&str], extra: &[&str]) -> Vec<Value> {
     let mut args = vec![
         "eval",
-        "--agent",
-        "reconnect",
         "--adversary",
         "random",
-        "--length",
-        "200",
         "--seed",
         "7",
         "--json",
         "--quiet",
     ];
+    args.extend_from_slice(agent);
     args.extend_from_slice(extra);
     let out = gridsentry(&args);
     common::assert_ran(&out, "eval");
@@ -44,6 +45,24 @@ fn shards_give_the_rows_of_the_whole_run() {
         .map(|r| r["attack_log"].as_array().map_or(0, Vec::len))
         .sum();
     assert!(attacked > 0, "the random adversary attacked in no episode");
+}
+
+/// The daemon's default (the shipped model under the guard with the planner): its history ring,
+/// simulations and caches start afresh with each episode, so a shard decides as the whole run.
+#[test]
+fn planner_shards_give_the_rows_of_the_whole_run() {
+    let planner = [
+        "--agent",
+        "models/adv_tppo_small.int8.onnx",
+        "--guard",
+        "--config",
+        "config/planner.toml",
+        "--length",
+        "60",
+    ];
+    let whole = eval_rows_of(&planner, &["--episodes", "2"]);
+    let second = eval_rows_of(&planner, &["--first-episode", "1", "--episodes", "1"]);
+    assert_eq!(second.as_slice(), &whole[1..]);
 }
 
 #[test]

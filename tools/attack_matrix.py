@@ -61,13 +61,20 @@ def trained_against(attacker: str) -> dict | None:
             "config": settings.get("protagonist_config") if guard else None}
 
 
+def same_file(a: str | None, b: str | None) -> bool:
+    """Two paths as the CLI reads them (relative ones from the repository root)."""
+    if a is None or b is None:
+        return a is b
+    return (ROOT / a).resolve() == (ROOT / b).resolve()
+
+
 def is_own(protagonist: dict | None, agent: str, flags: list[str]) -> bool:
-    if protagonist is None or pathlib.Path(protagonist["agent"]) != pathlib.Path(agent):
+    if protagonist is None or not same_file(protagonist["agent"], agent):
         return False
     guard = "--guard" in flags
     if guard != protagonist["guard"]:
         return False
-    return not guard or flag_value(flags, "--config") == protagonist["config"]
+    return not guard or same_file(flag_value(flags, "--config"), protagonist["config"])
 
 
 def paired(ref: dict, other: dict) -> dict:

@@ -339,6 +339,19 @@ impl DispatchState {
         gens: &[GenCharacteristics],
         solved: &mut SolvedSplits,
     ) -> DispatchOutcome {
+        let outcome = self.balance_within_ramps(new_p, gens, solved);
+        if matches!(outcome, DispatchOutcome::Infeasible(_)) {
+            self.ramp_slack_mw = None;
+        }
+        outcome
+    }
+
+    fn balance_within_ramps(
+        &mut self,
+        new_p: &[f64],
+        gens: &[GenCharacteristics],
+        solved: &mut SolvedSplits,
+    ) -> DispatchOutcome {
         let n = new_p.len();
         let sum_actual: f64 = self.actual.iter().sum();
         let max_gap = (0..n)
@@ -359,7 +372,7 @@ impl DispatchState {
                     || self.actual[g].abs() >= 1e-7
                     || self.target[g] != self.actual[g])
         };
-        let slack = |set: &[usize]| {
+        let bounds = |set: &[usize]| {
             let s: f64 = set.iter().map(|&g| incr[g]).sum::<f64>() + compensate;
             let up: f64 = set
                 .iter()
@@ -375,26 +388,22 @@ impl DispatchState {
                         .max(-gens[g].max_ramp_down)
                 })
                 .sum();
-            // NaN when any bound is (never feasible, as `s <= up && s >= down` would say).
-            let (above, below) = (up - s, s - down);
-            if above.is_nan() || below.is_nan() {
-                f64::NAN
-            } else {
-                above.min(below)
-            }
+            (s, up, down)
         };
+        let feasible = |(s, up, down): (f64, f64, f64)| s <= up && s >= down;
         let mut set: Vec<usize> = (0..n).filter(|&g| participates(g)).collect();
-        let mut margin = slack(&set);
-        if margin.is_nan() || margin < 0.0 {
+        let mut found = bounds(&set);
+        if !feasible(found) {
             set = (0..n).filter(|&g| dispatchable(g)).collect();
-            margin = slack(&set);
-            if margin.is_nan() || margin < 0.0 {
+            found = bounds(&set);
+            if !feasible(found) {
                 return DispatchOutcome::Infeasible(
                     "no redispatch balances the chronic ramps".into(),
                 );
             }
         }
-        self.ramp_slack_mw = Some(margin);
+        let (total, up, down) = found;
+        self.ramp_slack_mw = Some((up - total).min(total - down));
         if set.is_empty() {
             self.prev_new_p.copy_from_slice(new_p);
             return DispatchOutcome::Ok;
@@ -627,7 +636,8 @@ mod tests {
 
     /// Two thermal units at 50 MW with ramps of 5 MW, +2 / −2 MW of a +3 / −3 MW redispatch: the
     /// chronic asking them for 7 MW more leaves 10 − 7 = 3 MW of ramp (by hand: up to
-    /// min(100 − 52, 5) + min(100 − 48, 5) = 10, down to −10); 11 MW more is infeasible, and a
+    /// min(100 − 52, 5) + min(100 − 48, 5) = 10, down to −10); 10 MW more leaves exactly 0, 11 MW
+    /// more is infeasible, and a
     /// state with nothing to balance has no slack to report.
     #[test]
     fn the_ramp_slack_is_the_distance_to_infeasible() {
@@ -647,6 +657,13 @@ mod tests {
         );
         let slack = state.ramp_slack_mw.expect("a slack");
         assert!((slack - 3.0).abs() < 1e-9, "{slack}");
+        let mut state = DispatchState::new(2, &[]);
+        start(&mut state);
+        assert_eq!(
+            state.balance(&[55.0, 55.0], &gens, &mut solved),
+            DispatchOutcome::Ok
+        );
+        assert_eq!(state.ramp_slack_mw, Some(0.0));
         let mut state = DispatchState::new(2, &[]);
         start(&mut state);
         assert!(matches!(

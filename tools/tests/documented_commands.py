@@ -276,7 +276,7 @@ COMMANDS = {
     "\"policy=models/adv_tppo_planner_ft.onnx\" \"DoNothing=do-nothing\" "
     "--attackers models/adversary_test.onnx models/adversary_adaptive.onnx "
     "models/adversary_adaptive_guard.onnx models/adversary_adaptive_policy.onnx "
-    "--json docs/results/generated/attack_matrix.json":
+    "--json docs/results/generated/attack_matrix.json > docs/results/generated/attack_matrix.md":
         ("run", f"{P} tools/attack_matrix.py --dataset {{tmp}}/gen/rte_case14_realistic --agents DoNothing=do-nothing "
                 "--attackers models/adversary_test.onnx models/adversary_adaptive_guard.onnx --episodes 1 "
                 "--json {tmp}/matrix.json"),

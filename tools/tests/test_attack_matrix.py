@@ -31,6 +31,14 @@ def test_the_trained_against_agent_is_marked_from_the_card():
     assert attack_matrix.is_own(unguarded, "models/adv_ppo.onnx", [])
     assert not attack_matrix.is_own(unguarded, "models/adv_ppo.onnx", ["--guard"])
     assert attack_matrix.trained_against("random") is None
+    guard = attack_matrix.trained_against("models/adversary_adaptive_guard.onnx")
+    assert attack_matrix.is_own(guard, "./models/adv_tppo_small.int8.onnx",
+                                ["--guard", "--config", str(ROOT / "config/guard.toml")])
+    assert not attack_matrix.is_own(guard, "models/adv_tppo_small.int8.onnx",
+                                    ["--guard", "--config", "config/planner.toml"])
+    policy = attack_matrix.trained_against("models/adversary_adaptive_policy.onnx")
+    assert policy == {"agent": "models/adv_tppo_planner_ft.onnx", "guard": False, "config": None}
+    assert attack_matrix.is_own(policy, "models/adv_tppo_planner_ft.onnx", [])
 
 
 def test_paired_difference_matches_statistics():

@@ -657,10 +657,12 @@ def checkout_commit() -> str | None:
         head = git("rev-parse", "--short", "HEAD")
         if head.returncode != 0:
             return None
-        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+        status = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.TimeoutExpired):
         return None
-    return head.stdout.strip() + ("+dirty" if dirty else "")
+    if status.returncode != 0:
+        return head.stdout.strip() + "+unknown-status"
+    return head.stdout.strip() + ("+dirty" if status.stdout.strip() else "")
 
 
 def write_card(onnx_path, *, metadata: dict, policy: nn.Module, data: dict, settings: dict,

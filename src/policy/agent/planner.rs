@@ -56,9 +56,11 @@ pub struct PlannerOptions {
     /// error on a grid without one.
     pub wide_table: bool,
     /// A candidate whose simulated step balances the generators with fewer MW than this to
-    /// spare before their ramps or limits ranks after the ones with more, just below overload:
-    /// the simulation runs on the telemetry's forecast, and a forecast error that size makes
-    /// the real step's balancing infeasible, a game over (0: off).
+    /// spare before their ramps or limits ranks after the ones with more, just below overload
+    /// (in `ranking::rank` only: the full-table escalation, the preventive comparison and the
+    /// look-ahead's order do not weigh it): the simulation runs on the telemetry's forecast,
+    /// and a forecast error that size can make the real step's balancing infeasible, a game
+    /// over (0: off).
     pub ramp_margin_mw: f64,
 }
 

@@ -383,8 +383,6 @@ mod tests {
         }
     }
 
-    /// Stopped counts pick the same first candidate as full counts, with and without a ceiling,
-    /// whatever value a stopped count returns in [stop, full]: random cases from a fixed LCG.
     /// A balancing tight on ramps comes after a safe one, however low its rho and exposure, and
     /// before an overload; only a positive margin marks a simulated slack as tight.
     #[test]
@@ -411,6 +409,8 @@ mod tests {
         assert!(!outcome_of(0, 0.0, done(Some(0.0)), 0.0).ramp_tight);
     }
 
+    /// Stopped counts pick the same first candidate as full counts, with and without a ceiling,
+    /// whatever value a stopped count returns in [stop, full]: random cases from a fixed LCG.
     #[test]
     fn stopped_exposure_counts_rank_the_same_candidate_first() {
         let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
