@@ -20,15 +20,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import pathlib
 import shlex
-import statistics
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
 import eval_table  # noqa: E402
+import paired_eval  # noqa: E402
 
 
 def parse_agent(text: str) -> tuple[str, str, list[str]]:
@@ -50,10 +49,10 @@ def flag_value(flags: list[str], flag: str) -> str | None:
 
 def trained_against(attacker: str) -> dict | None:
     """The protagonist an attacker's card says it was trained against, None without a card."""
-    card = pathlib.Path(attacker).with_suffix(".json")
-    if not (ROOT / card).exists() and not card.exists():
+    card = (ROOT / attacker).with_suffix(".json")
+    if not card.exists():
         return None
-    settings = json.loads((card if card.exists() else ROOT / card).read_text()).get("settings", {})
+    settings = json.loads(card.read_text()).get("settings", {})
     if "protagonist" not in settings:
         return None
     guard = bool(settings.get("protagonist_guard", False))
@@ -81,10 +80,8 @@ def paired(ref: dict, other: dict) -> dict:
     """(other − ref) over the episodes both ran, with its standard error."""
     if ref.keys() != other.keys():
         raise SystemExit("the two cells ran different episodes")
-    d = [other[k] - ref[k] for k in ref]
-    se = statistics.stdev(d) / math.sqrt(len(d)) if len(d) > 1 else float("nan")
-    return {"diff": statistics.fmean(d), "diff_se": se, "longer": sum(x > 0 for x in d),
-            "shorter": sum(x < 0 for x in d)}
+    p = paired_eval.paired_difference([ref[k] for k in ref], [other[k] for k in ref])
+    return {"diff": p["diff"], "diff_se": p["diff_se"], "longer": p["better"], "shorter": p["worse"]}
 
 
 def main(argv=None):
@@ -109,7 +106,7 @@ def main(argv=None):
     if reference not in a.attackers:
         raise SystemExit(f"--reference {reference!r} is not one of --attackers")
     for path in a.attackers:
-        if path.endswith(".onnx") and not (pathlib.Path(path).exists() or (ROOT / path).exists()):
+        if path.endswith(".onnx") and not (ROOT / path).exists():
             raise SystemExit(f"--attackers: {path} not found")
     protagonists = {p: trained_against(p) for p in a.attackers}
     calls = [(a.dataset, agent, flags, attacker, a.episodes, a.seed)

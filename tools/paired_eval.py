@@ -52,6 +52,15 @@ def stats(xs: list[float]) -> tuple[float, float]:
     return statistics.fmean(xs), statistics.pstdev(xs)
 
 
+def paired_difference(a_steps: list[float], b_steps: list[float]) -> dict:
+    """B − A run by run: the mean difference, its standard error (nan for one run) and how many
+    runs B survives longer, shorter, or as long."""
+    d = [b - x for x, b in zip(a_steps, b_steps)]
+    se = statistics.stdev(d) / math.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return {"diff": statistics.fmean(d), "diff_se": se, "better": sum(x > 0 for x in d),
+            "worse": sum(x < 0 for x in d), "same": sum(x == 0 for x in d)}
+
+
 def compare(runs_a: list[dict], runs_b: list[dict]) -> dict:
     a_steps, b_steps = [], []
     for ra, rb in zip(runs_a, runs_b):
@@ -60,12 +69,7 @@ def compare(runs_a: list[dict], runs_b: list[dict]) -> dict:
         for k in ra["steps"]:
             a_steps.append(ra["steps"][k])
             b_steps.append(rb["steps"][k])
-    d = [b - x for x, b in zip(a_steps, b_steps)]
-    n = len(d)
-    mean_d = statistics.fmean(d)
-    se = statistics.stdev(d) / math.sqrt(n) if n > 1 else float("nan")
-    return {"runs": n, "a": stats(a_steps), "b": stats(b_steps), "diff": mean_d, "diff_se": se,
-            "better": sum(x > 0 for x in d), "worse": sum(x < 0 for x in d), "same": sum(x == 0 for x in d),
+    return {"runs": len(a_steps), "a": stats(a_steps), "b": stats(b_steps), **paired_difference(a_steps, b_steps),
             "simulations_a": sum(r["simulations"] for r in runs_a),
             "simulations_b": sum(r["simulations"] for r in runs_b)}
 

@@ -637,8 +637,7 @@ mod tests {
     /// Two thermal units at 50 MW with ramps of 5 MW, +2 / −2 MW of a +3 / −3 MW redispatch: the
     /// chronic asking them for 7 MW more leaves 10 − 7 = 3 MW of ramp (by hand: up to
     /// min(100 − 52, 5) + min(100 − 48, 5) = 10, down to −10); 10 MW more leaves exactly 0, 11 MW
-    /// more is infeasible, and a
-    /// state with nothing to balance has no slack to report.
+    /// more is infeasible, and a state with nothing to balance has no slack to report.
     #[test]
     fn the_ramp_slack_is_the_distance_to_infeasible() {
         let gens = [thermal(100.0, 5.0), thermal(100.0, 5.0)];

@@ -1,11 +1,12 @@
 //! Candidate ranking: what a simulated candidate scores (`Outcome`, from its `SimSummary`), the
 //! order the guard takes them in (`rank`: no game over, then no overload, then no balancing tight
-//! on ramps, then the fewest exposed attackable lines, then the lowest simulated max rho, then the policy's preference), the
-//! policy's probabilities over the legal actions (`masked_softmax`), and the attack exposure the
-//! ranking weighs: the topological check of `policy::exposure`, or under `attack_n1` the
-//! simulated loss of each attackable line, counted only as far as a candidate can still come
-//! first (`simulate_outages`, `bounded_counts`). The candidates that can remove an exposure
-//! (`add_remedies`) and the best harmless reconnection (`best_reconnection`) are chosen here too.
+//! on ramps, then the fewest exposed attackable lines, then the lowest simulated max rho, then
+//! the policy's preference), the policy's probabilities over the legal actions
+//! (`masked_softmax`), and the attack exposure the ranking weighs: the topological check of
+//! `policy::exposure`, or under `attack_n1` the simulated loss of each attackable line, counted
+//! only as far as a candidate can still come first (`simulate_outages`, `bounded_counts`). The
+//! candidates that can remove an exposure (`add_remedies`) and the best harmless reconnection
+//! (`best_reconnection`) are chosen here too.
 //! Contract: a stopped count ranks the same candidate first as a full count, held by the unit
 //! test `stopped_exposure_counts_rank_the_same_candidate_first` below; the exposure check itself
 //! by `tests/policy_exposure.rs`.
