@@ -1,6 +1,10 @@
 #!/usr/bin/env python3
 """Agent-independent upper bounds on survival under the paper's attack model (no agent can do better).
 
+The attacks come at the times `gridsentry eval` makes them (`--schedule`: the paper's, every 20
+steps from step 20, or grid2op's budget and cooldown: steps 20, 288, 576 with eval's 10 steps
+out), read from the Rust opponent through the bindings (`gridsentry.attack_windows`).
+
 An attack on a line L that leaves a load-only substation s with a single line M (s radial) makes M
 carry all of s's load for the attack's duration (L cannot be reconnected meanwhile): no action of
 the action space changes that load (a bus split at s can only cut the load off), and s has no
@@ -41,12 +45,12 @@ with every table action, in gridsentry and inside grid2op + LightSimBackend (`ve
 Usage:
   .venv/bin/python tools/attack_bound.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 \
       [--margins 0,0.05,0.10] [--out DIR] [--verify N] [--verify-grid2op N] [--pairs N] \
-      [--action-table data/tables/rte_case14_realistic.planner.json]
+      [--action-table data/tables/rte_case14_realistic.planner.json] [--schedule grid2op --target 830]
 The bounds themselves hold for any table of unitary bus splits, reconnections and redispatch
 (no such action changes a radial load-only substation's load); --action-table changes the
 actions the replays and the pair search try, i.e. the searched voltage margin at the feed.
-The report goes to DIR/attack_bound.json (default runs/attack_bound, git-ignored; relative to the
-repository); replacing a file git tracks (docs/results/generated/attack_bound.json) needs --force.
+The report goes to DIR/attack_bound.json (attack_bound_grid2op.json for --schedule grid2op; default
+DIR runs/attack_bound, git-ignored; relative to the repository); replacing a file git tracks (docs/results/generated/attack_bound.json) needs --force.
 """
 
 from __future__ import annotations
@@ -67,7 +71,7 @@ sys.path.insert(0, str(REPO / "tools"))
 
 import outputs  # noqa: E402
 
-FIRST, EVERY, DURATION = 20, 20, 10  # the paper's schedule (src/env/opponent.rs)
+DEFAULT_ATTACK_DURATION = 10  # `sim.attack_duration`'s default, which `gridsentry eval` runs with
 ALLOWED_OVERFLOW_STEPS = 2  # NB_TIMESTEP_OVERFLOW_ALLOWED: trips on the 3rd consecutive step
 
 
@@ -254,7 +258,15 @@ def _subsets(items):
     return out
 
 
-def bounds(runs, cases, s, margin, v_max):
+def attack_windows(schedule: str, attack_duration: int, T: int):
+    """(start step, duration) of the attacks of an episode of T steps, from the Rust opponent: the
+    steps the environment attacks at (gridsentry.attack_windows), started before the episode ends."""
+    import gridsentry
+
+    return [(t, d) for t, d in gridsentry.attack_windows(schedule, T, attack_duration) if t < T]
+
+
+def bounds(runs, cases, s, margin, v_max, schedule="paper", attack_duration=DEFAULT_ATTACK_DURATION):
     per_episode = []
     lines = list(cases)
     for run in runs:
@@ -275,9 +287,10 @@ def bounds(runs, cases, s, margin, v_max):
                 return True
             return trip_of(name, start, end) is None
 
-        attack_times = list(range(FIRST, T, EVERY))
-        # per attack time: {line: trip step} of the lethal attacks (the line out for DURATION steps)
-        lethal = [{n: x for n in lines if (x := trip_of(n, t, t + DURATION)) is not None} for t in attack_times]
+        windows = attack_windows(schedule, attack_duration, T)
+        attack_times = [t for t, _ in windows]
+        # per attack time: {line: trip step} of the lethal attacks (the line out for d steps)
+        lethal = [{n: x for n in lines if (x := trip_of(n, t, t + d)) is not None} for t, d in windows]
         # learned: an attacker that never hits a lethal line early keeps it connected, and ends the
         # episode at the first lethal attack (grid2op's survived steps exclude the game-over step)
         learned, first = T, None
@@ -478,7 +491,8 @@ def verify_in_grid2op(dataset, events, s, radial, n_events, table=None):
 
 def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_lines=None,
             verify_events: int = 0, verify_grid2op_events: int = 0, target: float = 600.0,
-            pair_events: int = 0, action_table=None) -> dict:
+            pair_events: int = 0, action_table=None, schedule: str = "paper",
+            attack_duration: int = DEFAULT_ATTACK_DURATION) -> dict:
     """The bounds (and the verification replays) as one JSON-able report."""
     import gridsentry
 
@@ -493,10 +507,12 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
     check_line_model(dataset, s, cases)
     check_feed_measured(s, cases)
     runs = do_nothing_runs(dataset, episodes)
+    windows = attack_windows(schedule, attack_duration, max(r["length"] for r in runs))
     v_max = {c["line"]: float(max(np.nanmax(r["v_or"][:, c["line"]]) for r in runs))
              for cs in cases.values() for c in cs}
     report = {"dataset": dataset, "episodes": len(runs), "attack_lines": attack_lines,
-              "schedule": {"first": FIRST, "every": EVERY, "duration": DURATION},
+              "schedule": {"name": schedule, "attack_duration": attack_duration,
+                           "attack_starts": [t for t, _ in windows]},
               "action_table": str(action_table) if action_table else "the agents' default",
               "radial_cases": {k: [{"sub": c["sub"], "line": s["name_line"][c["line"]], "feed_sub": c["feed"],
                                     "feed_voltage": "generator set-point" if c["feed_gens"]
@@ -505,7 +521,7 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
                                for k, v in cases.items()},
               "margins": {}}
     for m in margins:
-        per = bounds(runs, cases, s, float(m), v_max)
+        per = bounds(runs, cases, s, float(m), v_max, schedule, attack_duration)
         report["margins"][str(float(m))] = {
             "learned_bound_mean": statistics.fmean(e["learned_bound"] for e in per),
             "random_bound_mean": statistics.fmean(e["random_bound"] for e in per),
@@ -515,7 +531,8 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
     report["margin_to_reach"] = {"target": target}
     for which in ("random_bound", "learned_bound"):
         lo, hi = 0.0, 1.0
-        mean = lambda m: statistics.fmean(e[which] for e in bounds(runs, cases, s, m, v_max))  # noqa: E731
+        mean = lambda m: statistics.fmean(  # noqa: E731
+            e[which] for e in bounds(runs, cases, s, m, v_max, schedule, attack_duration))
         if mean(hi) < target:
             report["margin_to_reach"][which] = None
             continue
@@ -555,18 +572,27 @@ def main():
                     help="an action-table JSON file the replays (--verify, --pairs, --verify-grid2op) try "
                          "instead of the agents' default table (e.g. data/tables/rte_case14_realistic.planner.json)")
     ap.add_argument("--target", type=float, default=600.0, help="report the voltage margin each bound needs to reach this")
+    ap.add_argument("--schedule", default="paper", choices=("paper", "grid2op"),
+                    help="the attack schedule, as `gridsentry eval --schedule` runs it")
+    ap.add_argument("--attack-duration", type=int, default=DEFAULT_ATTACK_DURATION,
+                    help="steps an attacked line stays out (eval's sim.attack_duration; default %(default)s)")
     a = ap.parse_args()
-    report_path = REPO / a.out / "attack_bound.json"
+    if a.attack_duration < 1:
+        ap.error("--attack-duration: must be at least 1")
+    name = "attack_bound.json" if a.schedule == "paper" else f"attack_bound_{a.schedule}.json"
+    report_path = REPO / a.out / name
     outputs.check_writable([report_path], a.force)
     report = compute(a.dataset, a.episodes, [float(x) for x in a.margins.split(",")],
                      a.attack_lines.split(",") if a.attack_lines else None, a.verify, a.verify_grid2op,
-                     a.target, a.pairs, a.action_table)
+                     a.target, a.pairs, a.action_table, a.schedule, a.attack_duration)
     report_path.parent.mkdir(parents=True, exist_ok=True)
     report_path.write_text(json.dumps(report, indent=1) + "\n")
     print(f"report: {outputs.repo_path(report_path)}")
     n = report["episodes"]
     print(f"{a.dataset}: {n} test episodes, attack lines {', '.join(report['attack_lines'])}, "
-          f"paper schedule (first {FIRST}, every {EVERY}, {DURATION} steps)")
+          f"{a.schedule} schedule, {a.attack_duration} steps out, attacks starting at steps "
+          f"{', '.join(map(str, report['schedule']['attack_starts'][:6]))}"
+          f"{', ...' if len(report['schedule']['attack_starts']) > 6 else ''}")
     for k, v in report["radial_cases"].items():
         for c in v:
             print(f"  attack on {k}: substation {c['sub']} hangs on {c['line']} (limit "

@@ -92,7 +92,47 @@ pub enum Schedule {
     },
 }
 
+/// A schedule name that is neither of the two.
+#[derive(Debug, thiserror::Error)]
+#[error("schedule {0:?}: expected paper or grid2op")]
+pub struct UnknownSchedule(pub String);
+
 impl Schedule {
+    /// The schedule `--schedule` and the bindings' `schedule` name: "paper" (`paper_default`) or
+    /// "grid2op" (`grid2op_default`), with `attack_duration` instead of its own where given.
+    pub fn named(name: &str, attack_duration: Option<usize>) -> Result<Schedule, UnknownSchedule> {
+        let mut schedule = match name {
+            "paper" => Schedule::paper_default(),
+            "grid2op" => Schedule::grid2op_default(),
+            other => return Err(UnknownSchedule(other.to_string())),
+        };
+        if let Some(d) = attack_duration {
+            match &mut schedule {
+                Schedule::Budget {
+                    attack_duration, ..
+                } => *attack_duration = d,
+                Schedule::Periodic { duration, .. } => *duration = d,
+            }
+        }
+        Ok(schedule)
+    }
+
+    /// The attacks of this schedule over steps 1..=`horizon` when there is always a line to
+    /// attack (a random or learned adversary picks only the line): (start step, steps it holds).
+    /// An attack started at step t is in force for the observations of steps t..t+duration−1.
+    pub fn attack_windows(&self, horizon: usize) -> Vec<(usize, usize)> {
+        let mut opponent = Opponent::new(vec![0], self.clone(), Policy::Random, 0);
+        let mut windows = Vec::new();
+        for t in 1..=horizon {
+            if let Some(a) = opponent.step(t, &[true], None)
+                && a.started
+            {
+                windows.push((t, a.remaining));
+            }
+        }
+        windows
+    }
+
     /// rte_case14_opponent's settings.
     pub fn grid2op_default() -> Schedule {
         Schedule::Budget {
@@ -488,6 +528,41 @@ mod tests {
         }
         assert_eq!(starts, vec![96, 288, 576, 864]);
         assert_eq!(attacked_steps, 48 * 3 + (900 - 864 + 1));
+    }
+
+    /// The same timing (spec §7.2, measured in grid2op) read off `attack_windows`, and the
+    /// paper's; an attack duration given by name replaces the schedule's own.
+    #[test]
+    fn attack_windows_by_name() {
+        let grid2op = Schedule::named("grid2op", None).unwrap();
+        assert_eq!(
+            grid2op.attack_windows(900),
+            vec![(96, 48), (288, 48), (576, 48), (864, 48)]
+        );
+        let paper = Schedule::named("paper", None).unwrap();
+        assert_eq!(paper.attack_windows(70), vec![(20, 10), (40, 10), (60, 10)]);
+        let short = Schedule::named("grid2op", Some(10)).unwrap();
+        assert!(matches!(
+            short,
+            Schedule::Budget {
+                attack_duration: 10,
+                attack_cooldown: 288,
+                ..
+            }
+        ));
+        assert_eq!(
+            Schedule::named("paper", Some(3)).unwrap(),
+            Schedule::Periodic {
+                first: 20,
+                every: 20,
+                duration: 3
+            }
+        );
+        let e = Schedule::named("weekly", None).unwrap_err().to_string();
+        assert!(
+            e.contains("weekly") && e.contains("paper or grid2op"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -184,28 +184,7 @@ pub fn adversary(
         AdversaryKind::Random | AdversaryKind::Learned(_) => {}
     }
     let lines = attack_lines(env, a.dataset, lines)?;
-    let schedule = match schedule {
-        "grid2op" => match Schedule::grid2op_default() {
-            Schedule::Budget {
-                attack_cooldown,
-                budget_per_ts,
-                init_budget,
-                attack_duration: d,
-            } => Schedule::Budget {
-                attack_cooldown,
-                budget_per_ts,
-                init_budget,
-                attack_duration: attack_duration.unwrap_or(d),
-            },
-            other => other,
-        },
-        "paper" => Schedule::Periodic {
-            first: 20,
-            every: 20,
-            duration: attack_duration.unwrap_or(10),
-        },
-        other => bail!("schedule {other:?}: expected paper or grid2op"),
-    };
+    let schedule = Schedule::named(schedule, attack_duration)?;
     let learned = if let AdversaryKind::Learned(spec) = kind {
         let obs_spec = spec_for(grid, &env.layout, &env.gens);
         Some(LearnedAdversary::load(

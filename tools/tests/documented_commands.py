@@ -270,6 +270,10 @@ COMMANDS = {
     "--margins 0,0.05,0.10,0.15 --out docs/results/generated --force --verify 30 --verify-grid2op 30 --pairs 3":
         ("run", f"{P} tools/attack_bound.py --dataset {{tmp}}/gen/rte_case14_realistic --episodes 1 "
                 "--margins 0,0.15 --out {tmp}/bound --verify 1 --verify-grid2op 1 --pairs 1"),
+    f"{P} tools/attack_bound.py --dataset /tmp/gen/rte_case14_realistic --episodes 30 "
+    "--margins 0,0.05,0.10,0.15 --schedule grid2op --target 830 --out docs/results/generated --force":
+        ("run", f"{P} tools/attack_bound.py --dataset {{tmp}}/gen/rte_case14_realistic --episodes 1 "
+                "--margins 0,0.15 --schedule grid2op --target 830 --out {tmp}/bound"),
     f"{P} tools/attack_matrix.py --dataset /tmp/gen/rte_case14_realistic "
     "--agents \"planner=models/adv_tppo_small.int8.onnx --guard --config config/planner.toml\" "
     "\"guard=models/adv_tppo_small.int8.onnx --guard --config config/guard.toml\" "

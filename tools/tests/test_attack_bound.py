@@ -76,3 +76,40 @@ def test_a_feed_at_the_extremity_end_without_a_generator_is_refused():
         attack_bound.check_feed_measured(s, cases)
     cases["x"][0]["feed_gens"] = [0]  # a generator set-point bounds it instead
     attack_bound.check_feed_measured(s, cases)
+
+
+@pytest.mark.parametrize("duration", [10, 48])
+def test_grid2op_schedule_attacks_when_grid2ops_opponent_does(duration):
+    """The attack times the bound reads from the Rust opponent (`--schedule grid2op`) are those of
+    grid2op's own OpponentSpace on rte_case14_opponent (budget 0.5 a step, cooldown 288), with its
+    48-step attacks and with eval's 10 steps: grid2op run with overflow trips off and every line
+    reconnected once its cooldown allows, so that the opponent always has lines to attack."""
+    import warnings
+
+    import grid2op
+    import numpy as np
+    from grid2op.Parameters import Parameters
+    from lightsim2grid import LightSimBackend
+
+    horizon = 700
+    param = Parameters()
+    param.NO_OVERFLOW_DISCONNECTION = True
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = grid2op.make(str(ROOT / "data/rte_case14_opponent"), backend=LightSimBackend(),
+                           param=param, opponent_attack_duration=duration)
+    env.seed(0)
+    obs = env.reset()
+    theirs, attacked_before = [], False
+    for t in range(1, horizon):
+        out = [int(x) for x in np.flatnonzero(~obs.line_status) if obs.time_before_cooldown_line[x] == 0]
+        act = env.action_space({"set_line_status": [(out[0], 1)]} if out else {})
+        obs, _, done, info = env.step(act)
+        assert not done, info["exception"]
+        attacked = info.get("opponent_attack_line") is not None and bool(np.any(info["opponent_attack_line"]))
+        if attacked and not attacked_before:
+            theirs.append((t, int(info["opponent_attack_duration"])))
+        attacked_before = attacked
+    ours = attack_bound.attack_windows("grid2op", duration, horizon)
+    assert ours == theirs
+    assert len(ours) == 3

@@ -340,16 +340,12 @@ impl Core {
         }
         normal.insert("adversary".into(), adv_normal);
         let schedule_name = cfg.schedule.as_deref().unwrap_or("paper");
-        if !["paper", "grid2op"].contains(&schedule_name) {
-            return bad(
-                "schedule",
-                format!("expected \"paper\" or \"grid2op\", got {schedule_name:?}"),
-            );
-        }
         let attack_duration = match cfg.attack_duration {
             Some(0) => return bad("attack_duration", "must be at least 1"),
             d => d,
         };
+        let schedule =
+            Schedule::named(schedule_name, attack_duration).or_else(|e| bad("schedule", e))?;
         let attack_names: Vec<String> = match &cfg.attack_lines {
             None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
             Some(names) => names.clone(),
@@ -394,35 +390,6 @@ impl Core {
             if lines.is_empty() {
                 return bad("attack_lines", "no line to attack");
             }
-            let schedule = if schedule_name == "grid2op" {
-                match Schedule::grid2op_default() {
-                    Schedule::Budget {
-                        attack_cooldown,
-                        attack_duration: d,
-                        budget_per_ts,
-                        init_budget,
-                    } => Schedule::Budget {
-                        attack_cooldown,
-                        attack_duration: attack_duration.unwrap_or(d),
-                        budget_per_ts,
-                        init_budget,
-                    },
-                    other => other,
-                }
-            } else {
-                match Schedule::paper_default() {
-                    Schedule::Periodic {
-                        first,
-                        every,
-                        duration: d,
-                    } => Schedule::Periodic {
-                        first,
-                        every,
-                        duration: attack_duration.unwrap_or(d),
-                    },
-                    other => other,
-                }
-            };
             opponent = Some(Opponent::new(lines.clone(), schedule, Policy::Random, seed));
         }
         for name in &adv_names {
