@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
-"""Agent-independent upper bounds on survival under the paper's attack model (no agent can do better).
+"""Agent-independent upper bounds on survival under the random and learned attacks (no agent can do better).
 
 The attacks come at the times `gridsentry eval` makes them (`--schedule`: the paper's, every 20
 steps from step 20, or grid2op's budget and cooldown: steps 20, 288, 576 with eval's 10 steps
-out), read from the Rust opponent through the bindings (`gridsentry.attack_windows`).
+out, and 864 where an episode is longer), read from the Rust opponent through the bindings
+(`gridsentry.attack_windows`).
 
 An attack on a line L that leaves a load-only substation s with a single line M (s radial) makes M
 carry all of s's load for the attack's duration (L cannot be reconnected meanwhile): no action of
@@ -562,7 +563,7 @@ def main():
     ap.add_argument("--out", default="runs/attack_bound",
                     help="folder for attack_bound.json (default git-ignored; relative to the repository)")
     ap.add_argument("--force", action="store_true",
-                    help="allow replacing a file git tracks (the committed docs/results/generated/attack_bound.json)")
+                    help="allow replacing a file git tracks (the committed docs/results/generated/attack_bound*.json)")
     ap.add_argument("--verify", type=int, default=0, help="replay this many lethal attacks with every table action")
     ap.add_argument("--verify-grid2op", type=int, default=0,
                     help="replay this many of the verified attacks inside grid2op + LightSimBackend too")

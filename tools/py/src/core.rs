@@ -340,12 +340,15 @@ impl Core {
         }
         normal.insert("adversary".into(), adv_normal);
         let schedule_name = cfg.schedule.as_deref().unwrap_or("paper");
-        let attack_duration = match cfg.attack_duration {
-            Some(0) => return bad("attack_duration", "must be at least 1"),
-            d => d,
-        };
-        let schedule =
-            Schedule::named(schedule_name, attack_duration).or_else(|e| bad("schedule", e))?;
+        let schedule = Schedule::named(schedule_name, cfg.attack_duration).or_else(|_| {
+            bad(
+                "schedule",
+                format!("expected \"paper\" or \"grid2op\", got {schedule_name:?}"),
+            )
+        })?;
+        if cfg.attack_duration == Some(0) {
+            return bad("attack_duration", "must be at least 1");
+        }
         let attack_names: Vec<String> = match &cfg.attack_lines {
             None => DEFAULT_ATTACK_LINES.iter().map(|s| s.to_string()).collect(),
             Some(names) => names.clone(),
