@@ -323,6 +323,7 @@ ORDER = [
     "scenarios --dataset data/rte_case14_realistic --generate",
     "tools/eval_table.py",
     "tools/grid2op_table.py",
+    "--schedule grid2op --target 830",
     "tools/attack_bound.py",
     "tools/attack_matrix.py",
     "--out {tmp}/week/l2rpn_neurips_2020_track1",
