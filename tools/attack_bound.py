@@ -267,7 +267,9 @@ def attack_windows(schedule: str, attack_duration: int, T: int):
     return [(t, d) for t, d in gridsentry.attack_windows(schedule, T, attack_duration) if t < T]
 
 
-def bounds(runs, cases, s, margin, v_max, schedule="paper", attack_duration=DEFAULT_ATTACK_DURATION):
+def bounds(runs, cases, s, margin, v_max, windows):
+    """Per run, its bounds under the attacks `windows` ((start step, duration), `attack_windows`
+    of the longest run) that start before the run ends."""
     per_episode = []
     lines = list(cases)
     for run in runs:
@@ -288,10 +290,10 @@ def bounds(runs, cases, s, margin, v_max, schedule="paper", attack_duration=DEFA
                 return True
             return trip_of(name, start, end) is None
 
-        windows = attack_windows(schedule, attack_duration, T)
-        attack_times = [t for t, _ in windows]
+        in_run = [(t, d) for t, d in windows if t < T]
+        attack_times = [t for t, _ in in_run]
         # per attack time: {line: trip step} of the lethal attacks (the line out for d steps)
-        lethal = [{n: x for n in lines if (x := trip_of(n, t, t + d)) is not None} for t, d in windows]
+        lethal = [{n: x for n in lines if (x := trip_of(n, t, t + d)) is not None} for t, d in in_run]
         # learned: an attacker that never hits a lethal line early keeps it connected, and ends the
         # episode at the first lethal attack (grid2op's survived steps exclude the game-over step)
         learned, first = T, None
@@ -522,7 +524,7 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
                                for k, v in cases.items()},
               "margins": {}}
     for m in margins:
-        per = bounds(runs, cases, s, float(m), v_max, schedule, attack_duration)
+        per = bounds(runs, cases, s, float(m), v_max, windows)
         report["margins"][str(float(m))] = {
             "learned_bound_mean": statistics.fmean(e["learned_bound"] for e in per),
             "random_bound_mean": statistics.fmean(e["random_bound"] for e in per),
@@ -533,7 +535,7 @@ def compute(dataset: str, episodes: int = 30, margins=(0.0, 0.05, 0.10), attack_
     for which in ("random_bound", "learned_bound"):
         lo, hi = 0.0, 1.0
         mean = lambda m: statistics.fmean(  # noqa: E731
-            e[which] for e in bounds(runs, cases, s, m, v_max, schedule, attack_duration))
+            e[which] for e in bounds(runs, cases, s, m, v_max, windows))
         if mean(hi) < target:
             report["margin_to_reach"][which] = None
             continue
