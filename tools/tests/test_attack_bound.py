@@ -113,3 +113,16 @@ def test_grid2op_schedule_attacks_when_grid2ops_opponent_does(duration):
     ours = attack_bound.attack_windows("grid2op", duration, horizon)
     assert ours == theirs
     assert len(ours) == 3
+
+
+def test_bad_schedule_and_attack_duration_are_named(capsys, monkeypatch):
+    import gridsentry
+
+    with pytest.raises(ValueError, match='schedule "weekly": expected paper or grid2op'):
+        gridsentry.attack_windows("weekly", 100)
+    with pytest.raises(ValueError, match="attack_duration: must be at least 1"):
+        gridsentry.attack_windows("grid2op", 100, 0)
+    monkeypatch.setattr(sys, "argv", ["attack_bound.py", "--attack-duration", "0"])
+    with pytest.raises(SystemExit):
+        attack_bound.main()
+    assert "--attack-duration: must be at least 1" in capsys.readouterr().err
